@@ -1,0 +1,105 @@
+"""The ``tetrad`` command: one subcommand per stage, each in its own module.
+
+Every stage module exposes ``main(argv) -> int`` so that tests can call it
+in-process.  The registry below is the single list of stages; a stage whose module
+is not installed yet is simply not offered.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import logging
+import sys
+
+from pipeline.errors import EXIT_INTERNAL, EXIT_USAGE, UserError
+
+#: (subcommand, module, one-line description), in the order of the reduction chain.
+STAGES: tuple[tuple[str, str, str], ...] = (
+    ("simulate", "navsim.simulate", "fly a flight plan (or a lab profile) and write tape.tap + truth.parquet"),
+    ("quicklook", "pipeline.quicklook", "list runs, record statuses and slow data of a tape (the H316 quick look)"),
+    ("fltst", "pipeline.fltst", "decode a tape into state.parquet + fast.parquet, tabulate performance"),
+    ("yprgrf", "pipeline.yprgrf", "plot velocities, altitude and attitude against time"),
+    ("dmetoo", "pipeline.dmetoo", "DME reference trajectory and navigator position errors"),
+    ("llplot", "pipeline.llplot", "ground tracks of navigator, DME reference and truth"),
+    ("gtonyk", "pipeline.gtonyk", "fit the tilt-drift error model to the position errors"),
+    ("mygraf", "pipeline.mygraf", "raw sensor increments and parity residuals from FAST"),
+    ("foorea", "pipeline.foorea", "power spectrum (and Allan deviation) of a FAST channel"),
+    ("faultstudy", "pipeline.faultstudy", "off-line parity failure-detection study on recorded raw sums"),
+    ("campaign", "pipeline.campaign", "run every stage over a campaign of flights"),
+)
+
+
+def available_stages() -> list[tuple[str, str, str]]:
+    """The stages whose modules are importable in this installation."""
+    out = []
+    for name, module, text in STAGES:
+        try:
+            found = importlib.util.find_spec(module) is not None
+        except ModuleNotFoundError:
+            found = False
+        if found:
+            out.append((name, module, text))
+    return out
+
+
+def _usage(stages) -> str:
+    width = max((len(n) for n, _, _ in stages), default=8)
+    lines = [
+        "usage: tetrad STAGE [options]   (tetrad STAGE --help for a stage's options)",
+        "",
+        "Post-flight data reduction for the Tetrad strapdown INS flight tests.",
+        "",
+        "stages:",
+    ]
+    lines += [f"  {n:<{width}}  {t}" for n, _, t in stages]
+    return "\n".join(lines)
+
+
+def run_stage(main_func, argv: list[str], prog: str) -> int:
+    """Run one stage's ``main`` with the project's error contract.
+
+    :class:`UserError` becomes one line on stderr and exit 2; any other exception is
+    an internal failure (exit 3) and keeps its traceback, since it is our bug.
+    """
+    try:
+        return int(main_func(argv) or 0)
+    except UserError as exc:
+        print(f"tetrad {prog}: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"tetrad {prog}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    stages = available_stages()
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(_usage(stages))
+        return 0 if argv else EXIT_USAGE
+    if argv[0] == "--version":
+        from pipeline import __version__
+
+        print(f"tetrad {__version__}")
+        return 0
+    name, rest = argv[0], argv[1:]
+    for stage, module, _ in stages:
+        if stage == name:
+            mod = importlib.import_module(module)
+            try:
+                return run_stage(mod.main, rest, name)
+            except Exception:  # noqa: BLE001 - internal failure, keep the traceback
+                import traceback
+
+                traceback.print_exc()
+                return EXIT_INTERNAL
+    print(f"tetrad: unknown stage {name!r}; 'tetrad --help' lists the stages", file=sys.stderr)
+    return EXIT_USAGE
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
