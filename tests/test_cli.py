@@ -1,0 +1,41 @@
+"""The tetrad command: stage list, usage errors, error contract."""
+
+import pytest
+
+from pipeline import cli
+from pipeline.errors import UserError
+
+
+def test_help_lists_available_stages(capsys):
+    assert cli.main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: tetrad STAGE")
+    for name, _, text in cli.available_stages():
+        assert f"  {name}" in out and text in out
+
+
+def test_no_arguments_is_a_usage_error(capsys):
+    assert cli.main([]) == 2
+
+
+def test_unknown_stage(capsys):
+    assert cli.main(["frobnicate"]) == 2
+    assert capsys.readouterr().err.strip() == "tetrad: unknown stage 'frobnicate'; 'tetrad --help' lists the stages"
+
+
+def test_user_error_is_one_line_exit_2(capsys):
+    def stage(argv):
+        raise UserError("f.tap: byte 12: length word 2147483648 exceeds the 1024 bytes left")
+
+    assert cli.run_stage(stage, [], "quicklook") == 2
+    err = capsys.readouterr().err
+    assert err == "tetrad quicklook: f.tap: byte 12: length word 2147483648 exceeds the 1024 bytes left\n"
+
+
+def test_stage_parser_errors_raise_user_error():
+    from pipeline.args import StageParser
+
+    p = StageParser("gtonyk")
+    p.add_argument("--every", type=float)
+    with pytest.raises(UserError, match=r"argument --every: invalid float value: 'x' \(see 'tetrad gtonyk --help'\)"):
+        p.parse_args(["--every", "x"])
