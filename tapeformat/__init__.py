@@ -1,1 +1,96 @@
-"""tapeformat."""
+"""tapeformat: the Tetrad flight-tape ICD (``/work/shared/ICD.md``) in code.
+
+Shared by the airborne simulation (which writes tapes) and the ground stages (which
+read them).  Depends on numpy only.  docs/format.md describes the format and every
+choice made where the ICD left room.
+
+Layers (one module each)
+------------------------
+``tapeformat.simh``     SIMH record layer: :func:`iter_items` streams a file or bytes
+                        into :class:`Item` s (record, mark, eom, gap, error, end) with
+                        byte offsets and statuses; :func:`serialize` writes items.
+``tapeformat.words``    complement, big-endian words, s32/u32, BCD, ASCII.
+``tapeformat.protect``  protected blocks and bit repair (ICD section 3):
+                        ``protect(data) -> block``, ``repair(block) -> (data,
+                        words_repaired, bits_repaired)``.
+``tapeformat.layout``   the declarative tables :data:`HEADER_FIELDS`,
+                        :data:`SLOW_FIELDS`, :data:`DME_PARTS`, :data:`FAST_VARS` and
+                        the :class:`Layout` engine: ``HEADER`` / ``SLOW`` with
+                        ``encode(values, n=None) -> (n, words) uint16`` and
+                        ``decode(block) -> (values, ok, words_repaired, bits_repaired)``;
+                        ``MODE_BITS`` / ``FASTDESC_BITS`` / ``FAILSEL_BITS`` with
+                        ``unpack_bits`` / ``pack_bits``; ``fastdesc_word(n, d)``.
+``tapeformat.reader``   :func:`read_tape` -> :class:`Tape` (runs, per-record statuses).
+``tapeformat.writer``   :class:`RunData`, :func:`build_items`, :func:`write_tape`,
+                        :func:`pack_fast` (the inverse of the reader).
+``tapeformat.faults``   :class:`FaultRates`, :func:`inject_faults` (seeded, logged).
+``tapeformat.synth``    a small synthetic two-run tape (``python -m tapeformat.synth OUT``).
+
+Values are in the ICD's units (deg, ft, ft/s, s, counts, g, deg/s), as each table
+row's ``unit`` says; the ground stage ``fltst`` converts to SI.
+
+Reading
+-------
+>>> tape = read_tape("tape.tap")            # path, bytes, or binary file object
+>>> run = tape.runs[0]
+>>> run.header["flight"], run.header["lat0"]            # scalars (None if no header)
+>>> run.slow["lat"], run.slow["dme0_range_nmi"]         # arrays, one per used block
+>>> run.rows.offset, run.rows.words_repaired, run.rows.bad_record, run.rows.mark_before
+>>> run.fast.names, run.fast.row, run.fast.frame, run.fast.mtime_s
+>>> run.fast.raw["gsum1"], run.fast.present["gsum1"], run.fast.value("p")
+>>> tape.records.status, tape.records.reason, tape.records.offset   # every item
+>>> tape.counts()                                       # {'used': ..., 'repaired': ...}
+
+Record statuses: ``used`` (decoded, nothing changed), ``repaired`` (bit repair changed
+at least one bit), ``rejected`` (``reason`` says why: ``bad record``, ``noise
+record``, ``short record``, ``sync failure``, ``undecodable header``, ``length
+mismatch``, ``bad descriptor``, ``implausible content``, ``truncated``, ``corrupt
+length word``, ``after logical end``); tape marks have status ``mark`` (reason
+``header mark``, ``observer mark``, ``end of tape``).  Corrupt data never raises;
+:class:`TapeFormatError` is raised only for misuse (bad values to encode, unknown
+field names, a directory or unreadable path).
+
+Writing
+-------
+>>> run = RunData(header={...}, slow={...arrays of n...}, fast=words_n_by_L, marks=[i, ...])
+>>> log = write_tape("tape.tap", [run], faults=FaultRates(flip=1e-3), rng=np.random.default_rng(1))
+"""
+
+from __future__ import annotations
+
+from tapeformat.errors import TapeFormatError
+from tapeformat.layout import (
+    DME_PARTS,
+    FAILSEL_BITS,
+    FASTDESC_BITS,
+    FAST_BY_ADDRESS,
+    FAST_BY_NAME,
+    FAST_VARS,
+    HEADER,
+    HEADER_FIELDS,
+    MODE_BITS,
+    SLOW,
+    SLOW_FIELDS,
+    fastdesc_word,
+    pack_bits,
+    unpack_bits,
+)
+
+__all__ = [
+    "TapeFormatError", "HEADER", "SLOW", "HEADER_FIELDS", "SLOW_FIELDS", "DME_PARTS",
+    "FAST_VARS", "FAST_BY_ADDRESS", "FAST_BY_NAME", "MODE_BITS", "FASTDESC_BITS",
+    "FAILSEL_BITS", "fastdesc_word", "pack_bits", "unpack_bits",
+]
+
+try:  # the higher layers (present once their modules exist)
+    from tapeformat.faults import FaultLog, FaultRates, inject_faults  # noqa: F401
+    from tapeformat.reader import Run, Tape, read_tape  # noqa: F401
+    from tapeformat.simh import Item, iter_items, serialize  # noqa: F401
+    from tapeformat.writer import RunData, build_items, pack_fast, write_tape  # noqa: F401
+
+    __all__ += ["FaultLog", "FaultRates", "inject_faults", "Run", "Tape", "read_tape",
+                "Item", "iter_items", "serialize", "RunData", "build_items", "pack_fast",
+                "write_tape"]
+except ModuleNotFoundError as _exc:  # pragma: no cover - during development only
+    if not (_exc.name or "").startswith("tapeformat."):
+        raise
