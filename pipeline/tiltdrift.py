@@ -1,0 +1,639 @@
+"""The tilt-drift error model (report Appendix A; ICD section 10) and its fits.
+
+Classical model
+---------------
+The one-dimensional Schuler error model of each horizontal channel, with the sign
+convention of ICD section 10 (and the flight-test report): a positive east tilt gives
+a negative north velocity error, a positive north drift a positive east velocity error.
+
+    dv_N/dt = -g θ_E + a_N,   dθ_E/dt =  v_N/R + ω_E
+    dv_E/dt = +g θ_N + a_E,   dθ_N/dt = -v_E/R + ω_N
+
+From rest (zero initial velocity and position error; vertical drift neglected), with
+the Schuler frequency ω_s = √(g/R):
+
+    v_N(t) = -R ω_E (1 - cos ω_s t) - θ_E R ω_s sin ω_s t
+    x_N(t) = -R ω_E (t - sin(ω_s t)/ω_s) - θ_E R (1 - cos ω_s t)
+    v_E(t) = +R ω_N (1 - cos ω_s t) + θ_N R ω_s sin ω_s t
+    x_E(t) = +R ω_N (t - sin(ω_s t)/ω_s) + θ_N R (1 - cos ω_s t)
+
+So the north error is driven by the east-axis parameters (ω_E, θ_E) and the east
+error by the north-axis parameters (ω_N, θ_N).  A constant horizontal accelerometer
+bias enters exactly like an initial tilt and cannot be separated from it: the fitted
+tilts are θ_E − a_N/g and θ_N + a_E/g (in the one-dimensional form, θ − a/g).
+
+Each channel is fitted by (weighted) least squares, d̂ = (XᵀWX)⁻¹XᵀWx, with the
+covariance σ̂²(XᵀWX)⁻¹, σ̂² = (x − Xd̂)ᵀW(x − Xd̂)/(N − 2) (W = I for the ordinary fit;
+for the weighted fit W = diag(1/σ_i²), so σ̂² is the reduced chi-square that rescales
+the given sigmas).  The error growth is R √(ω_N² + ω_E²) with its sigma propagated to
+first order (the two channels are fitted independently, so their drifts are
+uncorrelated).
+
+Extended model
+--------------
+:func:`fit_extended`: an error-state model of a navigator at rest on the rotating Earth
+(phi-angle form, the tilts with the sign of the classical model): position, velocity,
+the three attitude errors (level tilts and azimuth), constant level gyro drifts and
+constant horizontal accelerometer biases, coupled by the Earth rate (Coriolis, the
+Earth-rate cross-coupling of tilts and azimuth, and the latitude-error feedback of the
+24-hour loop).  Without process noise, the fixed-interval (Rauch-Tung-Striebel)
+smoother of this linear model is the batch maximum a posteriori estimate of the initial
+state and the constant biases, which is how it is computed here (state transition
+matrices by the matrix exponential, all sample times at once).  Accelerometer bias
+and tilt remain nearly inseparable in a run of a few hours; their priors decide the
+split and the posterior sigmas say so.  The vehicle's own motion (specific force of
+manoeuvres, transport rate) is not modelled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from navsim import earth
+from navsim.earth import MEAN_GRAVITY_MPS2, MEAN_RADIUS_M, OMEGA_IE_RAD_S
+from tapeformat.units import DEG_PER_HR_RAD_PER_S, DEG_RAD, KNOT_MPS
+
+#: The statement that goes into every output of the tilt-drift fit.
+TILT_NOTE = (
+    "fitted tilts include the horizontal accelerometer biases, which the model cannot "
+    "separate from them: east tilt = theta_E - a_N/g, north tilt = theta_N + a_E/g"
+)
+
+#: Axis of the position/velocity error -> axis of the parameters that drive it.
+PARAM_AXIS = {"north": "east", "east": "north"}
+KINDS = ("position", "velocity")
+
+
+class TiltDriftError(ValueError):
+    """A fit that cannot be made: too few samples or a singular design matrix."""
+
+
+def schuler_rad_s(radius_m: float = MEAN_RADIUS_M, gravity_mps2: float = MEAN_GRAVITY_MPS2) -> float:
+    """Schuler frequency ω_s = √(g/R), rad/s (period about 84.4 min); navsim.earth's."""
+    return earth.schuler_rad_s(radius_m, gravity_mps2)
+
+
+def design_matrix(
+    t_s,
+    error_axis: str,
+    kind: str = "position",
+    radius_m: float = MEAN_RADIUS_M,
+    gravity_mps2: float = MEAN_GRAVITY_MPS2,
+) -> np.ndarray:
+    """Design matrix X (n, 2) of one channel: error = X @ (drift_rad_s, tilt_rad).
+
+    Parameters
+    ----------
+    t_s : array_like
+        Navigation times, s (0 at the start of navigation).
+    error_axis : {"north", "east"}
+        Axis of the observed error.  The parameters are those of the other axis
+        (:data:`PARAM_AXIS`): the north error is driven by (ω_E, θ_E).
+    kind : {"position", "velocity"}
+        Observed quantity: position error (m) or velocity error (m/s).
+    radius_m, gravity_mps2 : float
+        Earth radius and gravity of the Schuler loop (defaults from navsim.earth).
+
+    Returns
+    -------
+    ndarray, shape (n, 2)
+        Columns: sensitivity to the drift (per rad/s) and to the tilt (per rad).
+    """
+    if error_axis not in PARAM_AXIS:
+        raise ValueError(f"error_axis must be 'north' or 'east', not {error_axis!r}")
+    if kind not in KINDS:
+        raise ValueError(f"kind must be 'position' or 'velocity', not {kind!r}")
+    t = np.asarray(t_s, dtype=float)
+    ws = schuler_rad_s(radius_m, gravity_mps2)
+    wt = ws * t
+    if kind == "position":
+        cols = (radius_m * (t - np.sin(wt) / ws), radius_m * (1.0 - np.cos(wt)))
+    else:
+        cols = (radius_m * (1.0 - np.cos(wt)), radius_m * ws * np.sin(wt))
+    sign = -1.0 if error_axis == "north" else 1.0
+    return sign * np.stack(cols, axis=-1)
+
+
+def model_error(t_s, drift_rad_s, tilt_rad, error_axis: str, kind: str = "position",
+                radius_m: float = MEAN_RADIUS_M, gravity_mps2: float = MEAN_GRAVITY_MPS2) -> np.ndarray:
+    """Modelled error of one channel (m or m/s) for given drift (rad/s) and tilt (rad)."""
+    x = design_matrix(t_s, error_axis, kind, radius_m, gravity_mps2)
+    return x @ np.array([drift_rad_s, tilt_rad], dtype=float)
+
+
+def lstsq_batch(x_mat: np.ndarray, obs: np.ndarray, sigma: np.ndarray | None = None):
+    """Least squares with the covariance σ̂²(XᵀWX)⁻¹ for many data sets at once.
+
+    Parameters
+    ----------
+    x_mat : ndarray, shape (n, p)
+        Design matrix, shared by all data sets.
+    obs : ndarray, shape (..., n)
+        Observations, one data set per leading index.
+    sigma : ndarray, shape (n,), optional
+        Measurement sigmas for the weighted fit (W = diag(1/σ²)); ordinary if None.
+
+    Returns
+    -------
+    d : ndarray (..., p)
+        Estimates.
+    cov : ndarray (..., p, p)
+        Covariance σ̂²(XᵀWX)⁻¹.
+    s2 : ndarray (...)
+        σ̂² = rᵀWr / (n − p) (reduced chi-square in the weighted fit).
+    rss : ndarray (...)
+        Unweighted residual sum of squares |x − Xd̂|².
+
+    Raises
+    ------
+    TiltDriftError
+        Fewer than p + 1 observations, or a rank-deficient design.
+    """
+    x_mat = np.asarray(x_mat, dtype=float)
+    obs = np.asarray(obs, dtype=float)
+    n, p = x_mat.shape
+    if n < p + 1:
+        raise TiltDriftError(f"too few samples: {n} (need at least {p + 1})")
+    w = np.ones(n) if sigma is None else 1.0 / np.square(np.asarray(sigma, dtype=float))
+    if not np.all(np.isfinite(w)) or np.any(w <= 0):
+        raise TiltDriftError("weights need finite, positive sigmas")
+    sw = np.sqrt(w)
+    a = x_mat * sw[:, None]
+    # Scale the columns (drift ~1e10, tilt ~1e7) before judging the rank.
+    scale = np.linalg.norm(a, axis=0)
+    if np.any(scale == 0):
+        raise TiltDriftError("singular fit: a parameter has no effect on the samples")
+    a_n = a / scale
+    sv = np.linalg.svd(a_n, compute_uv=False)
+    if sv[-1] < 1e-9 * sv[0]:
+        raise TiltDriftError(f"singular fit: condition number {sv[0] / sv[-1]:.3g}")
+    ata_inv = np.linalg.inv(a_n.T @ a_n)
+    b = obs * sw
+    d_n = np.einsum("ij,...j->...i", ata_inv @ a_n.T, b)
+    d = d_n / scale
+    r = obs - np.einsum("ij,...j->...i", x_mat, d)
+    s2 = np.einsum("...i,i->...", r * r, w) / (n - p)
+    cov_unit = ata_inv / np.outer(scale, scale)
+    cov = s2[..., None, None] * cov_unit
+    rss = np.sum(r * r, axis=-1)
+    return d, cov, s2, rss
+
+
+@dataclass(frozen=True)
+class ChannelFit:
+    """Fit of one channel.  ``param_axis`` names the axis of drift and tilt."""
+
+    param_axis: str
+    kind: str
+    drift_rad_s: float
+    tilt_rad: float
+    cov: np.ndarray          #: 2x2 covariance of (drift_rad_s, tilt_rad)
+    n_samples: int
+    residual_rms: float      #: unweighted RMS of x − Xd̂ (m, or m/s in velocity mode)
+    reduced_chi2: float      #: σ̂² (ordinary: the residual variance itself)
+
+    @property
+    def drift_deg_per_hr(self) -> float:
+        return self.drift_rad_s / DEG_PER_HR_RAD_PER_S
+
+    @property
+    def tilt_deg(self) -> float:
+        return self.tilt_rad / DEG_RAD
+
+    @property
+    def drift_sigma_deg_per_hr(self) -> float:
+        return float(np.sqrt(self.cov[0, 0])) / DEG_PER_HR_RAD_PER_S
+
+    @property
+    def tilt_sigma_deg(self) -> float:
+        return float(np.sqrt(self.cov[1, 1])) / DEG_RAD
+
+    def icd_dict(self) -> dict:
+        """The four keys of ICD section 10 for this axis."""
+        return {
+            "drift_deg_per_hr": self.drift_deg_per_hr,
+            "tilt_deg": self.tilt_deg,
+            "drift_sigma_deg_per_hr": self.drift_sigma_deg_per_hr,
+            "tilt_sigma_deg": self.tilt_sigma_deg,
+        }
+
+
+def fit_channel(t_s, obs, error_axis: str, kind: str = "position", sigma=None,
+                radius_m: float = MEAN_RADIUS_M, gravity_mps2: float = MEAN_GRAVITY_MPS2) -> ChannelFit:
+    """Fit drift and tilt to one channel's errors (see :func:`design_matrix`).
+
+    Raises :class:`TiltDriftError` with fewer than 3 samples or a singular design.
+    """
+    x_mat = design_matrix(t_s, error_axis, kind, radius_m, gravity_mps2)
+    try:
+        d, cov, s2, rss = lstsq_batch(x_mat, obs, sigma)
+    except TiltDriftError as exc:
+        raise TiltDriftError(f"{error_axis} {kind} error: {exc}") from None
+    n = x_mat.shape[0]
+    return ChannelFit(PARAM_AXIS[error_axis], kind, float(d[0]), float(d[1]), cov,
+                      n, float(np.sqrt(rss / n)), float(s2))
+
+
+def error_growth_knots(drift_n_rad_s, drift_e_rad_s, cov_n=0.0, cov_e=0.0,
+                       radius_m: float = MEAN_RADIUS_M):
+    """Navigational error growth R√(ω_N² + ω_E²) in knots, and its propagated sigma.
+
+    Parameters
+    ----------
+    drift_n_rad_s, drift_e_rad_s : float or ndarray
+        North and east drift rates, rad/s.
+    cov_n, cov_e : float or ndarray
+        Their variances, (rad/s)² (independent).
+
+    Returns
+    -------
+    growth_knots, sigma_knots : float or ndarray
+        First-order sigma; at zero drift the sigma is R√((σ_N² + σ_E²)/2) (the RMS
+        of the gradient's directions), a conservative stand-in for the undefined
+        linearisation.
+    """
+    wn = np.asarray(drift_n_rad_s, dtype=float)
+    we = np.asarray(drift_e_rad_s, dtype=float)
+    mag = np.hypot(wn, we)
+    growth = radius_m * mag / KNOT_MPS
+    with np.errstate(invalid="ignore", divide="ignore"):
+        var = np.where(mag > 0, (wn**2 * cov_n + we**2 * cov_e) / np.where(mag > 0, mag, 1.0) ** 2,
+                       0.5 * (np.asarray(cov_n) + np.asarray(cov_e)))
+    sigma = radius_m * np.sqrt(var) / KNOT_MPS
+    if growth.ndim == 0:
+        return float(growth), float(sigma)
+    return growth, sigma
+
+
+def error_growth_from_deg_per_hr(drift_n_deg_per_hr, drift_e_deg_per_hr, radius_m: float = MEAN_RADIUS_M):
+    """Error growth in knots from drift rates in deg/hr (the report's tables)."""
+    g, _ = error_growth_knots(np.asarray(drift_n_deg_per_hr) * DEG_PER_HR_RAD_PER_S,
+                              np.asarray(drift_e_deg_per_hr) * DEG_PER_HR_RAD_PER_S, radius_m=radius_m)
+    return g
+
+
+@dataclass(frozen=True)
+class TiltDriftFit:
+    """Classical fit of both channels (ICD section 10)."""
+
+    kind: str
+    north: ChannelFit        #: ω_N, θ_N (fitted to the east error)
+    east: ChannelFit         #: ω_E, θ_E (fitted to the north error)
+    error_growth_knots: float
+    error_growth_sigma_knots: float
+    n_samples: int
+    residual_rms: float      #: RMS over both channels (m, or m/s in velocity mode)
+    weighted: bool = False
+    radius_m: float = MEAN_RADIUS_M
+    gravity_mps2: float = MEAN_GRAVITY_MPS2
+
+    def icd_dict(self) -> dict:
+        """The content of ``tiltdrift.json`` required by ICD section 10.
+
+        In velocity mode ``residual_rms_m`` is the RMS of the model's position error
+        against ``position_obs`` if given to :func:`fit_tilt_drift`, else None; the
+        velocity residual is in ``residual_rms_mps``.
+        """
+        out = {
+            "north": self.north.icd_dict(),
+            "east": self.east.icd_dict(),
+            "error_growth_knots": self.error_growth_knots,
+            "error_growth_sigma_knots": self.error_growth_sigma_knots,
+            "n_samples": self.n_samples,
+        }
+        if self.kind == "position":
+            out["residual_rms_m"] = self.residual_rms
+        else:
+            out["residual_rms_m"] = self.extra.get("position_residual_rms_m")
+            out["residual_rms_mps"] = self.residual_rms
+        return out
+
+    extra: dict = field(default_factory=dict)
+
+    def model(self, t_s, kind: str | None = None):
+        """Modelled (north, east) errors at ``t_s`` (position m or velocity m/s)."""
+        kind = kind or self.kind
+        n = model_error(t_s, self.east.drift_rad_s, self.east.tilt_rad, "north", kind,
+                        self.radius_m, self.gravity_mps2)
+        e = model_error(t_s, self.north.drift_rad_s, self.north.tilt_rad, "east", kind,
+                        self.radius_m, self.gravity_mps2)
+        return n, e
+
+
+def fit_tilt_drift(t_s, err_n, err_e, kind: str = "position", sigma_n=None, sigma_e=None,
+                   radius_m: float = MEAN_RADIUS_M, gravity_mps2: float = MEAN_GRAVITY_MPS2,
+                   position_obs=None) -> TiltDriftFit:
+    """Fit the classical tilt-drift model to sampled north and east errors.
+
+    Parameters
+    ----------
+    t_s : array_like (n,)
+        Sample times, s since the start of navigation.
+    err_n, err_e : array_like (n,)
+        North and east errors (m in position mode, m/s in velocity mode); NaN samples
+        are dropped per channel.
+    kind : {"position", "velocity"}
+    sigma_n, sigma_e : array_like (n,), optional
+        Measurement sigmas: both given -> weighted fit.
+    position_obs : (t_s, dn_m, de_m), optional
+        In velocity mode, position errors against which the velocity-fitted model's
+        position RMS is reported (``residual_rms_m``).
+
+    Raises
+    ------
+    TiltDriftError
+        Fewer than 3 usable samples in a channel, or a singular design.
+    """
+    t = np.asarray(t_s, dtype=float)
+    chans = {}
+    for axis, obs, sig in (("north", err_n, sigma_n), ("east", err_e, sigma_e)):
+        obs = np.asarray(obs, dtype=float)
+        ok = np.isfinite(t) & np.isfinite(obs)
+        if sig is not None:
+            sig = np.asarray(sig, dtype=float)
+            ok &= np.isfinite(sig) & (sig > 0)
+            sig = sig[ok]
+        chans[axis] = fit_channel(t[ok], obs[ok], axis, kind, sig, radius_m, gravity_mps2)
+    fn, fe = chans["east"], chans["north"]   # parameter axes
+    growth, gsig = error_growth_knots(fn.drift_rad_s, fe.drift_rad_s, fn.cov[0, 0], fe.cov[0, 0], radius_m)
+    n_tot = fn.n_samples + fe.n_samples
+    rms = float(np.sqrt((fn.residual_rms**2 * fn.n_samples + fe.residual_rms**2 * fe.n_samples) / n_tot))
+    fit = TiltDriftFit(kind, fn, fe, growth, gsig, int(max(fn.n_samples, fe.n_samples)), rms,
+                       weighted=sigma_n is not None, radius_m=radius_m, gravity_mps2=gravity_mps2)
+    if position_obs is not None:
+        tp, pn, pe = (np.asarray(a, dtype=float) for a in position_obs)
+        mn, me = fit.model(tp, "position")
+        r = np.concatenate([pn - mn, pe - me])
+        r = r[np.isfinite(r)]
+        if r.size:
+            fit.extra["position_residual_rms_m"] = float(np.sqrt(np.mean(r * r)))
+    return fit
+
+
+def sample_times(t_s, every_s: float, t0_s: float = 0.0) -> np.ndarray:
+    """Indices of the rows of ``t_s`` nearest to t0 + k·every (k ≥ 1), within every/2.
+
+    Rows before ``t0_s`` (alignment) are never chosen; each grid instant picks at most
+    one row and a row at most once.
+    """
+    t = np.asarray(t_s, dtype=float)
+    if every_s <= 0:
+        raise ValueError("every_s must be positive")
+    ok = np.flatnonzero(np.isfinite(t) & (t >= t0_s))
+    if ok.size == 0:
+        return ok
+    tt = t[ok]
+    order = np.argsort(tt, kind="stable")
+    ok, tt = ok[order], tt[order]
+    grid = t0_s + every_s * np.arange(1, int(np.floor((tt[-1] - t0_s) / every_s + 0.5)) + 1)
+    if grid.size == 0:
+        return grid.astype(int)
+    j = np.clip(np.searchsorted(tt, grid), 1, tt.size - 1) if tt.size > 1 else np.zeros(grid.size, int)
+    if tt.size > 1:
+        left = j - 1
+        j = np.where(np.abs(tt[left] - grid) <= np.abs(tt[j] - grid), left, j)
+    near = np.abs(tt[j] - grid) <= 0.5 * every_s
+    idx = np.unique(j[near])
+    return ok[idx]
+
+
+# --------------------------------------------------------------------------------------
+# Extended error-state model
+# --------------------------------------------------------------------------------------
+
+#: State of the extended model: position (m), velocity (m/s), tilts and azimuth (rad,
+#: signs as in the classical model), level gyro drifts (rad/s), accelerometer biases (m/s²).
+STATE_NAMES = ("pn_m", "pe_m", "vn_mps", "ve_mps", "tilt_n_rad", "tilt_e_rad", "azimuth_rad",
+               "drift_n_rad_s", "drift_e_rad_s", "accel_n_mps2", "accel_e_mps2")
+_I = {name: i for i, name in enumerate(STATE_NAMES)}
+
+
+def error_state_matrix(lat_rad: float, radius_m: float = MEAN_RADIUS_M,
+                       gravity_mps2: float = MEAN_GRAVITY_MPS2,
+                       omega_ie_rad_s: float = OMEGA_IE_RAD_S) -> np.ndarray:
+    """Dynamics matrix F (11x11) of the extended model at rest on the rotating Earth.
+
+    With Ω_N = Ω cos φ, Ω_D = −Ω sin φ and the tilts θ of the classical model
+    (θ = −φ of the phi-angle form):
+
+        dp_N = v_N                          dp_E = v_E
+        dv_N = −g θ_E + 2Ω_D v_E + a_N       dv_E = g θ_N − 2Ω_D v_N + a_E
+        dθ_N = Ω_D θ_E − v_E/R + Ω sin φ p_N/R + ω_N
+        dθ_E = −Ω_D θ_N + Ω_N θ_D + v_N/R + ω_E
+        dθ_D = −Ω_N θ_E + v_E tan φ/R + Ω cos φ p_N/R
+        drifts and biases constant (vertical drift neglected).
+
+    With ``omega_ie_rad_s = 0`` it is exactly the classical model.
+    """
+    f = np.zeros((11, 11))
+    i = _I
+    om_n = omega_ie_rad_s * np.cos(lat_rad)
+    om_d = -omega_ie_rad_s * np.sin(lat_rad)
+    r, g = radius_m, gravity_mps2
+    f[i["pn_m"], i["vn_mps"]] = 1.0
+    f[i["pe_m"], i["ve_mps"]] = 1.0
+    f[i["vn_mps"], i["tilt_e_rad"]] = -g
+    f[i["vn_mps"], i["ve_mps"]] = 2.0 * om_d
+    f[i["vn_mps"], i["accel_n_mps2"]] = 1.0
+    f[i["ve_mps"], i["tilt_n_rad"]] = g
+    f[i["ve_mps"], i["vn_mps"]] = -2.0 * om_d
+    f[i["ve_mps"], i["accel_e_mps2"]] = 1.0
+    f[i["tilt_n_rad"], i["tilt_e_rad"]] = om_d
+    f[i["tilt_n_rad"], i["ve_mps"]] = -1.0 / r
+    f[i["tilt_n_rad"], i["pn_m"]] = -om_d / r
+    f[i["tilt_n_rad"], i["drift_n_rad_s"]] = 1.0
+    f[i["tilt_e_rad"], i["tilt_n_rad"]] = -om_d
+    f[i["tilt_e_rad"], i["azimuth_rad"]] = om_n
+    f[i["tilt_e_rad"], i["vn_mps"]] = 1.0 / r
+    f[i["tilt_e_rad"], i["drift_e_rad_s"]] = 1.0
+    f[i["azimuth_rad"], i["tilt_e_rad"]] = -om_n
+    f[i["azimuth_rad"], i["ve_mps"]] = np.tan(lat_rad) / r
+    f[i["azimuth_rad"], i["pn_m"]] = om_n / r
+    return f
+
+
+def transition_matrices(f: np.ndarray, t_s) -> np.ndarray:
+    """Φ(t) = exp(F t) for every t (vectorised), shape (n, 11, 11)."""
+    t = np.asarray(t_s, dtype=float)
+    return scipy.linalg.expm(f[None, :, :] * t[:, None, None])
+
+
+@dataclass(frozen=True)
+class ExtendedPrior:
+    """1-sigma priors of the extended model's initial state and constant biases."""
+
+    position_m: float = 1.0           #: initial position error (the classical model assumes 0)
+    velocity_mps: float = 0.01        #: initial velocity error (neglected in the classical model)
+    tilt_rad: float = 1.0e-3          #: initial level tilts
+    azimuth_rad: float = 1.0e-2       #: initial azimuth error
+    drift_rad_s: float = 1.0 * DEG_PER_HR_RAD_PER_S   #: gyro drift, broad (1 deg/hr)
+    accel_mps2: float = 1.0e-3        #: accelerometer bias (about 100 µg)
+
+    def sigmas(self) -> np.ndarray:
+        return np.array([self.position_m, self.position_m, self.velocity_mps, self.velocity_mps,
+                         self.tilt_rad, self.tilt_rad, self.azimuth_rad, self.drift_rad_s,
+                         self.drift_rad_s, self.accel_mps2, self.accel_mps2])
+
+
+@dataclass(frozen=True)
+class ExtendedFit:
+    """Extended-model estimate: initial state and biases with their covariance."""
+
+    kind: str
+    lat_rad: float
+    x0: np.ndarray           #: (11,) estimate, order :data:`STATE_NAMES`
+    cov: np.ndarray          #: (11, 11) posterior covariance
+    sigma_n: float           #: measurement sigma used, north channel (m or m/s)
+    sigma_e: float
+    n_samples: int
+    residual_rms: float
+    f: np.ndarray = field(repr=False, default=None)
+    radius_m: float = MEAN_RADIUS_M
+    gravity_mps2: float = MEAN_GRAVITY_MPS2
+
+    def value(self, name: str) -> float:
+        return float(self.x0[_I[name]])
+
+    def sigma(self, name: str) -> float:
+        return float(np.sqrt(self.cov[_I[name], _I[name]]))
+
+    def apparent_tilts(self):
+        """Tilt combinations comparable with the classical fit, rad, with sigmas.
+
+        Returns ((θ_N + a_E/g, σ), (θ_E − a_N/g, σ)).
+        """
+        g = self.gravity_mps2
+        out = []
+        for tilt, acc, s in (("tilt_n_rad", "accel_e_mps2", 1.0), ("tilt_e_rad", "accel_n_mps2", -1.0)):
+            j = np.zeros(11)
+            j[_I[tilt]] = 1.0
+            j[_I[acc]] = s / g
+            out.append((float(j @ self.x0), float(np.sqrt(j @ self.cov @ j))))
+        return tuple(out)
+
+    def error_growth(self):
+        """(knots, sigma knots) from the extended drifts (their covariance included)."""
+        wn, we = self.value("drift_n_rad_s"), self.value("drift_e_rad_s")
+        c = self.cov[np.ix_([_I["drift_n_rad_s"], _I["drift_e_rad_s"]], [_I["drift_n_rad_s"], _I["drift_e_rad_s"]])]
+        mag = np.hypot(wn, we)
+        g = self.radius_m * mag / KNOT_MPS
+        jac = np.array([wn, we]) / mag if mag > 0 else np.full(2, np.sqrt(0.5))
+        return float(g), float(self.radius_m * np.sqrt(jac @ c @ jac) / KNOT_MPS)
+
+    def model(self, t_s, kind: str | None = None):
+        """Modelled (north, east) errors at ``t_s``."""
+        kind = kind or self.kind
+        phi = transition_matrices(self.f, t_s)
+        xs = phi @ self.x0
+        if kind == "position":
+            return xs[:, _I["pn_m"]], xs[:, _I["pe_m"]]
+        return xs[:, _I["vn_mps"]], xs[:, _I["ve_mps"]]
+
+    def summary(self) -> dict:
+        """JSON-ready summary in the report's units."""
+        (tn, stn), (te, ste) = self.apparent_tilts()
+        g, gs = self.error_growth()
+        d = lambda n: self.value(n) / DEG_PER_HR_RAD_PER_S  # noqa: E731
+        ds = lambda n: self.sigma(n) / DEG_PER_HR_RAD_PER_S  # noqa: E731
+        return {
+            "north": {"drift_deg_per_hr": d("drift_n_rad_s"), "drift_sigma_deg_per_hr": ds("drift_n_rad_s"),
+                      "tilt_deg": self.value("tilt_n_rad") / DEG_RAD, "tilt_sigma_deg": self.sigma("tilt_n_rad") / DEG_RAD,
+                      "apparent_tilt_deg": tn / DEG_RAD, "apparent_tilt_sigma_deg": stn / DEG_RAD,
+                      "accel_bias_ug": self.value("accel_n_mps2") / MEAN_GRAVITY_MPS2 * 1e6,
+                      "accel_bias_sigma_ug": self.sigma("accel_n_mps2") / MEAN_GRAVITY_MPS2 * 1e6},
+            "east": {"drift_deg_per_hr": d("drift_e_rad_s"), "drift_sigma_deg_per_hr": ds("drift_e_rad_s"),
+                     "tilt_deg": self.value("tilt_e_rad") / DEG_RAD, "tilt_sigma_deg": self.sigma("tilt_e_rad") / DEG_RAD,
+                     "apparent_tilt_deg": te / DEG_RAD, "apparent_tilt_sigma_deg": ste / DEG_RAD,
+                     "accel_bias_ug": self.value("accel_e_mps2") / MEAN_GRAVITY_MPS2 * 1e6,
+                     "accel_bias_sigma_ug": self.sigma("accel_e_mps2") / MEAN_GRAVITY_MPS2 * 1e6},
+            "azimuth_deg": self.value("azimuth_rad") / DEG_RAD,
+            "azimuth_sigma_deg": self.sigma("azimuth_rad") / DEG_RAD,
+            "error_growth_knots": g,
+            "error_growth_sigma_knots": gs,
+            "latitude_deg": self.lat_rad / DEG_RAD,
+            "n_samples": self.n_samples,
+            "residual_rms": self.residual_rms,
+            "sigma_north": self.sigma_n,
+            "sigma_east": self.sigma_e,
+            "note": "accelerometer bias (accel_bias_ug, on the named axis) and tilt are nearly "
+                    "inseparable; their split follows the priors, apparent_tilt_deg is the "
+                    "combination the data determine (comparable with the classical tilt)",
+        }
+
+
+def _map_solve(t, zn, ze, sn, se, kind, f, prior):
+    """MAP estimate of x0 from (north, east) samples with per-sample sigmas."""
+    phi = transition_matrices(f, t)
+    rows = (_I["pn_m"], _I["pe_m"]) if kind == "position" else (_I["vn_mps"], _I["ve_mps"])
+    hn = phi[:, rows[0], :]
+    he = phi[:, rows[1], :]
+    okn, oke = np.isfinite(zn), np.isfinite(ze)
+    a = np.concatenate([hn[okn] / sn[okn, None], he[oke] / se[oke, None]])
+    b = np.concatenate([zn[okn] / sn[okn], ze[oke] / se[oke]])
+    ps = prior.sigmas()
+    # Normalise the states by their prior sigmas for conditioning.
+    a_n = a * ps
+    info = a_n.T @ a_n + np.eye(11)
+    cov_n = np.linalg.inv(info)
+    x_n = cov_n @ (a_n.T @ b)
+    x0 = x_n * ps
+    cov = cov_n * np.outer(ps, ps)
+    rn = zn[okn] - hn[okn] @ x0
+    re = ze[oke] - he[oke] @ x0
+    return x0, cov, rn, re
+
+
+def fit_extended(t_s, err_n, err_e, lat_rad: float, kind: str = "position", sigma_n=None, sigma_e=None,
+                 prior: ExtendedPrior | None = None, radius_m: float = MEAN_RADIUS_M,
+                 gravity_mps2: float = MEAN_GRAVITY_MPS2, omega_ie_rad_s: float = OMEGA_IE_RAD_S) -> ExtendedFit:
+    """Fit the extended error-state model (fixed-interval smoother without process noise).
+
+    Parameters
+    ----------
+    t_s, err_n, err_e : array_like (n,)
+        Sample times (s since navigation start) and north/east errors (m, or m/s in
+        velocity mode).
+    lat_rad : float
+        Latitude of the run (Earth-rate coupling).
+    sigma_n, sigma_e : array_like, optional
+        Measurement sigmas (relative weights).  The overall noise level of each
+        channel is estimated from the residuals (two passes), as in the classical fit.
+    prior : ExtendedPrior, optional
+
+    Raises
+    ------
+    TiltDriftError
+        Fewer than 3 usable samples in a channel.
+    """
+    prior = prior or ExtendedPrior()
+    t = np.asarray(t_s, dtype=float)
+    zn = np.asarray(err_n, dtype=float).copy()
+    ze = np.asarray(err_e, dtype=float).copy()
+    zn[~np.isfinite(t)] = np.nan
+    ze[~np.isfinite(t)] = np.nan
+    t = np.where(np.isfinite(t), t, 0.0)
+    for name, z in (("north", zn), ("east", ze)):
+        if np.count_nonzero(np.isfinite(z)) < 3:
+            raise TiltDriftError(f"{name} {kind} error: too few samples: "
+                                 f"{np.count_nonzero(np.isfinite(z))} (need at least 3)")
+    wn = np.ones_like(t) if sigma_n is None else np.asarray(sigma_n, dtype=float)
+    we = np.ones_like(t) if sigma_e is None else np.asarray(sigma_e, dtype=float)
+    f = error_state_matrix(lat_rad, radius_m, gravity_mps2, omega_ie_rad_s)
+    # Pass 1 with the classical fit's noise level, pass 2 with the residuals of pass 1.
+    cl = fit_tilt_drift(t, zn, ze, kind, None if sigma_n is None else wn, None if sigma_e is None else we,
+                        radius_m, gravity_mps2)
+    scale_n = np.sqrt(cl.east.reduced_chi2)
+    scale_e = np.sqrt(cl.north.reduced_chi2)
+    for _ in range(2):
+        x0, cov, rn, re = _map_solve(t, zn, ze, wn * scale_n, we * scale_e, kind, f, prior)
+        okn, oke = np.isfinite(zn), np.isfinite(ze)
+        scale_n = max(np.sqrt(np.sum((rn / wn[okn]) ** 2) / max(rn.size - 2, 1)), 1e-12)
+        scale_e = max(np.sqrt(np.sum((re / we[oke]) ** 2) / max(re.size - 2, 1)), 1e-12)
+    x0, cov, rn, re = _map_solve(t, zn, ze, wn * scale_n, we * scale_e, kind, f, prior)
+    r = np.concatenate([rn, re])
+    return ExtendedFit(kind, float(lat_rad), x0, cov, float(scale_n * np.median(wn)),
+                       float(scale_e * np.median(we)), int(max(rn.size, re.size)),
+                       float(np.sqrt(np.mean(r * r))), f, radius_m, gravity_mps2)
