@@ -1,0 +1,381 @@
+"""``tetrad gtonyk DIR``: fit the tilt-drift error model to a flight's position errors.
+
+Reads ``DIR/residuals.parquet`` (ICD section 9, written by dmetoo) in position mode,
+and ``DIR/state.parquet`` (fltst) for the parity extrema, the flight date, the latitude
+(extended model) and, in velocity mode (static laboratory runs, where the true velocity
+is zero), the recorded velocities.  Writes
+
+- ``DIR/tiltdrift.json``: ICD section 10 (plus documented extra keys),
+- ``DIR/gtonyk.txt``: the flight's line in the columns of the report's Tables 4, 6, 8
+  and 10, with the sigmas and the model's caveats,
+- ``DIR/plots/gtonyk.png``: observed and modelled north and east errors (Figure 28).
+
+The model and the fits are in :mod:`pipeline.tiltdrift`; docs/gtonyk.md describes the
+options and the file contents.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from navsim.earth import ned_displacement_m
+from pipeline import tiltdrift as td
+from pipeline.args import StageParser
+from pipeline.errors import UserError
+from pipeline.io import atomic_write_json, atomic_write_text, provenance, read_parquet, savefig_atomic
+from tapeformat.units import DEG_RAD, KNOT_MPS, NMI_M
+
+log = logging.getLogger(__name__)
+
+STAGE = "gtonyk"
+RESIDUAL_COLUMNS = ("t_s", "dn_m", "de_m")
+SIGMA_COLUMNS = ("sigma_n_m", "sigma_e_m")
+PARITY_COLUMNS = ("gpmax_counts", "gpmin_counts", "apmax_counts", "apmin_counts")
+
+
+def build_parser() -> StageParser:
+    p = StageParser(STAGE, description="Fit the tilt-drift error model (report Appendix A) to the "
+                    "navigator's errors of one flight folder; write tiltdrift.json, gtonyk.txt "
+                    "and plots/gtonyk.png.")
+    p.add_argument("dir", metavar="DIR", help="flight folder (residuals.parquet, state.parquet)")
+    p.add_argument("--every", type=float, default=60.0, metavar="S",
+                   help="sampling interval of the errors, s (default 60, so that samples are "
+                        "close to uncorrelated)")
+    p.add_argument("--mode", choices=("position", "velocity", "both"), default="position",
+                   help="fit position errors (flights), velocity errors (static laboratory runs: "
+                        "the recorded velocity is the error), or both (default position)")
+    p.add_argument("--model", choices=("classical", "extended"), default="classical",
+                   help="classical tilt-drift model, or the extended error-state model with "
+                        "Earth-rate coupling (compared with the classical fit in the outputs)")
+    p.add_argument("--weighted", action="store_true",
+                   help="weighted least squares with DMETOO's sigma_n_m/sigma_e_m (position mode)")
+    p.add_argument("--static", action="store_true",
+                   help="laboratory run at rest: position errors from STATE relative to the "
+                        "position at the start of navigation instead of residuals.parquet")
+    return p
+
+
+# ------------------------------------------------------------------------------------------
+# inputs
+# ------------------------------------------------------------------------------------------
+
+def _nav_rows(state):
+    ok = state["t_s"].to_numpy(dtype=float) >= 0.0
+    if "nav" in state.columns:
+        ok &= state["nav"].to_numpy(dtype=bool)
+    return state[ok]
+
+
+def _load_state(path: Path, required=()):
+    if not path.exists():
+        if required:
+            raise UserError(f"{path}: no such file (run 'tetrad fltst' first)")
+        return None
+    return read_parquet(path, required=("t_s",) + tuple(required))
+
+
+def _position_data(dirp: Path, args, state):
+    """(t_s, dn_m, de_m, sigma_n_m, sigma_e_m, source path) of the position errors."""
+    if args.static:
+        path = dirp / "state.parquet"
+        st = _load_state(path, ("lat_deg", "lon_deg", "alt_m"))
+        nav = _nav_rows(st)
+        if len(nav) == 0:
+            raise UserError(f"{path}: no navigation rows (nav, t_s >= 0)")
+        lat = np.deg2rad(nav["lat_deg"].to_numpy(float))
+        lon = np.deg2rad(nav["lon_deg"].to_numpy(float))
+        alt0 = float(nav["alt_m"].iloc[0])
+        ned = ned_displacement_m(lat[0], lon[0], alt0, lat, lon, np.full(lat.shape, alt0))
+        return nav["t_s"].to_numpy(float), ned[:, 0], ned[:, 1], None, None, path
+    path = dirp / "residuals.parquet"
+    need = RESIDUAL_COLUMNS + (SIGMA_COLUMNS if args.weighted else ())
+    res = read_parquet(path, required=need)
+    t = res["t_s"].to_numpy(float)
+    keep = t >= 0.0
+    res = res[keep]
+    sn = res["sigma_n_m"].to_numpy(float) if args.weighted else None
+    se = res["sigma_e_m"].to_numpy(float) if args.weighted else None
+    return res["t_s"].to_numpy(float), res["dn_m"].to_numpy(float), res["de_m"].to_numpy(float), sn, se, path
+
+
+def _velocity_data(dirp: Path, state):
+    path = dirp / "state.parquet"
+    if state is None:
+        raise UserError(f"{path}: no such file (velocity mode needs the recorded velocities; run 'tetrad fltst' first)")
+    for c in ("vn_mps", "ve_mps"):
+        if c not in state.columns:
+            raise UserError(f"{path}: missing column {c!r}")
+    nav = _nav_rows(state)
+    return nav["t_s"].to_numpy(float), nav["vn_mps"].to_numpy(float), nav["ve_mps"].to_numpy(float), path
+
+
+def _sample(t, *cols, every):
+    idx = td.sample_times(t, every)
+    return (t[idx],) + tuple(None if c is None else c[idx] for c in cols)
+
+
+def _fit(kind, t, n, e, sn, se, path, model, lat_rad, position_obs=None):
+    try:
+        cl = td.fit_tilt_drift(t, n, e, kind, sn, se, position_obs=position_obs)
+        ex = None
+        if model == "extended":
+            ex = td.fit_extended(t, n, e, lat_rad, kind, sn, se)
+    except td.TiltDriftError as exc:
+        raise UserError(f"{path}: {exc}") from None
+    return cl, ex
+
+
+def _flight_date(state, dirp: Path) -> str:
+    if state is not None and "utc" in state.columns and len(state):
+        try:
+            import pandas as pd
+
+            u = pd.Timestamp(_nav_rows(state)["utc"].iloc[0] if len(_nav_rows(state)) else state["utc"].iloc[0])
+            return f"{u.month}/{u.day:02d}/{u.year % 100:02d}"
+        except Exception:  # noqa: BLE001 - an unusable timestamp just means no date
+            pass
+    return dirp.resolve().name
+
+
+def _parity(state):
+    """Parity-sum extrema over the navigation rows, counts (None where absent)."""
+    out = {}
+    nav = _nav_rows(state) if state is not None else None
+    for c in PARITY_COLUMNS:
+        if nav is None or c not in nav.columns or len(nav) == 0:
+            out[c] = None
+            continue
+        v = nav[c].to_numpy(float)
+        v = v[np.isfinite(v)]
+        if v.size == 0:
+            out[c] = None
+        else:
+            out[c] = float(v.max() if "max" in c else v.min())
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# outputs
+# ------------------------------------------------------------------------------------------
+
+def _extended_icd(ex: td.ExtendedFit) -> dict:
+    s = ex.summary()
+    out = {}
+    for axis in ("north", "east"):
+        a = s[axis]
+        out[axis] = {"drift_deg_per_hr": a["drift_deg_per_hr"], "tilt_deg": a["apparent_tilt_deg"],
+                     "drift_sigma_deg_per_hr": a["drift_sigma_deg_per_hr"],
+                     "tilt_sigma_deg": a["apparent_tilt_sigma_deg"]}
+    out["error_growth_knots"] = s["error_growth_knots"]
+    out["error_growth_sigma_knots"] = s["error_growth_sigma_knots"]
+    out["n_samples"] = s["n_samples"]
+    return out
+
+
+def _fmt(v, fmt, width):
+    if v is None or not np.isfinite(v):
+        return f"{'---':>{width}}"
+    return f"{format(v, fmt):>{width}}"
+
+
+_HEAD = (
+    ("Flight", "date", "", 9),
+    ("Fit", "", "", 16),
+    ("Apparent", "nav. error", "growth, kn", 11),
+    ("North", "drift rate,", "deg/hr", 11),
+    ("North", "tilt,", "deg", 10),
+    ("East", "drift rate,", "deg/hr", 11),
+    ("East", "tilt,", "deg", 10),
+    ("Gyro par.", "error,", "max", 9),
+    ("Gyro par.", "error,", "min", 9),
+    ("Acc. par.", "error,", "max", 9),
+    ("Acc. par.", "error,", "min", 9),
+)
+
+
+def _table_rows(date, label, vals, sig, parity):
+    """Two text lines: the values and, below them, their 1-sigma."""
+    w = [h[3] for h in _HEAD]
+    row = [f"{date:<{w[0]}}", f"{label:<{w[1]}}",
+           _fmt(vals[0], ".2f", w[2]), _fmt(vals[1], ".4f", w[3]), _fmt(vals[2], ".4f", w[4]),
+           _fmt(vals[3], ".4f", w[5]), _fmt(vals[4], ".4f", w[6])]
+    row += [_fmt(parity[c], ".0f", wi) for c, wi in zip(PARITY_COLUMNS, w[7:])]
+    srow = [f"{'':<{w[0]}}", f"{'  1-sigma':<{w[1]}}",
+            _fmt(sig[0], ".2f", w[2]), _fmt(sig[1], ".4f", w[3]), _fmt(sig[2], ".4f", w[4]),
+            _fmt(sig[3], ".4f", w[5]), _fmt(sig[4], ".4f", w[6])]
+    return " ".join(row).rstrip(), " ".join(srow).rstrip()
+
+
+def _icd_vals(d):
+    vals = (d["error_growth_knots"], d["north"]["drift_deg_per_hr"], d["north"]["tilt_deg"],
+            d["east"]["drift_deg_per_hr"], d["east"]["tilt_deg"])
+    sig = (d["error_growth_sigma_knots"], d["north"]["drift_sigma_deg_per_hr"], d["north"]["tilt_sigma_deg"],
+           d["east"]["drift_sigma_deg_per_hr"], d["east"]["tilt_sigma_deg"])
+    return vals, sig
+
+
+def format_table(date: str, fits: list[tuple[str, dict]], parity: dict, notes: list[str]) -> str:
+    """gtonyk.txt: the columns of the report's Tables 4, 6, 8 and 10, one row per fit."""
+    lines = ["GTONYK: tilt-drift error model fit (report Appendix A; ICD section 10)", ""]
+    for k in range(3):
+        lines.append(" ".join(f"{h[k]:<{h[3]}}" if i < 2 else f"{h[k]:>{h[3]}}"
+                              for i, h in enumerate(_HEAD)).rstrip())
+    lines.append("-" * (sum(h[3] for h in _HEAD) + len(_HEAD) - 1))
+    for label, d in fits:
+        vals, sig = _icd_vals(d)
+        lines.extend(_table_rows(date, label, vals, sig, parity))
+    lines.append("")
+    lines += [f"Note: {n}" for n in notes]
+    return "\n".join(lines) + "\n"
+
+
+def _plot(path: Path, panels, date: str):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ncol = len(panels)
+    fig, axes = plt.subplots(2, ncol, figsize=(6.5 * ncol, 7.0), sharex="col", squeeze=False)
+    for j, pnl in enumerate(panels):
+        kind = pnl["kind"]
+        scale, unit = (1.0 / NMI_M, "n.mi.") if kind == "position" else (1.0 / KNOT_MPS, "knots")
+        t_all = pnl["t_all"]
+        t_fine = np.linspace(0.0, max(float(np.nanmax(t_all)) if t_all.size else 1.0, 1.0), 600)
+        cl_n, cl_e = pnl["classical"].model(t_fine)
+        ex_n = ex_e = None
+        if pnl["extended"] is not None:
+            ex_n, ex_e = pnl["extended"].model(t_fine)
+        for i, (axis, obs_all, obs_s, mod, mex) in enumerate((
+                ("North", pnl["n_all"], pnl["n_s"], cl_n, ex_n), ("East", pnl["e_all"], pnl["e_s"], cl_e, ex_e))):
+            ax = axes[i, j]
+            ax.plot(t_all / 60.0, obs_all * scale, color="0.65", lw=0.8, label="observed")
+            ax.plot(pnl["t_s"] / 60.0, obs_s * scale, "o", ms=3, color="k", label="samples fitted")
+            ax.plot(t_fine / 60.0, mod * scale, color="C0", lw=1.6, label="tilt-drift model")
+            if mex is not None:
+                ax.plot(t_fine / 60.0, mex * scale, "--", color="C3", lw=1.4, label="extended model")
+            ax.set_ylabel(f"{axis} {kind} error, {unit}")
+            ax.grid(True, lw=0.4)
+            if i == 0:
+                ax.set_title(f"{date}: {kind} mode, error growth "
+                             f"{pnl['classical'].error_growth_knots:.2f} ± {pnl['classical'].error_growth_sigma_knots:.2f} kn")
+                ax.legend(fontsize=8, loc="best")
+        axes[1, j].set_xlabel("navigation time, min")
+    fig.tight_layout()
+    savefig_atomic(fig, path, dpi=110)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------------
+# main
+# ------------------------------------------------------------------------------------------
+
+def run(args, argv) -> dict:
+    dirp = Path(args.dir)
+    if not dirp.is_dir():
+        raise UserError(f"{dirp}: not a directory")
+    if not (args.every > 0 and np.isfinite(args.every)):
+        raise UserError(f"--every must be a positive number of seconds, not {args.every}")
+    if args.weighted and (args.static or args.mode == "velocity"):
+        raise UserError("--weighted uses DMETOO's sigmas: only with position mode from residuals.parquet")
+    state_path = dirp / "state.parquet"
+    state = _load_state(state_path)
+    lat_rad = None
+    if args.model == "extended":
+        if state is None or "lat_deg" not in state.columns:
+            raise UserError(f"{state_path}: the extended model needs the latitude (lat_deg) from STATE")
+        nav = _nav_rows(state)
+        lat_rad = float(np.deg2rad(np.nanmean(nav["lat_deg"].to_numpy(float) if len(nav) else state["lat_deg"].to_numpy(float))))
+
+    kinds = ("position", "velocity") if args.mode == "both" else (args.mode,)
+    inputs, panels, results = {}, [], {}
+    pos_obs = None
+    for kind in kinds:
+        if kind == "position":
+            t, n, e, sn, se, path = _position_data(dirp, args, state)
+            pos_obs = (t, n, e)
+        else:
+            t, n, e, path = _velocity_data(dirp, state)
+            sn = se = None
+            if pos_obs is None and (dirp / "residuals.parquet").exists() and not args.static:
+                try:
+                    tp, pn, pe, _, _, _ = _position_data(dirp, args, state)
+                    pos_obs = (tp, pn, pe)
+                except UserError:
+                    pos_obs = None
+        inputs[path.stem] = path
+        ts, ns, es, sns, ses = _sample(t, n, e, sn, se, every=args.every)
+        cl, ex = _fit(kind, ts, ns, es, sns, ses, path, args.model, lat_rad,
+                      position_obs=pos_obs if kind == "velocity" else None)
+        results[kind] = (cl, ex)
+        panels.append({"kind": kind, "t_all": t, "n_all": n, "e_all": e, "t_s": ts, "n_s": ns, "e_s": es,
+                       "classical": cl, "extended": ex})
+    if state is not None:
+        inputs["state"] = state_path
+
+    primary = kinds[0]
+    cl, ex = results[primary]
+    out = _extended_icd(ex) if ex is not None else {}
+    base = cl.icd_dict()
+    if ex is not None:
+        base.update(out)
+        base["residual_rms_m"] = ex.residual_rms if primary == "position" else base.get("residual_rms_m")
+    doc = dict(base)
+    doc["mode"] = primary
+    doc["model"] = args.model
+    doc["weighted"] = bool(args.weighted)
+    doc["every_s"] = float(args.every)
+    doc["radius_m"] = cl.radius_m
+    doc["gravity_mps2"] = cl.gravity_mps2
+    doc["tilt_note"] = td.TILT_NOTE
+    if ex is not None:
+        doc["classical"] = cl.icd_dict()
+        doc["extended"] = ex.summary()
+    if "velocity" in results and primary != "velocity":
+        doc["velocity"] = results["velocity"][0].icd_dict()
+        if results["velocity"][1] is not None:
+            doc["velocity"]["extended"] = results["velocity"][1].summary()
+    parity = _parity(state)
+    doc["parity_counts"] = parity
+    doc["provenance"] = provenance(STAGE, argv, inputs,
+                                   {"every_s": args.every, "mode": args.mode, "model": args.model,
+                                    "weighted": args.weighted, "static": args.static})
+    atomic_write_json(dirp / "tiltdrift.json", doc)
+
+    date = _flight_date(state, dirp)
+    rows = []
+    for kind in kinds:
+        c, x = results[kind]
+        label = f"{kind[:3]} classical" + (" W" if args.weighted and kind == "position" else "")
+        rows.append((label, c.icd_dict()))
+        if x is not None:
+            rows.append((f"{kind[:3]} extended", _extended_icd(x)))
+    notes = [td.TILT_NOTE + ".",
+             "drift rates are the steady level gyro drifts the model needs; initial velocity errors "
+             "and vertical drift are neglected, as in the report.",
+             f"samples every {args.every:g} s; covariance sigma^2 (X^T W X)^-1 with sigma^2 from the "
+             "residuals (N - 2 degrees of freedom); parity extrema are STATE's, counts."]
+    if args.model == "extended":
+        notes.append("extended: error-state model with Earth-rate coupling (azimuth, accelerometer biases); "
+                     "its tilts are the combinations theta - a/g the data determine, its east drift and "
+                     "azimuth error are nearly inseparable at rest (sigmas say so).")
+    for kind in kinds:
+        c = results[kind][0]
+        unit = "m" if kind == "position" else "m/s"
+        notes.append(f"{kind}: {c.n_samples} samples, residual RMS {c.residual_rms:.3g} {unit}.")
+    atomic_write_text(dirp / "gtonyk.txt", format_table(date, rows, parity, notes))
+    _plot(dirp / "plots" / "gtonyk.png", panels, date)
+    return doc
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(argv or [])
+    args = build_parser().parse_args(argv)
+    doc = run(args, argv)
+    print(f"{Path(args.dir).name}: error growth {doc['error_growth_knots']:.2f} ± "
+          f"{doc['error_growth_sigma_knots']:.2f} kn, north drift {doc['north']['drift_deg_per_hr']:+.4f} "
+          f"deg/hr, east drift {doc['east']['drift_deg_per_hr']:+.4f} deg/hr ({doc['mode']}, {doc['model']})")
+    return 0
