@@ -1,0 +1,210 @@
+"""Load a flight folder (docs/files.md): STATE, FAST, header, truth and the calibration.
+
+The plotting stages (mygraf, foorea) and the notebooks read a flight through this one
+small loader, so that a missing file or column is reported the same way everywhere: one
+:class:`~pipeline.errors.UserError` line naming the file and what is missing.
+
+Examples
+--------
+>>> flight = load_flight("out/triangle", need=("fast", "header"))   # doctest: +SKIP
+>>> flight.fast.head()                                              # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+
+from navsim.calibration import Calibration
+from pipeline.errors import UserError
+from pipeline.io import read_parquet
+
+#: The raw-sum columns of fast.parquet, gyros 1-4 then accelerometers 1-4.
+GSUM_COLUMNS = tuple(f"gsum{i}_counts" for i in range(1, 5))
+ASUM_COLUMNS = tuple(f"asum{i}_counts" for i in range(1, 5))
+
+#: Files of a flight folder this loader knows, by short name.
+FILES = {
+    "state": "state.parquet",
+    "fast": "fast.parquet",
+    "truth": "truth.parquet",
+    "header": "header.json",
+    "decode": "decode.json",
+}
+
+#: Calibration fields (navsim.calibration.Calibration) and their shapes in header.json.
+_CAL_FIELDS = {
+    "gbias_deg_per_hr": (4,),
+    "abias_ftps2": (4,),
+    "gsf": (4,),
+    "asf": (4,),
+    "gaxes": (4, 3),
+    "aaxes": (4, 3),
+    "gweight_arcsec": (),
+    "aweight_ftps": (),
+}
+
+
+@dataclass
+class Flight:
+    """The contents of one flight folder; a file not asked for or absent is ``None``.
+
+    Attributes
+    ----------
+    path : the folder.
+    state, fast, truth : pandas frames of state.parquet, fast.parquet, truth.parquet.
+    header : the decoded header (header.json) as a dict.
+    decode : the per-record decode report (decode.json) as a dict.
+    calibration : the header's calibration as a :class:`navsim.calibration.Calibration`.
+    """
+
+    path: Path
+    state: pd.DataFrame | None = None
+    fast: pd.DataFrame | None = None
+    truth: pd.DataFrame | None = None
+    header: dict | None = None
+    decode: dict | None = None
+    calibration: Calibration | None = None
+    files: dict[str, Path] = field(default_factory=dict)
+
+    @property
+    def aircraft(self) -> str:
+        """The header's aircraft identifier (``""`` when unknown), upper case, stripped."""
+        return str((self.header or {}).get("aircraft", "")).strip().upper()
+
+    @property
+    def name(self) -> str:
+        """A short title for plots: flight identifier and run, else the folder name."""
+        h = self.header or {}
+        flight = str(h.get("flight", "")).strip()
+        run = h.get("run")
+        if flight:
+            return f"{flight} run {run}" if run is not None else flight
+        return self.path.name
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            obj = json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise UserError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    if not isinstance(obj, dict):
+        raise UserError(f"{path}: expected a JSON object at the top level")
+    return obj
+
+
+def calibration_from_header(header: dict, path: str | Path = "header.json") -> Calibration:
+    """The :class:`~navsim.calibration.Calibration` held in a decoded header.
+
+    Parameters
+    ----------
+    header : the header.json object; its ``calibration`` member holds the fields of
+        :class:`~navsim.calibration.Calibration` by name (``gbias_deg_per_hr``,
+        ``abias_ftps2``, ``gsf``, ``asf``, ``gaxes``, ``aaxes``, ``gweight_arcsec``,
+        ``aweight_ftps``).
+    path : the file name used in error messages.
+
+    Raises
+    ------
+    UserError : the calibration or one of its fields is missing or has the wrong shape.
+    """
+    cal = header.get("calibration")
+    if not isinstance(cal, dict):
+        raise UserError(f"{path}: no 'calibration' object in the header")
+    values: dict[str, Any] = {}
+    for name, shape in _CAL_FIELDS.items():
+        if name not in cal:
+            raise UserError(f"{path}: calibration field {name!r} is missing")
+        try:
+            arr = np.asarray(cal[name], dtype=float)
+        except (TypeError, ValueError):
+            raise UserError(f"{path}: calibration field {name!r} is not numeric") from None
+        if arr.shape != shape:
+            raise UserError(f"{path}: calibration field {name!r} has shape {arr.shape}, expected {shape}")
+        values[name] = float(arr) if shape == () else arr
+    return Calibration(**values)
+
+
+def calibration_to_header(cal: Calibration) -> dict:
+    """The JSON form of a calibration, as :func:`calibration_from_header` reads it."""
+    out = {}
+    for name in _CAL_FIELDS:
+        v = getattr(cal, name)
+        out[name] = np.asarray(v).tolist() if np.ndim(v) else float(v)
+    return out
+
+
+def load_flight(
+    path: str | Path,
+    need: Sequence[str] = ("fast", "header"),
+    want: Sequence[str] = ("state", "truth", "decode"),
+    fast_columns: Sequence[str] = (),
+) -> Flight:
+    """Load a flight folder.
+
+    Parameters
+    ----------
+    path : the flight folder (the output folder of ``tetrad fltst``).
+    need : short names (``state``, ``fast``, ``truth``, ``header``, ``decode``) that
+        must exist; a missing one is a :class:`UserError`.
+    want : short names loaded when present, silently ``None`` when absent.
+    fast_columns : columns fast.parquet must hold (with ``t_s``).
+
+    Returns
+    -------
+    Flight
+        With ``calibration`` set whenever the header was loaded.
+
+    Raises
+    ------
+    UserError : the folder, a needed file, or a needed column is missing or unreadable.
+    """
+    folder = Path(path)
+    if not folder.is_dir():
+        raise UserError(f"{folder}: no such flight folder (run 'tetrad fltst TAPE -o {folder}' first)")
+    unknown = [n for n in (*need, *want) if n not in FILES]
+    if unknown:
+        raise ValueError(f"unknown flight file {unknown[0]!r}; known: {', '.join(FILES)}")
+    flight = Flight(path=folder)
+    for name in dict.fromkeys((*need, *want)):
+        file = folder / FILES[name]
+        if not file.exists():
+            if name in need:
+                raise UserError(f"{file}: no such file (run 'tetrad fltst' on the tape first)")
+            continue
+        flight.files[name] = file
+        if name in ("header", "decode"):
+            setattr(flight, name, _read_json(file))
+        else:
+            required = ["t_s", *fast_columns] if name == "fast" else ["t_s"]
+            setattr(flight, name, read_parquet(file, required=required))
+    if flight.header is not None:
+        flight.calibration = calibration_from_header(flight.header, flight.files["header"])
+    return flight
+
+
+def select_time(df: pd.DataFrame, start_s: float | None, end_s: float | None, what: str = "segment") -> pd.DataFrame:
+    """Rows of ``df`` with ``start_s <= t_s <= end_s`` (either bound optional).
+
+    Raises
+    ------
+    UserError : the interval is empty or reversed, naming the data's time span.
+    """
+    if start_s is not None and end_s is not None and end_s <= start_s:
+        raise UserError(f"--end {end_s:g} s is not after --start {start_s:g} s")
+    t = df["t_s"].to_numpy()
+    keep = np.ones(len(t), dtype=bool)
+    if start_s is not None:
+        keep &= t >= start_s
+    if end_s is not None:
+        keep &= t <= end_s
+    if not keep.any():
+        span = f"{t[0]:.3f} s to {t[-1]:.3f} s" if len(t) else "no rows"
+        raise UserError(f"no {what} data between {start_s} s and {end_s} s (the data span {span})")
+    return df.loc[keep].reset_index(drop=True)

@@ -1,0 +1,135 @@
+"""TEST FIXTURE: a small synthetic flight folder in the fltst output format.
+
+Not a simulator: the tests of mygraf, foorea, spectra and the notebook use it until they
+can run on (and in addition to) folders made by ``tetrad simulate`` + ``tetrad fltst``.
+It writes, with pipeline.io.write_parquet and the docs/files.md columns:
+
+* ``fast.parquet``: cumulative raw counts at 40 Hz of four gyros and four
+  accelerometers on the nominal ortho-skew axes, for a constant body rate and specific
+  force plus a sinusoidal vibration (closed-form integrals), angle random walk and
+  accelerometer white noise, quantized with the remainder kept (floor of the
+  accumulated value), optionally a bias step on one gyro; and ``gpar_counts`` /
+  ``apar_counts`` quantized to 1/16 count;
+* ``state.parquet``: one row a second with the parity-sum extrema;
+* ``header.json``: aircraft, flight, run and a nominal calibration;
+* ``decode.json``: a per-record report in a minimal form.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from navsim.calibration import NOMINAL_AXES, Calibration
+from pipeline.flightdir import calibration_to_header
+from pipeline.io import provenance, write_parquet
+from tapeformat.units import ACCEL_COUNT_MPS, DEG_PER_HR_RAD_PER_S, DEG_RAD, G0_MPS2, GYRO_COUNT_RAD, NAV_FRAME_S
+
+
+@dataclass
+class SynthSpec:
+    duration_s: float = 60.0
+    aircraft: str = "UH-1H"
+    rate_b_rad_s: tuple = (2e-5, -3e-5, 4e-5)            # constant body rate (Earth-rate sized)
+    f_b_mps2: tuple = (0.0, 0.0, -G0_MPS2)                # level, at rest
+    vib_hz: float = 10.5                                  # 2/rev of the report
+    vib_rate_amp_rad_s: float = 0.01                      # angular vibration amplitude, every axis
+    vib_acc_amp_mps2: float = 0.5                         # linear vibration amplitude, every axis
+    low_hz: float = 0.0                                   # an extra sinusoid (a lab table), 0 = none
+    low_rate_amp_rad_s: float = 0.0
+    arw_deg_per_sqrt_hr: float = 0.01
+    accel_noise_mps2_per_sqrt_hz: float = 2e-4
+    step_gyro: int = 0                                    # 1-4: sensor with a bias step, 0 none
+    step_deg_per_hr: float = 0.0
+    step_onset_s: float = 0.0
+    seed: int = 1
+
+
+def _axes_integral(spec: SynthSpec, t: np.ndarray, const: np.ndarray, amp: float, phase0: float) -> np.ndarray:
+    """(n, 3) exact integral from 0 to t of const + amp·sin(2π f t + φ_axis) per axis."""
+    out = np.outer(t, const)
+    w = 2 * math.pi * spec.vib_hz
+    for k in range(3):
+        ph = phase0 + k * 0.9
+        out[:, k] += amp / w * (math.cos(ph) - np.cos(w * t + ph))
+    if spec.low_hz and spec.low_rate_amp_rad_s and amp == spec.vib_rate_amp_rad_s:
+        wl = 2 * math.pi * spec.low_hz
+        for k in range(2):      # pitch and roll, as the lab's 2-Hz profile
+            out[:, k] += spec.low_rate_amp_rad_s / wl * (1 - np.cos(wl * t))
+    return out
+
+
+def make_flight(folder: Path, spec: SynthSpec = SynthSpec()) -> Path:
+    """Write the synthetic flight folder; returns the folder."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(spec.seed)
+    n = int(round(spec.duration_s / NAV_FRAME_S))
+    t = np.arange(n + 1) * NAV_FRAME_S                     # frame ends; row 0 is t = 0
+    theta = _axes_integral(spec, t, np.asarray(spec.rate_b_rad_s), spec.vib_rate_amp_rad_s, 0.3)
+    vel = _axes_integral(spec, t, np.asarray(spec.f_b_mps2), spec.vib_acc_amp_mps2, 1.1)
+    ang = theta @ NOMINAL_AXES.T                            # (n+1, 4) per-sensor true angle
+    dv = vel @ NOMINAL_AXES.T
+    arw = spec.arw_deg_per_sqrt_hr * DEG_RAD / 60.0         # rad/sqrt(s)
+    noise = rng.standard_normal((n, 4)) * arw * math.sqrt(NAV_FRAME_S)
+    ang += np.vstack([np.zeros((1, 4)), np.cumsum(noise, axis=0)])
+    anoise = rng.standard_normal((n, 4)) * spec.accel_noise_mps2_per_sqrt_hz * math.sqrt(NAV_FRAME_S)
+    dv += np.vstack([np.zeros((1, 4)), np.cumsum(anoise, axis=0)])
+    if spec.step_gyro:
+        ang[:, spec.step_gyro - 1] += spec.step_deg_per_hr * DEG_PER_HR_RAD_PER_S * np.clip(t - spec.step_onset_s, 0, None)
+    phase_g = rng.uniform(0, 1, 4)
+    phase_a = rng.uniform(0, 1, 4)
+    gcounts = np.floor(ang / GYRO_COUNT_RAD + phase_g).astype(np.int64)
+    acounts = np.floor(dv / ACCEL_COUNT_MPS + phase_a).astype(np.int64)
+    gcounts -= gcounts[0]
+    acounts -= acounts[0]
+    t_s = t[1:] + 100.0                                     # navigation started 100 s before
+    cols = {"t_s": t_s, "block": (np.floor(t_s) + 1000).astype(np.int64)}
+    units = {"t_s": "s", "block": "1"}
+    for i in range(4):
+        cols[f"gsum{i + 1}_counts"] = gcounts[1:, i] + 123456   # an arbitrary origin
+        units[f"gsum{i + 1}_counts"] = "count"
+    for i in range(4):
+        cols[f"asum{i + 1}_counts"] = acounts[1:, i] - 98765
+        units[f"asum{i + 1}_counts"] = "count"
+    cal = Calibration()
+    # recorded parity (LSB 1/16 count), from the same documented formula
+    from pipeline.mygraf import parity_residuals, window_sum
+
+    gp, ap = parity_residuals(np.diff(gcounts, axis=0), np.diff(acounts, axis=0), np.full(n, NAV_FRAME_S), cal)
+    cols["gpar_counts"] = np.round(gp * 16) / 16
+    cols["apar_counts"] = np.round(ap * 16) / 16
+    units["gpar_counts"] = units["apar_counts"] = "count"
+    write_parquet(folder / "fast.parquet", cols, units, provenance("fltst", ["synthetic"]))
+    # STATE: one row a second with parity extrema
+    gs, as_ = window_sum(gp, 10), window_sum(ap, 10)
+    sec = np.floor(t[1:]).astype(int)
+    blocks = np.unique(sec)
+    st = {"t_s": blocks + 100.0 + 1.0, "block": blocks.astype(np.int64) + 1000}
+    for name, s in (("gp", gs), ("ap", as_)):
+        mx = np.array([np.nanmax(s[sec == b]) if np.isfinite(s[sec == b]).any() else 0.0 for b in blocks])
+        mn = np.array([np.nanmin(s[sec == b]) if np.isfinite(s[sec == b]).any() else 0.0 for b in blocks])
+        st[f"{name}max_counts"], st[f"{name}min_counts"] = mx, mn
+    st["lat_deg"] = np.full(len(blocks), 37.4)
+    st["q_block_gap"] = np.zeros(len(blocks), np.int64)
+    st_units = {k: "count" for k in st}
+    st_units.update({"t_s": "s", "block": "1", "lat_deg": "deg", "q_block_gap": "1"})
+    write_parquet(folder / "state.parquet", st, st_units, provenance("fltst", ["synthetic"]))
+    header = {
+        "flight": "SYNTH-1",
+        "date": "1979-06-12",
+        "aircraft": spec.aircraft,
+        "run": 1,
+        "calibration": calibration_to_header(cal),
+    }
+    (folder / "header.json").write_text(json.dumps(header, indent=2))
+    decode = {
+        "records": [{"index": i, "offset": 100 + 1000 * i, "status": "used"} for i in range(len(blocks))],
+        "summary": {"records": len(blocks), "used": len(blocks), "repaired": 0, "rejected": 0},
+    }
+    (folder / "decode.json").write_text(json.dumps(decode, indent=2))
+    return folder
