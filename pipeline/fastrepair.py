@@ -1,0 +1,520 @@
+"""Repair and unwrap the recorded raw sensor sums of the fast data (ICD section 6).
+
+A raw sum (GSUM1..4, ASUM1..4) is the running total of one sensor's counts, recorded
+as a 16-bit word that wraps modulo 2^16.  Fast frames carry no bit-repair words, so
+this module repairs them from their own structure:
+
+* **Bit-5 / bit-12 flips.**  A flipped bit 5 or 12 (ICD section 3) changes one frame's
+  sum by exactly ±32 or ±4096 counts (±4128 when both flip): a spike in the running
+  total that reverses at the next frame.  Each frame is predicted from its neighbours
+  in the same uniformly spaced segment with a short interpolation filter (exact for
+  cubic trends, flat over the lower 60 % of the band so that rotor vibration is
+  largely predicted too); a frame whose residual is explained by one of the three
+  exact XOR masks much better than by no flip, judged against the local residual
+  scale, is repaired.
+* **Unwrapping.**  Inside a segment consecutive frames are one frame interval apart
+  and the increment is taken as the signed 16-bit difference (a sensor would need
+  32768 counts per frame, over 500 deg/s, to break that).  Across a gap (lost
+  records, or a change of decimation) the increment is ``diff + 65536 k``; ``k`` is
+  chosen nearest to the increment predicted by integrating the rate, linearly
+  interpolated between the rates measured just before and just after the gap.  The
+  choice is *unambiguous* when the second-nearest candidate lies outside the
+  uncertainty of that prediction (rate change across the gap plus the rates'
+  measurement scatter); otherwise the gap is flagged ambiguous (the nearest candidate
+  is still used).
+
+The first recorded frame keeps its raw value (0..65535); later frames add unwrapped
+increments, so ``counts[i] - counts[0]`` is the sensor's count change, exactly,
+and ``counts[i] ≡ raw[i] (mod 2^16)`` after repair.
+
+Everything is vectorised with numpy; the only Python loop is over gaps.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+WRAP = 1 << 16                     #: modulus of a recorded 16-bit sum
+HALF_WRAP = 1 << 15
+FLIP_MASKS = np.array([1 << 5, 1 << 12, (1 << 5) | (1 << 12)], dtype=np.int64)  #: XOR masks tried
+HALF_TAPS = 6                      #: neighbours used on each side of a frame
+BAND_FRACTION = 0.6                #: fraction of the Nyquist band the predictor is flat over
+RIDGE = 1e-3                       #: ridge weight on the filter taps (noise gain)
+GAP_WINDOW_S = 2.0                 #: data used on each side of a gap to predict across it, s
+MIN_WINDOW_FRAMES = 6              #: ... but at least this many frames when available
+#: Log-likelihood threshold for a flip: flips are rare, so the flipped hypothesis must
+#: explain the residual better by this many units of (residual/sigma)^2 / 2.
+FLIP_THRESHOLD = 10.0
+SIGMA_FLOOR_COUNTS = 1.0           #: smallest residual scale (count quantisation)
+SIGMA_CHUNK_FRAMES = 50            #: frames per chunk of the local residual scale
+SIGMA_CHUNKS = 5                   #: chunks in the rolling median of the scale
+SUSPECT_SIGMAS = 3.0               #: frames with a residual above this many sigmas are searched
+GAP_MARGIN_COUNTS = 64.0           #: fixed allowance in a gap's prediction uncertainty
+
+
+@dataclass
+class GapInfo:
+    """The unwrap decision across one break between segments.
+
+    Attributes
+    ----------
+    index : index of the first frame after the break.
+    dt_s : time from the last frame before to the first frame after.
+    wraps : chosen number of whole 2^16 wraps added to the signed difference.
+    predicted_counts : increment predicted from the rates on both sides.
+    chosen_counts : increment used.
+    uncertainty_counts : allowance on the prediction.
+    ambiguous : True when another candidate is inside the allowance.
+    """
+
+    index: int
+    dt_s: float
+    wraps: int
+    predicted_counts: float
+    chosen_counts: int
+    uncertainty_counts: float
+    ambiguous: bool
+
+    def as_dict(self) -> dict:
+        return {
+            "index": int(self.index),
+            "dt_s": float(self.dt_s),
+            "wraps": int(self.wraps),
+            "predicted_counts": float(self.predicted_counts),
+            "chosen_counts": int(self.chosen_counts),
+            "uncertainty_counts": float(self.uncertainty_counts),
+            "ambiguous": bool(self.ambiguous),
+        }
+
+
+@dataclass
+class SumResult:
+    """Repaired and unwrapped raw sum of one sensor.
+
+    Attributes
+    ----------
+    counts : (n,) int64 unwrapped running total.
+    flip_mask : (n,) int64 XOR mask applied to each frame's raw word (0 = none).
+    gap_ambiguous : (n,) bool, True at the first frame after an ambiguous gap.
+    gaps : every break between segments, in order.
+    """
+
+    counts: np.ndarray
+    flip_mask: np.ndarray
+    gap_ambiguous: np.ndarray
+    gaps: list[GapInfo] = field(default_factory=list)
+
+    @property
+    def n_repaired(self) -> int:
+        return int(np.count_nonzero(self.flip_mask))
+
+    @property
+    def n_ambiguous(self) -> int:
+        return int(sum(g.ambiguous for g in self.gaps))
+
+
+# --- predictor design ------------------------------------------------------------------
+
+
+def _design(left: int, right: int) -> np.ndarray:
+    """Interpolation weights for offsets -left..-1, 1..right (length 2*HALF_TAPS).
+
+    Minimises the prediction error over the band [0, BAND_FRACTION*pi] plus a small
+    ridge on the taps, subject to exactness for polynomials up to degree 3 (degree
+    ``left + right - 1`` when fewer neighbours are available, degree 2 at most for a
+    one-sided extrapolation).
+    """
+    offsets = np.array([k for k in range(-left, 0)] + [k for k in range(1, right + 1)], dtype=float)
+    out = np.zeros(2 * HALF_TAPS)
+    if offsets.size == 0:
+        return out
+    deg = min(3 if (left and right) else 2, offsets.size - 1)
+    w = np.linspace(0.0, BAND_FRACTION * np.pi, 64)
+    # real least squares on cos and sin parts of 1 - sum h_k exp(j w k)
+    a = np.vstack([np.cos(np.outer(w, offsets)), np.sin(np.outer(w, offsets))]) / np.sqrt(w.size)
+    b = np.concatenate([np.ones(w.size), np.zeros(w.size)]) / np.sqrt(w.size)
+    q = a.T @ a + RIDGE * np.eye(offsets.size)
+    c = np.vstack([offsets**p for p in range(deg + 1)])            # exactness constraints
+    d = np.zeros(deg + 1)
+    d[0] = 1.0
+    kkt = np.block([[q, c.T], [c, np.zeros((deg + 1, deg + 1))]])
+    rhs = np.concatenate([a.T @ b, d])
+    h = np.linalg.lstsq(kkt, rhs, rcond=None)[0][: offsets.size]
+    idx = (offsets + HALF_TAPS - (offsets > 0)).astype(int)        # -M..-1 -> 0..M-1, 1..M -> M..2M-1
+    out[idx] = h
+    return out
+
+
+@functools.cache
+def _design_table() -> tuple[np.ndarray, np.ndarray]:
+    """Weights H[left, right, :] and each design's residual-scale gain relative to the interior."""
+    m = HALF_TAPS
+    table = np.zeros((m + 1, m + 1, 2 * m))
+    for left in range(m + 1):
+        for right in range(m + 1):
+            table[left, right] = _design(left, right)
+    # scale gain: white-noise gain and band error, relative to the interior design
+    w = np.linspace(0.0, np.pi, 256)
+    offs = np.concatenate([np.arange(-m, 0), np.arange(1, m + 1)]).astype(float)
+    resp = 1.0 - np.einsum("lrk,wk->lrw", table, np.exp(1j * np.outer(w, offs)))
+    band_rms = np.sqrt(np.mean(np.abs(resp) ** 2, axis=-1))
+    gain = band_rms / band_rms[m, m]
+    gain[0, 0] = np.inf
+    return table, np.maximum(gain, 1.0)
+
+
+def _offsets() -> np.ndarray:
+    m = HALF_TAPS
+    return np.concatenate([np.arange(-m, 0), np.arange(1, m + 1)])
+
+
+# --- segments ---------------------------------------------------------------------------
+
+
+def segment_starts(t_s: np.ndarray, frame_dt_s: float | np.ndarray, tol_s: float = 1e-3) -> np.ndarray:
+    """Bool (n,): True where a uniformly spaced segment starts.
+
+    Parameters
+    ----------
+    t_s : (n,) frame times, s.
+    frame_dt_s : nominal frame spacing (scalar, or (n,) per frame: D × 0.025 s of the
+        frame's record).
+
+    A segment breaks at frame i when ``t_s[i] - t_s[i-1]`` is not the nominal spacing
+    (lost records) or the spacing changes (a new decimation).
+    """
+    t_s = np.asarray(t_s, dtype=float)
+    n = t_s.size
+    dt_nom = np.broadcast_to(np.asarray(frame_dt_s, dtype=float), (n,))
+    start = np.ones(n, dtype=bool)
+    if n > 1:
+        ok = np.abs(np.diff(t_s) - dt_nom[1:]) <= tol_s
+        ok &= np.abs(dt_nom[1:] - dt_nom[:-1]) <= tol_s
+        start[1:] = ~ok
+    return start
+
+
+def _signed16(d: np.ndarray) -> np.ndarray:
+    return ((d + HALF_WRAP) % WRAP) - HALF_WRAP
+
+
+# --- flip repair -------------------------------------------------------------------------
+
+
+def _residuals(x: np.ndarray, weights: np.ndarray, gather: np.ndarray) -> np.ndarray:
+    return x - np.einsum("nk,nk->n", weights, x[gather])
+
+
+def _class_gains(x, table, left, right, usable, stride: int = 5) -> np.ndarray:
+    """Per frame: residual scale of its predictor relative to the interior predictor.
+
+    Near a segment edge fewer neighbours are available and the prediction is worse.
+    Each edge design present is applied to (a subsample of) the interior frames of
+    the same series; the ratio of median absolute residuals to the interior design's
+    is the gain (>= 1), assuming the signal's spectrum is the same along the series.
+    """
+    n = x.size
+    gain = np.ones(n)
+    m = HALF_TAPS
+    inner = np.flatnonzero(usable & (left == m) & (right == m))[::stride]
+    if inner.size < 8:
+        return gain * 4.0
+    off = _offsets()
+    xg = x[inner[:, None] + off[None, :]]
+    base = np.median(np.abs(x[inner] - xg @ table[m, m])) + 1e-9
+    cls = left * (m + 1) + right
+    for c in np.unique(cls[usable & ~((left == m) & (right == m))]):
+        lo, ro = divmod(int(c), m + 1)
+        med = np.median(np.abs(x[inner] - xg @ table[lo, ro]))
+        gain[cls == c] = max(1.0, med / base)
+    return gain
+
+
+def _local_scale(absr: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Robust local scale of residuals: chunk medians, then a rolling median over chunks."""
+    n = absr.size
+    nchunk = -(-n // SIGMA_CHUNK_FRAMES)
+    padded = np.full(nchunk * SIGMA_CHUNK_FRAMES, np.nan)
+    padded[:n] = np.where(valid, absr, np.nan)
+    chunks = padded.reshape(nchunk, SIGMA_CHUNK_FRAMES)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            med = np.nanmedian(chunks, axis=1)
+    med = pd.Series(med).rolling(SIGMA_CHUNKS, center=True, min_periods=1).median().ffill().bfill().to_numpy()
+    if not np.isfinite(med).all():
+        med = np.full(nchunk, SIGMA_FLOOR_COUNTS / 1.4826)
+    return np.maximum(np.repeat(med, SIGMA_CHUNK_FRAMES)[:n] * 1.4826, SIGMA_FLOOR_COUNTS)
+
+
+class _Predictor:
+    """Per-frame interpolation weights of one series, applied cheaply.
+
+    Interior frames (``HALF_TAPS`` neighbours on both sides inside their segment) share
+    one filter, applied by convolution; the few frames near segment edges get their
+    own designs, applied by gathering.
+    """
+
+    def __init__(self, seg_start: np.ndarray):
+        n = seg_start.size
+        self.n = n
+        self.table, _ = _design_table()
+        seg_id = np.cumsum(seg_start) - 1
+        starts = np.flatnonzero(seg_start)
+        ends = np.append(starts[1:], n)
+        idx = np.arange(n)
+        self.left = np.minimum(HALF_TAPS, idx - starts[seg_id])
+        self.right = np.minimum(HALF_TAPS, ends[seg_id] - 1 - idx)
+        self.usable = (self.left + self.right) >= 2
+        self.interior = (self.left == HALF_TAPS) & (self.right == HALF_TAPS)
+        self.edge = np.flatnonzero(~self.interior & self.usable)
+        self.offsets = _offsets()
+        self.h_int = self.table[HALF_TAPS, HALF_TAPS]
+        self.edge_w = self.table[self.left[self.edge], self.right[self.edge]]
+        self.edge_g = np.clip(self.edge[:, None] + self.offsets[None, :], 0, n - 1)
+        # full kernel for np.convolve: coefficient of x[i + o] at output i
+        kern = np.zeros(2 * HALF_TAPS + 1)
+        kern[self.offsets + HALF_TAPS] = self.h_int
+        self.kern_rev = kern[::-1]
+
+    def weights_at(self, j: np.ndarray) -> np.ndarray:
+        """(len(j), 2M) weights of frames j (0 where unusable)."""
+        w = self.table[self.left[j], self.right[j]].copy()
+        w[~self.usable[j]] = 0.0
+        return w
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        r = x - np.convolve(x, self.kern_rev, mode="same")
+        if self.edge.size:
+            r[self.edge] = x[self.edge] - np.einsum("nk,nk->n", self.edge_w, x[self.edge_g])
+        r[~self.usable] = 0.0
+        return r
+
+
+def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, passes: int = 8) -> np.ndarray:
+    """XOR masks (n,) that repair bit-5/12 flips in one sensor's raw sums.
+
+    Each frame is predicted from up to ``HALF_TAPS`` neighbours on each side within its
+    segment; the residuals ``r`` are weighted by a local robust scale ``sigma``
+    (scaled up for the weaker predictors near segment edges).  For every suspicious
+    frame ``f`` (a residual above :data:`SUSPECT_SIGMAS`, or near one) and mask ``m``
+    the change of ``J = sum (r / sigma)^2`` that flipping ``f`` by ``m`` would make is
+    computed in closed form (``r`` is linear in the values), and likewise for two
+    flips in adjacent frames (a burst: two same-sign flips side by side look like a
+    plateau that no single flip explains).  Flips that lower ``J / 2`` by more than
+    :data:`FLIP_THRESHOLD` per flip and are the best within the reach of their
+    influence are applied; the search repeats until nothing is left to repair.
+
+    Parameters
+    ----------
+    counts : (n,) int64 sums unwrapped inside segments (any offset per segment).
+    raw : (n,) recorded 16-bit words.
+    seg_start : (n,) bool, True at the first frame of each uniform segment.
+    passes : maximum number of search passes.
+
+    Returns
+    -------
+    mask : (n,) int64 XOR mask per frame (0, 32, 4096 or 4128).
+    """
+    from scipy.ndimage import maximum_filter1d
+
+    n = counts.size
+    mask = np.zeros(n, dtype=np.int64)
+    if n < 3:
+        return mask
+    pr = _Predictor(np.asarray(seg_start, dtype=bool))
+    m_ = HALF_TAPS
+    raw = np.asarray(raw, dtype=np.int64)
+    x = counts.astype(np.float64)
+    r = pr.residuals(x)
+    sigma = _local_scale(np.abs(r), pr.interior) * _class_gains(x, pr.table, pr.left, pr.right, pr.usable)
+    inv_var = np.where(pr.usable, 1.0 / sigma**2, 0.0)
+    reach = 2 * m_
+    span = np.arange(-m_, m_ + 1)
+    for _ in range(passes):
+        susp = np.abs(r) * np.sqrt(inv_var) > SUSPECT_SIGMAS
+        if not susp.any():
+            break
+        cand = np.flatnonzero(maximum_filter1d(susp.astype(np.uint8), 2 * m_ + 1) > 0)
+        c1 = np.minimum(cand + 1, n - 1)
+        # rows j = f + span around each candidate and the row coefficients of x
+        rows = np.clip(cand[:, None] + np.arange(-m_, m_ + 2)[None, :], 0, n - 1)      # (c, 2M+2)
+        valid = (cand[:, None] + np.arange(-m_, m_ + 2)[None, :] >= 0) & (cand[:, None] + np.arange(-m_, m_ + 2)[None, :] < n)
+        w_rows = pr.weights_at(rows.ravel()).reshape(rows.shape + (2 * m_,))
+        coef = np.concatenate([-w_rows[..., :m_], np.ones(rows.shape + (1,)), -w_rows[..., m_:]], axis=-1)
+        # coefficient of x[f] in row j is coef[j, f - j + M]; of x[f+1] is coef[j, f + 1 - j + M]
+        q0 = (m_ - np.arange(-m_, m_ + 2))[None, :].repeat(cand.size, 0)   # f - j + M
+        q1 = q0 + 1
+        ok0 = valid & (q0 >= 0) & (q0 <= 2 * m_)
+        ok1 = valid & (q1 >= 0) & (q1 <= 2 * m_) & (cand[:, None] + 1 < n)
+        ci = np.arange(cand.size)[:, None]
+        jj = np.arange(rows.shape[1])[None, :]
+        a0 = np.where(ok0, coef[ci, jj, np.clip(q0, 0, 2 * m_)], 0.0)      # A_f[j]
+        a1 = np.where(ok1, coef[ci, jj, np.clip(q1, 0, 2 * m_)], 0.0)      # A_{f+1}[j]
+        iv = inv_var[rows] * valid
+        rr = r[rows]
+        a_dot_r0 = np.sum(a0 * rr * iv, axis=1)
+        a_dot_r1 = np.sum(a1 * rr * iv, axis=1)
+        a_sq0 = np.sum(a0**2 * iv, axis=1)
+        a_sq1 = np.sum(a1**2 * iv, axis=1)
+        cross = np.sum(a0 * a1 * iv, axis=1)
+        cur = raw[cand] ^ mask[cand]
+        cur1 = raw[c1] ^ mask[c1]
+        d0 = ((cur[:, None] ^ FLIP_MASKS[None, :]) - cur[:, None]).astype(float)      # (c, 3)
+        d1 = ((cur1[:, None] ^ FLIP_MASKS[None, :]) - cur1[:, None]).astype(float)
+        s0 = -(a_dot_r0[:, None] * d0 + 0.5 * d0**2 * a_sq0[:, None])               # -dJ/2
+        s1 = -(a_dot_r1[:, None] * d1 + 0.5 * d1**2 * a_sq1[:, None])
+        pair = s0[:, :, None] + s1[:, None, :] - cross[:, None, None] * d0[:, :, None] * d1[:, None, :]
+        pair[cand == n - 1] = -np.inf
+        pair = pair.reshape(-1, 9)
+        best_s = np.argmax(s0, axis=1)
+        best_p = np.argmax(pair, axis=1)
+        k = np.arange(cand.size)
+        pen_s = s0[k, best_s] - FLIP_THRESHOLD
+        pen_p = pair[k, best_p] - 2.0 * FLIP_THRESHOLD
+        use_pair = pen_p > pen_s
+        score = np.full(n, -np.inf)
+        score[cand] = np.where(pr.usable[cand], np.maximum(pen_s, pen_p), -np.inf)
+        is_max = score >= maximum_filter1d(score, 2 * reach + 1, mode="constant", cval=-np.inf)
+        fix = (score[cand] > 0.0) & is_max[cand]
+        if not fix.any():
+            break
+        fs, fp = fix & ~use_pair, fix & use_pair
+        changes = [
+            (cand[fs], d0[fs, best_s[fs]], best_s[fs]),
+            (cand[fp], d0[fp, best_p[fp] // 3], best_p[fp] // 3),
+            (c1[fp], d1[fp, best_p[fp] % 3], best_p[fp] % 3),
+        ]
+        for f, d, m in changes:
+            mask[f] ^= FLIP_MASKS[m]
+            x[f] += d
+        r = pr.residuals(x)
+    return mask
+
+
+# --- unwrap across gaps ------------------------------------------------------------------
+
+
+def _fit_offset(t: np.ndarray, c: np.ndarray, after: np.ndarray, deg: int) -> tuple[float, float, float]:
+    """Least-squares polynomial of degree ``deg`` through both sides of a gap.
+
+    The frames after the gap (``after`` True) carry an unknown constant offset, fitted
+    with the polynomial.  Returns the offset, its standard error, and the rms residual.
+    """
+    span = max(t.max() - t.min(), 1e-9)
+    tau = (t - 0.5 * (t.max() + t.min())) / (0.5 * span)
+    a = np.column_stack([tau**p for p in range(deg + 1)] + [-after.astype(float)])
+    sol, *_ = np.linalg.lstsq(a, c, rcond=None)
+    res = c - a @ sol
+    dof = c.size - a.shape[1]
+    s2 = float(res @ res) / dof if dof > 0 else np.nan
+    try:
+        cov = np.linalg.inv(a.T @ a)
+        se = float(np.sqrt(max(s2, 0.0) * cov[-1, -1])) if dof > 0 else np.inf
+    except np.linalg.LinAlgError:
+        se = np.inf
+    return float(sol[-1]), se, float(np.sqrt(s2)) if dof > 0 else np.nan
+
+
+def predict_gap(t_before: np.ndarray, c_before: np.ndarray, t_after: np.ndarray, c_after: np.ndarray) -> tuple[float, float]:
+    """Predicted count increment across a gap, and its uncertainty allowance.
+
+    ``c_before`` are counts already continuous up to the gap, ``c_after`` the next
+    segment's counts with an arbitrary offset.  A cubic (lower when few frames) through
+    both sides with a free offset for the after side gives the prediction; the
+    allowance is four standard errors of the offset plus twice the change of the
+    prediction when the degree is lowered by one (the model error), plus
+    :data:`GAP_MARGIN_COUNTS`.
+    """
+    t = np.concatenate([t_before, t_after])
+    c = np.concatenate([c_before, c_after]).astype(float)
+    after = np.concatenate([np.zeros(t_before.size, bool), np.ones(t_after.size, bool)])
+    base = c_before[-1]
+    c = c - base
+    deg = min(3, t.size - 2)
+    if deg < 1 or t_before.size < 2:
+        return np.nan, np.inf
+    off, se, _ = _fit_offset(t, c, after, deg)
+    if deg >= 2:
+        off_lo, _, _ = _fit_offset(t, c, after, deg - 1)
+        model = abs(off - off_lo)
+    else:
+        model = np.inf if t_after.size < 2 else abs(off)      # a straight line only: be wary
+    pred = (c_after[0] - base) + off
+    if not np.isfinite(se):
+        se = 0.0 if t.size > deg + 2 else np.inf
+    unc = 4.0 * se + 2.0 * model + GAP_MARGIN_COUNTS
+    return float(pred), float(unc)
+
+
+def unwrap_sum(
+    raw: np.ndarray,
+    t_s: np.ndarray,
+    seg_start: np.ndarray | None = None,
+    repair: bool = True,
+) -> SumResult:
+    """Repair and unwrap one sensor's recorded raw sums.
+
+    Parameters
+    ----------
+    raw : (n,) recorded 16-bit words of the frames where this sum was recorded, in time order.
+    t_s : (n,) nominal frame times, s.
+    seg_start : (n,) bool, True where a uniformly spaced segment starts (a frame after
+        lost data or after a change of decimation); default :func:`segment_starts`
+        with the median spacing as the nominal one.
+    repair : repair bit-5/12 flips first.
+
+    Returns
+    -------
+    SumResult
+    """
+    raw = np.asarray(raw).astype(np.int64) & 0xFFFF
+    t_s = np.asarray(t_s, dtype=float)
+    n = raw.size
+    if seg_start is None:
+        dt = np.diff(t_s)
+        seg_start = segment_starts(t_s, float(np.median(dt)) if dt.size else 1.0)
+    seg_start = np.asarray(seg_start, dtype=bool).copy()
+    if n:
+        seg_start[0] = True
+    inc = np.zeros(n, dtype=np.int64)
+    if n > 1:
+        inc[1:] = _signed16(np.diff(raw))
+        inc[seg_start] = 0
+    local = np.cumsum(inc)                                          # unwrapped inside segments
+    mask = repair_flips(local, raw, seg_start) if repair else np.zeros(n, dtype=np.int64)
+    fixed = raw ^ mask
+    if n > 1:
+        inc[1:] = _signed16(np.diff(fixed))
+        inc[seg_start] = 0
+    local = np.cumsum(inc) + fixed[0] if n else local
+    gaps: list[GapInfo] = []
+    ambiguous = np.zeros(n, dtype=bool)
+    starts = np.flatnonzero(seg_start)
+    ends = np.append(starts[1:], n)
+    counts = local.copy()
+    for s in range(1, starts.size):
+        i_last, i_first = starts[s] - 1, starts[s]
+        lo = np.searchsorted(t_s, t_s[i_last] - GAP_WINDOW_S, side="left")
+        lo = min(lo, max(0, i_last + 1 - MIN_WINDOW_FRAMES))
+        hi = np.searchsorted(t_s, t_s[i_first] + GAP_WINDOW_S, side="right")
+        hi = min(max(hi, i_first + MIN_WINDOW_FRAMES), ends[s])
+        pred, unc = predict_gap(t_s[lo : i_last + 1], counts[lo : i_last + 1], t_s[i_first:hi], local[i_first:hi])
+        dt = t_s[i_first] - t_s[i_last]
+        diff = int(_signed16(fixed[i_first] - fixed[i_last]))
+        if not np.isfinite(pred):
+            pred = 0.0
+        k = int(np.round((pred - diff) / WRAP))
+        chosen = diff + k * WRAP
+        err = abs(chosen - pred)
+        amb = bool((WRAP - err) <= unc or err > unc)
+        gaps.append(GapInfo(int(i_first), float(dt), k, float(pred), int(chosen), float(unc), amb))
+        ambiguous[i_first] = amb
+        counts[i_first : ends[s]] += counts[i_last] + chosen - local[i_first]
+    return SumResult(counts=counts.astype(np.int64), flip_mask=mask, gap_ambiguous=ambiguous, gaps=gaps)
