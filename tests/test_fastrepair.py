@@ -163,7 +163,7 @@ def test_predict_gap_closed_form_cubic():
     f = lambda t: 1000 + 5000 * t + 300 * t**2 - 40 * t**3  # noqa: E731
     pred, unc = predict_gap(t_b, f(t_b), t_a, f(t_a) - 777.0)
     assert pred == pytest.approx(f(3.0) - f(t_b[-1]), abs=1e-6)
-    assert unc < 100
+    assert unc < 0.05 * WRAP
 
 
 def test_repair_flips_on_a_constant_series_without_flips_does_nothing():
