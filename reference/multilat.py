@@ -1,0 +1,443 @@
+"""Epoch fixes: DME multilateration at each slow-block time, vectorised over epochs.
+
+At each epoch t_e (a navigation block of STATE):
+
+1. **Ranges**: for every station, its newest reading in (t_e - window_s, t_e].  Each is
+   moved to the epoch with the navigator's own short-term change of position: the
+   range is corrected by rho(nav(t_e)) - rho(nav(t_r)), the change of the computed
+   range from the navigator's position between the reading time t_r and t_e.  The
+   navigator's error changes by centimetres over a few seconds (Schuler dynamics), so
+   the correction adds nothing measurable to the range error.
+2. **Start** (closed form, in the local east-north-up plane at the navigator position
+   with the aircraft at baro altitude): for three or more ranges the linearised least
+   squares in (x, y, x^2 + y^2); for two ranges the two-circle intersection, the
+   ambiguity resolved by the previous fix (the latest accepted fix within
+   ``prior_max_age_s``, carried to the epoch with the navigator's change of position),
+   else by the navigator position.
+3. **Weighted Gauss-Newton** on the WGS-84 ellipsoid: horizontal position unknown,
+   altitude = baro altitude, ranges weighted by the total 1-sigma range error (bias,
+   noise, quantisation: station biases are not estimated epoch by epoch).
+4. **Screening**: geometry (some pair of lines of position must cross between 30 and
+   150 deg); false locks by residual tests: a chi-square test of the residuals, then
+   leave-one-out when four or more ranges are present (the range whose removal makes
+   the rest consistent, and which the others predict badly, is rejected; twice at
+   most), and for three or two ranges a test against the previous fix.
+5. **Outputs**: position, 2x2 horizontal covariance (north, east), HDOP (unit-weight
+   sqrt(trace((H^T H)^-1)) of the horizontal line-of-sight components), number of
+   ranges, status.
+
+Readings flagged as false locks at any epoch are removed and the fixes recomputed, so a
+reading is either used or rejected consistently over all the epochs it falls into.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymap3d
+from scipy.stats import chi2 as _chi2
+
+from reference import catalog, geodesy
+from reference.readings import DEFAULT_ERRORS, RangeErrorModel, Readings
+
+# epoch status codes
+OK = 0
+TOO_FEW = 1          #: fewer than two ranges
+GEOMETRY = 2         #: no pair of lines of position crossing between 30 and 150 deg
+INCONSISTENT = 3     #: residual test failed and no single range could be blamed
+NO_CONVERGENCE = 4
+STATUS_TEXT = {OK: "ok", TOO_FEW: "fewer than 2 ranges", GEOMETRY: "poor crossing angles",
+               INCONSISTENT: "inconsistent ranges", NO_CONVERGENCE: "no convergence"}
+
+
+@dataclass(frozen=True)
+class EpochConfig:
+    window_s: float = 4.0          #: ranges received in the last window_s seconds
+    min_cross_deg: float = 30.0
+    max_cross_deg: float = 150.0
+    p_false_alarm: float = 1e-4    #: chi-square test level
+    outlier_sigmas: float = 5.0    #: leave-one-out / prior residual threshold
+    prior_max_age_s: float = 60.0
+    prior_drift_mps: float = 2.0   #: allowance for the change of navigator error per second
+    iterations: int = 5
+    errors: RangeErrorModel = DEFAULT_ERRORS
+
+
+@dataclass
+class NavTrack:
+    """The navigator's track from STATE (navigation blocks), interpolated linearly."""
+
+    t_s: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    baro_alt_m: np.ndarray
+    vn_mps: np.ndarray | None = None
+    ve_mps: np.ndarray | None = None
+
+    def at(self, t):
+        t = np.asarray(t, float)
+        return (np.interp(t, self.t_s, self.lat_deg), np.interp(t, self.t_s, self.lon_deg),
+                np.interp(t, self.t_s, self.baro_alt_m))
+
+    def speed_at(self, t):
+        if self.vn_mps is None:
+            return np.zeros(np.shape(t))
+        return np.hypot(np.interp(t, self.t_s, self.vn_mps), np.interp(t, self.t_s, self.ve_mps))
+
+
+@dataclass
+class EpochFixes:
+    t_s: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    alt_m: np.ndarray
+    cov_ne_m2: np.ndarray          #: (n, 2, 2) north/east covariance
+    hdop: np.ndarray
+    n_ranges: np.ndarray
+    status: np.ndarray             #: OK or a reason code
+    dn_m: np.ndarray               #: navigator minus fix, north
+    de_m: np.ndarray
+    reading_used: np.ndarray       #: per reading: used in an accepted fix
+    reading_rejected: np.ndarray   #: per reading: rejected as a false lock
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def ok(self):
+        return self.status == OK
+
+    @property
+    def sigma_n_m(self):
+        return np.sqrt(self.cov_ne_m2[:, 0, 0])
+
+    @property
+    def sigma_e_m(self):
+        return np.sqrt(self.cov_ne_m2[:, 1, 1])
+
+
+def _station_arrays(idx):
+    st = catalog.stations()
+    lat = np.array([st[i].lat_deg for i in idx])
+    lon = np.array([st[i].lon_deg for i in idx])
+    alt = np.array([st[i].alt_m for i in idx])
+    return lat, lon, alt
+
+
+def _solve2(a, b):
+    """Batched solve of 2x2 systems a (n,2,2) x = b (n,2), and the inverse."""
+    det = a[:, 0, 0] * a[:, 1, 1] - a[:, 0, 1] * a[:, 1, 0]
+    det = np.where(np.abs(det) > 1e-300, det, np.nan)
+    inv = np.empty_like(a)
+    inv[:, 0, 0] = a[:, 1, 1] / det
+    inv[:, 1, 1] = a[:, 0, 0] / det
+    inv[:, 0, 1] = -a[:, 0, 1] / det
+    inv[:, 1, 0] = -a[:, 1, 0] / det
+    return np.einsum("nij,nj->ni", inv, b), inv
+
+
+class _Geometry:
+    """Per-epoch local frames and station positions, shared by all solves."""
+
+    def __init__(self, lat0, lon0, h0, st_lat, st_lon, st_alt):
+        self.lat0, self.lon0, self.h0 = lat0, lon0, h0
+        self.st_ecef = geodesy.to_ecef(st_lat, st_lon, st_alt)                     # (m, 3)
+        e, n, u = geodesy.to_enu(st_lat[None, :], st_lon[None, :], st_alt[None, :],
+                                 lat0[:, None], lon0[:, None], h0[:, None])
+        self.st_enu = np.stack([e, n, u], axis=-1)                                  # (ne, m, 3)
+        # ENU basis vectors in ECEF at each origin (rows: east, north), via pymap3d
+        ex, ey, ez = pymap3d.enu2uvw(1.0, 0.0, 0.0, lat0, lon0)
+        nx, ny, nz = pymap3d.enu2uvw(0.0, 1.0, 0.0, lat0, lon0)
+        self.basis = np.stack([np.stack([ex, ey, ez], -1), np.stack([nx, ny, nz], -1)], axis=1)  # (ne,2,3)
+
+    def predict(self, x, y, baro):
+        """Ranges (ne, m), horizontal LOS components H (ne, m, 2: east, north), lat, lon."""
+        lat, lon, _ = geodesy.from_enu(x, y, 0.0, self.lat0, self.lon0, self.h0)
+        p = geodesy.to_ecef(lat, lon, baro)                                         # (ne, 3)
+        d = p[:, None, :] - self.st_ecef[None, :, :]
+        r = np.sqrt(np.sum(d * d, axis=-1))
+        los = d / r[..., None]
+        h = np.einsum("nmk,nck->nmc", los, self.basis)
+        return r, h, lat, lon
+
+
+def _gauss_newton(geo, rng, w, baro, x, y, iterations):
+    for _ in range(iterations):
+        r, h, _, _ = geo.predict(x, y, baro)
+        v = np.where(w > 0, rng - r, 0.0)
+        a = np.einsum("nm,nmi,nmj->nij", w, h, h)
+        b = np.einsum("nm,nmi,nm->ni", w, h, v)
+        dx, _ = _solve2(a + 1e-18 * np.eye(2), b)
+        dx = np.where(np.isfinite(dx), dx, 0.0)
+        x, y = x + dx[:, 0], y + dx[:, 1]
+        if np.nanmax(np.abs(dx), initial=0.0) < 1e-3:
+            break
+    r, h, lat, lon = geo.predict(x, y, baro)
+    v = np.where(w > 0, rng - r, 0.0)
+    return x, y, v, h, lat, lon
+
+
+def _closed_form(geo, rng, mask, prior_xy):
+    """Closed-form start (x, y) per epoch, see the module docstring."""
+    ne, m = rng.shape
+    c = geo.st_enu
+    rho2 = np.where(mask, rng**2 - c[..., 2] ** 2, 0.0)
+    n = mask.sum(axis=1)
+    x = np.zeros(ne)
+    y = np.zeros(ne)
+    # three or more: linear in (x, y, w = x^2 + y^2): -2 x cx - 2 y cy + w = rho^2 - cx^2 - cy^2
+    a = np.stack([-2.0 * c[..., 0], -2.0 * c[..., 1], np.ones((ne, m))], axis=-1)
+    b = rho2 - c[..., 0] ** 2 - c[..., 1] ** 2
+    wt = np.where(mask, 1.0 / np.maximum(rng, 1.0) ** 2, 0.0)
+    ata = np.einsum("nm,nmi,nmj->nij", wt, a, a)
+    atb = np.einsum("nm,nmi,nm->ni", wt, a, b)
+    many = n >= 3
+    if many.any():
+        with np.errstate(all="ignore"):
+            ok = many & (np.abs(np.linalg.det(np.where(many[:, None, None], ata, np.eye(3)))) > 0)
+            sol = np.linalg.solve(np.where(ok[:, None, None], ata, np.eye(3)), np.where(ok[:, None], atb, 0.0)[..., None])[..., 0]
+        x = np.where(ok, sol[:, 0], x)
+        y = np.where(ok, sol[:, 1], y)
+    two = n == 2
+    if two.any():
+        order = np.argsort(~mask, axis=1, kind="stable")[:, :2]
+        i0, i1 = order[:, 0], order[:, 1]
+        ar = np.arange(ne)
+        c0, c1 = c[ar, i0, :2], c[ar, i1, :2]
+        r0 = np.sqrt(np.maximum(rho2[ar, i0], 0.0))
+        r1 = np.sqrt(np.maximum(rho2[ar, i1], 0.0))
+        dvec = c1 - c0
+        d = np.maximum(np.hypot(dvec[:, 0], dvec[:, 1]), 1e-6)
+        u = dvec / d[:, None]
+        along = (r0**2 - r1**2 + d**2) / (2.0 * d)
+        hh = np.sqrt(np.maximum(r0**2 - along**2, 0.0))
+        perp = np.stack([-u[:, 1], u[:, 0]], axis=-1)
+        base = c0 + along[:, None] * u
+        p1 = base + hh[:, None] * perp
+        p2 = base - hh[:, None] * perp
+        d1 = np.sum((p1 - prior_xy) ** 2, axis=1)
+        d2 = np.sum((p2 - prior_xy) ** 2, axis=1)
+        pick = np.where((d1 <= d2)[:, None], p1, p2)
+        x = np.where(two, pick[:, 0], x)
+        y = np.where(two, pick[:, 1], y)
+    bad = ~np.isfinite(x) | ~np.isfinite(y)
+    x = np.where(bad, prior_xy[:, 0], x)
+    y = np.where(bad, prior_xy[:, 1], y)
+    return x, y
+
+
+def _crossing_ok(h, mask, lo_deg, hi_deg):
+    az = np.degrees(np.arctan2(h[..., 0], h[..., 1]))                  # (ne, m)
+    diff = np.abs(az[:, :, None] - az[:, None, :]) % 180.0
+    pair = mask[:, :, None] & mask[:, None, :]
+    good = pair & (diff >= lo_deg) & (diff <= hi_deg)
+    return good.any(axis=(1, 2))
+
+
+def _gather(readings: Readings, exclude, t_e, window_s, st_idx):
+    """(ne, m) newest reading index per station within the window (-1: none)."""
+    ne, m = t_e.size, st_idx.size
+    ridx = np.full((ne, m), -1, dtype=np.int64)
+    for j, s in enumerate(st_idx):
+        sel = np.flatnonzero((readings.station == s) & ~exclude)
+        if sel.size == 0:
+            continue
+        tj = readings.t_s[sel]
+        k = np.searchsorted(tj, t_e, side="right") - 1
+        okk = (k >= 0)
+        kk = np.maximum(k, 0)
+        okk &= (t_e - tj[kk]) < window_s
+        ridx[:, j] = np.where(okk, sel[kk], -1)
+    return ridx
+
+
+def _prior(t_e, accepted, dn, de, sig_h, max_age_s, drift_mps):
+    """Previous accepted fix per epoch: (has, dn, de, sigma_m)."""
+    idx = np.flatnonzero(accepted)
+    if idx.size == 0:
+        z = np.zeros(t_e.size)
+        return np.zeros(t_e.size, bool), z, z, z
+    pos = np.searchsorted(t_e[idx], t_e, side="left") - 1
+    has = pos >= 0
+    k = idx[np.maximum(pos, 0)]
+    age = t_e - t_e[k]
+    has &= age <= max_age_s
+    return has, dn[k], de[k], sig_h[k] + drift_mps * age
+
+
+def epoch_fixes(nav: NavTrack, readings: Readings, t_e=None, config: EpochConfig | None = None) -> EpochFixes:
+    """Epoch fixes at times ``t_e`` (default: the navigator's block times)."""
+    cfg = config or EpochConfig()
+    t_e = np.asarray(nav.t_s if t_e is None else t_e, float)
+    n_read = len(readings)
+    flagged = np.zeros(n_read, bool)
+    res = None
+    for _pass in range(3):
+        res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged)
+        if not new_flags.any():
+            break
+        flagged |= new_flags
+    res.reading_rejected = flagged
+    res.counts.update({
+        "epochs": int(t_e.size), "fixes": int(res.ok.sum()),
+        "rejected_false_lock": int(flagged.sum()),
+        **{f"epochs_{STATUS_TEXT[s].replace(' ', '_')}": int((res.status == s).sum()) for s in STATUS_TEXT if s != OK},
+    })
+    return res
+
+
+def _solve_epochs(nav, readings, t_e, cfg, exclude):
+    ne = t_e.size
+    err = cfg.errors
+    sig = err.total_sigma_m
+    st_idx = np.unique(readings.station) if len(readings) else np.zeros(0, np.int64)
+    m = st_idx.size
+    lat0, lon0, h0 = nav.at(t_e)
+    if m == 0 or ne == 0:
+        nanv = np.full(ne, np.nan)
+        return EpochFixes(t_e, nanv, nanv.copy(), h0, np.full((ne, 2, 2), np.nan), nanv.copy(), np.zeros(ne, np.int64),
+                          np.full(ne, TOO_FEW), nanv.copy(), nanv.copy(), np.zeros(len(readings), bool),
+                          np.zeros(len(readings), bool)), np.zeros(len(readings), bool)
+    st_lat, st_lon, st_alt = _station_arrays(st_idx)
+    geo = _Geometry(lat0, lon0, h0, st_lat, st_lon, st_alt)
+    ridx = _gather(readings, exclude, t_e, cfg.window_s, st_idx)
+    mask = ridx >= 0
+    # move each range to its epoch with the navigator's change of position
+    r_lat, r_lon, r_h = nav.at(readings.t_s)
+    nav_r = geodesy.to_ecef(r_lat, r_lon, r_h)
+    col = np.searchsorted(st_idx, readings.station)
+    rho_r = np.linalg.norm(nav_r - geo.st_ecef[col], axis=-1)                     # per reading
+    nav_e = geodesy.to_ecef(lat0, lon0, h0)
+    rho_e = np.linalg.norm(nav_e[:, None, :] - geo.st_ecef[None, :, :], axis=-1)  # (ne, m)
+    safe = np.maximum(ridx, 0)
+    rng = np.where(mask, readings.range_m[safe] + rho_e - rho_r[safe], 0.0)
+    n = mask.sum(axis=1)
+    w = np.where(mask, 1.0 / sig**2, 0.0)
+    status = np.full(ne, OK)
+    status[n < 2] = TOO_FEW
+    new_flags = np.zeros(len(readings), bool)
+
+    x0, y0 = _closed_form(geo, rng, mask, np.zeros((ne, 2)))
+    x, y, v, h, lat, lon = _gauss_newton(geo, rng, w, h0, x0, y0, cfg.iterations)
+
+    def chi_fail(v_, wt):
+        dof = (wt > 0).sum(axis=1) - 2
+        thr = np.where(dof > 0, _chi2.isf(cfg.p_false_alarm, np.maximum(dof, 1)), np.inf)
+        return np.sum(wt * v_**2, axis=1) > thr
+
+    # leave-one-out, at most twice
+    for _round in range(2):
+        cnt = (w > 0).sum(axis=1)
+        fail = chi_fail(v, w) & (cnt >= 4) & (status == OK)
+        if not fail.any():
+            break
+        sub = np.flatnonzero(fail)
+        best_chi = np.full(sub.size, np.inf)
+        best_j = np.full(sub.size, -1)
+        best = None
+        geo_sub = _SubGeometry(geo, sub)
+        for j in range(m):
+            wj = w[sub].copy()
+            has_j = wj[:, j] > 0
+            wj[:, j] = 0.0
+            xs, ys, vs, hs, las, los_ = _gauss_newton(geo_sub, rng[sub], wj, h0[sub], x[sub], y[sub], cfg.iterations)
+            r_j, _, _, _ = geo_sub.predict(xs, ys, h0[sub])
+            w_out = np.abs(rng[sub, j] - r_j[:, j])
+            chi_j = np.sum(wj * vs**2, axis=1)
+            dof = (wj > 0).sum(axis=1) - 2
+            passes = chi_j <= _chi2.isf(cfg.p_false_alarm, np.maximum(dof, 1))
+            better = has_j & passes & (w_out > cfg.outlier_sigmas * sig) & (chi_j < best_chi)
+            best_chi = np.where(better, chi_j, best_chi)
+            best_j = np.where(better, j, best_j)
+        found = best_j >= 0
+        e_idx = sub[found]
+        jj = best_j[found]
+        new_flags[ridx[e_idx, jj]] = True
+        w[e_idx, jj] = 0.0
+        status[sub[~found]] = INCONSISTENT
+        if e_idx.size:
+            gs = _SubGeometry(geo, e_idx)
+            out = _gauss_newton(gs, rng[e_idx], w[e_idx], h0[e_idx], x[e_idx], y[e_idx], cfg.iterations)
+            x[e_idx], y[e_idx], v[e_idx], h[e_idx], lat[e_idx], lon[e_idx] = out
+    # three ranges failing the residual test, and two ranges: test against the previous fix
+    # (three ranges from nearly collinear stations have two consistent solutions: the
+    # Gauss-Newton is restarted from the previous fix of four or more ranges when there is one)
+    cnt = (w > 0).sum(axis=1)
+    a_mat = np.einsum("nm,nmi,nmj->nij", w, h, h)
+    _, cov_en = _solve2(a_mat, np.zeros((ne, 2)))
+    sig_h = np.sqrt(np.abs(cov_en[:, 0, 0] + cov_en[:, 1, 1]))
+    dn0, de0 = geodesy.ne_offset_m(lat0, lon0, lat, lon, h0)
+    has, pdn, pde, psig = _prior(t_e, (status == OK) & (cnt >= 4), dn0, de0, sig_h, cfg.prior_max_age_s,
+                                 cfg.prior_drift_mps)
+    r3 = np.flatnonzero((cnt == 3) & (status == OK) & has)
+    if r3.size:
+        gs = _SubGeometry(geo, r3)
+        out = _gauss_newton(gs, rng[r3], w[r3], h0[r3], -pde[r3], -pdn[r3], cfg.iterations)
+        x[r3], y[r3], v[r3], h[r3], lat[r3], lon[r3] = out
+        dn0[r3], de0[r3] = geodesy.ne_offset_m(lat0[r3], lon0[r3], lat[r3], lon[r3], h0[r3])
+    fail3 = chi_fail(v, w) & (cnt == 3) & (status == OK)
+    accepted = (status == OK) & (cnt >= 3) & ~fail3
+    has, pdn, pde, psig = _prior(t_e, accepted, dn0, de0, sig_h, cfg.prior_max_age_s, cfg.prior_drift_mps)
+    check = (fail3 | (cnt == 2)) & (status == OK)
+    if check.any():
+        sub = np.flatnonzero(check)
+        geo_sub = _SubGeometry(geo, sub)
+        # prior position (east, north in the epoch's frame): navigator minus previous error
+        px, py = np.where(has[sub], -pde[sub], 0.0), np.where(has[sub], -pdn[sub], 0.0)
+        r_p, _, _, _ = geo_sub.predict(px, py, h0[sub])
+        gate = cfg.outlier_sigmas * np.sqrt(sig**2 + psig[sub] ** 2)
+        dev = np.where(w[sub] > 0, np.abs(rng[sub] - r_p), 0.0)
+        bad = (dev > gate[:, None]) & has[sub][:, None]
+        nb = bad.sum(axis=1)
+        # three ranges: blame exactly one; two ranges: any gross one is rejected
+        blame = np.where((cnt[sub] == 3)[:, None], bad & (nb == 1)[:, None], bad)
+        ei, jj = np.nonzero(blame)
+        new_flags[ridx[sub[ei], jj]] = True
+        w[sub[ei], jj] = 0.0
+        unresolved = (fail3[sub] & (nb != 1)) | ((cnt[sub] == 2) & (nb > 0))
+        status[sub[unresolved]] = INCONSISTENT
+        # refit the two-range epochs from the closed form with the prior resolving the ambiguity
+        re = sub[~unresolved]
+        if re.size:
+            m2 = w[re] > 0
+            prior_xy = np.stack([px[~unresolved], py[~unresolved]], axis=-1)
+            gsub = _SubGeometry(geo, re)
+            xs0, ys0 = _closed_form(gsub, rng[re], m2, prior_xy)
+            xs, ys, vs, hs, las, los_ = _gauss_newton(gsub, rng[re], w[re], h0[re], xs0, ys0, cfg.iterations)
+            x[re], y[re], v[re], h[re], lat[re], lon[re] = xs, ys, vs, hs, las, los_
+    cnt = (w > 0).sum(axis=1)
+    status[(cnt < 2) & (status == OK)] = TOO_FEW
+    used_mask = w > 0
+    geom_ok = _crossing_ok(h, used_mask, cfg.min_cross_deg, cfg.max_cross_deg)
+    status[(status == OK) & ~geom_ok] = GEOMETRY
+    a_mat = np.einsum("nm,nmi,nmj->nij", w, h, h)
+    _, cov_en = _solve2(a_mat, np.zeros((ne, 2)))
+    a_unit = np.einsum("nm,nmi,nmj->nij", used_mask.astype(float), h, h)
+    _, inv_unit = _solve2(a_unit, np.zeros((ne, 2)))
+    hdop = np.sqrt(np.abs(inv_unit[:, 0, 0] + inv_unit[:, 1, 1]))
+    conv = np.isfinite(lat) & np.isfinite(hdop) & (np.abs(x) < 5e4) & (np.abs(y) < 5e4)
+    status[(status == OK) & ~conv] = NO_CONVERGENCE
+    ok = status == OK
+    cov_ne = np.empty_like(cov_en)
+    cov_ne[:, 0, 0] = cov_en[:, 1, 1]
+    cov_ne[:, 1, 1] = cov_en[:, 0, 0]
+    cov_ne[:, 0, 1] = cov_ne[:, 1, 0] = cov_en[:, 0, 1]
+    dn, de = geodesy.ne_offset_m(lat0, lon0, lat, lon, h0)
+    nanif = lambda a: np.where(ok, a, np.nan)  # noqa: E731
+    used = np.zeros(len(readings), bool)
+    used[ridx[used_mask & ok[:, None]]] = True
+    res = EpochFixes(
+        t_s=t_e, lat_deg=nanif(lat), lon_deg=nanif(lon), alt_m=h0, cov_ne_m2=np.where(ok[:, None, None], cov_ne, np.nan),
+        hdop=nanif(hdop), n_ranges=np.where(ok, cnt, 0), status=status, dn_m=nanif(dn), de_m=nanif(de),
+        reading_used=used, reading_rejected=new_flags,
+    )
+    return res, new_flags & ~exclude
+
+
+class _SubGeometry(_Geometry):
+    """The geometry of a subset of epochs."""
+
+    def __init__(self, geo: _Geometry, sub):  # noqa: D107 - no super().__init__: a view
+        self.lat0, self.lon0, self.h0 = geo.lat0[sub], geo.lon0[sub], geo.h0[sub]
+        self.st_ecef = geo.st_ecef
+        self.st_enu = geo.st_enu[sub]
+        self.basis = geo.basis[sub]
