@@ -1,0 +1,168 @@
+"""Tests of the gtonyk stage: files written, their contents, and the error contract."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from navsim.earth import geodetic_to_ecef, ecef_to_geodetic, mat_en
+from pipeline import cli
+from pipeline import tiltdrift as td
+from pipeline.io import provenance, write_parquet
+from tapeformat.units import DEG_PER_HR_RAD_PER_S as DPH, DEG_RAD
+
+TRUE = {"wn": 0.02 * DPH, "tn": -0.002 * DEG_RAD, "we": -0.03 * DPH, "te": 0.004 * DEG_RAD}
+ICD_AXIS_KEYS = {"drift_deg_per_hr", "tilt_deg", "drift_sigma_deg_per_hr", "tilt_sigma_deg"}
+ICD_KEYS = {"north", "east", "error_growth_knots", "error_growth_sigma_knots", "n_samples", "residual_rms_m"}
+LAT0, LON0 = 37.4158, -122.0547
+
+
+def _write_flight(d, nav_s=5400.0, noise_m=60.0, seed=3, state=True, residuals=True, sigma=True):
+    rng = np.random.default_rng(seed)
+    t = np.arange(-240.0, nav_s + 0.5, 1.0)
+    tn = np.clip(t, 0.0, None)
+    dn = td.model_error(tn, TRUE["we"], TRUE["te"], "north") + rng.normal(0, noise_m, t.size)
+    de = td.model_error(tn, TRUE["wn"], TRUE["tn"], "east") + rng.normal(0, noise_m, t.size)
+    if residuals:
+        cols = {"t_s": t, "dn_m": dn, "de_m": de}
+        if sigma:
+            cols |= {"sigma_n_m": np.full(t.size, noise_m), "sigma_e_m": np.full(t.size, noise_m)}
+        write_parquet(d / "residuals.parquet", cols, {k: ("s" if k == "t_s" else "m") for k in cols},
+                      provenance("test", []))
+    if state:
+        vn = td.model_error(tn, TRUE["we"], TRUE["te"], "north", "velocity") + rng.normal(0, 0.003, t.size)
+        ve = td.model_error(tn, TRUE["wn"], TRUE["tn"], "east", "velocity") + rng.normal(0, 0.003, t.size)
+        # a static run's recorded position: the site displaced by the model's position error
+        r0 = geodetic_to_ecef(np.deg2rad(LAT0), np.deg2rad(LON0), 10.0)
+        ned = np.stack([td.model_error(tn, TRUE["we"], TRUE["te"], "north"),
+                        td.model_error(tn, TRUE["wn"], TRUE["tn"], "east"), np.zeros(t.size)], axis=1)
+        lat, lon, alt = ecef_to_geodetic(r0 + ned @ mat_en(np.deg2rad(LAT0), np.deg2rad(LON0)).T)
+        gp = rng.integers(-3, 4, t.size)
+        cols = {"t_s": t, "utc": pd.Timestamp("1979-06-05 17:00:00", tz="UTC") + pd.to_timedelta(t, "s"),
+                "nav": t >= 0, "lat_deg": np.rad2deg(lat), "lon_deg": np.rad2deg(lon), "alt_m": alt,
+                "vn_mps": vn, "ve_mps": ve, "gpmax_counts": np.abs(gp), "gpmin_counts": -np.abs(gp),
+                "apmax_counts": np.full(t.size, 1), "apmin_counts": np.full(t.size, -2)}
+        cols["gpmax_counts"][5] = 9        # an alignment row: must not count
+        cols["gpmin_counts"][300] = -4     # a navigation row
+        write_parquet(d / "state.parquet", cols, {k: "1" for k in cols}, provenance("test", []))
+    return t, dn, de
+
+
+def _run(argv, capsys):
+    rc = cli.main(["gtonyk", *map(str, argv)])
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+def test_outputs_position_mode(tmp_path, capsys):
+    t, dn, de = _write_flight(tmp_path)
+    rc, out, err = _run([tmp_path], capsys)
+    assert rc == 0, err
+    doc = json.loads((tmp_path / "tiltdrift.json").read_text())
+    assert ICD_KEYS <= set(doc)
+    assert set(doc["north"]) == ICD_AXIS_KEYS and set(doc["east"]) == ICD_AXIS_KEYS
+    # the same fit, made by hand on the 60-s samples of the navigation part
+    keep = t >= 0
+    idx = td.sample_times(t[keep], 60.0)
+    ts = t[keep][idx]
+    assert doc["n_samples"] == ts.size == 90 and ts[0] == 60.0
+    ref = td.fit_tilt_drift(ts, dn[keep][idx], de[keep][idx])
+    assert doc["north"]["drift_deg_per_hr"] == pytest.approx(ref.north.drift_deg_per_hr, rel=1e-12)
+    assert doc["east"]["tilt_sigma_deg"] == pytest.approx(ref.east.tilt_sigma_deg, rel=1e-12)
+    assert doc["error_growth_knots"] == pytest.approx(ref.error_growth_knots, rel=1e-12)
+    assert doc["residual_rms_m"] == pytest.approx(60.0, rel=0.15)
+    # and close to the truth
+    for axis, w in (("north", "wn"), ("east", "we")):
+        assert abs(doc[axis]["drift_deg_per_hr"] - TRUE[w] / DPH) < 3 * doc[axis]["drift_sigma_deg_per_hr"]
+    assert "separate" in doc["tilt_note"] and doc["mode"] == "position" and doc["model"] == "classical"
+    assert doc["parity_counts"] == {"gpmax_counts": 3.0, "gpmin_counts": -4.0, "apmax_counts": 1.0, "apmin_counts": -2.0}
+    assert doc["provenance"]["stage"] == "gtonyk" and "residuals" in doc["provenance"]["inputs"]
+    # the table line in the report's columns
+    txt = (tmp_path / "gtonyk.txt").read_text()
+    line = next(ln for ln in txt.splitlines() if ln.startswith("6/05/79"))
+    f = line.split()
+    assert f[:3] == ["6/05/79", "pos", "classical"]
+    assert float(f[3]) == pytest.approx(doc["error_growth_knots"], abs=0.006)
+    assert float(f[4]) == pytest.approx(doc["north"]["drift_deg_per_hr"], abs=6e-5)
+    assert float(f[5]) == pytest.approx(doc["north"]["tilt_deg"], abs=6e-5)
+    assert float(f[6]) == pytest.approx(doc["east"]["drift_deg_per_hr"], abs=6e-5)
+    assert float(f[7]) == pytest.approx(doc["east"]["tilt_deg"], abs=6e-5)
+    assert f[8:] == ["3", "-4", "1", "-2"]
+    assert "1-sigma" in txt and "theta_E - a_N/g" in txt and "Apparent" in txt
+    png = (tmp_path / "plots" / "gtonyk.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000
+    assert "error growth" in out and out.count("\n") == 1
+
+
+def test_weighted_every_and_no_state(tmp_path, capsys):
+    _write_flight(tmp_path, state=False)
+    rc, _, err = _run([tmp_path, "--weighted", "--every", "120"], capsys)
+    assert rc == 0, err
+    doc = json.loads((tmp_path / "tiltdrift.json").read_text())
+    assert doc["weighted"] and doc["every_s"] == 120.0 and doc["n_samples"] == 45
+    assert all(v is None for v in doc["parity_counts"].values())
+    txt = (tmp_path / "gtonyk.txt").read_text()
+    assert "pos classical W" in txt and "---" in txt
+
+
+def test_velocity_both_and_extended(tmp_path, capsys):
+    _write_flight(tmp_path)
+    rc, _, err = _run([tmp_path, "--mode", "both", "--model", "extended"], capsys)
+    assert rc == 0, err
+    doc = json.loads((tmp_path / "tiltdrift.json").read_text())
+    assert doc["mode"] == "position" and doc["model"] == "extended"
+    assert set(doc["classical"]["north"]) == ICD_AXIS_KEYS
+    assert "azimuth_deg" in doc["extended"] and "accel_bias_ug" in doc["extended"]["north"]
+    v = doc["velocity"]
+    assert v["n_samples"] == 90
+    # velocity noise 3 mm/s: the velocity fit pins the drifts to a few 1e-5 deg/hr
+    assert v["north"]["drift_deg_per_hr"] == pytest.approx(TRUE["wn"] / DPH, abs=5 * v["north"]["drift_sigma_deg_per_hr"])
+    assert v["residual_rms_mps"] == pytest.approx(0.003, rel=0.2)
+    assert v["residual_rms_m"] == pytest.approx(60.0, rel=0.15)   # velocity-fitted model vs the residuals
+    txt = (tmp_path / "gtonyk.txt").read_text()
+    for label in ("pos classical", "pos extended", "vel classical", "vel extended"):
+        assert label in txt
+
+
+def test_velocity_and_static_modes(tmp_path, capsys):
+    _write_flight(tmp_path, residuals=False)
+    rc, _, err = _run([tmp_path, "--mode", "velocity"], capsys)
+    assert rc == 0, err
+    doc = json.loads((tmp_path / "tiltdrift.json").read_text())
+    assert doc["mode"] == "velocity" and doc["residual_rms_m"] is None
+    assert doc["east"]["tilt_deg"] == pytest.approx(TRUE["te"] / DEG_RAD, abs=5 * doc["east"]["tilt_sigma_deg"])
+    rc, _, err = _run([tmp_path, "--static"], capsys)
+    assert rc == 0, err
+    doc = json.loads((tmp_path / "tiltdrift.json").read_text())
+    # the position from STATE is the model's error exactly (to the geodesy round trip)
+    assert doc["residual_rms_m"] < 0.01
+    assert doc["north"]["drift_deg_per_hr"] == pytest.approx(TRUE["wn"] / DPH, rel=1e-6)
+    assert doc["east"]["tilt_deg"] == pytest.approx(TRUE["te"] / DEG_RAD, rel=1e-5)
+
+
+@pytest.mark.parametrize("setup,argv,message", [
+    ("short", [], "residuals.parquet: north position error: too few samples: 2 (need at least 3)"),
+    ("none", [], "residuals.parquet: no such file"),
+    ("nosigma", ["--weighted"], "residuals.parquet: missing column 'sigma_n_m'"),
+    ("full", ["--every", "0"], "--every must be a positive number of seconds"),
+    ("full", ["--mode", "sideways"], "invalid choice"),
+    ("full", ["--mode", "velocity", "--weighted"], "--weighted uses DMETOO's sigmas"),
+    ("nostate", ["--mode", "velocity"], "state.parquet: no such file"),
+    ("nostate", ["--model", "extended"], "the extended model needs the latitude"),
+])
+def test_errors_one_line_exit_2(tmp_path, capsys, setup, argv, message):
+    if setup == "short":
+        _write_flight(tmp_path, nav_s=100.0)
+    elif setup == "nosigma":
+        _write_flight(tmp_path, sigma=False)
+    elif setup == "nostate":
+        _write_flight(tmp_path, state=False)
+    elif setup == "full":
+        _write_flight(tmp_path)
+    rc, out, err = _run([tmp_path, *argv], capsys)
+    assert rc == 2
+    assert err.count("\n") == 1 and err.startswith("tetrad gtonyk: ") and message in err, err
+    assert "Traceback" not in err and not (tmp_path / "tiltdrift.json").exists()
