@@ -1,0 +1,216 @@
+"""``tetrad yprgrf DIR``: the navigation history against time (the report's Figures 23-24).
+
+Six panels over navigation time: north velocity and east velocity (ft/s), altitude
+(ft), yaw (true heading), pitch and roll (deg), from ``DIR/state.parquet`` (fltst).
+The alignment is shaded, the fast-data window is shaded in another tone, observer marks
+are drawn as vertical lines labelled with their landmark's short name, and the true
+trajectory of ``DIR/truth.parquet`` (ICD section 9) is overlaid when that file exists.
+A column missing from STATE costs its panel only (the panel says which column).
+Writes ``DIR/plots/yprgrf.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from pipeline.args import StageParser  # noqa: E402
+from pipeline.errors import UserError  # noqa: E402
+from pipeline.flightdir import select_time  # noqa: E402
+from pipeline.io import read_parquet, savefig_atomic  # noqa: E402
+from tapeformat.units import FT_M, FTPS_MPS  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+STAGE = "yprgrf"
+
+#: (panel label, STATE column, truth column, scale to plotted unit, is an angle that wraps)
+PANELS: tuple[tuple[str, str, str, float, bool], ...] = (
+    ("north velocity, ft/s", "vn_mps", "vn_mps", 1.0 / FTPS_MPS, False),
+    ("east velocity, ft/s", "ve_mps", "ve_mps", 1.0 / FTPS_MPS, False),
+    ("altitude, ft", "alt_m", "alt_m", 1.0 / FT_M, False),
+    ("yaw (true heading), deg", "heading_deg", "heading_deg", 1.0, True),
+    ("pitch, deg", "pitch_deg", "pitch_deg", 1.0, False),
+    ("roll, deg", "roll_deg", "roll_deg", 1.0, False),
+)
+
+
+def build_parser() -> StageParser:
+    p = StageParser(STAGE, description="Plot north and east velocity, altitude, yaw, pitch and roll "
+                    "of a flight folder against navigation time (report Figures 23-24); write "
+                    "plots/yprgrf.png.")
+    p.add_argument("dir", metavar="DIR", help="flight folder (state.parquet; truth.parquet if present)")
+    p.add_argument("--start", type=float, default=None, metavar="S", help="first navigation time, s")
+    p.add_argument("--end", type=float, default=None, metavar="S", help="last navigation time, s")
+    p.add_argument("--no-truth", action="store_true", help="do not overlay truth.parquet")
+    p.add_argument("-o", "--output", default=None, metavar="PNG",
+                   help="output image (default DIR/plots/yprgrf.png)")
+    return p
+
+
+def _break_wraps(t: np.ndarray, y: np.ndarray, period: float = 360.0) -> tuple[np.ndarray, np.ndarray]:
+    """Insert NaN where an angle jumps by more than half a period (no vertical lines)."""
+    if y.size < 2:
+        return t, y
+    jump = np.flatnonzero(np.abs(np.diff(y)) > period / 2) + 1
+    if jump.size == 0:
+        return t, y
+    return np.insert(t.astype(float), jump, np.nan), np.insert(y.astype(float), jump, np.nan)
+
+
+def _break_gaps(t: np.ndarray, y: np.ndarray, max_dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Insert NaN across time gaps longer than ``max_dt_s`` (lost records are not bridged)."""
+    if t.size < 2:
+        return t, y
+    gap = np.flatnonzero(np.diff(t) > max_dt_s) + 1
+    if gap.size == 0:
+        return t, y
+    return np.insert(t.astype(float), gap, np.nan), np.insert(y.astype(float), gap, np.nan)
+
+
+def _landmark_short(number: int) -> str:
+    from reference.catalog import landmark
+
+    try:
+        return landmark(int(number)).short
+    except KeyError:
+        return f"#{int(number)}"
+
+
+def plot_yprgrf(
+    state: pd.DataFrame,
+    truth: pd.DataFrame | None = None,
+    fast_window_s: tuple[float, float] | None = None,
+    title: str = "",
+):
+    """The six-panel figure.
+
+    Parameters
+    ----------
+    state : STATE rows (docs/files.md); columns used: ``t_s``, the PANELS columns,
+        ``nav`` (alignment when False, else ``t_s < 0``), ``event``.
+    truth : truth rows (ICD section 9) to overlay, or None.
+    fast_window_s : (first, last) navigation time of the fast data, or None.
+    title : figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Axes in PANELS order; an axis whose column is missing shows a note and no data.
+    """
+    fig, axes = plt.subplots(len(PANELS), 1, figsize=(9.0, 11.5), sharex=True)
+    t = state["t_s"].to_numpy(dtype=float)
+    if "nav" in state.columns:
+        align = ~state["nav"].to_numpy(dtype=bool)
+    else:
+        align = t < 0
+    align_span = (float(t[align].min()), float(t[align].max())) if align.any() else None
+    dt_nominal = np.median(np.diff(t)) if t.size > 2 else 1.0
+    marks = []
+    if "event" in state.columns:
+        ev = state["event"].to_numpy()
+        marks = [(float(t[i]), int(ev[i])) for i in np.flatnonzero(ev != 0)]
+    for ax, (label, col, tcol, scale, wraps) in zip(axes, PANELS):
+        ax.set_ylabel(label, fontsize=8)
+        ax.grid(True, alpha=0.3)
+        if align_span:
+            ax.axvspan(align_span[0], max(align_span[1], 0.0), color="0.85", lw=0, label="alignment")
+        if fast_window_s:
+            ax.axvspan(fast_window_s[0], fast_window_s[1], color="tab:olive", alpha=0.15, lw=0, label="fast data")
+        for tm, _ in marks:
+            ax.axvline(tm, color="tab:red", lw=0.7, ls="--")
+        if col not in state.columns:
+            ax.text(0.5, 0.5, f"no data: column {col!r} missing from state.parquet", ha="center",
+                    va="center", transform=ax.transAxes, fontsize=8, color="tab:red")
+            continue
+        y = state[col].to_numpy(dtype=float) * scale
+        tt, yy = _break_gaps(t, y, 2.5 * max(dt_nominal, 1.0))
+        if wraps:
+            tt, yy = _break_wraps(tt, yy)
+        ax.plot(tt, yy, color="tab:blue", lw=0.9, label="navigator")
+        if truth is not None and tcol in truth.columns:
+            tv = truth["t_s"].to_numpy(dtype=float)
+            yt = truth[tcol].to_numpy(dtype=float) * scale
+            if wraps:
+                tv, yt = _break_wraps(tv, yt)
+            ax.plot(tv, yt, color="k", lw=0.6, ls=":", label="truth")
+    top = axes[0]
+    if marks:
+        for tm, n in marks:
+            top.annotate(_landmark_short(n), (tm, 1.0), xycoords=("data", "axes fraction"), fontsize=6,
+                         rotation=90, va="bottom", ha="center", color="tab:red")
+    handles, labels = [], []
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    axes[-1].set_xlabel("navigation time, s")
+    if title:
+        fig.suptitle(title, fontsize=10, x=0.02, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.975))
+    if handles:
+        fig.legend(handles, labels, loc="upper right", fontsize=7, ncol=len(labels), frameon=False)
+    return fig
+
+
+def _title(folder: Path) -> str:
+    path = folder / "header.json"
+    if not path.exists():
+        return folder.name
+    try:
+        h = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return folder.name
+    parts = [str(h.get("flight", "")).strip(), str(h.get("aircraft", "")).strip(), str(h.get("date", ""))]
+    run = h.get("run")
+    text = " ".join(p for p in parts if p)
+    return f"{text} run {run}" if run is not None else (text or folder.name)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    folder = Path(args.dir)
+    if not folder.is_dir():
+        raise UserError(f"{folder}: no such flight folder (run 'tetrad fltst TAPE -o {folder}' first)")
+    state = read_parquet(folder / "state.parquet", required=("t_s",))
+    state = select_time(state, args.start, args.end, what="state")
+    truth = None
+    if not args.no_truth and (folder / "truth.parquet").exists():
+        truth = read_parquet(folder / "truth.parquet", required=("t_s",))
+        t = truth["t_s"].to_numpy()
+        keep = np.ones(len(t), bool)
+        if args.start is not None:
+            keep &= t >= args.start
+        if args.end is not None:
+            keep &= t <= args.end
+        truth = truth.loc[keep]
+    fast_window = None
+    fast = folder / "fast.parquet"
+    if fast.exists():
+        ft = read_parquet(fast, required=("t_s",), columns=["t_s"])["t_s"].to_numpy()
+        if ft.size:
+            lo, hi = float(ft.min()), float(ft.max())
+            if args.start is not None:
+                lo = max(lo, args.start)
+            if args.end is not None:
+                hi = min(hi, args.end)
+            fast_window = (lo, hi) if hi > lo else None
+    fig = plot_yprgrf(state, truth, fast_window, title=_title(folder))
+    out = Path(args.output) if args.output else folder / "plots" / "yprgrf.png"
+    savefig_atomic(fig, out, dpi=110)
+    plt.close(fig)
+    missing = [col for _, col, _, _, _ in PANELS if col not in state.columns]
+    if missing:
+        log.warning("%s: no column %s; those panels are empty", folder / "state.parquet", ", ".join(missing))
+    print(f"wrote {out}")
+    return 0
