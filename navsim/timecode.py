@@ -90,6 +90,18 @@ def _unbcd4(word: np.ndarray) -> np.ndarray:
     return ((w >> 12) & 15) * 1000 + ((w >> 8) & 15) * 100 + ((w >> 4) & 15) * 10 + (w & 15)
 
 
+def time_code_digits(t_s, utc_nav0: float) -> tuple[np.ndarray, np.ndarray]:
+    """The time code as decimal integers HHMM and SSCC (what the BCD words encode).
+
+    ``tapeformat``'s ``bcd`` fields take these integers (e.g. ``1742`` for 17:42).
+    """
+    cs = time_of_day_cs(t_s, utc_nav0)
+    s = cs // 100
+    hhmm = (s // 3600) * 100 + (s // 60) % 60
+    sscc = (s % 60) * 100 + cs % 100
+    return hhmm, sscc
+
+
 def time_code_words(t_s, utc_nav0: float) -> tuple[np.ndarray, np.ndarray]:
     """The TC1 (BCD HHMM) and TC2 (BCD SSCC) words at navigation times ``t_s``.
 
@@ -97,10 +109,7 @@ def time_code_words(t_s, utc_nav0: float) -> tuple[np.ndarray, np.ndarray]:
     -------
     tc1, tc2 : uint16 arrays of the shape of ``t_s``.
     """
-    cs = time_of_day_cs(t_s, utc_nav0)
-    s = cs // 100
-    hhmm = (s // 3600) * 100 + (s // 60) % 60
-    sscc = (s % 60) * 100 + cs % 100
+    hhmm, sscc = time_code_digits(t_s, utc_nav0)
     return _bcd4(hhmm), _bcd4(sscc)
 
 
