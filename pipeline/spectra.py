@@ -142,7 +142,8 @@ def find_spectral_peaks(
     psd: Psd,
     n_peaks: int = 6,
     fmin_hz: float | None = None,
-    min_prominence_decades: float = 0.5,
+    min_snr_db: float = 10.0,
+    floor_width_hz: float = 2.0,
     rotor: Rotor | None = None,
 ) -> pd.DataFrame:
     """The dominant peaks of a PSD, largest power first.
@@ -153,24 +154,31 @@ def find_spectral_peaks(
     n_peaks : at most this many peaks.
     fmin_hz : ignore peaks below this frequency (default two bins, i.e. the detrend's
         residue at DC).
-    min_prominence_decades : a local maximum counts as a peak only when it stands this
-        many decades (0.5 = 5 dB) above the higher of its two bases.
+    min_snr_db : a local maximum counts as a peak only when it stands this far above
+        the local noise floor, the running median of the PSD over ``floor_width_hz``
+        (a Welch estimate of few segments fluctuates by several dB, so 10 dB).
     rotor : label peaks with rotor harmonics (see :func:`label_harmonics`).
 
     Returns
     -------
     DataFrame with columns ``freq_hz`` (interpolated), ``power`` (PSD at the peak bin),
-    ``prominence_db``, ``harmonic`` (n/rev, 0 when none) and ``label`` (e.g. ``"2/rev"``).
+    ``snr_db`` (above the local floor), ``harmonic`` (n/rev, 0 when none) and ``label``
+    (e.g. ``"2/rev"``).
     """
+    from scipy.ndimage import median_filter
+
     f, p = psd.freq_hz, psd.psd
     if fmin_hz is None:
         fmin_hz = 2 * psd.resolution_hz
     logp = np.log10(np.maximum(p, np.finfo(float).tiny))
-    idx, props = signal.find_peaks(logp, prominence=min_prominence_decades)
-    keep = f[idx] >= fmin_hz
-    idx, prom = idx[keep], props["prominences"][keep]
+    width = max(5, int(round(floor_width_hz / psd.resolution_hz)) | 1)
+    floor = median_filter(logp, size=width, mode="nearest")
+    idx, _ = signal.find_peaks(logp)
+    snr_db = 10 * (logp[idx] - floor[idx])
+    keep = (f[idx] >= fmin_hz) & (snr_db >= min_snr_db)
+    idx, snr_db = idx[keep], snr_db[keep]
     order = np.argsort(p[idx])[::-1][:n_peaks]
-    idx, prom = idx[order], prom[order]
+    idx, snr_db = idx[order], snr_db[order]
     # parabolic interpolation of log power over the three bins around each maximum
     fi = f[idx].astype(float)
     inner = (idx > 0) & (idx < len(f) - 1)
@@ -179,7 +187,7 @@ def find_spectral_peaks(
     den = y0 - 2 * y1 + y2
     delta = np.where(den != 0, 0.5 * (y0 - y2) / np.where(den != 0, den, 1.0), 0.0)
     fi[inner] = f[i] + np.clip(delta, -0.5, 0.5) * psd.resolution_hz
-    peaks = pd.DataFrame({"freq_hz": fi, "power": p[idx], "prominence_db": 10 * prom})
+    peaks = pd.DataFrame({"freq_hz": fi, "power": p[idx], "snr_db": snr_db})
     harmonic, label = label_harmonics(peaks["freq_hz"].to_numpy(), peaks["power"].to_numpy(), rotor, psd.resolution_hz)
     peaks["harmonic"] = harmonic
     peaks["label"] = label

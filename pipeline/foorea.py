@@ -1,0 +1,242 @@
+"""FOOREA: power spectrum (report Figure 30) and Allan deviation of FAST channels.
+
+``tetrad foorea DIR [--channel NAME] [--start S --end S] [--resolution HZ] [--allan]``
+
+Spectrum: the segment's time history and its Welch power spectral density (window and
+resolution stated on the plot), log scale, with the dominant peaks found and labelled
+with frequency, power and, when the header's aircraft is a helicopter, the rotor
+harmonic each matches (:mod:`pipeline.spectra`). Writes ``plots/foorea-<channel>.png``
+and ``foorea.csv`` (the peaks).
+
+Channels: ``gyro1`` ... ``gyro4`` (deg/s, from the raw sums and the header's count
+weight and calibration), ``accel1`` ... ``accel4`` (ft/s²), the aliases
+``roll-gyro``/``pitch-gyro``/``yaw-gyro``/``skew-gyro`` for gyros 1-4, or any numeric
+fast.parquet column by name (``q_deg_s``, ``gpar_counts``, ...). Default: the pitch
+gyro (gyro 2, along the Tetrad y axis).
+
+``--allan``: overlapping Allan deviation of each gyro over the (static) segment, with
+angle random walk, bias instability and quantization read off and their slope lines
+drawn; ``plots/foorea-allan.png`` and ``foorea-allan.csv``.
+"""
+
+from __future__ import annotations
+
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from navsim.calibration import Calibration
+from pipeline import spectra
+from pipeline.args import StageParser
+from pipeline.errors import UserError
+from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
+from pipeline.io import atomic_write_text, savefig_atomic
+from pipeline.mygraf import SENSOR_AXES, sensor_increments
+from tapeformat.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD
+
+STAGE = "foorea"
+
+ALIASES = {"roll-gyro": "gyro1", "pitch-gyro": "gyro2", "yaw-gyro": "gyro3", "skew-gyro": "gyro4"}
+DEFAULT_CHANNEL = "gyro2"
+DEFAULT_RESOLUTION_HZ = 0.05
+_GYRO_ROLE = ("roll", "pitch", "yaw", "skew")
+
+
+def channel_series(fast: pd.DataFrame, cal: Calibration, name: str, what: str = "fast.parquet") -> tuple[np.ndarray, np.ndarray, str, str]:
+    """One channel of a FAST segment as an evenly spaced series.
+
+    Returns
+    -------
+    t_s, values, unit, label : the frame times (the first frame has no increment and is
+        dropped for sensor channels), the values (NaN across lost records), the unit
+        and a readable label.
+
+    Raises
+    ------
+    UserError : unknown channel, or its raw sums are not in the file.
+    """
+    key = ALIASES.get(name, name)
+    if key[:-1] in ("gyro", "accel") and key[-1:] in "1234" and len(key) in (5, 6):
+        i = int(key[-1]) - 1
+        cols = GSUM_COLUMNS if key.startswith("gyro") else ASUM_COLUMNS
+        if cols[i] not in fast.columns:
+            raise UserError(f"{what}: channel {name!r} needs column {cols[i]!r}, which the fast schedule did not record")
+        inc = sensor_increments(fast, what)
+        ok = inc.valid
+        dt = np.where(ok, inc.dt_s, np.nan)
+        if key.startswith("gyro"):
+            ang_rad = inc.gyro_counts[:, i] * cal.gweight_arcsec * ARCSEC_RAD * (1 + cal.gsf[i])
+            rate = ang_rad / dt - cal.gbias_deg_per_hr[i] * DEG_PER_HR_RAD_PER_S
+            values, unit = rate / DEG_RAD, "deg/s"
+            label = f"gyro {i + 1} ({_GYRO_ROLE[i]}, {SENSOR_AXES[i]} axis)"
+        else:
+            values = inc.accel_counts[:, i] * cal.aweight_ftps * (1 + cal.asf[i]) / dt - cal.abias_ftps2[i]
+            unit, label = "ft/s²", f"accelerometer {i + 1} ({SENSOR_AXES[i]} axis)"
+        return inc.t_s[1:], values[1:], unit, label
+    if key not in fast.columns or key in ("t_s", "block"):
+        known = ["gyro1..gyro4", "accel1..accel4", *ALIASES] + [c for c in fast.columns if c not in ("t_s", "block") and not c.startswith(("gsum", "asum"))]
+        raise UserError(f"{what}: unknown channel {name!r}; choose one of {', '.join(known)}")
+    col = key
+    unit = col.rsplit("_", 1)[-1].replace("deg_s", "deg/s") if "_" in col else "1"
+    unit = {"s": "deg/s", "g": "g", "deg": "deg", "mps": "m/s", "counts": "count"}.get(unit, unit)
+    return fast["t_s"].to_numpy(float), fast[col].to_numpy(float), unit, col
+
+
+def fast_rate_hz(t_s: np.ndarray) -> float:
+    """The sampling rate of a FAST series: 1 / the median frame spacing."""
+    if len(t_s) < 2:
+        raise UserError(f"segment holds {len(t_s)} frame(s); a spectrum needs many")
+    return 1.0 / float(np.median(np.diff(t_s)))
+
+
+# --------------------------------------------------------------------------- plots
+
+
+def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str, label: str, flight: Flight | None = None):
+    """Figure 30: time history (top) and PSD on a log scale with labelled peaks (bottom)."""
+    fig, (ax_t, ax_f) = plt.subplots(2, 1, figsize=(10, 8), constrained_layout=True)
+    ax_t.plot(t_s, values, lw=0.4)
+    ax_t.set_xlabel("navigation time, s")
+    ax_t.set_ylabel(f"{label},\n{unit}")
+    ax_t.grid(True, lw=0.3)
+    title = f"{label}: {t_s[0]:.1f} s to {t_s[-1]:.1f} s"
+    ax_t.set_title(f"{flight.name}: {title}" if flight is not None else title)
+    ax_f.semilogy(psd.freq_hz, psd.psd, lw=0.7)
+    for k, row in peaks.iterrows():
+        text = f"{row.freq_hz:.2f} Hz" + (f" {row.label}" if row.label else "") + f"\n{row.power:.3g}"
+        ax_f.plot(row.freq_hz, row.power, "v", color="r", ms=5)
+        ax_f.annotate(text, (row.freq_hz, row.power), textcoords="offset points", xytext=(4, 6), fontsize=7)
+    ax_f.set_xlabel("frequency, Hz")
+    ax_f.set_ylabel(f"power spectral density,\n({unit})²/Hz")
+    ax_f.set_xlim(0, psd.fs_hz / 2)
+    ax_f.grid(True, which="both", lw=0.3)
+    ax_f.set_title(psd.describe(), fontsize=8)
+    return fig
+
+
+def plot_allan(results: list[dict], flight: Flight | None = None):
+    """Allan deviation of each gyro, deg/hr against averaging time, with the read-off
+    slope lines (quantization −1, angle random walk −1/2, bias instability 0)."""
+    fig, axes = plt.subplots(2, 2, figsize=(10, 8), constrained_layout=True, sharex=True, sharey=True)
+    for ax, res in zip(axes.flat, results):
+        tau, adev = res["tau_s"], res["adev_deg_s"] * 3600
+        ax.loglog(tau, adev, "o-", ms=3, lw=1, label="overlapping Allan deviation")
+        ro = res["readoff"]
+        for (name, line), style in zip(ro.terms(tau).items(), (":", "--", "-.")):
+            ax.loglog(tau, line * 3600, style, lw=0.9, label=name)
+        ax.set_title(
+            f"{res['label']}: ARW {res['arw_deg_per_sqrt_hr']:.4f} deg/√hr, "
+            f"BI {'≤ ' if ro.b_is_bound else ''}{res['bias_instability_deg_per_hr']:.4f} deg/hr, "
+            f"Q {res['quantization_arcsec']:.3f} arcsec",
+            fontsize=8,
+        )
+        ax.grid(True, which="both", lw=0.3)
+        ax.set_xlabel("averaging time τ, s")
+        ax.set_ylabel("Allan deviation, deg/hr")
+        ax.set_ylim(max(adev.min() / 5, 1e-5), adev.max() * 3)
+    axes.flat[0].legend(fontsize=7, loc="lower left")
+    if flight is not None:
+        fig.suptitle(f"{flight.name}: gyro Allan deviation")
+    return fig
+
+
+# --------------------------------------------------------------------------- compute
+
+
+def allan_of_gyros(fast: pd.DataFrame, cal: Calibration, what: str = "fast.parquet") -> list[dict]:
+    """Allan deviation and read-off of each gyro over a FAST segment without gaps."""
+    inc = sensor_increments(fast, what)
+    if not inc.valid[1:].all():
+        raise UserError(f"{what}: the segment holds {int((~inc.valid[1:]).sum())} lost-record gap(s); choose a static segment without gaps")
+    fs = 1.0 / inc.spacing_s
+    record_s = inc.spacing_s * (len(inc.t_s) - 1)
+    out = []
+    for i in range(4):
+        counts = fast[GSUM_COLUMNS[i]].to_numpy(np.int64)
+        weight_deg = cal.gweight_arcsec * (1 + cal.gsf[i]) / 3600.0
+        angle_deg = (counts - counts[0]) * weight_deg
+        tau, adev = spectra.allan_deviation(angle_deg, fs)
+        ro = spectra.allan_readoff(tau, adev, record_s, quantum=weight_deg)
+        out.append(
+            {
+                "gyro": i + 1,
+                "label": f"gyro {i + 1} ({SENSOR_AXES[i]})",
+                "tau_s": tau,
+                "adev_deg_s": adev,
+                "readoff": ro,
+                "arw_deg_per_sqrt_hr": ro.n * 60.0,
+                "bias_instability_deg_per_hr": ro.b * 3600.0,
+                "bias_instability_tau_s": ro.tau_b_s,
+                "bias_instability_is_bound": ro.b_is_bound,
+                "quantization_arcsec": ro.q * 3600.0,
+                "record_s": record_s,
+            }
+        )
+    return out
+
+
+def spectrum_of(fast: pd.DataFrame, cal: Calibration, channel: str, aircraft: str, resolution_hz: float, n_peaks: int, fmin_hz: float | None, what: str = "fast.parquet"):
+    """The channel's series, PSD and labelled peaks: ``(t_s, values, unit, label, psd, peaks)``."""
+    t, x, unit, label = channel_series(fast, cal, channel, what)
+    fs = fast_rate_hz(t)
+    psd = spectra.welch_psd(x, fs, resolution_hz, what=f"{what}: segment of channel {channel!r}")
+    peaks = spectra.find_spectral_peaks(psd, n_peaks=n_peaks, fmin_hz=fmin_hz, rotor=spectra.rotor_for(aircraft))
+    return t, x, unit, label, psd, peaks
+
+
+# --------------------------------------------------------------------------- command
+
+
+def build_parser() -> StageParser:
+    p = StageParser(STAGE, description="Power spectrum (and Allan deviation) of a FAST channel.")
+    p.add_argument("dir", help="flight folder (fast.parquet, header.json)")
+    p.add_argument("--channel", default=DEFAULT_CHANNEL, help="gyro1-4, accel1-4, roll/pitch/yaw/skew-gyro, or a fast column (default %(default)s: the pitch gyro)")
+    p.add_argument("--start", type=float, default=None, help="segment start, s of navigation")
+    p.add_argument("--end", type=float, default=None, help="segment end, s of navigation")
+    p.add_argument("--resolution", type=float, default=DEFAULT_RESOLUTION_HZ, help="frequency resolution, Hz (Welch segment = 1/resolution s; default %(default)s)")
+    p.add_argument("--peaks", type=int, default=6, help="number of peaks to find and label (default %(default)s)")
+    p.add_argument("--fmin", type=float, default=None, help="ignore peaks below this frequency, Hz (default two resolution bins)")
+    p.add_argument("--allan", action="store_true", help="also the Allan deviation of each gyro over the segment (a static segment)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.peaks < 1:
+        raise UserError(f"--peaks must be at least 1 (got {args.peaks})")
+    flight = load_flight(args.dir, need=("fast", "header"), want=())
+    fast = select_time(flight.fast, args.start, args.end, what="fast")
+    what = str(flight.files["fast"])
+    t, x, unit, label, psd, peaks = spectrum_of(fast, flight.calibration, args.channel, flight.aircraft, args.resolution, args.peaks, args.fmin, what)
+    fig = plot_spectrum(t, x, psd, peaks, unit, label, flight)
+    safe = args.channel.replace("/", "_")
+    savefig_atomic(fig, flight.path / "plots" / f"foorea-{safe}.png", dpi=110)
+    plt.close(fig)
+    table = peaks.assign(channel=args.channel, rank=np.arange(1, len(peaks) + 1), power_unit=f"({unit})^2/Hz", resolution_hz=psd.resolution_hz)
+    table = table[["channel", "rank", "freq_hz", "power", "power_unit", "snr_db", "harmonic", "label", "resolution_hz"]]
+    atomic_write_text(flight.path / "foorea.csv", table.to_csv(index=False, float_format="%.6g"))
+    print(f"{label}: {psd.describe()}")
+    for _, row in table.iterrows():
+        print(f"  peak {row['rank']}: {row.freq_hz:8.3f} Hz  {row.power:.4g} {row.power_unit}  {row.label}")
+    if args.allan:
+        res = spectrum_allan(flight, fast, what)
+        for r in res:
+            b = ("<= " if r["bias_instability_is_bound"] else "") + f"{r['bias_instability_deg_per_hr']:.4f}"
+            print(f"  {r['label']}: ARW {r['arw_deg_per_sqrt_hr']:.5f} deg/sqrt(hr), bias instability {b} deg/hr, quantization {r['quantization_arcsec']:.3f} arcsec")
+    return 0
+
+
+def spectrum_allan(flight: Flight, fast: pd.DataFrame, what: str) -> list[dict]:
+    """Allan deviation of the four gyros: writes ``plots/foorea-allan.png`` and ``foorea-allan.csv``."""
+    res = allan_of_gyros(fast, flight.calibration, what)
+    fig = plot_allan(res, flight)
+    savefig_atomic(fig, flight.path / "plots" / "foorea-allan.png", dpi=110)
+    plt.close(fig)
+    keys = ["gyro", "arw_deg_per_sqrt_hr", "bias_instability_deg_per_hr", "bias_instability_tau_s", "bias_instability_is_bound", "quantization_arcsec", "record_s"]
+    atomic_write_text(flight.path / "foorea-allan.csv", pd.DataFrame([{k: r[k] for k in keys} for r in res]).to_csv(index=False, float_format="%.6g"))
+    return res

@@ -1,0 +1,176 @@
+"""tetrad mygraf: increments, parity residuals and window sums, threshold crossing, plots.
+
+Runs on synthetic flight folders (tests/_synthflight.py, a test fixture).
+"""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from _synthflight import SynthSpec, make_flight
+from navsim.calibration import NOMINAL_AXES, Calibration
+from pipeline import mygraf
+from pipeline.errors import UserError
+from pipeline.io import read_provenance, read_units
+from tapeformat.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, GYRO_COUNT_ARCSEC, NAV_FRAME_S, SQRT3
+
+QUANT_BOUND = 1 + SQRT3   # |sum over sensors of parity coefficient x (difference of two errors in [0, 1))|
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    return make_flight(tmp_path_factory.mktemp("mygraf") / "flight", SynthSpec(duration_s=30.0))
+
+
+def test_nominal_parity_is_the_documented_formula():
+    rng = np.random.default_rng(0)
+    g = rng.integers(-50, 50, (20, 4)).astype(float)
+    a = rng.integers(-50, 50, (20, 4)).astype(float)
+    gp, ap = mygraf.parity_residuals(g, a, np.full(20, NAV_FRAME_S), Calibration())
+    np.testing.assert_allclose(gp, g[:, 3] - g[:, :3].sum(axis=1) / SQRT3, atol=1e-12)
+    np.testing.assert_allclose(ap, a[:, 3] - a[:, :3].sum(axis=1) / SQRT3, atol=1e-12)
+
+
+def test_increments_consistent_with_the_estimated_axes_and_bias_give_zero_parity():
+    # misaligned estimated axes, biases and scale factors: counts generated exactly as
+    # the calibration believes the sensors behave must have no parity residual
+    rng = np.random.default_rng(1)
+    axes = NOMINAL_AXES + rng.normal(0, 1e-3, (4, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    cal = Calibration(gbias_deg_per_hr=[0.5, -0.3, 0.2, 1.0], gsf=[1e-4, -2e-4, 3e-5, 5e-5], gaxes=axes,
+                      abias_ftps2=[0.01, 0.02, -0.01, 0.03], asf=[1e-4, 0, 0, -1e-4], aaxes=axes)
+    n, dt = 50, NAV_FRAME_S
+    dth = rng.normal(0, 1e-3, (n, 3))                       # rad per frame
+    dv = rng.normal(0, 0.05, (n, 3))                        # ft/s per frame
+    g_w = cal.gweight_arcsec * ARCSEC_RAD
+    g = (dth @ axes.T + cal.gbias_deg_per_hr * DEG_PER_HR_RAD_PER_S * dt) / g_w / (1 + cal.gsf)
+    a = (dv @ axes.T + cal.abias_ftps2 * dt) / cal.aweight_ftps / (1 + cal.asf)
+    gp, ap = mygraf.parity_residuals(g, a, np.full(n, dt), cal)
+    assert np.max(np.abs(gp)) < 1e-9 and np.max(np.abs(ap)) < 1e-9
+    # and a 1-count error on sensor 4 is a 1-count residual, on sensor 1 -1/sqrt(3)
+    g2 = g.copy()
+    g2[:, 3] += 1.0
+    g2[:, 0] += 1.0
+    gp2, _ = mygraf.parity_residuals(g2, a, np.full(n, dt), cal)
+    # (coefficients of the misaligned axes differ from 1 and -1/sqrt(3) by ~1e-3)
+    np.testing.assert_allclose(gp2, 1.0 - 1 / SQRT3, atol=5e-3)
+    assert np.ptp(gp2) < 1e-9
+
+
+def test_window_sum_matches_a_direct_sum():
+    r = np.random.default_rng(2).normal(size=200)
+    r[57] = np.nan
+    s = mygraf.window_sum(r, 10)
+    for k in (9, 56, 60, 66, 67, 199):
+        window = r[k - 9 : k + 1]
+        if np.isnan(window).any():
+            assert np.isnan(s[k])
+        else:
+            assert s[k] == pytest.approx(window.sum(), abs=1e-12)
+    assert np.isnan(s[:9]).all()
+
+
+def test_quantized_fault_free_residual_stays_within_the_quantization_bound(flight):
+    assert mygraf.main([str(flight)]) == 0
+    par = pd.read_parquet(flight / "parity.parquet")
+    gp = par["gpar_counts"].to_numpy()[1:]
+    assert np.isnan(par["gpar_counts"].iloc[0])            # the first frame has no increment
+    assert np.max(np.abs(gp)) < QUANT_BOUND
+    # window sums of a fault-free run telescope: bounded by the same bound
+    assert np.nanmax(np.abs(par["gpar_sum_counts"])) < QUANT_BOUND
+    assert not par["gyro_alarm"].any() and not par["accel_alarm"].any()
+    units = read_units(flight / "parity.parquet")
+    assert units["t_s"] == "s" and units["gpar_sum_counts"] == "count"
+    prov = read_provenance(flight / "parity.parquet")
+    assert prov["stage"] == "mygraf" and prov["parameters"]["threshold_counts"] == 8.0
+    assert set(prov["inputs"]) == {"fast", "header", "state"}
+
+
+@pytest.mark.parametrize(
+    "step_counts, threshold, window, exact",
+    [(10.0, 95.0, 20, True), (3.0, 8.0, 10, False), (1.0, 8.0, 10, False)],
+)
+def test_bias_step_on_the_skew_gyro_crosses_at_the_predicted_frame(tmp_path, step_counts, threshold, window, exact):
+    onset_s = 10.0
+    step_deg_per_hr = step_counts * GYRO_COUNT_ARCSEC / NAV_FRAME_S   # 1 arcsec/s = 1 deg/hr
+    spec = SynthSpec(duration_s=20.0, arw_deg_per_sqrt_hr=0.0, step_gyro=4, step_deg_per_hr=step_deg_per_hr, step_onset_s=onset_s)
+    folder = make_flight(tmp_path / "f", spec)
+    assert mygraf.main([str(folder), "--threshold", str(threshold), "--window", str(window)]) == 0
+    par = pd.read_parquet(folder / "parity.parquet")
+    onset_frame = round((onset_s + 100.0) / NAV_FRAME_S)     # fixture navigation starts 100 s earlier
+    k0 = math.floor(threshold / step_counts) + 1              # frames of step whose sum first exceeds it
+    assert k0 <= window
+    predicted = onset_frame + k0
+    hit = mygraf.first_crossing(par["gpar_sum_counts"].to_numpy(), threshold)
+    crossed = int(par["frame"].iloc[hit])
+    # quantization moves the sum by less than QUANT_BOUND counts: the band of frames
+    lo = onset_frame + math.floor((threshold - QUANT_BOUND) / step_counts) + 1
+    hi = onset_frame + math.floor((threshold + QUANT_BOUND) / step_counts) + 1
+    assert lo <= crossed <= hi
+    if exact:
+        assert lo == hi == predicted and crossed == predicted
+    # the mean residual after onset shifts by the step (sensor 4 enters with coefficient 1)
+    after = par["gpar_counts"][par["frame"] > onset_frame + 1]
+    assert after.mean() == pytest.approx(step_counts, abs=0.05)
+
+
+def test_lost_record_leaves_a_gap_not_a_spike(tmp_path):
+    folder = make_flight(tmp_path / "g", SynthSpec(duration_s=10.0))
+    from pipeline.io import provenance, read_parquet, write_parquet, read_units as ru
+
+    fast = read_parquet(folder / "fast.parquet")
+    fast = fast[(fast["t_s"] < 104.0) | (fast["t_s"] > 105.0)]        # one slow block lost
+    write_parquet(folder / "fast.parquet", fast, ru(folder / "fast.parquet"), provenance("fltst", []))
+    assert mygraf.main([str(folder)]) == 0
+    par = pd.read_parquet(folder / "parity.parquet")
+    after = np.flatnonzero(par["t_s"] > 105.0)[0]
+    assert np.isnan(par["gpar_counts"].iloc[after])
+    assert np.nanmax(np.abs(par["gpar_counts"])) < QUANT_BOUND
+    assert read_provenance(folder / "parity.parquet")["quality"]["frames_across_gaps"] == 1
+
+
+def test_plots_have_their_panels_labels_and_units(flight):
+    from pipeline.flightdir import load_flight
+
+    f = load_flight(flight, want=("state",))
+    inc = mygraf.sensor_increments(f.fast)
+    for kind, unit in (("gyro", "deg/s"), ("accel", "ft/s²")):
+        fig = mygraf.plot_sensors(inc, f.calibration, kind, f)
+        axes = [ax for ax in fig.axes if ax.get_ylabel().endswith("counts/frame")]
+        assert len(axes) == 4
+        for i, ax in enumerate(axes):
+            assert ax.get_ylabel().startswith(("gyro" if kind == "gyro" else "accelerometer") + f" {i + 1} (")
+            assert [c.get_ylabel() for c in ax.child_axes] == [unit]
+            assert len(ax.lines) == 1 and len(ax.lines[0].get_xdata()) == len(inc.t_s)
+        assert axes[-1].get_xlabel() == "navigation time, s"
+    par = mygraf.compute_parity(inc, f.calibration, 10, 8.0, f.fast)
+    fig = mygraf.plot_parity(par, 8.0, 10, f.state, f)
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert labels == [
+        "gyro parity\nresidual, counts",
+        "gyro parity\nsum, counts",
+        "accelerometer parity\nresidual, counts",
+        "accelerometer parity\nsum, counts",
+        "slow-block parity\nsum extrema, counts",
+    ]
+    sum_ax = fig.axes[1]
+    assert sorted(line.get_ydata()[0] for line in sum_ax.lines[1:]) == [-8.0, 8.0]   # threshold lines
+    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["computed", "recorded GPAR"]
+    assert [t.get_text() for t in fig.axes[4].get_legend().get_texts()][:4] == ["GPMAX", "GPMIN", "APMAX", "APMIN"]
+    for name in ("mygraf-gyro.png", "mygraf-accel.png", "mygraf-parity.png"):
+        assert (flight / "plots" / name).stat().st_size > 10_000
+
+
+def test_errors_are_one_line(tmp_path, flight):
+    with pytest.raises(UserError, match=r"no such flight folder"):
+        mygraf.main([str(tmp_path / "nowhere")])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(UserError, match=r"empty/fast.parquet: no such file"):
+        mygraf.main([str(empty)])
+    with pytest.raises(UserError, match=r"--window must be at least 1 frame"):
+        mygraf.main([str(flight), "--window", "0"])
+    with pytest.raises(UserError, match=r"no fast data between 500.0 s and 600.0 s \(the data span 100.025 s to 130.000 s\)"):
+        mygraf.main([str(flight), "--start", "500", "--end", "600"])
