@@ -52,9 +52,11 @@ def build_parser() -> StageParser:
                         "Earth-rate coupling (compared with the classical fit in the outputs)")
     p.add_argument("--weighted", action="store_true",
                    help="weighted least squares with DMETOO's sigma_n_m/sigma_e_m (position mode)")
-    p.add_argument("--static", action="store_true",
-                   help="laboratory run at rest: position errors from STATE relative to the "
-                        "position at the start of navigation instead of residuals.parquet")
+    p.add_argument("--reference", choices=("dme", "truth", "static"), default="dme",
+                   help="position reference of position mode: dme = DMETOO's residuals.parquet "
+                        "(default); truth = STATE minus truth.parquet (simulated runs: the true "
+                        "error); static = STATE minus the position at the start of navigation "
+                        "(laboratory runs at rest)")
     return p
 
 
@@ -79,7 +81,25 @@ def _load_state(path: Path, required=()):
 
 def _position_data(dirp: Path, args, state):
     """(t_s, dn_m, de_m, sigma_n_m, sigma_e_m, source path) of the position errors."""
-    if args.static:
+    if args.reference == "truth":
+        path = dirp / "truth.parquet"
+        spath = dirp / "state.parquet"
+        st = _load_state(spath, ("lat_deg", "lon_deg"))
+        tr = read_parquet(path, required=("t_s", "lat_deg", "lon_deg", "alt_m"))
+        nav = _nav_rows(st)
+        tt = tr["t_s"].to_numpy(float)
+        t = nav["t_s"].to_numpy(float)
+        inside = (t >= tt.min()) & (t <= tt.max())
+        if not np.any(inside):
+            raise UserError(f"{path}: does not cover the navigation times of {spath}")
+        nav, t = nav[inside], t[inside]
+        lat_t = np.deg2rad(np.interp(t, tt, tr["lat_deg"].to_numpy(float)))
+        lon_t = np.deg2rad(np.interp(t, tt, np.rad2deg(np.unwrap(np.deg2rad(tr["lon_deg"].to_numpy(float))))))
+        alt_t = np.interp(t, tt, tr["alt_m"].to_numpy(float))
+        ned = ned_displacement_m(lat_t, lon_t, alt_t, np.deg2rad(nav["lat_deg"].to_numpy(float)),
+                                 np.deg2rad(nav["lon_deg"].to_numpy(float)), alt_t)
+        return t, ned[:, 0], ned[:, 1], None, None, path
+    if args.reference == "static":
         path = dirp / "state.parquet"
         st = _load_state(path, ("lat_deg", "lon_deg", "alt_m"))
         nav = _nav_rows(st)
@@ -279,7 +299,7 @@ def run(args, argv) -> dict:
         raise UserError(f"{dirp}: not a directory")
     if not (args.every > 0 and np.isfinite(args.every)):
         raise UserError(f"--every must be a positive number of seconds, not {args.every}")
-    if args.weighted and (args.static or args.mode == "velocity"):
+    if args.weighted and (args.reference != "dme" or args.mode == "velocity"):
         raise UserError("--weighted uses DMETOO's sigmas: only with position mode from residuals.parquet")
     state_path = dirp / "state.parquet"
     state = _load_state(state_path)
@@ -300,7 +320,7 @@ def run(args, argv) -> dict:
         else:
             t, n, e, path = _velocity_data(dirp, state)
             sn = se = None
-            if pos_obs is None and (dirp / "residuals.parquet").exists() and not args.static:
+            if pos_obs is None and (dirp / "residuals.parquet").exists() and args.reference == "dme":
                 try:
                     tp, pn, pe, _, _, _ = _position_data(dirp, args, state)
                     pos_obs = (tp, pn, pe)
@@ -327,6 +347,7 @@ def run(args, argv) -> dict:
     doc["mode"] = primary
     doc["model"] = args.model
     doc["weighted"] = bool(args.weighted)
+    doc["reference"] = args.reference
     doc["every_s"] = float(args.every)
     doc["radius_m"] = cl.radius_m
     doc["gravity_mps2"] = cl.gravity_mps2
@@ -342,7 +363,7 @@ def run(args, argv) -> dict:
     doc["parity_counts"] = parity
     doc["provenance"] = provenance(STAGE, argv, inputs,
                                    {"every_s": args.every, "mode": args.mode, "model": args.model,
-                                    "weighted": args.weighted, "static": args.static})
+                                    "weighted": args.weighted, "reference": args.reference})
     atomic_write_json(dirp / "tiltdrift.json", doc)
 
     date = _flight_date(state, dirp)

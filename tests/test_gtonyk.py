@@ -48,6 +48,10 @@ def _write_flight(d, nav_s=5400.0, noise_m=60.0, seed=3, state=True, residuals=T
         cols["gpmax_counts"][5] = 9        # an alignment row: must not count
         cols["gpmin_counts"][300] = -4     # a navigation row
         write_parquet(d / "state.parquet", cols, {k: "1" for k in cols}, provenance("test", []))
+        tt = np.arange(t[0], t[-1] + 0.01, 0.1)        # truth at rest on the site, 10 Hz
+        tcols = {"t_s": tt, "lat_deg": np.full(tt.size, LAT0), "lon_deg": np.full(tt.size, LON0),
+                 "alt_m": np.full(tt.size, 10.0)}
+        write_parquet(d / "truth.parquet", tcols, {k: "1" for k in tcols}, provenance("test", []))
     return t, dn, de
 
 
@@ -134,13 +138,21 @@ def test_velocity_and_static_modes(tmp_path, capsys):
     doc = json.loads((tmp_path / "tiltdrift.json").read_text())
     assert doc["mode"] == "velocity" and doc["residual_rms_m"] is None
     assert doc["east"]["tilt_deg"] == pytest.approx(TRUE["te"] / DEG_RAD, abs=5 * doc["east"]["tilt_sigma_deg"])
-    rc, _, err = _run([tmp_path, "--static"], capsys)
+    rc, _, err = _run([tmp_path, "--reference", "static"], capsys)
     assert rc == 0, err
     doc = json.loads((tmp_path / "tiltdrift.json").read_text())
     # the position from STATE is the model's error exactly (to the geodesy round trip)
     assert doc["residual_rms_m"] < 0.01
     assert doc["north"]["drift_deg_per_hr"] == pytest.approx(TRUE["wn"] / DPH, rel=1e-6)
     assert doc["east"]["tilt_deg"] == pytest.approx(TRUE["te"] / DEG_RAD, rel=1e-5)
+    static = doc
+    rc, _, err = _run([tmp_path, "--reference", "truth"], capsys)
+    assert rc == 0, err
+    doc = json.loads((tmp_path / "tiltdrift.json").read_text())
+    assert doc["reference"] == "truth" and "truth" in doc["provenance"]["inputs"]
+    for axis in ("north", "east"):
+        for k in ("drift_deg_per_hr", "tilt_deg"):
+            assert doc[axis][k] == pytest.approx(static[axis][k], rel=1e-6)
 
 
 @pytest.mark.parametrize("setup,argv,message", [
@@ -152,6 +164,8 @@ def test_velocity_and_static_modes(tmp_path, capsys):
     ("full", ["--mode", "velocity", "--weighted"], "--weighted uses DMETOO's sigmas"),
     ("nostate", ["--mode", "velocity"], "state.parquet: no such file"),
     ("nostate", ["--model", "extended"], "the extended model needs the latitude"),
+    ("nostate", ["--reference", "truth"], "state.parquet: no such file"),
+    ("full", ["--reference", "static", "--weighted"], "--weighted uses DMETOO's sigmas"),
 ])
 def test_errors_one_line_exit_2(tmp_path, capsys, setup, argv, message):
     if setup == "short":
