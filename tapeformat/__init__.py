@@ -82,15 +82,11 @@ __all__ = [
     "FAILSEL_BITS", "fastdesc_word", "pack_bits", "unpack_bits",
 ]
 
-try:  # the higher layers (present once their modules exist)
-    from tapeformat.faults import FaultLog, FaultRates, inject_faults  # noqa: F401
-    from tapeformat.reader import Run, Tape, read_tape  # noqa: F401
-    from tapeformat.simh import Item, iter_items, serialize  # noqa: F401
-    from tapeformat.writer import RunData, build_items, pack_fast, write_tape  # noqa: F401
+from tapeformat.faults import Fault, FaultLog, FaultRates, inject_faults  # noqa: E402
+from tapeformat.reader import FastData, RecordTable, Rows, Run, Tape, read_tape  # noqa: E402
+from tapeformat.simh import Item, iter_items, serialize  # noqa: E402
+from tapeformat.writer import RunData, build_items, pack_fast, tape_bytes, write_tape  # noqa: E402
 
-    __all__ += ["FaultLog", "FaultRates", "inject_faults", "Run", "Tape", "read_tape",
-                "Item", "iter_items", "serialize", "RunData", "build_items", "pack_fast",
-                "write_tape"]
-except ModuleNotFoundError as _exc:  # pragma: no cover - during development only
-    if not (_exc.name or "").startswith("tapeformat."):
-        raise
+__all__ += ["Fault", "FaultLog", "FaultRates", "inject_faults", "FastData", "RecordTable", "Rows",
+            "Run", "Tape", "read_tape", "Item", "iter_items", "serialize", "RunData",
+            "build_items", "pack_fast", "tape_bytes", "write_tape"]

@@ -1,0 +1,605 @@
+"""Tape reader: SIMH items -> runs of decoded header, slow blocks and fast frames.
+
+:func:`read_tape` walks the items of :mod:`tapeformat.simh` once (one Python step per
+record) and decodes the data records in batches, vectorised over records with the
+layout tables (:mod:`tapeformat.layout`).  Every item gets a status and, when it is
+not used, a reason; corrupt data never raises.  docs/format.md lists the statuses and
+the rules.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tapeformat import units
+from tapeformat.layout import (
+    DECIMATIONS,
+    FAST_BY_ADDRESS,
+    HEADER,
+    HEADER_WORDS,
+    MAX_FAST_N,
+    NOISE_MAX_BYTES,
+    SLOW,
+    SLOW_WORDS,
+    SYNC,
+    decode_fast,
+)
+from tapeformat.protect import UNRELIABLE_MASK
+from tapeformat.simh import Item, iter_items
+
+# record statuses
+USED, REPAIRED, REJECTED, MARK, SKIPPED = "used", "repaired", "rejected", "mark", "skipped"
+
+# rejection reasons
+R_BAD = "bad record"
+R_NOISE = "noise record"
+R_SHORT = "short record"
+R_SYNC = "sync failure"
+R_HEADER = "undecodable header"
+R_LENGTH = "length mismatch"
+R_DESC = "bad descriptor"
+R_IMPLAUSIBLE = "implausible content"
+R_BLOCK = "block counter inconsistent"
+R_TRUNC = "truncated"
+R_CORRUPT = "corrupt length word"
+R_AFTER_END = "after logical end"
+R_OVERSIZE = "oversize record"
+
+_SYNC_MASKED = SYNC & ~UNRELIABLE_MASK & 0xFFFF
+_MAGIC_WORDS = None  # set lazily: true words of "TETRAD"
+
+
+@dataclass
+class Rows:
+    """Per used slow block of a run (aligned with ``Run.slow`` arrays)."""
+
+    offset: np.ndarray        #: byte offset of the record's first length word
+    record: np.ndarray        #: index into ``Tape.records``
+    words_repaired: np.ndarray
+    bits_repaired: np.ndarray
+    bad_record: np.ndarray    #: drive error flag set (content decoded cleanly)
+    mark_before: np.ndarray   #: an observer mark immediately precedes the record
+    fast_frames: np.ndarray   #: fast frames kept from this record
+    fast_short: np.ndarray    #: fewer frames than FASTDESC says (never for used records)
+    block_gap: np.ndarray     #: blocks missing before this one (0 normally; 0 for the first)
+
+    def __len__(self):
+        return len(self.offset)
+
+
+@dataclass
+class FastData:
+    """Fast frames of a run, one element per frame, in tape order.
+
+    ``raw[name]`` holds the recorded 16-bit words (0 where the variable was not
+    recorded in that frame, see ``present[name]``); :meth:`value` scales them.
+    Variables are named from the header schedule (``FAST_VARS``); an address not in
+    the catalog is named ``addr<octal>``, and without a header ``word<j>``.
+    """
+
+    row: np.ndarray       #: index into the run's slow arrays
+    frame: np.ndarray     #: frame number i within its record (0..F-1)
+    mtime_s: np.ndarray   #: nominal navigation time: MTIME - (F-1-i)*D*0.025 s
+    raw: dict = field(default_factory=dict)
+    present: dict = field(default_factory=dict)
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.raw)
+
+    def __len__(self):
+        return len(self.row)
+
+    def value(self, name: str) -> np.ndarray:
+        """Scaled values (ICD unit) of one variable; NaN where not recorded
+        (raw sums as float counts mod 2^16: use ``raw`` for unwrapping)."""
+        var = next((v for v in FAST_BY_ADDRESS.values() if v.name == name), None)
+        raw = self.raw[name]
+        vals = decode_fast(var.address, raw).astype(float) if var else raw.astype(float)
+        return np.where(self.present[name], vals, np.nan)
+
+
+@dataclass
+class Run:
+    """One run: header, used slow blocks, fast frames, observer marks."""
+
+    index: int                    #: 0-based position on the tape
+    header: dict | None           #: decoded header, scalars (arrays for array fields)
+    header_offset: int            #: -1 when the run has no readable header
+    header_status: str            #: used / repaired / rejected / missing
+    header_reason: str
+    slow: dict                    #: key -> array, one element per used block
+    rows: Rows
+    fast: FastData
+    marks: np.ndarray             #: (k, 2) int64: byte offset of each observer mark, next used row (-1)
+    notes: list = field(default_factory=list)
+
+    def __len__(self):
+        return len(self.rows)
+
+
+@dataclass
+class RecordTable:
+    """Every SIMH item of the tape, in order."""
+
+    offset: np.ndarray
+    kind: np.ndarray          #: record / mark / eom / gap / error / end
+    length: np.ndarray        #: record length in bytes (bytes skipped for errors)
+    bad: np.ndarray           #: drive error flag
+    status: np.ndarray        #: used / repaired / rejected / mark / skipped
+    reason: np.ndarray        #: why rejected (or what a mark is); "" otherwise
+    run: np.ndarray           #: run index (-1 none)
+    row: np.ndarray           #: row in the run's slow arrays (-1 none)
+    words_repaired: np.ndarray
+    bits_repaired: np.ndarray
+    note: np.ndarray
+
+    def __len__(self):
+        return len(self.offset)
+
+
+@dataclass
+class Tape:
+    """A decoded tape image."""
+
+    name: str
+    size: int
+    runs: list
+    records: RecordTable
+    logical_end: bool     #: two consecutive tape marks found
+    end_of_medium: bool
+
+    def counts(self) -> dict:
+        """Records (data items only) by status, and rejected ones by reason."""
+        r = self.records
+        isrec = (r.kind == "record") | (r.kind == "error")
+        out = {s: int(np.count_nonzero(isrec & (r.status == s))) for s in (USED, REPAIRED, REJECTED)}
+        out["bad_used"] = int(np.count_nonzero(isrec & r.bad & ((r.status == USED) | (r.status == REPAIRED))))
+        reasons = {}
+        for reason in np.unique(r.reason[isrec & (r.status == REJECTED)]):
+            reasons[str(reason)] = int(np.count_nonzero(isrec & (r.status == REJECTED) & (r.reason == reason)))
+        out["rejected_by_reason"] = reasons
+        out["marks"] = int(np.count_nonzero(r.kind == "mark"))
+        out["observer_marks"] = int(np.count_nonzero((r.kind == "mark") & (r.reason == "observer mark")))
+        return out
+
+    @property
+    def lost_data(self) -> bool:
+        """True when anything was rejected, a block is missing, or the end is missing."""
+        c = self.counts()
+        gaps = any(int(np.sum(run.rows.block_gap)) for run in self.runs)
+        return bool(c[REJECTED] or gaps or not self.logical_end
+                    or any(run.header is None for run in self.runs))
+
+
+# ----------------------------------------------------------------------- the walker
+class _RunBuilder:
+    def __init__(self, index, header, offset, status, reason):
+        self.index = index
+        self.header = header
+        self.header_offset = offset
+        self.header_status = status
+        self.header_reason = reason
+        self.pending: list[tuple[int, bytes, bool, bool]] = []  # (rec idx, data, bad, mark_before)
+        self.parts: list[dict] = []
+        self.marks: list[list[int]] = []
+        self.notes: list[str] = []
+
+
+def _header_addresses(header) -> np.ndarray | None:
+    if header is None:
+        return None
+    return np.asarray(header["sched_addr"], dtype=np.int64).reshape(4, -1)
+
+
+def _decode_header(data: bytes):
+    w = np.bitwise_not(np.frombuffer(data, dtype=">u2", count=HEADER_WORDS).astype(np.uint16))
+    values, ok, wr, br = HEADER.decode(w[None, :])
+    hdr = {k: (v[0] if v.ndim == 1 else v[0].copy()) for k, v in values.items()}
+    hdr = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in hdr.items()}
+    return hdr, bool(ok[0]), int(wr[0]), int(br[0])
+
+
+def _decode_batch(b: _RunBuilder, tab: dict):
+    """Decode the pending data records of one run (vectorised by record length)."""
+    pend = b.pending
+    b.pending = []
+    if not pend:
+        return
+    m = len(pend)
+    nbytes = np.fromiter((len(p[1]) for p in pend), dtype=np.int64, count=m)
+    nwords = nbytes // 2
+    rec_idx = np.fromiter((p[0] for p in pend), dtype=np.int64, count=m)
+    bad = np.fromiter((p[2] for p in pend), dtype=bool, count=m)
+    markb = np.fromiter((p[3] for p in pend), dtype=bool, count=m)
+    slow_words = np.empty((m, SLOW_WORDS), dtype=np.uint16)
+    groups = []
+    for L in np.unique(nwords):  # one step per distinct record length
+        gi = np.flatnonzero(nwords == L)
+        buf = b"".join(bytes(pend[i][1][: 2 * L]) for i in gi)
+        w = np.bitwise_not(np.frombuffer(buf, dtype=">u2").astype(np.uint16)).reshape(gi.size, L)
+        slow_words[gi] = w[:, :SLOW_WORDS]
+        groups.append((gi, w))
+    values, ok, wr, br = SLOW.decode(slow_words)
+    mode = values["mode"]
+    fd = values["fastdesc"]
+    n_var = fd >> 8
+    dec = fd & 0xFF
+    nav = (mode & 1).astype(bool)
+    has_fast = nav & (n_var > 0)
+    desc_ok = ~has_fast | (np.isin(dec, DECIMATIONS) & (n_var <= MAX_FAST_N))
+    frames = np.where(has_fast & desc_ok, units.FRAMES_PER_BLOCK // np.where(dec > 0, dec, 1), 0)
+    expected = SLOW_WORDS + frames * n_var
+    sync_ok = values["sync"] == SYNC
+    plaus = ok & ((mode >> 14) == 0) & (values["schedix"] <= 3)
+    length_ok = nwords == expected
+    reason = np.full(m, "", dtype=object)
+    reason[~length_ok] = R_LENGTH
+    reason[~plaus] = R_IMPLAUSIBLE
+    reason[~desc_ok] = R_DESC
+    reason[~sync_ok] = R_SYNC
+    reason[bad & (reason != "")] = R_BAD
+    used = reason == ""
+    rows_base = sum(len(p["rec"]) for p in b.parts)
+    sel = np.flatnonzero(used)
+    row_of = np.full(m, -1, dtype=np.int64)
+    row_of[sel] = rows_base + np.arange(sel.size)
+    part = {
+        "rec": rec_idx[sel], "values": {k: v[sel] for k, v in values.items()},
+        "wr": wr[sel], "br": br[sel], "bad": bad[sel], "mark": markb[sel],
+        "frames": frames[sel], "rejected": (rec_idx[~used], reason[~used], wr[~used], br[~used]),
+    }
+    # fast frames of used navigation records, grouped by (length, N, D, schedule)
+    addrs = _header_addresses(b.header)
+    fparts = []
+    for gi, w in groups:
+        gu = gi[used[gi] & has_fast[gi]]
+        if gu.size == 0:
+            continue
+        wl = w[np.searchsorted(gi, gu)]
+        keys = np.stack([n_var[gu], dec[gu], values["schedix"][gu]], axis=1)
+        for key in np.unique(keys, axis=0):  # per schedule in use, not per record
+            kk = np.all(keys == key, axis=1)
+            nv, d, six = (int(x) for x in key)
+            f = units.FRAMES_PER_BLOCK // d
+            fw = wl[kk][:, SLOW_WORDS:SLOW_WORDS + f * nv].reshape(-1, f, nv)
+            rows = row_of[gu[kk]]
+            mt = values["mtime"][gu[kk]]
+            i = np.arange(f)
+            t = mt[:, None] - (f - 1 - i)[None, :] * d * units.NAV_FRAME_S
+            if addrs is not None:
+                names = []
+                for j in range(nv):
+                    a = int(addrs[six, j])
+                    var = FAST_BY_ADDRESS.get(a)
+                    names.append(var.name if var else f"addr{a:o}")
+            else:
+                names = [f"word{j}" for j in range(nv)]
+            fparts.append({
+                "row": np.repeat(rows, f), "frame": np.tile(i, rows.size), "t": t.ravel(),
+                "words": {nm: fw[:, :, j].ravel() for j, nm in enumerate(names)},
+            })
+    part["fast"] = fparts
+    b.parts.append(part)
+
+
+def _finish_run(b: _RunBuilder, tab: dict) -> Run:
+    _decode_batch(b, tab)
+    parts = b.parts
+    keys = SLOW.keys()
+    if parts:
+        slow = {k: np.concatenate([p["values"][k] for p in parts]) for k in keys}
+        cat = lambda name: np.concatenate([p[name] for p in parts])  # noqa: E731
+        rec, wr, br, bad, mark, frames = (cat(x) for x in ("rec", "wr", "br", "bad", "mark", "frames"))
+    else:
+        empty = SLOW.decode_data(np.zeros((0, SLOW.data_words), dtype=np.uint16))[0]
+        slow = empty
+        rec = np.zeros(0, dtype=np.int64)
+        wr = br = frames = rec
+        bad = mark = np.zeros(0, dtype=bool)
+    # block counter: reject a block that disagrees with two neighbours that agree
+    blk = slow["block"]
+    n = blk.size
+    if n >= 3:
+        prev_next = (blk[2:] - blk[:-2]) % 65536 == 2
+        mid_bad = prev_next & ((blk[1:-1] - blk[:-2]) % 65536 != 1)
+        drop = np.concatenate([[False], mid_bad, [False]])
+        if drop.any():
+            keep = ~drop
+            tab.set("reason", rec[drop], R_BLOCK)
+            tab.set("status", rec[drop], REJECTED)
+            newrow = np.cumsum(keep) - 1
+            slow = {k: v[keep] for k, v in slow.items()}
+            rec, wr, br, bad, mark, frames = (x[keep] for x in (rec, wr, br, bad, mark, frames))
+            for p in parts:
+                for fp in p["fast"]:
+                    fk = keep[fp["row"]]
+                    fp["row"] = newrow[fp["row"][fk]]
+                    fp["frame"] = fp["frame"][fk]
+                    fp["t"] = fp["t"][fk]
+                    fp["words"] = {nm: w[fk] for nm, w in fp["words"].items()}
+            blk = slow["block"]
+            n = blk.size
+    gap = np.zeros(n, dtype=np.int64)
+    if n > 1:
+        gap[1:] = (blk[1:] - blk[:-1] - 1) % 65536
+    rows = Rows(offset=tab.offsets(rec), record=rec, words_repaired=wr, bits_repaired=br,
+                bad_record=bad, mark_before=mark, fast_frames=frames,
+                fast_short=np.zeros(n, dtype=bool), block_gap=gap)
+    # fast data, in tape order
+    fps = [fp for p in parts for fp in p["fast"]]
+    if fps:
+        row = np.concatenate([fp["row"] for fp in fps])
+        frame = np.concatenate([fp["frame"] for fp in fps])
+        t = np.concatenate([fp["t"] for fp in fps])
+        key = row * (units.FRAMES_PER_BLOCK + 1) + frame
+        order = np.argsort(key, kind="stable") if np.any(np.diff(key) < 0) else np.arange(key.size)
+        names = []
+        for fp in fps:
+            names += [nm for nm in fp["words"] if nm not in names]
+        raw, present = {}, {}
+        sizes = [fp["row"].size for fp in fps]
+        starts = np.concatenate([[0], np.cumsum(sizes)])
+        for nm in names:
+            r = np.zeros(row.size, dtype=np.uint16)
+            pmask = np.zeros(row.size, dtype=bool)
+            for fp, s0, s1 in zip(fps, starts[:-1], starts[1:]):
+                if nm in fp["words"]:
+                    r[s0:s1] = fp["words"][nm]
+                    pmask[s0:s1] = True
+            raw[nm] = r[order]
+            present[nm] = pmask[order]
+        fast = FastData(row=row[order], frame=frame[order], mtime_s=t[order], raw=raw, present=present)
+    else:
+        fast = FastData(row=np.zeros(0, np.int64), frame=np.zeros(0, np.int64), mtime_s=np.zeros(0))
+    # observer marks: (offset, record index of the next data record); rows resolved later
+    marks = np.array([(moff, -1 if mrec is None else mrec) for moff, mrec in b.marks],
+                     dtype=np.int64).reshape(-1, 2)
+    # statuses of this run's data records
+    for p in parts:
+        ri, rs, rw, rb = p["rejected"]
+        tab.set("status", ri, REJECTED)
+        tab.set("reason", ri, rs)
+        tab.set("words_repaired", ri, rw)
+        tab.set("bits_repaired", ri, rb)
+    tab.set("status", rec, np.where(br > 0, REPAIRED, USED).astype(object))
+    tab.set("words_repaired", rec, wr)
+    tab.set("bits_repaired", rec, br)
+    tab.set("row", rec, np.arange(rec.size))
+    tab.set("reason", rec[bad], "drive error flag, content clean")
+    return Run(index=b.index, header=b.header, header_offset=b.header_offset,
+               header_status=b.header_status, header_reason=b.header_reason, slow=slow,
+               rows=rows, fast=fast, marks=marks, notes=b.notes)
+
+
+class _Table:
+    """The record table under construction: one tuple per item, vectorised updates."""
+
+    FIELDS = ("offset", "kind", "length", "bad", "status", "reason", "run", "note")
+
+    def __init__(self):
+        self.rows: list[tuple] = []
+        self.offset_list: list[int] = []
+        self.updates: list[tuple[str, np.ndarray, object]] = []
+
+    def add(self, item: Item, status: str, reason: str = "", run: int = -1, note: str = "") -> int:
+        self.rows.append((item.offset, item.kind, item.length, bool(item.bad), status, reason, run,
+                          note or item.note))
+        self.offset_list.append(item.offset)
+        return len(self.rows) - 1
+
+    def relabel(self, idx: int, reason: str):
+        r = self.rows[idx]
+        self.rows[idx] = r[:5] + (reason,) + r[6:]
+
+    def set(self, name: str, idx, values):
+        idx = np.asarray(idx, dtype=np.int64)
+        if idx.size:
+            self.updates.append((name, idx, values))
+
+    def offsets(self, idx) -> np.ndarray:
+        return np.asarray(self.offset_list, dtype=np.int64)[np.asarray(idx, dtype=np.int64)]
+
+    def finish(self) -> RecordTable:
+        n = len(self.rows)
+        cols = list(zip(*self.rows)) if n else [()] * len(self.FIELDS)
+        c = dict(zip(self.FIELDS, cols))
+        out = dict(
+            offset=np.asarray(c["offset"], dtype=np.int64),
+            kind=np.asarray(c["kind"], dtype=object),
+            length=np.asarray(c["length"], dtype=np.int64),
+            bad=np.asarray(c["bad"], dtype=bool),
+            status=np.asarray(c["status"], dtype=object),
+            reason=np.asarray(c["reason"], dtype=object),
+            run=np.asarray(c["run"], dtype=np.int64),
+            row=np.full(n, -1, dtype=np.int64),
+            words_repaired=np.zeros(n, dtype=np.int64),
+            bits_repaired=np.zeros(n, dtype=np.int64),
+            note=np.asarray(c["note"], dtype=object),
+        )
+        for name, idx, values in self.updates:
+            out[name][idx] = values
+        return RecordTable(**out)
+
+
+def _looks_like_header(data) -> bool:
+    if data is None or len(data) != 2 * HEADER_WORDS:
+        return False
+    w = np.bitwise_not(np.frombuffer(bytes(data[:6]), dtype=">u2").astype(np.uint16))
+    global _MAGIC_WORDS
+    if _MAGIC_WORDS is None:
+        _MAGIC_WORDS = np.frombuffer(b"TETRAD", dtype=">u2").astype(np.uint16) & ~UNRELIABLE_MASK
+    return bool(np.all((w & ~UNRELIABLE_MASK) == _MAGIC_WORDS))
+
+
+def _looks_like_data(data) -> bool:
+    if data is None or len(data) < 2 * SLOW_WORDS:
+        return False
+    w = (~int.from_bytes(bytes(data[:2]), "big")) & 0xFFFF
+    return (w & ~UNRELIABLE_MASK) == _SYNC_MASKED
+
+
+def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) -> Tape:
+    """Read and decode a tape image.
+
+    Parameters
+    ----------
+    source : path, bytes-like or seekable binary file object
+    chunk_bytes : int
+        Read-buffer size (memory stays bounded by this plus ``batch_records`` records).
+    batch_records : int
+        Data records decoded together.
+
+    Returns
+    -------
+    Tape
+
+    Raises
+    ------
+    TapeFormatError
+        Only when ``source`` cannot be opened (directory, missing file, wrong type).
+    """
+    items = iter_items(source, chunk_bytes=chunk_bytes)
+    name = source if isinstance(source, str) else getattr(source, "name", "<bytes>")
+    tab = _Table()
+    add = tab.add
+    runs: list[Run] = []
+    cur: _RunBuilder | None = None
+    after_end = False
+    logical_end = False
+    eom = False
+    size = 0
+    last_mark = -1             # table index of the previous item if it was a tape mark
+    expect_header_mark = False
+    pending_mark: list | None = None  # observer mark waiting for its next record
+    lookahead: list[Item] = []
+    it = iter(items)
+
+    def nxt():
+        if lookahead:
+            return lookahead.pop(0)
+        return next(it, None)
+
+    def start_run(header, offset, status, reason):
+        nonlocal cur
+        if cur is not None:
+            runs.append(_finish_run(cur, tab))
+        cur = _RunBuilder(len(runs), header, offset, status, reason)
+        return cur
+
+    while True:
+        item = nxt()
+        if item is None:
+            break
+        k = item.kind
+        if k == "end":
+            size = item.offset
+            add(item, SKIPPED)
+            break
+        if k == "gap":
+            add(item, SKIPPED, "erase gap")
+            continue
+        if k == "eom":
+            eom = True
+            add(item, SKIPPED, "end of medium")
+            continue
+        run_i = cur.index if cur is not None else -1
+        if after_end:
+            add(item, MARK if k == "mark" else REJECTED, R_AFTER_END)
+            continue
+        if k == "mark":
+            if expect_header_mark:
+                expect_header_mark = False
+                add(item, MARK, "header mark", run_i)
+                continue
+            if last_mark >= 0:
+                # two consecutive tape marks: the logical end, unless the tape goes on
+                # with a header or a data block (a record lost between two marks)
+                peek = nxt()
+                skipped = []
+                while peek is not None and peek.kind == "gap":
+                    skipped.append(peek)
+                    peek = nxt()
+                lookahead[:0] = skipped + ([peek] if peek is not None else [])
+                if peek is not None and peek.kind == "record" and (
+                        _looks_like_header(peek.data) or _looks_like_data(peek.data)):
+                    last_mark = add(item, MARK, "observer mark", run_i,
+                                    note="second of two consecutive marks; the tape continues")
+                    if cur is not None:
+                        cur.marks.append([item.offset, None])
+                        pending_mark = cur.marks[-1]
+                    continue
+                if tab.rows[last_mark][5] == "observer mark":
+                    tab.relabel(last_mark, "end of tape")
+                    if cur is not None and cur.marks and cur.marks[-1][0] == tab.offset_list[last_mark]:
+                        cur.marks.pop()
+                pending_mark = None
+                add(item, MARK, "end of tape", run_i)
+                logical_end = True
+                after_end = True
+                last_mark = -1
+                continue
+            last_mark = add(item, MARK, "observer mark", run_i)
+            if cur is not None:
+                cur.marks.append([item.offset, None])
+                pending_mark = cur.marks[-1]
+            continue
+        last_mark = -1
+        if k == "error":
+            add(item, REJECTED, R_TRUNC if item.status == "truncated length word" else R_CORRUPT,
+                run_i, note=f"{item.status}: {item.note}".strip(": "))
+            continue
+        # a record
+        data = item.data
+        if item.status == "truncated":
+            add(item, REJECTED, R_TRUNC, run_i)
+            continue
+        if item.status == "oversize":
+            add(item, REJECTED, R_OVERSIZE, run_i)
+            continue
+        nb = len(data)
+        if nb <= NOISE_MAX_BYTES:
+            add(item, REJECTED, R_NOISE, run_i)
+            continue
+        if nb == 2 * HEADER_WORDS:
+            hdr, ok, wr, br = _decode_header(data)
+            if ok:
+                status = REPAIRED if br else USED
+                b = start_run(hdr, item.offset, status, "")
+                idx = add(item, status, "drive error flag, content clean" if item.bad else "", b.index)
+            else:
+                b = start_run(None, item.offset, REJECTED, R_HEADER)
+                idx = add(item, REJECTED, R_HEADER, b.index)
+                b.notes.append(f"header at byte {item.offset} is undecodable; fast variables unnamed")
+            tab.set("words_repaired", [idx], wr)
+            tab.set("bits_repaired", [idx], br)
+            expect_header_mark = True
+            pending_mark = None
+            continue
+        expect_header_mark = False
+        if nb < 2 * SLOW_WORDS:
+            add(item, REJECTED, R_BAD if item.bad else R_SHORT, run_i)
+            continue
+        if cur is None:
+            cur = _RunBuilder(0, None, -1, "missing", "no header before the first data record")
+            cur.notes.append("data records before any header")
+        idx = add(item, REJECTED, "", cur.index,
+                  note=item.note or ("trailer mismatch" if item.status == "trailer mismatch" else ""))
+        cur.pending.append((idx, data, bool(item.bad) or item.status == "trailer mismatch",
+                            pending_mark is not None))
+        if pending_mark is not None:
+            pending_mark[1] = idx
+            pending_mark = None
+        if len(cur.pending) >= batch_records:
+            _decode_batch(cur, tab)
+    if cur is not None:
+        runs.append(_finish_run(cur, tab))
+    records = tab.finish()
+    for run in runs:  # observer marks: record index of the next data record -> its row
+        if len(run.marks):
+            nxt_rec = run.marks[:, 1]
+            run.marks[:, 1] = np.where(nxt_rec >= 0, records.row[np.maximum(nxt_rec, 0)], -1)
+    return Tape(name=str(name), size=size, runs=runs, records=records,
+                logical_end=logical_end, end_of_medium=eom)

@@ -1,0 +1,318 @@
+"""SIMH magtape record layer (ICD section 1): stream items out of an image, write them.
+
+:func:`iter_items` reads a path, a bytes-like object or a binary file object in chunks
+(bounded memory: one chunk plus the current record) and yields :class:`Item` s in tape
+order.  It never raises for corrupt data: every problem becomes an item status with
+its byte offset.  A length word is never trusted beyond the bytes that remain: a
+record whose length runs past the end of the image is reported ``truncated`` (or, if a
+verified record starts later, the length word is reported corrupt and reading
+resumes there).
+
+Item kinds
+----------
+``record``  a data record: ``length`` from the length word (low 28 bits), ``bad`` when
+            the drive-error flag (top nibble 0x8) is set, ``data`` the payload bytes.
+            ``status``: ``ok``; ``no pad`` (odd length written without the pad byte,
+            accepted); ``truncated`` (the image ends inside the record: ``data`` holds
+            the bytes that remain); ``trailer mismatch`` (the trailing length word
+            differs but the next item starts where this record says it ends);
+            ``oversize`` (framing verified but longer than ``max_record_bytes``:
+            ``data`` is None).
+``mark``    a tape mark (0x00000000).
+``eom``     end of medium (0xFFFFFFFF); reading stops there (``note`` counts bytes
+            after it).
+``gap``     an erase gap (0xFFFFFFFE), skipped.
+``error``   bytes that are not a valid item: ``status`` ``reserved length word``,
+            ``corrupt length word`` or ``truncated length word``; ``length`` is the
+            number of bytes skipped until the next verified record (or the end).
+``end``     the physical end of the image (always the last item).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from tapeformat.errors import TapeFormatError
+
+TAPE_MARK = 0x00000000
+END_OF_MEDIUM = 0xFFFFFFFF
+ERASE_GAP = 0xFFFFFFFE
+BAD_FLAG = 0x80000000
+LENGTH_MASK = 0x0FFFFFFF
+
+#: records longer than this are verified by their trailer but not loaded
+MAX_RECORD_BYTES = 1 << 20
+#: longest record a resynchronisation search accepts as a candidate
+RESYNC_MAX_RECORD = 1 << 16
+_WINDOW = 1 << 18
+
+
+@dataclass(slots=True)
+class Item:
+    """One SIMH item (see the module docstring for kinds and statuses)."""
+
+    kind: str
+    offset: int = -1
+    length: int = 0
+    data: bytes | memoryview | None = None
+    bad: bool = False
+    status: str = "ok"
+    note: str = ""
+    tag: tuple | None = None  #: writer's label (run, record; -1 = header), for fault logs
+
+    @property
+    def end(self) -> int:
+        """Byte offset just after this item (as framed on tape)."""
+        if self.kind == "record":
+            return self.offset + 8 + self.length + (self.length & 1 if self.status != "no pad" else 0)
+        if self.kind in ("mark", "eom", "gap"):
+            return self.offset + 4
+        return self.offset + self.length
+
+
+class _Source:
+    """Random access to an image with one bounded buffer."""
+
+    def __init__(self, src, chunk_bytes: int):
+        self.fh = None
+        self.mem = None
+        self.own = False
+        self.chunk = max(int(chunk_bytes), 4096)
+        if isinstance(src, (bytes, bytearray, memoryview)):
+            self.mem = memoryview(src).cast("B")
+            self.size = len(self.mem)
+            self.name = "<bytes>"
+            return
+        if isinstance(src, (str, os.PathLike)):
+            path = os.fspath(src)
+            if os.path.isdir(path):
+                raise TapeFormatError(f"{path}: is a directory, not a tape image")
+            try:
+                self.fh = open(path, "rb")
+            except OSError as exc:
+                raise TapeFormatError(f"{path}: cannot open ({exc.strerror or exc})") from None
+            self.own = True
+            self.name = path
+        elif hasattr(src, "read") and hasattr(src, "seek"):
+            self.fh = src
+            self.name = getattr(src, "name", "<file>")
+        else:
+            raise TapeFormatError(f"cannot read a tape from {type(src).__name__}")
+        try:
+            self.fh.seek(0, io.SEEK_END)
+            self.size = self.fh.tell()
+            self.fh.seek(0)
+        except OSError as exc:
+            raise TapeFormatError(f"{self.name}: not seekable ({exc})") from None
+        self.buf = b""
+        self.buf_start = 0
+
+    def get(self, off: int, n: int):
+        """Bytes ``[off, off + n)`` clipped to the image."""
+        if n <= 0 or off >= self.size:
+            return b""
+        n = min(n, self.size - off)
+        if self.mem is not None:
+            return self.mem[off:off + n]
+        bs = self.buf_start
+        if off >= bs and off + n <= bs + len(self.buf):
+            return self.buf[off - bs:off - bs + n]
+        self.fh.seek(off)
+        self.buf = self.fh.read(max(self.chunk, n))
+        self.buf_start = off
+        return self.buf[:n]
+
+    def u32(self, off: int) -> int | None:
+        b = self.get(off, 4)
+        return int.from_bytes(b, "little") if len(b) == 4 else None
+
+    def close(self):
+        if self.own and self.fh is not None:
+            self.fh.close()
+
+
+def _resync(src: _Source, start: int) -> int | None:
+    """First offset >= ``start`` where a record with a verified trailer begins."""
+    pos = start
+    while pos + 8 <= src.size:
+        win = np.frombuffer(bytes(src.get(pos, _WINDOW + RESYNC_MAX_RECORD + 8)), dtype=np.uint8)
+        m = win.size
+        if m < 8:
+            return None
+        w = win.astype(np.uint32)
+        le = w[:-3] | (w[1:-2] << 8) | (w[2:-1] << 16) | (w[3:] << 24)  # le32 at every offset
+        top = le >> 28
+        length = (le & LENGTH_MASK).astype(np.int64)
+        cand = ((top == 0) | (top == 8)) & (length > 0) & (length <= RESYNC_MAX_RECORD)
+        idx = np.flatnonzero(cand[: min(_WINDOW, le.size)])
+        if idx.size:
+            n_i = length[idx]
+            good = np.zeros(idx.size, dtype=bool)
+            for tpos in (idx + 4 + n_i + (n_i & 1), idx + 4 + n_i):  # padded, unpadded
+                inside = tpos < le.size
+                good[inside] |= (le[tpos[inside]] & LENGTH_MASK) == n_i[inside]
+            if good.any():
+                return pos + int(idx[np.argmax(good)])
+        if pos + m >= src.size:
+            return None
+        pos += _WINDOW
+    return None
+
+
+def iter_items(source, *, chunk_bytes: int = 1 << 20,
+               max_record_bytes: int = MAX_RECORD_BYTES) -> Iterator[Item]:
+    """Stream the items of a SIMH image.
+
+    Parameters
+    ----------
+    source : path, bytes-like or seekable binary file object
+    chunk_bytes : int
+        Read-buffer size for files.
+    max_record_bytes : int
+        Longer records are verified by their trailer but their data is not loaded.
+
+    Yields
+    ------
+    Item
+        In tape order; the last one has kind ``end``.
+
+    Raises
+    ------
+    TapeFormatError
+        Only if ``source`` cannot be opened (a directory, a missing file, ...).
+    """
+    src = _Source(source, chunk_bytes)
+    try:
+        yield from _items(src, max_record_bytes)
+    finally:
+        src.close()
+
+
+def _items(src: _Source, max_record_bytes: int) -> Iterator[Item]:
+    off = 0
+    size = src.size
+    if src.mem is not None:
+        mv = src.mem
+
+        def get(o, n):
+            return mv[o:o + n] if n > 0 else b""
+    else:
+        get = src.get
+    frombytes = int.from_bytes
+    while True:
+        rem = size - off
+        if rem <= 0:
+            break
+        if rem < 4:
+            yield Item("error", off, rem, status="truncated length word")
+            off = size
+            break
+        word = frombytes(get(off, 4), "little")
+        if word == TAPE_MARK:
+            yield Item("mark", off)
+            off += 4
+            continue
+        if word == END_OF_MEDIUM:
+            after = size - off - 4
+            yield Item("eom", off, note=f"{after} bytes after end of medium ignored" if after else "")
+            off = size
+            break
+        if word == ERASE_GAP:
+            yield Item("gap", off)
+            off += 4
+            continue
+        top = word >> 28
+        if top not in (0, 8):
+            nxt = _resync(src, off + 1)
+            stop = size if nxt is None else nxt
+            yield Item("error", off, stop - off, status="reserved length word",
+                       note=f"length word 0x{word:08X}")
+            off = stop
+            continue
+        n = word & LENGTH_MASK
+        bad = top == 8
+        pad = n & 1
+        end = off + 8 + n + pad
+        if end > size and not (pad and off + 8 + n <= size):
+            # the length runs past the image: a cut image, or a corrupt length word
+            nxt = _resync(src, off + 4)
+            if nxt is not None:
+                yield Item("error", off, nxt - off, status="corrupt length word",
+                           note=f"length {n} runs past the end of the image ({rem} bytes remain)")
+                off = nxt
+                continue
+            avail = max(0, min(n, size - off - 4, max_record_bytes))
+            yield Item("record", off, n, bytes(get(off + 4, avail)), bad, "truncated",
+                       note=f"{size - off - 4} of {n + pad + 4} bytes after the length word remain")
+            off = size
+            break
+        trailer = frombytes(get(end - 4, 4), "little") if end <= size else None
+        status = "ok"
+        if trailer != word and not (trailer is not None and (trailer & LENGTH_MASK) == n
+                                    and trailer >> 28 in (0, 8)):
+            if pad and src.u32(off + 4 + n) == word:
+                status, end = "no pad", off + 8 + n
+            else:
+                nxt = _resync(src, off + 4)
+                if nxt == end:
+                    status = "trailer mismatch"
+                else:
+                    stop = size if nxt is None else nxt
+                    yield Item("error", off, stop - off, status="corrupt length word",
+                               note=f"length {n}: trailing length word "
+                                    f"{'missing' if trailer is None else f'0x{trailer:08X}'}")
+                    off = stop
+                    continue
+        if n > max_record_bytes:
+            yield Item("record", off, n, None, bad, "oversize" if status == "ok" else status)
+        else:
+            yield Item("record", off, n, get(off + 4, n), bad, status)
+        off = end
+    yield Item("end", size)
+
+
+# ----------------------------------------------------------------------------- writing
+def frame_record(data: bytes, bad: bool = False) -> bytes:
+    """One record as framed on tape: length, data, pad, length."""
+    n = len(data)
+    if n > LENGTH_MASK:
+        raise TapeFormatError(f"record of {n} bytes is too long for a SIMH length word")
+    lw = (n | (BAD_FLAG if bad else 0)).to_bytes(4, "little")
+    return b"".join((lw, data, b"\x00" if n & 1 else b"", lw))
+
+
+_MARK = TAPE_MARK.to_bytes(4, "little")
+_EOM = END_OF_MEDIUM.to_bytes(4, "little")
+_GAP = ERASE_GAP.to_bytes(4, "little")
+
+
+def serialize(items) -> bytes:
+    """Items -> image bytes.
+
+    Kinds written: ``record`` (``data``, ``bad``), ``mark``, ``eom``, ``gap`` and
+    ``raw`` (``data`` written verbatim, e.g. a corrupt length word in a test);
+    ``end`` and ``error`` items are ignored.
+    """
+    parts = []
+    for it in items:  # one step per record, never per word
+        k = it.kind
+        if k == "record":
+            parts.append(frame_record(bytes(it.data), it.bad))
+        elif k == "mark":
+            parts.append(_MARK)
+        elif k == "eom":
+            parts.append(_EOM)
+        elif k == "gap":
+            parts.append(_GAP)
+        elif k == "raw":
+            parts.append(bytes(it.data))
+        elif k in ("end", "error"):
+            continue
+        else:
+            raise TapeFormatError(f"cannot write an item of kind {k!r}")
+    return b"".join(parts)
