@@ -114,7 +114,9 @@ def _position_data(dirp: Path, args, state):
     need = RESIDUAL_COLUMNS + (SIGMA_COLUMNS if args.weighted else ())
     res = read_parquet(path, required=need)
     t = res["t_s"].to_numpy(float)
-    keep = t >= 0.0
+    # navigation part, rows where the reference gave a position (NaN rows would take the
+    # place of a valid neighbour in the sampling)
+    keep = (t >= 0.0) & np.isfinite(res["dn_m"].to_numpy(float)) & np.isfinite(res["de_m"].to_numpy(float))
     res = res[keep]
     sn = res["sigma_n_m"].to_numpy(float) if args.weighted else None
     se = res["sigma_e_m"].to_numpy(float) if args.weighted else None
@@ -129,6 +131,7 @@ def _velocity_data(dirp: Path, state):
         if c not in state.columns:
             raise UserError(f"{path}: missing column {c!r}")
     nav = _nav_rows(state)
+    nav = nav[np.isfinite(nav["vn_mps"].to_numpy(float)) & np.isfinite(nav["ve_mps"].to_numpy(float))]
     return nav["t_s"].to_numpy(float), nav["vn_mps"].to_numpy(float), nav["ve_mps"].to_numpy(float), path
 
 
@@ -320,7 +323,7 @@ def run(args, argv) -> dict:
         else:
             t, n, e, path = _velocity_data(dirp, state)
             sn = se = None
-            if pos_obs is None and (dirp / "residuals.parquet").exists() and args.reference == "dme":
+            if pos_obs is None:
                 try:
                     tp, pn, pe, _, _, _ = _position_data(dirp, args, state)
                     pos_obs = (tp, pn, pe)

@@ -146,6 +146,10 @@ def test_velocity_and_static_modes(tmp_path, capsys):
     assert doc["north"]["drift_deg_per_hr"] == pytest.approx(TRUE["wn"] / DPH, rel=1e-6)
     assert doc["east"]["tilt_deg"] == pytest.approx(TRUE["te"] / DEG_RAD, rel=1e-5)
     static = doc
+    rc, _, err = _run([tmp_path, "--mode", "velocity", "--reference", "static"], capsys)
+    assert rc == 0, err
+    vdoc = json.loads((tmp_path / "tiltdrift.json").read_text())
+    assert vdoc["residual_rms_m"] < 20.0     # velocity-fitted model against the static position errors
     rc, _, err = _run([tmp_path, "--reference", "truth"], capsys)
     assert rc == 0, err
     doc = json.loads((tmp_path / "tiltdrift.json").read_text())
@@ -180,3 +184,13 @@ def test_errors_one_line_exit_2(tmp_path, capsys, setup, argv, message):
     assert rc == 2
     assert err.count("\n") == 1 and err.startswith("tetrad gtonyk: ") and message in err, err
     assert "Traceback" not in err and not (tmp_path / "tiltdrift.json").exists()
+
+
+def test_nan_rows_do_not_take_sample_places(tmp_path, capsys):
+    t, dn, de = _write_flight(tmp_path, state=False)
+    dn[np.isin(t, np.arange(60.0, 5401.0, 60.0))] = np.nan      # no DME fix at the sample instants
+    cols = {"t_s": t, "dn_m": dn, "de_m": de}
+    write_parquet(tmp_path / "residuals.parquet", cols, {k: "m" for k in cols}, provenance("test", []))
+    rc, _, err = _run([tmp_path], capsys)
+    assert rc == 0, err
+    assert json.loads((tmp_path / "tiltdrift.json").read_text())["n_samples"] == 90
