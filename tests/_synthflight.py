@@ -110,10 +110,12 @@ def make_flight(folder: Path, spec: SynthSpec = SynthSpec()) -> Path:
     sec = np.floor(t[1:]).astype(int)
     blocks = np.unique(sec)
     st = {"t_s": blocks + 100.0 + 1.0, "block": blocks.astype(np.int64) + 1000}
+    import pandas as pd
+
     for name, s in (("gp", gs), ("ap", as_)):
-        mx = np.array([np.nanmax(s[sec == b]) if np.isfinite(s[sec == b]).any() else 0.0 for b in blocks])
-        mn = np.array([np.nanmin(s[sec == b]) if np.isfinite(s[sec == b]).any() else 0.0 for b in blocks])
-        st[f"{name}max_counts"], st[f"{name}min_counts"] = mx, mn
+        grp = pd.Series(s).groupby(sec)
+        st[f"{name}max_counts"] = grp.max().reindex(blocks).fillna(0.0).to_numpy()
+        st[f"{name}min_counts"] = grp.min().reindex(blocks).fillna(0.0).to_numpy()
     st["lat_deg"] = np.full(len(blocks), 37.4)
     st["q_block_gap"] = np.zeros(len(blocks), np.int64)
     st_units = {k: "count" for k in st}

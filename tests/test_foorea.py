@@ -1,0 +1,100 @@
+"""tetrad foorea: 2/rev peak of a UH-1H flight, the lab's 2-Hz run, Allan ARW, plots, errors.
+
+Runs on synthetic flight folders (tests/_synthflight.py, a test fixture).
+"""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from _synthflight import SynthSpec, make_flight
+from pipeline import foorea
+from pipeline.errors import UserError
+from pipeline.flightdir import load_flight
+
+
+@pytest.fixture(scope="module")
+def heli(tmp_path_factory):
+    return make_flight(tmp_path_factory.mktemp("foorea") / "heli", SynthSpec(duration_s=60.0, vib_hz=10.5))
+
+
+def test_uh1h_largest_peak_is_the_2rev(heli, capsys):
+    assert foorea.main([str(heli)]) == 0
+    peaks = pd.read_csv(heli / "foorea.csv", keep_default_na=False)
+    top = peaks.iloc[0]
+    assert top["rank"] == 1 and top["channel"] == "gyro2"
+    assert abs(top.freq_hz - 10.5) < 0.1
+    assert top.label == "2/rev" and top.harmonic == 2
+    assert top.power_unit == "(deg/s)^2/Hz"
+    out = capsys.readouterr().out
+    assert "gyro 2 (pitch, y axis)" in out and "resolution 0.05 Hz" in out
+
+
+@pytest.mark.parametrize("vib_hz", [10.8, 10.2])
+def test_2rev_follows_the_rotor_speed(tmp_path, vib_hz):
+    folder = make_flight(tmp_path / "r", SynthSpec(duration_s=40.0, vib_hz=vib_hz))
+    assert foorea.main([str(folder), "--channel", "accel3"]) == 0
+    top = pd.read_csv(folder / "foorea.csv", keep_default_na=False).iloc[0]
+    assert abs(top.freq_hz - vib_hz) < 0.1 and top.label == "2/rev"
+    assert top.power_unit == "(ft/s²)^2/Hz"
+
+
+def test_lab_2hz_run_peaks_at_2hz_without_rotor_labels(tmp_path):
+    spec = SynthSpec(duration_s=40.0, aircraft="LAB", vib_rate_amp_rad_s=0.0, vib_acc_amp_mps2=0.0, low_hz=2.0, low_rate_amp_rad_s=0.05)
+    folder = make_flight(tmp_path / "lab", spec)
+    for channel in ("pitch-gyro", "roll-gyro"):
+        assert foorea.main([str(folder), "--channel", channel]) == 0
+        peaks = pd.read_csv(folder / "foorea.csv", keep_default_na=False)
+        assert abs(peaks.freq_hz.iloc[0] - 2.0) < 0.05
+        assert (peaks.label == "").all()
+    assert (folder / "plots" / "foorea-pitch-gyro.png").exists()
+
+
+def test_allan_recovers_the_configured_arw(tmp_path):
+    arw = 0.01
+    spec = SynthSpec(duration_s=3600.0, aircraft="LAB", vib_rate_amp_rad_s=0.0, vib_acc_amp_mps2=0.0, arw_deg_per_sqrt_hr=arw)
+    folder = make_flight(tmp_path / "static", spec)
+    assert foorea.main([str(folder), "--allan", "--resolution", "0.1"]) == 0
+    table = pd.read_csv(folder / "foorea-allan.csv")
+    assert list(table.gyro) == [1, 2, 3, 4]
+    np.testing.assert_allclose(table.arw_deg_per_sqrt_hr, arw, rtol=0.10)
+    np.testing.assert_allclose(table.record_s, 3600.0 - 0.025, atol=0.01)
+
+
+def test_plots_have_their_panels_labels_and_units(heli):
+    f = load_flight(heli)
+    t, x, unit, label, psd, peaks = foorea.spectrum_of(f.fast, f.calibration, "gyro2", f.aircraft, 0.05, 6, None)
+    fig = foorea.plot_spectrum(t, x, psd, peaks, unit, label, f)
+    ax_t, ax_f = fig.axes
+    assert ax_t.get_xlabel() == "navigation time, s" and ax_t.get_ylabel() == "gyro 2 (pitch, y axis),\ndeg/s"
+    assert ax_f.get_xlabel() == "frequency, Hz" and ax_f.get_ylabel() == "power spectral density,\n(deg/s)²/Hz"
+    assert ax_f.get_yscale() == "log"
+    assert "hann window" in ax_f.get_title() and "resolution 0.05 Hz" in ax_f.get_title()
+    texts = [a.get_text() for a in ax_f.texts]
+    assert texts[0].startswith("10.50 Hz 2/rev")
+    res = foorea.allan_of_gyros(f.fast.iloc[:800], f.calibration)
+    fig = foorea.plot_allan(res, f)
+    assert len(fig.axes) == 4
+    for ax in fig.axes:
+        assert ax.get_xscale() == ax.get_yscale() == "log"
+        assert ax.get_xlabel() == "averaging time τ, s" and ax.get_ylabel() == "Allan deviation, deg/hr"
+        assert "ARW" in ax.get_title() and "deg/√hr" in ax.get_title()
+        assert len(ax.lines) == 4                      # the deviation and three slope lines
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend[1:] == ["quantization, slope -1", "angle random walk, slope -1/2", "bias instability, slope 0"]
+
+
+def test_segment_too_short_for_the_resolution_is_one_line(heli):
+    with pytest.raises(UserError) as exc:
+        foorea.main([str(heli), "--start", "110", "--end", "115"])
+    msg = str(exc.value)
+    assert "\n" not in msg
+    assert msg.endswith(
+        "fast.parquet: segment of channel 'gyro2' is too short for a 0.05-Hz resolution: 200 samples (5.00 s) at 40 Hz, "
+        "needs at least 800 (20.00 s); give a longer --start/--end or a coarser --resolution"
+    )
+
+
+def test_unknown_channel(heli):
+    with pytest.raises(UserError, match=r"unknown channel 'gyro9'; choose one of gyro1..gyro4, accel1..accel4, roll-gyro"):
+        foorea.main([str(heli), "--channel", "gyro9"])
