@@ -44,8 +44,9 @@ Reading
 Record statuses: ``used`` (decoded, nothing changed), ``repaired`` (bit repair changed
 at least one bit), ``rejected`` (``reason`` says why: ``bad record``, ``noise
 record``, ``short record``, ``sync failure``, ``undecodable header``, ``length
-mismatch``, ``bad descriptor``, ``implausible content``, ``truncated``, ``corrupt
-length word``, ``after logical end``); tape marks have status ``mark`` (reason
+mismatch``, ``bad descriptor``, ``implausible content``, ``block counter inconsistent``,
+``truncated``, ``oversize record``, ``corrupt length word``, ``reserved length word``,
+``truncated length word``, ``after logical end``); tape marks have status ``mark`` (reason
 ``header mark``, ``observer mark``, ``end of tape``).  Corrupt data never raises;
 :class:`TapeFormatError` is raised only for misuse (bad values to encode, unknown
 field names, a directory or unreadable path).

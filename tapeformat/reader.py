@@ -26,7 +26,7 @@ from tapeformat.layout import (
     SYNC,
     decode_fast,
 )
-from tapeformat.protect import UNRELIABLE_MASK
+from tapeformat.protect import UNRELIABLE_MASK, repair
 from tapeformat.simh import Item, iter_items
 
 # record statuses
@@ -44,6 +44,8 @@ R_IMPLAUSIBLE = "implausible content"
 R_BLOCK = "block counter inconsistent"
 R_TRUNC = "truncated"
 R_CORRUPT = "corrupt length word"
+R_RESERVED = "reserved length word"
+R_TRUNC_WORD = "truncated length word"
 R_AFTER_END = "after logical end"
 R_OVERSIZE = "oversize record"
 
@@ -222,7 +224,8 @@ def _decode_batch(b: _RunBuilder, tab: dict):
         w = np.bitwise_not(np.frombuffer(buf, dtype=">u2").astype(np.uint16)).reshape(gi.size, L)
         slow_words[gi] = w[:, :SLOW_WORDS]
         groups.append((gi, w))
-    values, ok, wr, br = SLOW.decode(slow_words)
+    data, wr, br = repair(slow_words)
+    values, ok = SLOW.decode_data(data)
     mode = values["mode"]
     fd = values["fastdesc"]
     n_var = fd >> 8
@@ -234,6 +237,12 @@ def _decode_batch(b: _RunBuilder, tab: dict):
     expected = SLOW_WORDS + frames * n_var
     sync_ok = values["sync"] == SYNC
     plaus = ok & ((mode >> 14) == 0) & (values["schedix"] <= 3)
+    for j in range(3):  # a DME reading is all zero when empty, else names channel 1-6
+        ch = values[f"dme{j}_channel"]
+        valid = values[f"dme{j}_valid"]
+        w0 = SLOW.by_name[f"dme{j}"].word
+        words = data[:, w0:w0 + 3]
+        plaus &= np.where(valid, (ch >= 1) & (ch <= 6), ~np.any(words, axis=1))
     length_ok = nwords == expected
     reason = np.full(m, "", dtype=object)
     reason[~length_ok] = R_LENGTH
@@ -548,8 +557,7 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
             continue
         last_mark = -1
         if k == "error":
-            add(item, REJECTED, R_TRUNC if item.status == "truncated length word" else R_CORRUPT,
-                run_i, note=f"{item.status}: {item.note}".strip(": "))
+            add(item, REJECTED, item.status, run_i)
             continue
         # a record
         data = item.data

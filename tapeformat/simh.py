@@ -231,7 +231,7 @@ def _items(src: _Source, max_record_bytes: int) -> Iterator[Item]:
             nxt = _resync(src, off + 1)
             stop = size if nxt is None else nxt
             yield Item("error", off, stop - off, status="reserved length word",
-                       note=f"length word 0x{word:08X}")
+                       note=f"length word 0x{word:08X}; {stop - off} bytes skipped")
             off = stop
             continue
         n = word & LENGTH_MASK
@@ -243,7 +243,8 @@ def _items(src: _Source, max_record_bytes: int) -> Iterator[Item]:
             nxt = _resync(src, off + 4)
             if nxt is not None:
                 yield Item("error", off, nxt - off, status="corrupt length word",
-                           note=f"length {n} runs past the end of the image ({rem} bytes remain)")
+                           note=f"length word 0x{word:08X} runs past the end of the image "
+                                f"({rem} bytes remain); {nxt - off} bytes skipped")
                 off = nxt
                 continue
             avail = max(0, min(n, size - off - 4, max_record_bytes))
@@ -253,7 +254,7 @@ def _items(src: _Source, max_record_bytes: int) -> Iterator[Item]:
             break
         trailer = frombytes(get(end - 4, 4), "little") if end <= size else None
         status = "ok"
-        if trailer != word and not (trailer is not None and (trailer & LENGTH_MASK) == n
+        if trailer != word and not (n and trailer is not None and (trailer & LENGTH_MASK) == n
                                     and trailer >> 28 in (0, 8)):
             if pad and src.u32(off + 4 + n) == word:
                 status, end = "no pad", off + 8 + n
@@ -264,8 +265,9 @@ def _items(src: _Source, max_record_bytes: int) -> Iterator[Item]:
                 else:
                     stop = size if nxt is None else nxt
                     yield Item("error", off, stop - off, status="corrupt length word",
-                               note=f"length {n}: trailing length word "
-                                    f"{'missing' if trailer is None else f'0x{trailer:08X}'}")
+                               note=f"length word 0x{word:08X}, trailing length word "
+                                    f"{'missing' if trailer is None else f'0x{trailer:08X}'}; "
+                                    f"{stop - off} bytes skipped")
                     off = stop
                     continue
         if n > max_record_bytes:

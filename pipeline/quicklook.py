@@ -1,0 +1,252 @@
+"""``tetrad quicklook TAPE``: the quick look at a flight tape (after the H316 program).
+
+Lists the runs with their header fields, counts records by status, and tabulates the
+slow data one line per block (block, mode, UTC, lat, lon, alt, vn, ve, heading, DME0);
+``--hex`` dumps records as byte offset + 16-bit words instead (as on tape, or
+``--decoded``: complemented back and bit-repaired).
+
+Exit status: 0 the tape read cleanly; 1 it decoded but lost data (rejected records,
+missing blocks, no logical end of tape, an unreadable header); 2 it is not a tape
+(one line naming the file, the byte offset and the problem).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from pipeline.args import StageParser
+from pipeline.errors import EXIT_DEGRADED, EXIT_OK, UserError
+from tapeformat import TapeFormatError, read_tape
+from tapeformat.layout import (
+    FAILSEL_BITS,
+    FAIL_TYPES,
+    FAST_BY_ADDRESS,
+    FASTDESC_BITS,
+    HEADER_WORDS,
+    MODE_BITS,
+    SLOW_WORDS,
+    failmag_lsb,
+    unpack_bits,
+)
+from tapeformat import units
+from tapeformat.protect import repair
+from tapeformat.simh import iter_items
+
+_WORDS_PER_LINE = 8
+
+
+def _parser() -> StageParser:
+    p = StageParser("quicklook", description=__doc__.split("\n\n")[0])
+    p.add_argument("tape", help="SIMH tape image (*.tap)")
+    p.add_argument("--every", type=int, default=1, metavar="N", help="tabulate every N-th block (default 1)")
+    p.add_argument("--run", type=int, default=None, metavar="N",
+                   help="only run N (its position on the tape, from 1)")
+    p.add_argument("--limit", type=int, default=None, metavar="N",
+                   help="at most N table lines (or dumped records) per run")
+    p.add_argument("--hex", action="store_true", help="dump records as byte offset + hex words")
+    p.add_argument("--decoded", action="store_true",
+                   help="with --hex: words after complement and bit repair (default: raw as on tape)")
+    return p
+
+
+def _utc(tc1, tc2) -> str:
+    return f"{tc1 // 100:02d}:{tc1 % 100:02d}:{tc2 // 100:02d}.{tc2 % 100:02d}"
+
+
+def _date(d) -> str:
+    d = int(d)
+    return f"{d // 10000:04d}-{d // 100 % 100:02d}-{d % 100:02d}"
+
+
+def _mode_text(mode) -> str:
+    b = {k: int(v) for k, v in unpack_bits(MODE_BITS, int(mode)).items()}
+    parts = ["nav" if b["nav"] else "align", "tetrad" if b["tetrad"] else "triad"]
+    if b["excluded_gyro"]:
+        parts.append(f"excl-g{b['excluded_gyro']}")
+    if b["excluded_accel"]:
+        parts.append(f"excl-a{b['excluded_accel']}")
+    if b["gyro_fail_detected"]:
+        parts.append("gfail")
+    if b["accel_fail_detected"]:
+        parts.append("afail")
+    return ",".join(parts)
+
+
+def _freq(code) -> str:
+    return f"{units.DME_FREQ_BASE_MHZ + int(code) * units.DME_FREQ_STEP_MHZ:.2f}"
+
+
+def _vec(v, fmt="{:.6g}") -> str:
+    return " ".join(fmt.format(float(x)) for x in np.ravel(v))
+
+
+def _header_lines(h: dict) -> list[str]:
+    lines = [
+        f"  flight {h['flight']!r}  date {_date(h['date'])}  aircraft {h['aircraft']!r}  run {h['run']}"
+        f"  ICD version {h['version']}",
+        f"  mode0 {_mode_text(h['mode0'])}  lat0 {h['lat0']:.6f} deg  lon0 {h['lon0']:.6f} deg  alt0 {h['alt0']} ft",
+        "  DME channels (MHz): " + (" ".join(_freq(c) for c in h["dmechan"] if c) or "none"),
+    ]
+    for e in range(int(h["nsched"])):
+        fd = unpack_bits(FASTDESC_BITS, int(h["sched_fastdesc"][e]))
+        n = int(fd["n"])
+        names = []
+        for a in h["sched_addr"][e][:n]:
+            v = FAST_BY_ADDRESS.get(int(a))
+            names.append(v.name if v else f"{int(a):o}?")
+        lines.append(f"  schedule {e}: from {h['sched_start_s'][e]} s, N={n} D={int(fd['d'])}: {' '.join(names)}")
+    if int(h["nsched"]) == 0:
+        lines.append("  schedule: none (no fast data)")
+    lines += [
+        f"  gbias {_vec(h['gbias'])} deg/hr   abias {_vec(h['abias'])} ft/s^2",
+        f"  gsf {_vec(h['gsf'])}   asf {_vec(h['asf'])}",
+        f"  gweight {h['gweight']:.6f} arcsec   aweight {h['aweight']:.6f} ft/s",
+    ]
+    fs = {k: int(v) for k, v in unpack_bits(FAILSEL_BITS, int(h["failsel"])).items()}
+    kind = FAIL_TYPES.get(fs["type"], f"type {fs['type']}")
+    if kind == "none":
+        lines.append("  simulated failure: none")
+    else:
+        who = f"gyro {fs['gyro']}" if fs["gyro"] else f"accelerometer {fs['accel']}"
+        lsb, unit = failmag_lsb(int(h["failsel"]))
+        lines.append(f"  simulated failure: {kind} on {who}, magnitude {h['failmag'] * lsb:.6g} {unit}, "
+                     f"onset {h['failt']:.3f} s")
+    return lines
+
+
+def _table(run, every: int, limit: int | None, out) -> None:
+    s = run.slow
+    n = len(run)
+    rows = np.arange(0, n, every)
+    if limit is not None:
+        rows = rows[:limit]
+    print(f"  {'block':>6} {'mode':<13} {'utc':<11} {'lat deg':>10} {'lon deg':>11} {'alt ft':>6} "
+          f"{'vn ft/s':>8} {'ve ft/s':>8} {'hdg deg':>8}  {'dme0':<16} flags", file=out)
+    for i in rows:  # one line per printed block (output, not decoding)
+        dme = (f"{s['dme0_range_nmi'][i]:7.2f}nm ch{s['dme0_channel'][i]}" if s["dme0_valid"][i] else "-")
+        flags = []
+        if run.rows.block_gap[i]:
+            flags.append(f"gap{run.rows.block_gap[i]}")
+        if run.rows.bits_repaired[i]:
+            flags.append(f"rep{run.rows.bits_repaired[i]}")
+        if run.rows.bad_record[i]:
+            flags.append("bad")
+        if s["event"][i]:
+            flags.append(f"event{s['event'][i]}")
+        if run.rows.mark_before[i]:
+            flags.append("mark")
+        print(f"  {s['block'][i]:>6} {_mode_text(s['mode'][i]):<13} {_utc(s['tc1'][i], s['tc2'][i]):<11} "
+              f"{s['lat'][i]:10.6f} {s['lon'][i]:11.6f} {s['alt'][i]:6d} {s['vn'][i]:8.2f} "
+              f"{s['ve'][i]:8.2f} {s['heading'][i]:8.2f}  {dme:<16} {' '.join(flags)}", file=out)
+
+
+def _hex_dump(path, tape, run_sel, limit, decoded, out) -> None:
+    recs = tape.records
+    by_offset = {int(o): k for k, o in enumerate(recs.offset)}
+    counts: dict[int, int] = {}
+    for item in iter_items(path):
+        if item.kind != "record" or item.data is None:
+            continue
+        k = by_offset.get(item.offset)
+        run = int(recs.run[k]) if k is not None else -1
+        if run_sel is not None and run != run_sel:
+            continue
+        counts[run] = counts.get(run, 0) + 1
+        if limit is not None and counts[run] > limit:
+            continue
+        status = recs.status[k] if k is not None else "?"
+        reason = recs.reason[k] if k is not None else ""
+        data = bytes(item.data)
+        w = np.frombuffer(data[: len(data) // 2 * 2], dtype=">u2").astype(np.uint16)
+        if decoded:
+            w = np.bitwise_not(w)
+            nprot = HEADER_WORDS if w.size == HEADER_WORDS else SLOW_WORDS if w.size >= SLOW_WORDS else 0
+            if nprot:
+                d, _, _ = repair(w[None, :nprot])
+                w = w.copy()
+                w[: d.shape[1]] = d[0]
+        flag = " bad" if item.bad else ""
+        print(f"record at byte {item.offset}: {item.length} bytes{flag}, run {run + 1 if run >= 0 else '-'}, "
+              f"{status}{(' (' + reason + ')') if reason else ''}", file=out)
+        for j in range(0, w.size, _WORDS_PER_LINE):
+            words = " ".join(f"{x:04x}" for x in w[j:j + _WORDS_PER_LINE])
+            print(f"  {item.offset + 4 + 2 * j:>10}  {words}", file=out)
+        if len(data) % 2:
+            print(f"  {item.offset + 4 + len(data) - 1:>10}  {data[-1]:02x} (odd byte)", file=out)
+
+
+def _first_problem(tape) -> tuple[int, str]:
+    r = tape.records
+    for k in range(len(r)):
+        if r.status[k] == "rejected":
+            note = f" ({r.note[k]})" if r.note[k] else ""
+            return int(r.offset[k]), f"{r.reason[k]}{note}"
+    if tape.size == 0:
+        return 0, "empty file, not a tape image"
+    return 0, "no header and no data record: not a Tetrad tape"
+
+
+def main(argv=None) -> int:
+    """Run the quick look; returns the exit status (see the module docstring)."""
+    a = _parser().parse_args(argv)
+    if a.every < 1:
+        raise UserError(f"--every must be at least 1, got {a.every}")
+    if a.limit is not None and a.limit < 0:
+        raise UserError(f"--limit must not be negative, got {a.limit}")
+    if a.decoded and not a.hex:
+        raise UserError("--decoded needs --hex")
+    try:
+        tape = read_tape(a.tape)
+    except TapeFormatError as exc:
+        msg = str(exc)
+        prefix = f"{a.tape}: "
+        raise UserError(f"{a.tape}: byte 0: {msg[len(prefix):] if msg.startswith(prefix) else msg}") from None
+    usable = [r for r in tape.runs if r.header is not None or len(r)]
+    if not usable:
+        off, problem = _first_problem(tape)
+        raise UserError(f"{a.tape}: byte {off}: {problem}")
+    out = sys.stdout
+    c = tape.counts()
+    reasons = ", ".join(f"{k} {v}" for k, v in sorted(c["rejected_by_reason"].items()))
+    print(f"tape {a.tape}: {tape.size} bytes, {len(tape.runs)} run(s), logical end of tape "
+          f"{'found' if tape.logical_end else 'MISSING'}, end of medium {'yes' if tape.end_of_medium else 'no'}",
+          file=out)
+    print(f"records: used {c['used']}, repaired {c['repaired']} (drive-flagged but clean {c['bad_used']}), "
+          f"rejected {c['rejected']}{' (' + reasons + ')' if reasons else ''}; observer marks "
+          f"{c['observer_marks']}", file=out)
+    if a.run is not None and not 1 <= a.run <= len(tape.runs):
+        raise UserError(f"{a.tape}: --run {a.run}: the tape has {len(tape.runs)} run(s)")
+    for run in tape.runs:
+        if a.run is not None and run.index != a.run - 1:
+            continue
+        print("", file=out)
+        where = f"header at byte {run.header_offset}" if run.header_offset >= 0 else "no header"
+        print(f"run {run.index + 1} ({where}, {run.header_status}"
+              f"{': ' + run.header_reason if run.header_reason else ''})", file=out)
+        if run.header is not None:
+            for line in _header_lines(run.header):
+                print(line, file=out)
+        for note in run.notes:
+            print(f"  note: {note}", file=out)
+        nav = int(np.count_nonzero(run.slow["mode"] & 1)) if len(run) else 0
+        gaps = int(np.sum(run.rows.block_gap))
+        print(f"  blocks {len(run)} (alignment {len(run) - nav}, navigation {nav}), blocks missing {gaps}, "
+              f"bits repaired {int(np.sum(run.rows.bits_repaired))} in {int(np.count_nonzero(run.rows.bits_repaired))} "
+              f"blocks, fast frames {len(run.fast)}" + (f" ({' '.join(run.fast.names)})" if run.fast.names else ""),
+              file=out)
+        for off, row in run.marks:
+            what = (f"before block {run.slow['block'][row]} (event {run.slow['event'][row]})" if row >= 0
+                    else "before a record that was not used")
+            print(f"  observer mark at byte {off} {what}", file=out)
+        if not a.hex and len(run):
+            _table(run, a.every, a.limit, out)
+    if a.hex:
+        print("", file=out)
+        _hex_dump(a.tape, tape, None if a.run is None else a.run - 1, a.limit, a.decoded, out)
+    return EXIT_DEGRADED if tape.lost_data else EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
