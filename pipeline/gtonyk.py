@@ -111,6 +111,9 @@ def _position_data(dirp: Path, args, state):
         ned = ned_displacement_m(lat[0], lon[0], alt0, lat, lon, np.full(lat.shape, alt0))
         return nav["t_s"].to_numpy(float), ned[:, 0], ned[:, 1], None, None, path
     path = dirp / "residuals.parquet"
+    if not path.exists():
+        raise UserError(f"{path}: no such file (run 'tetrad dmetoo' first; for a laboratory run "
+                        "at rest use --reference static or --mode velocity)")
     need = RESIDUAL_COLUMNS + (SIGMA_COLUMNS if args.weighted else ())
     res = read_parquet(path, required=need)
     t = res["t_s"].to_numpy(float)
