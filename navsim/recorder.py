@@ -52,6 +52,7 @@ from tapeformat import layout as L
 from tapeformat.units import (
     ACCEL_COUNT_FTPS,
     ALIGN_HZ,
+    DEG_PER_HR_RAD_PER_S,
     FRAMES_PER_BLOCK,
     FT_M,
     G0_MPS2,
@@ -213,6 +214,22 @@ def failure_words(kind: str, sensor: str, index: int, magnitude_icd: float, onse
     if not -(2**31) <= mag < 2**31:
         raise RecorderError(f"simulated failure: magnitude {magnitude_icd:g} does not fit FAILMAG")
     return int(sel), mag, float(onset_s)
+
+
+def failure_from_sim(failure) -> tuple[int, int, float] | None:
+    """Header failure words of a ``navsim.redundancy.SimFailure`` (SI magnitude), or None.
+
+    The magnitude is converted to the ICD's unit: gyro bias rad/s -> deg/hr,
+    accelerometer bias m/s^2 -> ft/s^2; scale and hard-over as they are.  An onset
+    before navigation (negative) is written as 0.
+    """
+    if failure is None:
+        return None
+    mag = float(getattr(failure, "magnitude", 0.0))
+    if failure.kind == "bias":
+        mag = mag / DEG_PER_HR_RAD_PER_S if failure.sensor == "gyro" else mag / FT_M
+    # FAILT is unsigned: a failure present from alignment is written with onset 0
+    return failure_words(failure.kind, failure.sensor, int(failure.index), mag, max(float(failure.onset_s), 0.0))
 
 
 # ------------------------------------------------------------------- gyro status

@@ -58,7 +58,7 @@ def one_per_block_dme(t0, t1):
     """A receiver that reads once per second, at 0.3 s into each second."""
     t = np.arange(np.ceil(t0) + 0.3, t1, 1.0)
     k = np.arange(t.size)
-    return _Dme(t_s=t, tag_cs=receiver_tag_cs(t, UTC_NAV0), range_nmi=np.round(10 + 0.37 * k, 2),
+    return _Dme(t_s=t, tag_cs=receiver_tag_cs(t, UTC_NAV0), range_nmi=np.round(10 + (0.37 * k) % 300, 2),
                 freq_code=np.array([8, 44, 68, 72, 122, 190])[k % 6], channel=k % 6 + 1)
 
 
