@@ -58,9 +58,8 @@ class SynthTrajectory:
         self.t_end_s = float(duration_s)
         self.duration_s = float(duration_s)
         self.alt_cruise_m = alt_m
-        self.marks = [(float(t), int(num)) for t, num in zip(t_way, route[1:])]
-        self.marks.insert(0, (0.0, route[0]))
-        self.marks[-1] = (float(t_way[-1]), route[-1])
+        #: observer marks over each landmark of the route after the start
+        self.marks = [(float(t), int(num)) for t, num in zip(t_way[1:], route[1:])]
 
     def sample(self, t_s):
         t = np.clip(np.asarray(t_s, float), 0.0, self.duration_s)

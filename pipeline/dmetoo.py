@@ -1,0 +1,200 @@
+"""``tetrad dmetoo DIR``: the DME reference trajectory and the navigator's position errors.
+
+Reads ``DIR/state.parquet`` (fltst), extracts the DME readings once each
+(:mod:`reference.readings`), computes epoch fixes (:mod:`reference.multilat`) and, by
+default, the smoothed reference (:mod:`reference.smoother`), and writes
+
+- ``dme.parquet``: the reference trajectory (ICD section 9);
+- ``residuals.parquet``: navigator minus reference, north and east, with sigmas;
+- ``dmetoo.txt``: readings per station, rejections, station biases, HDOP statistics;
+- ``plots/dmetoo.png``: north and east position errors against time with the +-sigma
+  band and the landmark fixes (the report's Figure 27).
+
+Exit 0; exit 1 when there are no usable DME readings (the residuals then come from the
+observer-mark landmark fixes alone, as one line on stderr says); exit 2 for bad input.
+See docs/dmetoo.md.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.args import StageParser
+from pipeline.errors import EXIT_DEGRADED, EXIT_OK, UserError
+from pipeline.io import atomic_write_text, provenance, read_parquet, savefig_atomic, write_parquet
+from reference import catalog
+from reference.multilat import STATUS_TEXT, EpochConfig, NavTrack, epoch_fixes
+from reference.readings import extract_readings
+from reference.smoother import SmootherConfig, landmark_fixes, smooth
+from tapeformat.units import NMI_M
+
+STAGE = "dmetoo"
+REQUIRED = ("t_s", "lat_deg", "lon_deg", "baro_alt_m", "nav", "event")
+
+DME_UNITS = {"t_s": "s", "lat_deg": "deg", "lon_deg": "deg", "alt_m": "m", "sigma_n_m": "m", "sigma_e_m": "m",
+             "hdop": "1", "n_ranges": "1"}
+RES_UNITS = {"t_s": "s", "dn_m": "m", "de_m": "m", "sigma_n_m": "m", "sigma_e_m": "m"}
+
+
+def _parser() -> StageParser:
+    p = StageParser(STAGE, description="DME reference trajectory and navigator position errors (residuals).")
+    p.add_argument("dir", help="flight folder holding state.parquet")
+    p.add_argument("--method", choices=("smooth", "epoch"), default="smooth",
+                   help="smoothed reference (default) or independent epoch fixes")
+    p.add_argument("--window", type=float, default=EpochConfig.window_s, metavar="S",
+                   help="epoch fixes: use the ranges of the last S seconds (default %(default)s)")
+    return p
+
+
+def nav_track(state) -> NavTrack:
+    nv = state[state["nav"].to_numpy(bool)]
+    get = lambda c: nv[c].to_numpy(float) if c in nv else None  # noqa: E731
+    return NavTrack(nv["t_s"].to_numpy(float), nv["lat_deg"].to_numpy(float), nv["lon_deg"].to_numpy(float),
+                    nv["baro_alt_m"].to_numpy(float), get("vn_mps"), get("ve_mps"))
+
+
+def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window_s, argv=None):
+    """The whole stage; returns (exit code, summary dict)."""
+    d = Path(flight_dir)
+    if not d.is_dir():
+        raise UserError(f"{d}: not a flight folder (no such directory)")
+    state_path = d / "state.parquet"
+    state = read_parquet(state_path, required=REQUIRED)
+    if not state["nav"].to_numpy(bool).any():
+        raise UserError(f"{state_path}: no navigation blocks (column 'nav' is false everywhere)")
+    nav = nav_track(state)
+    if nav.t_s.size < 2 or np.any(np.diff(nav.t_s) <= 0):
+        raise UserError(f"{state_path}: column 't_s' of the navigation blocks is not increasing")
+    readings = extract_readings(state)
+    in_nav = (readings.t_s >= nav.t_s[0] - window_s) & (readings.t_s <= nav.t_s[-1])
+    readings = readings.subset(in_nav)
+    ev = state[(state["event"].to_numpy() > 0) & state["nav"].to_numpy(bool)]
+    scfg = SmootherConfig()
+    lms = landmark_fixes(nav, ev["t_s"].to_numpy(float), ev["event"].to_numpy(int), scfg)
+    ecfg = EpochConfig(window_s=window_s)
+    fixes = epoch_fixes(nav, readings, config=ecfg)
+    params = {"method": method, "window_s": window_s, "accel_psd_m2_s3": scfg.accel_psd_m2_s3,
+              "gate_sigmas": scfg.gate_sigmas, "range_noise_sigma_m": scfg.errors.noise_sigma_m,
+              "range_bias_sigma_m": scfg.errors.bias_sigma_m}
+    degraded = len(readings) == 0
+    sm = None
+    if degraded:
+        t = np.array([f.t_s for f in lms])
+        lm = [catalog.landmark(f.number) for f in lms]
+        sig = np.array([f.sigma_m for f in lms])
+        dme = {"t_s": t, "lat_deg": np.array([x.lat_deg for x in lm]), "lon_deg": np.array([x.lon_deg for x in lm]),
+               "alt_m": np.array([x.alt_m for x in lm]), "sigma_n_m": sig, "sigma_e_m": sig,
+               "hdop": np.full(t.size, np.nan), "n_ranges": np.zeros(t.size, np.int64)}
+        res = {"t_s": t, "dn_m": np.array([f.dn_m for f in lms]), "de_m": np.array([f.de_m for f in lms]),
+               "sigma_n_m": sig, "sigma_e_m": sig}
+        source = "landmarks"
+    elif method == "smooth":
+        sm = smooth(nav, readings, lms, fixes.t_s, fixes.dn_m, fixes.de_m, exclude=fixes.reading_rejected, config=scfg)
+        dme = {"t_s": sm.t_s, "lat_deg": sm.lat_deg, "lon_deg": sm.lon_deg, "alt_m": sm.alt_m,
+               "sigma_n_m": sm.sigma_n_m, "sigma_e_m": sm.sigma_e_m, "hdop": fixes.hdop, "n_ranges": sm.n_ranges}
+        res = {"t_s": sm.t_s, "dn_m": sm.dn_m, "de_m": sm.de_m, "sigma_n_m": sm.sigma_n_m, "sigma_e_m": sm.sigma_e_m}
+        source = "smoothed"
+    else:
+        ok = fixes.ok
+        dme = {"t_s": fixes.t_s[ok], "lat_deg": fixes.lat_deg[ok], "lon_deg": fixes.lon_deg[ok],
+               "alt_m": fixes.alt_m[ok], "sigma_n_m": fixes.sigma_n_m[ok], "sigma_e_m": fixes.sigma_e_m[ok],
+               "hdop": fixes.hdop[ok], "n_ranges": fixes.n_ranges[ok].astype(np.int64)}
+        res = {"t_s": fixes.t_s[ok], "dn_m": fixes.dn_m[ok], "de_m": fixes.de_m[ok],
+               "sigma_n_m": fixes.sigma_n_m[ok], "sigma_e_m": fixes.sigma_e_m[ok]}
+        source = "epoch"
+    quality = {"source": source, **readings.counts, **fixes.counts, "landmark_fixes": len(lms)}
+    if sm is not None:
+        quality.update({k: v for k, v in sm.counts.items()})
+        quality["station_bias_m"] = {catalog.stations()[i].name: [float(b), float(s)]
+                                     for i, b, s in zip(sm.station, sm.bias_m, sm.bias_sigma_m)}
+    prov = provenance(STAGE, argv, {"state": state_path}, params, dict(quality))
+    write_parquet(d / "dme.parquet", dme, DME_UNITS, prov)
+    write_parquet(d / "residuals.parquet", res, RES_UNITS, prov)
+    text = _report(d, readings, fixes, sm, lms, res, source)
+    atomic_write_text(d / "dmetoo.txt", text)
+    quality["plot"] = _plot(d / "plots" / "dmetoo.png", res, lms, source)
+    if degraded:
+        print(f"tetrad dmetoo: {state_path}: no usable DME readings; residuals from {len(lms)} landmark fixes only",
+              file=sys.stderr)
+        return EXIT_DEGRADED, quality
+    return EXIT_OK, quality
+
+
+def _report(d, readings, fixes, sm, lms, res, source) -> str:
+    st = catalog.stations()
+    c = readings.counts
+    lines = [f"DMETOO  {d}", f"reference: {source}", "",
+             f"DME fields recorded {c.get('slots', 0)}, unique readings {c.get('unique', 0)}, kept {c.get('kept', 0)}",
+             f"rejected: unknown frequency {c.get('unknown_freq', 0)}, impossible range {c.get('impossible_range', 0)}, "
+             f"unresolvable time tag {c.get('bad_tag', 0)}; copies disagreeing {c.get('copies_disagree', 0)}",
+             f"false locks rejected by the epoch residual tests: {int(fixes.reading_rejected.sum())}"]
+    if sm is not None:
+        lines.append(f"ranges gated by the smoother: {sm.counts['ranges_gated']}, used: {sm.counts['ranges_used']}")
+    lines += ["", f"{'station':<14} {'MHz':>6} {'readings':>8} {'rejected':>8} {'bias nmi':>9} {'sigma':>7}"]
+    bias = {} if sm is None else {int(i): (b, s) for i, b, s in zip(sm.station, sm.bias_m, sm.bias_sigma_m)}
+    for i in np.unique(readings.station):
+        sel = readings.station == i
+        b, s = bias.get(int(i), (np.nan, np.nan))
+        lines.append(f"{st[i].name:<14} {st[i].freq_mhz:6.1f} {int(sel.sum()):8d} {int((sel & fixes.reading_rejected).sum()):8d} "
+                     f"{b / NMI_M:9.3f} {s / NMI_M:7.3f}")
+    ok = fixes.ok
+    lines += ["", f"epoch fixes: {int(ok.sum())} of {fixes.t_s.size} epochs"]
+    for code, txt in STATUS_TEXT.items():
+        if code:
+            lines.append(f"  not fixed, {txt}: {int((fixes.status == code).sum())}")
+    if ok.any():
+        h = fixes.hdop[ok]
+        lines.append(f"HDOP: median {np.median(h):.2f}, 95% {np.percentile(h, 95):.2f}, max {h.max():.2f}; "
+                     f"ranges per fix: mean {fixes.n_ranges[ok].mean():.1f}")
+    lines.append(f"landmark fixes: {len(lms)}" + ("".join(f"\n  t={f.t_s:8.1f} s  landmark {f.number:2d}  "
+                                                          f"dn {f.dn_m / NMI_M:7.3f} de {f.de_m / NMI_M:7.3f} n.mi."
+                                                          for f in lms)))
+    if len(res["t_s"]):
+        lines.append(f"residuals: {len(res['t_s'])} rows; rms north {np.sqrt(np.mean(res['dn_m'] ** 2)) / NMI_M:.3f}, "
+                     f"east {np.sqrt(np.mean(res['de_m'] ** 2)) / NMI_M:.3f} n.mi.; median sigma north "
+                     f"{np.median(res['sigma_n_m']):.0f} m, east {np.median(res['sigma_e_m']):.0f} m")
+    return "\n".join(lines) + "\n"
+
+
+def _plot(path, res, lms, source):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    t_min = np.asarray(res["t_s"]) / 60.0
+    for ax, key, sk, name in ((axes[0], "dn_m", "sigma_n_m", "north"), (axes[1], "de_m", "sigma_e_m", "east")):
+        y = np.asarray(res[key]) / NMI_M
+        s = np.asarray(res[sk]) / NMI_M
+        if source == "landmarks":
+            ax.errorbar(t_min, y, yerr=s, fmt="o", color="C0", label="landmark fixes")
+        else:
+            ax.fill_between(t_min, y - s, y + s, color="C0", alpha=0.3, lw=0, label="±1σ reference")
+            ax.plot(t_min, y, color="C0", lw=1.0, label=f"navigator − DME ({source})")
+            if lms:
+                lt = np.array([f.t_s for f in lms]) / 60.0
+                ly = np.array([getattr(f, key) for f in lms]) / NMI_M
+                ls = np.array([f.sigma_m for f in lms]) / NMI_M
+                ax.errorbar(lt, ly, yerr=ls, fmt="s", color="C3", ms=4, label="landmark fixes")
+        ax.set_ylabel(f"{name} position error, n.mi.")
+        ax.grid(True, alpha=0.4)
+        ax.legend(loc="best", fontsize=8)
+    axes[1].set_xlabel("navigation time, min")
+    axes[0].set_title("DMETOO: navigator position error against the DME reference")
+    fig.tight_layout()
+    info = {"ylabels": [a.get_ylabel() for a in axes], "xlabel": axes[1].get_xlabel(),
+            "ylims": [a.get_ylim() for a in axes], "xlim": axes[1].get_xlim(),
+            "legends": [[t.get_text() for t in a.get_legend().get_texts()] for a in axes]}
+    savefig_atomic(fig, path, dpi=110)
+    plt.close(fig)
+    return info
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    code, _ = run(args.dir, args.method, args.window, argv=list(argv or []))
+    return code
