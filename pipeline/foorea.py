@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import matplotlib
 
-matplotlib.use("Agg")
+if not matplotlib.get_backend().lower().startswith(("inline", "nbagg", "widget", "ipympl", "module://")):
+    # Agg for the command line; a notebook keeps its inline backend
+    matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np

@@ -26,18 +26,22 @@ from dataclasses import dataclass
 
 import matplotlib
 
-matplotlib.use("Agg")
+if not matplotlib.get_backend().lower().startswith(("inline", "nbagg", "widget", "ipympl", "module://")):
+    # Agg for the command line; a notebook keeps its inline backend
+    matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
 from navsim.calibration import Calibration
+from navsim.compensation import compensate, count_weights_si
+from navsim.redundancy import parity_residual, window_sums
 from pipeline.args import StageParser
 from pipeline.errors import UserError
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.io import provenance, savefig_atomic, write_parquet
-from tapeformat.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD, NAV_FRAME_S
+from tapeformat.units import ARCSEC_RAD, DEG_RAD, NAV_FRAME_S
 
 STAGE = "mygraf"
 
@@ -55,8 +59,10 @@ SENSOR_AXES = ("x", "y", "z", "skew")
 def parity_residuals(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np.ndarray, cal: Calibration) -> tuple[np.ndarray, np.ndarray]:
     """Gyro and accelerometer parity residual of each frame, counts.
 
-    The one place MYGRAF computes parity: it calls the navigator's redundancy code when
-    that is installed, so the result equals CPU1's for the same frames.
+    The one place MYGRAF computes parity, by CPU1's own code: the frame's count
+    increments are compensated with :func:`navsim.compensation.compensate` and the
+    residual taken with :func:`navsim.redundancy.parity_residual` on the estimated axes,
+    then expressed in counts of the count weight, as CPU1 does.
 
     Parameters
     ----------
@@ -68,42 +74,24 @@ def parity_residuals(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np
     -------
     gpar_counts, apar_counts : (n,) residuals, counts.
     """
-    return _interim_parity(gyro_counts, accel_counts, dt_s, cal)
-
-
-def _parity_vector(axes: np.ndarray) -> np.ndarray:
-    """Left null vector ``v`` of the (4, 3) axis matrix (v @ axes = 0), scaled so v[3] = 1."""
-    _, _, vt = np.linalg.svd(np.asarray(axes, dtype=float).T)
-    v = vt[-1]
-    return v / v[3]
-
-
-def _interim_parity(gyro_counts, accel_counts, dt_s, cal: Calibration):
-    """Interim parity until navsim.redundancy lands: the documented formula.
-
-    Compensated increment = counts × (1 + sf) − bias × dt / weight (counts), then
-    r = v · m with v the parity vector of the estimated axes (for the nominal axes
-    r = m4 − (m1 + m2 + m3)/√3).
-    """
-    dt = np.asarray(dt_s, dtype=float)[:, None]
-    g_w_rad = cal.gweight_arcsec * ARCSEC_RAD
-    g = np.asarray(gyro_counts, float) * (1 + cal.gsf) - cal.gbias_deg_per_hr * DEG_PER_HR_RAD_PER_S * dt / g_w_rad
-    a = np.asarray(accel_counts, float) * (1 + cal.asf) - cal.abias_ftps2 * dt / cal.aweight_ftps
-    return g @ _parity_vector(cal.gaxes), a @ _parity_vector(cal.aaxes)
+    m = compensate(np.concatenate([gyro_counts, accel_counts], axis=1), dt_s, cal)
+    wg, wa = count_weights_si(cal)
+    return parity_residual(m[:, :4], cal.gaxes) / wg, parity_residual(m[:, 4:], cal.aaxes) / wa
 
 
 def window_sum(r: np.ndarray, window: int) -> np.ndarray:
-    """Sum of the last ``window`` residuals, this frame included (NaN for the first
-    ``window − 1`` frames and for any window holding a NaN)."""
+    """Sum of the last ``window`` residuals, this frame included, by CPU1's
+    :func:`navsim.redundancy.window_sums` over each stretch of frames without a gap;
+    NaN for the first ``window − 1`` frames of each stretch (CPU1's partial sums at the
+    start of its run are not reproducible from a segment)."""
     r = np.asarray(r, dtype=float)
     out = np.full(len(r), np.nan)
-    if len(r) < window:
-        return out
-    c = np.concatenate([[0.0], np.cumsum(np.nan_to_num(r))])
-    bad = np.concatenate([[0], np.cumsum(~np.isfinite(r))])
-    s = c[window:] - c[:-window]
-    nbad = bad[window:] - bad[:-window]
-    out[window - 1 :] = np.where(nbad == 0, s, np.nan)
+    ok = np.isfinite(r)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
+    for start, stop in zip(edges[::2], edges[1::2]):
+        if stop - start >= window:
+            s = window_sums(r[start:stop], window)
+            out[start + window - 1 : stop] = s[window - 1 :]
     return out
 
 

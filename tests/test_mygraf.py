@@ -174,3 +174,51 @@ def test_errors_are_one_line(tmp_path, flight):
         mygraf.main([str(flight), "--window", "0"])
     with pytest.raises(UserError, match=r"no fast data between 500.0 s and 600.0 s \(the data span 100.025 s to 130.000 s\)"):
         mygraf.main([str(flight), "--start", "500", "--end", "600"])
+
+
+def test_parity_equals_cpu1_for_the_same_frames(tmp_path):
+    """CPU1 on 160-Hz counts; FAST built from its counts at the frame ends (what FLTST
+    writes for D = 1); MYGRAF's residuals and 10-frame sums equal CPU1's. CPU1 sums
+    four compensated sub-samples where MYGRAF compensates the frame sum, so they agree
+    to rounding (1e-12 count; 2e-15 seen), not bit for bit."""
+    import json
+
+    from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
+    from pipeline.flightdir import calibration_to_header
+    from pipeline.io import provenance, write_parquet
+    from tapeformat.units import ACCEL_COUNT_MPS, G0_MPS2, GYRO_COUNT_RAD, SAMPLE_HZ
+
+    rng = np.random.default_rng(4)
+    n = int(20 * SAMPLE_HZ)
+    t = np.arange(n + 1) / SAMPLE_HZ
+    w = 2 * math.pi * 10.5
+    axes = NOMINAL_AXES + rng.normal(0, 2e-4, (4, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    theta = np.outer(t, [1e-5, -2e-5, 5e-5]) + 0.002 / w * (1 - np.cos(w * t))[:, None] * [1.0, 0.7, -0.4]
+    vel = np.outer(t, [0.0, 0.0, -G0_MPS2]) + 0.3 / w * (1 - np.cos(w * t))[:, None] * [0.5, -1.0, 0.8]
+    counts = np.column_stack([np.floor(theta @ axes.T / GYRO_COUNT_RAD + 0.3), np.floor(vel @ axes.T / ACCEL_COUNT_MPS + 0.6)])
+    counts[:, 3] += np.floor(0.2 * np.arange(n + 1) / 4)      # a skew-gyro bias of 0.05 count/sample
+    cal = Calibration(gbias_deg_per_hr=[0.02, -0.01, 0.03, 0.5], gsf=[1e-5, -2e-5, 0, 3e-5], gaxes=axes,
+                      abias_ftps2=[0.001, -0.002, 0.0, 0.003], asf=[2e-5, 0, -1e-5, 0], aaxes=axes)
+    init = InitialConditions(lat_rad=0.6528, lon_rad=-2.1302, alt_m=5.0, heading_rad=0.3)
+    out = run_cpu1(counts.astype(np.int64), t - t[0], cal, init, Cpu1Config(align_s=0.0, baro=False))
+    nav = (out.mode & 1) == 1
+    idx = out.sample_index[nav]
+    folder = tmp_path / "cpu1"
+    cols = {"t_s": out.t_s[nav], "block": (np.floor(out.t_s[nav]) + 1).astype(np.int64)}
+    for i in range(4):
+        cols[f"gsum{i + 1}_counts"] = counts[idx, i].astype(np.int64)
+    for i in range(4):
+        cols[f"asum{i + 1}_counts"] = counts[idx, 4 + i].astype(np.int64)
+    write_parquet(folder / "fast.parquet", cols, {k: ("s" if k == "t_s" else "count") for k in cols}, provenance("test", []))
+    (folder / "header.json").write_text(json.dumps({"flight": "CPU1", "aircraft": "LAB", "run": 1, "calibration": calibration_to_header(cal)}))
+    assert mygraf.main([str(folder)]) == 0
+    par = pd.read_parquet(folder / "parity.parquet")
+    np.testing.assert_allclose(par["gpar_counts"][1:], out.gpar_counts[nav][1:], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(par["apar_counts"][1:], out.apar_counts[nav][1:], rtol=0, atol=1e-12)
+    full = np.isfinite(par["gpar_sum_counts"].to_numpy())
+    assert full.sum() == len(par) - 10
+    np.testing.assert_allclose(par["gpar_sum_counts"][full], out.gpar10_counts[nav][full], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(par["apar_sum_counts"][full], out.apar10_counts[nav][full], rtol=0, atol=1e-12)
+    # the skew-gyro bias beyond the compensated 0.5 deg/hr shows as a mean residual
+    assert np.nanmean(par["gpar_counts"]) == pytest.approx(0.2 - cal.gbias_deg_per_hr[3] * 0.025 / GYRO_COUNT_ARCSEC, abs=0.02)
