@@ -1,0 +1,285 @@
+"""The report-style tabulations of FLTST: header summary, performance line, history table.
+
+Pure functions over a decoded STATE frame (docs/files.md columns, SI) and the scaled
+header (header.json); they return text.  The performance line has the columns of the
+flight-test report's Tables 3, 5, 7 and 9:
+
+    date, mode, alignment heading (deg) and duration (min), navigation duration (s),
+    flight duration (s), fast (gyro) data recorded (s), final north and east velocity
+    errors (ft/s), final velocity error (knots) and its north and east parts (knots),
+    final north, east and RSS position errors (n.mi.).
+
+"Final" is at the last observer mark over a surveyed benchmark (landmarks 1-11 of
+:mod:`reference.catalog`): the velocity error is the recorded velocity (the aircraft
+hovers over the mark), the position error is the recorded position minus the
+benchmark's: latitude and longitude differences times the meridian and transverse radii
+(plus the benchmark's height) at the benchmark, the usual small-error definition.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from navsim.earth import meridian_radius_m, transverse_radius_m
+from reference.catalog import landmark, station_by_code
+from tapeformat.units import DEG_RAD, FT_M, FTPS_MPS, KNOT_MPS, NMI_M, SLOW_BLOCK_ALIGN_S
+
+#: Airborne when the altitude is this far above the alignment altitude (flight duration), m.
+AIRBORNE_ALT_M = 25.0 * FT_M
+#: ... or the horizontal speed exceeds this, m/s.
+AIRBORNE_SPEED_MPS = 30.0 * FTPS_MPS
+
+
+@dataclass
+class Performance:
+    """The navigation-performance line of one run (report Tables 3, 5, 7, 9)."""
+
+    date: str
+    mode: str
+    align_heading_deg: float
+    align_duration_min: float
+    nav_duration_s: float
+    flight_duration_s: float
+    fast_recorded_s: float
+    final_landmark: int | None
+    final_t_s: float
+    vn_err_ftps: float
+    ve_err_ftps: float
+    v_err_knots: float
+    vn_err_knots: float
+    ve_err_knots: float
+    dn_err_nmi: float
+    de_err_nmi: float
+    rss_err_nmi: float
+
+    def as_dict(self) -> dict:
+        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in self.__dict__.items()}
+
+
+def _nav_mask(state: pd.DataFrame) -> np.ndarray:
+    if "nav" in state.columns:
+        return state["nav"].to_numpy(dtype=bool)
+    return state["t_s"].to_numpy(dtype=float) >= 0
+
+
+def final_mark(state: pd.DataFrame) -> int | None:
+    """Row index (positional) of the last observer mark over a surveyed benchmark, or None."""
+    if "event" not in state.columns:
+        return None
+    ev = state["event"].to_numpy()
+    nav = _nav_mask(state)
+    for i in np.flatnonzero((ev > 0) & nav)[::-1]:
+        try:
+            lm = landmark(int(ev[i]))
+        except KeyError:
+            continue
+        if lm.surveyed:
+            return int(i)
+    return None
+
+
+def mark_errors(state: pd.DataFrame, row: int) -> dict:
+    """Velocity and position errors at one observer-mark row (SI and report units)."""
+    lm = landmark(int(state["event"].iloc[row]))
+    lat, lon = float(state["lat_deg"].iloc[row]), float(state["lon_deg"].iloc[row])
+    lat0 = lm.lat_deg * DEG_RAD
+    dlon = (lon - lm.lon_deg + 180.0) % 360.0 - 180.0
+    d = (float((lat - lm.lat_deg) * DEG_RAD * (meridian_radius_m(lat0) + lm.alt_m)),
+         float(dlon * DEG_RAD * (transverse_radius_m(lat0) + lm.alt_m) * np.cos(lat0)))
+    vn, ve = float(state["vn_mps"].iloc[row]), float(state["ve_mps"].iloc[row])
+    return {
+        "landmark": lm.number, "short": lm.short, "t_s": float(state["t_s"].iloc[row]),
+        "dn_m": float(d[0]), "de_m": float(d[1]), "vn_mps": vn, "ve_mps": ve,
+    }
+
+
+def performance(state: pd.DataFrame, header: dict | None, fast_recorded_s: float,
+                align_start_t_s: float | None = None) -> Performance:
+    """The performance line of one run from its STATE rows.
+
+    Parameters
+    ----------
+    state : STATE rows (docs/files.md columns).
+    header : ``date`` and ``mode0`` are used when present.
+    fast_recorded_s : seconds of fast data recorded.
+    align_start_t_s : navigation time of the start of alignment (negative); default from
+        the alignment rows' ``t_s - mtime_s``.
+    """
+    h = header or {}
+    t = state["t_s"].to_numpy(dtype=float)
+    nav = _nav_mask(state)
+    align = ~nav
+    mode = "?"
+    if "tetrad" in state.columns and nav.any():
+        mode = "Tetrad" if bool(state["tetrad"].to_numpy()[nav][-1]) else "Triad"
+    elif "mode0" in h:
+        mode = "Tetrad" if int(h["mode0"]) & 2 else "Triad"
+    if align.any() and "heading_deg" in state.columns:
+        align_heading = float(state["heading_deg"].to_numpy()[align][-1])
+    else:
+        align_heading = np.nan
+    align_start = align_start_t_s
+    if align_start is None and align.any():
+        mt = state["mtime_s"].to_numpy()[align] if "mtime_s" in state.columns else None
+        align_start = float(np.median(t[align] - mt)) if mt is not None else float(t[align][0] - SLOW_BLOCK_ALIGN_S)
+    align_min = (0.0 - float(align_start)) / 60.0 if align_start is not None else np.nan
+    nav_dur = float(t[nav][-1]) if nav.any() else 0.0
+    flight = 0.0
+    if nav.any() and {"alt_m", "vn_mps", "ve_mps"} <= set(state.columns):
+        alt0 = float(state["alt_m"].to_numpy()[align][-1]) if align.any() else float(state["alt_m"].to_numpy()[nav][0])
+        speed = np.hypot(state["vn_mps"].to_numpy(), state["ve_mps"].to_numpy())
+        air = nav & ((state["alt_m"].to_numpy() - alt0 > AIRBORNE_ALT_M) | (speed > AIRBORNE_SPEED_MPS))
+        if air.any():
+            flight = float(t[air][-1] - t[air][0])
+    row = final_mark(state)
+    nan = np.nan
+    if row is None:
+        e = {"landmark": None, "t_s": nan, "dn_m": nan, "de_m": nan, "vn_mps": nan, "ve_mps": nan}
+    else:
+        e = mark_errors(state, row)
+    vn, ve = e["vn_mps"], e["ve_mps"]
+    return Performance(
+        date=str(h.get("date", "")), mode=mode, align_heading_deg=align_heading,
+        align_duration_min=align_min, nav_duration_s=nav_dur, flight_duration_s=flight,
+        fast_recorded_s=float(fast_recorded_s), final_landmark=e["landmark"], final_t_s=e["t_s"],
+        vn_err_ftps=vn / FTPS_MPS, ve_err_ftps=ve / FTPS_MPS, v_err_knots=float(np.hypot(vn, ve)) / KNOT_MPS,
+        vn_err_knots=vn / KNOT_MPS, ve_err_knots=ve / KNOT_MPS,
+        dn_err_nmi=e["dn_m"] / NMI_M, de_err_nmi=e["de_m"] / NMI_M,
+        rss_err_nmi=float(np.hypot(e["dn_m"], e["de_m"])) / NMI_M,
+    )
+
+
+def _f(v, fmt):
+    return "—" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, fmt)
+
+
+PERF_COLUMNS = (
+    ("Flight date", 10), ("Mode", 6), ("Align hdg, deg", 8), ("Align dur, min", 8),
+    ("Nav dur, sec", 8), ("Flight dur, sec", 8), ("Gyro data rec, sec", 8),
+    ("Final N vel err, ft/s", 8), ("Final E vel err, ft/s", 8), ("Final vel err, knots", 8),
+    ("Final N vel err, knots", 8), ("Final E vel err, knots", 8),
+    ("Final N pos err, n.mi.", 8), ("Final E pos err, n.mi.", 8), ("Final RSS pos err, n.mi.", 8),
+)
+
+
+def performance_table(p: Performance) -> str:
+    """The performance line with a header, one column per report column."""
+    vals = [
+        p.date, p.mode, _f(p.align_heading_deg, ".1f"), _f(p.align_duration_min, ".1f"),
+        _f(p.nav_duration_s, ".0f"), _f(p.flight_duration_s, ".0f"), _f(p.fast_recorded_s, ".0f"),
+        _f(p.vn_err_ftps, ".3f"), _f(p.ve_err_ftps, ".3f"), _f(p.v_err_knots, ".2f"),
+        _f(p.vn_err_knots, ".2f"), _f(p.ve_err_knots, ".2f"),
+        _f(p.dn_err_nmi, ".2f"), _f(p.de_err_nmi, ".2f"), _f(p.rss_err_nmi, ".2f"),
+    ]
+    lines = ["NAVIGATION PERFORMANCE (columns of the report's Tables 3, 5, 7 and 9)"]
+    lines += [f"  {name:<26} {val:>12}" for (name, _), val in zip(PERF_COLUMNS, vals)]
+    if p.final_landmark is None:
+        lines.append("  (no observer mark over a surveyed benchmark: final errors not available)")
+    else:
+        lines.append(f"  final = last observer mark over a surveyed benchmark: landmark {p.final_landmark} "
+                     f"({landmark(p.final_landmark).name}) at t = {p.final_t_s:.0f} s")
+    wide = " | ".join(vals)
+    lines += ["", "  as one table row:", "  " + " | ".join(n for n, _ in PERF_COLUMNS), "  " + wide]
+    return "\n".join(lines)
+
+
+def marks_table(state: pd.DataFrame) -> str:
+    """Every observer mark: landmark, time, recorded velocity and position error."""
+    if "event" not in state.columns:
+        return "OBSERVER MARKS\n  (no event column)"
+    rows = np.flatnonzero(state["event"].to_numpy() > 0)
+    lines = ["OBSERVER MARKS", f"  {'t, s':>8} {'landmark':<12} {'VN, ft/s':>9} {'VE, ft/s':>9} "
+             f"{'dN, n.mi.':>10} {'dE, n.mi.':>10} {'RSS, n.mi.':>10}"]
+    if rows.size == 0:
+        lines.append("  (none)")
+    for i in rows:
+        try:
+            e = mark_errors(state, int(i))
+        except KeyError:
+            lines.append(f"  {state['t_s'].iloc[i]:8.0f} unknown landmark {int(state['event'].iloc[i])}")
+            continue
+        lm = landmark(e["landmark"])
+        note = "" if lm.surveyed else "  (visual landmark, approximate)"
+        lines.append(f"  {e['t_s']:8.0f} {lm.short:<12} {e['vn_mps'] / FTPS_MPS:9.2f} {e['ve_mps'] / FTPS_MPS:9.2f} "
+                     f"{e['dn_m'] / NMI_M:10.3f} {e['de_m'] / NMI_M:10.3f} {np.hypot(e['dn_m'], e['de_m']) / NMI_M:10.3f}{note}")
+    return "\n".join(lines)
+
+
+def history_table(state: pd.DataFrame, every_s: float) -> str:
+    """Attitude and range data every ``every_s`` seconds of navigation time."""
+    t = state["t_s"].to_numpy(dtype=float)
+    if t.size == 0:
+        return "ATTITUDE AND RANGE DATA\n  (no blocks)"
+    grid = np.arange(np.ceil(t[0] / every_s) * every_s, t[-1] + 1e-9, every_s)
+    idx = np.unique(np.clip(np.searchsorted(t, grid - 1e-6), 0, t.size - 1))
+    lines = [f"ATTITUDE AND RANGE DATA every {every_s:g} s",
+             f"  {'t, s':>8} {'UTC':>11} {'lat, deg':>10} {'lon, deg':>11} {'alt, ft':>7} {'baro, ft':>8} "
+             f"{'VN, ft/s':>8} {'VE, ft/s':>8} {'hdg, deg':>8} {'pitch':>6} {'roll':>6}  DME ranges (ch: n.mi. station)"]
+
+    def col(name, i, scale=1.0):
+        return float(state[name].iloc[i]) * scale if name in state.columns else np.nan
+
+    for i in idx:
+        utc = state["utc"].iloc[i] if "utc" in state.columns else None
+        utc_s = utc.strftime("%H:%M:%S.%f")[:11] if utc is not None and not pd.isna(utc) else "—"
+        dme = []
+        for k in range(3):
+            if f"dme{k}_valid" in state.columns and bool(state[f"dme{k}_valid"].iloc[i]):
+                st = station_by_code(int(state[f"dme{k}_freq_code"].iloc[i]))
+                name = st.name if st else f"{state[f'dme{k}_freq_mhz'].iloc[i]:.2f} MHz"
+                dme.append(f"{int(state[f'dme{k}_channel'].iloc[i])}: {state[f'dme{k}_range_m'].iloc[i] / NMI_M:.2f} {name}")
+        lines.append(
+            f"  {t[i]:8.0f} {utc_s:>11} {col('lat_deg', i):10.5f} {col('lon_deg', i):11.5f} "
+            f"{col('alt_m', i, 1 / FT_M):7.0f} {col('baro_alt_m', i, 1 / FT_M):8.0f} "
+            f"{col('vn_mps', i, 1 / FTPS_MPS):8.2f} {col('ve_mps', i, 1 / FTPS_MPS):8.2f} "
+            f"{col('heading_deg', i):8.2f} {col('pitch_deg', i):6.2f} {col('roll_deg', i):6.2f}  " + "; ".join(dme))
+    return "\n".join(lines)
+
+
+def header_summary(header: dict | None, quality: dict) -> str:
+    """The header summary and the decode counts."""
+    lines = ["HEADER"]
+    if not header:
+        lines.append("  (no readable header: fast variables unnamed, UTC unknown)")
+    else:
+        h = header
+        lines += [
+            f"  flight {h.get('flight', '')!s:<16}  date {h.get('date', '')}  aircraft {h.get('aircraft', '')}  run {h.get('run', '')}",
+            f"  mode at power-up: {h.get('mode0_text', '')}",
+            f"  initial position {h.get('lat0_deg', float('nan')):.5f} deg, {h.get('lon0_deg', float('nan')):.5f} deg, "
+            f"{h.get('alt0_m', float('nan')) / FT_M:.0f} ft",
+        ]
+        for ch in h.get("dme_channels", []):
+            if ch.get("freq_code"):
+                lines.append(f"  DME channel {ch['channel']}: {ch['freq_mhz']:.2f} MHz {ch.get('station') or '(no catalog station)'}")
+        for s in h.get("schedule", []):
+            lines.append(f"  fast schedule {s['index']}: from {s['start_s']} s, N={s['n']} D={s['d']} ({40 // max(s['d'], 1)} frames/s): "
+                         + " ".join(s["variables"]))
+        cal = h.get("calibration", {})
+        if cal:
+            lines.append("  gyro bias comp, deg/hr: " + " ".join(f"{v:.4f}" for v in cal.get("gbias_deg_per_hr", [])))
+            lines.append("  accel bias comp, ft/s^2: " + " ".join(f"{v:.6f}" for v in cal.get("abias_ftps2", [])))
+            lines.append(f"  count weights: gyro {cal.get('gweight_arcsec', float('nan')):.6f} arcsec, "
+                         f"accel {cal.get('aweight_ftps', float('nan')):.6f} ft/s")
+        fail = h.get("failure") or {}
+        if fail.get("type", "none") != "none":
+            lines.append(f"  simulated failure: {fail['type']} on {fail['sensor']} {fail['index']}, "
+                         f"magnitude {fail['magnitude']:g} {fail['unit']}, onset {fail['onset_s']:g} s")
+    q = quality
+    lines += [
+        "",
+        "DECODE",
+        f"  data records used {q.get('records_used', 0)}, repaired {q.get('records_repaired', 0)}, "
+        f"rejected {q.get('records_rejected', 0)}" + (f" ({q['rejected_by_reason']})" if q.get("rejected_by_reason") else ""),
+        f"  slow blocks {q.get('blocks', 0)} (alignment {q.get('blocks_align', 0)}, navigation {q.get('blocks_nav', 0)}), "
+        f"lost {q.get('blocks_lost', 0)} in {q.get('gaps', 0)} gaps; slow words repaired {q.get('words_repaired', 0)} "
+        f"({q.get('bits_repaired', 0)} bits)",
+        f"  fast frames {q.get('fast_frames', 0)}; raw-sum spikes repaired {q.get('sum_spikes_repaired', 0)}; "
+        f"raw-sum gaps bridged {q.get('sum_gaps', 0)}, ambiguous {q.get('sum_gaps_ambiguous', 0)}",
+        f"  observer marks {q.get('observer_marks', 0)}; noise records {q.get('noise_records', 0)}; "
+        f"logical end of tape {'found' if q.get('logical_end', False) else 'MISSING'}",
+    ]
+    return "\n".join(lines)
