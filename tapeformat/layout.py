@@ -363,6 +363,11 @@ def _raw_int(f_type: str, raw: np.ndarray) -> np.ndarray:
     raise TapeFormatError(f"no integer form for type {f_type}")
 
 
+def _all_but_first(a: np.ndarray) -> np.ndarray:
+    """All over every axis but the first (record) axis."""
+    return a.all(axis=tuple(range(1, a.ndim))) if a.ndim > 1 else a
+
+
 def _decode_parts(parts, raw: np.ndarray, prefix: str, out: dict, ok: np.ndarray):
     r = raw.astype(np.int64)
     for p in parts:
@@ -371,7 +376,7 @@ def _decode_parts(parts, raw: np.ndarray, prefix: str, out: dict, ok: np.ndarray
             v = (v << nb) | ((r[..., wi] >> lsb) & ((1 << nb) - 1))
         if p.kind == "bcd":
             v, good = _w.bcd_decode(v, p.nbits // 4)
-            ok &= good.reshape(good.shape[0], -1).all(axis=1)
+            ok &= _all_but_first(good)
         key = f"{prefix}_{p.name}"
         if p.kind == "flag":
             out[key] = v.astype(bool)
@@ -409,7 +414,7 @@ def _to_raw(value, scale: float, name: str, n: int, shape: tuple) -> np.ndarray:
     v = np.asarray(value)
     if v.dtype.kind in "USO":
         raise TapeFormatError(f"{name}: expected a number, got {v.ravel()[:1]!r}")
-    if v.ndim == 0 or v.ndim == len(shape):
+    if v.ndim == 0 or v.shape == tuple(shape):
         v = np.broadcast_to(v, (n,) + tuple(shape))
     elif v.ndim == len(shape) + 1 and v.shape[1:] == tuple(shape) and v.shape[0] in (1, n):
         v = np.broadcast_to(v, (n,) + tuple(shape))
@@ -509,7 +514,7 @@ class Layout:
                 v = _raw_int(f.type, raw)
                 if f.type in ("bcd", "bcd8"):
                     v, good = _w.bcd_decode(v, 4 * f.width)
-                    ok &= good.reshape(n, -1).all(axis=1)
+                    ok &= _all_but_first(good)
                 if f.scaled:
                     v = v * f.scale
             if f.const is not None:

@@ -109,7 +109,7 @@ def ascii_decode(words: np.ndarray) -> np.ndarray:
     w = np.asarray(words, dtype=np.uint16)
     if w.ndim == 1:
         w = w[None, :]
-    b = w.astype(">u2").view(np.uint8).reshape(w.shape[0], -1).copy()
+    b = np.ascontiguousarray(w.astype(">u2")).view(np.uint8).reshape(w.shape[0], -1).copy()
     b[(b < 0x20) & (b != 0) | (b > 0x7E)] = ord("?")
     s = b.view(f"S{b.shape[1]}").ravel()
     return np.char.rstrip(np.char.decode(s, "ascii"), " \x00")
