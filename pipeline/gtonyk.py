@@ -224,7 +224,7 @@ _HEAD = (
 
 def _table_rows(date, label, vals, sig, parity):
     """Two text lines: the values and, below them, their 1-sigma."""
-    w = [h[3] for h in _HEAD]
+    w = [max(h[3], len(date)) if i == 0 else h[3] for i, h in enumerate(_HEAD)]
     row = [f"{date:<{w[0]}}", f"{label:<{w[1]}}",
            _fmt(vals[0], ".2f", w[2]), _fmt(vals[1], ".4f", w[3]), _fmt(vals[2], ".4f", w[4]),
            _fmt(vals[3], ".4f", w[5]), _fmt(vals[4], ".4f", w[6])]
@@ -246,10 +246,11 @@ def _icd_vals(d):
 def format_table(date: str, fits: list[tuple[str, dict]], parity: dict, notes: list[str]) -> str:
     """gtonyk.txt: the columns of the report's Tables 4, 6, 8 and 10, one row per fit."""
     lines = ["GTONYK: tilt-drift error model fit (report Appendix A; ICD section 10)", ""]
+    widths = [max(h[3], len(date)) if i == 0 else h[3] for i, h in enumerate(_HEAD)]
     for k in range(3):
-        lines.append(" ".join(f"{h[k]:<{h[3]}}" if i < 2 else f"{h[k]:>{h[3]}}"
-                              for i, h in enumerate(_HEAD)).rstrip())
-    lines.append("-" * (sum(h[3] for h in _HEAD) + len(_HEAD) - 1))
+        lines.append(" ".join(f"{h[k]:<{w}}" if i < 2 else f"{h[k]:>{w}}"
+                              for i, (h, w) in enumerate(zip(_HEAD, widths))).rstrip())
+    lines.append("-" * (sum(widths) + len(widths) - 1))
     for label, d in fits:
         vals, sig = _icd_vals(d)
         lines.extend(_table_rows(date, label, vals, sig, parity))

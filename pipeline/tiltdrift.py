@@ -36,7 +36,7 @@ Extended model
 the three attitude errors (level tilts and azimuth), constant level gyro drifts and
 constant horizontal accelerometer biases, coupled by the Earth rate (Coriolis, the
 Earth-rate cross-coupling of tilts and azimuth, and the latitude-error feedback of the
-24-hour loop).  Without process noise, the fixed-interval (Rauch-Tung-Striebel)
+24-hour loop), and a constant vertical gyro drift feeding the azimuth error.  Without process noise, the fixed-interval (Rauch-Tung-Striebel)
 smoother of this linear model is the batch maximum a posteriori estimate of the initial
 state and the constant biases, which is how it is computed here (state transition
 matrices by the matrix exponential, all sample times at once).  Accelerometer bias
@@ -405,16 +405,18 @@ def sample_times(t_s, every_s: float, t0_s: float = 0.0) -> np.ndarray:
 # --------------------------------------------------------------------------------------
 
 #: State of the extended model: position (m), velocity (m/s), tilts and azimuth (rad,
-#: signs as in the classical model), level gyro drifts (rad/s), accelerometer biases (m/s²).
+#: signs as in the classical model), level gyro drifts (rad/s), accelerometer biases (m/s²),
+#: vertical gyro drift (rad/s).
 STATE_NAMES = ("pn_m", "pe_m", "vn_mps", "ve_mps", "tilt_n_rad", "tilt_e_rad", "azimuth_rad",
-               "drift_n_rad_s", "drift_e_rad_s", "accel_n_mps2", "accel_e_mps2")
+               "drift_n_rad_s", "drift_e_rad_s", "accel_n_mps2", "accel_e_mps2", "drift_d_rad_s")
+N_STATES = len(STATE_NAMES)
 _I = {name: i for i, name in enumerate(STATE_NAMES)}
 
 
 def error_state_matrix(lat_rad: float, radius_m: float = MEAN_RADIUS_M,
                        gravity_mps2: float = MEAN_GRAVITY_MPS2,
                        omega_ie_rad_s: float = OMEGA_IE_RAD_S) -> np.ndarray:
-    """Dynamics matrix F (11x11) of the extended model at rest on the rotating Earth.
+    """Dynamics matrix F (12x12) of the extended model at rest on the rotating Earth.
 
     With Ω_N = Ω cos φ, Ω_D = −Ω sin φ and the tilts θ of the classical model
     (θ = −φ of the phi-angle form):
@@ -423,12 +425,12 @@ def error_state_matrix(lat_rad: float, radius_m: float = MEAN_RADIUS_M,
         dv_N = −g θ_E + 2Ω_D v_E + a_N       dv_E = g θ_N − 2Ω_D v_N + a_E
         dθ_N = Ω_D θ_E − v_E/R + Ω sin φ p_N/R + ω_N
         dθ_E = −Ω_D θ_N + Ω_N θ_D + v_N/R + ω_E
-        dθ_D = −Ω_N θ_E + v_E tan φ/R + Ω cos φ p_N/R
-        drifts and biases constant (vertical drift neglected).
+        dθ_D = −Ω_N θ_E + v_E tan φ/R + Ω cos φ p_N/R + ω_D
+        drifts (ω_N, ω_E, ω_D) and biases constant.
 
     With ``omega_ie_rad_s = 0`` it is exactly the classical model.
     """
-    f = np.zeros((11, 11))
+    f = np.zeros((N_STATES, N_STATES))
     i = _I
     om_n = omega_ie_rad_s * np.cos(lat_rad)
     om_d = -omega_ie_rad_s * np.sin(lat_rad)
@@ -452,11 +454,12 @@ def error_state_matrix(lat_rad: float, radius_m: float = MEAN_RADIUS_M,
     f[i["azimuth_rad"], i["tilt_e_rad"]] = -om_n
     f[i["azimuth_rad"], i["ve_mps"]] = np.tan(lat_rad) / r
     f[i["azimuth_rad"], i["pn_m"]] = om_n / r
+    f[i["azimuth_rad"], i["drift_d_rad_s"]] = 1.0
     return f
 
 
 def transition_matrices(f: np.ndarray, t_s) -> np.ndarray:
-    """Φ(t) = exp(F t) for every t (vectorised), shape (n, 11, 11)."""
+    """Φ(t) = exp(F t) for every t (vectorised), shape (n, N, N)."""
     t = np.asarray(t_s, dtype=float)
     return scipy.linalg.expm(f[None, :, :] * t[:, None, None])
 
@@ -471,11 +474,12 @@ class ExtendedPrior:
     azimuth_rad: float = 1.0e-2       #: initial azimuth error
     drift_rad_s: float = 1.0 * DEG_PER_HR_RAD_PER_S   #: gyro drift, broad (1 deg/hr)
     accel_mps2: float = 1.0e-3        #: accelerometer bias (about 100 µg)
+    vertical_drift_rad_s: float = 0.1 * DEG_PER_HR_RAD_PER_S   #: vertical gyro drift
 
     def sigmas(self) -> np.ndarray:
         return np.array([self.position_m, self.position_m, self.velocity_mps, self.velocity_mps,
                          self.tilt_rad, self.tilt_rad, self.azimuth_rad, self.drift_rad_s,
-                         self.drift_rad_s, self.accel_mps2, self.accel_mps2])
+                         self.drift_rad_s, self.accel_mps2, self.accel_mps2, self.vertical_drift_rad_s])
 
 
 @dataclass(frozen=True)
@@ -484,8 +488,8 @@ class ExtendedFit:
 
     kind: str
     lat_rad: float
-    x0: np.ndarray           #: (11,) estimate, order :data:`STATE_NAMES`
-    cov: np.ndarray          #: (11, 11) posterior covariance
+    x0: np.ndarray           #: (12,) estimate, order :data:`STATE_NAMES`
+    cov: np.ndarray          #: (12, 12) posterior covariance
     sigma_n: float           #: measurement sigma used, north channel (m or m/s)
     sigma_e: float
     n_samples: int
@@ -508,7 +512,7 @@ class ExtendedFit:
         g = self.gravity_mps2
         out = []
         for tilt, acc, s in (("tilt_n_rad", "accel_e_mps2", 1.0), ("tilt_e_rad", "accel_n_mps2", -1.0)):
-            j = np.zeros(11)
+            j = np.zeros(N_STATES)
             j[_I[tilt]] = 1.0
             j[_I[acc]] = s / g
             out.append((float(j @ self.x0), float(np.sqrt(j @ self.cov @ j))))
@@ -549,6 +553,8 @@ class ExtendedFit:
                      "apparent_tilt_deg": te / DEG_RAD, "apparent_tilt_sigma_deg": ste / DEG_RAD,
                      "accel_bias_ug": self.value("accel_e_mps2") / MEAN_GRAVITY_MPS2 * 1e6,
                      "accel_bias_sigma_ug": self.sigma("accel_e_mps2") / MEAN_GRAVITY_MPS2 * 1e6},
+            "vertical_drift_deg_per_hr": d("drift_d_rad_s"),
+            "vertical_drift_sigma_deg_per_hr": ds("drift_d_rad_s"),
             "azimuth_deg": self.value("azimuth_rad") / DEG_RAD,
             "azimuth_sigma_deg": self.sigma("azimuth_rad") / DEG_RAD,
             "error_growth_knots": g,
@@ -576,7 +582,7 @@ def _map_solve(t, zn, ze, sn, se, kind, f, prior):
     ps = prior.sigmas()
     # Normalise the states by their prior sigmas for conditioning.
     a_n = a * ps
-    info = a_n.T @ a_n + np.eye(11)
+    info = a_n.T @ a_n + np.eye(N_STATES)
     cov_n = np.linalg.inv(info)
     x_n = cov_n @ (a_n.T @ b)
     x0 = x_n * ps

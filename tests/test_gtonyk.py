@@ -12,7 +12,7 @@ from navsim.earth import geodetic_to_ecef, ecef_to_geodetic, mat_en
 from pipeline import cli
 from pipeline import tiltdrift as td
 from pipeline.io import provenance, write_parquet
-from tapeformat.units import DEG_PER_HR_RAD_PER_S as DPH, DEG_RAD, NAV_FRAME_S, NAV_HZ, SAMPLE_HZ, SUBSAMPLES
+from tapeformat.units import DEG_PER_HR_RAD_PER_S as DPH, DEG_RAD, NAV_HZ
 
 TRUE = {"wn": 0.02 * DPH, "tn": -0.002 * DEG_RAD, "we": -0.03 * DPH, "te": 0.004 * DEG_RAD}
 ICD_AXIS_KEYS = {"drift_deg_per_hr", "tilt_deg", "drift_sigma_deg_per_hr", "tilt_sigma_deg"}
@@ -197,84 +197,67 @@ def test_nan_rows_do_not_take_sample_places(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------------------------------
-# a 2-hour static laboratory run through the real navigator (navsim.navigate.nav_step)
+# a 2-hour static laboratory run through CPU1 (navsim.cpu1: gyrocompass alignment, navigation)
 # ------------------------------------------------------------------------------------------
 
-def _static_lab_run(bias_b_rad_s, hours=2.0, lat_deg=LAT0, lon_deg=LON0, alt_m=10.0):
-    """Navigate at rest (level, heading north) from the true initial state for ``hours``.
+def _static_lab_run(tmp_path, mode, gyro, bias_deg_per_hr, hours=2.0, align_s=300.0):
+    """CPU1 at rest on Moffett benchmark A, level, heading north, one biased gyro.
 
-    The body's angular rate and specific force at rest are constant, so the exact
-    160-Hz increments are ω_ib^b/160 and f^b/160; the gyro bias is added to them.
-    Returns 1-Hz rows (t_s, lat_deg, lon_deg, alt_m, vn_mps, ve_mps).
+    Inputs: navsim._nav_synth.stationary_counts (exact increments of a body at rest, as
+    cumulative counts along the four input axes, the bias added to gyro ``gyro``).
+    Writes state.parquet (1-Hz navigation rows) and returns the site (lat, lon) in rad.
     """
-    from numba import njit
+    from navsim._nav_synth import MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD, stationary_counts
+    from navsim.calibration import Calibration
+    from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
 
-    from navsim import earth
-    from navsim.navigate import mat_ew_init, nav_step, vertical_gains, wander_position
-
-    @njit
-    def loop(c_wb, c_ew, vel, vc, dth, dv, dt, n_frames, every, baro_h, k1, k2, k3):
-        out = np.empty((n_frames // every, 5))
-        wk = np.zeros((4, 3, 3))
-        wv = np.zeros((4, 3))
-        for k in range(n_frames):
-            nav_step(c_wb, c_ew, vel, vc, dth, dv, dt, baro_h, True, k1, k2, k3, True, wk, wv)
-            if (k + 1) % every == 0:
-                lat, lon, wander = wander_position(c_ew)
-                j = (k + 1) // every - 1
-                ca, sa = np.cos(wander), np.sin(wander)
-                out[j, 0], out[j, 1], out[j, 2] = lat, lon, vc[0]
-                out[j, 3] = ca * vel[0] - sa * vel[1]
-                out[j, 4] = sa * vel[0] + ca * vel[1]
-        return out
-
-    lat0, lon0 = np.deg2rad(lat_deg), np.deg2rad(lon_deg)
-    w_b = np.array(earth.earth_rate_ned_rad_s(lat0)) + np.asarray(bias_b_rad_s)   # c_nb = I
-    f_b = np.array([0.0, 0.0, -earth.gravity_mps2(lat0, alt_m)])
-    sub = 1.0 / SAMPLE_HZ
-    dth = np.tile(w_b * sub, (SUBSAMPLES, 1))
-    dv = np.tile(f_b * sub, (SUBSAMPLES, 1))
-    c_ew = np.zeros((3, 3))
-    mat_ew_init(lat0, lon0, 0.0, c_ew)
-    k1, k2, k3 = vertical_gains(100.0, lat0, alt_m)
-    n_frames = int(round(hours * 3600.0 * NAV_HZ))
-    out = loop(np.eye(3), c_ew, np.zeros(3), np.array([alt_m, 0.0]), dth, dv, NAV_FRAME_S,
-               n_frames, int(NAV_HZ), alt_m, k1, k2, k3)
-    t = np.arange(1, out.shape[0] + 1, dtype=float)
-    return t, np.rad2deg(out[:, 0]), np.rad2deg(out[:, 1]), out[:, 2], out[:, 3], out[:, 4]
+    gb = np.zeros(4)
+    gb[gyro - 1] = bias_deg_per_hr * DPH
+    t, counts = stationary_counts(align_s + hours * 3600.0 + 1.0, gbias_rad_s=gb)
+    out = run_cpu1(counts, t, Calibration(), InitialConditions(MOFFETT_LAT_RAD, MOFFETT_LON_RAD, MOFFETT_ALT_M),
+                   Cpu1Config(mode=mode, align_s=align_s), baro_alt_m=np.full(t.size, MOFFETT_ALT_M))
+    nav = out.nav
+    # one row per second of navigation, as STATE has (and the last alignment frame at t = 0)
+    keep = np.flatnonzero(nav)[int(NAV_HZ) - 1::int(NAV_HZ)]
+    keep = np.concatenate([[np.flatnonzero(~nav)[-1]], keep])
+    cols = {"t_s": np.round(out.t_s[keep], 6), "nav": np.ones(keep.size, bool),
+            "lat_deg": np.rad2deg(out.lat_rad[keep]), "lon_deg": np.rad2deg(out.lon_rad[keep]),
+            "alt_m": out.alt_m[keep], "vn_mps": out.vn_mps[keep], "ve_mps": out.ve_mps[keep]}
+    cols["t_s"][0] = 0.0
+    write_parquet(tmp_path / "state.parquet", cols, {k: "1" for k in cols}, provenance("test", []))
+    return MOFFETT_LAT_RAD, MOFFETT_LON_RAD
 
 
-def test_static_lab_run_north_gyro_bias(tmp_path, capsys):
-    """2 hours at rest with a 0.01 deg/hr bias on the north (x) gyro, heading north.
+@pytest.mark.parametrize("mode,north_share", [("triad", 1.0), ("tetrad", 5.0 / 6.0)])
+def test_static_lab_run_gyro_bias(tmp_path, capsys, mode, north_share):
+    """2 hours at rest after a 5-min gyrocompass alignment, 0.01 deg/hr bias on gyro 1 (x, north).
 
-    Classical model: the north drift within 5 % in position and velocity mode.  The
-    other axis is not zero for the classical model: the Earth-rate coupling it ignores
-    shows as an apparent east drift of about 12 % of the bias, which equals what the
-    error-state model predicts for this run; the extended model (Earth-rate coupling)
-    puts the east drift at zero within its sigma and the north drift within 1 %.
+    Triad: the north drift is the bias.  Tetrad: the least-squares solution of the four
+    gyros puts (H^T H)^-1 h_1 = (5/6, -1/6, -1/6) of it on x, y, z; the east part is
+    absorbed by gyrocompassing (an azimuth error), the north part remains.
+    Classical model: the north drift within 5 % in position and velocity mode.  The east
+    axis is not zero for the classical model: the Earth-rate coupling it ignores shows as
+    an apparent east drift of about 12 % of the north drift (triad: equal within 10 % to
+    what the error-state model predicts for this run); the extended model (Earth-rate
+    coupling) puts the east drift at zero within its sigma and the north drift within 2 %.
     """
     bias = 0.01
-    t, lat, lon, alt, vn, ve = _static_lab_run(np.array([bias * DPH, 0.0, 0.0]))
-    t0 = np.array([0.0])
-    cols = {"t_s": np.concatenate([t0, t]), "nav": np.ones(t.size + 1, bool),
-            "lat_deg": np.concatenate([[LAT0], lat]), "lon_deg": np.concatenate([[LON0], lon]),
-            "alt_m": np.concatenate([[10.0], alt]), "vn_mps": np.concatenate([t0, vn]),
-            "ve_mps": np.concatenate([t0, ve])}
-    write_parquet(tmp_path / "state.parquet", cols, {k: "1" for k in cols}, provenance("test", []))
+    lat, _ = _static_lab_run(tmp_path, mode, 1, bias)
     rc, _, err = _run([tmp_path, "--mode", "both", "--reference", "static", "--model", "extended"], capsys)
     assert rc == 0, err
     doc = json.loads((tmp_path / "tiltdrift.json").read_text())
-    # the error-state model's prediction of the classical fit for this run
-    x0 = np.zeros(11)
+    expect = north_share * bias
+    x0 = np.zeros(td.N_STATES)
     x0[td.STATE_NAMES.index("drift_n_rad_s")] = bias * DPH
     ts = np.arange(60.0, 7201.0, 60.0)
-    xs = td.transition_matrices(td.error_state_matrix(np.deg2rad(LAT0)), ts) @ x0
+    xs = td.transition_matrices(td.error_state_matrix(lat), ts) @ x0
     for kind, fit, ext, rows in (("position", doc["classical"], doc["extended"], (0, 1)),
                                  ("velocity", doc["velocity"], doc["velocity"]["extended"], (2, 3))):
         assert fit["n_samples"] == 120
-        assert fit["north"]["drift_deg_per_hr"] == pytest.approx(bias, rel=0.05), kind
-        pred = td.fit_tilt_drift(ts, xs[:, rows[0]], xs[:, rows[1]], kind)
-        assert fit["east"]["drift_deg_per_hr"] == pytest.approx(pred.east.drift_deg_per_hr, rel=0.1), kind
-        assert fit["north"]["drift_deg_per_hr"] == pytest.approx(pred.north.drift_deg_per_hr, rel=0.01), kind
-        assert ext["north"]["drift_deg_per_hr"] == pytest.approx(bias, rel=0.01), kind
+        assert fit["north"]["drift_deg_per_hr"] == pytest.approx(expect, rel=0.05), kind
+        assert ext["north"]["drift_deg_per_hr"] == pytest.approx(expect, rel=0.02), kind
         assert abs(ext["east"]["drift_deg_per_hr"]) < 3 * ext["east"]["drift_sigma_deg_per_hr"], kind
+        if mode == "triad":
+            pred = td.fit_tilt_drift(ts, xs[:, rows[0]], xs[:, rows[1]], kind)
+            assert fit["north"]["drift_deg_per_hr"] == pytest.approx(pred.north.drift_deg_per_hr, rel=0.01), kind
+            assert fit["east"]["drift_deg_per_hr"] == pytest.approx(pred.east.drift_deg_per_hr, rel=0.1), kind

@@ -186,11 +186,11 @@ def test_sample_times():
 def _psi_form_matrix(lat, omega=OMEGA_IE_RAD_S):
     """An independent formulation (psi-angle): r'' = −2Ω×r' − ω_s² r − ψ×f + a, ψ' = −Ω×ψ − ε.
 
-    State: rN, rE, vN, vE, ψN, ψE, ψD, εN, εE, aN, aE (εD = 0).
+    State: rN, rE, vN, vE, ψN, ψE, ψD, εN, εE, aN, aE, εD.
     """
     on, od = omega * np.cos(lat), -omega * np.sin(lat)
     ws2 = G / R
-    f = np.zeros((11, 11))
+    f = np.zeros((12, 12))
     f[0, 2] = f[1, 3] = 1.0
     f[2, 3], f[3, 2] = 2 * od, -2 * od                   # −2Ω×v, horizontal
     f[2, 0] = f[3, 1] = -ws2
@@ -198,7 +198,7 @@ def _psi_form_matrix(lat, omega=OMEGA_IE_RAD_S):
     f[2, 9] = f[3, 10] = 1.0
     omat = np.array([[0, -od, 0], [od, 0, -on], [0, on, 0]])    # [Ω×]
     f[4:7, 4:7] = -omat
-    f[4, 7] = f[5, 8] = -1.0
+    f[4, 7] = f[5, 8] = f[6, 11] = -1.0
     return f
 
 
@@ -207,15 +207,16 @@ def test_extended_dynamics_match_psi_angle_form(lat_deg):
     """The phi-angle error model equals the psi-angle one with θ = −(ψ + δθ)."""
     lat = np.deg2rad(lat_deg)
     rng = np.random.default_rng(7)
-    x0 = np.zeros(11)
+    x0 = np.zeros(td.N_STATES)
     x0[4:7] = rng.normal(0, 1e-4, 3)
     x0[7:9] = rng.normal(0, 0.02 * DPH, 2)
     x0[9:11] = rng.normal(0, 2e-4, 2)
+    x0[11] = 0.01 * DPH
     t = np.linspace(0.0, 4 * 3600.0, 25)
     xs = td.transition_matrices(td.error_state_matrix(lat), t) @ x0
     y0 = x0.copy()
     y0[4:7] = -x0[4:7]                       # δr = 0 at t = 0, so ψ0 = −θ0
-    y0[7:9] = x0[7:9]
+    y0[7:9] = x0[7:9]   # ε: same drifts (ψ' = ... − ε, θ' = ... + ε)
     ys = td.transition_matrices(_psi_form_matrix(lat), t) @ y0
     rn, re = ys[:, 0], ys[:, 1]
     theta = -(ys[:, 4:7] + np.stack([re / R, -rn / R, -re * np.tan(lat) / R], axis=1))
@@ -259,7 +260,7 @@ def test_static_north_bias_classical_and_extended():
     consistent with zero).
     """
     lat = np.deg2rad(37.416)
-    x0 = np.zeros(11)
+    x0 = np.zeros(td.N_STATES)
     x0[7] = 0.01 * DPH
     xs = td.transition_matrices(td.error_state_matrix(lat), T_2H) @ x0
     rng = np.random.default_rng(9)
