@@ -400,7 +400,8 @@ def _dme_slots(dme, t_block: np.ndarray) -> dict:
 def _mark_records(marks, t_block: np.ndarray) -> tuple[list[int], np.ndarray]:
     event = np.zeros(t_block.size, np.int64)
     taken: list[int] = []
-    for t_m, number in sorted((float(t), int(n)) for t, n in (marks or ())):
+    # the same mark listed twice (a leg's end and the next leg's start) is one press
+    for t_m, number in sorted({(float(t), int(n)) for t, n in (marks or ())}):
         # never before the first record: a mark right after the header's reads as end of tape
         k = max(int(np.searchsorted(t_block, t_m - 1e-9, side="left")), 1)
         while k < t_block.size and event[k]:

@@ -77,3 +77,26 @@ def fault_rates(preset: str, mean_record_words: float = 384.0) -> FaultRates | N
         noise=k * t["noise"],
         truncate=preset == "harsh",
     )
+
+
+def describe(log) -> dict:
+    """What a ``tapeformat.faults.FaultLog`` did, counted as an engineer would:
+    single flipped words, bursts (and the words in them), other-bit errors, lost,
+    bad (flag only / byte errors / short) and noise records, truncation."""
+    if log is None:
+        return {}
+    faults = log.faults
+    kinds = lambda k: [f for f in faults if f.kind == k]  # noqa: E731
+    out = {
+        "flipped_words": len({(f.run, f.record, f.word) for f in kinds("flip")}),
+        "bursts": len({(f.run, f.record) for f in kinds("burst")}),
+        "burst_words": len({(f.run, f.record, f.word) for f in kinds("burst")}),
+        "other_bit_errors": len(kinds("random")),
+        "lost_records": len(kinds("lost")),
+        "bad_records_flag_only": len(kinds("bad")),
+        "bad_records_byte_errors": len({(f.run, f.record) for f in kinds("bad_bytes")}),
+        "bad_records_short": len(kinds("bad_short")),
+        "noise_records": len(kinds("noise")),
+        "truncated_at_byte": log.truncate_at,
+    }
+    return {k: v for k, v in out.items() if v}

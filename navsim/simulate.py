@@ -1,0 +1,359 @@
+"""``tetrad simulate PLAN -o DIR``: fly a flight plan (or a lab profile) and write its tape.
+
+The airborne side end to end, per run of the plan: the exact truth trajectory
+(navsim.trajectory), the eight sensors' counts (navsim.sensors), the navigation
+computer (navsim.cpu1), the DME receiver (navsim.dme; not on the motion table), the
+recording computer (navsim.recorder) and the time code (navsim.timecode); then the
+tape with the chosen fault preset (navsim.tapefaults, tapeformat.writer).
+
+Outputs in DIR: ``tape.tap``, ``truth.parquet`` (ICD section 9 columns plus ``run``;
+the true sensor errors, DME station biases and the fault log in the provenance) and
+``plan.toml`` (the plan as flown).  A short summary goes to stdout; a progress bar to
+stderr only on a terminal or with ``--progress``.
+
+Randomness: one ``numpy.random.SeedSequence(seed)``; every run and every part
+(trajectory, sensors, DME, recorder, CPU1 jitter) draws from its own child, and the
+tape faults from the last child, so the same plan and seed give a byte-identical tape.
+
+Several runs on one tape (``[[runs]]`` in the plan, e.g. a triad run and a tetrad run
+flown the same day): each run is the plan flown again from its own power-up, starting
+:data:`RUN_GAP_S` after the end of the previous run.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from navsim import recorder as rec_mod
+from navsim.tapefaults import PRESETS, fault_rates
+from navsim.tapefaults import describe as describe_faults
+from navsim.timecode import utc_nav0_s
+from pipeline.args import StageParser
+from pipeline.errors import UserError
+from tapeformat.units import DEG_PER_HR_RAD_PER_S, FT_M
+
+#: Ground time between the end of one run and the power-up of the next, s.
+RUN_GAP_S = 1200.0
+#: Route sampling for the DME channel plan, s.
+ROUTE_STEP_S = 10.0
+#: Rate of truth.parquet, Hz.
+TRUTH_HZ = 40.0
+
+TRUTH_UNITS = {
+    "t_s": "s", "lat_deg": "deg", "lon_deg": "deg", "alt_m": "m", "vn_mps": "m/s",
+    "ve_mps": "m/s", "vu_mps": "m/s", "roll_deg": "deg", "pitch_deg": "deg",
+    "heading_deg": "deg", "run": "1",
+}
+
+PARTS = ("truth", "sensors", "cpu1", "dme", "recorder", "tape", "files")
+
+
+@dataclass
+class RunSummary:
+    """What one run produced (for the printed summary and the bench)."""
+
+    run: int
+    mode: str
+    start_utc: str
+    align_s: float
+    nav_s: float
+    records: int
+    align_records: int
+    fast_frames: int
+    marks: int
+    dme_readings: int
+    channels: list
+
+
+@dataclass
+class SimResult:
+    """The outcome of :func:`simulate`."""
+
+    plan: object
+    out_dir: Path
+    runs: list
+    tape_bytes: int
+    faults: dict
+    truth_rows: int
+    timings: dict = field(default_factory=dict)
+    fault_log: object = None
+    #: per run, when ``simulate(keep=True)``: dict with traj, sensors, cpu1, dme, recording
+    internals: list = field(default_factory=list)
+
+    def summary(self) -> str:
+        plan = self.plan
+        lines = [f"simulate: plan {plan.name} ({plan.aircraft}, {plan.date.isoformat()} {plan.start_utc} UTC)"]
+        for r in self.runs:
+            dme = f", {r.dme_readings} DME readings ({', '.join(r.channels)})" if r.channels else ""
+            lines.append(
+                f"  run {r.run} ({r.mode}, power-up {r.start_utc} UTC): alignment {r.align_s:.0f} s, "
+                f"navigation {r.nav_s:.0f} s ({r.nav_s / 3600:.2f} h); {r.records} records "
+                f"({r.align_records} alignment), {r.fast_frames} fast frames, {r.marks} observer marks{dme}")
+        fl = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in self.faults.items()) or "none"
+        lines.append(f"  tape: {self.out_dir / 'tape.tap'} ({self.tape_bytes / 1e6:.2f} MB); faults injected: {fl}")
+        lines.append(f"  truth: {self.out_dir / 'truth.parquet'} ({self.truth_rows} rows at {TRUTH_HZ:g} Hz); "
+                     f"plan: {self.out_dir / 'plan.toml'}")
+        return "\n".join(lines)
+
+
+def plan_text(name_or_path) -> str:
+    """The TOML text of a built-in plan or a plan file (for the copy in DIR)."""
+    from importlib import resources
+
+    from navsim.plans import BUILTIN
+
+    s = str(name_or_path)
+    if s in BUILTIN:
+        return resources.files("navsim").joinpath("plans", f"{s}.toml").read_text()
+    return Path(s).read_text()
+
+
+def cpu1_failure(failure):
+    """The plan's simulated failure (ICD units) as CPU1's ``SimFailure`` (SI)."""
+    if failure is None:
+        return None
+    from navsim.redundancy import SimFailure
+
+    mag = float(failure.magnitude)
+    if failure.kind == "bias":
+        mag = mag * DEG_PER_HR_RAD_PER_S if failure.sensor == "gyro" else mag * FT_M
+    return SimFailure(failure.kind, failure.sensor, int(failure.index), mag, float(failure.onset_s))
+
+
+def schedule_of(plan) -> tuple:
+    """The recorder's fast schedule from the plan's ``[[fast]]`` entries.
+
+    No entries: the default (eight raw sums at 40 Hz for the first 20 minutes).  A
+    first entry starting after 0 s gets an empty entry at 0 s in front of it.
+    """
+    from tapeformat.layout import FAST_BY_NAME
+
+    if not plan.fast:
+        return rec_mod.DEFAULT_SCHEDULE
+    entries = [rec_mod.ScheduleEntry(float(e.start_s), tuple(FAST_BY_NAME[v].address for v in e.variables),
+                                     int(e.decimation)) for e in plan.fast]
+    if entries[0].start_s > 0:
+        entries.insert(0, rec_mod.ScheduleEntry(0.0, (), rec_mod.NO_FAST_D))
+    return tuple(entries)
+
+
+def baro_altitude(traj, t_s: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Barometric altitude at the sample instants ``t_s`` (what CPU1's baro input reads).
+
+    True altitude (sampled at 1 Hz, interpolated) plus a constant offset (N(0, 5 m):
+    altimeter setting and static-port error) plus a slowly wandering error (first-order
+    Gauss-Markov, 3 m rms, 10-min correlation time: weather and airspeed effects),
+    quantised to 1 ft.
+    """
+    t = np.asarray(t_s, float)
+    tk = np.arange(t[0], t[-1] + 1.0, 1.0)
+    alt = np.interp(t, tk, traj.sample(tk).alt_m)
+    sigma_m, tau_s = 3.0, 600.0
+    phi = np.exp(-1.0 / tau_s)
+    w = rng.normal(0.0, sigma_m * np.sqrt(1 - phi * phi), tk.size)
+    w[0] = rng.normal(0.0, sigma_m)
+    from scipy.signal import lfilter
+
+    gm = lfilter([1.0], [1.0, -phi], w)
+    err = rng.normal(0.0, 5.0) + np.interp(t, tk, gm)
+    return np.round((alt + err) / FT_M) * FT_M
+
+
+class _Timer:
+    def __init__(self, timings: dict, bar):
+        self.timings = timings
+        self.bar = bar
+
+    @contextmanager
+    def __call__(self, part: str, label: str):
+        if self.bar is not None:
+            self.bar.set_description(label)
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[part] = self.timings.get(part, 0.0) + time.perf_counter() - t0
+            if self.bar is not None:
+                self.bar.update(1)
+
+
+def _fly_run(plan, k: int, mode: str, start: _dt.datetime, seeds, step):
+    """Truth, sensors, CPU1, DME and recorder for run ``k`` (1-based)."""
+    from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
+    from navsim.sensors import errors_for_plan, simulate_sensors
+    from navsim.trajectory import build_trajectory
+
+    rng_traj, rng_sens, rng_dme, rng_rec, rng_cpu = (np.random.default_rng(s) for s in seeds)
+    lab = plan.aircraft == "LAB"
+    with step("truth", f"run {k}: truth"):
+        traj = build_trajectory(plan, rng_traj)
+    with step("sensors", f"run {k}: sensors"):
+        srec = simulate_sensors(traj, errors_for_plan(plan), rng_sens)
+        baro = baro_altitude(traj, srec.t_s, rng_sens)
+    align_s = float(-traj.t_start_s)
+    start_utc_s = start.hour * 3600 + start.minute * 60 + start.second + start.microsecond * 1e-6
+    nav0 = utc_nav0_s(start_utc_s, traj.t_start_s)
+    with step("cpu1", f"run {k}: CPU1"):
+        init = InitialConditions(plan.start_lat_rad, plan.start_lon_rad, plan.start_alt_m)
+        cfg = Cpu1Config(mode=mode, align_s=align_s)
+        try:
+            out = run_cpu1(srec.counts, srec.t_s, srec.calibration, init, cfg, cpu1_failure(plan.failure),
+                           baro_alt_m=baro, rng=rng_cpu)
+        except ValueError as exc:
+            raise UserError(f"{plan.source}: run {k}: {exc}") from None
+    with step("dme", f"run {k}: DME"):
+        dme, channels = None, []
+        if not lab:
+            from navsim.dme import choose_channels, simulate_dme
+
+            tr = traj.sample(np.arange(traj.t_start_s, traj.t_end_s, ROUTE_STEP_S))
+            channels = choose_channels(np.degrees(tr.lat_rad), np.degrees(tr.lon_rad), tr.alt_m)
+            dme = simulate_dme(traj, channels, nav0, rng_dme)
+    with step("recorder", f"run {k}: recorder"):
+        f = plan.failure
+        failure = None if f is None else rec_mod.failure_words(f.kind, f.sensor, f.index, f.magnitude, f.onset_s)
+        info = rec_mod.RunInfo(
+            flight=plan.flight_id, date=int(start.strftime("%Y%m%d")), aircraft=plan.aircraft, run=k,
+            lat0_rad=plan.start_lat_rad, lon0_rad=plan.start_lon_rad, alt0_m=plan.start_alt_m,
+            dme_codes=[s.freq_code for s in channels] or (0,) * 6, schedule=schedule_of(plan),
+            calibration=srec.calibration, failure=failure)
+        try:
+            recording = rec_mod.record_run(out, srec.counts, srec.t_s, info, nav0, rng_rec, dme=dme,
+                                           marks=traj.marks)
+        except rec_mod.RecorderError as exc:
+            raise UserError(f"{plan.source}: run {k}: {exc}") from None
+    nav = (np.asarray(recording.slow["mode"]) & 1).astype(bool)
+    n_fast = int(np.sum(np.where(nav, 40 // (np.asarray(recording.slow["fastdesc"]) & 0xFF), 0)
+                        * ((np.asarray(recording.slow["fastdesc"]) >> 8) > 0)))
+    summary = RunSummary(
+        run=k, mode=mode, start_utc=start.strftime("%H:%M:%S"), align_s=align_s,
+        nav_s=float(traj.t_end_s), records=recording.n_records, align_records=int(np.count_nonzero(~nav)),
+        fast_frames=n_fast, marks=len(recording.marks), dme_readings=0 if dme is None else len(dme),
+        channels=[s.name for s in channels])
+    return traj, srec, out, dme, recording, summary
+
+
+def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: bool = False,
+             argv=None, timings: dict | None = None, keep: bool = False) -> SimResult:
+    """Fly ``plan_arg`` (built-in name or TOML path) and write DIR/tape.tap etc.
+
+    Parameters
+    ----------
+    plan_arg : built-in plan name or path of a TOML plan.
+    out_dir : output folder (created).
+    seed : seed of the whole simulation.
+    faults : tape-fault preset (``none``, ``typical``, ``harsh``).
+    progress : show a progress bar on stderr even when it is not a terminal.
+    argv : command line, for the provenance.
+    timings : dict to accumulate the seconds spent in each part (:data:`PARTS`).
+    keep : keep every run's trajectory, sensor record, CPU1 output, DME readings and
+        recording in ``SimResult.internals`` (for tests).
+
+    Raises
+    ------
+    UserError
+        A bad plan, an over-budget fast schedule, an unknown preset.
+    """
+    from navsim.plans import load_plan
+    from pipeline.io import atomic_write_text, provenance, write_parquet
+    from tapeformat.writer import tape_bytes
+
+    if faults not in PRESETS:
+        raise UserError(f"unknown --faults preset {faults!r} (known: {', '.join(PRESETS)})")
+    timings = {} if timings is None else timings
+    plan = load_plan(plan_arg)
+    text = plan_text(plan_arg)
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UserError(f"{out_dir}: exists and is not a folder")
+    n_runs = len(plan.runs)
+    show = progress or sys.stderr.isatty()
+    bar = None
+    if show:
+        from tqdm import tqdm
+
+        bar = tqdm(total=5 * n_runs + 2, file=sys.stderr, unit="step", leave=False)
+    step = _Timer(timings, bar)
+    children = np.random.SeedSequence(int(seed)).spawn(n_runs + 1)
+    start = _dt.datetime.combine(plan.date, _dt.time()) + _dt.timedelta(seconds=plan.start_utc_s)
+    runs, recs, truths, errors, internals = [], [], [], [], []
+    try:
+        for k, run in enumerate(plan.runs, start=1):
+            traj, srec, out, dme, recording, summary = _fly_run(plan, k, run.mode, start,
+                                                                children[k - 1].spawn(5), step)
+            if keep:
+                internals.append({"traj": traj, "sensors": srec, "cpu1": out, "dme": dme, "recording": recording})
+            runs.append(summary)
+            recs.append(recording)
+            truths.append(traj)
+            errors.append({
+                "run": k,
+                "sensor_errors": getattr(srec, "true_errors", {}),
+                "dme_station_bias_m": {} if dme is None else dme.station_bias_m,
+                "dme_false_locks": 0 if dme is None else int(np.count_nonzero(dme.false_lock)),
+            })
+            start = start + _dt.timedelta(seconds=traj.t_end_s - traj.t_start_s + RUN_GAP_S)
+        with step("tape", "tape"):
+            words = sum(r.words_total() for r in recs) / max(1, sum(r.n_records for r in recs))
+            rates = fault_rates(faults, words)
+            rng_tape = np.random.default_rng(children[-1])
+            image, log = tape_bytes([r.run_data() for r in recs], faults=rates,
+                                    rng=rng_tape if rates is not None else None)
+            fault_counts = describe_faults(log)
+        with step("files", "files"):
+            from pipeline.io import atomic_write_bytes
+
+            atomic_write_bytes(out_dir / "tape.tap", image)
+            cols = {}
+            for k, traj in enumerate(truths, start=1):
+                tab = traj.to_truth_table(TRUTH_HZ)
+                tab["run"] = np.full(tab["t_s"].size, k, np.int64)
+                for name, v in tab.items():
+                    cols.setdefault(name, []).append(v)
+            cols = {name: np.concatenate(v) for name, v in cols.items()}
+            prov = provenance("simulate", argv,
+                              parameters={"plan": plan.name, "plan_source": plan.source, "seed": int(seed),
+                                          "faults": faults, "runs": [r.mode for r in plan.runs]},
+                              quality={"true_errors": errors, "tape_faults": fault_counts,
+                                       "tape_truncated_at": None if log is None else log.truncate_at})
+            write_parquet(out_dir / "truth.parquet", cols, TRUTH_UNITS, prov)
+            atomic_write_text(out_dir / "plan.toml", text)
+    finally:
+        if bar is not None:
+            bar.close()
+    return SimResult(plan=plan, out_dir=out_dir, runs=runs, tape_bytes=len(image), faults=fault_counts,
+                     truth_rows=int(cols["t_s"].size), timings=timings, fault_log=log, internals=internals)
+
+
+def build_parser() -> StageParser:
+    p = StageParser("simulate", description=(
+        "Fly a flight plan (or a motion-table profile, aircraft LAB) through the truth, sensor, "
+        "CPU1, DME and recorder models and write DIR/tape.tap, DIR/truth.parquet and DIR/plan.toml."))
+    p.add_argument("plan", metavar="PLAN", help="built-in plan name (triangle, enroute-crows, moffett-local, "
+                   "lab-static, lab-sine-0.1hz, lab-sine-2hz, lab-sweep) or a TOML plan file")
+    p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulation (default 0)")
+    p.add_argument("--faults", choices=PRESETS, default="none",
+                   help="tape faults to inject: none (default), typical or harsh")
+    p.add_argument("--progress", action="store_true", help="show a progress bar even when stderr is not a terminal")
+    return p
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    res = simulate(args.plan, args.out, seed=args.seed, faults=args.faults, progress=args.progress,
+                   argv=["tetrad", "simulate", *argv])
+    print(res.summary())
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
