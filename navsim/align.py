@@ -152,7 +152,6 @@ def align_update(t_hat, om, dv_b0, t, g, oz, ka, kb, wk):
 
 def align_update_reference(t_hat, om, dv_b0, t, g, oz, ka, kb):
     """Plain numpy/scipy reference of :func:`align_update` (returns new copies)."""
-    from scipy.integrate import quad
     from scipy.linalg import expm
     from scipy.spatial.transform import Rotation
 
@@ -161,8 +160,11 @@ def align_update_reference(t_hat, om, dv_b0, t, g, oz, ka, kb):
     def skew(v):
         return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
 
-    gint = np.array([quad(lambda tau, i=i: (expm(skew(omega) * tau) @ [0, 0, g])[i], 0, t,
-                          epsabs=1e-14, epsrel=1e-14)[0] for i in range(2)])
+    # ∫₀ᵗ exp(Aτ) dτ is the upper-right block of exp([[A, I], [0, 0]] t) (Van Loan)
+    big = np.zeros((6, 6))
+    big[:3, :3] = skew(omega)
+    big[:3, 3:] = np.eye(3)
+    gint = (expm(big * t)[:3, 3:] @ [0.0, 0.0, g])[:2]
     z = (np.asarray(t_hat) @ dv_b0)[:2] + gint
     eps = np.array([ka * z[1], -ka * z[0], 0.0])
     om2 = np.array([om[0] + kb * z[1], om[1] - kb * z[0]])
