@@ -49,7 +49,7 @@ _R_M = geodesy.WGS84.semimajor_axis
 
 @dataclass(frozen=True)
 class SmootherConfig:
-    accel_psd_m2_s3: float = 2e-4     #: per axis (the last pass may estimate it, estimate_psd)
+    accel_psd_m2_s3: float = 5e-5     #: per axis (the last pass may estimate it, estimate_psd)
     estimate_psd: bool = False          #: maximum-likelihood PSD per axis in the last pass
     psd_grid_m2_s3: tuple = (1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3)
     initial_sigma_m: float = 2000.0
