@@ -55,10 +55,16 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
         seg = nseg - 1
     x = t - (t0 + seg * dt)
     for c in range(nch):
-        v, d1, d2 = _poly(coef[c, seg], x)
-        ch[c, 0] = v
-        ch[c, 1] = d1
-        ch[c, 2] = d2
+        cc = coef[c, seg]
+        if c >= 3 and c < N_BASE:
+            # attitude channels: value and rate only
+            ch[c, 0] = ((((cc[5] * x + cc[4]) * x + cc[3]) * x + cc[2]) * x + cc[1]) * x + cc[0]
+            ch[c, 1] = (((5.0 * cc[5] * x + 4.0 * cc[4]) * x + 3.0 * cc[3]) * x + 2.0 * cc[2]) * x + cc[1]
+        else:
+            v, d1, d2 = _poly(cc, x)
+            ch[c, 0] = v
+            ch[c, 1] = d1
+            ch[c, 2] = d2
     # perturbation terms (the envelopes themselves are left unperturbed)
     for k in range(om.shape[0]):
         e = tenv[k]
@@ -66,6 +72,8 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
             E = ch[N_BASE + e, 0]
             E1 = ch[N_BASE + e, 1]
             E2_ = ch[N_BASE + e, 2]
+            if E == 0.0 and E1 == 0.0 and E2_ == 0.0:
+                continue
         else:
             E = 1.0
             E1 = 0.0
@@ -73,17 +81,21 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
         w = om[k]
         s = sn[k]
         co = cs[k]
-        for c in range(N_BASE):
+        for c in range(3):
             a = ta[k, c]
             b = tb[k, c]
-            if a == 0.0 and b == 0.0:
-                continue
             S = a * s + b * co
             S1 = w * (a * co - b * s)
-            S2 = -w * w * S
             ch[c, 0] += E * S
             ch[c, 1] += E1 * S + E * S1
-            ch[c, 2] += E2_ * S + 2.0 * E1 * S1 + E * S2
+            ch[c, 2] += E2_ * S + 2.0 * E1 * S1 - E * w * w * S
+        for c in range(3, N_BASE):
+            a = ta[k, c]
+            b = tb[k, c]
+            S = a * s + b * co
+            S1 = w * (a * co - b * s)
+            ch[c, 0] += E * S
+            ch[c, 1] += E1 * S + E * S1
 
     lat = ch[0, 0]
     lat1 = ch[0, 1]

@@ -1,11 +1,54 @@
 """The ortho-skew sensor assembly: exact increments, sensor errors, counts (issue 3).
 
-(Work in progress: :func:`exact_increments` is final; the error model follows.)
+Four laser gyros and four accelerometers (ICD section 4 numbering: sensors 1-3 along
+the Tetrad x, y, z axes, sensor 4 along (1, 1, 1)/√3).  For each 1/160-s interval the
+true increments come from :func:`exact_increments` (quadrature of the analytic
+trajectory); each sensor then reads, in its own units (rad or m/s),
+
+    m = [u_true · Δ + ∫ b_true dt + noise] / (1 + sf_true)
+
+where ``Δ`` is the angle increment (gyros) or the velocity increment at the
+accelerometer's own position (reference-point increment plus the size effect
+``(ω₁ − ω₀) × l + ∫ ω × (ω × l) dt``).  The quantiser keeps the sub-count remainder:
+the cumulative count is ``floor(Σ m / weight + r₀)`` with a random initial remainder
+``r₀ ∈ [0, 1)``, so the accumulated count never differs from the accumulated sensed
+quantity by a count or more.
+
+The calibration the navigator believes (:class:`navsim.calibration.Calibration`)
+holds the *calibrated* values: true values minus calibration residuals.  With its
+convention ``counts·w·(1 + sf) − bias·dt`` along ``axes`` the residual errors are what
+remains.  True biases = calibrated bias + turn-on residual + in-run Gauss-Markov drift
++ thermal start-up transient (+ hardware faults).
+
+Default error budget: docs/navsim.md (units and sources).
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
 import numpy as np
+from numba import njit
+
+from navsim.calibration import NOMINAL_AXES, Calibration
+from tapeformat.units import (ACCEL_COUNT_FTPS, ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD,
+                              FT_M, G0_MPS2, GYRO_COUNT_ARCSEC, SAMPLE_HZ)
+
+UG_MPS2 = 1e-6 * G0_MPS2                 #: m/s² per micro-g
+PPM = 1e-6
+#: Angle random walk: (rad/√s) per (deg/√hr).
+DEG_PER_RTHR_RAD_PER_RTS = DEG_RAD / 60.0
+#: White accelerometer noise: (m/s²/√Hz) per (µg/√Hz).
+UG_PER_RTHZ = UG_MPS2
+SENSOR_KINDS = ("gyro", "accel")
+
+#: Accelerometer positions from the assembly's reference point, Tetrad frame, m.
+DEFAULT_LEVER_ARMS_M = np.array([[0.045, -0.020, 0.015],
+                                 [-0.020, 0.045, 0.015],
+                                 [0.015, 0.020, 0.045],
+                                 [-0.030, -0.030, -0.025]])
 
 
 def exact_increments(traj, t_edges_s, quad_points: int = 4):
@@ -22,3 +65,456 @@ def exact_increments(traj, t_edges_s, quad_points: int = 4):
     """
     dth, dv, _, _ = traj.increments(t_edges_s, quad_points=quad_points)
     return dth, dv
+
+
+# ---------------------------------------------------------------------------- faults
+@dataclass
+class SensorFault:
+    """A hardware fault of one sensor, active from ``onset_s`` to ``end_s``.
+
+    kind: ``bias`` (step of ``magnitude`` deg/hr for a gyro, ft/s² for an
+    accelerometer), ``scale`` (scale-factor step, dimensionless), ``open`` (no
+    output), ``hardover`` (``magnitude`` counts per 40-Hz frame), ``erratic`` (bias
+    jumps at random times, ``rate_per_hr`` on average, to new levels of rms
+    ``magnitude`` deg/hr or ft/s²).
+    """
+
+    kind: str
+    sensor: str
+    index: int
+    onset_s: float
+    magnitude: float = 0.0
+    end_s: float = math.inf
+    rate_per_hr: float = 20.0
+
+
+def parse_fault(d: dict) -> SensorFault:
+    """A :class:`SensorFault` from a plan table; ValueError with the problem."""
+    if not isinstance(d, dict):
+        raise ValueError("must be a table")
+    allowed = {"kind", "sensor", "index", "onset_s", "magnitude", "end_s", "rate_per_hr"}
+    extra = sorted(set(d) - allowed)
+    if extra:
+        raise ValueError(f"unknown key '{extra[0]}' (allowed: {', '.join(sorted(allowed))})")
+    kind = d.get("kind")
+    if kind not in ("bias", "scale", "open", "hardover", "erratic"):
+        raise ValueError(f"kind must be bias, scale, open, hardover or erratic, got {kind!r}")
+    sensor = d.get("sensor")
+    if sensor not in SENSOR_KINDS:
+        raise ValueError(f"sensor must be 'gyro' or 'accel', got {sensor!r}")
+    idx = d.get("index")
+    if idx not in (1, 2, 3, 4):
+        raise ValueError(f"index must be 1-4, got {idx!r}")
+    vals = {}
+    for k in ("onset_s", "magnitude", "end_s", "rate_per_hr"):
+        if k in d:
+            v = d[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"'{k}' must be a number, got {v!r}")
+            vals[k] = float(v)
+    if "onset_s" not in vals:
+        raise ValueError("missing 'onset_s'")
+    if kind != "open" and "magnitude" not in vals:
+        raise ValueError("missing 'magnitude'")
+    if vals.get("end_s", math.inf) <= vals["onset_s"]:
+        raise ValueError("'end_s' must be after 'onset_s'")
+    if vals.get("rate_per_hr", 1.0) <= 0:
+        raise ValueError("'rate_per_hr' must be positive")
+    return SensorFault(kind, sensor, int(idx), **vals)
+
+
+# --------------------------------------------------------------------- error budget
+@dataclass
+class SensorErrors:
+    """Error budget of the sensor assembly (defaults: docs/navsim.md, from the report).
+
+    Scalars apply to all four sensors of a kind; a (4,) array sets each.  Values named
+    ``*_cal*`` describe the instrument's calibration (what the tape header carries);
+    they are drawn once from ``instrument_seed`` so that the calibration is the same on
+    every run, as for the real Tetrad.  Everything else is drawn per run from the
+    generator given to :func:`simulate_sensors`.
+    """
+
+    # laser gyros
+    gyro_bias_cal_deg_per_hr: Any = (-0.003, -0.0844, 0.1024, 0.0195)  #: compensation values (report table 18)
+    gyro_bias_residual_deg_per_hr: Any = 0.02   #: 1σ turn-on bias minus compensation
+    gyro_drift_deg_per_hr: Any = 0.004          #: 1σ in-run drift (Gauss-Markov)
+    gyro_drift_tau_s: Any = 3600.0              #: its correlation time
+    gyro_thermal_deg_per_hr: Any = 0.01         #: start-up transient at power-on (decays)
+    gyro_thermal_tau_s: Any = 600.0             #: its time constant
+    gyro_sf_cal_ppm: Any = 30.0                 #: rms of the calibrated scale-factor corrections
+    gyro_sf_residual_ppm: Any = 5.0             #: 1σ true minus calibrated scale factor
+    gyro_misalign_cal_arcsec: Any = 60.0        #: rms calibrated axis misalignment (per component)
+    gyro_misalign_residual_arcsec: Any = 5.0    #: 1σ true minus calibrated axis (per component)
+    gyro_arw_deg_per_rthr: Any = 0.004          #: angle random walk
+    gyro_count_arcsec: float = GYRO_COUNT_ARCSEC
+    # accelerometers
+    accel_bias_cal_ug: Any = 300.0              #: rms of the calibrated biases
+    accel_bias_residual_ug: Any = 30.0          #: 1σ turn-on bias minus compensation
+    accel_drift_ug: Any = 10.0                  #: 1σ in-run drift (Gauss-Markov)
+    accel_drift_tau_s: Any = 1800.0
+    accel_thermal_ug: Any = 20.0                #: start-up transient at power-on
+    accel_thermal_tau_s: Any = 600.0
+    accel_sf_cal_ppm: Any = 200.0
+    accel_sf_residual_ppm: Any = 50.0
+    accel_misalign_cal_arcsec: Any = 60.0
+    accel_misalign_residual_arcsec: Any = 10.0
+    accel_noise_ug_per_rthz: Any = 30.0         #: white acceleration noise (velocity random walk)
+    accel_count_ftps: float = ACCEL_COUNT_FTPS
+    lever_arms_m: Any = field(default_factory=lambda: DEFAULT_LEVER_ARMS_M.copy())
+    warmup_s: float = 0.0                       #: power-on to start of the run (thermal transient age)
+    instrument_seed: int = 1977
+    faults: list = field(default_factory=list)
+
+    @classmethod
+    def override_keys(cls) -> dict[str, bool]:
+        """Names a plan's [sensor_errors] may set, with True if they must be ≥ 0."""
+        out = {}
+        for f in fields(cls):
+            if f.name in ("faults", "lever_arms_m", "instrument_seed"):
+                continue
+            out[f.name] = not (f.name.endswith("bias_cal_deg_per_hr"))
+        return out
+
+    @classmethod
+    def perfect(cls) -> "SensorErrors":
+        """No errors at all except the count quantisation (and no size effect)."""
+        kw = {f.name: 0.0 for f in fields(cls)
+              if f.name not in ("faults", "lever_arms_m", "instrument_seed", "gyro_count_arcsec",
+                                "accel_count_ftps", "warmup_s", "gyro_drift_tau_s",
+                                "accel_drift_tau_s", "gyro_thermal_tau_s", "accel_thermal_tau_s")}
+        return cls(lever_arms_m=np.zeros((4, 3)), **kw)
+
+    def with_overrides(self, overrides: dict, faults=()) -> "SensorErrors":
+        """A copy with plan overrides applied (names from :meth:`override_keys`)."""
+        import dataclasses
+
+        new = dataclasses.replace(self, **overrides)
+        new.faults = list(self.faults) + list(faults)
+        return new
+
+
+def _v4(x) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    return np.broadcast_to(a, (4,)).copy() if a.ndim == 0 or a.size == 1 else a.reshape(4)
+
+
+def _small_rotations(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rotate each unit axis by a small rotation vector (rows of ``angles``) exactly."""
+    out = np.empty_like(axes)
+    for i in range(axes.shape[0]):
+        phi = angles[i]
+        a = np.linalg.norm(phi)
+        if a == 0:
+            out[i] = axes[i]
+            continue
+        k = phi / a
+        v = axes[i]
+        out[i] = v * np.cos(a) + np.cross(k, v) * np.sin(a) + k * np.dot(k, v) * (1 - np.cos(a))
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def _perp_angles(rng, axes, sigma_rad):
+    """Random small rotations perpendicular to each axis (a rotation about the axis
+    itself does not move it), 1σ ``sigma_rad`` per perpendicular component."""
+    out = np.zeros((4, 3))
+    for i in range(4):
+        u = axes[i]
+        e1 = np.cross(u, [0.0, 0.0, 1.0] if abs(u[2]) < 0.9 else [1.0, 0.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(u, e1)
+        g = rng.standard_normal(2) * sigma_rad[i]
+        out[i] = g[0] * e1 + g[1] * e2
+    return out
+
+
+@dataclass
+class SensorTruth:
+    """One realisation of the sensor errors (SI units)."""
+
+    gyro_bias_rad_s: np.ndarray          #: turn-on bias, true
+    accel_bias_mps2: np.ndarray
+    gyro_sf: np.ndarray                  #: true scale factors
+    accel_sf: np.ndarray
+    gyro_axes: np.ndarray                #: true input axes (4, 3)
+    accel_axes: np.ndarray
+    calibration: Calibration
+
+
+def draw_truth(errors: SensorErrors, rng: np.random.Generator) -> SensorTruth:
+    """Draw the instrument calibration (fixed seed) and this run's true errors."""
+    inst = np.random.default_rng(errors.instrument_seed)
+    g_sf_cal = inst.standard_normal(4) * _v4(errors.gyro_sf_cal_ppm) * PPM
+    a_sf_cal = inst.standard_normal(4) * _v4(errors.accel_sf_cal_ppm) * PPM
+    a_bias_cal = inst.standard_normal(4) * _v4(errors.accel_bias_cal_ug) * UG_MPS2
+    g_axes_cal = _small_rotations(NOMINAL_AXES, _perp_angles(inst, NOMINAL_AXES,
+                                  _v4(errors.gyro_misalign_cal_arcsec) * ARCSEC_RAD))
+    a_axes_cal = _small_rotations(NOMINAL_AXES, _perp_angles(inst, NOMINAL_AXES,
+                                  _v4(errors.accel_misalign_cal_arcsec) * ARCSEC_RAD))
+    g_bias_cal = _v4(errors.gyro_bias_cal_deg_per_hr) * DEG_PER_HR_RAD_PER_S
+    # this run's truth = calibration + residuals
+    g_bias = g_bias_cal + rng.standard_normal(4) * _v4(errors.gyro_bias_residual_deg_per_hr) * DEG_PER_HR_RAD_PER_S
+    a_bias = a_bias_cal + rng.standard_normal(4) * _v4(errors.accel_bias_residual_ug) * UG_MPS2
+    g_sf = g_sf_cal + rng.standard_normal(4) * _v4(errors.gyro_sf_residual_ppm) * PPM
+    a_sf = a_sf_cal + rng.standard_normal(4) * _v4(errors.accel_sf_residual_ppm) * PPM
+    g_axes = _small_rotations(g_axes_cal, _perp_angles(rng, g_axes_cal,
+                              _v4(errors.gyro_misalign_residual_arcsec) * ARCSEC_RAD))
+    a_axes = _small_rotations(a_axes_cal, _perp_angles(rng, a_axes_cal,
+                              _v4(errors.accel_misalign_residual_arcsec) * ARCSEC_RAD))
+    cal = Calibration(gbias_deg_per_hr=g_bias_cal / DEG_PER_HR_RAD_PER_S,
+                      abias_ftps2=a_bias_cal / FT_M, gsf=g_sf_cal, asf=a_sf_cal,
+                      gaxes=g_axes_cal, aaxes=a_axes_cal,
+                      gweight_arcsec=float(errors.gyro_count_arcsec),
+                      aweight_ftps=float(errors.accel_count_ftps))
+    return SensorTruth(g_bias, a_bias, g_sf, a_sf, g_axes, a_axes, cal)
+
+
+# --------------------------------------------------------------------------- record
+@dataclass
+class SensorRecord:
+    """Raw sensor output of a run.
+
+    Attributes
+    ----------
+    t_s : (n+1,) sample instants, navigation time.
+    counts : (n+1, 8) int64 cumulative counts, 0 at t_s[0]; gyros 1-4, accelerometers 1-4.
+    calibration : what the navigator believes (tape header compensation words).
+    true_errors : JSON-able description of the true errors (truth.parquet metadata).
+    lever_arms_b_m : (4, 3) accelerometer positions from the reference point (size effect).
+    sensed : (n, 8) the sensed increments before quantisation (rad, m/s), if kept.
+    """
+
+    t_s: np.ndarray
+    counts: np.ndarray
+    calibration: Calibration
+    true_errors: dict
+    lever_arms_b_m: np.ndarray
+    sensed: np.ndarray | None = None
+
+
+@njit(cache=True)
+def _project(dth, dv, dww, w_edge, gax, aax, L, m):
+    """Sensed increments along the true axes, with the accelerometer size effect
+    ``(ω₁ − ω₀) × l + (∫ωωᵀ − tr(∫ωωᵀ) I) l`` for lever arm ``l``."""
+    n = dth.shape[0]
+    for k in range(n):
+        for i in range(4):
+            m[k, i] = gax[i, 0] * dth[k, 0] + gax[i, 1] * dth[k, 1] + gax[i, 2] * dth[k, 2]
+        dwx = w_edge[k + 1, 0] - w_edge[k, 0]
+        dwy = w_edge[k + 1, 1] - w_edge[k, 1]
+        dwz = w_edge[k + 1, 2] - w_edge[k, 2]
+        xx = dww[k, 0]
+        xy = dww[k, 1]
+        xz = dww[k, 2]
+        yy = dww[k, 3]
+        yz = dww[k, 4]
+        zz = dww[k, 5]
+        tr = xx + yy + zz
+        for i in range(4):
+            lx = L[i, 0]
+            ly = L[i, 1]
+            lz = L[i, 2]
+            vx = dv[k, 0] + dwy * lz - dwz * ly + xx * lx + xy * ly + xz * lz - tr * lx
+            vy = dv[k, 1] + dwz * lx - dwx * lz + xy * lx + yy * ly + yz * lz - tr * ly
+            vz = dv[k, 2] + dwx * ly - dwy * lx + xz * lx + yz * ly + zz * lz - tr * lz
+            m[k, 4 + i] = aax[i, 0] * vx + aax[i, 1] * vy + aax[i, 2] * vz
+
+
+@njit(cache=True)
+def _gm_recursion(w, phi, q, sigma):
+    b = np.empty_like(w)
+    b[0] = sigma * w[0]
+    for j in range(1, w.size):
+        b[j] = phi * b[j - 1] + q * w[j]
+    return b
+
+
+@njit(cache=True)
+def _quantise(m, w, r0, counts):
+    """Cumulative counts with stored remainder: counts[k] = floor(Σ_{j<k} m_j / w + r0) − floor(r0).
+
+    Compensated (Kahan) summation keeps the running total exact to well below a count.
+    """
+    n, ns = m.shape
+    for s in range(ns):
+        acc = 0.0
+        comp = 0.0
+        c0 = np.floor(r0[s])
+        counts[0, s] = 0
+        for k in range(n):
+            y = m[k, s] / w[s] - comp
+            tot = acc + y
+            comp = (tot - acc) - y
+            acc = tot
+            counts[k + 1, s] = np.int64(np.floor(acc + r0[s]) - c0)
+
+
+def _overlap(t0, t1, a, b):
+    """Length of the overlap of each interval [t0, t1) with [a, b)."""
+    return np.clip(np.minimum(t1, b) - np.maximum(t0, a), 0.0, None)
+
+
+def _gauss_markov(rng, sigma, tau, t_edges, n_sensors):
+    """GM drift on a 1-s grid, linearly interpolated, trapezoid over each interval
+    (exact for the piecewise-linear process).  Returns (n, n_sensors) integrals."""
+    n = t_edges.size - 1
+    out = np.zeros((n, n_sensors))
+    span = t_edges[-1] - t_edges[0]
+    nj = int(np.ceil(span)) + 2
+    tj = t_edges[0] + np.arange(nj)
+    for s in range(n_sensors):
+        if sigma[s] <= 0:
+            continue
+        phi = math.exp(-1.0 / tau[s])
+        q = sigma[s] * math.sqrt(1.0 - phi * phi)
+        b = _gm_recursion(rng.standard_normal(nj), phi, q, sigma[s])   # stationary start
+        be = np.interp(t_edges, tj, b)
+        out[:, s] = 0.5 * (be[:-1] + be[1:]) * np.diff(t_edges)
+    return out
+
+
+def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator,
+                     t_start_s: float | None = None, t_end_s: float | None = None,
+                     rate_hz: float = SAMPLE_HZ, keep_sensed: bool = False,
+                     quad_points: int = 4) -> SensorRecord:
+    """Cumulative counts of the eight sensors along a trajectory.
+
+    Parameters
+    ----------
+    traj : :class:`navsim.trajectory.Trajectory`.
+    errors : error budget (None: the default :class:`SensorErrors`).
+    rng : seeded generator: same seed, same counts.
+    t_start_s, t_end_s : span (default: the whole trajectory); samples at
+        ``t_start_s + k / rate_hz``.
+    rate_hz : sampling rate (160 Hz on the Tetrad).
+
+    Returns
+    -------
+    SensorRecord
+    """
+    errors = SensorErrors() if errors is None else errors
+    t0 = traj.t_start_s if t_start_s is None else float(t_start_s)
+    t1 = traj.t_end_s if t_end_s is None else float(t_end_s)
+    n = int(np.floor((t1 - t0) * rate_hz + 1e-6))
+    if n < 1:
+        raise ValueError("the span holds no sample interval")
+    t = t0 + np.arange(n + 1) / rate_hz
+    truth = draw_truth(errors, rng)
+    dth, dv, dww, w_edge = traj.increments(t, quad_points=quad_points)
+    dt = np.diff(t)
+    ta, tb = t[:-1], t[1:]
+
+    # projections on the true axes; accelerometers at their own positions (size effect)
+    L = np.asarray(errors.lever_arms_m, float).reshape(4, 3)
+    m = np.empty((n, 8))
+    _project(dth, dv, dww, w_edge, truth.gyro_axes, truth.accel_axes, L, m)
+
+    # biases: turn-on + drift + thermal transient
+    g_th = _v4(errors.gyro_thermal_deg_per_hr) * DEG_PER_HR_RAD_PER_S
+    g_tt = np.maximum(_v4(errors.gyro_thermal_tau_s), 1e-9)
+    a_th = _v4(errors.accel_thermal_ug) * UG_MPS2
+    a_tt = np.maximum(_v4(errors.accel_thermal_tau_s), 1e-9)
+    t_on = traj.t_start_s - float(errors.warmup_s)
+    bias = np.concatenate([truth.gyro_bias_rad_s, truth.accel_bias_mps2])
+    m += np.outer(dt, bias)
+    th_amp = np.concatenate([g_th, a_th])
+    th_tau = np.concatenate([g_tt, a_tt])
+    for s in range(8):
+        if th_amp[s]:
+            e = np.exp(-(t - t_on) / th_tau[s])
+            m[:, s] += th_amp[s] * th_tau[s] * (e[:-1] - e[1:])
+    drift_sig = np.concatenate([_v4(errors.gyro_drift_deg_per_hr) * DEG_PER_HR_RAD_PER_S,
+                                _v4(errors.accel_drift_ug) * UG_MPS2])
+    drift_tau = np.concatenate([_v4(errors.gyro_drift_tau_s), _v4(errors.accel_drift_tau_s)])
+    if np.any(drift_sig > 0):
+        m += _gauss_markov(rng, drift_sig, np.maximum(drift_tau, 1.0), t, 8)
+    # white noise: angle random walk, velocity random walk
+    noise = np.concatenate([_v4(errors.gyro_arw_deg_per_rthr) * DEG_PER_RTHR_RAD_PER_RTS,
+                            _v4(errors.accel_noise_ug_per_rthz) * UG_PER_RTHZ])
+    if np.any(noise > 0):
+        m += rng.standard_normal((n, 8)) * (noise[None, :] * np.sqrt(dt)[:, None])
+
+    # hardware faults (additive ones before the scale factor)
+    w_si = np.concatenate([np.full(4, errors.gyro_count_arcsec * ARCSEC_RAD),
+                           np.full(4, errors.accel_count_ftps * FT_M)])
+    post = []
+    fault_log = []
+    for f in errors.faults:
+        s = (0 if f.sensor == "gyro" else 4) + f.index - 1
+        unit = DEG_PER_HR_RAD_PER_S if f.sensor == "gyro" else FT_M
+        ov = _overlap(ta, tb, f.onset_s, f.end_s)
+        entry = {"kind": f.kind, "sensor": f.sensor, "index": f.index, "onset_s": f.onset_s,
+                 "end_s": None if math.isinf(f.end_s) else f.end_s, "magnitude": f.magnitude}
+        if f.kind == "bias":
+            m[:, s] += f.magnitude * unit * ov
+        elif f.kind == "erratic":
+            t_end = min(f.end_s, t[-1])
+            njump = rng.poisson(max(t_end - f.onset_s, 0.0) / 3600.0 * f.rate_per_hr)
+            tj = np.sort(rng.uniform(f.onset_s, t_end, njump))
+            levels = rng.standard_normal(njump + 1) * f.magnitude * unit
+            edges_j = np.concatenate([[f.onset_s], tj, [f.end_s]])
+            for k in range(njump + 1):
+                m[:, s] += levels[k] * _overlap(ta, tb, edges_j[k], edges_j[k + 1])
+            entry["jump_times_s"] = tj.tolist()
+            entry["levels_si"] = levels.tolist()
+        else:
+            post.append((s, f, ov))
+        fault_log.append(entry)
+    sf = np.concatenate([truth.gyro_sf, truth.accel_sf])
+    m /= (1.0 + sf)[None, :]
+    for s, f, ov in post:
+        frac = ov / dt
+        if f.kind == "scale":
+            m[:, s] *= 1.0 + f.magnitude * frac
+        elif f.kind == "open":
+            m[:, s] *= 1.0 - frac
+        elif f.kind == "hardover":
+            m[:, s] = m[:, s] * (1.0 - frac) + frac * f.magnitude / 4.0 * w_si[s]
+
+    r0 = rng.uniform(0.0, 1.0, 8)
+    counts = np.empty((n + 1, 8), dtype=np.int64)
+    _quantise(np.ascontiguousarray(m), w_si, r0, counts)
+    true_errors = _describe(errors, truth, r0, L, fault_log)
+    return SensorRecord(t, counts, truth.calibration, true_errors, L.copy(),
+                        m if keep_sensed else None)
+
+
+def _describe(errors, truth, r0, L, fault_log) -> dict:
+    cal = truth.calibration
+
+    def mis_arcsec(true_axes, cal_axes):
+        return (np.arccos(np.clip(np.sum(true_axes * cal_axes, axis=1), -1, 1)) / ARCSEC_RAD).tolist()
+
+    return {
+        "gyro_bias_deg_per_hr": (truth.gyro_bias_rad_s / DEG_PER_HR_RAD_PER_S).tolist(),
+        "gyro_bias_residual_deg_per_hr": (truth.gyro_bias_rad_s / DEG_PER_HR_RAD_PER_S - cal.gbias_deg_per_hr).tolist(),
+        "accel_bias_ftps2": (truth.accel_bias_mps2 / FT_M).tolist(),
+        "accel_bias_residual_ug": ((truth.accel_bias_mps2 - cal.abias_ftps2 * FT_M) / UG_MPS2).tolist(),
+        "gyro_sf": truth.gyro_sf.tolist(),
+        "gyro_sf_residual_ppm": ((truth.gyro_sf - cal.gsf) / PPM).tolist(),
+        "accel_sf": truth.accel_sf.tolist(),
+        "accel_sf_residual_ppm": ((truth.accel_sf - cal.asf) / PPM).tolist(),
+        "gyro_axes": truth.gyro_axes.tolist(),
+        "accel_axes": truth.accel_axes.tolist(),
+        "gyro_misalign_residual_arcsec": mis_arcsec(truth.gyro_axes, cal.gaxes),
+        "accel_misalign_residual_arcsec": mis_arcsec(truth.accel_axes, cal.aaxes),
+        "gyro_arw_deg_per_rthr": _v4(errors.gyro_arw_deg_per_rthr).tolist(),
+        "gyro_drift_deg_per_hr": _v4(errors.gyro_drift_deg_per_hr).tolist(),
+        "gyro_drift_tau_s": _v4(errors.gyro_drift_tau_s).tolist(),
+        "gyro_thermal_deg_per_hr": _v4(errors.gyro_thermal_deg_per_hr).tolist(),
+        "gyro_thermal_tau_s": _v4(errors.gyro_thermal_tau_s).tolist(),
+        "accel_noise_ug_per_rthz": _v4(errors.accel_noise_ug_per_rthz).tolist(),
+        "accel_drift_ug": _v4(errors.accel_drift_ug).tolist(),
+        "accel_thermal_ug": _v4(errors.accel_thermal_ug).tolist(),
+        "gyro_count_arcsec": float(errors.gyro_count_arcsec),
+        "accel_count_ftps": float(errors.accel_count_ftps),
+        "initial_remainder_counts": r0.tolist(),
+        "lever_arms_m": L.tolist(),
+        "warmup_s": float(errors.warmup_s),
+        "faults": fault_log,
+    }
+
+
+def errors_for_plan(plan) -> SensorErrors:
+    """The default budget with the plan's [sensor_errors] overrides and faults."""
+    return SensorErrors().with_overrides(dict(plan.sensor_errors), plan.sensor_faults)
