@@ -116,6 +116,7 @@ def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str,
     ax_f.set_xlabel("frequency, Hz")
     ax_f.set_ylabel(f"power spectral density,\n({unit})²/Hz")
     ax_f.set_xlim(0, psd.fs_hz / 2)
+    ax_f.set_ylim(top=float(np.max(psd.psd)) * 30)   # room for the labels
     ax_f.grid(True, which="both", lw=0.3)
     ax_f.set_title(psd.describe(), fontsize=8)
     return fig

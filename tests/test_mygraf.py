@@ -97,8 +97,7 @@ def test_bias_step_on_the_skew_gyro_crosses_at_the_predicted_frame(tmp_path, ste
     step_deg_per_hr = step_counts * GYRO_COUNT_ARCSEC / NAV_FRAME_S   # 1 arcsec/s = 1 deg/hr
     spec = SynthSpec(duration_s=20.0, arw_deg_per_sqrt_hr=0.0, step_gyro=4, step_deg_per_hr=step_deg_per_hr, step_onset_s=onset_s)
     folder = make_flight(tmp_path / "f", spec)
-    assert mygraf.main([str(folder), "--threshold", str(threshold), "--window", str(window)]) == 0
-    par = pd.read_parquet(folder / "parity.parquet")
+    par = _parity_of(folder, window, threshold)
     onset_frame = round((onset_s + 100.0) / NAV_FRAME_S)     # fixture navigation starts 100 s earlier
     k0 = math.floor(threshold / step_counts) + 1              # frames of step whose sum first exceeds it
     assert k0 <= window
@@ -116,6 +115,14 @@ def test_bias_step_on_the_skew_gyro_crosses_at_the_predicted_frame(tmp_path, ste
     assert after.mean() == pytest.approx(step_counts, abs=0.05)
 
 
+def _parity_of(folder, window=10, threshold=8.0):
+    """The stage's computation without its plots (mygraf.main is run by other tests)."""
+    from pipeline.flightdir import load_flight
+
+    f = load_flight(folder)
+    return mygraf.compute_parity(mygraf.sensor_increments(f.fast), f.calibration, window, threshold, f.fast)
+
+
 def test_lost_record_leaves_a_gap_not_a_spike(tmp_path):
     folder = make_flight(tmp_path / "g", SynthSpec(duration_s=10.0))
     from pipeline.io import provenance, read_parquet, write_parquet, read_units as ru
@@ -123,12 +130,13 @@ def test_lost_record_leaves_a_gap_not_a_spike(tmp_path):
     fast = read_parquet(folder / "fast.parquet")
     fast = fast[(fast["t_s"] < 104.0) | (fast["t_s"] > 105.0)]        # one slow block lost
     write_parquet(folder / "fast.parquet", fast, ru(folder / "fast.parquet"), provenance("fltst", []))
-    assert mygraf.main([str(folder)]) == 0
-    par = pd.read_parquet(folder / "parity.parquet")
+    par = _parity_of(folder)
     after = np.flatnonzero(par["t_s"] > 105.0)[0]
     assert np.isnan(par["gpar_counts"].iloc[after])
+    assert np.isnan(par["gpar_sum_counts"].iloc[after : after + 10]).all()
+    assert np.isfinite(par["gpar_sum_counts"].iloc[after + 10])
     assert np.nanmax(np.abs(par["gpar_counts"])) < QUANT_BOUND
-    assert read_provenance(folder / "parity.parquet")["quality"]["frames_across_gaps"] == 1
+    assert (~mygraf.sensor_increments(read_parquet(folder / "fast.parquet")).valid[1:]).sum() == 1
 
 
 def test_plots_have_their_panels_labels_and_units(flight):
