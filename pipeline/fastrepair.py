@@ -52,6 +52,7 @@ FLIP_THRESHOLD = 10.0
 SIGMA_FLOOR_COUNTS = 1.0           #: smallest residual scale (count quantisation)
 SIGMA_CHUNK_FRAMES = 50            #: frames per chunk of the local residual scale
 SIGMA_CHUNKS = 5                   #: chunks in the rolling median of the scale
+ROBUST_CAP = 6.0                   #: a residual beyond this many sigmas costs no more (outliers)
 SUSPECT_SIGMAS = 3.0               #: frames with a residual above this many sigmas are searched
 GAP_MARGIN_COUNTS = 64.0           #: fixed allowance in a gap's prediction uncertainty
 
@@ -359,20 +360,23 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
         a1 = np.where(ok1, coef[ci, jj, np.clip(q1, 0, 2 * m_)], 0.0)      # A_{f+1}[j]
         iv = inv_var[rows] * valid
         rr = r[rows]
-        a_dot_r0 = np.sum(a0 * rr * iv, axis=1)
-        a_dot_r1 = np.sum(a1 * rr * iv, axis=1)
-        a_sq0 = np.sum(a0**2 * iv, axis=1)
-        a_sq1 = np.sum(a1**2 * iv, axis=1)
-        cross = np.sum(a0 * a1 * iv, axis=1)
         cur = raw[cand] ^ mask[cand]
         cur1 = raw[c1] ^ mask[c1]
         d0 = ((cur[:, None] ^ FLIP_MASKS[None, :]) - cur[:, None]).astype(float)      # (c, 3)
         d1 = ((cur1[:, None] ^ FLIP_MASKS[None, :]) - cur1[:, None]).astype(float)
-        s0 = -(a_dot_r0[:, None] * d0 + 0.5 * d0**2 * a_sq0[:, None])               # -dJ/2
-        s1 = -(a_dot_r1[:, None] * d1 + 0.5 * d1**2 * a_sq1[:, None])
-        pair = s0[:, :, None] + s1[:, None, :] - cross[:, None, None] * d0[:, :, None] * d1[:, None, :]
+        d1[cand + 1 >= n] = 0.0
+        # robust cost: each residual costs (r/sigma)^2 / 2, at most ROBUST_CAP^2 / 2, so that an
+        # unrepairable error (a random bit, a garbled byte) is not "explained" by flipping its neighbours
+        cap = ROBUST_CAP**2
+
+        def cost(res):
+            return 0.5 * np.sum(np.minimum(res**2 * iv[:, None, :], cap), axis=-1)
+
+        old = cost(rr[:, None, :])[:, 0]
+        s0 = old[:, None] - cost(rr[:, None, :] + d0[:, :, None] * a0[:, None, :])                  # (c, 3)
+        both = (d0[:, :, None, None] * a0[:, None, None, :] + d1[:, None, :, None] * a1[:, None, None, :])
+        pair = old[:, None] - cost((rr[:, None, None, :] + both).reshape(cand.size, 9, -1))         # (c, 9)
         pair[cand == n - 1] = -np.inf
-        pair = pair.reshape(-1, 9)
         best_s = np.argmax(s0, axis=1)
         best_p = np.argmax(pair, axis=1)
         k = np.arange(cand.size)
