@@ -33,7 +33,6 @@ def project(lat_deg, lon_deg, lat0_deg, lon0_deg):
     lat = np.atleast_1d(np.asarray(lat_deg, float))
     lon = np.atleast_1d(np.asarray(lon_deg, float))
     s, az = geodesy.geodesic(np.full(lat.size, lat0_deg), np.full(lat.size, lon0_deg), lat, lon)
-    s = np.where((np.abs(lat - lat0_deg) < 1e-12) & (np.abs(lon - lon0_deg) < 1e-12), 0.0, s)
     a = np.radians(az)
     return s * np.sin(a) / NMI_M, s * np.cos(a) / NMI_M
 

@@ -62,9 +62,17 @@ def from_enu(e_m, n_m, u_m, lat0_deg, lon0_deg, alt0_m):
 
 
 def geodesic(lat1_deg, lon1_deg, lat2_deg, lon2_deg):
-    """Geodesic distance (m) and forward azimuth (deg, 0..360 from north) from 1 to 2."""
-    dist, az = pymap3d.vincenty.vdist(lat1_deg, lon1_deg, lat2_deg, lon2_deg, WGS84)
-    return np.asarray(dist, float), np.asarray(az, float)
+    """Geodesic distance (m) and forward azimuth (deg, 0..360 from north) from 1 to 2.
+
+    Coincident pairs are set apart before calling pymap3d's vectorised Vincenty (whose
+    shared iteration otherwise stops early for every pair when one pair coincides) and
+    get distance 0, azimuth 0.
+    """
+    lat1, lon1, lat2, lon2 = np.broadcast_arrays(*(np.asarray(a, float) for a in (lat1_deg, lon1_deg, lat2_deg, lon2_deg)))
+    same = (np.abs(lat1 - lat2) < 1e-12) & (np.abs(((lon1 - lon2) + 180.0) % 360.0 - 180.0) < 1e-12)
+    lat2 = np.where(same, lat1 + np.where(lat1 > 0, -1e-3, 1e-3), lat2)
+    dist, az = pymap3d.vincenty.vdist(lat1, lon1, lat2, lon2, WGS84)
+    return np.where(same, 0.0, np.asarray(dist, float)), np.where(same, 0.0, np.asarray(az, float))
 
 
 def slant_range_m(lat1_deg, lon1_deg, alt1_m, lat2_deg, lon2_deg, alt2_m):
