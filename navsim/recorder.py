@@ -326,8 +326,23 @@ class RunRecording:
         return RunData(header=self.header, slow=self.slow, fast=self.fast, marks=list(self.marks))
 
 
+def _saturate(x, scale: float) -> np.ndarray:
+    """Values of a signed 16-bit word with LSB ``scale``, clipped to the word's range
+    (NaN as 0): the recorder's fixed-point store saturates instead of wrapping."""
+    return np.clip(np.nan_to_num(np.asarray(x, float)), _S16_MIN * scale, _S16_MAX * scale)
+
+
 def _sat16(x: np.ndarray) -> np.ndarray:
-    return np.clip(np.nan_to_num(np.asarray(x, float)), _S16_MIN * 2.0**-4, _S16_MAX * 2.0**-4)
+    """A parity sum or residual (LSB 2^-4 count), saturated."""
+    return _saturate(x, 2.0**-4)
+
+
+def _saturate_slow(slow: dict) -> dict:
+    """Saturate every scaled s16 slow field (ALT, BARO, velocities, parity extrema)."""
+    for f in L.SLOW_FIELDS:
+        if f.type == "s16" and f.name in slow:
+            slow[f.name] = _saturate(slow[f.name], f.scale)
+    return slow
 
 
 def _block_frames(nav: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -474,7 +489,11 @@ def record_run(out, counts: np.ndarray, t_counts_s: np.ndarray, info: RunInfo, u
         fr = frames[sel][:, None] - (nfr - 1 - np.arange(nfr))[None, :] * e.decimation  # (nsel, F)
         words = np.empty((sel.size, nfr, e.n), np.uint16)
         for j, a in enumerate(e.addresses):
-            words[:, :, j] = L.encode_fast(a, _fast_values(out, counts, fr.ravel(), a)).reshape(sel.size, nfr)
+            v = _fast_values(out, counts, fr.ravel(), a)
+            var = L.FAST_BY_ADDRESS[int(a)]
+            if var.type == "s16":
+                v = _saturate(v, var.scale)
+            words[:, :, j] = L.encode_fast(a, v).reshape(sel.size, nfr)
         fast[sel, : nfr * e.n] = words.reshape(sel.size, -1)
 
     hhmm, sscc = time_code_digits(t_block, utc_nav0_s)
@@ -516,6 +535,7 @@ def record_run(out, counts: np.ndarray, t_counts_s: np.ndarray, info: RunInfo, u
         "event": event,
         "gstat": gstat,
     }
+    _saturate_slow(slow)
     header = header_values(info, int(mode_w[0]) | ((1 << 13) if dme_on else 0), sched)
     return RunRecording(header=header, slow=slow, fast=fast, marks=mark_idx, t_block_s=t_block,
                         frame=frames, schedix=schedix)

@@ -296,3 +296,22 @@ def test_default_schedule():
     assert s[0].start_s == 0 and s[0].addresses == R.RAW_SUM_ADDRESSES and s[0].decimation == 1
     assert s[1].start_s == 1200 and s[1].n == 0
     assert s[0].words_per_second == 64 + 320
+
+
+def test_out_of_range_values_saturate():
+    """A diverged navigator or a hard-over failure saturates the words instead of failing."""
+    rng = np.random.default_rng(4)
+    out, counts, t_counts = synthetic_cpu1(rng, 4.0, 4.0)
+    out.vn_mps = np.full(out.t_s.size, 2000.0)           # 6562 ft/s, beyond the s16 word's 4096
+    out.alt_m = np.full(out.t_s.size, 20000.0)           # 65617 ft
+    out.gpar10_counts = np.full(out.t_s.size, -1e5)
+    out.rate_b_rad_s[:] = 20.0                           # 1146 deg/s, beyond the fast word's 512
+    info = R.RunInfo(flight="X", date=19790101, aircraft="LAB", run=1, lat0_rad=0.65, lon0_rad=-2.1,
+                     alt0_m=0.0, schedule=[R.ScheduleEntry(0, (0o131,), 1)])
+    rec = R.record_run(out, counts, t_counts, info, 0.0, rng)
+    from tapeformat.reader import read_tape
+    from tapeformat.writer import tape_bytes
+
+    run = read_tape(tape_bytes([rec.run_data()])[0]).runs[0]
+    assert np.all(run.slow["vn"] == 32767 / 8) and np.all(run.slow["alt"] == 32767)
+    assert np.all(run.slow["gpmin"] == -2048) and np.all(run.fast.value("p")[run.fast.present["p"]] == 32767 / 64)
