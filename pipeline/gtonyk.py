@@ -393,7 +393,14 @@ def run(args, argv) -> dict:
     for kind in kinds:
         c = results[kind][0]
         unit = "m" if kind == "position" else "m/s"
-        notes.append(f"{kind}: {c.n_samples} samples, residual RMS {c.residual_rms:.3g} {unit}.")
+        rho = max(c.east.lag1_autocorr, c.north.lag1_autocorr)
+        notes.append(f"{kind}: {c.n_samples} samples, residual RMS {c.residual_rms:.3g} {unit}, "
+                     f"lag-1 residual autocorrelation {c.east.lag1_autocorr:.2f} (north error), "
+                     f"{c.north.lag1_autocorr:.2f} (east error).")
+        if np.isfinite(rho) and rho > 0.5:
+            notes.append(f"{kind}: the residuals are correlated from sample to sample (the model misses a "
+                         f"slow error or the samples are too dense): the sigmas, which assume independent "
+                         f"samples, are too small, by roughly a factor {np.sqrt((1 + rho) / (1 - rho)):.1f}.")
     atomic_write_text(dirp / "gtonyk.txt", format_table(date, rows, parity, notes))
     _plot(dirp / "plots" / "gtonyk.png", panels, date)
     return doc

@@ -194,6 +194,7 @@ class ChannelFit:
     n_samples: int
     residual_rms: float      #: unweighted RMS of x − Xd̂ (m, or m/s in velocity mode)
     reduced_chi2: float      #: σ̂² (ordinary: the residual variance itself)
+    lag1_autocorr: float = float("nan")   #: lag-1 autocorrelation of the residuals (time order)
 
     @property
     def drift_deg_per_hr(self) -> float:
@@ -233,8 +234,24 @@ def fit_channel(t_s, obs, error_axis: str, kind: str = "position", sigma=None,
     except TiltDriftError as exc:
         raise TiltDriftError(f"{error_axis} {kind} error: {exc}") from None
     n = x_mat.shape[0]
+    order = np.argsort(np.asarray(t_s, dtype=float), kind="stable")
+    r = (np.asarray(obs, dtype=float) - x_mat @ d)[order]
     return ChannelFit(PARAM_AXIS[error_axis], kind, float(d[0]), float(d[1]), cov,
-                      n, float(np.sqrt(rss / n)), float(s2))
+                      n, float(np.sqrt(rss / n)), float(s2), lag1_autocorrelation(r))
+
+
+def lag1_autocorrelation(r) -> float:
+    """Lag-1 autocorrelation of a residual sequence, Σ r_i r_(i+1) / Σ r_i².
+
+    Near 0 for independent samples; near 1 when the model misses a slow error or the
+    samples are too close together, in which case the least-squares sigmas, which assume
+    independent samples, are too small (by roughly √((1 + ρ)/(1 − ρ)) for AR(1) errors).
+    """
+    r = np.asarray(r, dtype=float)
+    den = float(r @ r)
+    if r.size < 3 or den == 0.0:
+        return float("nan")
+    return float(r[:-1] @ r[1:]) / den
 
 
 def error_growth_knots(drift_n_rad_s, drift_e_rad_s, cov_n=0.0, cov_e=0.0,
@@ -304,6 +321,10 @@ class TiltDriftFit:
             "error_growth_sigma_knots": self.error_growth_sigma_knots,
             "n_samples": self.n_samples,
         }
+        # extra key (after the ICD ones): residual correlation of the north (ω_E, θ_E)
+        # and east (ω_N, θ_N) error channels, a check of the independence assumption
+        out["residual_lag1_autocorr"] = {"north_error": self.east.lag1_autocorr,
+                                         "east_error": self.north.lag1_autocorr}
         if self.kind == "position":
             out["residual_rms_m"] = self.residual_rms
         else:

@@ -261,3 +261,29 @@ def test_static_lab_run_gyro_bias(tmp_path, capsys, mode, north_share):
             pred = td.fit_tilt_drift(ts, xs[:, rows[0]], xs[:, rows[1]], kind)
             assert fit["north"]["drift_deg_per_hr"] == pytest.approx(pred.north.drift_deg_per_hr, rel=0.01), kind
             assert fit["east"]["drift_deg_per_hr"] == pytest.approx(pred.east.drift_deg_per_hr, rel=0.1), kind
+
+
+# ------------------------------------------------------------------------------------------
+# the default simulated flight through the whole chain: simulate -> fltst -> dmetoo -> gtonyk
+# ------------------------------------------------------------------------------------------
+
+def test_default_flight_dme_reference_good_enough(tmp_path, capsys):
+    """Error growth fitted to the DME residuals within 10 % of the one fitted to the
+    navigator's true position error (STATE minus truth) on the default flight."""
+    simulate = pytest.importorskip("navsim.simulate")
+    from pipeline import dmetoo, fltst
+
+    d = tmp_path / "triangle"
+    assert simulate.main(["triangle", "-o", str(d)]) == 0
+    assert fltst.main([str(d / "tape.tap"), "-o", str(d)]) == 0
+    assert dmetoo.main([str(d)]) == 0
+    capsys.readouterr()
+    growth = {}
+    for ref in ("dme", "truth"):
+        rc, _, err = _run([d, "--reference", ref], capsys)
+        assert rc == 0, err
+        doc = json.loads((d / "tiltdrift.json").read_text())
+        growth[ref] = doc["error_growth_knots"]
+        assert doc["n_samples"] >= 60
+    assert growth["dme"] == pytest.approx(growth["truth"], rel=0.10), growth
+    assert growth["truth"] > 0.3            # a flight with a visible error growth

@@ -273,3 +273,16 @@ def test_static_north_bias_classical_and_extended():
         ex = td.fit_extended(T_2H, n, e, lat, kind)
         assert ex.value("drift_n_rad_s") / DPH == pytest.approx(0.01, rel=0.01)
         assert abs(ex.value("drift_e_rad_s")) < 3 * ex.sigma("drift_e_rad_s")
+
+
+def test_residual_autocorrelation_flags_dependent_samples():
+    rng = np.random.default_rng(8)
+    n, e = _data(rng, T_2H, "position", 100.0)
+    fit = td.fit_tilt_drift(T_2H, n, e)
+    for ch in (fit.north, fit.east):
+        assert abs(ch.lag1_autocorr) < 3.0 / np.sqrt(T_2H.size)
+    # a slow error the model does not have (a random walk) shows up as correlated residuals
+    walk = np.cumsum(rng.normal(0.0, 80.0, T_2H.size))
+    fit2 = td.fit_tilt_drift(T_2H, n + walk, e + walk)
+    assert fit2.north.lag1_autocorr > 0.5 and fit2.east.lag1_autocorr > 0.5
+    assert set(fit2.icd_dict()["residual_lag1_autocorr"]) == {"north_error", "east_error"}
