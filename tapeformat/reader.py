@@ -27,7 +27,7 @@ from tapeformat.layout import (
     decode_fast,
 )
 from tapeformat.protect import UNRELIABLE_MASK, repair
-from tapeformat.simh import Item, iter_items
+from tapeformat.simh import Block, Item, iter_blocks
 
 # record statuses
 USED, REPAIRED, REJECTED, MARK, SKIPPED = "used", "repaired", "rejected", "mark", "skipped"
@@ -184,7 +184,10 @@ class _RunBuilder:
         self.header_offset = offset
         self.header_status = status
         self.header_reason = reason
-        self.pending: list[tuple[int, bytes, bool, bool]] = []  # (rec idx, data, bad, mark_before)
+        # pending data records, in chunks: (first table index, count, (count, nbytes) uint8
+        # payloads, drive-error flag, observer mark before the first record)
+        self.p_chunks: list[tuple] = []
+        self.p_count = 0
         self.parts: list[dict] = []
         self.marks: list[list[int]] = []
         self.notes: list[str] = []
@@ -206,22 +209,27 @@ def _decode_header(data: bytes):
 
 def _decode_batch(b: _RunBuilder, tab: dict):
     """Decode the pending data records of one run (vectorised by record length)."""
-    pend = b.pending
-    b.pending = []
-    if not pend:
+    chunks = b.p_chunks
+    if not chunks:
         return
-    m = len(pend)
-    nbytes = np.fromiter((len(p[1]) for p in pend), dtype=np.int64, count=m)
-    nwords = nbytes // 2
-    rec_idx = np.fromiter((p[0] for p in pend), dtype=np.int64, count=m)
-    bad = np.fromiter((p[2] for p in pend), dtype=bool, count=m)
-    markb = np.fromiter((p[3] for p in pend), dtype=bool, count=m)
+    b.p_chunks, b.p_count = [], 0
+    counts = np.array([c[1] for c in chunks], dtype=np.int64)
+    m = int(counts.sum())
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    c_words = np.array([c[2].shape[1] // 2 for c in chunks], dtype=np.int64)
+    nwords = np.repeat(c_words, counts)
+    rec_idx = np.concatenate([np.arange(c[0], c[0] + c[1]) for c in chunks])
+    bad = np.repeat(np.array([c[3] for c in chunks], dtype=bool), counts)
+    markb = np.zeros(m, dtype=bool)
+    markb[starts[np.array([c[4] for c in chunks], dtype=bool)]] = True
     slow_words = np.empty((m, SLOW_WORDS), dtype=np.uint16)
     groups = []
-    for L in np.unique(nwords):  # one step per distinct record length
-        gi = np.flatnonzero(nwords == L)
-        buf = b"".join(bytes(pend[i][1][: 2 * L]) for i in gi)
-        w = np.bitwise_not(np.frombuffer(buf, dtype=">u2").astype(np.uint16)).reshape(gi.size, L)
+    for L in np.unique(c_words):  # one step per distinct record length, not per record
+        sel = np.flatnonzero(c_words == L)
+        gi = np.concatenate([np.arange(starts[j], starts[j] + counts[j]) for j in sel])
+        parts = [chunks[j][2][:, : 2 * L] for j in sel]
+        u8 = np.concatenate(parts) if len(parts) > 1 else np.ascontiguousarray(parts[0])
+        w = np.bitwise_not(u8.view(">u2").astype(np.uint16)).reshape(gi.size, L)
         slow_words[gi] = w[:, :SLOW_WORDS]
         groups.append((gi, w))
     data, wr, br = repair(slow_words)
@@ -267,11 +275,14 @@ def _decode_batch(b: _RunBuilder, tab: dict):
         gu = gi[used[gi] & has_fast[gi]]
         if gu.size == 0:
             continue
-        wl = w[np.searchsorted(gi, gu)]
-        keys = np.stack([n_var[gu], dec[gu], values["schedix"][gu]], axis=1)
-        for key in np.unique(keys, axis=0):  # per schedule in use, not per record
-            kk = np.all(keys == key, axis=1)
-            nv, d, six = (int(x) for x in key)
+        all_rows = gu.size == gi.size
+        wl = w if all_rows else w[np.searchsorted(gi, gu)]
+        keys = (n_var[gu] << 24) | (dec[gu] << 8) | values["schedix"][gu]
+        ukeys = keys[:1] if np.all(keys == keys[0]) else np.unique(keys)
+        for key in ukeys:  # per schedule in use, not per record
+            one = ukeys.size == 1
+            kk = slice(None) if one else keys == key
+            nv, d, six = int(key >> 24), int((key >> 8) & 0xFF), int(key & 0xFF)
             f = units.FRAMES_PER_BLOCK // d
             fw = wl[kk][:, SLOW_WORDS:SLOW_WORDS + f * nv].reshape(-1, f, nv)
             rows = row_of[gu[kk]]
@@ -288,7 +299,7 @@ def _decode_batch(b: _RunBuilder, tab: dict):
                 names = [f"word{j}" for j in range(nv)]
             fparts.append({
                 "row": np.repeat(rows, f), "frame": np.tile(i, rows.size), "t": t.ravel(),
-                "words": {nm: fw[:, :, j].ravel() for j, nm in enumerate(names)},
+                "words": {nm: fw.reshape(-1, nv)[:, j] for j, nm in enumerate(names)},  # views
             })
     part["fast"] = fparts
     b.parts.append(part)
@@ -344,7 +355,7 @@ def _finish_run(b: _RunBuilder, tab: dict) -> Run:
         frame = np.concatenate([fp["frame"] for fp in fps])
         t = np.concatenate([fp["t"] for fp in fps])
         key = row * (units.FRAMES_PER_BLOCK + 1) + frame
-        order = np.argsort(key, kind="stable") if np.any(np.diff(key) < 0) else np.arange(key.size)
+        order = np.argsort(key, kind="stable") if np.any(np.diff(key) < 0) else None
         names = []
         for fp in fps:
             names += [nm for nm in fp["words"] if nm not in names]
@@ -352,15 +363,20 @@ def _finish_run(b: _RunBuilder, tab: dict) -> Run:
         sizes = [fp["row"].size for fp in fps]
         starts = np.concatenate([[0], np.cumsum(sizes)])
         for nm in names:
-            r = np.zeros(row.size, dtype=np.uint16)
-            pmask = np.zeros(row.size, dtype=bool)
-            for fp, s0, s1 in zip(fps, starts[:-1], starts[1:]):
-                if nm in fp["words"]:
-                    r[s0:s1] = fp["words"][nm]
-                    pmask[s0:s1] = True
-            raw[nm] = r[order]
-            present[nm] = pmask[order]
-        fast = FastData(row=row[order], frame=frame[order], mtime_s=t[order], raw=raw, present=present)
+            if len(fps) == 1:
+                r, pmask = fps[0]["words"][nm], np.ones(row.size, dtype=bool)
+            else:
+                r = np.zeros(row.size, dtype=np.uint16)
+                pmask = np.zeros(row.size, dtype=bool)
+                for fp, s0, s1 in zip(fps, starts[:-1], starts[1:]):
+                    if nm in fp["words"]:
+                        r[s0:s1] = fp["words"][nm]
+                        pmask[s0:s1] = True
+            raw[nm] = r if order is None else r[order]
+            present[nm] = pmask if order is None else pmask[order]
+        if order is not None:
+            row, frame, t = row[order], frame[order], t[order]
+        fast = FastData(row=row, frame=frame, mtime_s=t, raw=raw, present=present)
     else:
         fast = FastData(row=np.zeros(0, np.int64), frame=np.zeros(0, np.int64), mtime_s=np.zeros(0))
     # observer marks: (offset, record index of the next data record); rows resolved later
@@ -389,45 +405,69 @@ class _Table:
     FIELDS = ("offset", "kind", "length", "bad", "status", "reason", "run", "note")
 
     def __init__(self):
-        self.rows: list[tuple] = []
-        self.offset_list: list[int] = []
+        self.rows: list[tuple] = []         # single items since the last block
+        self.chunks: list = []              # finished lists of rows, and blocks
+        self.n = 0
         self.updates: list[tuple[str, np.ndarray, object]] = []
+        self._offsets: np.ndarray | None = None
 
     def add(self, item: Item, status: str, reason: str = "", run: int = -1, note: str = "") -> int:
         self.rows.append((item.offset, item.kind, item.length, bool(item.bad), status, reason, run,
                           note or item.note))
-        self.offset_list.append(item.offset)
-        return len(self.rows) - 1
+        self.n += 1
+        self._offsets = None
+        return self.n - 1
+
+    def add_block(self, blk: Block, run: int) -> int:
+        """All records of a block, status 'rejected' until decoded; returns the first index."""
+        if self.rows:
+            self.chunks.append(self.rows)
+            self.rows = []
+        self.chunks.append((blk.offset, blk.count, blk.length, blk.stride, run))
+        self.n += blk.count
+        self._offsets = None
+        return self.n - blk.count
 
     def relabel(self, idx: int, reason: str):
-        r = self.rows[idx]
-        self.rows[idx] = r[:5] + (reason,) + r[6:]
+        self.updates.append(("reason", np.array([idx]), reason))
 
     def set(self, name: str, idx, values):
         idx = np.asarray(idx, dtype=np.int64)
         if idx.size:
             self.updates.append((name, idx, values))
 
+    def _columns(self) -> dict:
+        parts = self.chunks + ([self.rows] if self.rows else [])
+        cols = {k: [] for k in self.FIELDS}
+        for ch in parts:
+            if isinstance(ch, list):
+                for k, v in zip(self.FIELDS, zip(*ch)):
+                    cols[k].append(np.asarray(v, dtype=object if k in ("kind", "status", "reason", "note")
+                                              else None))
+            else:
+                off, count, length, stride, run = ch
+                cols["offset"].append(off + stride * np.arange(count, dtype=np.int64))
+                cols["kind"].append(np.full(count, "record", dtype=object))
+                cols["length"].append(np.full(count, length, dtype=np.int64))
+                cols["bad"].append(np.zeros(count, dtype=bool))
+                cols["status"].append(np.full(count, REJECTED, dtype=object))
+                cols["reason"].append(np.full(count, "", dtype=object))
+                cols["run"].append(np.full(count, run, dtype=np.int64))
+                cols["note"].append(np.full(count, "", dtype=object))
+        dtypes = {"offset": np.int64, "length": np.int64, "bad": bool, "run": np.int64}
+        return {k: (np.concatenate(v).astype(dtypes.get(k, object)) if v
+                    else np.zeros(0, dtype=dtypes.get(k, object))) for k, v in cols.items()}
+
     def offsets(self, idx) -> np.ndarray:
-        return np.asarray(self.offset_list, dtype=np.int64)[np.asarray(idx, dtype=np.int64)]
+        if self._offsets is None:
+            self._offsets = self._columns()["offset"]
+        return self._offsets[np.asarray(idx, dtype=np.int64)]
 
     def finish(self) -> RecordTable:
-        n = len(self.rows)
-        cols = list(zip(*self.rows)) if n else [()] * len(self.FIELDS)
-        c = dict(zip(self.FIELDS, cols))
-        out = dict(
-            offset=np.asarray(c["offset"], dtype=np.int64),
-            kind=np.asarray(c["kind"], dtype=object),
-            length=np.asarray(c["length"], dtype=np.int64),
-            bad=np.asarray(c["bad"], dtype=bool),
-            status=np.asarray(c["status"], dtype=object),
-            reason=np.asarray(c["reason"], dtype=object),
-            run=np.asarray(c["run"], dtype=np.int64),
-            row=np.full(n, -1, dtype=np.int64),
-            words_repaired=np.zeros(n, dtype=np.int64),
-            bits_repaired=np.zeros(n, dtype=np.int64),
-            note=np.asarray(c["note"], dtype=object),
-        )
+        c = self._columns()
+        n = self.n
+        out = dict(c, row=np.full(n, -1, dtype=np.int64), words_repaired=np.zeros(n, dtype=np.int64),
+                   bits_repaired=np.zeros(n, dtype=np.int64))
         for name, idx, values in self.updates:
             out[name][idx] = values
         return RecordTable(**out)
@@ -470,7 +510,7 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
     TapeFormatError
         Only when ``source`` cannot be opened (directory, missing file, wrong type).
     """
-    items = iter_items(source, chunk_bytes=chunk_bytes)
+    items = iter_blocks(source, chunk_bytes=chunk_bytes)
     name = source if isinstance(source, str) else getattr(source, "name", "<bytes>")
     tab = _Table()
     add = tab.add
@@ -498,10 +538,27 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
         cur = _RunBuilder(len(runs), header, offset, status, reason)
         return cur
 
+    slow_bytes, header_bytes = 2 * SLOW_WORDS, 2 * HEADER_WORDS
+    last_mark_offset = -1
     while True:
-        item = nxt()
+        item = lookahead.pop(0) if lookahead else next(it, None)
         if item is None:
             break
+        if isinstance(item, Block):   # equal plain records in bulk: the common case
+            if cur is not None and not after_end and item.length >= slow_bytes and item.length != header_bytes:
+                idx = tab.add_block(item, cur.index)
+                cur.p_chunks.append((idx, item.count, item.data, False, pending_mark is not None))
+                cur.p_count += item.count
+                if pending_mark is not None:
+                    pending_mark[1] = idx
+                    pending_mark = None
+                last_mark = -1
+                expect_header_mark = False
+                if cur.p_count >= batch_records:
+                    _decode_batch(cur, tab)
+            else:
+                lookahead[:0] = list(item.items())
+            continue
         k = item.kind
         if k == "end":
             size = item.offset
@@ -536,14 +593,14 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
                         _looks_like_header(peek.data) or _looks_like_data(peek.data)):
                     last_mark = add(item, MARK, "observer mark", run_i,
                                     note="second of two consecutive marks; the tape continues")
+                    last_mark_offset = item.offset
                     if cur is not None:
                         cur.marks.append([item.offset, None])
                         pending_mark = cur.marks[-1]
                     continue
-                if tab.rows[last_mark][5] == "observer mark":
-                    tab.relabel(last_mark, "end of tape")
-                    if cur is not None and cur.marks and cur.marks[-1][0] == tab.offset_list[last_mark]:
-                        cur.marks.pop()
+                tab.relabel(last_mark, "end of tape")   # the first mark of the end pair
+                if cur is not None and cur.marks and cur.marks[-1][0] == last_mark_offset:
+                    cur.marks.pop()
                 pending_mark = None
                 add(item, MARK, "end of tape", run_i)
                 logical_end = True
@@ -551,6 +608,7 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
                 last_mark = -1
                 continue
             last_mark = add(item, MARK, "observer mark", run_i)
+            last_mark_offset = item.offset
             if cur is not None:
                 cur.marks.append([item.offset, None])
                 pending_mark = cur.marks[-1]
@@ -595,12 +653,13 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
             cur.notes.append("data records before any header")
         idx = add(item, REJECTED, "", cur.index,
                   note=item.note or ("trailer mismatch" if item.status == "trailer mismatch" else ""))
-        cur.pending.append((idx, data, bool(item.bad) or item.status == "trailer mismatch",
-                            pending_mark is not None))
+        cur.p_chunks.append((idx, 1, np.frombuffer(data, dtype=np.uint8).reshape(1, -1),
+                             bool(item.bad) or item.status == "trailer mismatch", pending_mark is not None))
+        cur.p_count += 1
         if pending_mark is not None:
             pending_mark[1] = idx
             pending_mark = None
-        if len(cur.pending) >= batch_records:
+        if cur.p_count >= batch_records:
             _decode_batch(cur, tab)
     if cur is not None:
         runs.append(_finish_run(cur, tab))

@@ -75,6 +75,31 @@ class Item:
         return self.offset + self.length
 
 
+@dataclass(slots=True)
+class Block:
+    """A run of ``count`` consecutive plain records of the same ``length`` (no drive-error
+    flag, trailers verified), as the bulk reader sees them: record k starts at byte
+    ``offset + k * stride`` and its payload is ``data[k]`` (a ``(count, length)`` uint8
+    array, possibly a view into the image)."""
+
+    offset: int
+    count: int
+    length: int
+    stride: int
+    data: np.ndarray
+    kind = "block"
+
+    def items(self):
+        """The same records as :class:`Item` s."""
+        for k in range(self.count):
+            yield Item("record", self.offset + k * self.stride, self.length, self.data[k].tobytes())
+
+
+#: fewest consecutive equal records worth a bulk check, and most per block
+_BULK_MIN = 4
+_BULK_MAX = 8192
+
+
 class _Source:
     """Random access to an image with one bounded buffer."""
 
@@ -188,12 +213,45 @@ def iter_items(source, *, chunk_bytes: int = 1 << 20,
     """
     src = _Source(source, chunk_bytes)
     try:
-        yield from _items(src, max_record_bytes)
+        for it in _items(src, max_record_bytes, bulk=False):
+            yield it
     finally:
         src.close()
 
 
-def _items(src: _Source, max_record_bytes: int) -> Iterator[Item]:
+def iter_blocks(source, *, chunk_bytes: int = 1 << 20,
+                max_record_bytes: int = MAX_RECORD_BYTES) -> Iterator[Item | Block]:
+    """Like :func:`iter_items`, but runs of equal plain records come as one :class:`Block`
+    (the reader's fast path: no Python step per record)."""
+    src = _Source(source, chunk_bytes)
+    try:
+        yield from _items(src, max_record_bytes, bulk=True)
+    finally:
+        src.close()
+
+
+def _bulk(get, off: int, word: int, size: int, chunk: int) -> Block | None:
+    """Verify as many records of length ``word`` as follow at ``off`` (vectorised)."""
+    stride = 8 + word + (word & 1)
+    k = min((size - off) // stride, _BULK_MAX, max(_BULK_MIN, chunk // stride))
+    if k < _BULK_MIN:
+        return None
+    raw = np.frombuffer(get(off, k * stride), dtype=np.uint8)
+    k = raw.size // stride
+    rows = raw[: k * stride].reshape(k, stride)
+    lead = (rows[:, 0].astype(np.uint32) | (rows[:, 1].astype(np.uint32) << 8)
+            | (rows[:, 2].astype(np.uint32) << 16) | (rows[:, 3].astype(np.uint32) << 24))
+    t = stride - 4
+    trail = (rows[:, t].astype(np.uint32) | (rows[:, t + 1].astype(np.uint32) << 8)
+             | (rows[:, t + 2].astype(np.uint32) << 16) | (rows[:, t + 3].astype(np.uint32) << 24))
+    good = (lead == word) & (trail == word)
+    m = k if good.all() else int(np.argmin(good))
+    if m < 2:
+        return None
+    return Block(off, m, word, stride, rows[:m, 4:4 + word])
+
+
+def _items(src: _Source, max_record_bytes: int, bulk: bool) -> Iterator[Item | Block]:
     off = 0
     size = src.size
     if src.mem is not None:
@@ -213,6 +271,18 @@ def _items(src: _Source, max_record_bytes: int) -> Iterator[Item]:
             off = size
             break
         word = frombytes(get(off, 4), "little")
+        if 0 < word <= LENGTH_MASK and word <= max_record_bytes:   # the common case
+            end = off + 8 + word + (word & 1)
+            if end <= size and frombytes(get(end - 4, 4), "little") == word:
+                if bulk and frombytes(get(end, 4), "little") == word:
+                    blk = _bulk(get, off, word, size, src.chunk)
+                    if blk is not None:
+                        yield blk
+                        off += blk.count * blk.stride
+                        continue
+                yield Item("record", off, word, get(off + 4, word))
+                off = end
+                continue
         if word == TAPE_MARK:
             yield Item("mark", off)
             off += 4
