@@ -46,12 +46,13 @@ def hour_run(n_align: int, n_nav: int, seed: int = 1) -> RunData:
     return RunData(header, slow, pack_fast(addrs, frames))
 
 
-def best(fn, repeat=7):
+def best(fn, repeat=7, clock=time.perf_counter):
+    """Best of ``repeat`` runs (wall clock by default; ``time.process_time`` for CPU)."""
     ts = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        ts.append(time.perf_counter() - t0)
+        ts.append(clock() - t0)
     return min(ts)
 
 
@@ -71,7 +72,8 @@ def main() -> int:
 
     decode()  # warm up
     t_dec = best(decode)
-    t_bare = best(bare)
+    t_cpu = best(decode, repeat=11, clock=time.process_time)
+    t_bare = best(bare, repeat=21)
     with tempfile.TemporaryDirectory() as d:
         p = os.path.join(d, "hour.tap")
         with open(p, "wb") as fh:
@@ -80,7 +82,10 @@ def main() -> int:
     full = hour_run(1800, 3600)
     t_enc = best(lambda: tape_bytes([full]), repeat=3)
     print(f"one-hour tape: 3600 navigation records, 8 raw sums at 40 Hz, {mb:.2f} MB")
-    print(f"decode (bytes):  {t_dec * 1e3:7.1f} ms  {mb / t_dec:7.1f} MB/s   (target >= 100 MB/s, < 50 ms)")
+    print(f"decode (bytes):  {t_dec * 1e3:7.1f} ms  {mb / t_dec:7.1f} MB/s wall clock "
+          f"(target >= 100 MB/s, < 50 ms)")
+    print(f"decode (bytes):  {t_cpu * 1e3:7.1f} ms  {mb / t_cpu:7.1f} MB/s CPU time of this process "
+          f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")
     print(f"decode (file):   {t_file * 1e3:7.1f} ms  {mb / t_file:7.1f} MB/s")
     print(f"bare frombuffer + complement: {t_bare * 1e3:.2f} ms ({mb / t_bare:.0f} MB/s); "
           f"decode / bare = {t_dec / t_bare:.1f}x")

@@ -284,7 +284,7 @@ def _decode_batch(b: _RunBuilder, tab: dict):
             kk = slice(None) if one else keys == key
             nv, d, six = int(key >> 24), int((key >> 8) & 0xFF), int(key & 0xFF)
             f = units.FRAMES_PER_BLOCK // d
-            fw = wl[kk][:, SLOW_WORDS:SLOW_WORDS + f * nv].reshape(-1, f, nv)
+            fw = np.ascontiguousarray(wl[kk][:, SLOW_WORDS:SLOW_WORDS + f * nv]).reshape(-1, nv)
             rows = row_of[gu[kk]]
             mt = values["mtime"][gu[kk]]
             i = np.arange(f)
@@ -299,7 +299,7 @@ def _decode_batch(b: _RunBuilder, tab: dict):
                 names = [f"word{j}" for j in range(nv)]
             fparts.append({
                 "row": np.repeat(rows, f), "frame": np.tile(i, rows.size), "t": t.ravel(),
-                "words": {nm: fw.reshape(-1, nv)[:, j] for j, nm in enumerate(names)},  # views
+                "words": {nm: fw[:, j] for j, nm in enumerate(names)},  # column views, no copies
             })
     part["fast"] = fparts
     b.parts.append(part)
@@ -460,7 +460,10 @@ class _Table:
 
     def offsets(self, idx) -> np.ndarray:
         if self._offsets is None:
-            self._offsets = self._columns()["offset"]
+            parts = self.chunks + ([self.rows] if self.rows else [])
+            offs = [np.array([r[0] for r in ch], dtype=np.int64) if isinstance(ch, list)
+                    else ch[0] + ch[3] * np.arange(ch[1], dtype=np.int64) for ch in parts]
+            self._offsets = np.concatenate(offs) if offs else np.zeros(0, dtype=np.int64)
         return self._offsets[np.asarray(idx, dtype=np.int64)]
 
     def finish(self) -> RecordTable:
