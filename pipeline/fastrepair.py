@@ -52,6 +52,7 @@ FLIP_THRESHOLD = 10.0
 SIGMA_FLOOR_COUNTS = 1.0           #: smallest residual scale (count quantisation)
 SIGMA_CHUNK_FRAMES = 50            #: frames per chunk of the local residual scale
 SIGMA_CHUNKS = 5                   #: chunks in the rolling median of the scale
+EXPLAIN_SIGMAS = 4.5               #: after a repair no residual nearby may exceed this many sigmas
 ROBUST_CAP = 6.0                   #: a residual beyond this many sigmas costs no more (outliers)
 SUSPECT_SIGMAS = 3.0               #: frames with a residual above this many sigmas are searched
 GAP_MARGIN_COUNTS = 64.0           #: fixed allowance in a gap's prediction uncertainty
@@ -309,8 +310,11 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     computed in closed form (``r`` is linear in the values), and likewise for two
     flips in adjacent frames (a burst: two same-sign flips side by side look like a
     plateau that no single flip explains).  Flips that lower ``J / 2`` by more than
-    :data:`FLIP_THRESHOLD` per flip and are the best within the reach of their
-    influence are applied; the search repeats until nothing is left to repair.
+    :data:`FLIP_THRESHOLD` per flip, leave no residual above :data:`EXPLAIN_SIGMAS`
+    nearby (so a manoeuvre or landing transient is never "repaired") and are the best
+    within the reach of their influence are applied; the search repeats until nothing
+    is left to repair.  The cost is robust (capped at :data:`ROBUST_CAP` sigmas per
+    residual) so an unrepairable error is not explained by flipping its neighbours.
 
     Parameters
     ----------
@@ -399,6 +403,14 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
             mask[f] ^= FLIP_MASKS[m]
             x[f] += d
         r = pr.residuals(x)
+    # a repair must explain its neighbourhood: where a residual above EXPLAIN_SIGMAS is left
+    # within reach of a repaired frame, the anomaly was no flip (a transient): undo those repairs
+    fixed = np.flatnonzero(mask)
+    if fixed.size:
+        z = np.abs(r) * np.sqrt(inv_var)
+        zmax = maximum_filter1d(z, 2 * m_ + 1, mode="constant", cval=0.0)
+        undo = fixed[zmax[fixed] > EXPLAIN_SIGMAS]
+        mask[undo] = 0
     return mask
 
 
