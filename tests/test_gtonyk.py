@@ -270,7 +270,7 @@ def test_static_lab_run_gyro_bias(tmp_path, capsys, mode, north_share):
 def test_default_flight_dme_reference_good_enough(tmp_path, capsys):
     """Error growth fitted to the DME residuals within 10 % of the one fitted to the
     navigator's true position error (STATE minus truth) on the default flight."""
-    simulate = pytest.importorskip("navsim.simulate")
+    from navsim import simulate
     from pipeline import dmetoo, fltst
 
     d = tmp_path / "triangle"
