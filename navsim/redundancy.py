@@ -96,16 +96,22 @@ class VotingThresholds:
 
     quant_counts: float = 8.0
     random_walk_counts_rt_s: float = 0.3
-    bias_counts_per_s: float = 0.03
+    bias_counts_per_s: float = 0.08
 
     def coefficients(self) -> np.ndarray:
         return np.array([self.quant_counts ** 2, self.random_walk_counts_rt_s ** 2,
                          self.bias_counts_per_s ** 2])
 
 
-#: Default thresholds: gyro (counts of 1.57 arcsec) and accelerometer (0.01 ft/s).
-GYRO_THRESHOLDS = VotingThresholds(8.0, 0.3, 0.03)
-ACCEL_THRESHOLDS = VotingThresholds(8.0, 0.5, 0.7)
+#: Default thresholds.  Gyro (counts of 1.57 arcsec): 8 counts for quantization (three
+#: times the 1 + √3 bound of a quantized frame, the report's 8-count threshold), random
+#: walk 0.3 counts/√s (3σ of a 0.004 deg/√hr gyro pair), bias 0.08 counts/s (4σ of
+#: the parity drift of 0.02 deg/hr residual biases: 0.0127 counts/s per sensor, ×√2).
+#: Accelerometer (counts of 0.01 ft/s): 8 counts, 0.5 counts/√s, 1.2 counts/s (4σ of a
+#: ≈ 90 µg parity drift: 30 µg residual bias, 10 arcsec misalignment and 50 ppm scale
+#: factor acting on 1 g).
+GYRO_THRESHOLDS = VotingThresholds(8.0, 0.3, 0.08)
+ACCEL_THRESHOLDS = VotingThresholds(8.0, 0.5, 1.2)
 
 
 def parity_vector(axes) -> np.ndarray:
