@@ -137,7 +137,7 @@ class SensorErrors:
 
     # laser gyros
     gyro_bias_cal_deg_per_hr: Any = (-0.003, -0.0844, 0.1024, 0.0195)  #: compensation values (report table 18)
-    gyro_bias_residual_deg_per_hr: Any = 0.02   #: 1σ turn-on bias minus compensation
+    gyro_bias_residual_deg_per_hr: Any = 0.03   #: 1σ turn-on bias minus compensation
     gyro_drift_deg_per_hr: Any = 0.004          #: 1σ in-run drift (Gauss-Markov)
     gyro_drift_tau_s: Any = 3600.0              #: its correlation time
     gyro_thermal_deg_per_hr: Any = 0.01         #: start-up transient at power-on (decays)
@@ -400,6 +400,7 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
         raise ValueError("the span holds no sample interval")
     t = t0 + np.arange(n + 1) / rate_hz
     truth = draw_truth(errors, rng)
+    r0 = rng.uniform(0.0, 1.0, 8)        # quantisers' sub-count remainders at t_s[0]
     dth, dv, dww, w_edge = traj.increments(t, quad_points=quad_points)
     dt = np.diff(t)
     ta, tb = t[:-1], t[1:]
@@ -471,7 +472,6 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
         elif f.kind == "hardover":
             m[:, s] = m[:, s] * (1.0 - frac) + frac * f.magnitude / 4.0 * w_si[s]
 
-    r0 = rng.uniform(0.0, 1.0, 8)
     counts = np.empty((n + 1, 8), dtype=np.int64)
     _quantise(np.ascontiguousarray(m), w_si, r0, counts)
     true_errors = _describe(errors, truth, r0, L, fault_log)
