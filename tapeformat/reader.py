@@ -64,7 +64,6 @@ class Rows:
     bad_record: np.ndarray    #: drive error flag set (content decoded cleanly)
     mark_before: np.ndarray   #: an observer mark immediately precedes the record
     fast_frames: np.ndarray   #: fast frames kept from this record
-    fast_short: np.ndarray    #: fewer frames than FASTDESC says (never for used records)
     block_gap: np.ndarray     #: blocks missing before this one (0 normally; 0 for the first)
 
     def __len__(self):
@@ -346,8 +345,7 @@ def _finish_run(b: _RunBuilder, tab: dict) -> Run:
     if n > 1:
         gap[1:] = (blk[1:] - blk[:-1] - 1) % 65536
     rows = Rows(offset=tab.offsets(rec), record=rec, words_repaired=wr, bits_repaired=br,
-                bad_record=bad, mark_before=mark, fast_frames=frames,
-                fast_short=np.zeros(n, dtype=bool), block_gap=gap)
+                bad_record=bad, mark_before=mark, fast_frames=frames, block_gap=gap)
     # fast data, in tape order
     fps = [fp for p in parts for fp in p["fast"]]
     if fps:
@@ -525,7 +523,7 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
     size = 0
     last_mark = -1             # table index of the previous item if it was a tape mark
     expect_header_mark = False
-    pending_mark: list | None = None  # observer mark waiting for its next record
+    pending_marks: list = []  # observer marks waiting for their next data record
     lookahead: list[Item] = []
     it = iter(items)
 
@@ -550,11 +548,11 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
         if isinstance(item, Block):   # equal plain records in bulk: the common case
             if cur is not None and not after_end and item.length >= slow_bytes and item.length != header_bytes:
                 idx = tab.add_block(item, cur.index)
-                cur.p_chunks.append((idx, item.count, item.data, False, pending_mark is not None))
+                cur.p_chunks.append((idx, item.count, item.data, False, bool(pending_marks)))
                 cur.p_count += item.count
-                if pending_mark is not None:
-                    pending_mark[1] = idx
-                    pending_mark = None
+                for pm in pending_marks:
+                    pm[1] = idx
+                pending_marks = []
                 last_mark = -1
                 expect_header_mark = False
                 if cur.p_count >= batch_records:
@@ -592,19 +590,20 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
                     skipped.append(peek)
                     peek = nxt()
                 lookahead[:0] = skipped + ([peek] if peek is not None else [])
-                if peek is not None and peek.kind == "record" and (
-                        _looks_like_header(peek.data) or _looks_like_data(peek.data)):
+                pdata = (peek.data[0] if isinstance(peek, Block)
+                         else peek.data if peek is not None and peek.kind == "record" else None)
+                if pdata is not None and (_looks_like_header(pdata) or _looks_like_data(pdata)):
                     last_mark = add(item, MARK, "observer mark", run_i,
                                     note="second of two consecutive marks; the tape continues")
                     last_mark_offset = item.offset
                     if cur is not None:
                         cur.marks.append([item.offset, None])
-                        pending_mark = cur.marks[-1]
+                        pending_marks.append(cur.marks[-1])
                     continue
                 tab.relabel(last_mark, "end of tape")   # the first mark of the end pair
                 if cur is not None and cur.marks and cur.marks[-1][0] == last_mark_offset:
                     cur.marks.pop()
-                pending_mark = None
+                pending_marks = []
                 add(item, MARK, "end of tape", run_i)
                 logical_end = True
                 after_end = True
@@ -614,7 +613,7 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
             last_mark_offset = item.offset
             if cur is not None:
                 cur.marks.append([item.offset, None])
-                pending_mark = cur.marks[-1]
+                pending_marks.append(cur.marks[-1])
             continue
         last_mark = -1
         if k == "error":
@@ -645,7 +644,7 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
             tab.set("words_repaired", [idx], wr)
             tab.set("bits_repaired", [idx], br)
             expect_header_mark = True
-            pending_mark = None
+            pending_marks = []
             continue
         expect_header_mark = False
         if nb < 2 * SLOW_WORDS:
@@ -657,11 +656,11 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
         idx = add(item, REJECTED, "", cur.index,
                   note=item.note or ("trailer mismatch" if item.status == "trailer mismatch" else ""))
         cur.p_chunks.append((idx, 1, np.frombuffer(data, dtype=np.uint8).reshape(1, -1),
-                             bool(item.bad) or item.status == "trailer mismatch", pending_mark is not None))
+                             bool(item.bad) or item.status == "trailer mismatch", bool(pending_marks)))
         cur.p_count += 1
-        if pending_mark is not None:
-            pending_mark[1] = idx
-            pending_mark = None
+        for pm in pending_marks:
+            pm[1] = idx
+        pending_marks = []
         if cur.p_count >= batch_records:
             _decode_batch(cur, tab)
     if cur is not None:

@@ -114,16 +114,18 @@ def test_budget_allows_exactly_640_words():
     build_items([RunData({}, {"mode": 1, "fastdesc": ok}, np.zeros((1, 560), np.uint16))])
 
 
-def test_double_mark_with_lost_record_between_continues():
-    r, _ = small_run(1, 1, align=2, nav=4, marks=(2, 3))
+@pytest.mark.parametrize("nav", [4, 30])   # 30: the records after the marks come in bulk
+def test_double_mark_with_lost_record_between_continues(nav):
+    r, _ = small_run(1, 1, align=2, nav=nav, marks=(2, 3))
     items = build_items([r])
     # drop the record between the two observer marks: TM TM inside the run
     recs = [i for i, it in enumerate(items) if it.kind == "record"]
     del items[recs[3]]
     tape = read_tape(serialize(items))
-    assert tape.logical_end and len(tape.runs[0]) == 5
+    assert tape.logical_end and len(tape.runs[0]) == nav + 1
     assert tape.counts()["observer_marks"] == 2
     assert tape.runs[0].rows.block_gap.sum() == 1
+    assert tape.runs[0].marks[:, 1].tolist() == [2, 2]
 
 
 def test_undecodable_header_and_data_before_any_header():
