@@ -207,6 +207,8 @@ def main(argv=None) -> int:
     if not usable:
         off, problem = _first_problem(tape)
         raise UserError(f"{a.tape}: byte {off}: {problem}")
+    if a.run is not None and not 1 <= a.run <= len(tape.runs):
+        raise UserError(f"{a.tape}: --run {a.run}: the tape has {len(tape.runs)} run(s)")
     out = sys.stdout
     c = tape.counts()
     reasons = ", ".join(f"{k} {v}" for k, v in sorted(c["rejected_by_reason"].items()))
@@ -216,8 +218,6 @@ def main(argv=None) -> int:
     print(f"records: used {c['used']}, repaired {c['repaired']} (drive-flagged but clean {c['bad_used']}), "
           f"rejected {c['rejected']}{' (' + reasons + ')' if reasons else ''}; observer marks "
           f"{c['observer_marks']}", file=out)
-    if a.run is not None and not 1 <= a.run <= len(tape.runs):
-        raise UserError(f"{a.tape}: --run {a.run}: the tape has {len(tape.runs)} run(s)")
     for run in tape.runs:
         if a.run is not None and run.index != a.run - 1:
             continue

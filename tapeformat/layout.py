@@ -546,7 +546,7 @@ class Layout:
         for f in self.fields:
             if f.type == "dme":
                 w = _encode_parts(DME_PARTS, values, f.name, n, used)
-                data[:, f.index[..., :].ravel()] = w.astype(np.uint16)
+                data[:, f.index.ravel()] = w.astype(np.uint16)
                 continue
             used.add(f.name)
             val = values.get(f.name, f.const if f.const is not None else 0)

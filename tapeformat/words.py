@@ -121,14 +121,10 @@ def ascii_encode(text, nwords: int, name: str = "ascii") -> np.ndarray:
     n = 2 * nwords
     out = np.empty((len(items), n), dtype=np.uint8)
     for i, t in enumerate(items):  # one loop per record (header strings), not per word
-        raw = t if isinstance(t, bytes) else str(t).encode("ascii", errors="strict") if _is_ascii(str(t)) else None
-        if raw is None or any(c < 0x20 or c > 0x7E for c in raw):
+        raw = t if isinstance(t, bytes) else str(t).encode("latin-1", errors="replace")
+        if any(c < 0x20 or c > 0x7E for c in raw):
             raise TapeFormatError(f"{name}: {t!r} is not printable ASCII")
         if len(raw) > n:
             raise TapeFormatError(f"{name}: {t!r} is longer than {n} characters")
         out[i] = np.frombuffer(raw.ljust(n, b" "), dtype=np.uint8)
     return out.view(">u2").astype(np.uint16).reshape(len(items), nwords)
-
-
-def _is_ascii(s: str) -> bool:
-    return all(ord(c) < 128 for c in s)

@@ -128,6 +128,9 @@ def _check_invariants(tape):
 @given(st.binary(max_size=3000))
 def test_fuzz_random_images(data):
     _check_invariants(read_tape(data))
+    items = list(iter_items(data))
+    assert items[-1].kind == "end" and items[-1].offset == len(data)
+    assert all(a.offset < b.offset for a, b in zip(items, items[1:]))
 
 
 _BASE, _ = tape_bytes(two_small_runs())
