@@ -86,11 +86,13 @@ def _bad_inputs(tmp_path):
     (tmp_path / "text.tap").write_text("This is a text file, not a tape.\n" * 10)
     (tmp_path / "big.tap").write_bytes((2**31 - 16).to_bytes(4, "little") + bytes(1020))
     (tmp_path / "big8.tap").write_bytes((0x80000000 | 2**27).to_bytes(4, "little") + bytes(1020))
+    (tmp_path / "2gb.tap").write_bytes((2**31).to_bytes(4, "little") + bytes(1020))
     (tmp_path / "adir").mkdir()
     return {
         "empty.tap": "byte 0: empty file, not a tape image",
         "text.tap": "byte 0: reserved length word (length word 0x73696854",
         "big.tap": "byte 0: reserved length word (length word 0x7FFFFFF0",
+        "2gb.tap": "byte 0: corrupt length word (length word 0x80000000, trailing length word 0x00000000",
         "big8.tap": "byte 0: truncated (1020 of 134217732 bytes after the length word remain)",
         "adir": "byte 0: is a directory, not a tape image",
         "missing.tap": "byte 0: cannot open",
