@@ -157,6 +157,8 @@ def main(argv=None) -> int:
     import os
 
     data, log = synth_tape(a.seed, not a.clean)
+    if os.path.dirname(a.out):
+        os.makedirs(os.path.dirname(a.out), exist_ok=True)
     tmp = a.out + ".tmp"
     with open(tmp, "wb") as fh:
         fh.write(data)

@@ -160,3 +160,18 @@ def test_header_decodes_every_key_and_bad_flag_is_kept():
     assert tape.runs[0].rows.bad_record.tolist() == [True, False]
     assert tape.records.reason[2] == "drive error flag, content clean"
     assert pack_bits(MODE_BITS, nav=1, tetrad=1) == 3
+
+
+def test_writer_reproduces_the_golden_fixture():
+    """tests/fixtures/tiny.tap (two runs, marks, fast data) guards the format against drift."""
+    from pathlib import Path
+
+    from test_tape_common import tiny_runs
+
+    golden = (Path(__file__).parent / "fixtures" / "tiny.tap").read_bytes()
+    assert tape_bytes(tiny_runs())[0] == golden
+    assert golden[:6] == b"\x00\x02\x00\x00\xab\xba"          # 512-byte header, ~"TE"
+    assert golden[-12:] == b"\x00" * 8 + b"\xff" * 4           # TM TM EOM
+    tape = read_tape(golden)
+    assert [len(r) for r in tape.runs] == [3, 3] and tape.counts()["observer_marks"] == 2
+    assert tape.runs[1].fast.names == ["ax"] and len(tape.runs[1].fast) == 2 * 4
