@@ -70,6 +70,39 @@ def _frame_subsamples(counts, i0, nsamp, h, scale, bias, fcol, fkind, fmag, fons
 
 
 @njit(cache=True)
+def _orthogonal(sub, msum, mg, ma, eg, ea, size_on, lever, aaxes, h, w_prev, dth, dv):
+    """Orthogonal sub-sample increments (dth, dv (4, 3)) from compensated ones, with
+    the accelerometer size effect removed from ``sub`` and ``msum`` (in place)."""
+    for j in range(4):
+        for a in range(3):
+            dth[j, a] = (mg[eg, a, 0] * sub[j, 0] + mg[eg, a, 1] * sub[j, 1]
+                         + mg[eg, a, 2] * sub[j, 2] + mg[eg, a, 3] * sub[j, 3])
+    if size_on:
+        # u_i · [(ω_j − ω_{j−1}) × r_i + ω_j × (ω_j × r_i) h], sub-sample rates ω_j
+        for j in range(4):
+            w0 = dth[j, 0] / h
+            w1 = dth[j, 1] / h
+            w2 = dth[j, 2] / h
+            d0, d1, d2 = w0 - w_prev[0], w1 - w_prev[1], w2 - w_prev[2]
+            for i in range(4):
+                r0, r1, r2 = lever[i, 0], lever[i, 1], lever[i, 2]
+                c0 = w1 * r2 - w2 * r1
+                c1 = w2 * r0 - w0 * r2
+                c2 = w0 * r1 - w1 * r0
+                e0 = (w1 * c2 - w2 * c1) * h + (d1 * r2 - d2 * r1)
+                e1 = (w2 * c0 - w0 * c2) * h + (d2 * r0 - d0 * r2)
+                e2 = (w0 * c1 - w1 * c0) * h + (d0 * r1 - d1 * r0)
+                corr = aaxes[i, 0] * e0 + aaxes[i, 1] * e1 + aaxes[i, 2] * e2
+                sub[j, 4 + i] -= corr
+                msum[4 + i] -= corr
+            w_prev[0], w_prev[1], w_prev[2] = w0, w1, w2
+    for j in range(4):
+        for a in range(3):
+            dv[j, a] = (ma[ea, a, 0] * sub[j, 4] + ma[ea, a, 1] * sub[j, 5]
+                        + ma[ea, a, 2] * sub[j, 6] + ma[ea, a, 3] * sub[j, 7])
+
+
+@njit(cache=True)
 def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
                mg, ma, vg, va, wg, wa, aaxes, lever, size_on,
                tetrad, exg0, exa0, fcol, fkind, fmag, fonset, kg, ka,
@@ -104,6 +137,7 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
     dv_b0 = np.zeros(3)
     t_hat = np.eye(3)
     om = np.zeros(2)
+    v0 = np.zeros(2)
     g_align = earth.gravity_mps2(lat0, alt0)
     oz = -earth.OMEGA_IE_RAD_S * math.sin(lat0)
     # navigation state
@@ -115,10 +149,14 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
     n_tot = n_af + n_nf
     i0 = 0
     psi0 = 0.0
+    mframe = np.zeros(8)
+    thf = np.zeros(3)
+    vf = np.zeros(3)
     for k in range(n_tot):
         nav = k >= n_af
         nsamp = 4 if nav else 8
-        dt = nsamp * h
+        dt = 4 * h                     # interval of one four-sample group
+        dt_frame = nsamp * h
         if k == n_af:
             # navigate-mode initialization
             if n_af > 0:
@@ -135,44 +173,41 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
                 vel[:] = vel_ned0
             vc[0] = alt0
             vc[1] = 0.0
-        _frame_subsamples(counts, i0, nsamp, h, scale, bias, fcol, fkind, fmag, fonset,
-                          quant, qsign, sub, msum)
-        i_end = i0 + nsamp
-        # orthogonal rotation increments with the sensors in use
+        # sensor processing in groups of four samples (one group per 40-Hz frame,
+        # two per 20-Hz alignment frame): the attitude and velocity algorithms always
+        # see four 160-Hz sub-samples
         eg = exg if exg > 0 else (0 if tetrad else 4)
         ea = exa if exa > 0 else (0 if tetrad else 4)
-        for j in range(4):
-            for a in range(3):
-                dth[j, a] = (mg[eg, a, 0] * sub[j, 0] + mg[eg, a, 1] * sub[j, 1]
-                             + mg[eg, a, 2] * sub[j, 2] + mg[eg, a, 3] * sub[j, 3])
-        # accelerometer size effect, from this frame's sub-sample rates
-        if size_on:
-            hs = dt / 4.0
+        for c in range(8):
+            mframe[c] = 0.0
+        for a in range(3):
+            thf[a] = 0.0
+            vf[a] = 0.0
+        for grp in range(nsamp // 4):
+            _frame_subsamples(counts, i0 + 4 * grp, 4, h, scale, bias, fcol, fkind, fmag,
+                              fonset, quant, qsign, sub, msum)
+            _orthogonal(sub, msum, mg, ma, eg, ea, size_on, lever, aaxes, h, w_prev, dth, dv)
+            for c in range(8):
+                mframe[c] += msum[c]
             for j in range(4):
-                w0 = dth[j, 0] / hs
-                w1 = dth[j, 1] / hs
-                w2 = dth[j, 2] / hs
-                d0, d1, d2 = w0 - w_prev[0], w1 - w_prev[1], w2 - w_prev[2]
-                for i in range(4):
-                    r0, r1, r2 = lever[i, 0], lever[i, 1], lever[i, 2]
-                    # ω × r, then ω × (ω × r)
-                    c0 = w1 * r2 - w2 * r1
-                    c1 = w2 * r0 - w0 * r2
-                    c2 = w0 * r1 - w1 * r0
-                    e0 = (w1 * c2 - w2 * c1) * hs + (d1 * r2 - d2 * r1)
-                    e1 = (w2 * c0 - w0 * c2) * hs + (d2 * r0 - d0 * r2)
-                    e2 = (w0 * c1 - w1 * c0) * hs + (d0 * r1 - d1 * r0)
-                    corr = aaxes[i, 0] * e0 + aaxes[i, 1] * e1 + aaxes[i, 2] * e2
-                    sub[j, 4 + i] -= corr
-                    msum[4 + i] -= corr
-                w_prev[0], w_prev[1], w_prev[2] = w0, w1, w2
-        for j in range(4):
-            for a in range(3):
-                dv[j, a] = (ma[ea, a, 0] * sub[j, 4] + ma[ea, a, 1] * sub[j, 5]
-                            + ma[ea, a, 2] * sub[j, 6] + ma[ea, a, 3] * sub[j, 7])
+                for a in range(3):
+                    thf[a] += dth[j, a]
+                    vf[a] += dv[j, a]
+            if not nav:
+                frame_increments(dth, dv, coning, phi, dvb)
+                for a in range(3):
+                    dv_b0[a] += (c_b0b[a, 0] * dvb[0] + c_b0b[a, 1] * dvb[1]
+                                 + c_b0b[a, 2] * dvb[2])
+                rotvec_to_mat(phi[0], phi[1], phi[2], tmp)
+                matmul3(c_b0b, tmp, tmp2)
+                c_b0b[:, :] = tmp2
+            else:
+                nav_step(c_wb, c_ew, vel, vc, dth, dv, dt, baro[i0 + 4], baro_on,
+                         k1, k2, k3, coning, wk, wv)
+        i_end = i0 + nsamp
         # parity residuals (counts) and voting
-        rg = (vg[0] * msum[0] + vg[1] * msum[1] + vg[2] * msum[2] + vg[3] * msum[3]) / wg
-        ra = (va[0] * msum[4] + va[1] * msum[5] + va[2] * msum[6] + va[3] * msum[7]) / wa
+        rg = (vg[0] * mframe[0] + vg[1] * mframe[1] + vg[2] * mframe[2] + vg[3] * mframe[3]) / wg
+        ra = (va[0] * mframe[4] + va[1] * mframe[5] + va[2] * mframe[6] + va[3] * mframe[7]) / wa
         rg10[k % 10] = rg
         ra10[k % 10] = ra
         s_g += rg
@@ -193,15 +228,12 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
         of[k, F_APAR10] = ra10.sum()
         of[k, F_GSUM] = s_g
         of[k, F_ASUM] = s_a
-        theta0 = dth[0, 0] + dth[1, 0] + dth[2, 0] + dth[3, 0]
-        theta1 = dth[0, 1] + dth[1, 1] + dth[2, 1] + dth[3, 1]
-        theta2 = dth[0, 2] + dth[1, 2] + dth[2, 2] + dth[3, 2]
-        of[k, F_P] = theta0 / dt
-        of[k, F_Q] = theta1 / dt
-        of[k, F_R] = theta2 / dt
-        of[k, F_FX] = (dv[0, 0] + dv[1, 0] + dv[2, 0] + dv[3, 0]) / dt
-        of[k, F_FY] = (dv[0, 1] + dv[1, 1] + dv[2, 1] + dv[3, 1]) / dt
-        of[k, F_FZ] = (dv[0, 2] + dv[1, 2] + dv[2, 2] + dv[3, 2]) / dt
+        of[k, F_P] = thf[0] / dt_frame
+        of[k, F_Q] = thf[1] / dt_frame
+        of[k, F_R] = thf[2] / dt_frame
+        of[k, F_FX] = vf[0] / dt_frame
+        of[k, F_FY] = vf[1] / dt_frame
+        of[k, F_FZ] = vf[2] / dt_frame
         of[k, F_BARO] = baro[i_end]
         mode = 0
         if nav:
@@ -225,23 +257,17 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
         oi[k, I_EXA] = exa
         oi[k, I_SAMPLE] = i_end
         if not nav:
-            # ---- alignment: attitude from b0, velocity accumulation, estimation
-            frame_increments(dth, dv, coning, phi, dvb)
-            for a in range(3):
-                dv_b0[a] += c_b0b[a, 0] * dvb[0] + c_b0b[a, 1] * dvb[1] + c_b0b[a, 2] * dvb[2]
-            rotvec_to_mat(phi[0], phi[1], phi[2], tmp)
-            matmul3(c_b0b, tmp, tmp2)
-            c_b0b[:, :] = tmp2
+            # ---- alignment: estimation at 20 Hz
             if (k + 1) % ortho_every == 0:
                 orthonormalize(c_b0b, tmp)
-            t_al = (k + 1) * dt
+            t_al = (k + 1) * dt_frame
             zx = 0.0
             zy = 0.0
             if k + 1 == level_frames:
                 level_matrix(dv_b0[0], dv_b0[1], dv_b0[2], t_hat)
             if k + 1 > level_frames:
-                zx, zy = align_update(t_hat, om, dv_b0, t_al, g_align, oz,
-                                      gains[k, 0], gains[k, 1], wk)
+                zx, zy = align_update(t_hat, om, v0, dv_b0, t_al, g_align, oz,
+                                      gains[k, 0], gains[k, 1], gains[k, 2], wk)
             # attitude relative to L(t) = E(t) T̂ C^{b0}_b
             rotvec_to_mat(-om[0] * t_al, -om[1] * t_al, -oz * t_al, tmp)
             matmul3(tmp, t_hat, tmp2)
@@ -271,8 +297,6 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
                 c_nb[1, a] = sp * x_ + cp * y_
         else:
             # ---- navigation
-            nav_step(c_wb, c_ew, vel, vc, dth, dv, dt, baro[i_end], baro_on,
-                     k1, k2, k3, coning, wk, wv)
             if (k - n_af + 1) % ortho_every == 0:
                 orthonormalize(c_wb, tmp)
                 orthonormalize(c_ew, tmp)

@@ -12,17 +12,20 @@ f^{L0}(τ) = −exp([Ω^{L0}×] τ)(0, 0, g), so the level velocity
 
     z(t) = [ T̂ ΔV^{b0}(t) + ∫₀ᵗ exp([Ω̂×] τ) dτ (0, 0, g) ]_{x,y}
 
-is zero when the estimated vertical T̂ and the horizontal Earth-rate components
+is v0 (the velocity at t = 0, zero for a still aircraft) when the estimated vertical T̂ and the horizontal Earth-rate components
 Ω̂ = (Ω̂x, Ω̂y, −Ω sin L) are right.  The gravity integral is evaluated in closed form
 (``gravity_integral_h``), which is what the report's time-weighted accumulations
 approximate.  Linearized: z_x = −g t ε_y + g t²/2 δΩ_y, z_y = g t ε_x − g t²/2 δΩ_x
-(ε the tilt of T̂, δΩ the Earth-rate error): two identical two-state problems.
+(ε the tilt of T̂, δΩ the Earth-rate error): two identical problems.
 
 Estimation.  Time-scheduled Kalman gains (``gain_schedule``), precomputed from the
-covariance recursion of the two-state model with H(t) = (g t, g t²/2), white velocity
-noise σ_v (gusts, vibration, quantization) and small process noise; after each update
-the estimates are corrected (T̂ ← (I − [ε̂×]) T̂, Ω̂ ← Ω̂ − δΩ̂) and z is recomputed
-from the whole accumulation with the new values.
+covariance recursion of a three-state model per axis, z = v0 + g t a + g t²/2 b, with
+white velocity noise σ_v (gusts, vibration, quantization) and small process noise.
+v0 is the aircraft's velocity at the start of the accumulation: on skids with the
+rotor turning it is a few mm/s of vibration, and left out it biases the heading by
+tenths of a degree at two minutes.  After each update the estimates are corrected
+(T̂ ← (I − [ε̂×]) T̂, Ω̂ ← Ω̂ − δΩ̂, v̂0 += ...) and z is recomputed from the whole
+accumulation with the new values.
 
 Heading.  The L0 x axis points at ψ0 = atan2(−Ω̂y, Ω̂x) (Earth rate is (Ω cos L, 0)
 along north, east); the body heading is ψ0 plus the yaw of C^{L(t)}_b.
@@ -45,36 +48,40 @@ from navsim._nav_kernel import matmul3, orthonormalize, rotvec_to_mat
 
 @njit(cache=True)
 def gain_schedule(n_frames, dt_s, first_frame, g, sigma_v, sigma_tilt0, sigma_rate0,
-                  q_tilt, q_rate):
-    """Time-scheduled Kalman gains (n_frames, 2) for the state (tilt, rate).
+                  q_tilt, q_rate, sigma_v0=0.02):
+    """Time-scheduled Kalman gains (n_frames, 3) for the state (tilt, rate, v0).
 
-    Frame k ends at t = (k + 1) dt; gains are zero before ``first_frame``.
-    H(t) = (g t, g t²/2); P0 = diag(σ_tilt0², σ_rate0²); Q = diag(q_tilt², q_rate²) dt;
-    R = σ_v².
+    Per level axis z(t) = v0 + g t a + g t²/2 b: a tilt, b an Earth-rate error and v0
+    the velocity of the (vibrating) aircraft at the start of the accumulation, which
+    the accumulated specific force lacks.  Frame k ends at t = (k + 1) dt; gains are
+    zero before ``first_frame``.  P0 = diag(σ_tilt0², σ_rate0², σ_v0²); Q =
+    diag(q_tilt², q_rate², 0) dt; R = σ_v².
     """
-    k_out = np.zeros((n_frames, 2))
-    p00 = sigma_tilt0 ** 2
-    p11 = sigma_rate0 ** 2
-    p01 = 0.0
+    k_out = np.zeros((n_frames, 3))
+    p = np.zeros((3, 3))
+    p[0, 0] = sigma_tilt0 ** 2
+    p[1, 1] = sigma_rate0 ** 2
+    p[2, 2] = sigma_v0 ** 2
     r = sigma_v ** 2
+    hv = np.zeros(3)
+    ph = np.zeros(3)
     for k in range(first_frame, n_frames):
         t = (k + 1) * dt_s
-        h0 = g * t
-        h1 = 0.5 * g * t * t
-        ph0 = p00 * h0 + p01 * h1
-        ph1 = p01 * h0 + p11 * h1
-        s = h0 * ph0 + h1 * ph1 + r
-        k0 = ph0 / s
-        k1 = ph1 / s
-        k_out[k, 0] = k0
-        k_out[k, 1] = k1
-        # P <- (I − K H) P + Q
-        n00 = p00 - k0 * ph0
-        n01 = p01 - k0 * ph1
-        n11 = p11 - k1 * ph1
-        p00 = n00 + q_tilt ** 2 * dt_s
-        p01 = n01
-        p11 = n11 + q_rate ** 2 * dt_s
+        hv[0] = g * t
+        hv[1] = 0.5 * g * t * t
+        hv[2] = 1.0
+        s = r
+        for i in range(3):
+            ph[i] = p[i, 0] * hv[0] + p[i, 1] * hv[1] + p[i, 2] * hv[2]
+            s += hv[i] * ph[i]
+        for i in range(3):
+            k_out[k, i] = ph[i] / s
+        # P <- (I − K H) P + Q   (Joseph-free form; P stays symmetric)
+        for i in range(3):
+            for j in range(3):
+                p[i, j] -= ph[i] * ph[j] / s
+        p[0, 0] += q_tilt ** 2 * dt_s
+        p[1, 1] += q_rate ** 2 * dt_s
     return k_out
 
 
@@ -129,17 +136,22 @@ def level_velocity(t_hat, om, dv_b0, t, g, oz):
 
 
 @njit(cache=True)
-def align_update(t_hat, om, dv_b0, t, g, oz, ka, kb, wk):
-    """One Kalman correction of T̂ (3, 3) and Ω̂ (om, 2) in place; returns (z_x, z_y).
+def align_update(t_hat, om, v0, dv_b0, t, g, oz, ka, kb, kc, wk):
+    """One Kalman correction of T̂ (3, 3), Ω̂ (om, 2) and the initial-velocity estimate
+    v0 (2,) in place; returns the innovations (z_x − v0_x, z_y − v0_y).
 
-    Gains (ka, kb) for the model z = (g t, g t²/2)·(a, b):
+    Gains (ka, kb, kc) for the model z = v0 + (g t, g t²/2)·(a, b):
     z_y: a = ε_x, b = −δΩ_x;  z_x: a = −ε_y, b = δΩ_y.
     """
     zx, zy = level_velocity(t_hat, om, dv_b0, t, g, oz)
-    ex = ka * zy
-    ey = -ka * zx
-    om[0] += kb * zy
-    om[1] -= kb * zx
+    nx = zx - v0[0]
+    ny = zy - v0[1]
+    ex = ka * ny
+    ey = -ka * nx
+    om[0] += kb * ny
+    om[1] -= kb * nx
+    v0[0] += kc * nx
+    v0[1] += kc * ny
     # T̂ <- (I − [ε×]) T̂ as an exact rotation by −ε
     r = wk[0]
     tmp = wk[1]
@@ -147,10 +159,10 @@ def align_update(t_hat, om, dv_b0, t, g, oz, ka, kb, wk):
     matmul3(r, t_hat, tmp)
     t_hat[:, :] = tmp
     orthonormalize(t_hat, tmp)
-    return zx, zy
+    return nx, ny
 
 
-def align_update_reference(t_hat, om, dv_b0, t, g, oz, ka, kb):
+def align_update_reference(t_hat, om, v0, dv_b0, t, g, oz, ka, kb, kc):
     """Plain numpy/scipy reference of :func:`align_update` (returns new copies)."""
     from scipy.linalg import expm
     from scipy.spatial.transform import Rotation
@@ -165,12 +177,13 @@ def align_update_reference(t_hat, om, dv_b0, t, g, oz, ka, kb):
     big[:3, :3] = skew(omega)
     big[:3, 3:] = np.eye(3)
     gint = (expm(big * t)[:3, 3:] @ [0.0, 0.0, g])[:2]
-    z = (np.asarray(t_hat) @ dv_b0)[:2] + gint
-    eps = np.array([ka * z[1], -ka * z[0], 0.0])
-    om2 = np.array([om[0] + kb * z[1], om[1] - kb * z[0]])
+    nu = (np.asarray(t_hat) @ dv_b0)[:2] + gint - np.asarray(v0)
+    eps = np.array([ka * nu[1], -ka * nu[0], 0.0])
+    om2 = np.array([om[0] + kb * nu[1], om[1] - kb * nu[0]])
+    v02 = np.asarray(v0) + kc * nu
     t2 = Rotation.from_rotvec(-eps).as_matrix() @ t_hat
     u, _, vt = np.linalg.svd(t2)
-    return u @ vt, om2, z
+    return u @ vt, om2, v02, nu
 
 
 def heading_from_rates(om_x, om_y):

@@ -76,6 +76,8 @@ class Cpu1Config:
     align_q_tilt_rad_rt_s, align_q_rate_rad_s_rt_s : the statistics behind the
         precomputed gyrocompassing gains (velocity disturbance, initial tilt and
         Earth-rate uncertainty, process noise).
+    align_sigma_v0_mps : uncertainty of the aircraft's velocity at the start of
+        alignment (vibration on the skids), an estimated state.
     baro : baro-inertial altitude stabilization on (needs ``baro_alt_m``).
     baro_tau_s : time constant of the third-order vertical loop (triple pole), s.
     coning : coning and sculling compensation (off: single-sample algorithm).
@@ -97,6 +99,7 @@ class Cpu1Config:
     align_sigma_rate0_rad_s: float = earth.OMEGA_IE_RAD_S
     align_q_tilt_rad_rt_s: float = 1e-6
     align_q_rate_rad_s_rt_s: float = 1e-10
+    align_sigma_v0_mps: float = 0.02
     baro: bool = True
     baro_tau_s: float = 60.0
     coning: bool = True
@@ -243,7 +246,7 @@ def run_cpu1(counts, t_s, calibration: Calibration, init: InitialConditions,
     gains = gain_schedule(max(n_af, 1), 1.0 / ALIGN_HZ, level_frames, g0,
                           cfg.align_sigma_v_mps, cfg.align_sigma_tilt0_rad,
                           cfg.align_sigma_rate0_rad_s, cfg.align_q_tilt_rad_rt_s,
-                          cfg.align_q_rate_rad_s_rt_s)
+                          cfg.align_q_rate_rad_s_rt_s, cfg.align_sigma_v0_mps)
     c_nb0 = np.empty((3, 3))
     euler_to_mat(init.roll_rad, init.pitch_rad, init.heading_rad or 0.0, c_nb0)
     vel0 = np.asarray(init.vel_ned_mps, float).reshape(3)

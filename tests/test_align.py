@@ -38,11 +38,15 @@ def test_align_step_matches_reference():
     t = 120.0
     # an accumulation close to the stationary one so that z is of realistic size
     dv = -t_hat.T @ np.array([0.0, 0.0, g * t]) + rng.normal(size=3) * 0.01
-    ref_t, ref_om, ref_z = align_update_reference(t_hat, om, dv, t, g, -4.4e-5, 1e-4, 2e-8)
-    got_t, got_om = t_hat.copy(), om.copy()
-    z = align_update(got_t, got_om, dv, t, g, -4.4e-5, 1e-4, 2e-8, np.empty((2, 3, 3)))
+    v0 = np.array([0.003, -0.002])
+    ref_t, ref_om, ref_v0, ref_z = align_update_reference(t_hat, om, v0, dv, t, g, -4.4e-5,
+                                                          1e-4, 2e-8, 0.05)
+    got_t, got_om, got_v0 = t_hat.copy(), om.copy(), v0.copy()
+    z = align_update(got_t, got_om, got_v0, dv, t, g, -4.4e-5, 1e-4, 2e-8, 0.05,
+                     np.empty((2, 3, 3)))
     assert np.abs(got_t - ref_t).max() < 1e-12
     assert np.abs(got_om - ref_om).max() < 1e-12
+    assert np.abs(got_v0 - ref_v0).max() < 1e-12
     # z is a difference of ~1200 m/s terms: compare relative to the accumulation
     assert np.abs(np.array(z) - ref_z).max() < 1e-12 * np.linalg.norm(dv)
 
@@ -61,9 +65,10 @@ def test_gravity_integral_small_angle_limit():
 
 
 def test_gain_schedule_decays():
-    k = gain_schedule(6000, 0.05, 40, 9.8, 0.03, 2e-3, 7e-5, 1e-6, 1e-10)
-    assert (k[:40] == 0).all()
+    k = gain_schedule(6000, 0.05, 40, 9.8, 0.03, 2e-3, 7e-5, 1e-6, 1e-10, 0.02)
+    assert k.shape == (6000, 3) and (k[:40] == 0).all()
     assert abs(k[-1, 1]) < abs(k[600, 1]) < abs(k[100, 1])
+    assert abs(k[-1, 2]) < abs(k[100, 2])
 
 
 def test_perfect_alignment_heading_and_tilts():
@@ -117,3 +122,33 @@ def test_plan_duration_and_navigation_after_alignment():
     assert np.hypot(d[:, 0], d[:, 1]).max() < 0.01
     with pytest.raises(ValueError, match="shorter than the 300-s alignment"):
         run_cpu1(c, t, Calibration(), INIT, Cpu1Config())
+
+
+def test_heading_settles_with_skid_vibration_and_gusts():
+    """The triangle plan's alignment: rotor turning on the skids, gusts (navsim.trajectory)."""
+    from navsim._nav_synth import counts_from_increments
+    from navsim.plans import load_plan
+    from navsim.sensors import SensorErrors, exact_increments, simulate_sensors
+    from navsim.trajectory import build_trajectory
+
+    plan = load_plan("triangle")
+    assert plan.alignment.rotor and plan.alignment.gust_deg > 0
+    traj = build_trajectory(plan, np.random.default_rng(2))
+    init = InitialConditions(plan.start_lat_rad, plan.start_lon_rad, plan.start_alt_m)
+    rec = simulate_sensors(traj, SensorErrors(), np.random.default_rng(3), t_end_s=5.0)
+    dth, dv = exact_increments(traj, rec.t_s)
+    truth = traj.sample(rec.t_s)
+    for counts, cal, tol_deg in ((counts_from_increments(dth, dv), Calibration(), 0.05),
+                                 (rec.counts, rec.calibration, 0.1)):
+        out = run_cpu1(counts, rec.t_s, cal, init, Cpu1Config(align_s=300.0),
+                       baro_alt_m=truth.alt_m)
+        al = ~out.nav
+        he = out.heading_est_rad[al]
+        late = out.t_s[al] >= -180.0                 # two minutes into the alignment
+        if cal is rec.calibration:
+            # real sensors: settled within 0.1° of the final estimate (which carries
+            # the gyro-bias heading error ε/(Ω cos L), about 0.1° here)
+            assert np.abs(np.degrees(_wrap(he[late] - he[-1]))).max() < tol_deg
+        else:
+            err = _wrap(he - truth.heading_rad[out.sample_index[al]])
+            assert np.abs(np.degrees(err[late])).max() < tol_deg        # reached: 0.006°
