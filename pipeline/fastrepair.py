@@ -18,10 +18,11 @@ this module repairs them from their own structure:
   records, or a change of decimation) the increment is ``diff + 65536 k``; ``k`` is
   chosen nearest to the increment predicted by integrating the rate, linearly
   interpolated between the rates measured just before and just after the gap.  The
-  choice is *unambiguous* when the second-nearest candidate lies outside the
-  uncertainty of that prediction (rate change across the gap plus the rates'
-  measurement scatter); otherwise the gap is flagged ambiguous (the nearest candidate
-  is still used).
+  choice is *unambiguous* when the allowance of that prediction (the fit's scatter and
+  the change of the prediction with the polynomial degree, see :func:`predict_gap`)
+  cannot reach the midpoint between the chosen candidate and the next one, half a
+  wrap away; otherwise the gap is flagged ambiguous (the nearest candidate is still
+  used).
 
 The first recorded frame keeps its raw value (0..65535); later frames add unwrapped
 increments, so ``counts[i] - counts[0]`` is the sensor's count change, exactly,
@@ -70,7 +71,7 @@ class GapInfo:
     predicted_counts : increment predicted from the rates on both sides.
     chosen_counts : increment used.
     uncertainty_counts : allowance on the prediction.
-    ambiguous : True when another candidate is inside the allowance.
+    ambiguous : True when the allowance reaches half a wrap from the chosen candidate.
     """
 
     index: int
@@ -474,6 +475,7 @@ def unwrap_sum(
     t_s: np.ndarray,
     seg_start: np.ndarray | None = None,
     repair: bool = True,
+    max_accel_counts_s2: float = 0.0,
 ) -> SumResult:
     """Repair and unwrap one sensor's recorded raw sums.
 
@@ -485,6 +487,9 @@ def unwrap_sum(
         lost data or after a change of decimation); default :func:`segment_starts`
         with the median spacing as the nominal one.
     repair : repair bit-5/12 flips first.
+    max_accel_counts_s2 : largest plausible change of the count rate, counts/s^2 (an
+        angular acceleration or a jerk the vehicle could have had unseen inside a gap);
+        adds ``max_accel * dt^2 / 2`` to a gap's allowance, so long gaps become ambiguous.
 
     Returns
     -------
@@ -523,13 +528,16 @@ def unwrap_sum(
         hi = min(max(hi, i_first + MIN_WINDOW_FRAMES), ends[s])
         pred, unc = predict_gap(t_s[lo : i_last + 1], counts[lo : i_last + 1], t_s[i_first:hi], local[i_first:hi])
         dt = t_s[i_first] - t_s[i_last]
+        unc += 0.5 * float(max_accel_counts_s2) * dt**2
         diff = int(_signed16(fixed[i_first] - fixed[i_last]))
         if not np.isfinite(pred):
             pred = 0.0
         k = int(np.round((pred - diff) / WRAP))
         chosen = diff + k * WRAP
         err = abs(chosen - pred)
-        amb = bool((WRAP - err) <= unc or err > unc)
+        # the choice is certain when the allowance around the prediction cannot reach the
+        # midpoint to the next candidate (half a wrap from the chosen one)
+        amb = bool(unc >= HALF_WRAP - err)
         gaps.append(GapInfo(int(i_first), float(dt), k, float(pred), int(chosen), float(unc), amb))
         ambiguous[i_first] = amb
         counts[i_first : ends[s]] += counts[i_last] + chosen - local[i_first]

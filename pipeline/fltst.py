@@ -48,6 +48,8 @@ CS_PER_DAY = 8_640_000             #: hundredths of a second per day (time-code 
 TAG_MODULUS = 65536                #: DME receiver time tag modulus, hundredths
 TIME_TOLERANCE_S = 0.05            #: time code vs MTIME agreement, s
 DME_MAX_AGE_S = 60.0               #: a DME reading is at most this old at its block (midnight rule)
+MAX_ANG_ACCEL_DEG_S2 = 10.0        #: unseen angular acceleration allowed inside a raw-sum gap
+MAX_JERK_FTPS3 = 32.174            #: unseen change of specific force inside a gap (1 g per second)
 SUM_NAMES = tuple(f"gsum{i}" for i in range(1, 5)) + tuple(f"asum{i}" for i in range(1, 5))
 
 #: fast variable unit (tapeformat.layout.FAST_VARS) -> (column suffix, SI unit, factor)
@@ -374,7 +376,7 @@ def build_fast(run, block_unw: np.ndarray, repair: bool = True) -> tuple[dict, d
             idx = np.flatnonzero(present)
             raw = f.raw[name][idx]
             seg = _sum_segments(row[idx], frame[idx], block_unw, fast_d, frames_per_row)
-            res = fastrepair.unwrap_sum(raw, t[idx], seg, repair=repair)
+            res = fastrepair.unwrap_sum(raw, t[idx], seg, repair=repair, max_accel_counts_s2=_max_accel(name, run.header))
             out = np.zeros(nfr, np.int64)
             out[idx] = res.counts
             cols[col], units[col] = _masked_int(out, present), unit
@@ -401,6 +403,17 @@ def build_fast(run, block_unw: np.ndarray, repair: bool = True) -> tuple[dict, d
     cols["q_wrap_ambiguous"], units["q_wrap_ambiguous"] = q_amb, "bool"
     cols["q_bad_record"], units["q_bad_record"] = np.asarray(run.rows.bad_record, bool)[row], "bool"
     return cols, units, report
+
+
+def _max_accel(name: str, header: dict | None) -> float:
+    """Largest plausible change of a raw sum's count rate inside a gap, counts/s^2."""
+    from tapeformat.units import ACCEL_COUNT_FTPS, GYRO_COUNT_ARCSEC
+
+    if name.startswith("gsum"):
+        w = float(header["gweight"]) if header and header.get("gweight") else GYRO_COUNT_ARCSEC
+        return MAX_ANG_ACCEL_DEG_S2 * 3600.0 / w
+    w = float(header["aweight"]) if header and header.get("aweight") else ACCEL_COUNT_FTPS
+    return MAX_JERK_FTPS3 / w
 
 
 def _masked_int(values: np.ndarray, present: np.ndarray):

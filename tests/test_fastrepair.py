@@ -78,7 +78,8 @@ def test_flips_repaired_and_gaps_unwrapped(vib):
     c = gyro_counts(t, vib)
     bad, truth = flip((c % WRAP).astype(np.uint16), rng, 60)
     keep = lose_records(t.size, rng, 25)
-    res = unwrap_sum(bad[keep], t[keep], segment_starts(t[keep], 1 / NAV_HZ))
+    res = unwrap_sum(bad[keep], t[keep], segment_starts(t[keep], 1 / NAV_HZ),
+                     max_accel_counts_s2=10 * 3600 / GYRO_COUNT_ARCSEC)
     ck = c[keep]
     assert np.array_equal(res.flip_mask, truth[keep])             # every flip, no false repair
     assert np.array_equal(res.counts - res.counts[0], ck - ck[0])  # total count exact across gaps
@@ -140,7 +141,8 @@ def test_ambiguous_gap_is_marked():
     c = np.floor(ang / GYRO_COUNT_ARCSEC).astype(np.int64)
     keep = (t < 48) | (t > 72)
     tk = t[keep]
-    res = unwrap_sum((c[keep] % WRAP).astype(np.uint16), tk, segment_starts(tk, 1 / NAV_HZ))
+    accel = 10 * 3600 / GYRO_COUNT_ARCSEC                            # 10 deg/s^2 in counts/s^2
+    res = unwrap_sum((c[keep] % WRAP).astype(np.uint16), tk, segment_starts(tk, 1 / NAV_HZ), max_accel_counts_s2=accel)
     assert res.n_ambiguous == 1 and res.gap_ambiguous.sum() == 1
     assert res.gap_ambiguous[np.searchsorted(tk, 72.0, side="right")]
 
