@@ -70,8 +70,17 @@ def run_stage(main_func, argv: list[str], prog: str) -> int:
     except KeyboardInterrupt:
         print(f"tetrad {prog}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
+    except BrokenPipeError:  # output piped into head: not an error
+        _silence_stdout()
         return 0
+
+
+def _silence_stdout() -> None:
+    """After a broken pipe, point stdout at devnull so the interpreter's final flush is quiet."""
+    import os
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -79,7 +88,11 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     stages = available_stages()
     if not argv or argv[0] in ("-h", "--help", "help"):
-        print(_usage(stages))
+        try:
+            print(_usage(stages), file=sys.stdout if argv else sys.stderr)
+            sys.stdout.flush()
+        except BrokenPipeError:  # `tetrad --help | head`
+            _silence_stdout()
         return 0 if argv else EXIT_USAGE
     if argv[0] == "--version":
         from pipeline import __version__

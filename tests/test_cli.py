@@ -39,3 +39,14 @@ def test_stage_parser_errors_raise_user_error():
     p.add_argument("--every", type=float)
     with pytest.raises(UserError, match=r"argument --every: invalid float value: 'x' \(see 'tetrad gtonyk --help'\)"):
         p.parse_args(["--every", "x"])
+
+
+def test_help_into_a_closed_pipe_is_quiet():
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        f"{sys.executable} -m pipeline.cli --help | head -1", shell=True, capture_output=True, text=True
+    )
+    assert proc.stdout.startswith("usage: tetrad STAGE")
+    assert "Traceback" not in proc.stderr
