@@ -45,15 +45,21 @@ from tapeformat.units import ARCSEC_RAD
 
 #: Earth radius for converting the landmarks' angular uncertainty to metres.
 _R_M = geodesy.WGS84.semimajor_axis
+#: kinematic states: d_n, d_e, w_n, w_e, a_n, a_e
+N_KIN = 6
 
 
 @dataclass(frozen=True)
 class SmootherConfig:
-    accel_psd_m2_s3: float = 5e-5     #: per axis (the last pass may estimate it, estimate_psd)
+    accel_psd_m2_s3: float = 1e-6     #: white acceleration driving w, per axis
     estimate_psd: bool = False          #: maximum-likelihood PSD per axis in the last pass
-    psd_grid_m2_s3: tuple = (1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3)
+    psd_grid_m2_s3: tuple = (1e-7, 1e-6, 1e-5, 1e-4)
+    jerk_grid_m2_s5: tuple = (2e-12, 2e-11, 2e-10, 2e-9, 2e-8)
+    psd_sweeps: int = 1
     initial_sigma_m: float = 2000.0
     initial_sigma_mps: float = 3.0
+    initial_sigma_mps2: float = 0.01
+    jerk_psd_m2_s5: float = 1e-9       #: white jerk driving a, per axis (Schuler-type errors)
     gate_sigmas: float = 5.0
     passes: int = 3
     benchmark_sigma_m: float = 4.0 * ARCSEC_RAD * _R_M     #: report: +-4 arcsec 1 sigma
@@ -121,16 +127,25 @@ def landmark_fixes(nav: NavTrack, event_t_s, event_num, config: SmootherConfig |
 
 @njit(cache=True)
 def _transition(dt, n, q):
+    """Transition and process noise over dt: state d (0,1), w (2,3), a (4,5), biases.
+
+    ``q[0:2]``: white-acceleration spectral density (north, east), m^2/s^3, driving w;
+    ``q[2:4]``: white-jerk spectral density, m^2/s^5, driving a.
+    """
     f = np.eye(n)
-    f[0, 2] = dt
-    f[1, 3] = dt
     qm = np.zeros((n, n))
     for i in range(2):
-        a, b, c = q[i] * dt**3 / 3.0, q[i] * dt**2 / 2.0, q[i] * dt
-        qm[i, i] = a
-        qm[i, i + 2] = b
-        qm[i + 2, i] = b
-        qm[i + 2, i + 2] = c
+        f[i, i + 2] = dt
+        f[i, i + 4] = 0.5 * dt * dt
+        f[i + 2, i + 4] = dt
+        qa, qj = q[i], q[i + 2]
+        d2, d3, d4, d5 = dt * dt, dt**3, dt**4, dt**5
+        qm[i, i] = qa * d3 / 3.0 + qj * d5 / 20.0
+        qm[i, i + 2] = qm[i + 2, i] = qa * d2 / 2.0 + qj * d4 / 8.0
+        qm[i + 2, i + 2] = qa * dt + qj * d3 / 3.0
+        qm[i, i + 4] = qm[i + 4, i] = qj * d3 / 6.0
+        qm[i + 2, i + 4] = qm[i + 4, i + 2] = qj * d2 / 2.0
+        qm[i + 4, i + 4] = qj * dt
     return f, qm
 
 
@@ -197,11 +212,17 @@ def kalman_step_reference(x, p, dt, h, y, r, q):
     """One prediction + scalar update in plain numpy (the reference for :func:`kalman_rts`)."""
     n = x.size
     f = np.eye(n)
-    f[0, 2] = f[1, 3] = dt
     qm = np.zeros((n, n))
     for i in range(2):
-        qi = q[i]
-        qm[i, i], qm[i, i + 2], qm[i + 2, i], qm[i + 2, i + 2] = qi * dt**3 / 3, qi * dt**2 / 2, qi * dt**2 / 2, qi * dt
+        f[i, i + 2] = dt
+        f[i, i + 4] = dt**2 / 2
+        f[i + 2, i + 4] = dt
+        # discretised white acceleration (on w) and white jerk (on a): integrals of F G G^T F^T
+        qa, qj = q[i], q[i + 2]
+        idx = [i, i + 2, i + 4]
+        ga = np.array([[dt**3 / 3, dt**2 / 2, 0], [dt**2 / 2, dt, 0], [0, 0, 0]])
+        gj = np.array([[dt**5 / 20, dt**4 / 8, dt**3 / 6], [dt**4 / 8, dt**3 / 3, dt**2 / 2], [dt**3 / 6, dt**2 / 2, dt]])
+        qm[np.ix_(idx, idx)] = qa * ga + qj * gj
     x = f @ x
     p = f @ p @ f.T + qm
     s = h @ p @ h + r
@@ -212,18 +233,18 @@ def kalman_step_reference(x, p, dt, h, y, r, q):
 
 
 def _ml_psd(args, q, cfg):
-    """Maximum-likelihood acceleration PSD per axis on a grid (north, then east, twice)."""
+    """Maximum-likelihood process noise per axis on grids: jerk PSD, then acceleration PSD."""
     q = q.copy()
-    for _sweep in range(2):
-        for axis in (0, 1):
-            best, best_ll = q[axis], -np.inf
-            for cand in cfg.psd_grid_m2_s3:
+    for _sweep in range(cfg.psd_sweeps):
+        for slot, grid in ((2, cfg.jerk_grid_m2_s5), (3, cfg.jerk_grid_m2_s5), (0, cfg.psd_grid_m2_s3), (1, cfg.psd_grid_m2_s3)):
+            best, best_ll = q[slot], -np.inf
+            for cand in grid:
                 qq = q.copy()
-                qq[axis] = cand
+                qq[slot] = cand
                 ll = kalman_rts(*args, qq, cfg.gate_sigmas, False)[4]
                 if ll > best_ll:
                     best, best_ll = cand, ll
-            q[axis] = best
+            q[slot] = best
     return q
 
 
@@ -258,7 +279,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
     in_span = (readings.t_s >= t_out[0]) & (readings.t_s <= t_out[-1])
     st_idx = np.unique(readings.station[in_span & ~excl]) if n_read else np.zeros(0, np.int64)
     m = st_idx.size
-    n = 4 + m
+    n = N_KIN + m
     stations = catalog.stations()
     st_ecef = geodesy.to_ecef([stations[i].lat_deg for i in st_idx], [stations[i].lon_deg for i in st_idx],
                               [stations[i].alt_m for i in st_idx]).reshape(-1, 3)
@@ -274,7 +295,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
     gated_total = np.zeros(n_read, bool)
     use = in_span & ~excl & np.isin(readings.station, st_idx)
     lm_t = np.array([f.t_s for f in landmarks], float)
-    q = np.full(2, cfg.accel_psd_m2_s3)
+    q = np.array([cfg.accel_psd_m2_s3] * 2 + [cfg.jerk_psd_m2_s5] * 2)
     for _pass in range(max(cfg.passes, 1)):
         sel = np.flatnonzero(use & ~gated_total)
         rsub = readings.subset(sel)
@@ -286,7 +307,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         hrow = np.zeros((ev_t.size, n))
         hrow[:n_r, :2] = h_r
         if m:
-            hrow[np.arange(n_r), 4 + col[sel]] = 1.0
+            hrow[np.arange(n_r), N_KIN + col[sel]] = 1.0
         yv = np.zeros(ev_t.size)
         rv = np.zeros(ev_t.size)
         yv[:n_r], rv[:n_r] = y_r, r_r
@@ -300,7 +321,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         x0 = np.zeros(n)
         x0[0], x0[1] = dn_lin[0], de_lin[0]
         p0 = np.diag(np.concatenate([[cfg.initial_sigma_m**2] * 2, [cfg.initial_sigma_mps**2] * 2,
-                                     [err.bias_sigma_m**2] * m]))
+                                     [cfg.initial_sigma_mps2**2] * 2, [err.bias_sigma_m**2] * m]))
         args = (ev_t[order], hrow[order], yv[order], rv[order], x0, p0)
         if _pass == cfg.passes - 1 and cfg.estimate_psd:
             q = _ml_psd(args, q, cfg)
@@ -329,11 +350,12 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         if tj.size:
             k = np.searchsorted(tj, t_out, side="right") - 1
             n_rng += ((k >= 0) & (t_out - tj[np.maximum(k, 0)] < cfg.window_s)).astype(np.int64)
-    b_idx = 4 + np.arange(m)
+    b_idx = N_KIN + np.arange(m)
     return SmoothResult(
         t_s=t_out, lat_deg=lat - dlat, lon_deg=lon - dlon, alt_m=h, dn_m=dn_lin, de_m=de_lin, cov_ne_m2=cov,
         n_ranges=n_rng, station=st_idx, bias_m=xs[0, b_idx], bias_sigma_m=np.sqrt(ps[0, b_idx, b_idx]),
         reading_used=used, reading_gated=gated_total & in_span, landmarks=list(landmarks),
         counts={"ranges_used": int(used.sum()), "ranges_gated": int((gated_total & in_span).sum()),
-                "landmark_fixes": len(landmarks), "accel_psd_n_m2_s3": float(q[0]), "accel_psd_e_m2_s3": float(q[1])},
+                "landmark_fixes": len(landmarks), "accel_psd_n_m2_s3": float(q[0]), "accel_psd_e_m2_s3": float(q[1]),
+                "jerk_psd_n_m2_s5": float(q[2]), "jerk_psd_e_m2_s5": float(q[3])},
     )

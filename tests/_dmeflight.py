@@ -95,7 +95,7 @@ class Flight:
 
 
 def build_flight(out_dir, duration_s=1800.0, seed=1, false_lock_prob=0.002, dropout_prob=0.03,
-                 no_dme=False, write_truth=True) -> Flight:
+                 no_dme=False, write_truth=True, errors=None) -> Flight:
     """Write state.parquet (+ truth.parquet, header.json) of a synthetic flight into out_dir."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -104,7 +104,8 @@ def build_flight(out_dir, duration_s=1800.0, seed=1, false_lock_prob=0.002, drop
     tr = np.linspace(0, duration_s, 200)
     s = traj.sample(tr)
     channels = dme_mod.choose_channels(np.degrees(s.lat_rad), np.degrees(s.lon_rad), s.alt_m)
-    cfg = dme_mod.DmeConfig(false_lock_prob=false_lock_prob, dropout_prob=dropout_prob)
+    cfg = dme_mod.DmeConfig(false_lock_prob=false_lock_prob, dropout_prob=dropout_prob,
+                            **({} if errors is None else {"errors": errors}))
     rd = dme_mod.simulate_dme(traj, channels, UTC_NAV0_S, rng, cfg)
     # blocks: every 2 s in alignment, every 1 s in navigation
     t_b = np.concatenate([np.arange(traj.t_start_s, 0.0, 2.0), np.arange(0.0, duration_s + 0.5, 1.0)])

@@ -10,7 +10,7 @@ from reference.readings import extract_readings
 
 from _dmeflight import build_flight, schuler_error
 
-SEEDS = (21, 22, 23, 24)
+SEEDS = tuple(range(51, 59))    # eight one-hour flights
 
 
 def _run(tmp, seed):
@@ -41,17 +41,15 @@ def test_smoothed_rms_at_most_100_m(runs):
 
 
 def test_sigmas_honest_share_within_one_sigma(runs):
-    # the reference error is correlated over a flight (station-bias estimates), so the
-    # share is pooled over four one-hour flights
+    # The reference error of one flight is dominated by its six station-bias estimates
+    # (errors correlated over the whole flight), so the share of one flight scatters
+    # widely (0.1 to 1.0); it is pooled over eight one-hour flights.
     zn = np.concatenate([dn / sm.sigma_n_m for fl, sm, dn, de in runs])
     ze = np.concatenate([de / sm.sigma_e_m for fl, sm, dn, de in runs])
     share_n, share_e = np.mean(np.abs(zn) < 1), np.mean(np.abs(ze) < 1)
     assert 0.60 <= share_n <= 0.76, share_n
-    # KNOWN LIMITATION: the east sigmas are conservative on these flights (share about
-    # 0.90, z rms about 0.7: the station-bias/east-position correlation is better
-    # resolved than the kinematic model admits).  Checked here: never optimistic.
-    assert 0.60 <= share_e <= 0.95, share_e
-    assert 0.6 < np.sqrt(np.mean(zn**2)) < 1.2 and 0.5 < np.sqrt(np.mean(ze**2)) < 1.2
+    assert 0.60 <= share_e <= 0.76, share_e
+    assert 0.8 < np.sqrt(np.mean(zn**2)) < 1.2 and 0.8 < np.sqrt(np.mean(ze**2)) < 1.2
 
 
 def test_station_biases_recovered_within_sigmas(runs):
@@ -63,7 +61,7 @@ def test_station_biases_recovered_within_sigmas(runs):
             assert s < 0.3 * smoother.SmootherConfig().errors.bias_sigma_m   # informative: well below the prior
     z = np.array(z)
     assert np.all(np.abs(z) < 3.0), z
-    assert 0.4 < np.sqrt(np.mean(z**2)) < 1.4
+    assert 0.7 < np.sqrt(np.mean(z**2)) < 1.3
 
 
 def test_residuals_are_the_navigator_error(runs):
@@ -75,12 +73,12 @@ def test_residuals_are_the_navigator_error(runs):
 
 def test_numba_filter_matches_reference_step():
     rng = np.random.default_rng(0)
-    n = 6
+    n = 8
     a = rng.normal(size=(n, n))
     p0 = a @ a.T + n * np.eye(n)
     x0 = rng.normal(size=n)
     h = rng.normal(size=n)
-    q = np.array([1e-3, 2e-3])
+    q = np.array([1e-3, 2e-3, 1e-8, 3e-8])
     t = np.array([0.0, 0.7])
     hrow = np.stack([np.zeros(n), h])
     xs, ps, gated, innov, ll = smoother.kalman_rts(t, hrow, np.array([0.0, 1.3]), np.array([0.0, 0.5]), x0, p0, q,
