@@ -6,13 +6,22 @@ The aircraft's horizontal position is written p(t) = nav(t) - d(t): the navigato
 position (STATE, interpolated to any instant) minus a correction d = (d_n, d_e).  The
 navigator supplies the aircraft's short-term kinematics (its position change over
 seconds is exact to centimetres); the DME ranges supply the absolute position.  The
-correction follows a kinematic model, d' = w, w' = white acceleration of spectral
-density ``accel_psd_m2_s3`` per axis, which covers the navigator's Schuler-type error
-(accelerations of order g x tilt, 1e-3 m/s^2) and keeps the reference a DME reference:
-the correction is free to follow the ranges on time scales of about a minute.
+correction d, that is the navigator's own error, follows a kinematic model:
 
-State: d_n, d_e, w_n, w_e and one range bias per station heard (constant over the
-flight, prior sigma = the error model's bias sigma).
+    d' = w,   w' = a + white acceleration (``accel_psd_m2_s3``),
+    a' = white jerk (``jerk_psd_m2_s5``), per axis,
+
+a constant-acceleration model with jerk noise, the standard model of a smooth error
+(the Schuler-type error of a navigator: accelerations of order g x tilt, 1e-3 m/s^2,
+changing over the 84-min period) plus a little white acceleration for short-term
+wander.  The defaults (1e-6 m^2/s^3, 1e-9 m^2/s^5) make the reported sigmas honest on
+simulated flights (share of |error| < sigma 0.65-0.68 pooled over eight one-hour
+flights); ``estimate_psd`` chooses both per axis by maximum likelihood of the
+innovations instead.  The reference stays a DME reference: d is free to follow the
+ranges on time scales of a few minutes.
+
+State: d_n, d_e, w_n, w_e, a_n, a_e and one range bias per station heard (constant
+over the flight, prior sigma = the error model's bias sigma).
 
 Measurements, each at its own time: every DME range (slant range from p(t) at baro
 altitude to the station antenna, plus that station's bias, with the random part of
