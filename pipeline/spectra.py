@@ -184,47 +184,82 @@ def find_spectral_peaks(
     delta = np.where(den != 0, 0.5 * (y0 - y2) / np.where(den != 0, den, 1.0), 0.0)
     fi[inner] = f[i] + np.clip(delta, -0.5, 0.5) * psd.resolution_hz
     peaks = pd.DataFrame({"freq_hz": fi, "power": p[idx], "snr_db": snr_db})
-    harmonic, label = label_harmonics(peaks["freq_hz"].to_numpy(), peaks["power"].to_numpy(), rotor, psd.resolution_hz)
+    harmonic, label = label_harmonics(peaks["freq_hz"].to_numpy(), peaks["power"].to_numpy(), rotor, psd.resolution_hz, psd.fs_hz)
     peaks["harmonic"] = harmonic
     peaks["label"] = label
     return peaks.reset_index(drop=True)
 
 
-def rotor_rate_from_peaks(freq_hz: np.ndarray, power: np.ndarray, rotor: Rotor) -> tuple[float, bool]:
-    """The 1/rev frequency of a spectrum, from its blade-passage peak.
+def apparent_hz(f_hz, fs_hz: float | None):
+    """Where a frequency appears in a spectrum sampled at ``fs_hz`` (folded into
+    0 .. fs/2); unchanged without a sampling rate."""
+    f = np.asarray(f_hz, dtype=float)
+    if not fs_hz:
+        return f
+    return np.abs(np.mod(f + fs_hz / 2, fs_hz) - fs_hz / 2)
 
-    Returns ``(f_1rev_hz, measured)``: half the frequency of the largest peak inside the
-    2/rev band of the governed speed range when there is one (``measured`` True), else
-    the nominal 1/rev (``measured`` False).
+
+def rotor_rate_from_peaks(freq_hz: np.ndarray, power: np.ndarray, rotor: Rotor, fs_hz: float | None = None) -> tuple[float, bool]:
+    """The 1/rev frequency of a spectrum, from its blade-passage (2/rev) peak.
+
+    Returns ``(f_1rev_hz, measured)``: from the largest peak that is the blade-passage
+    frequency of a rotor speed inside the governed range (``measured`` True), else the
+    nominal 1/rev (``measured`` False). With ``fs_hz`` a blade-passage frequency above
+    the Nyquist frequency is looked for where it folds to; of two true frequencies
+    folding onto one peak, the one nearer the nominal is taken.
     """
     lo = rotor.blades * rotor.min_rpm / 60.0
     hi = rotor.blades * rotor.max_rpm / 60.0
-    inband = (freq_hz >= lo) & (freq_hz <= hi)
-    if not inband.any():
+    nominal = rotor.blades * rotor.nominal_hz
+    freq_hz, power = np.asarray(freq_hz, float), np.asarray(power, float)
+    best, best_power = None, -np.inf
+    for f, p in zip(freq_hz, power):
+        if fs_hz:
+            k = np.arange(0, int(hi // fs_hz) + 2)
+            cands = np.concatenate([k * fs_hz + f, k * fs_hz - f])
+        else:
+            cands = np.array([f])
+        cands = cands[(cands >= lo) & (cands <= hi)]
+        if len(cands) and p > best_power:
+            best, best_power = float(cands[np.argmin(np.abs(cands - nominal))]), p
+    if best is None:
         return rotor.nominal_hz, False
-    k = np.flatnonzero(inband)[np.argmax(power[inband])]
-    return float(freq_hz[k]) / rotor.blades, True
+    return best / rotor.blades, True
 
 
 def label_harmonics(
-    freq_hz: np.ndarray, power: np.ndarray, rotor: Rotor | None, resolution_hz: float
+    freq_hz: np.ndarray, power: np.ndarray, rotor: Rotor | None, resolution_hz: float, fs_hz: float | None = None
 ) -> tuple[np.ndarray, list[str]]:
     """Rotor-harmonic number (n/rev) and label of each peak; 0 and ``""`` when none.
 
-    A peak is the n/rev harmonic when it lies within ``max(2 × resolution, 2 % of n/rev)``
-    of n times the rotor's 1/rev (:func:`rotor_rate_from_peaks`), n = 1 ..
-    :data:`MAX_HARMONIC`.
+    A peak is the n/rev harmonic when it lies within ``(2 + n/4)`` resolution bins
+    of where n times the rotor's 1/rev (:func:`rotor_rate_from_peaks`) appears,
+    n = 1 .. :data:`MAX_HARMONIC` (5 % when the spectrum has no blade-passage peak and
+    the nominal speed is used). A harmonic above the Nyquist frequency of ``fs_hz``
+    appears folded and is labelled ``"n/rev alias"`` (the 4/rev at 21 Hz shows at 19 Hz
+    in 40-Hz FAST data, the 2/rev at 0.5 Hz in 10-Hz data), but only when the rotor
+    speed was measured from the spectrum.
     """
     n = np.zeros(len(freq_hz), dtype=np.int64)
     labels = [""] * len(freq_hz)
     if rotor is None or len(freq_hz) == 0:
         return n, labels
-    f1, _ = rotor_rate_from_peaks(np.asarray(freq_hz), np.asarray(power), rotor)
+    f1, measured = rotor_rate_from_peaks(np.asarray(freq_hz), np.asarray(power), rotor, fs_hz)
+    harm = np.arange(1, MAX_HARMONIC + 1)
+    true = harm * f1
+    seen = apparent_hz(true, fs_hz)
+    nyquist = fs_hz / 2 if fs_hz else np.inf
+    # measured rotor speed (to a fraction of a bin): two bins plus a quarter bin per
+    # harmonic number; nominal speed: the governed range, about 5 %
+    tol = (2 + harm / 4) * resolution_hz if measured else np.maximum(2 * resolution_hz, 0.05 * true)
+    # aliases only for a measured rotor speed
+    usable = (true <= nyquist) | measured
     for j, f in enumerate(freq_hz):
-        k = int(round(f / f1))
-        if 1 <= k <= MAX_HARMONIC and abs(f - k * f1) <= max(2 * resolution_hz, 0.02 * k * f1):
-            n[j] = k
-            labels[j] = f"{k}/rev"
+        d = np.where(usable, np.abs(f - seen), np.inf)
+        k = int(np.argmin(d))
+        if d[k] <= tol[k]:
+            n[j] = harm[k]
+            labels[j] = f"{harm[k]}/rev" + (" alias" if true[k] > nyquist else "")
     return n, labels
 
 

@@ -135,3 +135,132 @@ def make_flight(folder: Path, spec: SynthSpec = SynthSpec()) -> Path:
     }
     (folder / "decode.json").write_text(json.dumps(decode, indent=2))
     return folder
+
+
+# --------------------------------------------------------------------------- full chain
+
+#: Short flight plans for the end-to-end tests (tetrad simulate + tetrad fltst), fast
+#: data at 40 Hz (D = 1) so that the 2/rev (10.5 Hz) is below the Nyquist frequency.
+_FAST_40HZ = '''
+[[fast]]
+start_s = 0
+decimation = 1
+variables = ["gsum1", "gsum2", "gsum3", "gsum4", "asum1", "asum2", "asum3", "asum4", "gpar", "apar"]
+'''
+
+#: Skew-gyro hardware bias step of the "heli" plan: 628 deg/hr = 10 counts per frame.
+HELI_STEP_ONSET_S = 50.0
+HELI_STEP_DEG_PER_HR = 628.0
+
+PLANS = {
+    # a UH-1H hover in calm air (the default turbulence's 1.4-Hz component would
+    # otherwise dominate the pitch-rate spectrum), with a bias step on gyro 4
+    "heli": f'''
+name = "test-heli"
+description = "test: short UH-1H hover in calm air with a skew-gyro bias step"
+date = "1979-08-14"
+start_utc = "17:10:00"
+aircraft = "UH-1H"
+flight = "TEST-HELI"
+start = "MOFFETT-A"
+
+[alignment]
+duration_s = 30
+heading_deg = 60
+rotor = true
+
+[turbulence]
+attitude_deg = 0.02
+linear_mps2 = 0.02
+
+[sensor_errors]
+faults = [{{kind = "bias", sensor = "gyro", index = 4, onset_s = {HELI_STEP_ONSET_S}, magnitude = {HELI_STEP_DEG_PER_HR}}}]
+{_FAST_40HZ}
+[[legs]]
+type = "ground"
+duration_s = 10
+
+[[legs]]
+type = "takeoff"
+hover_ft = 10
+
+[[legs]]
+type = "hover"
+duration_s = 60
+
+[[legs]]
+type = "land"
+at = "MOFFETT-A"
+''',
+    # the laboratory's 2-Hz pitch-and-roll run, shortened
+    "lab2hz": f'''
+name = "test-lab-2hz"
+description = "test: motion table, 2-Hz pitch and roll sinusoid"
+date = "1980-03-12"
+start_utc = "18:30:00"
+aircraft = "LAB"
+flight = "TEST-LAB2"
+start = "MOFFETT-A"
+start_offset_m = [-380.0, -820.0]
+
+[alignment]
+duration_s = 30
+heading_deg = 0
+rotor = false
+{_FAST_40HZ}
+[[legs]]
+type = "static"
+duration_s = 5
+
+[[legs]]
+type = "sine"
+axes = ["pitch", "roll"]
+freq_hz = 2.0
+amplitude_deg = 1.0
+duration_s = 60
+
+[[legs]]
+type = "static"
+duration_s = 5
+''',
+}
+
+_made: dict[str, Path] = {}
+
+
+def simulated_flight(name: str) -> Path:
+    """A flight folder from ``tetrad simulate`` + ``tetrad fltst`` of ``PLANS[name]``,
+    made once per test session in a temporary directory."""
+    if name not in _made:
+        import atexit
+        import shutil
+        import tempfile
+
+        from navsim import simulate
+        from pipeline import fltst
+
+        root = Path(tempfile.mkdtemp(prefix=f"tetrad-{name}-"))
+        atexit.register(shutil.rmtree, root, True)
+        plan = root / f"{name}.toml"
+        plan.write_text(PLANS[name])
+        folder = root / "flight"
+        assert simulate.main([str(plan), "-o", str(folder), "--seed", "3"]) == 0
+        assert fltst.main([str(folder / "tape.tap"), "-o", str(folder)]) == 0
+        _made[name] = folder
+    return _made[name]
+
+
+def write_fast_from_counts(folder: Path, t_s: np.ndarray, counts: np.ndarray, cal: Calibration, aircraft: str = "LAB") -> Path:
+    """fast.parquet (raw sums only) and header.json from frame-end cumulative counts
+    (n, 8), as FLTST writes them for a schedule of the eight sums at D = 1."""
+    folder = Path(folder)
+    cols = {"t_s": np.asarray(t_s, float), "block": (np.floor(t_s) + 1).astype(np.int64)}
+    for i in range(4):
+        cols[f"gsum{i + 1}_counts"] = np.asarray(counts[:, i], np.int64)
+    for i in range(4):
+        cols[f"asum{i + 1}_counts"] = np.asarray(counts[:, 4 + i], np.int64)
+    units = {k: ("s" if k == "t_s" else "1" if k == "block" else "count") for k in cols}
+    write_parquet(folder / "fast.parquet", cols, units, provenance("test-fixture", []))
+    header = {"flight": "FIXTURE", "aircraft": aircraft, "run": 1, "calibration": calibration_to_header(cal)}
+    (folder / "header.json").write_text(json.dumps(header))
+    return folder

@@ -50,17 +50,6 @@ def test_lab_2hz_run_peaks_at_2hz_without_rotor_labels(tmp_path):
     assert (folder / "plots" / "foorea-pitch-gyro.png").exists()
 
 
-def test_allan_recovers_the_configured_arw(tmp_path):
-    arw = 0.01
-    spec = SynthSpec(duration_s=3600.0, aircraft="LAB", vib_rate_amp_rad_s=0.0, vib_acc_amp_mps2=0.0, arw_deg_per_sqrt_hr=arw)
-    folder = make_flight(tmp_path / "static", spec)
-    assert foorea.main([str(folder), "--allan", "--resolution", "0.1"]) == 0
-    table = pd.read_csv(folder / "foorea-allan.csv")
-    assert list(table.gyro) == [1, 2, 3, 4]
-    np.testing.assert_allclose(table.arw_deg_per_sqrt_hr, arw, rtol=0.10)
-    np.testing.assert_allclose(table.record_s, 3600.0 - 0.025, atol=0.01)
-
-
 def test_plots_have_their_panels_labels_and_units(heli):
     f = load_flight(heli)
     t, x, unit, label, psd, peaks = foorea.spectrum_of(f.fast, f.calibration, "gyro2", f.aircraft, 0.05, 6, None)
@@ -98,3 +87,54 @@ def test_segment_too_short_for_the_resolution_is_one_line(heli):
 def test_unknown_channel(heli):
     with pytest.raises(UserError, match=r"unknown channel 'gyro9'; choose one of gyro1..gyro4, accel1..accel4, roll-gyro"):
         foorea.main([str(heli), "--channel", "gyro9"])
+
+
+# --------------------------------------------------------------------------- full chain
+
+
+def test_simulated_uh1h_flight_2rev_is_the_largest_peak():
+    from _synthflight import simulated_flight
+    from navsim.plans import load_plan
+
+    folder = simulated_flight("heli")
+    rotor_hz = load_plan(str(folder / "plan.toml")).vibration.rotor_hz
+    assert foorea.main([str(folder)]) == 0
+    peaks = pd.read_csv(folder / "foorea.csv", keep_default_na=False)
+    assert abs(peaks.freq_hz.iloc[0] - rotor_hz) < 0.1 and peaks.label.iloc[0] == "2/rev"
+    # the weaker 4/rev (21 Hz) folds to 40 - 21 = 19 Hz in 40-Hz FAST data
+    alias = peaks[peaks.label == "4/rev alias"]
+    assert len(alias) == 1 and abs(alias.freq_hz.iloc[0] - (40.0 - 2 * rotor_hz)) < 0.1
+
+
+def test_simulated_lab_2hz_run_peaks_at_2hz():
+    from _synthflight import simulated_flight
+
+    folder = simulated_flight("lab2hz")
+    for channel in ("pitch-gyro", "roll-gyro"):
+        assert foorea.main([str(folder), "--channel", channel]) == 0
+        peaks = pd.read_csv(folder / "foorea.csv", keep_default_na=False)
+        assert abs(peaks.freq_hz.iloc[0] - 2.0) < 0.05
+        assert (peaks.label == "").all()
+
+
+def test_allan_of_a_simulated_static_run_recovers_the_configured_arw(tmp_path):
+    """navsim.sensors on the lab-static profile (35 min), gyro ARW set to 0.01 deg/sqrt(hr)
+    (at the default 0.004 the 35-min record reads it within about 12 %: the record's
+    statistics, see docs/mygraf-foorea.md)."""
+    import dataclasses
+
+    from _synthflight import write_fast_from_counts
+    from navsim.plans import load_plan
+    from navsim.sensors import errors_for_plan, simulate_sensors
+    from navsim.trajectory import build_trajectory
+    from tapeformat.units import SUBSAMPLES
+
+    plan = load_plan("lab-static")
+    traj = build_trajectory(plan, np.random.default_rng(0))
+    errors = dataclasses.replace(errors_for_plan(plan), gyro_arw_deg_per_rthr=0.01)
+    rec = simulate_sensors(traj, errors, np.random.default_rng(1))
+    frames = slice(None, None, SUBSAMPLES)                       # 40-Hz frame ends
+    write_fast_from_counts(tmp_path, rec.t_s[frames], rec.counts[frames], rec.calibration)
+    assert foorea.main([str(tmp_path), "--allan"]) == 0
+    table = pd.read_csv(tmp_path / "foorea-allan.csv")
+    np.testing.assert_allclose(table.arw_deg_per_sqrt_hr, errors.gyro_arw_deg_per_rthr, rtol=0.10)

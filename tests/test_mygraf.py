@@ -230,3 +230,38 @@ def test_parity_equals_cpu1_for_the_same_frames(tmp_path):
     np.testing.assert_allclose(par["apar_sum_counts"][full], out.apar10_counts[nav][full], rtol=0, atol=1e-12)
     # the skew-gyro bias beyond the compensated 0.5 deg/hr shows as a mean residual
     assert np.nanmean(par["gpar_counts"]) == pytest.approx(0.2 - cal.gbias_deg_per_hr[3] * 0.025 / GYRO_COUNT_ARCSEC, abs=0.02)
+
+
+# --------------------------------------------------------------------------- full chain
+
+
+def test_simulated_tape_parity_equals_recorded_gpar_to_its_resolution():
+    """tetrad simulate + fltst (no tape faults): the recorded GPAR/APAR are CPU1's
+    residuals rounded to 1/16 count, so MYGRAF's differ from them by half an LSB at most."""
+    from _synthflight import simulated_flight
+
+    folder = simulated_flight("heli")
+    assert mygraf.main([str(folder)]) == 0
+    par = pd.read_parquet(folder / "parity.parquet")
+    for key in ("gpar", "apar"):
+        calc, rec = par[f"{key}_counts"].to_numpy(), par[f"{key}_rec_counts"].to_numpy()
+        ok = np.isfinite(calc) & np.isfinite(rec)
+        assert ok.sum() == len(par) - 1
+        assert np.max(np.abs(calc[ok] - rec[ok])) <= 1 / 32 + 1e-9
+
+
+def test_simulated_skew_gyro_bias_step_crosses_at_the_predicted_frame():
+    from _synthflight import HELI_STEP_DEG_PER_HR, HELI_STEP_ONSET_S, simulated_flight
+
+    folder = simulated_flight("heli")
+    step_counts = HELI_STEP_DEG_PER_HR * NAV_FRAME_S / GYRO_COUNT_ARCSEC      # 10 counts/frame
+    threshold, window = 95.0, 20
+    par = _parity_of(folder, window, threshold)
+    onset_frame = round(HELI_STEP_ONSET_S / NAV_FRAME_S)
+    predicted = onset_frame + math.floor(threshold / step_counts) + 1
+    margin = QUANT_BOUND + 0.5              # quantization, and the simulated noise and errors
+    assert math.floor((threshold - margin) / step_counts) == math.floor((threshold + margin) / step_counts)
+    hit = mygraf.first_crossing(par["gpar_sum_counts"].to_numpy(), threshold)
+    assert int(par["frame"].iloc[hit]) == predicted
+    before = par[(par["frame"] < onset_frame) & np.isfinite(par["gpar_sum_counts"])]
+    assert np.abs(before["gpar_sum_counts"]).max() < margin

@@ -111,3 +111,23 @@ def test_allan_bias_instability_is_the_minimum_over_0_664():
 def test_allan_too_short():
     with pytest.raises(UserError, match="too short for an Allan deviation: 10 samples"):
         spectra.allan_deviation(np.zeros(10), FS)
+
+
+def test_harmonic_above_nyquist_is_labelled_as_its_alias():
+    # 2/rev at 10.5 Hz and 4/rev at 21 Hz sampled at 40 Hz: the 4/rev shows at 19 Hz
+    x = _tone(10.5, extra=((21.0, 0.1),))
+    peaks = spectra.find_spectral_peaks(spectra.welch_psd(x, FS, 0.05), rotor=spectra.rotor_for("UH-1H"))
+    alias = peaks[peaks.label == "4/rev alias"]
+    assert len(alias) == 1 and abs(alias.freq_hz.iloc[0] - 19.0) < 0.02
+    assert spectra.apparent_hz(21.0, 40.0) == pytest.approx(19.0)
+    assert spectra.apparent_hz(10.5, 10.0) == pytest.approx(0.5)
+
+
+def test_blade_passage_found_where_it_folds_to():
+    # 10-Hz FAST data (D = 4): the 10.5-Hz 2/rev appears at 0.5 Hz
+    fs = 10.0
+    t = np.arange(int(600 * fs)) / fs
+    x = np.sin(2 * math.pi * 10.5 * t) + 0.01 * np.random.default_rng(1).standard_normal(len(t))
+    psd = spectra.welch_psd(x, fs, 0.02)
+    peaks = spectra.find_spectral_peaks(psd, rotor=spectra.rotor_for("UH-1H"))
+    assert abs(peaks.freq_hz.iloc[0] - 0.5) < 0.02 and peaks.label.iloc[0] == "2/rev alias"
