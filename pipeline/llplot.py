@@ -79,7 +79,7 @@ def make_plot(flight_dir) -> dict:
     nav = _thin(nav)
     lat0 = float(0.5 * (nav["lat_deg"].min() + nav["lat_deg"].max()))
     lon0 = float(0.5 * (nav["lon_deg"].min() + nav["lon_deg"].max()))
-    fig, ax = plt.subplots(figsize=(8.5, 8.0))
+    fig, ax = plt.subplots(figsize=(8.5, 8.5))
     drawn = {"tracks": [], "labels": [], "center": (lat0, lon0)}
     xs_all, ys_all = [], []
 
@@ -126,9 +126,13 @@ def make_plot(flight_dir) -> dict:
             drawn["labels"].append(st.name)
             xlim = (min(xlim[0], x[0] - 2), max(xlim[1], x[0] + 2))
             ylim = (min(ylim[0], y[0] - 2), max(ylim[1], y[0] + 2))
+    # equal spans on both axes (a square plot), so equal scale without moving the limits
+    half = 0.5 * max(xlim[1] - xlim[0], ylim[1] - ylim[0])
+    xc, yc = 0.5 * (xlim[0] + xlim[1]), 0.5 * (ylim[0] + ylim[1])
+    xlim, ylim = (xc - half, xc + half), (yc - half, yc + half)
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal", adjustable="box")
     # scale bar: a round number of n.mi. about a fifth of the width
     width = xlim[1] - xlim[0]
     nice = [1, 2, 5, 10, 20, 25, 50, 100]
