@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -18,6 +19,7 @@ TRUE = {"wn": 0.02 * DPH, "tn": -0.002 * DEG_RAD, "we": -0.03 * DPH, "te": 0.004
 ICD_AXIS_KEYS = {"drift_deg_per_hr", "tilt_deg", "drift_sigma_deg_per_hr", "tilt_sigma_deg"}
 ICD_KEYS = {"north", "east", "error_growth_knots", "error_growth_sigma_knots", "n_samples", "residual_rms_m"}
 LAT0, LON0 = 37.4158, -122.0547
+DATA = Path(__file__).parent / "data"
 
 
 def _write_flight(d, nav_s=5400.0, noise_m=60.0, seed=3, state=True, residuals=True, sigma=True):
@@ -228,39 +230,68 @@ def _static_lab_run(tmp_path, mode, gyro, bias_deg_per_hr, hours=2.0, align_s=30
     return MOFFETT_LAT_RAD, MOFFETT_LON_RAD
 
 
-@pytest.mark.parametrize("mode,north_share", [("triad", 1.0), ("tetrad", 5.0 / 6.0)])
-def test_static_lab_run_gyro_bias(tmp_path, capsys, mode, north_share):
-    """2 hours at rest after a 5-min gyrocompass alignment, 0.01 deg/hr bias on gyro 1 (x, north).
+def _predicted_classical(lat_rad, drift_n_deg_per_hr, kind):
+    """The classical fit to the error-state model's response to a north drift (no noise)."""
+    x0 = np.zeros(td.N_STATES)
+    x0[td.STATE_NAMES.index("drift_n_rad_s")] = drift_n_deg_per_hr * DPH
+    ts = np.arange(60.0, 7201.0, 60.0)
+    xs = td.transition_matrices(td.error_state_matrix(lat_rad), ts) @ x0
+    rows = (0, 1) if kind == "position" else (2, 3)
+    return td.fit_tilt_drift(ts, xs[:, rows[0]], xs[:, rows[1]], kind)
 
-    Triad: the north drift is the bias.  Tetrad: the least-squares solution of the four
-    gyros puts (H^T H)^-1 h_1 = (5/6, -1/6, -1/6) of it on x, y, z; the east part is
-    absorbed by gyrocompassing (an azimuth error), the north part remains.
-    Classical model: the north drift within 5 % in position and velocity mode.  The east
-    axis is not zero for the classical model: the Earth-rate coupling it ignores shows as
-    an apparent east drift of about 12 % of the north drift (triad: equal within 10 % to
-    what the error-state model predicts for this run); the extended model (Earth-rate
-    coupling) puts the east drift at zero within its sigma and the north drift within 2 %.
+
+def test_static_lab_run_tetrad_cpu1(tmp_path, capsys):
+    """CPU1 in tetrad mode, 0.01 deg/hr on gyro 1, exact unquantised inputs.
+
+    The least-squares solution of the four gyros puts (H^T H)^-1 h_1 = (5/6, -1/6, -1/6)
+    of the bias on x, y, z; the east part is absorbed by gyrocompassing (an azimuth
+    error), the north part, 5/6 of the bias, remains: classical fit within 5 % in both
+    modes, extended within 2 % with the east drift consistent with zero.
     """
     bias = 0.01
-    lat, _ = _static_lab_run(tmp_path, mode, 1, bias)
+    _static_lab_run(tmp_path, "tetrad", 1, bias)
     rc, _, err = _run([tmp_path, "--mode", "both", "--reference", "static", "--model", "extended"], capsys)
     assert rc == 0, err
     doc = json.loads((tmp_path / "tiltdrift.json").read_text())
-    expect = north_share * bias
-    x0 = np.zeros(td.N_STATES)
-    x0[td.STATE_NAMES.index("drift_n_rad_s")] = bias * DPH
-    ts = np.arange(60.0, 7201.0, 60.0)
-    xs = td.transition_matrices(td.error_state_matrix(lat), ts) @ x0
-    for kind, fit, ext, rows in (("position", doc["classical"], doc["extended"], (0, 1)),
-                                 ("velocity", doc["velocity"], doc["velocity"]["extended"], (2, 3))):
+    for kind, fit, ext in (("position", doc["classical"], doc["extended"]),
+                           ("velocity", doc["velocity"], doc["velocity"]["extended"])):
         assert fit["n_samples"] == 120
-        assert fit["north"]["drift_deg_per_hr"] == pytest.approx(expect, rel=0.05), kind
-        assert ext["north"]["drift_deg_per_hr"] == pytest.approx(expect, rel=0.02), kind
+        assert fit["north"]["drift_deg_per_hr"] == pytest.approx(bias * 5 / 6, rel=0.05), kind
+        assert ext["north"]["drift_deg_per_hr"] == pytest.approx(bias * 5 / 6, rel=0.02), kind
         assert abs(ext["east"]["drift_deg_per_hr"]) < 3 * ext["east"]["drift_sigma_deg_per_hr"], kind
-        if mode == "triad":
-            pred = td.fit_tilt_drift(ts, xs[:, rows[0]], xs[:, rows[1]], kind)
-            assert fit["north"]["drift_deg_per_hr"] == pytest.approx(pred.north.drift_deg_per_hr, rel=0.01), kind
-            assert fit["east"]["drift_deg_per_hr"] == pytest.approx(pred.east.drift_deg_per_hr, rel=0.1), kind
+
+
+def test_static_lab_run_through_the_tape(tmp_path, capsys):
+    """tetrad simulate (sensor model, CPU1, recorder) -> fltst -> gtonyk on a 2-hour static
+    laboratory run, triad, a single 0.05 deg/hr bias on gyro 1 (x, north), heading north.
+
+    The north drift within 5 % in position and velocity mode.  The east axis is not zero
+    for the classical model: the Earth-rate coupling it ignores shows as an apparent east
+    drift of about 12 % of the north drift, equal within 10 % to what the error-state
+    model predicts; the extended model puts the east drift at zero within its sigma and
+    the north drift within 1 %.
+    """
+    from navsim import simulate
+    from pipeline import fltst
+
+    bias = 0.05
+    d = tmp_path / "lab"
+    assert simulate.main([str(DATA / "lab-gyro1-bias.toml"), "-o", str(d)]) == 0
+    assert fltst.main([str(d / "tape.tap"), "-o", str(d)]) == 0
+    capsys.readouterr()
+    rc, _, err = _run([d, "--mode", "both", "--reference", "static", "--model", "extended"], capsys)
+    assert rc == 0, err
+    doc = json.loads((d / "tiltdrift.json").read_text())
+    lat = np.deg2rad(doc["extended"]["latitude_deg"])
+    for kind, fit, ext in (("position", doc["classical"], doc["extended"]),
+                           ("velocity", doc["velocity"], doc["velocity"]["extended"])):
+        assert fit["n_samples"] >= 120
+        assert fit["north"]["drift_deg_per_hr"] == pytest.approx(bias, rel=0.05), kind
+        pred = _predicted_classical(lat, bias, kind)
+        assert fit["east"]["drift_deg_per_hr"] == pytest.approx(pred.east.drift_deg_per_hr, rel=0.1), kind
+        assert ext["north"]["drift_deg_per_hr"] == pytest.approx(bias, rel=0.01), kind
+        assert abs(ext["east"]["drift_deg_per_hr"]) < 3 * ext["east"]["drift_sigma_deg_per_hr"], kind
+    assert doc["parity_counts"]["gpmax_counts"] is not None
 
 
 # ------------------------------------------------------------------------------------------
