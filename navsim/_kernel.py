@@ -35,7 +35,7 @@ def _poly(c, x):
     return v, d1, d2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
                ch, w_b, f_b, mat_nb, pos, v_n):
     """Evaluate the trajectory at one time.
@@ -233,7 +233,7 @@ def sample_kernel(t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
                    ch, w_b[i], f_b[i], mat_nb[i], pos[i], v_n[i])
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract", "nsz", "arcp", "reassoc", "nnan", "ninf"})
 def increments_kernel(edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
                       dth, dv, dww, w_edge):
     """Lobatto quadrature of ω_ib_b, f_b and ω ωᵀ over each interval of ``edges``.

@@ -354,23 +354,46 @@ def _overlap(t0, t1, a, b):
     return np.clip(np.minimum(t1, b) - np.maximum(t0, a), 0.0, None)
 
 
-def _gauss_markov(rng, sigma, tau, t_edges, n_sensors):
-    """GM drift on a 1-s grid, linearly interpolated, trapezoid over each interval
-    (exact for the piecewise-linear process).  Returns (n, n_sensors) integrals."""
-    n = t_edges.size - 1
-    out = np.zeros((n, n_sensors))
-    span = t_edges[-1] - t_edges[0]
-    nj = int(np.ceil(span)) + 2
-    tj = t_edges[0] + np.arange(nj)
-    for s in range(n_sensors):
-        if sigma[s] <= 0:
-            continue
-        phi = math.exp(-1.0 / tau[s])
-        q = sigma[s] * math.sqrt(1.0 - phi * phi)
-        b = _gm_recursion(rng.standard_normal(nj), phi, q, sigma[s])   # stationary start
-        be = np.interp(t_edges, tj, b)
-        out[:, s] = 0.5 * (be[:-1] + be[1:]) * np.diff(t_edges)
+def _gauss_markov_grid(rng, sigma, tau, span_s):
+    """Stationary first-order Gauss-Markov drifts sampled every second, (nj, n_sensors);
+    the drift between samples is the linear interpolation (the process is defined so)."""
+    nj = int(np.ceil(span_s)) + 2
+    out = np.zeros((nj, sigma.size))
+    for s in range(sigma.size):
+        if sigma[s] > 0:
+            phi = math.exp(-1.0 / tau[s])
+            out[:, s] = _gm_recursion(rng.standard_normal(nj), phi, sigma[s] * math.sqrt(1.0 - phi * phi), sigma[s])
     return out
+
+
+@njit(cache=True)
+def _apply_errors(m, t, bias, th_amp, th_tau, t_on, gm, noise, normals, sf):
+    """Add biases, drift (trapezoid of the 1-s linear interpolation), the exact
+    integral of the thermal transient and white noise; divide by 1 + sf."""
+    n, ns = m.shape
+    t0 = t[0]
+    have_noise = normals.shape[0] == n
+    for k in range(n):
+        ta = t[k]
+        tb = t[k + 1]
+        dt = tb - ta
+        ua = ta - t0
+        ja = int(ua)
+        fa = ua - ja
+        ub = tb - t0
+        jb = int(ub)
+        fb = ub - jb
+        sq = np.sqrt(dt)
+        for s in range(ns):
+            v = m[k, s] + bias[s] * dt
+            if th_amp[s] != 0.0:
+                v += th_amp[s] * th_tau[s] * (np.exp(-(ta - t_on) / th_tau[s]) - np.exp(-(tb - t_on) / th_tau[s]))
+            ga = gm[ja, s] + fa * (gm[ja + 1, s] - gm[ja, s])
+            gb = gm[jb, s] + fb * (gm[jb + 1, s] - gm[jb, s])
+            v += 0.5 * (ga + gb) * dt
+            if have_noise:
+                v += normals[k, s] * noise[s] * sq
+            m[k, s] = v / (1.0 + sf[s])
 
 
 def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator,
@@ -410,30 +433,21 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
     m = np.empty((n, 8))
     _project(dth, dv, dww, w_edge, truth.gyro_axes, truth.accel_axes, L, m)
 
-    # biases: turn-on + drift + thermal transient
+    # biases (turn-on + Gauss-Markov drift + thermal transient) and white noise
     g_th = _v4(errors.gyro_thermal_deg_per_hr) * DEG_PER_HR_RAD_PER_S
-    g_tt = np.maximum(_v4(errors.gyro_thermal_tau_s), 1e-9)
     a_th = _v4(errors.accel_thermal_ug) * UG_MPS2
-    a_tt = np.maximum(_v4(errors.accel_thermal_tau_s), 1e-9)
+    th_amp = np.concatenate([g_th, a_th])
+    th_tau = np.maximum(np.concatenate([_v4(errors.gyro_thermal_tau_s), _v4(errors.accel_thermal_tau_s)]), 1e-9)
     t_on = traj.t_start_s - float(errors.warmup_s)
     bias = np.concatenate([truth.gyro_bias_rad_s, truth.accel_bias_mps2])
-    m += np.outer(dt, bias)
-    th_amp = np.concatenate([g_th, a_th])
-    th_tau = np.concatenate([g_tt, a_tt])
-    for s in range(8):
-        if th_amp[s]:
-            e = np.exp(-(t - t_on) / th_tau[s])
-            m[:, s] += th_amp[s] * th_tau[s] * (e[:-1] - e[1:])
     drift_sig = np.concatenate([_v4(errors.gyro_drift_deg_per_hr) * DEG_PER_HR_RAD_PER_S,
                                 _v4(errors.accel_drift_ug) * UG_MPS2])
-    drift_tau = np.concatenate([_v4(errors.gyro_drift_tau_s), _v4(errors.accel_drift_tau_s)])
-    if np.any(drift_sig > 0):
-        m += _gauss_markov(rng, drift_sig, np.maximum(drift_tau, 1.0), t, 8)
-    # white noise: angle random walk, velocity random walk
+    drift_tau = np.maximum(np.concatenate([_v4(errors.gyro_drift_tau_s), _v4(errors.accel_drift_tau_s)]), 1.0)
+    gm = _gauss_markov_grid(rng, drift_sig, drift_tau, t[-1] - t[0])
     noise = np.concatenate([_v4(errors.gyro_arw_deg_per_rthr) * DEG_PER_RTHR_RAD_PER_RTS,
                             _v4(errors.accel_noise_ug_per_rthz) * UG_PER_RTHZ])
-    if np.any(noise > 0):
-        m += rng.standard_normal((n, 8)) * (noise[None, :] * np.sqrt(dt)[:, None])
+    normals = rng.standard_normal((n, 8)) if np.any(noise > 0) else np.zeros((0, 8))
+    sf = np.concatenate([truth.gyro_sf, truth.accel_sf])
 
     # hardware faults (additive ones before the scale factor)
     w_si = np.concatenate([np.full(4, errors.gyro_count_arcsec * ARCSEC_RAD),
@@ -461,8 +475,7 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
         else:
             post.append((s, f, ov))
         fault_log.append(entry)
-    sf = np.concatenate([truth.gyro_sf, truth.accel_sf])
-    m /= (1.0 + sf)[None, :]
+    _apply_errors(m, t, bias, th_amp, th_tau, t_on, gm, noise, normals, sf)
     for s, f, ov in post:
         frac = ov / dt
         if f.kind == "scale":
