@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from scipy.ndimage import maximum_filter1d
 
 WRAP = 1 << 16                     #: modulus of a recorded 16-bit sum
 HALF_WRAP = 1 << 15
@@ -51,6 +52,7 @@ MIN_WINDOW_FRAMES = 6              #: ... but at least this many frames when ava
 #: explain the residual better by this many units of (residual/sigma)^2 / 2.
 FLIP_THRESHOLD = 10.0
 SIGMA_FLOOR_COUNTS = 1.0           #: smallest residual scale (count quantisation)
+GAIN_SAMPLES = 2000                #: interior frames sampled for the edge-predictor gains
 SIGMA_CHUNK_FRAMES = 50            #: frames per chunk of the local residual scale
 SIGMA_CHUNKS = 5                   #: chunks in the rolling median of the scale
 EXPLAIN_SIGMAS = 4.5               #: after a repair no residual nearby may exceed this many sigmas
@@ -223,7 +225,8 @@ def _class_gains(x, table, left, right, usable, stride: int = 5) -> np.ndarray:
     n = x.size
     gain = np.ones(n)
     m = HALF_TAPS
-    inner = np.flatnonzero(usable & (left == m) & (right == m))[::stride]
+    inner = np.flatnonzero(usable & (left == m) & (right == m))
+    inner = inner[:: max(stride, inner.size // GAIN_SAMPLES)]
     if inner.size < 8:
         return gain * 4.0
     off = _offsets()
@@ -328,8 +331,6 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     -------
     mask : (n,) int64 XOR mask per frame (0, 32, 4096 or 4128).
     """
-    from scipy.ndimage import maximum_filter1d
-
     n = counts.size
     mask = np.zeros(n, dtype=np.int64)
     if n < 3:

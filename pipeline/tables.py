@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from navsim.earth import meridian_radius_m, transverse_radius_m
+from navsim.earth import radii_m as _radii_m
+
 from reference.catalog import landmark, station_by_code
 from tapeformat.units import DEG_RAD, FT_M, FTPS_MPS, KNOT_MPS, NMI_M, SLOW_BLOCK_ALIGN_S
 
@@ -31,6 +32,11 @@ from tapeformat.units import DEG_RAD, FT_M, FTPS_MPS, KNOT_MPS, NMI_M, SLOW_BLOC
 AIRBORNE_ALT_M = 25.0 * FT_M
 #: ... or the horizontal speed exceeds this, m/s.
 AIRBORNE_SPEED_MPS = 30.0 * FTPS_MPS
+
+
+#: navsim.earth's WGS-84 radii; called through the plain-Python function of the numba
+#: dispatcher: one call per mark is not worth loading the JIT (about 100 MB resident)
+_radii = getattr(_radii_m, "py_func", _radii_m)
 
 
 @dataclass
@@ -87,8 +93,9 @@ def mark_errors(state: pd.DataFrame, row: int) -> dict:
     lat, lon = float(state["lat_deg"].iloc[row]), float(state["lon_deg"].iloc[row])
     lat0 = lm.lat_deg * DEG_RAD
     dlon = (lon - lm.lon_deg + 180.0) % 360.0 - 180.0
-    d = (float((lat - lm.lat_deg) * DEG_RAD * (meridian_radius_m(lat0) + lm.alt_m)),
-         float(dlon * DEG_RAD * (transverse_radius_m(lat0) + lm.alt_m) * np.cos(lat0)))
+    rm, rn = _radii(lat0)
+    d = (float((lat - lm.lat_deg) * DEG_RAD * (rm + lm.alt_m)),
+         float(dlon * DEG_RAD * (rn + lm.alt_m) * np.cos(lat0)))
     vn, ve = float(state["vn_mps"].iloc[row]), float(state["ve_mps"].iloc[row])
     return {
         "landmark": lm.number, "short": lm.short, "t_s": float(state["t_s"].iloc[row]),
@@ -219,23 +226,29 @@ def history_table(state: pd.DataFrame, every_s: float) -> str:
              f"  {'t, s':>8} {'UTC':>11} {'lat, deg':>10} {'lon, deg':>11} {'alt, ft':>7} {'baro, ft':>8} "
              f"{'VN, ft/s':>8} {'VE, ft/s':>8} {'hdg, deg':>8} {'pitch':>6} {'roll':>6}  DME ranges (ch: n.mi. station)"]
 
-    def col(name, i, scale=1.0):
-        return float(state[name].iloc[i]) * scale if name in state.columns else np.nan
+    cols = {c: state[c].to_numpy() for c in state.columns}
+    nan = np.full(t.size, np.nan)
 
+    def col(name, scale=1.0):
+        return cols[name].astype(float) * scale if name in cols else nan
+
+    lat, lon = col("lat_deg"), col("lon_deg")
+    alt, baro = col("alt_m", 1 / FT_M), col("baro_alt_m", 1 / FT_M)
+    vn, ve = col("vn_mps", 1 / FTPS_MPS), col("ve_mps", 1 / FTPS_MPS)
+    hdg, pitch, roll = col("heading_deg"), col("pitch_deg"), col("roll_deg")
+    utc_col = state["utc"] if "utc" in state.columns else None
     for i in idx:
-        utc = state["utc"].iloc[i] if "utc" in state.columns else None
+        utc = utc_col.iloc[i] if utc_col is not None else None
         utc_s = utc.strftime("%H:%M:%S.%f")[:11] if utc is not None and not pd.isna(utc) else "—"
         dme = []
         for k in range(3):
-            if f"dme{k}_valid" in state.columns and bool(state[f"dme{k}_valid"].iloc[i]):
-                st = station_by_code(int(state[f"dme{k}_freq_code"].iloc[i]))
-                name = st.name if st else f"{state[f'dme{k}_freq_mhz'].iloc[i]:.2f} MHz"
-                dme.append(f"{int(state[f'dme{k}_channel'].iloc[i])}: {state[f'dme{k}_range_m'].iloc[i] / NMI_M:.2f} {name}")
+            if f"dme{k}_valid" in cols and bool(cols[f"dme{k}_valid"][i]):
+                st = station_by_code(int(cols[f"dme{k}_freq_code"][i]))
+                name = st.name if st else f"{cols[f'dme{k}_freq_mhz'][i]:.2f} MHz"
+                dme.append(f"{int(cols[f'dme{k}_channel'][i])}: {cols[f'dme{k}_range_m'][i] / NMI_M:.2f} {name}")
         lines.append(
-            f"  {t[i]:8.0f} {utc_s:>11} {col('lat_deg', i):10.5f} {col('lon_deg', i):11.5f} "
-            f"{col('alt_m', i, 1 / FT_M):7.0f} {col('baro_alt_m', i, 1 / FT_M):8.0f} "
-            f"{col('vn_mps', i, 1 / FTPS_MPS):8.2f} {col('ve_mps', i, 1 / FTPS_MPS):8.2f} "
-            f"{col('heading_deg', i):8.2f} {col('pitch_deg', i):6.2f} {col('roll_deg', i):6.2f}  " + "; ".join(dme))
+            f"  {t[i]:8.0f} {utc_s:>11} {lat[i]:10.5f} {lon[i]:11.5f} {alt[i]:7.0f} {baro[i]:8.0f} "
+            f"{vn[i]:8.2f} {ve[i]:8.2f} {hdg[i]:8.2f} {pitch[i]:6.2f} {roll[i]:6.2f}  " + "; ".join(dme))
     return "\n".join(lines)
 
 
