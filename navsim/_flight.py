@@ -222,7 +222,7 @@ def _fly(legs, lat0, lon0, h0, chi0, t0, dt, nmax, out, leg_t):
     return k
 
 
-def _legs_array(plan, ctx_err):
+def _legs_array(plan):
     rows = []
     for leg in plan.legs:
         P = leg.params
@@ -271,13 +271,13 @@ def build_flight_trajectory(plan, rng: np.random.Generator):
     from navsim.plans import PlanError
 
     _check_sequence(plan)
-    legs = _legs_array(plan, None)
+    legs = _legs_array(plan)
     al = plan.alignment
     h0 = plan.start_alt_m + SENSOR_HEIGHT_M
     # ground wait for the alignment, then the legs
     legs = np.vstack([[GROUND, al.duration_s] + [np.nan] * 10, legs])
     t0 = -al.duration_s
-    est = al.duration_s + 3 * 3600 * 2
+    est = al.duration_s + 4 * 3600.0
     nmax = int(est / FINE_DT_S)
     out = np.empty((nmax, 12))
     leg_t = np.zeros((legs.shape[0], 2))
@@ -328,8 +328,8 @@ def _assemble(plan, rng, fine, leg_t):
     step = int(round(KNOT_DT_S / FINE_DT_S))
     # fine samples at the knots (the fine grid starts on the first knot)
     idx = np.arange(0, t.size, step)
-    t_end = plan_t_end = t[idx[-1]]
     nk = idx.size
+    t_end = t0 + (nk - 1) * KNOT_DT_S
     vals = np.empty((len(chans), nk))
     d1 = np.empty_like(vals)
     d2 = np.empty_like(vals)
@@ -348,7 +348,7 @@ def _assemble(plan, rng, fine, leg_t):
         segments.append({"leg": leg.index, "type": leg.type, "t_start_s": float(leg_t[i, 0]),
                          "t_end_s": float(leg_t[i, 1])})
     marks = _marks(plan, fine, leg_t)
-    traj = from_knots(t0, float(plan_t_end), t0, KNOT_DT_S, vals, d1, d2, terms=terms,
+    traj = from_knots(t0, float(t_end), t0, KNOT_DT_S, vals, d1, d2, terms=terms,
                       marks=marks, segments=segments, plan=plan,
                       info={"kind": "flight", "envelopes": ["rotor", "air", "ground"]})
     return traj

@@ -30,6 +30,7 @@ from pipeline.errors import UserError
 from reference import catalog
 from tapeformat.units import DEG_RAD, FT_M, KNOT_MPS
 
+DEFAULT_PLAN = "triangle"        #: the default flight
 BUILTIN = ("triangle", "enroute-crows", "moffett-local",
            "lab-static", "lab-sine-0.1hz", "lab-sine-2hz", "lab-sweep")
 AIRCRAFT = ("UH-1H", "UH-1B", "LAB")

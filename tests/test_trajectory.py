@@ -66,14 +66,11 @@ def test_acceleration_continuous_across_knots(triangle):
     assert np.max(np.abs(a.omega_ib_b_rad_s - b.omega_ib_b_rad_s)) < 1e-6
 
 
-def test_coordinated_turn_and_flight_envelope(tmp_path):
-    text = load_plan("triangle").raw
-    # a calm copy: no vibration or turbulence, so the turn itself is visible
-    import tomllib  # noqa: F401
-
+def test_coordinated_turn_and_flight_envelope():
     from navsim.plans import parse_plan
 
-    doc = dict(text)
+    # a calm copy of the triangle: no vibration or turbulence, so the turn itself is visible
+    doc = dict(load_plan("triangle").raw)
     doc["vibration"] = {"angular_deg_s": 0.0, "linear_g": 0.0}
     doc["turbulence"] = {"attitude_deg": 0.0, "linear_mps2": 0.0}
     doc["alignment"] = dict(doc["alignment"], gust_deg=0.0, gust_mps2=0.0)
