@@ -17,6 +17,7 @@ options and the file contents.
 from __future__ import annotations
 
 import logging
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,7 @@ import numpy as np
 from navsim.earth import ned_displacement_m
 from pipeline import tiltdrift as td
 from pipeline.args import StageParser
-from pipeline.errors import UserError
+from pipeline.errors import EXIT_DEGRADED, UserError
 from pipeline.io import atomic_write_json, atomic_write_text, provenance, read_parquet, savefig_atomic
 from tapeformat.units import DEG_RAD, KNOT_MPS, NMI_M
 
@@ -34,6 +35,8 @@ STAGE = "gtonyk"
 RESIDUAL_COLUMNS = ("t_s", "dn_m", "de_m")
 SIGMA_COLUMNS = ("sigma_n_m", "sigma_e_m")
 PARITY_COLUMNS = ("gpmax_counts", "gpmin_counts", "apmax_counts", "apmin_counts")
+#: Above this recorded speed a "static" run is not static (velocity mode warns, exit 1).
+MAX_STATIC_SPEED_MPS = 15.0
 
 
 def build_parser() -> StageParser:
@@ -318,7 +321,7 @@ def run(args, argv) -> dict:
         lat_rad = float(np.deg2rad(np.nanmean(nav["lat_deg"].to_numpy(float) if len(nav) else state["lat_deg"].to_numpy(float))))
 
     kinds = ("position", "velocity") if args.mode == "both" else (args.mode,)
-    inputs, panels, results = {}, [], {}
+    inputs, panels, results, warnings = {}, [], {}, []
     pos_obs = None
     for kind in kinds:
         if kind == "position":
@@ -327,6 +330,11 @@ def run(args, argv) -> dict:
         else:
             t, n, e, path = _velocity_data(dirp, state)
             sn = se = None
+            speed = float(np.nanmax(np.hypot(n, e))) if n.size else 0.0
+            if speed > MAX_STATIC_SPEED_MPS:
+                warnings.append(f"{path}: the recorded speed reaches {speed / KNOT_MPS:.0f} knots; velocity "
+                                "mode assumes the true velocity is zero (a static laboratory run), so this "
+                                "velocity fit is not an error model")
             if pos_obs is None:
                 try:
                     tp, pn, pe, _, _, _ = _position_data(dirp, args, state)
@@ -359,6 +367,7 @@ def run(args, argv) -> dict:
     doc["radius_m"] = cl.radius_m
     doc["gravity_mps2"] = cl.gravity_mps2
     doc["tilt_note"] = td.TILT_NOTE
+    doc["warnings"] = warnings
     if ex is not None:
         doc["classical"] = cl.icd_dict()
         doc["extended"] = ex.summary()
@@ -381,7 +390,7 @@ def run(args, argv) -> dict:
         rows.append((label, c.icd_dict()))
         if x is not None:
             rows.append((f"{kind[:3]} extended", _extended_icd(x)))
-    notes = [td.TILT_NOTE + ".",
+    notes = [f"WARNING: {w}." for w in warnings] + [td.TILT_NOTE + ".",
              "drift rates are the steady level gyro drifts the model needs; initial velocity errors "
              "and vertical drift are neglected, as in the report.",
              f"samples every {args.every:g} s; covariance sigma^2 (X^T W X)^-1 with sigma^2 from the "
@@ -410,7 +419,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(argv or [])
     args = build_parser().parse_args(argv)
     doc = run(args, argv)
+    for w in doc["warnings"]:
+        print(f"tetrad {STAGE}: warning: {w}", file=sys.stderr)
     print(f"{Path(args.dir).name}: error growth {doc['error_growth_knots']:.2f} ± "
           f"{doc['error_growth_sigma_knots']:.2f} kn, north drift {doc['north']['drift_deg_per_hr']:+.4f} "
           f"deg/hr, east drift {doc['east']['drift_deg_per_hr']:+.4f} deg/hr ({doc['mode']}, {doc['model']})")
-    return 0
+    return EXIT_DEGRADED if doc["warnings"] else 0

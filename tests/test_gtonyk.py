@@ -318,3 +318,17 @@ def test_default_flight_dme_reference_good_enough(tmp_path, capsys):
         assert doc["n_samples"] >= 60
     assert growth["dme"] == pytest.approx(growth["truth"], rel=0.10), growth
     assert growth["truth"] > 0.3            # a flight with a visible error growth
+
+
+def test_velocity_mode_on_a_moving_run_warns_exit_1(tmp_path, capsys):
+    _write_flight(tmp_path)
+    st = pd.read_parquet(tmp_path / "state.parquet")
+    st["ve_mps"] = st["ve_mps"] + 40.0            # a flight: the recorded velocity is not the error
+    write_parquet(tmp_path / "state.parquet", {c: st[c].to_numpy() for c in st.columns},
+                  {c: "1" for c in st.columns}, provenance("test", []))
+    rc, out, err = _run([tmp_path, "--mode", "velocity"], capsys)
+    assert rc == 1
+    assert err.count("\n") == 1 and "warning" in err and "recorded speed reaches" in err
+    doc = json.loads((tmp_path / "tiltdrift.json").read_text())
+    assert len(doc["warnings"]) == 1
+    assert "WARNING" in (tmp_path / "gtonyk.txt").read_text()
