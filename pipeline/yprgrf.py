@@ -38,7 +38,7 @@ PANELS: tuple[tuple[str, str, str, float, bool], ...] = (
     ("north velocity, ft/s", "vn_mps", "vn_mps", 1.0 / FTPS_MPS, False),
     ("east velocity, ft/s", "ve_mps", "ve_mps", 1.0 / FTPS_MPS, False),
     ("altitude, ft", "alt_m", "alt_m", 1.0 / FT_M, False),
-    ("yaw (true heading), deg", "heading_deg", "heading_deg", 1.0, True),
+    ("yaw (true heading), deg", "heading_deg", "heading_deg", 1.0, True),   # shown 0-360
     ("pitch, deg", "pitch_deg", "pitch_deg", 1.0, False),
     ("roll, deg", "roll_deg", "roll_deg", 1.0, False),
 )
@@ -75,6 +75,22 @@ def _break_gaps(t: np.ndarray, y: np.ndarray, max_dt_s: float) -> tuple[np.ndarr
     if gap.size == 0:
         return t, y
     return np.insert(t.astype(float), gap, np.nan), np.insert(y.astype(float), gap, np.nan)
+
+
+def _smooth_truth(t: np.ndarray, y: np.ndarray, wraps: bool, window_s: float = 1.0):
+    """Truth averaged over ``window_s`` and decimated to that interval (rotor vibration
+    at 40 Hz would otherwise hide the navigator's 1-Hz values)."""
+    if t.size < 3:
+        return t, y
+    dt = float(np.median(np.diff(t)))
+    k = max(1, int(round(window_s / dt)))
+    if k == 1:
+        return t, y
+    yy = np.unwrap(np.radians(y)) if wraps else y
+    ys = pd.Series(yy).rolling(k, center=True, min_periods=1).mean().to_numpy()[::k]
+    if wraps:
+        ys = np.mod(np.degrees(ys), 360.0)
+    return t[::k], ys
 
 
 def _landmark_short(number: int) -> str:
@@ -133,16 +149,17 @@ def plot_yprgrf(
                     va="center", transform=ax.transAxes, fontsize=8, color="tab:red")
             continue
         y = state[col].to_numpy(dtype=float) * scale
+        if wraps:
+            y = np.mod(y, 360.0)
         tt, yy = _break_gaps(t, y, 2.5 * max(dt_nominal, 1.0))
         if wraps:
             tt, yy = _break_wraps(tt, yy)
-        ax.plot(tt, yy, color="tab:blue", lw=0.9, label="navigator")
+        ax.plot(tt, yy, color="tab:blue", lw=0.9, label="navigator", zorder=3)
         if truth is not None and tcol in truth.columns:
-            tv = truth["t_s"].to_numpy(dtype=float)
-            yt = truth[tcol].to_numpy(dtype=float) * scale
+            tv, yt = _smooth_truth(truth["t_s"].to_numpy(dtype=float), truth[tcol].to_numpy(dtype=float) * scale, wraps)
             if wraps:
                 tv, yt = _break_wraps(tv, yt)
-            ax.plot(tv, yt, color="k", lw=0.6, ls=":", label="truth")
+            ax.plot(tv, yt, color="k", lw=0.7, ls="--", label="truth (1-s mean)", zorder=4)
     top = axes[0]
     if marks:
         for tm, n in marks:

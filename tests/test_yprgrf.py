@@ -65,12 +65,12 @@ def test_six_panels_labels_units_and_data_ranges():
         "yaw (true heading), deg", "pitch, deg", "roll, deg"]
     assert axes[-1].get_xlabel() == "navigation time, s"
     expect = {0: cols["vn_mps"] / 0.3048, 1: cols["ve_mps"] / 0.3048, 2: cols["alt_m"] / FT_M,
-              3: cols["heading_deg"], 4: cols["pitch_deg"], 5: cols["roll_deg"]}
+              3: np.mod(cols["heading_deg"], 360.0), 4: cols["pitch_deg"], 5: cols["roll_deg"]}
     for i, ax in enumerate(axes):
         y = _lines(ax)["navigator"].get_ydata()
         assert np.nanmin(y) == pytest.approx(expect[i].min()) and np.nanmax(y) == pytest.approx(expect[i].max())
     assert np.nanmax(_lines(axes[0])["navigator"].get_ydata()) == pytest.approx(30.0 / 0.3048, rel=1e-3)
-    # the heading wraps through +-180 deg: broken with NaN, no vertical segment
+    # the heading (shown 0-360 deg) wraps through north: broken with NaN, no vertical segment
     yh = _lines(axes[3])["navigator"].get_ydata()
     assert np.isnan(yh).any()
     finite = np.isfinite(yh[:-1]) & np.isfinite(yh[1:])
@@ -96,10 +96,12 @@ def test_main_writes_png_with_truth_and_window(tmp_path):
     truth = pd.read_parquet(tmp_path / "truth.parquet")
     fig = yprgrf.plot_yprgrf(state, truth)
     lines = _lines(fig.axes[0])
-    assert set(lines) == {"navigator", "truth"}
+    assert set(lines) == {"navigator", "truth (1-s mean)"}
     x = lines["navigator"].get_xdata()
     assert np.nanmin(x) == 50.0 and np.nanmax(x) == 500.0
-    assert np.nanmax(lines["truth"].get_ydata()) == pytest.approx((30.0 + 0.3) / 0.3048, rel=1e-4)
+    yt = lines["truth (1-s mean)"].get_ydata()
+    assert np.nanmax(yt) == pytest.approx((30.0 + 0.3) / 0.3048, rel=1e-4)
+    assert len(yt) == pytest.approx(600, abs=2)                            # 40-Hz truth shown at 1 Hz
 
 
 def test_missing_column_costs_its_panel_only(tmp_path):
