@@ -238,3 +238,29 @@ def test_parse_fault_rejects(bad):
 
     with pytest.raises(ValueError):
         parse_fault(bad)
+
+
+def test_bias_and_thermal_transient_integrals():
+    """Turn-on bias plus the start-up transient A·exp(−(t − t_on)/τ), integrated
+    exactly; scale factor divides the sensed sum."""
+    errs = SensorErrors.perfect()
+    errs.gyro_bias_cal_deg_per_hr = 2.0
+    errs.gyro_thermal_deg_per_hr, errs.gyro_thermal_tau_s = 5.0, 40.0
+    errs.accel_thermal_ug, errs.accel_thermal_tau_s = 500.0, 25.0
+    errs.gyro_sf_cal_ppm = 1000.0
+    errs.warmup_s = 10.0
+    traj = stationary_trajectory(LAT, LON, ALT, 60.0)
+    rec = simulate_sensors(traj, errs, np.random.default_rng(0), 5.0, 35.0, keep_sensed=True)
+    dth, dv = exact_increments(traj, rec.t_s)
+    cal = rec.calibration
+    t_on = traj.t_start_s - 10.0
+    T0, T1 = rec.t_s[0] - t_on, rec.t_s[-1] - t_on
+    g_th = 5.0 * DEG_PER_HR_RAD_PER_S * 40.0 * (np.exp(-T0 / 40.0) - np.exp(-T1 / 40.0))
+    a_th = 500e-6 * 9.80665 * 25.0 * (np.exp(-T0 / 25.0) - np.exp(-T1 / 25.0))
+    span = rec.t_s[-1] - rec.t_s[0]
+    g_sum = rec.sensed[:, :4].sum(0) * (1 + cal.gsf)
+    want_g = (dth @ cal.gaxes.T).sum(0) + 2.0 * DEG_PER_HR_RAD_PER_S * span + g_th
+    assert np.allclose(g_sum, want_g, rtol=0, atol=1e-13)
+    a_sum = rec.sensed[:, 4:].sum(0) * (1 + cal.asf)
+    want_a = (dv @ cal.aaxes.T).sum(0) + a_th
+    assert np.allclose(a_sum, want_a, rtol=0, atol=1e-10)
