@@ -402,7 +402,7 @@ def run(args, argv) -> dict:
     for kind in kinds:
         c = results[kind][0]
         unit = "m" if kind == "position" else "m/s"
-        rho = max(c.east.lag1_autocorr, c.north.lag1_autocorr)
+        rho = float(np.nanmax([c.east.lag1_autocorr, c.north.lag1_autocorr, -1.0]))
         notes.append(f"{kind}: {c.n_samples} samples, residual RMS {c.residual_rms:.3g} {unit}, "
                      f"lag-1 residual autocorrelation {c.east.lag1_autocorr:.2f} (north error), "
                      f"{c.north.lag1_autocorr:.2f} (east error).")
