@@ -50,7 +50,16 @@ def main() -> int:
         print(f"epoch fixes: {n} epochs ({int(fx.ok.sum())} fixed, {len(rd)} readings) in {best * 1e3:.1f} ms "
               f"= {rate:,.0f} fixes/s (target >= 20,000: {'ok' if rate >= 20000 else 'MISSED'})")
         print(f"dmetoo one-hour flight (smoothed reference, dme/residuals parquet, text, plot): {stage:.2f} s "
-              f"(target < 2 s: {'ok' if stage < 2.0 else 'MISSED'}), exit {code}")
+              f"in-process (target < 2 s: {'ok' if stage < 2.0 else 'MISSED'}), exit {code}")
+        import subprocess
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "pipeline.cli", "dmetoo", tmp], check=False, capture_output=True)
+        cold = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import pipeline.dmetoo, matplotlib.pyplot"], check=False)
+        imports = time.perf_counter() - t0
+        print(f"  as a fresh process: {cold:.2f} s, of which interpreter + imports (numpy, pandas, pyarrow, scipy, "
+              f"numba, matplotlib) {imports:.2f} s")
         return 0 if rate >= 20000 and stage < 2.0 else 1
 
 

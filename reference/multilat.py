@@ -156,16 +156,29 @@ class _Geometry:
         d = p[:, None, :] - self.st_ecef[None, :, :]
         r = np.sqrt(np.sum(d * d, axis=-1))
         los = d / r[..., None]
-        h = np.einsum("nmk,nck->nmc", los, self.basis)
+        h = np.stack([np.sum(los * self.basis[:, None, 0, :], axis=-1),
+                      np.sum(los * self.basis[:, None, 1, :], axis=-1)], axis=-1)
         return r, h, lat, lon
+
+
+def _normal(w, h, v=None):
+    """Weighted normal matrix sum_m w h h^T (n, 2, 2) and, with v, sum_m w h v (n, 2)."""
+    he, hn = h[..., 0], h[..., 1]
+    we, wn = w * he, w * hn
+    a = np.empty((w.shape[0], 2, 2))
+    a[:, 0, 0] = np.sum(we * he, axis=1)
+    a[:, 1, 1] = np.sum(wn * hn, axis=1)
+    a[:, 0, 1] = a[:, 1, 0] = np.sum(we * hn, axis=1)
+    if v is None:
+        return a
+    return a, np.stack([np.sum(we * v, axis=1), np.sum(wn * v, axis=1)], axis=-1)
 
 
 def _gauss_newton(geo, rng, w, baro, x, y, iterations):
     for _ in range(iterations):
         r, h, _, _ = geo.predict(x, y, baro)
         v = np.where(w > 0, rng - r, 0.0)
-        a = np.einsum("nm,nmi,nmj->nij", w, h, h)
-        b = np.einsum("nm,nmi,nm->ni", w, h, v)
+        a, b = _normal(w, h, v)
         dx, _ = _solve2(a + 1e-18 * np.eye(2), b)
         dx = np.where(np.isfinite(dx), dx, 0.0)
         x, y = x + dx[:, 0], y + dx[:, 1]
@@ -362,7 +375,7 @@ def _solve_epochs(nav, readings, t_e, cfg, exclude):
     # (three ranges from nearly collinear stations have two consistent solutions: the
     # Gauss-Newton is restarted from the previous fix of four or more ranges when there is one)
     cnt = (w > 0).sum(axis=1)
-    a_mat = np.einsum("nm,nmi,nmj->nij", w, h, h)
+    a_mat = _normal(w, h)
     _, cov_en = _solve2(a_mat, np.zeros((ne, 2)))
     sig_h = np.sqrt(np.abs(cov_en[:, 0, 0] + cov_en[:, 1, 1]))
     dn0, de0 = geodesy.ne_offset_m(lat0, lon0, lat, lon, h0)
@@ -409,9 +422,9 @@ def _solve_epochs(nav, readings, t_e, cfg, exclude):
     used_mask = w > 0
     geom_ok = _crossing_ok(h, used_mask, cfg.min_cross_deg, cfg.max_cross_deg)
     status[(status == OK) & ~geom_ok] = GEOMETRY
-    a_mat = np.einsum("nm,nmi,nmj->nij", w, h, h)
+    a_mat = _normal(w, h)
     _, cov_en = _solve2(a_mat, np.zeros((ne, 2)))
-    a_unit = np.einsum("nm,nmi,nmj->nij", used_mask.astype(float), h, h)
+    a_unit = _normal(used_mask.astype(float), h)
     _, inv_unit = _solve2(a_unit, np.zeros((ne, 2)))
     hdop = np.sqrt(np.abs(inv_unit[:, 0, 0] + inv_unit[:, 1, 1]))
     conv = np.isfinite(lat) & np.isfinite(hdop) & (np.abs(x) < 5e4) & (np.abs(y) < 5e4)
