@@ -89,6 +89,30 @@ def channel_series(fast: pd.DataFrame, cal: Calibration, name: str, what: str = 
     return fast["t_s"].to_numpy(float), fast[col].to_numpy(float), unit, col
 
 
+def longest_stretch(ok: np.ndarray) -> tuple[int, int]:
+    """First and last index of the longest run of True in ``ok``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(ok, np.int8), [0]])))
+    starts, stops = edges[::2], edges[1::2]
+    k = int(np.argmax(stops - starts))
+    return int(starts[k]), int(stops[k] - 1)
+
+
+def count_gaps(bad: np.ndarray) -> int:
+    """Number of runs of True in ``bad``."""
+    b = np.asarray(bad, np.int8)
+    return int(np.sum(np.diff(np.concatenate([[0], b])) == 1))
+
+
+def clean_segment(fast: pd.DataFrame) -> tuple[float, float]:
+    """``(start_s, end_s)`` of the longest stretch of a FAST table without a lost record."""
+    inc = sensor_increments(fast)
+    ok = inc.valid.copy()
+    ok[0] = True
+    # a row after a gap starts a new stretch: its own increment is the invalid one
+    i0, i1 = longest_stretch(ok)
+    return float(inc.t_s[i0]), float(inc.t_s[i1])
+
+
 def fast_rate_hz(t_s: np.ndarray) -> float:
     """The sampling rate of a FAST series: 1 / the median frame spacing."""
     if len(t_s) < 2:
@@ -187,6 +211,13 @@ def spectrum_of(fast: pd.DataFrame, cal: Calibration, channel: str, aircraft: st
     """The channel's series, PSD and labelled peaks: ``(t_s, values, unit, label, psd, peaks)``."""
     t, x, unit, label = channel_series(fast, cal, channel, what)
     fs = fast_rate_hz(t)
+    bad = ~np.isfinite(x)
+    if bad.any():
+        i0, i1 = longest_stretch(~bad)
+        raise UserError(
+            f"{what}: the segment of channel {channel!r} holds {count_gaps(bad)} lost-record gap(s); "
+            f"the longest stretch without one is --start {t[i0]:.3f} --end {t[i1]:.3f} ({t[i1] - t[i0]:.1f} s)"
+        )
     psd = spectra.welch_psd(x, fs, resolution_hz, what=f"{what}: segment of channel {channel!r}")
     peaks = spectra.find_spectral_peaks(psd, n_peaks=n_peaks, fmin_hz=fmin_hz, rotor=spectra.rotor_for(aircraft))
     return t, x, unit, label, psd, peaks

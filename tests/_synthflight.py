@@ -228,10 +228,11 @@ duration_s = 5
 _made: dict[str, Path] = {}
 
 
-def simulated_flight(name: str) -> Path:
-    """A flight folder from ``tetrad simulate`` + ``tetrad fltst`` of ``PLANS[name]``,
-    made once per test session in a temporary directory."""
-    if name not in _made:
+def simulated_flight(name: str, faults: str = "none") -> Path:
+    """A flight folder from ``tetrad simulate --faults FAULTS`` + ``tetrad fltst`` of
+    ``PLANS[name]``, made once per test session in a temporary directory."""
+    key = f"{name}-{faults}"
+    if key not in _made:
         import atexit
         import shutil
         import tempfile
@@ -239,15 +240,16 @@ def simulated_flight(name: str) -> Path:
         from navsim import simulate
         from pipeline import fltst
 
-        root = Path(tempfile.mkdtemp(prefix=f"tetrad-{name}-"))
+        root = Path(tempfile.mkdtemp(prefix=f"tetrad-{key}-"))
         atexit.register(shutil.rmtree, root, True)
         plan = root / f"{name}.toml"
         plan.write_text(PLANS[name])
         folder = root / "flight"
-        assert simulate.main([str(plan), "-o", str(folder), "--seed", "3"]) == 0
-        assert fltst.main([str(folder / "tape.tap"), "-o", str(folder)]) == 0
-        _made[name] = folder
-    return _made[name]
+        assert simulate.main([str(plan), "-o", str(folder), "--seed", "3", "--faults", faults]) == 0
+        # exit 1: decoded, but the tape lost data (expected with faults)
+        assert fltst.main([str(folder / "tape.tap"), "-o", str(folder)]) == (0 if faults == "none" else 1)
+        _made[key] = folder
+    return _made[key]
 
 
 def write_fast_from_counts(folder: Path, t_s: np.ndarray, counts: np.ndarray, cal: Calibration, aircraft: str = "LAB") -> Path:

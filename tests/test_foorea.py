@@ -138,3 +138,20 @@ def test_allan_of_a_simulated_static_run_recovers_the_configured_arw(tmp_path):
     assert foorea.main([str(tmp_path), "--allan"]) == 0
     table = pd.read_csv(tmp_path / "foorea-allan.csv")
     np.testing.assert_allclose(table.arw_deg_per_sqrt_hr, errors.gyro_arw_deg_per_rthr, rtol=0.10)
+
+
+def test_segment_with_a_lost_record_names_the_longest_clean_stretch(tmp_path):
+    from pipeline.io import provenance, read_parquet, read_units, write_parquet
+
+    folder = make_flight(tmp_path / "gap", SynthSpec(duration_s=60.0))
+    fast = read_parquet(folder / "fast.parquet")
+    fast = fast[(fast.t_s < 140.0) | (fast.t_s > 141.0)]
+    write_parquet(folder / "fast.parquet", fast, read_units(folder / "fast.parquet"), provenance("fltst", []))
+    with pytest.raises(UserError) as exc:
+        foorea.main([str(folder)])
+    assert str(exc.value).endswith(
+        "fast.parquet: the segment of channel 'gyro2' holds 1 lost-record gap(s); "
+        "the longest stretch without one is --start 100.050 --end 139.975 (39.9 s)"
+    )
+    assert foorea.clean_segment(fast) == (pytest.approx(100.025), pytest.approx(139.975))
+    assert foorea.main([str(folder), "--start", "100.05", "--end", "139.98"]) == 0

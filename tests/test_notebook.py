@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from _synthflight import SynthSpec, make_flight
+from _synthflight import simulated_flight
 
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
@@ -21,21 +21,23 @@ def test_committed_notebook_is_stripped_and_starts_with_the_flight_path():
     assert "".join(code[0]["source"]).startswith('FLIGHT = "../out/triangle"')
 
 
-def test_notebook_executes_and_draws_the_figures(tmp_path):
-    folder = make_flight(tmp_path / "flight", SynthSpec(duration_s=30.0))
+def test_notebook_executes_and_draws_the_figures():
+    """On a small simulated flight whose tape has the typical faults (a lost record,
+    repaired words and raw-sum spikes), so every section has something to show."""
+    folder = simulated_flight("heli", faults="typical")
     nb = nbformat.read(NOTEBOOK, as_version=4)
     first = next(c for c in nb.cells if c.cell_type == "code")
     first.source = f"FLIGHT = {str(folder)!r}"
     client = nbclient.NotebookClient(nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOK.parent)}})
     client.execute()
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
-    assert errors == []
-    images = [c.source.splitlines()[0] for c in nb.cells if c.cell_type == "code" for o in c.outputs if "image/png" in o.get("data", {})]
-    # gyro, accelerometer, parity and spectrum figures
-    assert len(images) == 4
-    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)
-    assert "SYNTH-1 run 1 | aircraft: UH-1H" in text
-    assert "1200 frames, 25 ms apart, 0 across lost records" in text
-    tables = [o["data"]["text/html"] for c in nb.cells if c.cell_type == "code" for o in c.outputs if "text/html" in o.get("data", {})]
-    assert any("gsum1_counts" in t for t in tables) and any("gpmax_counts" in t for t in tables)
-    assert any("2/rev" in t for t in tables)
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert [o for o in outputs if o.output_type == "error"] == []
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert len(images) == 4          # gyro, accelerometer, parity and spectrum figures
+    text = "".join(o.get("text", "") for o in outputs)
+    assert "TEST-HELI run 1 | aircraft: UH-1H" in text
+    assert "25 ms apart, 1 across lost records" in text
+    assert "gaps: 1" in text
+    html = [o["data"]["text/html"] for o in outputs if "text/html" in o.get("data", {})]
+    assert any("gsum1_counts" in t for t in html) and any("lat_deg" in t for t in html) and any("q_block_gap" in t for t in html)
+    assert any("2/rev" in t for t in html)
