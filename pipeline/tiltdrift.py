@@ -54,7 +54,7 @@ import scipy.linalg
 
 from navsim import earth
 from navsim.earth import MEAN_GRAVITY_MPS2, MEAN_RADIUS_M, OMEGA_IE_RAD_S
-from tapeformat.units import DEG_PER_HR_RAD_PER_S, DEG_RAD, KNOT_MPS
+from tapeformat.units import DEG_PER_HR_RAD_PER_S, DEG_RAD, G0_MPS2, KNOT_MPS
 
 #: The statement that goes into every output of the tilt-drift fit.
 TILT_NOTE = (
@@ -567,13 +567,13 @@ class ExtendedFit:
             "north": {"drift_deg_per_hr": d("drift_n_rad_s"), "drift_sigma_deg_per_hr": ds("drift_n_rad_s"),
                       "tilt_deg": self.value("tilt_n_rad") / DEG_RAD, "tilt_sigma_deg": self.sigma("tilt_n_rad") / DEG_RAD,
                       "apparent_tilt_deg": tn / DEG_RAD, "apparent_tilt_sigma_deg": stn / DEG_RAD,
-                      "accel_bias_ug": self.value("accel_n_mps2") / MEAN_GRAVITY_MPS2 * 1e6,
-                      "accel_bias_sigma_ug": self.sigma("accel_n_mps2") / MEAN_GRAVITY_MPS2 * 1e6},
+                      "accel_bias_ug": self.value("accel_n_mps2") / G0_MPS2 * 1e6,
+                      "accel_bias_sigma_ug": self.sigma("accel_n_mps2") / G0_MPS2 * 1e6},
             "east": {"drift_deg_per_hr": d("drift_e_rad_s"), "drift_sigma_deg_per_hr": ds("drift_e_rad_s"),
                      "tilt_deg": self.value("tilt_e_rad") / DEG_RAD, "tilt_sigma_deg": self.sigma("tilt_e_rad") / DEG_RAD,
                      "apparent_tilt_deg": te / DEG_RAD, "apparent_tilt_sigma_deg": ste / DEG_RAD,
-                     "accel_bias_ug": self.value("accel_e_mps2") / MEAN_GRAVITY_MPS2 * 1e6,
-                     "accel_bias_sigma_ug": self.sigma("accel_e_mps2") / MEAN_GRAVITY_MPS2 * 1e6},
+                     "accel_bias_ug": self.value("accel_e_mps2") / G0_MPS2 * 1e6,
+                     "accel_bias_sigma_ug": self.sigma("accel_e_mps2") / G0_MPS2 * 1e6},
             "vertical_drift_deg_per_hr": d("drift_d_rad_s"),
             "vertical_drift_sigma_deg_per_hr": ds("drift_d_rad_s"),
             "azimuth_deg": self.value("azimuth_rad") / DEG_RAD,
