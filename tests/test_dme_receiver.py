@@ -94,3 +94,31 @@ def test_same_seed_same_readings_and_simulator_trajectory():
     b = dme.simulate_dme(traj, ch, UTC_NAV0_S, np.random.default_rng(5), cfg)
     assert np.array_equal(a.range_nmi, b.range_nmi) and np.array_equal(a.t_s, b.t_s)
     assert len(a) > 300 and a.t_s.min() >= 0.0 and a.t_s.max() <= 600.0
+
+
+def _dwell_reference(t0, t1, grid_t0, grid_dt, visible, lock_u, drop_u, lock_min, lock_max, switch_s, p_drop):
+    """Plain-Python reference of the receiver's stepping recursion."""
+    t, ch, out = t0, 0, []
+    for k in range(lock_u.size):
+        if t >= t1:
+            break
+        t_lock = t + lock_min + (lock_max - lock_min) * lock_u[k]
+        gi = min(int((t_lock - grid_t0) / grid_dt + 0.5), visible.shape[0] - 1)
+        if t_lock <= t1 and visible[gi, ch] and drop_u[k] >= p_drop:
+            out.append((t_lock, ch))
+            t = t_lock + switch_s
+        else:
+            t = t + lock_max + switch_s
+        ch = (ch + 1) % visible.shape[1]
+    return out
+
+
+def test_numba_dwell_recursion_matches_python_reference():
+    rng = np.random.default_rng(9)
+    visible = rng.random((400, 6)) < 0.7
+    lock_u, drop_u = rng.random(300), rng.random(300)
+    args = (0.0, 38.0, 0.0, 0.1, visible, lock_u, drop_u, 0.2, 1.0, 0.05, 0.03)
+    t, ch = dme._dwell_sequence(*args)
+    ref = _dwell_reference(*args)
+    assert len(ref) > 20
+    assert np.allclose(t, [r[0] for r in ref]) and np.array_equal(ch, [r[1] for r in ref])
