@@ -43,6 +43,7 @@ DEG_PER_RTHR_RAD_PER_RTS = DEG_RAD / 60.0
 #: White accelerometer noise: (m/s²/√Hz) per (µg/√Hz).
 UG_PER_RTHZ = UG_MPS2
 SENSOR_KINDS = ("gyro", "accel")
+CHUNK_SAMPLES = 96_000                   #: sample intervals processed at a time (10 min at 160 Hz)
 
 #: Accelerometer positions from the assembly's reference point, Tetrad frame, m.
 DEFAULT_LEVER_ARMS_M = np.array([[0.045, -0.020, 0.015],
@@ -330,23 +331,34 @@ def _gm_recursion(w, phi, q, sigma):
 
 
 @njit(cache=True)
+def _quantise_run(m, w, r0, acc, comp, out):
+    """Quantiser with stored remainder, continuing from the running state.
+
+    ``acc``, ``comp`` (per sensor): running total in counts and its Kahan compensation
+    (updated in place); ``out[k]`` = floor(total after interval k + r0) − floor(r0).
+    """
+    n, ns = m.shape
+    for s in range(ns):
+        a = acc[s]
+        c = comp[s]
+        c0 = np.floor(r0[s])
+        for k in range(n):
+            y = m[k, s] / w[s] - c
+            tot = a + y
+            c = (tot - a) - y
+            a = tot
+            out[k, s] = np.int64(np.floor(a + r0[s]) - c0)
+        acc[s] = a
+        comp[s] = c
+
+
 def _quantise(m, w, r0, counts):
     """Cumulative counts with stored remainder: counts[k] = floor(Σ_{j<k} m_j / w + r0) − floor(r0).
 
     Compensated (Kahan) summation keeps the running total exact to well below a count.
     """
-    n, ns = m.shape
-    for s in range(ns):
-        acc = 0.0
-        comp = 0.0
-        c0 = np.floor(r0[s])
-        counts[0, s] = 0
-        for k in range(n):
-            y = m[k, s] / w[s] - comp
-            tot = acc + y
-            comp = (tot - acc) - y
-            acc = tot
-            counts[k + 1, s] = np.int64(np.floor(acc + r0[s]) - c0)
+    counts[0] = 0
+    _quantise_run(m, w, r0, np.zeros(m.shape[1]), np.zeros(m.shape[1]), counts[1:])
 
 
 def _overlap(t0, t1, a, b):
@@ -367,11 +379,11 @@ def _gauss_markov_grid(rng, sigma, tau, span_s):
 
 
 @njit(cache=True)
-def _apply_errors(m, t, bias, th_amp, th_tau, t_on, gm, noise, normals, sf):
-    """Add biases, drift (trapezoid of the 1-s linear interpolation), the exact
-    integral of the thermal transient and white noise; divide by 1 + sf."""
+def _apply_errors(m, t, t0, bias, th_amp, th_tau, t_on, gm, noise, normals, sf):
+    """Add biases, drift (``gm``: values every second from ``t0``, linearly
+    interpolated; trapezoid over each interval), the exact integral of the thermal
+    transient and white noise; divide by 1 + sf."""
     n, ns = m.shape
-    t0 = t[0]
     have_noise = normals.shape[0] == n
     for k in range(n):
         ta = t[k]
@@ -424,14 +436,7 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
     t = t0 + np.arange(n + 1) / rate_hz
     truth = draw_truth(errors, rng)
     r0 = rng.uniform(0.0, 1.0, 8)        # quantisers' sub-count remainders at t_s[0]
-    dth, dv, dww, w_edge = traj.increments(t, quad_points=quad_points)
-    dt = np.diff(t)
-    ta, tb = t[:-1], t[1:]
-
-    # projections on the true axes; accelerometers at their own positions (size effect)
     L = np.asarray(errors.lever_arms_m, float).reshape(4, 3)
-    m = np.empty((n, 8))
-    _project(dth, dv, dww, w_edge, truth.gyro_axes, truth.accel_axes, L, m)
 
     # biases (turn-on + Gauss-Markov drift + thermal transient) and white noise
     g_th = _v4(errors.gyro_thermal_deg_per_hr) * DEG_PER_HR_RAD_PER_S
@@ -446,50 +451,62 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
     gm = _gauss_markov_grid(rng, drift_sig, drift_tau, t[-1] - t[0])
     noise = np.concatenate([_v4(errors.gyro_arw_deg_per_rthr) * DEG_PER_RTHR_RAD_PER_RTS,
                             _v4(errors.accel_noise_ug_per_rthz) * UG_PER_RTHZ])
-    normals = rng.standard_normal((n, 8)) if np.any(noise > 0) else np.zeros((0, 8))
     sf = np.concatenate([truth.gyro_sf, truth.accel_sf])
-
-    # hardware faults (additive ones before the scale factor)
     w_si = np.concatenate([np.full(4, errors.gyro_count_arcsec * ARCSEC_RAD),
                            np.full(4, errors.accel_count_ftps * FT_M)])
-    post = []
-    fault_log = []
+
+    # hardware faults: piecewise-constant additive biases (before the scale factor) and
+    # output faults (after it); erratic jump times and levels drawn once here
+    add, post, fault_log = [], [], []
     for f in errors.faults:
         s = (0 if f.sensor == "gyro" else 4) + f.index - 1
         unit = DEG_PER_HR_RAD_PER_S if f.sensor == "gyro" else FT_M
-        ov = _overlap(ta, tb, f.onset_s, f.end_s)
         entry = {"kind": f.kind, "sensor": f.sensor, "index": f.index, "onset_s": f.onset_s,
                  "end_s": None if math.isinf(f.end_s) else f.end_s, "magnitude": f.magnitude}
         if f.kind == "bias":
-            m[:, s] += f.magnitude * unit * ov
+            add.append((s, f.onset_s, f.end_s, f.magnitude * unit))
         elif f.kind == "erratic":
             t_end = min(f.end_s, t[-1])
             njump = rng.poisson(max(t_end - f.onset_s, 0.0) / 3600.0 * f.rate_per_hr)
             tj = np.sort(rng.uniform(f.onset_s, t_end, njump))
             levels = rng.standard_normal(njump + 1) * f.magnitude * unit
             edges_j = np.concatenate([[f.onset_s], tj, [f.end_s]])
-            for k in range(njump + 1):
-                m[:, s] += levels[k] * _overlap(ta, tb, edges_j[k], edges_j[k + 1])
+            add.extend((s, edges_j[k], edges_j[k + 1], levels[k]) for k in range(njump + 1))
             entry["jump_times_s"] = tj.tolist()
             entry["levels_si"] = levels.tolist()
         else:
-            post.append((s, f, ov))
+            post.append((s, f))
         fault_log.append(entry)
-    _apply_errors(m, t, bias, th_amp, th_tau, t_on, gm, noise, normals, sf)
-    for s, f, ov in post:
-        frac = ov / dt
-        if f.kind == "scale":
-            m[:, s] *= 1.0 + f.magnitude * frac
-        elif f.kind == "open":
-            m[:, s] *= 1.0 - frac
-        elif f.kind == "hardover":
-            m[:, s] = m[:, s] * (1.0 - frac) + frac * f.magnitude / 4.0 * w_si[s]
 
     counts = np.empty((n + 1, 8), dtype=np.int64)
-    _quantise(np.ascontiguousarray(m), w_si, r0, counts)
+    counts[0] = 0
+    sensed = np.empty((n, 8)) if keep_sensed else None
+    acc, comp = np.zeros(8), np.zeros(8)
+    for c0 in range(0, n, CHUNK_SAMPLES):
+        c1 = min(n, c0 + CHUNK_SAMPLES)
+        te = t[c0:c1 + 1]
+        ta, tb = te[:-1], te[1:]
+        dth, dv, dww, w_edge = traj.increments(te, quad_points=quad_points)
+        # projections on the true axes; accelerometers at their own positions (size effect)
+        m = np.empty((c1 - c0, 8))
+        _project(dth, dv, dww, w_edge, truth.gyro_axes, truth.accel_axes, L, m)
+        for s, a0, a1, val in add:
+            m[:, s] += val * _overlap(ta, tb, a0, a1)
+        normals = rng.standard_normal((c1 - c0, 8)) if np.any(noise > 0) else np.zeros((0, 8))
+        _apply_errors(m, te, t[0], bias, th_amp, th_tau, t_on, gm, noise, normals, sf)
+        for s, f in post:
+            frac = _overlap(ta, tb, f.onset_s, f.end_s) / (tb - ta)
+            if f.kind == "scale":
+                m[:, s] *= 1.0 + f.magnitude * frac
+            elif f.kind == "open":
+                m[:, s] *= 1.0 - frac
+            elif f.kind == "hardover":
+                m[:, s] = m[:, s] * (1.0 - frac) + frac * f.magnitude / 4.0 * w_si[s]
+        _quantise_run(m, w_si, r0, acc, comp, counts[c0 + 1:c1 + 1])
+        if keep_sensed:
+            sensed[c0:c1] = m
     true_errors = _describe(errors, truth, r0, L, fault_log)
-    return SensorRecord(t, counts, truth.calibration, true_errors, L.copy(),
-                        m if keep_sensed else None)
+    return SensorRecord(t, counts, truth.calibration, true_errors, L.copy(), sensed)
 
 
 def _describe(errors, truth, r0, L, fault_log) -> dict:
