@@ -27,6 +27,8 @@ from tapeformat.units import DME_RESOLUTION_NMI, NMI_M
 
 #: u16 time tag modulus, hundredths of a second.
 TAG_MODULUS_CS = 65536
+#: hundredths of a second in a day (the time of day the tag is taken from wraps here)
+CS_PER_DAY = 8_640_000
 #: Oldest a reading can be relative to the block that carries it (s): three blocks of
 #: alignment (2 s each) plus one lock-up time, with margin.
 MAX_READING_AGE_S = 10.0
@@ -109,7 +111,13 @@ def resolve_tags(tag_cs, block_t_s, block_utc_s_of_day):
     (0 .. 655.35 s by construction: the caller rejects ages beyond a few seconds).
     """
     block_cs = np.round(np.asarray(block_utc_s_of_day, float) * 100.0).astype(np.int64)
-    age_cs = np.mod(block_cs - np.asarray(tag_cs, np.int64), TAG_MODULUS_CS)
+    tag = np.asarray(tag_cs, np.int64)
+    age_cs = np.mod(block_cs - tag, TAG_MODULUS_CS)
+    # a reading of the previous day seen just after midnight: the day's hundredths wrapped
+    # at 8 640 000, which is not a multiple of 65536
+    prev_day = np.mod(block_cs + CS_PER_DAY - tag, TAG_MODULUS_CS)
+    limit = MAX_READING_AGE_S * 100.0
+    age_cs = np.where((block_cs < limit) & (prev_day <= limit) & (age_cs > limit), prev_day, age_cs)
     age_s = age_cs / 100.0
     return np.asarray(block_t_s, float) - age_s, age_s
 

@@ -23,6 +23,10 @@ def test_tag_resolution_across_the_u16_wrap():
     assert age[0] == pytest.approx(0.50) and t[0] == pytest.approx(99.50)
     t, age = resolve_tags([65530], [10.0], [0.04])      # wrapped: 0.04 s of day, tag from before the wrap
     assert age[0] == pytest.approx(0.10)
+    # across midnight: a reading at 23:59:59.50 (tag of 8 639 950 cs), block at 00:00:01.00
+    tag = 8_639_950 % 65536
+    t, age = resolve_tags([tag], [500.0], [1.0])
+    assert age[0] == pytest.approx(1.50) and t[0] == pytest.approx(498.5)
 
 
 def test_each_reading_once_with_time_station_and_range(flight):
