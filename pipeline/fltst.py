@@ -581,6 +581,8 @@ def main(argv: list[str] | None = None) -> int:
         raise UserError(f"{path}: {problem}")
     nruns = len(tape.runs)
     out = Path(args.output) if args.output else path.parent
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{out}: exists and is not a folder (-o names the output folder)")
     if args.run == "all":
         selected = list(range(nruns))
     else:

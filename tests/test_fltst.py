@@ -209,3 +209,21 @@ def test_interrupted_write_leaves_no_state(tmp_path, monkeypatch):
         fltst.main([str(tmp_path / "t.tap"), "-o", str(tmp_path / "out")])
     assert not (tmp_path / "out" / "state.parquet").exists()
     assert not list((tmp_path / "out").glob("*.tmp"))
+
+
+def test_undecodable_header_still_decodes_the_data(tmp_path, capsys):
+    write_run_tape(tmp_path / "t.tap")
+    image = bytearray((tmp_path / "t.tap").read_bytes())
+    image[4] ^= 0x01                                  # MAGIC, a bit other than 5 and 12: beyond repair
+    (tmp_path / "t.tap").write_bytes(bytes(image))
+    assert fltst.main([str(tmp_path / "t.tap"), "-o", str(tmp_path / "o")]) == 1
+    assert "no readable header" in capsys.readouterr().err
+    h = json.loads((tmp_path / "o" / "header.json").read_text())
+    assert h["header"] is None and h["run"] == 1
+    st = pd.read_parquet(tmp_path / "o" / "state.parquet")
+    assert len(st) == 260 and st.utc.isna().all() and st.t_s.iloc[-1] == 240.0
+    fa = pd.read_parquet(tmp_path / "o" / "fast.parquet")
+    assert "word0_raw" in fa.columns and "gsum1_counts" not in fa.columns   # unnamed without the schedule
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(UserError, match="exists and is not a folder"):
+        fltst.main([str(tmp_path / "t.tap"), "-o", str(tmp_path / "file")])
