@@ -232,7 +232,6 @@ def resolve_dme_tags(tag_cs: np.ndarray, block_cs_unw: np.ndarray, block_t_s: np
 
 def build_state(run, times: dict, block_unw: np.ndarray, date_iso: str | None) -> tuple[dict, dict]:
     """STATE columns and units (docs/files.md) of one run."""
-    from reference.catalog import code_to_freq  # noqa: F401  (frequencies below use the same rule)
     from tapeformat.layout import MODE_BITS, unpack_bits
     from tapeformat.units import DME_FREQ_BASE_MHZ, DME_FREQ_STEP_MHZ
 
@@ -337,8 +336,13 @@ def _sum_segments(row: np.ndarray, frame: np.ndarray, block_unw: np.ndarray, fas
     return start
 
 
-def build_fast(run, block_unw: np.ndarray, repair: bool = True) -> tuple[dict, dict, dict]:
-    """FAST columns, units, and the repair/unwrap report of one run."""
+def build_fast(run, block_unw: np.ndarray, repair: bool = True, block_t_s: np.ndarray | None = None) -> tuple[dict, dict, dict]:
+    """FAST columns, units, and the repair/unwrap report of one run.
+
+    Frame times are the reader's nominal ones (MTIME - (F-1-i)·D·0.025 s), moved with
+    their block when the block's resolved time ``block_t_s`` differs from its MTIME (a
+    corrupted MTIME outvoted by the time code).
+    """
     from tapeformat.layout import FAST_BY_NAME
 
     f = run.fast
@@ -351,6 +355,9 @@ def build_fast(run, block_unw: np.ndarray, repair: bool = True) -> tuple[dict, d
     row = np.asarray(f.row, np.int64)
     frame = np.asarray(f.frame, np.int64)
     t = np.asarray(f.mtime_s, float)
+    if block_t_s is not None:
+        shift = np.asarray(block_t_s, float) - np.asarray(run.slow["mtime"], float)
+        t = t + np.where(np.abs(shift[row]) > TIME_TOLERANCE_S, shift[row], 0.0)
     cols["t_s"], units["t_s"] = t, "s"
     cols["block"], units["block"] = block_unw[row], "1"
     cols["frame"], units["frame"] = frame, "1"
@@ -440,7 +447,8 @@ def _records_json(tape) -> str:
     return "[\n    " + ",\n    ".join(lines) + "\n  ]"
 
 
-def decode_report(tape, run, tape_path: Path, block_unw: np.ndarray, times: dict, fast_report: dict) -> dict:
+def decode_report(tape, run, block_unw: np.ndarray, times: dict, fast_report: dict) -> dict:
+    """The ``run`` part of decode.json (docs/files.md)."""
     r = tape.records
     mine = r.run == run.index
     isrec = (r.kind == "record") | (r.kind == "error")
@@ -496,8 +504,8 @@ def reduce_run(tape, run, tape_path: Path, out: Path, argv, every_s: float, repa
         hjson["nav_start_utc"] = str(ns) + "Z"
     hjson["align_start_t_s"] = times["align_start_t_s"]
     scols, sunits = build_state(run, times, block_unw, hjson.get("date"))
-    fcols, funits, frep = build_fast(run, block_unw, repair=repair)
-    drep = decode_report(tape, run, tape_path, block_unw, times, frep)
+    fcols, funits, frep = build_fast(run, block_unw, repair=repair, block_t_s=times["t_s"])
+    drep = decode_report(tape, run, block_unw, times, frep)
     c = tape.counts()
     nav = scols["nav"] if n else np.zeros(0, bool)
     quality = {

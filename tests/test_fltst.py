@@ -227,3 +227,23 @@ def test_undecodable_header_still_decodes_the_data(tmp_path, capsys):
     (tmp_path / "file").write_text("x")
     with pytest.raises(UserError, match="exists and is not a folder"):
         fltst.main([str(tmp_path / "t.tap"), "-o", str(tmp_path / "file")])
+
+
+def test_time_code_or_mtime_error_is_outvoted_by_the_neighbours(tmp_path):
+    from _fltst_tapes import make_run
+
+    from tapeformat.writer import RunData, write_tape
+
+    header, slow, fast, marks, exp = make_run(RunSpec())
+    i_tc, i_mt = 100, 150
+    slow["tc2"] = slow["tc2"].copy()
+    slow["tc2"][i_tc] = (slow["tc2"][i_tc] + 300) % 6000          # time code 3 s off (valid BCD)
+    slow["mtime"] = slow["mtime"].copy()
+    slow["mtime"][i_mt] += 5.0                                     # MTIME 5 s off
+    write_tape(tmp_path / "t.tap", [RunData(header=header, slow=slow, fast=fast, marks=marks)])
+    assert fltst.main([str(tmp_path / "t.tap"), "-o", str(tmp_path)]) == 0
+    st = pd.read_parquet(tmp_path / "state.parquet")
+    np.testing.assert_array_equal(st.t_s, exp["t_s"])
+    assert np.flatnonzero(st.q_time_suspect).tolist() == [i_tc, i_mt]
+    fa = pd.read_parquet(tmp_path / "fast.parquet")
+    np.testing.assert_allclose(fa.t_s, exp["frame_t"][exp["has_fast"]].ravel(), atol=1e-9)   # frames follow their block
