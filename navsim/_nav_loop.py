@@ -13,7 +13,7 @@ from numba import njit
 
 from navsim import earth
 from navsim._nav_kernel import frame_increments, matmul3, orthonormalize, rotvec_to_mat
-from navsim.align import align_update, euler_to_mat, level_matrix, level_velocity
+from navsim.align import align_update, level_matrix
 from navsim.navigate import mat_ew_init, nav_step, wander_position
 
 # float output columns

@@ -73,8 +73,7 @@ def counts_from_increments(dtheta_b, dv_b, cal: Calibration | None = None,
     cum = np.zeros((inc.shape[0] + 1, 8))
     np.cumsum(inc, axis=0, out=cum[1:])
     if quantize:
-        cum = np.floor(cum + 1e-9 * 0)  # running totals truncated by the counter
-        cum -= cum[0]
+        cum = np.floor(cum)            # running totals truncated by the counter
     return cum
 
 

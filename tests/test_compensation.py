@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 from navsim import earth
 from navsim._nav_loop import _frame_subsamples
 from navsim._nav_synth import (MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD,
-                               counts_from_increments, stationary_counts, stationary_rates)
+                               counts_from_increments, stationary_rates)
 from navsim.calibration import NOMINAL_AXES, Calibration
 from navsim.compensation import (compensate, compensation_coefficients, count_weights_si,
                                  size_effect_increment)

@@ -1,6 +1,5 @@
 """CPU1 redundancy management: geometry, parity sensitivities, voting, simulated failures."""
 
-import math
 
 import numpy as np
 import pytest
@@ -12,7 +11,7 @@ from navsim.calibration import NOMINAL_AXES, Calibration
 from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
 from navsim.redundancy import (SimFailure, VotingThresholds, parity_residual, parity_vector,
                                solution_matrices, threshold_counts2, window_sums)
-from tapeformat.units import DEG_PER_HR_RAD_PER_S, GYRO_COUNT_RAD, SQRT3
+from tapeformat.units import GYRO_COUNT_RAD, SQRT3
 
 INIT = InitialConditions(MOFFETT_LAT_RAD, MOFFETT_LON_RAD, MOFFETT_ALT_M, heading_rad=0.0)
 
