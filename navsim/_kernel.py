@@ -264,12 +264,12 @@ def increments_kernel(edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, co
     fl = np.empty(3)
     if n <= 0:
         return
-    h = edges[1] - edges[0]
+    h0 = (edges[n] - edges[0]) / n
     if uniform:
         for j in range(m):
             for k in range(K):
-                rs[j, k] = np.sin(om[k] * xq[j] * h)
-                rc[j, k] = np.cos(om[k] * xq[j] * h)
+                rs[j, k] = np.sin(om[k] * xq[j] * h0)
+                rc[j, k] = np.cos(om[k] * xq[j] * h0)
     # left edge of the first interval
     for k in range(K):
         sn[k] = np.sin(om[k] * edges[0])
@@ -280,13 +280,12 @@ def increments_kernel(edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, co
         w_edge[0, c] = wl[c]
     for i in range(n):
         ta_ = edges[i]
-        if uniform:
-            if i % 64 == 0:
-                for k in range(K):
-                    s0[k] = np.sin(om[k] * ta_)
-                    c0[k] = np.cos(om[k] * ta_)
-        else:
-            h = edges[i + 1] - ta_
+        # the actual width (edges are rounded times); the rotations use the nominal one
+        h = edges[i + 1] - ta_
+        if uniform and i % 64 == 0:
+            for k in range(K):
+                s0[k] = np.sin(om[k] * ta_)
+                c0[k] = np.cos(om[k] * ta_)
         sth0 = wq[0] * wl[0]
         sth1 = wq[0] * wl[1]
         sth2 = wq[0] * wl[2]

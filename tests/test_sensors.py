@@ -264,3 +264,14 @@ def test_bias_and_thermal_transient_integrals():
     a_sum = rec.sensed[:, 4:].sum(0) * (1 + cal.asf)
     want_a = (dv @ cal.aaxes.T).sum(0) + a_th
     assert np.allclose(a_sum, want_a, rtol=0, atol=1e-10)
+
+
+def test_chunking_does_not_change_counts(monkeypatch):
+    import navsim.sensors as ns
+
+    traj = build_trajectory(load_plan("triangle"), np.random.default_rng(3))
+    a = simulate_sensors(traj, None, np.random.default_rng(5), 200.0, 230.0, keep_sensed=True)
+    monkeypatch.setattr(ns, "CHUNK_SAMPLES", 777)
+    b = simulate_sensors(traj, None, np.random.default_rng(5), 200.0, 230.0, keep_sensed=True)
+    assert np.max(np.abs(a.sensed - b.sensed)) < 1e-12     # rounding of the sinusoid phases
+    assert np.max(np.abs(a.counts - b.counts)) <= 1 and np.mean(a.counts == b.counts) > 0.999
