@@ -25,7 +25,7 @@ import numpy as np
 from pipeline.args import StageParser
 from pipeline.errors import EXIT_DEGRADED, EXIT_OK, UserError
 from pipeline.io import atomic_write_text, provenance, read_parquet, savefig_atomic, write_parquet
-from reference import catalog
+from reference import catalog, geodesy
 from reference.multilat import STATUS_TEXT, EpochConfig, NavTrack, epoch_fixes
 from reference.readings import extract_readings
 from reference.smoother import SmootherConfig, landmark_fixes, smooth
@@ -49,8 +49,45 @@ def _parser() -> StageParser:
     return p
 
 
+def suspect_rows(nav_rows) -> np.ndarray:
+    """Navigation rows whose position or baro altitude is a spike (a word corrupted
+    beyond bit repair, typically in a bad record).
+
+    A row is a position spike when it is more than 50 m + 5 m/s^2 x dt^2 from both the
+    position predicted forward from the row before (with that row's velocity) and the
+    one predicted backward from the row after; a baro spike when it is more than 100 m
+    from the median of the five rows around it.  Rows with a non-finite position too.
+    """
+    t = nav_rows["t_s"].to_numpy(float)
+    lat = nav_rows["lat_deg"].to_numpy(float)
+    lon = nav_rows["lon_deg"].to_numpy(float)
+    bad = ~(np.isfinite(lat) & np.isfinite(lon) & (np.abs(lat) <= 90.0))
+    n = t.size
+    if n >= 3:
+        vn = nav_rows["vn_mps"].to_numpy(float) if "vn_mps" in nav_rows else np.zeros(n)
+        ve = nav_rows["ve_mps"].to_numpy(float) if "ve_mps" in nav_rows else np.zeros(n)
+        vn, ve = np.nan_to_num(vn), np.nan_to_num(ve)
+        la, lo = np.where(bad, 0.0, lat), np.where(bad, 0.0, lon)
+        dt = np.diff(t)
+        step_n, step_e = geodesy.ne_offset_m(la[1:], lo[1:], la[:-1], lo[:-1])
+        tol = 50.0 + 5.0 * dt**2
+        fwd = np.hypot(step_n - vn[:-1] * dt, step_e - ve[:-1] * dt) > tol      # row k+1 vs row k
+        bwd = np.hypot(step_n - vn[1:] * dt, step_e - ve[1:] * dt) > tol        # row k vs row k+1
+        spike = np.zeros(n, bool)
+        spike[1:-1] = fwd[:-1] & bwd[1:]
+        spike[0] |= bwd[0] & ~fwd[1:2].any() if n > 2 else False
+        spike[-1] |= fwd[-1] & ~bwd[-2:-1].any() if n > 2 else False
+        bad |= spike
+    if "baro_alt_m" in nav_rows and n >= 5:
+        b = nav_rows["baro_alt_m"].to_numpy(float)
+        med = np.median(np.lib.stride_tricks.sliding_window_view(np.pad(b, 2, mode="edge"), 5), axis=1)
+        bad |= ~np.isfinite(b) | (np.abs(b - med) > 100.0)
+    return bad
+
+
 def nav_track(state) -> NavTrack:
     nv = state[state["nav"].to_numpy(bool)]
+    nv = nv[~suspect_rows(nv)]
     get = lambda c: nv[c].to_numpy(float) if c in nv else None  # noqa: E731
     return NavTrack(nv["t_s"].to_numpy(float), nv["lat_deg"].to_numpy(float), nv["lon_deg"].to_numpy(float),
                     nv["baro_alt_m"].to_numpy(float), get("vn_mps"), get("ve_mps"))
@@ -65,6 +102,7 @@ def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window
     state = read_parquet(state_path, required=REQUIRED)
     if not state["nav"].to_numpy(bool).any():
         raise UserError(f"{state_path}: no navigation blocks (column 'nav' is false everywhere)")
+    n_nav_rows = int(state["nav"].to_numpy(bool).sum())
     nav = nav_track(state)
     if nav.t_s.size < 2 or np.any(np.diff(nav.t_s) <= 0):
         raise UserError(f"{state_path}: column 't_s' of the navigation blocks is not increasing")
@@ -105,7 +143,8 @@ def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window
         res = {"t_s": fixes.t_s[ok], "dn_m": fixes.dn_m[ok], "de_m": fixes.de_m[ok],
                "sigma_n_m": fixes.sigma_n_m[ok], "sigma_e_m": fixes.sigma_e_m[ok]}
         source = "epoch"
-    quality = {"source": source, **readings.counts, **fixes.counts, "landmark_fixes": len(lms)}
+    quality = {"source": source, **readings.counts, **fixes.counts, "landmark_fixes": len(lms),
+               "navigator_rows_dropped": n_nav_rows - int(nav.t_s.size)}
     if sm is not None:
         quality.update({k: v for k, v in sm.counts.items()})
         quality["station_bias_m"] = {catalog.stations()[i].name: [float(b), float(s)]
@@ -113,7 +152,7 @@ def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window
     prov = provenance(STAGE, argv, {"state": state_path}, params, dict(quality))
     write_parquet(d / "dme.parquet", dme, DME_UNITS, prov)
     write_parquet(d / "residuals.parquet", res, RES_UNITS, prov)
-    text = _report(d, readings, fixes, sm, lms, res, source)
+    text = _report(d, readings, fixes, sm, lms, res, source, quality["navigator_rows_dropped"])
     atomic_write_text(d / "dmetoo.txt", text)
     quality["plot"] = _plot(d / "plots" / "dmetoo.png", res, lms, source)
     if degraded:
@@ -123,14 +162,15 @@ def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window
     return EXIT_OK, quality
 
 
-def _report(d, readings, fixes, sm, lms, res, source) -> str:
+def _report(d, readings, fixes, sm, lms, res, source, n_dropped=0) -> str:
     st = catalog.stations()
     c = readings.counts
     lines = [f"DMETOO  {d}", f"reference: {source}", "",
              f"DME fields recorded {c.get('slots', 0)}, unique readings {c.get('unique', 0)}, kept {c.get('kept', 0)}",
              f"rejected: unknown frequency {c.get('unknown_freq', 0)}, impossible range {c.get('impossible_range', 0)}, "
              f"unresolvable time tag {c.get('bad_tag', 0)}; copies disagreeing {c.get('copies_disagree', 0)}",
-             f"false locks rejected by the epoch residual tests: {int(fixes.reading_rejected.sum())}"]
+             f"false locks rejected by the epoch residual tests: {int(fixes.reading_rejected.sum())}",
+             f"navigation blocks dropped as position/baro spikes (no residual there): {n_dropped}"]
     if sm is not None:
         lines.append(f"ranges gated by the smoother: {sm.counts['ranges_gated']}, used: {sm.counts['ranges_used']}")
     lines += ["", f"{'station':<14} {'MHz':>6} {'readings':>8} {'rejected':>8} {'bias nmi':>9} {'sigma':>7}"]

@@ -74,6 +74,9 @@ def make_plot(flight_dir) -> dict:
         raise UserError(f"{d}: not a flight folder (no such directory)")
     state = read_parquet(d / "state.parquet", required=("t_s", "lat_deg", "lon_deg", "nav"))
     nav = state[state["nav"].to_numpy(bool)]
+    from pipeline.dmetoo import suspect_rows
+
+    nav = nav[~suspect_rows(nav)]
     if nav.empty:
         raise UserError(f"{d / 'state.parquet'}: no navigation blocks to plot")
     nav = _thin(nav)

@@ -74,3 +74,20 @@ def test_bad_input_one_line_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "state.parquet: missing column 'lat_deg'" in err
     assert cli_main(["dmetoo", str(tmp_path), "--method", "bogus"]) == 2
+
+
+def test_corrupted_navigator_row_is_dropped_not_propagated(tmp_path):
+    fl = build_flight(tmp_path, duration_s=900.0, seed=33)
+    st = read_parquet(fl.dir / "state.parquet")
+    i = int(np.flatnonzero(st["t_s"].to_numpy() == 400.0)[0])
+    st.loc[i, "lat_deg"] = 14.915837            # a high bit of LAT lost in a bad record
+    st.loc[i, "q_bad_record"] = True
+    units = {c: read_units(fl.dir / "state.parquet")[c] for c in st.columns}
+    write_parquet(fl.dir / "state.parquet", st, units, provenance("fltst", ["corrupted"]))
+    code, q = dmetoo.run(fl.dir)
+    assert code == 0 and q["navigator_rows_dropped"] == 1
+    res = read_parquet(fl.dir / "residuals.parquet")
+    assert 400.0 not in set(res["t_s"]) and len(res) == 900
+    en, ee = schuler_error(res["t_s"].to_numpy())
+    assert np.sqrt(np.mean((res["dn_m"] - en) ** 2 + (res["de_m"] - ee) ** 2)) < 100.0
+    assert "dropped as position/baro spikes (no residual there): 1" in (fl.dir / "dmetoo.txt").read_text()
