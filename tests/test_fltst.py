@@ -247,3 +247,46 @@ def test_time_code_or_mtime_error_is_outvoted_by_the_neighbours(tmp_path):
     assert np.flatnonzero(st.q_time_suspect).tolist() == [i_tc, i_mt]
     fa = pd.read_parquet(tmp_path / "fast.parquet")
     np.testing.assert_allclose(fa.t_s, exp["frame_t"][exp["has_fast"]].ravel(), atol=1e-9)   # frames follow their block
+
+
+def test_schedule_change_decimation_and_variable_set(tmp_path):
+    """Schedule 0 (4 gyro sums + P at 40 Hz) then schedule 1 (GSUM1, ASUM1 at 20 Hz) from 120 s."""
+    from _fltst_tapes import GSUMS, make_run
+
+    from tapeformat.layout import fastdesc_word
+    from tapeformat.writer import RunData, write_tape
+
+    a = RunSpec(addresses=GSUMS + (0o131,), decimation=1)
+    b = RunSpec(addresses=(0o101, 0o111), decimation=2)
+    ha, sa, fa_w, marks, ea = make_run(a)
+    _, sb, fb_w, _, eb = make_run(b)
+    late = ea["t_s"] > 120
+    slow = dict(sa)
+    slow["fastdesc"] = np.where(late, sb["fastdesc"], sa["fastdesc"])
+    slow["schedix"] = np.where(late & ea["nav"], 1, 0)
+    fast = fa_w.copy()
+    fast[late] = 0
+    fast[late, : fb_w.shape[1]] = fb_w[late]
+    ha["nsched"] = 2
+    ha["sched_start_s"] = [0, 120, 0, 0]
+    ha["sched_fastdesc"] = [fastdesc_word(5, 1), fastdesc_word(2, 2), 0, 0]
+    addr = np.array(ha["sched_addr"])
+    addr[1, :2] = b.addresses
+    ha["sched_addr"] = addr
+    write_tape(tmp_path / "t.tap", [RunData(header=ha, slow=slow, fast=fast, marks=marks)])
+    assert fltst.main([str(tmp_path / "t.tap"), "-o", str(tmp_path)]) == 0
+    fa = pd.read_parquet(tmp_path / "fast.parquet")
+    early = ea["has_fast"] & ~late
+    n_early, n_late = early.sum() * 40, (eb["has_fast"] & late).sum() * 20
+    assert len(fa) == n_early + n_late
+    g1 = np.concatenate([ea["counts"][early][:, :, 0].ravel(), eb["counts"][late & eb["has_fast"]][:, :, 0].ravel()])
+    got = fa.gsum1_counts.to_numpy()
+    np.testing.assert_array_equal(got - got[0], g1 - g1[0])                  # continuous across the change
+    assert fa.gsum2_counts.isna().sum() == n_late and fa.asum1_counts.isna().sum() == n_early
+    a1 = eb["counts"][late & eb["has_fast"]][:, :, 4].ravel()
+    got = fa.asum1_counts.dropna().to_numpy().astype(np.int64)
+    np.testing.assert_array_equal(got - got[0], a1 - a1[0])
+    assert fa.p_deg_s.isna().sum() == n_late
+    assert np.allclose(np.diff(fa.t_s[fa.t_s > 121]), 0.05)
+    h = json.loads((tmp_path / "header.json").read_text())
+    assert [s["variables"] for s in h["schedule"]] == [["gsum1", "gsum2", "gsum3", "gsum4", "p"], ["gsum1", "asum1"]]
