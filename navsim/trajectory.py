@@ -243,12 +243,16 @@ def build_trajectory(plan, rng: np.random.Generator) -> Trajectory:
     """The truth trajectory of a plan (a :class:`navsim.plans.Plan`).
 
     ``rng`` draws the turbulence and the phases of the rotor vibration; the same seed
-    gives the same trajectory.
+    gives the same trajectory.  Motion-table profiles are deterministic (``rng`` may
+    be None).
     """
     if plan.aircraft == "LAB":
         from navsim.motion_table import build_lab_trajectory
 
         return build_lab_trajectory(plan, rng)
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError("build_trajectory needs a seeded numpy.random.Generator for a flight "
+                        "(turbulence and rotor phases)")
     from navsim._flight import build_flight_trajectory
 
     return build_flight_trajectory(plan, rng)
