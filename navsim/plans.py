@@ -245,7 +245,7 @@ def _parse_leg(ctx, i, tab, lab: bool) -> Leg:
         raise ctx.err(f"leg {i}", f"unknown leg type {typ!r} (allowed: {', '.join(allowed)})")
     where = f"leg {i} ({typ})"
     if typ not in allowed:
-        what = "the motion table (aircraft LAB)" if lab else f"aircraft other than LAB"
+        what = "the motion table (aircraft LAB)" if lab else "aircraft other than LAB"
         raise ctx.err(where, f"leg type not available for {what} (allowed: {', '.join(allowed)})")
     _check_keys(ctx, where, tab, _LEG_KEYS[typ] | _COMMON)
     P: dict[str, Any] = {}
