@@ -51,6 +51,30 @@ def _ratelim(ref, cmd, k, lim, dt):
 
 
 @njit(cache=True)
+def _dyn_step(lat, lon, h, V, Vd, Vref, chi, r, rd, rref, vz, vzd, vzref, vcmd, rcmd, zcmd, rm, rn, dt):
+    """One step of the nominal dynamics: rate-limited references, critically damped
+    tracking of speed V, turn rate r and climb rate vz (each with its derivative),
+    then the kinematics on the ellipsoid (radii rm, rn at the current latitude)."""
+    Vref = _ratelim(Vref, vcmd, 0.5, ACCEL_MAX_MPS2, dt)
+    Va = W_V * W_V * (Vref - V) - 2.0 * W_V * Vd
+    rref = _ratelim(rref, rcmd, 1.0, TURN_ACC_MAX_RAD_S2, dt)
+    ra = W_R * W_R * (rref - r) - 2.0 * W_R * rd
+    vzref = _ratelim(vzref, zcmd, 0.5, VZ_ACCEL_MAX_MPS2, dt)
+    za = W_Z * W_Z * (vzref - vz) - 2.0 * W_Z * vzd
+    V += Vd * dt + 0.5 * Va * dt * dt
+    Vd += Va * dt
+    r += rd * dt + 0.5 * ra * dt * dt
+    rd += ra * dt
+    vz += vzd * dt + 0.5 * za * dt * dt
+    vzd += za * dt
+    chi += r * dt
+    lat += V * np.cos(chi) / (rm + h) * dt
+    lon += V * np.sin(chi) / ((rn + h) * np.cos(lat)) * dt
+    h += vz * dt
+    return lat, lon, h, V, Vd, Vref, chi, r, rd, rref, vz, vzd, vzref
+
+
+@njit(cache=True)
 def _fly(legs, lat0, lon0, h0, chi0, t0, dt, nmax, out, leg_t):
     """Integrate the nominal model; returns the number of samples written.
 
@@ -185,23 +209,10 @@ def _fly(legs, lat0, lon0, h0, chi0, t0, dt, nmax, out, leg_t):
                     done = True
             # ---- dynamics: rate-limited references, critically damped tracking
             if not onground:
-                Vref = _ratelim(Vref, vcmd, 0.5, ACCEL_MAX_MPS2, dt)
-                Va = W_V * W_V * (Vref - V) - 2.0 * W_V * Vd
-                rref = _ratelim(rref, rcmd, 1.0, TURN_ACC_MAX_RAD_S2, dt)
-                ra = W_R * W_R * (rref - r) - 2.0 * W_R * rd
-                vzref = _ratelim(vzref, zcmd, 0.5, VZ_ACCEL_MAX_MPS2, dt)
-                za = W_Z * W_Z * (vzref - vz) - 2.0 * W_Z * vzd
-                V += Vd * dt + 0.5 * Va * dt * dt
-                Vd += Va * dt
-                r += rd * dt + 0.5 * ra * dt * dt
-                rd += ra * dt
-                vz += vzd * dt + 0.5 * za * dt * dt
-                vzd += za * dt
-                chi += r * dt
-                turned += r * dt
-                lat += V * np.cos(chi) / (rm + h) * dt
-                lon += V * np.sin(chi) / ((rn + h) * np.cos(lat)) * dt
-                h += vz * dt
+                chi_old = chi
+                (lat, lon, h, V, Vd, Vref, chi, r, rd, rref, vz, vzd, vzref) = _dyn_step(
+                    lat, lon, h, V, Vd, Vref, chi, r, rd, rref, vz, vzd, vzref, vcmd, rcmd, zcmd, rm, rn, dt)
+                turned += chi - chi_old
             air = min(1.0, max(0.0, (h - hg) / 3.0))
             out[k, 0] = t
             out[k, 1] = lat

@@ -264,3 +264,39 @@ def test_independent_integration_reproduces_truth(triangle):
     pos_err = np.linalg.norm(y[7:] - r1)
     assert att_err < 1e-8, att_err
     assert pos_err < 1e-3, pos_err
+
+
+def test_nominal_dynamics_step_matches_python_reference():
+    """One step of the helicopter model (numba) against a plain-Python step."""
+    import math
+
+    from navsim import _flight as F
+
+    def ratelim(ref, cmd, k, lim, dt):
+        return ref + max(-lim, min(lim, k * (cmd - ref))) * dt
+
+    def step(lat, lon, h, V, Vd, Vref, chi, r, rd, rref, vz, vzd, vzref, vcmd, rcmd, zcmd, rm, rn, dt):
+        Vref = ratelim(Vref, vcmd, 0.5, F.ACCEL_MAX_MPS2, dt)
+        rref = ratelim(rref, rcmd, 1.0, F.TURN_ACC_MAX_RAD_S2, dt)
+        vzref = ratelim(vzref, zcmd, 0.5, F.VZ_ACCEL_MAX_MPS2, dt)
+        acc = [w * w * (ref - x) - 2 * w * xd for w, ref, x, xd in
+               ((F.W_V, Vref, V, Vd), (F.W_R, rref, r, rd), (F.W_Z, vzref, vz, vzd))]
+        V, Vd = V + Vd * dt + acc[0] * dt * dt / 2, Vd + acc[0] * dt
+        r, rd = r + rd * dt + acc[1] * dt * dt / 2, rd + acc[1] * dt
+        vz, vzd = vz + vzd * dt + acc[2] * dt * dt / 2, vzd + acc[2] * dt
+        chi = chi + r * dt
+        lat = lat + V * math.cos(chi) / (rm + h) * dt
+        lon = lon + V * math.sin(chi) / ((rn + h) * math.cos(lat)) * dt
+        return lat, lon, h + vz * dt, V, Vd, Vref, chi, r, rd, rref, vz, vzd, vzref
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        state = [0.65 + 0.01 * rng.standard_normal(), -2.13, 500 * rng.uniform(), 40 * rng.uniform(),
+                 rng.standard_normal(), 40 * rng.uniform(), rng.uniform(0, 6), 0.05 * rng.standard_normal(),
+                 0.01 * rng.standard_normal(), 0.05 * rng.standard_normal(), rng.standard_normal(),
+                 0.1 * rng.standard_normal(), rng.standard_normal()]
+        cmds = [50 * rng.uniform(), 0.05 * rng.standard_normal(), 3 * rng.standard_normal()]
+        rm, rn = earth.radii_m(state[0])
+        got = F._dyn_step(*state, *cmds, rm, rn, F.FINE_DT_S)
+        want = step(*state, *cmds, rm, rn, F.FINE_DT_S)
+        assert np.allclose(got, want, rtol=1e-14, atol=1e-15)
