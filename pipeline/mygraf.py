@@ -110,8 +110,10 @@ class Increments:
     t_s, block, frame : frame end time, slow block, navigation frame number.
     dt_s : frame duration (time since the previous row).
     gyro_counts, accel_counts : (n, 4) float raw count increments.
-    valid : rows whose increment spans exactly one fast-frame spacing (no lost record).
-    spacing_s : the fast-frame spacing (D × 0.025 s).
+    valid : rows whose increment spans one fast-frame spacing, D × 25 ms for a
+        schedule decimation D (a lost record makes it 40 or more frames longer).
+    decimation : (n,) D of each row's increment (0 where not valid).
+    spacing_s : the segment's dominant fast-frame spacing (D × 0.025 s).
     """
 
     t_s: np.ndarray
@@ -122,6 +124,16 @@ class Increments:
     accel_counts: np.ndarray
     valid: np.ndarray
     spacing_s: float
+    decimation: np.ndarray | None = None
+
+    @property
+    def d(self) -> int:
+        """The segment's dominant decimation D (frames per row)."""
+        return max(1, int(round(self.spacing_s / NAV_FRAME_S)))
+
+
+#: Fast-data decimations the ICD allows (FASTDESC).
+DECIMATIONS = (1, 2, 4, 5, 8, 10, 20, 40)
 
 
 def sensor_increments(fast: pd.DataFrame, what: str = "fast.parquet") -> Increments:
@@ -140,28 +152,39 @@ def sensor_increments(fast: pd.DataFrame, what: str = "fast.parquet") -> Increme
     sums_g = fast[list(GSUM_COLUMNS)].to_numpy(np.int64)
     sums_a = fast[list(ASUM_COLUMNS)].to_numpy(np.int64)
     dt = np.diff(t, prepend=np.nan)
-    spacing = float(np.median(dt[1:]))
-    valid = np.abs(dt - spacing) < 0.1 * NAV_FRAME_S
+    d_row = np.round(np.nan_to_num(dt, nan=-1.0) / NAV_FRAME_S).astype(np.int64)
+    valid = np.isin(d_row, DECIMATIONS) & (np.abs(dt - d_row * NAV_FRAME_S) < 0.1 * NAV_FRAME_S)
+    d_row = np.where(valid, d_row, 0)
+    spacing = float(np.median(dt[1:][valid[1:]])) if valid[1:].any() else float(np.median(dt[1:]))
     g = np.full(sums_g.shape, np.nan)
     a = np.full(sums_a.shape, np.nan)
     g[1:] = np.diff(sums_g, axis=0)
     a[1:] = np.diff(sums_a, axis=0)
     block = fast["block"].to_numpy(np.int64) if "block" in fast.columns else np.zeros(len(t), np.int64)
     frame = np.round(t / NAV_FRAME_S).astype(np.int64)
-    return Increments(t, block, frame, dt, g, a, valid, spacing)
+    return Increments(t, block, frame, dt, g, a, valid, spacing, d_row)
+
+
+def window_rows(inc: Increments, window_frames: int) -> int:
+    """Rows of a segment that make the parity window: ``window_frames / D`` rounded
+    (at least one); the window actually summed is that times D frames."""
+    return max(1, int(round(window_frames / inc.d)))
 
 
 def compute_parity(inc: Increments, cal: Calibration, window: int, threshold: float, fast: pd.DataFrame | None = None) -> pd.DataFrame:
-    """Parity residuals, window sums and alarms of every frame (the parity.parquet table).
+    """Parity residuals, window sums and alarms of every row (the parity.parquet table).
 
-    Rows whose increment spans a lost record get NaN residuals (and NaN sums for the
-    windows holding them).
+    With decimated fast data (D > 1) a row's increment spans D navigation frames, so
+    its residual is the sum of CPU1's D frame residuals (the parity is linear) and the
+    window of ``window`` frames is :func:`window_rows` rows. Rows whose increment spans
+    a lost record get NaN residuals (and NaN sums for the windows holding them).
     """
     dt = np.where(inc.valid, inc.dt_s, inc.spacing_s)
     gpar, apar = parity_residuals(np.nan_to_num(inc.gyro_counts), np.nan_to_num(inc.accel_counts), dt, cal)
     gpar = np.where(inc.valid, gpar, np.nan)
     apar = np.where(inc.valid, apar, np.nan)
-    gsum, asum = window_sum(gpar, window), window_sum(apar, window)
+    rows = window_rows(inc, window)
+    gsum, asum = window_sum(gpar, rows), window_sum(apar, rows)
     n = len(inc.t_s)
     rec = {}
     for name in ("gpar", "apar"):
@@ -234,11 +257,13 @@ def plot_sensors(inc: Increments, cal: Calibration, kind: str = "gyro", flight: 
     return fig
 
 
-def plot_parity(par: pd.DataFrame, threshold: float, window: int, state: pd.DataFrame | None = None, flight: Flight | None = None):
+def plot_parity(par: pd.DataFrame, threshold: float, window: int, state: pd.DataFrame | None = None, flight: Flight | None = None, decimation: int = 1):
     """Parity panels (Figures 7 and 8): gyro residual, gyro window sum, accelerometer
     residual, accelerometer window sum, each with the recorded values where present and
     the ± threshold on the sums; and, when STATE is given, the slow blocks' parity-sum
-    extrema over the whole flight.
+    extrema over the whole flight. ``window`` is the window summed, in frames;
+    ``decimation`` the frames per row (D > 1: each computed residual spans D frames
+    while a recorded GPAR/APAR is one frame's).
 
     Returns the matplotlib Figure.
     """
@@ -248,10 +273,12 @@ def plot_parity(par: pd.DataFrame, threshold: float, window: int, state: pd.Data
     t = par["t_s"].to_numpy()
     for k, (sensor, key) in enumerate((("gyro", "gpar"), ("accelerometer", "apar"))):
         ax_r, ax_s = axes[2 * k], axes[2 * k + 1]
-        ax_r.plot(t, par[f"{key}_counts"], lw=0.6, color="C0", label="computed")
+        per = "computed" if decimation == 1 else f"computed, per {decimation} frames"
+        ax_r.plot(t, par[f"{key}_counts"], lw=0.6, color="C0", label=per)
         rec = par[f"{key}_rec_counts"].to_numpy(float)
         if np.isfinite(rec).any():
-            ax_r.plot(t, rec, lw=0.6, ls="--", color="C1", label=f"recorded {key.upper()}")
+            one = "" if decimation == 1 else f" (one frame in {decimation})"
+            ax_r.plot(t, rec, lw=0.6, ls="--", color="C1", label=f"recorded {key.upper()}{one}")
         ax_r.set_ylabel(f"{sensor} parity\nresidual, counts")
         ax_r.legend(loc="upper right", fontsize=7)
         ax_s.plot(t, par[f"{key}_sum_counts"], lw=0.7, color="C2", label=f"{window}-frame sum")
@@ -263,7 +290,8 @@ def plot_parity(par: pd.DataFrame, threshold: float, window: int, state: pd.Data
             ax.set_xlabel("navigation time, s")
             ax.grid(True, lw=0.3)
             ax.set_xlim(t[0], t[-1])
-    axes[0].set_title(_title(flight, f"parity residual per frame and its {window}-frame sum, threshold ±{threshold:g} counts"))
+    every = "frame" if decimation == 1 else f"{decimation} frames"
+    axes[0].set_title(_title(flight, f"parity residual per {every} and its {window}-frame sum, threshold ±{threshold:g} counts"))
     if extrema:
         ax = axes[-1]
         ts = state["t_s"].to_numpy()
@@ -301,12 +329,15 @@ def main(argv: list[str] | None = None) -> int:
     fast = select_time(flight.fast, args.start, args.end, what="fast")
     inc = sensor_increments(fast, str(flight.files["fast"]))
     par = compute_parity(inc, flight.calibration, args.window, args.threshold, fast)
+    window = window_rows(inc, args.window) * inc.d          # frames actually summed
+    if window != args.window:
+        print(f"fast data every {inc.d} frames: the parity window is {window} frames ({window // inc.d} rows), not {args.window}")
     out = flight.path
     for kind in ("gyro", "accel"):
         fig = plot_sensors(inc, flight.calibration, kind, flight)
         savefig_atomic(fig, out / "plots" / f"mygraf-{kind}.png", dpi=110)
         plt.close(fig)
-    fig = plot_parity(par, args.threshold, args.window, flight.state, flight)
+    fig = plot_parity(par, args.threshold, window, flight.state, flight, inc.d)
     savefig_atomic(fig, out / "plots" / "mygraf-parity.png", dpi=110)
     plt.close(fig)
     g_hit, a_hit = first_crossing(par["gpar_sum_counts"].to_numpy(), args.threshold), first_crossing(par["apar_sum_counts"].to_numpy(), args.threshold)
@@ -319,11 +350,11 @@ def main(argv: list[str] | None = None) -> int:
         "apar_abs_max_counts": float(np.nanmax(np.abs(par["apar_counts"]))) if np.isfinite(par["apar_counts"]).any() else None,
     }
     inputs = {k: flight.files[k] for k in ("fast", "header", "state") if k in flight.files}
-    prov = provenance(STAGE, argv, inputs, {"start_s": args.start, "end_s": args.end, "threshold_counts": args.threshold, "window_frames": args.window}, quality)
+    prov = provenance(STAGE, argv, inputs, {"start_s": args.start, "end_s": args.end, "threshold_counts": args.threshold, "window_frames": args.window, "window_frames_summed": window, "decimation": inc.d}, quality)
     write_parquet(out / "parity.parquet", par, PARITY_UNITS, prov)
     for sensor, hit in (("gyro", g_hit), ("accelerometer", a_hit)):
         if hit is None:
-            print(f"{sensor} parity: {args.window}-frame sum stays within ±{args.threshold:g} counts over {len(par)} frames")
+            print(f"{sensor} parity: {window}-frame sum stays within ±{args.threshold:g} counts over {len(par)} rows")
         else:
-            print(f"{sensor} parity: {args.window}-frame sum first exceeds ±{args.threshold:g} counts at frame {par['frame'].iloc[hit]} (t = {par['t_s'].iloc[hit]:.3f} s)")
+            print(f"{sensor} parity: {window}-frame sum first exceeds ±{args.threshold:g} counts at frame {par['frame'].iloc[hit]} (t = {par['t_s'].iloc[hit]:.3f} s)")
     return 0

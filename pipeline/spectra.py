@@ -202,29 +202,21 @@ def apparent_hz(f_hz, fs_hz: float | None):
 def rotor_rate_from_peaks(freq_hz: np.ndarray, power: np.ndarray, rotor: Rotor, fs_hz: float | None = None) -> tuple[float, bool]:
     """The 1/rev frequency of a spectrum, from its blade-passage (2/rev) peak.
 
-    Returns ``(f_1rev_hz, measured)``: from the largest peak that is the blade-passage
-    frequency of a rotor speed inside the governed range (``measured`` True), else the
-    nominal 1/rev (``measured`` False). With ``fs_hz`` a blade-passage frequency above
-    the Nyquist frequency is looked for where it folds to; of two true frequencies
-    folding onto one peak, the one nearer the nominal is taken.
+    Returns ``(f_1rev_hz, measured)``: from the largest peak inside the blade-passage
+    band of the governed speed range (``measured`` True), else the nominal 1/rev
+    (``measured`` False). When that band is not wholly below the Nyquist frequency of
+    ``fs_hz`` (decimated FAST data: D = 4 gives 10 Hz) the speed is not measured: a
+    folded blade-passage line cannot be told from the aircraft's own low-frequency
+    motion.
     """
     lo = rotor.blades * rotor.min_rpm / 60.0
     hi = rotor.blades * rotor.max_rpm / 60.0
-    nominal = rotor.blades * rotor.nominal_hz
     freq_hz, power = np.asarray(freq_hz, float), np.asarray(power, float)
-    best, best_power = None, -np.inf
-    for f, p in zip(freq_hz, power):
-        if fs_hz:
-            k = np.arange(0, int(hi // fs_hz) + 2)
-            cands = np.concatenate([k * fs_hz + f, k * fs_hz - f])
-        else:
-            cands = np.array([f])
-        cands = cands[(cands >= lo) & (cands <= hi)]
-        if len(cands) and p > best_power:
-            best, best_power = float(cands[np.argmin(np.abs(cands - nominal))]), p
-    if best is None:
+    inband = (freq_hz >= lo) & (freq_hz <= hi)
+    if (fs_hz and hi >= fs_hz / 2) or not inband.any():
         return rotor.nominal_hz, False
-    return best / rotor.blades, True
+    k = np.flatnonzero(inband)[np.argmax(power[inband])]
+    return float(freq_hz[k]) / rotor.blades, True
 
 
 def label_harmonics(
@@ -237,8 +229,7 @@ def label_harmonics(
     n = 1 .. :data:`MAX_HARMONIC` (5 % when the spectrum has no blade-passage peak and
     the nominal speed is used). A harmonic above the Nyquist frequency of ``fs_hz``
     appears folded and is labelled ``"n/rev alias"`` (the 4/rev at 21 Hz shows at 19 Hz
-    in 40-Hz FAST data, the 2/rev at 0.5 Hz in 10-Hz data), but only when the rotor
-    speed was measured from the spectrum.
+    in 40-Hz FAST data), but only when the rotor speed was measured from the spectrum.
     """
     n = np.zeros(len(freq_hz), dtype=np.int64)
     labels = [""] * len(freq_hz)

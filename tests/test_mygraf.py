@@ -265,3 +265,19 @@ def test_simulated_skew_gyro_bias_step_crosses_at_the_predicted_frame():
     assert int(par["frame"].iloc[hit]) == predicted
     before = par[(par["frame"] < onset_frame) & np.isfinite(par["gpar_sum_counts"])]
     assert np.abs(before["gpar_sum_counts"]).max() < margin
+
+
+def test_decimated_fast_data_residual_spans_d_frames(tmp_path, capsys):
+    from pipeline.io import provenance, read_parquet, read_units as ru, write_parquet
+
+    folder = make_flight(tmp_path / "d4", SynthSpec(duration_s=20.0))
+    full = _parity_of(folder)
+    fast = read_parquet(folder / "fast.parquet")
+    write_parquet(folder / "fast.parquet", fast.iloc[3::4], ru(folder / "fast.parquet"), provenance("fltst", []))
+    assert mygraf.main([str(folder)]) == 0
+    assert "fast data every 4 frames: the parity window is 8 frames (2 rows), not 10" in capsys.readouterr().out
+    par = pd.read_parquet(folder / "parity.parquet")
+    # linear: the residual of a 4-frame increment is the sum of the four frame residuals
+    per4 = full["gpar_counts"].to_numpy()[4:].reshape(-1, 4).sum(axis=1)
+    np.testing.assert_allclose(par["gpar_counts"].to_numpy()[1:], per4, atol=1e-9)
+    assert read_provenance(folder / "parity.parquet")["parameters"]["window_frames_summed"] == 8

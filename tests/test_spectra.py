@@ -123,11 +123,13 @@ def test_harmonic_above_nyquist_is_labelled_as_its_alias():
     assert spectra.apparent_hz(10.5, 10.0) == pytest.approx(0.5)
 
 
-def test_blade_passage_found_where_it_folds_to():
-    # 10-Hz FAST data (D = 4): the 10.5-Hz 2/rev appears at 0.5 Hz
+def test_no_rotor_labels_when_the_blade_passage_is_above_nyquist():
+    # 10-Hz FAST data (D = 4): the 10.5-Hz 2/rev folds to 0.5 Hz, where it cannot be
+    # told from the aircraft's motion, so the speed is not measured and nothing labelled
     fs = 10.0
     t = np.arange(int(600 * fs)) / fs
     x = np.sin(2 * math.pi * 10.5 * t) + 0.01 * np.random.default_rng(1).standard_normal(len(t))
     psd = spectra.welch_psd(x, fs, 0.02)
     peaks = spectra.find_spectral_peaks(psd, rotor=spectra.rotor_for("UH-1H"))
-    assert abs(peaks.freq_hz.iloc[0] - 0.5) < 0.02 and peaks.label.iloc[0] == "2/rev alias"
+    assert abs(peaks.freq_hz.iloc[0] - 0.5) < 0.02 and peaks.label.iloc[0] == ""
+    assert spectra.rotor_rate_from_peaks(peaks.freq_hz.to_numpy(), peaks.power.to_numpy(), spectra.rotor_for("UH-1H"), fs) == (5.4, False)
