@@ -1,8 +1,13 @@
-# tetrad: `make` runs the demo (the default flight through every stage that exists),
-# `make test` the test suite.  Both build .venv from pyproject.toml when it is missing
-# or older than pyproject.toml.
+# tetrad: `make` runs the demo (the default flight through every stage), `make test`
+# the test suite.  Both build .venv from pyproject.toml when it is missing or older
+# than pyproject.toml.
+#
+# Every stage is a pattern rule over a flight folder out/NAME/ with real file
+# dependencies: `make out/enroute-crows/tiltdrift.json` builds just what that needs,
+# and after the tape changes only the stages downstream of it run again.
 .DELETE_ON_ERROR:
 .DEFAULT_GOAL := demo
+.SECONDARY:
 SHELL := /bin/bash
 
 PYTHON ?= python3
@@ -11,6 +16,13 @@ STAMP := $(VENV)/.installed
 BIN := $(VENV)/bin
 TETRAD := $(BIN)/tetrad
 OUT := out
+PLAN ?= triangle
+FAULTS ?= typical
+SEED ?= 1
+# a stage that ran but reports a degraded result exits 1: the demo goes on, the user has the report
+DEGRADED_OK = || test $$? -eq 1
+
+NAVSIM_SRC := $(wildcard navsim/*.py navsim/plans/*.toml tapeformat/*.py reference/*.py reference/data/*)
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -20,8 +32,47 @@ $(STAMP): pyproject.toml
 .PHONY: venv demo test bench clean
 venv: $(STAMP)
 
-demo: $(STAMP)
-	@echo "demo: nothing to run yet"
+# --- the reduction chain, per flight folder --------------------------------------------
+$(OUT)/%/tape.tap $(OUT)/%/truth.parquet: $(STAMP) $(NAVSIM_SRC)
+	$(TETRAD) simulate $* -o $(OUT)/$* --seed $(SEED) --faults $(FAULTS)
+
+$(OUT)/%/quicklook.txt: $(OUT)/%/tape.tap
+	$(TETRAD) quicklook $< --every 60 > $@ $(DEGRADED_OK)
+
+$(OUT)/%/state.parquet $(OUT)/%/fast.parquet $(OUT)/%/fltst.txt: $(OUT)/%/tape.tap pipeline/fltst.py
+	$(TETRAD) fltst $< -o $(OUT)/$* $(DEGRADED_OK)
+
+$(OUT)/%/plots/yprgrf.png: $(OUT)/%/state.parquet $(OUT)/%/truth.parquet
+	$(TETRAD) yprgrf $(OUT)/$*
+
+$(OUT)/%/dme.parquet $(OUT)/%/residuals.parquet: $(OUT)/%/state.parquet
+	$(TETRAD) dmetoo $(OUT)/$* $(DEGRADED_OK)
+
+$(OUT)/%/plots/llplot.png: $(OUT)/%/state.parquet $(OUT)/%/dme.parquet
+	$(TETRAD) llplot $(OUT)/$*
+
+$(OUT)/%/tiltdrift.json: $(OUT)/%/residuals.parquet
+	$(TETRAD) gtonyk $(OUT)/$* $(DEGRADED_OK)
+
+$(OUT)/%/parity.parquet: $(OUT)/%/fast.parquet
+	$(TETRAD) mygraf $(OUT)/$* $(DEGRADED_OK)
+
+$(OUT)/%/foorea.csv: $(OUT)/%/fast.parquet
+	$(TETRAD) foorea $(OUT)/$* $(DEGRADED_OK)
+
+FLIGHT_PRODUCTS = quicklook.txt state.parquet plots/yprgrf.png residuals.parquet \
+	plots/llplot.png tiltdrift.json parity.parquet foorea.csv
+
+demo: $(addprefix $(OUT)/$(PLAN)/,$(FLIGHT_PRODUCTS))
+	@echo
+	@echo "== $(OUT)/$(PLAN): quick look (first lines)"
+	@head -n 12 $(OUT)/$(PLAN)/quicklook.txt
+	@echo "== FLTST navigation performance"
+	@cat $(OUT)/$(PLAN)/fltst.txt | sed -n '1,40p'
+	@echo "== GTONYK"
+	@cat $(OUT)/$(PLAN)/gtonyk.txt
+	@echo
+	@echo "plots: $$(ls $(OUT)/$(PLAN)/plots | tr '\n' ' ')"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
