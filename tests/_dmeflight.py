@@ -23,7 +23,7 @@ from scipy.interpolate import CubicSpline
 from navsim import dme as dme_mod
 from pipeline.io import provenance, write_parquet
 from reference import catalog, geodesy
-from tapeformat.units import DME_FREQ_BASE_MHZ, DME_FREQ_STEP_MHZ, KNOT_MPS, NMI_M
+from tapeformat.units import DME_FREQ_BASE_MHZ, DME_FREQ_STEP_MHZ, NMI_M
 
 SCHULER_RAD_S = 2.0 * np.pi / 5064.0
 DATE = "1979-05-10"
@@ -153,7 +153,7 @@ def build_flight(out_dir, duration_s=1800.0, seed=1, false_lock_prob=0.002, drop
             cols[p + "freq_code"] = code.astype(np.int64)
             cols[p + "channel"] = np.where(valid, rd.channel[ii], 0).astype(np.int64)
             cols[p + "tag_cs"] = np.where(valid, rd.tag_cs[ii], 0).astype(np.int64)
-            cols[p + "t_s"] = np.where(valid, rd.tag_cs[ii] * 0.0 + np.floor((rd.t_s[ii] + UTC_NAV0_S) * 100 + 1e-6) / 100 - UTC_NAV0_S, np.nan)
+            cols[p + "t_s"] = np.where(valid, np.floor((rd.t_s[ii] + UTC_NAV0_S) * 100 + 1e-6) / 100 - UTC_NAV0_S, np.nan)
         else:
             cols[p + "valid"] = np.zeros(nb, bool)
             cols[p + "range_m"] = np.full(nb, np.nan)
@@ -189,7 +189,7 @@ def build_flight(out_dir, duration_s=1800.0, seed=1, false_lock_prob=0.002, drop
         write_parquet(out / "truth.parquet", tcols, {c: _unit(c) for c in tcols}, provenance("simulate", ["synthetic"]))
     (out / "header.json").write_text(json.dumps({"flight": "SYNTH", "date": DATE, "aircraft": "UH-1H", "run": 1,
                                                  "dmechan": [int(s.freq_code) for s in channels]}))
-    return Flight(out, traj, rd, pd.DataFrame({k: (v if not isinstance(v, pd.DatetimeIndex) else v) for k, v in cols.items()}), channels)
+    return Flight(out, traj, rd, pd.DataFrame(cols), channels)
 
 
 def _unit(c: str) -> str:
@@ -210,13 +210,3 @@ def _unit(c: str) -> str:
     if c.endswith("_cs"):
         return "0.01 s"
     return "1"
-
-
-def true_error_at(flight: Flight, t_s):
-    """Navigator minus truth (north, east), m, at times t_s: the known injected error."""
-    return schuler_error(t_s)
-
-
-def speed_knots(flight: Flight) -> float:
-    s = flight.traj.sample(np.linspace(200, flight.traj.duration_s - 200, 50))
-    return float(np.mean(np.hypot(s.vel_ned_mps[:, 0], s.vel_ned_mps[:, 1])) / KNOT_MPS)

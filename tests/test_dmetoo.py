@@ -1,7 +1,6 @@
 """tetrad dmetoo on a synthetic flight folder: outputs, residuals vs the true error, exits."""
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from pipeline import dmetoo

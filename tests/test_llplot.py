@@ -5,7 +5,7 @@ import pytest
 
 from pipeline import dmetoo, llplot
 from pipeline.cli import main as cli_main
-from reference import catalog, geodesy
+from reference import geodesy
 
 from _dmeflight import build_flight
 
