@@ -38,7 +38,7 @@ from pipeline.args import StageParser
 from pipeline.errors import UserError
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.io import atomic_write_text, savefig_atomic
-from pipeline.mygraf import SENSOR_AXES, sensor_increments
+from pipeline.mygraf import SENSOR_AXES, envelope, sensor_increments
 from tapeformat.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD
 
 STAGE = "foorea"
@@ -126,7 +126,7 @@ def fast_rate_hz(t_s: np.ndarray) -> float:
 def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str, label: str, flight: Flight | None = None):
     """Figure 30: time history (top) and PSD on a log scale with labelled peaks (bottom)."""
     fig, (ax_t, ax_f) = plt.subplots(2, 1, figsize=(10, 8), constrained_layout=True)
-    ax_t.plot(t_s, values, lw=0.4)
+    ax_t.plot(*envelope(t_s, values), lw=0.4)
     ax_t.set_xlabel("navigation time, s")
     ax_t.set_ylabel(f"{label},\n{unit}")
     ax_t.grid(True, lw=0.3)

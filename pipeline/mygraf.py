@@ -22,6 +22,7 @@ the compensated increments, so that it equals CPU1's for the same frames.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import matplotlib
@@ -225,6 +226,28 @@ PARITY_UNITS = {
 # --------------------------------------------------------------------------- plots
 
 
+#: Above this many points a time history is drawn as its min/max envelope.
+PLOT_MAX_POINTS = 20000
+
+
+def envelope(t: np.ndarray, y: np.ndarray, max_points: int = PLOT_MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """A long series reduced for plotting to the minimum and maximum of each of
+    ``max_points / 2`` bins (so spikes stay visible); short series unchanged."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    if len(y) <= max_points:
+        return t, y
+    k = int(np.ceil(2 * len(y) / max_points))
+    n = len(y) // k * k
+    yb = y[:n].reshape(-1, k)
+    tb = t[:n].reshape(-1, k)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)     # all-NaN bins (gaps) stay NaN
+        lo, hi = np.nanmin(yb, axis=1), np.nanmax(yb, axis=1)
+    tt = np.repeat(tb.mean(axis=1), 2)
+    yy = np.column_stack([lo, hi]).ravel()
+    return np.concatenate([tt, t[n:]]), np.concatenate([yy, y[n:]])
+
+
 def _title(flight: Flight | None, text: str) -> str:
     return f"{flight.name}: {text}" if flight is not None else text
 
@@ -247,7 +270,7 @@ def plot_sensors(inc: Increments, cal: Calibration, kind: str = "gyro", flight: 
     fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True, constrained_layout=True)
     for i, ax in enumerate(axes):
         y = np.where(inc.valid, counts[:, i], np.nan)
-        ax.plot(inc.t_s, y, lw=0.5, color=f"C{i}")
+        ax.plot(*envelope(inc.t_s, y), lw=0.5, color=f"C{i}")
         ax.set_ylabel(f"{name} {i + 1} ({SENSOR_AXES[i]}),\ncounts/frame")
         ax.grid(True, lw=0.3)
         sec = ax.secondary_yaxis("right", functions=(lambda c, k=per_count: c * k, lambda v, k=per_count: v / k))
@@ -274,14 +297,14 @@ def plot_parity(par: pd.DataFrame, threshold: float, window: int, state: pd.Data
     for k, (sensor, key) in enumerate((("gyro", "gpar"), ("accelerometer", "apar"))):
         ax_r, ax_s = axes[2 * k], axes[2 * k + 1]
         per = "computed" if decimation == 1 else f"computed, per {decimation} frames"
-        ax_r.plot(t, par[f"{key}_counts"], lw=0.6, color="C0", label=per)
+        ax_r.plot(*envelope(t, par[f"{key}_counts"]), lw=0.6, color="C0", label=per)
         rec = par[f"{key}_rec_counts"].to_numpy(float)
         if np.isfinite(rec).any():
             one = "" if decimation == 1 else f" (one frame in {decimation})"
-            ax_r.plot(t, rec, lw=0.6, ls="--", color="C1", label=f"recorded {key.upper()}{one}")
+            ax_r.plot(*envelope(t, rec), lw=0.6, ls="--", color="C1", label=f"recorded {key.upper()}{one}")
         ax_r.set_ylabel(f"{sensor} parity\nresidual, counts")
         ax_r.legend(loc="upper right", fontsize=7)
-        ax_s.plot(t, par[f"{key}_sum_counts"], lw=0.7, color="C2", label=f"{window}-frame sum")
+        ax_s.plot(*envelope(t, par[f"{key}_sum_counts"]), lw=0.7, color="C2", label=f"{window}-frame sum")
         for sgn in (1, -1):
             ax_s.axhline(sgn * threshold, color="r", lw=0.8, ls=":", label="threshold" if sgn > 0 else None)
         ax_s.set_ylabel(f"{sensor} parity\nsum, counts")

@@ -281,3 +281,15 @@ def test_decimated_fast_data_residual_spans_d_frames(tmp_path, capsys):
     per4 = full["gpar_counts"].to_numpy()[4:].reshape(-1, 4).sum(axis=1)
     np.testing.assert_allclose(par["gpar_counts"].to_numpy()[1:], per4, atol=1e-9)
     assert read_provenance(folder / "parity.parquet")["parameters"]["window_frames_summed"] == 8
+
+
+def test_plot_envelope_keeps_extremes_and_gaps():
+    t = np.arange(100_000) * NAV_FRAME_S
+    y = np.sin(t)
+    y[54_321] = 50.0
+    y[70_000:71_000] = np.nan
+    te, ye = mygraf.envelope(t, y, max_points=2000)
+    assert len(te) <= 2100 and np.nanmax(ye) == 50.0 and np.nanmin(ye) == pytest.approx(-1.0, abs=1e-6)
+    assert np.isnan(ye).any() and np.all(np.diff(te) >= 0)
+    short = mygraf.envelope(t[:10], y[:10])
+    assert np.array_equal(short[1], y[:10])
