@@ -293,3 +293,29 @@ def test_plot_envelope_keeps_extremes_and_gaps():
     assert np.isnan(ye).any() and np.all(np.diff(te) >= 0)
     short = mygraf.envelope(t[:10], y[:10])
     assert np.array_equal(short[1], y[:10])
+
+
+def test_flightdir_errors_name_file_and_field(tmp_path, flight):
+    import json
+    import shutil
+
+    from pipeline.flightdir import load_flight
+    from pipeline.io import provenance, read_parquet, read_units as ru, write_parquet
+
+    f = tmp_path / "f"
+    shutil.copytree(flight, f)
+    fast = read_parquet(f / "fast.parquet")
+    write_parquet(f / "fast.parquet", fast.drop(columns=["gsum1_counts", "gsum2_counts"]), ru(f / "fast.parquet"), provenance("fltst", []))
+    with pytest.raises(UserError, match=r"f/fast.parquet: missing column 'gsum1_counts' \(and 1 more\)$"):
+        mygraf.main([str(f)])
+    header = json.loads((f / "header.json").read_text())
+    del header["calibration"]["gaxes"]
+    (f / "header.json").write_text(json.dumps(header))
+    with pytest.raises(UserError, match=r"f/header.json: calibration field 'gaxes' is missing$"):
+        load_flight(f)
+    (f / "header.json").write_text("{not json")
+    with pytest.raises(UserError, match=r"f/header.json: not valid JSON \(line 1, column 2"):
+        load_flight(f)
+    (f / "header.json").write_text(json.dumps({"run": 1, "header": None}))
+    with pytest.raises(UserError, match=r"f/header.json: no 'calibration' object in the header$"):
+        load_flight(f)
