@@ -8,8 +8,10 @@ import pytest
 
 from _synthflight import simulated_flight
 
-nbformat = pytest.importorskip("nbformat")
-nbclient = pytest.importorskip("nbclient")
+_WHY = "nbclient and ipykernel belong in the test extra (pyproject.toml)"
+nbformat = pytest.importorskip("nbformat", reason=_WHY)
+nbclient = pytest.importorskip("nbclient", reason=_WHY)
+pytest.importorskip("ipykernel", reason=_WHY)
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "01-explore-a-flight.ipynb"
 
