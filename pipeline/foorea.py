@@ -69,7 +69,7 @@ def channel_series(fast: pd.DataFrame, cal: Calibration, name: str, what: str = 
         if cols[i] not in fast.columns:
             raise UserError(f"{what}: channel {name!r} needs column {cols[i]!r}, which the fast schedule did not record")
         inc = sensor_increments(fast, what)
-        ok = inc.valid
+        ok = uniform_rows(inc)
         dt = np.where(ok, inc.dt_s, np.nan)
         if key.startswith("gyro"):
             ang_rad = inc.gyro_counts[:, i] * cal.gweight_arcsec * ARCSEC_RAD * (1 + cal.gsf[i])
@@ -89,6 +89,12 @@ def channel_series(fast: pd.DataFrame, cal: Calibration, name: str, what: str = 
     return fast["t_s"].to_numpy(float), fast[col].to_numpy(float), unit, col
 
 
+def uniform_rows(inc) -> np.ndarray:
+    """Rows whose increment is one fast frame at the segment's dominant rate: not across
+    a lost record, and not in a part of the run recorded at another decimation."""
+    return inc.valid & (inc.decimation == inc.d)
+
+
 def longest_stretch(ok: np.ndarray) -> tuple[int, int]:
     """First and last index of the longest run of True in ``ok``."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(ok, np.int8), [0]])))
@@ -106,7 +112,7 @@ def count_gaps(bad: np.ndarray) -> int:
 def clean_segment(fast: pd.DataFrame) -> tuple[float, float]:
     """``(start_s, end_s)`` of the longest stretch of a FAST table without a lost record."""
     inc = sensor_increments(fast)
-    ok = inc.valid.copy()
+    ok = uniform_rows(inc)
     ok[0] = True
     # a row after a gap starts a new stretch: its own increment is the invalid one
     i0, i1 = longest_stretch(ok)
@@ -178,8 +184,9 @@ def plot_allan(results: list[dict], flight: Flight | None = None):
 def allan_of_gyros(fast: pd.DataFrame, cal: Calibration, what: str = "fast.parquet") -> list[dict]:
     """Allan deviation and read-off of each gyro over a FAST segment without gaps."""
     inc = sensor_increments(fast, what)
-    if not inc.valid[1:].all():
-        raise UserError(f"{what}: the segment holds {int((~inc.valid[1:]).sum())} lost-record gap(s); choose a static segment without gaps")
+    ok = uniform_rows(inc)[1:]
+    if not ok.all():
+        raise UserError(f"{what}: the segment holds {count_gaps(~ok)} lost-record gap(s) or change(s) of fast rate; choose a static segment without them")
     fs = 1.0 / inc.spacing_s
     record_s = inc.spacing_s * (len(inc.t_s) - 1)
     out = []
@@ -215,7 +222,7 @@ def spectrum_of(fast: pd.DataFrame, cal: Calibration, channel: str, aircraft: st
     if bad.any():
         i0, i1 = longest_stretch(~bad)
         raise UserError(
-            f"{what}: the segment of channel {channel!r} holds {count_gaps(bad)} lost-record gap(s); "
+            f"{what}: the segment of channel {channel!r} holds {count_gaps(bad)} lost-record gap(s) or change(s) of fast rate; "
             f"the longest stretch without one is --start {t[i0]:.3f} --end {t[i1]:.3f} ({t[i1] - t[i0]:.1f} s)"
         )
     psd = spectra.welch_psd(x, fs, resolution_hz, what=f"{what}: segment of channel {channel!r}")
