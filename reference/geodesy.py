@@ -94,6 +94,13 @@ def radii_m(lat_deg, alt_m=0.0):
     return r_north, r_east
 
 
+def gaussian_radius_m(lat_deg):
+    """Gaussian mean radius of curvature sqrt(M N) at a latitude (m): the radius of the
+    sphere that best fits the ellipsoid there (for the height of a tangent-plane point)."""
+    lat = np.asarray(lat_deg, float)
+    return np.sqrt(rcurve.meridian(lat, WGS84, deg=True) * rcurve.transverse(lat, WGS84, deg=True))
+
+
 def radio_horizon_m(alt1_m, alt2_m, k: float = RADIO_K):
     """Radio line-of-sight ground distance (m) between two heights over a smooth Earth.
 

@@ -18,16 +18,33 @@ At each epoch t_e (a navigation block of STATE):
    altitude = baro altitude, ranges weighted by the total 1-sigma range error (bias,
    noise, quantisation: station biases are not estimated epoch by epoch).
 4. **Screening**: geometry (some pair of lines of position must cross between 30 and
-   150 deg); false locks by residual tests: a chi-square test of the residuals, then
-   leave-one-out when four or more ranges are present (the range whose removal makes
-   the rest consistent, and which the others predict badly, is rejected; twice at
-   most), and for three or two ranges a test against the previous fix.
+   150 deg); false locks by residual tests, in three steps:
+
+   a. every epoch: a chi-square test of the residuals (total range sigma); with four or
+      more ranges, leave-one-out: the range whose removal makes the rest consistent,
+      and which the fit of the others predicts more than 5 sigma (of the prediction)
+      and more than 0.5 n.mi. off, is rejected (twice at most); inconsistent epochs of
+      two or three ranges are set aside;
+   b. every reading against a robust reference: the running median (+-60 s) of the
+      navigator-minus-fix of step a, carried to the reading's time by the navigator; the
+      residuals of each station, less their median (the station bias), beyond 5 sigma
+      and 0.5 n.mi. are false locks.  This verdict overrides step a for every reading
+      it can judge (a reference within the window, three readings of the station);
+   c. all epochs again without the false locks: two- and three-range epochs tested
+      against the reference (an inconsistent three-range epoch must blame exactly one
+      range; a gross range of a two-range epoch is rejected); the ambiguity of two
+      ranges resolved by the reference (the previous fixes' median), a three-range
+      Gauss-Newton restarted from it; a fix farther from the reference than 5 sigma and
+      0.5 n.mi. restarted from it, and set aside if it stays far.
+
+   A reading is thus rejected or used consistently at every epoch it falls into.
 5. **Outputs**: position, 2x2 horizontal covariance (north, east), HDOP (unit-weight
    sqrt(trace((H^T H)^-1)) of the horizontal line-of-sight components), number of
    ranges, status.
 
-Readings flagged as false locks at any epoch are removed and the fixes recomputed, so a
-reading is either used or rejected consistently over all the epochs it falls into.
+The Gauss-Newton works in each epoch's tangent plane, the point lowered onto the baro
+height with the Earth's curvature to second order (centimetres at 10 km); ranges are
+ECEF distances and the final latitude and longitude come from pymap3d.
 """
 
 from __future__ import annotations
@@ -40,6 +57,7 @@ from scipy.stats import chi2 as _chi2
 
 from reference import catalog, geodesy
 from reference.readings import DEFAULT_ERRORS, RangeErrorModel, Readings
+from tapeformat.units import NMI_M
 
 # epoch status codes
 OK = 0
@@ -58,6 +76,10 @@ class EpochConfig:
     max_cross_deg: float = 150.0
     p_false_alarm: float = 1e-4    #: chi-square test level
     outlier_sigmas: float = 5.0    #: leave-one-out / prior residual threshold
+    gross_floor_m: float = 0.5 * NMI_M   #: and a range is only called a false lock beyond this error
+    median_half_width_s: float = 60.0    #: running median of the fixes used as the screening reference
+    median_min_fixes: int = 10
+    median_floor_sigma_m: float = 100.0  #: added uncertainty of that reference (biases)
     prior_max_age_s: float = 60.0
     prior_drift_mps: float = 2.0   #: allowance for the change of navigator error per second
     iterations: int = 5
@@ -115,6 +137,17 @@ class EpochFixes:
         return np.sqrt(self.cov_ne_m2[:, 1, 1])
 
 
+def _chi2_limit(p_false_alarm, dof):
+    """Chi-square test limit for integer degrees of freedom (array), from a small table."""
+    table = _CHI2_CACHE.get(p_false_alarm)
+    if table is None:
+        table = _CHI2_CACHE[p_false_alarm] = _chi2.isf(p_false_alarm, np.arange(1, 64))
+    return table[np.clip(np.asarray(dof, np.int64), 1, 63) - 1]
+
+
+_CHI2_CACHE: dict = {}
+
+
 def _station_arrays(idx):
     st = catalog.stations()
     lat = np.array([st[i].lat_deg for i in idx])
@@ -147,17 +180,34 @@ class _Geometry:
         # ENU basis vectors in ECEF at each origin (rows: east, north), via pymap3d
         ex, ey, ez = pymap3d.enu2uvw(1.0, 0.0, 0.0, lat0, lon0)
         nx, ny, nz = pymap3d.enu2uvw(0.0, 1.0, 0.0, lat0, lon0)
+        ux, uy, uz = pymap3d.enu2uvw(0.0, 0.0, 1.0, lat0, lon0)
         self.basis = np.stack([np.stack([ex, ey, ez], -1), np.stack([nx, ny, nz], -1)], axis=1)  # (ne,2,3)
+        self.up = np.stack([ux, uy, uz], -1)
+        self.origin = geodesy.to_ecef(lat0, lon0, h0)
+        self.r_curv = geodesy.gaussian_radius_m(lat0) + h0
 
-    def predict(self, x, y, baro):
-        """Ranges (ne, m), horizontal LOS components H (ne, m, 2: east, north), lat, lon."""
-        lat, lon, _ = geodesy.from_enu(x, y, 0.0, self.lat0, self.lon0, self.h0)
-        p = geodesy.to_ecef(lat, lon, baro)                                         # (ne, 3)
-        d = p[:, None, :] - self.st_ecef[None, :, :]
-        r = np.sqrt(np.sum(d * d, axis=-1))
-        los = d / r[..., None]
-        h = np.stack([np.sum(los * self.basis[:, None, 0, :], axis=-1),
-                      np.sum(los * self.basis[:, None, 1, :], axis=-1)], axis=-1)
+    def point(self, x, y, baro):
+        """ECEF of the point (x east, y north) of the tangent plane, lowered onto the
+        height ``baro`` (the Earth's curvature to second order: cm at 10 km)."""
+        dz = baro - self.h0 - (x * x + y * y) / (2.0 * self.r_curv)
+        return (self.origin + x[:, None] * self.basis[:, 0, :] + y[:, None] * self.basis[:, 1, :]
+                + dz[:, None] * self.up), dz
+
+    def predict(self, x, y, baro, latlon=False):
+        """Ranges (ne, m), horizontal LOS components H (ne, m, 2: east, north), and lat, lon
+        (pymap3d) when ``latlon``."""
+        p, dz = self.point(x, y, baro)
+        dx = p[:, 0:1] - self.st_ecef[None, :, 0]
+        dy = p[:, 1:2] - self.st_ecef[None, :, 1]
+        dw = p[:, 2:3] - self.st_ecef[None, :, 2]
+        r = np.sqrt(dx * dx + dy * dy + dw * dw)
+        b = self.basis
+        h = np.empty(r.shape + (2,))
+        h[..., 0] = (dx * b[:, 0:1, 0] + dy * b[:, 0:1, 1] + dw * b[:, 0:1, 2]) / r
+        h[..., 1] = (dx * b[:, 1:2, 0] + dy * b[:, 1:2, 1] + dw * b[:, 1:2, 2]) / r
+        if not latlon:
+            return r, h, None, None
+        lat, lon, _ = geodesy.from_enu(x, y, dz, self.lat0, self.lon0, self.h0)
         return r, h, lat, lon
 
 
@@ -184,7 +234,7 @@ def _gauss_newton(geo, rng, w, baro, x, y, iterations):
         x, y = x + dx[:, 0], y + dx[:, 1]
         if np.nanmax(np.abs(dx), initial=0.0) < 1e-3:
             break
-    r, h, lat, lon = geo.predict(x, y, baro)
+    r, h, lat, lon = geo.predict(x, y, baro, latlon=True)
     v = np.where(w > 0, rng - r, 0.0)
     return x, y, v, h, lat, lon
 
@@ -277,6 +327,66 @@ def _prior(t_e, accepted, dn, de, sig_h, max_age_s, drift_mps):
     return has, dn[k], de[k], sig_h[k] + drift_mps * age
 
 
+def _nanmedian_rows(a, cnt):
+    """Median of the finite values of each row (NaN sorts last), NaN for an empty row."""
+    srt = np.sort(a, axis=1)
+    rows = np.arange(a.shape[0])
+    lo = srt[rows, np.maximum((cnt - 1) // 2, 0)]
+    hi = srt[rows, np.maximum(cnt // 2, 0)]
+    return np.where(cnt > 0, 0.5 * (lo + hi), np.nan)
+
+
+def _running_median(t_e, res, cfg):
+    """Running median of navigator-minus-fix over +-median_half_width_s: (has, dn, de, sigma)."""
+    ne = t_e.size
+    half = int(round(cfg.median_half_width_s))
+    ok = res.status == OK
+    if ne == 0 or not ok.any():
+        z = np.zeros(ne)
+        return np.zeros(ne, bool), z, z, z
+    # on the epoch grid (1 s in navigation); windows padded with NaN
+    dn = np.where(ok, res.dn_m, np.nan)
+    de = np.where(ok, res.de_m, np.nan)
+    pad = lambda a: np.pad(a, half, constant_values=np.nan)  # noqa: E731
+    wn = np.lib.stride_tricks.sliding_window_view(pad(dn), 2 * half + 1)
+    we = np.lib.stride_tricks.sliding_window_view(pad(de), 2 * half + 1)
+    cnt = np.sum(np.isfinite(wn), axis=1)
+    has = cnt >= cfg.median_min_fixes
+    mn, me = _nanmedian_rows(wn, cnt), _nanmedian_rows(we, cnt)
+    mad = _nanmedian_rows(np.abs(wn - mn[:, None]) + np.abs(we - me[:, None]), cnt)
+    sig = 1.4826 * mad / np.sqrt(np.maximum(cnt, 1)) * 1.25 + cfg.median_floor_sigma_m
+    return has, np.where(has, mn, 0.0), np.where(has, me, 0.0), np.where(has, sig, np.inf)
+
+
+def _screen(nav, readings, t_e, prior, cfg):
+    """(gross, judged): readings gross against the running-median reference, and the
+    readings it could judge (a reference within the window, three readings of the station)."""
+    has, pdn, pde, psig = prior
+    n = len(readings)
+    judged = np.zeros(n, bool)
+    if n == 0 or not has.any():
+        return np.zeros(n, bool), judged
+    t = readings.t_s
+    k = np.clip(np.round(np.interp(t, t_e, np.arange(t_e.size))).astype(np.int64), 0, t_e.size - 1)
+    usable = has[k]
+    lat, lon, h = nav.at(t)
+    dlat, dlon = geodesy.offset_deg(lat, h, np.interp(t, t_e, pdn), np.interp(t, t_e, pde))
+    st_lat, st_lon, st_alt = _station_arrays(readings.station)
+    rho = geodesy.slant_range_m(lat - dlat, lon - dlon, h, st_lat, st_lon, st_alt)
+    res = readings.range_m - rho
+    out = np.zeros(n, bool)
+    sig = cfg.errors.total_sigma_m
+    for s in np.unique(readings.station):
+        sel = (readings.station == s) & usable
+        if sel.sum() < 3:
+            continue
+        r = res[sel] - np.median(res[sel])
+        lim = np.maximum(cfg.outlier_sigmas * np.hypot(sig, psig[k[sel]]), cfg.gross_floor_m)
+        out[np.flatnonzero(sel)[np.abs(r) > lim]] = True
+        judged[sel] = True
+    return out, judged
+
+
 def epoch_fixes(nav: NavTrack, readings: Readings, t_e=None, config: EpochConfig | None = None) -> EpochFixes:
     """Epoch fixes at times ``t_e`` (default: the navigator's block times)."""
     cfg = config or EpochConfig()
@@ -284,11 +394,26 @@ def epoch_fixes(nav: NavTrack, readings: Readings, t_e=None, config: EpochConfig
     n_read = len(readings)
     flagged = np.zeros(n_read, bool)
     res = None
-    for _pass in range(3):
-        res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged)
+    # 1. the redundant epochs (leave-one-out); three-range and two-range epochs are
+    #    only set aside when inconsistent
+    res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged, prior_checks=False)
+    flagged |= new_flags
+    # 2. every reading against the running median of those fixes (the navigator's error
+    #    changes by metres in a minute; biases are removed per station)
+    #    A reading the reference can judge is rejected or cleared by it (leave-one-out
+    #    flags of step 1 included); the others keep the verdict of step 1.
+    prior = _running_median(t_e, res, cfg)
+    gross, judged = _screen(nav, readings, t_e, prior, cfg)
+    flagged = np.where(judged, gross, flagged)
+    protect = judged & ~gross
+    # 3. all epochs, the two- and three-range ones tested against that reference
+    for _pass in range(2):
+        res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged, True, prior, protect)
         if not new_flags.any():
             break
         flagged |= new_flags
+    if new_flags.any():
+        res, _ = _solve_epochs(nav, readings, t_e, cfg, flagged, True, prior, protect)
     res.reading_rejected = flagged
     res.counts.update({
         "epochs": int(t_e.size), "fixes": int(res.ok.sum()),
@@ -298,7 +423,7 @@ def epoch_fixes(nav: NavTrack, readings: Readings, t_e=None, config: EpochConfig
     return res
 
 
-def _solve_epochs(nav, readings, t_e, cfg, exclude):
+def _solve_epochs(nav, readings, t_e, cfg, exclude, prior_checks=True, prior=None, protect=None):
     ne = t_e.size
     err = cfg.errors
     sig = err.total_sigma_m
@@ -334,7 +459,7 @@ def _solve_epochs(nav, readings, t_e, cfg, exclude):
 
     def chi_fail(v_, wt):
         dof = (wt > 0).sum(axis=1) - 2
-        thr = np.where(dof > 0, _chi2.isf(cfg.p_false_alarm, np.maximum(dof, 1)), np.inf)
+        thr = np.where(dof > 0, _chi2_limit(cfg.p_false_alarm, dof), np.inf)
         return np.sum(wt * v_**2, axis=1) > thr
 
     # leave-one-out, at most twice
@@ -352,13 +477,24 @@ def _solve_epochs(nav, readings, t_e, cfg, exclude):
             wj = w[sub].copy()
             has_j = wj[:, j] > 0
             wj[:, j] = 0.0
-            xs, ys, vs, hs, las, los_ = _gauss_newton(geo_sub, rng[sub], wj, h0[sub], x[sub], y[sub], cfg.iterations)
-            r_j, _, _, _ = geo_sub.predict(xs, ys, h0[sub])
+            # restart from the closed form of the other ranges: a gross range can have
+            # pulled the all-range solution far away
+            xs0, ys0 = _closed_form(geo_sub, rng[sub], wj > 0, np.stack([x[sub], y[sub]], axis=-1))
+            xs, ys, vs, hs, las, los_ = _gauss_newton(geo_sub, rng[sub], wj, h0[sub], xs0, ys0, cfg.iterations)
+            r_j, h_j, _, _ = geo_sub.predict(xs, ys, h0[sub])
             w_out = np.abs(rng[sub, j] - r_j[:, j])
+            # variance of the predicted residual: range error + position error of the fit without j
+            _, cov_j = _solve2(_normal(wj, hs), np.zeros((sub.size, 2)))
+            hj = h_j[:, j, :]
+            var_out = sig**2 + np.einsum("ni,nij,nj->n", hj, cov_j, hj)
             chi_j = np.sum(wj * vs**2, axis=1)
             dof = (wj > 0).sum(axis=1) - 2
-            passes = chi_j <= _chi2.isf(cfg.p_false_alarm, np.maximum(dof, 1))
-            better = has_j & passes & (w_out > cfg.outlier_sigmas * sig) & (chi_j < best_chi)
+            passes = chi_j <= _chi2_limit(cfg.p_false_alarm, dof)
+            gross = (w_out**2 > cfg.outlier_sigmas**2 * np.where(np.isfinite(var_out), var_out, np.inf)) & (
+                w_out > cfg.gross_floor_m)
+            if protect is not None:       # consistent with the running-median reference
+                has_j &= ~protect[np.maximum(ridx[sub, j], 0)]
+            better = has_j & passes & gross & (chi_j < best_chi)
             best_chi = np.where(better, chi_j, best_chi)
             best_j = np.where(better, j, best_j)
         found = best_j >= 0
@@ -379,8 +515,11 @@ def _solve_epochs(nav, readings, t_e, cfg, exclude):
     _, cov_en = _solve2(a_mat, np.zeros((ne, 2)))
     sig_h = np.sqrt(np.abs(cov_en[:, 0, 0] + cov_en[:, 1, 1]))
     dn0, de0 = geodesy.ne_offset_m(lat0, lon0, lat, lon, h0)
-    has, pdn, pde, psig = _prior(t_e, (status == OK) & (cnt >= 4), dn0, de0, sig_h, cfg.prior_max_age_s,
-                                 cfg.prior_drift_mps)
+    if prior is not None:
+        has, pdn, pde, psig = prior
+    else:
+        has, pdn, pde, psig = _prior(t_e, (status == OK) & (cnt >= 4), dn0, de0, sig_h, cfg.prior_max_age_s,
+                                     cfg.prior_drift_mps)
     r3 = np.flatnonzero((cnt == 3) & (status == OK) & has)
     if r3.size:
         gs = _SubGeometry(geo, r3)
@@ -388,8 +527,13 @@ def _solve_epochs(nav, readings, t_e, cfg, exclude):
         x[r3], y[r3], v[r3], h[r3], lat[r3], lon[r3] = out
         dn0[r3], de0[r3] = geodesy.ne_offset_m(lat0[r3], lon0[r3], lat[r3], lon[r3], h0[r3])
     fail3 = chi_fail(v, w) & (cnt == 3) & (status == OK)
-    accepted = (status == OK) & (cnt >= 3) & ~fail3
-    has, pdn, pde, psig = _prior(t_e, accepted, dn0, de0, sig_h, cfg.prior_max_age_s, cfg.prior_drift_mps)
+    if prior is None:
+        # previous fix: of four or more ranges when there is one within prior_max_age_s,
+        # else of three consistent ranges (a gross range can hide in three ranges)
+        has3, pdn3, pde3, psig3 = _prior(t_e, (status == OK) & (cnt == 3) & ~fail3, dn0, de0, sig_h,
+                                         cfg.prior_max_age_s, cfg.prior_drift_mps)
+        pdn, pde, psig = np.where(has, pdn, pdn3), np.where(has, pde, pde3), np.where(has, psig, psig3)
+        has = has | has3
     check = (fail3 | (cnt == 2)) & (status == OK)
     if check.any():
         sub = np.flatnonzero(check)
@@ -399,14 +543,19 @@ def _solve_epochs(nav, readings, t_e, cfg, exclude):
         r_p, _, _, _ = geo_sub.predict(px, py, h0[sub])
         gate = cfg.outlier_sigmas * np.sqrt(sig**2 + psig[sub] ** 2)
         dev = np.where(w[sub] > 0, np.abs(rng[sub] - r_p), 0.0)
-        bad = (dev > gate[:, None]) & has[sub][:, None]
+        bad = (dev > np.maximum(gate, cfg.gross_floor_m)[:, None]) & has[sub][:, None]
         nb = bad.sum(axis=1)
         # three ranges: blame exactly one; two ranges: any gross one is rejected
         blame = np.where((cnt[sub] == 3)[:, None], bad & (nb == 1)[:, None], bad)
+        if protect is not None:
+            blame &= ~protect[np.maximum(ridx[sub], 0)]
+        if not prior_checks:      # this pass only sets such epochs aside
+            blame = np.zeros_like(blame)
+            nb = np.where(fail3[sub] | (nb > 0), -1, 0)
         ei, jj = np.nonzero(blame)
         new_flags[ridx[sub[ei], jj]] = True
         w[sub[ei], jj] = 0.0
-        unresolved = (fail3[sub] & (nb != 1)) | ((cnt[sub] == 2) & (nb > 0))
+        unresolved = (fail3[sub] & (nb != 1)) | ((cnt[sub] == 2) & (nb != 0))
         status[sub[unresolved]] = INCONSISTENT
         # refit the two-range epochs from the closed form with the prior resolving the ambiguity
         re = sub[~unresolved]
@@ -417,8 +566,33 @@ def _solve_epochs(nav, readings, t_e, cfg, exclude):
             xs0, ys0 = _closed_form(gsub, rng[re], m2, prior_xy)
             xs, ys, vs, hs, las, los_ = _gauss_newton(gsub, rng[re], w[re], h0[re], xs0, ys0, cfg.iterations)
             x[re], y[re], v[re], h[re], lat[re], lon[re] = xs, ys, vs, hs, las, los_
+            # a fix far from the previous one (wrong intersection, or a range error the
+            # test could not see) is set aside
+            _, cov2 = _solve2(_normal(w[re], hs), np.zeros((re.size, 2)))
+            s2 = np.sqrt(np.abs(cov2[:, 0, 0] + cov2[:, 1, 1]))
+            off = np.hypot(xs - prior_xy[:, 0], ys - prior_xy[:, 1])
+            far = has[re] & (off > np.maximum(cfg.outlier_sigmas * np.hypot(s2, psig[re]), cfg.gross_floor_m))
+            status[re[far]] = INCONSISTENT
     cnt = (w > 0).sum(axis=1)
     status[(cnt < 2) & (status == OK)] = TOO_FEW
+    if prior is not None:
+        # a fix far from the reference (a second solution of poor geometry): restart from
+        # the reference, and set the epoch aside if it stays far
+        for restart in (True, False):
+            dnf, def_ = geodesy.ne_offset_m(lat0, lon0, lat, lon, h0)
+            _, cov_f = _solve2(_normal(w, h), np.zeros((ne, 2)))
+            s_f = np.sqrt(np.abs(cov_f[:, 0, 0] + cov_f[:, 1, 1]))
+            off = np.hypot(dnf - pdn, def_ - pde)
+            far = has & (status == OK) & ~(off <= np.maximum(cfg.outlier_sigmas * np.hypot(s_f, psig), cfg.gross_floor_m))
+            if not far.any():
+                break
+            fi = np.flatnonzero(far)
+            if restart:
+                gs = _SubGeometry(geo, fi)
+                out = _gauss_newton(gs, rng[fi], w[fi], h0[fi], -pde[fi], -pdn[fi], cfg.iterations)
+                x[fi], y[fi], v[fi], h[fi], lat[fi], lon[fi] = out
+            else:
+                status[fi] = INCONSISTENT
     used_mask = w > 0
     geom_ok = _crossing_ok(h, used_mask, cfg.min_cross_deg, cfg.max_cross_deg)
     status[(status == OK) & ~geom_ok] = GEOMETRY
@@ -454,3 +628,4 @@ class _SubGeometry(_Geometry):
         self.st_ecef = geo.st_ecef
         self.st_enu = geo.st_enu[sub]
         self.basis = geo.basis[sub]
+        self.up, self.origin, self.r_curv = geo.up[sub], geo.origin[sub], geo.r_curv[sub]

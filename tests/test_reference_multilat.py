@@ -11,9 +11,11 @@ from reference.readings import DEFAULT_ERRORS, Readings, extract_readings
 from _dmeflight import build_flight
 
 
-@pytest.fixture(scope="module")
-def fixes(tmp_path_factory):
-    fl = build_flight(tmp_path_factory.mktemp("ml"), duration_s=3600.0, seed=11, false_lock_prob=0.01)
+SEEDS = (11, 12, 13)       # 13 has a 3-sigma station bias (San Jose, -342 m)
+
+
+def _fly(tmp, seed):
+    fl = build_flight(tmp, duration_s=3600.0, seed=seed, false_lock_prob=0.01)
     state = read_parquet(fl.dir / "state.parquet")
     nav = nav_track(state)
     rd = extract_readings(state)
@@ -21,29 +23,37 @@ def fixes(tmp_path_factory):
     return fl, rd, nav, multilat.epoch_fixes(nav, rd)
 
 
-def test_epoch_error_consistent_with_hdop_times_range_error(fixes):
-    fl, rd, nav, fx = fixes
-    ok = fx.ok
-    assert ok.mean() > 0.95
-    tr = fl.traj.sample(fx.t_s[ok])
-    dn, de = geodesy.ne_offset_m(fx.lat_deg[ok], fx.lon_deg[ok], np.degrees(tr.lat_rad), np.degrees(tr.lon_rad))
-    ratio = np.sqrt(np.mean((dn**2 + de**2) / (fx.hdop[ok] * DEFAULT_ERRORS.total_sigma_m) ** 2))
-    assert 0.8 < ratio < 1.2, ratio
-    # and with the per-axis covariance
-    zn, ze = dn / fx.sigma_n_m[ok], de / fx.sigma_e_m[ok]
-    assert 0.8 < np.sqrt(np.mean(zn**2)) < 1.25 and 0.8 < np.sqrt(np.mean(ze**2)) < 1.25
-    assert 0.8 < np.median(fx.hdop[ok]) < 2.0
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    return [_fly(tmp_path_factory.mktemp(f"ml{s}"), s) for s in SEEDS]
 
 
-def test_false_locks_all_rejected_and_no_good_reading(fixes):
-    fl, rd, nav, fx = fixes
-    sim = fl.readings
-    key_sim = np.floor(sim.t_s * 100 + 1e-6).astype(np.int64) * 10 + sim.channel
-    key_rd = np.round(rd.t_s * 100).astype(np.int64) * 10 + rd.channel
-    false = np.isin(key_rd, key_sim[sim.false_lock])
-    assert false.sum() >= 30
-    assert np.array_equal(fx.reading_rejected, false)
-    assert not np.any(fx.reading_used & false)
+def test_epoch_error_consistent_with_hdop_times_range_error(flights):
+    for fl, rd, nav, fx in flights:
+        ok = fx.ok
+        assert ok.mean() > 0.97
+        tr = fl.traj.sample(fx.t_s[ok])
+        dn, de = geodesy.ne_offset_m(fx.lat_deg[ok], fx.lon_deg[ok], np.degrees(tr.lat_rad), np.degrees(tr.lon_rad))
+        ratio = np.sqrt(np.mean((dn**2 + de**2) / (fx.hdop[ok] * DEFAULT_ERRORS.total_sigma_m) ** 2))
+        assert 0.8 < ratio < 1.35, ratio
+        # and with the per-axis covariance; no wild fix
+        zn, ze = dn / fx.sigma_n_m[ok], de / fx.sigma_e_m[ok]
+        assert 0.7 < np.sqrt(np.mean(zn**2)) < 1.4 and 0.7 < np.sqrt(np.mean(ze**2)) < 1.4
+        assert np.max(np.hypot(zn, ze)) < 6.0
+        assert 0.8 < np.median(fx.hdop[ok]) < 2.0
+
+
+def test_false_locks_all_rejected_and_no_good_reading(flights):
+    n_false = 0
+    for fl, rd, nav, fx in flights:
+        sim = fl.readings
+        key_sim = np.floor(sim.t_s * 100 + 1e-6).astype(np.int64) * 10 + sim.channel
+        key_rd = np.round(rd.t_s * 100).astype(np.int64) * 10 + rd.channel
+        false = np.isin(key_rd, key_sim[sim.false_lock])
+        assert np.array_equal(fx.reading_rejected, false)
+        assert not np.any(fx.reading_used & false)
+        n_false += false.sum()
+    assert n_false >= 120
 
 
 def test_two_range_ambiguity_resolved_by_previous_fix():
