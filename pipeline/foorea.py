@@ -253,6 +253,8 @@ def main(argv: list[str] | None = None) -> int:
     flight = load_flight(args.dir, need=("fast", "header"), want=())
     fast = select_time(flight.fast, args.start, args.end, what="fast")
     what = str(flight.files["fast"])
+    if args.start is None and args.end is None:
+        fast = _default_segment(fast, flight.calibration, args.channel, what)
     t, x, unit, label, psd, peaks = spectrum_of(fast, flight.calibration, args.channel, flight.aircraft, args.resolution, args.peaks, args.fmin, what)
     fig = plot_spectrum(t, x, psd, peaks, unit, label, flight)
     safe = args.channel.replace("/", "_")
@@ -270,6 +272,22 @@ def main(argv: list[str] | None = None) -> int:
             b = ("<= " if r["bias_instability_is_bound"] else "") + f"{r['bias_instability_deg_per_hr']:.4f}"
             print(f"  {r['label']}: ARW {r['arw_deg_per_sqrt_hr']:.5f} deg/sqrt(hr), bias instability {b} deg/hr, quantization {r['quantization_arcsec']:.3f} arcsec")
     return 0
+
+
+def _default_segment(fast: pd.DataFrame, cal: Calibration, channel: str, what: str) -> pd.DataFrame:
+    """Without ``--start/--end``: all the fast data, or, when lost records or a change of
+    fast rate break it, the longest stretch without one (said in one line).  A segment
+    the user chose is never shortened: a gap in it is an error that names this stretch."""
+    t, x, _, _ = channel_series(fast, cal, channel, what)
+    bad = ~np.isfinite(x)
+    if not bad.any():
+        return fast
+    i0, i1 = longest_stretch(~bad)
+    # series sample k is the increment into fast row k + 1: keep the row before the
+    # stretch, whose sums start its first increment
+    print(f"foorea: {count_gaps(bad)} lost-record gap(s) or change(s) of fast rate in the fast data; "
+          f"using the longest stretch without one, --start {t[i0]:.3f} --end {t[i1]:.3f} ({t[i1] - t[i0]:.1f} s)")
+    return fast.iloc[i0 : i1 + 2]
 
 
 def spectrum_allan(flight: Flight, fast: pd.DataFrame, what: str) -> list[dict]:

@@ -148,13 +148,30 @@ def test_segment_with_a_lost_record_names_the_longest_clean_stretch(tmp_path):
     fast = fast[(fast.t_s < 140.0) | (fast.t_s > 141.0)]
     write_parquet(folder / "fast.parquet", fast, read_units(folder / "fast.parquet"), provenance("fltst", []))
     with pytest.raises(UserError) as exc:
-        foorea.main([str(folder)])
+        foorea.main([str(folder), "--start", "100", "--end", "160"])
     assert str(exc.value).endswith(
         "fast.parquet: the segment of channel 'gyro2' holds 1 lost-record gap(s) or change(s) of fast rate; "
         "the longest stretch without one is --start 100.050 --end 139.975 (39.9 s)"
     )
     assert foorea.clean_segment(fast) == (pytest.approx(100.025), pytest.approx(139.975))
     assert foorea.main([str(folder), "--start", "100.05", "--end", "139.98"]) == 0
+    # without --start/--end the longest clean stretch is taken
+    assert foorea.main([str(folder)]) == 0
+    csv = pd.read_csv(folder / "foorea.csv")
+    assert len(csv) >= 1
+
+
+def test_default_segment_takes_the_longest_clean_stretch_and_says_so(tmp_path, capsys):
+    from pipeline.io import provenance, read_parquet, read_units, write_parquet
+
+    folder = make_flight(tmp_path / "gap2", SynthSpec(duration_s=60.0))
+    fast = read_parquet(folder / "fast.parquet")
+    fast = fast[(fast.t_s < 140.0) | (fast.t_s > 141.0)]
+    write_parquet(folder / "fast.parquet", fast, read_units(folder / "fast.parquet"), provenance("fltst", []))
+    assert foorea.main([str(folder)]) == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[0] == ("foorea: 1 lost-record gap(s) or change(s) of fast rate in the fast data; "
+                                   "using the longest stretch without one, --start 100.050 --end 139.975 (39.9 s)")
 
 
 def test_change_of_fast_rate_is_not_a_uniform_series(tmp_path):
@@ -165,4 +182,5 @@ def test_change_of_fast_rate_is_not_a_uniform_series(tmp_path):
     mixed = pd.concat([fast[fast.t_s <= 140.0], fast[fast.t_s > 140.0].iloc[1::2]])   # D = 2 after 140 s
     write_parquet(folder / "fast.parquet", mixed, read_units(folder / "fast.parquet"), provenance("fltst", []))
     with pytest.raises(UserError, match=r"1 lost-record gap\(s\) or change\(s\) of fast rate; the longest stretch without one is --start 100.050 --end 1[34]\d\.\d+"):
-        foorea.main([str(folder)])
+        foorea.main([str(folder), "--start", "100", "--end", "160"])
+    assert foorea.main([str(folder)]) == 0          # the default segment: the longest uniform stretch
