@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import json
 import logging
+import math
+import os
 import sys
 from pathlib import Path
 
@@ -578,8 +580,8 @@ def main(argv: list[str] | None = None) -> int:
         raise UserError(f"{path}: no such file")
     if path.is_dir():
         raise UserError(f"{path}: is a directory, not a tape image")
-    if args.every <= 0:
-        raise UserError(f"--every {args.every:g}: must be positive")
+    if not (math.isfinite(args.every) and args.every > 0):
+        raise UserError(f"--every {args.every:g}: must be a positive number of seconds")
     try:
         tape = read_tape(str(path))
     except TapeFormatError as exc:
@@ -591,6 +593,12 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.output) if args.output else path.parent
     if out.exists() and not out.is_dir():
         raise UserError(f"{out}: exists and is not a folder (-o names the output folder)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{out}: cannot create the output folder ({exc.strerror or exc})") from None
+    if not os.access(out, os.W_OK):
+        raise UserError(f"{out}: output folder is not writable")
     if args.run == "all":
         selected = list(range(nruns))
     else:

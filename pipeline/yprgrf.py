@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from pathlib import Path
 
 import matplotlib
@@ -20,6 +21,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
@@ -199,6 +201,15 @@ def main(argv: list[str] | None = None) -> int:
     folder = Path(args.dir)
     if not folder.is_dir():
         raise UserError(f"{folder}: no such flight folder (run 'tetrad fltst TAPE -o {folder}' first)")
+    for name, value in (("--start", args.start), ("--end", args.end)):
+        if value is not None and not math.isfinite(value):
+            raise UserError(f"{name} {value}: must be a finite navigation time, s")
+    out = Path(args.output) if args.output else folder / "plots" / "yprgrf.png"
+    fmt = out.suffix.lower().lstrip(".")
+    supported = FigureCanvasBase.get_supported_filetypes()
+    if fmt not in supported:
+        raise UserError(f"{out}: unknown image format {out.suffix or '(no suffix)'!r} "
+                        f"(use one of .{', .'.join(sorted(supported))})")
     state = read_parquet(folder / "state.parquet", required=("t_s",))
     state = select_time(state, args.start, args.end, what="state")
     truth = None
@@ -223,8 +234,10 @@ def main(argv: list[str] | None = None) -> int:
                 hi = min(hi, args.end)
             fast_window = (lo, hi) if hi > lo else None
     fig = plot_yprgrf(state, truth, fast_window, title=_title(folder))
-    out = Path(args.output) if args.output else folder / "plots" / "yprgrf.png"
-    savefig_atomic(fig, out, dpi=110)
+    try:
+        savefig_atomic(fig, out, dpi=110)
+    except OSError as exc:
+        raise UserError(f"{out}: cannot write the plot ({exc.strerror or exc})") from None
     plt.close(fig)
     missing = [col for _, col, _, _, _ in PANELS if col not in state.columns]
     if missing:

@@ -1,0 +1,92 @@
+"""QA: bad input to the ground stages gives one line on stderr and exit 2, never a traceback.
+
+Each case here was found by running the installed ``tetrad`` command on flight folders
+and tapes; the test runs the same command line in-process through :func:`pipeline.cli.main`
+(the error contract lives there) and checks the exit code and the exact message.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from _fltst_tapes import RunSpec, write_run_tape
+from pipeline import cli
+
+
+def run(capsys, *argv):
+    """Exit code and stderr lines of ``tetrad ARGV``."""
+    rc = cli.main(list(argv))
+    err = capsys.readouterr().err.strip().splitlines()
+    return rc, err
+
+
+@pytest.fixture(scope="module")
+def tape(tmp_path_factory):
+    path = tmp_path_factory.mktemp("qa-tape") / "tape.tap"
+    write_run_tape(path, (RunSpec(n_align=5, n_nav=30, marks={10.0: 1}),))
+    return path
+
+
+@pytest.mark.parametrize("every", ["nan", "inf", "0", "-1"])
+def test_fltst_every_not_a_positive_number(capsys, tape, tmp_path, every):
+    rc, err = run(capsys, "fltst", str(tape), "-o", str(tmp_path / "o"), "--every", every)
+    assert rc == 2
+    assert err == [f"tetrad fltst: --every {float(every):g}: must be a positive number of seconds"]
+
+
+def test_fltst_output_folder_that_cannot_be_created(capsys, tape, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    out = blocker / "sub"               # a folder below a regular file
+    rc, err = run(capsys, "fltst", str(tape), "-o", str(out))
+    assert rc == 2
+    assert len(err) == 1 and err[0].startswith(f"tetrad fltst: {out}: cannot create the output folder (")
+    assert not out.exists()
+
+
+def test_fltst_then_yprgrf_on_a_short_tape(capsys, tape, tmp_path):
+    """The good path of the cases below: a short tape reduces and plots (exit 0)."""
+    out = tmp_path / "flight"
+    assert run(capsys, "fltst", str(tape), "-o", str(out))[0] == 0
+    assert run(capsys, "yprgrf", str(out))[0] == 0
+    assert (out / "plots" / "yprgrf.png").stat().st_size > 1000
+
+
+@pytest.fixture
+def flight(tmp_path):
+    from test_yprgrf import write_flight
+
+    write_flight(tmp_path)
+    return tmp_path
+
+
+def test_yprgrf_output_with_an_unknown_image_format(capsys, flight):
+    out = flight / "plot.txt"
+    rc, err = run(capsys, "yprgrf", str(flight), "-o", str(out))
+    assert rc == 2 and len(err) == 1
+    assert err[0].startswith(f"tetrad yprgrf: {out}: unknown image format '.txt' (use one of ")
+    assert ".png" in err[0] and ".pdf" in err[0]
+    assert not out.exists()
+
+
+def test_yprgrf_output_that_cannot_be_written(capsys, flight):
+    blocker = flight / "file"
+    blocker.write_text("x")
+    out = blocker / "plot.png"
+    rc, err = run(capsys, "yprgrf", str(flight), "-o", str(out))
+    assert rc == 2 and len(err) == 1
+    assert err[0].startswith(f"tetrad yprgrf: {out}: cannot write the plot (")
+
+
+@pytest.mark.parametrize("opt", ["--start", "--end"])
+@pytest.mark.parametrize("value", ["nan", "inf"])
+def test_yprgrf_time_bounds_must_be_finite(capsys, flight, opt, value):
+    rc, err = run(capsys, "yprgrf", str(flight), opt, value)
+    assert rc == 2
+    assert err == [f"tetrad yprgrf: {opt} {float(value)}: must be a finite navigation time, s"]
+
+
+def test_yprgrf_other_formats_still_written(capsys, flight):
+    out = flight / "plot.svg"
+    assert run(capsys, "yprgrf", str(flight), "-o", str(out))[0] == 0
+    assert out.read_text().lstrip().startswith("<?xml")
