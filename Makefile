@@ -51,8 +51,9 @@ $(OUT)/%/dme.parquet $(OUT)/%/residuals.parquet: $(OUT)/%/state.parquet
 $(OUT)/%/plots/llplot.png: $(OUT)/%/state.parquet $(OUT)/%/dme.parquet
 	$(TETRAD) llplot $(OUT)/$*
 
+# laboratory runs (motion simulator, no DME): the error is the drift from the rest position
 $(OUT)/%/tiltdrift.json: $(OUT)/%/residuals.parquet
-	$(TETRAD) gtonyk $(OUT)/$* $(DEGRADED_OK)
+	$(TETRAD) gtonyk $(OUT)/$* $(if $(filter lab-%,$*),--reference static --mode both) $(DEGRADED_OK)
 
 $(OUT)/%/parity.parquet: $(OUT)/%/fast.parquet
 	$(TETRAD) mygraf $(OUT)/$* $(DEGRADED_OK)
