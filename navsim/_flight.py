@@ -28,6 +28,8 @@ VZ_ACCEL_MAX_MPS2 = 0.4          #: vertical acceleration limit
 TURN_ACC_MAX_RAD_S2 = 1.0 * DEG_RAD   #: turn-rate change limit (roll-in), rad/s²
 TURN_RATE_MAX_RAD_S = 3.0 * DEG_RAD   #: pursuit-steering turn-rate limit
 W_V, W_Z, W_R = 1.0, 1.0, 1.5    #: natural frequencies of the tracking responses, rad/s
+LAND_OFF_NOSE_RAD = 30.0 * DEG_RAD   #: landing point this far off the nose: turn toward it first
+LAND_REACHED_M = 60.0            #: the approach ends (hover, let-down) only this close to the point
 
 # leg codes of the numba model
 GROUND, TAKEOFF, HOVER, CLIMB, CRUISE, TURN, LAND = range(7)
@@ -162,13 +164,21 @@ def _fly(legs, lat0, lon0, h0, chi0, t0, dt, nmax, out, leg_t):
                     if phase == 0:
                         # approach: descend toward hover height, decelerate to the point
                         # glide slope of about 6 deg down to the hover height over the point
-                        h_des = min(max(alt_cmd, hover_alt), hover_alt + 0.1 * max(along, 0.0))
-                        zcmd = min(3.0, max(-3.0, 0.2 * (h_des - h)))
+                        togo = along
+                        vturn = legs[il, 10]
                         if dist > 40.0:
                             err = _wrap(np.arctan2(de, dn) - chi)
                             rcmd = min(TURN_RATE_MAX_RAD_S, max(-TURN_RATE_MAX_RAD_S, 0.15 * err))
-                        vcmd = min(legs[il, 10], np.sqrt(2.0 * 0.35 * max(along, 0.0)) + 0.0)
-                        if along < 1.0 and V < 0.3:
+                            if abs(err) > LAND_OFF_NOSE_RAD:
+                                # the point is abeam or behind (after a turn over another
+                                # point): slow down and turn toward it, on a turn radius of
+                                # at most a quarter of the distance, and keep the height
+                                togo = dist
+                                vturn = max(0.25 * TURN_RATE_MAX_RAD_S * dist, legs[il, 10] * np.cos(err))
+                        h_des = min(max(alt_cmd, hover_alt), hover_alt + 0.1 * max(togo, 0.0))
+                        zcmd = min(3.0, max(-3.0, 0.2 * (h_des - h)))
+                        vcmd = min(legs[il, 10], vturn, np.sqrt(2.0 * 0.35 * max(togo, 0.0)))
+                        if along < 1.0 and V < 0.3 and dist < LAND_REACHED_M:
                             phase = 1
                             hold_t = 0.0
                     elif phase == 1:
@@ -420,9 +430,15 @@ def _terms(plan, rng, lat0, h0):
     K = tu.components
     if K and (tu.attitude_deg > 0 or tu.linear_mps2 > 0):
         f = np.exp(rng.uniform(np.log(tu.band_hz[0]), np.log(tu.band_hz[1]), K))
-        for fk in f:
+        # the airframe's attitude response rolls off above the break frequency (first-order
+        # low pass in amplitude), so turbulence rates stay below the rotor 2/rev line at
+        # 1-2 Hz as in the report's spectra; the weights keep the rms attitude at
+        # attitude_deg per axis
+        shape = 1.0 / (1.0 + (f / tu.break_hz) ** 2)
+        weight = shape * np.sqrt(2.0 / np.sum(shape**2))
+        for fk, wk in zip(f, weight):
             w = 2 * np.pi * fk
-            add(w, tu.attitude_deg * DEG_RAD * np.sqrt(2.0 / K),
+            add(w, tu.attitude_deg * DEG_RAD * wk,
                 tu.linear_mps2 * np.sqrt(2.0 / K) / w**2, 1, "turbulence")
     # gusts on the skids (ground): 4 components, 0.5-3 Hz
     if al.gust_deg > 0 or al.gust_mps2 > 0:
