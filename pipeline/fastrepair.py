@@ -59,6 +59,19 @@ EXPLAIN_SIGMAS = 4.5               #: after a repair no residual nearby may exce
 ROBUST_CAP = 6.0                   #: a residual beyond this many sigmas costs no more (outliers)
 SUSPECT_SIGMAS = 3.0               #: frames with a residual above this many sigmas are searched
 GAP_MARGIN_COUNTS = 64.0           #: fixed allowance in a gap's prediction uncertainty
+# parity (sensor redundancy) of a group of four sums
+PARITY_HALF_WINDOW = 6             #: frames on each side in the running median of the parity
+MIN_PARITY_SEGMENT = 2 * PARITY_HALF_WINDOW + 1   #: shorter segments: per-sum repair only
+PARITY_SIGMA_COUNTS = 0.7          #: scale of the parity's quantisation noise (within +-(1+sqrt3)/2)
+PARITY_TOL_COUNTS = 3.0            #: a repair must leave the frame's parity within this of its trend
+PARITY_SUSPECT_COUNTS = 4.0        #: a frame whose parity departs this much is searched
+#: Cost of leaving a frame's parity unexplained (a random bit error, a garbled word): a
+#: combination of flips that the sums' own predictors reject costs more than this.
+PARITY_UNEXPLAINED_COST = 5.0 * FLIP_THRESHOLD
+GROUP_PASSES = 8                   #: search passes of the group repair
+#: Every combination of the four masks (0, 32, 4096, 4128) over four sensors: (256, 4) indices.
+_COMBOS = np.stack(np.meshgrid(*[np.arange(4)] * 4, indexing="ij"), -1).reshape(-1, 4)
+_MASKS0 = np.concatenate([[0], FLIP_MASKS])
 
 
 @dataclass
@@ -267,10 +280,10 @@ class _Predictor:
     own designs, applied by gathering.
     """
 
-    def __init__(self, seg_start: np.ndarray):
+    def __init__(self, seg_start: np.ndarray, table: np.ndarray | None = None):
         n = seg_start.size
         self.n = n
-        self.table, _ = _design_table()
+        self.table = _design_table()[0] if table is None else table
         seg_id = np.cumsum(seg_start) - 1
         starts = np.flatnonzero(seg_start)
         ends = np.append(starts[1:], n)
@@ -416,6 +429,276 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     return mask
 
 
+# --- group repair with the parity of four sensors ----------------------------------------
+
+
+def parity_weights(axes, sf=None) -> np.ndarray:
+    """Parity weights (4,) on raw counts: ``v_j (1 + sf_j)``, with v the parity vector of ``axes``.
+
+    ``v`` (``navsim.redundancy.parity_vector``: vᵀA = 0, v_4 = 1) is
+    (−1/√3, −1/√3, −1/√3, 1) for the nominal ortho-skew axes; the header's estimated
+    axes and scale-factor corrections make ``weights · counts`` the parity of the
+    compensated increments in counts of sensor 4 (the bias terms are a slow trend).
+    """
+    from navsim.redundancy import parity_vector
+
+    v = parity_vector(np.asarray(axes, float).reshape(4, 3))
+    sf = np.zeros(4) if sf is None else np.asarray(sf, float).reshape(4)
+    return v * (1.0 + sf)
+
+
+def _local_unwrap(raw: np.ndarray, seg_start: np.ndarray) -> np.ndarray:
+    """Sums unwrapped inside segments (signed 16-bit increments), zero at each segment start."""
+    inc = np.zeros(raw.shape, dtype=np.int64)
+    if raw.shape[0] > 1:
+        inc[1:] = _signed16(np.diff(raw, axis=0))
+        inc[seg_start] = 0
+    return np.cumsum(inc, axis=0)
+
+
+def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Departure of each frame's parity of totals from its running median.
+
+    Parameters
+    ----------
+    x : (n, 4) sums unwrapped inside segments.
+    seg_start : (n,) segment starts.
+    weights : (4,) parity weights (:func:`parity_weights`).
+
+    Returns
+    -------
+    e : (n,) ``q - median(q)`` with ``q = x @ weights``, the median over
+        ``2 PARITY_HALF_WINDOW + 1`` frames of the same segment (the window slides
+        inside the segment at its ends).  Quantisation keeps ``|e|`` within about
+        ``(1 + √3)/2``; a flip of δ in sensor j of frame k adds ``w_j δ`` at k only.
+    usable : (n,) False in segments shorter than :data:`MIN_PARITY_SEGMENT`.
+    """
+    n = x.shape[0]
+    q = x.astype(np.float64) @ np.asarray(weights, float)
+    seg_id = np.cumsum(seg_start) - 1
+    starts = np.flatnonzero(seg_start)
+    ends = np.append(starts[1:], n)
+    lo, hi = starts[seg_id], ends[seg_id]
+    usable = (hi - lo) >= MIN_PARITY_SEGMENT
+    k = PARITY_HALF_WINDOW
+    centre = np.clip(np.arange(n), lo + k, np.maximum(hi - 1 - k, lo + k))
+    idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
+    e = q - np.median(q[idx], axis=1)
+    e[~usable] = 0.0
+    return e, usable
+
+
+def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.ndarray:
+    """Interpolation weights fitted to the series itself (least squares), per neighbour class.
+
+    The fixed design predicts the band up to :data:`BAND_FRACTION` of Nyquist but
+    amplifies lines above it (the rotor's 4/rev, 21 Hz, appears at 19 Hz in 40-Hz
+    frames); fitted weights learn the series' own vibration lines and predict them.
+    For every class of neighbours present (left, right), the weights minimise the
+    squared prediction error over a sample of interior frames (away from the frames in
+    ``exclude``: suspected flips), with the same exactness for polynomials as
+    :func:`_design` and a small ridge; classes without enough data keep the fixed design.
+    """
+    m = HALF_TAPS
+    table = pr.table.copy()
+    ok = pr.interior & ~(maximum_filter1d(exclude.astype(np.uint8), 4 * m + 1) > 0)
+    sample = np.flatnonzero(ok)
+    if sample.size < 20 * 2 * m:
+        return table
+    sample = sample[:: max(1, sample.size // (2 * GAIN_SAMPLES))]
+    off = _offsets()
+    a_all = x[sample[:, None] + off[None, :]] - x[sample][:, None]       # error = -a @ h (sum h = 1)
+    cls = pr.left * (m + 1) + pr.right
+    for c in np.unique(cls[pr.usable]):
+        lo, ro = divmod(int(c), m + 1)
+        sel = (off >= -lo) & (off <= ro)
+        offs = off[sel].astype(float)
+        a = a_all[:, sel]
+        deg = min(3 if (lo and ro) else 2, offs.size - 1)
+        q = a.T @ a + 0.05 * sample.size * np.eye(offs.size)
+        cmat = np.vstack([offs**p for p in range(deg + 1)])
+        d = np.zeros(deg + 1)
+        d[0] = 1.0
+        kkt = np.block([[q, cmat.T], [cmat, np.zeros((deg + 1, deg + 1))]])
+        h = np.linalg.lstsq(kkt, np.concatenate([np.zeros(offs.size), d]), rcond=None)[0][: offs.size]
+        row = np.zeros(2 * m)
+        row[sel] = h
+        table[lo, ro] = row
+    return table
+
+
+class _SumModel:
+    """One sum's predictor residuals and robust cost, for closed-form changes of single frames.
+
+    The predictor's weights are fitted to the series (:func:`_adaptive_table`), away from
+    the frames in ``exclude`` and from the outliers of a first pass with the fixed design.
+    """
+
+    def __init__(self, x: np.ndarray, seg_start: np.ndarray, exclude: np.ndarray | None = None):
+        self.x = x.astype(np.float64)
+        pr = _Predictor(seg_start)
+        r = np.abs(pr.residuals(self.x))
+        sigma = _local_scale(r, pr.interior)
+        bad = r > SUSPECT_SIGMAS * sigma
+        if exclude is not None:
+            bad |= exclude
+        pr = _Predictor(seg_start, _adaptive_table(self.x, pr, bad))
+        self.pr = pr
+        self.r = pr.residuals(self.x)
+        sigma = _local_scale(np.abs(self.r), pr.interior) * _class_gains(self.x, pr.table, pr.left, pr.right, pr.usable)
+        self.inv_var = np.where(pr.usable, 1.0 / sigma**2, 0.0)
+
+    def suspicious(self) -> np.ndarray:
+        return np.abs(self.r) * np.sqrt(self.inv_var) > SUSPECT_SIGMAS
+
+    def cost_change(self, f: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """(c, k): change of the robust cost when frame f[i] changes by d[i, :] (one at a time)."""
+        m_ = HALF_TAPS
+        n = self.x.size
+        span = np.arange(-m_, m_ + 1)
+        jrow = f[:, None] + span[None, :]                                  # rows whose residual uses x[f]
+        valid = (jrow >= 0) & (jrow < n)
+        rows = np.clip(jrow, 0, n - 1)
+        w = self.pr.weights_at(rows.ravel()).reshape(rows.shape + (2 * m_,))
+        q = -span                                                          # offset of f seen from row j
+        tap = np.clip(q + m_ - (q > 0), 0, 2 * m_ - 1)
+        a = np.where(q[None, :] == 0, 1.0, -np.take_along_axis(w, np.broadcast_to(tap[None, :, None], rows.shape + (1,)), -1)[..., 0])
+        a = np.where(valid & self.pr.usable[rows], a, 0.0)
+        iv = self.inv_var[rows] * valid
+        rr = self.r[rows]
+        cap = ROBUST_CAP**2
+        old = 0.5 * np.sum(np.minimum(rr**2 * iv, cap), axis=-1)
+        new = 0.5 * np.sum(np.minimum((rr[:, None, :] + d[:, :, None] * a[:, None, :]) ** 2 * iv[:, None, :], cap), axis=-1)
+        return new - old[:, None]
+
+    def apply(self, f: np.ndarray, d: np.ndarray) -> None:
+        self.x[f] += d
+        self.r = self.pr.residuals(self.x)
+
+
+def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarray,
+                       passes: int = GROUP_PASSES) -> np.ndarray:
+    """XOR masks (n, 4) repairing bit-5/12 flips in the four sums of one sensor kind.
+
+    The parity of the totals, ``q = Σ w_j x_j`` (:func:`parity_weights`), is free of the
+    motion and of the vibration: it follows a slow trend within the quantisation
+    (:func:`parity_departure`).  A flip of δ in sensor j at frame k moves q at that
+    frame only, by ``w_j δ``; a burst over several sums of the frame by the sum of
+    theirs.  So the parity says which frames were hit and by which combination of
+    flips, up to the sensors 1-3 (equal weights): those are told apart by each sum's
+    own predictor (:func:`repair_flips`' interpolation residuals and robust cost).
+
+    For every suspicious frame (parity departure above :data:`PARITY_SUSPECT_COUNTS`,
+    or a predictor residual above :data:`SUSPECT_SIGMAS` in any of the four sums) all
+    256 combinations of the masks 0, 32, 4096, 4128 over the four sensors are scored:
+    the per-sum cost changes (closed form), plus :data:`FLIP_THRESHOLD` per flip (flips
+    are rare), plus the parity cost ``(res / PARITY_SIGMA_COUNTS)² / 2`` of the frame's
+    parity left after the combination, a combination leaving more than
+    :data:`PARITY_TOL_COUNTS` being excluded while any combination meets it (a frame no
+    combination explains, a random bit error, falls back to the per-sum evidence).  The
+    best combination replaces the frame's current one where it lowers the score most
+    within the reach of the predictors; passes repeat until nothing changes.  Frames in
+    segments too short for the parity's median are repaired sum by sum
+    (:func:`repair_flips`).
+
+    Parameters
+    ----------
+    raw : (n, 4) recorded 16-bit words of the four sums at the same frames.
+    seg_start : (n,) bool, True at the first frame of each uniform segment.
+    weights : (4,) parity weights.
+    passes : maximum number of passes.
+
+    Returns
+    -------
+    mask : (n, 4) int64 XOR mask per frame and sum.
+    """
+    raw = np.asarray(raw, dtype=np.int64) & 0xFFFF
+    n = raw.shape[0]
+    seg_start = np.asarray(seg_start, dtype=bool).copy()
+    mask = np.zeros((n, 4), dtype=np.int64)
+    if n < 3:
+        return mask
+    seg_start[0] = True
+    x = _local_unwrap(raw, seg_start)
+    e, usable = parity_departure(x, seg_start, weights)
+    if not usable.all():                                              # short segments: sum by sum
+        for j in range(4):
+            mask[~usable, j] = repair_flips(x[:, j], raw[:, j], seg_start)[~usable]
+    models = [_SumModel(x[:, j], seg_start, np.abs(e) > PARITY_SUSPECT_COUNTS) for j in range(4)]
+    w = np.asarray(weights, float)
+    reach = 2 * HALF_TAPS
+    nflip = np.count_nonzero(_COMBOS, axis=1)                          # (256,)
+    susp = np.abs(e) > PARITY_SUSPECT_COUNTS
+    for mdl in models:
+        susp |= mdl.suspicious()
+    cand_all = np.flatnonzero(susp & usable)
+    cand = cand_all
+    for _ in range(passes):
+        if cand.size == 0:
+            break
+        rw = raw[cand]                                                 # (c, 4)
+        cur = mask[cand]
+        opt = rw[:, :, None] ^ _MASKS0[None, None, :]                  # (c, 4, 4) words under each mask
+        d = opt - (rw ^ cur)[:, :, None]                               # change from the current value
+        g = np.stack([models[j].cost_change(cand, d[:, j, :].astype(float)) for j in range(4)], 1)   # (c, 4, 4)
+        par = (opt - rw[:, :, None]) * w[None, :, None]                # parity change from the raw words
+        total = sum(g[:, j, _COMBOS[:, j]] for j in range(4)) + FLIP_THRESHOLD * nflip[None, :]
+        res = e[cand, None] + sum(par[:, j, _COMBOS[:, j]] for j in range(4))   # (c, 256)
+        ok = np.abs(res) <= PARITY_TOL_COUNTS
+        total = total + np.where(ok, 0.5 * (res / PARITY_SIGMA_COUNTS) ** 2, PARITY_UNEXPLAINED_COST)
+        cur_ix = np.searchsorted(_MASKS0, cur) @ (4 ** np.arange(3, -1, -1))  # combo index of the current masks
+        best = np.argmin(total, axis=1)
+        k = np.arange(cand.size)
+        gain = total[k, cur_ix] - total[k, best]
+        score = np.full(n, -np.inf)
+        score[cand] = np.where(best != cur_ix, gain, -np.inf)
+        win = score >= maximum_filter1d(score, 2 * reach + 1, mode="constant", cval=-np.inf)
+        fix = (score[cand] > 1e-9) & win[cand]
+        if not fix.any():
+            break
+        f = cand[fix]
+        new = _MASKS0[_COMBOS[best[fix]]]                              # (nf, 4)
+        for j in range(4):
+            dj = ((raw[f, j] ^ new[:, j]) - (raw[f, j] ^ mask[f, j])).astype(float)
+            models[j].apply(f, dj)
+        mask[f] = new
+        # only candidates within reach of a change see a different cost in the next pass
+        near = np.zeros(n, dtype=np.uint8)
+        near[f] = 1
+        cand = cand_all[maximum_filter1d(near, 2 * reach + 1)[cand_all] > 0]
+    return mask
+
+
+def unwrap_group(
+    raw: np.ndarray,
+    t_s: np.ndarray,
+    weights: np.ndarray,
+    seg_start: np.ndarray | None = None,
+    repair: bool = True,
+    max_accel_counts_s2: float = 0.0,
+) -> list[SumResult]:
+    """Repair (with the parity, :func:`repair_group_flips`) and unwrap four sums of one kind.
+
+    Parameters
+    ----------
+    raw : (n, 4) recorded 16-bit words of the four sums, all recorded at the same frames.
+    t_s, seg_start, repair, max_accel_counts_s2 : as for :func:`unwrap_sum`.
+    weights : (4,) parity weights (:func:`parity_weights`).
+
+    Returns
+    -------
+    list of four SumResult, sensors 1-4.
+    """
+    raw = np.asarray(raw).astype(np.int64) & 0xFFFF
+    t_s = np.asarray(t_s, dtype=float)
+    if seg_start is None:
+        dt = np.diff(t_s)
+        seg_start = segment_starts(t_s, float(np.median(dt)) if dt.size else 1.0)
+    mask = repair_group_flips(raw, seg_start, weights) if repair else np.zeros(raw.shape, np.int64)
+    return [unwrap_sum(raw[:, j], t_s, seg_start, max_accel_counts_s2=max_accel_counts_s2, flip_mask=mask[:, j])
+            for j in range(4)]
+
+
 # --- unwrap across gaps ------------------------------------------------------------------
 
 
@@ -477,6 +760,7 @@ def unwrap_sum(
     seg_start: np.ndarray | None = None,
     repair: bool = True,
     max_accel_counts_s2: float = 0.0,
+    flip_mask: np.ndarray | None = None,
 ) -> SumResult:
     """Repair and unwrap one sensor's recorded raw sums.
 
@@ -491,6 +775,8 @@ def unwrap_sum(
     max_accel_counts_s2 : largest plausible change of the count rate, counts/s^2 (an
         angular acceleration or a jerk the vehicle could have had unseen inside a gap);
         adds ``max_accel * dt^2 / 2`` to a gap's allowance, so long gaps become ambiguous.
+    flip_mask : (n,) XOR masks found already (:func:`repair_group_flips`); replaces the
+        sum's own repair.
 
     Returns
     -------
@@ -510,7 +796,10 @@ def unwrap_sum(
         inc[1:] = _signed16(np.diff(raw))
         inc[seg_start] = 0
     local = np.cumsum(inc)                                          # unwrapped inside segments
-    mask = repair_flips(local, raw, seg_start) if repair else np.zeros(n, dtype=np.int64)
+    if flip_mask is not None:
+        mask = np.asarray(flip_mask, dtype=np.int64).reshape(n)
+    else:
+        mask = repair_flips(local, raw, seg_start) if repair else np.zeros(n, dtype=np.int64)
     fixed = raw ^ mask
     if n > 1:
         inc[1:] = _signed16(np.diff(fixed))

@@ -338,6 +338,31 @@ def _sum_segments(row: np.ndarray, frame: np.ndarray, block_unw: np.ndarray, fas
     return start
 
 
+def _repair_groups(f, row, frame, t, block_unw, fast_d, frames_per_row, header, repair) -> dict:
+    """Raw sums repaired with the parity of their group (fastrepair.unwrap_group), by name.
+
+    A group (GSUM1..4 or ASUM1..4) is used when its four sums are recorded at the same
+    frames; otherwise its sums are left to the per-sum repair.
+    """
+    from navsim.calibration import NOMINAL_AXES
+
+    out = {}
+    for kind, axes, sf in (("gsum", "gaxes", "gsf"), ("asum", "aaxes", "asf")):
+        names = [f"{kind}{j}" for j in range(1, 5)]
+        if not all(n in f.present for n in names):
+            continue
+        present = np.asarray(f.present[names[0]], bool)
+        if not all(np.array_equal(np.asarray(f.present[n], bool), present) for n in names[1:]):
+            continue
+        idx = np.flatnonzero(present)
+        seg = _sum_segments(row[idx], frame[idx], block_unw, fast_d, frames_per_row)
+        w = fastrepair.parity_weights(header[axes], header[sf]) if header else fastrepair.parity_weights(NOMINAL_AXES)
+        raw = np.stack([np.asarray(f.raw[n])[idx] for n in names], 1)
+        res = fastrepair.unwrap_group(raw, t[idx], w, seg, repair=repair, max_accel_counts_s2=_max_accel(kind, header))
+        out.update(zip(names, res))
+    return out
+
+
 def build_fast(run, block_unw: np.ndarray, repair: bool = True, block_t_s: np.ndarray | None = None) -> tuple[dict, dict, dict]:
     """FAST columns, units, and the repair/unwrap report of one run.
 
@@ -371,6 +396,7 @@ def build_fast(run, block_unw: np.ndarray, repair: bool = True, block_t_s: np.nd
     gap_before = np.zeros(nfr, np.int64)
     first_of_row = frame == 0
     gap_before[first_of_row] = np.asarray(run.rows.block_gap, np.int64)[row[first_of_row]]
+    grouped = _repair_groups(f, row, frame, t, block_unw, fast_d, frames_per_row, run.header, repair)
     for name in f.names:
         present = np.asarray(f.present[name], bool)
         var = FAST_BY_NAME.get(name)
@@ -385,7 +411,8 @@ def build_fast(run, block_unw: np.ndarray, repair: bool = True, block_t_s: np.nd
             idx = np.flatnonzero(present)
             raw = f.raw[name][idx]
             seg = _sum_segments(row[idx], frame[idx], block_unw, fast_d, frames_per_row)
-            res = fastrepair.unwrap_sum(raw, t[idx], seg, repair=repair, max_accel_counts_s2=_max_accel(name, run.header))
+            res = grouped.get(name) or fastrepair.unwrap_sum(raw, t[idx], seg, repair=repair,
+                                                             max_accel_counts_s2=_max_accel(name, run.header))
             out = np.zeros(nfr, np.int64)
             out[idx] = res.counts
             cols[col], units[col] = _masked_int(out, present), unit
