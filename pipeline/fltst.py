@@ -569,8 +569,9 @@ def reduce_run(tape, run, tape_path: Path, out: Path, argv, every_s: float, repa
 
     state = pd.DataFrame({k: v for k, v in scols.items()})
     fast_s = float(np.count_nonzero(np.asarray(run.rows.fast_frames) > 0))
-    perf = tables.performance(state, {"date": hjson.get("date") or "", "mode0": hjson.get("mode0", 0)}, fast_s,
-                              align_start_t_s=times["align_start_t_s"])
+    perf_header = {"date": hjson.get("date") or "", "mode0": hjson.get("mode0", 0)}
+    perf_header.update({k: hjson.get(k) for k in ("aircraft", "lat0_deg", "lon0_deg", "alt0_m")})
+    perf = tables.performance(state, perf_header, fast_s, align_start_t_s=times["align_start_t_s"])
     txt = [f"TETRAD FLTST  {tape_path.name}  run {run.index + 1} of {len(tape.runs)}", "",
            tables.header_summary(hjson if run.header is not None else None, quality), "",
            tables.performance_table(perf), "", tables.marks_table(state), "",

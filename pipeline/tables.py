@@ -13,7 +13,10 @@ flight-test report's Tables 3, 5, 7 and 9:
 :mod:`reference.catalog`): the velocity error is the recorded velocity (the aircraft
 hovers over the mark), the position error is the recorded position minus the
 benchmark's: latitude and longitude differences times the meridian and transverse radii
-(plus the benchmark's height) at the benchmark, the usual small-error definition.
+(plus the benchmark's height) at the benchmark, the usual small-error definition.  A
+laboratory run (aircraft ``LAB``) has no marks: its final errors are at the end of
+navigation, against the table's surveyed position (the header's initial position) and
+zero velocity.
 """
 
 from __future__ import annotations
@@ -32,6 +35,8 @@ from tapeformat.units import DEG_RAD, FT_M, FTPS_MPS, KNOT_MPS, NMI_M, SLOW_BLOC
 AIRBORNE_ALT_M = 25.0 * FT_M
 #: ... or the horizontal speed exceeds this, m/s.
 AIRBORNE_SPEED_MPS = 30.0 * FTPS_MPS
+#: the header's aircraft name of a motion-table (laboratory) run
+LAB_AIRCRAFT = "LAB"
 
 
 #: navsim.earth's WGS-84 radii; called through the plain-Python function of the numba
@@ -60,6 +65,9 @@ class Performance:
     dn_err_nmi: float
     de_err_nmi: float
     rss_err_nmi: float
+    #: what "final" is: "mark" (last observer mark over a benchmark), "table" (laboratory
+    #: run: end of navigation against the table's surveyed position), or "none"
+    final_reference: str = "mark"
 
     def as_dict(self) -> dict:
         return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in self.__dict__.items()}
@@ -87,15 +95,45 @@ def final_mark(state: pd.DataFrame) -> int | None:
     return None
 
 
+def _position_error_m(lat_deg, lon_deg, ref_lat_deg, ref_lon_deg, ref_alt_m) -> tuple[float, float]:
+    """North and east position error (m) against a reference point: latitude and longitude
+    differences times the meridian and transverse radii (plus height) at the reference."""
+    lat0 = ref_lat_deg * DEG_RAD
+    dlon = (lon_deg - ref_lon_deg + 180.0) % 360.0 - 180.0
+    rm, rn = _radii(lat0)
+    return (float((lat_deg - ref_lat_deg) * DEG_RAD * (rm + ref_alt_m)),
+            float(dlon * DEG_RAD * (rn + ref_alt_m) * np.cos(lat0)))
+
+
+def lab_final_errors(state: pd.DataFrame, header: dict | None) -> dict | None:
+    """Final errors of a laboratory run (aircraft ``LAB``): the last navigation row against
+    the table's surveyed position (the header's initial position) and zero velocity, since
+    the table does not move.  None for aircraft, or without the header position."""
+    h = header or {}
+    if str(h.get("aircraft", "")).strip().upper() != LAB_AIRCRAFT:
+        return None
+    ref = [h.get(k) for k in ("lat0_deg", "lon0_deg", "alt0_m")]
+    if any(v is None or not np.isfinite(float(v)) for v in ref):
+        return None
+    nav = np.flatnonzero(_nav_mask(state))
+    cols = ("lat_deg", "lon_deg", "vn_mps", "ve_mps")
+    if not nav.size or not set(cols) <= set(state.columns):
+        return None
+    sub = state.iloc[nav]
+    ok = np.flatnonzero(np.all(np.isfinite(sub[list(cols)].to_numpy(dtype=float)), axis=1))
+    if not ok.size:
+        return None
+    r = sub.iloc[int(ok[-1])]
+    d = _position_error_m(float(r["lat_deg"]), float(r["lon_deg"]), *(float(v) for v in ref))
+    return {"landmark": None, "t_s": float(r["t_s"]), "dn_m": d[0], "de_m": d[1],
+            "vn_mps": float(r["vn_mps"]), "ve_mps": float(r["ve_mps"])}
+
+
 def mark_errors(state: pd.DataFrame, row: int) -> dict:
     """Velocity and position errors at one observer-mark row (SI and report units)."""
     lm = landmark(int(state["event"].iloc[row]))
     lat, lon = float(state["lat_deg"].iloc[row]), float(state["lon_deg"].iloc[row])
-    lat0 = lm.lat_deg * DEG_RAD
-    dlon = (lon - lm.lon_deg + 180.0) % 360.0 - 180.0
-    rm, rn = _radii(lat0)
-    d = (float((lat - lm.lat_deg) * DEG_RAD * (rm + lm.alt_m)),
-         float(dlon * DEG_RAD * (rn + lm.alt_m) * np.cos(lat0)))
+    d = _position_error_m(lat, lon, lm.lat_deg, lm.lon_deg, lm.alt_m)
     vn, ve = float(state["vn_mps"].iloc[row]), float(state["ve_mps"].iloc[row])
     return {
         "landmark": lm.number, "short": lm.short, "t_s": float(state["t_s"].iloc[row]),
@@ -143,8 +181,12 @@ def performance(state: pd.DataFrame, header: dict | None, fast_recorded_s: float
             flight = float(t[air][-1] - t[air][0])
     row = final_mark(state)
     nan = np.nan
+    final_ref = "mark"
     if row is None:
-        e = {"landmark": None, "t_s": nan, "dn_m": nan, "de_m": nan, "vn_mps": nan, "ve_mps": nan}
+        e = lab_final_errors(state, h)
+        final_ref = "table" if e is not None else "none"
+        if e is None:
+            e = {"landmark": None, "t_s": nan, "dn_m": nan, "de_m": nan, "vn_mps": nan, "ve_mps": nan}
     else:
         e = mark_errors(state, row)
     vn, ve = e["vn_mps"], e["ve_mps"]
@@ -155,12 +197,20 @@ def performance(state: pd.DataFrame, header: dict | None, fast_recorded_s: float
         vn_err_ftps=vn / FTPS_MPS, ve_err_ftps=ve / FTPS_MPS, v_err_knots=float(np.hypot(vn, ve)) / KNOT_MPS,
         vn_err_knots=vn / KNOT_MPS, ve_err_knots=ve / KNOT_MPS,
         dn_err_nmi=e["dn_m"] / NMI_M, de_err_nmi=e["de_m"] / NMI_M,
-        rss_err_nmi=float(np.hypot(e["dn_m"], e["de_m"])) / NMI_M,
+        rss_err_nmi=float(np.hypot(e["dn_m"], e["de_m"])) / NMI_M, final_reference=final_ref,
     )
 
 
 def _f(v, fmt):
     return "—" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, fmt)
+
+
+def _heading_0_360(h_deg: float, decimals: int) -> float:
+    """A heading in [0, 360) as printed with ``decimals`` (-0.02 is 0.0, not -0.0 or 360.0)."""
+    if not np.isfinite(h_deg):
+        return h_deg
+    h = round(float(h_deg) % 360.0, decimals)
+    return 0.0 if h >= 360.0 else h + 0.0
 
 
 PERF_COLUMNS = (
@@ -175,7 +225,7 @@ PERF_COLUMNS = (
 def performance_table(p: Performance) -> str:
     """The performance line with a header, one column per report column."""
     vals = [
-        p.date, p.mode, _f(p.align_heading_deg, ".1f"), _f(p.align_duration_min, ".1f"),
+        p.date, p.mode, _f(_heading_0_360(p.align_heading_deg, 1), ".1f"), _f(p.align_duration_min, ".1f"),
         _f(p.nav_duration_s, ".0f"), _f(p.flight_duration_s, ".0f"), _f(p.fast_recorded_s, ".0f"),
         _f(p.vn_err_ftps, ".3f"), _f(p.ve_err_ftps, ".3f"), _f(p.v_err_knots, ".2f"),
         _f(p.vn_err_knots, ".2f"), _f(p.ve_err_knots, ".2f"),
@@ -183,7 +233,10 @@ def performance_table(p: Performance) -> str:
     ]
     lines = ["NAVIGATION PERFORMANCE (columns of the report's Tables 3, 5, 7 and 9)"]
     lines += [f"  {name:<26} {val:>12}" for (name, _), val in zip(PERF_COLUMNS, vals)]
-    if p.final_landmark is None:
+    if p.final_reference == "table":
+        lines.append(f"  final = end of navigation at t = {p.final_t_s:.0f} s, laboratory run: against the "
+                     "table's surveyed position (header) and zero velocity")
+    elif p.final_landmark is None:
         lines.append("  (no observer mark over a surveyed benchmark: final errors not available)")
     else:
         lines.append(f"  final = last observer mark over a surveyed benchmark: landmark {p.final_landmark} "

@@ -34,6 +34,7 @@ from tapeformat.units import FT_M, FTPS_MPS  # noqa: E402
 log = logging.getLogger(__name__)
 
 STAGE = "yprgrf"
+TRUTH_LABEL = "truth (at the navigator's samples)"
 
 #: (panel label, STATE column, truth column, scale to plotted unit, is an angle that wraps)
 PANELS: tuple[tuple[str, str, str, float, bool], ...] = (
@@ -79,20 +80,43 @@ def _break_gaps(t: np.ndarray, y: np.ndarray, max_dt_s: float) -> tuple[np.ndarr
     return np.insert(t.astype(float), gap, np.nan), np.insert(y.astype(float), gap, np.nan)
 
 
-def _smooth_truth(t: np.ndarray, y: np.ndarray, wraps: bool, window_s: float = 1.0):
-    """Truth averaged over ``window_s`` and decimated to that interval (rotor vibration
-    at 40 Hz would otherwise hide the navigator's 1-Hz values)."""
-    if t.size < 3:
-        return t, y
-    dt = float(np.median(np.diff(t)))
-    k = max(1, int(round(window_s / dt)))
-    if k == 1:
-        return t, y
-    yy = np.unwrap(np.radians(y)) if wraps else y
-    ys = pd.Series(yy).rolling(k, center=True, min_periods=1).mean().to_numpy()[::k]
+def _truth_at(t_nav: np.ndarray, t_truth: np.ndarray, y: np.ndarray, wraps: bool) -> np.ndarray:
+    """Truth at the navigator's sample instants (NaN outside the truth's time span).
+
+    The navigator records instantaneous values once a second, so rotor vibration and
+    table motion appear in STATE aliased; the truth is compared at the same instants
+    (a 1-s mean would show a 2-Hz table oscillation sampled at 1 Hz as a navigator error).
+    Angles are interpolated unwrapped.
+    """
+    ok = np.isfinite(t_truth) & np.isfinite(y)
+    tt, yy = t_truth[ok], y[ok]
+    out = np.full(t_nav.shape, np.nan)
+    if tt.size < 2:
+        return out
+    if np.any(np.diff(tt) <= 0):
+        order = np.argsort(tt, kind="stable")
+        tt, yy = tt[order], yy[order]
+        keep = np.concatenate([[True], np.diff(tt) > 0])
+        tt, yy = tt[keep], yy[keep]
     if wraps:
-        ys = np.mod(np.degrees(ys), 360.0)
-    return t[::k], ys
+        yy = np.unwrap(yy, period=360.0)
+    inside = (t_nav >= tt[0]) & (t_nav <= tt[-1])
+    out[inside] = np.interp(t_nav[inside], tt, yy)
+    return out
+
+
+def _heading_display(*series: np.ndarray) -> float:
+    """Lower end of the heading axis: 0 (shown 0-360 deg), or -180 when no heading lies
+    between 90 and 270 deg (a run about north would otherwise flicker between 0 and 360)."""
+    vals = np.concatenate([np.mod(np.asarray(s, float), 360.0) for s in series]) if series else np.empty(0)
+    vals = vals[np.isfinite(vals)]
+    if vals.size and not np.any((vals > 90.0) & (vals < 270.0)):
+        return -180.0
+    return 0.0
+
+
+def _wrap_display(y: np.ndarray, lo: float) -> np.ndarray:
+    return np.mod(y - lo, 360.0) + lo
 
 
 def _landmark_short(number: int) -> str:
@@ -151,17 +175,25 @@ def plot_yprgrf(
                     va="center", transform=ax.transAxes, fontsize=8, color="tab:red")
             continue
         y = state[col].to_numpy(dtype=float) * scale
+        yt = None
+        if truth is not None and tcol in truth.columns:
+            yt = _truth_at(t, truth["t_s"].to_numpy(dtype=float), truth[tcol].to_numpy(dtype=float) * scale, wraps)
         if wraps:
-            y = np.mod(y, 360.0)
+            lo = _heading_display(y, *(() if yt is None else (yt,)))
+            y = _wrap_display(y, lo)
+            if lo < 0:
+                ax.set_ylabel(label.replace("deg", "deg (±180)"), fontsize=8)
         tt, yy = _break_gaps(t, y, 2.5 * max(dt_nominal, 1.0))
         if wraps:
             tt, yy = _break_wraps(tt, yy)
         ax.plot(tt, yy, color="tab:blue", lw=0.9, label="navigator", zorder=3)
-        if truth is not None and tcol in truth.columns:
-            tv, yt = _smooth_truth(truth["t_s"].to_numpy(dtype=float), truth[tcol].to_numpy(dtype=float) * scale, wraps)
+        if yt is not None and np.isfinite(yt).any():
             if wraps:
-                tv, yt = _break_wraps(tv, yt)
-            ax.plot(tv, yt, color="k", lw=0.7, ls="--", label="truth (1-s mean)", zorder=4)
+                yt = _wrap_display(yt, lo)
+            tv, yv = _break_gaps(t, yt, 2.5 * max(dt_nominal, 1.0))
+            if wraps:
+                tv, yv = _break_wraps(tv, yv)
+            ax.plot(tv, yv, color="k", lw=0.7, ls="--", label=TRUTH_LABEL, zorder=4)
     top = axes[0]
     if marks:
         for tm, n in marks:

@@ -96,12 +96,12 @@ def test_main_writes_png_with_truth_and_window(tmp_path):
     truth = pd.read_parquet(tmp_path / "truth.parquet")
     fig = yprgrf.plot_yprgrf(state, truth)
     lines = _lines(fig.axes[0])
-    assert set(lines) == {"navigator", "truth (1-s mean)"}
+    assert set(lines) == {"navigator", yprgrf.TRUTH_LABEL}
     x = lines["navigator"].get_xdata()
     assert np.nanmin(x) == 50.0 and np.nanmax(x) == 500.0
-    yt = lines["truth (1-s mean)"].get_ydata()
+    yt = lines[yprgrf.TRUTH_LABEL].get_ydata()
     assert np.nanmax(yt) == pytest.approx((30.0 + 0.3) / 0.3048, rel=1e-4)
-    assert len(yt) == pytest.approx(600, abs=2)                            # 40-Hz truth shown at 1 Hz
+    assert np.array_equal(lines[yprgrf.TRUTH_LABEL].get_xdata(), x)        # 40-Hz truth at the navigator's instants
 
 
 def test_missing_column_costs_its_panel_only(tmp_path):
