@@ -515,14 +515,18 @@ def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.nd
         offs = off[sel].astype(float)
         a = a_all[:, sel]
         deg = min(3 if (lo and ro) else 2, offs.size - 1)
-        q = a.T @ a + 0.05 * sample.size * np.eye(offs.size)
         cmat = np.vstack([offs**p for p in range(deg + 1)])
-        d = np.zeros(deg + 1)
-        d[0] = 1.0
-        kkt = np.block([[q, cmat.T], [cmat, np.zeros((deg + 1, deg + 1))]])
-        h = np.linalg.lstsq(kkt, np.concatenate([np.zeros(offs.size), d]), rcond=None)[0][: offs.size]
+        null = np.linalg.svd(cmat)[2][deg + 1 :].T                      # taps keeping the exactness
+        if null.shape[1] == 0:
+            continue
+        h0 = table[lo, ro][sel]                                         # the fixed design: exact already
+        # h = h0 + N z: the prediction error -a h = -(a h0) - (a N) z; the columns of a N annihilate
+        # cubics, so the motion drops out and the fit sees the vibration and the quantisation
+        an = a @ null
+        rho = 0.05 * sample.size                                        # ridge on the taps, counts^2
+        z = np.linalg.solve(an.T @ an + rho * np.eye(null.shape[1]), -(an.T @ (a @ h0)) - rho * (null.T @ h0))
         row = np.zeros(2 * m)
-        row[sel] = h
+        row[sel] = h0 + null @ z
         table[lo, ro] = row
     return table
 
@@ -593,9 +597,10 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
     256 combinations of the masks 0, 32, 4096, 4128 over the four sensors are scored:
     the per-sum cost changes (closed form), plus :data:`FLIP_THRESHOLD` per flip (flips
     are rare), plus the parity cost ``(res / PARITY_SIGMA_COUNTS)² / 2`` of the frame's
-    parity left after the combination, a combination leaving more than
-    :data:`PARITY_TOL_COUNTS` being excluded while any combination meets it (a frame no
-    combination explains, a random bit error, falls back to the per-sum evidence).  The
+    parity left after the combination.  A combination leaving more than
+    :data:`PARITY_TOL_COUNTS` is excluded: a frame is either explained by flips or left
+    as recorded, at a cost of :data:`PARITY_UNEXPLAINED_COST` (a random bit error, a
+    garbled word; also a combination the sums' predictors reject that strongly).  The
     best combination replaces the frame's current one where it lowers the score most
     within the reach of the predictors; passes repeat until nothing changes.  Frames in
     segments too short for the parity's median are repaired sum by sum
@@ -645,7 +650,10 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
         total = sum(g[:, j, _COMBOS[:, j]] for j in range(4)) + FLIP_THRESHOLD * nflip[None, :]
         res = e[cand, None] + sum(par[:, j, _COMBOS[:, j]] for j in range(4))   # (c, 256)
         ok = np.abs(res) <= PARITY_TOL_COUNTS
-        total = total + np.where(ok, 0.5 * (res / PARITY_SIGMA_COUNTS) ** 2, PARITY_UNEXPLAINED_COST)
+        # a combination must explain the parity; if none does better than the unexplained frame
+        # (no flips, at PARITY_UNEXPLAINED_COST), the frame is left as recorded
+        total = total + np.where(ok, 0.5 * (res / PARITY_SIGMA_COUNTS) ** 2,
+                                 np.where(nflip[None, :] == 0, PARITY_UNEXPLAINED_COST, np.inf))
         cur_ix = np.searchsorted(_MASKS0, cur) @ (4 ** np.arange(3, -1, -1))  # combo index of the current masks
         best = np.argmin(total, axis=1)
         k = np.arange(cand.size)

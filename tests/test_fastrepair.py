@@ -9,9 +9,12 @@ from pipeline.fastrepair import (
     FLIP_MASKS,
     WRAP,
     _design,
+    parity_departure,
+    parity_weights,
     predict_gap,
     repair_flips,
     segment_starts,
+    unwrap_group,
     unwrap_sum,
 )
 from tapeformat.units import ACCEL_COUNT_FTPS, GYRO_COUNT_ARCSEC, NAV_HZ
@@ -171,3 +174,118 @@ def test_predict_gap_closed_form_cubic():
 def test_repair_flips_on_a_constant_series_without_flips_does_nothing():
     x = np.full(500, 1000, np.int64)
     assert not repair_flips(x, x % WRAP, segment_starts(np.arange(500.0), 1.0)).any()
+
+
+# --- group repair with the parity of four sums --------------------------------------------
+
+ROTOR_HZ = 10.5                                          # the simulator's 2/rev
+
+
+def gyro_group(t_s, vib_deg_s, rng, axes=None):
+    """Counts (n, 4) of four ortho-skew gyros: 2 + 20 sin(2 pi t / 30) deg/s, 1 deg/s at 0.7 Hz and
+    a 2/rev of ``vib_deg_s`` per axis (random phases) with a 4/rev of 0.3 of it (21 Hz,
+    which 40-Hz frames see at 19 Hz)."""
+    from navsim.calibration import NOMINAL_AXES
+
+    axes = NOMINAL_AXES if axes is None else axes
+    ang = np.zeros((t_s.size, 3))                                       # body angle, arcsec
+    for a in range(3):
+        ang[:, a] = 20 * 3600.0 * 30 / (2 * np.pi) * (1 - np.cos(2 * np.pi * t_s / 30 + a)) + 2 * 3600.0 * t_s
+        for hz, amp in ((ROTOR_HZ, vib_deg_s), (2 * ROTOR_HZ, 0.3 * vib_deg_s), (0.7, 1.0)):
+            w = 2 * np.pi * hz
+            ang[:, a] += amp * 3600.0 * np.sin(w * t_s + rng.uniform(0, 2 * np.pi)) / w
+    return np.floor(ang @ np.asarray(axes).T / GYRO_COUNT_ARCSEC + rng.uniform(0, 1, 4)).astype(np.int64) + 12345
+
+
+def flip_group(raw, rng, n_single, n_burst):
+    """Single flips in random sums and frames, and bursts over consecutive words of the
+    frames (gsum1..4 of frame k, on into frame k+1), each word getting bit 5, 12 or both."""
+    n = raw.shape[0]
+    truth = np.zeros(raw.shape, np.int64)
+    pos = rng.choice(n * 4, n_single, replace=False)
+    truth.reshape(-1)[pos] ^= rng.choice(FLIP_MASKS, n_single)
+    for k in rng.choice(np.arange(1, n - 2), n_burst, replace=False):
+        w0 = rng.integers(0, 4)
+        words = k * 4 + w0 + np.arange(rng.integers(2, 7))              # 2-6 consecutive words
+        truth.reshape(-1)[words] ^= rng.choice(FLIP_MASKS, words.size)
+    return raw ^ truth, truth
+
+
+def test_parity_weights_nominal_and_estimated_axes():
+    from navsim.calibration import NOMINAL_AXES
+
+    s3 = np.sqrt(3.0)
+    np.testing.assert_allclose(parity_weights(NOMINAL_AXES), [-1 / s3, -1 / s3, -1 / s3, 1.0], atol=1e-15)
+    rng = np.random.default_rng(1)
+    axes = NOMINAL_AXES + rng.normal(0, 1e-3, (4, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    sf = rng.normal(0, 1e-4, 4)
+    w = parity_weights(axes, sf)
+    assert w @ (axes / (1 + sf)[:, None]) == pytest.approx(np.zeros(3), abs=1e-15)   # blind to any motion
+
+
+def test_parity_departure_is_quantisation_only_under_strong_vibration():
+    rng = np.random.default_rng(2)
+    t = np.arange(120 * 40) / NAV_HZ
+    c = gyro_group(t, 2.0, rng)
+    e, usable = parity_departure(c - c[0], segment_starts(t, 1 / NAV_HZ), parity_weights(_nominal()))
+    assert usable.all()
+    assert np.abs(e).max() < (1 + np.sqrt(3)) / 2 + 0.5                # vs 18.5 for the smallest flip
+
+
+def _nominal():
+    from navsim.calibration import NOMINAL_AXES
+
+    return NOMINAL_AXES
+
+
+@pytest.mark.parametrize("vib", [0.5, 1.0, 2.0])
+def test_group_repair_under_strong_vibration_with_bursts(vib):
+    """Flips in 1 % of the words, a quarter of them in bursts over several sums of a frame,
+    and 20 lost records: every flip repaired, no false repair, totals exact across gaps."""
+    rng = np.random.default_rng(int(vib * 10))
+    t = np.arange(600 * 40) / NAV_HZ
+    axes = _nominal() + rng.normal(0, 5e-4, (4, 3))                      # estimated axes (header)
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    c = gyro_group(t, vib, rng, axes)
+    bad, truth = flip_group((c % WRAP).astype(np.int64), rng, 720, 60)
+    keep = lose_records(t.size, rng, 20)
+    seg = segment_starts(t[keep], 1 / NAV_HZ)
+    res = unwrap_group(bad[keep], t[keep], parity_weights(axes), seg)
+    tk, ck = truth[keep], c[keep]
+    got = np.stack([r.flip_mask for r in res], 1)
+    assert np.count_nonzero(tk) > 850 and np.count_nonzero((tk != 0).sum(axis=1) >= 3) > 40
+    assert np.array_equal(got, tk)                                       # every flip, no false repair
+    for j, r in enumerate(res):
+        assert np.array_equal(r.counts - r.counts[0], ck[:, j] - ck[0, j])
+        assert r.n_ambiguous == 0
+    # the sums' own predictors, fitted to their vibration, tell sensors 1-3 apart: one flip of 32
+    # in sensor 1 and one in sensor 2 at the same frame of equal sign look the same to the parity
+    # as nothing at all if the signs are opposite: both still found (covered above by the bursts)
+
+
+def test_per_sum_repair_alone_fails_under_strong_vibration():
+    """The reason for the group repair: at 2 deg/s of 2/rev the per-sum search alone misses
+    or misplaces flips of 32."""
+    rng = np.random.default_rng(5)
+    t = np.arange(300 * 40) / NAV_HZ
+    c = gyro_group(t, 2.0, rng)
+    bad, truth = flip_group((c % WRAP).astype(np.int64), rng, 360, 0)
+    got = np.stack([unwrap_sum(bad[:, j], t).flip_mask for j in range(4)], 1)
+    assert np.count_nonzero(got != truth) > 20
+    res = unwrap_group(bad, t, parity_weights(_nominal()))
+    assert np.array_equal(np.stack([r.flip_mask for r in res], 1), truth)
+
+
+def test_random_bit_error_is_not_explained_by_flips_in_other_sums():
+    rng = np.random.default_rng(6)
+    t = np.arange(60 * 40) / NAV_HZ
+    c = gyro_group(t, 1.0, rng)
+    raw = (c % WRAP).astype(np.int64)
+    raw[1000, 2] ^= 64                                                   # bit 6: no repair word fixes it
+    raw[1500, 0] ^= 32
+    raw[1500, 1] ^= 32                                                   # a burst: two sums, one frame
+    res = unwrap_group(raw, t, parity_weights(_nominal()))
+    got = np.stack([r.flip_mask for r in res], 1)
+    assert np.flatnonzero(got.any(axis=1)).tolist() == [1500]
+    assert got[1500].tolist() == [32, 32, 0, 0]
