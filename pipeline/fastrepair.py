@@ -65,6 +65,8 @@ MIN_PARITY_SEGMENT = 2 * PARITY_HALF_WINDOW + 1   #: shorter segments: per-sum r
 PARITY_SIGMA_COUNTS = 0.7          #: scale of the parity's quantisation noise (within +-(1+sqrt3)/2)
 PARITY_TOL_COUNTS = 3.0            #: a repair must leave the frame's parity within this of its trend
 PARITY_SUSPECT_COUNTS = 4.0        #: a frame whose parity departs this much is searched
+PARITY_MAX_DRIFT_COUNTS = 0.5      #: largest median parity change per frame where the parity is used
+PARITY_MAX_SPREAD_COUNTS = 2.0     #: largest median |change - drift| (about 0.8 of quantisation when it holds)
 #: Cost of leaving a frame's parity unexplained (a random bit error, a garbled word): a
 #: combination of flips that the sums' own predictors reject costs more than this.
 PARITY_UNEXPLAINED_COST = 5.0 * FLIP_THRESHOLD
@@ -471,7 +473,10 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
         ``2 PARITY_HALF_WINDOW + 1`` frames of the same segment (the window slides
         inside the segment at its ends).  Quantisation keeps ``|e|`` within about
         ``(1 + √3)/2``; a flip of δ in sensor j of frame k adds ``w_j δ`` at k only.
-    usable : (n,) False in segments shorter than :data:`MIN_PARITY_SEGMENT`.
+    usable : (n,) False in segments shorter than :data:`MIN_PARITY_SEGMENT`, and in
+        chunks of :data:`SIGMA_CHUNK_FRAMES` frames where the parity does not hold: the
+        median of its frame-to-frame change (drift) beyond :data:`PARITY_MAX_DRIFT_COUNTS`
+        or the median departure from it beyond :data:`PARITY_MAX_SPREAD_COUNTS`.
     """
     n = x.shape[0]
     q = x.astype(np.float64) @ np.asarray(weights, float)
@@ -484,6 +489,24 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     centre = np.clip(np.arange(n), lo + k, np.maximum(hi - 1 - k, lo + k))
     idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
     e = q - np.median(q[idx], axis=1)
+    # the parity must hold: its increments stay within the quantisation around a slow drift.
+    # Where they do not (sums of sensors that are no ortho-skew group, a failed sensor) it
+    # says nothing
+    p = np.full(n, np.nan)
+    p[1:] = np.diff(q)
+    p[seg_start | ~usable] = np.nan
+    nchunk = -(-n // SIGMA_CHUNK_FRAMES)
+    padded = np.full(nchunk * SIGMA_CHUNK_FRAMES, np.nan)
+    padded[:n] = p
+    chunks = padded.reshape(nchunk, SIGMA_CHUNK_FRAMES)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        drift = np.nanmedian(chunks, axis=1)
+        spread = np.nanmedian(np.abs(chunks - drift[:, None]), axis=1)
+    holds = (np.abs(drift) <= PARITY_MAX_DRIFT_COUNTS) & (spread <= PARITY_MAX_SPREAD_COUNTS)
+    usable &= np.repeat(holds | ~np.isfinite(spread), SIGMA_CHUNK_FRAMES)[:n]
     e[~usable] = 0.0
     return e, usable
 

@@ -289,3 +289,18 @@ def test_random_bit_error_is_not_explained_by_flips_in_other_sums():
     got = np.stack([r.flip_mask for r in res], 1)
     assert np.flatnonzero(got.any(axis=1)).tolist() == [1500]
     assert got[1500].tolist() == [32, 32, 0, 0]
+
+
+def test_group_whose_parity_does_not_hold_falls_back_to_the_per_sum_repair():
+    """Four independent sums (no ortho-skew group, or a failed sensor): the parity is not used."""
+    rng = np.random.default_rng(8)
+    t = np.arange(120 * 40) / NAV_HZ
+    c = np.stack([gyro_counts(t, 0.5, offset=1000 * j) + 7 * j * np.arange(t.size) for j in range(4)], 1)
+    bad, truth = flip_group((c % WRAP).astype(np.int64), rng, 40, 0)
+    seg = segment_starts(t, 1 / NAV_HZ)
+    _, usable = parity_departure(bad, seg, parity_weights(_nominal()))
+    assert not usable.any()
+    res = unwrap_group(bad, t, parity_weights(_nominal()), seg)
+    for j in range(4):
+        assert np.array_equal(res[j].flip_mask, unwrap_sum(bad[:, j], t, seg).flip_mask)
+        assert np.array_equal(res[j].flip_mask, truth[:, j])
