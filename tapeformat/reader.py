@@ -42,6 +42,7 @@ R_LENGTH = "length mismatch"
 R_DESC = "bad descriptor"
 R_IMPLAUSIBLE = "implausible content"
 R_BLOCK = "block counter inconsistent"
+R_BAD_CONTENT = "drive error flag, content inconsistent with neighbours"
 R_TRUNC = "truncated"
 R_CORRUPT = "corrupt length word"
 R_RESERVED = "reserved length word"
@@ -304,6 +305,65 @@ def _decode_batch(b: _RunBuilder, tab: dict):
     b.parts.append(part)
 
 
+#: A drive-flagged record is used only if these slow values agree with the values
+#: interpolated (over the block counter) from the nearest unflagged records: slow value ->
+#: (tolerance, tolerance added per block between those neighbours, angle period or 0).
+#: Generous for any flight (150 kt, 6 deg/s turns), far below what a random byte does.
+FLAGGED_TOLERANCES = {
+    "mtime": (1.5, 0.0, 0.0),            # s (1-s navigation, 2-s alignment blocks)
+    "lat": (0.002, 0.001, 0.0),          # deg
+    "lon": (0.002, 0.0015, 360.0),       # deg
+    "alt": (100.0, 50.0, 0.0),           # ft
+    "vn": (10.0, 10.0, 0.0),             # ft/s
+    "ve": (10.0, 10.0, 0.0),             # ft/s
+    "vup": (10.0, 10.0, 0.0),            # ft/s
+    "roll": (10.0, 5.0, 360.0),          # deg
+    "pitch": (10.0, 5.0, 360.0),         # deg
+    "heading": (10.0, 10.0, 360.0),      # deg
+    "baro": (100.0, 50.0, 0.0),          # ft
+}
+
+
+def _block_inconsistent(slow: dict, bad: np.ndarray) -> np.ndarray:
+    """Rows whose block counter disagrees with two neighbours that agree."""
+    blk = slow["block"]
+    n = blk.size
+    if n < 3:
+        return np.zeros(n, dtype=bool)
+    prev_next = (blk[2:] - blk[:-2]) % 65536 == 2
+    mid_bad = prev_next & ((blk[1:-1] - blk[:-2]) % 65536 != 1)
+    return np.concatenate([[False], mid_bad, [False]])
+
+
+def _flagged_inconsistent(slow: dict, bad: np.ndarray) -> np.ndarray:
+    """Drive-flagged rows whose navigation values disagree with their unflagged
+    neighbours (:data:`FLAGGED_TOLERANCES`); none when there are no two unflagged rows."""
+    n = bad.size
+    out = np.zeros(n, dtype=bool)
+    good = np.flatnonzero(~bad)
+    flagged = np.flatnonzero(bad)
+    if flagged.size == 0 or good.size < 2:
+        return out
+    blk = slow["block"].astype(np.int64)
+    pos = np.concatenate([[0], np.cumsum((blk[1:] - blk[:-1]) % 65536)]).astype(float)
+    pg = pos[good]
+    k = np.clip(np.searchsorted(pg, pos[flagged]), 1, pg.size - 1)
+    span = np.abs(pg[k] - pg[k - 1])
+    for name, (tol, per_block, period) in FLAGGED_TOLERANCES.items():
+        if name not in slow:
+            continue
+        y = np.asarray(slow[name], dtype=float)
+        yg = y[good]
+        if period:
+            yg = np.unwrap(yg, period=period)
+        want = np.interp(pos[flagged], pg, yg)
+        d = y[flagged] - want
+        if period:
+            d = (d + period / 2) % period - period / 2
+        out[flagged] |= ~(np.abs(d) <= tol + per_block * span)
+    return out
+
+
 def _finish_run(b: _RunBuilder, tab: dict) -> Run:
     _decode_batch(b, tab)
     parts = b.parts
@@ -318,16 +378,14 @@ def _finish_run(b: _RunBuilder, tab: dict) -> Run:
         rec = np.zeros(0, dtype=np.int64)
         wr = br = frames = rec
         bad = mark = np.zeros(0, dtype=bool)
-    # block counter: reject a block that disagrees with two neighbours that agree
-    blk = slow["block"]
-    n = blk.size
-    if n >= 3:
-        prev_next = (blk[2:] - blk[:-2]) % 65536 == 2
-        mid_bad = prev_next & ((blk[1:-1] - blk[:-2]) % 65536 != 1)
-        drop = np.concatenate([[False], mid_bad, [False]])
+    # block counter: reject a block that disagrees with two neighbours that agree;
+    # then a drive-flagged record whose navigation values disagree with its neighbours
+    # (random byte errors that the bit-repair words cannot see)
+    for check, why in ((_block_inconsistent, R_BLOCK), (_flagged_inconsistent, R_BAD_CONTENT)):
+        drop = check(slow, bad)
         if drop.any():
             keep = ~drop
-            tab.set("reason", rec[drop], R_BLOCK)
+            tab.set("reason", rec[drop], why)
             tab.set("status", rec[drop], REJECTED)
             newrow = np.cumsum(keep) - 1
             slow = {k: v[keep] for k, v in slow.items()}
@@ -339,8 +397,8 @@ def _finish_run(b: _RunBuilder, tab: dict) -> Run:
                     fp["frame"] = fp["frame"][fk]
                     fp["t"] = fp["t"][fk]
                     fp["words"] = {nm: w[fk] for nm, w in fp["words"].items()}
-            blk = slow["block"]
-            n = blk.size
+    blk = slow["block"]
+    n = blk.size
     gap = np.zeros(n, dtype=np.int64)
     if n > 1:
         gap[1:] = (blk[1:] - blk[:-1] - 1) % 65536
