@@ -12,6 +12,11 @@ this module repairs them from their own structure:
   largely predicted too); a frame whose residual is explained by one of the three
   exact XOR masks much better than by no flip, judged against the local residual
   scale, is repaired.
+* **Groups.**  The four gyro (or accelerometer) sums recorded at the same frames are
+  repaired together (:func:`repair_group_flips`): the parity of the totals locates the
+  flipped frames and the combination of flips, the sums' own predictors, fitted to
+  their vibration lines, tell sensors 1-3 apart; where the parity does not hold, or in
+  short segments, each sum is repaired alone as above.
 * **Unwrapping.**  Inside a segment consecutive frames are one frame interval apart
   and the increment is taken as the signed 16-bit difference (a sensor would need
   32768 counts per frame, over 500 deg/s, to break that).  Across a gap (lost
@@ -28,7 +33,8 @@ The first recorded frame keeps its raw value (0..65535); later frames add unwrap
 increments, so ``counts[i] - counts[0]`` is the sensor's count change, exactly,
 and ``counts[i] ≡ raw[i] (mod 2^16)`` after repair.
 
-Everything is vectorised with numpy; the only Python loop is over gaps.
+Everything is vectorised with numpy; the only Python loops are over gaps, the few
+search passes, and the neighbour classes of the fitted predictors.
 """
 
 from __future__ import annotations
