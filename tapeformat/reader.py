@@ -307,8 +307,9 @@ def _decode_batch(b: _RunBuilder, tab: dict):
 
 #: A drive-flagged record is used only if these slow values agree with the values
 #: interpolated (over the block counter) from the nearest unflagged records: slow value ->
-#: (tolerance, tolerance added per block between those neighbours, angle period or 0).
-#: Generous for any flight (150 kt, 6 deg/s turns), far below what a random byte does.
+#: (tolerance, tolerance added per block between those neighbours, angle period or 0);
+#: the difference between the two neighbours is allowed on top.  Generous for any flight
+#: (150 kt, 6 deg/s turns), far below what a random byte does.
 FLAGGED_TOLERANCES = {
     "mtime": (1.5, 0.0, 0.0),            # s (1-s navigation, 2-s alignment blocks)
     "lat": (0.002, 0.001, 0.0),          # deg
@@ -321,6 +322,10 @@ FLAGGED_TOLERANCES = {
     "pitch": (10.0, 5.0, 360.0),         # deg
     "heading": (10.0, 10.0, 360.0),      # deg
     "baro": (100.0, 50.0, 0.0),          # ft
+    "gpmax": (64.0, 0.0, 0.0),           # counts (parity-sum extrema: a few counts, or a
+    "gpmin": (64.0, 0.0, 0.0),           # failed sensor's large value in the neighbours
+    "apmax": (64.0, 0.0, 0.0),           # too, which the neighbours' difference allows)
+    "apmin": (64.0, 0.0, 0.0),
 }
 
 
@@ -360,7 +365,7 @@ def _flagged_inconsistent(slow: dict, bad: np.ndarray) -> np.ndarray:
         d = y[flagged] - want
         if period:
             d = (d + period / 2) % period - period / 2
-        out[flagged] |= ~(np.abs(d) <= tol + per_block * span)
+        out[flagged] |= ~(np.abs(d) <= tol + per_block * span + np.abs(yg[k] - yg[k - 1]))
     return out
 
 

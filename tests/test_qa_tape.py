@@ -3,7 +3,8 @@
 Found on enroute-crows (typical faults): a bad record (ICD section 7, item 3: "possibly
 short or with random byte errors") was used as "drive error flag, content clean" with a
 latitude of -16 deg (the flight was at 37.4 deg N), MTIME 145214 s and a DCM element of
-1.04; FLTST wrote it into state.parquet.  The reader now checks a flagged record's
+1.04; FLTST wrote it into state.parquet.  On the triangle flight another one carried a
+GPMIN of 1855 counts (MYGRAF drew it as a parity alarm).  The reader now checks a flagged record's
 navigation values against its unflagged neighbours and rejects it when they disagree.
 """
 
@@ -17,7 +18,7 @@ import pytest
 from _fltst_tapes import RunSpec, write_run_tape
 from tapeformat.reader import R_BAD_CONTENT, REJECTED, read_tape
 
-LAT_WORD, HEADING_WORD = 7, 17
+LAT_WORD, HEADING_WORD, GPMIN_WORD = 7, 17, 42
 
 
 def _data_records(tape):
@@ -48,7 +49,7 @@ def tape_path(tmp_path):
 
 
 # bit 14 of a word: not bit 5 or 12, so the repair words do not see it
-@pytest.mark.parametrize("word", [LAT_WORD, HEADING_WORD])
+@pytest.mark.parametrize("word", [LAT_WORD, HEADING_WORD, GPMIN_WORD])
 def test_flagged_record_with_a_damaged_navigation_word_is_rejected(tape_path, word):
     clean = read_tape(str(tape_path))
     recs = _data_records(clean)
