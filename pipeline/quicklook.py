@@ -96,7 +96,8 @@ def _header_lines(h: dict) -> list[str]:
         for a in h["sched_addr"][e][:n]:
             v = FAST_BY_ADDRESS.get(int(a))
             names.append(v.name if v else f"{int(a):o}?")
-        lines.append(f"  schedule {e}: from {h['sched_start_s'][e]} s, N={n} D={int(fd['d'])}: {' '.join(names)}")
+        what = " ".join(names) if n else "no fast data"
+        lines.append(f"  schedule {e}: from {h['sched_start_s'][e]} s, N={n} D={int(fd['d'])}: {what}")
     if int(h["nsched"]) == 0:
         lines.append("  schedule: none (no fast data)")
     lines += [

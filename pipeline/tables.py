@@ -29,7 +29,7 @@ import pandas as pd
 from navsim.earth import radii_m as _radii_m
 
 from reference.catalog import landmark, station_by_code
-from tapeformat.units import DEG_RAD, FT_M, FTPS_MPS, KNOT_MPS, NMI_M, SLOW_BLOCK_ALIGN_S
+from tapeformat.units import DEG_RAD, FRAMES_PER_BLOCK, FT_M, FTPS_MPS, KNOT_MPS, NMI_M, SLOW_BLOCK_ALIGN_S
 
 #: Airborne when the altitude is this far above the alignment altitude (flight duration), m.
 AIRBORNE_ALT_M = 25.0 * FT_M
@@ -322,8 +322,12 @@ def header_summary(header: dict | None, quality: dict) -> str:
             if ch.get("freq_code"):
                 lines.append(f"  DME channel {ch['channel']}: {ch['freq_mhz']:.2f} MHz {ch.get('station') or '(no catalog station)'}")
         for s in h.get("schedule", []):
-            lines.append(f"  fast schedule {s['index']}: from {s['start_s']} s, N={s['n']} D={s['d']} ({40 // max(s['d'], 1)} frames/s): "
-                         + " ".join(s["variables"]))
+            if s["n"]:
+                rate = f"{FRAMES_PER_BLOCK // max(s['d'], 1)} frames/s"
+                lines.append(f"  fast schedule {s['index']}: from {s['start_s']} s, N={s['n']} D={s['d']} ({rate}): "
+                             + " ".join(s["variables"]))
+            else:
+                lines.append(f"  fast schedule {s['index']}: from {s['start_s']} s, N=0: no fast data")
         cal = h.get("calibration", {})
         if cal:
             lines.append("  gyro bias comp, deg/hr: " + " ".join(f"{v:.4f}" for v in cal.get("gbias_deg_per_hr", [])))

@@ -87,3 +87,23 @@ def test_alignment_heading_printed_0_to_360(h, text):
     p = tables.performance(state, HEADER_LAB, fast_recorded_s=0.0)
     line = next(ln for ln in tables.performance_table(p).splitlines() if "Align hdg" in ln)
     assert line.split()[-1] == text
+
+
+def test_a_schedule_without_fast_data_says_so():
+    """The triangle's recorder schedule ends the raw sums after 20 min (N=0, D=40); FLTST
+    printed "(1 frames/s): " and quicklook "N=0 D=40: " with nothing after."""
+    from pipeline import quicklook
+    from tapeformat.layout import fastdesc_word
+
+    hj = {"schedule": [{"index": 0, "start_s": 0, "n": 2, "d": 4, "variables": ["gsum1", "gsum2"]},
+                       {"index": 1, "start_s": 1200, "n": 0, "d": 40, "variables": []}]}
+    lines = tables.header_summary(hj, {}).splitlines()
+    assert "  fast schedule 0: from 0 s, N=2 D=4 (10 frames/s): gsum1 gsum2" in lines
+    assert "  fast schedule 1: from 1200 s, N=0: no fast data" in lines
+    h = {"flight": "F", "date": 19790814, "aircraft": "UH-1H", "run": 1, "version": 1, "mode0": 2,
+         "lat0": 37.4, "lon0": -122.0, "alt0": 13, "dmechan": [0] * 6, "nsched": 2,
+         "sched_fastdesc": [fastdesc_word(2, 4), fastdesc_word(0, 40)], "sched_start_s": [0, 1200],
+         "sched_addr": [[0o101, 0o102] + [0] * 14, [0] * 16], "gbias": [0.0] * 4, "abias": [0.0] * 4,
+         "gsf": [0.0] * 4, "asf": [0.0] * 4, "gweight": 1.57, "aweight": 0.01, "failsel": 0}
+    ql = [ln for ln in quicklook._header_lines(h) if "schedule" in ln]
+    assert ql == ["  schedule 0: from 0 s, N=2 D=4: gsum1 gsum2", "  schedule 1: from 1200 s, N=0 D=40: no fast data"]
