@@ -64,7 +64,7 @@ class Vibration:
     """Rotor-induced vibration: 2/rev at ``rotor_hz`` on all axes, weaker 4/rev."""
 
     rotor_hz: float = 10.5        #: 2/rev frequency, Hz
-    angular_deg_s: float = 0.15   #: 2/rev angular-rate amplitude per axis in flight, deg/s
+    angular_deg_s: float = 0.5    #: 2/rev angular-rate amplitude per axis in flight, deg/s (strong: report Fig. 30)
     linear_g: float = 0.08        #: 2/rev linear-acceleration amplitude per axis in flight, g
     four_per_rev: float = 0.3     #: 4/rev amplitude relative to 2/rev
     ground_ratio: float = 0.4     #: amplitude on the ground with the rotor turning, relative
@@ -74,10 +74,11 @@ class Vibration:
 class Turbulence:
     """Seeded turbulence: sums of random-phase sinusoids (analytic)."""
 
-    attitude_deg: float = 0.4     #: rms attitude disturbance per axis in flight, deg
+    attitude_deg: float = 0.25    #: rms attitude disturbance per axis in flight, deg
     linear_mps2: float = 0.25     #: rms linear acceleration per axis in flight, m/s²
     components: int = 6           #: sinusoids (shared frequencies, per-axis phases)
     band_hz: tuple[float, float] = (0.05, 1.5)
+    break_hz: float = 0.2         #: attitude response rolls off above this frequency, Hz
 
 
 @dataclass
@@ -386,13 +387,13 @@ def parse_plan(doc: dict, source: str, name: str | None = None) -> Plan:
     _check_keys(ctx, "[vibration]", vib, {"rotor_hz", "angular_deg_s", "linear_g", "four_per_rev", "ground_ratio"})
     vibration = Vibration(
         rotor_hz=_num(ctx, "[vibration]", vib, "rotor_hz", 10.5, positive=True, hi=40.0),
-        angular_deg_s=_num(ctx, "[vibration]", vib, "angular_deg_s", 0.0 if lab else 0.15, nonneg=True, hi=10.0),
+        angular_deg_s=_num(ctx, "[vibration]", vib, "angular_deg_s", 0.0 if lab else Vibration.angular_deg_s, nonneg=True, hi=10.0),
         linear_g=_num(ctx, "[vibration]", vib, "linear_g", 0.0 if lab else 0.08, nonneg=True, hi=2.0),
         four_per_rev=_num(ctx, "[vibration]", vib, "four_per_rev", 0.3, nonneg=True, hi=2.0),
         ground_ratio=_num(ctx, "[vibration]", vib, "ground_ratio", 0.4, nonneg=True, hi=2.0),
     )
     tu = doc.get("turbulence", {})
-    _check_keys(ctx, "[turbulence]", tu, {"attitude_deg", "linear_mps2", "components", "band_hz"})
+    _check_keys(ctx, "[turbulence]", tu, {"attitude_deg", "linear_mps2", "components", "band_hz", "break_hz"})
     band = tu.get("band_hz", [0.05, 1.5])
     if (not isinstance(band, list) or len(band) != 2 or not all(isinstance(b, (int, float)) for b in band)
             or not 0 < band[0] < band[1] <= 5.0):
@@ -401,9 +402,10 @@ def parse_plan(doc: dict, source: str, name: str | None = None) -> Plan:
     if not isinstance(ncomp, int) or isinstance(ncomp, bool) or not 0 <= ncomp <= 32:
         raise ctx.err("[turbulence]", f"'components' must be an integer 0-32, got {ncomp!r}")
     turbulence = Turbulence(
-        attitude_deg=_num(ctx, "[turbulence]", tu, "attitude_deg", 0.0 if lab else 0.4, nonneg=True, hi=10.0),
+        attitude_deg=_num(ctx, "[turbulence]", tu, "attitude_deg", 0.0 if lab else Turbulence.attitude_deg, nonneg=True, hi=10.0),
         linear_mps2=_num(ctx, "[turbulence]", tu, "linear_mps2", 0.0 if lab else 0.25, nonneg=True, hi=10.0),
-        components=ncomp, band_hz=(float(band[0]), float(band[1])))
+        components=ncomp, band_hz=(float(band[0]), float(band[1])),
+        break_hz=_num(ctx, "[turbulence]", tu, "break_hz", Turbulence.break_hz, positive=True, hi=5.0))
 
     legs_doc = doc.get("legs", [])
     if not isinstance(legs_doc, list) or not legs_doc:
