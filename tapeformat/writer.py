@@ -191,17 +191,7 @@ def write_tape(path, runs: Sequence[RunData], faults=None, rng: np.random.Genera
     tapeformat.faults.FaultLog or None
         What was injected (None without faults).
     """
-    items = build_items(runs, end_of_medium)
-    log = None
-    if faults is not None:
-        from tapeformat.faults import inject_faults
-
-        if rng is None:
-            raise TapeFormatError("fault injection needs a numpy Generator (rng=...)")
-        items, log = inject_faults(items, faults, rng)
-    data = serialize(items)
-    if log is not None and log.truncate_at is not None:
-        data = data[: log.truncate_at]
+    data, log = tape_bytes(runs, faults, rng, end_of_medium)
     path = os.fspath(path)
     tmp = path + ".tmp"
     with open(tmp, "wb") as fh:
