@@ -71,8 +71,8 @@ MIN_PARITY_SEGMENT = 2 * PARITY_HALF_WINDOW + 1   #: shorter segments: per-sum r
 PARITY_SIGMA_COUNTS = 0.7          #: scale of the parity's quantisation noise (within +-(1+sqrt3)/2)
 PARITY_TOL_COUNTS = 3.0            #: a repair must leave the frame's parity within this of its trend
 PARITY_SUSPECT_COUNTS = 4.0        #: a frame whose parity departs this much is searched
-PARITY_MAX_DRIFT_COUNTS = 0.5      #: largest median parity change per frame where the parity is used
-PARITY_MAX_SPREAD_COUNTS = 2.0     #: largest median |change - drift| (about 0.8 of quantisation when it holds)
+PARITY_DRIFT_COUNTS = 0.5          #: a median parity change per frame above this is removed before the median
+PARITY_MAX_SPREAD_COUNTS = 1.0     #: largest median |change - drift| where the parity is used (0.4, at most 0.65, when it holds)
 #: Cost of leaving a frame's parity unexplained (a random bit error, a garbled word): a
 #: combination of flips that the sums' own predictors reject costs more than this.
 PARITY_UNEXPLAINED_COST = 5.0 * FLIP_THRESHOLD
@@ -324,6 +324,60 @@ class _Predictor:
         return r
 
 
+def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.ndarray:
+    """Interpolation weights fitted to the series itself (least squares), per neighbour class.
+
+    The fixed design predicts the band up to :data:`BAND_FRACTION` of Nyquist but
+    amplifies lines above it (the rotor's 4/rev, 21 Hz, appears at 19 Hz in 40-Hz
+    frames); fitted weights learn the series' own vibration lines and predict them.
+    For every class of neighbours present (left, right), the weights minimise the
+    squared prediction error over a sample of interior frames (away from the frames in
+    ``exclude``: suspected flips), with the same exactness for polynomials as
+    :func:`_design` and a small ridge; classes without enough data keep the fixed design.
+    """
+    m = HALF_TAPS
+    table = pr.table.copy()
+    ok = pr.interior & ~(maximum_filter1d(exclude.astype(np.uint8), 4 * m + 1) > 0)
+    sample = np.flatnonzero(ok)
+    if sample.size < 20 * 2 * m:
+        return table
+    sample = sample[:: max(1, sample.size // (2 * GAIN_SAMPLES))]
+    off = _offsets()
+    a_all = x[sample[:, None] + off[None, :]] - x[sample][:, None]       # error = -a @ h (sum h = 1)
+    cls = pr.left * (m + 1) + pr.right
+    for c in np.unique(cls[pr.usable]):
+        lo, ro = divmod(int(c), m + 1)
+        sel = (off >= -lo) & (off <= ro)
+        offs = off[sel].astype(float)
+        a = a_all[:, sel]
+        deg = min(3 if (lo and ro) else 2, offs.size - 1)
+        cmat = np.vstack([offs**p for p in range(deg + 1)])
+        null = np.linalg.svd(cmat)[2][deg + 1 :].T                      # taps keeping the exactness
+        if null.shape[1] == 0:
+            continue
+        h0 = table[lo, ro][sel]                                         # the fixed design: exact already
+        # h = h0 + N z: the prediction error -a h = -(a h0) - (a N) z; the columns of a N annihilate
+        # cubics, so the motion drops out and the fit sees the vibration and the quantisation
+        an = a @ null
+        rho = 0.05 * sample.size                                        # ridge on the taps, counts^2
+        z = np.linalg.solve(an.T @ an + rho * np.eye(null.shape[1]), -(an.T @ (a @ h0)) - rho * (null.T @ h0))
+        row = np.zeros(2 * m)
+        row[sel] = h0 + null @ z
+        table[lo, ro] = row
+    return table
+
+
+def _fitted_predictor(x: np.ndarray, seg_start: np.ndarray, exclude: np.ndarray | None = None) -> _Predictor:
+    """A predictor whose weights are fitted to the series x (:func:`_adaptive_table`), away
+    from the frames in ``exclude`` and from the outliers of a first pass with the fixed design."""
+    pr = _Predictor(seg_start)
+    r = np.abs(pr.residuals(x))
+    bad = r > SUSPECT_SIGMAS * _local_scale(r, pr.interior)
+    if exclude is not None:
+        bad |= exclude
+    return _Predictor(seg_start, _adaptive_table(x, pr, bad))
+
+
 def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, passes: int = 8) -> np.ndarray:
     """XOR masks (n,) that repair bit-5/12 flips in one sensor's raw sums.
 
@@ -356,10 +410,10 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     mask = np.zeros(n, dtype=np.int64)
     if n < 3:
         return mask
-    pr = _Predictor(np.asarray(seg_start, dtype=bool))
     m_ = HALF_TAPS
     raw = np.asarray(raw, dtype=np.int64)
     x = counts.astype(np.float64)
+    pr = _fitted_predictor(x, np.asarray(seg_start, dtype=bool))
     r = pr.residuals(x)
     sigma = _local_scale(np.abs(r), pr.interior) * _class_gains(x, pr.table, pr.left, pr.right, pr.usable)
     inv_var = np.where(pr.usable, 1.0 / sigma**2, 0.0)
@@ -481,8 +535,9 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
         ``(1 + √3)/2``; a flip of δ in sensor j of frame k adds ``w_j δ`` at k only.
     usable : (n,) False in segments shorter than :data:`MIN_PARITY_SEGMENT`, and in
         chunks of :data:`SIGMA_CHUNK_FRAMES` frames where the parity does not hold: the
-        median of its frame-to-frame change (drift) beyond :data:`PARITY_MAX_DRIFT_COUNTS`
-        or the median departure from it beyond :data:`PARITY_MAX_SPREAD_COUNTS`.
+        median departure of its frame-to-frame change from their median (the drift)
+        beyond :data:`PARITY_MAX_SPREAD_COUNTS`.  A drift above
+        :data:`PARITY_DRIFT_COUNTS` per frame (a bias failure) is removed before the median.
     """
     n = x.shape[0]
     q = x.astype(np.float64) @ np.asarray(weights, float)
@@ -491,13 +546,9 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     ends = np.append(starts[1:], n)
     lo, hi = starts[seg_id], ends[seg_id]
     usable = (hi - lo) >= MIN_PARITY_SEGMENT
-    k = PARITY_HALF_WINDOW
-    centre = np.clip(np.arange(n), lo + k, np.maximum(hi - 1 - k, lo + k))
-    idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
-    e = q - np.median(q[idx], axis=1)
-    # the parity must hold: its increments stay within the quantisation around a slow drift.
-    # Where they do not (sums of sensors that are no ortho-skew group, a failed sensor) it
-    # says nothing
+    # the parity must hold: its increments stay within the quantisation around a slow drift
+    # (residual biases; a sensor's bias failure).  Where they do not (sums of sensors that
+    # are no ortho-skew group, an open or hard-over sensor) it says nothing
     p = np.full(n, np.nan)
     p[1:] = np.diff(q)
     p[seg_start | ~usable] = np.nan
@@ -511,53 +562,18 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
         warnings.simplefilter("ignore", RuntimeWarning)
         drift = np.nanmedian(chunks, axis=1)
         spread = np.nanmedian(np.abs(chunks - drift[:, None]), axis=1)
-    holds = (np.abs(drift) <= PARITY_MAX_DRIFT_COUNTS) & (spread <= PARITY_MAX_SPREAD_COUNTS)
-    usable &= np.repeat(holds | ~np.isfinite(spread), SIGMA_CHUNK_FRAMES)[:n]
+    usable &= np.repeat((spread <= PARITY_MAX_SPREAD_COUNTS) | ~np.isfinite(spread), SIGMA_CHUNK_FRAMES)[:n]
+    # a drift of more than PARITY_DRIFT_COUNTS per frame is taken out before the median
+    step = np.repeat(np.where(np.abs(drift) > PARITY_DRIFT_COUNTS, drift, 0.0), SIGMA_CHUNK_FRAMES)[:n]
+    step[seg_start] = 0.0
+    if step.any():
+        q = q - np.cumsum(step)
+    k = PARITY_HALF_WINDOW
+    centre = np.clip(np.arange(n), lo + k, np.maximum(hi - 1 - k, lo + k))
+    idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
+    e = q - np.median(q[idx], axis=1)
     e[~usable] = 0.0
     return e, usable
-
-
-def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.ndarray:
-    """Interpolation weights fitted to the series itself (least squares), per neighbour class.
-
-    The fixed design predicts the band up to :data:`BAND_FRACTION` of Nyquist but
-    amplifies lines above it (the rotor's 4/rev, 21 Hz, appears at 19 Hz in 40-Hz
-    frames); fitted weights learn the series' own vibration lines and predict them.
-    For every class of neighbours present (left, right), the weights minimise the
-    squared prediction error over a sample of interior frames (away from the frames in
-    ``exclude``: suspected flips), with the same exactness for polynomials as
-    :func:`_design` and a small ridge; classes without enough data keep the fixed design.
-    """
-    m = HALF_TAPS
-    table = pr.table.copy()
-    ok = pr.interior & ~(maximum_filter1d(exclude.astype(np.uint8), 4 * m + 1) > 0)
-    sample = np.flatnonzero(ok)
-    if sample.size < 20 * 2 * m:
-        return table
-    sample = sample[:: max(1, sample.size // (2 * GAIN_SAMPLES))]
-    off = _offsets()
-    a_all = x[sample[:, None] + off[None, :]] - x[sample][:, None]       # error = -a @ h (sum h = 1)
-    cls = pr.left * (m + 1) + pr.right
-    for c in np.unique(cls[pr.usable]):
-        lo, ro = divmod(int(c), m + 1)
-        sel = (off >= -lo) & (off <= ro)
-        offs = off[sel].astype(float)
-        a = a_all[:, sel]
-        deg = min(3 if (lo and ro) else 2, offs.size - 1)
-        cmat = np.vstack([offs**p for p in range(deg + 1)])
-        null = np.linalg.svd(cmat)[2][deg + 1 :].T                      # taps keeping the exactness
-        if null.shape[1] == 0:
-            continue
-        h0 = table[lo, ro][sel]                                         # the fixed design: exact already
-        # h = h0 + N z: the prediction error -a h = -(a h0) - (a N) z; the columns of a N annihilate
-        # cubics, so the motion drops out and the fit sees the vibration and the quantisation
-        an = a @ null
-        rho = 0.05 * sample.size                                        # ridge on the taps, counts^2
-        z = np.linalg.solve(an.T @ an + rho * np.eye(null.shape[1]), -(an.T @ (a @ h0)) - rho * (null.T @ h0))
-        row = np.zeros(2 * m)
-        row[sel] = h0 + null @ z
-        table[lo, ro] = row
-    return table
 
 
 class _SumModel:
@@ -569,14 +585,7 @@ class _SumModel:
 
     def __init__(self, x: np.ndarray, seg_start: np.ndarray, exclude: np.ndarray | None = None):
         self.x = x.astype(np.float64)
-        pr = _Predictor(seg_start)
-        r = np.abs(pr.residuals(self.x))
-        sigma = _local_scale(r, pr.interior)
-        bad = r > SUSPECT_SIGMAS * sigma
-        if exclude is not None:
-            bad |= exclude
-        pr = _Predictor(seg_start, _adaptive_table(self.x, pr, bad))
-        self.pr = pr
+        self.pr = pr = _fitted_predictor(self.x, seg_start, exclude)
         self.r = pr.residuals(self.x)
         sigma = _local_scale(np.abs(self.r), pr.interior) * _class_gains(self.x, pr.table, pr.left, pr.right, pr.usable)
         self.inv_var = np.where(pr.usable, 1.0 / sigma**2, 0.0)

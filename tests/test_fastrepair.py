@@ -264,17 +264,23 @@ def test_group_repair_under_strong_vibration_with_bursts(vib):
     # as nothing at all if the signs are opposite: both still found (covered above by the bursts)
 
 
-def test_per_sum_repair_alone_fails_under_strong_vibration():
-    """The reason for the group repair: at 2 deg/s of 2/rev the per-sum search alone misses
-    or misplaces flips of 32."""
+def test_fitted_predictor_predicts_the_vibration_lines():
+    """The fixed design amplifies the 4/rev (21 Hz, seen at 19 Hz in 40-Hz frames): at 2 deg/s
+    of 2/rev its residuals are tens of counts, where a 32-count spike drowns; the weights fitted
+    to the series leave the quantisation."""
+    from pipeline.fastrepair import _fitted_predictor, _Predictor
+
     rng = np.random.default_rng(5)
     t = np.arange(300 * 40) / NAV_HZ
-    c = gyro_group(t, 2.0, rng)
-    bad, truth = flip_group((c % WRAP).astype(np.int64), rng, 360, 0)
-    got = np.stack([unwrap_sum(bad[:, j], t).flip_mask for j in range(4)], 1)
-    assert np.count_nonzero(got != truth) > 20
-    res = unwrap_group(bad, t, parity_weights(_nominal()))
-    assert np.array_equal(np.stack([r.flip_mask for r in res], 1), truth)
+    x = gyro_group(t, 2.0, rng)[:, 0].astype(float)
+    seg = segment_starts(t, 1 / NAV_HZ)
+    fixed = _Predictor(seg).residuals(x)[10:-10]
+    fitted = _fitted_predictor(x, seg).residuals(x)[10:-10]
+    assert np.median(np.abs(fixed)) > 20.0
+    assert np.median(np.abs(fitted)) < 0.5 and np.abs(fitted).max() < 2.5
+    # and the per-sum repair with it finds single flips of every size
+    bad, truth = flip_group((x.astype(np.int64) % WRAP)[:, None].repeat(4, 1), rng, 200, 0)
+    assert np.array_equal(unwrap_sum(bad[:, 1], t).flip_mask, truth[:, 1])
 
 
 def test_random_bit_error_is_not_explained_by_flips_in_other_sums():
