@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -26,7 +27,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from pipeline.args import StageParser  # noqa: E402
-from pipeline.errors import UserError  # noqa: E402
+from pipeline.errors import EXIT_DEGRADED, UserError  # noqa: E402
 from pipeline.flightdir import select_time  # noqa: E402
 from pipeline.io import read_parquet, savefig_atomic  # noqa: E402
 from tapeformat.units import FT_M, FTPS_MPS  # noqa: E402
@@ -220,7 +221,10 @@ def _title(folder: Path) -> str:
         return folder.name
     try:
         h = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        h = None
+    if not isinstance(h, dict):          # the header only names the plot
+        log.warning("%s: not a readable header (a JSON object); the plot is titled by the folder name", path)
         return folder.name
     parts = [str(h.get("flight", "")).strip(), str(h.get("aircraft", "")).strip(), str(h.get("date", ""))]
     run = h.get("run")
@@ -243,6 +247,10 @@ def main(argv: list[str] | None = None) -> int:
         raise UserError(f"{out}: unknown image format {out.suffix or '(no suffix)'!r} "
                         f"(use one of .{', .'.join(sorted(supported))})")
     state = read_parquet(folder / "state.parquet", required=("t_s",))
+    missing = [col for _, col, _, _, _ in PANELS if col not in state.columns]
+    if len(missing) == len(PANELS):
+        raise UserError(f"{folder / 'state.parquet'}: none of the plotted columns ({', '.join(missing)}); "
+                        "not a STATE file?")
     state = select_time(state, args.start, args.end, what="state")
     truth = None
     if not args.no_truth and (folder / "truth.parquet").exists():
@@ -271,8 +279,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         raise UserError(f"{out}: cannot write the plot ({exc.strerror or exc})") from None
     plt.close(fig)
-    missing = [col for _, col, _, _, _ in PANELS if col not in state.columns]
-    if missing:
-        log.warning("%s: no column %s; those panels are empty", folder / "state.parquet", ", ".join(missing))
     print(f"wrote {out}")
+    if missing:
+        print(f"tetrad yprgrf: warning: {folder / 'state.parquet'}: no column {', '.join(missing)}; "
+              "those panels are empty", file=sys.stderr)
+        return EXIT_DEGRADED
     return 0

@@ -90,3 +90,32 @@ def test_yprgrf_other_formats_still_written(capsys, flight):
     out = flight / "plot.svg"
     assert run(capsys, "yprgrf", str(flight), "-o", str(out))[0] == 0
     assert out.read_text().lstrip().startswith("<?xml")
+
+
+def test_yprgrf_missing_panel_column_is_degraded_with_one_line(capsys, tmp_path):
+    from test_yprgrf import write_flight
+
+    write_flight(tmp_path, drop=("alt_m",))
+    rc, err = run(capsys, "yprgrf", str(tmp_path))
+    assert rc == 1
+    assert err == [f"tetrad yprgrf: warning: {tmp_path / 'state.parquet'}: no column alt_m; those panels are empty"]
+
+
+def test_yprgrf_on_a_file_that_is_not_state(capsys, tmp_path):
+    """fast.parquet copied as state.parquet: every panel would be empty (was exit 0)."""
+    from pipeline.io import provenance, write_parquet
+
+    write_parquet(tmp_path / "state.parquet", {"t_s": [0.0, 0.025], "gsum1_counts": [1, 2]},
+                  {"t_s": "s", "gsum1_counts": "counts"}, provenance("test", []))
+    rc, err = run(capsys, "yprgrf", str(tmp_path))
+    assert rc == 2
+    assert err == [f"tetrad yprgrf: {tmp_path / 'state.parquet'}: none of the plotted columns "
+                   "(vn_mps, ve_mps, alt_m, heading_deg, pitch_deg, roll_deg); not a STATE file?"]
+
+
+@pytest.mark.parametrize("text", ["[1, 2]", "{bad json", "\"a string\""])
+def test_yprgrf_with_an_unreadable_header_only_loses_the_title(capsys, flight, text):
+    (flight / "header.json").write_text(text)
+    rc, _ = run(capsys, "yprgrf", str(flight))
+    assert rc == 0                                          # was a traceback (exit 3) for a JSON list
+    assert (flight / "plots" / "yprgrf.png").stat().st_size > 1000

@@ -106,7 +106,7 @@ def test_main_writes_png_with_truth_and_window(tmp_path):
 
 def test_missing_column_costs_its_panel_only(tmp_path):
     write_flight(tmp_path, drop=("pitch_deg",), truth=False, fast=False)
-    assert yprgrf.main([str(tmp_path)]) == 0
+    assert yprgrf.main([str(tmp_path)]) == 1                                  # degraded: reported
     state = pd.read_parquet(tmp_path / "state.parquet")
     fig = yprgrf.plot_yprgrf(state)
     pitch = fig.axes[4]
