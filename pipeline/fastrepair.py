@@ -317,7 +317,7 @@ class _Predictor:
         return w
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
-        r = x - np.convolve(x, self.kern_rev, mode="same")
+        r = x - np.convolve(x, self.kern_rev, mode="full")[HALF_TAPS : HALF_TAPS + x.size]   # "same", any length
         if self.edge.size:
             r[self.edge] = x[self.edge] - np.einsum("nk,nk->n", self.edge_w, x[self.edge_g])
         r[~self.usable] = 0.0

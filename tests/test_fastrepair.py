@@ -310,3 +310,18 @@ def test_group_whose_parity_does_not_hold_falls_back_to_the_per_sum_repair():
     for j in range(4):
         assert np.array_equal(res[j].flip_mask, unwrap_sum(bad[:, j], t, seg).flip_mask)
         assert np.array_equal(res[j].flip_mask, truth[:, j])
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 12, 13])
+def test_short_series(n):
+    """Shorter than the predictor's span: the per-sum repair still works (no parity there)."""
+    t = np.arange(n) / NAV_HZ
+    raw = (12345 + np.arange(n)[:, None] * np.array([100, 200, 300, 346])) % WRAP
+    bad = raw.copy()
+    if n >= 5:
+        bad[n // 2, 1] ^= 32
+    res = unwrap_group(bad, t, parity_weights(_nominal()))
+    got = np.stack([r.flip_mask for r in res], 1)
+    assert np.array_equal(got, bad ^ raw)
+    for j, r in enumerate(res):
+        assert np.array_equal(r.counts - r.counts[0], raw[:, j] - raw[0, j])
