@@ -327,6 +327,14 @@ def run(args, argv) -> dict:
         if kind == "position":
             t, n, e, sn, se, path = _position_data(dirp, args, state)
             pos_obs = (t, n, e)
+            if args.reference == "static" and state is not None and {"vn_mps", "ve_mps"} <= set(state.columns):
+                nav = _nav_rows(state)
+                v = np.hypot(nav["vn_mps"].to_numpy(float), nav["ve_mps"].to_numpy(float))
+                speed = float(np.nanmax(v)) if np.isfinite(v).any() else 0.0
+                if speed > MAX_STATIC_SPEED_MPS:
+                    warnings.append(f"{path}: the recorded speed reaches {speed / KNOT_MPS:.0f} knots; "
+                                    "--reference static assumes the run stays at its starting position (a "
+                                    "static laboratory run), so this position fit is not an error model")
         else:
             t, n, e, path = _velocity_data(dirp, state)
             sn = se = None
