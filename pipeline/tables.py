@@ -305,6 +305,13 @@ def history_table(state: pd.DataFrame, every_s: float) -> str:
     return "\n".join(lines)
 
 
+def _reasons(by_reason: dict | None) -> str:
+    """" (reason: count; ...)" of rejected records (reasons may hold commas), or ""."""
+    if not by_reason:
+        return ""
+    return " (" + "; ".join(f"{why}: {k}" for why, k in sorted(by_reason.items())) + ")"
+
+
 def header_summary(header: dict | None, quality: dict) -> str:
     """The header summary and the decode counts."""
     lines = ["HEADER"]
@@ -343,7 +350,7 @@ def header_summary(header: dict | None, quality: dict) -> str:
         "",
         "DECODE",
         f"  data records used {q.get('records_used', 0)}, repaired {q.get('records_repaired', 0)}, "
-        f"rejected {q.get('records_rejected', 0)}" + (f" ({q['rejected_by_reason']})" if q.get("rejected_by_reason") else ""),
+        f"rejected {q.get('records_rejected', 0)}" + _reasons(q.get("rejected_by_reason")),
         f"  slow blocks {q.get('blocks', 0)} (alignment {q.get('blocks_align', 0)}, navigation {q.get('blocks_nav', 0)}), "
         f"lost {q.get('blocks_lost', 0)} in {q.get('gaps', 0)} gaps; slow words repaired {q.get('words_repaired', 0)} "
         f"({q.get('bits_repaired', 0)} bits)",

@@ -107,3 +107,11 @@ def test_a_schedule_without_fast_data_says_so():
          "gsf": [0.0] * 4, "asf": [0.0] * 4, "gweight": 1.57, "aweight": 0.01, "failsel": 0}
     ql = [ln for ln in quicklook._header_lines(h) if "schedule" in ln]
     assert ql == ["  schedule 0: from 0 s, N=2 D=4: gsum1 gsum2", "  schedule 1: from 1200 s, N=0 D=40: no fast data"]
+
+
+def test_rejection_reasons_are_listed_plainly():
+    text = tables.header_summary(None, {"records_rejected": 3, "rejected_by_reason": {
+        "noise record": 2, "drive error flag, content inconsistent with neighbours": 1}})
+    assert ("rejected 3 (drive error flag, content inconsistent with neighbours: 1; noise record: 2)"
+            in text)                                       # was a Python dict: ({'noise record': 2, ...})
+    assert "rejected 0\n" in tables.header_summary(None, {"records_rejected": 0, "rejected_by_reason": {}}) + "\n"
