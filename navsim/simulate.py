@@ -267,12 +267,18 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
 
     if faults not in PRESETS:
         raise UserError(f"unknown --faults preset {faults!r} (known: {', '.join(PRESETS)})")
+    if int(seed) < 0:
+        raise UserError(f"--seed {seed}: must be a non-negative integer")
     timings = {} if timings is None else timings
     plan = load_plan(plan_arg)
     text = plan_text(plan_arg)
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"{out_dir}: exists and is not a folder")
+    try:                                 # before the minutes of simulation, not after
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{out_dir}: cannot create the output folder ({exc.strerror or exc})") from None
     n_runs = len(plan.runs)
     show = progress or sys.stderr.isatty()
     bar = None

@@ -119,3 +119,18 @@ def test_yprgrf_with_an_unreadable_header_only_loses_the_title(capsys, flight, t
     rc, _ = run(capsys, "yprgrf", str(flight))
     assert rc == 0                                          # was a traceback (exit 3) for a JSON list
     assert (flight / "plots" / "yprgrf.png").stat().st_size > 1000
+
+
+def test_simulate_negative_seed(capsys, tmp_path):
+    rc, err = run(capsys, "simulate", "lab-static", "-o", str(tmp_path / "o"), "--seed", "-1")
+    assert rc == 2                                  # was a numpy traceback (exit 3)
+    assert err == ["tetrad simulate: --seed -1: must be a non-negative integer"]
+
+
+def test_simulate_output_folder_that_cannot_be_created(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    out = blocker / "sub"
+    rc, err = run(capsys, "simulate", "lab-static", "-o", str(out))
+    assert rc == 2 and len(err) == 1
+    assert err[0].startswith(f"tetrad simulate: {out}: cannot create the output folder (")
