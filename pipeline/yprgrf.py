@@ -247,6 +247,8 @@ def main(argv: list[str] | None = None) -> int:
         raise UserError(f"{out}: unknown image format {out.suffix or '(no suffix)'!r} "
                         f"(use one of .{', .'.join(sorted(supported))})")
     state = read_parquet(folder / "state.parquet", required=("t_s",))
+    if len(state) == 0:
+        raise UserError(f"{folder / 'state.parquet'}: no rows (the tape held no slow blocks for this run)")
     missing = [col for _, col, _, _, _ in PANELS if col not in state.columns]
     if len(missing) == len(PANELS):
         raise UserError(f"{folder / 'state.parquet'}: none of the plotted columns ({', '.join(missing)}); "

@@ -134,3 +134,18 @@ def test_simulate_output_folder_that_cannot_be_created(capsys, tmp_path):
     rc, err = run(capsys, "simulate", "lab-static", "-o", str(out))
     assert rc == 2 and len(err) == 1
     assert err[0].startswith(f"tetrad simulate: {out}: cannot create the output folder (")
+
+
+def test_yprgrf_on_an_empty_state(capsys, tmp_path):
+    """A tape holding only its header: fltst writes a STATE without rows (exit 1);
+    yprgrf said 'no state data between None s and None s (the data span no rows)'."""
+    from test_yprgrf import write_flight
+    import pandas as pd
+    from pipeline.io import provenance, write_parquet
+
+    cols = write_flight(tmp_path, truth=False, fast=False)
+    empty = {k: pd.Series(v).iloc[:0].to_numpy() for k, v in cols.items()}
+    write_parquet(tmp_path / "state.parquet", empty, {k: "1" for k in empty}, provenance("test", []))
+    rc, err = run(capsys, "yprgrf", str(tmp_path))
+    assert rc == 2
+    assert err == [f"tetrad yprgrf: {tmp_path / 'state.parquet'}: no rows (the tape held no slow blocks for this run)"]
