@@ -212,7 +212,7 @@ def main(argv=None) -> int:
         raise UserError(f"{a.tape}: --run {a.run}: the tape has {len(tape.runs)} run(s)")
     out = sys.stdout
     c = tape.counts()
-    reasons = ", ".join(f"{k} {v}" for k, v in sorted(c["rejected_by_reason"].items()))
+    reasons = "; ".join(f"{k}: {v}" for k, v in sorted(c["rejected_by_reason"].items()))   # reasons hold commas
     print(f"tape {a.tape}: {tape.size} bytes, {len(tape.runs)} run(s), logical end of tape "
           f"{'found' if tape.logical_end else 'MISSING'}, end of medium {'yes' if tape.end_of_medium else 'no'}",
           file=out)
@@ -246,7 +246,16 @@ def main(argv=None) -> int:
     if a.hex:
         print("", file=out)
         _hex_dump(a.tape, tape, None if a.run is None else a.run - 1, a.limit, a.decoded, out)
-    return EXIT_DEGRADED if tape.lost_data else EXIT_OK
+    if not tape.lost_data:
+        return EXIT_OK
+    lost = [f"{c['rejected']} records rejected"] if c["rejected"] else []
+    missing = sum(int(np.sum(run.rows.block_gap)) for run in tape.runs)
+    if missing:
+        lost.append(f"{missing} blocks missing")
+    if not tape.logical_end:
+        lost.append("no logical end of tape (image cut short?)")
+    print(f"tetrad quicklook: {a.tape}: LOST DATA: {', '.join(lost) or 'see the listing'}", file=sys.stderr)
+    return EXIT_DEGRADED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -149,3 +149,18 @@ def test_yprgrf_on_an_empty_state(capsys, tmp_path):
     rc, err = run(capsys, "yprgrf", str(tmp_path))
     assert rc == 2
     assert err == [f"tetrad yprgrf: {tmp_path / 'state.parquet'}: no rows (the tape held no slow blocks for this run)"]
+
+
+def test_quicklook_lost_data_says_so_on_stderr(capsys, tmp_path):
+    """Exit 1 (degraded) came with nothing on stderr: with stdout in a file (the Makefile's
+    quicklook.txt) the user saw no sign of the lost data."""
+    path = tmp_path / "t.tap"
+    write_run_tape(path, (RunSpec(n_align=5, n_nav=30, marks={10.0: 1}),))
+    data = path.read_bytes()
+    (tmp_path / "cut.tap").write_bytes(data[: len(data) - 700])     # no logical end, last records cut
+    rc, err = run(capsys, "quicklook", str(tmp_path / "cut.tap"))
+    assert rc == 1 and len(err) == 1
+    assert err[0].startswith(f"tetrad quicklook: {tmp_path / 'cut.tap'}: LOST DATA: ")
+    assert "no logical end of tape (image cut short?)" in err[0]
+    rc, err = run(capsys, "quicklook", str(path))
+    assert rc == 0 and err == []

@@ -55,7 +55,7 @@ def test_faulty_tape_prints_summary_and_exits_1(tapes, capsys):
     out = capsys.readouterr().out
     tape = read_tape(faulty)
     c = tape.counts()
-    assert f"rejected {c['rejected']} (noise record {c['rejected_by_reason']['noise record']})" in out
+    assert f"rejected {c['rejected']} (noise record: {c['rejected_by_reason']['noise record']})" in out
     assert "blocks missing" in out
 
 
