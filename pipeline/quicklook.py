@@ -248,7 +248,8 @@ def main(argv=None) -> int:
         _hex_dump(a.tape, tape, None if a.run is None else a.run - 1, a.limit, a.decoded, out)
     if not tape.lost_data:
         return EXIT_OK
-    lost = [f"{c['rejected']} records rejected"] if c["rejected"] else []
+    noise = c["rejected_by_reason"].get("noise record", 0)   # inserted garbage, not lost data (as fltst)
+    lost = [f"{c['rejected'] - noise} records rejected"] if c["rejected"] - noise else []
     missing = sum(int(np.sum(run.rows.block_gap)) for run in tape.runs)
     if missing:
         lost.append(f"{missing} blocks missing")
