@@ -301,7 +301,8 @@ def history_table(state: pd.DataFrame, every_s: float) -> str:
                 dme.append(f"{int(cols[f'dme{k}_channel'][i])}: {cols[f'dme{k}_range_m'][i] / NMI_M:.2f} {name}")
         lines.append(
             f"  {t[i]:8.0f} {utc_s:>11} {lat[i]:10.5f} {lon[i]:11.5f} {alt[i]:7.0f} {baro[i]:8.0f} "
-            f"{vn[i]:8.2f} {ve[i]:8.2f} {hdg[i]:8.2f} {pitch[i]:6.2f} {roll[i]:6.2f}  " + "; ".join(dme))
+            f"{vn[i]:8.2f} {ve[i]:8.2f} {_heading_0_360(hdg[i], 2):8.2f} {pitch[i]:6.2f} {roll[i]:6.2f}  "
+            + "; ".join(dme))
     return "\n".join(lines)
 
 

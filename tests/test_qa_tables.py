@@ -115,3 +115,13 @@ def test_rejection_reasons_are_listed_plainly():
     assert ("rejected 3 (drive error flag, content inconsistent with neighbours: 1; noise record: 2)"
             in text)                                       # was a Python dict: ({'noise record': 2, ...})
     assert "rejected 0\n" in tables.header_summary(None, {"records_rejected": 0, "rejected_by_reason": {}}) + "\n"
+
+
+def test_history_heading_0_to_360():
+    state = _state(0.0, 0.0, 0.0, 0.0, heading_align_deg=-0.02)
+    state["utc"] = pd.Timestamp("1977-12-06 19:05:00", tz="UTC") + pd.to_timedelta(state["t_s"], "s")
+    for c in ("baro_alt_m", "roll_deg", "pitch_deg"):
+        state[c] = 0.0
+    rows = [ln.split() for ln in tables.history_table(state, 100.0).splitlines()[2:]]
+    hdg = {float(r[0]): r[8] for r in rows}
+    assert hdg[-200.0] == "359.98" and hdg[0.0] == "10.00"
