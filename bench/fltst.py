@@ -21,7 +21,6 @@ import re
 import subprocess
 import sys
 import tempfile
-from importlib import resources
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,15 +59,6 @@ print(json.dumps({"times": times, "rc": rc, "rss_mb": rss, "rss_import_mb": rss0
 """
 
 
-def default_schedule_plan(folder: Path) -> Path:
-    """triangle.toml without its [[fast]] entry: the recorder's default schedule."""
-    text = resources.files("navsim").joinpath("plans", "triangle.toml").read_text()
-    text = re.sub(r"\[\[fast\]\]\n(?:[^\[\n][^\n]*\n|\n)*", "", text)
-    path = folder / "triangle-default-fast.toml"
-    path.write_text(text)
-    return path
-
-
 def run_child(tape: Path, out: Path, repeat: int) -> dict:
     res = subprocess.run([sys.executable, "-c", CHILD, str(tape), str(out), str(repeat)], capture_output=True,
                          text=True, cwd=ROOT)
@@ -86,10 +76,10 @@ def main() -> int:
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        plan = default_schedule_plan(tmp)
-        cases = [("default flight, 20 min of 40-Hz sums", plan, "none"),
-                 ("same, typical tape faults", plan, "typical"),
-                 ("triangle plan as shipped (10 vars at 10 Hz, whole flight)", "triangle", "none")]
+        # the default flight (triangle) records the recorder's default schedule:
+        # the eight raw sums at 40 Hz for the first 20 minutes of navigation
+        cases = [("default flight, 20 min of 40-Hz sums", "triangle", "none"),
+                 ("same, typical tape faults", "triangle", "typical")]
         print(f"{'case':<58} {'tape MB':>8} {'frames':>7} {'first s':>8} {'best s':>7} {'read s':>7} "
               f"{'MB/s':>6} {'peak MB':>8}  rc")
         for label, p, faults in cases:
