@@ -108,8 +108,20 @@ class NavTrack:
         return np.hypot(np.interp(t, self.t_s, self.vn_mps), np.interp(t, self.t_s, self.ve_mps))
 
 
+class HorizontalSigmas:
+    """Mixin: 1-sigma north and east from a ``cov_ne_m2 (n, 2, 2)`` attribute."""
+
+    @property
+    def sigma_n_m(self):
+        return np.sqrt(self.cov_ne_m2[:, 0, 0])
+
+    @property
+    def sigma_e_m(self):
+        return np.sqrt(self.cov_ne_m2[:, 1, 1])
+
+
 @dataclass
-class EpochFixes:
+class EpochFixes(HorizontalSigmas):
     t_s: np.ndarray
     lat_deg: np.ndarray
     lon_deg: np.ndarray
@@ -128,13 +140,6 @@ class EpochFixes:
     def ok(self):
         return self.status == OK
 
-    @property
-    def sigma_n_m(self):
-        return np.sqrt(self.cov_ne_m2[:, 0, 0])
-
-    @property
-    def sigma_e_m(self):
-        return np.sqrt(self.cov_ne_m2[:, 1, 1])
 
 
 def _chi2_limit(p_false_alarm, dof):

@@ -48,7 +48,7 @@ import pymap3d
 from numba import njit
 
 from reference import catalog, geodesy
-from reference.multilat import NavTrack
+from reference.multilat import HorizontalSigmas, NavTrack
 from reference.readings import DEFAULT_ERRORS, RangeErrorModel, Readings
 from tapeformat.units import ARCSEC_RAD
 
@@ -88,7 +88,7 @@ class LandmarkFix:
 
 
 @dataclass
-class SmoothResult:
+class SmoothResult(HorizontalSigmas):
     t_s: np.ndarray
     lat_deg: np.ndarray
     lon_deg: np.ndarray
@@ -104,14 +104,6 @@ class SmoothResult:
     reading_gated: np.ndarray        #: per reading: rejected by the outlier gate
     landmarks: list = field(default_factory=list)
     counts: dict = field(default_factory=dict)
-
-    @property
-    def sigma_n_m(self):
-        return np.sqrt(self.cov_ne_m2[:, 0, 0])
-
-    @property
-    def sigma_e_m(self):
-        return np.sqrt(self.cov_ne_m2[:, 1, 1])
 
 
 def landmark_fixes(nav: NavTrack, event_t_s, event_num, config: SmootherConfig | None = None) -> list[LandmarkFix]:
