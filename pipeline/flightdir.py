@@ -196,6 +196,9 @@ def select_time(df: pd.DataFrame, start_s: float | None, end_s: float | None, wh
     ------
     UserError : the interval is empty or reversed, naming the data's time span.
     """
+    for name, v in (("--start", start_s), ("--end", end_s)):
+        if v is not None and not np.isfinite(v):
+            raise UserError(f"{name} {v}: must be a finite navigation time, s")
     if start_s is not None and end_s is not None and end_s <= start_s:
         raise UserError(f"--end {end_s:g} s is not after --start {start_s:g} s")
     t = df["t_s"].to_numpy()
@@ -205,6 +208,14 @@ def select_time(df: pd.DataFrame, start_s: float | None, end_s: float | None, wh
     if end_s is not None:
         keep &= t <= end_s
     if not keep.any():
-        span = f"{t[0]:.3f} s to {t[-1]:.3f} s" if len(t) else "no rows"
-        raise UserError(f"no {what} data between {start_s} s and {end_s} s (the data span {span})")
+        span = f"the data span {t[0]:.3f} s to {t[-1]:.3f} s" if len(t) else "the file has no rows"
+        if start_s is not None and end_s is not None:
+            window = f"between {start_s} s and {end_s} s"
+        elif start_s is not None:
+            window = f"from {start_s} s on"
+        elif end_s is not None:
+            window = f"up to {end_s} s"
+        else:
+            window = "at all"
+        raise UserError(f"no {what} data {window} ({span})")
     return df.loc[keep].reset_index(drop=True)

@@ -164,3 +164,19 @@ def test_quicklook_lost_data_says_so_on_stderr(capsys, tmp_path):
     assert "no logical end of tape (image cut short?)" in err[0]
     rc, err = run(capsys, "quicklook", str(path))
     assert rc == 0 and err == []
+
+
+@pytest.mark.parametrize("start, end, window", [(99999.0, None, "from 99999.0 s on"), (None, -9999.0, "up to -9999.0 s"),
+                                               (5000.0, 6000.0, "between 5000.0 s and 6000.0 s")])
+def test_select_time_names_the_window_it_was_given(start, end, window):
+    """mygraf --start 99999 said 'no fast data between 99999.0 s and None s'."""
+    import pandas as pd
+    from pipeline.errors import UserError
+    from pipeline.flightdir import select_time
+
+    df = pd.DataFrame({"t_s": [0.025, 1.0, 1200.0]})
+    with pytest.raises(UserError) as ei:
+        select_time(df, start, end, what="fast")
+    assert str(ei.value) == f"no fast data {window} (the data span 0.025 s to 1200.000 s)"
+    with pytest.raises(UserError, match=r"^--start nan: must be a finite navigation time, s$"):
+        select_time(df, float("nan"), None)
