@@ -98,6 +98,8 @@ def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window
     d = Path(flight_dir)
     if not d.is_dir():
         raise UserError(f"{d}: not a flight folder (no such directory)")
+    if not (np.isfinite(window_s) and window_s > 0):
+        raise UserError(f"--window {window_s:g}: must be a positive number of seconds")
     state_path = d / "state.parquet"
     state = read_parquet(state_path, required=REQUIRED)
     if not state["nav"].to_numpy(bool).any():
@@ -156,8 +158,12 @@ def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window
     atomic_write_text(d / "dmetoo.txt", text)
     quality["plot"] = _plot(d / "plots" / "dmetoo.png", res, lms, source)
     if degraded:
-        print(f"tetrad dmetoo: {state_path}: no usable DME readings; residuals from {len(lms)} landmark fixes only",
-              file=sys.stderr)
+        if lms:
+            what = f"; residuals from {len(lms)} landmark fixes only"
+        else:
+            what = (" and no landmark fixes: residuals.parquet is empty (a laboratory run? "
+                    "use 'tetrad gtonyk DIR --reference static')")
+        print(f"tetrad dmetoo: {state_path}: no usable DME readings{what}", file=sys.stderr)
         return EXIT_DEGRADED, quality
     return EXIT_OK, quality
 
@@ -199,6 +205,9 @@ def _report(d, readings, fixes, sm, lms, res, source, n_dropped=0) -> str:
     return "\n".join(lines) + "\n"
 
 
+NO_DATA_TEXT = "no DME readings and no landmark fixes: no reference"
+
+
 def _plot(path, res, lms, source):
     import matplotlib
 
@@ -223,12 +232,15 @@ def _plot(path, res, lms, source):
         ax.set_ylabel(f"{name} position error, n.mi.")
         ax.grid(True, alpha=0.4)
         ax.legend(loc="best", fontsize=8)
+        if not len(t_min):
+            ax.text(0.5, 0.5, NO_DATA_TEXT, ha="center", va="center", transform=ax.transAxes, color="C3")
     axes[1].set_xlabel("navigation time, min")
     axes[0].set_title("DMETOO: navigator position error against the DME reference")
     fig.tight_layout()
     info = {"ylabels": [a.get_ylabel() for a in axes], "xlabel": axes[1].get_xlabel(),
             "ylims": [a.get_ylim() for a in axes], "xlim": axes[1].get_xlim(),
-            "legends": [[t.get_text() for t in a.get_legend().get_texts()] for a in axes]}
+            "legends": [[t.get_text() for t in a.get_legend().get_texts()] for a in axes],
+            "notes": [[t.get_text() for t in a.texts] for a in axes]}
     savefig_atomic(fig, path, dpi=110)
     plt.close(fig)
     return info
