@@ -86,9 +86,13 @@ def make_plot(flight_dir) -> dict:
     drawn = {"tracks": [], "labels": [], "center": (lat0, lon0)}
     xs_all, ys_all = [], []
 
-    def track(df, label, **kw):
+    def track(df, label, marker="o", **kw):
         x, y = project(df["lat_deg"].to_numpy(float), df["lon_deg"].to_numpy(float), lat0, lon0)
-        ax.plot(x, y, label=label, **kw)
+        (line,) = ax.plot(x, y, label=label, **kw)
+        # the end of the track: shows where the errors ended, and a track that does not
+        # move (a laboratory run's truth) would otherwise be an invisible zero-length line
+        ax.plot(x[-1:], y[-1:], marker, color=line.get_color(), mfc="none", ms=7, ls="none")
+        drawn.setdefault("ends", {})[label] = (float(x[-1]), float(y[-1]), marker)
         xs_all.append(x)
         ys_all.append(y)
         drawn["tracks"].append(label)
@@ -99,12 +103,12 @@ def make_plot(flight_dir) -> dict:
         dme = read_parquet(d / "dme.parquet", required=("t_s", "lat_deg", "lon_deg"))
         dme = dme[np.isfinite(dme["lat_deg"]) & np.isfinite(dme["lon_deg"])]
         if len(dme):
-            track(_thin(dme), "DME reference", color="C1", lw=1.0, ls="--")
+            track(_thin(dme), "DME reference", marker="s", color="C1", lw=1.0, ls="--")
     if (d / "truth.parquet").exists():
         tru = read_parquet(d / "truth.parquet", required=("t_s", "lat_deg", "lon_deg"))
         tru = tru[tru["t_s"].to_numpy(float) >= float(nav["t_s"].min())]
         if len(tru):
-            track(_thin(tru), "truth", color="k", lw=0.8, ls=":")
+            track(_thin(tru), "truth", marker="x", color="k", lw=0.8, ls=":")
     x_all, y_all = np.concatenate(xs_all), np.concatenate(ys_all)
     span = max(np.ptp(x_all), np.ptp(y_all), 2.0)
     pad = 0.12 * span + 1.0

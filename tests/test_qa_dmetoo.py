@@ -48,3 +48,25 @@ def test_window_must_be_a_positive_number(tmp_path, capsys, window):
     assert cli_main(["dmetoo", str(tmp_path), "--method", "epoch", "--window", window]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"tetrad dmetoo: --window {float(window):g}: must be a positive number of seconds"]
+
+
+def test_llplot_marks_the_end_of_a_track_that_does_not_move(tmp_path):
+    """lab-static: the truth (at rest) was a zero-length line, invisible on the plot."""
+    from pipeline import llplot
+
+    _lab_state(tmp_path)
+    st = read_parquet(tmp_path / "state.parquet")
+    drift = np.clip(st["t_s"].to_numpy(), 0, None) * 1e-6            # the navigator drifts north
+    write_parquet(tmp_path / "state.parquet", {**{c: st[c].to_numpy() for c in st.columns},
+                                               "lat_deg": st["lat_deg"].to_numpy() + drift},
+                  {c: "1" for c in st.columns}, provenance("fltst", []))
+    tt = np.arange(-60.0, 600.0, 0.5)
+    write_parquet(tmp_path / "truth.parquet", {"t_s": tt, "lat_deg": np.full(tt.size, 37.4124),
+                                               "lon_deg": np.full(tt.size, -122.064)},
+                  {"t_s": "s", "lat_deg": "deg", "lon_deg": "deg"}, provenance("simulate", []))
+    drawn = llplot.make_plot(tmp_path)
+    assert set(drawn["ends"]) == {"navigator (STATE)", "truth"}
+    xt, yt, mt = drawn["ends"]["truth"]
+    xn, yn, _ = drawn["ends"]["navigator (STATE)"]
+    assert mt == "x" and np.isfinite(xt) and np.isfinite(yt)
+    assert yn - yt == pytest.approx(599e-6 * 60.0, rel=0.01)         # n.mi.: 1e-6 deg/s for 599 s
