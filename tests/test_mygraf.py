@@ -237,7 +237,9 @@ def test_parity_equals_cpu1_for_the_same_frames(tmp_path):
 
 def test_simulated_tape_parity_equals_recorded_gpar_to_its_resolution():
     """tetrad simulate + fltst (no tape faults): the recorded GPAR/APAR are CPU1's
-    residuals rounded to 1/16 count, so MYGRAF's differ from them by half an LSB at most."""
+    residuals rounded to 1/16 count, so MYGRAF's differ from them by half an LSB at most;
+    APAR also holds CPU1's size-effect compensation of the accelerometers (lever arms,
+    not on tape), a few hundredths of a count in this flight: one more LSB allowed."""
     from _synthflight import simulated_flight
 
     folder = simulated_flight("heli")
@@ -247,7 +249,8 @@ def test_simulated_tape_parity_equals_recorded_gpar_to_its_resolution():
         calc, rec = par[f"{key}_counts"].to_numpy(), par[f"{key}_rec_counts"].to_numpy()
         ok = np.isfinite(calc) & np.isfinite(rec)
         assert ok.sum() == len(par) - 1
-        assert np.max(np.abs(calc[ok] - rec[ok])) <= 1 / 32 + 1e-9
+        tol = 1 / 32 if key == "gpar" else 1 / 32 + 1 / 16
+        assert np.max(np.abs(calc[ok] - rec[ok])) <= tol + 1e-9, key
 
 
 def test_simulated_skew_gyro_bias_step_crosses_at_the_predicted_frame():

@@ -81,3 +81,29 @@ def test_land_on_a_point_behind_or_abeam(tmp_path, heading):
                                    np.deg2rad(tab["lat_deg"][-1]), np.deg2rad(tab["lon_deg"][-1]), 0.0)
     assert np.hypot(end[0], end[1]) < MARK_TOLERANCE_M
     assert np.hypot(tab["vn_mps"][-1], tab["ve_mps"][-1]) < 0.01
+
+
+def test_simulate_runs_cpu1_with_the_size_effect_compensation(monkeypatch, tmp_path):
+    """The sensor model puts the accelerometers at lever arms from the reference point;
+    CPU1 ran without them (size effect uncompensated), so lab-sweep's table motion
+    rectified into 2.6 kn of error growth against 0.9 kn static (1.3 kn compensated)."""
+    from navsim import simulate as sim
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_cpu1(counts, t_s, calibration, init, cfg, *a, **k):
+        seen["lever"] = cfg.accel_lever_m
+        raise Stop
+
+    import navsim.cpu1
+
+    monkeypatch.setattr(navsim.cpu1, "run_cpu1", fake_cpu1)     # simulate imports it when it runs
+    with pytest.raises(Stop):
+        sim.simulate("lab-static", tmp_path / "o", seed=1, faults="none")
+    from navsim.sensors import DEFAULT_LEVER_ARMS_M
+
+    assert seen["lever"] is not None
+    np.testing.assert_allclose(np.asarray(seen["lever"]).reshape(4, 3), DEFAULT_LEVER_ARMS_M)
