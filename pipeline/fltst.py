@@ -338,6 +338,70 @@ def _sum_segments(row: np.ndarray, frame: np.ndarray, block_unw: np.ndarray, fas
     return start
 
 
+#: A frame of a drive-flagged record (ICD 7.3: random byte errors) whose raw sum departs
+#: from the cubic through its four neighbours by more than this many local scales, and
+#: by at least GARBLE_MIN_COUNTS, is a garbled word: it is replaced by that cubic.
+GARBLE_SIGMAS = 12.0
+GARBLE_MIN_COUNTS = 64.0
+GARBLE_SCALE_FRAMES = 401          #: running window of the local scale (median |residual|), frames
+GARBLE_PASSES = 16                 #: passes (two garbled frames in a row converge over several)
+
+
+def _cubic_residual(c: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """c[i] minus the cubic through c[i-2], c[i-1], c[i+1], c[i+2]; NaN where ``ok`` (the
+    five frames in one uniform segment) does not hold."""
+    r = np.full(c.size, np.nan)
+    if c.size >= 5:
+        i = np.arange(2, c.size - 2)
+        pred = (-c[i - 2] + 4.0 * c[i - 1] + 4.0 * c[i + 1] - c[i + 2]) / 6.0
+        r[i] = c[i] - pred
+    r[~ok] = np.nan
+    return r
+
+
+def repair_flagged_garbles(counts: np.ndarray, seg_start: np.ndarray, flagged: np.ndarray) -> np.ndarray:
+    """Replace garbled raw-sum frames of drive-flagged records; returns the replaced mask.
+
+    Bit repair and the spike repair only know bit 5/12 flips; a flagged record's random
+    bytes can land in the fast words with any value (a one-frame spike of thousands of
+    counts in a running sum).  Only frames of flagged records are candidates, each needs
+    two neighbours on each side in its uniform segment, and the largest departure within
+    two frames is replaced first.  ``counts`` (int64) is modified in place.
+    """
+    import pandas as pd
+
+    n = counts.size
+    done = np.zeros(n, bool)
+    if n < 5 or not flagged.any():
+        return done
+    seg_id = np.cumsum(seg_start)
+    ok = np.zeros(n, bool)
+    ok[2:-2] = (seg_id[:-4] == seg_id[4:])             # frames i-2 .. i+2 in one segment
+    cand = ok & flagged
+    if not cand.any():
+        return done
+    c = counts.astype(float)
+    for _ in range(GARBLE_PASSES):
+        r = _cubic_residual(c, ok)
+        a = np.abs(r)
+        scale = pd.Series(np.where(flagged, np.nan, a)).rolling(
+            GARBLE_SCALE_FRAMES, center=True, min_periods=20).median().to_numpy()
+        scale = np.where(np.isfinite(scale), scale, np.nanmedian(a[~flagged]) if (~flagged & ok).any() else 1.0)
+        limit = np.maximum(GARBLE_MIN_COUNTS, GARBLE_SIGMAS * np.maximum(scale, 1.0))
+        a_pad = np.pad(np.nan_to_num(a, nan=0.0), 2)
+        local_max = a_pad[2:-2] >= np.max(np.stack([a_pad[k:k + n] for k in (0, 1, 3, 4)]), axis=0)
+        # a frame already replaced is refined while its neighbour (a second garbled frame
+        # in a row, replaced from a garbled cubic) still moves it
+        hit = cand & local_max & ((a > limit) | (done & (a > 0.5)))
+        if not hit.any():
+            break
+        i = np.flatnonzero(hit)
+        c[i] = np.round(c[i] - r[i])
+        done[i] = True
+    counts[done] = c[done].astype(np.int64)
+    return done
+
+
 def _repair_groups(f, row, frame, t, block_unw, fast_d, frames_per_row, header, repair) -> dict:
     """Raw sums repaired with the parity of their group (fastrepair.unwrap_group), by name.
 
@@ -414,10 +478,14 @@ def build_fast(run, block_unw: np.ndarray, repair: bool = True, block_t_s: np.nd
             res = grouped.get(name) or fastrepair.unwrap_sum(raw, t[idx], seg, repair=repair,
                                                              max_accel_counts_s2=_max_accel(name, run.header))
             out = np.zeros(nfr, np.int64)
-            out[idx] = res.counts
+            counts = np.asarray(res.counts, np.int64).copy()
+            garbled = (repair_flagged_garbles(counts, seg, np.asarray(run.rows.bad_record, bool)[row[idx]])
+                       if repair else np.zeros(idx.size, bool))
+            out[idx] = counts
             cols[col], units[col] = _masked_int(out, present), unit
             rep = np.flatnonzero(res.flip_mask)
             q_rep[idx[rep]] += 1
+            q_rep[idx[garbled]] += 1
             amb = idx[res.gap_ambiguous]
             q_amb[amb] = True
             report["variables"][name] = {
@@ -427,8 +495,11 @@ def build_fast(run, block_unw: np.ndarray, repair: bool = True, block_t_s: np.nd
                 "gaps": [dict(g.as_dict(), t_s=float(t[idx[g.index]]), block=int(block_unw[row[idx[g.index]]]))
                          for g in res.gaps if g.dt_s > 1.5 * NAV_FRAME_S * fast_d[row[idx[g.index]]]],
                 "ambiguous_gaps": int(res.n_ambiguous),
+                "garbled_replaced": [{"t_s": float(t[idx[i]]), "block": int(block_unw[row[idx[i]]]),
+                                      "frame": int(frame[idx[i]])} for i in np.flatnonzero(garbled)],
             }
             report["spikes_repaired"] += int(rep.size)
+            report["garbled_replaced"] = report.get("garbled_replaced", 0) + int(garbled.sum())
             report["gaps"] += len(report["variables"][name]["gaps"])
             report["gaps_ambiguous"] += int(res.n_ambiguous)
         else:
@@ -544,6 +615,7 @@ def reduce_run(tape, run, tape_path: Path, out: Path, argv, every_s: float, repa
         "blocks_lost": drep["blocks_lost"], "gaps": len(drep["gaps"]),
         "words_repaired": drep["words_repaired"], "bits_repaired": drep["bits_repaired"],
         "fast_frames": frep["frames"], "sum_spikes_repaired": frep["spikes_repaired"],
+        "sum_garbled_replaced": frep.get("garbled_replaced", 0),
         "sum_gaps": frep["gaps"], "sum_gaps_ambiguous": frep["gaps_ambiguous"],
         "observer_marks": len(drep["observer_marks"]), "noise_records": len(drep["noise_records"]),
         "logical_end": bool(tape.logical_end), "time_suspect": drep["time"]["blocks_time_suspect"],

@@ -355,7 +355,9 @@ def header_summary(header: dict | None, quality: dict) -> str:
         f"  slow blocks {q.get('blocks', 0)} (alignment {q.get('blocks_align', 0)}, navigation {q.get('blocks_nav', 0)}), "
         f"lost {q.get('blocks_lost', 0)} in {q.get('gaps', 0)} gaps; slow words repaired {q.get('words_repaired', 0)} "
         f"({q.get('bits_repaired', 0)} bits)",
-        f"  fast frames {q.get('fast_frames', 0)}; raw-sum spikes repaired {q.get('sum_spikes_repaired', 0)}; "
+        f"  fast frames {q.get('fast_frames', 0)}; raw-sum spikes repaired {q.get('sum_spikes_repaired', 0)}"
+        + (f", garbled frames of flagged records replaced {q['sum_garbled_replaced']}"
+           if q.get("sum_garbled_replaced") else "") + "; "
         f"raw-sum gaps bridged {q.get('sum_gaps', 0)}, ambiguous {q.get('sum_gaps_ambiguous', 0)}",
         f"  observer marks {q.get('observer_marks', 0)}; noise records {q.get('noise_records', 0)}; "
         f"logical end of tape {'found' if q.get('logical_end', False) else 'MISSING'}",

@@ -10,6 +10,7 @@ navigation values against its unflagged neighbours and rejects it when they disa
 
 from __future__ import annotations
 
+import json
 import struct
 
 import numpy as np
@@ -93,3 +94,63 @@ def test_unflagged_records_are_not_judged_by_their_neighbours(tape_path):
     tape = read_tape(str(tape_path))
     assert tape.records.status[k] in ("used", "repaired")
     assert tape.runs[0].slow["lat"].size == clean.runs[0].slow["lat"].size
+
+
+SLOW_WORDS_ON_TAPE = 64
+
+
+def _fltst(path, out):
+    import pandas as pd
+
+    from pipeline import fltst
+
+    fltst.main([str(path), "-o", str(out)])
+    return pd.read_parquet(out / "fast.parquet"), json.loads((out / "decode.json").read_text())
+
+
+def test_garbled_fast_word_of_a_flagged_record_is_replaced(tmp_path):
+    """lab-static: a flagged record's random bytes put a 21760-count one-frame spike into
+    GSUM4 (and 23040 into ASUM1); MYGRAF and FOOREA saw a sensor event."""
+    clean_path = tmp_path / "clean.tap"
+    spec = RunSpec(n_align=6, n_nav=40, marks={10.0: 1})
+    write_run_tape(clean_path, (spec,))
+    bad_path = tmp_path / "bad.tap"
+    bad_path.write_bytes(clean_path.read_bytes())
+    tape = read_tape(str(clean_path))
+    k = _data_records(tape)[20]
+    n_var = len(spec.addresses)
+    frame, var = 17, 1                                   # GSUM2 of frame 17
+    _flag_and_damage(bad_path, int(tape.records.offset[k]), SLOW_WORDS_ON_TAPE + frame * n_var + var, 0x4500)
+    cfa, _ = _fltst(clean_path, tmp_path / "c")
+    bfa, rep = _fltst(bad_path, tmp_path / "b")
+    block = int(tape.runs[0].slow["block"][20])
+    hit = (bfa.block == block) & (bfa.frame == frame)
+    assert hit.sum() == 1
+    diff = (bfa["gsum2_counts"] - cfa["gsum2_counts"]).to_numpy()
+    base = diff[0]
+    assert abs(int(diff[hit.to_numpy()][0] - base)) <= 8           # replaced by the cubic: within a few counts
+    assert np.all(diff[~hit.to_numpy()] == base)                   # nothing else touched
+    for col in ("gsum1_counts", "gsum3_counts", "asum1_counts"):
+        assert np.all((bfa[col] - cfa[col]).to_numpy() == (bfa[col] - cfa[col]).iloc[0])
+    fast = rep["run"]["fast"]
+    assert fast["garbled_replaced"] == 1
+    assert fast["variables"]["gsum2"]["garbled_replaced"] == [{"t_s": float(bfa.t_s[hit].iloc[0]),
+                                                                "block": block, "frame": frame}]
+    assert int(bfa.q_sums_repaired[hit].iloc[0]) == 1
+
+
+def test_the_same_damage_in_an_unflagged_record_is_left_alone(tmp_path):
+    """Without the drive's flag the reader keeps the record as recorded (ICD: keep every
+    good record); only the flagged record's words are suspected."""
+    clean_path = tmp_path / "clean.tap"
+    spec = RunSpec(n_align=6, n_nav=40, marks={10.0: 1})
+    write_run_tape(clean_path, (spec,))
+    tape = read_tape(str(clean_path))
+    k = _data_records(tape)[20]
+    buf = bytearray(clean_path.read_bytes())
+    at = int(tape.records.offset[k]) + 4 + 2 * (SLOW_WORDS_ON_TAPE + 17 * len(spec.addresses) + 1)
+    (w,) = struct.unpack_from(">H", buf, at)
+    struct.pack_into(">H", buf, at, w ^ 0x4500)
+    (tmp_path / "bad.tap").write_bytes(bytes(buf))
+    _, rep = _fltst(tmp_path / "bad.tap", tmp_path / "b")
+    assert rep["run"]["fast"].get("garbled_replaced", 0) == 0
