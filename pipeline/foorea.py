@@ -129,6 +129,26 @@ def fast_rate_hz(t_s: np.ndarray) -> float:
 # --------------------------------------------------------------------------- plots
 
 
+LABEL_CLEAR_FRACTION = 0.12         #: peaks closer than this fraction of the frequency axis: labels stacked
+LABEL_STEP_POINTS = 22              #: vertical step of stacked labels, points (a two-line label is ~17)
+
+
+def _make_room_for_labels(fig, ax) -> None:
+    """Raise the top of a log axis until its (stacked) labels end inside it."""
+    from matplotlib.text import Text
+
+    for _ in range(4):
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        box = ax.get_window_extent(r)
+        over = max(Text.get_window_extent(a, r).y1 for a in ax.texts) - box.y1 + 12.0
+        if over <= 0:
+            return
+        lo, hi = ax.get_ylim()
+        decades_per_px = (np.log10(hi) - np.log10(lo)) / max(box.height, 1.0)
+        ax.set_ylim(lo, hi * 10 ** (1.3 * over * decades_per_px))
+
+
 def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str, label: str, flight: Flight | None = None):
     """Figure 30: time history (top) and PSD on a log scale with labelled peaks (bottom)."""
     fig, (ax_t, ax_f) = plt.subplots(2, 1, figsize=(10, 8), constrained_layout=True)
@@ -139,14 +159,36 @@ def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str,
     title = f"{label}: {t_s[0]:.1f} s to {t_s[-1]:.1f} s"
     ax_t.set_title(f"{flight.name}: {title}" if flight is not None else title)
     ax_f.semilogy(psd.freq_hz, psd.psd, lw=0.7)
-    for k, row in peaks.iterrows():
+    # labels of peaks closer than LABEL_CLEAR_FRACTION of the axis are stacked above the
+    # cluster's highest peak, LABEL_STEP_DECADES apart, instead of printed over each other
+    # (0.67 and 0.86 Hz on a 20-Hz axis)
+    clear_hz = LABEL_CLEAR_FRACTION * psd.fs_hz / 2
+    place, last_hz, level, top = {}, -np.inf, 0, 0.0
+    for k, row in peaks.sort_values("freq_hz").iterrows():
+        if row.freq_hz - last_hz < clear_hz:
+            level, top = level + 1, max(top, row.power)
+        else:
+            level, top = 0, row.power
+        last_hz = row.freq_hz
+        place[k] = (level, top)
+    for k, row in peaks.iterrows():              # largest peak first, as listed
+        level, top = place[k]
         text = f"{row.freq_hz:.2f} Hz" + (f" {row.label}" if row.label else "") + f"\n{row.power:.3g}"
         ax_f.plot(row.freq_hz, row.power, "v", color="r", ms=5)
-        ax_f.annotate(text, (row.freq_hz, row.power), textcoords="offset points", xytext=(4, 6), fontsize=7)
+        if level == 0:
+            ax_f.annotate(text, (row.freq_hz, row.power), textcoords="offset points", xytext=(4, 6), fontsize=7)
+        else:
+            from matplotlib.text import OffsetFrom
+
+            ax_f.annotate(text, (row.freq_hz, row.power), xytext=(4, 6 + LABEL_STEP_POINTS * level),
+                          textcoords=OffsetFrom(ax_f.transData, (row.freq_hz, top), unit="points"),
+                          fontsize=7, arrowprops={"arrowstyle": "-", "lw": 0.4, "color": "0.5"})
     ax_f.set_xlabel("frequency, Hz")
     ax_f.set_ylabel(f"power spectral density,\n({unit})²/Hz")
     ax_f.set_xlim(0, psd.fs_hz / 2)
     ax_f.set_ylim(top=float(np.max(psd.psd)) * 30)   # room for the labels
+    if any(lv for lv, _ in place.values()):
+        _make_room_for_labels(fig, ax_f)
     ax_f.grid(True, which="both", lw=0.3)
     ax_f.set_title(psd.describe(), fontsize=8)
     return fig
