@@ -47,6 +47,8 @@ def _channel_codes(d: Path):
         hdr = json.loads((d / "header.json").read_text())
     except (OSError, ValueError):
         return set()
+    if not isinstance(hdr, dict):        # the header only adds the channel plan's stations
+        return set()
     for key in ("dmechan", "dme_channels", "dme_channel_codes"):
         v = hdr.get(key)
         if isinstance(v, list):
@@ -123,13 +125,14 @@ def make_plot(flight_dir) -> dict:
             drawn["labels"].append(f"landmark {lm.number}")
     # stations: inside the area, or on the channel plan within PLAN_STATION_MAX_NMI
     plan = _channel_codes(d)
+    station_notes = []
     for st in catalog.stations():
         x, y = project(st.lat_deg, st.lon_deg, lat0, lon0)
         inside = xlim[0] <= x[0] <= xlim[1] and ylim[0] <= y[0] <= ylim[1]
         if inside or (st.freq_code in plan and np.hypot(x[0], y[0]) <= PLAN_STATION_MAX_NMI):
             ax.plot(x, y, "D", color="C3", ms=6, mfc="none")
-            ax.annotate(f"{st.name} DME {st.freq_mhz:.1f}", (x[0], y[0]), xytext=(4, -9), textcoords="offset points",
-                        fontsize=7, color="C3")
+            station_notes.append(ax.annotate(f"{st.name} DME {st.freq_mhz:.1f}", (x[0], y[0]), xytext=(4, -9),
+                                             textcoords="offset points", fontsize=7, color="C3"))
             drawn["labels"].append(st.name)
             xlim = (min(xlim[0], x[0] - 2), max(xlim[1], x[0] + 2))
             ylim = (min(ylim[0], y[0] - 2), max(ylim[1], y[0] + 2))
@@ -139,6 +142,12 @@ def make_plot(flight_dir) -> dict:
     xlim, ylim = (xc - half, xc + half), (yc - half, yc + half)
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
+    # a station in the right third is labelled to its left (its name would leave the plot)
+    for note in station_notes:
+        if note.xy[0] > xlim[0] + (2.0 / 3.0) * (xlim[1] - xlim[0]):
+            note.set_horizontalalignment("right")
+            note.xyann = (-4, -9)
+    drawn["station_label_sides"] = {n.get_text(): n.get_horizontalalignment() for n in station_notes}
     ax.set_aspect("equal", adjustable="box")
     # scale bar: a round number of n.mi. about a fifth of the width
     width = xlim[1] - xlim[0]

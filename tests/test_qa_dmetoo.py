@@ -70,3 +70,21 @@ def test_llplot_marks_the_end_of_a_track_that_does_not_move(tmp_path):
     xn, yn, _ = drawn["ends"]["navigator (STATE)"]
     assert mt == "x" and np.isfinite(xt) and np.isfinite(yt)
     assert yn - yt == pytest.approx(599e-6 * 60.0, rel=0.01)         # n.mi.: 1e-6 deg/s for 599 s
+
+
+def test_llplot_labels_a_far_east_station_to_its_left_and_survives_a_bad_header(tmp_path):
+    """triangle: 'Crows Landing DME 110.2' ran off the right edge of the plot; a header.json
+    holding a JSON list was a traceback (AttributeError)."""
+    import json
+
+    from pipeline import llplot
+    from reference import catalog
+
+    _lab_state(tmp_path)
+    crows = catalog.station("Crows Landing")
+    (tmp_path / "header.json").write_text(json.dumps({"dme_channels": [{"channel": 1, "freq_code": crows.freq_code}]}))
+    drawn = llplot.make_plot(tmp_path)
+    assert drawn["station_label_sides"]["Crows Landing DME 110.2"] == "right"      # text ends at the station
+    assert drawn["station_label_sides"]["Moffett Field DME 117.6"] == "left"
+    (tmp_path / "header.json").write_text("[1, 2]")
+    assert "Crows Landing DME 110.2" not in llplot.make_plot(tmp_path)["station_label_sides"]
