@@ -43,13 +43,13 @@ $(OUT)/%/state.parquet $(OUT)/%/fast.parquet $(OUT)/%/fltst.txt: $(OUT)/%/tape.t
 	$(TETRAD) fltst $< -o $(OUT)/$* $(DEGRADED_OK)
 
 $(OUT)/%/plots/yprgrf.png: $(OUT)/%/state.parquet $(OUT)/%/truth.parquet
-	$(TETRAD) yprgrf $(OUT)/$*
+	$(TETRAD) yprgrf $(OUT)/$* $(DEGRADED_OK)
 
 $(OUT)/%/dme.parquet $(OUT)/%/residuals.parquet: $(OUT)/%/state.parquet
 	$(TETRAD) dmetoo $(OUT)/$* $(DEGRADED_OK)
 
 $(OUT)/%/plots/llplot.png: $(OUT)/%/state.parquet $(OUT)/%/dme.parquet
-	$(TETRAD) llplot $(OUT)/$*
+	$(TETRAD) llplot $(OUT)/$* $(DEGRADED_OK)
 
 # laboratory runs (motion simulator, no DME): the error is the drift from the rest position
 $(OUT)/%/tiltdrift.json: $(OUT)/%/residuals.parquet
