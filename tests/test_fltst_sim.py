@@ -14,7 +14,7 @@ from reference.catalog import landmark
 from tapeformat.layout import SEMI16_DEG, SEMI32_DEG
 from tapeformat.units import FT_M, FTPS_MPS, NMI_M
 
-simulate_mod = pytest.importorskip("navsim.simulate")
+import navsim.simulate as simulate_mod  # noqa: E402
 
 SHORT_PLAN = """
 name = "fltst-short"

@@ -8,10 +8,9 @@ import pytest
 
 from _synthflight import simulated_flight
 
-_WHY = "nbclient and ipykernel belong in the test extra (pyproject.toml)"
-nbformat = pytest.importorskip("nbformat", reason=_WHY)
-nbclient = pytest.importorskip("nbclient", reason=_WHY)
-pytest.importorskip("ipykernel", reason=_WHY)
+import ipykernel  # noqa: F401  (the kernel nbclient starts; all three are in the test extra)
+import nbclient
+import nbformat
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "01-explore-a-flight.ipynb"
 
