@@ -25,7 +25,7 @@ import numpy as np
 from pipeline.args import StageParser
 from pipeline.errors import EXIT_DEGRADED, EXIT_OK, UserError
 from pipeline.io import atomic_write_text, provenance, read_parquet, savefig_atomic, write_parquet
-from reference import catalog, geodesy
+from reference import catalog
 from reference.multilat import STATUS_TEXT, EpochConfig, NavTrack, epoch_fixes
 from reference.readings import extract_readings
 from reference.smoother import SmootherConfig, landmark_fixes, smooth
@@ -50,39 +50,12 @@ def _parser() -> StageParser:
 
 
 def suspect_rows(nav_rows) -> np.ndarray:
-    """Navigation rows whose position or baro altitude is a spike (a word corrupted
-    beyond bit repair, typically in a bad record).
+    """Navigation rows that are one-row value spikes (a word corrupted beyond bit repair,
+    ICD 7.6), left out of the reference: :func:`pipeline.fltst.row_suspects` (STATE's
+    ``q_value_suspect``, or the same test computed for an older file)."""
+    from pipeline.fltst import row_suspects
 
-    A row is a position spike when it is more than 50 m + 5 m/s^2 x dt^2 from both the
-    position predicted forward from the row before (with that row's velocity) and the
-    one predicted backward from the row after; a baro spike when it is more than 100 m
-    from the median of the five rows around it.  Rows with a non-finite position too.
-    """
-    t = nav_rows["t_s"].to_numpy(float)
-    lat = nav_rows["lat_deg"].to_numpy(float)
-    lon = nav_rows["lon_deg"].to_numpy(float)
-    bad = ~(np.isfinite(lat) & np.isfinite(lon) & (np.abs(lat) <= 90.0))
-    n = t.size
-    if n >= 3:
-        vn = nav_rows["vn_mps"].to_numpy(float) if "vn_mps" in nav_rows else np.zeros(n)
-        ve = nav_rows["ve_mps"].to_numpy(float) if "ve_mps" in nav_rows else np.zeros(n)
-        vn, ve = np.nan_to_num(vn), np.nan_to_num(ve)
-        la, lo = np.where(bad, 0.0, lat), np.where(bad, 0.0, lon)
-        dt = np.diff(t)
-        step_n, step_e = geodesy.ne_offset_m(la[1:], lo[1:], la[:-1], lo[:-1])
-        tol = 50.0 + 5.0 * dt**2
-        fwd = np.hypot(step_n - vn[:-1] * dt, step_e - ve[:-1] * dt) > tol      # row k+1 vs row k
-        bwd = np.hypot(step_n - vn[1:] * dt, step_e - ve[1:] * dt) > tol        # row k vs row k+1
-        spike = np.zeros(n, bool)
-        spike[1:-1] = fwd[:-1] & bwd[1:]
-        spike[0] |= bwd[0] & ~fwd[1:2].any() if n > 2 else False
-        spike[-1] |= fwd[-1] & ~bwd[-2:-1].any() if n > 2 else False
-        bad |= spike
-    if "baro_alt_m" in nav_rows and n >= 5:
-        b = nav_rows["baro_alt_m"].to_numpy(float)
-        med = np.median(np.lib.stride_tricks.sliding_window_view(np.pad(b, 2, mode="edge"), 5), axis=1)
-        bad |= ~np.isfinite(b) | (np.abs(b - med) > 100.0)
-    return bad
+    return row_suspects(nav_rows)
 
 
 def nav_track(state) -> NavTrack:

@@ -67,11 +67,31 @@ def build_parser() -> StageParser:
 # inputs
 # ------------------------------------------------------------------------------------------
 
-def _nav_rows(state):
+def _nav_rows(state, keep_suspect: bool = False):
+    """Navigation rows (nav, t_s >= 0) without the one-row value spikes of ICD 7.6
+    (STATE's ``q_value_suspect``, or the same test for an older file:
+    :func:`pipeline.fltst.row_suspects`), unless ``keep_suspect``."""
     ok = state["t_s"].to_numpy(dtype=float) >= 0.0
     if "nav" in state.columns:
         ok &= state["nav"].to_numpy(dtype=bool)
-    return state[ok]
+    nav = state[ok]
+    if keep_suspect or len(nav) == 0:
+        return nav
+    return nav[~_suspect(nav)]
+
+
+def _suspect(nav):
+    from pipeline.fltst import row_suspects
+
+    return row_suspects(nav)
+
+
+def _suspect_count(state) -> int:
+    """Navigation rows of STATE that GTONYK ignores as value spikes."""
+    if state is None:
+        return 0
+    nav = _nav_rows(state, keep_suspect=True)
+    return int(np.count_nonzero(_suspect(nav))) if len(nav) else 0
 
 
 def _load_state(path: Path, required=()):
@@ -391,6 +411,7 @@ def run(args, argv) -> dict:
     atomic_write_json(dirp / "tiltdrift.json", doc)
 
     date = _flight_date(state, dirp)
+    n_suspect = _suspect_count(state)
     rows = []
     for kind in kinds:
         c, x = results[kind]
@@ -401,6 +422,8 @@ def run(args, argv) -> dict:
     notes = [f"WARNING: {w}." for w in warnings] + [td.TILT_NOTE + ".",
              "drift rates are the steady level gyro drifts the model needs; initial velocity errors "
              "and vertical drift are neglected, as in the report.",
+             f"{n_suspect} navigation row{'' if n_suspect == 1 else 's'} of STATE flagged q_value_suspect "
+             "(one-row value spikes: a word corrupted beyond bit repair) ignored.",
              f"samples every {args.every:g} s; covariance sigma^2 (X^T W X)^-1 with sigma^2 from the "
              "residuals (N - 2 degrees of freedom); parity extrema are STATE's, counts."]
     if args.model == "extended":

@@ -361,5 +361,7 @@ def header_summary(header: dict | None, quality: dict) -> str:
         f"raw-sum gaps bridged {q.get('sum_gaps', 0)}, ambiguous {q.get('sum_gaps_ambiguous', 0)}",
         f"  observer marks {q.get('observer_marks', 0)}; noise records {q.get('noise_records', 0)}; "
         f"logical end of tape {'found' if q.get('logical_end', False) else 'MISSING'}",
+        f"  value-suspect navigation rows (one-row spikes, q_value_suspect) {q.get('value_suspect', 0)}; "
+        f"blocks with a suspect time {q.get('time_suspect', 0)}",
     ]
     return "\n".join(lines)

@@ -129,6 +129,21 @@ def _landmark_short(number: int) -> str:
         return f"#{int(number)}"
 
 
+def value_suspect_rows(state: pd.DataFrame, nav: np.ndarray) -> np.ndarray:
+    """Rows not drawn: STATE's ``q_value_suspect`` (one-row value spikes, ICD 7.6), or
+    for an older file the same test on the navigation rows
+    (:func:`pipeline.fltst.row_suspects`, without its position-validity part)."""
+    if "q_value_suspect" in state.columns:
+        return state["q_value_suspect"].to_numpy(dtype=bool)
+    from pipeline.fltst import value_suspects
+
+    out = np.zeros(len(state), bool)
+    idx = np.flatnonzero(nav)
+    for m in value_suspects(state.iloc[idx]).values():
+        out[idx[m]] = True
+    return out
+
+
 def plot_yprgrf(
     state: pd.DataFrame,
     truth: pd.DataFrame | None = None,
@@ -158,6 +173,7 @@ def plot_yprgrf(
         align = t < 0
     align_span = (float(t[align].min()), float(t[align].max())) if align.any() else None
     dt_nominal = np.median(np.diff(t)) if t.size > 2 else 1.0
+    suspect = value_suspect_rows(state, ~align)
     marks = []
     if "event" in state.columns:
         ev = state["event"].to_numpy()
@@ -176,6 +192,7 @@ def plot_yprgrf(
                     va="center", transform=ax.transAxes, fontsize=8, color="tab:red")
             continue
         y = state[col].to_numpy(dtype=float) * scale
+        y[suspect] = np.nan              # a one-row value spike is not drawn: the line breaks there
         yt = None
         if truth is not None and tcol in truth.columns:
             yt = _truth_at(t, truth["t_s"].to_numpy(dtype=float), truth[tcol].to_numpy(dtype=float) * scale, wraps)
