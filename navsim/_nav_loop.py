@@ -78,12 +78,19 @@ def _orthogonal(sub, msum, mg, ma, eg, ea, size_on, lever, aaxes, h, w_prev, dth
             dth[j, a] = (mg[eg, a, 0] * sub[j, 0] + mg[eg, a, 1] * sub[j, 1]
                          + mg[eg, a, 2] * sub[j, 2] + mg[eg, a, 3] * sub[j, 3])
     if size_on:
-        # u_i · [(ω_j − ω_{j−1}) × r_i + ω_j × (ω_j × r_i) h], sub-sample rates ω_j
+        # u_i · [(ω(t_j) − ω(t_{j−1})) × r_i + ω_j × (ω_j × r_i) h] with ω_j the mean rate
+        # of sub-sample j and ω(t_j) the rate at its end, extrapolated from the last three
+        # means (11ω_j − 7ω_{j−1} + 2ω_{j−2})/6 (exact for a quadratic ω(t)); the plain
+        # difference ω_j − ω_{j−1} lags ω̇ by h/2, an error that coning motion rectifies.
+        # w_prev rows: ω_{j−1}, ω_{j−2}, ω(t_{j−1})
         for j in range(4):
             w0 = dth[j, 0] / h
             w1 = dth[j, 1] / h
             w2 = dth[j, 2] / h
-            d0, d1, d2 = w0 - w_prev[0], w1 - w_prev[1], w2 - w_prev[2]
+            x0 = (11.0 * w0 - 7.0 * w_prev[0, 0] + 2.0 * w_prev[1, 0]) / 6.0
+            x1 = (11.0 * w1 - 7.0 * w_prev[0, 1] + 2.0 * w_prev[1, 1]) / 6.0
+            x2 = (11.0 * w2 - 7.0 * w_prev[0, 2] + 2.0 * w_prev[1, 2]) / 6.0
+            d0, d1, d2 = x0 - w_prev[2, 0], x1 - w_prev[2, 1], x2 - w_prev[2, 2]
             for i in range(4):
                 r0, r1, r2 = lever[i, 0], lever[i, 1], lever[i, 2]
                 c0 = w1 * r2 - w2 * r1
@@ -95,7 +102,10 @@ def _orthogonal(sub, msum, mg, ma, eg, ea, size_on, lever, aaxes, h, w_prev, dth
                 corr = aaxes[i, 0] * e0 + aaxes[i, 1] * e1 + aaxes[i, 2] * e2
                 sub[j, 4 + i] -= corr
                 msum[4 + i] -= corr
-            w_prev[0], w_prev[1], w_prev[2] = w0, w1, w2
+            for a in range(3):
+                w_prev[1, a] = w_prev[0, a]
+            w_prev[0, 0], w_prev[0, 1], w_prev[0, 2] = w0, w1, w2
+            w_prev[2, 0], w_prev[2, 1], w_prev[2, 2] = x0, x1, x2
     for j in range(4):
         for a in range(3):
             dv[j, a] = (ma[ea, a, 0] * sub[j, 4] + ma[ea, a, 1] * sub[j, 5]
@@ -123,7 +133,7 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
     tmp2 = np.zeros((3, 3))
     rg10 = np.zeros(10)
     ra10 = np.zeros(10)
-    w_prev = np.zeros(3)
+    w_prev = np.zeros((3, 3))
     s_g = 0.0
     s_a = 0.0
     gdet = 0

@@ -204,7 +204,7 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, seeds, step):
         init = InitialConditions(plan.start_lat_rad, plan.start_lon_rad, plan.start_alt_m)
         # CPU1 compensates the accelerometers' size effect with the assembly's lever arms,
         # as the Tetrad's did (docs/cpu1.md); without it a motion-table run rectifies the
-        # centripetal accelerations into a velocity error (lab-sweep: 2.6 kn instead of 1.3)
+        # centripetal accelerations into a velocity error (lab-sweep, seed 1: 2.6 kn instead of 1.6)
         cfg = Cpu1Config(mode=mode, align_s=align_s, accel_lever_m=srec.lever_arms_b_m)
         try:
             out = run_cpu1(srec.counts, srec.t_s, srec.calibration, init, cfg, cpu1_failure(plan.failure),
