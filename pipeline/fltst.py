@@ -319,8 +319,7 @@ def build_state(run, times: dict, block_unw: np.ndarray, date_iso: str | None) -
     fields = value_suspects({k: np.asarray(v)[nav] for k, v in cols.items() if k != "utc"})
     mask, listing = suspect_summary(cols["t_s"], block_unw, nav, fields)
     put("q_value_suspect", mask, "bool")
-    cols_listing = listing
-    return cols, units, cols_listing
+    return cols, units, listing
 
 
 # ------------------------------------------------------------------------------ value spikes
@@ -371,21 +370,6 @@ def _spike_mask(steps, dt, pred_prev=None, pred_next=None, *, tol, acc, rate_max
     return out
 
 
-def spike_margins(steps, dt, pred_prev=None, pred_next=None, *, tol, acc, rate_max):
-    """Largest min(|step in|, |step out|) / limit over interior rows with opposite steps
-    (how close a series comes to being flagged; for calibration and tests)."""
-    m = steps.size
-    if m < 2:
-        return 0.0
-    pp = np.zeros(m) if pred_prev is None else pred_prev
-    pn = np.zeros(m) if pred_next is None else pred_next
-    lim = tol + acc * dt**2
-    a, b = (steps - pp)[:-1], (steps - pn)[1:]
-    r = np.minimum(np.abs(a) / lim[:-1], np.abs(b) / lim[1:])
-    r = np.where(np.sign(a) != np.sign(b), r, 0.0)
-    return float(np.nanmax(r))
-
-
 def value_suspects(rows) -> dict[str, np.ndarray]:
     """One-row value spikes of navigation rows, per field: ``{column or 'dcm': mask}``.
 
@@ -424,8 +408,10 @@ def value_suspects(rows) -> dict[str, np.ndarray]:
     if alt is not None:
         tol, acc, vmax = SPIKE_TOLERANCES["alt_m"]
         v = np.zeros(n) if vu is None else np.nan_to_num(vu)
+        if vu is None:                   # no vertical velocity: the bounds of the baro altitude
+            tol, acc, vmax = SPIKE_TOLERANCES["baro_alt_m"]
         out["alt_m"] = ~np.isfinite(alt) | _spike_mask(np.diff(alt), dt, v[:-1] * dt, v[1:] * dt,
-                                                       tol=tol, acc=acc, rate_max=vmax if vu is not None else 30.0)
+                                                       tol=tol, acc=acc, rate_max=vmax)
     b = col("baro_alt_m")
     if b is not None:
         tol, acc, vmax = SPIKE_TOLERANCES["baro_alt_m"]
