@@ -86,7 +86,8 @@ def test_land_on_a_point_behind_or_abeam(tmp_path, heading):
 def test_simulate_runs_cpu1_with_the_size_effect_compensation(monkeypatch, tmp_path):
     """The sensor model puts the accelerometers at lever arms from the reference point;
     CPU1 ran without them (size effect uncompensated), so lab-sweep's table motion
-    rectified into 2.6 kn of error growth against 0.9 kn static (1.3 kn compensated)."""
+    rectified into 2.6 kn of error growth against 0.9 kn static (seed 1; with the
+    compensation the sweep shows 1.6 kn, the misalignment x coning-rate drift, docs/cpu1.md)."""
     from navsim import simulate as sim
 
     seen = {}
