@@ -53,6 +53,16 @@ def _ratelim(ref, cmd, k, lim, dt):
 
 
 @njit(cache=True)
+def _zcmd_to(target, h, lim, gain):
+    """Climb-rate command toward ``target``: proportional, at most ``lim``, and never
+    faster than the vertical acceleration limit can stop within the remaining height
+    (with a margin for the tracking lag), so a let-down does not overshoot the ground."""
+    e = target - h
+    v = min(lim, gain * abs(e), 0.5 * np.sqrt(2.0 * VZ_ACCEL_MAX_MPS2 * abs(e)))
+    return v if e >= 0.0 else -v
+
+
+@njit(cache=True)
 def _dyn_step(lat, lon, h, V, Vd, Vref, chi, r, rd, rref, vz, vzd, vzref, vcmd, rcmd, zcmd, rm, rn, dt):
     """One step of the nominal dynamics: rate-limited references, critically damped
     tracking of speed V, turn rate r and climb rate vz (each with its derivative),
@@ -176,22 +186,25 @@ def _fly(legs, lat0, lon0, h0, chi0, t0, dt, nmax, out, leg_t):
                                 togo = dist
                                 vturn = max(0.25 * TURN_RATE_MAX_RAD_S * dist, legs[il, 10] * np.cos(err))
                         h_des = min(max(alt_cmd, hover_alt), hover_alt + 0.1 * max(togo, 0.0))
-                        zcmd = min(3.0, max(-3.0, 0.2 * (h_des - h)))
+                        zcmd = _zcmd_to(h_des, h, 3.0, 0.08)
                         vcmd = min(legs[il, 10], vturn, np.sqrt(2.0 * 0.35 * max(togo, 0.0)))
                         if along < 1.0 and V < 0.3 and dist < LAND_REACHED_M:
                             phase = 1
                             hold_t = 0.0
+                            # over the landing point: its ground is the reference of the
+                            # air/ground envelopes (turbulence fades in the last metres)
+                            hg = legs[il, 4] + SENSOR_HEIGHT_M
                     elif phase == 1:
                         # settle in the hover, then let down
                         vcmd = 0.0
-                        zcmd = min(2.5, max(-2.5, 0.3 * (hover_alt - h)))
+                        zcmd = _zcmd_to(hover_alt, h, 2.5, 0.08)
                         hold_t += dt
                         if hold_t > 8.0 and abs(hover_alt - h) < 0.3:
                             phase = 2
                     elif phase == 2:
                         gnd = legs[il, 4] + SENSOR_HEIGHT_M
                         vcmd = 0.0
-                        zcmd = max(-0.6, -0.25 * (h - gnd) - 0.002)
+                        zcmd = _zcmd_to(gnd, h, 0.6, 0.08) - 0.002
                         if h - gnd < 0.002 and abs(vz) < 0.01:
                             phase = 3
                             hold_t = 0.0
