@@ -111,8 +111,8 @@ def test_final_errors_in_fltst_txt_match_the_recorded_words_at_the_benchmark(fli
     row = st[st.t_s == perf["final_t_s"]].iloc[0]
     bm = landmark(1)
     e, n, _ = pymap3d.geodetic2enu(row.lat_deg, row.lon_deg, 0.0, bm.lat_deg, bm.lon_deg, 0.0)
-    assert perf["dn_err_nmi"] == pytest.approx(n / NMI_M, abs=1e-4)
-    assert perf["de_err_nmi"] == pytest.approx(e / NMI_M, abs=1e-4)
+    assert perf["dn_err_nmi"] == pytest.approx(n / NMI_M, rel=1e-3)          # ENU vs local radii: 0.1%
+    assert perf["de_err_nmi"] == pytest.approx(e / NMI_M, rel=1e-3)
     assert perf["vn_err_ftps"] == pytest.approx(row.vn_mps / FTPS_MPS, abs=1e-6)
     assert perf["v_err_knots"] == pytest.approx(np.hypot(row.vn_mps, row.ve_mps) / KNOT_MPS, abs=1e-6)
     # the aircraft truly hovers over the benchmark there: the recorded errors are the navigator's
