@@ -267,3 +267,52 @@ def write_fast_from_counts(folder: Path, t_s: np.ndarray, counts: np.ndarray, ca
     header = {"flight": "FIXTURE", "aircraft": aircraft, "run": 1, "calibration": calibration_to_header(cal)}
     (folder / "header.json").write_text(json.dumps(header))
     return folder
+
+
+#: A 10-minute test flight (take-off, cruise, a turn over D, landing on A just before
+#: midnight), used by the fltst tests on simulated tapes (seed 4).
+SHORT_PLAN = """
+name = "fltst-short"
+description = "a 10-minute test flight that lands on benchmark A just before midnight"
+date = "1979-07-02"
+start_utc = "23:55:00"
+aircraft = "UH-1H"
+flight = "FLTST-SHORT"
+start = "MOFFETT-A"
+[alignment]
+duration_s = 60
+heading_deg = 320
+rotor = true
+[[runs]]
+mode = "tetrad"
+[[legs]]
+type = "ground"
+duration_s = 10
+[[legs]]
+type = "takeoff"
+[[legs]]
+type = "hover"
+duration_s = 20
+[[legs]]
+type = "cruise"
+lat_deg = 37.44
+lon_deg = -122.08
+speed_kt = 80
+altitude_ft = 1000
+[[legs]]
+type = "cruise"
+to = "MOFFETT-D"
+speed_kt = 70
+altitude_ft = 800
+mark = true
+[[legs]]
+type = "turn360"
+at = "MOFFETT-D"
+direction = "left"
+rate_deg_s = 6.0
+[[legs]]
+type = "land"
+at = "MOFFETT-A"
+approach_kt = 40
+duration_s = 30
+"""

@@ -16,51 +16,8 @@ from tapeformat.units import FT_M, FTPS_MPS, NMI_M
 
 import navsim.simulate as simulate_mod  # noqa: E402
 
-SHORT_PLAN = """
-name = "fltst-short"
-description = "a 10-minute test flight that lands on benchmark A just before midnight"
-date = "1979-07-02"
-start_utc = "23:55:00"
-aircraft = "UH-1H"
-flight = "FLTST-SHORT"
-start = "MOFFETT-A"
-[alignment]
-duration_s = 60
-heading_deg = 320
-rotor = true
-[[runs]]
-mode = "tetrad"
-[[legs]]
-type = "ground"
-duration_s = 10
-[[legs]]
-type = "takeoff"
-[[legs]]
-type = "hover"
-duration_s = 20
-[[legs]]
-type = "cruise"
-lat_deg = 37.44
-lon_deg = -122.08
-speed_kt = 80
-altitude_ft = 1000
-[[legs]]
-type = "cruise"
-to = "MOFFETT-D"
-speed_kt = 70
-altitude_ft = 800
-mark = true
-[[legs]]
-type = "turn360"
-at = "MOFFETT-D"
-direction = "left"
-rate_deg_s = 6.0
-[[legs]]
-type = "land"
-at = "MOFFETT-A"
-approach_kt = 40
-duration_s = 30
-"""
+from _synthflight import SHORT_PLAN  # noqa: E402
+
 
 SUMS = [f"gsum{i}_counts" for i in range(1, 5)] + [f"asum{i}_counts" for i in range(1, 5)]
 

@@ -90,55 +90,8 @@ def test_value_suspects_reference_cases():
     assert np.flatnonzero(got["lat_deg"]).tolist() == [12] and not got["lon_deg"].any()
 
 
-#: test_fltst_sim's 10-minute flight (takeoff, cruise, turn, landing at A).  The
-#: simulator's touchdown can bounce (truth: +-30 m/s vertical for a second, an
-#: artefact of its ground contact); the recorded vertical velocity then has a
-#: genuine one-row spike that fltst flags.  This plan with seed 4 lands without one.
-SHORT_PLAN = """
-name = "fltst-short"
-description = "a 10-minute test flight that lands on benchmark A just before midnight"
-date = "1979-07-02"
-start_utc = "23:55:00"
-aircraft = "UH-1H"
-flight = "FLTST-SHORT"
-start = "MOFFETT-A"
-[alignment]
-duration_s = 60
-heading_deg = 320
-rotor = true
-[[runs]]
-mode = "tetrad"
-[[legs]]
-type = "ground"
-duration_s = 10
-[[legs]]
-type = "takeoff"
-[[legs]]
-type = "hover"
-duration_s = 20
-[[legs]]
-type = "cruise"
-lat_deg = 37.44
-lon_deg = -122.08
-speed_kt = 80
-altitude_ft = 1000
-[[legs]]
-type = "cruise"
-to = "MOFFETT-D"
-speed_kt = 70
-altitude_ft = 800
-mark = true
-[[legs]]
-type = "turn360"
-at = "MOFFETT-D"
-direction = "left"
-rate_deg_s = 6.0
-[[legs]]
-type = "land"
-at = "MOFFETT-A"
-approach_kt = 40
-duration_s = 30
-"""
+from _synthflight import SHORT_PLAN  # noqa: E402  (test_fltst_sim's 10-minute flight)
+
 
 
 @pytest.fixture(scope="module")
