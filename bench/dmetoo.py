@@ -1,6 +1,6 @@
 """Benchmark: epoch fixes per second, and `tetrad dmetoo` on a one-hour flight.
 
-Builds a one-hour synthetic flight folder (tests/_dmeflight.py: analytic ground track
+Builds a one-hour synthetic flight folder (tests/support/dmeflight.py: analytic ground track
 round the reservoirs, the project's DME receiver model, a state.parquet in the fltst
 columns), then times
 
@@ -19,10 +19,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from _dmeflight import build_flight  # noqa: E402
+from tests.support.dmeflight import build_flight  # noqa: E402
 
 from pipeline import dmetoo  # noqa: E402
-from pipeline.io import read_parquet  # noqa: E402
+from tetradcore.io import read_parquet  # noqa: E402
 from reference import multilat  # noqa: E402
 from reference.readings import extract_readings  # noqa: E402
 

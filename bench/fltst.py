@@ -1,6 +1,6 @@
 """Benchmark: `tetrad fltst` on the one-hour default tape (20 minutes of 40-Hz raw sums).
 
-Target (issue 6): under 1 s and under 300 MB peak memory, parquet writing included.
+Target: under 1 s and under 300 MB peak memory, parquet writing included.
 
 The tape is made by `tetrad simulate` from the default flight (`triangle`) with its fast
 schedule replaced by the recorder's default (the eight raw sums at 40 Hz for the first

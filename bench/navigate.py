@@ -4,9 +4,9 @@
 Input: the triangle plan's first hour (rotor vibration, turbulence) through the sensor
 model (navsim.sensors, default error budget); CPU1 initialized from truth at t = 0.
 Prints samples/s, the time per frame, and the speed-up over the pure-Python reference
-step (navsim.navigate.nav_step_reference) extrapolated to the same hour.
+step (navsim.cpu1.navigate.nav_step_reference) extrapolated to the same hour.
 
-Target (issue 4): under 0.45 s, i.e. at least 1.3 M samples/s.
+Target: under 0.45 s, i.e. at least 1.3 M samples/s.
 
 Usage: ``python bench/navigate.py [--repeat N]``
 """
@@ -24,10 +24,10 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import numpy as np  # noqa: E402
 
 from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1  # noqa: E402
-from navsim.navigate import mat_ew_init, nav_step_reference, vertical_gains  # noqa: E402
+from navsim.cpu1.navigate import mat_ew_init, nav_step_reference, vertical_gains  # noqa: E402
 from navsim.plans import load_plan  # noqa: E402
 from navsim.sensors import SensorErrors, simulate_sensors  # noqa: E402
-from navsim.trajectory import build_trajectory  # noqa: E402
+from navsim.truth import build_trajectory  # noqa: E402
 
 TARGET_S = 0.45
 

@@ -33,7 +33,7 @@ def main(argv=None) -> int:
 
     from navsim.plans import load_plan
     from navsim.sensors import simulate_sensors
-    from navsim.trajectory import build_trajectory
+    from navsim.truth import build_trajectory
 
     plan = load_plan("triangle")
     w0 = time.perf_counter()

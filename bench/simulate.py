@@ -1,7 +1,7 @@
 """Benchmark: `tetrad simulate` of the default flight end to end (truth, sensors, CPU1,
 DME, CPU2, tape), with the share of each part.
 
-Target (issue 5): a one-hour flight in under 3 s wall on this machine, that is at least
+Target: a one-hour flight in under 3 s wall on this machine, that is at least
 1200x real time (aim: 5000x).  The default flight (`triangle`) is longer than an hour;
 the figure is also given per hour of flight.  A first warm-up run compiles the numba
 kernels (cached on disk), so the timed runs measure the steady state.

@@ -20,7 +20,7 @@ Model
 - A false lock (probability ``false_lock_prob`` per reading) replaces the range by the
   true one plus a gross error of 1 to 20 n.mi. (either sign, uniform magnitude).
 - Time tag: the receiver clock is the UTC time-code generator; the tag of a reading is
-  UTC seconds of day at the measurement x 100 mod 65536 (ICD section 5), truncated to
+  UTC seconds of day at the measurement x 100 mod 65536 (docs/format.md section 5), truncated to
   whole hundredths (:func:`navsim.timecode.receiver_tag_cs`).
 
 The dwell sequence is a recursion (each dwell's length depends on whether the station
@@ -38,7 +38,7 @@ from navsim.timecode import receiver_tag_cs
 from reference import catalog, geodesy
 from reference.catalog import Station
 from reference.readings import DEFAULT_ERRORS, RangeErrorModel
-from tapeformat.units import DME_RESOLUTION_NMI, NMI_M
+from tetradcore.units import DME_RESOLUTION_NMI, NMI_M
 
 N_CHANNELS = 6
 #: Largest range the tape's BCD reading can hold (hundreds digit + 4 digits), n.mi.
@@ -67,7 +67,7 @@ class DmeReadings:
     t_s: np.ndarray             #: navigation time of the measurement
     tag_cs: np.ndarray          #: u16 receiver time tag
     range_nmi: np.ndarray       #: recorded range, quantised to 0.01 n.mi.
-    freq_code: np.ndarray       #: station frequency code (ICD DMECHAN coding)
+    freq_code: np.ndarray       #: station frequency code (tape specification DMECHAN coding)
     channel: np.ndarray         #: receiver channel 1-6
     true_range_m: np.ndarray    #: true slant range at t_s
     false_lock: np.ndarray      #: bool: gross error injected
@@ -152,7 +152,7 @@ def simulate_dme(traj, channels, utc0_s: float, rng: np.random.Generator, config
     Parameters
     ----------
     traj : object with ``t_start_s``, ``t_end_s`` and ``sample(t_s)`` returning
-        ``lat_rad``, ``lon_rad``, ``alt_m`` (``navsim.trajectory.Trajectory``).
+        ``lat_rad``, ``lon_rad``, ``alt_m`` (``navsim.truth.trajectory.Trajectory``).
     channels : the six stations (:func:`choose_channels`), channel order.
     utc0_s : UTC seconds of day at navigation time 0 (for the time tags).
     rng : seeded generator.

@@ -1,4 +1,4 @@
-"""Flight plans: TOML files describing a flight or a motion-table profile (issue 3).
+"""Flight plans: TOML files describing a flight or a motion-table profile.
 
 A plan names where the aircraft starts, how it aligns, and the legs it flies; it also
 carries what later pieces need (run modes, the fast-recording schedule, a simulated
@@ -26,9 +26,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import UserError
+from tetradcore.errors import TetradError
 from reference import catalog
-from tapeformat.units import DEG_RAD, FT_M, KNOT_MPS
+from tetradcore.units import DEG_RAD, FT_M, KNOT_MPS
 
 DEFAULT_PLAN = "triangle"        #: the default flight
 BUILTIN = ("triangle", "enroute-crows", "moffett-local",
@@ -44,7 +44,7 @@ FAIL_KINDS = ("bias", "scale", "open", "hardover")
 FAULT_KINDS = ("bias", "scale", "open", "hardover", "erratic")
 
 
-class PlanError(UserError):
+class PlanError(TetradError):
     """A bad flight plan: one line naming the file, the place and the problem."""
 
 
@@ -89,7 +89,7 @@ class Leg:
     type: str
     params: dict[str, Any]
     target: tuple[float, float, float] | None = None   #: lat_rad, lon_rad, alt_m of a point
-    landmark: int | None = None   #: landmark number of the target (ICD section 8)
+    landmark: int | None = None   #: landmark number of the target (docs/format.md section 8)
     mark: bool = False            #: observer mark over the target
 
 
@@ -100,7 +100,7 @@ class Run:
 
 @dataclass
 class FastEntry:
-    """One fast-recording schedule entry (ICD header SCHED)."""
+    """One fast-recording schedule entry (tape specification header SCHED)."""
 
     start_s: float
     decimation: int
@@ -109,7 +109,7 @@ class FastEntry:
 
 @dataclass
 class SimFailure:
-    """The failure CPU1 simulates in software (ICD FAILSEL/FAILMAG/FAILT).
+    """The failure CPU1 simulates in software (tape specification FAILSEL/FAILMAG/FAILT).
 
     ``magnitude``: bias step deg/hr (gyro) or ft/s² (accelerometer); scale-factor step
     dimensionless; hard-over counts per 40-Hz frame.
@@ -363,7 +363,7 @@ def parse_plan(doc: dict, source: str, name: str | None = None) -> Plan:
             raise ctx.err("start_offset_m", f"must be [north_m, east_m], got {off!r}")
         if max(abs(off[0]), abs(off[1])) > 20000:
             raise ctx.err("start_offset_m", "offset larger than 20 km")
-        from navsim.earth import radii_m
+        from tetradcore.earth import radii_m
 
         rm, rn = radii_m(lat0)
         lat0, lon0 = lat0 + off[0] / (rm + alt0), lon0 + off[1] / ((rn + alt0) * math.cos(lat0))
@@ -439,7 +439,7 @@ def parse_plan(doc: dict, source: str, name: str | None = None) -> Plan:
 
 def _parse_fast(ctx, fast_doc):
     from tapeformat.layout import DECIMATIONS, FAST_BY_NAME, MAX_FAST_N, N_SCHED
-    from tapeformat.units import FRAMES_PER_BLOCK, WORDS_PER_SECOND
+    from tetradcore.units import FRAMES_PER_BLOCK, WORDS_PER_SECOND
 
     if not isinstance(fast_doc, list):
         raise ctx.err("fast", "must be an array of tables ([[fast]])")

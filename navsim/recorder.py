@@ -3,16 +3,16 @@
 CPU No. 2 is driven by the interrupts of CPU No. 1 (20 Hz in alignment, 40 Hz in
 navigation).  At every interrupt it takes CPU1's output words, keeps running sums of
 the raw gyro and accelerometer counts, keeps the parity-residual window-sum extrema,
-and every 40 interrupts it stores one *slow block* (ICD section 5) followed by the
+and every 40 interrupts it stores one *slow block* (docs/format.md section 5) followed by the
 fast frames of the variables that the fast schedule selects.
 
 This module turns a whole run at once (numpy over blocks, no loop per block) into a
 :class:`RunRecording`: the header values, one row of slow-block values per record, the
 fast words per record and the records that an observer mark precedes; the tape itself
 is written by ``tapeformat``'s writer (:func:`RunRecording.run_data`).  Every value is
-in the ICD's units as ``tapeformat.layout`` states them (deg, ft, ft/s, s, counts).
+in the tape specification's units as ``tapeformat.layout`` states them (deg, ft, ft/s, s, counts).
 
-Choices where the ICD leaves room (docs/recorder.md has the full list):
+Choices where the tape specification leaves room (docs/recorder.md has the full list):
 
 - Blocks are counted separately in each mode: an alignment block after every 40
   alignment frames, a navigation block after every 40 navigation frames; alignment
@@ -46,10 +46,10 @@ from typing import Sequence
 
 import numpy as np
 
-from navsim.calibration import Calibration
+from tetradcore.assembly.calibration import Calibration
 from navsim.timecode import time_code_digits
 from tapeformat import layout as L
-from tapeformat.units import (
+from tetradcore.units import (
     ACCEL_COUNT_FTPS,
     ALIGN_HZ,
     DEG_PER_HR_RAD_PER_S,
@@ -81,7 +81,7 @@ class RecorderError(ValueError):
 
 @dataclass(frozen=True)
 class ScheduleEntry:
-    """One entry of the fast-recording schedule (header SCHED, ICD section 4).
+    """One entry of the fast-recording schedule (header SCHED, docs/format.md section 4).
 
     Attributes
     ----------
@@ -192,14 +192,14 @@ _FAIL_TYPE_CODE = {name: code for code, name in L.FAIL_TYPES.items()}
 
 
 def failure_words(kind: str, sensor: str, index: int, magnitude_icd: float, onset_s: float) -> tuple[int, int, float]:
-    """FAILSEL, raw FAILMAG and FAILT of a simulated failure (ICD section 4).
+    """FAILSEL, raw FAILMAG and FAILT of a simulated failure (docs/format.md section 4).
 
     Parameters
     ----------
     kind : ``bias``, ``scale``, ``open`` or ``hardover``.
     sensor : ``gyro`` or ``accel``.
     index : sensor 1-4.
-    magnitude_icd : the magnitude in the ICD's unit for the kind: deg/hr (gyro bias),
+    magnitude_icd : the magnitude in the tape specification's unit for the kind: deg/hr (gyro bias),
         ft/s^2 (accelerometer bias), dimensionless (scale), counts per frame
         (hard-over), ignored for open.
     onset_s : onset, seconds of navigation.
@@ -217,9 +217,9 @@ def failure_words(kind: str, sensor: str, index: int, magnitude_icd: float, onse
 
 
 def failure_from_sim(failure) -> tuple[int, int, float] | None:
-    """Header failure words of a ``navsim.redundancy.SimFailure`` (SI magnitude), or None.
+    """Header failure words of a ``tetradcore.assembly.redundancy.SimFailure`` (SI magnitude), or None.
 
-    The magnitude is converted to the ICD's unit: gyro bias rad/s -> deg/hr,
+    The magnitude is converted to the tape specification's unit: gyro bias rad/s -> deg/hr,
     accelerometer bias m/s^2 -> ft/s^2; scale and hard-over as they are.  An onset
     before navigation (negative) is written as 0.
     """
@@ -290,7 +290,7 @@ class RunRecording:
 
     Attributes
     ----------
-    header : header values (``tapeformat.HEADER`` keys, ICD units).
+    header : header values (``tapeformat.HEADER`` keys, tape specification units).
     slow : slow-block values, one row per record (``tapeformat.SLOW`` keys).
     fast : (n, L) uint16 fast words of each record, frame-major, padded on the right
         (record k uses its first F*N words; ``tapeformat.writer.RunData.fast``).
@@ -366,7 +366,7 @@ def _window_extrema(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.n
 
 
 def _fast_values(out, counts: np.ndarray, frames: np.ndarray, address: int) -> np.ndarray:
-    """Values (ICD units) of fast variable ``address`` at CPU1 frames ``frames``."""
+    """Values (tape specification units) of fast variable ``address`` at CPU1 frames ``frames``."""
     a = int(address)
     if 0o101 <= a <= 0o104:
         return counts[out.sample_index[frames], a - 0o101]
@@ -542,7 +542,7 @@ def record_run(out, counts: np.ndarray, t_counts_s: np.ndarray, info: RunInfo, u
 
 
 def header_values(info: RunInfo, mode0: int, sched: Sequence[ScheduleEntry]) -> dict:
-    """Header record values (``tapeformat.HEADER`` keys, ICD units)."""
+    """Header record values (``tapeformat.HEADER`` keys, tape specification units)."""
     cal = info.calibration
     codes = list(int(c) for c in info.dme_codes) + [0] * 6
     s_start = np.zeros(L.N_SCHED)

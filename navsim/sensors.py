@@ -1,6 +1,6 @@
-"""The ortho-skew sensor assembly: exact increments, sensor errors, counts (issue 3).
+"""The ortho-skew sensor assembly: exact increments, sensor errors, counts.
 
-Four laser gyros and four accelerometers (ICD section 4 numbering: sensors 1-3 along
+Four laser gyros and four accelerometers (docs/format.md section 4 numbering: sensors 1-3 along
 the Tetrad x, y, z axes, sensor 4 along (1, 1, 1)/√3).  For each 1/160-s interval the
 true increments come from :func:`exact_increments` (quadrature of the analytic
 trajectory); each sensor then reads, in its own units (rad or m/s),
@@ -14,7 +14,7 @@ the cumulative count is ``floor(Σ m / weight + r₀)`` with a random initial re
 ``r₀ ∈ [0, 1)``, so the accumulated count never differs from the accumulated sensed
 quantity by a count or more.
 
-The calibration the navigator believes (:class:`navsim.calibration.Calibration`)
+The calibration the navigator believes (:class:`tetradcore.assembly.calibration.Calibration`)
 holds the *calibrated* values: true values minus calibration residuals.  With its
 convention ``counts·w·(1 + sf) − bias·dt`` along ``axes`` the residual errors are what
 remains.  True biases = calibrated bias + turn-on residual + in-run Gauss-Markov drift
@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from navsim.calibration import NOMINAL_AXES, Calibration
-from tapeformat.units import (ACCEL_COUNT_FTPS, ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD,
+from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
+from tetradcore.units import (ACCEL_COUNT_FTPS, ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD,
                               FT_M, G0_MPS2, GYRO_COUNT_ARCSEC, SAMPLE_HZ)
 
 UG_MPS2 = 1e-6 * G0_MPS2                 #: m/s² per micro-g
@@ -416,7 +416,7 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
 
     Parameters
     ----------
-    traj : :class:`navsim.trajectory.Trajectory`.
+    traj : :class:`navsim.truth.trajectory.Trajectory`.
     errors : error budget (None: the default :class:`SensorErrors`).
     rng : seeded generator: same seed, same counts.
     t_start_s, t_end_s : span (default: the whole trajectory); samples at

@@ -1,12 +1,12 @@
 """``tetrad simulate PLAN -o DIR``: fly a flight plan (or a lab profile) and write its tape.
 
 The airborne side end to end, per run of the plan: the exact truth trajectory
-(navsim.trajectory), the eight sensors' counts (navsim.sensors), the navigation
+(navsim.truth.trajectory), the eight sensors' counts (navsim.sensors), the navigation
 computer (navsim.cpu1), the DME receiver (navsim.dme; not on the motion table), the
 recording computer (navsim.recorder) and the time code (navsim.timecode); then the
 tape with the chosen fault preset (navsim.tapefaults, tapeformat.writer).
 
-Outputs in DIR: ``tape.tap``, ``truth.parquet`` (ICD section 9 columns plus ``run``;
+Outputs in DIR: ``tape.tap``, ``truth.parquet`` (docs/format.md section 9 columns plus ``run``;
 the true sensor errors, DME station biases and the fault log in the provenance) and
 ``plan.toml`` (the plan as flown).  A short summary goes to stdout; a progress bar to
 stderr only on a terminal or with ``--progress``.
@@ -35,9 +35,8 @@ from navsim import recorder as rec_mod
 from navsim.tapefaults import PRESETS, fault_rates
 from navsim.tapefaults import describe as describe_faults
 from navsim.timecode import utc_nav0_s
-from pipeline.args import StageParser
-from pipeline.errors import UserError
-from tapeformat.units import DEG_PER_HR_RAD_PER_S, FT_M
+from tetradcore.errors import TetradError
+from tetradcore.units import DEG_PER_HR_RAD_PER_S, FT_M
 
 #: Ground time between the end of one run and the power-up of the next, s.
 RUN_GAP_S = 1200.0
@@ -116,10 +115,10 @@ def plan_text(name_or_path) -> str:
 
 
 def cpu1_failure(failure):
-    """The plan's simulated failure (ICD units) as CPU1's ``SimFailure`` (SI)."""
+    """The plan's simulated failure (tape specification units) as CPU1's ``SimFailure`` (SI)."""
     if failure is None:
         return None
-    from navsim.redundancy import SimFailure
+    from tetradcore.assembly.redundancy import SimFailure
 
     mag = float(failure.magnitude)
     if failure.kind == "bias":
@@ -188,7 +187,7 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, seeds, step):
     """Truth, sensors, CPU1, DME and recorder for run ``k`` (1-based)."""
     from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
     from navsim.sensors import errors_for_plan, simulate_sensors
-    from navsim.trajectory import build_trajectory
+    from navsim.truth import build_trajectory
 
     rng_traj, rng_sens, rng_dme, rng_rec, rng_cpu = (np.random.default_rng(s) for s in seeds)
     lab = plan.aircraft == "LAB"
@@ -210,7 +209,7 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, seeds, step):
             out = run_cpu1(srec.counts, srec.t_s, srec.calibration, init, cfg, cpu1_failure(plan.failure),
                            baro_alt_m=baro, rng=rng_cpu)
         except ValueError as exc:
-            raise UserError(f"{plan.source}: run {k}: {exc}") from None
+            raise TetradError(f"{plan.source}: run {k}: {exc}") from None
     with step("dme", f"run {k}: DME"):
         dme, channels = None, []
         if not lab:
@@ -231,7 +230,7 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, seeds, step):
             recording = rec_mod.record_run(out, srec.counts, srec.t_s, info, nav0, rng_rec, dme=dme,
                                            marks=traj.marks)
         except rec_mod.RecorderError as exc:
-            raise UserError(f"{plan.source}: run {k}: {exc}") from None
+            raise TetradError(f"{plan.source}: run {k}: {exc}") from None
     nav = (np.asarray(recording.slow["mode"]) & 1).astype(bool)
     n_fast = int(np.sum(np.where(nav, 40 // (np.asarray(recording.slow["fastdesc"]) & 0xFF), 0)
                         * ((np.asarray(recording.slow["fastdesc"]) >> 8) > 0)))
@@ -261,27 +260,27 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
 
     Raises
     ------
-    UserError
+    TetradError
         A bad plan, an over-budget fast schedule, an unknown preset.
     """
     from navsim.plans import load_plan
-    from pipeline.io import atomic_write_text, provenance, write_parquet
+    from tetradcore.io import atomic_write_text, provenance, write_parquet
     from tapeformat.writer import tape_bytes
 
     if faults not in PRESETS:
-        raise UserError(f"unknown --faults preset {faults!r} (known: {', '.join(PRESETS)})")
+        raise TetradError(f"unknown --faults preset {faults!r} (known: {', '.join(PRESETS)})")
     if int(seed) < 0:
-        raise UserError(f"--seed {seed}: must be a non-negative integer")
+        raise TetradError(f"--seed {seed}: must be a non-negative integer")
     timings = {} if timings is None else timings
     plan = load_plan(plan_arg)
     text = plan_text(plan_arg)
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
-        raise UserError(f"{out_dir}: exists and is not a folder")
+        raise TetradError(f"{out_dir}: exists and is not a folder")
     try:                                 # before the minutes of simulation, not after
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UserError(f"{out_dir}: cannot create the output folder ({exc.strerror or exc})") from None
+        raise TetradError(f"{out_dir}: cannot create the output folder ({exc.strerror or exc})") from None
     n_runs = len(plan.runs)
     show = progress or sys.stderr.isatty()
     bar = None
@@ -317,7 +316,7 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
                                     rng=rng_tape if rates is not None else None)
             fault_counts = describe_faults(log)
         with step("files", "files"):
-            from pipeline.io import atomic_write_bytes
+            from tetradcore.io import atomic_write_bytes
 
             atomic_write_bytes(out_dir / "tape.tap", image)
             cols = {}
@@ -339,30 +338,3 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
             bar.close()
     return SimResult(plan=plan, out_dir=out_dir, runs=runs, tape_bytes=len(image), faults=fault_counts,
                      truth_rows=int(cols["t_s"].size), timings=timings, fault_log=log, internals=internals)
-
-
-def build_parser() -> StageParser:
-    p = StageParser("simulate", description=(
-        "Fly a flight plan (or a motion-table profile, aircraft LAB) through the truth, sensor, "
-        "CPU1, DME and recorder models and write DIR/tape.tap, DIR/truth.parquet and DIR/plan.toml."))
-    p.add_argument("plan", metavar="PLAN", help="built-in plan name (triangle, enroute-crows, moffett-local, "
-                   "lab-static, lab-sine-0.1hz, lab-sine-2hz, lab-sweep) or a TOML plan file")
-    p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulation (default 0)")
-    p.add_argument("--faults", choices=PRESETS, default="none",
-                   help="tape faults to inject: none (default), typical or harsh")
-    p.add_argument("--progress", action="store_true", help="show a progress bar even when stderr is not a terminal")
-    return p
-
-
-def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
-    res = simulate(args.plan, args.out, seed=args.seed, faults=args.faults, progress=args.progress,
-                   argv=["tetrad", "simulate", *argv])
-    print(res.summary())
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

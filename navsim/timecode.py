@@ -1,7 +1,7 @@
 """The time-code generator: UTC time of day in BCD, as the recorder writes it.
 
 The airborne time-code generator gives UTC time of day to the hundredth of a second;
-the recorder (CPU No. 2) puts it into every slow block as two BCD words (ICD section 5):
+the recorder (CPU No. 2) puts it into every slow block as two BCD words (docs/format.md section 5):
 
 - TC1 = HHMM (hours, minutes), four BCD digits, most significant in the high nibble;
 - TC2 = SSCC (seconds, hundredths).
@@ -9,7 +9,7 @@ the recorder (CPU No. 2) puts it into every slow block as two BCD words (ICD sec
 The generator counts whole hundredths: the code shown at an instant is the time of day
 truncated to 0.01 s (a tiny tolerance keeps 12:00:00.07 from reading as .06 through
 floating-point round-off).  The code wraps at midnight (the date in the header stays
-that of the start of the run; a run never spans more than 24 hours, ICD section 5).
+that of the start of the run; a run never spans more than 24 hours, docs/format.md section 5).
 
 Navigation time ``t_s`` (0 at the start of navigation) becomes UTC through the UTC
 seconds of day at navigation start, ``utc_nav0_s``; see :func:`utc_nav0_s`.

@@ -1,8 +1,10 @@
-"""Ground stages of the Tetrad data reduction and the ``tetrad`` command."""
+"""The ground side of tetrad: the reduction library and, on top, the commands.
 
-from importlib.metadata import PackageNotFoundError, version
+Library modules (``pipeline.fltst``, ``pipeline.dmetoo``, ... one per stage, and the
+shared pieces ``flightdir``, ``suspects``, ``increments``, ``fastrepair``, ``tables``,
+``tiltdrift``, ``spectra``) never import :mod:`pipeline.commands`; a stage module never
+imports another stage module.  ``pipeline.commands.<stage>`` holds each command's thin
+``main(argv)``; :mod:`pipeline.cli` is the ``tetrad`` command.
+"""
 
-try:
-    __version__ = version("tetrad-reduction")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.0.0+src"
+from tetradcore import __version__  # noqa: F401  (the package version, one source)

@@ -12,11 +12,11 @@ import importlib.util
 import logging
 import sys
 
-from pipeline.errors import EXIT_INTERNAL, EXIT_USAGE, UserError
+from tetradcore.errors import EXIT_INTERNAL, EXIT_USAGE, TetradError
 
 #: (subcommand, module, one-line description), in the order of the reduction chain.
 STAGES: tuple[tuple[str, str, str], ...] = (
-    ("simulate", "navsim.simulate", "fly a flight plan (or a lab profile) and write tape.tap + truth.parquet"),
+    ("simulate", "pipeline.commands.simulate", "fly a flight plan (or a lab profile) and write tape.tap + truth.parquet"),
     ("quicklook", "pipeline.quicklook", "list runs, record statuses and slow data of a tape (the H316 quick look)"),
     ("fltst", "pipeline.fltst", "decode a tape into state.parquet + fast.parquet, tabulate performance"),
     ("yprgrf", "pipeline.yprgrf", "plot velocities, altitude and attitude against time"),
@@ -25,8 +25,6 @@ STAGES: tuple[tuple[str, str, str], ...] = (
     ("gtonyk", "pipeline.gtonyk", "fit the tilt-drift error model to the position errors"),
     ("mygraf", "pipeline.mygraf", "raw sensor increments and parity residuals from FAST"),
     ("foorea", "pipeline.foorea", "power spectrum (and Allan deviation) of a FAST channel"),
-    ("faultstudy", "pipeline.faultstudy", "off-line parity failure-detection study on recorded raw sums"),
-    ("campaign", "pipeline.campaign", "run every stage over a campaign of flights"),
 )
 
 
@@ -59,12 +57,12 @@ def _usage(stages) -> str:
 def run_stage(main_func, argv: list[str], prog: str) -> int:
     """Run one stage's ``main`` with the project's error contract.
 
-    :class:`UserError` becomes one line on stderr and exit 2; any other exception is
+    :class:`TetradError` becomes one line on stderr and exit 2; any other exception is
     an internal failure (exit 3) and keeps its traceback, since it is our bug.
     """
     try:
         return int(main_func(argv) or 0)
-    except UserError as exc:
+    except TetradError as exc:
         print(f"tetrad {prog}: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
@@ -95,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
             _silence_stdout()
         return 0 if argv else EXIT_USAGE
     if argv[0] == "--version":
-        from pipeline import __version__
+        from tetradcore import __version__
 
         print(f"tetrad {__version__}")
         return 0

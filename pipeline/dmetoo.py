@@ -4,7 +4,7 @@ Reads ``DIR/state.parquet`` (fltst), extracts the DME readings once each
 (:mod:`reference.readings`), computes epoch fixes (:mod:`reference.multilat`) and, by
 default, the smoothed reference (:mod:`reference.smoother`), and writes
 
-- ``dme.parquet``: the reference trajectory (ICD section 9);
+- ``dme.parquet``: the reference trajectory (docs/format.md section 9);
 - ``residuals.parquet``: navigator minus reference, north and east, with sigmas;
 - ``dmetoo.txt``: readings per station, rejections, station biases, HDOP statistics;
 - ``plots/dmetoo.png``: north and east position errors against time with the +-sigma
@@ -22,14 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.args import StageParser
-from pipeline.errors import EXIT_DEGRADED, EXIT_OK, UserError
-from pipeline.io import atomic_write_text, provenance, read_parquet, savefig_atomic, write_parquet
+from pipeline.commands.args import StageParser
+from pipeline.suspects import row_suspects
+from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
+from tetradcore.io import atomic_write_text, provenance, read_parquet, savefig_atomic, write_parquet
 from reference import catalog
 from reference.multilat import STATUS_TEXT, EpochConfig, NavTrack, epoch_fixes
 from reference.readings import extract_readings
 from reference.smoother import SmootherConfig, landmark_fixes, smooth
-from tapeformat.units import NMI_M
+from tetradcore.units import NMI_M
 
 STAGE = "dmetoo"
 REQUIRED = ("t_s", "lat_deg", "lon_deg", "baro_alt_m", "nav", "event")
@@ -49,18 +50,9 @@ def _parser() -> StageParser:
     return p
 
 
-def suspect_rows(nav_rows) -> np.ndarray:
-    """Navigation rows that are one-row value spikes (a word corrupted beyond bit repair,
-    ICD 7.6), left out of the reference: :func:`pipeline.fltst.row_suspects` (STATE's
-    ``q_value_suspect``, or the same test computed for an older file)."""
-    from pipeline.fltst import row_suspects
-
-    return row_suspects(nav_rows)
-
-
 def nav_track(state) -> NavTrack:
     nv = state[state["nav"].to_numpy(bool)]
-    nv = nv[~suspect_rows(nv)]
+    nv = nv[~row_suspects(nv)]
     get = lambda c: nv[c].to_numpy(float) if c in nv else None  # noqa: E731
     return NavTrack(nv["t_s"].to_numpy(float), nv["lat_deg"].to_numpy(float), nv["lon_deg"].to_numpy(float),
                     nv["baro_alt_m"].to_numpy(float), get("vn_mps"), get("ve_mps"))
@@ -70,17 +62,17 @@ def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window
     """The whole stage; returns (exit code, summary dict)."""
     d = Path(flight_dir)
     if not d.is_dir():
-        raise UserError(f"{d}: not a flight folder (no such directory)")
+        raise TetradError(f"{d}: not a flight folder (no such directory)")
     if not (np.isfinite(window_s) and window_s > 0):
-        raise UserError(f"--window {window_s:g}: must be a positive number of seconds")
+        raise TetradError(f"--window {window_s:g}: must be a positive number of seconds")
     state_path = d / "state.parquet"
     state = read_parquet(state_path, required=REQUIRED)
     if not state["nav"].to_numpy(bool).any():
-        raise UserError(f"{state_path}: no navigation blocks (column 'nav' is false everywhere)")
+        raise TetradError(f"{state_path}: no navigation blocks (column 'nav' is false everywhere)")
     n_nav_rows = int(state["nav"].to_numpy(bool).sum())
     nav = nav_track(state)
     if nav.t_s.size < 2 or np.any(np.diff(nav.t_s) <= 0):
-        raise UserError(f"{state_path}: column 't_s' of the navigation blocks is not increasing")
+        raise TetradError(f"{state_path}: column 't_s' of the navigation blocks is not increasing")
     readings = extract_readings(state)
     in_nav = (readings.t_s >= nav.t_s[0] - window_s) & (readings.t_s <= nav.t_s[-1])
     readings = readings.subset(in_nav)

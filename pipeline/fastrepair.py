@@ -1,10 +1,10 @@
-"""Repair and unwrap the recorded raw sensor sums of the fast data (ICD section 6).
+"""Repair and unwrap the recorded raw sensor sums of the fast data (docs/format.md section 6).
 
 A raw sum (GSUM1..4, ASUM1..4) is the running total of one sensor's counts, recorded
 as a 16-bit word that wraps modulo 2^16.  Fast frames carry no bit-repair words, so
 this module repairs them from their own structure:
 
-* **Bit-5 / bit-12 flips.**  A flipped bit 5 or 12 (ICD section 3) changes one frame's
+* **Bit-5 / bit-12 flips.**  A flipped bit 5 or 12 (docs/format.md section 3) changes one frame's
   sum by exactly ±32 or ±4096 counts (±4128 when both flip): a spike in the running
   total that reverses at the next frame.  Each frame is predicted from its neighbours
   in the same uniformly spaced segment with a short interpolation filter (exact for
@@ -497,12 +497,12 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
 def parity_weights(axes, sf=None) -> np.ndarray:
     """Parity weights (4,) on raw counts: ``v_j (1 + sf_j)``, with v the parity vector of ``axes``.
 
-    ``v`` (``navsim.redundancy.parity_vector``: vᵀA = 0, v_4 = 1) is
+    ``v`` (``tetradcore.assembly.redundancy.parity_vector``: vᵀA = 0, v_4 = 1) is
     (−1/√3, −1/√3, −1/√3, 1) for the nominal ortho-skew axes; the header's estimated
     axes and scale-factor corrections make ``weights · counts`` the parity of the
     compensated increments in counts of sensor 4 (the bias terms are a slow trend).
     """
-    from navsim.redundancy import parity_vector
+    from tetradcore.assembly.redundancy import parity_vector
 
     v = parity_vector(np.asarray(axes, float).reshape(4, 3))
     sf = np.zeros(4) if sf is None else np.asarray(sf, float).reshape(4)

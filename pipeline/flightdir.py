@@ -2,7 +2,7 @@
 
 The plotting stages (mygraf, foorea) and the notebooks read a flight through this one
 small loader, so that a missing file or column is reported the same way everywhere: one
-:class:`~pipeline.errors.UserError` line naming the file and what is missing.
+:class:`~tetradcore.errors.TetradError` line naming the file and what is missing.
 
 Examples
 --------
@@ -20,9 +20,9 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from navsim.calibration import Calibration
-from pipeline.errors import UserError
-from pipeline.io import read_parquet
+from tetradcore.assembly.calibration import Calibration
+from tetradcore.errors import TetradError
+from tetradcore.io import read_parquet
 
 #: The raw-sum columns of fast.parquet, gyros 1-4 then accelerometers 1-4.
 GSUM_COLUMNS = tuple(f"gsum{i}_counts" for i in range(1, 5))
@@ -37,7 +37,7 @@ FILES = {
     "decode": "decode.json",
 }
 
-#: Calibration fields (navsim.calibration.Calibration) and their shapes in header.json.
+#: Calibration fields (tetradcore.assembly.calibration.Calibration) and their shapes in header.json.
 _CAL_FIELDS = {
     "gbias_deg_per_hr": (4,),
     "abias_ftps2": (4,),
@@ -60,7 +60,7 @@ class Flight:
     state, fast, truth : pandas frames of state.parquet, fast.parquet, truth.parquet.
     header : the decoded header (header.json) as a dict.
     decode : the per-record decode report (decode.json) as a dict.
-    calibration : the header's calibration as a :class:`navsim.calibration.Calibration`.
+    calibration : the header's calibration as a :class:`tetradcore.assembly.calibration.Calibration`.
     """
 
     path: Path
@@ -93,40 +93,40 @@ def _read_json(path: Path) -> dict:
         with open(path, encoding="utf-8") as fh:
             obj = json.load(fh)
     except json.JSONDecodeError as exc:
-        raise UserError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        raise TetradError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
     if not isinstance(obj, dict):
-        raise UserError(f"{path}: expected a JSON object at the top level")
+        raise TetradError(f"{path}: expected a JSON object at the top level")
     return obj
 
 
 def calibration_from_header(header: dict, path: str | Path = "header.json") -> Calibration:
-    """The :class:`~navsim.calibration.Calibration` held in a decoded header.
+    """The :class:`~tetradcore.assembly.calibration.Calibration` held in a decoded header.
 
     Parameters
     ----------
     header : the header.json object; its ``calibration`` member holds the fields of
-        :class:`~navsim.calibration.Calibration` by name (``gbias_deg_per_hr``,
+        :class:`~tetradcore.assembly.calibration.Calibration` by name (``gbias_deg_per_hr``,
         ``abias_ftps2``, ``gsf``, ``asf``, ``gaxes``, ``aaxes``, ``gweight_arcsec``,
         ``aweight_ftps``).
     path : the file name used in error messages.
 
     Raises
     ------
-    UserError : the calibration or one of its fields is missing or has the wrong shape.
+    TetradError : the calibration or one of its fields is missing or has the wrong shape.
     """
     cal = header.get("calibration")
     if not isinstance(cal, dict):
-        raise UserError(f"{path}: no 'calibration' object in the header")
+        raise TetradError(f"{path}: no 'calibration' object in the header")
     values: dict[str, Any] = {}
     for name, shape in _CAL_FIELDS.items():
         if name not in cal:
-            raise UserError(f"{path}: calibration field {name!r} is missing")
+            raise TetradError(f"{path}: calibration field {name!r} is missing")
         try:
             arr = np.asarray(cal[name], dtype=float)
         except (TypeError, ValueError):
-            raise UserError(f"{path}: calibration field {name!r} is not numeric") from None
+            raise TetradError(f"{path}: calibration field {name!r} is not numeric") from None
         if arr.shape != shape:
-            raise UserError(f"{path}: calibration field {name!r} has shape {arr.shape}, expected {shape}")
+            raise TetradError(f"{path}: calibration field {name!r} has shape {arr.shape}, expected {shape}")
         values[name] = float(arr) if shape == () else arr
     return Calibration(**values)
 
@@ -152,7 +152,7 @@ def load_flight(
     ----------
     path : the flight folder (the output folder of ``tetrad fltst``).
     need : short names (``state``, ``fast``, ``truth``, ``header``, ``decode``) that
-        must exist; a missing one is a :class:`UserError`.
+        must exist; a missing one is a :class:`TetradError`.
     want : short names loaded when present, silently ``None`` when absent.
     fast_columns : columns fast.parquet must hold (with ``t_s``).
 
@@ -163,11 +163,11 @@ def load_flight(
 
     Raises
     ------
-    UserError : the folder, a needed file, or a needed column is missing or unreadable.
+    TetradError : the folder, a needed file, or a needed column is missing or unreadable.
     """
     folder = Path(path)
     if not folder.is_dir():
-        raise UserError(f"{folder}: no such flight folder (run 'tetrad fltst TAPE -o {folder}' first)")
+        raise TetradError(f"{folder}: no such flight folder (run 'tetrad fltst TAPE -o {folder}' first)")
     unknown = [n for n in (*need, *want) if n not in FILES]
     if unknown:
         raise ValueError(f"unknown flight file {unknown[0]!r}; known: {', '.join(FILES)}")
@@ -176,7 +176,7 @@ def load_flight(
         file = folder / FILES[name]
         if not file.exists():
             if name in need:
-                raise UserError(f"{file}: no such file (run 'tetrad fltst' on the tape first)")
+                raise TetradError(f"{file}: no such file (run 'tetrad fltst' on the tape first)")
             continue
         flight.files[name] = file
         if name in ("header", "decode"):
@@ -194,13 +194,13 @@ def select_time(df: pd.DataFrame, start_s: float | None, end_s: float | None, wh
 
     Raises
     ------
-    UserError : the interval is empty or reversed, naming the data's time span.
+    TetradError : the interval is empty or reversed, naming the data's time span.
     """
     for name, v in (("--start", start_s), ("--end", end_s)):
         if v is not None and not np.isfinite(v):
-            raise UserError(f"{name} {v}: must be a finite navigation time, s")
+            raise TetradError(f"{name} {v}: must be a finite navigation time, s")
     if start_s is not None and end_s is not None and end_s <= start_s:
-        raise UserError(f"--end {end_s:g} s is not after --start {start_s:g} s")
+        raise TetradError(f"--end {end_s:g} s is not after --start {start_s:g} s")
     t = df["t_s"].to_numpy()
     keep = np.ones(len(t), dtype=bool)
     if start_s is not None:
@@ -217,5 +217,5 @@ def select_time(df: pd.DataFrame, start_s: float | None, end_s: float | None, wh
             window = f"up to {end_s} s"
         else:
             window = "at all"
-        raise UserError(f"no {what} data {window} ({span})")
+        raise TetradError(f"no {what} data {window} ({span})")
     return df.loc[keep].reset_index(drop=True)

@@ -14,7 +14,7 @@ default 1; ``--run all`` writes ``DIR/run<N>/`` per run) it writes
   report's Tables 3, 5, 7 and 9, observer marks, and attitude and range data every
   ``--every`` seconds (:mod:`pipeline.tables`).
 
-Time (ICD section 5): the UTC seconds of day of a block is its time code, unwrapped at
+Time (docs/format.md section 5): the UTC seconds of day of a block is its time code, unwrapped at
 midnight; navigation start is the median over navigation blocks of time code minus
 MTIME; ``t_s`` is time code minus navigation start (so 0.01-s resolution, and equal to
 MTIME in navigation when the time code and MTIME agree).  A block whose time code disagrees with its MTIME by more than
@@ -37,11 +37,12 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import fastrepair
+from pipeline.suspects import suspect_summary, value_suspects
 from pipeline import tables
-from pipeline.args import StageParser
-from pipeline.errors import EXIT_DEGRADED, UserError
-from pipeline.io import atomic_write_text, provenance, sha256_file, write_parquet
-from tapeformat.units import FT_M, FTPS_MPS, NAV_FRAME_S, NMI_M, SLOW_BLOCK_ALIGN_S
+from pipeline.commands.args import StageParser
+from tetradcore.errors import EXIT_DEGRADED, TetradError
+from tetradcore.io import atomic_write_text, provenance, sha256_file, write_parquet
+from tetradcore.units import FT_M, FTPS_MPS, NAV_FRAME_S, NMI_M, SLOW_BLOCK_ALIGN_S
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +66,7 @@ _FAST_UNITS = {
 
 
 def build_parser() -> StageParser:
-    p = StageParser(STAGE, description="Decode a Tetrad flight tape (SIMH image, ICD) into "
+    p = StageParser(STAGE, description="Decode a Tetrad flight tape (SIMH image, tape specification) into "
                     "state.parquet, fast.parquet, header.json, decode.json and fltst.txt.")
     p.add_argument("tape", metavar="TAPE", help="SIMH tape image (*.tap)")
     p.add_argument("-o", "--output", metavar="DIR", default=None,
@@ -163,14 +164,14 @@ def _scaled_header(h: dict | None, run_number: int) -> dict:
         "lat0_deg": float(h["lat0"]), "lon0_deg": float(h["lon0"]), "alt0_m": float(h["alt0"]) * FT_M,
         "dme_channels": chans, "nsched": int(h["nsched"]), "schedule": sched,
         "calibration": cal, "failure": failure,
-        "units": {"calibration": "ICD units: deg/hr, ft/s^2, 1, arcsec, ft/s (navsim.calibration.Calibration)"},
+        "units": {"calibration": "tape specification units: deg/hr, ft/s^2, 1, arcsec, ft/s (tetradcore.assembly.calibration.Calibration)"},
     }
 
 
 # ------------------------------------------------------------------------------ time
 
 def resolve_times(slow: dict, block_unw: np.ndarray) -> dict:
-    """Navigation time of every block from its time code and MTIME (ICD section 5).
+    """Navigation time of every block from its time code and MTIME (docs/format.md section 5).
 
     Returns a dict: ``t_s``, ``cs_unw`` (time of day in hundredths, continuous),
     ``nav_start_cs`` (on the same scale), ``align_start_t_s``, ``time_suspect``
@@ -236,7 +237,7 @@ def build_state(run, times: dict, block_unw: np.ndarray, date_iso: str | None) -
     """STATE columns and units (docs/files.md) of one run, and the value-suspect rows
     (:func:`suspect_summary`: row, block, t_s, fields) for decode.json."""
     from tapeformat.layout import MODE_BITS, unpack_bits
-    from tapeformat.units import DME_FREQ_BASE_MHZ, DME_FREQ_STEP_MHZ
+    from tetradcore.units import DME_FREQ_BASE_MHZ, DME_FREQ_STEP_MHZ
 
     s = run.slow
     rows = run.rows
@@ -322,160 +323,6 @@ def build_state(run, times: dict, block_unw: np.ndarray, date_iso: str | None) -
     return cols, units, listing
 
 
-# ------------------------------------------------------------------------------ value spikes
-
-#: One-row outliers (ICD 7.6: a random bit error beyond bit repair in a record the drive
-#: did not flag).  A step between navigation rows departs from what the neighbour's rate
-#: word predicts (zero for a word without one) by more than ``tol + acc * dt**2``; a row
-#: is suspect when both its steps do, in opposite directions, and the step over both
-#: (row before to row after) does not (the value jumps and returns).  For a word without
-#: a rate, opposite steps mean a turning point, whose steps a bounded second derivative
-#: ``acc`` keeps below ``acc * dt**2``.  End rows (one neighbour) need twice that plus
-#: ``rate_max * dt``, with the next step holding.
-SPIKE_TOLERANCES = {
-    # field: (tol, acc, rate_max)
-    "position": (50.0, 5.0, 0.0),            # m, m/s^2 (steps predicted with the neighbours' velocities)
-    "alt_m": (30.0, 5.0, 0.0),               # m, m/s^2 (predicted with the neighbours' vertical velocity)
-    "baro_alt_m": (100.0, 5.0, 30.0),        # m, m/s^2, m/s (a 6000-ft/min climb)
-    "velocity": (3.0, 5.0, 60.0),            # m/s, m/s^2 (an acceleration reversing within a block), m/s^2
-    "attitude": (10.0, 10.0, 40.0),          # deg, deg/s^2, deg/s
-    "dcm": (0.05, 0.2, 0.7),                 # 1, 1/s^2 (about 10 deg/s^2), 1/s
-}
-DCM_NORM_TOL = 0.01                          #: | |row| - 1 | and |row1 . row2| beyond this: suspect
-
-
-def _spike_mask(steps, dt, pred_prev=None, pred_next=None, *, tol, acc, rate_max):
-    """Rows that are one-row outliers of a series given by its ``steps`` (n - 1).
-
-    ``pred_prev[j]`` / ``pred_next[j]`` are step j predicted from row j / row j + 1 (a
-    rate word times ``dt``; zero when there is none); see :data:`SPIKE_TOLERANCES`.
-    """
-    m = steps.size
-    out = np.zeros(m + 1, bool)
-    if m < 2:
-        return out
-    pp = np.zeros(m) if pred_prev is None else pred_prev
-    pn = np.zeros(m) if pred_next is None else pred_next
-    lim = tol + acc * dt**2
-    lim_end = 2.0 * lim + rate_max * dt
-    e_l = np.nan_to_num(steps - pp, nan=np.inf)          # step j from row j's rate
-    e_r = np.nan_to_num(steps - pn, nan=np.inf)          # step j from row j+1's rate
-    a, b = e_l[:-1], e_r[1:]                            # row k = 1..n-2: into it, out of it
-    with np.errstate(invalid="ignore"):
-        pair = np.abs(steps[:-1] + steps[1:] - pp[:-1] - pn[1:])
-        out[1:-1] = (np.abs(a) > lim[:-1]) & (np.abs(b) > lim[1:]) & (np.sign(a) != np.sign(b)) \
-            & (pair <= 0.5 * np.minimum(np.abs(a), np.abs(b)))
-        out[0] = (abs(e_r[0]) > lim_end[0]) & (abs(e_l[1]) <= lim[1])
-        out[-1] = (abs(e_l[-1]) > lim_end[-1]) & (abs(e_r[-2]) <= lim[-2])
-    return out
-
-
-def value_suspects(rows) -> dict[str, np.ndarray]:
-    """One-row value spikes of navigation rows, per field: ``{column or 'dcm': mask}``.
-
-    ``rows`` is a mapping of STATE columns (a DataFrame or the dict of build_state),
-    restricted to consecutive navigation rows; columns it lacks are not tested.
-    Position is tested north and east (``lat_deg``, ``lon_deg``) against the step the
-    neighbours' velocities predict, ``alt_m`` against the vertical velocity, the
-    velocities, baro altitude and attitude against their neighbours with the physical
-    bounds of :data:`SPIKE_TOLERANCES`; the DCM rows must stay unit length and
-    orthogonal and its elements must not spike.  A non-finite value is suspect.  All
-    vectorised (one pass of numpy per field).
-    """
-    from reference import geodesy
-
-    def col(c):
-        return np.asarray(rows[c], float) if c in rows else None
-
-    t = col("t_s")
-    n = 0 if t is None else t.size
-    out: dict[str, np.ndarray] = {}
-    if n == 0:
-        return out
-    dt = np.diff(t)
-    lat, lon = col("lat_deg"), col("lon_deg")
-    if lat is not None and lon is not None:
-        bad = ~(np.isfinite(lat) & np.isfinite(lon) & (np.abs(lat) <= 90.0))
-        la, lo = np.where(bad, 0.0, lat), np.where(bad, 0.0, lon)
-        step_n, step_e = geodesy.ne_offset_m(la[1:], lo[1:], la[:-1], lo[:-1])
-        tol, acc, vmax = SPIKE_TOLERANCES["position"]
-        for name, step, vc in (("lat_deg", step_n, "vn_mps"), ("lon_deg", step_e, "ve_mps")):
-            v = col(vc)
-            v = np.zeros(n) if v is None else np.nan_to_num(v)
-            out[name] = bad | _spike_mask(np.asarray(step, float), dt, v[:-1] * dt, v[1:] * dt,
-                                          tol=tol, acc=acc, rate_max=vmax)
-    alt, vu = col("alt_m"), col("vu_mps")
-    if alt is not None:
-        tol, acc, vmax = SPIKE_TOLERANCES["alt_m"]
-        v = np.zeros(n) if vu is None else np.nan_to_num(vu)
-        if vu is None:                   # no vertical velocity: the bounds of the baro altitude
-            tol, acc, vmax = SPIKE_TOLERANCES["baro_alt_m"]
-        out["alt_m"] = ~np.isfinite(alt) | _spike_mask(np.diff(alt), dt, v[:-1] * dt, v[1:] * dt,
-                                                       tol=tol, acc=acc, rate_max=vmax)
-    b = col("baro_alt_m")
-    if b is not None:
-        tol, acc, vmax = SPIKE_TOLERANCES["baro_alt_m"]
-        out["baro_alt_m"] = ~np.isfinite(b) | _spike_mask(np.diff(b), dt, tol=tol, acc=acc, rate_max=vmax)
-    tol, acc, vmax = SPIKE_TOLERANCES["velocity"]
-    for c in ("vn_mps", "ve_mps", "vu_mps"):
-        v = col(c)
-        if v is not None:
-            out[c] = ~np.isfinite(v) | _spike_mask(np.diff(v), dt, tol=tol, acc=acc, rate_max=vmax)
-    tol, acc, vmax = SPIKE_TOLERANCES["attitude"]
-    for c in ("roll_deg", "pitch_deg", "heading_deg", "wander_deg"):
-        a = col(c)
-        if a is not None:
-            step = (np.diff(a) + 180.0) % 360.0 - 180.0
-            out[c] = ~np.isfinite(a) | _spike_mask(step, dt, tol=tol, acc=acc, rate_max=vmax)
-    names = ("c11", "c12", "c13", "c21", "c22", "c23")
-    if all(c in rows for c in names):
-        d = np.column_stack([col(c) for c in names])
-        r1, r2 = d[:, :3], d[:, 3:]
-        with np.errstate(invalid="ignore"):
-            m = ~np.isfinite(d).all(axis=1)
-            m |= (np.abs(np.linalg.norm(r1, axis=1) - 1.0) > DCM_NORM_TOL) \
-                | (np.abs(np.linalg.norm(r2, axis=1) - 1.0) > DCM_NORM_TOL) \
-                | (np.abs(np.einsum("ij,ij->i", r1, r2)) > DCM_NORM_TOL)
-        tol, acc, vmax = SPIKE_TOLERANCES["dcm"]
-        for j in range(6):
-            m |= _spike_mask(np.diff(d[:, j]), dt, tol=tol, acc=acc, rate_max=vmax)
-        out["dcm"] = m
-    return out
-
-
-def row_suspects(nav_rows) -> np.ndarray:
-    """Suspect rows of consecutive navigation rows (a DataFrame of STATE columns).
-
-    STATE's ``q_value_suspect`` when the file has it; for an older file the same test,
-    :func:`value_suspects`, computed here.  Rows with a non-finite or impossible
-    position are always suspect.
-    """
-    lat = nav_rows["lat_deg"].to_numpy(float) if "lat_deg" in nav_rows else np.zeros(len(nav_rows))
-    lon = nav_rows["lon_deg"].to_numpy(float) if "lon_deg" in nav_rows else np.zeros(len(nav_rows))
-    bad = ~(np.isfinite(lat) & np.isfinite(lon) & (np.abs(lat) <= 90.0))
-    if "q_value_suspect" in nav_rows:
-        return bad | nav_rows["q_value_suspect"].to_numpy(bool)
-    for m in value_suspects(nav_rows).values():
-        bad |= m
-    return bad
-
-
-def suspect_summary(t_s, block, nav, fields: dict[str, np.ndarray]) -> tuple[np.ndarray, list[dict]]:
-    """(row mask over all rows, decode.json list) from :func:`value_suspects` of the nav rows."""
-    nav = np.asarray(nav, bool)
-    idx = np.flatnonzero(nav)
-    mask = np.zeros(nav.size, bool)
-    if not fields or idx.size == 0:
-        return mask, []
-    names = list(fields)
-    stack = np.column_stack([fields[k] for k in names])
-    hit = stack.any(axis=1)
-    mask[idx[hit]] = True
-    listing = [{"row": int(idx[k]), "block": int(block[idx[k]]), "t_s": float(t_s[idx[k]]),
-                "fields": [names[j] for j in np.flatnonzero(stack[k])]} for k in np.flatnonzero(hit)]
-    return mask, listing
-
-
 # ------------------------------------------------------------------------------ fast
 
 def _sum_segments(row: np.ndarray, frame: np.ndarray, block_unw: np.ndarray, fast_d: np.ndarray,
@@ -497,7 +344,7 @@ def _sum_segments(row: np.ndarray, frame: np.ndarray, block_unw: np.ndarray, fas
     return start
 
 
-#: A frame of a drive-flagged record (ICD 7.3: random byte errors) whose raw sum departs
+#: A frame of a drive-flagged record (docs/format.md section 7.3: random byte errors) whose raw sum departs
 #: from the cubic through its four neighbours by more than this many local scales, and
 #: by at least GARBLE_MIN_COUNTS, is a garbled word: it is replaced by that cubic.
 GARBLE_SIGMAS = 12.0
@@ -567,7 +414,7 @@ def _repair_groups(f, row, frame, t, block_unw, fast_d, frames_per_row, header, 
     A group (GSUM1..4 or ASUM1..4) is used when its four sums are recorded at the same
     frames; otherwise its sums are left to the per-sum repair.
     """
-    from navsim.calibration import NOMINAL_AXES
+    from tetradcore.assembly.calibration import NOMINAL_AXES
 
     out = {}
     for kind, axes, sf in (("gsum", "gaxes", "gsf"), ("asum", "aaxes", "asf")):
@@ -673,7 +520,7 @@ def build_fast(run, block_unw: np.ndarray, repair: bool = True, block_t_s: np.nd
 
 def _max_accel(name: str, header: dict | None) -> float:
     """Largest plausible change of a raw sum's count rate inside a gap, counts/s^2."""
-    from tapeformat.units import ACCEL_COUNT_FTPS, GYRO_COUNT_ARCSEC
+    from tetradcore.units import ACCEL_COUNT_FTPS, GYRO_COUNT_ARCSEC
 
     if name.startswith("gsum"):
         w = float(header["gweight"]) if header and header.get("gweight") else GYRO_COUNT_ARCSEC
@@ -838,37 +685,37 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     path = Path(args.tape)
     if not path.exists():
-        raise UserError(f"{path}: no such file")
+        raise TetradError(f"{path}: no such file")
     if path.is_dir():
-        raise UserError(f"{path}: is a directory, not a tape image")
+        raise TetradError(f"{path}: is a directory, not a tape image")
     if not (math.isfinite(args.every) and args.every > 0):
-        raise UserError(f"--every {args.every:g}: must be a positive number of seconds")
+        raise TetradError(f"--every {args.every:g}: must be a positive number of seconds")
     try:
         tape = read_tape(str(path))
     except TapeFormatError as exc:
-        raise UserError(f"{path}: {exc}") from None
+        raise TetradError(f"{path}: {exc}") from None
     problem = _is_not_tape(path, tape)
     if problem:
-        raise UserError(f"{path}: {problem}")
+        raise TetradError(f"{path}: {problem}")
     nruns = len(tape.runs)
     out = Path(args.output) if args.output else path.parent
     if out.exists() and not out.is_dir():
-        raise UserError(f"{out}: exists and is not a folder (-o names the output folder)")
+        raise TetradError(f"{out}: exists and is not a folder (-o names the output folder)")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UserError(f"{out}: cannot create the output folder ({exc.strerror or exc})") from None
+        raise TetradError(f"{out}: cannot create the output folder ({exc.strerror or exc})") from None
     if not os.access(out, os.W_OK):
-        raise UserError(f"{out}: output folder is not writable")
+        raise TetradError(f"{out}: output folder is not writable")
     if args.run == "all":
         selected = list(range(nruns))
     else:
         try:
             k = int(args.run)
         except ValueError:
-            raise UserError(f"--run {args.run!r}: expected a run number or 'all'") from None
+            raise TetradError(f"--run {args.run!r}: expected a run number or 'all'") from None
         if not 1 <= k <= nruns:
-            raise UserError(f"{path}: no run {k} (the tape holds {nruns} run{'s' if nruns != 1 else ''})")
+            raise TetradError(f"{path}: no run {k} (the tape holds {nruns} run{'s' if nruns != 1 else ''})")
         selected = [k - 1]
     sha = sha256_file(path)
     any_lost = False

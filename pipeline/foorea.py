@@ -32,14 +32,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from navsim.calibration import Calibration
+from tetradcore.assembly.calibration import Calibration
 from pipeline import spectra
-from pipeline.args import StageParser
-from pipeline.errors import UserError
+from pipeline.commands.args import StageParser
+from tetradcore.errors import TetradError
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
-from pipeline.io import atomic_write_text, savefig_atomic
-from pipeline.mygraf import SENSOR_AXES, envelope, sensor_increments
-from tapeformat.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD
+from tetradcore.io import atomic_write_text, savefig_atomic
+from pipeline.increments import SENSOR_AXES, sensor_increments
+from pipeline.plotting import envelope
+from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD
 
 STAGE = "foorea"
 
@@ -60,14 +61,14 @@ def channel_series(fast: pd.DataFrame, cal: Calibration, name: str, what: str = 
 
     Raises
     ------
-    UserError : unknown channel, or its raw sums are not in the file.
+    TetradError : unknown channel, or its raw sums are not in the file.
     """
     key = ALIASES.get(name, name)
     if key[:-1] in ("gyro", "accel") and key[-1:] in "1234" and len(key) in (5, 6):
         i = int(key[-1]) - 1
         cols = GSUM_COLUMNS if key.startswith("gyro") else ASUM_COLUMNS
         if cols[i] not in fast.columns:
-            raise UserError(f"{what}: channel {name!r} needs column {cols[i]!r}, which the fast schedule did not record")
+            raise TetradError(f"{what}: channel {name!r} needs column {cols[i]!r}, which the fast schedule did not record")
         inc = sensor_increments(fast, what)
         ok = uniform_rows(inc)
         dt = np.where(ok, inc.dt_s, np.nan)
@@ -82,7 +83,7 @@ def channel_series(fast: pd.DataFrame, cal: Calibration, name: str, what: str = 
         return inc.t_s[1:], values[1:], unit, label
     if key not in fast.columns or key in ("t_s", "block"):
         known = ["gyro1..gyro4", "accel1..accel4", *ALIASES] + [c for c in fast.columns if c not in ("t_s", "block") and not c.startswith(("gsum", "asum"))]
-        raise UserError(f"{what}: unknown channel {name!r}; choose one of {', '.join(known)}")
+        raise TetradError(f"{what}: unknown channel {name!r}; choose one of {', '.join(known)}")
     col = key
     unit = col.rsplit("_", 1)[-1].replace("deg_s", "deg/s") if "_" in col else "1"
     unit = {"s": "deg/s", "g": "g", "deg": "deg", "mps": "m/s", "counts": "count"}.get(unit, unit)
@@ -122,7 +123,7 @@ def clean_segment(fast: pd.DataFrame) -> tuple[float, float]:
 def fast_rate_hz(t_s: np.ndarray) -> float:
     """The sampling rate of a FAST series: 1 / the median frame spacing."""
     if len(t_s) < 2:
-        raise UserError(f"segment holds {len(t_s)} frame(s); a spectrum needs many")
+        raise TetradError(f"segment holds {len(t_s)} frame(s); a spectrum needs many")
     return 1.0 / float(np.median(np.diff(t_s)))
 
 
@@ -228,7 +229,7 @@ def allan_of_gyros(fast: pd.DataFrame, cal: Calibration, what: str = "fast.parqu
     inc = sensor_increments(fast, what)
     ok = uniform_rows(inc)[1:]
     if not ok.all():
-        raise UserError(f"{what}: the segment holds {count_gaps(~ok)} lost-record gap(s) or change(s) of fast rate; choose a static segment without them")
+        raise TetradError(f"{what}: the segment holds {count_gaps(~ok)} lost-record gap(s) or change(s) of fast rate; choose a static segment without them")
     fs = 1.0 / inc.spacing_s
     record_s = inc.spacing_s * (len(inc.t_s) - 1)
     out = []
@@ -263,7 +264,7 @@ def spectrum_of(fast: pd.DataFrame, cal: Calibration, channel: str, aircraft: st
     bad = ~np.isfinite(x)
     if bad.any():
         i0, i1 = longest_stretch(~bad)
-        raise UserError(
+        raise TetradError(
             f"{what}: the segment of channel {channel!r} holds {count_gaps(bad)} lost-record gap(s) or change(s) of fast rate; "
             f"the longest stretch without one is --start {t[i0]:.3f} --end {t[i1]:.3f} ({t[i1] - t[i0]:.1f} s)"
         )
@@ -291,7 +292,7 @@ def build_parser() -> StageParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.peaks < 1:
-        raise UserError(f"--peaks must be at least 1 (got {args.peaks})")
+        raise TetradError(f"--peaks must be at least 1 (got {args.peaks})")
     flight = load_flight(args.dir, need=("fast", "header"), want=())
     fast = select_time(flight.fast, args.start, args.end, what="fast")
     what = str(flight.files["fast"])

@@ -1,11 +1,11 @@
 """``tetrad gtonyk DIR``: fit the tilt-drift error model to a flight's position errors.
 
-Reads ``DIR/residuals.parquet`` (ICD section 9, written by dmetoo) in position mode,
+Reads ``DIR/residuals.parquet`` (docs/format.md section 9, written by dmetoo) in position mode,
 and ``DIR/state.parquet`` (fltst) for the parity extrema, the flight date, the latitude
 (extended model) and, in velocity mode (static laboratory runs, where the true velocity
 is zero), the recorded velocities.  Writes
 
-- ``DIR/tiltdrift.json``: ICD section 10 (plus documented extra keys),
+- ``DIR/tiltdrift.json``: docs/format.md section 10 (plus documented extra keys),
 - ``DIR/gtonyk.txt``: the flight's line in the columns of the report's Tables 4, 6, 8
   and 10, with the sigmas and the model's caveats,
 - ``DIR/plots/gtonyk.png``: observed and modelled north and east errors (Figure 28).
@@ -22,12 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from navsim.earth import ned_displacement_m
+from tetradcore.earth import ned_displacement_m
 from pipeline import tiltdrift as td
-from pipeline.args import StageParser
-from pipeline.errors import EXIT_DEGRADED, UserError
-from pipeline.io import atomic_write_json, atomic_write_text, provenance, read_parquet, savefig_atomic
-from tapeformat.units import DEG_RAD, KNOT_MPS, NMI_M
+from pipeline.commands.args import StageParser
+from pipeline.suspects import row_suspects
+from tetradcore.errors import EXIT_DEGRADED, TetradError
+from tetradcore.io import atomic_write_json, atomic_write_text, provenance, read_parquet, savefig_atomic
+from tetradcore.units import KNOT_MPS, NMI_M
 
 log = logging.getLogger(__name__)
 
@@ -68,22 +69,16 @@ def build_parser() -> StageParser:
 # ------------------------------------------------------------------------------------------
 
 def _nav_rows(state, keep_suspect: bool = False):
-    """Navigation rows (nav, t_s >= 0) without the one-row value spikes of ICD 7.6
+    """Navigation rows (nav, t_s >= 0) without the one-row value spikes of docs/format.md section 7.6
     (STATE's ``q_value_suspect``, or the same test for an older file:
-    :func:`pipeline.fltst.row_suspects`), unless ``keep_suspect``."""
+    :func:`pipeline.suspects.row_suspects`), unless ``keep_suspect``."""
     ok = state["t_s"].to_numpy(dtype=float) >= 0.0
     if "nav" in state.columns:
         ok &= state["nav"].to_numpy(dtype=bool)
     nav = state[ok]
     if keep_suspect or len(nav) == 0:
         return nav
-    return nav[~_suspect(nav)]
-
-
-def _suspect(nav):
-    from pipeline.fltst import row_suspects
-
-    return row_suspects(nav)
+    return nav[~row_suspects(nav)]
 
 
 def _suspect_count(state) -> int:
@@ -91,13 +86,13 @@ def _suspect_count(state) -> int:
     if state is None:
         return 0
     nav = _nav_rows(state, keep_suspect=True)
-    return int(np.count_nonzero(_suspect(nav))) if len(nav) else 0
+    return int(np.count_nonzero(row_suspects(nav))) if len(nav) else 0
 
 
 def _load_state(path: Path, required=()):
     if not path.exists():
         if required:
-            raise UserError(f"{path}: no such file (run 'tetrad fltst' first)")
+            raise TetradError(f"{path}: no such file (run 'tetrad fltst' first)")
         return None
     return read_parquet(path, required=("t_s",) + tuple(required))
 
@@ -114,7 +109,7 @@ def _position_data(dirp: Path, args, state):
         t = nav["t_s"].to_numpy(float)
         inside = (t >= tt.min()) & (t <= tt.max())
         if not np.any(inside):
-            raise UserError(f"{path}: does not cover the navigation times of {spath}")
+            raise TetradError(f"{path}: does not cover the navigation times of {spath}")
         nav, t = nav[inside], t[inside]
         lat_t = np.deg2rad(np.interp(t, tt, tr["lat_deg"].to_numpy(float)))
         lon_t = np.deg2rad(np.interp(t, tt, np.rad2deg(np.unwrap(np.deg2rad(tr["lon_deg"].to_numpy(float))))))
@@ -127,7 +122,7 @@ def _position_data(dirp: Path, args, state):
         st = _load_state(path, ("lat_deg", "lon_deg", "alt_m"))
         nav = _nav_rows(st)
         if len(nav) == 0:
-            raise UserError(f"{path}: no navigation rows (nav, t_s >= 0)")
+            raise TetradError(f"{path}: no navigation rows (nav, t_s >= 0)")
         lat = np.deg2rad(nav["lat_deg"].to_numpy(float))
         lon = np.deg2rad(nav["lon_deg"].to_numpy(float))
         alt0 = float(nav["alt_m"].iloc[0])
@@ -135,7 +130,7 @@ def _position_data(dirp: Path, args, state):
         return nav["t_s"].to_numpy(float), ned[:, 0], ned[:, 1], None, None, path
     path = dirp / "residuals.parquet"
     if not path.exists():
-        raise UserError(f"{path}: no such file (run 'tetrad dmetoo' first; for a laboratory run "
+        raise TetradError(f"{path}: no such file (run 'tetrad dmetoo' first; for a laboratory run "
                         "at rest use --reference static or --mode velocity)")
     need = RESIDUAL_COLUMNS + (SIGMA_COLUMNS if args.weighted else ())
     res = read_parquet(path, required=need)
@@ -152,10 +147,10 @@ def _position_data(dirp: Path, args, state):
 def _velocity_data(dirp: Path, state):
     path = dirp / "state.parquet"
     if state is None:
-        raise UserError(f"{path}: no such file (velocity mode needs the recorded velocities; run 'tetrad fltst' first)")
+        raise TetradError(f"{path}: no such file (velocity mode needs the recorded velocities; run 'tetrad fltst' first)")
     for c in ("vn_mps", "ve_mps"):
         if c not in state.columns:
-            raise UserError(f"{path}: missing column {c!r}")
+            raise TetradError(f"{path}: missing column {c!r}")
     nav = _nav_rows(state)
     nav = nav[np.isfinite(nav["vn_mps"].to_numpy(float)) & np.isfinite(nav["ve_mps"].to_numpy(float))]
     return nav["t_s"].to_numpy(float), nav["vn_mps"].to_numpy(float), nav["ve_mps"].to_numpy(float), path
@@ -173,7 +168,7 @@ def _fit(kind, t, n, e, sn, se, path, model, lat_rad, position_obs=None):
         if model == "extended":
             ex = td.fit_extended(t, n, e, lat_rad, kind, sn, se)
     except td.TiltDriftError as exc:
-        raise UserError(f"{path}: {exc}") from None
+        raise TetradError(f"{path}: {exc}") from None
     return cl, ex
 
 
@@ -268,7 +263,7 @@ def _icd_vals(d):
 
 def format_table(date: str, fits: list[tuple[str, dict]], parity: dict, notes: list[str]) -> str:
     """gtonyk.txt: the columns of the report's Tables 4, 6, 8 and 10, one row per fit."""
-    lines = ["GTONYK: tilt-drift error model fit (report Appendix A; ICD section 10)", ""]
+    lines = ["GTONYK: tilt-drift error model fit (report Appendix A; docs/format.md section 10)", ""]
     widths = [max(h[3], len(date)) if i == 0 else h[3] for i, h in enumerate(_HEAD)]
     for k in range(3):
         lines.append(" ".join(f"{h[k]:<{w}}" if i < 2 else f"{h[k]:>{w}}"
@@ -326,17 +321,17 @@ def _plot(path: Path, panels, date: str):
 def run(args, argv) -> dict:
     dirp = Path(args.dir)
     if not dirp.is_dir():
-        raise UserError(f"{dirp}: not a directory")
+        raise TetradError(f"{dirp}: not a directory")
     if not (args.every > 0 and np.isfinite(args.every)):
-        raise UserError(f"--every must be a positive number of seconds, not {args.every}")
+        raise TetradError(f"--every must be a positive number of seconds, not {args.every}")
     if args.weighted and (args.reference != "dme" or args.mode == "velocity"):
-        raise UserError("--weighted uses DMETOO's sigmas: only with position mode from residuals.parquet")
+        raise TetradError("--weighted uses DMETOO's sigmas: only with position mode from residuals.parquet")
     state_path = dirp / "state.parquet"
     state = _load_state(state_path)
     lat_rad = None
     if args.model == "extended":
         if state is None or "lat_deg" not in state.columns:
-            raise UserError(f"{state_path}: the extended model needs the latitude (lat_deg) from STATE")
+            raise TetradError(f"{state_path}: the extended model needs the latitude (lat_deg) from STATE")
         nav = _nav_rows(state)
         lat_rad = float(np.deg2rad(np.nanmean(nav["lat_deg"].to_numpy(float) if len(nav) else state["lat_deg"].to_numpy(float))))
 
@@ -367,7 +362,7 @@ def run(args, argv) -> dict:
                 try:
                     tp, pn, pe, _, _, _ = _position_data(dirp, args, state)
                     pos_obs = (tp, pn, pe)
-                except UserError:
+                except TetradError:
                     pos_obs = None
         inputs[path.stem] = path
         ts, ns, es, sns, ses = _sample(t, n, e, sn, se, every=args.every)

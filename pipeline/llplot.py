@@ -5,7 +5,7 @@ reference from ``DIR/dme.parquet`` when present, and the true track from
 ``DIR/truth.parquet`` when present, on a local azimuthal equidistant projection about
 the centre of the navigator's track (x = s sin(az), y = s cos(az) with s, az the WGS-84
 geodesic distance and azimuth from the centre), with a scale bar in nautical miles; the
-landmarks (ICD section 8) and the DME stations inside the plotted area, and the DME
+landmarks (docs/format.md section 8) and the DME stations inside the plotted area, and the DME
 stations of the run's channel plan (``header.json``) within 100 n.mi., are labelled.
 No map tiles.  Writes ``DIR/plots/llplot.png``.
 """
@@ -17,11 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.args import StageParser
-from pipeline.errors import EXIT_OK, UserError
-from pipeline.io import read_parquet, savefig_atomic
+from pipeline.commands.args import StageParser
+from pipeline.suspects import row_suspects
+from tetradcore.errors import EXIT_OK, TetradError
+from tetradcore.io import read_parquet, savefig_atomic
 from reference import catalog, geodesy
-from tapeformat.units import NMI_M
+from tetradcore.units import NMI_M
 
 STAGE = "llplot"
 #: Channel-plan stations farther than this from the track centre are not drawn.
@@ -73,14 +74,12 @@ def make_plot(flight_dir) -> dict:
 
     d = Path(flight_dir)
     if not d.is_dir():
-        raise UserError(f"{d}: not a flight folder (no such directory)")
+        raise TetradError(f"{d}: not a flight folder (no such directory)")
     state = read_parquet(d / "state.parquet", required=("t_s", "lat_deg", "lon_deg", "nav"))
     nav = state[state["nav"].to_numpy(bool)]
-    from pipeline.dmetoo import suspect_rows
-
-    nav = nav[~suspect_rows(nav)]
+    nav = nav[~row_suspects(nav)]
     if nav.empty:
-        raise UserError(f"{d / 'state.parquet'}: no navigation blocks to plot")
+        raise TetradError(f"{d / 'state.parquet'}: no navigation blocks to plot")
     nav = _thin(nav)
     lat0 = float(0.5 * (nav["lat_deg"].min() + nav["lat_deg"].max()))
     lon0 = float(0.5 * (nav["lon_deg"].min() + nav["lon_deg"].max()))

@@ -22,8 +22,6 @@ the compensated increments, so that it equals CPU1's for the same frames.
 
 from __future__ import annotations
 
-import warnings
-from dataclasses import dataclass
 
 import matplotlib
 
@@ -35,14 +33,16 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from navsim.calibration import Calibration
-from navsim.compensation import compensate, count_weights_si
-from navsim.redundancy import parity_residual, window_sums
-from pipeline.args import StageParser
-from pipeline.errors import UserError
+from tetradcore.assembly.calibration import Calibration
+from tetradcore.assembly.compensation import compensate, count_weights_si
+from tetradcore.assembly.redundancy import parity_residual, window_sums
+from pipeline.commands.args import StageParser
+from tetradcore.errors import TetradError
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
-from pipeline.io import provenance, savefig_atomic, write_parquet
-from tapeformat.units import ARCSEC_RAD, DEG_RAD, NAV_FRAME_S
+from pipeline.increments import SENSOR_AXES, Increments, sensor_increments, window_rows
+from pipeline.plotting import envelope
+from tetradcore.io import provenance, savefig_atomic, write_parquet
+from tetradcore.units import ARCSEC_RAD, DEG_RAD
 
 STAGE = "mygraf"
 
@@ -50,8 +50,6 @@ STAGE = "mygraf"
 DEFAULT_THRESHOLD_COUNTS = 8.0
 DEFAULT_WINDOW_FRAMES = 10
 
-#: Axis names of sensors 1-4 (ICD section 4): x, y, z, and the skew (1,1,1)/√3.
-SENSOR_AXES = ("x", "y", "z", "skew")
 
 
 # --------------------------------------------------------------------------- compute
@@ -61,8 +59,8 @@ def parity_residuals(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np
     """Gyro and accelerometer parity residual of each frame, counts.
 
     The one place MYGRAF computes parity, by CPU1's own code: the frame's count
-    increments are compensated with :func:`navsim.compensation.compensate` and the
-    residual taken with :func:`navsim.redundancy.parity_residual` on the estimated axes,
+    increments are compensated with :func:`tetradcore.assembly.compensation.compensate` and the
+    residual taken with :func:`tetradcore.assembly.redundancy.parity_residual` on the estimated axes,
     then expressed in counts of the count weight, as CPU1 does.
 
     Parameters
@@ -82,7 +80,7 @@ def parity_residuals(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np
 
 def window_sum(r: np.ndarray, window: int) -> np.ndarray:
     """Sum of the last ``window`` residuals, this frame included, by CPU1's
-    :func:`navsim.redundancy.window_sums` over each stretch of frames without a gap;
+    :func:`tetradcore.assembly.redundancy.window_sums` over each stretch of frames without a gap;
     NaN for the first ``window − 1`` frames of each stretch (CPU1's partial sums at the
     start of its run are not reproducible from a segment)."""
     r = np.asarray(r, dtype=float)
@@ -100,76 +98,6 @@ def first_crossing(sums: np.ndarray, threshold: float) -> int | None:
     """Index of the first row whose |window sum| exceeds the threshold, or None."""
     hit = np.flatnonzero(np.abs(np.nan_to_num(sums)) > threshold)
     return int(hit[0]) if len(hit) else None
-
-
-@dataclass
-class Increments:
-    """Per-frame raw increments of the eight sensors (row 0 has none: NaN).
-
-    Attributes
-    ----------
-    t_s, block, frame : frame end time, slow block, navigation frame number.
-    dt_s : frame duration (time since the previous row).
-    gyro_counts, accel_counts : (n, 4) float raw count increments.
-    valid : rows whose increment spans one fast-frame spacing, D × 25 ms for a
-        schedule decimation D (a lost record makes it 40 or more frames longer).
-    decimation : (n,) D of each row's increment (0 where not valid).
-    spacing_s : the segment's dominant fast-frame spacing (D × 0.025 s).
-    """
-
-    t_s: np.ndarray
-    block: np.ndarray
-    frame: np.ndarray
-    dt_s: np.ndarray
-    gyro_counts: np.ndarray
-    accel_counts: np.ndarray
-    valid: np.ndarray
-    spacing_s: float
-    decimation: np.ndarray | None = None
-
-    @property
-    def d(self) -> int:
-        """The segment's dominant decimation D (frames per row)."""
-        return max(1, int(round(self.spacing_s / NAV_FRAME_S)))
-
-
-#: Fast-data decimations the ICD allows (FASTDESC).
-DECIMATIONS = (1, 2, 4, 5, 8, 10, 20, 40)
-
-
-def sensor_increments(fast: pd.DataFrame, what: str = "fast.parquet") -> Increments:
-    """Frame increments of the raw sums of a FAST table.
-
-    Raises
-    ------
-    UserError : a raw-sum column is missing or there are fewer than two frames.
-    """
-    missing = [c for c in (*GSUM_COLUMNS, *ASUM_COLUMNS) if c not in fast.columns]
-    if missing:
-        raise UserError(f"{what}: missing column {missing[0]!r} (the fast schedule did not record the raw sums)")
-    if len(fast) < 2:
-        raise UserError(f"{what}: {len(fast)} fast frame(s) in the segment, need at least 2")
-    t = fast["t_s"].to_numpy(float)
-    sums_g = fast[list(GSUM_COLUMNS)].to_numpy(np.int64)
-    sums_a = fast[list(ASUM_COLUMNS)].to_numpy(np.int64)
-    dt = np.diff(t, prepend=np.nan)
-    d_row = np.round(np.nan_to_num(dt, nan=-1.0) / NAV_FRAME_S).astype(np.int64)
-    valid = np.isin(d_row, DECIMATIONS) & (np.abs(dt - d_row * NAV_FRAME_S) < 0.1 * NAV_FRAME_S)
-    d_row = np.where(valid, d_row, 0)
-    spacing = float(np.median(dt[1:][valid[1:]])) if valid[1:].any() else float(np.median(dt[1:]))
-    g = np.full(sums_g.shape, np.nan)
-    a = np.full(sums_a.shape, np.nan)
-    g[1:] = np.diff(sums_g, axis=0)
-    a[1:] = np.diff(sums_a, axis=0)
-    block = fast["block"].to_numpy(np.int64) if "block" in fast.columns else np.zeros(len(t), np.int64)
-    frame = np.round(t / NAV_FRAME_S).astype(np.int64)
-    return Increments(t, block, frame, dt, g, a, valid, spacing, d_row)
-
-
-def window_rows(inc: Increments, window_frames: int) -> int:
-    """Rows of a segment that make the parity window: ``window_frames / D`` rounded
-    (at least one); the window actually summed is that times D frames."""
-    return max(1, int(round(window_frames / inc.d)))
 
 
 def compute_parity(inc: Increments, cal: Calibration, window: int, threshold: float, fast: pd.DataFrame | None = None) -> pd.DataFrame:
@@ -224,28 +152,6 @@ PARITY_UNITS = {
 
 
 # --------------------------------------------------------------------------- plots
-
-
-#: Above this many points a time history is drawn as its min/max envelope.
-PLOT_MAX_POINTS = 20000
-
-
-def envelope(t: np.ndarray, y: np.ndarray, max_points: int = PLOT_MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
-    """A long series reduced for plotting to the minimum and maximum of each of
-    ``max_points / 2`` bins (so spikes stay visible); short series unchanged."""
-    t, y = np.asarray(t, float), np.asarray(y, float)
-    if len(y) <= max_points:
-        return t, y
-    k = int(np.ceil(2 * len(y) / max_points))
-    n = len(y) // k * k
-    yb = y[:n].reshape(-1, k)
-    tb = t[:n].reshape(-1, k)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)     # all-NaN bins (gaps) stay NaN
-        lo, hi = np.nanmin(yb, axis=1), np.nanmax(yb, axis=1)
-    tt = np.repeat(tb.mean(axis=1), 2)
-    yy = np.column_stack([lo, hi]).ravel()
-    return np.concatenate([tt, t[n:]]), np.concatenate([yy, y[n:]])
 
 
 def _title(flight: Flight | None, text: str) -> str:
@@ -345,9 +251,9 @@ def build_parser() -> StageParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.window < 1:
-        raise UserError(f"--window must be at least 1 frame (got {args.window})")
+        raise TetradError(f"--window must be at least 1 frame (got {args.window})")
     if not args.threshold > 0:
-        raise UserError(f"--threshold must be positive (got {args.threshold:g})")
+        raise TetradError(f"--threshold must be positive (got {args.threshold:g})")
     flight = load_flight(args.dir, need=("fast", "header"), want=("state",), fast_columns=(*GSUM_COLUMNS, *ASUM_COLUMNS))
     fast = select_time(flight.fast, args.start, args.end, what="fast")
     inc = sensor_increments(fast, str(flight.files["fast"]))

@@ -16,8 +16,8 @@ import sys
 
 import numpy as np
 
-from pipeline.args import StageParser
-from pipeline.errors import EXIT_DEGRADED, EXIT_OK, UserError
+from pipeline.commands.args import StageParser
+from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
 from tapeformat import TapeFormatError, read_tape
 from tapeformat.layout import (
     FAILSEL_BITS,
@@ -30,7 +30,7 @@ from tapeformat.layout import (
     failmag_lsb,
     unpack_bits,
 )
-from tapeformat import units
+from tetradcore import units
 from tapeformat.protect import repair
 from tapeformat.simh import iter_items
 
@@ -85,7 +85,7 @@ def _vec(v, fmt="{:.6g}") -> str:
 def _header_lines(h: dict) -> list[str]:
     lines = [
         f"  flight {h['flight']!r}  date {_date(h['date'])}  aircraft {h['aircraft']!r}  run {h['run']}"
-        f"  ICD version {h['version']}",
+        f"  format version {h['version']}",
         f"  mode0 {_mode_text(h['mode0'])}  lat0 {h['lat0']:.6f} deg  lon0 {h['lon0']:.6f} deg  alt0 {h['alt0']} ft",
         "  DME channels (MHz): " + (" ".join(_freq(c) for c in h["dmechan"] if c) or "none"),
     ]
@@ -193,23 +193,23 @@ def main(argv=None) -> int:
     """Run the quick look; returns the exit status (see the module docstring)."""
     a = _parser().parse_args(argv)
     if a.every < 1:
-        raise UserError(f"--every must be at least 1, got {a.every}")
+        raise TetradError(f"--every must be at least 1, got {a.every}")
     if a.limit is not None and a.limit < 0:
-        raise UserError(f"--limit must not be negative, got {a.limit}")
+        raise TetradError(f"--limit must not be negative, got {a.limit}")
     if a.decoded and not a.hex:
-        raise UserError("--decoded needs --hex")
+        raise TetradError("--decoded needs --hex")
     try:
         tape = read_tape(a.tape)
     except TapeFormatError as exc:
         msg = str(exc)
         prefix = f"{a.tape}: "
-        raise UserError(f"{a.tape}: byte 0: {msg[len(prefix):] if msg.startswith(prefix) else msg}") from None
+        raise TetradError(f"{a.tape}: byte 0: {msg[len(prefix):] if msg.startswith(prefix) else msg}") from None
     usable = [r for r in tape.runs if r.header is not None or len(r)]
     if not usable:
         off, problem = _first_problem(tape)
-        raise UserError(f"{a.tape}: byte {off}: {problem}")
+        raise TetradError(f"{a.tape}: byte {off}: {problem}")
     if a.run is not None and not 1 <= a.run <= len(tape.runs):
-        raise UserError(f"{a.tape}: --run {a.run}: the tape has {len(tape.runs)} run(s)")
+        raise TetradError(f"{a.tape}: --run {a.run}: the tape has {len(tape.runs)} run(s)")
     out = sys.stdout
     c = tape.counts()
     reasons = "; ".join(f"{k}: {v}" for k, v in sorted(c["rejected_by_reason"].items()))   # reasons hold commas

@@ -2,7 +2,7 @@
 
 * :func:`welch_psd`: Welch power spectral density at a requested frequency resolution
   (the segment length is ``1 / resolution``), Hann window, 50 % overlap, linear detrend
-  of each segment. A record shorter than one segment is a :class:`UserError`.
+  of each segment. A record shorter than one segment is a :class:`TetradError`.
 * :func:`find_spectral_peaks`: the dominant local maxima of a PSD, with sub-bin
   frequency by parabolic interpolation of log power, and rotor-harmonic labels
   (:func:`label_harmonics`) when the aircraft is a helicopter (:data:`ROTORCRAFT`).
@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, signal
 
-from pipeline.errors import UserError
+from tetradcore.errors import TetradError
 
 
 @dataclass(frozen=True)
@@ -108,23 +108,23 @@ def welch_psd(x: np.ndarray, fs_hz: float, resolution_hz: float = 0.05, what: st
 
     Raises
     ------
-    UserError : fewer samples than one segment (the record is too short for the
+    TetradError : fewer samples than one segment (the record is too short for the
         resolution), or a resolution that is not positive or is coarser than fs / 8.
     """
     x = np.asarray(x, dtype=float)
     if not resolution_hz > 0:
-        raise UserError(f"--resolution must be positive (got {resolution_hz:g} Hz)")
+        raise TetradError(f"--resolution must be positive (got {resolution_hz:g} Hz)")
     nperseg = int(round(fs_hz / resolution_hz))
     if nperseg < 8:
-        raise UserError(f"--resolution {resolution_hz:g} Hz is too coarse for {fs_hz:g} Hz sampling (at most {fs_hz / 8:g} Hz)")
+        raise TetradError(f"--resolution {resolution_hz:g} Hz is too coarse for {fs_hz:g} Hz sampling (at most {fs_hz / 8:g} Hz)")
     if len(x) < nperseg:
-        raise UserError(
+        raise TetradError(
             f"{what} is too short for a {resolution_hz:g}-Hz resolution: {len(x)} samples ({len(x) / fs_hz:.2f} s) "
             f"at {fs_hz:g} Hz, needs at least {nperseg} ({nperseg / fs_hz:.2f} s); "
             "give a longer --start/--end or a coarser --resolution"
         )
     if not np.all(np.isfinite(x)):
-        raise UserError(f"{what} holds {int(np.sum(~np.isfinite(x)))} missing samples (a data gap); choose a segment without gaps")
+        raise TetradError(f"{what} holds {int(np.sum(~np.isfinite(x)))} missing samples (a data gap); choose a segment without gaps")
     noverlap = nperseg // 2
     f, p = signal.welch(x, fs=fs_hz, window="hann", nperseg=nperseg, noverlap=noverlap, detrend="linear", scaling="density")
     n_seg = 1 + (len(x) - nperseg) // (nperseg - noverlap)
@@ -304,11 +304,11 @@ def allan_deviation(angle: np.ndarray, fs_hz: float, n_taus: int = 40) -> tuple[
 
     Raises
     ------
-    UserError : fewer than 64 samples.
+    TetradError : fewer than 64 samples.
     """
     angle = np.asarray(angle, dtype=float)
     if len(angle) < 64:
-        raise UserError(f"static segment too short for an Allan deviation: {len(angle)} samples, needs at least 64")
+        raise TetradError(f"static segment too short for an Allan deviation: {len(angle)} samples, needs at least 64")
     import allantools
 
     m = np.unique(np.round(np.logspace(0, np.log10(max(len(angle) // 4, 2)), n_taus)).astype(np.int64))
@@ -347,14 +347,14 @@ def allan_readoff(tau_s: np.ndarray, adev: np.ndarray, record_s: float, quantum:
     avar = np.asarray(adev, dtype=float) ** 2
     ok = (avar > 0) & (tau_s <= record_s / 10)
     if ok.sum() < 3:
-        raise UserError(f"record of {record_s:g} s too short for an Allan read-off (needs at least 3 averaging times below a tenth of it)")
+        raise TetradError(f"record of {record_s:g} s too short for an Allan read-off (needs at least 3 averaging times below a tenth of it)")
     t, a = tau_s[ok], avar[ok]
     w = (record_s / t) / a**2
     if quantum is not None:
         qw = quantum**2 / (4 * t**2)
         m = qw <= 0.3 * a
         if m.sum() < 2:
-            raise UserError(
+            raise TetradError(
                 f"record of {record_s:g} s too short to read the angle random walk past the quantization "
                 f"(quantization dominates up to tau = {t[-1]:g} s)"
             )

@@ -26,10 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from navsim.earth import radii_m as _radii_m
+from tetradcore.earth import radii_m as _radii_m
 
 from reference.catalog import landmark, station_by_code
-from tapeformat.units import DEG_RAD, FRAMES_PER_BLOCK, FT_M, FTPS_MPS, KNOT_MPS, NMI_M, SLOW_BLOCK_ALIGN_S
+from tetradcore.units import DEG_RAD, FRAMES_PER_BLOCK, FT_M, FTPS_MPS, KNOT_MPS, NMI_M, SLOW_BLOCK_ALIGN_S
 
 #: Airborne when the altitude is this far above the alignment altitude (flight duration), m.
 AIRBORNE_ALT_M = 25.0 * FT_M
@@ -39,7 +39,7 @@ AIRBORNE_SPEED_MPS = 30.0 * FTPS_MPS
 LAB_AIRCRAFT = "LAB"
 
 
-#: navsim.earth's WGS-84 radii; called through the plain-Python function of the numba
+#: tetradcore.earth's WGS-84 radii; called through the plain-Python function of the numba
 #: dispatcher: one call per mark is not worth loading the JIT (about 100 MB resident)
 _radii = getattr(_radii_m, "py_func", _radii_m)
 

@@ -1,9 +1,9 @@
-"""The tilt-drift error model (report Appendix A; ICD section 10) and its fits.
+"""The tilt-drift error model (report Appendix A; docs/format.md section 10) and its fits.
 
 Classical model
 ---------------
 The one-dimensional Schuler error model of each horizontal channel, with the sign
-convention of ICD section 10 (and the flight-test report): a positive east tilt gives
+convention of docs/format.md section 10 (and the flight-test report): a positive east tilt gives
 a negative north velocity error, a positive north drift a positive east velocity error.
 
     dv_N/dt = -g θ_E + a_N,   dθ_E/dt =  v_N/R + ω_E
@@ -52,9 +52,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from navsim import earth
-from navsim.earth import MEAN_GRAVITY_MPS2, MEAN_RADIUS_M, OMEGA_IE_RAD_S
-from tapeformat.units import DEG_PER_HR_RAD_PER_S, DEG_RAD, G0_MPS2, KNOT_MPS
+from tetradcore import earth
+from tetradcore.earth import MEAN_GRAVITY_MPS2, MEAN_RADIUS_M, OMEGA_IE_RAD_S
+from tetradcore.units import DEG_PER_HR_RAD_PER_S, DEG_RAD, G0_MPS2, KNOT_MPS
 
 #: The statement that goes into every output of the tilt-drift fit.
 TILT_NOTE = (
@@ -72,7 +72,7 @@ class TiltDriftError(ValueError):
 
 
 def schuler_rad_s(radius_m: float = MEAN_RADIUS_M, gravity_mps2: float = MEAN_GRAVITY_MPS2) -> float:
-    """Schuler frequency ω_s = √(g/R), rad/s (period about 84.4 min); navsim.earth's."""
+    """Schuler frequency ω_s = √(g/R), rad/s (period about 84.4 min); tetradcore.earth's."""
     return earth.schuler_rad_s(radius_m, gravity_mps2)
 
 
@@ -95,7 +95,7 @@ def design_matrix(
     kind : {"position", "velocity"}
         Observed quantity: position error (m) or velocity error (m/s).
     radius_m, gravity_mps2 : float
-        Earth radius and gravity of the Schuler loop (defaults from navsim.earth).
+        Earth radius and gravity of the Schuler loop (defaults from tetradcore.earth).
 
     Returns
     -------
@@ -213,7 +213,7 @@ class ChannelFit:
         return float(np.sqrt(self.cov[1, 1])) / DEG_RAD
 
     def icd_dict(self) -> dict:
-        """The four keys of ICD section 10 for this axis."""
+        """The four keys of docs/format.md section 10 for this axis."""
         return {
             "drift_deg_per_hr": self.drift_deg_per_hr,
             "tilt_deg": self.tilt_deg,
@@ -294,7 +294,7 @@ def error_growth_from_deg_per_hr(drift_n_deg_per_hr, drift_e_deg_per_hr, radius_
 
 @dataclass(frozen=True)
 class TiltDriftFit:
-    """Classical fit of both channels (ICD section 10)."""
+    """Classical fit of both channels (docs/format.md section 10)."""
 
     kind: str
     north: ChannelFit        #: ω_N, θ_N (fitted to the east error)
@@ -308,7 +308,7 @@ class TiltDriftFit:
     gravity_mps2: float = MEAN_GRAVITY_MPS2
 
     def icd_dict(self) -> dict:
-        """The content of ``tiltdrift.json`` required by ICD section 10.
+        """The content of ``tiltdrift.json`` required by docs/format.md section 10.
 
         In velocity mode ``residual_rms_m`` is the RMS of the model's position error
         against ``position_obs`` if given to :func:`fit_tilt_drift`, else None; the
@@ -321,7 +321,7 @@ class TiltDriftFit:
             "error_growth_sigma_knots": self.error_growth_sigma_knots,
             "n_samples": self.n_samples,
         }
-        # extra key (after the ICD ones): residual correlation of the north (ω_E, θ_E)
+        # extra key (after the tape specification ones): residual correlation of the north (ω_E, θ_E)
         # and east (ω_N, θ_N) error channels, a check of the independence assumption
         out["residual_lag1_autocorr"] = {"north_error": self.east.lag1_autocorr,
                                          "east_error": self.north.lag1_autocorr}

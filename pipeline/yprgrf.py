@@ -4,7 +4,7 @@ Six panels over navigation time: north velocity and east velocity (ft/s), altitu
 (ft), yaw (true heading), pitch and roll (deg), from ``DIR/state.parquet`` (fltst).
 The alignment is shaded, the fast-data window is shaded in another tone, observer marks
 are drawn as vertical lines labelled with their landmark's short name, and the true
-trajectory of ``DIR/truth.parquet`` (ICD section 9) is overlaid when that file exists.
+trajectory of ``DIR/truth.parquet`` (docs/format.md section 9) is overlaid when that file exists.
 A column missing from STATE costs its panel only (the panel says which column).
 Writes ``DIR/plots/yprgrf.png``.
 """
@@ -26,11 +26,12 @@ from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.args import StageParser  # noqa: E402
-from pipeline.errors import EXIT_DEGRADED, UserError  # noqa: E402
+from pipeline.commands.args import StageParser  # noqa: E402
+from tetradcore.errors import EXIT_DEGRADED, TetradError  # noqa: E402
 from pipeline.flightdir import select_time  # noqa: E402
-from pipeline.io import read_parquet, savefig_atomic  # noqa: E402
-from tapeformat.units import FT_M, FTPS_MPS  # noqa: E402
+from pipeline.suspects import value_suspect_rows  # noqa: E402
+from tetradcore.io import read_parquet, savefig_atomic  # noqa: E402
+from tetradcore.units import FT_M, FTPS_MPS  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -129,21 +130,6 @@ def _landmark_short(number: int) -> str:
         return f"#{int(number)}"
 
 
-def value_suspect_rows(state: pd.DataFrame, nav: np.ndarray) -> np.ndarray:
-    """Rows not drawn: STATE's ``q_value_suspect`` (one-row value spikes, ICD 7.6), or
-    for an older file the same test on the navigation rows
-    (:func:`pipeline.fltst.row_suspects`, without its position-validity part)."""
-    if "q_value_suspect" in state.columns:
-        return state["q_value_suspect"].to_numpy(dtype=bool)
-    from pipeline.fltst import value_suspects
-
-    out = np.zeros(len(state), bool)
-    idx = np.flatnonzero(nav)
-    for m in value_suspects(state.iloc[idx]).values():
-        out[idx[m]] = True
-    return out
-
-
 def plot_yprgrf(
     state: pd.DataFrame,
     truth: pd.DataFrame | None = None,
@@ -156,7 +142,7 @@ def plot_yprgrf(
     ----------
     state : STATE rows (docs/files.md); columns used: ``t_s``, the PANELS columns,
         ``nav`` (alignment when False, else ``t_s < 0``), ``event``.
-    truth : truth rows (ICD section 9) to overlay, or None.
+    truth : truth rows (docs/format.md section 9) to overlay, or None.
     fast_window_s : (first, last) navigation time of the fast data, or None.
     title : figure title.
 
@@ -253,22 +239,22 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     folder = Path(args.dir)
     if not folder.is_dir():
-        raise UserError(f"{folder}: no such flight folder (run 'tetrad fltst TAPE -o {folder}' first)")
+        raise TetradError(f"{folder}: no such flight folder (run 'tetrad fltst TAPE -o {folder}' first)")
     for name, value in (("--start", args.start), ("--end", args.end)):
         if value is not None and not math.isfinite(value):
-            raise UserError(f"{name} {value}: must be a finite navigation time, s")
+            raise TetradError(f"{name} {value}: must be a finite navigation time, s")
     out = Path(args.output) if args.output else folder / "plots" / "yprgrf.png"
     fmt = out.suffix.lower().lstrip(".")
     supported = FigureCanvasBase.get_supported_filetypes()
     if fmt not in supported:
-        raise UserError(f"{out}: unknown image format {out.suffix or '(no suffix)'!r} "
+        raise TetradError(f"{out}: unknown image format {out.suffix or '(no suffix)'!r} "
                         f"(use one of .{', .'.join(sorted(supported))})")
     state = read_parquet(folder / "state.parquet", required=("t_s",))
     if len(state) == 0:
-        raise UserError(f"{folder / 'state.parquet'}: no rows (the tape held no slow blocks for this run)")
+        raise TetradError(f"{folder / 'state.parquet'}: no rows (the tape held no slow blocks for this run)")
     missing = [col for _, col, _, _, _ in PANELS if col not in state.columns]
     if len(missing) == len(PANELS):
-        raise UserError(f"{folder / 'state.parquet'}: none of the plotted columns ({', '.join(missing)}); "
+        raise TetradError(f"{folder / 'state.parquet'}: none of the plotted columns ({', '.join(missing)}); "
                         "not a STATE file?")
     state = select_time(state, args.start, args.end, what="state")
     truth = None
@@ -296,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         savefig_atomic(fig, out, dpi=110)
     except OSError as exc:
-        raise UserError(f"{out}: cannot write the plot ({exc.strerror or exc})") from None
+        raise TetradError(f"{out}: cannot write the plot ({exc.strerror or exc})") from None
     plt.close(fig)
     print(f"wrote {out}")
     if missing:

@@ -1,7 +1,7 @@
 """Catalogs of the position-reference system: DME stations, landmarks, sites.
 
 The data live in ``reference/data/*.csv`` (one source of truth, loaded once).  Names
-and numbers are those of the report (Table 1, Table 2) and of the ICD section 8.
+and numbers are those of the report (Table 1, Table 2) and of the docs/format.md section 8.
 
 Examples
 --------
@@ -19,7 +19,7 @@ import functools
 from dataclasses import dataclass
 from importlib import resources
 
-from tapeformat.units import DME_FREQ_BASE_MHZ, DME_FREQ_STEP_MHZ, FT_M
+from tetradcore.units import DME_FREQ_BASE_MHZ, DME_FREQ_STEP_MHZ, FT_M
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,7 @@ class Station:
 
 @dataclass(frozen=True)
 class Landmark:
-    """A position landmark, numbered as the EVENT word of the ICD (section 8)."""
+    """A position landmark, numbered as the EVENT word of the docs/format.md (section 8)."""
 
     number: int
     name: str
@@ -68,7 +68,7 @@ class Site:
 
 
 def freq_to_code(freq_mhz: float) -> int:
-    """DME frequency code of the ICD: (f − 108.00) / 0.05, rounded."""
+    """DME frequency code of the tape specification: (f − 108.00) / 0.05, rounded."""
     return int(round((freq_mhz - DME_FREQ_BASE_MHZ) / DME_FREQ_STEP_MHZ))
 
 
@@ -110,7 +110,7 @@ def stations() -> tuple[Station, ...]:
 
 @functools.cache
 def landmarks() -> tuple[Landmark, ...]:
-    """Landmarks 1-14 of the ICD section 8."""
+    """Landmarks 1-14 of the docs/format.md section 8."""
     return tuple(
         Landmark(
             number=int(r["number"]),

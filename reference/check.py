@@ -22,7 +22,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from reference import catalog, geodesy
-from tapeformat.units import FT_M, NMI_M
+from tetradcore.units import FT_M, NMI_M
 
 #: 1-sigma position error of a coordinate rounded to 0.01 deg (uniform +-0.005 deg), m.
 ROUNDING_SIGMA_M = 0.01 / np.sqrt(12.0) * 111_000.0
@@ -68,7 +68,7 @@ def fit_tacan(stations=None) -> TacanFit:
     dof = max(2 * n - 3, 1)
     s2 = float(np.sum(sol.fun**2) / dof)
     cov = np.linalg.inv(sol.jac.T @ sol.jac) * s2
-    r_n, r_e = geodesy.radii_m(sol.x[0])
+    r_n, r_e = geodesy.offset_radii_m(sol.x[0])
     sig = float(np.sqrt(0.5 * (cov[0, 0] * np.radians(1) ** 2 * r_n**2 + cov[1, 1] * np.radians(1) ** 2 * r_e**2)))
     return TacanFit(float(sol.x[0]), float(sol.x[1]), float(sol.x[2]), sig,
                     float(np.sqrt(np.mean(r[:n] ** 2))), float(np.sqrt(np.mean(r[n:] ** 2))))

@@ -7,7 +7,7 @@ at this interface (the catalogs and STATE hold degrees), lengths in metres.
 - :func:`to_enu`, :func:`from_enu`: geodetic <-> local east-north-up about an origin;
 - :func:`geodesic`: geodesic distance and forward azimuth on the ellipsoid (Vincenty);
 - :func:`slant_range_m`: straight-line (radio) range between two points;
-- :func:`radii_m`: meridian and transverse radii of curvature (for metres <-> degrees of
+- :func:`offset_radii_m`: radii for small north/east offsets, (M + h, (N + h) cos lat) (metres <-> degrees of
   small offsets, e.g. north/east position errors);
 - :func:`radio_horizon_m`: line-of-sight distance over a 4/3-Earth (standard refraction).
 
@@ -81,7 +81,7 @@ def slant_range_m(lat1_deg, lon1_deg, alt1_m, lat2_deg, lon2_deg, alt2_m):
     return np.sqrt(np.sum(d * d, axis=-1))
 
 
-def radii_m(lat_deg, alt_m=0.0):
+def offset_radii_m(lat_deg, alt_m=0.0):
     """Radii for small offsets at a point: (meridian + h, (transverse + h)·cos lat), m.
 
     North offset dn_m corresponds to ``dn_m / r_north`` radians of latitude, east offset
@@ -115,12 +115,12 @@ def radio_horizon_m(alt1_m, alt2_m, k: float = RADIO_K):
 
 def offset_deg(lat_deg, alt_m, dn_m, de_m):
     """(dlat_deg, dlon_deg) of small north/east offsets (m) at a point."""
-    r_n, r_e = radii_m(lat_deg, alt_m)
+    r_n, r_e = offset_radii_m(lat_deg, alt_m)
     return np.degrees(np.asarray(dn_m, float) / r_n), np.degrees(np.asarray(de_m, float) / r_e)
 
 
 def ne_offset_m(lat_deg, lon_deg, lat0_deg, lon0_deg, alt_m=0.0):
     """(dn_m, de_m) of point minus reference point for small differences (e.g. errors)."""
-    r_n, r_e = radii_m(lat0_deg, alt_m)
+    r_n, r_e = offset_radii_m(lat0_deg, alt_m)
     dlon = (np.asarray(lon_deg, float) - np.asarray(lon0_deg, float) + 180.0) % 360.0 - 180.0
     return np.radians(np.asarray(lat_deg, float) - np.asarray(lat0_deg, float)) * r_n, np.radians(dlon) * r_e

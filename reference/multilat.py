@@ -57,7 +57,7 @@ from scipy.stats import chi2 as _chi2
 
 from reference import catalog, geodesy
 from reference.readings import DEFAULT_ERRORS, RangeErrorModel, Readings
-from tapeformat.units import NMI_M
+from tetradcore.units import NMI_M
 
 # epoch status codes
 OK = 0

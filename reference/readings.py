@@ -5,7 +5,7 @@ simulation (``navsim.dme``) and the ground reference (``reference.multilat``,
 ``reference.smoother``), so both sides use one set of numbers.
 
 Extraction (:func:`extract_readings`): STATE holds, per slow block, the three newest
-readings DME0, DME1, DME2 (ICD section 5); a reading appears in up to three consecutive
+readings DME0, DME1, DME2 (docs/format.md section 5); a reading appears in up to three consecutive
 blocks.  Each is kept once, keyed by its resolved time and channel; its u16 time tag
 (UTC seconds of day x 100 mod 65536) is resolved to navigation time against the time
 code of the block that carries it (the reading is at most a few seconds older than the
@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from reference import catalog, geodesy
-from tapeformat.units import DME_RESOLUTION_NMI, NMI_M
+from tetradcore.units import DME_RESOLUTION_NMI, NMI_M
 
 #: u16 time tag modulus, hundredths of a second.
 TAG_MODULUS_CS = 65536

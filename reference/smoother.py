@@ -50,7 +50,7 @@ from numba import njit
 from reference import catalog, geodesy
 from reference.multilat import HorizontalSigmas, NavTrack
 from reference.readings import DEFAULT_ERRORS, RangeErrorModel, Readings
-from tapeformat.units import ARCSEC_RAD
+from tetradcore.units import ARCSEC_RAD
 
 #: Earth radius for converting the landmarks' angular uncertainty to metres.
 _R_M = geodesy.WGS84.semimajor_axis

@@ -1,8 +1,8 @@
-"""tapeformat: the Tetrad flight-tape ICD (``/work/shared/ICD.md``) in code.
+"""tapeformat: the Tetrad flight-tape format (specified in docs/format.md) in code.
 
 Shared by the airborne simulation (which writes tapes) and the ground stages (which
 read them).  Depends on numpy only.  docs/format.md describes the format and every
-choice made where the ICD left room.
+choice made where the tape specification left room.
 
 Layers (one module each)
 ------------------------
@@ -10,7 +10,7 @@ Layers (one module each)
                         into :class:`Item` s (record, mark, eom, gap, error, end) with
                         byte offsets and statuses; :func:`serialize` writes items.
 ``tapeformat.words``    complement, big-endian words, s32/u32, BCD, ASCII.
-``tapeformat.protect``  protected blocks and bit repair (ICD section 3):
+``tapeformat.protect``  protected blocks and bit repair (docs/format.md section 3):
                         ``protect(data) -> block``, ``repair(block) -> (data,
                         words_repaired, bits_repaired)``.
 ``tapeformat.layout``   the declarative tables :data:`HEADER_FIELDS`,
@@ -26,7 +26,7 @@ Layers (one module each)
 ``tapeformat.faults``   :class:`FaultRates`, :func:`inject_faults` (seeded, logged).
 ``tapeformat.synth``    a small synthetic two-run tape (``python -m tapeformat.synth OUT``).
 
-Values are in the ICD's units (deg, ft, ft/s, s, counts, g, deg/s), as each table
+Values are in the tape specification's units (deg, ft, ft/s, s, counts, g, deg/s), as each table
 row's ``unit`` says; the ground stage ``fltst`` converts to SI.
 
 Reading

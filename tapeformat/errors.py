@@ -8,6 +8,8 @@ budget, a path that is a directory or cannot be opened, a wrong argument type.
 
 from __future__ import annotations
 
+from tetradcore.errors import TetradError
 
-class TapeFormatError(ValueError):
+
+class TapeFormatError(TetradError, ValueError):
     """Misuse of the tape-format library (never raised for corrupt tape data)."""

@@ -1,4 +1,4 @@
-"""Fault injection: every fault kind of ICD section 7, seeded, each at its own rate.
+"""Fault injection: every fault kind of docs/format.md section 7, seeded, each at its own rate.
 
 :func:`inject_faults` takes the items of :func:`tapeformat.writer.build_items` and a
 :class:`FaultRates`, and returns the damaged items and a :class:`FaultLog` of exactly

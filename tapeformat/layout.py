@@ -1,8 +1,8 @@
-"""Declarative word layouts of the ICD: header, slow block, DME reading, fast variables.
+"""Declarative word layouts of the tape specification: header, slow block, DME reading, fast variables.
 
 Each layout is ONE table (:data:`HEADER_FIELDS`, :data:`SLOW_FIELDS`,
 :data:`DME_PARTS`, :data:`FAST_VARS`); the same table drives encoding and decoding
-(:class:`Layout`).  Values are in the ICD's own units, as the ``unit`` column states
+(:class:`Layout`).  Values are in the tape specification's own units, as the ``unit`` column states
 (deg, ft, ft/s, s, counts, g, deg/s); the ground stage ``fltst`` converts to SI.
 
 Field types (``Field.type``):
@@ -55,7 +55,7 @@ SCHED_WORDS = 20            #: words per schedule entry
 SCHED_ADDRS = 16            #: fast-variable addresses per schedule entry
 MAX_FAST_N = 16             #: most fast variables per frame
 DECIMATIONS = (1, 2, 4, 5, 8, 10, 20, 40)   #: allowed FASTDESC decimations D
-NOISE_MAX_BYTES = 17        #: noise records are 1-17 bytes (ICD section 7)
+NOISE_MAX_BYTES = 17        #: noise records are 1-17 bytes (docs/format.md section 7)
 
 SEMI16_DEG = 180.0 / 2**15  #: LSB of a 16-bit semicircle, deg
 SEMI32_DEG = 180.0 / 2**31  #: LSB of a 32-bit semicircle, deg
@@ -77,7 +77,7 @@ class Field:
     Attributes
     ----------
     name : str
-        Decoded key (the ICD name, lower case).
+        Decoded key (the tape specification name, lower case).
     word : int
         Data-word index of the first word of the first element.
     type : str
@@ -164,7 +164,7 @@ _SEMI32 = dict(type="semi32", scale=SEMI32_DEG, unit="deg")
 
 HEADER_FIELDS: tuple[Field, ...] = (
     Field("magic", 0, "ascii", nwords=3, const=MAGIC, doc="ASCII TETRAD"),
-    Field("version", 3, "u16", const=ICD_VERSION, doc="ICD version"),
+    Field("version", 3, "u16", const=ICD_VERSION, doc="tape specification version"),
     Field("flight", 4, "ascii", nwords=8, doc="flight identifier, 16 characters"),
     Field("date", 12, "bcd8", doc="BCD YYYYMMDD"),
     Field("aircraft", 14, "ascii", nwords=4, doc="aircraft, 8 characters"),
@@ -341,6 +341,25 @@ def fastdesc_word(n: int, d: int) -> int:
     return (n << 8) | d
 
 
+def bit_field(table, name: str, word) -> np.ndarray:
+    """One named bit field of word(s) (int64 array), through its ``*_BITS`` table."""
+    for field_name, lsb, nb in table:
+        if field_name == name:
+            return (np.asarray(word, dtype=np.int64) >> lsb) & ((1 << nb) - 1)
+    raise TapeFormatError(f"unknown bit field {name!r}; known: {', '.join(f for f, _, _ in table)}")
+
+
+def mode_nav(mode_word) -> np.ndarray:
+    """MODE word(s) -> bool: navigating (True) or aligning (False), the MODE ``nav`` bit."""
+    return bit_field(MODE_BITS, "nav", mode_word).astype(bool)
+
+
+def fastdesc_fields(fastdesc_word_) -> tuple[np.ndarray, np.ndarray]:
+    """FASTDESC word(s) -> (N fast variables per frame, decimation D), int64 arrays."""
+    f = unpack_bits(FASTDESC_BITS, fastdesc_word_)
+    return f["n"], f["d"]
+
+
 def failmag_lsb(failsel: int) -> tuple[float, str]:
     """(LSB, unit) of FAILMAG for a FAILSEL word (1.0, 'raw' when no failure)."""
     f = unpack_bits(FAILSEL_BITS, failsel)
@@ -442,7 +461,7 @@ class Layout:
         ``header`` or ``slow``.
     fields : tuple of Field
     data_words : int
-        Data words (7k); the block adds k repair words (ICD section 3).
+        Data words (7k); the block adds k repair words (docs/format.md section 3).
     """
 
     def __init__(self, name: str, fields: tuple[Field, ...], data_words: int):

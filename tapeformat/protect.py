@@ -1,4 +1,4 @@
-"""Protected blocks and bit repair (ICD section 3), vectorised over records.
+"""Protected blocks and bit repair (docs/format.md section 3), vectorised over records.
 
 A protected block of 8k words holds 7k data words followed by k repair words.
 Repair word r holds the true bits 5 and 12 of data words 7r .. 7r+6: for data word

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tapeformat import units
+from tetradcore import units
 from tapeformat.layout import (
     DECIMATIONS,
     FAST_BY_ADDRESS,
@@ -95,7 +95,7 @@ class FastData:
         return len(self.row)
 
     def value(self, name: str) -> np.ndarray:
-        """Scaled values (ICD unit) of one variable; NaN where not recorded
+        """Scaled values (tape specification unit) of one variable; NaN where not recorded
         (raw sums as float counts mod 2^16: use ``raw`` for unwrapping)."""
         var = next((v for v in FAST_BY_ADDRESS.values() if v.name == name), None)
         raw = self.raw[name]

@@ -1,4 +1,4 @@
-"""SIMH magtape record layer (ICD section 1): stream items out of an image, write them.
+"""SIMH magtape record layer (docs/format.md section 1): stream items out of an image, write them.
 
 :func:`iter_items` reads a path, a bytes-like object or a binary file object in chunks
 (bounded memory: one chunk plus the current record) and yields :class:`Item` s in tape

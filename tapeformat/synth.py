@@ -19,7 +19,7 @@ import sys
 
 import numpy as np
 
-from tapeformat import units
+from tetradcore import units
 from tapeformat.faults import FaultRates
 from tapeformat.layout import FAST_BY_NAME, MODE_BITS, fastdesc_word, pack_bits
 from tapeformat.writer import RunData, pack_fast, tape_bytes
@@ -137,7 +137,7 @@ def synth_runs(seed: int = 1) -> list[RunData]:
 
 
 def synth_faults() -> FaultRates:
-    """The typical faults of the synthetic tape (every kind of ICD section 7 but truncation)."""
+    """The typical faults of the synthetic tape (every kind of docs/format.md section 7 but truncation)."""
     return FaultRates(flip=3e-3, burst=0.02, random=2e-6, lost=0.01, bad=0.005, bad_bytes=0.005,
                       bad_short=0.005, noise=0.01)
 

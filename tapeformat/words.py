@@ -1,4 +1,4 @@
-"""Word layer (ICD section 1 and conventions): complemented big-endian 16-bit words.
+"""Word layer (docs/format.md section 1 and conventions): complemented big-endian 16-bit words.
 
 Every function is vectorised: it takes numpy arrays of any shape (records along the
 first axis) and never loops over words in Python.

@@ -14,7 +14,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from tapeformat import units
+from tetradcore import units
 from tapeformat.errors import TapeFormatError
 from tapeformat.layout import (
     DECIMATIONS,
@@ -36,7 +36,7 @@ class RunData:
     Attributes
     ----------
     header : mapping
-        Header values by key (``tapeformat.HEADER.keys()``), ICD units.  MAGIC and
+        Header values by key (``tapeformat.HEADER.keys()``), tape specification units.  MAGIC and
         VERSION are filled in.
     slow : mapping
         Slow-block values, arrays of one element per data record (scalars
@@ -96,7 +96,7 @@ def pack_fast(addresses: Sequence[int], frames: Mapping[str, np.ndarray]) -> np.
     Parameters
     ----------
     addresses : sequence of int
-        The N fast-variable addresses of the schedule, in frame order (octal ICD
+        The N fast-variable addresses of the schedule, in frame order (octal tape specification
         addresses, e.g. ``0o101``).
     frames : mapping name -> (n, F) array
         Values in the variable's unit (raw sums as integer counts; they wrap).

@@ -1,0 +1,293 @@
+"""CPU1, the Tetrad navigation computer, on arrays of 160-Hz sensor counts.
+
+``run_cpu1`` runs the airborne software of the report's Appendix C on cumulative
+counts from any source (the sensor simulation, or raw sums decoded from a tape):
+sensor compensation (tetradcore.assembly.compensation), redundancy management with parity and
+voting and the simulated failures (tetradcore.assembly.redundancy), alignment at 20 Hz
+(navsim.cpu1.align) and strapdown navigation at 40 Hz (navsim.cpu1.navigate).  The frame loop
+is compiled with numba (navsim.cpu1.loop).  Algorithms and conventions: docs/cpu1.md;
+the interface: docs/internal-api.md.
+
+Example
+-------
+>>> out = run_cpu1(counts, t_s, calibration, InitialConditions(lat, lon, alt))  # doctest: +SKIP
+>>> out.lat_rad[-1], out.heading_est_rad[out.mode & 1 == 0][-1]                 # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tetradcore import earth
+from navsim.cpu1.loop import (F_ALT, F_APAR, F_APAR10, F_ASUM, F_BARO, F_FX, F_GPAR,
+                              F_GPAR10, F_GS, F_GSUM, F_HDG, F_HDGEST, F_LAT, F_LON,
+                              F_P, F_PITCH, F_ROLL, F_TRACK, F_VE, F_VN, F_VU,
+                              F_WANDER, I_ADET, I_EXA, I_EXG, I_GDET, I_MODE,
+                              I_SAMPLE, NF, NI, run_frames)
+from navsim.cpu1.align import euler_to_mat, gain_schedule
+from tetradcore.assembly.calibration import Calibration
+from tetradcore.assembly.compensation import compensation_coefficients, count_weights_si
+from navsim.cpu1.navigate import vertical_gains
+from tetradcore.assembly.redundancy import (ACCEL_THRESHOLDS, GYRO_THRESHOLDS, SimFailure,
+                               VotingThresholds, parity_vector, solution_matrices)
+from tetradcore.units import ALIGN_HZ, NAV_HZ, SAMPLE_HZ
+
+__all__ = ["InitialConditions", "Cpu1Config", "Cpu1Output", "SimFailure",
+           "VotingThresholds", "run_cpu1", "AUTO_ALIGN_S"]
+
+#: The automatic switch from alignment to navigation (report: preset 5-min alignment).
+AUTO_ALIGN_S = 300.0
+SAMPLES_PER_ALIGN_FRAME = int(SAMPLE_HZ / ALIGN_HZ)   # 8
+SAMPLES_PER_NAV_FRAME = int(SAMPLE_HZ / NAV_HZ)       # 4
+
+
+@dataclass
+class InitialConditions:
+    """What the crew enters before alignment (and, for ``align_s = 0``, the attitude).
+
+    ``heading_rad``, ``roll_rad``, ``pitch_rad`` and ``vel_ned_mps`` are used only when
+    navigation starts without alignment (``Cpu1Config.align_s == 0``), e.g. to
+    initialize from truth; gyrocompassing finds the heading by itself.
+    """
+
+    lat_rad: float
+    lon_rad: float
+    alt_m: float
+    heading_rad: float | None = None
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    vel_ned_mps: tuple = (0.0, 0.0, 0.0)
+
+
+@dataclass
+class Cpu1Config:
+    """CPU1 settings (the CDU and SSEU entries of the real system).
+
+    Attributes
+    ----------
+    mode : "tetrad" (least squares of four sensors) or "triad" (sensors 1-3).
+    align_s : alignment duration, s; None = the automatic 5-minute switch; 0 = no
+        alignment (navigate from ``InitialConditions``).
+    level_s : coarse-level interval at the start of alignment, s.
+    align_sigma_v_mps, align_sigma_tilt0_rad, align_sigma_rate0_rad_s,
+    align_q_tilt_rad_rt_s, align_q_rate_rad_s_rt_s : the statistics behind the
+        precomputed gyrocompassing gains (velocity disturbance, initial tilt and
+        Earth-rate uncertainty, process noise).
+    align_sigma_v0_mps : uncertainty of the aircraft's velocity at the start of
+        alignment (vibration on the skids), an estimated state.
+    baro : baro-inertial altitude stabilization on (needs ``baro_alt_m``).
+    baro_tau_s : time constant of the third-order vertical loop (triple pole), s.
+    coning : coning and sculling compensation (off: single-sample algorithm).
+    ortho_every : orthogonalize the direction cosines every this many frames.
+    quant_comp : readout-hysteresis quantization compensation (tetradcore.assembly.compensation).
+    accel_lever_m : (4, 3) accelerometer positions from the reference point, Tetrad
+        frame, m, for the size-effect compensation; None = no compensation.
+    exclude_gyro, exclude_accel : sensor switched out at power-up (0 none, 1-4).
+    gyro_thresholds, accel_thresholds : voting-threshold coefficients.
+    jitter_s : the 40-Hz interrupt to the recorder comes 0..jitter_s late (uniform);
+        frame times ``t_s`` stay nominal, ``t_irq_s`` holds the actual instants.
+    """
+
+    mode: str = "tetrad"
+    align_s: float | None = None
+    level_s: float = 2.0
+    align_sigma_v_mps: float = 0.03
+    align_sigma_tilt0_rad: float = 2e-3
+    align_sigma_rate0_rad_s: float = earth.OMEGA_IE_RAD_S
+    align_q_tilt_rad_rt_s: float = 1e-6
+    align_q_rate_rad_s_rt_s: float = 1e-10
+    align_sigma_v0_mps: float = 0.02
+    baro: bool = True
+    baro_tau_s: float = 60.0
+    coning: bool = True
+    ortho_every: int = 40
+    quant_comp: bool = False
+    accel_lever_m: np.ndarray | None = None
+    exclude_gyro: int = 0
+    exclude_accel: int = 0
+    gyro_thresholds: VotingThresholds = field(default_factory=lambda: GYRO_THRESHOLDS)
+    accel_thresholds: VotingThresholds = field(default_factory=lambda: ACCEL_THRESHOLDS)
+    jitter_s: float = 0.0
+
+    def __post_init__(self):
+        if self.mode not in ("tetrad", "triad"):
+            raise ValueError(f"CPU1 mode {self.mode!r}: expected tetrad or triad")
+        for name in ("exclude_gyro", "exclude_accel"):
+            if not 0 <= int(getattr(self, name)) <= 4:
+                raise ValueError(f"{name} = {getattr(self, name)}: expected 0-4")
+
+
+@dataclass
+class Cpu1Output:
+    """CPU1 outputs, one row per frame (alignment frames at 20 Hz first, then 40 Hz).
+
+    See docs/internal-api.md for the field list.  Angles rad, SI units; ``mat_lb``
+    is the level (true-north NED) to body direction-cosine matrix C^b_n.
+    """
+
+    t_s: np.ndarray
+    t_irq_s: np.ndarray
+    mode: np.ndarray
+    lat_rad: np.ndarray
+    lon_rad: np.ndarray
+    alt_m: np.ndarray
+    baro_alt_m: np.ndarray
+    vn_mps: np.ndarray
+    ve_mps: np.ndarray
+    vu_mps: np.ndarray
+    roll_rad: np.ndarray
+    pitch_rad: np.ndarray
+    heading_rad: np.ndarray
+    wander_rad: np.ndarray
+    mat_lb: np.ndarray
+    rate_b_rad_s: np.ndarray
+    f_b_mps2: np.ndarray
+    gpar_counts: np.ndarray
+    apar_counts: np.ndarray
+    gpar10_counts: np.ndarray
+    apar10_counts: np.ndarray
+    gpar_sum_counts: np.ndarray
+    apar_sum_counts: np.ndarray
+    gyro_fail_detected: np.ndarray
+    accel_fail_detected: np.ndarray
+    excluded_gyro: np.ndarray
+    excluded_accel: np.ndarray
+    sample_index: np.ndarray
+    heading_est_rad: np.ndarray
+    ground_speed_mps: np.ndarray
+    track_rad: np.ndarray
+    n_align_frames: int = 0
+
+    @property
+    def nav(self) -> np.ndarray:
+        """True for navigation frames."""
+        return (self.mode & 1).astype(bool)
+
+    def __len__(self):
+        return len(self.t_s)
+
+
+def _check_inputs(counts, t_s):
+    c = np.asarray(counts)
+    if c.ndim != 2 or c.shape[1] != 8:
+        raise ValueError(f"counts: expected shape (n+1, 8) (gyro 1-4, accel 1-4), got {c.shape}")
+    t = np.asarray(t_s, float)
+    if t.shape != (c.shape[0],):
+        raise ValueError(f"t_s: expected shape ({c.shape[0]},) like counts, got {t.shape}")
+    if t.size > 1:
+        dt = np.diff(t)
+        bad = np.flatnonzero(np.abs(dt * SAMPLE_HZ - 1.0) > 1e-6)
+        if bad.size:
+            raise ValueError(f"t_s: sample {bad[0] + 1} is {dt[bad[0]]:.6g} s after the "
+                             f"previous one; CPU1 needs uniform {SAMPLE_HZ:g}-Hz samples")
+    return c.astype(np.float64), t
+
+
+def run_cpu1(counts, t_s, calibration: Calibration, init: InitialConditions,
+             config: Cpu1Config | None = None, failure: SimFailure | None = None,
+             baro_alt_m=None, rng: np.random.Generator | None = None) -> Cpu1Output:
+    """Run CPU1 (alignment, then navigation) on cumulative 160-Hz counts.
+
+    Parameters
+    ----------
+    counts : (n+1, 8) cumulative counts (int or float), gyro 1-4 then accelerometer
+        1-4, 0 (or anything) at ``t_s[0]``; only differences are used.
+    t_s : (n+1,) sample instants, uniform at 160 Hz.
+    calibration : the compensation the navigator applies (the tape header's).
+    init : initial position (and attitude when ``config.align_s == 0``).
+    config : CPU1 settings; default ``Cpu1Config()``.
+    failure : simulated failure applied by CPU1's failure-simulation software.
+    baro_alt_m : (n+1,) barometric altitude at each sample, m; needed when
+        ``config.baro`` (without it the vertical channel runs pure inertial).
+    rng : generator for the interrupt jitter (only used if ``config.jitter_s > 0``).
+
+    Returns
+    -------
+    Cpu1Output.  Alignment occupies the first ``align_s`` (8 samples per 20-Hz frame),
+    navigation the rest (4 samples per 40-Hz frame); a trailing partial frame is
+    dropped.  ``t_s`` is nominal navigation time, 0 at the switch to navigation.
+    """
+    cfg = config or Cpu1Config()
+    c, t = _check_inputs(counts, t_s)
+    n_samp = c.shape[0] - 1
+    h = 1.0 / SAMPLE_HZ
+    align_s = AUTO_ALIGN_S if cfg.align_s is None else float(cfg.align_s)
+    n_af = int(round(align_s * ALIGN_HZ))
+    if n_af * SAMPLES_PER_ALIGN_FRAME > n_samp:
+        raise ValueError(f"counts hold {n_samp * h:.3f} s, shorter than the {align_s:g}-s "
+                         "alignment")
+    i_switch = n_af * SAMPLES_PER_ALIGN_FRAME
+    n_nf = (n_samp - i_switch) // SAMPLES_PER_NAV_FRAME
+    if n_af == 0 and init.heading_rad is None:
+        raise ValueError("navigation without alignment needs init.heading_rad")
+    level_frames = max(1, int(round(cfg.level_s * ALIGN_HZ)))
+    if n_af and level_frames >= n_af:
+        raise ValueError(f"level_s = {cfg.level_s} s is not shorter than the alignment")
+
+    scale, bias = compensation_coefficients(calibration)
+    wg, wa = count_weights_si(calibration)
+    mg = solution_matrices(calibration.gaxes)
+    ma = solution_matrices(calibration.aaxes)
+    vg = parity_vector(calibration.gaxes)
+    va = parity_vector(calibration.aaxes)
+    lever = np.zeros((4, 3)) if cfg.accel_lever_m is None else np.asarray(cfg.accel_lever_m, float).reshape(4, 3)
+    size_on = cfg.accel_lever_m is not None
+
+    if failure is not None:
+        fcol, fkind, fmag = failure.column, failure.kind_code, float(failure.magnitude)
+        fonset = i_switch + int(math.ceil(failure.onset_s * SAMPLE_HZ - 1e-9))
+    else:
+        fcol, fkind, fmag, fonset = -1, 0, 0.0, 0
+
+    g0 = float(earth.gravity_mps2(init.lat_rad, init.alt_m))
+    gains = gain_schedule(max(n_af, 1), 1.0 / ALIGN_HZ, level_frames, g0,
+                          cfg.align_sigma_v_mps, cfg.align_sigma_tilt0_rad,
+                          cfg.align_sigma_rate0_rad_s, cfg.align_q_tilt_rad_rt_s,
+                          cfg.align_q_rate_rad_s_rt_s, cfg.align_sigma_v0_mps)
+    c_nb0 = np.empty((3, 3))
+    euler_to_mat(init.roll_rad, init.pitch_rad, init.heading_rad or 0.0, c_nb0)
+    vel0 = np.asarray(init.vel_ned_mps, float).reshape(3)
+
+    baro_on = bool(cfg.baro) and baro_alt_m is not None
+    baro = np.zeros(n_samp + 1) if baro_alt_m is None else np.asarray(baro_alt_m, float).reshape(n_samp + 1)
+    k1, k2, k3 = vertical_gains(cfg.baro_tau_s, init.lat_rad, init.alt_m)
+
+    n = n_af + n_nf
+    of = np.full((n, NF), np.nan)
+    oi = np.zeros((n, NI), np.int64)
+    mat_lb = np.empty((n, 3, 3))
+    run_frames(c, n_af, n_nf, h, scale, bias, bool(cfg.quant_comp),
+               mg, ma, vg, va, wg, wa, np.asarray(calibration.aaxes, float), lever, size_on,
+               cfg.mode == "tetrad", int(cfg.exclude_gyro), int(cfg.exclude_accel),
+               fcol, fkind, fmag, fonset,
+               cfg.gyro_thresholds.coefficients(), cfg.accel_thresholds.coefficients(),
+               gains, level_frames, float(init.lat_rad), float(init.lon_rad),
+               float(init.alt_m), c_nb0, vel0, baro, baro_on, k1, k2, k3,
+               bool(cfg.coning), int(cfg.ortho_every), of, oi, mat_lb)
+
+    sample_index = oi[:, I_SAMPLE]
+    t_nom = (sample_index - i_switch) * h
+    if cfg.jitter_s > 0:
+        gen = rng if rng is not None else np.random.default_rng(0)
+        t_irq = t_nom + gen.uniform(0.0, cfg.jitter_s, n)
+    else:
+        t_irq = t_nom.copy()
+    mode = oi[:, I_MODE].astype(np.uint16)
+    return Cpu1Output(
+        t_s=t_nom, t_irq_s=t_irq, mode=mode,
+        lat_rad=of[:, F_LAT], lon_rad=of[:, F_LON], alt_m=of[:, F_ALT],
+        baro_alt_m=of[:, F_BARO], vn_mps=of[:, F_VN], ve_mps=of[:, F_VE],
+        vu_mps=of[:, F_VU], roll_rad=of[:, F_ROLL], pitch_rad=of[:, F_PITCH],
+        heading_rad=of[:, F_HDG], wander_rad=of[:, F_WANDER], mat_lb=mat_lb,
+        rate_b_rad_s=of[:, F_P:F_P + 3].copy(), f_b_mps2=of[:, F_FX:F_FX + 3].copy(),
+        gpar_counts=of[:, F_GPAR], apar_counts=of[:, F_APAR],
+        gpar10_counts=of[:, F_GPAR10], apar10_counts=of[:, F_APAR10],
+        gpar_sum_counts=of[:, F_GSUM], apar_sum_counts=of[:, F_ASUM],
+        gyro_fail_detected=oi[:, I_GDET].astype(bool),
+        accel_fail_detected=oi[:, I_ADET].astype(bool),
+        excluded_gyro=oi[:, I_EXG].astype(np.int8), excluded_accel=oi[:, I_EXA].astype(np.int8),
+        sample_index=sample_index, heading_est_rad=of[:, F_HDGEST],
+        ground_speed_mps=of[:, F_GS], track_rad=of[:, F_TRACK], n_align_frames=n_af)

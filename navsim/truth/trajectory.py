@@ -1,0 +1,239 @@
+"""Exact, analytic truth trajectories.
+
+A :class:`Trajectory` is a closed-form function of time: latitude, longitude, height
+and the three Euler angles are piecewise quintic polynomials on a uniform 1-s knot
+grid (C² across knots: continuous acceleration and angular acceleration), plus sums
+of sinusoids with smooth envelopes (rotor 2/rev and 4/rev vibration, random-phase
+turbulence, motion-table profiles), plus an optional classical coning factor.  Body
+rates and specific force are the exact derivatives of these functions on the WGS-84
+ellipsoid (:mod:`tetradcore.earth`)::
+
+    ω_ib_b = ω_nb_b + C_bn (ω_ie_n + ω_en_n)
+    f_b    = C_bn (v̇_n + (2 ω_ie_n + ω_en_n) × v_n − g_n)
+
+where ``v̇_n`` is the derivative of the NED velocity components and ``g_n`` normal
+gravity.  Sensor increments (:func:`navsim.sensors.exact_increments`) are
+Gauss-Lobatto quadratures of these closed forms over each sample interval; the knot
+grid is aligned with the 160-Hz sample grid, so each interval sees one polynomial
+plus sinusoids and the quadrature error is at the 1e-13 level.
+
+Build a trajectory with :func:`build_trajectory` (a plan from :mod:`navsim.plans`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from navsim.truth import kernel as _kernel
+
+#: Knot spacing of the piecewise polynomials, s (a multiple of the 1/160-s sample interval).
+KNOT_DT_S = 1.0
+#: Channels of the piecewise polynomials.
+CHANNELS = ("lat_rad", "lon_rad", "alt_m", "roll_rad", "pitch_rad", "heading_rad")
+
+
+@dataclass
+class TruthSample:
+    """The true state at a set of times (arrays, first axis = time)."""
+
+    t_s: np.ndarray
+    lat_rad: np.ndarray
+    lon_rad: np.ndarray
+    alt_m: np.ndarray
+    vel_ned_mps: np.ndarray         #: (n, 3) velocity over the Earth, NED
+    mat_nb: np.ndarray              #: (n, 3, 3) body-to-NED direction cosines
+    roll_rad: np.ndarray
+    pitch_rad: np.ndarray
+    heading_rad: np.ndarray         #: true heading in [0, 2π)
+    omega_ib_b_rad_s: np.ndarray    #: (n, 3) inertial angular rate, body axes
+    f_b_mps2: np.ndarray            #: (n, 3) specific force at the reference point, body axes
+
+
+@dataclass
+class Term:
+    """One perturbation sinusoid: ``E(t)·(a·sin ωt + b·cos ωt)`` on the six channels."""
+
+    omega_rad_s: float
+    a: np.ndarray                   #: (6,) sine amplitudes, channel units
+    b: np.ndarray                   #: (6,) cosine amplitudes
+    env: int = -1                   #: envelope index, −1 for none
+    label: str = ""
+
+
+def hermite_coef(p: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float) -> np.ndarray:
+    """Quintic Hermite segments (power basis, ascending) matching value, first and
+    second derivative at both ends of every knot interval.
+
+    Parameters
+    ----------
+    p, v, a : (nk,) values, derivatives and second derivatives at the knots.
+    dt : knot spacing.
+
+    Returns
+    -------
+    (nk−1, 6) coefficients.
+    """
+    p0, p1 = p[:-1], p[1:]
+    v0, v1 = v[:-1], v[1:]
+    a0, a1 = a[:-1], a[1:]
+    T = dt
+    c = np.empty((p0.size, 6))
+    c[:, 0] = p0
+    c[:, 1] = v0
+    c[:, 2] = a0 / 2.0
+    c[:, 3] = (20 * (p1 - p0) - (8 * v1 + 12 * v0) * T - (3 * a0 - a1) * T**2) / (2 * T**3)
+    c[:, 4] = (30 * (p0 - p1) + (14 * v1 + 16 * v0) * T + (3 * a0 - 2 * a1) * T**2) / (2 * T**4)
+    c[:, 5] = (12 * (p1 - p0) - 6 * (v1 + v0) * T - (a0 - a1) * T**2) / (2 * T**5)
+    return c
+
+
+def fd_derivatives(y: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """First and second derivatives of a finely sampled smooth signal, fourth-order
+    central differences (second order at the two ends)."""
+    d1 = np.empty_like(y)
+    d2 = np.empty_like(y)
+    d1[2:-2] = (-y[4:] + 8 * y[3:-1] - 8 * y[1:-3] + y[:-4]) / (12 * dt)
+    d2[2:-2] = (-y[4:] + 16 * y[3:-1] - 30 * y[2:-2] + 16 * y[1:-3] - y[:-4]) / (12 * dt * dt)
+    d1[:2] = np.gradient(y[:4], dt)[:2]
+    d1[-2:] = np.gradient(y[-4:], dt)[-2:]
+    d2[:2] = d2[2]
+    d2[-2:] = d2[-3]
+    return d1, d2
+
+
+@dataclass
+class Trajectory:
+    """An analytic truth trajectory (see the module docstring).
+
+    Attributes
+    ----------
+    t_start_s, t_end_s : navigation times of the start (= −alignment duration) and end.
+    marks : list of (t_s, landmark_number) observer marks.
+    segments : list of dicts (leg index, kind, t_start_s, t_end_s) of the flown legs.
+    plan : the :class:`navsim.plans.Plan` flown (None for synthetic trajectories).
+    """
+
+    t_start_s: float
+    t_end_s: float
+    knot_t0_s: float
+    knot_dt_s: float
+    coef: np.ndarray                       #: (nch, nseg, 6)
+    terms: list[Term] = field(default_factory=list)
+    cone_alpha_rad: float = 0.0
+    cone_omega_rad_s: float = 0.0
+    marks: list[tuple[float, int]] = field(default_factory=list)
+    segments: list[dict] = field(default_factory=list)
+    plan: Any = None
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.coef = np.ascontiguousarray(self.coef, dtype=float)
+        K = len(self.terms)
+        self._om = np.array([t.omega_rad_s for t in self.terms], dtype=float).reshape(K)
+        self._ta = np.array([np.asarray(t.a, float) for t in self.terms]).reshape(K, 6)
+        self._tb = np.array([np.asarray(t.b, float) for t in self.terms]).reshape(K, 6)
+        self._tenv = np.array([t.env for t in self.terms], dtype=np.int64).reshape(K)
+        if K and self._tenv.max() >= self.coef.shape[0] - _kernel.N_BASE:
+            raise ValueError("perturbation term refers to a missing envelope channel")
+
+    # -- evaluation ----------------------------------------------------------------------
+    def kernel_args(self):
+        """The arrays the numba kernels take (after the time arguments)."""
+        return (self.knot_t0_s, self.knot_dt_s, self.coef, self._om, self._ta, self._tb,
+                self._tenv, float(self.cone_alpha_rad), float(self.cone_omega_rad_s))
+
+    def sample(self, t_s) -> TruthSample:
+        """The true state at times ``t_s`` (array-like, s of navigation time)."""
+        t = np.ascontiguousarray(np.atleast_1d(np.asarray(t_s, dtype=float)))
+        n = t.size
+        pos = np.empty((n, 3))
+        v_n = np.empty((n, 3))
+        mat = np.empty((n, 3, 3))
+        w_b = np.empty((n, 3))
+        f_b = np.empty((n, 3))
+        _kernel.sample_kernel(t, *self.kernel_args(), pos, v_n, mat, w_b, f_b)
+        roll = np.arctan2(mat[:, 2, 1], mat[:, 2, 2])
+        pitch = -np.arcsin(np.clip(mat[:, 2, 0], -1.0, 1.0))
+        heading = np.mod(np.arctan2(mat[:, 1, 0], mat[:, 0, 0]), 2 * np.pi)
+        return TruthSample(t, pos[:, 0], pos[:, 1], pos[:, 2], v_n, mat, roll, pitch, heading, w_b, f_b)
+
+    def increments(self, t_edges_s, quad_points: int = 4):
+        """Quadrature of ω_ib_b, f_b and ω ωᵀ over each interval of ``t_edges_s``.
+
+        Returns
+        -------
+        dtheta_b (n,3) rad, dv_b (n,3) m/s, dww (n,6) rad²/s (xx, xy, xz, yy, yz, zz of
+        ∫ω ωᵀ dt), w_edge (n+1,3) rad/s: ω_ib_b at the edges.
+        """
+        edges = np.ascontiguousarray(np.asarray(t_edges_s, dtype=float))
+        n = edges.size - 1
+        if n < 1:
+            raise ValueError("need at least two edges")
+        d = np.diff(edges)
+        if np.any(d <= 0):
+            raise ValueError("edges must increase")
+        uniform = bool(np.all(np.abs(d - d[0]) <= 1e-9 * d[0]))
+        xq, wq = _lobatto(quad_points)
+        dth = np.empty((n, 3))
+        dv = np.empty((n, 3))
+        dww = np.empty((n, 6))
+        w_edge = np.empty((n + 1, 3))
+        _kernel.increments_kernel(edges, uniform, xq, wq, *self.kernel_args(), dth, dv, dww, w_edge)
+        return dth, dv, dww, w_edge
+
+    def to_truth_table(self, rate_hz: float = 40.0) -> dict[str, np.ndarray]:
+        """Columns of truth.parquet (docs/format.md section 9) at ``rate_hz`` from t_start to t_end.
+
+        Keys: t_s, lat_deg, lon_deg, alt_m, vn_mps, ve_mps, vu_mps, roll_deg, pitch_deg,
+        heading_deg (heading in [0, 360)).
+        """
+        n = int(np.floor((self.t_end_s - self.t_start_s) * rate_hz + 1e-9)) + 1
+        t = self.t_start_s + np.arange(n) / rate_hz
+        s = self.sample(t)
+        return {
+            "t_s": t,
+            "lat_deg": np.rad2deg(s.lat_rad),
+            "lon_deg": np.rad2deg(s.lon_rad),
+            "alt_m": s.alt_m,
+            "vn_mps": s.vel_ned_mps[:, 0],
+            "ve_mps": s.vel_ned_mps[:, 1],
+            "vu_mps": -s.vel_ned_mps[:, 2],
+            "roll_deg": np.rad2deg(s.roll_rad),
+            "pitch_deg": np.rad2deg(s.pitch_rad),
+            "heading_deg": np.rad2deg(s.heading_rad),
+        }
+
+    @property
+    def duration_s(self) -> float:
+        return self.t_end_s - self.t_start_s
+
+
+_LOBATTO: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _lobatto(m: int):
+    if m not in _LOBATTO:
+        _LOBATTO[m] = _kernel.lobatto(m)
+    return _LOBATTO[m]
+
+
+def from_knots(t_start_s: float, t_end_s: float, knot_t0_s: float, knot_dt_s: float,
+               values: np.ndarray, d1: np.ndarray, d2: np.ndarray, **kw) -> Trajectory:
+    """A trajectory from knot values and derivatives of every channel.
+
+    Parameters
+    ----------
+    values, d1, d2 : (nch, nk) channel values and their first and second time
+        derivatives at the knots ``knot_t0_s + k·knot_dt_s`` (channels as
+        :data:`CHANNELS`, then envelopes).
+    **kw : further :class:`Trajectory` fields (terms, cone, marks, ...).
+    """
+    nch, nk = values.shape
+    coef = np.empty((nch, nk - 1, 6))
+    for c in range(nch):
+        coef[c] = hermite_coef(values[c], d1[c], d2[c], knot_dt_s)
+    return Trajectory(t_start_s=t_start_s, t_end_s=t_end_s, knot_t0_s=knot_t0_s,
+                      knot_dt_s=knot_dt_s, coef=coef, **kw)

@@ -1,0 +1,123 @@
+"""The default flight through every stage, as `make` runs it (typical tape faults), checked
+against the simulator's truth: the properties the issues ask of the whole chain."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.commands import simulate
+from pipeline import dmetoo, fltst, foorea, gtonyk, llplot, mygraf, yprgrf
+from tetradcore import io
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    d = tmp_path_factory.mktemp("e2e") / "triangle"
+    assert simulate.main(["triangle", "-o", str(d), "--seed", "1", "--faults", "typical"]) == 0
+    assert fltst.main([str(d / "tape.tap"), "-o", str(d)]) == 1          # typical faults lose records
+    assert dmetoo.main([str(d)]) == 0
+    return d
+
+
+def _truth_at(d, t_s):
+    truth = pd.read_parquet(d / "truth.parquet")
+    truth = truth[truth["run"] == 1] if "run" in truth.columns else truth
+    return {c: np.interp(t_s, truth.t_s, truth[c]) for c in ("lat_deg", "lon_deg", "alt_m")}
+
+
+def _ne_m(lat_deg, lon_deg, ref):
+    import pymap3d
+
+    e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, 0.0, ref["lat_deg"], ref["lon_deg"], 0.0)
+    return n, e
+
+
+def test_smoothed_dme_reference_within_100_m_of_truth(flight):
+    dme = pd.read_parquet(flight / "dme.parquet")
+    tr = _truth_at(flight, dme.t_s.to_numpy())
+    n, e = _ne_m(dme.lat_deg.to_numpy(), dme.lon_deg.to_numpy(), tr)
+    rms = float(np.sqrt(np.mean(n**2 + e**2)))
+    assert rms <= 100.0, rms
+    # and the sigmas are of the size of the errors (not a thousand times off either way)
+    ratio = np.sqrt(np.mean(n**2)) / np.median(dme.sigma_n_m)
+    assert 0.2 < ratio < 5.0, ratio
+
+
+def test_residuals_equal_the_navigators_true_error_within_the_reference_error(flight):
+    res = pd.read_parquet(flight / "residuals.parquet")
+    st = pd.read_parquet(flight / "state.parquet").set_index("t_s").loc[res.t_s]
+    tr = _truth_at(flight, res.t_s.to_numpy())
+    true_dn, true_de = _ne_m(st.lat_deg.to_numpy(), st.lon_deg.to_numpy(), tr)
+    err = np.hypot(res.dn_m - true_dn, res.de_m - true_de)
+    assert np.sqrt(np.mean(err**2)) <= 100.0
+    assert np.sqrt(np.mean(true_dn**2 + true_de**2)) > 300.0       # a real navigation error was measured
+
+
+def test_station_biases_recovered_within_their_sigmas(flight):
+    est = io.read_provenance(flight / "dme.parquet")["quality"]["station_bias_m"]
+    truth = io.read_provenance(flight / "truth.parquet")["quality"]["true_errors"][0]["dme_station_bias_m"]
+    z = [(est[name][0] - truth[name]) / est[name][1] for name in est]
+    assert len(z) == 6
+    assert max(abs(v) for v in z) < 3.0, z
+    assert np.sqrt(np.mean(np.square(z))) < 2.0, z
+
+
+def test_gtonyk_error_growth_like_the_report(flight, capsys):
+    assert gtonyk.main([str(flight)]) == 0
+    doc = json.loads((flight / "tiltdrift.json").read_text())
+    assert set(doc) >= {"north", "east", "error_growth_knots", "error_growth_sigma_knots", "n_samples", "residual_rms_m"}
+    assert 0.2 < doc["error_growth_knots"] < 4.0          # the Tetrad's 1-3 knots class
+    assert doc["n_samples"] >= 60
+
+
+def test_plots_of_the_default_flight(flight, capsys):
+    assert yprgrf.main([str(flight)]) == 0
+    assert llplot.main([str(flight)]) == 0
+    for name in ("yprgrf.png", "llplot.png", "dmetoo.png"):
+        assert (flight / "plots" / name).stat().st_size > 20_000
+
+
+def test_foorea_finds_the_two_per_rev_on_the_default_flight(flight, capsys):
+    """Report Figure 30: the 10.5-Hz 2/rev predominates in the pitch-gyro spectrum."""
+    assert foorea.main([str(flight)]) == 0
+    peaks = pd.read_csv(flight / "foorea.csv")
+    top = peaks.iloc[0]
+    assert top.channel == "gyro2" and top.label == "2/rev"
+    assert abs(top.freq_hz - 10.5) < 0.1
+
+
+def test_mygraf_parity_quiet_on_a_healthy_flight(flight, capsys):
+    assert mygraf.main([str(flight)]) == 0
+    par = pd.read_parquet(flight / "parity.parquet")
+    # healthy sensors: the per-frame gyro residual stays within the quantization bound
+    # (1 + sqrt(3) counts) on frames not touched by an unrepairable tape fault
+    g = par.filter(like="gpar").iloc[:, 0].to_numpy()
+    g = g[np.isfinite(g)]
+    assert np.mean(np.abs(g) <= 1 + np.sqrt(3) + 1e-9) > 0.999
+
+
+def test_final_errors_in_fltst_txt_match_the_recorded_words_at_the_benchmark(flight):
+    """Final errors (report Tables 3-9): recorded position minus the benchmark's, recorded
+    velocity, at the last observer mark over a surveyed benchmark (Moffett Field A)."""
+    import pymap3d
+
+    from reference.catalog import landmark
+    from tetradcore.units import FTPS_MPS, KNOT_MPS, NMI_M
+
+    perf = json.loads((flight / "performance.json").read_text())
+    assert perf["final_landmark"] == 1
+    st = pd.read_parquet(flight / "state.parquet")
+    row = st[st.t_s == perf["final_t_s"]].iloc[0]
+    bm = landmark(1)
+    e, n, _ = pymap3d.geodetic2enu(row.lat_deg, row.lon_deg, 0.0, bm.lat_deg, bm.lon_deg, 0.0)
+    assert perf["dn_err_nmi"] == pytest.approx(n / NMI_M, rel=1e-3)          # ENU vs local radii: 0.1%
+    assert perf["de_err_nmi"] == pytest.approx(e / NMI_M, rel=1e-3)
+    assert perf["vn_err_ftps"] == pytest.approx(row.vn_mps / FTPS_MPS, abs=1e-6)
+    assert perf["v_err_knots"] == pytest.approx(np.hypot(row.vn_mps, row.ve_mps) / KNOT_MPS, abs=1e-6)
+    # the aircraft truly hovers over the benchmark there: the recorded errors are the navigator's
+    tr = _truth_at(flight, np.array([perf["final_t_s"]]))
+    tn, te = _ne_m(tr["lat_deg"], tr["lon_deg"], {"lat_deg": bm.lat_deg, "lon_deg": bm.lon_deg})
+    assert np.hypot(tn, te)[0] < 30.0
+    assert "Final RSS pos err, n.mi." in (flight / "fltst.txt").read_text()

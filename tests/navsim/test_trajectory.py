@@ -1,0 +1,303 @@
+"""Truth trajectories: closed-form consistency and an independent integration.
+
+The key check: an independent high-order integration, written here in ECEF
+(the trajectory itself works in NED on the ellipsoid), of the exact 160-Hz increments
+of a 10-minute flight segment reproduces the truth attitude to 1e-8 rad and the
+position to 1 mm.
+"""
+
+import numpy as np
+import pytest
+from numba import njit
+
+from tetradcore import earth
+from navsim.plans import load_plan
+from navsim.truth import build_trajectory
+from navsim.truth.trajectory import hermite_coef
+from tetradcore.units import G0_MPS2
+
+
+@pytest.fixture(scope="module")
+def triangle():
+    return build_trajectory(load_plan("triangle"), np.random.default_rng(7))
+
+
+def test_hermite_matches_end_conditions():
+    rng = np.random.default_rng(0)
+    p, v, a = rng.standard_normal((3, 5))
+    dt = 0.7
+    c = hermite_coef(p, v, a, dt)
+    for i in range(4):
+        poly = np.polynomial.Polynomial(c[i])
+        for x, k in ((0.0, i), (dt, i + 1)):
+            assert abs(poly(x) - p[k]) < 1e-12
+            assert abs(poly.deriv(1)(x) - v[k]) < 1e-11
+            assert abs(poly.deriv(2)(x) - a[k]) < 1e-10
+
+
+def test_velocity_and_rates_are_derivatives(triangle):
+    """v_n is the derivative of the position, ω_nb the derivative of the attitude."""
+    t = np.array([-100.3, 150.2, 800.7, 2000.1, 3000.55])
+    e = 1e-3
+    s = triangle.sample(t)
+    S = [triangle.sample(t + k * e) for k in (-2, -1, 1, 2)]
+
+    def d(get):   # fourth-order central difference
+        return (get(S[0]) - 8 * get(S[1]) + 8 * get(S[2]) - get(S[3])) / (12 * e)
+
+    rm, rn = earth.radii_m(s.lat_rad)
+    vn = d(lambda x: x.lat_rad) * (rm + s.alt_m)
+    ve = d(lambda x: x.lon_rad) * (rn + s.alt_m) * np.cos(s.lat_rad)
+    vd = -d(lambda x: x.alt_m)
+    assert np.max(np.abs(np.stack([vn, ve, vd], 1) - s.vel_ned_mps)) < 1e-5
+    # C_nbᵀ dC_nb/dt = [ω_nb×];  ω_nb = ω_ib − C_bn (ω_ie + ω_en)
+    dC = d(lambda x: x.mat_nb)
+    om = np.einsum("nji,njk->nik", s.mat_nb, dC)
+    w_nb = np.stack([om[:, 2, 1], om[:, 0, 2], om[:, 1, 0]], 1)
+    w_in = earth.earth_rate_ned(s.lat_rad) + earth.transport_rate_ned(
+        s.lat_rad, s.alt_m, s.vel_ned_mps[:, 0], s.vel_ned_mps[:, 1])
+    w_ib = w_nb + np.einsum("nji,nj->ni", s.mat_nb, w_in)
+    assert np.max(np.abs(w_ib - s.omega_ib_b_rad_s)) < 1e-7
+
+
+def test_acceleration_continuous_across_knots(triangle):
+    tk = triangle.knot_t0_s + triangle.knot_dt_s * np.array([400, 1100, 2050])
+    a, b = triangle.sample(tk - 1e-7), triangle.sample(tk + 1e-7)
+    assert np.max(np.abs(a.f_b_mps2 - b.f_b_mps2)) < 1e-4
+    assert np.max(np.abs(a.omega_ib_b_rad_s - b.omega_ib_b_rad_s)) < 1e-6
+
+
+def test_coordinated_turn_and_flight_envelope():
+    from navsim.plans import parse_plan
+
+    # a calm copy of the triangle: no vibration or turbulence, so the turn itself is visible
+    doc = dict(load_plan("triangle").raw)
+    doc["vibration"] = {"angular_deg_s": 0.0, "linear_g": 0.0}
+    doc["turbulence"] = {"attitude_deg": 0.0, "linear_mps2": 0.0}
+    doc["alignment"] = dict(doc["alignment"], gust_deg=0.0, gust_mps2=0.0)
+    plan = parse_plan(doc, "calm.toml")
+    traj = build_trajectory(plan, np.random.default_rng(1))
+    turn = next(s for s in traj.segments if s["type"] == "turn360")
+    t = np.linspace(turn["t_start_s"] + 30, turn["t_end_s"] - 30, 50)
+    s = traj.sample(t)
+    v = np.hypot(s.vel_ned_mps[:, 0], s.vel_ned_mps[:, 1])
+    rate = np.gradient(np.unwrap(s.heading_rad), t)
+    assert np.allclose(np.abs(rate), np.deg2rad(2.0), rtol=0.02)
+    # bank from speed and turn rate; no side force in a coordinated turn
+    assert np.allclose(np.tan(s.roll_rad), v * rate / G0_MPS2, atol=2e-3)
+    assert np.max(np.abs(s.f_b_mps2[:, 1])) < 0.02
+    tab = traj.to_truth_table(1.0)
+    assert tab["alt_m"].max() < 5000 * 0.3048
+    assert 1.0 <= traj.duration_s / 3600 <= 3.0
+
+
+def test_truth_table_columns(triangle):
+    tab = triangle.to_truth_table(40.0)
+    assert list(tab) == ["t_s", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps", "vu_mps",
+                         "roll_deg", "pitch_deg", "heading_deg"]
+    assert tab["t_s"][0] == triangle.t_start_s == -300.0
+    assert np.allclose(np.diff(tab["t_s"][:100]), 0.025)
+    assert np.all((tab["heading_deg"] >= 0) & (tab["heading_deg"] < 360))
+
+
+def test_marks_over_landmarks(triangle):
+    from reference.catalog import landmark
+
+    assert [n for _, n in triangle.marks] == [12, 13, 14, 13, 12, 1]
+    for t, n in triangle.marks:
+        lm = landmark(n)
+        s = triangle.sample([t])
+        d = earth.ned_displacement_m(np.deg2rad(lm.lat_deg), np.deg2rad(lm.lon_deg), 0.0,
+                                     s.lat_rad[0], s.lon_rad[0], 0.0)
+        assert np.hypot(d[0], d[1]) < 60.0, (n, d)
+
+
+def test_seeded_turbulence(triangle):
+    again = build_trajectory(load_plan("triangle"), np.random.default_rng(7))
+    other = build_trajectory(load_plan("triangle"), np.random.default_rng(8))
+    t = np.array([500.0, 1500.0])
+    assert np.array_equal(triangle.sample(t).f_b_mps2, again.sample(t).f_b_mps2)
+    assert not np.allclose(triangle.sample(t).f_b_mps2, other.sample(t).f_b_mps2)
+
+
+# ----------------------------------------------------------- independent integration
+def _deriv_weights(offsets, x):
+    """Weights of the derivative at x of the Lagrange polynomial through ``offsets``."""
+    n = len(offsets)
+    w = np.zeros(n)
+    for j in range(n):
+        others = [offsets[m] for m in range(n) if m != j]
+        den = np.prod([offsets[j] - o for o in others])
+        s = 0.0
+        for k in range(len(others)):
+            s += np.prod([x - o for i, o in enumerate(others) if i != k])
+        w[j] = s / den
+    return w
+
+
+@njit(cache=True)
+def _geodetic(x, y, z):
+    lon = np.arctan2(y, x)
+    p = np.hypot(x, y)
+    lat = np.arctan2(z, p * (1.0 - earth.E2))
+    h = 0.0
+    for _ in range(6):
+        s = np.sin(lat)
+        rn = earth.A_M / np.sqrt(1.0 - earth.E2 * s * s)
+        h = p / np.cos(lat) - rn
+        lat = np.arctan2(z, p * (1.0 - earth.E2 * rn / (rn + h)))
+    return lat, lon, h
+
+
+@njit(cache=True)
+def _rhs(q, v, r, w, f, dq, dv, dr):
+    """ECEF strapdown equations: q̇ = ½ q⊗ω − ½ Ω⊗q, v̇ = C f + g − 2Ω×v, ṙ = v."""
+    W = earth.OMEGA_IE_RAD_S
+    q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
+    # ½ q ⊗ (0, w)
+    a0 = -q1 * w[0] - q2 * w[1] - q3 * w[2]
+    a1 = q0 * w[0] + q2 * w[2] - q3 * w[1]
+    a2 = q0 * w[1] + q3 * w[0] - q1 * w[2]
+    a3 = q0 * w[2] + q1 * w[1] - q2 * w[0]
+    # ½ (0, 0, 0, W) ⊗ q
+    b0 = -W * q3
+    b1 = -W * q2
+    b2 = W * q1
+    b3 = W * q0
+    dq[0] = 0.5 * (a0 - b0)
+    dq[1] = 0.5 * (a1 - b1)
+    dq[2] = 0.5 * (a2 - b2)
+    dq[3] = 0.5 * (a3 - b3)
+    c00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+    c01 = 2 * (q1 * q2 - q0 * q3)
+    c02 = 2 * (q1 * q3 + q0 * q2)
+    c10 = 2 * (q1 * q2 + q0 * q3)
+    c11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+    c12 = 2 * (q2 * q3 - q0 * q1)
+    c20 = 2 * (q1 * q3 - q0 * q2)
+    c21 = 2 * (q2 * q3 + q0 * q1)
+    c22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    lat, lon, h = _geodetic(r[0], r[1], r[2])
+    g = earth.gravity_mps2(lat, h)
+    # gravity along the ellipsoid normal, down: −(cos φ cos λ, cos φ sin λ, sin φ)
+    gx = -g * np.cos(lat) * np.cos(lon)
+    gy = -g * np.cos(lat) * np.sin(lon)
+    gz = -g * np.sin(lat)
+    dv[0] = c00 * f[0] + c01 * f[1] + c02 * f[2] + gx + 2 * W * v[1]
+    dv[1] = c10 * f[0] + c11 * f[1] + c12 * f[2] + gy - 2 * W * v[0]
+    dv[2] = c20 * f[0] + c21 * f[1] + c22 * f[2] + gz
+    dr[0] = v[0]
+    dr[1] = v[1]
+    dr[2] = v[2]
+
+
+@njit(cache=True)
+def _rk4(q, v, r, wq, fq, H):
+    """RK4 with step H over quarter-sample inputs: step i uses wq[2i], wq[2i+1], wq[2i+2]."""
+    nsteps = (wq.shape[0] - 1) // 2
+    k = np.empty((4, 10))
+    y = np.empty(10)
+    ys = np.empty(10)
+    y[:4] = q
+    y[4:7] = v
+    y[7:] = r
+    for i in range(nsteps):
+        for s in range(4):
+            c = (0.0, 0.5, 0.5, 1.0)[s]
+            if s == 0:
+                ys[:] = y
+            else:
+                ys[:] = y + c * H * k[s - 1]
+            j = 2 * i + (0, 1, 1, 2)[s]
+            _rhs(ys[:4], ys[4:7], ys[7:], wq[j], fq[j], k[s, :4], k[s, 4:7], k[s, 7:])
+        y += H / 6.0 * (k[0] + 2 * k[1] + 2 * k[2] + k[3])
+        nq = np.sqrt(y[0] ** 2 + y[1] ** 2 + y[2] ** 2 + y[3] ** 2)
+        y[:4] /= nq
+    return y
+
+
+def _quat_from_dcm(C):
+    q0 = 0.5 * np.sqrt(1 + np.trace(C))
+    return np.array([q0, (C[2, 1] - C[1, 2]) / (4 * q0), (C[0, 2] - C[2, 0]) / (4 * q0),
+                     (C[1, 0] - C[0, 1]) / (4 * q0)])
+
+
+def _dcm_from_quat(q):
+    q0, q1, q2, q3 = q
+    return np.array([[q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)],
+                     [2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1)],
+                     [2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3]])
+
+
+def _truth_ecef(traj, t):
+    s = traj.sample([t])
+    Cen = earth.mat_en(s.lat_rad[0], s.lon_rad[0])
+    return (Cen @ s.mat_nb[0], Cen @ s.vel_ned_mps[0],
+            earth.geodetic_to_ecef(s.lat_rad[0], s.lon_rad[0], s.alt_m[0]))
+
+
+def test_independent_integration_reproduces_truth(triangle):
+    """ECEF RK4 of the exact 160-Hz increments: 10 minutes with a 360° turn, rotor
+    vibration and turbulence -> attitude within 1e-8 rad, position within 1 mm."""
+    h = 1.0 / 160.0
+    t0, t1 = 650.0, 1250.0          # cruise to Calaveras, the turn over it, cruise on
+    pad = 8
+    edges = t0 - pad * h + h * np.arange(int(round((t1 - t0) / h)) + 2 * pad + 1)
+    dth, dv, _, _ = triangle.increments(edges)
+    th = np.vstack([np.zeros(3), np.cumsum(dth, 0)])
+    vv = np.vstack([np.zeros(3), np.cumsum(dv, 0)])
+    # rates at quarter-sample points from the derivative of the interpolated cumulative sums
+    stencil = np.arange(-5, 7)      # degree-11 interpolation of the cumulative sums
+    n = int(round((t1 - t0) / h))
+    wq = np.empty((4 * n + 1, 3))
+    fq = np.empty((4 * n + 1, 3))
+    ks = pad + np.arange(n + 1)
+    for j in range(4):
+        wts = _deriv_weights(stencil, j / 4) / h
+        kk = ks if j == 0 else ks[:-1]
+        wq[j::4] = sum(wts[m] * (th[kk + stencil[m]] - th[kk]) for m in range(12))
+        fq[j::4] = sum(wts[m] * (vv[kk + stencil[m]] - vv[kk]) for m in range(12))
+    C0, v0, r0 = _truth_ecef(triangle, t0)
+    y = _rk4(_quat_from_dcm(C0), v0.copy(), r0.copy(), wq, fq, h / 2)
+    C1, _, r1 = _truth_ecef(triangle, t1)
+    dC = _dcm_from_quat(y[:4]).T @ C1
+    att_err = np.linalg.norm([dC[2, 1] - dC[1, 2], dC[0, 2] - dC[2, 0], dC[1, 0] - dC[0, 1]]) / 2
+    pos_err = np.linalg.norm(y[7:] - r1)
+    assert att_err < 1e-8, att_err
+    assert pos_err < 1e-3, pos_err
+
+
+def test_nominal_dynamics_step_matches_python_reference():
+    """One step of the helicopter model (numba) against a plain-Python step."""
+    import math
+
+    from navsim.truth import flight as F
+
+    def ratelim(ref, cmd, k, lim, dt):
+        return ref + max(-lim, min(lim, k * (cmd - ref))) * dt
+
+    def step(lat, lon, h, V, Vd, Vref, chi, r, rd, rref, vz, vzd, vzref, vcmd, rcmd, zcmd, rm, rn, dt):
+        Vref = ratelim(Vref, vcmd, 0.5, F.ACCEL_MAX_MPS2, dt)
+        rref = ratelim(rref, rcmd, 1.0, F.TURN_ACC_MAX_RAD_S2, dt)
+        vzref = ratelim(vzref, zcmd, 0.5, F.VZ_ACCEL_MAX_MPS2, dt)
+        acc = [w * w * (ref - x) - 2 * w * xd for w, ref, x, xd in
+               ((F.W_V, Vref, V, Vd), (F.W_R, rref, r, rd), (F.W_Z, vzref, vz, vzd))]
+        V, Vd = V + Vd * dt + acc[0] * dt * dt / 2, Vd + acc[0] * dt
+        r, rd = r + rd * dt + acc[1] * dt * dt / 2, rd + acc[1] * dt
+        vz, vzd = vz + vzd * dt + acc[2] * dt * dt / 2, vzd + acc[2] * dt
+        chi = chi + r * dt
+        lat = lat + V * math.cos(chi) / (rm + h) * dt
+        lon = lon + V * math.sin(chi) / ((rn + h) * math.cos(lat)) * dt
+        return lat, lon, h + vz * dt, V, Vd, Vref, chi, r, rd, rref, vz, vzd, vzref
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        state = [0.65 + 0.01 * rng.standard_normal(), -2.13, 500 * rng.uniform(), 40 * rng.uniform(),
+                 rng.standard_normal(), 40 * rng.uniform(), rng.uniform(0, 6), 0.05 * rng.standard_normal(),
+                 0.01 * rng.standard_normal(), 0.05 * rng.standard_normal(), rng.standard_normal(),
+                 0.1 * rng.standard_normal(), rng.standard_normal()]
+        cmds = [50 * rng.uniform(), 0.05 * rng.standard_normal(), 3 * rng.standard_normal()]
+        rm, rn = earth.radii_m(state[0])
+        got = F._dyn_step(*state, *cmds, rm, rn, F.FINE_DT_S)
+        want = step(*state, *cmds, rm, rn, F.FINE_DT_S)
+        assert np.allclose(got, want, rtol=1e-14, atol=1e-15)

@@ -1,0 +1,92 @@
+"""tetrad dmetoo on a synthetic flight folder: outputs, residuals vs the true error, exits."""
+
+import numpy as np
+import pytest
+
+from pipeline import dmetoo
+from pipeline.cli import main as cli_main
+from tetradcore.io import read_parquet, read_provenance, read_units, write_parquet, provenance
+
+from tests.support.dmeflight import build_flight, schuler_error
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    return build_flight(tmp_path_factory.mktemp("dt"), duration_s=3600.0, seed=31, false_lock_prob=0.01)
+
+
+def test_smooth_outputs_and_residuals_equal_true_navigator_error(flight):
+    assert dmetoo.main([str(flight.dir)]) == 0
+    d = flight.dir
+    dme = read_parquet(d / "dme.parquet")
+    res = read_parquet(d / "residuals.parquet")
+    assert list(dme.columns) == ["t_s", "lat_deg", "lon_deg", "alt_m", "sigma_n_m", "sigma_e_m", "hdop", "n_ranges"]
+    assert list(res.columns) == ["t_s", "dn_m", "de_m", "sigma_n_m", "sigma_e_m"]
+    assert read_units(d / "residuals.parquet")["dn_m"] == "m"
+    prov = read_provenance(d / "dme.parquet")
+    assert prov["stage"] == "dmetoo" and "state" in prov["inputs"] and prov["quality"]["source"] == "smoothed"
+    assert np.allclose(np.diff(res["t_s"]), 1.0)
+    en, ee = schuler_error(res["t_s"].to_numpy())
+    zn = (res["dn_m"] - en) / res["sigma_n_m"]
+    ze = (res["de_m"] - ee) / res["sigma_e_m"]
+    assert np.mean(np.abs(zn) < 3) > 0.9 and np.mean(np.abs(ze) < 3) > 0.9
+    assert np.sqrt(np.mean(zn**2)) < 1.6 and np.sqrt(np.mean(ze**2)) < 1.6
+    assert np.sqrt(np.mean((res["dn_m"] - en) ** 2 + (res["de_m"] - ee) ** 2)) < 100.0
+    text = (d / "dmetoo.txt").read_text()
+    for word in ("Moffett Field", "HDOP", "bias nmi", "false locks rejected", "landmark fixes"):
+        assert word in text
+    assert (d / "plots" / "dmetoo.png").stat().st_size > 10_000
+
+
+def test_epoch_method_and_plot_axes(flight):
+    code, q = dmetoo.run(flight.dir, method="epoch")
+    assert code == 0
+    res = read_parquet(flight.dir / "residuals.parquet")
+    en, ee = schuler_error(res["t_s"].to_numpy())
+    assert np.sqrt(np.mean((res["dn_m"] - en) ** 2)) < 2.0 * np.median(res["sigma_n_m"]) + 50
+    plot = q["plot"]
+    assert plot["ylabels"] == ["north position error, n.mi.", "east position error, n.mi."]
+    assert plot["xlabel"] == "navigation time, min"
+    assert plot["xlim"][0] <= 0.0 and plot["xlim"][1] >= 3600 / 60 * 0.99
+    lo, hi = plot["ylims"][0]
+    assert lo <= res["dn_m"].min() / 1852 and hi >= res["dn_m"].max() / 1852
+    assert "landmark fixes" in plot["legends"][0]
+
+
+def test_no_dme_readings_gives_landmark_residuals_and_exit_1(tmp_path, capsys):
+    fl = build_flight(tmp_path, duration_s=1800.0, seed=32, no_dme=True, write_truth=False)
+    assert cli_main(["dmetoo", str(fl.dir)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no usable DME readings" in err[0] and "landmark fixes" in err[0]
+    res = read_parquet(fl.dir / "residuals.parquet")
+    assert len(res) == len(fl.traj.marks) == 5
+    en, ee = schuler_error(res["t_s"].to_numpy())
+    assert np.all(np.abs(res["dn_m"] - en) < 3 * res["sigma_n_m"])
+    assert (fl.dir / "plots" / "dmetoo.png").exists()
+
+
+def test_bad_input_one_line_exit_2(tmp_path, capsys):
+    assert cli_main(["dmetoo", str(tmp_path / "nowhere")]) == 2
+    assert "not a flight folder" in capsys.readouterr().err
+    write_parquet(tmp_path / "state.parquet", {"t_s": np.arange(3.0)}, {"t_s": "s"}, provenance("fltst", []))
+    assert cli_main(["dmetoo", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "state.parquet: missing column 'lat_deg'" in err
+    assert cli_main(["dmetoo", str(tmp_path), "--method", "bogus"]) == 2
+
+
+def test_corrupted_navigator_row_is_dropped_not_propagated(tmp_path):
+    fl = build_flight(tmp_path, duration_s=900.0, seed=33)
+    st = read_parquet(fl.dir / "state.parquet")
+    i = int(np.flatnonzero(st["t_s"].to_numpy() == 400.0)[0])
+    st.loc[i, "lat_deg"] = 14.915837            # a high bit of LAT lost in a bad record
+    st.loc[i, "q_bad_record"] = True
+    units = {c: read_units(fl.dir / "state.parquet")[c] for c in st.columns}
+    write_parquet(fl.dir / "state.parquet", st, units, provenance("fltst", ["corrupted"]))
+    code, q = dmetoo.run(fl.dir)
+    assert code == 0 and q["navigator_rows_dropped"] == 1
+    res = read_parquet(fl.dir / "residuals.parquet")
+    assert 400.0 not in set(res["t_s"]) and len(res) == 900
+    en, ee = schuler_error(res["t_s"].to_numpy())
+    assert np.sqrt(np.mean((res["dn_m"] - en) ** 2 + (res["de_m"] - ee) ** 2)) < 100.0
+    assert "dropped as position/baro spikes (no residual there): 1" in (fl.dir / "dmetoo.txt").read_text()

@@ -1,0 +1,327 @@
+"""Fast raw-sum repair and unwrapping on synthetic sums from smooth rates + vibration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.fastrepair import (
+    FLIP_MASKS,
+    WRAP,
+    _design,
+    parity_departure,
+    parity_weights,
+    predict_gap,
+    repair_flips,
+    segment_starts,
+    unwrap_group,
+    unwrap_sum,
+)
+from tetradcore.units import ACCEL_COUNT_FTPS, GYRO_COUNT_ARCSEC, NAV_HZ
+
+VIB_RAD_S = 2 * np.pi * 10.8  # UH-1H 2/rev
+
+
+def gyro_counts(t_s, vib_deg_s=0.5, offset=12345):
+    """Cumulative counts of a gyro seeing 5 + 20 sin(2 pi t / 30) deg/s + vibration."""
+    amp, period = 20 * 3600.0, 30.0
+    ang_arcsec = (amp * period / (2 * np.pi)) * (1 - np.cos(2 * np.pi * t_s / period)) + 5 * 3600.0 * t_s
+    ang_arcsec += vib_deg_s * 3600.0 * (1 - np.cos(VIB_RAD_S * t_s)) / VIB_RAD_S
+    return np.floor(ang_arcsec / GYRO_COUNT_ARCSEC).astype(np.int64) + offset
+
+
+def accel_counts(t_s, vib_g=0.1, period_s=120.0):
+    """Cumulative counts of a vertical accelerometer: 1 g +- 5 % slowly, plus vibration."""
+    v_ftps = 32.174 * (t_s - 0.05 * period_s / (2 * np.pi) * (np.cos(2 * np.pi * t_s / period_s) - 1))
+    v_ftps += vib_g * 32.174 * (1 - np.cos(VIB_RAD_S * t_s)) / VIB_RAD_S
+    return np.floor(v_ftps / ACCEL_COUNT_FTPS).astype(np.int64)
+
+
+def lose_records(n_frames, rng, n_lost, frames_per_record=40):
+    keep = np.ones(n_frames, bool)
+    for b in rng.choice(n_frames // frames_per_record, n_lost, replace=False):
+        keep[b * frames_per_record : (b + 1) * frames_per_record] = False
+    return keep
+
+
+def flip(raw, rng, n):
+    pos = rng.choice(raw.size, n, replace=False)
+    masks = rng.choice(FLIP_MASKS, n)
+    bad = raw.copy()
+    bad[pos] ^= masks.astype(np.uint16)
+    truth = np.zeros(raw.size, np.int64)
+    truth[pos] = masks
+    return bad, truth
+
+
+def test_design_is_exact_for_cubics():
+    for left, right in [(6, 6), (3, 6), (6, 2), (0, 4), (5, 0), (1, 1)]:
+        h = _design(left, right)
+        offs = np.concatenate([np.arange(-6, 0), np.arange(1, 7)])
+        deg = min(3 if (left and right) else 2, left + right - 1)
+        for p in range(deg + 1):
+            assert np.dot(h, offs.astype(float) ** p) == pytest.approx(1.0 if p == 0 else 0.0, abs=1e-9)
+        assert np.all(h[(offs < -left) | (offs > right)] == 0)
+
+
+def test_clean_sums_unwrap_exactly_beyond_2_16():
+    t = np.arange(120 * 40) / NAV_HZ
+    c = gyro_counts(t)
+    assert c[-1] - c[0] > 20 * WRAP
+    res = unwrap_sum((c % WRAP).astype(np.uint16), t)
+    assert np.array_equal(res.counts - res.counts[0], c - c[0])
+    assert res.counts[0] == c[0] % WRAP
+    assert res.n_repaired == 0 and res.gaps == []
+
+
+@pytest.mark.parametrize("vib", [0.5, 2.0])
+def test_flips_repaired_and_gaps_unwrapped(vib):
+    rng = np.random.default_rng(7)
+    t = np.arange(600 * 40) / NAV_HZ
+    c = gyro_counts(t, vib)
+    bad, truth = flip((c % WRAP).astype(np.uint16), rng, 60)
+    keep = lose_records(t.size, rng, 25)
+    res = unwrap_sum(bad[keep], t[keep], segment_starts(t[keep], 1 / NAV_HZ),
+                     max_accel_counts_s2=10 * 3600 / GYRO_COUNT_ARCSEC)
+    ck = c[keep]
+    assert np.array_equal(res.flip_mask, truth[keep])             # every flip, no false repair
+    assert np.array_equal(res.counts - res.counts[0], ck - ck[0])  # total count exact across gaps
+    assert len(res.gaps) >= 20 and res.n_ambiguous == 0
+    for g in res.gaps:                                             # prediction well inside +-2^15
+        assert abs(g.predicted_counts - g.chosen_counts) < 0.05 * WRAP
+
+
+def test_adjacent_flip_pair_is_repaired():
+    t = np.arange(40 * 40) / NAV_HZ
+    c = gyro_counts(t)
+    raw = (c % WRAP).astype(np.uint16)
+    bad = raw.copy()
+    bad[500] ^= 4096
+    bad[501] ^= 4096 | 32                                          # a burst across two frames
+    bad[900] ^= 32
+    bad[901] ^= 32
+    res = unwrap_sum(bad, t)
+    assert np.flatnonzero(res.flip_mask).tolist() == [500, 501, 900, 901]
+    assert np.array_equal(res.counts - res.counts[0], c - c[0])
+
+
+def test_flip_next_to_a_gap_is_repaired():
+    t = np.arange(60 * 40) / NAV_HZ
+    c = gyro_counts(t)
+    keep = lose_records(t.size, np.random.default_rng(3), 1)
+    keep[800:840] = False
+    raw = (c % WRAP).astype(np.uint16)[keep]
+    tk = t[keep]
+    i_before = np.searchsorted(tk, t[799])                          # last frame before the gap
+    i_after = i_before + 1
+    bad = raw.copy()
+    bad[i_before] ^= 4096
+    bad[i_after + 1] ^= 32
+    res = unwrap_sum(bad, tk, segment_starts(tk, 1 / NAV_HZ))
+    assert res.flip_mask[i_before] == 4096 and res.flip_mask[i_after + 1] == 32
+    assert res.n_repaired == 2
+    assert np.array_equal(res.counts - res.counts[0], c[keep] - c[keep][0])
+
+
+def test_accelerometer_long_gap_with_wraps():
+    """A 60-s gap holds three wraps of the vertical accelerometer; still exact."""
+    t = np.arange(200 * 40) / NAV_HZ
+    c = accel_counts(t)
+    keep = np.ones(t.size, bool)
+    keep[3000:5400] = False
+    tk = t[keep]
+    res = unwrap_sum((c[keep] % WRAP).astype(np.uint16), tk, segment_starts(tk, 1 / NAV_HZ))
+    (gap,) = res.gaps
+    assert gap.wraps == 3 and not gap.ambiguous
+    assert np.array_equal(res.counts - res.counts[0], c[keep] - c[keep][0])
+
+
+def test_ambiguous_gap_is_marked():
+    """A long gap during a manoeuvre unseen from either side cannot be resolved: flagged."""
+    t = np.arange(120 * 40) / NAV_HZ
+    rate = np.where((t > 50) & (t < 70), 20.0 * np.sin(np.pi * (t - 50) / 20) ** 2, 0.0) + 2.0   # deg/s
+    ang = np.cumsum(rate) / NAV_HZ * 3600.0
+    c = np.floor(ang / GYRO_COUNT_ARCSEC).astype(np.int64)
+    keep = (t < 48) | (t > 72)
+    tk = t[keep]
+    accel = 10 * 3600 / GYRO_COUNT_ARCSEC                            # 10 deg/s^2 in counts/s^2
+    res = unwrap_sum((c[keep] % WRAP).astype(np.uint16), tk, segment_starts(tk, 1 / NAV_HZ), max_accel_counts_s2=accel)
+    assert res.n_ambiguous == 1 and res.gap_ambiguous.sum() == 1
+    assert res.gap_ambiguous[np.searchsorted(tk, 72.0, side="right")]
+
+
+def test_decimation_change_is_a_segment_break_without_loss():
+    t1 = np.arange(0, 30, 0.025)
+    t2 = np.arange(30 + 0.1, 90, 0.1)          # D = 4 after t = 30 s
+    t = np.concatenate([t1, t2])
+    dt = np.concatenate([np.full(t1.size, 0.025), np.full(t2.size, 0.1)])
+    starts = segment_starts(t, dt)
+    assert np.flatnonzero(starts).tolist() == [0, t1.size]
+    c = gyro_counts(t, vib_deg_s=0.2)
+    res = unwrap_sum((c % WRAP).astype(np.uint16), t, starts)
+    assert np.array_equal(res.counts - res.counts[0], c - c[0])
+
+
+def test_predict_gap_closed_form_cubic():
+    t_b = np.arange(0, 2, 0.025)
+    t_a = np.arange(3, 5, 0.025)
+    f = lambda t: 1000 + 5000 * t + 300 * t**2 - 40 * t**3  # noqa: E731
+    pred, unc = predict_gap(t_b, f(t_b), t_a, f(t_a) - 777.0)
+    assert pred == pytest.approx(f(3.0) - f(t_b[-1]), abs=1e-6)
+    assert unc < 0.05 * WRAP
+
+
+def test_repair_flips_on_a_constant_series_without_flips_does_nothing():
+    x = np.full(500, 1000, np.int64)
+    assert not repair_flips(x, x % WRAP, segment_starts(np.arange(500.0), 1.0)).any()
+
+
+# --- group repair with the parity of four sums --------------------------------------------
+
+ROTOR_HZ = 10.5                                          # the simulator's 2/rev
+
+
+def gyro_group(t_s, vib_deg_s, rng, axes=None):
+    """Counts (n, 4) of four ortho-skew gyros: 2 + 20 sin(2 pi t / 30) deg/s, 1 deg/s at 0.7 Hz and
+    a 2/rev of ``vib_deg_s`` per axis (random phases) with a 4/rev of 0.3 of it (21 Hz,
+    which 40-Hz frames see at 19 Hz)."""
+    from tetradcore.assembly.calibration import NOMINAL_AXES
+
+    axes = NOMINAL_AXES if axes is None else axes
+    ang = np.zeros((t_s.size, 3))                                       # body angle, arcsec
+    for a in range(3):
+        ang[:, a] = 20 * 3600.0 * 30 / (2 * np.pi) * (1 - np.cos(2 * np.pi * t_s / 30 + a)) + 2 * 3600.0 * t_s
+        for hz, amp in ((ROTOR_HZ, vib_deg_s), (2 * ROTOR_HZ, 0.3 * vib_deg_s), (0.7, 1.0)):
+            w = 2 * np.pi * hz
+            ang[:, a] += amp * 3600.0 * np.sin(w * t_s + rng.uniform(0, 2 * np.pi)) / w
+    return np.floor(ang @ np.asarray(axes).T / GYRO_COUNT_ARCSEC + rng.uniform(0, 1, 4)).astype(np.int64) + 12345
+
+
+def flip_group(raw, rng, n_single, n_burst):
+    """Single flips in random sums and frames, and bursts over consecutive words of the
+    frames (gsum1..4 of frame k, on into frame k+1), each word getting bit 5, 12 or both."""
+    n = raw.shape[0]
+    truth = np.zeros(raw.shape, np.int64)
+    pos = rng.choice(n * 4, n_single, replace=False)
+    truth.reshape(-1)[pos] ^= rng.choice(FLIP_MASKS, n_single)
+    for k in rng.choice(np.arange(1, n - 2), n_burst, replace=False):
+        w0 = rng.integers(0, 4)
+        words = k * 4 + w0 + np.arange(rng.integers(2, 7))              # 2-6 consecutive words
+        truth.reshape(-1)[words] ^= rng.choice(FLIP_MASKS, words.size)
+    return raw ^ truth, truth
+
+
+def test_parity_weights_nominal_and_estimated_axes():
+    from tetradcore.assembly.calibration import NOMINAL_AXES
+
+    s3 = np.sqrt(3.0)
+    np.testing.assert_allclose(parity_weights(NOMINAL_AXES), [-1 / s3, -1 / s3, -1 / s3, 1.0], atol=1e-15)
+    rng = np.random.default_rng(1)
+    axes = NOMINAL_AXES + rng.normal(0, 1e-3, (4, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    sf = rng.normal(0, 1e-4, 4)
+    w = parity_weights(axes, sf)
+    assert w @ (axes / (1 + sf)[:, None]) == pytest.approx(np.zeros(3), abs=1e-15)   # blind to any motion
+
+
+def test_parity_departure_is_quantisation_only_under_strong_vibration():
+    rng = np.random.default_rng(2)
+    t = np.arange(120 * 40) / NAV_HZ
+    c = gyro_group(t, 2.0, rng)
+    e, usable = parity_departure(c - c[0], segment_starts(t, 1 / NAV_HZ), parity_weights(_nominal()))
+    assert usable.all()
+    assert np.abs(e).max() < (1 + np.sqrt(3)) / 2 + 0.5                # vs 18.5 for the smallest flip
+
+
+def _nominal():
+    from tetradcore.assembly.calibration import NOMINAL_AXES
+
+    return NOMINAL_AXES
+
+
+@pytest.mark.parametrize("vib", [0.5, 1.0, 2.0])
+def test_group_repair_under_strong_vibration_with_bursts(vib):
+    """Flips in 1 % of the words, a quarter of them in bursts over several sums of a frame,
+    and 20 lost records: every flip repaired, no false repair, totals exact across gaps."""
+    rng = np.random.default_rng(int(vib * 10))
+    t = np.arange(600 * 40) / NAV_HZ
+    axes = _nominal() + rng.normal(0, 5e-4, (4, 3))                      # estimated axes (header)
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    c = gyro_group(t, vib, rng, axes)
+    bad, truth = flip_group((c % WRAP).astype(np.int64), rng, 720, 60)
+    keep = lose_records(t.size, rng, 20)
+    seg = segment_starts(t[keep], 1 / NAV_HZ)
+    res = unwrap_group(bad[keep], t[keep], parity_weights(axes), seg)
+    tk, ck = truth[keep], c[keep]
+    got = np.stack([r.flip_mask for r in res], 1)
+    assert np.count_nonzero(tk) > 850 and np.count_nonzero((tk != 0).sum(axis=1) >= 3) > 40
+    assert np.array_equal(got, tk)                                       # every flip, no false repair
+    for j, r in enumerate(res):
+        assert np.array_equal(r.counts - r.counts[0], ck[:, j] - ck[0, j])
+        assert r.n_ambiguous == 0
+    # the sums' own predictors, fitted to their vibration, tell sensors 1-3 apart: one flip of 32
+    # in sensor 1 and one in sensor 2 at the same frame of equal sign look the same to the parity
+    # as nothing at all if the signs are opposite: both still found (covered above by the bursts)
+
+
+def test_fitted_predictor_predicts_the_vibration_lines():
+    """The fixed design amplifies the 4/rev (21 Hz, seen at 19 Hz in 40-Hz frames): at 2 deg/s
+    of 2/rev its residuals are tens of counts, where a 32-count spike drowns; the weights fitted
+    to the series leave the quantisation."""
+    from pipeline.fastrepair import _fitted_predictor, _Predictor
+
+    rng = np.random.default_rng(5)
+    t = np.arange(300 * 40) / NAV_HZ
+    x = gyro_group(t, 2.0, rng)[:, 0].astype(float)
+    seg = segment_starts(t, 1 / NAV_HZ)
+    fixed = _Predictor(seg).residuals(x)[10:-10]
+    fitted = _fitted_predictor(x, seg).residuals(x)[10:-10]
+    assert np.median(np.abs(fixed)) > 20.0
+    assert np.median(np.abs(fitted)) < 0.5 and np.abs(fitted).max() < 2.5
+    # and the per-sum repair with it finds single flips of every size
+    bad, truth = flip_group((x.astype(np.int64) % WRAP)[:, None].repeat(4, 1), rng, 200, 0)
+    assert np.array_equal(unwrap_sum(bad[:, 1], t).flip_mask, truth[:, 1])
+
+
+def test_random_bit_error_is_not_explained_by_flips_in_other_sums():
+    rng = np.random.default_rng(6)
+    t = np.arange(60 * 40) / NAV_HZ
+    c = gyro_group(t, 1.0, rng)
+    raw = (c % WRAP).astype(np.int64)
+    raw[1000, 2] ^= 64                                                   # bit 6: no repair word fixes it
+    raw[1500, 0] ^= 32
+    raw[1500, 1] ^= 32                                                   # a burst: two sums, one frame
+    res = unwrap_group(raw, t, parity_weights(_nominal()))
+    got = np.stack([r.flip_mask for r in res], 1)
+    assert np.flatnonzero(got.any(axis=1)).tolist() == [1500]
+    assert got[1500].tolist() == [32, 32, 0, 0]
+
+
+def test_group_whose_parity_does_not_hold_falls_back_to_the_per_sum_repair():
+    """Four independent sums (no ortho-skew group, or a failed sensor): the parity is not used."""
+    rng = np.random.default_rng(8)
+    t = np.arange(120 * 40) / NAV_HZ
+    c = np.stack([gyro_counts(t, 0.5, offset=1000 * j) + 7 * j * np.arange(t.size) for j in range(4)], 1)
+    bad, truth = flip_group((c % WRAP).astype(np.int64), rng, 40, 0)
+    seg = segment_starts(t, 1 / NAV_HZ)
+    _, usable = parity_departure(bad, seg, parity_weights(_nominal()))
+    assert not usable.any()
+    res = unwrap_group(bad, t, parity_weights(_nominal()), seg)
+    for j in range(4):
+        assert np.array_equal(res[j].flip_mask, unwrap_sum(bad[:, j], t, seg).flip_mask)
+        assert np.array_equal(res[j].flip_mask, truth[:, j])
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 12, 13])
+def test_short_series(n):
+    """Shorter than the predictor's span: the per-sum repair still works (no parity there)."""
+    t = np.arange(n) / NAV_HZ
+    raw = (12345 + np.arange(n)[:, None] * np.array([100, 200, 300, 346])) % WRAP
+    bad = raw.copy()
+    if n >= 5:
+        bad[n // 2, 1] ^= 32
+    res = unwrap_group(bad, t, parity_weights(_nominal()))
+    got = np.stack([r.flip_mask for r in res], 1)
+    assert np.array_equal(got, bad ^ raw)
+    for j, r in enumerate(res):
+        assert np.array_equal(r.counts - r.counts[0], raw[:, j] - raw[0, j])

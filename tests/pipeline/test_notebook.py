@@ -1,0 +1,49 @@
+"""notebooks/01-explore-a-flight.ipynb executes (nbclient) on a small flight folder and
+draws its figures; the committed notebook carries no outputs."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.support.synthflight import simulated_flight
+
+import ipykernel  # noqa: F401  (the kernel nbclient starts; all three are in the test extra)
+import nbclient
+import nbformat
+
+NOTEBOOK = Path(__file__).resolve().parents[2] / "notebooks" / "01-explore-a-flight.ipynb"
+
+
+def test_committed_notebook_is_stripped_and_starts_with_the_flight_path():
+    nb = json.loads(NOTEBOOK.read_text())
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    assert all(c["outputs"] == [] and c["execution_count"] is None for c in code)
+    assert "".join(code[0]["source"]).startswith('FLIGHT = "../out/triangle"')
+
+
+def test_notebook_executes_and_draws_the_figures():
+    """On a small simulated flight whose tape has the typical faults (a lost record,
+    repaired words and raw-sum spikes), so every section has something to show."""
+    folder = simulated_flight("heli", faults="typical")
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    first = next(c for c in nb.cells if c.cell_type == "code")
+    first.source = f"FLIGHT = {str(folder)!r}"
+    client = nbclient.NotebookClient(nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOK.parent)}})
+    client.execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert [o for o in outputs if o.output_type == "error"] == []
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert len(images) == 4          # gyro, accelerometer, parity and spectrum figures
+    text = "".join(o.get("text", "") for o in outputs)
+    assert "TEST-HELI run 1 | aircraft: UH-1H" in text
+    import re
+
+    # the walk through the tape quality: frame spacing, and the lost-record gaps, whose
+    # number depends on the fault draw; the two counts agree
+    across = re.search(r"25 ms apart, (\d+) across lost records", text)
+    gaps = re.search(r"gaps: (\d+)", text)
+    assert across and gaps and across.group(1) == gaps.group(1)
+    html = [o["data"]["text/html"] for o in outputs if "text/html" in o.get("data", {})]
+    assert any("gsum1_counts" in t for t in html) and any("lat_deg" in t for t in html) and any("q_block_gap" in t for t in html)
+    assert any("2/rev" in t for t in html)

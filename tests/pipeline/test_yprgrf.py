@@ -1,0 +1,126 @@
+"""yprgrf: six panels with the right labels, units and data, on a synthetic STATE."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline import yprgrf
+from tetradcore.errors import TetradError
+from tetradcore.io import provenance, write_parquet
+from tetradcore.units import FT_M
+
+ALIGN_S = 120.0
+
+
+def synthetic_state(duration_s=600.0, drop=()):
+    t = np.concatenate([np.arange(-ALIGN_S, 0.0, 2.0), np.arange(0.0, duration_s, 1.0)])
+    nav = t >= 0
+    vn = np.where(nav, 30.0 * np.sin(2 * np.pi * t / 300.0), 0.0)
+    ve = np.where(nav, 20.0 * np.cos(2 * np.pi * t / 200.0) - 20.0, 0.0)
+    alt = np.where(nav, 300.0 + 0.5 * t, 5.0)
+    heading = ((40.0 + 0.9 * np.clip(t, 0, None)) + 180.0) % 360.0 - 180.0   # wraps through +-180
+    cols = {
+        "t_s": t, "block": np.arange(t.size, dtype=np.int64), "nav": nav,
+        "vn_mps": vn, "ve_mps": ve, "alt_m": alt, "heading_deg": heading,
+        "pitch_deg": 2.0 * np.sin(t / 50.0), "roll_deg": 10.0 * np.sin(t / 30.0),
+        "event": np.where(np.isin(t, [100.0, 400.0]), np.where(t == 100.0, 1, 4), 0).astype(np.int64),
+    }
+    for d in drop:
+        cols.pop(d)
+    units = {k: ("s" if k == "t_s" else "m/s" if k.endswith("_mps") else "m" if k.endswith("_m")
+                 else "deg" if k.endswith("_deg") else "1") for k in cols}
+    return cols, units
+
+
+def write_flight(folder, drop=(), truth=True, fast=True):
+    cols, units = synthetic_state(drop=drop)
+    prov = provenance("test", [])
+    write_parquet(folder / "state.parquet", cols, units, prov)
+    if truth:
+        t = np.arange(0.0, 600.0, 0.025)
+        tr = {"t_s": t, "vn_mps": 30.0 * np.sin(2 * np.pi * t / 300.0) + 0.3, "ve_mps": np.zeros_like(t),
+              "alt_m": 300.0 + 0.5 * t, "heading_deg": np.zeros_like(t), "pitch_deg": np.zeros_like(t),
+              "roll_deg": np.zeros_like(t), "lat_deg": np.zeros_like(t), "lon_deg": np.zeros_like(t),
+              "vu_mps": np.zeros_like(t)}
+        write_parquet(folder / "truth.parquet", tr, {k: "1" for k in tr}, prov)
+    if fast:
+        tf = np.arange(200.0, 260.0, 0.025)
+        write_parquet(folder / "fast.parquet", {"t_s": tf}, {"t_s": "s"}, prov)
+    return cols
+
+
+def _lines(ax):
+    return {ln.get_label(): ln for ln in ax.get_lines() if not ln.get_label().startswith("_")}
+
+
+def test_six_panels_labels_units_and_data_ranges():
+    cols, _ = synthetic_state()
+    state = pd.DataFrame(cols)
+    fig = yprgrf.plot_yprgrf(state, fast_window_s=(200.0, 260.0))
+    axes = fig.axes
+    assert [ax.get_ylabel() for ax in axes] == [
+        "north velocity, ft/s", "east velocity, ft/s", "altitude, ft",
+        "yaw (true heading), deg", "pitch, deg", "roll, deg"]
+    assert axes[-1].get_xlabel() == "navigation time, s"
+    expect = {0: cols["vn_mps"] / 0.3048, 1: cols["ve_mps"] / 0.3048, 2: cols["alt_m"] / FT_M,
+              3: np.mod(cols["heading_deg"], 360.0), 4: cols["pitch_deg"], 5: cols["roll_deg"]}
+    for i, ax in enumerate(axes):
+        y = _lines(ax)["navigator"].get_ydata()
+        assert np.nanmin(y) == pytest.approx(expect[i].min()) and np.nanmax(y) == pytest.approx(expect[i].max())
+    assert np.nanmax(_lines(axes[0])["navigator"].get_ydata()) == pytest.approx(30.0 / 0.3048, rel=1e-3)
+    # the heading (shown 0-360 deg) wraps through north: broken with NaN, no vertical segment
+    yh = _lines(axes[3])["navigator"].get_ydata()
+    assert np.isnan(yh).any()
+    finite = np.isfinite(yh[:-1]) & np.isfinite(yh[1:])
+    assert np.abs(np.diff(yh))[finite].max() < 10.0
+    # alignment shaded from -120 s to 0 s, fast window shaded, two observer marks
+    spans = [p for p in axes[0].patches]
+    extents = sorted((round(p.get_x(), 3), round(p.get_x() + p.get_width(), 3)) for p in spans)
+    assert extents == [(-120.0, 0.0), (200.0, 260.0)]
+    marks = [ln.get_xdata()[0] for ln in axes[0].get_lines() if ln.get_linestyle() == "--"]
+    assert sorted(marks) == [100.0, 400.0]
+    texts = [t.get_text() for t in axes[0].texts]
+    assert "MOFFETT-A" in texts and "CROWS-AP" in texts
+
+
+def test_main_writes_png_with_truth_and_window(tmp_path):
+    write_flight(tmp_path)
+    assert yprgrf.main([str(tmp_path), "--start", "50", "--end", "500"]) == 0
+    png = tmp_path / "plots" / "yprgrf.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the same figure in memory: truth overlaid, window respected
+    state = pd.read_parquet(tmp_path / "state.parquet")
+    state = state[(state.t_s >= 50) & (state.t_s <= 500)]
+    truth = pd.read_parquet(tmp_path / "truth.parquet")
+    fig = yprgrf.plot_yprgrf(state, truth)
+    lines = _lines(fig.axes[0])
+    assert set(lines) == {"navigator", yprgrf.TRUTH_LABEL}
+    x = lines["navigator"].get_xdata()
+    assert np.nanmin(x) == 50.0 and np.nanmax(x) == 500.0
+    yt = lines[yprgrf.TRUTH_LABEL].get_ydata()
+    assert np.nanmax(yt) == pytest.approx((30.0 + 0.3) / 0.3048, rel=1e-4)
+    assert np.array_equal(lines[yprgrf.TRUTH_LABEL].get_xdata(), x)        # 40-Hz truth at the navigator's instants
+
+
+def test_missing_column_costs_its_panel_only(tmp_path):
+    write_flight(tmp_path, drop=("pitch_deg",), truth=False, fast=False)
+    assert yprgrf.main([str(tmp_path)]) == 1                                  # degraded: reported
+    state = pd.read_parquet(tmp_path / "state.parquet")
+    fig = yprgrf.plot_yprgrf(state)
+    pitch = fig.axes[4]
+    assert not _lines(pitch)
+    assert any("pitch_deg" in t.get_text() for t in pitch.texts)
+    for i in (0, 1, 2, 3, 5):
+        assert "navigator" in _lines(fig.axes[i])
+
+
+def test_errors_are_one_line(tmp_path):
+    with pytest.raises(TetradError, match="no such flight folder"):
+        yprgrf.main([str(tmp_path / "nope")])
+    with pytest.raises(TetradError, match="state.parquet: no such file"):
+        yprgrf.main([str(tmp_path)])
+    write_flight(tmp_path, truth=False, fast=False)
+    with pytest.raises(TetradError, match="no state data between 900"):
+        yprgrf.main([str(tmp_path), "--start", "900", "--end", "1000"])

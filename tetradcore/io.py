@@ -1,0 +1,180 @@
+"""Shared file I/O for the stages: parquet with units and provenance, atomic writes.
+
+Every file a stage writes goes to ``name.tmp`` first and is renamed into place with
+:func:`os.replace`, so an interrupted stage never leaves a half-written output.
+
+Parquet conventions (docs/files.md): time column first, flat scalar columns, the
+unit of each column in its field metadata (key ``unit``), and one schema-metadata
+key ``tetrad`` holding JSON provenance: stage, software version, argv, input
+SHA-256, parameters and quality counts.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from tetradcore.errors import TetradError
+
+PROVENANCE_KEY = b"tetrad"
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """SHA-256 of a file, streamed in 1 MiB chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def provenance(
+    stage: str,
+    argv: Sequence[str] | None,
+    inputs: Mapping[str, str | os.PathLike] | None = None,
+    parameters: Mapping[str, Any] | None = None,
+    quality: Mapping[str, Any] | None = None,
+) -> dict:
+    """The provenance record of one stage's output."""
+    from tetradcore import __version__
+
+    return {
+        "stage": stage,
+        "version": __version__,
+        "argv": list(argv or []),
+        "inputs": {name: {"path": str(p), "sha256": sha256_file(p)} for name, p in (inputs or {}).items()},
+        "parameters": _jsonable(dict(parameters or {})),
+        "quality": _jsonable(dict(quality or {})),
+    }
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def _tmp_name(path: Path) -> Path:
+    return path.with_name(path.name + ".tmp")
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _tmp_name(path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
+    atomic_write_text(path, json.dumps(_jsonable(obj), indent=2, allow_nan=True) + "\n")
+
+
+def write_parquet(
+    path: str | os.PathLike,
+    columns: Mapping[str, np.ndarray] | pd.DataFrame,
+    units: Mapping[str, str],
+    prov: Mapping[str, Any],
+    descriptions: Mapping[str, str] | None = None,
+) -> None:
+    """Write flat columns to parquet atomically with units and provenance.
+
+    Parameters
+    ----------
+    path : path of the file to write.
+    columns : column name -> 1-D array (or a DataFrame), time column first.
+    units : column name -> unit string ("s", "m", "deg", "1", "count", ...);
+        every column must have one.
+    prov : provenance record, see :func:`provenance`.
+    descriptions : optional column name -> one-line description.
+    """
+    if isinstance(columns, pd.DataFrame):
+        columns = {c: columns[c].to_numpy() for c in columns.columns}
+    fields, arrays = [], []
+    for name, values in columns.items():
+        if name not in units:
+            raise ValueError(f"column {name!r} has no unit")
+        arr = pa.array(values)
+        meta = {b"unit": units[name].encode()}
+        if descriptions and name in descriptions:
+            meta[b"description"] = descriptions[name].encode()
+        fields.append(pa.field(name, arr.type, metadata=meta))
+        arrays.append(arr)
+    schema = pa.schema(fields, metadata={PROVENANCE_KEY: json.dumps(_jsonable(dict(prov))).encode()})
+    table = pa.Table.from_arrays(arrays, schema=schema)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _tmp_name(path)
+    try:
+        pq.write_table(table, tmp, compression="zstd")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def read_provenance(path: str | os.PathLike) -> dict:
+    """The ``tetrad`` provenance record of a parquet file."""
+    meta = pq.read_schema(path).metadata or {}
+    raw = meta.get(PROVENANCE_KEY)
+    return json.loads(raw) if raw else {}
+
+
+def read_units(path: str | os.PathLike) -> dict[str, str]:
+    """Column name -> unit, from a parquet file's field metadata."""
+    schema = pq.read_schema(path)
+    return {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in schema}
+
+
+def read_parquet(path: str | os.PathLike, required: Sequence[str] = (), columns: Sequence[str] | None = None) -> pd.DataFrame:
+    """Read a stage's parquet file, or raise :class:`TetradError` naming file and problem."""
+    path = Path(path)
+    if not path.exists():
+        raise TetradError(f"{path}: no such file (run the stage that writes it first)")
+    try:
+        schema = pq.read_schema(path)
+    except Exception as exc:  # pyarrow raises several types for a non-parquet file
+        raise TetradError(f"{path}: not a parquet file ({exc.__class__.__name__}: {exc})") from None
+    missing = [c for c in required if c not in schema.names]
+    if missing:
+        raise TetradError(f"{path}: missing column {missing[0]!r}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+    cols = None if columns is None else [c for c in columns if c in schema.names]
+    return pq.read_table(path, columns=cols).to_pandas()
+
+
+def savefig_atomic(fig, path: str | os.PathLike, **kwargs) -> None:
+    """Save a matplotlib figure atomically (PNG by default)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
+    try:
+        fig.savefig(tmp, **kwargs)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
