@@ -1,8 +1,7 @@
 """Benchmark: epoch fixes per second, and `tetrad dmetoo` on a one-hour flight.
 
-Builds a one-hour synthetic flight folder (tests/support/dmeflight.py: analytic ground track
-round the reservoirs, the project's DME receiver model, a state.parquet in the fltst
-columns), then times
+Builds the default one-hour flight folder with the simulator (the triangle plan, seed 1,
+typical tape faults: :func:`navsim.simulate.simulate`, then `tetrad fltst`), then times
 
 - the epoch fixes alone (vectorised over epochs; target >= 20,000 fixes per second);
 - the whole stage, `tetrad dmetoo DIR` in-process (target < 2 s), smoothed reference.
@@ -12,26 +11,37 @@ A first untimed run compiles/loads the numba kernels.
 
 from __future__ import annotations
 
+import contextlib
+import io
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from navsim.simulate import simulate
+from pipeline import cli, dmetoo
+from pipeline.commands import dmetoo as dmetoo_cmd
+from reference import multilat
+from reference.readings import extract_readings
+from tetradcore.io import read_parquet
 
-from tests.support.dmeflight import build_flight  # noqa: E402
 
-from pipeline import dmetoo  # noqa: E402
-from tetradcore.io import read_parquet  # noqa: E402
-from reference import multilat  # noqa: E402
-from reference.readings import extract_readings  # noqa: E402
+def build_folder(folder: Path) -> None:
+    """The default flight (triangle, seed 1, typical faults) simulated and decoded into ``folder``."""
+    simulate("triangle", folder, seed=1, faults="typical")
+    with contextlib.redirect_stdout(io.StringIO()):
+        code = cli.main(["fltst", str(folder / "tape.tap"), "-o", str(folder)])
+    if code not in (0, 1):                  # exit 1: typical faults lose records
+        raise SystemExit(f"fltst failed on the simulated tape (exit {code})")
 
 
 def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
-        fl = build_flight(Path(tmp), duration_s=3600.0, seed=1, false_lock_prob=0.002)
-        dmetoo.main([tmp])                                  # warm-up (numba cache, imports)
-        state = read_parquet(Path(tmp) / "state.parquet")
+        folder = Path(tmp) / "triangle"
+        build_folder(folder)
+        dmetoo_cmd.main([str(folder)])                      # warm-up (numba cache, imports)
+        state = read_parquet(folder / "state.parquet")
         nav = dmetoo.nav_track(state)
         rd = extract_readings(state)
         rd = rd.subset(rd.t_s >= nav.t_s[0])
@@ -45,15 +55,15 @@ def main() -> int:
         stage = float("inf")
         for _ in range(3):
             t0 = time.perf_counter()
-            code = dmetoo.main([tmp])
+            code = dmetoo_cmd.main([str(folder)])
             stage = min(stage, time.perf_counter() - t0)
+        hours = (nav.t_s[-1] - nav.t_s[0]) / 3600.0
         print(f"epoch fixes: {n} epochs ({int(fx.ok.sum())} fixed, {len(rd)} readings) in {best * 1e3:.1f} ms "
               f"= {rate:,.0f} fixes/s (target >= 20,000: {'ok' if rate >= 20000 else 'MISSED'})")
-        print(f"dmetoo one-hour flight (smoothed reference, dme/residuals parquet, text, plot): {stage:.2f} s "
+        print(f"dmetoo {hours:.2f}-hour flight (smoothed reference, dme/residuals parquet, text, plot): {stage:.2f} s "
               f"in-process (target < 2 s: {'ok' if stage < 2.0 else 'MISSED'}), exit {code}")
-        import subprocess
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "pipeline.cli", "dmetoo", tmp], check=False, capture_output=True)
+        subprocess.run([sys.executable, "-m", "pipeline.cli", "dmetoo", str(folder)], check=False, capture_output=True)
         cold = time.perf_counter() - t0
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", "import pipeline.dmetoo, matplotlib.pyplot"], check=False)

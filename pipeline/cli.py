@@ -1,8 +1,9 @@
 """The ``tetrad`` command: one subcommand per stage, each in its own module.
 
-Every stage module exposes ``main(argv) -> int`` so that tests can call it
-in-process.  The registry below is the single list of stages; a stage whose module
-is not installed yet is simply not offered.
+Every stage has a command module, ``pipeline.commands.STAGE``, with ``build_parser()``
+and ``main(argv) -> int`` (a thin layer over the stage's ``run`` in ``pipeline.STAGE``)
+so that tests can call it in-process.  The registry below is the single list of stages;
+a stage whose module is not installed yet is simply not offered.
 """
 
 from __future__ import annotations
@@ -12,19 +13,23 @@ import importlib.util
 import logging
 import sys
 
-from tetradcore.errors import EXIT_INTERNAL, EXIT_USAGE, TetradError
+from pipeline.commands.args import run_stage, silence_stdout
+from tetradcore import __version__
+from tetradcore.errors import EXIT_INTERNAL, EXIT_USAGE
+
+__all__ = ["STAGES", "available_stages", "main", "run_stage"]
 
 #: (subcommand, module, one-line description), in the order of the reduction chain.
 STAGES: tuple[tuple[str, str, str], ...] = (
     ("simulate", "pipeline.commands.simulate", "fly a flight plan (or a lab profile) and write tape.tap + truth.parquet"),
-    ("quicklook", "pipeline.quicklook", "list runs, record statuses and slow data of a tape (the H316 quick look)"),
+    ("quicklook", "pipeline.commands.quicklook", "list runs, record statuses and slow data of a tape (the H316 quick look)"),
     ("fltst", "pipeline.fltst", "decode a tape into state.parquet + fast.parquet, tabulate performance"),
-    ("yprgrf", "pipeline.yprgrf", "plot velocities, altitude and attitude against time"),
-    ("dmetoo", "pipeline.dmetoo", "DME reference trajectory and navigator position errors"),
-    ("llplot", "pipeline.llplot", "ground tracks of navigator, DME reference and truth"),
-    ("gtonyk", "pipeline.gtonyk", "fit the tilt-drift error model to the position errors"),
-    ("mygraf", "pipeline.mygraf", "raw sensor increments and parity residuals from FAST"),
-    ("foorea", "pipeline.foorea", "power spectrum (and Allan deviation) of a FAST channel"),
+    ("yprgrf", "pipeline.commands.yprgrf", "plot velocities, altitude and attitude against time"),
+    ("dmetoo", "pipeline.commands.dmetoo", "DME reference trajectory and navigator position errors"),
+    ("llplot", "pipeline.commands.llplot", "ground tracks of navigator, DME reference and truth"),
+    ("gtonyk", "pipeline.commands.gtonyk", "fit the tilt-drift error model to the position errors"),
+    ("mygraf", "pipeline.commands.mygraf", "raw sensor increments and parity residuals from FAST"),
+    ("foorea", "pipeline.commands.foorea", "power spectrum (and Allan deviation) of a FAST channel"),
 )
 
 
@@ -54,33 +59,6 @@ def _usage(stages) -> str:
     return "\n".join(lines)
 
 
-def run_stage(main_func, argv: list[str], prog: str) -> int:
-    """Run one stage's ``main`` with the project's error contract.
-
-    :class:`TetradError` becomes one line on stderr and exit 2; any other exception is
-    an internal failure (exit 3) and keeps its traceback, since it is our bug.
-    """
-    try:
-        return int(main_func(argv) or 0)
-    except TetradError as exc:
-        print(f"tetrad {prog}: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print(f"tetrad {prog}: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # output piped into head: not an error
-        _silence_stdout()
-        return 0
-
-
-def _silence_stdout() -> None:
-    """After a broken pipe, point stdout at devnull so the interpreter's final flush is quiet."""
-    import os
-
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, sys.stdout.fileno())
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
@@ -90,11 +68,9 @@ def main(argv: list[str] | None = None) -> int:
             print(_usage(stages), file=sys.stdout if argv else sys.stderr)
             sys.stdout.flush()
         except BrokenPipeError:  # `tetrad --help | head`
-            _silence_stdout()
+            silence_stdout()
         return 0 if argv else EXIT_USAGE
     if argv[0] == "--version":
-        from tetradcore import __version__
-
         print(f"tetrad {__version__}")
         return 0
     name, rest = argv[0], argv[1:]

@@ -17,19 +17,19 @@ See docs/dmetoo.md.
 
 from __future__ import annotations
 
-import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from pipeline.commands.args import StageParser
+from pipeline.flightdir import flight_file, open_folder
 from pipeline.suspects import row_suspects
-from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
-from tetradcore.io import atomic_write_text, provenance, read_parquet, savefig_atomic, write_parquet
 from reference import catalog
 from reference.multilat import STATUS_TEXT, EpochConfig, NavTrack, epoch_fixes
 from reference.readings import extract_readings
 from reference.smoother import SmootherConfig, landmark_fixes, smooth
+from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
+from tetradcore.io import atomic_write_text, provenance, read_parquet, savefig_atomic, write_parquet
 from tetradcore.units import NMI_M
 
 STAGE = "dmetoo"
@@ -40,14 +40,40 @@ DME_UNITS = {"t_s": "s", "lat_deg": "deg", "lon_deg": "deg", "alt_m": "m", "sigm
 RES_UNITS = {"t_s": "s", "dn_m": "m", "de_m": "m", "sigma_n_m": "m", "sigma_e_m": "m"}
 
 
-def _parser() -> StageParser:
-    p = StageParser(STAGE, description="DME reference trajectory and navigator position errors (residuals).")
-    p.add_argument("dir", help="flight folder holding state.parquet")
-    p.add_argument("--method", choices=("smooth", "epoch"), default="smooth",
-                   help="smoothed reference (default) or independent epoch fixes")
-    p.add_argument("--window", type=float, default=EpochConfig.window_s, metavar="S",
-                   help="epoch fixes: use the ranges of the last S seconds (default %(default)s)")
-    return p
+#: The references ``run`` can compute (``--method``).
+METHODS = ("smooth", "epoch")
+
+
+@dataclass
+class DmetooResult:
+    """What ``tetrad dmetoo`` computed, wrote and printed.
+
+    Attributes
+    ----------
+    source : the reference of the residuals: ``smoothed``, ``epoch`` or ``landmarks``
+        (no usable DME readings).
+    quality : the counts recorded in the outputs' provenance (readings, fixes, gating,
+        station biases, ...) and ``plot``: what the plot shows (labels, limits, legends, notes).
+    report : the text of dmetoo.txt.
+    residual_rows : rows of residuals.parquet.
+    stdout, stderr : the text the command prints on each stream.
+    paths : files written, by name (``dme``, ``residuals``, ``report``, ``plot``).
+    exit_code : 0, or 1 (``EXIT_DEGRADED``) when there were no usable DME readings.
+    """
+
+    source: str
+    quality: dict
+    report: str
+    residual_rows: int
+    stdout: str = ""
+    stderr: str = ""
+    paths: dict[str, Path] = field(default_factory=dict)
+    exit_code: int = EXIT_OK
+
+    @property
+    def degraded(self) -> bool:
+        """True when the residuals come from the landmark fixes alone (exit 1)."""
+        return self.exit_code == EXIT_DEGRADED
 
 
 def nav_track(state) -> NavTrack:
@@ -58,14 +84,31 @@ def nav_track(state) -> NavTrack:
                     nv["baro_alt_m"].to_numpy(float), get("vn_mps"), get("ve_mps"))
 
 
-def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window_s, argv=None):
-    """The whole stage; returns (exit code, summary dict)."""
-    d = Path(flight_dir)
-    if not d.is_dir():
-        raise TetradError(f"{d}: not a flight folder (no such directory)")
+def run(folder, *, method: str = "smooth", window_s: float = EpochConfig.window_s,
+        argv: list[str] | None = None) -> DmetooResult:
+    """The whole stage: reference, residuals, report and plot of one flight folder.
+
+    Parameters
+    ----------
+    folder : the flight folder holding state.parquet.
+    method : ``smooth`` (the smoothed reference) or ``epoch`` (independent epoch fixes).
+    window_s : epoch fixes use the ranges of the last ``window_s`` seconds (``--window``).
+    argv : the command line, recorded in the outputs' provenance.
+
+    Returns
+    -------
+    DmetooResult
+
+    Raises
+    ------
+    TetradError : no such folder or state.parquet, unusable STATE, bad method or window.
+    """
+    d = open_folder(folder)
+    if method not in METHODS:
+        raise TetradError(f"--method {method!r}: choose one of {', '.join(METHODS)}")
     if not (np.isfinite(window_s) and window_s > 0):
         raise TetradError(f"--window {window_s:g}: must be a positive number of seconds")
-    state_path = d / "state.parquet"
+    state_path = flight_file(d, "state.parquet")
     state = read_parquet(state_path, required=REQUIRED)
     if not state["nav"].to_numpy(bool).any():
         raise TetradError(f"{state_path}: no navigation blocks (column 'nav' is false everywhere)")
@@ -122,15 +165,18 @@ def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window
     text = _report(d, readings, fixes, sm, lms, res, source, quality["navigator_rows_dropped"])
     atomic_write_text(d / "dmetoo.txt", text)
     quality["plot"] = _plot(d / "plots" / "dmetoo.png", res, lms, source)
+    result = DmetooResult(source=source, quality=quality, report=text, residual_rows=len(res["t_s"]),
+                          paths={"dme": d / "dme.parquet", "residuals": d / "residuals.parquet",
+                                 "report": d / "dmetoo.txt", "plot": d / "plots" / "dmetoo.png"})
     if degraded:
         if lms:
             what = f"; residuals from {len(lms)} landmark fixes only"
         else:
             what = (" and no landmark fixes: residuals.parquet is empty (a laboratory run? "
                     "use 'tetrad gtonyk DIR --reference static')")
-        print(f"tetrad dmetoo: {state_path}: no usable DME readings{what}", file=sys.stderr)
-        return EXIT_DEGRADED, quality
-    return EXIT_OK, quality
+        result.stderr = f"tetrad dmetoo: {state_path}: no usable DME readings{what}\n"
+        result.exit_code = EXIT_DEGRADED
+    return result
 
 
 def _report(d, readings, fixes, sm, lms, res, source, n_dropped=0) -> str:
@@ -174,6 +220,7 @@ NO_DATA_TEXT = "no DME readings and no landmark fixes: no reference"
 
 
 def _plot(path, res, lms, source):
+    """Figure 27: north and east residuals with their band and the landmark fixes; returns what it shows."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -209,9 +256,3 @@ def _plot(path, res, lms, source):
     savefig_atomic(fig, path, dpi=110)
     plt.close(fig)
     return info
-
-
-def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
-    code, _ = run(args.dir, args.method, args.window, argv=list(argv or []))
-    return code

@@ -1,8 +1,10 @@
 """Load a flight folder (docs/files.md): STATE, FAST, header, truth and the calibration.
 
-The plotting stages (mygraf, foorea) and the notebooks read a flight through this one
-small loader, so that a missing file or column is reported the same way everywhere: one
-:class:`~tetradcore.errors.TetradError` line naming the file and what is missing.
+Every ground stage opens its folder here (:func:`open_folder`, :func:`flight_file`,
+:func:`load_flight`), and the notebooks read a flight through :func:`load_flight`, so that
+a missing folder, a file where a folder should be, or a missing file or column is reported
+the same way everywhere: one :class:`~tetradcore.errors.TetradError` line naming the path
+and what is wrong.
 
 Examples
 --------
@@ -35,6 +37,17 @@ FILES = {
     "truth": "truth.parquet",
     "header": "header.json",
     "decode": "decode.json",
+}
+
+#: The command that writes each file of a flight folder: the remedy a missing-file message names.
+WRITERS = {
+    "state.parquet": "tetrad fltst",
+    "fast.parquet": "tetrad fltst",
+    "header.json": "tetrad fltst",
+    "decode.json": "tetrad fltst",
+    "truth.parquet": "tetrad simulate",
+    "dme.parquet": "tetrad dmetoo",
+    "residuals.parquet": "tetrad dmetoo",
 }
 
 #: Calibration fields (tetradcore.assembly.calibration.Calibration) and their shapes in header.json.
@@ -140,6 +153,44 @@ def calibration_to_header(cal: Calibration) -> dict:
     return out
 
 
+def open_folder(path: str | Path) -> Path:
+    """The flight folder ``path``, checked to be an existing folder.
+
+    Raises
+    ------
+    TetradError : ``path`` does not exist, or is not a folder (one line naming it).
+    """
+    folder = Path(path)
+    if folder.is_dir():
+        return folder
+    if folder.exists():
+        raise TetradError(f"{folder}: not a flight folder but a file (a flight folder is what "
+                          f"'tetrad fltst TAPE -o DIR' writes)")
+    raise TetradError(f"{folder}: no such flight folder (run 'tetrad fltst TAPE -o {folder}' first)")
+
+
+def flight_file(folder: str | Path, name: str, note: str = "") -> Path:
+    """The path of file ``name`` in a flight folder, checked to exist.
+
+    Parameters
+    ----------
+    folder : the flight folder (see :func:`open_folder`).
+    name : the file name, e.g. ``state.parquet``.
+    note : an extra remedy appended to the message (e.g. an option that needs no such file).
+
+    Raises
+    ------
+    TetradError : the file does not exist; the message names the command that writes it
+        (:data:`WRITERS`).
+    """
+    path = Path(folder) / name
+    if not path.exists():
+        writer = WRITERS.get(name)
+        remedy = f"run '{writer}' first" if writer else "run the stage that writes it first"
+        raise TetradError(f"{path}: no such file ({remedy}{'; ' + note if note else ''})")
+    return path
+
+
 def load_flight(
     path: str | Path,
     need: Sequence[str] = ("fast", "header"),
@@ -165,18 +216,14 @@ def load_flight(
     ------
     TetradError : the folder, a needed file, or a needed column is missing or unreadable.
     """
-    folder = Path(path)
-    if not folder.is_dir():
-        raise TetradError(f"{folder}: no such flight folder (run 'tetrad fltst TAPE -o {folder}' first)")
+    folder = open_folder(path)
     unknown = [n for n in (*need, *want) if n not in FILES]
     if unknown:
         raise ValueError(f"unknown flight file {unknown[0]!r}; known: {', '.join(FILES)}")
     flight = Flight(path=folder)
     for name in dict.fromkeys((*need, *want)):
-        file = folder / FILES[name]
+        file = flight_file(folder, FILES[name]) if name in need else folder / FILES[name]
         if not file.exists():
-            if name in need:
-                raise TetradError(f"{file}: no such file (run 'tetrad fltst' on the tape first)")
             continue
         flight.files[name] = file
         if name in ("header", "decode"):

@@ -21,6 +21,8 @@ drawn; ``plots/foorea-allan.png`` and ``foorea-allan.csv``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import matplotlib
 
@@ -32,14 +34,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from tetradcore.assembly.calibration import Calibration
 from pipeline import spectra
-from pipeline.commands.args import StageParser
-from tetradcore.errors import TetradError
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
-from tetradcore.io import atomic_write_text, savefig_atomic
 from pipeline.increments import SENSOR_AXES, sensor_increments
 from pipeline.plotting import envelope
+from tetradcore.assembly.calibration import Calibration
+from tetradcore.errors import EXIT_OK, TetradError
+from tetradcore.io import atomic_write_text, savefig_atomic
 from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD
 
 STAGE = "foorea"
@@ -276,61 +277,128 @@ def spectrum_of(fast: pd.DataFrame, cal: Calibration, channel: str, aircraft: st
 # --------------------------------------------------------------------------- command
 
 
-def build_parser() -> StageParser:
-    p = StageParser(STAGE, description="Power spectrum (and Allan deviation) of a FAST channel.")
-    p.add_argument("dir", help="flight folder (fast.parquet, header.json)")
-    p.add_argument("--channel", default=DEFAULT_CHANNEL, help="gyro1-4, accel1-4, roll/pitch/yaw/skew-gyro, or a fast column (default %(default)s: the pitch gyro)")
-    p.add_argument("--start", type=float, default=None, help="segment start, s of navigation")
-    p.add_argument("--end", type=float, default=None, help="segment end, s of navigation")
-    p.add_argument("--resolution", type=float, default=DEFAULT_RESOLUTION_HZ, help="frequency resolution, Hz (Welch segment = 1/resolution s; default %(default)s)")
-    p.add_argument("--peaks", type=int, default=6, help="number of peaks to find and label (default %(default)s)")
-    p.add_argument("--fmin", type=float, default=None, help="ignore peaks below this frequency, Hz (default two resolution bins)")
-    p.add_argument("--allan", action="store_true", help="also the Allan deviation of each gyro over the segment (a static segment)")
-    return p
+@dataclass
+class FooreaResult:
+    """What ``tetrad foorea`` computed, wrote and printed.
+
+    Attributes
+    ----------
+    channel : the channel analysed, as asked for.
+    label, unit : its readable name and unit.
+    segment_s : (first, last) time of the series analysed.
+    spectrum : the one-line description of the PSD (window, segments, resolution).
+    peaks : the foorea.csv table (rank, frequency, power, SNR, harmonic label, ...).
+    allan : with ``allan=True``, each gyro's Allan deviation and read-off; else empty.
+    stdout, stderr : the text the command prints on each stream.
+    paths : files written, by name (``plot``, ``peaks``; ``allan_plot``, ``allan`` with ``allan=True``).
+    exit_code : 0.
+    """
+
+    channel: str
+    label: str
+    unit: str
+    segment_s: tuple[float, float]
+    spectrum: str
+    peaks: pd.DataFrame
+    allan: list[dict] = field(default_factory=list)
+    stdout: str = ""
+    stderr: str = ""
+    paths: dict[str, Path] = field(default_factory=dict)
+    exit_code: int = EXIT_OK
+
+    @property
+    def degraded(self) -> bool:
+        """Always False: FOOREA has no degraded outcome."""
+        return False
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.peaks < 1:
-        raise TetradError(f"--peaks must be at least 1 (got {args.peaks})")
-    flight = load_flight(args.dir, need=("fast", "header"), want=())
-    fast = select_time(flight.fast, args.start, args.end, what="fast")
+def run(
+    folder,
+    *,
+    channel: str = DEFAULT_CHANNEL,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    resolution_hz: float = DEFAULT_RESOLUTION_HZ,
+    peaks: int = 6,
+    fmin_hz: float | None = None,
+    allan: bool = False,
+    argv: list[str] | None = None,
+) -> FooreaResult:
+    """Power spectrum (and Allan deviation) of one channel of a flight folder's FAST data.
+
+    Parameters
+    ----------
+    folder : the flight folder (fast.parquet, header.json).
+    channel : gyro1-4, accel1-4, roll/pitch/yaw/skew-gyro or a fast column (``--channel``).
+    start_s, end_s : the segment, s of navigation (``--start``, ``--end``); without
+        either, all the fast data or its longest stretch without a gap.
+    resolution_hz : frequency resolution, Hz (``--resolution``).
+    peaks : number of peaks to find and label (``--peaks``).
+    fmin_hz : ignore peaks below this frequency, Hz (``--fmin``; None: two bins).
+    allan : also the Allan deviation of each gyro over the segment (``--allan``).
+    argv : the command line, for the record (the outputs carry no provenance).
+
+    Returns
+    -------
+    FooreaResult
+
+    Raises
+    ------
+    TetradError : no such folder or file, an unknown channel, or an unusable segment.
+    """
+    del argv                                  # the csv and png outputs hold no provenance record
+    if peaks < 1:
+        raise TetradError(f"--peaks must be at least 1 (got {peaks})")
+    flight = load_flight(folder, need=("fast", "header"), want=())
+    fast = select_time(flight.fast, start_s, end_s, what="fast")
     what = str(flight.files["fast"])
-    if args.start is None and args.end is None:
-        fast = _default_segment(fast, flight.calibration, args.channel, what)
-    t, x, unit, label, psd, peaks = spectrum_of(fast, flight.calibration, args.channel, flight.aircraft, args.resolution, args.peaks, args.fmin, what)
-    fig = plot_spectrum(t, x, psd, peaks, unit, label, flight)
-    safe = args.channel.replace("/", "_")
-    savefig_atomic(fig, flight.path / "plots" / f"foorea-{safe}.png", dpi=110)
+    lines = []
+    if start_s is None and end_s is None:
+        fast, note = _default_segment(fast, flight.calibration, channel, what)
+        lines += [note] if note else []
+    t, x, unit, label, psd, found = spectrum_of(fast, flight.calibration, channel, flight.aircraft, resolution_hz,
+                                                peaks, fmin_hz, what)
+    fig = plot_spectrum(t, x, psd, found, unit, label, flight)
+    safe = channel.replace("/", "_")
+    paths = {"plot": flight.path / "plots" / f"foorea-{safe}.png", "peaks": flight.path / "foorea.csv"}
+    savefig_atomic(fig, paths["plot"], dpi=110)
     plt.close(fig)
-    table = peaks.assign(channel=args.channel, rank=np.arange(1, len(peaks) + 1), power_unit=f"({unit})^2/Hz", resolution_hz=psd.resolution_hz)
+    table = found.assign(channel=channel, rank=np.arange(1, len(found) + 1), power_unit=f"({unit})^2/Hz",
+                         resolution_hz=psd.resolution_hz)
     table = table[["channel", "rank", "freq_hz", "power", "power_unit", "snr_db", "harmonic", "label", "resolution_hz"]]
-    atomic_write_text(flight.path / "foorea.csv", table.to_csv(index=False, float_format="%.6g"))
-    print(f"{label}: {psd.describe()}")
+    atomic_write_text(paths["peaks"], table.to_csv(index=False, float_format="%.6g"))
+    lines.append(f"{label}: {psd.describe()}")
     for _, row in table.iterrows():
-        print(f"  peak {row['rank']}: {row.freq_hz:8.3f} Hz  {row.power:.4g} {row.power_unit}  {row.label}")
-    if args.allan:
+        lines.append(f"  peak {row['rank']}: {row.freq_hz:8.3f} Hz  {row.power:.4g} {row.power_unit}  {row.label}")
+    res = []
+    if allan:
         res = spectrum_allan(flight, fast, what)
+        paths["allan_plot"] = flight.path / "plots" / "foorea-allan.png"
+        paths["allan"] = flight.path / "foorea-allan.csv"
         for r in res:
             b = ("<= " if r["bias_instability_is_bound"] else "") + f"{r['bias_instability_deg_per_hr']:.4f}"
-            print(f"  {r['label']}: ARW {r['arw_deg_per_sqrt_hr']:.5f} deg/sqrt(hr), bias instability {b} deg/hr, quantization {r['quantization_arcsec']:.3f} arcsec")
-    return 0
+            lines.append(f"  {r['label']}: ARW {r['arw_deg_per_sqrt_hr']:.5f} deg/sqrt(hr), bias instability {b} "
+                         f"deg/hr, quantization {r['quantization_arcsec']:.3f} arcsec")
+    return FooreaResult(channel=channel, label=label, unit=unit, segment_s=(float(t[0]), float(t[-1])),
+                        spectrum=psd.describe(), peaks=table, allan=res,
+                        stdout="".join(line + "\n" for line in lines), paths=paths)
 
 
-def _default_segment(fast: pd.DataFrame, cal: Calibration, channel: str, what: str) -> pd.DataFrame:
+def _default_segment(fast: pd.DataFrame, cal: Calibration, channel: str, what: str) -> tuple[pd.DataFrame, str]:
     """Without ``--start/--end``: all the fast data, or, when lost records or a change of
-    fast rate break it, the longest stretch without one (said in one line).  A segment
-    the user chose is never shortened: a gap in it is an error that names this stretch."""
+    fast rate break it, the longest stretch without one, and the line that says so (else
+    ``""``).  A segment the user chose is never shortened: a gap in it is an error that
+    names this stretch."""
     t, x, _, _ = channel_series(fast, cal, channel, what)
     bad = ~np.isfinite(x)
     if not bad.any():
-        return fast
+        return fast, ""
     i0, i1 = longest_stretch(~bad)
     # series sample k is the increment into fast row k + 1: keep the row before the
     # stretch, whose sums start its first increment
-    print(f"foorea: {count_gaps(bad)} lost-record gap(s) or change(s) of fast rate in the fast data; "
-          f"using the longest stretch without one, --start {t[i0]:.3f} --end {t[i1]:.3f} ({t[i1] - t[i0]:.1f} s)")
-    return fast.iloc[i0 : i1 + 2]
+    note = (f"foorea: {count_gaps(bad)} lost-record gap(s) or change(s) of fast rate in the fast data; "
+            f"using the longest stretch without one, --start {t[i0]:.3f} --end {t[i1]:.3f} ({t[i1] - t[i0]:.1f} s)")
+    return fast.iloc[i0 : i1 + 2], note
 
 
 def spectrum_allan(flight: Flight, fast: pd.DataFrame, what: str) -> list[dict]:

@@ -17,16 +17,17 @@ options and the file contents.
 from __future__ import annotations
 
 import logging
-import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
-from tetradcore.earth import ned_displacement_m
 from pipeline import tiltdrift as td
-from pipeline.commands.args import StageParser
+from pipeline.flightdir import flight_file, open_folder
 from pipeline.suspects import row_suspects
-from tetradcore.errors import EXIT_DEGRADED, TetradError
+from tetradcore.earth import ned_displacement_m
+from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
 from tetradcore.io import atomic_write_json, atomic_write_text, provenance, read_parquet, savefig_atomic
 from tetradcore.units import KNOT_MPS, NMI_M
 
@@ -40,28 +41,55 @@ PARITY_COLUMNS = ("gpmax_counts", "gpmin_counts", "apmax_counts", "apmin_counts"
 MAX_STATIC_SPEED_MPS = 15.0
 
 
-def build_parser() -> StageParser:
-    p = StageParser(STAGE, description="Fit the tilt-drift error model (report Appendix A) to the "
-                    "navigator's errors of one flight folder; write tiltdrift.json, gtonyk.txt "
-                    "and plots/gtonyk.png.")
-    p.add_argument("dir", metavar="DIR", help="flight folder (residuals.parquet, state.parquet)")
-    p.add_argument("--every", type=float, default=60.0, metavar="S",
-                   help="sampling interval of the errors, s (default 60, so that samples are "
-                        "close to uncorrelated)")
-    p.add_argument("--mode", choices=("position", "velocity", "both"), default="position",
-                   help="fit position errors (flights), velocity errors (static laboratory runs: "
-                        "the recorded velocity is the error), or both (default position)")
-    p.add_argument("--model", choices=("classical", "extended"), default="classical",
-                   help="classical tilt-drift model, or the extended error-state model with "
-                        "Earth-rate coupling (compared with the classical fit in the outputs)")
-    p.add_argument("--weighted", action="store_true",
-                   help="weighted least squares with DMETOO's sigma_n_m/sigma_e_m (position mode)")
-    p.add_argument("--reference", choices=("dme", "truth", "static"), default="dme",
-                   help="position reference of position mode: dme = DMETOO's residuals.parquet "
-                        "(default); truth = STATE minus truth.parquet (simulated runs: the true "
-                        "error); static = STATE minus the position at the start of navigation "
-                        "(laboratory runs at rest)")
-    return p
+#: The choices of ``run``'s options (``--mode``, ``--model``, ``--reference``).
+MODES = ("position", "velocity", "both")
+MODELS = ("classical", "extended")
+REFERENCES = ("dme", "truth", "static")
+
+
+@dataclass(frozen=True)
+class _Options:
+    """The options of one GTONYK run (see :func:`run`)."""
+
+    every_s: float
+    mode: str
+    model: str
+    weighted: bool
+    reference: str
+
+
+@dataclass
+class GtonykResult:
+    """What ``tetrad gtonyk`` fitted, wrote and printed.
+
+    Attributes
+    ----------
+    doc : the tiltdrift.json object (docs/format.md section 10 and the extra keys).
+    error_growth_knots, error_growth_sigma_knots : the primary fit's apparent error growth.
+    north_drift_deg_per_hr, east_drift_deg_per_hr : its level gyro drift rates.
+    warnings : why the fit is not an error model (a "static" run that moves), one each.
+    table : the text of gtonyk.txt.
+    stdout, stderr : the text the command prints on each stream (stderr: the warnings).
+    paths : files written, by name (``tiltdrift``, ``table``, ``plot``).
+    exit_code : 0, or 1 (``EXIT_DEGRADED``) when there are warnings.
+    """
+
+    doc: dict
+    error_growth_knots: float
+    error_growth_sigma_knots: float
+    north_drift_deg_per_hr: float
+    east_drift_deg_per_hr: float
+    warnings: list[str]
+    table: str
+    stdout: str = ""
+    stderr: str = ""
+    paths: dict[str, Path] = field(default_factory=dict)
+    exit_code: int = EXIT_OK
+
+    @property
+    def degraded(self) -> bool:
+        """True when a warning says the fit is not an error model (exit 1)."""
+        return self.exit_code == EXIT_DEGRADED
 
 
 # ------------------------------------------------------------------------------------------
@@ -90,20 +118,21 @@ def _suspect_count(state) -> int:
 
 
 def _load_state(path: Path, required=()):
+    """STATE with ``t_s`` and ``required``; None when absent and nothing is required."""
     if not path.exists():
         if required:
-            raise TetradError(f"{path}: no such file (run 'tetrad fltst' first)")
+            flight_file(path.parent, path.name)
         return None
     return read_parquet(path, required=("t_s",) + tuple(required))
 
 
-def _position_data(dirp: Path, args, state):
+def _position_data(dirp: Path, opts: _Options, state):
     """(t_s, dn_m, de_m, sigma_n_m, sigma_e_m, source path) of the position errors."""
-    if args.reference == "truth":
+    if opts.reference == "truth":
         path = dirp / "truth.parquet"
         spath = dirp / "state.parquet"
         st = _load_state(spath, ("lat_deg", "lon_deg"))
-        tr = read_parquet(path, required=("t_s", "lat_deg", "lon_deg", "alt_m"))
+        tr = read_parquet(flight_file(dirp, path.name), required=("t_s", "lat_deg", "lon_deg", "alt_m"))
         nav = _nav_rows(st)
         tt = tr["t_s"].to_numpy(float)
         t = nav["t_s"].to_numpy(float)
@@ -117,7 +146,7 @@ def _position_data(dirp: Path, args, state):
         ned = ned_displacement_m(lat_t, lon_t, alt_t, np.deg2rad(nav["lat_deg"].to_numpy(float)),
                                  np.deg2rad(nav["lon_deg"].to_numpy(float)), alt_t)
         return t, ned[:, 0], ned[:, 1], None, None, path
-    if args.reference == "static":
+    if opts.reference == "static":
         path = dirp / "state.parquet"
         st = _load_state(path, ("lat_deg", "lon_deg", "alt_m"))
         nav = _nav_rows(st)
@@ -128,26 +157,24 @@ def _position_data(dirp: Path, args, state):
         alt0 = float(nav["alt_m"].iloc[0])
         ned = ned_displacement_m(lat[0], lon[0], alt0, lat, lon, np.full(lat.shape, alt0))
         return nav["t_s"].to_numpy(float), ned[:, 0], ned[:, 1], None, None, path
-    path = dirp / "residuals.parquet"
-    if not path.exists():
-        raise TetradError(f"{path}: no such file (run 'tetrad dmetoo' first; for a laboratory run "
-                        "at rest use --reference static or --mode velocity)")
-    need = RESIDUAL_COLUMNS + (SIGMA_COLUMNS if args.weighted else ())
+    path = flight_file(dirp, "residuals.parquet",
+                       note="for a laboratory run at rest use --reference static or --mode velocity")
+    need = RESIDUAL_COLUMNS + (SIGMA_COLUMNS if opts.weighted else ())
     res = read_parquet(path, required=need)
     t = res["t_s"].to_numpy(float)
     # navigation part, rows where the reference gave a position (NaN rows would take the
     # place of a valid neighbour in the sampling)
     keep = (t >= 0.0) & np.isfinite(res["dn_m"].to_numpy(float)) & np.isfinite(res["de_m"].to_numpy(float))
     res = res[keep]
-    sn = res["sigma_n_m"].to_numpy(float) if args.weighted else None
-    se = res["sigma_e_m"].to_numpy(float) if args.weighted else None
+    sn = res["sigma_n_m"].to_numpy(float) if opts.weighted else None
+    se = res["sigma_e_m"].to_numpy(float) if opts.weighted else None
     return res["t_s"].to_numpy(float), res["dn_m"].to_numpy(float), res["de_m"].to_numpy(float), sn, se, path
 
 
 def _velocity_data(dirp: Path, state):
     path = dirp / "state.parquet"
     if state is None:
-        raise TetradError(f"{path}: no such file (velocity mode needs the recorded velocities; run 'tetrad fltst' first)")
+        flight_file(dirp, path.name, note="velocity mode needs the recorded velocities")
     for c in ("vn_mps", "ve_mps"):
         if c not in state.columns:
             raise TetradError(f"{path}: missing column {c!r}")
@@ -175,8 +202,6 @@ def _fit(kind, t, n, e, sn, se, path, model, lat_rad, position_obs=None):
 def _flight_date(state, dirp: Path) -> str:
     if state is not None and "utc" in state.columns and len(state):
         try:
-            import pandas as pd
-
             u = pd.Timestamp(_nav_rows(state)["utc"].iloc[0] if len(_nav_rows(state)) else state["utc"].iloc[0])
             return f"{u.month}/{u.day:02d}/{u.year % 100:02d}"
         except Exception:  # noqa: BLE001 - an unusable timestamp just means no date
@@ -318,31 +343,81 @@ def _plot(path: Path, panels, date: str):
 # main
 # ------------------------------------------------------------------------------------------
 
-def run(args, argv) -> dict:
-    dirp = Path(args.dir)
-    if not dirp.is_dir():
-        raise TetradError(f"{dirp}: not a directory")
-    if not (args.every > 0 and np.isfinite(args.every)):
-        raise TetradError(f"--every must be a positive number of seconds, not {args.every}")
-    if args.weighted and (args.reference != "dme" or args.mode == "velocity"):
+def run(
+    folder,
+    *,
+    every_s: float = 60.0,
+    mode: str = "position",
+    model: str = "classical",
+    weighted: bool = False,
+    reference: str = "dme",
+    argv: list[str] | None = None,
+) -> GtonykResult:
+    """Fit the tilt-drift error model to one flight folder; write tiltdrift.json, gtonyk.txt
+    and plots/gtonyk.png.
+
+    Parameters
+    ----------
+    folder : the flight folder (residuals.parquet, state.parquet; truth.parquet for
+        ``reference="truth"``).
+    every_s : sampling interval of the errors, s (``--every``).
+    mode : ``position``, ``velocity`` (static laboratory runs) or ``both`` (``--mode``).
+    model : ``classical`` or ``extended`` (``--model``).
+    weighted : weighted least squares with DMETOO's sigmas (``--weighted``, position mode).
+    reference : position reference: ``dme``, ``truth`` or ``static`` (``--reference``).
+    argv : the command line, recorded in tiltdrift.json's provenance.
+
+    Returns
+    -------
+    GtonykResult
+
+    Raises
+    ------
+    TetradError : no such folder or input file, bad options, or a fit that cannot be made.
+    """
+    for name, value, choices in (("--mode", mode, MODES), ("--model", model, MODELS),
+                                 ("--reference", reference, REFERENCES)):
+        if value not in choices:
+            raise TetradError(f"{name} {value!r}: choose one of {', '.join(choices)}")
+    opts = _Options(every_s=every_s, mode=mode, model=model, weighted=bool(weighted), reference=reference)
+    dirp = open_folder(folder)
+    doc, table = _fit_folder(dirp, opts, argv)
+    warnings = list(doc["warnings"])
+    stdout = (f"{dirp.name}: error growth {doc['error_growth_knots']:.2f} ± "
+              f"{doc['error_growth_sigma_knots']:.2f} kn, north drift {doc['north']['drift_deg_per_hr']:+.4f} "
+              f"deg/hr, east drift {doc['east']['drift_deg_per_hr']:+.4f} deg/hr ({doc['mode']}, {doc['model']})\n")
+    return GtonykResult(
+        doc=doc, error_growth_knots=doc["error_growth_knots"], error_growth_sigma_knots=doc["error_growth_sigma_knots"],
+        north_drift_deg_per_hr=doc["north"]["drift_deg_per_hr"], east_drift_deg_per_hr=doc["east"]["drift_deg_per_hr"],
+        warnings=warnings, table=table, stdout=stdout,
+        stderr="".join(f"tetrad {STAGE}: warning: {w}\n" for w in warnings),
+        paths={"tiltdrift": dirp / "tiltdrift.json", "table": dirp / "gtonyk.txt", "plot": dirp / "plots" / "gtonyk.png"},
+        exit_code=EXIT_DEGRADED if warnings else EXIT_OK)
+
+
+def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
+    """The fits of one folder: writes the three outputs, returns (tiltdrift.json object, gtonyk.txt)."""
+    if not (opts.every_s > 0 and np.isfinite(opts.every_s)):
+        raise TetradError(f"--every must be a positive number of seconds, not {opts.every_s}")
+    if opts.weighted and (opts.reference != "dme" or opts.mode == "velocity"):
         raise TetradError("--weighted uses DMETOO's sigmas: only with position mode from residuals.parquet")
     state_path = dirp / "state.parquet"
     state = _load_state(state_path)
     lat_rad = None
-    if args.model == "extended":
+    if opts.model == "extended":
         if state is None or "lat_deg" not in state.columns:
             raise TetradError(f"{state_path}: the extended model needs the latitude (lat_deg) from STATE")
         nav = _nav_rows(state)
         lat_rad = float(np.deg2rad(np.nanmean(nav["lat_deg"].to_numpy(float) if len(nav) else state["lat_deg"].to_numpy(float))))
 
-    kinds = ("position", "velocity") if args.mode == "both" else (args.mode,)
+    kinds = ("position", "velocity") if opts.mode == "both" else (opts.mode,)
     inputs, panels, results, warnings = {}, [], {}, []
     pos_obs = None
     for kind in kinds:
         if kind == "position":
-            t, n, e, sn, se, path = _position_data(dirp, args, state)
+            t, n, e, sn, se, path = _position_data(dirp, opts, state)
             pos_obs = (t, n, e)
-            if args.reference == "static" and state is not None and {"vn_mps", "ve_mps"} <= set(state.columns):
+            if opts.reference == "static" and state is not None and {"vn_mps", "ve_mps"} <= set(state.columns):
                 nav = _nav_rows(state)
                 v = np.hypot(nav["vn_mps"].to_numpy(float), nav["ve_mps"].to_numpy(float))
                 speed = float(np.nanmax(v)) if np.isfinite(v).any() else 0.0
@@ -360,13 +435,13 @@ def run(args, argv) -> dict:
                                 "velocity fit is not an error model")
             if pos_obs is None:
                 try:
-                    tp, pn, pe, _, _, _ = _position_data(dirp, args, state)
+                    tp, pn, pe, _, _, _ = _position_data(dirp, opts, state)
                     pos_obs = (tp, pn, pe)
                 except TetradError:
                     pos_obs = None
         inputs[path.stem] = path
-        ts, ns, es, sns, ses = _sample(t, n, e, sn, se, every=args.every)
-        cl, ex = _fit(kind, ts, ns, es, sns, ses, path, args.model, lat_rad,
+        ts, ns, es, sns, ses = _sample(t, n, e, sn, se, every=opts.every_s)
+        cl, ex = _fit(kind, ts, ns, es, sns, ses, path, opts.model, lat_rad,
                       position_obs=pos_obs if kind == "velocity" else None)
         results[kind] = (cl, ex)
         panels.append({"kind": kind, "t_all": t, "n_all": n, "e_all": e, "t_s": ts, "n_s": ns, "e_s": es,
@@ -383,10 +458,10 @@ def run(args, argv) -> dict:
         base["residual_rms_m"] = ex.residual_rms if primary == "position" else base.get("residual_rms_m")
     doc = dict(base)
     doc["mode"] = primary
-    doc["model"] = args.model
-    doc["weighted"] = bool(args.weighted)
-    doc["reference"] = args.reference
-    doc["every_s"] = float(args.every)
+    doc["model"] = opts.model
+    doc["weighted"] = bool(opts.weighted)
+    doc["reference"] = opts.reference
+    doc["every_s"] = float(opts.every_s)
     doc["radius_m"] = cl.radius_m
     doc["gravity_mps2"] = cl.gravity_mps2
     doc["tilt_note"] = td.TILT_NOTE
@@ -401,8 +476,8 @@ def run(args, argv) -> dict:
     parity = _parity(state)
     doc["parity_counts"] = parity
     doc["provenance"] = provenance(STAGE, argv, inputs,
-                                   {"every_s": args.every, "mode": args.mode, "model": args.model,
-                                    "weighted": args.weighted, "reference": args.reference})
+                                   {"every_s": opts.every_s, "mode": opts.mode, "model": opts.model,
+                                    "weighted": opts.weighted, "reference": opts.reference})
     atomic_write_json(dirp / "tiltdrift.json", doc)
 
     date = _flight_date(state, dirp)
@@ -410,7 +485,7 @@ def run(args, argv) -> dict:
     rows = []
     for kind in kinds:
         c, x = results[kind]
-        label = f"{kind[:3]} classical" + (" W" if args.weighted and kind == "position" else "")
+        label = f"{kind[:3]} classical" + (" W" if opts.weighted and kind == "position" else "")
         rows.append((label, c.icd_dict()))
         if x is not None:
             rows.append((f"{kind[:3]} extended", _extended_icd(x)))
@@ -419,9 +494,9 @@ def run(args, argv) -> dict:
              "and vertical drift are neglected, as in the report.",
              f"{n_suspect} navigation row{'' if n_suspect == 1 else 's'} of STATE flagged q_value_suspect "
              "(one-row value spikes: a word corrupted beyond bit repair) ignored.",
-             f"samples every {args.every:g} s; covariance sigma^2 (X^T W X)^-1 with sigma^2 from the "
+             f"samples every {opts.every_s:g} s; covariance sigma^2 (X^T W X)^-1 with sigma^2 from the "
              "residuals (N - 2 degrees of freedom); parity extrema are STATE's, counts."]
-    if args.model == "extended":
+    if opts.model == "extended":
         notes.append("extended: error-state model with Earth-rate coupling (azimuth, accelerometer biases); "
                      "its tilts are the combinations theta - a/g the data determine, its east drift and "
                      "azimuth error are nearly inseparable at rest (sigmas say so).")
@@ -436,18 +511,7 @@ def run(args, argv) -> dict:
             notes.append(f"{kind}: the residuals are correlated from sample to sample (the model misses a "
                          f"slow error or the samples are too dense): the sigmas, which assume independent "
                          f"samples, are too small, by roughly a factor {np.sqrt((1 + rho) / (1 - rho)):.1f}.")
-    atomic_write_text(dirp / "gtonyk.txt", format_table(date, rows, parity, notes))
+    table = format_table(date, rows, parity, notes)
+    atomic_write_text(dirp / "gtonyk.txt", table)
     _plot(dirp / "plots" / "gtonyk.png", panels, date)
-    return doc
-
-
-def main(argv: list[str] | None = None) -> int:
-    argv = list(argv or [])
-    args = build_parser().parse_args(argv)
-    doc = run(args, argv)
-    for w in doc["warnings"]:
-        print(f"tetrad {STAGE}: warning: {w}", file=sys.stderr)
-    print(f"{Path(args.dir).name}: error growth {doc['error_growth_knots']:.2f} ± "
-          f"{doc['error_growth_sigma_knots']:.2f} kn, north drift {doc['north']['drift_deg_per_hr']:+.4f} "
-          f"deg/hr, east drift {doc['east']['drift_deg_per_hr']:+.4f} deg/hr ({doc['mode']}, {doc['model']})")
-    return EXIT_DEGRADED if doc["warnings"] else 0
+    return doc, table

@@ -13,15 +13,16 @@ No map tiles.  Writes ``DIR/plots/llplot.png``.
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from pipeline.commands.args import StageParser
+from pipeline.flightdir import flight_file, open_folder
 from pipeline.suspects import row_suspects
+from reference import catalog, geodesy
 from tetradcore.errors import EXIT_OK, TetradError
 from tetradcore.io import read_parquet, savefig_atomic
-from reference import catalog, geodesy
 from tetradcore.units import NMI_M
 
 STAGE = "llplot"
@@ -65,17 +66,66 @@ def _channel_codes(d: Path):
     return set()
 
 
-def make_plot(flight_dir) -> dict:
-    """Draw the plot; returns what was drawn (tracks, labels, extent) for tests."""
+@dataclass
+class LlplotResult:
+    """What ``tetrad llplot`` drew.
+
+    Attributes
+    ----------
+    drawn : what the plot shows: ``tracks`` (labels in drawing order), each track's
+        projected ``(x, y)`` n.mi. under its label, ``ends``, ``labels`` (landmarks and
+        stations), ``station_label_sides``, ``center``, ``xlim``/``ylim``, axis labels
+        and ``scale_bar_nmi``.
+    image : the plot written.
+    stdout, stderr : the text the command prints (none).
+    paths : files written, by name (``plot``).
+    exit_code : 0.
+    """
+
+    drawn: dict
+    image: Path
+    stdout: str = ""
+    stderr: str = ""
+    paths: dict[str, Path] = field(default_factory=dict)
+    exit_code: int = EXIT_OK
+
+    @property
+    def degraded(self) -> bool:
+        """Always False: the ground tracks have no degraded outcome."""
+        return False
+
+
+def run(folder, *, argv: list[str] | None = None) -> LlplotResult:
+    """Draw the ground tracks of a flight folder into DIR/plots/llplot.png.
+
+    Parameters
+    ----------
+    folder : the flight folder (state.parquet; dme.parquet, truth.parquet, header.json if present).
+    argv : the command line, for the record (a plot carries no provenance).
+
+    Returns
+    -------
+    LlplotResult
+
+    Raises
+    ------
+    TetradError : no such folder or state.parquet, or no navigation blocks.
+    """
+    del argv                                  # an image holds no provenance record
+    d = open_folder(folder)
+    image = d / "plots" / "llplot.png"
+    drawn = _draw(d, image)
+    return LlplotResult(drawn=drawn, image=image, paths={"plot": image})
+
+
+def _draw(d: Path, image: Path) -> dict:
+    """Draw the plot into ``image``; returns what was drawn (tracks, labels, extent)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    d = Path(flight_dir)
-    if not d.is_dir():
-        raise TetradError(f"{d}: not a flight folder (no such directory)")
-    state = read_parquet(d / "state.parquet", required=("t_s", "lat_deg", "lon_deg", "nav"))
+    state = read_parquet(flight_file(d, "state.parquet"), required=("t_s", "lat_deg", "lon_deg", "nav"))
     nav = state[state["nav"].to_numpy(bool)]
     nav = nav[~row_suspects(nav)]
     if nav.empty:
@@ -164,14 +214,6 @@ def make_plot(flight_dir) -> dict:
     fig.tight_layout()
     drawn["xlim"], drawn["ylim"] = ax.get_xlim(), ax.get_ylim()
     drawn["xlabel"], drawn["ylabel"] = ax.get_xlabel(), ax.get_ylabel()
-    savefig_atomic(fig, d / "plots" / "llplot.png", dpi=110)
+    savefig_atomic(fig, image, dpi=110)
     plt.close(fig)
     return drawn
-
-
-def main(argv=None) -> int:
-    p = StageParser(STAGE, description="Ground tracks of the navigator, the DME reference and truth.")
-    p.add_argument("dir", help="flight folder holding state.parquet (and dme.parquet, truth.parquet)")
-    args = p.parse_args(argv)
-    make_plot(args.dir)
-    return EXIT_OK

@@ -22,6 +22,8 @@ the compensated increments, so that it equals CPU1's for the same frames.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import matplotlib
 
@@ -33,14 +35,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from tetradcore.assembly.calibration import Calibration
-from tetradcore.assembly.compensation import compensate, count_weights_si
-from tetradcore.assembly.redundancy import parity_residual, window_sums
-from pipeline.commands.args import StageParser
-from tetradcore.errors import TetradError
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, Increments, sensor_increments, window_rows
 from pipeline.plotting import envelope
+from tetradcore.assembly.calibration import Calibration
+from tetradcore.assembly.compensation import compensate, count_weights_si
+from tetradcore.assembly.redundancy import parity_residual, window_sums
+from tetradcore.errors import EXIT_OK, TetradError
 from tetradcore.io import provenance, savefig_atomic, write_parquet
 from tetradcore.units import ARCSEC_RAD, DEG_RAD
 
@@ -238,38 +239,90 @@ def plot_parity(par: pd.DataFrame, threshold: float, window: int, state: pd.Data
 # --------------------------------------------------------------------------- command
 
 
-def build_parser() -> StageParser:
-    p = StageParser(STAGE, description="Raw sensor increments and parity residuals from a flight folder's FAST data.")
-    p.add_argument("dir", help="flight folder (fast.parquet, header.json; state.parquet optional)")
-    p.add_argument("--start", type=float, default=None, help="segment start, s of navigation")
-    p.add_argument("--end", type=float, default=None, help="segment end, s of navigation")
-    p.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD_COUNTS, help="parity-sum detection threshold, counts (default %(default)s)")
-    p.add_argument("--window", type=int, default=DEFAULT_WINDOW_FRAMES, help="parity-sum window, frames (default %(default)s)")
-    return p
+@dataclass
+class MygrafResult:
+    """What ``tetrad mygraf`` computed, wrote and printed.
+
+    Attributes
+    ----------
+    parity : the parity.parquet table.
+    window_frames_summed : frames in each window sum (a whole number of rows of D frames).
+    decimation : D, navigation frames per fast row.
+    quality : the counts recorded in parity.parquet's provenance (frames, gaps, first
+        threshold crossings, largest residuals).
+    stdout, stderr : the text the command prints on each stream.
+    paths : files written, by name (``parity``, ``gyro``, ``accel``, ``parity_plot``).
+    exit_code : 0.
+    """
+
+    parity: pd.DataFrame
+    window_frames_summed: int
+    decimation: int
+    quality: dict
+    stdout: str = ""
+    stderr: str = ""
+    paths: dict[str, Path] = field(default_factory=dict)
+    exit_code: int = EXIT_OK
+
+    @property
+    def degraded(self) -> bool:
+        """Always False: MYGRAF has no degraded outcome."""
+        return False
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.window < 1:
-        raise TetradError(f"--window must be at least 1 frame (got {args.window})")
-    if not args.threshold > 0:
-        raise TetradError(f"--threshold must be positive (got {args.threshold:g})")
-    flight = load_flight(args.dir, need=("fast", "header"), want=("state",), fast_columns=(*GSUM_COLUMNS, *ASUM_COLUMNS))
-    fast = select_time(flight.fast, args.start, args.end, what="fast")
+def run(
+    folder,
+    *,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    threshold_counts: float = DEFAULT_THRESHOLD_COUNTS,
+    window_frames: int = DEFAULT_WINDOW_FRAMES,
+    argv: list[str] | None = None,
+) -> MygrafResult:
+    """Increments and parity of a flight folder's FAST segment: three plots and parity.parquet.
+
+    Parameters
+    ----------
+    folder : the flight folder (fast.parquet, header.json; state.parquet optional).
+    start_s, end_s : the segment, s of navigation (``--start``, ``--end``; None: all).
+    threshold_counts : parity-sum detection threshold, counts (``--threshold``).
+    window_frames : parity-sum window, frames (``--window``).
+    argv : the command line, recorded in parity.parquet's provenance.
+
+    Returns
+    -------
+    MygrafResult
+
+    Raises
+    ------
+    TetradError : no such folder or file, bad options, or an empty segment.
+    """
+    if window_frames < 1:
+        raise TetradError(f"--window must be at least 1 frame (got {window_frames})")
+    if not threshold_counts > 0:
+        raise TetradError(f"--threshold must be positive (got {threshold_counts:g})")
+    flight = load_flight(folder, need=("fast", "header"), want=("state",), fast_columns=(*GSUM_COLUMNS, *ASUM_COLUMNS))
+    fast = select_time(flight.fast, start_s, end_s, what="fast")
     inc = sensor_increments(fast, str(flight.files["fast"]))
-    par = compute_parity(inc, flight.calibration, args.window, args.threshold, fast)
-    window = window_rows(inc, args.window) * inc.d          # frames actually summed
-    if window != args.window:
-        print(f"fast data every {inc.d} frames: the parity window is {window} frames ({window // inc.d} rows), not {args.window}")
+    par = compute_parity(inc, flight.calibration, window_frames, threshold_counts, fast)
+    window = window_rows(inc, window_frames) * inc.d          # frames actually summed
+    lines = []
+    if window != window_frames:
+        lines.append(f"fast data every {inc.d} frames: the parity window is {window} frames "
+                     f"({window // inc.d} rows), not {window_frames}")
     out = flight.path
+    paths = {}
     for kind in ("gyro", "accel"):
         fig = plot_sensors(inc, flight.calibration, kind, flight)
-        savefig_atomic(fig, out / "plots" / f"mygraf-{kind}.png", dpi=110)
+        paths[kind] = out / "plots" / f"mygraf-{kind}.png"
+        savefig_atomic(fig, paths[kind], dpi=110)
         plt.close(fig)
-    fig = plot_parity(par, args.threshold, window, flight.state, flight, inc.d)
-    savefig_atomic(fig, out / "plots" / "mygraf-parity.png", dpi=110)
+    fig = plot_parity(par, threshold_counts, window, flight.state, flight, inc.d)
+    paths["parity_plot"] = out / "plots" / "mygraf-parity.png"
+    savefig_atomic(fig, paths["parity_plot"], dpi=110)
     plt.close(fig)
-    g_hit, a_hit = first_crossing(par["gpar_sum_counts"].to_numpy(), args.threshold), first_crossing(par["apar_sum_counts"].to_numpy(), args.threshold)
+    g_hit = first_crossing(par["gpar_sum_counts"].to_numpy(), threshold_counts)
+    a_hit = first_crossing(par["apar_sum_counts"].to_numpy(), threshold_counts)
     quality = {
         "frames": len(par),
         "frames_across_gaps": int((~inc.valid[1:]).sum()),
@@ -279,11 +332,16 @@ def main(argv: list[str] | None = None) -> int:
         "apar_abs_max_counts": float(np.nanmax(np.abs(par["apar_counts"]))) if np.isfinite(par["apar_counts"]).any() else None,
     }
     inputs = {k: flight.files[k] for k in ("fast", "header", "state") if k in flight.files}
-    prov = provenance(STAGE, argv, inputs, {"start_s": args.start, "end_s": args.end, "threshold_counts": args.threshold, "window_frames": args.window, "window_frames_summed": window, "decimation": inc.d}, quality)
-    write_parquet(out / "parity.parquet", par, PARITY_UNITS, prov)
+    params = {"start_s": start_s, "end_s": end_s, "threshold_counts": threshold_counts, "window_frames": window_frames,
+              "window_frames_summed": window, "decimation": inc.d}
+    paths["parity"] = out / "parity.parquet"
+    write_parquet(paths["parity"], par, PARITY_UNITS, provenance(STAGE, argv, inputs, params, quality))
     for sensor, hit in (("gyro", g_hit), ("accelerometer", a_hit)):
         if hit is None:
-            print(f"{sensor} parity: {window}-frame sum stays within ±{args.threshold:g} counts over {len(par)} rows")
+            lines.append(f"{sensor} parity: {window}-frame sum stays within ±{threshold_counts:g} counts "
+                         f"over {len(par)} rows")
         else:
-            print(f"{sensor} parity: {window}-frame sum first exceeds ±{args.threshold:g} counts at frame {par['frame'].iloc[hit]} (t = {par['t_s'].iloc[hit]:.3f} s)")
-    return 0
+            lines.append(f"{sensor} parity: {window}-frame sum first exceeds ±{threshold_counts:g} counts at "
+                         f"frame {par['frame'].iloc[hit]} (t = {par['t_s'].iloc[hit]:.3f} s)")
+    return MygrafResult(parity=par, window_frames_summed=window, decimation=inc.d, quality=quality,
+                        stdout="".join(line + "\n" for line in lines), paths=paths)

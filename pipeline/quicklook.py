@@ -12,16 +12,16 @@ missing blocks, no logical end of tape, an unreadable header); 2 it is not a tap
 
 from __future__ import annotations
 
-import sys
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from pipeline.commands.args import StageParser
-from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
 from tapeformat import TapeFormatError, read_tape
 from tapeformat.layout import (
-    FAILSEL_BITS,
     FAIL_TYPES,
+    FAILSEL_BITS,
     FAST_BY_ADDRESS,
     FASTDESC_BITS,
     HEADER_WORDS,
@@ -30,25 +30,12 @@ from tapeformat.layout import (
     failmag_lsb,
     unpack_bits,
 )
-from tetradcore import units
 from tapeformat.protect import repair
 from tapeformat.simh import iter_items
+from tetradcore import units
+from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
 
 _WORDS_PER_LINE = 8
-
-
-def _parser() -> StageParser:
-    p = StageParser("quicklook", description=__doc__.split("\n\n")[0])
-    p.add_argument("tape", help="SIMH tape image (*.tap)")
-    p.add_argument("--every", type=int, default=1, metavar="N", help="tabulate every N-th block (default 1)")
-    p.add_argument("--run", type=int, default=None, metavar="N",
-                   help="only run N (its position on the tape, from 1)")
-    p.add_argument("--limit", type=int, default=None, metavar="N",
-                   help="at most N table lines (or dumped records) per run")
-    p.add_argument("--hex", action="store_true", help="dump records as byte offset + hex words")
-    p.add_argument("--decoded", action="store_true",
-                   help="with --hex: words after complement and bit repair (default: raw as on tape)")
-    return p
 
 
 def _utc(tc1, tc2) -> str:
@@ -189,75 +176,142 @@ def _first_problem(tape) -> tuple[int, str]:
     return 0, "no header and no data record: not a Tetrad tape"
 
 
-def main(argv=None) -> int:
-    """Run the quick look; returns the exit status (see the module docstring)."""
-    a = _parser().parse_args(argv)
-    if a.every < 1:
-        raise TetradError(f"--every must be at least 1, got {a.every}")
-    if a.limit is not None and a.limit < 0:
-        raise TetradError(f"--limit must not be negative, got {a.limit}")
-    if a.decoded and not a.hex:
+@dataclass
+class QuicklookResult:
+    """What ``tetrad quicklook`` found and printed.
+
+    Attributes
+    ----------
+    tape : the tape image read.
+    size_bytes : its size.
+    runs : the number of runs on it.
+    counts : the record counts of :meth:`tapeformat.Tape.counts` (used, repaired, rejected, ...).
+    lost : what was lost (rejected records, missing blocks, no logical end), one phrase each;
+        empty when the tape read cleanly.
+    stdout, stderr : the text the command prints on each stream.
+    paths : files written (none: the quick look only reads).
+    exit_code : 0 the tape read cleanly, 1 (``EXIT_DEGRADED``) it lost data.
+    """
+
+    tape: Path
+    size_bytes: int
+    runs: int
+    counts: dict
+    lost: list[str]
+    stdout: str
+    stderr: str = ""
+    paths: dict[str, Path] = field(default_factory=dict)
+    exit_code: int = EXIT_OK
+
+    @property
+    def degraded(self) -> bool:
+        """True when the tape decoded but lost data (exit 1)."""
+        return self.exit_code == EXIT_DEGRADED
+
+
+def run(
+    tape_path: str | Path,
+    *,
+    every: int = 1,
+    run_number: int | None = None,
+    limit: int | None = None,
+    hex_dump: bool = False,
+    decoded: bool = False,
+    argv: list[str] | None = None,
+) -> QuicklookResult:
+    """The quick look at a tape (the module docstring says what it lists).
+
+    Parameters
+    ----------
+    tape_path : the SIMH tape image.
+    every : tabulate every N-th block (``--every``).
+    run_number : only this run, from 1 (``--run``); None for all.
+    limit : at most this many table lines or dumped records per run (``--limit``).
+    hex_dump : dump records as byte offset + 16-bit words instead of the table (``--hex``).
+    decoded : with ``hex_dump``, the words after complement and bit repair (``--decoded``).
+    argv : the command line, for the record (the quick look writes no file).
+
+    Returns
+    -------
+    QuicklookResult
+        The listing (``stdout``), the lost-data line (``stderr``) and the exit code.
+
+    Raises
+    ------
+    TetradError : bad options, or the file is not a tape (one line naming the byte offset).
+    """
+    del argv                                  # nothing is written, so there is no provenance
+    if every < 1:
+        raise TetradError(f"--every must be at least 1, got {every}")
+    if limit is not None and limit < 0:
+        raise TetradError(f"--limit must not be negative, got {limit}")
+    if decoded and not hex_dump:
         raise TetradError("--decoded needs --hex")
     try:
-        tape = read_tape(a.tape)
+        tape = read_tape(tape_path)
     except TapeFormatError as exc:
         msg = str(exc)
-        prefix = f"{a.tape}: "
-        raise TetradError(f"{a.tape}: byte 0: {msg[len(prefix):] if msg.startswith(prefix) else msg}") from None
+        prefix = f"{tape_path}: "
+        raise TetradError(f"{tape_path}: byte 0: {msg[len(prefix):] if msg.startswith(prefix) else msg}") from None
     usable = [r for r in tape.runs if r.header is not None or len(r)]
     if not usable:
         off, problem = _first_problem(tape)
-        raise TetradError(f"{a.tape}: byte {off}: {problem}")
-    if a.run is not None and not 1 <= a.run <= len(tape.runs):
-        raise TetradError(f"{a.tape}: --run {a.run}: the tape has {len(tape.runs)} run(s)")
-    out = sys.stdout
+        raise TetradError(f"{tape_path}: byte {off}: {problem}")
+    if run_number is not None and not 1 <= run_number <= len(tape.runs):
+        raise TetradError(f"{tape_path}: --run {run_number}: the tape has {len(tape.runs)} run(s)")
+    out = io.StringIO()
     c = tape.counts()
     reasons = "; ".join(f"{k}: {v}" for k, v in sorted(c["rejected_by_reason"].items()))   # reasons hold commas
-    print(f"tape {a.tape}: {tape.size} bytes, {len(tape.runs)} run(s), logical end of tape "
+    print(f"tape {tape_path}: {tape.size} bytes, {len(tape.runs)} run(s), logical end of tape "
           f"{'found' if tape.logical_end else 'MISSING'}, end of medium {'yes' if tape.end_of_medium else 'no'}",
           file=out)
     print(f"records: used {c['used']}, repaired {c['repaired']} (drive-flagged but clean {c['bad_used']}), "
           f"rejected {c['rejected']}{' (' + reasons + ')' if reasons else ''}; observer marks "
           f"{c['observer_marks']}", file=out)
-    for run in tape.runs:
-        if a.run is not None and run.index != a.run - 1:
+    for tape_run in tape.runs:
+        if run_number is not None and tape_run.index != run_number - 1:
             continue
+        _run_listing(tape_run, every, limit, hex_dump, out)
+    if hex_dump:
         print("", file=out)
-        where = f"header at byte {run.header_offset}" if run.header_offset >= 0 else "no header"
-        print(f"run {run.index + 1} ({where}, {run.header_status}"
-              f"{': ' + run.header_reason if run.header_reason else ''})", file=out)
-        if run.header is not None:
-            for line in _header_lines(run.header):
-                print(line, file=out)
-        for note in run.notes:
-            print(f"  note: {note}", file=out)
-        nav = int(np.count_nonzero(run.slow["mode"] & 1)) if len(run) else 0
-        gaps = int(np.sum(run.rows.block_gap))
-        print(f"  blocks {len(run)} (alignment {len(run) - nav}, navigation {nav}), blocks missing {gaps}, "
-              f"bits repaired {int(np.sum(run.rows.bits_repaired))} in {int(np.count_nonzero(run.rows.bits_repaired))} "
-              f"blocks, fast frames {len(run.fast)}" + (f" ({' '.join(run.fast.names)})" if run.fast.names else ""),
-              file=out)
-        for off, row in run.marks:
-            what = (f"before block {run.slow['block'][row]} (event {run.slow['event'][row]})" if row >= 0
-                    else "before a record that was not used")
-            print(f"  observer mark at byte {off} {what}", file=out)
-        if not a.hex and len(run):
-            _table(run, a.every, a.limit, out)
-    if a.hex:
-        print("", file=out)
-        _hex_dump(a.tape, tape, None if a.run is None else a.run - 1, a.limit, a.decoded, out)
+        _hex_dump(tape_path, tape, None if run_number is None else run_number - 1, limit, decoded, out)
+    result = QuicklookResult(tape=Path(tape_path), size_bytes=int(tape.size), runs=len(tape.runs), counts=c,
+                             lost=[], stdout=out.getvalue())
     if not tape.lost_data:
-        return EXIT_OK
+        return result
     noise = c["rejected_by_reason"].get("noise record", 0)   # inserted garbage, not lost data (as fltst)
     lost = [f"{c['rejected'] - noise} records rejected"] if c["rejected"] - noise else []
-    missing = sum(int(np.sum(run.rows.block_gap)) for run in tape.runs)
+    missing = sum(int(np.sum(r.rows.block_gap)) for r in tape.runs)
     if missing:
         lost.append(f"{missing} blocks missing")
     if not tape.logical_end:
         lost.append("no logical end of tape (image cut short?)")
-    print(f"tetrad quicklook: {a.tape}: LOST DATA: {', '.join(lost) or 'see the listing'}", file=sys.stderr)
-    return EXIT_DEGRADED
+    result.lost = lost
+    result.stderr = f"tetrad quicklook: {tape_path}: LOST DATA: {', '.join(lost) or 'see the listing'}\n"
+    result.exit_code = EXIT_DEGRADED
+    return result
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+def _run_listing(run, every: int, limit: int | None, hex_dump: bool, out) -> None:
+    """One run's part of the listing: header, notes, block counts, marks and (no ``hex_dump``) the table."""
+    print("", file=out)
+    where = f"header at byte {run.header_offset}" if run.header_offset >= 0 else "no header"
+    print(f"run {run.index + 1} ({where}, {run.header_status}"
+          f"{': ' + run.header_reason if run.header_reason else ''})", file=out)
+    if run.header is not None:
+        for line in _header_lines(run.header):
+            print(line, file=out)
+    for note in run.notes:
+        print(f"  note: {note}", file=out)
+    nav = int(np.count_nonzero(run.slow["mode"] & 1)) if len(run) else 0
+    gaps = int(np.sum(run.rows.block_gap))
+    print(f"  blocks {len(run)} (alignment {len(run) - nav}, navigation {nav}), blocks missing {gaps}, "
+          f"bits repaired {int(np.sum(run.rows.bits_repaired))} in {int(np.count_nonzero(run.rows.bits_repaired))} "
+          f"blocks, fast frames {len(run.fast)}" + (f" ({' '.join(run.fast.names)})" if run.fast.names else ""),
+          file=out)
+    for off, row in run.marks:
+        what = (f"before block {run.slow['block'][row]} (event {run.slow['event'][row]})" if row >= 0
+                else "before a record that was not used")
+        print(f"  observer mark at byte {off} {what}", file=out)
+    if not hex_dump and len(run):
+        _table(run, every, limit, out)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
@@ -22,14 +22,14 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 
-from pipeline.commands.args import StageParser  # noqa: E402
-from tetradcore.errors import EXIT_DEGRADED, TetradError  # noqa: E402
-from pipeline.flightdir import select_time  # noqa: E402
+from pipeline.flightdir import flight_file, open_folder, select_time  # noqa: E402
 from pipeline.suspects import value_suspect_rows  # noqa: E402
+from reference.catalog import landmark  # noqa: E402
+from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError  # noqa: E402
 from tetradcore.io import read_parquet, savefig_atomic  # noqa: E402
 from tetradcore.units import FT_M, FTPS_MPS  # noqa: E402
 
@@ -47,19 +47,6 @@ PANELS: tuple[tuple[str, str, str, float, bool], ...] = (
     ("pitch, deg", "pitch_deg", "pitch_deg", 1.0, False),
     ("roll, deg", "roll_deg", "roll_deg", 1.0, False),
 )
-
-
-def build_parser() -> StageParser:
-    p = StageParser(STAGE, description="Plot north and east velocity, altitude, yaw, pitch and roll "
-                    "of a flight folder against navigation time (report Figures 23-24); write "
-                    "plots/yprgrf.png.")
-    p.add_argument("dir", metavar="DIR", help="flight folder (state.parquet; truth.parquet if present)")
-    p.add_argument("--start", type=float, default=None, metavar="S", help="first navigation time, s")
-    p.add_argument("--end", type=float, default=None, metavar="S", help="last navigation time, s")
-    p.add_argument("--no-truth", action="store_true", help="do not overlay truth.parquet")
-    p.add_argument("-o", "--output", default=None, metavar="PNG",
-                   help="output image (default DIR/plots/yprgrf.png)")
-    return p
 
 
 def _break_wraps(t: np.ndarray, y: np.ndarray, period: float = 360.0) -> tuple[np.ndarray, np.ndarray]:
@@ -122,8 +109,6 @@ def _wrap_display(y: np.ndarray, lo: float) -> np.ndarray:
 
 
 def _landmark_short(number: int) -> str:
-    from reference.catalog import landmark
-
     try:
         return landmark(int(number)).short
     except KeyError:
@@ -235,58 +220,128 @@ def _title(folder: Path) -> str:
     return f"{text} run {run}" if run is not None else (text or folder.name)
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    folder = Path(args.dir)
-    if not folder.is_dir():
-        raise TetradError(f"{folder}: no such flight folder (run 'tetrad fltst TAPE -o {folder}' first)")
-    for name, value in (("--start", args.start), ("--end", args.end)):
-        if value is not None and not math.isfinite(value):
-            raise TetradError(f"{name} {value}: must be a finite navigation time, s")
-    out = Path(args.output) if args.output else folder / "plots" / "yprgrf.png"
+@dataclass
+class YprgrfResult:
+    """What ``tetrad yprgrf`` drew and printed.
+
+    Attributes
+    ----------
+    image : the plot written.
+    rows : STATE rows plotted (after ``start_s``/``end_s``).
+    missing_columns : STATE columns of PANELS that are absent (their panels are empty).
+    truth_overlaid : whether truth.parquet was drawn.
+    fast_window_s : (first, last) time of the fast data shaded, or None.
+    stdout, stderr : the text the command prints on each stream.
+    paths : files written, by name (``plot``).
+    exit_code : 0, or 1 (``EXIT_DEGRADED``) when a panel's column is missing.
+    """
+
+    image: Path
+    rows: int
+    missing_columns: list[str]
+    truth_overlaid: bool
+    fast_window_s: tuple[float, float] | None
+    stdout: str
+    stderr: str = ""
+    paths: dict[str, Path] = field(default_factory=dict)
+    exit_code: int = EXIT_OK
+
+    @property
+    def degraded(self) -> bool:
+        """True when some panel is empty for a missing column (exit 1)."""
+        return self.exit_code == EXIT_DEGRADED
+
+
+def _checked_output(folder: Path, output: str | Path | None) -> Path:
+    """The plot's path (default DIR/plots/yprgrf.png), its format checked with matplotlib's."""
+    out = Path(output) if output else folder / "plots" / "yprgrf.png"
     fmt = out.suffix.lower().lstrip(".")
     supported = FigureCanvasBase.get_supported_filetypes()
     if fmt not in supported:
         raise TetradError(f"{out}: unknown image format {out.suffix or '(no suffix)'!r} "
-                        f"(use one of .{', .'.join(sorted(supported))})")
-    state = read_parquet(folder / "state.parquet", required=("t_s",))
+                          f"(use one of .{', .'.join(sorted(supported))})")
+    return out
+
+
+def _fast_window(folder: Path, start_s: float | None, end_s: float | None) -> tuple[float, float] | None:
+    """(first, last) navigation time of fast.parquet within the plotted interval, or None."""
+    fast = folder / "fast.parquet"
+    if not fast.exists():
+        return None
+    ft = read_parquet(fast, required=("t_s",), columns=["t_s"])["t_s"].to_numpy()
+    if not ft.size:
+        return None
+    lo, hi = float(ft.min()), float(ft.max())
+    if start_s is not None:
+        lo = max(lo, start_s)
+    if end_s is not None:
+        hi = min(hi, end_s)
+    return (lo, hi) if hi > lo else None
+
+
+def run(
+    folder: str | Path,
+    *,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    overlay_truth: bool = True,
+    output: str | Path | None = None,
+    argv: list[str] | None = None,
+) -> YprgrfResult:
+    """Draw the six-panel navigation history of a flight folder.
+
+    Parameters
+    ----------
+    folder : the flight folder (state.parquet; truth.parquet and fast.parquet if present).
+    start_s, end_s : first and last navigation time plotted (``--start``, ``--end``).
+    overlay_truth : overlay truth.parquet when it exists (``--no-truth`` turns it off).
+    output : the image (``-o``; default DIR/plots/yprgrf.png; the suffix picks the format).
+    argv : the command line, for the record (a plot carries no provenance).
+
+    Returns
+    -------
+    YprgrfResult
+
+    Raises
+    ------
+    TetradError : no such folder or state.parquet, unusable STATE, bad interval or format.
+    """
+    del argv                                  # an image holds no provenance record
+    folder = open_folder(folder)
+    for name, value in (("--start", start_s), ("--end", end_s)):
+        if value is not None and not math.isfinite(value):
+            raise TetradError(f"{name} {value}: must be a finite navigation time, s")
+    out = _checked_output(folder, output)
+    state_path = flight_file(folder, "state.parquet")
+    state = read_parquet(state_path, required=("t_s",))
     if len(state) == 0:
-        raise TetradError(f"{folder / 'state.parquet'}: no rows (the tape held no slow blocks for this run)")
+        raise TetradError(f"{state_path}: no rows (the tape held no slow blocks for this run)")
     missing = [col for _, col, _, _, _ in PANELS if col not in state.columns]
     if len(missing) == len(PANELS):
-        raise TetradError(f"{folder / 'state.parquet'}: none of the plotted columns ({', '.join(missing)}); "
-                        "not a STATE file?")
-    state = select_time(state, args.start, args.end, what="state")
+        raise TetradError(f"{state_path}: none of the plotted columns ({', '.join(missing)}); "
+                          "not a STATE file?")
+    state = select_time(state, start_s, end_s, what="state")
     truth = None
-    if not args.no_truth and (folder / "truth.parquet").exists():
+    if overlay_truth and (folder / "truth.parquet").exists():
         truth = read_parquet(folder / "truth.parquet", required=("t_s",))
         t = truth["t_s"].to_numpy()
         keep = np.ones(len(t), bool)
-        if args.start is not None:
-            keep &= t >= args.start
-        if args.end is not None:
-            keep &= t <= args.end
+        if start_s is not None:
+            keep &= t >= start_s
+        if end_s is not None:
+            keep &= t <= end_s
         truth = truth.loc[keep]
-    fast_window = None
-    fast = folder / "fast.parquet"
-    if fast.exists():
-        ft = read_parquet(fast, required=("t_s",), columns=["t_s"])["t_s"].to_numpy()
-        if ft.size:
-            lo, hi = float(ft.min()), float(ft.max())
-            if args.start is not None:
-                lo = max(lo, args.start)
-            if args.end is not None:
-                hi = min(hi, args.end)
-            fast_window = (lo, hi) if hi > lo else None
+    fast_window = _fast_window(folder, start_s, end_s)
     fig = plot_yprgrf(state, truth, fast_window, title=_title(folder))
     try:
         savefig_atomic(fig, out, dpi=110)
     except OSError as exc:
         raise TetradError(f"{out}: cannot write the plot ({exc.strerror or exc})") from None
     plt.close(fig)
-    print(f"wrote {out}")
+    result = YprgrfResult(image=out, rows=len(state), missing_columns=missing, truth_overlaid=truth is not None,
+                          fast_window_s=fast_window, stdout=f"wrote {out}\n", paths={"plot": out})
     if missing:
-        print(f"tetrad yprgrf: warning: {folder / 'state.parquet'}: no column {', '.join(missing)}; "
-              "those panels are empty", file=sys.stderr)
-        return EXIT_DEGRADED
-    return 0
+        result.stderr = (f"tetrad yprgrf: warning: {state_path}: no column {', '.join(missing)}; "
+                         "those panels are empty\n")
+        result.exit_code = EXIT_DEGRADED
+    return result

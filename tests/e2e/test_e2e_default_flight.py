@@ -7,8 +7,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline import fltst
+from pipeline.commands import dmetoo as dmetoo_cmd
+from pipeline.commands import foorea as foorea_cmd
+from pipeline.commands import gtonyk as gtonyk_cmd
+from pipeline.commands import llplot as llplot_cmd
+from pipeline.commands import mygraf as mygraf_cmd
 from pipeline.commands import simulate
-from pipeline import dmetoo, fltst, foorea, gtonyk, llplot, mygraf, yprgrf
+from pipeline.commands import yprgrf as yprgrf_cmd
 from tetradcore import io
 
 
@@ -17,7 +23,7 @@ def flight(tmp_path_factory):
     d = tmp_path_factory.mktemp("e2e") / "triangle"
     assert simulate.main(["triangle", "-o", str(d), "--seed", "1", "--faults", "typical"]) == 0
     assert fltst.main([str(d / "tape.tap"), "-o", str(d)]) == 1          # typical faults lose records
-    assert dmetoo.main([str(d)]) == 0
+    assert dmetoo_cmd.main([str(d)]) == 0
     return d
 
 
@@ -65,7 +71,7 @@ def test_station_biases_recovered_within_their_sigmas(flight):
 
 
 def test_gtonyk_error_growth_like_the_report(flight, capsys):
-    assert gtonyk.main([str(flight)]) == 0
+    assert gtonyk_cmd.main([str(flight)]) == 0
     doc = json.loads((flight / "tiltdrift.json").read_text())
     assert set(doc) >= {"north", "east", "error_growth_knots", "error_growth_sigma_knots", "n_samples", "residual_rms_m"}
     assert 0.2 < doc["error_growth_knots"] < 4.0          # the Tetrad's 1-3 knots class
@@ -73,15 +79,15 @@ def test_gtonyk_error_growth_like_the_report(flight, capsys):
 
 
 def test_plots_of_the_default_flight(flight, capsys):
-    assert yprgrf.main([str(flight)]) == 0
-    assert llplot.main([str(flight)]) == 0
+    assert yprgrf_cmd.main([str(flight)]) == 0
+    assert llplot_cmd.main([str(flight)]) == 0
     for name in ("yprgrf.png", "llplot.png", "dmetoo.png"):
         assert (flight / "plots" / name).stat().st_size > 20_000
 
 
 def test_foorea_finds_the_two_per_rev_on_the_default_flight(flight, capsys):
     """Report Figure 30: the 10.5-Hz 2/rev predominates in the pitch-gyro spectrum."""
-    assert foorea.main([str(flight)]) == 0
+    assert foorea_cmd.main([str(flight)]) == 0
     peaks = pd.read_csv(flight / "foorea.csv")
     top = peaks.iloc[0]
     assert top.channel == "gyro2" and top.label == "2/rev"
@@ -89,7 +95,7 @@ def test_foorea_finds_the_two_per_rev_on_the_default_flight(flight, capsys):
 
 
 def test_mygraf_parity_quiet_on_a_healthy_flight(flight, capsys):
-    assert mygraf.main([str(flight)]) == 0
+    assert mygraf_cmd.main([str(flight)]) == 0
     par = pd.read_parquet(flight / "parity.parquet")
     # healthy sensors: the per-frame gyro residual stays within the quantization bound
     # (1 + sqrt(3) counts) on frames not touched by an unrepairable tape fault

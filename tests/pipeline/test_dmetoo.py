@@ -5,9 +5,9 @@ import pytest
 
 from pipeline import dmetoo
 from pipeline.cli import main as cli_main
-from tetradcore.io import read_parquet, read_provenance, read_units, write_parquet, provenance
-
+from pipeline.commands import dmetoo as dmetoo_cmd
 from tests.support.dmeflight import build_flight, schuler_error
+from tetradcore.io import provenance, read_parquet, read_provenance, read_units, write_parquet
 
 
 @pytest.fixture(scope="module")
@@ -16,7 +16,7 @@ def flight(tmp_path_factory):
 
 
 def test_smooth_outputs_and_residuals_equal_true_navigator_error(flight):
-    assert dmetoo.main([str(flight.dir)]) == 0
+    assert dmetoo_cmd.main([str(flight.dir)]) == 0
     d = flight.dir
     dme = read_parquet(d / "dme.parquet")
     res = read_parquet(d / "residuals.parquet")
@@ -39,7 +39,8 @@ def test_smooth_outputs_and_residuals_equal_true_navigator_error(flight):
 
 
 def test_epoch_method_and_plot_axes(flight):
-    code, q = dmetoo.run(flight.dir, method="epoch")
+    r = dmetoo.run(flight.dir, method="epoch")
+    code, q = r.exit_code, r.quality
     assert code == 0
     res = read_parquet(flight.dir / "residuals.parquet")
     en, ee = schuler_error(res["t_s"].to_numpy())
@@ -67,7 +68,7 @@ def test_no_dme_readings_gives_landmark_residuals_and_exit_1(tmp_path, capsys):
 
 def test_bad_input_one_line_exit_2(tmp_path, capsys):
     assert cli_main(["dmetoo", str(tmp_path / "nowhere")]) == 2
-    assert "not a flight folder" in capsys.readouterr().err
+    assert "nowhere: no such flight folder" in capsys.readouterr().err
     write_parquet(tmp_path / "state.parquet", {"t_s": np.arange(3.0)}, {"t_s": "s"}, provenance("fltst", []))
     assert cli_main(["dmetoo", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
@@ -83,7 +84,8 @@ def test_corrupted_navigator_row_is_dropped_not_propagated(tmp_path):
     st.loc[i, "q_bad_record"] = True
     units = {c: read_units(fl.dir / "state.parquet")[c] for c in st.columns}
     write_parquet(fl.dir / "state.parquet", st, units, provenance("fltst", ["corrupted"]))
-    code, q = dmetoo.run(fl.dir)
+    r = dmetoo.run(fl.dir)
+    code, q = r.exit_code, r.quality
     assert code == 0 and q["navigator_rows_dropped"] == 1
     res = read_parquet(fl.dir / "residuals.parquet")
     assert 400.0 not in set(res["t_s"]) and len(res) == 900

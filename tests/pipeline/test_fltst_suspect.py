@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 from tests.support.fltst_tapes import RunSpec, write_run_tape
 
+from pipeline.commands import gtonyk as gtonyk_cmd
 from pipeline import fltst, gtonyk, suspects
 from tetradcore.io import read_provenance
 from tapeformat.reader import read_tape
@@ -127,7 +128,7 @@ def test_fault_free_simulated_flight_flags_no_row(short_pair):
 
 
 def _gtonyk(folder):
-    assert gtonyk.main([str(folder), "--reference", "truth"]) == 0
+    assert gtonyk_cmd.main([str(folder), "--reference", "truth"]) == 0
     return json.loads((folder / "tiltdrift.json").read_text())
 
 

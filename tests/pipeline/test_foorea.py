@@ -7,10 +7,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tests.support.synthflight import SynthSpec, make_flight
 from pipeline import foorea
-from tetradcore.errors import TetradError
+from pipeline.commands import foorea as foorea_cmd
 from pipeline.flightdir import load_flight
+from tests.support.synthflight import SynthSpec, make_flight
+from tetradcore.errors import TetradError
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +20,7 @@ def heli(tmp_path_factory):
 
 
 def test_uh1h_largest_peak_is_the_2rev(heli, capsys):
-    assert foorea.main([str(heli)]) == 0
+    assert foorea_cmd.main([str(heli)]) == 0
     peaks = pd.read_csv(heli / "foorea.csv", keep_default_na=False)
     top = peaks.iloc[0]
     assert top["rank"] == 1 and top["channel"] == "gyro2"
@@ -33,7 +34,7 @@ def test_uh1h_largest_peak_is_the_2rev(heli, capsys):
 @pytest.mark.parametrize("vib_hz", [10.8, 10.2])
 def test_2rev_follows_the_rotor_speed(tmp_path, vib_hz):
     folder = make_flight(tmp_path / "r", SynthSpec(duration_s=40.0, vib_hz=vib_hz))
-    assert foorea.main([str(folder), "--channel", "accel3"]) == 0
+    assert foorea_cmd.main([str(folder), "--channel", "accel3"]) == 0
     top = pd.read_csv(folder / "foorea.csv", keep_default_na=False).iloc[0]
     assert abs(top.freq_hz - vib_hz) < 0.1 and top.label == "2/rev"
     assert top.power_unit == "(ft/s²)^2/Hz"
@@ -43,7 +44,7 @@ def test_lab_2hz_run_peaks_at_2hz_without_rotor_labels(tmp_path):
     spec = SynthSpec(duration_s=40.0, aircraft="LAB", vib_rate_amp_rad_s=0.0, vib_acc_amp_mps2=0.0, low_hz=2.0, low_rate_amp_rad_s=0.05)
     folder = make_flight(tmp_path / "lab", spec)
     for channel in ("pitch-gyro", "roll-gyro"):
-        assert foorea.main([str(folder), "--channel", channel]) == 0
+        assert foorea_cmd.main([str(folder), "--channel", channel]) == 0
         peaks = pd.read_csv(folder / "foorea.csv", keep_default_na=False)
         assert abs(peaks.freq_hz.iloc[0] - 2.0) < 0.05
         assert (peaks.label == "").all()
@@ -75,7 +76,7 @@ def test_plots_have_their_panels_labels_and_units(heli):
 
 def test_segment_too_short_for_the_resolution_is_one_line(heli):
     with pytest.raises(TetradError) as exc:
-        foorea.main([str(heli), "--start", "110", "--end", "115"])
+        foorea_cmd.main([str(heli), "--start", "110", "--end", "115"])
     msg = str(exc.value)
     assert "\n" not in msg
     assert msg.endswith(
@@ -86,19 +87,19 @@ def test_segment_too_short_for_the_resolution_is_one_line(heli):
 
 def test_unknown_channel(heli):
     with pytest.raises(TetradError, match=r"unknown channel 'gyro9'; choose one of gyro1..gyro4, accel1..accel4, roll-gyro"):
-        foorea.main([str(heli), "--channel", "gyro9"])
+        foorea_cmd.main([str(heli), "--channel", "gyro9"])
 
 
 # --------------------------------------------------------------------------- full chain
 
 
 def test_simulated_uh1h_flight_2rev_is_the_largest_peak():
-    from tests.support.synthflight import simulated_flight
     from navsim.plans import load_plan
+    from tests.support.synthflight import simulated_flight
 
     folder = simulated_flight("heli")
     rotor_hz = load_plan(str(folder / "plan.toml")).vibration.rotor_hz
-    assert foorea.main([str(folder)]) == 0
+    assert foorea_cmd.main([str(folder)]) == 0
     peaks = pd.read_csv(folder / "foorea.csv", keep_default_na=False)
     assert abs(peaks.freq_hz.iloc[0] - rotor_hz) < 0.1 and peaks.label.iloc[0] == "2/rev"
     # the weaker 4/rev (21 Hz) folds to 40 - 21 = 19 Hz in 40-Hz FAST data
@@ -111,7 +112,7 @@ def test_simulated_lab_2hz_run_peaks_at_2hz():
 
     folder = simulated_flight("lab2hz")
     for channel in ("pitch-gyro", "roll-gyro"):
-        assert foorea.main([str(folder), "--channel", channel]) == 0
+        assert foorea_cmd.main([str(folder), "--channel", channel]) == 0
         peaks = pd.read_csv(folder / "foorea.csv", keep_default_na=False)
         assert abs(peaks.freq_hz.iloc[0] - 2.0) < 0.05
         assert (peaks.label == "").all()
@@ -123,10 +124,10 @@ def test_allan_of_a_simulated_static_run_recovers_the_configured_arw(tmp_path):
     statistics, see docs/mygraf-foorea.md)."""
     import dataclasses
 
-    from tests.support.synthflight import write_fast_from_counts
     from navsim.plans import load_plan
     from navsim.sensors import errors_for_plan, simulate_sensors
     from navsim.truth import build_trajectory
+    from tests.support.synthflight import write_fast_from_counts
     from tetradcore.units import SUBSAMPLES
 
     plan = load_plan("lab-static")
@@ -135,7 +136,7 @@ def test_allan_of_a_simulated_static_run_recovers_the_configured_arw(tmp_path):
     rec = simulate_sensors(traj, errors, np.random.default_rng(1))
     frames = slice(None, None, SUBSAMPLES)                       # 40-Hz frame ends
     write_fast_from_counts(tmp_path, rec.t_s[frames], rec.counts[frames], rec.calibration)
-    assert foorea.main([str(tmp_path), "--allan"]) == 0
+    assert foorea_cmd.main([str(tmp_path), "--allan"]) == 0
     table = pd.read_csv(tmp_path / "foorea-allan.csv")
     np.testing.assert_allclose(table.arw_deg_per_sqrt_hr, errors.gyro_arw_deg_per_rthr, rtol=0.10)
 
@@ -148,15 +149,15 @@ def test_segment_with_a_lost_record_names_the_longest_clean_stretch(tmp_path):
     fast = fast[(fast.t_s < 140.0) | (fast.t_s > 141.0)]
     write_parquet(folder / "fast.parquet", fast, read_units(folder / "fast.parquet"), provenance("fltst", []))
     with pytest.raises(TetradError) as exc:
-        foorea.main([str(folder), "--start", "100", "--end", "160"])
+        foorea_cmd.main([str(folder), "--start", "100", "--end", "160"])
     assert str(exc.value).endswith(
         "fast.parquet: the segment of channel 'gyro2' holds 1 lost-record gap(s) or change(s) of fast rate; "
         "the longest stretch without one is --start 100.050 --end 139.975 (39.9 s)"
     )
     assert foorea.clean_segment(fast) == (pytest.approx(100.025), pytest.approx(139.975))
-    assert foorea.main([str(folder), "--start", "100.05", "--end", "139.98"]) == 0
+    assert foorea_cmd.main([str(folder), "--start", "100.05", "--end", "139.98"]) == 0
     # without --start/--end the longest clean stretch is taken
-    assert foorea.main([str(folder)]) == 0
+    assert foorea_cmd.main([str(folder)]) == 0
     csv = pd.read_csv(folder / "foorea.csv")
     assert len(csv) >= 1
 
@@ -168,7 +169,7 @@ def test_default_segment_takes_the_longest_clean_stretch_and_says_so(tmp_path, c
     fast = read_parquet(folder / "fast.parquet")
     fast = fast[(fast.t_s < 140.0) | (fast.t_s > 141.0)]
     write_parquet(folder / "fast.parquet", fast, read_units(folder / "fast.parquet"), provenance("fltst", []))
-    assert foorea.main([str(folder)]) == 0
+    assert foorea_cmd.main([str(folder)]) == 0
     out = capsys.readouterr().out
     assert out.splitlines()[0] == ("foorea: 1 lost-record gap(s) or change(s) of fast rate in the fast data; "
                                    "using the longest stretch without one, --start 100.050 --end 139.975 (39.9 s)")
@@ -182,5 +183,5 @@ def test_change_of_fast_rate_is_not_a_uniform_series(tmp_path):
     mixed = pd.concat([fast[fast.t_s <= 140.0], fast[fast.t_s > 140.0].iloc[1::2]])   # D = 2 after 140 s
     write_parquet(folder / "fast.parquet", mixed, read_units(folder / "fast.parquet"), provenance("fltst", []))
     with pytest.raises(TetradError, match=r"1 lost-record gap\(s\) or change\(s\) of fast rate; the longest stretch without one is --start 100.050 --end 1[34]\d\.\d+"):
-        foorea.main([str(folder), "--start", "100", "--end", "160"])
-    assert foorea.main([str(folder)]) == 0          # the default segment: the longest uniform stretch
+        foorea_cmd.main([str(folder), "--start", "100", "--end", "160"])
+    assert foorea_cmd.main([str(folder)]) == 0          # the default segment: the longest uniform stretch

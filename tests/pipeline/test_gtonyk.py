@@ -9,11 +9,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tetradcore.earth import geodetic_to_ecef, ecef_to_geodetic, mat_en
 from pipeline import cli
 from pipeline import tiltdrift as td
+from pipeline.commands import dmetoo as dmetoo_cmd
+from tetradcore.earth import ecef_to_geodetic, geodetic_to_ecef, mat_en
 from tetradcore.io import provenance, write_parquet
-from tetradcore.units import DEG_PER_HR_RAD_PER_S as DPH, DEG_RAD, NAV_HZ
+from tetradcore.units import DEG_PER_HR_RAD_PER_S as DPH
+from tetradcore.units import DEG_RAD, NAV_HZ
 
 TRUE = {"wn": 0.02 * DPH, "tn": -0.002 * DEG_RAD, "we": -0.03 * DPH, "te": 0.004 * DEG_RAD}
 ICD_AXIS_KEYS = {"drift_deg_per_hr", "tilt_deg", "drift_sigma_deg_per_hr", "tilt_sigma_deg"}
@@ -209,9 +211,9 @@ def _static_lab_run(tmp_path, mode, gyro, bias_deg_per_hr, hours=2.0, align_s=30
     cumulative counts along the four input axes, the bias added to gyro ``gyro``).
     Writes state.parquet (1-Hz navigation rows) and returns the site (lat, lon) in rad.
     """
+    from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
     from tests.support.navsynth import MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD, stationary_counts
     from tetradcore.assembly.calibration import Calibration
-    from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
 
     gb = np.zeros(4)
     gb[gyro - 1] = bias_deg_per_hr * DPH
@@ -271,8 +273,8 @@ def test_static_lab_run_through_the_tape(tmp_path, capsys):
     model predicts; the extended model puts the east drift at zero within its sigma and
     the north drift within 1 %.
     """
-    from pipeline.commands import simulate
     from pipeline import fltst
+    from pipeline.commands import simulate
 
     bias = 0.05
     d = tmp_path / "lab"
@@ -301,13 +303,13 @@ def test_static_lab_run_through_the_tape(tmp_path, capsys):
 def test_default_flight_dme_reference_good_enough(tmp_path, capsys):
     """Error growth fitted to the DME residuals within 10 % of the one fitted to the
     navigator's true position error (STATE minus truth) on the default flight."""
+    from pipeline import fltst
     from pipeline.commands import simulate
-    from pipeline import dmetoo, fltst
 
     d = tmp_path / "triangle"
     assert simulate.main(["triangle", "-o", str(d)]) == 0
     assert fltst.main([str(d / "tape.tap"), "-o", str(d)]) == 0
-    assert dmetoo.main([str(d)]) == 0
+    assert dmetoo_cmd.main([str(d)]) == 0
     capsys.readouterr()
     growth = {}
     for ref in ("dme", "truth"):

@@ -3,17 +3,17 @@
 import numpy as np
 import pytest
 
-from pipeline import dmetoo, llplot
+from pipeline import llplot
 from pipeline.cli import main as cli_main
+from pipeline.commands import dmetoo as dmetoo_cmd
 from reference import geodesy
-
 from tests.support.dmeflight import build_flight
 
 
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
     fl = build_flight(tmp_path_factory.mktemp("ll"), duration_s=1200.0, seed=41)
-    assert dmetoo.main([str(fl.dir)]) == 0
+    assert dmetoo_cmd.main([str(fl.dir)]) == 0
     return fl
 
 
@@ -27,7 +27,7 @@ def test_projection_is_equidistant_about_the_centre():
 def test_llplot_draws_tracks_landmarks_stations_and_scale(flight):
     assert cli_main(["llplot", str(flight.dir)]) == 0
     assert (flight.dir / "plots" / "llplot.png").stat().st_size > 10_000
-    drawn = llplot.make_plot(flight.dir)
+    drawn = llplot.run(flight.dir).drawn
     assert drawn["tracks"] == ["navigator (STATE)", "DME reference", "truth"]
     assert drawn["xlabel"] == "east, n.mi." and drawn["ylabel"] == "north, n.mi."
     for lab in ("landmark 1", "landmark 12", "landmark 13", "landmark 14", "Moffett Field"):
@@ -45,6 +45,6 @@ def test_llplot_draws_tracks_landmarks_stations_and_scale(flight):
 
 def test_llplot_without_reference_files(tmp_path):
     fl = build_flight(tmp_path, duration_s=600.0, seed=42, write_truth=False)
-    drawn = llplot.make_plot(fl.dir)
+    drawn = llplot.run(fl.dir).drawn
     assert drawn["tracks"] == ["navigator (STATE)"]
     assert cli_main(["llplot", str(tmp_path / "missing")]) == 2

@@ -9,9 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline import mygraf
+from pipeline.commands import mygraf as mygraf_cmd
 from tests.support.synthflight import SynthSpec, make_flight
 from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
-from pipeline import mygraf
 from tetradcore.errors import TetradError
 from tetradcore.io import read_provenance, read_units
 from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, GYRO_COUNT_ARCSEC, NAV_FRAME_S, SQRT3
@@ -73,7 +74,7 @@ def test_window_sum_matches_a_direct_sum():
 
 
 def test_quantized_fault_free_residual_stays_within_the_quantization_bound(flight):
-    assert mygraf.main([str(flight)]) == 0
+    assert mygraf_cmd.main([str(flight)]) == 0
     par = pd.read_parquet(flight / "parity.parquet")
     gp = par["gpar_counts"].to_numpy()[1:]
     assert np.isnan(par["gpar_counts"].iloc[0])            # the first frame has no increment
@@ -125,7 +126,8 @@ def _parity_of(folder, window=10, threshold=8.0):
 
 def test_lost_record_leaves_a_gap_not_a_spike(tmp_path):
     folder = make_flight(tmp_path / "g", SynthSpec(duration_s=10.0))
-    from tetradcore.io import provenance, read_parquet, write_parquet, read_units as ru
+    from tetradcore.io import provenance, read_parquet, write_parquet
+    from tetradcore.io import read_units as ru
 
     fast = read_parquet(folder / "fast.parquet")
     fast = fast[(fast["t_s"] < 104.0) | (fast["t_s"] > 105.0)]        # one slow block lost
@@ -173,15 +175,15 @@ def test_plots_have_their_panels_labels_and_units(flight):
 
 def test_errors_are_one_line(tmp_path, flight):
     with pytest.raises(TetradError, match=r"no such flight folder"):
-        mygraf.main([str(tmp_path / "nowhere")])
+        mygraf_cmd.main([str(tmp_path / "nowhere")])
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(TetradError, match=r"empty/fast.parquet: no such file"):
-        mygraf.main([str(empty)])
+        mygraf_cmd.main([str(empty)])
     with pytest.raises(TetradError, match=r"--window must be at least 1 frame"):
-        mygraf.main([str(flight), "--window", "0"])
+        mygraf_cmd.main([str(flight), "--window", "0"])
     with pytest.raises(TetradError, match=r"no fast data between 500.0 s and 600.0 s \(the data span 100.025 s to 130.000 s\)"):
-        mygraf.main([str(flight), "--start", "500", "--end", "600"])
+        mygraf_cmd.main([str(flight), "--start", "500", "--end", "600"])
 
 
 def test_parity_equals_cpu1_for_the_same_frames(tmp_path):
@@ -220,7 +222,7 @@ def test_parity_equals_cpu1_for_the_same_frames(tmp_path):
         cols[f"asum{i + 1}_counts"] = counts[idx, 4 + i].astype(np.int64)
     write_parquet(folder / "fast.parquet", cols, {k: ("s" if k == "t_s" else "count") for k in cols}, provenance("test", []))
     (folder / "header.json").write_text(json.dumps({"flight": "CPU1", "aircraft": "LAB", "run": 1, "calibration": calibration_to_header(cal)}))
-    assert mygraf.main([str(folder)]) == 0
+    assert mygraf_cmd.main([str(folder)]) == 0
     par = pd.read_parquet(folder / "parity.parquet")
     np.testing.assert_allclose(par["gpar_counts"][1:], out.gpar_counts[nav][1:], rtol=0, atol=1e-12)
     np.testing.assert_allclose(par["apar_counts"][1:], out.apar_counts[nav][1:], rtol=0, atol=1e-12)
@@ -243,7 +245,7 @@ def test_simulated_tape_parity_equals_recorded_gpar_to_its_resolution():
     from tests.support.synthflight import simulated_flight
 
     folder = simulated_flight("heli")
-    assert mygraf.main([str(folder)]) == 0
+    assert mygraf_cmd.main([str(folder)]) == 0
     par = pd.read_parquet(folder / "parity.parquet")
     for key in ("gpar", "apar"):
         calc, rec = par[f"{key}_counts"].to_numpy(), par[f"{key}_rec_counts"].to_numpy()
@@ -271,13 +273,14 @@ def test_simulated_skew_gyro_bias_step_crosses_at_the_predicted_frame():
 
 
 def test_decimated_fast_data_residual_spans_d_frames(tmp_path, capsys):
-    from tetradcore.io import provenance, read_parquet, read_units as ru, write_parquet
+    from tetradcore.io import provenance, read_parquet, write_parquet
+    from tetradcore.io import read_units as ru
 
     folder = make_flight(tmp_path / "d4", SynthSpec(duration_s=20.0))
     full = _parity_of(folder)
     fast = read_parquet(folder / "fast.parquet")
     write_parquet(folder / "fast.parquet", fast.iloc[3::4], ru(folder / "fast.parquet"), provenance("fltst", []))
-    assert mygraf.main([str(folder)]) == 0
+    assert mygraf_cmd.main([str(folder)]) == 0
     assert "fast data every 4 frames: the parity window is 8 frames (2 rows), not 10" in capsys.readouterr().out
     par = pd.read_parquet(folder / "parity.parquet")
     # linear: the residual of a 4-frame increment is the sum of the four frame residuals
@@ -303,14 +306,15 @@ def test_flightdir_errors_name_file_and_field(tmp_path, flight):
     import shutil
 
     from pipeline.flightdir import load_flight
-    from tetradcore.io import provenance, read_parquet, read_units as ru, write_parquet
+    from tetradcore.io import provenance, read_parquet, write_parquet
+    from tetradcore.io import read_units as ru
 
     f = tmp_path / "f"
     shutil.copytree(flight, f)
     fast = read_parquet(f / "fast.parquet")
     write_parquet(f / "fast.parquet", fast.drop(columns=["gsum1_counts", "gsum2_counts"]), ru(f / "fast.parquet"), provenance("fltst", []))
     with pytest.raises(TetradError, match=r"f/fast.parquet: missing column 'gsum1_counts' \(and 1 more\)$"):
-        mygraf.main([str(f)])
+        mygraf_cmd.main([str(f)])
     header = json.loads((f / "header.json").read_text())
     del header["calibration"]["gaxes"]
     (f / "header.json").write_text(json.dumps(header))

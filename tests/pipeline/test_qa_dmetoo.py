@@ -37,7 +37,8 @@ def test_laboratory_run_says_there_is_no_reference(tmp_path, capsys):
     assert err == [f"tetrad dmetoo: {tmp_path / 'state.parquet'}: no usable DME readings and no landmark fixes: "
                    "residuals.parquet is empty (a laboratory run? use 'tetrad gtonyk DIR --reference static')"]
     assert len(read_parquet(tmp_path / "residuals.parquet")) == 0
-    code, q = dmetoo.run(tmp_path)
+    r = dmetoo.run(tmp_path)
+    code, q = r.exit_code, r.quality
     assert code == 1
     assert q["plot"]["notes"] == [[dmetoo.NO_DATA_TEXT], [dmetoo.NO_DATA_TEXT]]
 
@@ -64,7 +65,7 @@ def test_llplot_marks_the_end_of_a_track_that_does_not_move(tmp_path):
     write_parquet(tmp_path / "truth.parquet", {"t_s": tt, "lat_deg": np.full(tt.size, 37.4124),
                                                "lon_deg": np.full(tt.size, -122.064)},
                   {"t_s": "s", "lat_deg": "deg", "lon_deg": "deg"}, provenance("simulate", []))
-    drawn = llplot.make_plot(tmp_path)
+    drawn = llplot.run(tmp_path).drawn
     assert set(drawn["ends"]) == {"navigator (STATE)", "truth"}
     xt, yt, mt = drawn["ends"]["truth"]
     xn, yn, _ = drawn["ends"]["navigator (STATE)"]
@@ -83,8 +84,8 @@ def test_llplot_labels_a_far_east_station_to_its_left_and_survives_a_bad_header(
     _lab_state(tmp_path)
     crows = catalog.station("Crows Landing")
     (tmp_path / "header.json").write_text(json.dumps({"dme_channels": [{"channel": 1, "freq_code": crows.freq_code}]}))
-    drawn = llplot.make_plot(tmp_path)
+    drawn = llplot.run(tmp_path).drawn
     assert drawn["station_label_sides"]["Crows Landing DME 110.2"] == "right"      # text ends at the station
     assert drawn["station_label_sides"]["Moffett Field DME 117.6"] == "left"
     (tmp_path / "header.json").write_text("[1, 2]")
-    assert "Crows Landing DME 110.2" not in llplot.make_plot(tmp_path)["station_label_sides"]
+    assert "Crows Landing DME 110.2" not in llplot.run(tmp_path).drawn["station_label_sides"]

@@ -6,8 +6,8 @@ import re
 
 import pytest
 
-from pipeline import quicklook
 from pipeline.cli import main as tetrad
+from pipeline.commands import quicklook as quicklook_cmd
 from tapeformat import FaultRates, read_tape, tape_bytes
 from tapeformat.synth import main as synth_main
 from tests.support.tape_runs import medium_runs
@@ -30,7 +30,7 @@ def _table_lines(text):
 
 def test_clean_tape_exit_0_and_lists_everything(tapes, capsys):
     clean, _ = tapes
-    assert quicklook.main([str(clean)]) == 0
+    assert quicklook_cmd.main([str(clean)]) == 0
     out = capsys.readouterr().out
     assert "2 run(s), logical end of tape found" in out
     assert "rejected 0" in out and "observer marks 4" in out
@@ -42,7 +42,7 @@ def test_clean_tape_exit_0_and_lists_everything(tapes, capsys):
 
 def test_every_run_limit(tapes, capsys):
     clean, _ = tapes
-    assert quicklook.main([str(clean), "--every", "7", "--run", "2", "--limit", "5"]) == 0
+    assert quicklook_cmd.main([str(clean), "--every", "7", "--run", "2", "--limit", "5"]) == 0
     out = capsys.readouterr().out
     lines = _table_lines(out)
     assert len(lines) == 5 and "run 1 (" not in out and "run 2 (" in out
@@ -51,7 +51,7 @@ def test_every_run_limit(tapes, capsys):
 
 def test_faulty_tape_prints_summary_and_exits_1(tapes, capsys):
     _, faulty = tapes
-    assert quicklook.main([str(faulty), "--limit", "3"]) == 1
+    assert quicklook_cmd.main([str(faulty), "--limit", "3"]) == 1
     out = capsys.readouterr().out
     tape = read_tape(faulty)
     c = tape.counts()
@@ -61,11 +61,11 @@ def test_faulty_tape_prints_summary_and_exits_1(tapes, capsys):
 
 def test_hex_raw_and_decoded(tapes, capsys):
     clean, _ = tapes
-    assert quicklook.main([str(clean), "--hex", "--limit", "1", "--run", "1"]) == 0
+    assert quicklook_cmd.main([str(clean), "--hex", "--limit", "1", "--run", "1"]) == 0
     raw = capsys.readouterr().out
     assert "record at byte 0: 512 bytes, run 1, used" in raw
     assert re.search(r"^\s+4  abba abad bebb fffe", raw, re.M)      # complemented "TETRAD", 1
-    assert quicklook.main([str(clean), "--hex", "--decoded", "--limit", "1"]) == 0
+    assert quicklook_cmd.main([str(clean), "--hex", "--decoded", "--limit", "1"]) == 0
     dec = capsys.readouterr().out
     assert re.search(r"^\s+4  5445 5452 4144 0001", dec, re.M)
     assert dec.count("record at byte") == 2                          # one per run
@@ -116,4 +116,4 @@ def test_synth_module_writes_a_two_run_faulty_tape(tmp_path, capsys):
     assert "2 runs; faults:" in capsys.readouterr().out
     tape = read_tape(out)
     assert len(tape.runs) == 2 and tape.counts()["observer_marks"] == 4
-    assert quicklook.main([str(out), "--every", "50"]) == 1
+    assert quicklook_cmd.main([str(out), "--every", "50"]) == 1

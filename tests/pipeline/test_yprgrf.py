@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from pipeline import yprgrf
+from pipeline.commands import yprgrf as yprgrf_cmd
 from tetradcore.errors import TetradError
 from tetradcore.io import provenance, write_parquet
 from tetradcore.units import FT_M
@@ -87,7 +88,7 @@ def test_six_panels_labels_units_and_data_ranges():
 
 def test_main_writes_png_with_truth_and_window(tmp_path):
     write_flight(tmp_path)
-    assert yprgrf.main([str(tmp_path), "--start", "50", "--end", "500"]) == 0
+    assert yprgrf_cmd.main([str(tmp_path), "--start", "50", "--end", "500"]) == 0
     png = tmp_path / "plots" / "yprgrf.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # the same figure in memory: truth overlaid, window respected
@@ -106,7 +107,7 @@ def test_main_writes_png_with_truth_and_window(tmp_path):
 
 def test_missing_column_costs_its_panel_only(tmp_path):
     write_flight(tmp_path, drop=("pitch_deg",), truth=False, fast=False)
-    assert yprgrf.main([str(tmp_path)]) == 1                                  # degraded: reported
+    assert yprgrf_cmd.main([str(tmp_path)]) == 1                                  # degraded: reported
     state = pd.read_parquet(tmp_path / "state.parquet")
     fig = yprgrf.plot_yprgrf(state)
     pitch = fig.axes[4]
@@ -118,9 +119,9 @@ def test_missing_column_costs_its_panel_only(tmp_path):
 
 def test_errors_are_one_line(tmp_path):
     with pytest.raises(TetradError, match="no such flight folder"):
-        yprgrf.main([str(tmp_path / "nope")])
+        yprgrf_cmd.main([str(tmp_path / "nope")])
     with pytest.raises(TetradError, match="state.parquet: no such file"):
-        yprgrf.main([str(tmp_path)])
+        yprgrf_cmd.main([str(tmp_path)])
     write_flight(tmp_path, truth=False, fast=False)
     with pytest.raises(TetradError, match="no state data between 900"):
-        yprgrf.main([str(tmp_path), "--start", "900", "--end", "1000"])
+        yprgrf_cmd.main([str(tmp_path), "--start", "900", "--end", "1000"])

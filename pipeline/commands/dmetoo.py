@@ -1,0 +1,30 @@
+"""``tetrad dmetoo DIR``: a thin command over :func:`pipeline.dmetoo.run`."""
+
+from __future__ import annotations
+
+import sys
+
+from pipeline import dmetoo
+from pipeline.commands.args import StageParser, emit, run_stage
+from reference.multilat import EpochConfig
+
+
+def build_parser() -> StageParser:
+    p = StageParser(dmetoo.STAGE, description="DME reference trajectory and navigator position errors (residuals).")
+    p.add_argument("dir", help="flight folder holding state.parquet")
+    p.add_argument("--method", choices=dmetoo.METHODS, default="smooth",
+                   help="smoothed reference (default) or independent epoch fixes")
+    p.add_argument("--window", type=float, default=EpochConfig.window_s, metavar="S",
+                   help="epoch fixes: use the ranges of the last S seconds (default %(default)s)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse, run the stage (one stderr line when there is no usable DME reading); the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    return emit(dmetoo.run(args.dir, method=args.method, window_s=args.window, argv=argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(run_stage(main, sys.argv[1:], dmetoo.STAGE))

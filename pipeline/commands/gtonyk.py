@@ -1,0 +1,45 @@
+"""``tetrad gtonyk DIR``: a thin command over :func:`pipeline.gtonyk.run`."""
+
+from __future__ import annotations
+
+import sys
+
+from pipeline import gtonyk
+from pipeline.commands.args import StageParser, emit, run_stage
+
+
+def build_parser() -> StageParser:
+    p = StageParser(gtonyk.STAGE, description="Fit the tilt-drift error model (report Appendix A) to the "
+                    "navigator's errors of one flight folder; write tiltdrift.json, gtonyk.txt "
+                    "and plots/gtonyk.png.")
+    p.add_argument("dir", metavar="DIR", help="flight folder (residuals.parquet, state.parquet)")
+    p.add_argument("--every", type=float, default=60.0, metavar="S",
+                   help="sampling interval of the errors, s (default 60, so that samples are "
+                        "close to uncorrelated)")
+    p.add_argument("--mode", choices=gtonyk.MODES, default="position",
+                   help="fit position errors (flights), velocity errors (static laboratory runs: "
+                        "the recorded velocity is the error), or both (default position)")
+    p.add_argument("--model", choices=gtonyk.MODELS, default="classical",
+                   help="classical tilt-drift model, or the extended error-state model with "
+                        "Earth-rate coupling (compared with the classical fit in the outputs)")
+    p.add_argument("--weighted", action="store_true",
+                   help="weighted least squares with DMETOO's sigma_n_m/sigma_e_m (position mode)")
+    p.add_argument("--reference", choices=gtonyk.REFERENCES, default="dme",
+                   help="position reference of position mode: dme = DMETOO's residuals.parquet "
+                        "(default); truth = STATE minus truth.parquet (simulated runs: the true "
+                        "error); static = STATE minus the position at the start of navigation "
+                        "(laboratory runs at rest)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse, fit, print the warnings (stderr) and the one-line summary; the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    result = gtonyk.run(args.dir, every_s=args.every, mode=args.mode, model=args.model,
+                        weighted=args.weighted, reference=args.reference, argv=argv)
+    return emit(result, stderr_first=True)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(run_stage(main, sys.argv[1:], gtonyk.STAGE))

@@ -1,0 +1,25 @@
+"""``tetrad llplot DIR``: a thin command over :func:`pipeline.llplot.run`."""
+
+from __future__ import annotations
+
+import sys
+
+from pipeline import llplot
+from pipeline.commands.args import StageParser, emit, run_stage
+
+
+def build_parser() -> StageParser:
+    p = StageParser(llplot.STAGE, description="Ground tracks of the navigator, the DME reference and truth.")
+    p.add_argument("dir", help="flight folder holding state.parquet (and dme.parquet, truth.parquet)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse and draw the ground tracks; the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    return emit(llplot.run(args.dir, argv=argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(run_stage(main, sys.argv[1:], llplot.STAGE))

@@ -1,0 +1,31 @@
+"""``tetrad mygraf DIR``: a thin command over :func:`pipeline.mygraf.run`."""
+
+from __future__ import annotations
+
+import sys
+
+from pipeline import mygraf
+from pipeline.commands.args import StageParser, emit, run_stage
+
+
+def build_parser() -> StageParser:
+    p = StageParser(mygraf.STAGE, description="Raw sensor increments and parity residuals from a flight folder's FAST data.")
+    p.add_argument("dir", help="flight folder (fast.parquet, header.json; state.parquet optional)")
+    p.add_argument("--start", type=float, default=None, help="segment start, s of navigation")
+    p.add_argument("--end", type=float, default=None, help="segment end, s of navigation")
+    p.add_argument("--threshold", type=float, default=mygraf.DEFAULT_THRESHOLD_COUNTS, help="parity-sum detection threshold, counts (default %(default)s)")
+    p.add_argument("--window", type=int, default=mygraf.DEFAULT_WINDOW_FRAMES, help="parity-sum window, frames (default %(default)s)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse, plot and tabulate the parity; print the window sums' first crossings; the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    result = mygraf.run(args.dir, start_s=args.start, end_s=args.end, threshold_counts=args.threshold,
+                        window_frames=args.window, argv=argv)
+    return emit(result)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(run_stage(main, sys.argv[1:], mygraf.STAGE))

@@ -1,0 +1,35 @@
+"""``tetrad quicklook TAPE``: a thin command over :func:`pipeline.quicklook.run`."""
+
+from __future__ import annotations
+
+import sys
+
+from pipeline import quicklook
+from pipeline.commands.args import StageParser, emit, run_stage
+
+
+def build_parser() -> StageParser:
+    p = StageParser("quicklook", description=quicklook.__doc__.split("\n\n")[0])
+    p.add_argument("tape", help="SIMH tape image (*.tap)")
+    p.add_argument("--every", type=int, default=1, metavar="N", help="tabulate every N-th block (default 1)")
+    p.add_argument("--run", type=int, default=None, metavar="N",
+                   help="only run N (its position on the tape, from 1)")
+    p.add_argument("--limit", type=int, default=None, metavar="N",
+                   help="at most N table lines (or dumped records) per run")
+    p.add_argument("--hex", action="store_true", help="dump records as byte offset + hex words")
+    p.add_argument("--decoded", action="store_true",
+                   help="with --hex: words after complement and bit repair (default: raw as on tape)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the quick look; returns the exit status (see :mod:`pipeline.quicklook`)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    a = build_parser().parse_args(argv)
+    result = quicklook.run(a.tape, every=a.every, run_number=a.run, limit=a.limit, hex_dump=a.hex,
+                           decoded=a.decoded, argv=argv)
+    return emit(result)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(run_stage(main, sys.argv[1:], "quicklook"))

@@ -1,0 +1,34 @@
+"""``tetrad yprgrf DIR``: a thin command over :func:`pipeline.yprgrf.run`."""
+
+from __future__ import annotations
+
+import sys
+
+from pipeline import yprgrf
+from pipeline.commands.args import StageParser, emit, run_stage
+
+
+def build_parser() -> StageParser:
+    p = StageParser(yprgrf.STAGE, description="Plot north and east velocity, altitude, yaw, pitch and roll "
+                    "of a flight folder against navigation time (report Figures 23-24); write "
+                    "plots/yprgrf.png.")
+    p.add_argument("dir", metavar="DIR", help="flight folder (state.parquet; truth.parquet if present)")
+    p.add_argument("--start", type=float, default=None, metavar="S", help="first navigation time, s")
+    p.add_argument("--end", type=float, default=None, metavar="S", help="last navigation time, s")
+    p.add_argument("--no-truth", action="store_true", help="do not overlay truth.parquet")
+    p.add_argument("-o", "--output", default=None, metavar="PNG",
+                   help="output image (default DIR/plots/yprgrf.png)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse, plot, print ``wrote PNG`` (and a warning for missing columns); the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    result = yprgrf.run(args.dir, start_s=args.start, end_s=args.end, overlay_truth=not args.no_truth,
+                        output=args.output, argv=argv)
+    return emit(result)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(run_stage(main, sys.argv[1:], yprgrf.STAGE))
