@@ -19,6 +19,9 @@ import tempfile
 import time
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))          # this checkout's code, as the other benchmarks
+
 from navsim.simulate import simulate
 from pipeline import cli, dmetoo
 from pipeline.commands import dmetoo as dmetoo_cmd
@@ -63,10 +66,11 @@ def main() -> int:
         print(f"dmetoo {hours:.2f}-hour flight (smoothed reference, dme/residuals parquet, text, plot): {stage:.2f} s "
               f"in-process (target < 2 s: {'ok' if stage < 2.0 else 'MISSED'}), exit {code}")
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "pipeline.cli", "dmetoo", str(folder)], check=False, capture_output=True)
+        subprocess.run([sys.executable, "-m", "pipeline.cli", "dmetoo", str(folder)], check=False, capture_output=True,
+                       cwd=ROOT)
         cold = time.perf_counter() - t0
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "import pipeline.dmetoo, matplotlib.pyplot"], check=False)
+        subprocess.run([sys.executable, "-c", "import pipeline.dmetoo, matplotlib.pyplot"], check=False, cwd=ROOT)
         imports = time.perf_counter() - t0
         print(f"  as a fresh process: {cold:.2f} s, of which interpreter + imports (numpy, pandas, pyarrow, scipy, "
               f"numba, matplotlib) {imports:.2f} s")
