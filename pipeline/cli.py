@@ -18,7 +18,7 @@ from tetradcore.errors import EXIT_INTERNAL, EXIT_USAGE, TetradError
 STAGES: tuple[tuple[str, str, str], ...] = (
     ("simulate", "pipeline.commands.simulate", "fly a flight plan (or a lab profile) and write tape.tap + truth.parquet"),
     ("quicklook", "pipeline.quicklook", "list runs, record statuses and slow data of a tape (the H316 quick look)"),
-    ("fltst", "pipeline.fltst", "decode a tape into state.parquet + fast.parquet, tabulate performance"),
+    ("fltst", "pipeline.commands.fltst", "decode a tape into state.parquet + fast.parquet, tabulate performance"),
     ("yprgrf", "pipeline.yprgrf", "plot velocities, altitude and attitude against time"),
     ("dmetoo", "pipeline.dmetoo", "DME reference trajectory and navigator position errors"),
     ("llplot", "pipeline.llplot", "ground tracks of navigator, DME reference and truth"),

@@ -17,6 +17,10 @@ this module repairs them from their own structure:
   flipped frames and the combination of flips, the sums' own predictors, fitted to
   their vibration lines, tell sensors 1-3 apart; where the parity does not hold, or in
   short segments, each sum is repaired alone as above.
+* **Garbled words of drive-flagged records.**  A record the drive flagged may carry
+  random bytes in its fast words; :func:`repair_flagged_garbles` replaces a raw sum
+  of such a record that departs from the cubic through its neighbours by far more than
+  the local scale.
 * **Unwrapping.**  Inside a segment consecutive frames are one frame interval apart
   and the increment is taken as the signed 16-bit difference (a sensor would need
   32768 counts per frame, over 500 deg/s, to break that).  Across a gap (lost
@@ -45,6 +49,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 from scipy.ndimage import maximum_filter1d
+
+from tetradcore.assembly.redundancy import parity_vector
 
 WRAP = 1 << 16                     #: modulus of a recorded 16-bit sum
 HALF_WRAP = 1 << 15
@@ -502,8 +508,6 @@ def parity_weights(axes, sf=None) -> np.ndarray:
     axes and scale-factor corrections make ``weights · counts`` the parity of the
     compensated increments in counts of sensor 4 (the bias terms are a slow trend).
     """
-    from tetradcore.assembly.redundancy import parity_vector
-
     v = parity_vector(np.asarray(axes, float).reshape(4, 3))
     sf = np.zeros(4) if sf is None else np.asarray(sf, float).reshape(4)
     return v * (1.0 + sf)
@@ -878,3 +882,67 @@ def unwrap_sum(
         ambiguous[i_first] = amb
         counts[i_first : ends[s]] += counts[i_last] + chosen - local[i_first]
     return SumResult(counts=counts.astype(np.int64), flip_mask=mask, gap_ambiguous=ambiguous, gaps=gaps)
+
+
+# ------------------------------------------------------------------ garbled words of flagged records
+
+#: A frame of a drive-flagged record (docs/format.md section 7.3: random byte errors) whose raw sum departs
+#: from the cubic through its four neighbours by more than this many local scales, and
+#: by at least GARBLE_MIN_COUNTS, is a garbled word: it is replaced by that cubic.
+GARBLE_SIGMAS = 12.0
+GARBLE_MIN_COUNTS = 64.0
+GARBLE_SCALE_FRAMES = 401          #: running window of the local scale (median |residual|), frames
+GARBLE_PASSES = 16                 #: passes (two garbled frames in a row converge over several)
+
+
+def _cubic_residual(c: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """c[i] minus the cubic through c[i-2], c[i-1], c[i+1], c[i+2]; NaN where ``ok`` (the
+    five frames in one uniform segment) does not hold."""
+    r = np.full(c.size, np.nan)
+    if c.size >= 5:
+        i = np.arange(2, c.size - 2)
+        pred = (-c[i - 2] + 4.0 * c[i - 1] + 4.0 * c[i + 1] - c[i + 2]) / 6.0
+        r[i] = c[i] - pred
+    r[~ok] = np.nan
+    return r
+
+
+def repair_flagged_garbles(counts: np.ndarray, seg_start: np.ndarray, flagged: np.ndarray) -> np.ndarray:
+    """Replace garbled raw-sum frames of drive-flagged records; returns the replaced mask.
+
+    Bit repair and the spike repair only know bit 5/12 flips; a flagged record's random
+    bytes can land in the fast words with any value (a one-frame spike of thousands of
+    counts in a running sum).  Only frames of flagged records are candidates, each needs
+    two neighbours on each side in its uniform segment, and the largest departure within
+    two frames is replaced first.  ``counts`` (int64) is modified in place.
+    """
+    n = counts.size
+    done = np.zeros(n, bool)
+    if n < 5 or not flagged.any():
+        return done
+    seg_id = np.cumsum(seg_start)
+    ok = np.zeros(n, bool)
+    ok[2:-2] = (seg_id[:-4] == seg_id[4:])             # frames i-2 .. i+2 in one segment
+    cand = ok & flagged
+    if not cand.any():
+        return done
+    c = counts.astype(float)
+    for _ in range(GARBLE_PASSES):
+        r = _cubic_residual(c, ok)
+        a = np.abs(r)
+        scale = pd.Series(np.where(flagged, np.nan, a)).rolling(
+            GARBLE_SCALE_FRAMES, center=True, min_periods=20).median().to_numpy()
+        scale = np.where(np.isfinite(scale), scale, np.nanmedian(a[~flagged]) if (~flagged & ok).any() else 1.0)
+        limit = np.maximum(GARBLE_MIN_COUNTS, GARBLE_SIGMAS * np.maximum(scale, 1.0))
+        a_pad = np.pad(np.nan_to_num(a, nan=0.0), 2)
+        local_max = a_pad[2:-2] >= np.max(np.stack([a_pad[k:k + n] for k in (0, 1, 3, 4)]), axis=0)
+        # a frame already replaced is refined while its neighbour (a second garbled frame
+        # in a row, replaced from a garbled cubic) still moves it
+        hit = cand & local_max & ((a > limit) | (done & (a > 0.5)))
+        if not hit.any():
+            break
+        i = np.flatnonzero(hit)
+        c[i] = np.round(c[i] - r[i])
+        done[i] = True
+    counts[done] = c[done].astype(np.int64)
+    return done
