@@ -42,7 +42,7 @@ def hwm_mb():
 
 
 from pathlib import Path
-import pipeline.fltst as fltst
+from pipeline.commands import fltst
 from tapeformat.reader import read_tape
 tape, out, repeat = sys.argv[1], sys.argv[2], int(sys.argv[3])
 rss0 = hwm_mb()

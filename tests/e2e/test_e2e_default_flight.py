@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.commands import simulate
-from pipeline import dmetoo, fltst, foorea, gtonyk, llplot, mygraf, yprgrf
+from pipeline.commands import fltst, simulate
+from pipeline import dmetoo, foorea, gtonyk, llplot, mygraf, yprgrf
 from tetradcore import io
 
 

@@ -18,6 +18,8 @@ from pipeline.fastrepair import (
     unwrap_sum,
 )
 from tetradcore.units import ACCEL_COUNT_FTPS, GYRO_COUNT_ARCSEC, NAV_HZ
+from tetradcore.assembly.calibration import NOMINAL_AXES
+from pipeline.fastrepair import _fitted_predictor, _Predictor
 
 VIB_RAD_S = 2 * np.pi * 10.8  # UH-1H 2/rev
 
@@ -185,7 +187,6 @@ def gyro_group(t_s, vib_deg_s, rng, axes=None):
     """Counts (n, 4) of four ortho-skew gyros: 2 + 20 sin(2 pi t / 30) deg/s, 1 deg/s at 0.7 Hz and
     a 2/rev of ``vib_deg_s`` per axis (random phases) with a 4/rev of 0.3 of it (21 Hz,
     which 40-Hz frames see at 19 Hz)."""
-    from tetradcore.assembly.calibration import NOMINAL_AXES
 
     axes = NOMINAL_AXES if axes is None else axes
     ang = np.zeros((t_s.size, 3))                                       # body angle, arcsec
@@ -212,7 +213,6 @@ def flip_group(raw, rng, n_single, n_burst):
 
 
 def test_parity_weights_nominal_and_estimated_axes():
-    from tetradcore.assembly.calibration import NOMINAL_AXES
 
     s3 = np.sqrt(3.0)
     np.testing.assert_allclose(parity_weights(NOMINAL_AXES), [-1 / s3, -1 / s3, -1 / s3, 1.0], atol=1e-15)
@@ -234,7 +234,6 @@ def test_parity_departure_is_quantisation_only_under_strong_vibration():
 
 
 def _nominal():
-    from tetradcore.assembly.calibration import NOMINAL_AXES
 
     return NOMINAL_AXES
 
@@ -268,7 +267,6 @@ def test_fitted_predictor_predicts_the_vibration_lines():
     """The fixed design amplifies the 4/rev (21 Hz, seen at 19 Hz in 40-Hz frames): at 2 deg/s
     of 2/rev its residuals are tens of counts, where a 32-count spike drowns; the weights fitted
     to the series leave the quantisation."""
-    from pipeline.fastrepair import _fitted_predictor, _Predictor
 
     rng = np.random.default_rng(5)
     t = np.arange(300 * 40) / NAV_HZ

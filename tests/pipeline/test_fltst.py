@@ -8,12 +8,17 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from tests.support.fltst_tapes import RunSpec, write_run_tape
+from tests.support.fltst_tapes import GSUMS, RunSpec, make_run, write_run_tape
 
-from pipeline import fltst
+from pipeline.commands import fltst
 from tetradcore.errors import TetradError
 from tetradcore.io import read_provenance, read_units
 from tetradcore.units import FT_M, FTPS_MPS, NMI_M
+from pipeline.flightdir import calibration_from_header
+from reference.catalog import landmark
+from pipeline.cli import main as cli
+from tapeformat.writer import RunData, write_tape
+from tapeformat.layout import fastdesc_word
 
 STATE_DOC_COLUMNS = [
     "t_s", "utc", "block", "mode", "nav", "tetrad", "gyro_fail_detected", "accel_fail_detected",
@@ -113,7 +118,6 @@ def test_parquet_units_provenance_and_header(clean):
     assert h["calibration"]["gbias_deg_per_hr"][1] == pytest.approx(-0.02, abs=2**-20)
     assert h["dme_channels"][0]["freq_mhz"] == pytest.approx(117.5)
     assert h["alt0_m"] == pytest.approx(150 * FT_M)
-    from pipeline.flightdir import calibration_from_header
 
     assert calibration_from_header(h).gweight_arcsec == pytest.approx(1.57, abs=1e-7)
 
@@ -138,7 +142,6 @@ def test_fltst_txt_tables(clean):
     perf = json.loads((d / "performance.json").read_text())
     st = pd.read_parquet(d / "state.parquet")
     row = st[st.event == 1].iloc[-1]                                       # last mark: Moffett A
-    from reference.catalog import landmark
 
     lm = landmark(1)
     assert perf["final_landmark"] == 1
@@ -179,7 +182,6 @@ def test_midnight_wrap_and_two_runs(tmp_path):
 
 
 def test_not_a_tape_exit_2(tmp_path, capsys):
-    from pipeline.cli import main as cli
 
     junk = tmp_path / "junk.tap"
     junk.write_bytes(b"PK\x03\x04 this is a zip file, not a tape" * 10)
@@ -230,9 +232,7 @@ def test_undecodable_header_still_decodes_the_data(tmp_path, capsys):
 
 
 def test_time_code_or_mtime_error_is_outvoted_by_the_neighbours(tmp_path):
-    from tests.support.fltst_tapes import make_run
 
-    from tapeformat.writer import RunData, write_tape
 
     header, slow, fast, marks, exp = make_run(RunSpec())
     i_tc, i_mt = 100, 150
@@ -251,10 +251,7 @@ def test_time_code_or_mtime_error_is_outvoted_by_the_neighbours(tmp_path):
 
 def test_schedule_change_decimation_and_variable_set(tmp_path):
     """Schedule 0 (4 gyro sums + P at 40 Hz) then schedule 1 (GSUM1, ASUM1 at 20 Hz) from 120 s."""
-    from tests.support.fltst_tapes import GSUMS, make_run
 
-    from tapeformat.layout import fastdesc_word
-    from tapeformat.writer import RunData, write_tape
 
     a = RunSpec(addresses=GSUMS + (0o131,), decimation=1)
     b = RunSpec(addresses=(0o101, 0o111), decimation=2)

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from tests.support.fltst_tapes import RunSpec, write_run_tape
 
-from pipeline import fltst
+from pipeline.commands import fltst
 from tapeformat.faults import FaultRates
 
 SPEC = RunSpec(n_align=15, n_nav=400, marks={150.0: 4, 390.0: 2})

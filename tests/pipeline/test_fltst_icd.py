@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import fltst
+from pipeline.commands import fltst
 
 # ------------------------------------------------------------- a minimal tape specification encoder
 P = [0, 1, 2, 3, 4, 6, 7, 8, 9, 10, 11, 13, 14, 15]       # docs/format.md section 3

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import fltst
+from pipeline.commands import fltst
 from reference.catalog import landmark
 from tapeformat.layout import SEMI16_DEG, SEMI32_DEG
 from tetradcore.units import FT_M, FTPS_MPS, NMI_M

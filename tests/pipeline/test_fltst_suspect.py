@@ -12,9 +12,12 @@ import pandas as pd
 import pytest
 from tests.support.fltst_tapes import RunSpec, write_run_tape
 
-from pipeline import fltst, gtonyk, suspects
+from pipeline import gtonyk, suspects, yprgrf
+from pipeline.commands import fltst
 from tetradcore.io import read_provenance
 from tapeformat.reader import read_tape
+from pipeline.suspects import row_suspects as suspect_rows
+from navsim import simulate
 
 #: (row, slow word, byte of the word (0 high, 1 low), bit mask, field named) of the hand
 #: edits: none in bit 5 or 12 (bit repair would undo them)
@@ -63,7 +66,6 @@ def test_corrupted_words_of_unflagged_records_flag_exactly_those_rows(tmp_path):
     assert read_provenance(tmp_path / "state.parquet")["quality"]["value_suspect"] == len(EDITS)
     assert "value-suspect navigation rows (one-row spikes, q_value_suspect) 5" in (tmp_path / "fltst.txt").read_text()
     # DMETOO's test is the same: a STATE without the column (an older file) gives the same rows
-    from pipeline.suspects import row_suspects as suspect_rows
 
     nav = st[st["nav"]]
     old = suspect_rows(nav.drop(columns="q_value_suspect"))
@@ -98,7 +100,6 @@ from tests.support.synthflight import SHORT_PLAN  # noqa: E402  (test_fltst_sim'
 def short_pair(tmp_path_factory):
     """A simulated fault-free flight, and the same tape with one LAT word corrupted
     (bit 18 of 32, 2.4 km) in the unflagged record of t = 240 s, both through fltst."""
-    from navsim import simulate
 
     base = tmp_path_factory.mktemp("suspect")
     plan = base / "plan.toml"
@@ -151,7 +152,6 @@ def test_yprgrf_breaks_the_line_at_the_suspect_row(short_pair):
     import matplotlib
 
     matplotlib.use("Agg")
-    from pipeline import yprgrf
 
     clean, bad, row = short_pair
     st = pd.read_parquet(bad / "state.parquet")

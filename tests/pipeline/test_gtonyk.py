@@ -272,7 +272,7 @@ def test_static_lab_run_through_the_tape(tmp_path, capsys):
     the north drift within 1 %.
     """
     from pipeline.commands import simulate
-    from pipeline import fltst
+    from pipeline.commands import fltst
 
     bias = 0.05
     d = tmp_path / "lab"
@@ -302,7 +302,8 @@ def test_default_flight_dme_reference_good_enough(tmp_path, capsys):
     """Error growth fitted to the DME residuals within 10 % of the one fitted to the
     navigator's true position error (STATE minus truth) on the default flight."""
     from pipeline.commands import simulate
-    from pipeline import dmetoo, fltst
+    from pipeline import dmetoo
+    from pipeline.commands import fltst
 
     d = tmp_path / "triangle"
     assert simulate.main(["triangle", "-o", str(d)]) == 0

@@ -16,6 +16,8 @@ import pytest
 from tetradcore.earth import radii_m
 from pipeline import tables
 from tetradcore.units import FTPS_MPS, KNOT_MPS, NMI_M
+from pipeline import quicklook
+from tapeformat.layout import fastdesc_word
 
 LAT0, LON0, ALT0 = 37.412409, -122.063985, 3.96
 
@@ -92,8 +94,6 @@ def test_alignment_heading_printed_0_to_360(h, text):
 def test_a_schedule_without_fast_data_says_so():
     """The triangle's recorder schedule ends the raw sums after 20 min (N=0, D=40); FLTST
     printed "(1 frames/s): " and quicklook "N=0 D=40: " with nothing after."""
-    from pipeline import quicklook
-    from tapeformat.layout import fastdesc_word
 
     hj = {"schedule": [{"index": 0, "start_s": 0, "n": 2, "d": 4, "variables": ["gsum1", "gsum2"]},
                        {"index": 1, "start_s": 1200, "n": 0, "d": 40, "variables": []}]}

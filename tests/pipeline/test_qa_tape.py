@@ -18,6 +18,7 @@ import pytest
 
 from tests.support.fltst_tapes import RunSpec, write_run_tape
 from tapeformat.reader import R_BAD_CONTENT, REJECTED, read_tape
+from pipeline.commands import fltst
 
 LAT_WORD, HEADING_WORD, GPMIN_WORD = 7, 17, 42
 
@@ -102,7 +103,6 @@ SLOW_WORDS_ON_TAPE = 64
 def _fltst(path, out):
     import pandas as pd
 
-    from pipeline import fltst
 
     fltst.main([str(path), "-o", str(out)])
     return pd.read_parquet(out / "fast.parquet"), json.loads((out / "decode.json").read_text())

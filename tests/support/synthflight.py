@@ -238,7 +238,7 @@ def simulated_flight(name: str, faults: str = "none") -> Path:
         import tempfile
 
         from pipeline.commands import simulate
-        from pipeline import fltst
+        from pipeline.commands import fltst
 
         root = Path(tempfile.mkdtemp(prefix=f"tetrad-{key}-"))
         atexit.register(shutil.rmtree, root, True)

@@ -1,0 +1,100 @@
+"""fltst as a library: :func:`pipeline.fltst.run` with plain arguments, the command over it,
+and decode.json against the content written before the stage was split into pipeline.decode."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from tests.support.fltst_tapes import RunSpec, write_run_tape
+
+from pipeline import fltst
+from pipeline.commands import fltst as fltst_cmd
+from tapeformat.faults import FaultRates
+from tetradcore.errors import EXIT_DEGRADED, TetradError
+
+ROOT = Path(__file__).resolve().parents[2]
+#: decode.json of both runs of the tape of :func:`_golden_tape` (tape path removed), as
+#: written by fltst before its split into pipeline.decode
+GOLDEN = Path(__file__).with_name("fltst_decode_golden.json")
+HARSH = FaultRates(flip=5e-3, burst=3e-2, random=2e-5, lost=3e-2, bad=1e-2, bad_bytes=1e-2, bad_short=1e-2, noise=2e-2)
+
+
+def _golden_tape(path: Path) -> None:
+    """Two runs with harsh faults: rejected, repaired and noise records, lost blocks, spikes and garbled sums."""
+    specs = (RunSpec(n_align=10, n_nav=150, marks={60.0: 4, 140.0: 2}), RunSpec(n_align=5, n_nav=30, run=2, marks={}))
+    write_run_tape(path, specs, faults=HARSH, rng=np.random.default_rng(13))
+
+
+@pytest.fixture(scope="module")
+def golden_tape(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("golden")
+    _golden_tape(d / "t.tap")
+    return d / "t.tap"
+
+
+def test_decode_json_equals_the_content_before_the_split(golden_tape, tmp_path):
+    res = fltst.run(golden_tape, tmp_path, run="all")
+    want = json.loads(GOLDEN.read_text())
+    assert [r.run for r in res.runs] == [1, 2]
+    for r in res.runs:
+        got = json.loads(r.files.decode.read_text())
+        assert r.files.decode == tmp_path / f"run{r.run}" / "decode.json"
+        assert got["tape"]["path"] == str(golden_tape)
+        got["tape"]["path"] = None
+        assert got == want[f"run{r.run}"]
+        assert list(got) == ["tape", "run", "records"]
+    # the fixture exercises what decode.json reports
+    run1 = want["run1"]["run"]
+    assert run1["records_rejected"] and run1["gaps"] and run1["noise_records"] and run1["fast"]["garbled_replaced"]
+
+
+def test_run_returns_what_the_command_prints(golden_tape, tmp_path, capsys):
+    argv = [str(golden_tape), "-o", str(tmp_path / "cmd"), "--run", "all", "--every", "30"]
+    rc = fltst_cmd.main(argv)
+    out, err = capsys.readouterr()
+    res = fltst.run(golden_tape, tmp_path / "cmd", run="all", every_s=30.0, repair=True, argv=argv)
+    assert rc == res.exit_code == EXIT_DEGRADED and res.degraded
+    assert (out + err).splitlines() == res.lines
+    assert err.splitlines() == [r.line for r in res.runs if r.degraded]
+    for r in res.runs:
+        rep = json.loads(r.files.decode.read_text())["run"]
+        assert (r.blocks, r.fast_frames, r.slow_words_repaired, r.spikes_repaired) == (
+            rep["rows"], rep["fast"]["frames"], rep["words_repaired"], rep["fast"]["spikes_repaired"])
+        assert r.line == (f"tetrad fltst: run {r.run}: {r.blocks} blocks, {r.fast_frames} fast frames, "
+                          f"{r.slow_words_repaired} slow words and {r.spikes_repaired} raw-sum spikes repaired"
+                          f"; LOST DATA: {', '.join(r.lost)} (see {r.folder / 'decode.json'})")
+        assert r.performance.as_dict() == json.loads(r.files.performance.read_text())
+    assert res.paths and all(p.is_file() for p in res.paths)
+    assert {p.name for p in res.paths} == {"state.parquet", "fast.parquet", "header.json", "decode.json",
+                                           "fltst.txt", "performance.json"}
+
+
+def test_run_defaults_and_a_clean_tape(tmp_path):
+    write_run_tape(tmp_path / "t.tap", (RunSpec(n_align=5, n_nav=40, marks={}),))
+    res = fltst.run(tmp_path / "t.tap")                     # run 1, into the tape's folder
+    assert res.exit_code == 0 and not res.degraded and res.output == tmp_path
+    assert [r.run for r in res.runs] == [1] and res.runs[0].folder == tmp_path and not res.runs[0].lost
+    assert res.lines == [f"tetrad fltst: {res.runs[0].summary}"] and "LOST DATA" not in res.lines[0]
+    no_repair = fltst.run(tmp_path / "t.tap", tmp_path / "nr", run=1, repair=False)
+    assert no_repair.runs[0].spikes_repaired == 0
+
+
+@pytest.mark.parametrize("kwargs,message", [({"every_s": 0.0}, "--every 0: must be a positive"),
+                                             ({"run": 2}, "no run 2 (the tape holds 1 run)"),
+                                             ({"run": "x"}, "--run 'x': expected a run number or 'all'")])
+def test_run_bad_arguments_raise_one_line(tmp_path, kwargs, message):
+    write_run_tape(tmp_path / "t.tap", (RunSpec(n_align=5, n_nav=20, marks={}),))
+    with pytest.raises(TetradError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        fltst.run(tmp_path / "t.tap", tmp_path, **kwargs)
+
+
+def test_command_module_help():
+    res = subprocess.run([sys.executable, "-m", "pipeline.commands.fltst", "--help"], capture_output=True, text=True,
+                         cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.startswith("usage: tetrad fltst") and "--no-repair" in res.stdout
