@@ -424,7 +424,6 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     sigma = _local_scale(np.abs(r), pr.interior) * _class_gains(x, pr.table, pr.left, pr.right, pr.usable)
     inv_var = np.where(pr.usable, 1.0 / sigma**2, 0.0)
     reach = 2 * m_
-    span = np.arange(-m_, m_ + 1)
     for _ in range(passes):
         susp = np.abs(r) * np.sqrt(inv_var) > SUSPECT_SIGMAS
         if not susp.any():

@@ -26,9 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from tetradcore.earth import radii_m as _radii_m
-
 from reference.catalog import landmark, station_by_code
+from tetradcore.earth import radii_m as _radii_m
 from tetradcore.units import DEG_RAD, FRAMES_PER_BLOCK, FT_M, FTPS_MPS, KNOT_MPS, NMI_M, SLOW_BLOCK_ALIGN_S
 
 #: Airborne when the altitude is this far above the alignment altitude (flight duration), m.

@@ -10,8 +10,15 @@ import pandas as pd
 from pipeline.decode.times import RunTimes, resolve_dme_tags
 from pipeline.suspects import suspect_summary, value_suspects
 from reference.catalog import code_to_freq, station_by_code
-from tapeformat.layout import (FAIL_TYPES, FAILSEL_BITS, FAST_BY_ADDRESS, MODE_BITS, failmag_lsb, fastdesc_fields,
-                               unpack_bits)
+from tapeformat.layout import (
+    FAIL_TYPES,
+    FAILSEL_BITS,
+    FAST_BY_ADDRESS,
+    MODE_BITS,
+    failmag_lsb,
+    fastdesc_fields,
+    unpack_bits,
+)
 from tetradcore.units import DME_FREQ_BASE_MHZ, DME_FREQ_STEP_MHZ, FT_M, FTPS_MPS, NMI_M
 
 

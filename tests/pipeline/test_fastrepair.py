@@ -9,6 +9,8 @@ from pipeline.fastrepair import (
     FLIP_MASKS,
     WRAP,
     _design,
+    _fitted_predictor,
+    _Predictor,
     parity_departure,
     parity_weights,
     predict_gap,
@@ -17,9 +19,8 @@ from pipeline.fastrepair import (
     unwrap_group,
     unwrap_sum,
 )
-from tetradcore.units import ACCEL_COUNT_FTPS, GYRO_COUNT_ARCSEC, NAV_HZ
 from tetradcore.assembly.calibration import NOMINAL_AXES
-from pipeline.fastrepair import _fitted_predictor, _Predictor
+from tetradcore.units import ACCEL_COUNT_FTPS, GYRO_COUNT_ARCSEC, NAV_HZ
 
 VIB_RAD_S = 2 * np.pi * 10.8  # UH-1H 2/rev
 

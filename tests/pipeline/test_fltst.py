@@ -8,17 +8,17 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from tests.support.fltst_tapes import GSUMS, RunSpec, make_run, write_run_tape
 
+from pipeline.cli import main as cli
 from pipeline.commands import fltst
+from pipeline.flightdir import calibration_from_header
+from reference.catalog import landmark
+from tapeformat.layout import fastdesc_word
+from tapeformat.writer import RunData, write_tape
+from tests.support.fltst_tapes import GSUMS, RunSpec, make_run, write_run_tape
 from tetradcore.errors import TetradError
 from tetradcore.io import read_provenance, read_units
 from tetradcore.units import FT_M, FTPS_MPS, NMI_M
-from pipeline.flightdir import calibration_from_header
-from reference.catalog import landmark
-from pipeline.cli import main as cli
-from tapeformat.writer import RunData, write_tape
-from tapeformat.layout import fastdesc_word
 
 STATE_DOC_COLUMNS = [
     "t_s", "utc", "block", "mode", "nav", "tetrad", "gyro_fail_detected", "accel_fail_detected",

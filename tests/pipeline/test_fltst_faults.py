@@ -8,10 +8,10 @@ from collections import Counter
 import numpy as np
 import pandas as pd
 import pytest
-from tests.support.fltst_tapes import RunSpec, write_run_tape
 
 from pipeline.commands import fltst
 from tapeformat.faults import FaultRates
+from tests.support.fltst_tapes import RunSpec, write_run_tape
 
 SPEC = RunSpec(n_align=15, n_nav=400, marks={150.0: 4, 390.0: 2})
 VALUE_COLS = ["t_s", "lat_deg", "lon_deg", "alt_m", "baro_alt_m", "vn_mps", "ve_mps", "vu_mps", "roll_deg",

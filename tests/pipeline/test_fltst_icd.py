@@ -1,4 +1,4 @@
-"""fltst on a tape written by a separate, minimal encoder written from /work/shared/tape specification.md.
+"""fltst on a tape written by a separate, minimal encoder written from the tape specification (docs/format.md).
 
 Nothing here comes from tapeformat: the tape specification, not the library, is the reference.
 """

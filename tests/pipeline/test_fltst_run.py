@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tests.support.fltst_tapes import RunSpec, write_run_tape
 
 from pipeline import fltst
 from pipeline.commands import fltst as fltst_cmd
 from tapeformat.faults import FaultRates
+from tests.support.fltst_tapes import RunSpec, write_run_tape
 from tetradcore.errors import EXIT_DEGRADED, TetradError
 
 ROOT = Path(__file__).resolve().parents[2]

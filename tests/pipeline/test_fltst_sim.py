@@ -9,15 +9,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import navsim.simulate as simulate_mod  # noqa: E402
 from pipeline.commands import fltst
 from reference.catalog import landmark
 from tapeformat.layout import SEMI16_DEG, SEMI32_DEG
-from tetradcore.units import FT_M, FTPS_MPS, NMI_M
-
-import navsim.simulate as simulate_mod  # noqa: E402
-
 from tests.support.synthflight import SHORT_PLAN  # noqa: E402
-
+from tetradcore.units import FT_M, FTPS_MPS, NMI_M
 
 SUMS = [f"gsum{i}_counts" for i in range(1, 5)] + [f"asum{i}_counts" for i in range(1, 5)]
 

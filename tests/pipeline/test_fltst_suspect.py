@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from tests.support.fltst_tapes import RunSpec, write_run_tape
 
+from navsim import simulate
 from pipeline import gtonyk, suspects, yprgrf
 from pipeline.commands import fltst
-from tetradcore.io import read_provenance
-from tapeformat.reader import read_tape
 from pipeline.suspects import row_suspects as suspect_rows
-from navsim import simulate
+from tapeformat.reader import read_tape
+from tests.support.fltst_tapes import RunSpec, write_run_tape
+from tetradcore.io import read_provenance
 
 #: (row, slow word, byte of the word (0 high, 1 low), bit mask, field named) of the hand
 #: edits: none in bit 5 or 12 (bit repair would undo them)
@@ -93,7 +93,6 @@ def test_value_suspects_reference_cases():
 
 
 from tests.support.synthflight import SHORT_PLAN  # noqa: E402  (test_fltst_sim's 10-minute flight)
-
 
 
 @pytest.fixture(scope="module")

@@ -13,11 +13,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tetradcore.earth import radii_m
-from pipeline import tables
-from tetradcore.units import FTPS_MPS, KNOT_MPS, NMI_M
-from pipeline import quicklook
+from pipeline import quicklook, tables
 from tapeformat.layout import fastdesc_word
+from tetradcore.earth import radii_m
+from tetradcore.units import FTPS_MPS, KNOT_MPS, NMI_M
 
 LAT0, LON0, ALT0 = 37.412409, -122.063985, 3.96
 

@@ -16,9 +16,9 @@ import struct
 import numpy as np
 import pytest
 
-from tests.support.fltst_tapes import RunSpec, write_run_tape
-from tapeformat.reader import R_BAD_CONTENT, REJECTED, read_tape
 from pipeline.commands import fltst
+from tapeformat.reader import R_BAD_CONTENT, REJECTED, read_tape
+from tests.support.fltst_tapes import RunSpec, write_run_tape
 
 LAT_WORD, HEADING_WORD, GPMIN_WORD = 7, 17, 42
 

@@ -237,8 +237,7 @@ def simulated_flight(name: str, faults: str = "none") -> Path:
         import shutil
         import tempfile
 
-        from pipeline.commands import simulate
-        from pipeline.commands import fltst
+        from pipeline.commands import fltst, simulate
 
         root = Path(tempfile.mkdtemp(prefix=f"tetrad-{key}-"))
         atexit.register(shutil.rmtree, root, True)
