@@ -213,14 +213,14 @@ def _listing(title: str, hjson: dict | None, quality: dict, state: pd.DataFrame,
     return "\n".join(txt)
 
 
-def reduce_run(tape, run_, *, tape_path: Path, tape_sha: str, out: Path, every_s: float = DEFAULT_EVERY_S,
+def reduce_run(tape, tape_run, *, tape_path: Path, tape_sha: str, out: Path, every_s: float = DEFAULT_EVERY_S,
                repair: bool = True, argv: list[str] | None = None) -> RunResult:
     """Decode one run of a read tape and write its files into ``out``.
 
     Parameters
     ----------
     tape : the tape (:func:`tapeformat.reader.read_tape`).
-    run_ : one of ``tape.runs``.
+    tape_run : one of ``tape.runs``.
     tape_path, tape_sha : the image's path and SHA-256 (provenance, decode.json).
     out : the run's folder.
     every_s : interval of the attitude and range tabulation, s.
@@ -231,31 +231,31 @@ def reduce_run(tape, run_, *, tape_path: Path, tape_sha: str, out: Path, every_s
     -------
     RunResult
     """
-    n = len(run_)
-    block_unw = unwrap_blocks(run_.slow["block"], run_.rows.block_gap)
-    times = resolve_times(run_.slow, block_unw) if n else RunTimes.empty()
-    hjson = _header_json(run_, times)
-    state = build_state(run_, times, block_unw, hjson.get("date"))
-    fast = build_fast(run_, block_unw, repair=repair, block_t_s=times.t_s)
-    rep = run_report(tape, run_, block_unw, times, fast.report, state.suspects)
+    n = len(tape_run)
+    block_unw = unwrap_blocks(tape_run.slow["block"], tape_run.rows.block_gap)
+    times = resolve_times(tape_run.slow, block_unw) if n else RunTimes.empty()
+    hjson = _header_json(tape_run, times)
+    state = build_state(tape_run, times, block_unw, hjson.get("date"))
+    fast = build_fast(tape_run, block_unw, repair=repair, block_t_s=times.t_s)
+    rep = run_report(tape, tape_run, block_unw, times, fast.report, state.suspects)
     nav = state.columns.values["nav"] if n else np.zeros(0, bool)
     quality = RunQuality.of_run(rep, nav, tape.logical_end).as_dict()
-    prov = provenance(STAGE, argv, None, {"run": run_.index + 1, "every_s": every_s, "repair": repair}, quality)
+    prov = provenance(STAGE, argv, None, {"run": tape_run.index + 1, "every_s": every_s, "repair": repair}, quality)
     prov["inputs"] = {"tape": {"path": str(tape_path), "sha256": tape_sha}}
     frame = pd.DataFrame(dict(state.columns.values))
     perf_header = {"date": hjson.get("date") or "", "mode0": hjson.get("mode0", 0)}
     perf_header.update({k: hjson.get(k) for k in ("aircraft", "lat0_deg", "lon0_deg", "alt0_m")})
-    fast_s = float(np.count_nonzero(np.asarray(run_.rows.fast_frames) > 0))
+    fast_s = float(np.count_nonzero(np.asarray(tape_run.rows.fast_frames) > 0))
     perf = tables.performance(frame, perf_header, fast_s, align_start_t_s=times.align_start_t_s)
-    title = f"TETRAD FLTST  {tape_path.name}  run {run_.index + 1} of {len(tape.runs)}"
+    title = f"TETRAD FLTST  {tape_path.name}  run {tape_run.index + 1} of {len(tape.runs)}"
     files = write_run(out, RunOutputs(
         state=state.columns, fast=fast.columns, header=hjson,
         decode=DecodeReport(tape=TapeInfo.of_tape(tape, tape_path, tape_sha), run=rep, records=TapeRecord.of_tape(tape)),
-        listing=_listing(title, hjson if run_.header is not None else None, quality, frame, perf, every_s),
+        listing=_listing(title, hjson if tape_run.header is not None else None, quality, frame, perf, every_s),
         performance=perf.as_dict(), provenance=prov))
-    return RunResult(run=run_.index + 1, folder=out, blocks=n, fast_frames=fast.report.frames,
+    return RunResult(run=tape_run.index + 1, folder=out, blocks=n, fast_frames=fast.report.frames,
                      slow_words_repaired=rep.words_repaired, spikes_repaired=fast.report.spikes_repaired,
-                     lost=_lost(rep, run_.header is not None, bool(tape.logical_end)), files=files, performance=perf)
+                     lost=_lost(rep, tape_run.header is not None, bool(tape.logical_end)), files=files, performance=perf)
 
 
 # ------------------------------------------------------------------------------ stage

@@ -22,7 +22,7 @@ def _fields_dict(obj) -> dict:
     return {f.name: getattr(obj, f.name) for f in fields(obj)}
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class TapeRecord:
     """One item of the tape image as decode.json lists it (``run`` 1-based, 0 none; ``row`` -1 none)."""
 
@@ -46,6 +46,13 @@ class TapeRecord:
                 r.reason.tolist(), (r.run + 1).tolist(), r.row.tolist(), r.words_repaired.tolist(),
                 r.bits_repaired.tolist(), r.note.tolist())
         return [TapeRecord(*vals) for vals in zip(*cols)]
+
+    def as_dict(self) -> dict:
+        """The record's fields, in order."""
+        return {k: getattr(self, k) for k in _TAPE_RECORD_KEYS}
+
+
+_TAPE_RECORD_KEYS = tuple(f.name for f in fields(TapeRecord))
 
 
 @dataclass(frozen=True)
@@ -274,7 +281,7 @@ class DecodeReport:
 
     def as_dict(self) -> dict:
         return {"tape": _fields_dict(self.tape), "run": run_report_dict(self.run),
-                "records": [_fields_dict(r) for r in self.records]}
+                "records": [r.as_dict() for r in self.records]}
 
     def to_json(self) -> str:
         """decode.json text (one line of JSON and a newline)."""
