@@ -23,7 +23,7 @@ __all__ = ["STAGES", "available_stages", "main", "run_stage"]
 STAGES: tuple[tuple[str, str, str], ...] = (
     ("simulate", "pipeline.commands.simulate", "fly a flight plan (or a lab profile) and write tape.tap + truth.parquet"),
     ("quicklook", "pipeline.commands.quicklook", "list runs, record statuses and slow data of a tape (the H316 quick look)"),
-    ("fltst", "pipeline.fltst", "decode a tape into state.parquet + fast.parquet, tabulate performance"),
+    ("fltst", "pipeline.commands.fltst", "decode a tape into state.parquet + fast.parquet, tabulate performance"),
     ("yprgrf", "pipeline.commands.yprgrf", "plot velocities, altitude and attitude against time"),
     ("dmetoo", "pipeline.commands.dmetoo", "DME reference trajectory and navigator position errors"),
     ("llplot", "pipeline.commands.llplot", "ground tracks of navigator, DME reference and truth"),

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import fltst
+from pipeline.commands import fltst
 from pipeline.commands import dmetoo as dmetoo_cmd
 from pipeline.commands import foorea as foorea_cmd
 from pipeline.commands import gtonyk as gtonyk_cmd

@@ -12,6 +12,7 @@ import pytest
 from pipeline import cli
 from pipeline import tiltdrift as td
 from pipeline.commands import dmetoo as dmetoo_cmd
+from pipeline.commands import fltst, simulate
 from tetradcore.earth import ecef_to_geodetic, geodetic_to_ecef, mat_en
 from tetradcore.io import provenance, write_parquet
 from tetradcore.units import DEG_PER_HR_RAD_PER_S as DPH
@@ -273,8 +274,6 @@ def test_static_lab_run_through_the_tape(tmp_path, capsys):
     model predicts; the extended model puts the east drift at zero within its sigma and
     the north drift within 1 %.
     """
-    from pipeline import fltst
-    from pipeline.commands import simulate
 
     bias = 0.05
     d = tmp_path / "lab"
@@ -303,8 +302,6 @@ def test_static_lab_run_through_the_tape(tmp_path, capsys):
 def test_default_flight_dme_reference_good_enough(tmp_path, capsys):
     """Error growth fitted to the DME residuals within 10 % of the one fitted to the
     navigator's true position error (STATE minus truth) on the default flight."""
-    from pipeline import fltst
-    from pipeline.commands import simulate
 
     d = tmp_path / "triangle"
     assert simulate.main(["triangle", "-o", str(d)]) == 0
