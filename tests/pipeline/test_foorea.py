@@ -93,10 +93,8 @@ def test_unknown_channel(heli):
 # --------------------------------------------------------------------------- full chain
 
 
-def test_simulated_uh1h_flight_2rev_is_the_largest_peak():
+def test_simulated_uh1h_flight_2rev_is_the_largest_peak(simulated_flight):
     from navsim.plans import load_plan
-    from tests.support.synthflight import simulated_flight
-
     folder = simulated_flight("heli")
     rotor_hz = load_plan(str(folder / "plan.toml")).vibration.rotor_hz
     assert foorea_cmd.main([str(folder)]) == 0
@@ -107,9 +105,7 @@ def test_simulated_uh1h_flight_2rev_is_the_largest_peak():
     assert len(alias) == 1 and abs(alias.freq_hz.iloc[0] - (40.0 - 2 * rotor_hz)) < 0.1
 
 
-def test_simulated_lab_2hz_run_peaks_at_2hz():
-    from tests.support.synthflight import simulated_flight
-
+def test_simulated_lab_2hz_run_peaks_at_2hz(simulated_flight):
     folder = simulated_flight("lab2hz")
     for channel in ("pitch-gyro", "roll-gyro"):
         assert foorea_cmd.main([str(folder), "--channel", channel]) == 0

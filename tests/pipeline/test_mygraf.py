@@ -237,13 +237,11 @@ def test_parity_equals_cpu1_for_the_same_frames(tmp_path):
 # --------------------------------------------------------------------------- full chain
 
 
-def test_simulated_tape_parity_equals_recorded_gpar_to_its_resolution():
+def test_simulated_tape_parity_equals_recorded_gpar_to_its_resolution(simulated_flight):
     """tetrad simulate + fltst (no tape faults): the recorded GPAR/APAR are CPU1's
     residuals rounded to 1/16 count, so MYGRAF's differ from them by half an LSB at most;
     APAR also holds CPU1's size-effect compensation of the accelerometers (lever arms,
     not on tape), a few hundredths of a count in this flight: one more LSB allowed."""
-    from tests.support.synthflight import simulated_flight
-
     folder = simulated_flight("heli")
     assert mygraf_cmd.main([str(folder)]) == 0
     par = pd.read_parquet(folder / "parity.parquet")
@@ -255,8 +253,8 @@ def test_simulated_tape_parity_equals_recorded_gpar_to_its_resolution():
         assert np.max(np.abs(calc[ok] - rec[ok])) <= tol + 1e-9, key
 
 
-def test_simulated_skew_gyro_bias_step_crosses_at_the_predicted_frame():
-    from tests.support.synthflight import HELI_STEP_DEG_PER_HR, HELI_STEP_ONSET_S, simulated_flight
+def test_simulated_skew_gyro_bias_step_crosses_at_the_predicted_frame(simulated_flight):
+    from tests.support.synthflight import HELI_STEP_DEG_PER_HR, HELI_STEP_ONSET_S
 
     folder = simulated_flight("heli")
     step_counts = HELI_STEP_DEG_PER_HR * NAV_FRAME_S / GYRO_COUNT_ARCSEC      # 10 counts/frame

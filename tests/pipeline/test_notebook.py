@@ -4,9 +4,7 @@ draws its figures; the committed notebook carries no outputs."""
 import json
 from pathlib import Path
 
-import pytest
 
-from tests.support.synthflight import simulated_flight
 
 import ipykernel  # noqa: F401  (the kernel nbclient starts; all three are in the test extra)
 import nbclient
@@ -22,7 +20,7 @@ def test_committed_notebook_is_stripped_and_starts_with_the_flight_path():
     assert "".join(code[0]["source"]).startswith('FLIGHT = "../out/triangle"')
 
 
-def test_notebook_executes_and_draws_the_figures():
+def test_notebook_executes_and_draws_the_figures(simulated_flight):
     """On a small simulated flight whose tape has the typical faults (a lost record,
     repaired words and raw-sum spikes), so every section has something to show."""
     folder = simulated_flight("heli", faults="typical")

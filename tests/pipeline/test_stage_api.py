@@ -18,7 +18,6 @@ from pathlib import Path
 import pytest
 
 from pipeline import cli, dmetoo, foorea, gtonyk, llplot, mygraf, quicklook, yprgrf
-from tests.support.synthflight import simulated_flight
 
 ROOT = Path(__file__).resolve().parents[2]
 STAGES = ("quicklook", "yprgrf", "dmetoo", "llplot", "gtonyk", "mygraf", "foorea")
@@ -41,7 +40,7 @@ def test_command_module_usage_error_is_one_line_exit_2():
 
 
 @pytest.fixture(scope="module")
-def folder(tmp_path_factory):
+def folder(simulated_flight, tmp_path_factory):
     """A copy of the short simulated helicopter flight (tape, STATE, FAST, header, truth),
     with DMETOO's residuals for GTONYK."""
     d = tmp_path_factory.mktemp("api") / "heli"

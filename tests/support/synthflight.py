@@ -225,33 +225,6 @@ duration_s = 5
 ''',
 }
 
-_made: dict[str, Path] = {}
-
-
-def simulated_flight(name: str, faults: str = "none") -> Path:
-    """A flight folder from ``tetrad simulate --faults FAULTS`` + ``tetrad fltst`` of
-    ``PLANS[name]``, made once per test session in a temporary directory."""
-    key = f"{name}-{faults}"
-    if key not in _made:
-        import atexit
-        import shutil
-        import tempfile
-
-        from pipeline.commands import fltst, simulate
-
-        root = Path(tempfile.mkdtemp(prefix=f"tetrad-{key}-"))
-        atexit.register(shutil.rmtree, root, True)
-        plan = root / f"{name}.toml"
-        plan.write_text(PLANS[name])
-        folder = root / "flight"
-        assert simulate.main([str(plan), "-o", str(folder), "--seed", "3", "--faults", faults]) == 0
-        # exit 1: decoded, but the tape lost data (whether a short faulty tape loses a
-        # record depends on the draw)
-        assert fltst.main([str(folder / "tape.tap"), "-o", str(folder)]) in ((0,) if faults == "none" else (0, 1))
-        _made[key] = folder
-    return _made[key]
-
-
 def write_fast_from_counts(folder: Path, t_s: np.ndarray, counts: np.ndarray, cal: Calibration, aircraft: str = "LAB") -> Path:
     """fast.parquet (raw sums only) and header.json from frame-end cumulative counts
     (n, 8), as FLTST writes them for a schedule of the eight sums at D = 1."""
