@@ -11,7 +11,7 @@ the interface: docs/internal-api.md.
 Example
 -------
 >>> out = run_cpu1(counts, t_s, calibration, InitialConditions(lat, lon, alt))  # doctest: +SKIP
->>> out.lat_rad[-1], out.heading_est_rad[out.mode & 1 == 0][-1]                 # doctest: +SKIP
+>>> out.lat_rad[-1], out.heading_est_rad[~out.nav][-1]                          # doctest: +SKIP
 """
 
 from __future__ import annotations
@@ -22,11 +22,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tetradcore import earth
-from navsim.cpu1.loop import (F_ALT, F_APAR, F_APAR10, F_ASUM, F_BARO, F_FX, F_GPAR,
-                              F_GPAR10, F_GS, F_GSUM, F_HDG, F_HDGEST, F_LAT, F_LON,
-                              F_P, F_PITCH, F_ROLL, F_TRACK, F_VE, F_VN, F_VU,
-                              F_WANDER, I_ADET, I_EXA, I_EXG, I_GDET, I_MODE,
-                              I_SAMPLE, NF, NI, run_frames)
+from navsim.cpu1.loop import (Compensation, FailureInjection, InitialState, LoopSettings,
+                              SensorInputs, empty_outputs, run_frames)
 from navsim.cpu1.align import euler_to_mat, gain_schedule
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.assembly.compensation import compensation_coefficients, count_weights_si
@@ -34,6 +31,7 @@ from navsim.cpu1.navigate import vertical_gains
 from tetradcore.assembly.redundancy import (ACCEL_THRESHOLDS, GYRO_THRESHOLDS, SimFailure,
                                VotingThresholds, parity_vector, solution_matrices)
 from tetradcore.units import ALIGN_HZ, NAV_HZ, SAMPLE_HZ
+from tapeformat.layout import mode_nav
 
 __all__ = ["InitialConditions", "Cpu1Config", "Cpu1Output", "SimFailure",
            "VotingThresholds", "run_cpu1", "AUTO_ALIGN_S"]
@@ -164,7 +162,7 @@ class Cpu1Output:
     @property
     def nav(self) -> np.ndarray:
         """True for navigation frames."""
-        return (self.mode & 1).astype(bool)
+        return mode_nav(self.mode)
 
     def __len__(self):
         return len(self.t_s)
@@ -229,65 +227,73 @@ def run_cpu1(counts, t_s, calibration: Calibration, init: InitialConditions,
 
     scale, bias = compensation_coefficients(calibration)
     wg, wa = count_weights_si(calibration)
-    mg = solution_matrices(calibration.gaxes)
-    ma = solution_matrices(calibration.aaxes)
-    vg = parity_vector(calibration.gaxes)
-    va = parity_vector(calibration.aaxes)
-    lever = np.zeros((4, 3)) if cfg.accel_lever_m is None else np.asarray(cfg.accel_lever_m, float).reshape(4, 3)
-    size_on = cfg.accel_lever_m is not None
+    lever = (np.zeros((4, 3)) if cfg.accel_lever_m is None
+             else np.asarray(cfg.accel_lever_m, float).reshape(4, 3))
+    comp = Compensation(
+        scale=np.asarray(scale, float), bias=np.asarray(bias, float),
+        quant=bool(cfg.quant_comp), mg=solution_matrices(calibration.gaxes),
+        ma=solution_matrices(calibration.aaxes), vg=np.asarray(parity_vector(calibration.gaxes), float),
+        va=np.asarray(parity_vector(calibration.aaxes), float), wg=float(wg), wa=float(wa),
+        aaxes=np.asarray(calibration.aaxes, float), lever_m=lever,
+        size_on=cfg.accel_lever_m is not None)
 
     if failure is not None:
-        fcol, fkind, fmag = failure.column, failure.kind_code, float(failure.magnitude)
-        fonset = i_switch + int(math.ceil(failure.onset_s * SAMPLE_HZ - 1e-9))
+        fail = FailureInjection(
+            column=int(failure.column), kind=int(failure.kind_code),
+            magnitude=float(failure.magnitude),
+            onset_sample=i_switch + int(math.ceil(failure.onset_s * SAMPLE_HZ - 1e-9)))
     else:
-        fcol, fkind, fmag, fonset = -1, 0, 0.0, 0
+        fail = FailureInjection(column=-1, kind=0, magnitude=0.0, onset_sample=0)
 
     g0 = float(earth.gravity_mps2(init.lat_rad, init.alt_m))
     gains = gain_schedule(max(n_af, 1), 1.0 / ALIGN_HZ, level_frames, g0,
                           cfg.align_sigma_v_mps, cfg.align_sigma_tilt0_rad,
                           cfg.align_sigma_rate0_rad_s, cfg.align_q_tilt_rad_rt_s,
                           cfg.align_q_rate_rad_s_rt_s, cfg.align_sigma_v0_mps)
+    k1, k2, k3 = vertical_gains(cfg.baro_tau_s, init.lat_rad, init.alt_m)
+    settings = LoopSettings(
+        align_gains=np.asarray(gains, float), level_frames=int(level_frames),
+        gyro_thresholds=np.asarray(cfg.gyro_thresholds.coefficients(), float),
+        accel_thresholds=np.asarray(cfg.accel_thresholds.coefficients(), float),
+        k1=float(k1), k2=float(k2), k3=float(k3), coning=bool(cfg.coning),
+        ortho_every=int(cfg.ortho_every), tetrad=cfg.mode == "tetrad")
+
     c_nb0 = np.empty((3, 3))
     euler_to_mat(init.roll_rad, init.pitch_rad, init.heading_rad or 0.0, c_nb0)
-    vel0 = np.asarray(init.vel_ned_mps, float).reshape(3)
+    state0 = InitialState(
+        lat_rad=float(init.lat_rad), lon_rad=float(init.lon_rad), alt_m=float(init.alt_m),
+        mat_nb=c_nb0, vel_ned_mps=np.asarray(init.vel_ned_mps, float).reshape(3),
+        excluded_gyro=int(cfg.exclude_gyro), excluded_accel=int(cfg.exclude_accel))
 
-    baro_on = bool(cfg.baro) and baro_alt_m is not None
-    baro = np.zeros(n_samp + 1) if baro_alt_m is None else np.asarray(baro_alt_m, float).reshape(n_samp + 1)
-    k1, k2, k3 = vertical_gains(cfg.baro_tau_s, init.lat_rad, init.alt_m)
+    baro = (np.zeros(n_samp + 1) if baro_alt_m is None
+            else np.asarray(baro_alt_m, float).reshape(n_samp + 1))
+    inputs = SensorInputs(counts=c, baro_alt_m=baro,
+                          baro_on=bool(cfg.baro) and baro_alt_m is not None,
+                          n_align_frames=n_af, n_nav_frames=int(n_nf), h_s=h)
 
     n = n_af + n_nf
-    of = np.full((n, NF), np.nan)
-    oi = np.zeros((n, NI), np.int64)
-    mat_lb = np.empty((n, 3, 3))
-    run_frames(c, n_af, n_nf, h, scale, bias, bool(cfg.quant_comp),
-               mg, ma, vg, va, wg, wa, np.asarray(calibration.aaxes, float), lever, size_on,
-               cfg.mode == "tetrad", int(cfg.exclude_gyro), int(cfg.exclude_accel),
-               fcol, fkind, fmag, fonset,
-               cfg.gyro_thresholds.coefficients(), cfg.accel_thresholds.coefficients(),
-               gains, level_frames, float(init.lat_rad), float(init.lon_rad),
-               float(init.alt_m), c_nb0, vel0, baro, baro_on, k1, k2, k3,
-               bool(cfg.coning), int(cfg.ortho_every), of, oi, mat_lb)
+    fo = empty_outputs(n)
+    run_frames(inputs, comp, settings, state0, fail, fo)
 
-    sample_index = oi[:, I_SAMPLE]
-    t_nom = (sample_index - i_switch) * h
+    t_nom = (fo.sample_index - i_switch) * h
     if cfg.jitter_s > 0:
         gen = rng if rng is not None else np.random.default_rng(0)
         t_irq = t_nom + gen.uniform(0.0, cfg.jitter_s, n)
     else:
         t_irq = t_nom.copy()
-    mode = oi[:, I_MODE].astype(np.uint16)
     return Cpu1Output(
-        t_s=t_nom, t_irq_s=t_irq, mode=mode,
-        lat_rad=of[:, F_LAT], lon_rad=of[:, F_LON], alt_m=of[:, F_ALT],
-        baro_alt_m=of[:, F_BARO], vn_mps=of[:, F_VN], ve_mps=of[:, F_VE],
-        vu_mps=of[:, F_VU], roll_rad=of[:, F_ROLL], pitch_rad=of[:, F_PITCH],
-        heading_rad=of[:, F_HDG], wander_rad=of[:, F_WANDER], mat_lb=mat_lb,
-        rate_b_rad_s=of[:, F_P:F_P + 3].copy(), f_b_mps2=of[:, F_FX:F_FX + 3].copy(),
-        gpar_counts=of[:, F_GPAR], apar_counts=of[:, F_APAR],
-        gpar10_counts=of[:, F_GPAR10], apar10_counts=of[:, F_APAR10],
-        gpar_sum_counts=of[:, F_GSUM], apar_sum_counts=of[:, F_ASUM],
-        gyro_fail_detected=oi[:, I_GDET].astype(bool),
-        accel_fail_detected=oi[:, I_ADET].astype(bool),
-        excluded_gyro=oi[:, I_EXG].astype(np.int8), excluded_accel=oi[:, I_EXA].astype(np.int8),
-        sample_index=sample_index, heading_est_rad=of[:, F_HDGEST],
-        ground_speed_mps=of[:, F_GS], track_rad=of[:, F_TRACK], n_align_frames=n_af)
+        t_s=t_nom, t_irq_s=t_irq, mode=fo.mode.astype(np.uint16),
+        lat_rad=fo.lat_rad, lon_rad=fo.lon_rad, alt_m=fo.alt_m,
+        baro_alt_m=fo.baro_alt_m, vn_mps=fo.vn_mps, ve_mps=fo.ve_mps,
+        vu_mps=fo.vu_mps, roll_rad=fo.roll_rad, pitch_rad=fo.pitch_rad,
+        heading_rad=fo.heading_rad, wander_rad=fo.wander_rad, mat_lb=fo.mat_lb,
+        rate_b_rad_s=fo.rate_b_rad_s, f_b_mps2=fo.f_b_mps2,
+        gpar_counts=fo.gpar_counts, apar_counts=fo.apar_counts,
+        gpar10_counts=fo.gpar10_counts, apar10_counts=fo.apar10_counts,
+        gpar_sum_counts=fo.gpar_sum_counts, apar_sum_counts=fo.apar_sum_counts,
+        gyro_fail_detected=fo.gyro_fail_detected.astype(bool),
+        accel_fail_detected=fo.accel_fail_detected.astype(bool),
+        excluded_gyro=fo.excluded_gyro.astype(np.int8),
+        excluded_accel=fo.excluded_accel.astype(np.int8),
+        sample_index=fo.sample_index, heading_est_rad=fo.heading_est_rad,
+        ground_speed_mps=fo.ground_speed_mps, track_rad=fo.track_rad, n_align_frames=n_af)

@@ -1,12 +1,33 @@
 """The CPU1 frame loop (njit): alignment frames at 20 Hz, then navigation at 40 Hz.
 
-Called by :func:`navsim.cpu1.run_cpu1`, which prepares every array; see that module
-and docs/cpu1.md for the meaning of each step.
+Called by :func:`navsim.cpu1.run_cpu1`, which prepares every input; see that module
+and docs/cpu1.md for the meaning of each step.  The loop's inputs and outputs are
+``typing.NamedTuple`` s of arrays and scalars, which numba compiles as tuples with
+named, statically typed members:
+
+- :class:`SensorInputs`: the cumulative 160-Hz counts, the barometric altitude and
+  the numbers of alignment and navigation frames;
+- :class:`Compensation`: the compensation coefficients (scale, bias), the least-squares
+  solution matrices, parity vectors and count weights, the accelerometer lever arms
+  of the size-effect compensation;
+- :class:`LoopSettings`: gains and thresholds: the gyrocompassing gain schedule,
+  the voting thresholds, the vertical-loop gains and the algorithm switches;
+- :class:`InitialState`: position, attitude and velocity at the start, sensors
+  excluded at power-up;
+- :class:`FailureInjection`: the simulated failure (sensor column, kind, magnitude,
+  onset sample);
+- :class:`FrameOutputs`: one element (or row) per frame of every output, filled in
+  place by :func:`run_frames`; :func:`empty_outputs` allocates it.
+
+Every member is typed exactly (float64 arrays and floats, int64, bool) by the
+constructors in :mod:`navsim.cpu1.computer`, so that one compiled specialization
+serves every call.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -15,17 +36,189 @@ from tetradcore import earth
 from navsim.cpu1.kernel import frame_increments, matmul3, orthonormalize, rotvec_to_mat
 from navsim.cpu1.align import align_update, level_matrix
 from navsim.cpu1.navigate import mat_ew_init, nav_step, wander_position
+from tapeformat.layout import MODE_BITS
+from tetradcore.assembly.redundancy import FAIL_KINDS
 
-# float output columns
-F_LAT, F_LON, F_ALT, F_BARO, F_VN, F_VE, F_VU = 0, 1, 2, 3, 4, 5, 6
-F_ROLL, F_PITCH, F_HDG, F_WANDER = 7, 8, 9, 10
-F_P, F_Q, F_R, F_FX, F_FY, F_FZ = 11, 12, 13, 14, 15, 16
-F_GPAR, F_APAR, F_GPAR10, F_APAR10, F_HDGEST, F_GS, F_TRACK, F_GSUM, F_ASUM = (
-    17, 18, 19, 20, 21, 22, 23, 24, 25)
-NF = 26
-# int output columns
-I_MODE, I_GDET, I_ADET, I_EXG, I_EXA, I_SAMPLE = 0, 1, 2, 3, 4, 5
-NI = 6
+#: :attr:`FailureInjection.kind` codes (tetradcore.assembly.redundancy.FAIL_KINDS).
+FAIL_BIAS, FAIL_SCALE, FAIL_OPEN, FAIL_HARDOVER = (FAIL_KINDS[k] for k in (
+    "bias", "scale", "open", "hardover"))
+
+#: Least significant bits of the MODE word's fields (tapeformat.layout.MODE_BITS).
+_MODE_LSB = {name: lsb for name, lsb, _ in MODE_BITS}
+_NAV, _TETRAD, _GDET, _ADET, _EXG, _EXA, _SIM_G, _SIM_A, _BARO = (_MODE_LSB[k] for k in (
+    "nav", "tetrad", "gyro_fail_detected", "accel_fail_detected", "excluded_gyro",
+    "excluded_accel", "sim_gyro_fail", "sim_accel_fail", "baro_stab"))
+
+
+class SensorInputs(NamedTuple):
+    """The sensor data of one run.
+
+    Attributes
+    ----------
+    counts : (n+1, 8) float64 cumulative counts, gyro 1-4 then accelerometer 1-4.
+    baro_alt_m : (n+1,) float64 barometric altitude at each sample, m.
+    baro_on : bool, baro-inertial stabilization of the vertical channel.
+    n_align_frames : int, 20-Hz alignment frames (8 samples each), first.
+    n_nav_frames : int, 40-Hz navigation frames (4 samples each), after them.
+    h_s : float, sample interval, s.
+    """
+
+    counts: np.ndarray
+    baro_alt_m: np.ndarray
+    baro_on: bool
+    n_align_frames: int
+    n_nav_frames: int
+    h_s: float
+
+
+class Compensation(NamedTuple):
+    """Sensor compensation, least-squares solution and parity of the assembly.
+
+    Attributes
+    ----------
+    scale : (8,) SI increment per count (rad, m/s).
+    bias : (8,) bias compensation, rad/s and m/s².
+    quant : bool, readout-hysteresis quantization compensation.
+    mg, ma : (5, 3, 4) gyro and accelerometer solution matrices (row 0 tetrad, row
+        k sensor k excluded).
+    vg, va : (4,) gyro and accelerometer parity vectors.
+    wg, wa : float, gyro and accelerometer count weights (rad, m/s per count).
+    aaxes : (4, 3) accelerometer input axes, Tetrad frame.
+    lever_m : (4, 3) accelerometer positions, m (zeros when ``size_on`` is False).
+    size_on : bool, accelerometer size-effect compensation.
+    """
+
+    scale: np.ndarray
+    bias: np.ndarray
+    quant: bool
+    mg: np.ndarray
+    ma: np.ndarray
+    vg: np.ndarray
+    va: np.ndarray
+    wg: float
+    wa: float
+    aaxes: np.ndarray
+    lever_m: np.ndarray
+    size_on: bool
+
+
+class LoopSettings(NamedTuple):
+    """Gains, thresholds and algorithm switches.
+
+    Attributes
+    ----------
+    align_gains : (max(n_align_frames, 1), 3) gyrocompassing gains per alignment frame.
+    level_frames : int, coarse-level frames at the start of alignment.
+    gyro_thresholds, accel_thresholds : (3,) voting-threshold coefficients
+        (constant, per s, per s²) of the squared parity sum.
+    k1, k2, k3 : float, vertical-loop gains (1/s, 1/s², 1/s³).
+    coning : bool, coning and sculling compensation.
+    ortho_every : int, orthonormalize the direction cosines every this many frames.
+    tetrad : bool, least squares of four sensors (False: triad, sensors 1-3).
+    """
+
+    align_gains: np.ndarray
+    level_frames: int
+    gyro_thresholds: np.ndarray
+    accel_thresholds: np.ndarray
+    k1: float
+    k2: float
+    k3: float
+    coning: bool
+    ortho_every: int
+    tetrad: bool
+
+
+class InitialState(NamedTuple):
+    """The state entered before the run.
+
+    Attributes
+    ----------
+    lat_rad, lon_rad, alt_m : float, initial position.
+    mat_nb : (3, 3) body-to-NED direction cosines (navigation without alignment).
+    vel_ned_mps : (3,) velocity (navigation without alignment).
+    excluded_gyro, excluded_accel : int, sensor switched out at power-up (0 none, 1-4).
+    """
+
+    lat_rad: float
+    lon_rad: float
+    alt_m: float
+    mat_nb: np.ndarray
+    vel_ned_mps: np.ndarray
+    excluded_gyro: int
+    excluded_accel: int
+
+
+class FailureInjection(NamedTuple):
+    """CPU1's failure-simulation software.
+
+    Attributes
+    ----------
+    column : int, count column 0-7 of the failed sensor (-1: no failure).
+    kind : int, ``FAIL_BIAS``, ``FAIL_SCALE``, ``FAIL_OPEN``, ``FAIL_HARDOVER`` (0 none).
+    magnitude : float, bias step (rad/s or m/s²), scale-factor step, or hard-over
+        counts per 40-Hz frame.
+    onset_sample : int, the failure acts on sample intervals starting at this index.
+    """
+
+    column: int
+    kind: int
+    magnitude: float
+    onset_sample: int
+
+
+class FrameOutputs(NamedTuple):
+    """The loop's outputs, one element (or row) per frame; SI units, angles rad.
+
+    The float members are the :class:`navsim.cpu1.Cpu1Output` fields of the same
+    names; the int64 members are converted there (``mode`` to uint16, the flags to
+    bool, the exclusions to int8).
+    """
+
+    lat_rad: np.ndarray
+    lon_rad: np.ndarray
+    alt_m: np.ndarray
+    baro_alt_m: np.ndarray
+    vn_mps: np.ndarray
+    ve_mps: np.ndarray
+    vu_mps: np.ndarray
+    roll_rad: np.ndarray
+    pitch_rad: np.ndarray
+    heading_rad: np.ndarray
+    wander_rad: np.ndarray
+    rate_b_rad_s: np.ndarray        #: (n, 3)
+    f_b_mps2: np.ndarray            #: (n, 3)
+    gpar_counts: np.ndarray
+    apar_counts: np.ndarray
+    gpar10_counts: np.ndarray
+    apar10_counts: np.ndarray
+    heading_est_rad: np.ndarray
+    ground_speed_mps: np.ndarray
+    track_rad: np.ndarray
+    gpar_sum_counts: np.ndarray
+    apar_sum_counts: np.ndarray
+    mat_lb: np.ndarray              #: (n, 3, 3) level-to-body C^b_n
+    mode: np.ndarray                #: int64 MODE word
+    gyro_fail_detected: np.ndarray  #: int64 0/1
+    accel_fail_detected: np.ndarray  #: int64 0/1
+    excluded_gyro: np.ndarray       #: int64 0-4
+    excluded_accel: np.ndarray      #: int64 0-4
+    sample_index: np.ndarray        #: int64, sample at the end of the frame
+
+
+_INT_OUTPUTS = ("mode", "gyro_fail_detected", "accel_fail_detected", "excluded_gyro",
+                "excluded_accel", "sample_index")
+_SHAPES = {"rate_b_rad_s": (3,), "f_b_mps2": (3,), "mat_lb": (3, 3)}
+
+
+def empty_outputs(n_frames: int) -> FrameOutputs:
+    """:class:`FrameOutputs` for ``n_frames`` frames (floats NaN, integers 0)."""
+    arrays = {}
+    for name in FrameOutputs._fields:
+        shape = (n_frames, *_SHAPES.get(name, ()))
+        arrays[name] = (np.zeros(shape, np.int64) if name in _INT_OUTPUTS
+                        else np.full(shape, np.nan))
+    return FrameOutputs(**arrays)
 
 
 @njit(cache=True)
@@ -47,13 +240,13 @@ def _frame_subsamples(counts, i0, nsamp, h, scale, bias, fcol, fkind, fmag, fons
         for c in range(8):
             dc = counts[i + 1, c] - counts[i, c]
             if c == fcol and i >= fonset:
-                if fkind == 1:
+                if fkind == FAIL_BIAS:
                     dc += fmag * h / scale[c]
-                elif fkind == 2:
+                elif fkind == FAIL_SCALE:
                     dc *= 1.0 + fmag
-                elif fkind == 3:
+                elif fkind == FAIL_OPEN:
                     dc = 0.0
-                elif fkind == 4:
+                elif fkind == FAIL_HARDOVER:
                     dc = fmag / 4.0
             m = dc * scale[c] - bias[c] * h
             if quant:
@@ -70,9 +263,14 @@ def _frame_subsamples(counts, i0, nsamp, h, scale, bias, fcol, fkind, fmag, fons
 
 
 @njit(cache=True)
-def _orthogonal(sub, msum, mg, ma, eg, ea, size_on, lever, aaxes, h, w_prev, dth, dv):
+def _orthogonal(sub, msum, comp, eg, ea, h, w_prev, dth, dv):
     """Orthogonal sub-sample increments (dth, dv (4, 3)) from compensated ones, with
-    the accelerometer size effect removed from ``sub`` and ``msum`` (in place)."""
+    the accelerometer size effect removed from ``sub`` and ``msum`` (in place).
+
+    ``comp`` is the :class:`Compensation`; ``eg``, ``ea`` the rows of its solution
+    matrices in use; ``w_prev`` (3, 3) the rate history of the size-effect term.
+    """
+    mg, ma, size_on, lever, aaxes = comp.mg, comp.ma, comp.size_on, comp.lever_m, comp.aaxes
     for j in range(4):
         for a in range(3):
             dth[j, a] = (mg[eg, a, 0] * sub[j, 0] + mg[eg, a, 1] * sub[j, 1]
@@ -113,13 +311,35 @@ def _orthogonal(sub, msum, mg, ma, eg, ea, size_on, lever, aaxes, h, w_prev, dth
 
 
 @njit(cache=True)
-def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
-               mg, ma, vg, va, wg, wa, aaxes, lever, size_on,
-               tetrad, exg0, exa0, fcol, fkind, fmag, fonset, kg, ka,
-               gains, level_frames, lat0, lon0, alt0, c_nb0, vel_ned0,
-               baro, baro_on, k1, k2, k3, coning, ortho_every,
-               of, oi, mat_lb):
-    """Run all frames; fills of (n, NF), oi (n, NI), mat_lb (n, 3, 3)."""
+def run_frames(inputs, comp, settings, init, failure, out):
+    """Run all frames of one run, filling ``out`` in place.
+
+    Parameters
+    ----------
+    inputs : SensorInputs
+    comp : Compensation
+    settings : LoopSettings
+    init : InitialState
+    failure : FailureInjection
+    out : FrameOutputs for ``inputs.n_align_frames + inputs.n_nav_frames`` frames
+        (:func:`empty_outputs`).
+    """
+    counts = inputs.counts
+    baro = inputs.baro_alt_m
+    baro_on = inputs.baro_on
+    n_af = inputs.n_align_frames
+    n_nf = inputs.n_nav_frames
+    h = inputs.h_s
+    scale, bias, quant = comp.scale, comp.bias, comp.quant
+    vg, va, wg, wa = comp.vg, comp.va, comp.wg, comp.wa
+    gains, level_frames = settings.align_gains, settings.level_frames
+    kg, ka = settings.gyro_thresholds, settings.accel_thresholds
+    k1, k2, k3 = settings.k1, settings.k2, settings.k3
+    coning, ortho_every, tetrad = settings.coning, settings.ortho_every, settings.tetrad
+    lat0, lon0, alt0 = init.lat_rad, init.lon_rad, init.alt_m
+    c_nb0, vel_ned0 = init.mat_nb, init.vel_ned_mps
+    fcol, fkind, fmag, fonset = (failure.column, failure.kind, failure.magnitude,
+                                 failure.onset_sample)
     sub = np.zeros((4, 8))
     msum = np.zeros(8)
     qsign = np.zeros(8)
@@ -138,8 +358,8 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
     s_a = 0.0
     gdet = 0
     adet = 0
-    exg = exg0
-    exa = exa0
+    exg = init.excluded_gyro
+    exa = init.excluded_accel
     fsensor_g = fcol >= 0 and fcol < 4
     fsensor_a = fcol >= 4
     # alignment state
@@ -196,7 +416,7 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
         for grp in range(nsamp // 4):
             _frame_subsamples(counts, i0 + 4 * grp, 4, h, scale, bias, fcol, fkind, fmag,
                               fonset, quant, qsign, sub, msum)
-            _orthogonal(sub, msum, mg, ma, eg, ea, size_on, lever, aaxes, h, w_prev, dth, dv)
+            _orthogonal(sub, msum, comp, eg, ea, h, w_prev, dth, dv)
             for c in range(8):
                 mframe[c] += msum[c]
             for j in range(4):
@@ -232,40 +452,40 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
             if fsensor_a:
                 exa = fcol - 3
         # outputs common to both modes
-        of[k, F_GPAR] = rg
-        of[k, F_APAR] = ra
-        of[k, F_GPAR10] = rg10.sum()
-        of[k, F_APAR10] = ra10.sum()
-        of[k, F_GSUM] = s_g
-        of[k, F_ASUM] = s_a
-        of[k, F_P] = thf[0] / dt_frame
-        of[k, F_Q] = thf[1] / dt_frame
-        of[k, F_R] = thf[2] / dt_frame
-        of[k, F_FX] = vf[0] / dt_frame
-        of[k, F_FY] = vf[1] / dt_frame
-        of[k, F_FZ] = vf[2] / dt_frame
-        of[k, F_BARO] = baro[i_end]
+        out.gpar_counts[k] = rg
+        out.apar_counts[k] = ra
+        out.gpar10_counts[k] = rg10.sum()
+        out.apar10_counts[k] = ra10.sum()
+        out.gpar_sum_counts[k] = s_g
+        out.apar_sum_counts[k] = s_a
+        out.rate_b_rad_s[k, 0] = thf[0] / dt_frame
+        out.rate_b_rad_s[k, 1] = thf[1] / dt_frame
+        out.rate_b_rad_s[k, 2] = thf[2] / dt_frame
+        out.f_b_mps2[k, 0] = vf[0] / dt_frame
+        out.f_b_mps2[k, 1] = vf[1] / dt_frame
+        out.f_b_mps2[k, 2] = vf[2] / dt_frame
+        out.baro_alt_m[k] = baro[i_end]
         mode = 0
         if nav:
-            mode |= 1
+            mode |= 1 << _NAV
         if tetrad:
-            mode |= 2
-        mode |= gdet << 2
-        mode |= adet << 3
-        mode |= exg << 4
-        mode |= exa << 7
+            mode |= 1 << _TETRAD
+        mode |= gdet << _GDET
+        mode |= adet << _ADET
+        mode |= exg << _EXG
+        mode |= exa << _EXA
         if fsensor_g and i_end > fonset:
-            mode |= 1 << 10
+            mode |= 1 << _SIM_G
         if fsensor_a and i_end > fonset:
-            mode |= 1 << 11
+            mode |= 1 << _SIM_A
         if baro_on and nav:
-            mode |= 1 << 12
-        oi[k, I_MODE] = mode
-        oi[k, I_GDET] = gdet
-        oi[k, I_ADET] = adet
-        oi[k, I_EXG] = exg
-        oi[k, I_EXA] = exa
-        oi[k, I_SAMPLE] = i_end
+            mode |= 1 << _BARO
+        out.mode[k] = mode
+        out.gyro_fail_detected[k] = gdet
+        out.accel_fail_detected[k] = adet
+        out.excluded_gyro[k] = exg
+        out.excluded_accel[k] = exa
+        out.sample_index[k] = i_end
         if not nav:
             # ---- alignment: estimation at 20 Hz
             if (k + 1) % ortho_every == 0:
@@ -285,20 +505,20 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
             psi = math.atan2(-om[1], om[0])
             yaw_l = math.atan2(c_nb[1, 0], c_nb[0, 0])
             cp, sp = math.cos(psi), math.sin(psi)
-            of[k, F_LAT] = lat0
-            of[k, F_LON] = lon0
-            of[k, F_ALT] = alt0
-            of[k, F_VN] = cp * zx - sp * zy
-            of[k, F_VE] = sp * zx + cp * zy
-            of[k, F_VU] = 0.0
-            of[k, F_WANDER] = psi
+            out.lat_rad[k] = lat0
+            out.lon_rad[k] = lon0
+            out.alt_m[k] = alt0
+            out.vn_mps[k] = cp * zx - sp * zy
+            out.ve_mps[k] = sp * zx + cp * zy
+            out.vu_mps[k] = 0.0
+            out.wander_rad[k] = psi
             if k + 1 > level_frames:
                 he = psi + yaw_l
                 he = math.atan2(math.sin(he), math.cos(he))
-                of[k, F_HDGEST] = he
+                out.heading_est_rad[k] = he
             else:
-                of[k, F_HDGEST] = np.nan
-            of[k, F_HDG] = of[k, F_HDGEST]
+                out.heading_est_rad[k] = np.nan
+            out.heading_rad[k] = out.heading_est_rad[k]
             # level-to-body in true-north level axes: rotate L(t) by ψ0
             for a in range(3):
                 x_ = c_nb[0, a]
@@ -318,20 +538,20 @@ def run_frames(counts, n_af, n_nf, h, scale, bias, quant,
                 c_nb[0, a] = ca * c_wb[0, a] - sa * c_wb[1, a]
                 c_nb[1, a] = sa * c_wb[0, a] + ca * c_wb[1, a]
                 c_nb[2, a] = c_wb[2, a]
-            of[k, F_LAT] = lat
-            of[k, F_LON] = lon
-            of[k, F_ALT] = vc[0]
-            of[k, F_VN] = vn
-            of[k, F_VE] = ve
-            of[k, F_VU] = -vel[2]
-            of[k, F_WANDER] = wander
-            of[k, F_HDG] = math.atan2(c_nb[1, 0], c_nb[0, 0])
-            of[k, F_HDGEST] = np.nan
-        of[k, F_ROLL] = math.atan2(c_nb[2, 1], c_nb[2, 2])
-        of[k, F_PITCH] = -math.asin(max(-1.0, min(1.0, c_nb[2, 0])))
-        of[k, F_GS] = math.sqrt(of[k, F_VN] ** 2 + of[k, F_VE] ** 2)
-        of[k, F_TRACK] = math.atan2(of[k, F_VE], of[k, F_VN])
+            out.lat_rad[k] = lat
+            out.lon_rad[k] = lon
+            out.alt_m[k] = vc[0]
+            out.vn_mps[k] = vn
+            out.ve_mps[k] = ve
+            out.vu_mps[k] = -vel[2]
+            out.wander_rad[k] = wander
+            out.heading_rad[k] = math.atan2(c_nb[1, 0], c_nb[0, 0])
+            out.heading_est_rad[k] = np.nan
+        out.roll_rad[k] = math.atan2(c_nb[2, 1], c_nb[2, 2])
+        out.pitch_rad[k] = -math.asin(max(-1.0, min(1.0, c_nb[2, 0])))
+        out.ground_speed_mps[k] = math.sqrt(out.vn_mps[k] ** 2 + out.ve_mps[k] ** 2)
+        out.track_rad[k] = math.atan2(out.ve_mps[k], out.vn_mps[k])
         for a in range(3):
             for b in range(3):
-                mat_lb[k, a, b] = c_nb[b, a]
+                out.mat_lb[k, a, b] = c_nb[b, a]
         i0 = i_end
