@@ -4,10 +4,11 @@ A plan names where the aircraft starts, how it aligns, and the legs it flies; it
 carries what later pieces need (run modes, the fast-recording schedule, a simulated
 failure, sensor-error overrides).  The format is documented in docs/navsim.md.
 
-:func:`load_plan` takes a built-in name (``triangle``, ``enroute-crows``,
-``moffett-local``, ``lab-static``, ``lab-sine-0.1hz``, ``lab-sine-2hz``, ``lab-sweep``)
-or a path.  Any problem raises :class:`PlanError`, one line naming the file, the place
-(leg number and type, or table) and the problem.
+:func:`load_plan` takes a built-in name or a path.  The built-in plans are the TOML
+files of the package folder ``navsim/plans/`` (:func:`builtin_plans` lists them, the
+default ``triangle`` first): a file dropped there is a new built-in plan.  Any problem
+raises :class:`PlanError`, one line naming the file, the place (leg number and type, or
+table) and the problem.
 
 Examples
 --------
@@ -23,16 +24,20 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
-from tetradcore.errors import TetradError
+from navsim.sensors import SensorErrors, parse_fault
+from navsim.timecode import parse_utc
 from reference import catalog
-from tetradcore.units import DEG_RAD, FT_M, KNOT_MPS
+from tapeformat.layout import DECIMATIONS, FAST_BY_NAME, MAX_FAST_N, N_SCHED
+from tetradcore.earth import radii_m
+from tetradcore.errors import TetradError
+from tetradcore.units import DEG_RAD, FRAMES_PER_BLOCK, FT_M, KNOT_MPS, WORDS_PER_SECOND
 
 DEFAULT_PLAN = "triangle"        #: the default flight
-BUILTIN = ("triangle", "enroute-crows", "moffett-local",
-           "lab-static", "lab-sine-0.1hz", "lab-sine-2hz", "lab-sweep")
+PLAN_SUFFIX = ".toml"            #: file suffix of a plan
 AIRCRAFT = ("UH-1H", "UH-1B", "LAB")
 FLIGHT_LEGS = ("ground", "takeoff", "hover", "climb", "descend", "cruise", "turn360", "land")
 LAB_LEGS = ("static", "sine", "sweep")
@@ -151,8 +156,6 @@ class Plan:
     @property
     def start_utc_s(self) -> float:
         """UTC seconds of day at the start of the run (power-up, start of alignment)."""
-        from navsim.timecode import parse_utc
-
         return parse_utc(self.start_utc)
 
 
@@ -341,8 +344,6 @@ def parse_plan(doc: dict, source: str, name: str | None = None) -> Plan:
     lab = aircraft == "LAB"
     date = _parse_date(ctx, doc.get("date", "1979-06-01"))
     start_utc = str(doc.get("start_utc", "17:00:00"))
-    from navsim.timecode import parse_utc
-
     try:
         parse_utc(start_utc)
     except ValueError as e:
@@ -363,8 +364,6 @@ def parse_plan(doc: dict, source: str, name: str | None = None) -> Plan:
             raise ctx.err("start_offset_m", f"must be [north_m, east_m], got {off!r}")
         if max(abs(off[0]), abs(off[1])) > 20000:
             raise ctx.err("start_offset_m", "offset larger than 20 km")
-        from tetradcore.earth import radii_m
-
         rm, rn = radii_m(lat0)
         lat0, lon0 = lat0 + off[0] / (rm + alt0), lon0 + off[1] / ((rn + alt0) * math.cos(lat0))
         start_lm = None
@@ -438,9 +437,6 @@ def parse_plan(doc: dict, source: str, name: str | None = None) -> Plan:
 
 
 def _parse_fast(ctx, fast_doc):
-    from tapeformat.layout import DECIMATIONS, FAST_BY_NAME, MAX_FAST_N, N_SCHED
-    from tetradcore.units import FRAMES_PER_BLOCK, WORDS_PER_SECOND
-
     if not isinstance(fast_doc, list):
         raise ctx.err("fast", "must be an array of tables ([[fast]])")
     if len(fast_doc) > N_SCHED:
@@ -494,8 +490,6 @@ def _parse_failure(ctx, f):
 
 
 def _parse_sensor_errors(ctx, tab):
-    from navsim.sensors import SensorErrors, parse_fault
-
     where = "[sensor_errors]"
     if not isinstance(tab, dict):
         raise ctx.err(where, "must be a table")
@@ -524,6 +518,40 @@ def _parse_sensor_errors(ctx, tab):
     return out, faults
 
 
+def plans_folder() -> Traversable:
+    """The package folder of the built-in plans (``navsim/plans/``)."""
+    return resources.files("navsim").joinpath("plans")
+
+
+def builtin_plans() -> tuple[str, ...]:
+    """Names of the built-in plans: the stems of the TOML files in :func:`plans_folder`,
+    the default plan (:data:`DEFAULT_PLAN`) first, then the others sorted by name."""
+    names = sorted(e.name[: -len(PLAN_SUFFIX)] for e in plans_folder().iterdir()
+                   if e.is_file() and e.name.endswith(PLAN_SUFFIX))
+    return tuple(sorted(names, key=lambda n: n != DEFAULT_PLAN))
+
+
+def plan_source(name_or_path: str | Path) -> tuple[str, str]:
+    """``(TOML text, source name)`` of a built-in plan (by name) or a plan file (by path).
+
+    The source name is ``NAME.toml`` for a built-in plan, the path otherwise.
+
+    Raises
+    ------
+    PlanError
+        Neither a built-in plan nor an existing file.
+    """
+    s = str(name_or_path)
+    builtin = builtin_plans()
+    if s in builtin:
+        source = f"{s}{PLAN_SUFFIX}"
+        return plans_folder().joinpath(source).read_text(), source
+    p = Path(s)
+    if not p.is_file():
+        raise PlanError(f"{s}: no such plan file (built-in plans: {', '.join(builtin)})")
+    return p.read_text(), str(p)
+
+
 def load_plan(name_or_path: str | Path) -> Plan:
     """Load a built-in plan by name or a TOML plan file by path.
 
@@ -532,15 +560,7 @@ def load_plan(name_or_path: str | Path) -> Plan:
     PlanError
         For a missing file, bad TOML or an invalid plan (one line: file, place, problem).
     """
-    s = str(name_or_path)
-    if s in BUILTIN:
-        res = resources.files("navsim").joinpath("plans", f"{s}.toml")
-        text, source = res.read_text(), f"{s}.toml"
-    else:
-        p = Path(s)
-        if not p.is_file():
-            raise PlanError(f"{s}: no such plan file (built-in plans: {', '.join(BUILTIN)})")
-        text, source = p.read_text(), str(p)
+    text, source = plan_source(name_or_path)
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import sys
 
+from navsim.plans import builtin_plans
 from navsim.simulate import simulate
 from navsim.tapefaults import PRESETS
 from pipeline.commands.args import StageParser
@@ -16,8 +17,8 @@ def build_parser() -> StageParser:
     p = StageParser("simulate", description=(
         "Fly a flight plan (or a motion-table profile, aircraft LAB) through the truth, sensor, "
         "CPU1, DME and recorder models and write DIR/tape.tap, DIR/truth.parquet and DIR/plan.toml."))
-    p.add_argument("plan", metavar="PLAN", help="built-in plan name (triangle, enroute-crows, moffett-local, "
-                   "lab-static, lab-sine-0.1hz, lab-sine-2hz, lab-sweep) or a TOML plan file")
+    p.add_argument("plan", metavar="PLAN", help=f"built-in plan name ({', '.join(builtin_plans())}) "
+                   "or a TOML plan file")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulation (default 0)")
     p.add_argument("--faults", choices=PRESETS, default="none",

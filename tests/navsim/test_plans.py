@@ -1,9 +1,16 @@
 """Flight plans: built-in plans, parsed extras, and one-line errors for bad plans."""
 
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from navsim.plans import BUILTIN, TABLE_LIMIT_DEG, PlanError, load_plan
+from navsim import plans as plans_mod
+from navsim.plans import (DEFAULT_PLAN, TABLE_LIMIT_DEG, PlanError, builtin_plans, load_plan,
+                          plans_folder)
+from navsim.simulate import plan_text
+from pipeline.commands.simulate import build_parser
 from navsim.truth import build_trajectory
 from tetradcore.errors import TetradError
 from tetradcore.units import FT_M
@@ -52,7 +59,43 @@ def _error(tmp_path, text):
     return msg.replace(str(p), "FILE")
 
 
-@pytest.mark.parametrize("name", BUILTIN)
+def _help(monkeypatch):
+    monkeypatch.setenv("COLUMNS", "1000")          # no line wrapping in the help
+    return build_parser().format_help()
+
+
+def test_builtin_plan_list_is_the_package_folder(monkeypatch):
+    """The built-in plans are the TOML files of navsim/plans/, the default first, then
+    sorted; simulate's help and the unknown-plan error list exactly them."""
+    names = builtin_plans()
+    stems = sorted(Path(str(e)).stem for e in plans_folder().iterdir() if e.name.endswith(".toml"))
+    assert names[0] == DEFAULT_PLAN == "triangle"
+    assert list(names[1:]) == sorted(names[1:]) and sorted(names) == stems
+    assert {"enroute-crows", "moffett-local", "lab-static", "lab-sine-0.1hz", "lab-sine-2hz",
+            "lab-sweep"} <= set(names)
+    assert f"built-in plan name ({', '.join(names)}) or a TOML plan file" in _help(monkeypatch)
+    with pytest.raises(PlanError, match=f"built-in plans: {', '.join(names)}\\)$"):
+        load_plan("no-such-plan")
+
+
+def test_plan_dropped_into_the_folder_is_built_in(tmp_path, monkeypatch):
+    """A TOML file added to (a copy of) the package's plan folder is found by name."""
+    folder = tmp_path / "plans"
+    shutil.copytree(str(plans_folder()), folder)
+    text = (folder / "lab-static.toml").read_text().replace('name = "lab-static"', 'name = "aaa-extra"')
+    (folder / "aaa-extra.toml").write_text(text)
+    (folder / "notes.txt").write_text("not a plan")
+    monkeypatch.setattr(plans_mod, "plans_folder", lambda: folder)
+    names = builtin_plans()
+    assert names[:2] == ("triangle", "aaa-extra") and "notes" not in names
+    plan = load_plan("aaa-extra")
+    assert plan.name == "aaa-extra" and plan.source == "aaa-extra.toml"
+    assert plan.legs == load_plan("lab-static").legs
+    assert plan_text("aaa-extra") == text
+    assert "(triangle, aaa-extra, enroute-crows," in _help(monkeypatch)
+
+
+@pytest.mark.parametrize("name", builtin_plans())
 def test_builtin_plans_load(name):
     plan = load_plan(name)
     assert plan.name == name and plan.legs
