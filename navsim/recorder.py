@@ -49,6 +49,7 @@ import numpy as np
 from tetradcore.assembly.calibration import Calibration
 from navsim.timecode import time_code_digits
 from tapeformat import layout as L
+from tapeformat.writer import RunData
 from tetradcore.units import (
     ACCEL_COUNT_FTPS,
     ALIGN_HZ,
@@ -64,13 +65,15 @@ from tetradcore.units import (
 
 # ------------------------------------------------------------------ fast schedule
 #: Octal addresses of the eight raw sums (GSUM1..4, ASUM1..4).
-RAW_SUM_ADDRESSES: tuple[int, ...] = tuple(range(0o101, 0o105)) + tuple(range(0o111, 0o115))
+RAW_SUM_ADDRESSES: tuple[int, ...] = L.fast_addresses("gsum") + L.fast_addresses("asum")
 #: Default end of the raw-sum recording: the first 20 minutes of navigation.
 DEFAULT_FAST_END_S = 1200.0
 #: Decimation written with N = 0 (no fast data): one empty frame per block.
 NO_FAST_D = 40
 
 _S16_MIN, _S16_MAX = -(2**15), 2**15 - 1
+#: The MODE word's DME-receiver-on bit.
+_DME_ON = int(L.pack_bits(L.MODE_BITS, dme_on=1))
 #: Sensor samples per alignment frame (8).
 ALIGN_SUBSAMPLES = int(SAMPLE_HZ / ALIGN_HZ)
 
@@ -314,15 +317,12 @@ class RunRecording:
 
     def words_total(self) -> int:
         """Data words in the run's records (slow blocks and fast frames)."""
-        n_var = np.asarray(self.slow["fastdesc"]) >> 8
-        dec = np.asarray(self.slow["fastdesc"]) & 0xFF
-        nav = (np.asarray(self.slow["mode"]) & 1).astype(bool)
+        n_var, dec = L.fastdesc_fields(self.slow["fastdesc"])
+        nav = L.mode_nav(self.slow["mode"])
         return int(L.SLOW_WORDS * self.n_records + np.sum(np.where(nav, FRAMES_PER_BLOCK // dec * n_var, 0)))
 
     def run_data(self):
         """The run as ``tapeformat.writer.RunData``."""
-        from tapeformat.writer import RunData
-
         return RunData(header=self.header, slow=self.slow, fast=self.fast, marks=list(self.marks))
 
 
@@ -366,27 +366,36 @@ def _window_extrema(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.n
 
 
 def _fast_values(out, counts: np.ndarray, frames: np.ndarray, address: int) -> np.ndarray:
-    """Values (tape specification units) of fast variable ``address`` at CPU1 frames ``frames``."""
+    """Values (tape specification units) of fast variable ``address`` at CPU1 frames ``frames``.
+
+    The variable's group (``tapeformat.layout.FAST_VARS``) names its source; its place
+    in the group (:func:`tapeformat.layout.fast_addresses`) the sensor or axis.
+    """
     a = int(address)
-    if 0o101 <= a <= 0o104:
-        return counts[out.sample_index[frames], a - 0o101]
-    if 0o111 <= a <= 0o114:
-        return counts[out.sample_index[frames], 4 + a - 0o111]
-    if a == 0o121:
+    var = L.FAST_BY_ADDRESS.get(a)
+    if var is None:
+        raise RecorderError(f"unknown fast-variable address {a:o} (octal)")
+    k = L.fast_addresses(var.group).index(a)
+    g = var.group
+    if g == "gsum":
+        return counts[out.sample_index[frames], k]
+    if g == "asum":
+        return counts[out.sample_index[frames], 4 + k]
+    if g == "gpar":
         return _sat16(np.asarray(out.gpar_counts)[frames])
-    if a == 0o122:
+    if g == "apar":
         return _sat16(np.asarray(out.apar_counts)[frames])
-    if 0o131 <= a <= 0o133:
-        return np.degrees(np.asarray(out.rate_b_rad_s)[frames, a - 0o131])
-    if 0o134 <= a <= 0o136:
-        return np.asarray(out.f_b_mps2)[frames, a - 0o134] / G0_MPS2
-    if 0o141 <= a <= 0o143:
-        src = (out.roll_rad, out.pitch_rad, out.heading_rad)[a - 0o141]
+    if g == "rate":
+        return np.degrees(np.asarray(out.rate_b_rad_s)[frames, k])
+    if g == "force":
+        return np.asarray(out.f_b_mps2)[frames, k] / G0_MPS2
+    if g == "attitude":
+        src = (out.roll_rad, out.pitch_rad, out.heading_rad)[k]
         return np.degrees(np.nan_to_num(np.asarray(src)[frames]))
-    if 0o144 <= a <= 0o146:
-        src = (out.vn_mps, out.ve_mps, out.vu_mps)[a - 0o144]
+    if g == "velocity":
+        src = (out.vn_mps, out.ve_mps, out.vu_mps)[k]
         return np.asarray(src)[frames] / FT_M
-    raise RecorderError(f"unknown fast-variable address {a:o} (octal)")
+    raise RecorderError(f"fast variable {var.name} ({a:o} octal): no source in the recorder")
 
 
 def _dme_slots(dme, t_block: np.ndarray) -> dict:
@@ -450,7 +459,7 @@ def record_run(out, counts: np.ndarray, t_counts_s: np.ndarray, info: RunInfo, u
     """
     sched = check_schedule(info.schedule)
     mode_w = np.asarray(out.mode).astype(np.int64)
-    nav = (mode_w & 1).astype(bool)
+    nav = L.mode_nav(mode_w)
     frames, is_nav = _block_frames(nav)
     if frames.size == 0:
         raise RecorderError("run shorter than one slow block (40 interrupts)")
@@ -468,7 +477,7 @@ def record_run(out, counts: np.ndarray, t_counts_s: np.ndarray, info: RunInfo, u
     nb = frames.size
     block = (int(info.block0) + np.arange(nb)) % 2**16
     dme_on = any(int(c) for c in info.dme_codes)
-    mode_rec = mode_w[frames] | ((1 << 13) if dme_on else 0)
+    mode_rec = mode_w[frames] | (_DME_ON if dme_on else 0)
 
     # fast schedule in force per block
     starts = np.array([e.start_s for e in sched]) if sched else np.zeros(0)
@@ -536,7 +545,7 @@ def record_run(out, counts: np.ndarray, t_counts_s: np.ndarray, info: RunInfo, u
         "gstat": gstat,
     }
     _saturate_slow(slow)
-    header = header_values(info, int(mode_w[0]) | ((1 << 13) if dme_on else 0), sched)
+    header = header_values(info, int(mode_w[0]) | (_DME_ON if dme_on else 0), sched)
     return RunRecording(header=header, slow=slow, fast=fast, marks=mark_idx, t_block_s=t_block,
                         frame=frames, schedix=schedix)
 

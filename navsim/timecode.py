@@ -21,6 +21,8 @@ import datetime as _dt
 
 import numpy as np
 
+from tapeformat.words import bcd_decode, bcd_encode
+
 #: Hundredths of a second in a day: the time code's modulus.
 CS_PER_DAY = 8_640_000
 SECONDS_PER_DAY = 86_400.0
@@ -79,17 +81,6 @@ def time_of_day_cs(t_s, utc_nav0: float) -> np.ndarray:
     return np.mod(cs, CS_PER_DAY)
 
 
-def _bcd4(value: np.ndarray) -> np.ndarray:
-    """Four BCD digits of integers 0..9999, most significant digit in the high nibble."""
-    v = np.asarray(value, dtype=np.int64)
-    return ((v // 1000) % 10 << 12 | (v // 100) % 10 << 8 | (v // 10) % 10 << 4 | v % 10).astype(np.uint16)
-
-
-def _unbcd4(word: np.ndarray) -> np.ndarray:
-    w = np.asarray(word, dtype=np.int64)
-    return ((w >> 12) & 15) * 1000 + ((w >> 8) & 15) * 100 + ((w >> 4) & 15) * 10 + (w & 15)
-
-
 def time_code_digits(t_s, utc_nav0: float) -> tuple[np.ndarray, np.ndarray]:
     """The time code as decimal integers HHMM and SSCC (what the BCD words encode).
 
@@ -110,15 +101,18 @@ def time_code_words(t_s, utc_nav0: float) -> tuple[np.ndarray, np.ndarray]:
     tc1, tc2 : uint16 arrays of the shape of ``t_s``.
     """
     hhmm, sscc = time_code_digits(t_s, utc_nav0)
-    return _bcd4(hhmm), _bcd4(sscc)
+    return (bcd_encode(hhmm, 4, "TC1").astype(np.uint16),
+            bcd_encode(sscc, 4, "TC2").astype(np.uint16))
 
 
 def decode_time_code(tc1, tc2) -> np.ndarray:
     """UTC seconds of day (float, 0.01-s resolution) from TC1/TC2 words.
 
-    Inverse of :func:`time_code_words` for valid codes; used by the tests.
+    Inverse of :func:`time_code_words` for valid codes (a nibble above 9 is taken at
+    its value); used by the tests.
     """
-    hhmm, sscc = _unbcd4(tc1), _unbcd4(tc2)
+    hhmm, _ = bcd_decode(tc1, 4)
+    sscc, _ = bcd_decode(tc2, 4)
     cs = ((hhmm // 100) * 3600 + (hhmm % 100) * 60 + sscc // 100) * 100 + sscc % 100
     return cs / 100.0
 

@@ -246,7 +246,11 @@ SLOW_FIELDS: tuple[Field, ...] = (
 # ---------------------------------------------------------- fast variables (section 6)
 @dataclass(frozen=True)
 class FastVar:
-    """One fast variable: octal address, name, word type, scale, unit."""
+    """One fast variable: octal address, name, word type, scale, unit, group.
+
+    ``group`` names the variables that one source fills in address order (``gsum``
+    GSUM1..4, ``rate`` P Q R, ...); :func:`fast_addresses` lists a group.
+    """
 
     address: int
     name: str
@@ -254,34 +258,45 @@ class FastVar:
     scale: float = 1.0
     unit: str = "1"
     doc: str = ""
+    group: str = ""
 
 
-def _fv(addr, name, typ, scale=1.0, unit="1", doc=""):
-    return FastVar(addr, name, typ, scale, unit, doc)
+def _fv(addr, name, typ, scale=1.0, unit="1", doc="", group=None):
+    return FastVar(addr, name, typ, scale, unit, doc, name if group is None else group)
 
 
 FAST_VARS: tuple[FastVar, ...] = (
-    *(_fv(0o101 + i, f"gsum{i + 1}", "wrap16", unit="counts", doc="gyro raw count sum mod 2^16")
-      for i in range(4)),
-    *(_fv(0o111 + i, f"asum{i + 1}", "wrap16", unit="counts", doc="accelerometer raw count sum mod 2^16")
-      for i in range(4)),
+    *(_fv(0o101 + i, f"gsum{i + 1}", "wrap16", unit="counts", doc="gyro raw count sum mod 2^16",
+          group="gsum") for i in range(4)),
+    *(_fv(0o111 + i, f"asum{i + 1}", "wrap16", unit="counts",
+          doc="accelerometer raw count sum mod 2^16", group="asum") for i in range(4)),
     _fv(0o121, "gpar", "s16", 2.0**-4, "counts", "gyro parity residual of this frame"),
     _fv(0o122, "apar", "s16", 2.0**-4, "counts", "accelerometer parity residual"),
-    _fv(0o131, "p", "s16", 2.0**-6, "deg/s", "body roll rate"),
-    _fv(0o132, "q", "s16", 2.0**-6, "deg/s", "body pitch rate"),
-    _fv(0o133, "r", "s16", 2.0**-6, "deg/s", "body yaw rate"),
-    _fv(0o134, "ax", "s16", 2.0**-10, "g", "body specific force x"),
-    _fv(0o135, "ay", "s16", 2.0**-10, "g", "body specific force y"),
-    _fv(0o136, "az", "s16", 2.0**-10, "g", "body specific force z"),
-    _fv(0o141, "rollf", "semi16", SEMI16_DEG, "deg"),
-    _fv(0o142, "pitchf", "semi16", SEMI16_DEG, "deg"),
-    _fv(0o143, "headingf", "semi16", SEMI16_DEG, "deg"),
-    _fv(0o144, "vnf", "s16", 2.0**-3, "ft/s"),
-    _fv(0o145, "vef", "s16", 2.0**-3, "ft/s"),
-    _fv(0o146, "vupf", "s16", 2.0**-3, "ft/s"),
+    _fv(0o131, "p", "s16", 2.0**-6, "deg/s", "body roll rate", "rate"),
+    _fv(0o132, "q", "s16", 2.0**-6, "deg/s", "body pitch rate", "rate"),
+    _fv(0o133, "r", "s16", 2.0**-6, "deg/s", "body yaw rate", "rate"),
+    _fv(0o134, "ax", "s16", 2.0**-10, "g", "body specific force x", "force"),
+    _fv(0o135, "ay", "s16", 2.0**-10, "g", "body specific force y", "force"),
+    _fv(0o136, "az", "s16", 2.0**-10, "g", "body specific force z", "force"),
+    _fv(0o141, "rollf", "semi16", SEMI16_DEG, "deg", group="attitude"),
+    _fv(0o142, "pitchf", "semi16", SEMI16_DEG, "deg", group="attitude"),
+    _fv(0o143, "headingf", "semi16", SEMI16_DEG, "deg", group="attitude"),
+    _fv(0o144, "vnf", "s16", 2.0**-3, "ft/s", group="velocity"),
+    _fv(0o145, "vef", "s16", 2.0**-3, "ft/s", group="velocity"),
+    _fv(0o146, "vupf", "s16", 2.0**-3, "ft/s", group="velocity"),
 )
 FAST_BY_ADDRESS: dict[int, FastVar] = {v.address: v for v in FAST_VARS}
 FAST_BY_NAME: dict[str, FastVar] = {v.name: v for v in FAST_VARS}
+FAST_GROUPS: tuple[str, ...] = tuple(dict.fromkeys(v.group for v in FAST_VARS))
+
+
+def fast_addresses(group: str) -> tuple[int, ...]:
+    """Octal addresses of the fast variables of ``group`` (:data:`FAST_GROUPS`), in
+    address order; e.g. ``fast_addresses("gsum")`` = 0o101..0o104."""
+    out = tuple(v.address for v in FAST_VARS if v.group == group)
+    if not out:
+        raise TapeFormatError(f"unknown fast-variable group {group!r}; known: {', '.join(FAST_GROUPS)}")
+    return out
 
 # -------------------------------------------------------------------- bit-field words
 #: MODE word (slow word 2, header MODE0): (name, lsb, nbits)

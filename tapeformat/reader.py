@@ -25,6 +25,8 @@ from tapeformat.layout import (
     SLOW_WORDS,
     SYNC,
     decode_fast,
+    fastdesc_fields,
+    mode_nav,
 )
 from tapeformat.protect import UNRELIABLE_MASK, repair
 from tapeformat.simh import Block, Item, iter_blocks
@@ -236,9 +238,8 @@ def _decode_batch(b: _RunBuilder, tab: dict):
     values, ok = SLOW.decode_data(data)
     mode = values["mode"]
     fd = values["fastdesc"]
-    n_var = fd >> 8
-    dec = fd & 0xFF
-    nav = (mode & 1).astype(bool)
+    n_var, dec = fastdesc_fields(fd)
+    nav = mode_nav(mode)
     has_fast = nav & (n_var > 0)
     desc_ok = ~has_fast | (np.isin(dec, DECIMATIONS) & (n_var <= MAX_FAST_N))
     frames = np.where(has_fast & desc_ok, units.FRAMES_PER_BLOCK // np.where(dec > 0, dec, 1), 0)

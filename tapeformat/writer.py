@@ -16,14 +16,20 @@ import numpy as np
 
 from tetradcore import units
 from tapeformat.errors import TapeFormatError
+from tapeformat.faults import inject_faults
 from tapeformat.layout import (
     DECIMATIONS,
     FAST_BY_ADDRESS,
     HEADER,
     MAX_FAST_N,
+    MODE_BITS,
     SLOW,
     SLOW_WORDS,
     encode_fast,
+    fastdesc_fields,
+    fastdesc_word,
+    mode_nav,
+    pack_bits,
 )
 from tapeformat.simh import Item, serialize
 from tapeformat.words import words_to_bytes, words_to_tape_u8
@@ -63,11 +69,8 @@ class RunData:
 
 def fast_words_per_record(mode, fastdesc) -> np.ndarray:
     """F*N fast words of each record from its MODE and FASTDESC words (validated)."""
-    mode = np.asarray(mode, dtype=np.int64)
-    fd = np.asarray(fastdesc, dtype=np.int64)
-    n_var = fd >> 8
-    dec = fd & 0xFF
-    nav = (mode & 1).astype(bool) & (n_var > 0)
+    n_var, dec = fastdesc_fields(fastdesc)
+    nav = mode_nav(mode) & (n_var > 0)
     if np.any(nav & ~np.isin(dec, DECIMATIONS)):
         bad = int(dec[nav & ~np.isin(dec, DECIMATIONS)][0])
         raise TapeFormatError(f"FASTDESC decimation {bad} is not one of {DECIMATIONS}")
@@ -87,7 +90,7 @@ def fast_words_per_record(mode, fastdesc) -> np.ndarray:
 
 def check_schedule(n_var: int, dec: int) -> None:
     """Refuse a fast schedule whose records would exceed the word budget."""
-    fast_words_per_record(1, (int(n_var) << 8) | int(dec))
+    fast_words_per_record(pack_bits(MODE_BITS, nav=1), fastdesc_word(int(n_var), int(dec)))
 
 
 def pack_fast(addresses: Sequence[int], frames: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -205,8 +208,6 @@ def tape_bytes(runs: Sequence[RunData], faults=None, rng=None, end_of_medium: bo
     items = build_items(runs, end_of_medium)
     log = None
     if faults is not None:
-        from tapeformat.faults import inject_faults
-
         if rng is None:
             raise TapeFormatError("fault injection needs a numpy Generator (rng=...)")
         items, log = inject_faults(items, faults, rng)

@@ -8,6 +8,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from navsim import timecode as tc
+from tapeformat.layout import SLOW
+from tapeformat.words import bcd_decode, bcd_encode
 
 
 def test_known_words():
@@ -64,3 +66,21 @@ def test_parse_and_types():
         tc.parse_utc("25:00")
     with pytest.raises(ValueError, match="noon"):
         tc.parse_utc("noon")
+
+
+@given(st.integers(0, tc.CS_PER_DAY - 1), st.floats(-86400.0, 86400.0, allow_nan=False))
+def test_words_are_tapeformat_bcd_of_the_digits(cs, t):
+    """TC1/TC2 are tapeformat.words' BCD of HHMM/SSCC, and decode back through it."""
+    nav0 = cs / 100.0
+    tt = np.array([t, t + 0.37])
+    hhmm, sscc = tc.time_code_digits(tt, nav0)
+    tc1, tc2 = tc.time_code_words(tt, nav0)
+    assert tc1.dtype == np.uint16 and tc2.dtype == np.uint16
+    assert list(tc1) == list(bcd_encode(hhmm, 4)) and list(tc2) == list(bcd_encode(sscc, 4))
+    for w, digits in ((tc1, hhmm), (tc2, sscc)):
+        v, ok = bcd_decode(w, 4)
+        assert list(v) == list(digits) and ok.all()
+    # the slow-block layout writes the same words from the digits
+    data = SLOW.encode_data({"tc1": hhmm, "tc2": sscc}, n=2)
+    assert list(data[:, SLOW.by_name["tc1"].word]) == list(tc1)
+    assert list(data[:, SLOW.by_name["tc2"].word]) == list(tc2)

@@ -11,14 +11,24 @@ from hypothesis import strategies as st
 from tapeformat import HEADER, SLOW, TapeFormatError
 from tapeformat.layout import (
     DME_PARTS,
+    FAILSEL_BITS,
+    FAST_BY_ADDRESS,
+    FAST_GROUPS,
     FAST_VARS,
     HEADER_FIELDS,
+    MODE_BITS,
     SEMI16_DEG,
     SEMI32_DEG,
     SLOW_FIELDS,
+    bit_field,
     decode_fast,
     encode_fast,
+    fast_addresses,
+    fastdesc_fields,
     fastdesc_word,
+    mode_nav,
+    pack_bits,
+    unpack_bits,
 )
 from tapeformat.protect import repair
 from tapeformat.words import ascii_decode, ascii_encode, bcd_decode, bcd_encode
@@ -193,3 +203,48 @@ def test_dme_parts_cover_three_words_once():
         for w, lsb, nb in p.slices:
             bits[w, lsb:lsb + nb] += 1
     assert (bits == 1).all()
+
+
+def test_bit_field_helpers_on_hand_packed_words():
+    """mode_nav, fastdesc_fields, bit_field and unpack_bits read the fields of words
+    packed by hand from the tape specification's bit positions."""
+    # MODE: navigate, tetrad, gyro failure detected, gyro 3 and accelerometer 2
+    # excluded, simulated gyro failure, baro on, DME on
+    mode = 1 | 1 << 1 | 1 << 2 | 3 << 4 | 2 << 7 | 1 << 10 | 1 << 12 | 1 << 13
+    words = np.array([mode, mode & ~1, 0, 1], np.int64)
+    assert mode_nav(words).tolist() == [True, False, False, True]
+    assert mode_nav(words).dtype == bool
+    assert bit_field(MODE_BITS, "excluded_gyro", words).tolist() == [3, 3, 0, 0]
+    assert bit_field(MODE_BITS, "excluded_accel", mode) == 2
+    f = unpack_bits(MODE_BITS, mode)
+    assert {k: int(v) for k, v in f.items()} == {
+        "nav": 1, "tetrad": 1, "gyro_fail_detected": 1, "accel_fail_detected": 0,
+        "excluded_gyro": 3, "excluded_accel": 2, "sim_gyro_fail": 1, "sim_accel_fail": 0,
+        "baro_stab": 1, "dme_on": 1}
+    assert int(pack_bits(MODE_BITS, **{k: int(v) for k, v in f.items()})) == mode
+    # FASTDESC: N in bits 15-8, D in bits 7-0
+    fd = np.array([(8 << 8) | 1, (16 << 8) | 40, 0x0028, (3 << 8) | 5])
+    n, d = fastdesc_fields(fd)
+    assert n.tolist() == [8, 16, 0, 3] and d.tolist() == [1, 40, 40, 5]
+    assert fastdesc_fields(fastdesc_word(12, 8)) == (12, 8) and fastdesc_word(12, 8) == 0x0C08
+    # FAILSEL: accelerometer 3, hard-over
+    sel = (3 << 3) | (4 << 8)
+    assert bit_field(FAILSEL_BITS, "accel", sel) == 3 and bit_field(FAILSEL_BITS, "gyro", sel) == 0
+    assert bit_field(FAILSEL_BITS, "type", sel) == 4
+    with pytest.raises(TapeFormatError, match="unknown bit field 'navv'"):
+        bit_field(MODE_BITS, "navv", mode)
+
+
+def test_fast_address_groups_follow_the_table():
+    assert fast_addresses("gsum") == (0o101, 0o102, 0o103, 0o104)
+    assert fast_addresses("asum") == (0o111, 0o112, 0o113, 0o114)
+    assert fast_addresses("rate") == (0o131, 0o132, 0o133)
+    assert fast_addresses("force") == (0o134, 0o135, 0o136)
+    assert fast_addresses("attitude") == (0o141, 0o142, 0o143)
+    assert fast_addresses("velocity") == (0o144, 0o145, 0o146)
+    assert fast_addresses("gpar") == (0o121,) and fast_addresses("apar") == (0o122,)
+    assert sorted(a for g in FAST_GROUPS for a in fast_addresses(g)) == sorted(
+        v.address for v in FAST_VARS)
+    assert [FAST_BY_ADDRESS[a].name for a in fast_addresses("velocity")] == ["vnf", "vef", "vupf"]
+    with pytest.raises(TapeFormatError, match="unknown fast-variable group 'speed'"):
+        fast_addresses("speed")
