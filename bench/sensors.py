@@ -11,9 +11,17 @@ Run: ``.venv/bin/python bench/sensors.py [--repeat N]``
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from navsim.plans import load_plan  # noqa: E402
+from navsim.sensors import simulate_sensors  # noqa: E402
+from navsim.truth import build_trajectory  # noqa: E402
 
 
 def best_of(fn, repeat):
@@ -30,10 +38,6 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
-
-    from navsim.plans import load_plan
-    from navsim.sensors import simulate_sensors
-    from navsim.truth import build_trajectory
 
     plan = load_plan("triangle")
     w0 = time.perf_counter()

@@ -32,11 +32,20 @@ from pathlib import Path
 import numpy as np
 
 from navsim import recorder as rec_mod
+from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
+from navsim.dme import choose_channels, simulate_dme
+from navsim.plans import load_plan, plan_source
+from navsim.sensors import errors_for_plan, simulate_sensors
 from navsim.tapefaults import PRESETS, fault_rates
 from navsim.tapefaults import describe as describe_faults
 from navsim.timecode import utc_nav0_s
+from navsim.truth import build_trajectory
+from tapeformat.layout import FAST_BY_NAME, fastdesc_fields, mode_nav
+from tapeformat.writer import tape_bytes
+from tetradcore.assembly.redundancy import SimFailure
 from tetradcore.errors import TetradError
-from tetradcore.units import DEG_PER_HR_RAD_PER_S, FT_M
+from tetradcore.io import atomic_write_bytes, atomic_write_text, provenance, write_parquet
+from tetradcore.units import DEG_PER_HR_RAD_PER_S, FRAMES_PER_BLOCK, FT_M
 
 #: Ground time between the end of one run and the power-up of the next, s.
 RUN_GAP_S = 1200.0
@@ -104,22 +113,13 @@ class SimResult:
 
 def plan_text(name_or_path) -> str:
     """The TOML text of a built-in plan or a plan file (for the copy in DIR)."""
-    from importlib import resources
-
-    from navsim.plans import BUILTIN
-
-    s = str(name_or_path)
-    if s in BUILTIN:
-        return resources.files("navsim").joinpath("plans", f"{s}.toml").read_text()
-    return Path(s).read_text()
+    return plan_source(name_or_path)[0]
 
 
 def cpu1_failure(failure):
     """The plan's simulated failure (tape specification units) as CPU1's ``SimFailure`` (SI)."""
     if failure is None:
         return None
-    from tetradcore.assembly.redundancy import SimFailure
-
     mag = float(failure.magnitude)
     if failure.kind == "bias":
         mag = mag * DEG_PER_HR_RAD_PER_S if failure.sensor == "gyro" else mag * FT_M
@@ -132,8 +132,6 @@ def schedule_of(plan) -> tuple:
     No entries: the default (eight raw sums at 40 Hz for the first 20 minutes).  A
     first entry starting after 0 s gets an empty entry at 0 s in front of it.
     """
-    from tapeformat.layout import FAST_BY_NAME
-
     if not plan.fast:
         return rec_mod.DEFAULT_SCHEDULE
     entries = [rec_mod.ScheduleEntry(float(e.start_s), tuple(FAST_BY_NAME[v].address for v in e.variables),
@@ -185,10 +183,6 @@ class _Timer:
 
 def _fly_run(plan, k: int, mode: str, start: _dt.datetime, seeds, step):
     """Truth, sensors, CPU1, DME and recorder for run ``k`` (1-based)."""
-    from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
-    from navsim.sensors import errors_for_plan, simulate_sensors
-    from navsim.truth import build_trajectory
-
     rng_traj, rng_sens, rng_dme, rng_rec, rng_cpu = (np.random.default_rng(s) for s in seeds)
     lab = plan.aircraft == "LAB"
     with step("truth", f"run {k}: truth"):
@@ -213,8 +207,6 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, seeds, step):
     with step("dme", f"run {k}: DME"):
         dme, channels = None, []
         if not lab:
-            from navsim.dme import choose_channels, simulate_dme
-
             tr = traj.sample(np.arange(traj.t_start_s, traj.t_end_s, ROUTE_STEP_S))
             channels = choose_channels(np.degrees(tr.lat_rad), np.degrees(tr.lon_rad), tr.alt_m)
             dme = simulate_dme(traj, channels, nav0, rng_dme)
@@ -231,9 +223,9 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, seeds, step):
                                            marks=traj.marks)
         except rec_mod.RecorderError as exc:
             raise TetradError(f"{plan.source}: run {k}: {exc}") from None
-    nav = (np.asarray(recording.slow["mode"]) & 1).astype(bool)
-    n_fast = int(np.sum(np.where(nav, 40 // (np.asarray(recording.slow["fastdesc"]) & 0xFF), 0)
-                        * ((np.asarray(recording.slow["fastdesc"]) >> 8) > 0)))
+    nav = mode_nav(recording.slow["mode"])
+    n_var, dec = fastdesc_fields(recording.slow["fastdesc"])
+    n_fast = int(np.sum(np.where(nav, FRAMES_PER_BLOCK // dec, 0) * (n_var > 0)))
     summary = RunSummary(
         run=k, mode=mode, start_utc=start.strftime("%H:%M:%S"), align_s=align_s,
         nav_s=float(traj.t_end_s), records=recording.n_records, align_records=int(np.count_nonzero(~nav)),
@@ -263,10 +255,6 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
     TetradError
         A bad plan, an over-budget fast schedule, an unknown preset.
     """
-    from navsim.plans import load_plan
-    from tetradcore.io import atomic_write_text, provenance, write_parquet
-    from tapeformat.writer import tape_bytes
-
     if faults not in PRESETS:
         raise TetradError(f"unknown --faults preset {faults!r} (known: {', '.join(PRESETS)})")
     if int(seed) < 0:
@@ -316,8 +304,6 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
                                     rng=rng_tape if rates is not None else None)
             fault_counts = describe_faults(log)
         with step("files", "files"):
-            from tetradcore.io import atomic_write_bytes
-
             atomic_write_bytes(out_dir / "tape.tap", image)
             cols = {}
             for k, traj in enumerate(truths, start=1):

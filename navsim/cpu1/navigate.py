@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from tetradcore import earth
+from navsim.cpu1 import kernel as kn
 from navsim.cpu1.kernel import frame_increments, matmul3, rotvec_to_mat
 
 OMEGA = earth.OMEGA_IE_RAD_S
@@ -174,8 +175,6 @@ def nav_step_reference(c_wb, c_ew, vel, vc, dth, dv, dt, baro_h, baro_on, k1, k2
     frame conversions through NED) to check the compiled recursion.
     """
     from scipy.spatial.transform import Rotation
-
-    from navsim.cpu1 import kernel as kn
 
     dth = np.asarray(dth, float)
     dv = np.asarray(dv, float)

@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from tetradcore import earth
+from navsim.plans import PlanError
 from navsim.truth.trajectory import KNOT_DT_S, Term, fd_derivatives, from_knots
 from tetradcore.units import DEG_RAD, G0_MPS2
 
@@ -277,8 +278,6 @@ def _legs_array(plan):
 
 def _check_sequence(plan):
     """Plan-level checks that need the order of the legs (raise PlanError)."""
-    from navsim.plans import PlanError
-
     air = False
     for leg in plan.legs:
         where = f"{plan.source}: leg {leg.index} ({leg.type})"
@@ -302,8 +301,6 @@ def _check_sequence(plan):
 
 def build_flight_trajectory(plan, rng: np.random.Generator):
     """The truth trajectory of a helicopter flight plan."""
-    from navsim.plans import PlanError
-
     _check_sequence(plan)
     legs = _legs_array(plan)
     al = plan.alignment

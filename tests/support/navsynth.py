@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from navsim.cpu1.align import euler_to_mat
 from tetradcore import earth
 from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
 from tetradcore.assembly.compensation import count_weights_si
@@ -24,7 +25,6 @@ MOFFETT_ALT_M = 13.31 * 0.3048
 
 def mat_nb(roll, pitch, heading):
     """Body-to-NED direction cosines (z-y-x Euler angles), (3, 3)."""
-    from navsim.cpu1.align import euler_to_mat
     out = np.empty((3, 3))
     euler_to_mat(roll, pitch, heading, out)
     return out
