@@ -19,7 +19,11 @@ Layers (one module each)
                         ``encode(values, n=None) -> (n, words) uint16`` and
                         ``decode(block) -> (values, ok, words_repaired, bits_repaired)``;
                         ``MODE_BITS`` / ``FASTDESC_BITS`` / ``FAILSEL_BITS`` with
-                        ``unpack_bits`` / ``pack_bits``; ``fastdesc_word(n, d)``.
+                        ``unpack_bits`` / ``pack_bits`` / ``bit_field``;
+                        ``mode_nav(mode)``, ``fastdesc_fields(fd) -> (n, d)``,
+                        ``fastdesc_word(n, d)``; ``fast_addresses(group)`` (the
+                        addresses of a group of :data:`FAST_VARS`, e.g. ``"gsum"``).
+                        Every reader and writer of a bit field goes through these.
 ``tapeformat.reader``   :func:`read_tape` -> :class:`Tape` (runs, per-record statuses).
 ``tapeformat.writer``   :class:`RunData`, :func:`build_items`, :func:`write_tape`,
                         :func:`pack_fast` (the inverse of the reader).
@@ -66,13 +70,18 @@ from tapeformat.layout import (
     FASTDESC_BITS,
     FAST_BY_ADDRESS,
     FAST_BY_NAME,
+    FAST_GROUPS,
     FAST_VARS,
     HEADER,
     HEADER_FIELDS,
     MODE_BITS,
     SLOW,
     SLOW_FIELDS,
+    bit_field,
+    fast_addresses,
+    fastdesc_fields,
     fastdesc_word,
+    mode_nav,
     pack_bits,
     unpack_bits,
 )
@@ -80,7 +89,8 @@ from tapeformat.layout import (
 __all__ = [
     "TapeFormatError", "HEADER", "SLOW", "HEADER_FIELDS", "SLOW_FIELDS", "DME_PARTS",
     "FAST_VARS", "FAST_BY_ADDRESS", "FAST_BY_NAME", "MODE_BITS", "FASTDESC_BITS",
-    "FAILSEL_BITS", "fastdesc_word", "pack_bits", "unpack_bits",
+    "FAILSEL_BITS", "FAST_GROUPS", "bit_field", "fast_addresses", "fastdesc_fields",
+    "fastdesc_word", "mode_nav", "pack_bits", "unpack_bits",
 ]
 
 from tapeformat.faults import Fault, FaultLog, FaultRates, inject_faults  # noqa: E402
