@@ -99,9 +99,7 @@ def test_simulate_runs_cpu1_with_the_size_effect_compensation(monkeypatch, tmp_p
         seen["lever"] = cfg.accel_lever_m
         raise Stop
 
-    import navsim.cpu1
-
-    monkeypatch.setattr(navsim.cpu1, "run_cpu1", fake_cpu1)     # simulate imports it when it runs
+    monkeypatch.setattr(sim, "run_cpu1", fake_cpu1)     # the name simulate calls
     with pytest.raises(Stop):
         sim.simulate("lab-static", tmp_path / "o", seed=1, faults="none")
     from navsim.sensors import DEFAULT_LEVER_ARMS_M
