@@ -22,7 +22,10 @@ SEED ?= 1
 # a stage that ran but reports a degraded result exits 1: the demo goes on, the user has the report
 DEGRADED_OK = || test $$? -eq 1
 
-NAVSIM_SRC := $(wildcard navsim/*.py navsim/plans/*.toml tapeformat/*.py reference/*.py reference/data/*)
+# what the simulator is made of (a change re-simulates): the airborne side and the floors under it
+NAVSIM_SRC := $(shell find navsim tetradcore tapeformat reference -name '*.py' -o -name '*.toml' -o -name '*.csv')
+# what FLTST is made of (a change re-decodes)
+FLTST_SRC := pipeline/fltst.py $(wildcard pipeline/decode/*.py) pipeline/fastrepair.py pipeline/tables.py pipeline/suspects.py
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -39,7 +42,7 @@ $(OUT)/%/tape.tap $(OUT)/%/truth.parquet: $(STAMP) $(NAVSIM_SRC)
 $(OUT)/%/quicklook.txt: $(OUT)/%/tape.tap
 	$(TETRAD) quicklook $< --every 60 > $@ $(DEGRADED_OK)
 
-$(OUT)/%/state.parquet $(OUT)/%/fast.parquet $(OUT)/%/fltst.txt: $(OUT)/%/tape.tap pipeline/fltst.py
+$(OUT)/%/state.parquet $(OUT)/%/fast.parquet $(OUT)/%/fltst.txt: $(OUT)/%/tape.tap $(FLTST_SRC)
 	$(TETRAD) fltst $< -o $(OUT)/$* $(DEGRADED_OK)
 
 $(OUT)/%/plots/yprgrf.png: $(OUT)/%/state.parquet $(OUT)/%/truth.parquet
