@@ -25,6 +25,7 @@ STAGES: tuple[tuple[str, str, str], ...] = (
     ("gtonyk", "pipeline.gtonyk", "fit the tilt-drift error model to the position errors"),
     ("mygraf", "pipeline.mygraf", "raw sensor increments and parity residuals from FAST"),
     ("foorea", "pipeline.foorea", "power spectrum (and Allan deviation) of a FAST channel"),
+    ("faultstudy", "pipeline.commands.faultstudy", "off-line parity failure-detection study on recorded raw sums"),
 )
 
 
