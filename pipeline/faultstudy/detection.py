@@ -22,6 +22,8 @@ and :func:`onset_estimate_reference` are the plain loops they are tested against
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from pipeline.faultstudy.cases import failure_counts
@@ -78,6 +80,55 @@ def case_residuals(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np.n
         gp, ap = frame_parity_counts(gg.reshape(-1, 4), aa.reshape(-1, 4), np.broadcast_to(dt, f.shape).reshape(-1), cal)
         out[lo : lo + nl] = (gp if sensor == "gyro" else ap).reshape(f.shape)
     return out
+
+
+@dataclass
+class Detections:
+    """Detection frame (1-based, 0 = never within the horizon) and onset estimate
+    (frames after the true onset, NaN where not detected) of each case, (levels, cases)."""
+
+    frames: np.ndarray
+    onset_late: np.ndarray
+
+
+def detect_cases(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np.ndarray, cal: Calibration, sensor: str,
+                 column: int, onsets: np.ndarray, phases: np.ndarray, rates_counts_per_s, frames: int,
+                 threshold_counts: float, fraction: float = ONSET_FRACTION, first_block: int = 8) -> Detections:
+    """Detection frame and onset estimate of every case at every level.
+
+    The same rerun as :func:`case_residuals` followed by :func:`first_detection` and
+    :func:`onset_estimate`, done in blocks of frames from onset (8, 16, 32, ... frames):
+    after each block only the cases not yet detected are carried on, so a large
+    failure costs a few frames and only the small ones run to the horizon.  The
+    running sum is carried exactly as one cumulative sum would form it.
+    """
+    rates = np.atleast_1d(np.asarray(rates_counts_per_s, float))
+    onsets = np.asarray(onsets, np.int64)
+    dt_win = case_windows(dt_s, onsets, frames)
+    fail = failure_counts(rates, dt_win, phases)                      # (levels, cases, frames)
+    shape = fail.shape[:2]
+    res = np.zeros(fail.shape)
+    det = np.zeros(shape, np.int64)
+    running = np.zeros(shape)
+    active = np.ones(shape, bool)
+    start, block = 0, max(1, int(first_block))
+    while start < frames and active.any():
+        stop = min(frames, start + block)
+        li, ci = np.nonzero(active)
+        idx = onsets[ci][:, None] + np.arange(start, stop)
+        g, a = gyro_counts[idx], accel_counts[idx]                   # (pairs, block, 4)
+        (g if sensor == "gyro" else a)[..., column] += fail[li, ci, start:stop]
+        gp, ap = frame_parity_counts(g.reshape(-1, 4), a.reshape(-1, 4), dt_s[idx].reshape(-1), cal)
+        r = (gp if sensor == "gyro" else ap).reshape(idx.shape)
+        res[li, ci, start:stop] = r
+        s = np.cumsum(np.concatenate([running[li, ci][:, None], r], axis=1), axis=1)[:, 1:]
+        hit = np.abs(s) > threshold_counts + EXCEED_TOL_COUNTS
+        found = hit.any(axis=1)
+        det[li[found], ci[found]] = start + np.argmax(hit[found], axis=1) + 1
+        active[li[found], ci[found]] = False
+        running[li, ci] = s[:, -1]
+        start, block = stop, 2 * block
+    return Detections(det, onset_estimate(res, det, threshold_counts, fraction))
 
 
 def first_detection(residuals: np.ndarray, threshold_counts: float) -> np.ndarray:

@@ -54,10 +54,6 @@ SIX_AXES = np.array([[0.0, 1.0, _GOLDEN], [0.0, -1.0, _GOLDEN], [1.0, _GOLDEN, 0
 #: The redundant assemblies studied, by name.
 ASSEMBLIES = {"five": FIVE_AXES, "six": SIX_AXES}
 
-#: Cases × frames × sensors handled in one vectorised step.
-_BATCH = 2_000_000
-
-
 def parity_weights(axes) -> np.ndarray:
     """|V_k|, the detection statistic per failure count of each sensor: √(1 − h_kk)."""
     return np.linalg.norm(parity_matrix(axes), axis=0)
@@ -116,12 +112,14 @@ def glr_isolate(parity: np.ndarray, axes, threshold_counts: float) -> IsolationO
 
 
 def isolation_cases(counts: np.ndarray, dt_s: np.ndarray, axes, weight_si: float, onsets: np.ndarray, phases: np.ndarray,
-                    rates_counts_per_s, frames: int, threshold_counts: float) -> tuple[IsolationOutcome, np.ndarray]:
+                    rates_counts_per_s, frames: int, threshold_counts: float, first_block: int = 8) -> tuple[IsolationOutcome, np.ndarray]:
     """Rerun every case of every level on a synthesised n-sensor assembly.
 
     Case c fails sensor ``c mod n``, from its onset, with the accumulator counts of
     :func:`pipeline.faultstudy.cases.failure_counts`; the parity vectors are recomputed
-    with :func:`tetradcore.assembly.parity.parity_vectors_counts`.
+    with :func:`tetradcore.assembly.parity.parity_vectors_counts` and tested by
+    :func:`glr_isolate`, in blocks of frames from onset (8, 16, 32, ...) carrying on
+    only the cases not yet detected.
 
     Returns
     -------
@@ -129,20 +127,30 @@ def isolation_cases(counts: np.ndarray, dt_s: np.ndarray, axes, weight_si: float
     failed : (cases,) the sensor failed in each case.
     """
     n = counts.shape[1]
-    win = case_windows(counts, onsets, frames)              # (cases, frames, n)
-    dt = case_windows(dt_s, onsets, frames)
+    onsets = np.asarray(onsets, np.int64)
+    dt_win = case_windows(dt_s, onsets, frames)
     failed = np.arange(len(onsets)) % n
     rates = np.atleast_1d(np.asarray(rates_counts_per_s, float))
-    fail = failure_counts(rates, dt, phases)                 # (levels, cases, frames)
-    det = np.zeros(fail.shape[:2], np.int64)
-    iso = np.full(fail.shape[:2], -1, np.int64)
-    per = max(1, _BATCH // max(1, win.size))
-    for lo in range(0, len(rates), per):
-        f = fail[lo : lo + per]
-        c = np.broadcast_to(win, (f.shape[0], *win.shape)).copy()
-        c[:, np.arange(len(onsets)), :, failed] += f.transpose(1, 0, 2)
-        par = parity_vectors_counts(c, np.broadcast_to(dt, f.shape), axes, weight_si)
+    fail = failure_counts(rates, dt_win, phases)                 # (levels, cases, frames)
+    shape = fail.shape[:2]
+    det = np.zeros(shape, np.int64)
+    iso = np.full(shape, -1, np.int64)
+    running = np.zeros((*shape, n - 3))
+    active = np.ones(shape, bool)
+    start, block = 0, max(1, int(first_block))
+    while start < frames and active.any():
+        stop = min(frames, start + block)
+        li, ci = np.nonzero(active)
+        idx = onsets[ci][:, None] + np.arange(start, stop)
+        c = counts[idx]                                          # (pairs, block, n)
+        c[np.arange(len(ci)), :, failed[ci]] += fail[li, ci, start:stop]
+        par = parity_vectors_counts(c, dt_s[idx], axes, weight_si)
+        par[:, 0, :] += running[li, ci]                          # carry the parity accumulated so far
         out = glr_isolate(par, axes, threshold_counts)
-        det[lo : lo + f.shape[0]] = out.detected
-        iso[lo : lo + f.shape[0]] = out.isolated
+        found = out.detected > 0
+        det[li[found], ci[found]] = start + out.detected[found]
+        iso[li[found], ci[found]] = out.isolated[found]
+        active[li[found], ci[found]] = False
+        running[li, ci] = np.cumsum(par, axis=1)[:, -1]
+        start, block = stop, 2 * block
     return IsolationOutcome(det, iso), failed

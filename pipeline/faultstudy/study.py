@@ -22,7 +22,15 @@ from pipeline.faultstudy.cases import (
     level_counts_per_s,
     study_levels,
 )
-from pipeline.faultstudy.detection import HORIZON_FRAMES, ONSET_FRACTION, case_residuals, case_windows, first_detection, onset_estimate
+from pipeline.faultstudy.detection import (
+    HORIZON_FRAMES,
+    ONSET_FRACTION,
+    case_residuals,
+    case_windows,
+    detect_cases,
+    first_detection,
+    onset_estimate,
+)
 from pipeline.faultstudy.noise import noise_budget
 from pipeline.faultstudy.isolation import ASSEMBLIES, isolation_cases, parity_weights, synthesize_counts
 from pipeline.faultstudy.segments import Segment
@@ -131,11 +139,10 @@ def study(segments: list[Segment], opts: StudyOptions) -> StudyTables:
         t0 = time.perf_counter()
         det_by_axis, err_by_axis = {}, {}
         for axis, col in AXIS_COLUMNS.items():
-            res = case_residuals(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, opts.sensor, col,
-                                 draw.onsets, draw.phases, rates, opts.horizon_frames)
-            det = first_detection(res, opts.threshold_counts)
-            det_by_axis[axis] = det
-            err_by_axis[axis] = onset_estimate(res, det, opts.threshold_counts, opts.onset_fraction)
+            found = detect_cases(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, opts.sensor, col, draw.onsets, draw.phases,
+                                 rates, opts.horizon_frames, opts.threshold_counts, opts.onset_fraction)
+            det_by_axis[axis] = found.frames
+            err_by_axis[axis] = found.onset_late
         timing["detection_s"] += time.perf_counter() - t0
         timing["detection_cases"] += len(AXIS_COLUMNS) * len(levels) * opts.cases
         for axis in AXIS_COLUMNS:

@@ -18,17 +18,18 @@ from pipeline.faultstudy import StudyOptions, load_segments, run, study
 from pipeline.faultstudy.cases import GYRO_LEVELS_DEG_PER_HR, draw_cases, environment_rng, failure_counts, level_counts_per_s
 from pipeline.faultstudy.detection import (
     case_residuals,
+    detect_cases,
     first_detection,
     first_detection_reference,
     onset_estimate,
     onset_estimate_reference,
 )
-from pipeline.faultstudy.isolation import FIVE_AXES, SIX_AXES, isolation_cases, parity_weights, synthesize_counts
+from pipeline.faultstudy.isolation import FIVE_AXES, SIX_AXES, glr_isolate, isolation_cases, parity_weights, synthesize_counts
 from pipeline.faultstudy.report import level_at_half
 from pipeline.faultstudy.segments import environment_name
 from tests.support.synthflight import SynthSpec, make_flight, write_fast_from_counts
 from tetradcore.assembly.calibration import Calibration
-from tetradcore.assembly.parity import count_parity_weights, frame_parity_counts, parity_matrix
+from tetradcore.assembly.parity import count_parity_weights, frame_parity_counts, parity_matrix, parity_vectors_counts
 from tetradcore.units import GYRO_COUNT_RAD, NAV_FRAME_S, SQRT3
 
 AXIS_WEIGHT = {"x": 1 / SQRT3, "y": 1 / SQRT3, "z": 1 / SQRT3, "skew": 1.0}
@@ -351,3 +352,33 @@ def test_command_module_runs_alone():
     args = p.parse_args(["a", "b", "-o", "x"])
     assert args.dirs == ["a", "b"] and args.threshold == 5.0 and args.cases == 80 and args.frames == 10 and args.sensor == "gyro"
     assert ("faultstudy", "pipeline.commands.faultstudy", "off-line parity failure-detection study on recorded raw sums") in cli.STAGES
+
+
+def test_blockwise_detection_is_the_full_rerun(stationary):
+    """detect_cases (blocks of frames, undetected cases carried on) gives exactly the
+    detection frames and onset estimates of the full rerun of every frame."""
+    seg = load_segments([stationary], StudyOptions())[0]
+    draw = draw_cases(seg.n_frames, 40, 200, environment_rng(4, seg.environment))
+    rates = level_counts_per_s((0.0, 10.0, 40.0, 90.0, 250.0, 600.0), "gyro", seg.cal)
+    for col in (1, 3):
+        res = case_residuals(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, "gyro", col, draw.onsets, draw.phases, rates, 200)
+        det = first_detection(res, 5.0)
+        found = detect_cases(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, "gyro", col, draw.onsets, draw.phases, rates, 200, 5.0, 0.1)
+        np.testing.assert_array_equal(found.frames, det)
+        np.testing.assert_array_equal(found.onset_late, onset_estimate(res, det, 5.0, 0.1))
+
+
+def test_blockwise_isolation_is_the_full_rerun(stationary):
+    seg = load_segments([stationary], StudyOptions())[0]
+    counts = synthesize_counts(seg.gyro_counts, seg.dt_s, seg.cal, FIVE_AXES, np.random.default_rng(1))
+    draw = draw_cases(seg.n_frames, 30, 200, environment_rng(5, seg.environment))
+    rates = level_counts_per_s((0.0, 15.0, 60.0, 300.0), "gyro", seg.cal)
+    out, failed = isolation_cases(counts, seg.dt_s, FIVE_AXES, GYRO_COUNT_RAD, draw.onsets, draw.phases, rates, 200, 5.0)
+    win = counts[draw.onsets[:, None] + np.arange(200)]
+    fail = failure_counts(rates, np.full((30, 200), NAV_FRAME_S), draw.phases)
+    for i in range(len(rates)):
+        c = win.copy()
+        c[np.arange(30), :, failed] += fail[i]
+        full = glr_isolate(parity_vectors_counts(c, NAV_FRAME_S, FIVE_AXES, GYRO_COUNT_RAD), FIVE_AXES, 5.0)
+        np.testing.assert_array_equal(out.detected[i], full.detected)
+        np.testing.assert_array_equal(out.isolated[i], full.isolated)
