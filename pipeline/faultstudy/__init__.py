@@ -156,7 +156,7 @@ def run(folders, out, *, threshold_counts: float = 5.0, cases: int = 80, sensor:
             savefig_atomic(fig, paths[f"plot-{seg.environment}"], dpi=110)
             plt.close(fig)
         figures = [("onset", plot_onset, (tables.onset, unit)), ("trade", plot_trade, (tables.trade, unit)),
-                   ("isolation", plot_isolation, (tables.isolation, opts.cases))]
+                   ("isolation", plot_isolation, (tables.isolation, opts.frames))]
         for name, func, args in figures:
             if not args[0].empty:
                 fig = func(*args)

@@ -53,6 +53,18 @@ def level_at_half(detection: pd.DataFrame, environment: str, axis: str, frame: i
     return float(np.interp(0.5, [p[i - 1], p[i]], [lv[i - 1], lv[i]]))
 
 
+#: Levels shown in the text's summaries (onset estimate, isolation), in units of the
+#: gyro levels (deg/hr; × 200 for µg), where studied.
+_SUMMARY_LEVELS_DEG_PER_HR = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 100.0, 200.0, 300.0, 500.0, 1000.0)
+
+
+def _summary_rows(sel: pd.DataFrame, sensor: str) -> pd.DataFrame:
+    """The rows of a per-level table shown in a summary line."""
+    scale = 1.0 if sensor == "gyro" else 200.0
+    pick = sel[sel["level"].isin([v * scale for v in _SUMMARY_LEVELS_DEG_PER_HR])]
+    return pick if len(pick) >= 3 else sel[sel["level"].isin(sel["level"].to_numpy()[:: max(1, len(sel) // 8)])]
+
+
 def _table_15_16(det: pd.DataFrame, axis: str, environments, level_col: str, unit: str, per_count: float, cases: int) -> list[str]:
     head = f"{'level':>8} {'≈ counts':>8} |" + "".join(f" {e[:14]:^14} |" for e in environments)
     sub = f"{unit:>8} {'/frame':>8} |" + "".join(f" {'1':>4}{'2':>5}{'3':>5} |" for _ in environments)
@@ -122,8 +134,7 @@ def report_text(tables: StudyTables, opts: StudyOptions, folders: dict) -> str:
         out.append(f"Failure-time estimate (backward sum from detection within {opts.onset_fraction:g} × threshold of the sum): cases late by 0, 1, 2, ≥3 frames, mean")
         for e in envs:
             for axis in ("orthogonal", "skew"):
-                sel = on[(on["environment"] == e) & (on["axis"] == axis)]
-                pick = sel[sel["level"].isin(sel["level"].to_numpy()[:: max(1, len(sel) // 8)])]
+                pick = _summary_rows(on[(on["environment"] == e) & (on["axis"] == axis)], opts.sensor)
                 cells = "; ".join(f"{r['level']:g}: {int(r['late0'])}/{int(r['late1'])}/{int(r['late2'])}/{int(r['late3plus'])} ({r['mean_late_frames']:.2f})" for _, r in pick.iterrows())
                 out.append(f"  {e:<14} {axis:<10} {cells}")
         out.append("")
@@ -148,12 +159,12 @@ def report_text(tables: StudyTables, opts: StudyOptions, folders: dict) -> str:
     iso = tables.isolation
     out.append("Isolation: with four sensors the parity residual is one number, the same direction for every sensor's failure: the Tetrad can detect, never isolate.")
     if not iso.empty:
-        out.append(f"Five- and six-gyro assemblies (synthesised counts): detected within {opts.horizon_frames} frames / correctly isolated / falsely isolated, of {opts.cases}")
+        out.append(f"Five- and six-gyro assemblies (synthesised counts), of {opts.cases} cases: detected within {opts.frames} frames / "
+                   f"within {opts.horizon_frames} frames / correctly isolated / falsely isolated")
         for e in envs:
             for name in dict.fromkeys(iso["assembly"]):
-                s = iso[(iso["environment"] == e) & (iso["assembly"] == name)]
-                pick = s[s["level"].isin(s["level"].to_numpy()[:: max(1, len(s) // 8)])]
-                cells = "; ".join(f"{r['level']:g}: {int(r['detected'])}/{int(r['correct'])}/{int(r['false_isolation'])}" for _, r in pick.iterrows())
+                pick = _summary_rows(iso[(iso["environment"] == e) & (iso["assembly"] == name)], opts.sensor)
+                cells = "; ".join(f"{r['level']:g}: {int(r['detected_first_frames'])}/{int(r['detected'])}/{int(r['correct'])}/{int(r['false_isolation'])}" for _, r in pick.iterrows())
                 out.append(f"  {e:<14} {name:<5} {cells}")
     return "\n".join(out) + "\n"
 
@@ -218,18 +229,20 @@ def plot_trade(trade: pd.DataFrame, unit: str):
     return fig
 
 
-def plot_isolation(iso: pd.DataFrame, cases: int):
-    """Detected and correctly isolated fractions against level, five and six sensors."""
+def plot_isolation(iso: pd.DataFrame, frames: int):
+    """Fractions detected and correctly isolated within the first ``frames`` frames
+    against level, five and six sensors."""
     fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
     for i, e in enumerate(dict.fromkeys(iso["environment"])):
         for name, ls in (("five", "-"), ("six", "--")):
             s = iso[(iso["environment"] == e) & (iso["assembly"] == name) & (iso["level"] > 0)]
-            ax.plot(s["level"], s["detected_first_frames"] / s["cases"], ls=ls, color=f"C{i}", label=f"{e}, {name}: detected in the first frames")
-            ax.plot(s["level"], s["correct"] / s["cases"], ls=ls, color=f"C{i}", lw=0.6, marker=".", ms=3, label=f"{e}, {name}: correctly isolated")
+            ax.plot(s["level"], s["detected_first_frames"] / s["cases"], ls=ls, color=f"C{i}", label=f"{e}, {name}: detected")
+            ax.plot(s["level"], s["correct_first_frames"] / s["cases"], ls="none", color=f"C{i}", marker="o" if name == "five" else "x",
+                    ms=4, mfc="none", label=f"{e}, {name}: correctly isolated")
     ax.set_xscale("log")
     ax.set_xlabel("gyro step failure, deg/hr")
-    ax.set_ylabel("fraction of cases")
+    ax.set_ylabel(f"fraction of cases, within {frames} frames of onset")
     ax.grid(True, lw=0.3, which="both")
     ax.legend(fontsize=6, ncol=2)
-    ax.set_title("five- and six-gyro assemblies: detection and isolation")
+    ax.set_title("five- and six-gyro assemblies: detection (lines) and correct isolation (markers)")
     return fig

@@ -71,7 +71,9 @@ class StudyTables:
         level 0 is the run without failure: false detections).
     onset : onset-estimate errors per environment, axis group and level.
     trade : threshold trade (closed-form and measured detection times).
-    isolation : five- and six-sensor detection and isolation counts.
+    isolation : five- and six-sensor detection and isolation counts: per level, cases
+        detected (and correctly isolated) within the first ``frames`` frames, detected
+        within the horizon, correctly and falsely isolated.
     weights : parity weight of each axis per environment.
     noise : the parity-noise budget of each environment (no failure).
     timing : seconds spent, and cases run, by part.
@@ -189,7 +191,8 @@ def _isolation_rows(seg: Segment, opts: StudyOptions, draw, all_levels, rates) -
             rows.append({
                 "environment": seg.environment, "assembly": name, "sensors": len(axes), "level": float(lv),
                 "parity_weight": float(w.mean()), "cases": int(d.size),
-                "detected_first_frames": int(((d > 0) & (d <= opts.frames)).sum()), "detected": int(hit.sum()),
+                "detected_first_frames": int(((d > 0) & (d <= opts.frames)).sum()),
+                "correct_first_frames": int(((d > 0) & (d <= opts.frames) & (iso == failed)).sum()), "detected": int(hit.sum()),
                 "correct": int((hit & (iso == failed)).sum()), "false_isolation": int((hit & (iso != failed)).sum()),
             })
     return rows
