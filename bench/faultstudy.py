@@ -28,6 +28,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pipeline import fltst  # noqa: E402  (after the path of this checkout)
+from pipeline.commands import simulate  # noqa: E402
+
 TARGET_S = 20.0
 ENVIRONMENTS = ("static", "sine-0.1hz", "sine-2hz", "flight")
 
@@ -54,9 +57,6 @@ print(json.dumps({"load_s": t_load, "study_s": t_study, "run_s": t_run, "timing"
 
 def build_folders(tmp: Path) -> list[Path]:
     """The four environment folders: simulate + fltst of the tests/data plans, seed 1."""
-    from pipeline import fltst
-    from pipeline.commands import simulate
-
     folders = []
     for env in ENVIRONMENTS:
         d = tmp / env

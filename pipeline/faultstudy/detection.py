@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.faultstudy.cases import failure_counts
-from tetradcore.assembly.calibration import Calibration
+from pipeline.faultstudy.segments import Segment
 from tetradcore.assembly.parity import frame_parity_counts
 
 #: A parity sum exceeds the threshold when it is larger by more than this many counts
@@ -50,11 +50,12 @@ def case_windows(values: np.ndarray, onsets: np.ndarray, frames: int) -> np.ndar
     return np.asarray(values)[idx]
 
 
-def case_residuals(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np.ndarray, cal: Calibration, sensor: str,
-                   column: int, onsets: np.ndarray, phases: np.ndarray, rates_counts_per_s, frames: int) -> np.ndarray:
+def case_residuals(seg: Segment, *, sensor: str, column: int, onsets: np.ndarray, phases: np.ndarray, rates_counts_per_s,
+                   frames: int) -> np.ndarray:
     """Parity residuals (counts) of every case at every level, failure included.
 
-    The recorded counts of each case's ``frames`` frames from onset get the failure's
+    The recorded counts of segment ``seg`` (its gyro and accelerometer count increments,
+    frame durations and calibration) in each case's ``frames`` frames from onset get the failure's
     whole counts (:func:`pipeline.faultstudy.cases.failure_counts`) on sensor
     ``column`` (0-3) of ``sensor``, and the frame residuals are recomputed by
     :func:`tetradcore.assembly.parity.frame_parity_counts`, the navigator's
@@ -64,9 +65,10 @@ def case_residuals(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np.n
     -------
     (levels, cases, frames) residuals of the ``sensor`` kind, counts.
     """
-    g = case_windows(gyro_counts, onsets, frames)            # (cases, frames, 4)
-    a = case_windows(accel_counts, onsets, frames)
-    dt = case_windows(dt_s, onsets, frames)                  # (cases, frames)
+    cal = seg.cal
+    g = case_windows(seg.gyro_counts, onsets, frames)        # (cases, frames, 4)
+    a = case_windows(seg.accel_counts, onsets, frames)
+    dt = case_windows(seg.dt_s, onsets, frames)              # (cases, frames)
     rates = np.atleast_1d(np.asarray(rates_counts_per_s, float))
     fail = failure_counts(rates, dt, phases)                 # (levels, cases, frames)
     out = np.empty(fail.shape)
@@ -91,9 +93,8 @@ class Detections:
     onset_late: np.ndarray
 
 
-def detect_cases(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np.ndarray, cal: Calibration, sensor: str,
-                 column: int, onsets: np.ndarray, phases: np.ndarray, rates_counts_per_s, frames: int,
-                 threshold_counts: float, fraction: float = ONSET_FRACTION, first_block: int = 8) -> Detections:
+def detect_cases(seg: Segment, *, sensor: str, column: int, onsets: np.ndarray, phases: np.ndarray, rates_counts_per_s,
+                 frames: int, threshold_counts: float, fraction: float = ONSET_FRACTION, first_block: int = 8) -> Detections:
     """Detection frame and onset estimate of every case at every level.
 
     The same rerun as :func:`case_residuals` followed by :func:`first_detection` and
@@ -104,6 +105,7 @@ def detect_cases(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np.nda
     """
     rates = np.atleast_1d(np.asarray(rates_counts_per_s, float))
     onsets = np.asarray(onsets, np.int64)
+    gyro_counts, accel_counts, dt_s = seg.gyro_counts, seg.accel_counts, seg.dt_s
     dt_win = case_windows(dt_s, onsets, frames)
     fail = failure_counts(rates, dt_win, phases)                      # (levels, cases, frames)
     shape = fail.shape[:2]
@@ -118,7 +120,7 @@ def detect_cases(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np.nda
         idx = onsets[ci][:, None] + np.arange(start, stop)
         g, a = gyro_counts[idx], accel_counts[idx]                   # (pairs, block, 4)
         (g if sensor == "gyro" else a)[..., column] += fail[li, ci, start:stop]
-        gp, ap = frame_parity_counts(g.reshape(-1, 4), a.reshape(-1, 4), dt_s[idx].reshape(-1), cal)
+        gp, ap = frame_parity_counts(g.reshape(-1, 4), a.reshape(-1, 4), dt_s[idx].reshape(-1), seg.cal)
         r = (gp if sensor == "gyro" else ap).reshape(idx.shape)
         res[li, ci, start:stop] = r
         s = np.cumsum(np.concatenate([running[li, ci][:, None], r], axis=1), axis=1)[:, 1:]

@@ -111,7 +111,7 @@ def glr_isolate(parity: np.ndarray, axes, threshold_counts: float) -> IsolationO
     return IsolationOutcome(k, iso)
 
 
-def isolation_cases(counts: np.ndarray, dt_s: np.ndarray, axes, weight_si: float, onsets: np.ndarray, phases: np.ndarray,
+def isolation_cases(counts: np.ndarray, dt_s: np.ndarray, axes, weight_si: float, *, onsets: np.ndarray, phases: np.ndarray,
                     rates_counts_per_s, frames: int, threshold_counts: float, first_block: int = 8) -> tuple[IsolationOutcome, np.ndarray]:
     """Rerun every case of every level on a synthesised n-sensor assembly.
 

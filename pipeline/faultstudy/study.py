@@ -141,8 +141,8 @@ def study(segments: list[Segment], opts: StudyOptions) -> StudyTables:
         t0 = time.perf_counter()
         det_by_axis, err_by_axis = {}, {}
         for axis, col in AXIS_COLUMNS.items():
-            found = detect_cases(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, opts.sensor, col, draw.onsets, draw.phases,
-                                 rates, opts.horizon_frames, opts.threshold_counts, opts.onset_fraction)
+            found = detect_cases(seg, sensor=opts.sensor, column=col, onsets=draw.onsets, phases=draw.phases, rates_counts_per_s=rates,
+                                 frames=opts.horizon_frames, threshold_counts=opts.threshold_counts, fraction=opts.onset_fraction)
             det_by_axis[axis] = found.frames
             err_by_axis[axis] = found.onset_late
         timing["detection_s"] += time.perf_counter() - t0
@@ -183,7 +183,8 @@ def _isolation_rows(seg: Segment, opts: StudyOptions, draw, all_levels, rates) -
     for name, axes in ASSEMBLIES.items():
         rng = environment_rng(opts.seed + 1000 * len(axes), seg.environment)
         counts = synthesize_counts(seg.gyro_counts, seg.dt_s, seg.cal, axes, rng)
-        out, failed = isolation_cases(counts, seg.dt_s, axes, wg, draw.onsets, draw.phases, rates, opts.horizon_frames, opts.threshold_counts)
+        out, failed = isolation_cases(counts, seg.dt_s, axes, wg, onsets=draw.onsets, phases=draw.phases, rates_counts_per_s=rates,
+                                      frames=opts.horizon_frames, threshold_counts=opts.threshold_counts)
         w = parity_weights(axes)
         for i, lv in enumerate(all_levels):
             d, iso = out.detected[i], out.isolated[i]
@@ -212,13 +213,14 @@ def case_trace(seg: Segment, opts: StudyOptions, axis: str, level: float, case: 
     onset, phase = draw.onsets[case : case + 1], draw.phases[case : case + 1]
     col = AXIS_COLUMNS[axis]
     rate = level_counts_per_s([level], opts.sensor, seg.cal)
-    res = case_residuals(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, opts.sensor, col, onset, phase, rate, opts.horizon_frames)[0, 0]
+    res = case_residuals(seg, sensor=opts.sensor, column=col, onsets=onset, phases=phase, rates_counts_per_s=rate, frames=opts.horizon_frames)[0, 0]
     fail = failure_counts(rate, case_windows(seg.dt_s, onset, opts.horizon_frames), phase)[0, 0]
     det = int(first_detection(res[None], opts.threshold_counts)[0])
     est = onset_estimate(res[None], np.array([det]), opts.threshold_counts, opts.onset_fraction)[0]
     before = min(10, int(onset[0]))
     pre_idx = np.arange(int(onset[0]) - before, int(onset[0]))
-    pre = case_residuals(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, opts.sensor, col, pre_idx[:1], phase, np.zeros(1), before)[0, 0] if before else np.zeros(0)
+    pre = (case_residuals(seg, sensor=opts.sensor, column=col, onsets=pre_idx[:1], phases=phase, rates_counts_per_s=np.zeros(1), frames=before)[0, 0]
+           if before else np.zeros(0))
     frame = np.arange(1 - before, opts.horizon_frames + 1)
     r = np.concatenate([pre, res])
     s = np.concatenate([np.full(before, np.nan), np.cumsum(res)])

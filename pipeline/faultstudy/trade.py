@@ -55,8 +55,8 @@ def trade_table(seg: Segment, sensor: str = "gyro", thresholds=TRADE_THRESHOLDS_
     rows = []
     for axis in TRADE_AXES:
         col = AXIS_COLUMNS[axis]
-        res = case_residuals(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, sensor, col,
-                             np.array([0]), np.array([0.0]), np.concatenate([[0.0], rates]), n)[:, 0, :]
+        res = case_residuals(seg, sensor=sensor, column=col, onsets=np.array([0]), phases=np.array([0.0]),
+                             rates_counts_per_s=np.concatenate([[0.0], rates]), frames=n)[:, 0, :]
         for d in thresholds:
             k = first_detection(res, d)
             false_s = float(t_end[k[0] - 1]) if k[0] else np.nan

@@ -131,7 +131,7 @@ def test_noise_free_detection_frame_is_the_closed_form_for_every_level(tmp_path,
     draw = draw_cases(seg.n_frames, 80, 200, environment_rng(1, seg.environment))
     rates = level_counts_per_s(GYRO_LEVELS_DEG_PER_HR, "gyro", seg.cal)
     for axis, col in AXIS_COLUMN.items():
-        res = case_residuals(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, "gyro", col, draw.onsets, draw.phases, rates, 200)
+        res = case_residuals(seg, sensor="gyro", column=col, onsets=draw.onsets, phases=draw.phases, rates_counts_per_s=rates, frames=200)
         det = first_detection(res, threshold)
         expect = np.array([[_closed_form_frame(lv, ph, AXIS_WEIGHT[axis], threshold, 200) for ph in draw.phases] for lv in GYRO_LEVELS_DEG_PER_HR])
         np.testing.assert_array_equal(det, expect)
@@ -145,7 +145,7 @@ def test_noise_free_onset_estimate_is_exact(tmp_path):
     draw = draw_cases(seg.n_frames, 80, 200, environment_rng(1, seg.environment))
     rates = level_counts_per_s(GYRO_LEVELS_DEG_PER_HR, "gyro", seg.cal)
     for col in (0, 3):
-        res = case_residuals(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, "gyro", col, draw.onsets, draw.phases, rates, 200)
+        res = case_residuals(seg, sensor="gyro", column=col, onsets=draw.onsets, phases=draw.phases, rates_counts_per_s=rates, frames=200)
         det = first_detection(res, 5.0)
         est = onset_estimate(res, det, 5.0, 0.1)
         fail = failure_counts(rates, np.full((80, 200), NAV_FRAME_S), draw.phases)
@@ -178,7 +178,7 @@ def test_noise_free_isolation_is_always_correct(axes):
     dt = np.full(2000, NAV_FRAME_S)
     draw = draw_cases(2000, 60, 200, environment_rng(2, "quiet"))
     rates = level_counts_per_s(GYRO_LEVELS_DEG_PER_HR, "gyro", Calibration())
-    out, failed = isolation_cases(counts, dt, axes, GYRO_COUNT_RAD, draw.onsets, draw.phases, rates, 200, 5.0)
+    out, failed = isolation_cases(counts, dt, axes, GYRO_COUNT_RAD, onsets=draw.onsets, phases=draw.phases, rates_counts_per_s=rates, frames=200, threshold_counts=5.0)
     assert set(failed) == set(range(n))
     expect = np.array([[_closed_form_frame(lv, ph, w[0], 5.0, 200) for ph in draw.phases] for lv in GYRO_LEVELS_DEG_PER_HR])
     np.testing.assert_array_equal(out.detected, expect)
@@ -361,9 +361,10 @@ def test_blockwise_detection_is_the_full_rerun(stationary):
     draw = draw_cases(seg.n_frames, 40, 200, environment_rng(4, seg.environment))
     rates = level_counts_per_s((0.0, 10.0, 40.0, 90.0, 250.0, 600.0), "gyro", seg.cal)
     for col in (1, 3):
-        res = case_residuals(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, "gyro", col, draw.onsets, draw.phases, rates, 200)
+        res = case_residuals(seg, sensor="gyro", column=col, onsets=draw.onsets, phases=draw.phases, rates_counts_per_s=rates, frames=200)
         det = first_detection(res, 5.0)
-        found = detect_cases(seg.gyro_counts, seg.accel_counts, seg.dt_s, seg.cal, "gyro", col, draw.onsets, draw.phases, rates, 200, 5.0, 0.1)
+        found = detect_cases(seg, sensor="gyro", column=col, onsets=draw.onsets, phases=draw.phases, rates_counts_per_s=rates, frames=200,
+                             threshold_counts=5.0, fraction=0.1)
         np.testing.assert_array_equal(found.frames, det)
         np.testing.assert_array_equal(found.onset_late, onset_estimate(res, det, 5.0, 0.1))
 
@@ -373,7 +374,8 @@ def test_blockwise_isolation_is_the_full_rerun(stationary):
     counts = synthesize_counts(seg.gyro_counts, seg.dt_s, seg.cal, FIVE_AXES, np.random.default_rng(1))
     draw = draw_cases(seg.n_frames, 30, 200, environment_rng(5, seg.environment))
     rates = level_counts_per_s((0.0, 15.0, 60.0, 300.0), "gyro", seg.cal)
-    out, failed = isolation_cases(counts, seg.dt_s, FIVE_AXES, GYRO_COUNT_RAD, draw.onsets, draw.phases, rates, 200, 5.0)
+    out, failed = isolation_cases(counts, seg.dt_s, FIVE_AXES, GYRO_COUNT_RAD, onsets=draw.onsets, phases=draw.phases, rates_counts_per_s=rates,
+                                  frames=200, threshold_counts=5.0)
     win = counts[draw.onsets[:, None] + np.arange(200)]
     fail = failure_counts(rates, np.full((30, 200), NAV_FRAME_S), draw.phases)
     for i in range(len(rates)):
