@@ -30,6 +30,7 @@ STAGES: tuple[tuple[str, str, str], ...] = (
     ("gtonyk", "pipeline.commands.gtonyk", "fit the tilt-drift error model to the position errors"),
     ("mygraf", "pipeline.commands.mygraf", "raw sensor increments and parity residuals from FAST"),
     ("foorea", "pipeline.commands.foorea", "power spectrum (and Allan deviation) of a FAST channel"),
+    ("faultstudy", "pipeline.commands.faultstudy", "off-line parity failure-detection study on recorded raw sums"),
 )
 
 
