@@ -16,7 +16,7 @@ From the unwrapped raw sums of fast.parquet and the header's calibration:
   ``gpar_rec_counts``, ``apar_rec_counts`` (recorded, NaN where not recorded),
   ``gyro_alarm``, ``accel_alarm`` (|sum| > threshold).
 
-The residual is computed by the navigator's own code (:func:`parity_residuals`), on
+The residual is computed by the navigator's own code (:func:`tetradcore.assembly.parity.frame_parity_counts`), on
 the compensated increments, so that it equals CPU1's for the same frames.
 """
 
@@ -39,8 +39,8 @@ from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, 
 from pipeline.increments import SENSOR_AXES, Increments, sensor_increments, window_rows
 from pipeline.plotting import envelope
 from tetradcore.assembly.calibration import Calibration
-from tetradcore.assembly.compensation import compensate, count_weights_si
-from tetradcore.assembly.redundancy import parity_residual, window_sums
+from tetradcore.assembly.parity import frame_parity_counts
+from tetradcore.assembly.redundancy import window_sums
 from tetradcore.errors import EXIT_OK, TetradError
 from tetradcore.io import provenance, savefig_atomic, write_parquet
 from tetradcore.units import ARCSEC_RAD, DEG_RAD
@@ -54,29 +54,6 @@ DEFAULT_WINDOW_FRAMES = 10
 
 
 # --------------------------------------------------------------------------- compute
-
-
-def parity_residuals(gyro_counts: np.ndarray, accel_counts: np.ndarray, dt_s: np.ndarray, cal: Calibration) -> tuple[np.ndarray, np.ndarray]:
-    """Gyro and accelerometer parity residual of each frame, counts.
-
-    The one place MYGRAF computes parity, by CPU1's own code: the frame's count
-    increments are compensated with :func:`tetradcore.assembly.compensation.compensate` and the
-    residual taken with :func:`tetradcore.assembly.redundancy.parity_residual` on the estimated axes,
-    then expressed in counts of the count weight, as CPU1 does.
-
-    Parameters
-    ----------
-    gyro_counts, accel_counts : (n, 4) raw count increments of each frame, sensors 1-4.
-    dt_s : (n,) frame durations.
-    cal : the header's calibration.
-
-    Returns
-    -------
-    gpar_counts, apar_counts : (n,) residuals, counts.
-    """
-    m = compensate(np.concatenate([gyro_counts, accel_counts], axis=1), dt_s, cal)
-    wg, wa = count_weights_si(cal)
-    return parity_residual(m[:, :4], cal.gaxes) / wg, parity_residual(m[:, 4:], cal.aaxes) / wa
 
 
 def window_sum(r: np.ndarray, window: int) -> np.ndarray:
@@ -110,7 +87,7 @@ def compute_parity(inc: Increments, cal: Calibration, window: int, threshold: fl
     a lost record get NaN residuals (and NaN sums for the windows holding them).
     """
     dt = np.where(inc.valid, inc.dt_s, inc.spacing_s)
-    gpar, apar = parity_residuals(np.nan_to_num(inc.gyro_counts), np.nan_to_num(inc.accel_counts), dt, cal)
+    gpar, apar = frame_parity_counts(np.nan_to_num(inc.gyro_counts), np.nan_to_num(inc.accel_counts), dt, cal)
     gpar = np.where(inc.valid, gpar, np.nan)
     apar = np.where(inc.valid, apar, np.nan)
     rows = window_rows(inc, window)

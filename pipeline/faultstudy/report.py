@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from pipeline.faultstudy.cases import LEVEL_UNITS, ORTHOGONAL_AXES
+from pipeline.faultstudy.cases import LEVEL_UNITS
 from pipeline.faultstudy.study import StudyOptions, StudyTables
 from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, GYRO_COUNT_ARCSEC, NAV_FRAME_S
 
@@ -140,7 +140,7 @@ def report_text(tables: StudyTables, opts: StudyOptions, folders: dict) -> str:
         out.append("")
     tr = tables.trade
     if not tr.empty:
-        out.append(f"Threshold trade: detection time of a small failure, s (closed form d / (counts/s × |weight|); measured on the segment, '-' beyond it)")
+        out.append("Threshold trade: detection time of a small failure, s (closed form d / (counts/s × |weight|); measured on the segment, '-' beyond it)")
         for e in envs:
             sel = tr[tr["environment"] == e]
             for axis in dict.fromkeys(sel["axis"]):

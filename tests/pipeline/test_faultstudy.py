@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import cli, mygraf
+from pipeline import cli
 from pipeline.commands import faultstudy as command
 from pipeline.faultstudy import StudyOptions, load_segments, run, study
 from pipeline.faultstudy.cases import GYRO_LEVELS_DEG_PER_HR, draw_cases, environment_rng, failure_counts, level_counts_per_s
@@ -62,15 +62,6 @@ def _closed_form_frame(level, phase, weight, threshold, frames):
 
 
 # --------------------------------------------------------------------------- parity
-
-
-def test_frame_parity_counts_is_mygraf_parity_residuals():
-    cal = Calibration(gbias_deg_per_hr=[0.1, -0.2, 0.05, 0.3], gsf=[1e-4, -2e-4, 0, 5e-5], abias_ftps2=[1e-3, 0, -2e-3, 0])
-    rng = np.random.default_rng(0)
-    g, a = rng.integers(-40, 40, (100, 4)), rng.integers(-40, 40, (100, 4))
-    dt = np.full(100, NAV_FRAME_S)
-    for ours, theirs in zip(frame_parity_counts(g, a, dt, cal), mygraf.parity_residuals(g, a, dt, cal)):
-        np.testing.assert_array_equal(ours, theirs)
 
 
 def test_parity_weight_of_each_axis_derived_and_measured():

@@ -13,6 +13,7 @@ from pipeline import mygraf
 from pipeline.commands import mygraf as mygraf_cmd
 from tests.support.synthflight import SynthSpec, make_flight
 from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
+from tetradcore.assembly.parity import frame_parity_counts
 from tetradcore.errors import TetradError
 from tetradcore.io import read_provenance, read_units
 from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, GYRO_COUNT_ARCSEC, NAV_FRAME_S, SQRT3
@@ -29,7 +30,7 @@ def test_nominal_parity_is_the_documented_formula():
     rng = np.random.default_rng(0)
     g = rng.integers(-50, 50, (20, 4)).astype(float)
     a = rng.integers(-50, 50, (20, 4)).astype(float)
-    gp, ap = mygraf.parity_residuals(g, a, np.full(20, NAV_FRAME_S), Calibration())
+    gp, ap = frame_parity_counts(g, a, np.full(20, NAV_FRAME_S), Calibration())
     np.testing.assert_allclose(gp, g[:, 3] - g[:, :3].sum(axis=1) / SQRT3, atol=1e-12)
     np.testing.assert_allclose(ap, a[:, 3] - a[:, :3].sum(axis=1) / SQRT3, atol=1e-12)
 
@@ -48,13 +49,13 @@ def test_increments_consistent_with_the_estimated_axes_and_bias_give_zero_parity
     g_w = cal.gweight_arcsec * ARCSEC_RAD
     g = (dth @ axes.T + cal.gbias_deg_per_hr * DEG_PER_HR_RAD_PER_S * dt) / g_w / (1 + cal.gsf)
     a = (dv @ axes.T + cal.abias_ftps2 * dt) / cal.aweight_ftps / (1 + cal.asf)
-    gp, ap = mygraf.parity_residuals(g, a, np.full(n, dt), cal)
+    gp, ap = frame_parity_counts(g, a, np.full(n, dt), cal)
     assert np.max(np.abs(gp)) < 1e-9 and np.max(np.abs(ap)) < 1e-9
     # and a 1-count error on sensor 4 is a 1-count residual, on sensor 1 -1/sqrt(3)
     g2 = g.copy()
     g2[:, 3] += 1.0
     g2[:, 0] += 1.0
-    gp2, _ = mygraf.parity_residuals(g2, a, np.full(n, dt), cal)
+    gp2, _ = frame_parity_counts(g2, a, np.full(n, dt), cal)
     # (coefficients of the misaligned axes differ from 1 and -1/sqrt(3) by ~1e-3)
     np.testing.assert_allclose(gp2, 1.0 - 1 / SQRT3, atol=5e-3)
     assert np.ptp(gp2) < 1e-9

@@ -98,9 +98,10 @@ def make_flight(folder: Path, spec: SynthSpec = SynthSpec()) -> Path:
         units[f"asum{i + 1}_counts"] = "count"
     cal = Calibration()
     # recorded parity (LSB 1/16 count), from the same documented formula
-    from pipeline.mygraf import parity_residuals, window_sum
+    from pipeline.mygraf import window_sum
+    from tetradcore.assembly.parity import frame_parity_counts
 
-    gp, ap = parity_residuals(np.diff(gcounts, axis=0), np.diff(acounts, axis=0), np.full(n, NAV_FRAME_S), cal)
+    gp, ap = frame_parity_counts(np.diff(gcounts, axis=0), np.diff(acounts, axis=0), np.full(n, NAV_FRAME_S), cal)
     cols["gpar_counts"] = np.round(gp * 16) / 16
     cols["apar_counts"] = np.round(ap * 16) / 16
     units["gpar_counts"] = units["apar_counts"] = "count"
