@@ -39,6 +39,9 @@ LAB_LEGS = ("static", "sine", "sweep")
 TABLE_LIMIT_DEG = 15.0          #: motion-table gimbal limit, each axis (report appendix D)
 MAX_ALT_FT = 10000.0            #: highest altitude a plan may ask for
 MAX_SPEED_KT = 120.0            #: UH-1H cruise limit used for validation
+#: Default 2/rev linear vibration at the sensor assembly, g per axis: the UH-1B
+#: installation of 1977 shook the accelerometers harder (docs/navsim.md, "Parity residual")
+LINEAR_G_BY_AIRCRAFT = {"UH-1H": 0.08, "UH-1B": 0.2, "LAB": 0.0}
 RUN_MODES = ("tetrad", "triad")
 FAIL_KINDS = ("bias", "scale", "open", "hardover")
 FAULT_KINDS = ("bias", "scale", "open", "hardover", "erratic")
@@ -388,7 +391,8 @@ def parse_plan(doc: dict, source: str, name: str | None = None) -> Plan:
     vibration = Vibration(
         rotor_hz=_num(ctx, "[vibration]", vib, "rotor_hz", 10.5, positive=True, hi=40.0),
         angular_deg_s=_num(ctx, "[vibration]", vib, "angular_deg_s", 0.0 if lab else Vibration.angular_deg_s, nonneg=True, hi=10.0),
-        linear_g=_num(ctx, "[vibration]", vib, "linear_g", 0.0 if lab else 0.08, nonneg=True, hi=2.0),
+        linear_g=_num(ctx, "[vibration]", vib, "linear_g", 0.0 if lab else LINEAR_G_BY_AIRCRAFT[aircraft],
+                      nonneg=True, hi=2.0),
         four_per_rev=_num(ctx, "[vibration]", vib, "four_per_rev", 0.3, nonneg=True, hi=2.0),
         ground_ratio=_num(ctx, "[vibration]", vib, "ground_ratio", 0.4, nonneg=True, hi=2.0),
     )

@@ -172,6 +172,7 @@ class RunInfo:
     failure : ``(failsel, failmag_raw, failt_s)`` of the simulated failure or None;
         see :func:`failure_words`.
     block0 : BLOCK of the run's first slow block.
+    accel_parity_scale : recording unit of the accelerometer parity words, per count.
     """
 
     flight: str
@@ -186,6 +187,9 @@ class RunInfo:
     calibration: Calibration = field(default_factory=Calibration)
     failure: tuple | None = None
     block0: int = 1
+    #: recorded accelerometer parity words (APAR, APMAX, APMIN) in counts of a unit this
+    #: many times finer than the accelerometer count: 10 on 1977 tapes (navsim.readout)
+    accel_parity_scale: float = 1.0
 
 
 _FAIL_TYPE_CODE = {name: code for code, name in L.FAIL_TYPES.items()}
@@ -365,7 +369,7 @@ def _window_extrema(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.n
     return np.maximum.reduceat(xs, starts), np.minimum.reduceat(xs, starts)
 
 
-def _fast_values(out, counts: np.ndarray, frames: np.ndarray, address: int) -> np.ndarray:
+def _fast_values(out, counts: np.ndarray, frames: np.ndarray, address: int, apar_scale: float = 1.0) -> np.ndarray:
     """Values (ICD units) of fast variable ``address`` at CPU1 frames ``frames``."""
     a = int(address)
     if 0o101 <= a <= 0o104:
@@ -375,7 +379,7 @@ def _fast_values(out, counts: np.ndarray, frames: np.ndarray, address: int) -> n
     if a == 0o121:
         return _sat16(np.asarray(out.gpar_counts)[frames])
     if a == 0o122:
-        return _sat16(np.asarray(out.apar_counts)[frames])
+        return _sat16(np.asarray(out.apar_counts)[frames] * apar_scale)
     if 0o131 <= a <= 0o133:
         return np.degrees(np.asarray(out.rate_b_rad_s)[frames, a - 0o131])
     if 0o134 <= a <= 0o136:
@@ -489,7 +493,7 @@ def record_run(out, counts: np.ndarray, t_counts_s: np.ndarray, info: RunInfo, u
         fr = frames[sel][:, None] - (nfr - 1 - np.arange(nfr))[None, :] * e.decimation  # (nsel, F)
         words = np.empty((sel.size, nfr, e.n), np.uint16)
         for j, a in enumerate(e.addresses):
-            v = _fast_values(out, counts, fr.ravel(), a)
+            v = _fast_values(out, counts, fr.ravel(), a, info.accel_parity_scale)
             var = L.FAST_BY_ADDRESS[int(a)]
             if var.type == "s16":
                 v = _saturate(v, var.scale)
@@ -498,7 +502,7 @@ def record_run(out, counts: np.ndarray, t_counts_s: np.ndarray, info: RunInfo, u
 
     hhmm, sscc = time_code_digits(t_block, utc_nav0_s)
     gmax, gmin = _window_extrema(out.gpar10_counts, frames)
-    amax, amin = _window_extrema(out.apar10_counts, frames)
+    amax, amin = _window_extrema(np.asarray(out.apar10_counts) * info.accel_parity_scale, frames)
     mat = np.asarray(out.mat_lb)[frames]
     mark_idx, event = _mark_records(marks, t_block)
     gyro = (block % 4) + 1

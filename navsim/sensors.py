@@ -162,6 +162,15 @@ class SensorErrors:
     accel_misalign_residual_arcsec: Any = 10.0
     accel_noise_ug_per_rthz: Any = 30.0         #: white acceleration noise (velocity random walk)
     accel_count_ftps: float = ACCEL_COUNT_FTPS
+    # readout (navsim.readout; docs/navsim.md "Parity residual"): reading errors that move
+    # counts between samples; UH-1H 1978-80 values, era presets in navsim.readout.ERA_PRESETS
+    gyro_dither_arcsec: Any = 60.0              #: mechanical dither amplitude (peak)
+    gyro_dither_hz: Any = (378.5, 421.7, 383.1, 418.3)   #: dither frequencies (40-Hz aliases 18.5, 18.3, 16.9, 18.3 Hz)
+    gyro_dither_strip_residual: Any = (0.004, 0.004, 0.004, 0.027)  #: fraction of the dither angle the stripping leaves
+    gyro_readout_jitter_s: Any = 1e-6           #: σ of the counter latch instant against the frame clock
+    gyro_sample_skew_s: Any = (0.0, 15e-6, 30e-6, 45e-6)  #: read delay after the frame clock (sequential reads)
+    accel_readout_jitter_s: Any = 1e-6          #: σ of the accelerometer counter latch instant
+    accel_sample_skew_s: Any = (150e-6, 450e-6, 100e-6, 500e-6)  #: read order + rebalance-loop group delay
     lever_arms_m: Any = field(default_factory=lambda: DEFAULT_LEVER_ARMS_M.copy())
     warmup_s: float = 0.0                       #: power-on to start of the run (thermal transient age)
     instrument_seed: int = 1977
@@ -427,6 +436,8 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
     -------
     SensorRecord
     """
+    from navsim.readout import draw_readout, reading_errors
+
     errors = SensorErrors() if errors is None else errors
     t0 = traj.t_start_s if t_start_s is None else float(t_start_s)
     t1 = traj.t_end_s if t_end_s is None else float(t_end_s)
@@ -434,6 +445,7 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
     if n < 1:
         raise ValueError("the span holds no sample interval")
     t = t0 + np.arange(n + 1) / rate_hz
+    readout = draw_readout(errors, rng)  # own streams, derived by name: draws nothing from rng
     truth = draw_truth(errors, rng)
     r0 = rng.uniform(0.0, 1.0, 8)        # quantisers' sub-count remainders at t_s[0]
     L = np.asarray(errors.lever_arms_m, float).reshape(4, 3)
@@ -494,6 +506,11 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
             m[:, s] += val * _overlap(ta, tb, a0, a1)
         normals = rng.standard_normal((c1 - c0, 8)) if np.any(noise > 0) else np.zeros((0, 8))
         _apply_errors(m, te, t[0], bias, th_amp, th_tau, t_on, gm, noise, normals, sf)
+        if readout.active:
+            # reading errors at the sample instants: counts move between intervals (before
+            # the output faults: an open sensor reads nothing at all)
+            e = reading_errors(readout, te, w_edge, dv, truth.gyro_axes, truth.accel_axes)
+            m += np.diff(e, axis=0)
         for s, f in post:
             frac = _overlap(ta, tb, f.onset_s, f.end_s) / (tb - ta)
             if f.kind == "scale":
@@ -506,6 +523,16 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
         if keep_sensed:
             sensed[c0:c1] = m
     true_errors = _describe(errors, truth, r0, L, fault_log)
+    true_errors["readout"] = {
+        "gyro_dither_arcsec": _v4(errors.gyro_dither_arcsec).tolist(),
+        "gyro_dither_hz": _v4(errors.gyro_dither_hz).tolist(),
+        "gyro_dither_phase_rad": readout.gyro_dither_phase_rad.tolist(),
+        "gyro_dither_strip_residual": _v4(errors.gyro_dither_strip_residual).tolist(),
+        "gyro_readout_jitter_s": _v4(errors.gyro_readout_jitter_s).tolist(),
+        "gyro_sample_skew_s": _v4(errors.gyro_sample_skew_s).tolist(),
+        "accel_readout_jitter_s": _v4(errors.accel_readout_jitter_s).tolist(),
+        "accel_sample_skew_s": _v4(errors.accel_sample_skew_s).tolist(),
+    }
     return SensorRecord(t, counts, truth.calibration, true_errors, L.copy(), sensed)
 
 
@@ -546,5 +573,9 @@ def _describe(errors, truth, r0, L, fault_log) -> dict:
 
 
 def errors_for_plan(plan) -> SensorErrors:
-    """The default budget with the plan's [sensor_errors] overrides and faults."""
-    return SensorErrors().with_overrides(dict(plan.sensor_errors), plan.sensor_faults)
+    """The budget of the plan's era (aircraft and date, :func:`navsim.readout.era_of`),
+    then the plan's [sensor_errors] overrides and faults."""
+    from navsim.readout import ERA_PRESETS, era_of
+
+    era = ERA_PRESETS[era_of(plan.aircraft, plan.date)]
+    return SensorErrors().with_overrides({**era, **dict(plan.sensor_errors)}, plan.sensor_faults)

@@ -187,6 +187,7 @@ class _Timer:
 def _fly_run(plan, k: int, mode: str, start: _dt.datetime, seeds, step):
     """Truth, sensors, CPU1, DME and recorder for run ``k`` (1-based)."""
     from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
+    from navsim.readout import ACCEL_PARITY_RECORD_SCALE, era_of
     from navsim.sensors import errors_for_plan, simulate_sensors
     from navsim.trajectory import build_trajectory
 
@@ -226,7 +227,8 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, seeds, step):
             flight=plan.flight_id, date=int(start.strftime("%Y%m%d")), aircraft=plan.aircraft, run=k,
             lat0_rad=plan.start_lat_rad, lon0_rad=plan.start_lon_rad, alt0_m=plan.start_alt_m,
             dme_codes=[s.freq_code for s in channels] or (0,) * 6, schedule=schedule_of(plan),
-            calibration=srec.calibration, failure=failure)
+            calibration=srec.calibration, failure=failure,
+            accel_parity_scale=ACCEL_PARITY_RECORD_SCALE[era_of(plan.aircraft, plan.date)])
         try:
             recording = rec_mod.record_run(out, srec.counts, srec.t_s, info, nav0, rng_rec, dme=dme,
                                            marks=traj.marks)
