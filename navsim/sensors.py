@@ -166,7 +166,7 @@ class SensorErrors:
     # counts between samples; UH-1H 1978-80 values, era presets in navsim.readout.ERA_PRESETS
     gyro_dither_arcsec: Any = 60.0              #: mechanical dither amplitude (peak)
     gyro_dither_hz: Any = (378.5, 421.7, 383.1, 418.3)   #: dither frequencies (40-Hz aliases 18.5, 18.3, 16.9, 18.3 Hz)
-    gyro_dither_strip_residual: Any = (0.004, 0.004, 0.004, 0.027)  #: fraction of the dither angle the stripping leaves
+    gyro_dither_strip_residual: Any = (0.004, 0.004, 0.004, 0.032)  #: fraction of the dither angle the stripping leaves
     gyro_readout_jitter_s: Any = 1e-6           #: σ of the counter latch instant against the frame clock
     gyro_sample_skew_s: Any = (0.0, 15e-6, 30e-6, 45e-6)  #: read delay after the frame clock (sequential reads)
     accel_readout_jitter_s: Any = 1e-6          #: σ of the accelerometer counter latch instant

@@ -96,6 +96,26 @@ def window_sum(r: np.ndarray, window: int) -> np.ndarray:
     return out
 
 
+def lag1_autocorrelation(r: np.ndarray) -> float | None:
+    """Lag-1 autocorrelation of a residual series over its consecutive finite pairs.
+
+    ``Σ (r_k − r̄)(r_{k+1} − r̄) / Σ (r_k − r̄)²`` with r̄ the mean of the finite values;
+    None with fewer than three pairs.  −½ for a residual made of independent reading
+    errors differenced frame to frame (quantisation, readout-time jitter), near −1 for an
+    alias near 20 Hz (dither-stripping residual), > 0 for a slowly varying residual.
+    """
+    x = np.asarray(r, float)
+    ok = np.isfinite(x)
+    if ok.sum() < 4:
+        return None
+    d = x - np.mean(x[ok])
+    pair = ok[:-1] & ok[1:]
+    if pair.sum() < 3:
+        return None
+    den = float(np.sum(d[ok] ** 2))
+    return float(np.sum(d[:-1][pair] * d[1:][pair]) / den) if den > 0 else None
+
+
 def first_crossing(sums: np.ndarray, threshold: float) -> int | None:
     """Index of the first row whose |window sum| exceeds the threshold, or None."""
     hit = np.flatnonzero(np.abs(np.nan_to_num(sums)) > threshold)
@@ -371,10 +391,15 @@ def main(argv: list[str] | None = None) -> int:
         "accel_first_crossing_frame": None if a_hit is None else int(par["frame"].iloc[a_hit]),
         "gpar_abs_max_counts": float(np.nanmax(np.abs(par["gpar_counts"]))) if np.isfinite(par["gpar_counts"]).any() else None,
         "apar_abs_max_counts": float(np.nanmax(np.abs(par["apar_counts"]))) if np.isfinite(par["apar_counts"]).any() else None,
+        "gpar_lag1_autocorrelation": lag1_autocorrelation(par["gpar_counts"].to_numpy()),
     }
     inputs = {k: flight.files[k] for k in ("fast", "header", "state") if k in flight.files}
     prov = provenance(STAGE, argv, inputs, {"start_s": args.start, "end_s": args.end, "threshold_counts": args.threshold, "window_frames": args.window, "window_frames_summed": window, "decimation": inc.d}, quality)
     write_parquet(out / "parity.parquet", par, PARITY_UNITS, prov)
+    rho = quality["gpar_lag1_autocorrelation"]
+    if rho is not None:
+        print(f"gyro parity: per-frame residual rms {np.nanstd(par['gpar_counts']):.2f} counts, "
+              f"lag-1 autocorrelation {rho:+.2f}")
     for sensor, hit in (("gyro", g_hit), ("accelerometer", a_hit)):
         if hit is None:
             print(f"{sensor} parity: {window}-frame sum stays within ±{args.threshold:g} counts over {len(par)} rows")
