@@ -43,12 +43,18 @@ from __future__ import annotations
 import zlib
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
+from numba import njit
 
 from tapeformat.units import ARCSEC_RAD
 
 #: Frame rate of CPU1 (parity residuals), Hz.
 FRAME_HZ = 40.0
+#: The compiled kernel evaluates the dither phase exactly every this many edges and
+#: advances it by exact rotations in between.
+ANCHOR_EDGES = 1024
 
 #: Sensor readout parameters by era (aircraft and year).  Gyros: the Tetrad's gyros and
 #: their electronics did not change between 1977 and 1980 (the gyro parity extrema of
@@ -167,6 +173,35 @@ def edge_values(mean_si: np.ndarray, history: np.ndarray | None = None) -> tuple
     return out, ext[-3:].copy()
 
 
+def gyro_parity_bound_counts(errors, window_frames: int = 1, parity=None) -> dict:
+    """Worst cases (counts) of the gyro parity residual summed over ``window_frames`` frames.
+
+    Each term telescopes to ``e(end) − e(start)``, so its bound is twice the largest
+    reading error, weighted by |v_i| (parity vector ``parity``, default ortho-skew):
+
+    * ``quantisation``: Σ|v_i| (each count within one of the running total) = 1 + √3;
+    * ``dither``: Σ 2|v_i| ε_i A_i |sin(π f_i W T)| / w (:func:`dither_residual`), W
+      the window, T = 1/40 s;
+    * ``jitter_dither``: Σ 2|v_i| √3 σ_i 2π f_i A_i / w (uniform latch errors, ±√3σ);
+    * the body-rate terms (jitter and skew times the aircraft's rate) are motion
+      dependent and left to the caller (below 0.3 count at 20 deg/s).
+    """
+    from navsim.calibration import NOMINAL_AXES
+    from navsim.redundancy import parity_vector
+
+    v = np.abs(parity_vector(NOMINAL_AXES) if parity is None else np.asarray(parity, float))
+    w = float(errors.gyro_count_arcsec) * ARCSEC_RAD
+    amp = _v4(errors.gyro_dither_arcsec) * ARCSEC_RAD
+    f = _v4(errors.gyro_dither_hz)
+    eps = _v4(errors.gyro_dither_strip_residual)
+    sig = _v4(errors.gyro_readout_jitter_s)
+    return {
+        "quantisation": float(v.sum()),
+        "dither": float(np.sum(2 * v * eps * amp * np.abs(np.sin(np.pi * f * window_frames / FRAME_HZ))) / w),
+        "jitter_dither": float(np.sum(2 * v * np.sqrt(3.0) * sig * 2 * np.pi * f * amp) / w),
+    }
+
+
 @dataclass
 class ReadoutState:
     """Per-run draws and carried values of the readout model."""
@@ -215,19 +250,69 @@ def uniform_jitter(rng: np.random.Generator, n: int, sigma_s: np.ndarray) -> np.
     return rng.uniform(-1.0, 1.0, (n, sigma_s.size)) * (np.sqrt(3.0) * sigma_s)[None, :]
 
 
-def reading_errors(state: ReadoutState, t_edges_s: np.ndarray, w_edge: np.ndarray, dv_b: np.ndarray,
-                   gyro_axes: np.ndarray, accel_axes: np.ndarray) -> np.ndarray:
-    """Reading errors (n+1, 8) at the edges of one chunk, SI (gyro rad, accelerometer m/s).
+@njit(cache=True)
+def _errors_kernel(t, w_edge, dv, hist, gax, aax, amp, freq, phase, strip, skew_g, skew_a, tau, tau_row0, out):
+    """One pass over the edges of a chunk: the sum of :func:`dither_residual`,
+    :func:`skew_error` and :func:`jitter_error` for the gyros, :func:`skew_error` and
+    :func:`jitter_error` on the causal edge estimate of the specific force
+    (:func:`edge_values`, ``hist`` updated in place) for the accelerometers.
 
-    ``w_edge``: body rate at the edges (exact, from the trajectory); the specific force at
-    the edges is interpolated from the interval means ``dv_b / h`` (:func:`edge_values`).
-    The first edge reuses the errors carried from the previous chunk (``state.e_last``),
-    so the increments telescope exactly across chunks.
-    """
+    ``tau`` (m, 8) latch-time errors for edges ``tau_row0 ..`` (m = 0: no jitter)."""
+    n1 = t.shape[0]
+    m_tau = tau.shape[0]
+    h_mean = (t[n1 - 1] - t[0]) / max(n1 - 1, 1)     # uniform edges: the rounding of t averages out
+    sn = np.empty(4)
+    cs = np.empty(4)
+    cd = np.empty(4)
+    sd = np.empty(4)
+    for k in range(n1):
+        # dither phase: exact every ANCHOR edges, advanced by exact rotations between
+        # (uniform edges; rounding stays below 1e-13 of the amplitude)
+        if k % ANCHOR_EDGES == 0:
+            for i in range(4):
+                arg = 2.0 * math.pi * freq[i] * t[k] + phase[i]
+                sn[i] = math.sin(arg)
+                cs[i] = math.cos(arg)
+                step = 2.0 * math.pi * freq[i] * h_mean
+                cd[i] = math.cos(step)
+                sd[i] = math.sin(step)
+        else:
+            for i in range(4):
+                s_new = sn[i] * cd[i] + cs[i] * sd[i]
+                cs[i] = cs[i] * cd[i] - sn[i] * sd[i]
+                sn[i] = s_new
+        # specific force at edge k from the means of intervals k-1, k-2, k-3 (hist: oldest first)
+        f0 = (11.0 * hist[2, 0] - 7.0 * hist[1, 0] + 2.0 * hist[0, 0]) / 6.0
+        f1 = (11.0 * hist[2, 1] - 7.0 * hist[1, 1] + 2.0 * hist[0, 1]) / 6.0
+        f2 = (11.0 * hist[2, 2] - 7.0 * hist[1, 2] + 2.0 * hist[0, 2]) / 6.0
+        j = k - tau_row0
+        jit = m_tau > 0 and 0 <= j < m_tau
+        for i in range(4):
+            r = gax[i, 0] * w_edge[k, 0] + gax[i, 1] * w_edge[k, 1] + gax[i, 2] * w_edge[k, 2]
+            v = strip[i] * amp[i] * sn[i] + r * skew_g[i]
+            if jit:
+                v += (r + amp[i] * 2.0 * math.pi * freq[i] * cs[i]) * tau[j, i]
+            out[k, i] = v
+            fa = aax[i, 0] * f0 + aax[i, 1] * f1 + aax[i, 2] * f2
+            va = fa * skew_a[i]
+            if jit:
+                va += fa * tau[j, 4 + i]
+            out[k, 4 + i] = va
+        if k < n1 - 1:
+            h = t[k + 1] - t[k]
+            for a in range(3):
+                hist[0, a] = hist[1, a]
+                hist[1, a] = hist[2, a]
+                hist[2, a] = dv[k, a] / h
+
+
+def reading_errors_reference(state: ReadoutState, t_edges_s, w_edge, dv_b, gyro_axes, accel_axes) -> np.ndarray:
+    """Pure-numpy reference of :func:`reading_errors` (same draws, same carried state),
+    built from the source functions above; for the tests of the compiled kernel."""
     n1 = t_edges_s.size
     first = state.e_last is None
     e = np.zeros((n1, 8))
-    rate_g = w_edge @ gyro_axes.T                                       # (n+1, 4) rad/s along the true axes
+    rate_g = w_edge @ gyro_axes.T
     ang, dith_rate = dither_angle(t_edges_s, state.gyro_dither_amp_rad, state.gyro_dither_hz,
                                   state.gyro_dither_phase_rad)
     e[:, :4] = dither_residual(ang, state.gyro_strip) + skew_error(rate_g, state.gyro_skew_s[None, :])
@@ -237,13 +322,48 @@ def reading_errors(state: ReadoutState, t_edges_s: np.ndarray, w_edge: np.ndarra
     e[:, 4:] = skew_error(fa, state.accel_skew_s[None, :])
     sig = np.concatenate([state.gyro_jitter_s, state.accel_jitter_s])
     if np.any(sig):
-        # one draw per edge and sensor, in edge order: the first edge of a later chunk is
-        # the last of the previous one (carried), so chunking does not change the stream
         tau = uniform_jitter(state.rng_jitter, n1 if first else n1 - 1, sig)
         if not first:
             tau = np.concatenate([np.zeros((1, 8)), tau])
         e[:, :4] += jitter_error(rate_g + dith_rate, tau[:, :4])
         e[:, 4:] += jitter_error(fa, tau[:, 4:])
+    if not first:
+        e[0] = state.e_last
+    state.e_last = e[-1].copy()
+    return e
+
+
+def reading_errors(state: ReadoutState, t_edges_s: np.ndarray, w_edge: np.ndarray, dv_b: np.ndarray,
+                   gyro_axes: np.ndarray, accel_axes: np.ndarray) -> np.ndarray:
+    """Reading errors (n+1, 8) at the edges of one chunk, SI (gyro rad, accelerometer m/s).
+
+    ``w_edge``: body rate at the edges (exact, from the trajectory); the specific force at
+    the edges is the causal estimate from the interval means ``dv_b / h``
+    (:func:`edge_values`).  The first edge reuses the errors carried from the previous
+    chunk (``state.e_last``), so the increments telescope exactly across chunks; the
+    jitter stream is drawn one row per edge in edge order, so chunking does not change it.
+    Compiled (:func:`_errors_kernel`); :func:`reading_errors_reference` is the numpy
+    reference it is tested against.
+    """
+    t = np.ascontiguousarray(t_edges_s, dtype=float)
+    n1 = t.size
+    first = state.e_last is None
+    dv = np.ascontiguousarray(dv_b, dtype=float)
+    h0 = t[1] - t[0]
+    if state.f_history is None:
+        state.f_history = np.repeat(dv[:1] / h0, 3, axis=0)
+    hist = np.ascontiguousarray(state.f_history, dtype=float).copy()
+    sig = np.concatenate([state.gyro_jitter_s, state.accel_jitter_s])
+    if np.any(sig):
+        tau = uniform_jitter(state.rng_jitter, n1 if first else n1 - 1, sig)
+    else:
+        tau = np.zeros((0, 8))
+    e = np.empty((n1, 8))
+    _errors_kernel(t, np.ascontiguousarray(w_edge, dtype=float), dv, hist,
+                   np.ascontiguousarray(gyro_axes, dtype=float), np.ascontiguousarray(accel_axes, dtype=float),
+                   state.gyro_dither_amp_rad, state.gyro_dither_hz, state.gyro_dither_phase_rad,
+                   state.gyro_strip, state.gyro_skew_s, state.accel_skew_s, tau, 0 if first else 1, e)
+    state.f_history = hist
     if not first:
         e[0] = state.e_last
     state.e_last = e[-1].copy()

@@ -103,6 +103,12 @@ def test_no_false_alarm_three_hour_vibrating_flight(tmp_path):
     assert out.t_s[-1] > 3 * 3600
     assert not out.gyro_fail_detected.any() and not out.accel_fail_detected.any()
     assert (out.excluded_gyro == 0).all() and (out.excluded_accel == 0).all()
-    # the per-frame gyro residual in the vibrating flight stays near the quantization
-    # bound 1 + √3 (the report: about 4 counts in four years of flight)
-    assert np.abs(out.gpar_counts[out.nav]).max() < 3.0           # reached: 2.29
+    # the per-frame gyro residual is no longer quantisation alone (1 + √3 = 2.73): the
+    # readout errors (navsim.readout) add the dither-stripping residual and the latch
+    # jitter; it stays within the closed-form worst case of those terms plus 0.3 count
+    # for the body-rate terms, and the voting sums (which telescope) stay below threshold
+    from navsim.readout import gyro_parity_bound_counts
+
+    bound = sum(gyro_parity_bound_counts(SensorErrors(), 1).values()) + 0.3
+    assert np.abs(out.gpar_counts[out.nav]).max() < bound           # reached: 4.9 (bound 6.5)
+    assert np.abs(out.gpar_counts[out.nav]).max() > 3.0             # no longer quantisation alone

@@ -212,3 +212,38 @@ def test_eras_by_aircraft_and_date():
     assert ro.ACCEL_PARITY_RECORD_SCALE["1977"] == 10.0 and ro.ACCEL_PARITY_RECORD_SCALE["1978-80"] == 1.0
     p = load_plan("triangle")
     assert errors_for_plan(p).gyro_dither_arcsec == SensorErrors().gyro_dither_arcsec
+
+
+def test_compiled_kernel_equals_the_numpy_reference_chunk_by_chunk():
+    traj = build_trajectory(load_plan("triangle"), np.random.default_rng(3))
+    t = 900.0 + np.arange(5001) * H_S
+    _, dv, _, w_edge = traj.increments(t)
+    rng = np.random.default_rng(11)
+    ax = NOMINAL_AXES + rng.normal(0, 1e-4, (4, 3))
+    errs = SensorErrors(gyro_readout_jitter_s=20e-6, accel_readout_jitter_s=20e-6)
+    a, b = ro.draw_readout(errs, np.random.default_rng(9)), ro.draw_readout(errs, np.random.default_rng(9))
+    for c0, c1 in ((0, 1500), (1500, 1501), (1501, 5000)):
+        ea = ro.reading_errors(a, t[c0:c1 + 1], w_edge[c0:c1 + 1], dv[c0:c1], ax, ax)
+        eb = ro.reading_errors_reference(b, t[c0:c1 + 1], w_edge[c0:c1 + 1], dv[c0:c1], ax, ax)
+        scale = np.abs(eb).max(axis=0) + 1e-30
+        # the dither phase 2πft is ~2.4e6 rad at t = 900 s: its own rounding (ulp 5e-10
+        # rad) is what the direct evaluation and the kernel's rotations differ by
+        assert np.all(np.abs(ea - eb) <= 1e-8 * scale)
+    assert np.allclose(a.f_history, b.f_history, rtol=1e-14, atol=0)
+
+
+def test_voting_sums_of_the_readout_errors_alone_stay_below_the_quantisation_term():
+    """The readout errors telescope in CPU1's running parity sum: at most quantisation +
+    dither + jitter worst cases (6.6 counts with the default budget), below the 8-count
+    k0 term of the voting threshold, so they cannot raise an alarm on their own."""
+    from navsim.readout import gyro_parity_bound_counts
+    from navsim.redundancy import GYRO_THRESHOLDS
+
+    errs = SensorErrors()
+    b = gyro_parity_bound_counts(errs, 1)
+    # a running sum is a window of any length: the dither term at |sin| = 1
+    v = np.abs(parity_vector(NOMINAL_AXES))
+    dither_any = float(np.sum(2 * v * np.asarray(errs.gyro_dither_strip_residual) * errs.gyro_dither_arcsec)
+                       / errs.gyro_count_arcsec)
+    worst = b["quantisation"] + b["jitter_dither"] + dither_any
+    assert worst < GYRO_THRESHOLDS.quant_counts, worst
