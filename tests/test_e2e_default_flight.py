@@ -90,11 +90,39 @@ def test_foorea_finds_the_two_per_rev_on_the_default_flight(flight, capsys):
 def test_mygraf_parity_quiet_on_a_healthy_flight(flight, capsys):
     assert mygraf.main([str(flight)]) == 0
     par = pd.read_parquet(flight / "parity.parquet")
-    # healthy sensors: the per-frame gyro residual stays within the quantization bound
-    # (1 + sqrt(3) counts) on frames not touched by an unrepairable tape fault
+    # healthy sensors: the per-frame gyro residual is quantisation plus the readout errors
+    # (dither-stripping residual, latch jitter: navsim.readout), so it passes the old
+    # quantisation bound 1 + sqrt(3) on many frames but stays within the closed-form worst
+    # case of all those terms (plus 0.3 count of body-rate terms) on frames not touched by
+    # an unrepairable tape fault; the 10-frame sums stay inside the 8-count threshold
+    from navsim.readout import gyro_parity_bound_counts
+    from navsim.sensors import SensorErrors
+
     g = par.filter(like="gpar").iloc[:, 0].to_numpy()
     g = g[np.isfinite(g)]
-    assert np.mean(np.abs(g) <= 1 + np.sqrt(3) + 1e-9) > 0.999
+    bound = sum(gyro_parity_bound_counts(SensorErrors(), 1).values()) + 0.3
+    assert np.mean(np.abs(g) <= bound) > 0.999
+    assert np.mean(np.abs(g) > 1 + np.sqrt(3)) > 0.01              # not quantisation alone
+    assert not par["gyro_alarm"].any() and not par["accel_alarm"].any()
+    # large residuals are followed by one of opposite sign: negative lag-1 correlation, printed
+    out = capsys.readouterr().out
+    rho = float(out.split("lag-1 autocorrelation")[1].split()[0])
+    assert rho < -0.3, rho
+
+
+def test_recorded_parity_extrema_match_the_1979_flights(flight):
+    """STATE's parity extrema against report Table 8 (1979, UH-1H): the mean over the
+    slow blocks of the recorded 10-frame-sum extrema (what the tables tabulate, see
+    docs/navsim.md) within 25 % of the mean of the flights: gyro +3.53 / -3.61, accel
+    +1.24 / -1.31 counts."""
+    st = pd.read_parquet(flight / "state.parquet")
+    nav = st[st["nav"].astype(bool)]
+    means = {c: float(nav[c].mean()) for c in ("gpmax_counts", "gpmin_counts", "apmax_counts", "apmin_counts")}
+    want = {"gpmax_counts": 3.53, "gpmin_counts": -3.61, "apmax_counts": 1.24, "apmin_counts": -1.31}
+    for c, w in want.items():
+        assert abs(means[c] / w - 1) < 0.25, (c, means[c], w)      # reached: +2.95/-2.93, +1.21/-1.30 (seed 1)
+    # the gyro extremes of the whole flight stay near the report's "about 4 counts"
+    assert nav["gpmax_counts"].max() < 5.5 and nav["gpmin_counts"].min() > -5.5
 
 
 def test_final_errors_in_fltst_txt_match_the_recorded_words_at_the_benchmark(flight):
