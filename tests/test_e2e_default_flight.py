@@ -120,7 +120,7 @@ def test_recorded_parity_extrema_match_the_1979_flights(flight):
     means = {c: float(nav[c].mean()) for c in ("gpmax_counts", "gpmin_counts", "apmax_counts", "apmin_counts")}
     want = {"gpmax_counts": 3.53, "gpmin_counts": -3.61, "apmax_counts": 1.24, "apmin_counts": -1.31}
     for c, w in want.items():
-        assert abs(means[c] / w - 1) < 0.25, (c, means[c], w)      # reached: +2.95/-2.93, +1.21/-1.30 (seed 1)
+        assert abs(means[c] / w - 1) < 0.25, (c, means[c], w)      # reached: +3.30/-3.29, +1.21/-1.30 (seed 1)
     # the gyro extremes of the whole flight stay near the report's "about 4 counts"
     assert nav["gpmax_counts"].max() < 5.5 and nav["gpmin_counts"].min() > -5.5
 

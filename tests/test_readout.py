@@ -247,3 +247,27 @@ def test_voting_sums_of_the_readout_errors_alone_stay_below_the_quantisation_ter
                        / errs.gyro_count_arcsec)
     worst = b["quantisation"] + b["jitter_dither"] + dither_any
     assert worst < GYRO_THRESHOLDS.quant_counts, worst
+
+
+def test_uh1b_1977_flight_parity_extrema_match_table_4(tmp_path):
+    """A UH-1B flight of 1977 through the whole airborne chain: the recorded parity extrema
+    (slow blocks' APMAX/APMIN in the 1977 recording unit, GPMAX/GPMIN) within 25 % of
+    report Table 4's means (gyro +3.48 / -3.71, accel +14.49 / -14.32), CPU1's own voting
+    untouched by the recording unit (no alarm), and the gyro as in 1979."""
+    from pathlib import Path
+
+    from navsim import simulate
+
+    plan = Path(__file__).parent / "data" / "uh1b-1977.toml"
+    res = simulate.simulate(str(plan), tmp_path / "b", seed=1, keep=True)
+    run = res.internals[0]
+    slow, out = run["recording"].slow, run["cpu1"]
+    nav = (np.asarray(slow["mode"]) & 1).astype(bool)
+    got = {k: float(np.mean(np.asarray(slow[k], float)[nav])) for k in ("gpmax", "gpmin", "apmax", "apmin")}
+    want = {"gpmax": 3.48, "gpmin": -3.71, "apmax": 14.49, "apmin": -14.32}
+    for k, w in want.items():
+        assert abs(got[k] / w - 1) < 0.25, (k, got[k], w)            # reached: +3.3/-3.3, +13.1/-14.0
+    assert not np.any(out.gyro_fail_detected) and not np.any(out.accel_fail_detected)
+    # the recording unit: APMAX is ten times CPU1's accelerometer window-sum extremum
+    assert np.max(np.asarray(slow["apmax"], float)[nav]) == pytest.approx(
+        10.0 * np.max(np.asarray(out.apar10_counts)[np.asarray(out.nav)]), abs=1.0 / 16)
