@@ -20,6 +20,10 @@ convention ``counts·w·(1 + sf) − bias·dt`` along ``axes`` the residual erro
 remains.  True biases = calibrated bias + turn-on residual + in-run Gauss-Markov drift
 + thermal start-up transient (+ hardware faults).
 
+Readout errors (:mod:`navsim.readout`): the dither-stripping residual, the counters'
+latch-time jitter and the sampling skew are added as reading errors at the sample
+instants (they move counts between intervals), before the output faults.
+
 Default error budget: docs/navsim.md (units and sources).
 """
 
