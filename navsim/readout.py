@@ -40,10 +40,9 @@ faults) bit-identical.
 
 from __future__ import annotations
 
+import math
 import zlib
 from dataclasses import dataclass
-
-import math
 
 import numpy as np
 from numba import njit

@@ -39,12 +39,12 @@ def _errors(state, t, w_edge, dv=None, chunk=None):
     n = t.size - 1
     dv = np.zeros((n, 3)) if dv is None else dv
     chunk = n if chunk is None else chunk
-    out = [None]
+    parts = []
     for c0 in range(0, n, chunk):
         c1 = min(n, c0 + chunk)
         e = ro.reading_errors(state, t[c0:c1 + 1], w_edge[c0:c1 + 1], dv[c0:c1], NOMINAL_AXES, NOMINAL_AXES)
-        out.append(e if out[0] is None and len(out) == 1 else e[1:])
-    return np.concatenate(out[1:])
+        parts.append(e if not parts else e[1:])          # a chunk's first edge is the last of the previous
+    return np.concatenate(parts)
 
 
 def test_jitter_under_a_steady_rate_gives_variance_2_omega2_sigma2_and_lag1_minus_half():
