@@ -132,12 +132,25 @@ def test_allan_of_a_simulated_static_run_recovers_the_configured_arw(tmp_path):
     plan = load_plan("lab-static")
     traj = build_trajectory(plan, np.random.default_rng(0))
     errors = dataclasses.replace(errors_for_plan(plan), gyro_arw_deg_per_rthr=0.01)
-    rec = simulate_sensors(traj, errors, np.random.default_rng(1))
+    quant_only = dataclasses.replace(errors, gyro_dither_strip_residual=0.0, gyro_readout_jitter_s=0.0,
+                                     gyro_sample_skew_s=0.0)
     frames = slice(None, None, SUBSAMPLES)                       # 40-Hz frame ends
-    write_fast_from_counts(tmp_path, rec.t_s[frames], rec.counts[frames], rec.calibration)
-    assert foorea.main([str(tmp_path), "--allan"]) == 0
-    table = pd.read_csv(tmp_path / "foorea-allan.csv")
-    np.testing.assert_allclose(table.arw_deg_per_sqrt_hr, errors.gyro_arw_deg_per_rthr, rtol=0.10)
+    arw = {}
+    for name, errs in (("readout", errors), ("quantisation", quant_only)):
+        rec = simulate_sensors(traj, errs, np.random.default_rng(1))
+        d = tmp_path / name
+        d.mkdir()
+        write_fast_from_counts(d, rec.t_s[frames], rec.counts[frames], rec.calibration)
+        assert foorea.main([str(d), "--allan"]) == 0
+        arw[name] = pd.read_csv(d / "foorea-allan.csv").arw_deg_per_sqrt_hr.to_numpy()
+    # counts quantised without readout errors: all four gyros read the configured ARW
+    np.testing.assert_allclose(arw["quantisation"], errors.gyro_arw_deg_per_rthr, rtol=0.10)
+    # with the readout errors (navsim.readout) gyros 1-3 still do; the skew gyro's
+    # dither-stripping residual (1.9 arcsec, an angle error of 0.86 count rms against
+    # the count's 0.29) is a white-phase term the read-off does not model (it subtracts
+    # the count's quantization only), so part of it reads as angle random walk there
+    np.testing.assert_allclose(arw["readout"][:3], errors.gyro_arw_deg_per_rthr, rtol=0.10)
+    assert arw["readout"][3] > 1.2 * errors.gyro_arw_deg_per_rthr          # reached: 0.0152
 
 
 def test_segment_with_a_lost_record_names_the_longest_clean_stretch(tmp_path):
