@@ -214,8 +214,8 @@ class ReadoutState:
     accel_jitter_s: np.ndarray
     accel_skew_s: np.ndarray
     rng_jitter: np.random.Generator
-    e_last: np.ndarray | None = None        #: reading errors (8,) at the last edge done
-    f_history: np.ndarray | None = None     #: specific-force means of the last 3 intervals
+    e_last_si: np.ndarray | None = None        #: reading errors (8,) at the last edge done
+    f_history_mps2: np.ndarray | None = None     #: specific-force means of the last 3 intervals
 
     @property
     def active(self) -> bool:
@@ -309,14 +309,14 @@ def reading_errors_reference(state: ReadoutState, t_edges_s, w_edge, dv_b, gyro_
     """Pure-numpy reference of :func:`reading_errors` (same draws, same carried state),
     built from the source functions above; for the tests of the compiled kernel."""
     n1 = t_edges_s.size
-    first = state.e_last is None
+    first = state.e_last_si is None
     e = np.zeros((n1, 8))
     rate_g = w_edge @ gyro_axes.T
     ang, dith_rate = dither_angle(t_edges_s, state.gyro_dither_amp_rad, state.gyro_dither_hz,
                                   state.gyro_dither_phase_rad)
     e[:, :4] = dither_residual(ang, state.gyro_strip) + skew_error(rate_g, state.gyro_skew_s[None, :])
     h = np.diff(t_edges_s)[:, None]
-    f, state.f_history = edge_values(dv_b / h, state.f_history)
+    f, state.f_history_mps2 = edge_values(dv_b / h, state.f_history_mps2)
     fa = f @ accel_axes.T
     e[:, 4:] = skew_error(fa, state.accel_skew_s[None, :])
     sig = np.concatenate([state.gyro_jitter_s, state.accel_jitter_s])
@@ -327,8 +327,8 @@ def reading_errors_reference(state: ReadoutState, t_edges_s, w_edge, dv_b, gyro_
         e[:, :4] += jitter_error(rate_g + dith_rate, tau[:, :4])
         e[:, 4:] += jitter_error(fa, tau[:, 4:])
     if not first:
-        e[0] = state.e_last
-    state.e_last = e[-1].copy()
+        e[0] = state.e_last_si
+    state.e_last_si = e[-1].copy()
     return e
 
 
@@ -339,19 +339,19 @@ def reading_errors(state: ReadoutState, t_edges_s: np.ndarray, w_edge: np.ndarra
     ``w_edge``: body rate at the edges (exact, from the trajectory); the specific force at
     the edges is the causal estimate from the interval means ``dv_b / h``
     (:func:`edge_values`).  The first edge reuses the errors carried from the previous
-    chunk (``state.e_last``), so the increments telescope exactly across chunks; the
+    chunk (``state.e_last_si``), so the increments telescope exactly across chunks; the
     jitter stream is drawn one row per edge in edge order, so chunking does not change it.
     Compiled (:func:`_errors_kernel`); :func:`reading_errors_reference` is the numpy
     reference it is tested against.
     """
     t = np.ascontiguousarray(t_edges_s, dtype=float)
     n1 = t.size
-    first = state.e_last is None
+    first = state.e_last_si is None
     dv = np.ascontiguousarray(dv_b, dtype=float)
     h0 = t[1] - t[0]
-    if state.f_history is None:
-        state.f_history = np.repeat(dv[:1] / h0, 3, axis=0)
-    hist = np.ascontiguousarray(state.f_history, dtype=float).copy()
+    if state.f_history_mps2 is None:
+        state.f_history_mps2 = np.repeat(dv[:1] / h0, 3, axis=0)
+    hist = np.ascontiguousarray(state.f_history_mps2, dtype=float).copy()
     sig = np.concatenate([state.gyro_jitter_s, state.accel_jitter_s])
     if np.any(sig):
         tau = uniform_jitter(state.rng_jitter, n1 if first else n1 - 1, sig)
@@ -362,8 +362,8 @@ def reading_errors(state: ReadoutState, t_edges_s: np.ndarray, w_edge: np.ndarra
                    np.ascontiguousarray(gyro_axes, dtype=float), np.ascontiguousarray(accel_axes, dtype=float),
                    state.gyro_dither_amp_rad, state.gyro_dither_hz, state.gyro_dither_phase_rad,
                    state.gyro_strip, state.gyro_skew_s, state.accel_skew_s, tau, 0 if first else 1, e)
-    state.f_history = hist
+    state.f_history_mps2 = hist
     if not first:
-        e[0] = state.e_last
-    state.e_last = e[-1].copy()
+        e[0] = state.e_last_si
+    state.e_last_si = e[-1].copy()
     return e

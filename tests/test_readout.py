@@ -229,7 +229,7 @@ def test_compiled_kernel_equals_the_numpy_reference_chunk_by_chunk():
         # the dither phase 2πft is ~2.4e6 rad at t = 900 s: its own rounding (ulp 5e-10
         # rad) is what the direct evaluation and the kernel's rotations differ by
         assert np.all(np.abs(ea - eb) <= 1e-8 * scale)
-    assert np.allclose(a.f_history, b.f_history, rtol=1e-14, atol=0)
+    assert np.allclose(a.f_history_mps2, b.f_history_mps2, rtol=1e-14, atol=0)
 
 
 def test_voting_sums_of_the_readout_errors_alone_stay_below_the_quantisation_term():
