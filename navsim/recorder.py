@@ -175,6 +175,7 @@ class RunInfo:
     failure : ``(failsel, failmag_raw, failt_s)`` of the simulated failure or None;
         see :func:`failure_words`.
     block0 : BLOCK of the run's first slow block.
+    accel_parity_scale : recording unit of the accelerometer parity words, per count.
     """
 
     flight: str
@@ -189,6 +190,9 @@ class RunInfo:
     calibration: Calibration = field(default_factory=Calibration)
     failure: tuple | None = None
     block0: int = 1
+    #: recorded accelerometer parity words (APAR, APMAX, APMIN) in counts of a unit this
+    #: many times finer than the accelerometer count: 10 on 1977 tapes (navsim.readout)
+    accel_parity_scale: float = 1.0
 
 
 _FAIL_TYPE_CODE = {name: code for code, name in L.FAIL_TYPES.items()}
@@ -365,11 +369,12 @@ def _window_extrema(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.n
     return np.maximum.reduceat(xs, starts), np.minimum.reduceat(xs, starts)
 
 
-def _fast_values(out, counts: np.ndarray, frames: np.ndarray, address: int) -> np.ndarray:
+def _fast_values(out, counts: np.ndarray, frames: np.ndarray, address: int, apar_scale: float = 1.0) -> np.ndarray:
     """Values (tape specification units) of fast variable ``address`` at CPU1 frames ``frames``.
 
     The variable's group (``tapeformat.layout.FAST_VARS``) names its source; its place
-    in the group (:func:`tapeformat.layout.fast_addresses`) the sensor or axis.
+    in the group (:func:`tapeformat.layout.fast_addresses`) the sensor or axis.  ``apar_scale``
+    is the accelerometer parity's recording unit (``navsim.readout``).
     """
     a = int(address)
     var = L.FAST_BY_ADDRESS.get(a)
@@ -384,7 +389,7 @@ def _fast_values(out, counts: np.ndarray, frames: np.ndarray, address: int) -> n
     if g == "gpar":
         return _sat16(np.asarray(out.gpar_counts)[frames])
     if g == "apar":
-        return _sat16(np.asarray(out.apar_counts)[frames])
+        return _sat16(np.asarray(out.apar_counts)[frames] * apar_scale)
     if g == "rate":
         return np.degrees(np.asarray(out.rate_b_rad_s)[frames, k])
     if g == "force":
@@ -498,7 +503,7 @@ def record_run(out, counts: np.ndarray, t_counts_s: np.ndarray, info: RunInfo, u
         fr = frames[sel][:, None] - (nfr - 1 - np.arange(nfr))[None, :] * e.decimation  # (nsel, F)
         words = np.empty((sel.size, nfr, e.n), np.uint16)
         for j, a in enumerate(e.addresses):
-            v = _fast_values(out, counts, fr.ravel(), a)
+            v = _fast_values(out, counts, fr.ravel(), a, info.accel_parity_scale)
             var = L.FAST_BY_ADDRESS[int(a)]
             if var.type == "s16":
                 v = _saturate(v, var.scale)
@@ -507,7 +512,7 @@ def record_run(out, counts: np.ndarray, t_counts_s: np.ndarray, info: RunInfo, u
 
     hhmm, sscc = time_code_digits(t_block, utc_nav0_s)
     gmax, gmin = _window_extrema(out.gpar10_counts, frames)
-    amax, amin = _window_extrema(out.apar10_counts, frames)
+    amax, amin = _window_extrema(np.asarray(out.apar10_counts) * info.accel_parity_scale, frames)
     mat = np.asarray(out.mat_lb)[frames]
     mark_idx, event = _mark_records(marks, t_block)
     gyro = (block % 4) + 1
