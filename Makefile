@@ -32,7 +32,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[test]'
 	@touch $@
 
-.PHONY: venv demo test bench clean
+.PHONY: venv demo test bench clean faultstudy
 venv: $(STAMP)
 
 # --- the reduction chain, per flight folder --------------------------------------------
@@ -63,6 +63,19 @@ $(OUT)/%/parity.parquet: $(OUT)/%/fast.parquet
 
 $(OUT)/%/foorea.csv: $(OUT)/%/fast.parquet
 	$(TETRAD) foorea $(OUT)/$* $(DEGRADED_OK)
+
+# --- the failure study: four short recordings, then the study over them ------------------
+FS_ENVS := static sine-0.1hz sine-2hz flight
+FS_DIRS := $(addprefix $(OUT)/fs-,$(FS_ENVS))
+
+$(OUT)/fs-%/tape.tap $(OUT)/fs-%/truth.parquet: navsim/plans/faultstudy/%.toml $(STAMP) $(NAVSIM_SRC)
+	$(TETRAD) simulate $< -o $(OUT)/fs-$* --seed $(SEED)
+
+$(OUT)/faultstudy/faultstudy.csv: $(addsuffix /fast.parquet,$(FS_DIRS))
+	$(TETRAD) faultstudy $(FS_DIRS) -o $(OUT)/faultstudy
+
+faultstudy: $(OUT)/faultstudy/faultstudy.csv
+	@sed -n '1,200p' $(OUT)/faultstudy/faultstudy.txt
 
 FLIGHT_PRODUCTS = quicklook.txt state.parquet plots/yprgrf.png residuals.parquet \
 	plots/llplot.png tiltdrift.json parity.parquet foorea.csv
