@@ -25,13 +25,16 @@ Item kinds
 ``error``   bytes that are not a valid item: ``status`` ``reserved length word``,
             ``corrupt length word`` or ``truncated length word``; ``length`` is the
             number of bytes skipped until the next verified record (or the end).
-``end``     the physical end of the image (always the last item).
+``end``     the physical end of the image (always the last item); ``note`` says when
+            the source was not a regular file (a FIFO or a device such as
+            ``/dev/zero``, read as a bounded stream).
 """
 
 from __future__ import annotations
 
 import io
 import os
+import stat
 from dataclasses import dataclass
 from typing import Iterator
 
@@ -49,7 +52,10 @@ LENGTH_MASK = 0x0FFFFFFF
 MAX_RECORD_BYTES = 1 << 20
 #: longest record a resynchronisation search accepts as a candidate
 RESYNC_MAX_RECORD = 1 << 16
-_WINDOW = 1 << 18
+_RESYNC_FIRST_WINDOW = 1 << 12
+_RESYNC_MAX_WINDOW = 1 << 18
+#: a path that is not a regular file (FIFO, device) is read as a stream, at most this much
+STREAM_LIMIT_BYTES = 64 << 20
 
 
 @dataclass(slots=True)
@@ -101,12 +107,18 @@ _BULK_MAX = 8192
 
 
 class _Source:
-    """Random access to an image with one bounded buffer."""
+    """Random access to an image with one bounded buffer.
+
+    A path that is not a regular file (a FIFO, a character device such as
+    ``/dev/zero``, a socket) is read as a stream, at most :data:`STREAM_LIMIT_BYTES`
+    bytes, into memory; ``note`` then says what the path is and how much was read.
+    """
 
     def __init__(self, src, chunk_bytes: int):
         self.fh = None
         self.mem = None
         self.own = False
+        self.note = ""
         self.chunk = max(int(chunk_bytes), 4096)
         if isinstance(src, (bytes, bytearray, memoryview)):
             self.mem = memoryview(src).cast("B")
@@ -117,12 +129,19 @@ class _Source:
             path = os.fspath(src)
             if os.path.isdir(path):
                 raise TapeFormatError(f"{path}: is a directory, not a tape image")
+            self.name = path
+            try:
+                st = os.stat(path)
+            except OSError as exc:
+                raise TapeFormatError(f"{path}: cannot open ({exc.strerror or exc})") from None
+            if not stat.S_ISREG(st.st_mode):
+                self._read_stream(path, st.st_mode)
+                return
             try:
                 self.fh = open(path, "rb")
             except OSError as exc:
                 raise TapeFormatError(f"{path}: cannot open ({exc.strerror or exc})") from None
             self.own = True
-            self.name = path
         elif hasattr(src, "read") and hasattr(src, "seek"):
             self.fh = src
             self.name = getattr(src, "name", "<file>")
@@ -136,6 +155,41 @@ class _Source:
             raise TapeFormatError(f"{self.name}: not seekable ({exc})") from None
         self.buf = b""
         self.buf_start = 0
+
+    def _read_stream(self, path: str, mode: int):
+        """A FIFO, device or socket: read at most STREAM_LIMIT_BYTES (never blocks on a
+        FIFO without a writer: that reads as no data)."""
+        what = ("a FIFO" if stat.S_ISFIFO(mode) else "a character device" if stat.S_ISCHR(mode)
+                else "a block device" if stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode)
+                else "not a regular file")
+        try:
+            fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        except OSError as exc:
+            raise TapeFormatError(f"{path}: cannot open ({exc.strerror or exc})") from None
+        parts, total = [], 0
+        try:
+            if hasattr(os, "set_blocking"):
+                os.set_blocking(fd, True)
+            while total < STREAM_LIMIT_BYTES:
+                b = os.read(fd, min(1 << 20, STREAM_LIMIT_BYTES - total))
+                if not b:
+                    break
+                parts.append(b)
+                total += len(b)
+            more = total >= STREAM_LIMIT_BYTES and bool(os.read(fd, 1))
+        except OSError as exc:
+            raise TapeFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        finally:
+            os.close(fd)
+        data = b"".join(parts)
+        self.mem = memoryview(data)
+        self.size = len(data)
+        self.stream = True
+        if more:
+            self.note = (f"not a regular file ({what}): an endless or very long stream; "
+                         f"read bounded, the first {total} bytes only")
+        else:
+            self.note = f"not a regular file ({what}): read as a stream, {total} bytes"
 
     def get(self, off: int, n: int):
         """Bytes ``[off, off + n)`` clipped to the image."""
@@ -162,31 +216,72 @@ class _Source:
 
 
 def _resync(src: _Source, start: int) -> int | None:
-    """First offset >= ``start`` where a record with a verified trailer begins."""
+    """First offset >= ``start`` where a record with a verified trailer begins.
+
+    Every byte offset is a candidate (callers pass the first byte after the last good
+    item, plus one, so garbage of any length before a record costs nothing).  The
+    search runs in windows that grow from 4 KiB: candidates are the offsets whose
+    length word has top nibble 0 or 8 and a length of 1 .. RESYNC_MAX_RECORD; only
+    their trailers are gathered (no per-byte Python step, no array over the whole
+    trailer reach).
+    """
     pos = start
-    while pos + 8 <= src.size:
-        win = np.frombuffer(bytes(src.get(pos, _WINDOW + RESYNC_MAX_RECORD + 8)), dtype=np.uint8)
-        m = win.size
-        if m < 8:
+    win = _RESYNC_FIRST_WINDOW
+    size = src.size
+    while pos + 8 <= size:
+        n = min(win, size - pos - 7)               # candidate starts pos .. pos + n - 1
+        raw = np.frombuffer(bytes(src.get(pos, n + 3)), dtype=np.uint8)
+        if raw.size < n + 3:
             return None
-        w = win.astype(np.uint32)
-        le = w[:-3] | (w[1:-2] << 8) | (w[2:-1] << 16) | (w[3:] << 24)  # le32 at every offset
+        w = raw.astype(np.uint32)
+        le = w[:n] | (w[1:n + 1] << 8) | (w[2:n + 2] << 16) | (w[3:n + 3] << 24)
+        length = le & LENGTH_MASK
         top = le >> 28
-        length = (le & LENGTH_MASK).astype(np.int64)
-        cand = ((top == 0) | (top == 8)) & (length > 0) & (length <= RESYNC_MAX_RECORD)
-        idx = np.flatnonzero(cand[: min(_WINDOW, le.size)])
+        idx = np.flatnonzero(((top == 0) | (top == 8)) & (length > 0) & (length <= RESYNC_MAX_RECORD))
         if idx.size:
-            n_i = length[idx]
+            n_i = length[idx].astype(np.int64)
+            t_pad = idx + 4 + n_i + (n_i & 1)
+            t_raw = idx + 4 + n_i
+            reach = int(min(t_pad.max() + 4, size - pos))
+            buf = np.frombuffer(bytes(src.get(pos, reach)), dtype=np.uint8)
             good = np.zeros(idx.size, dtype=bool)
-            for tpos in (idx + 4 + n_i + (n_i & 1), idx + 4 + n_i):  # padded, unpadded
-                inside = tpos < le.size
-                good[inside] |= (le[tpos[inside]] & LENGTH_MASK) == n_i[inside]
+            for tpos in (t_pad, t_raw):                # padded, unpadded
+                inside = tpos + 4 <= buf.size
+                t = tpos[inside]
+                tw = (buf[t].astype(np.int64) | (buf[t + 1].astype(np.int64) << 8)
+                      | (buf[t + 2].astype(np.int64) << 16) | (buf[t + 3].astype(np.int64) << 24))
+                good[inside] |= (tw & LENGTH_MASK) == n_i[inside]
             if good.any():
                 return pos + int(idx[np.argmax(good)])
-        if pos + m >= src.size:
-            return None
-        pos += _WINDOW
+        pos += n
+        win = min(2 * win, _RESYNC_MAX_WINDOW)
     return None
+
+
+def _verified_record(src: _Source, pos: int) -> bool:
+    """A record of 1 .. RESYNC_MAX_RECORD bytes with a matching trailer starts at ``pos``."""
+    w = src.u32(pos)
+    if w is None or (w >> 28) not in (0, 8):
+        return False
+    n = w & LENGTH_MASK
+    if not 0 < n <= RESYNC_MAX_RECORD:
+        return False
+    for end in (pos + 8 + n + (n & 1), pos + 8 + n):
+        t = src.u32(end - 4)
+        if t is not None and (t & LENGTH_MASK) == n:
+            return True
+    return False
+
+
+def _valid_at(src: _Source, pos: int, word: int) -> bool:
+    """What follows a mark (or gap) at ``pos - 4`` reads as a valid item (or the end)."""
+    if word == END_OF_MEDIUM:
+        return False                      # nothing after EOM is read: always check
+    w = src.u32(pos)
+    if w is None:
+        return True
+    return w in (TAPE_MARK, END_OF_MEDIUM, ERASE_GAP) or _verified_record(src, pos) or (
+        0 < (w & LENGTH_MASK) and (w >> 28) in (0, 8) and (w & LENGTH_MASK) > RESYNC_MAX_RECORD)
 
 
 def iter_items(source, *, chunk_bytes: int = 1 << 20,
@@ -283,6 +378,14 @@ def _items(src: _Source, max_record_bytes: int, bulk: bool) -> Iterator[Item | B
                 yield Item("record", off, word, get(off + 4, word))
                 off = end
                 continue
+        if word in (TAPE_MARK, END_OF_MEDIUM, ERASE_GAP) and not _valid_at(src, off + 4, word):
+            # a mark/EOM/gap word made of 1-3 stray bytes and the start of a length word?
+            k = next((k for k in (1, 2, 3) if _verified_record(src, off + k)), 0)
+            if k:
+                yield Item("error", off, k, status="corrupt length word",
+                           note=f"{k} unframed byte{'s' if k > 1 else ''} before the record at byte {off + k}")
+                off += k
+                continue
         if word == TAPE_MARK:
             yield Item("mark", off)
             off += 4
@@ -310,7 +413,7 @@ def _items(src: _Source, max_record_bytes: int, bulk: bool) -> Iterator[Item | B
         end = off + 8 + n + pad
         if end > size and not (pad and off + 8 + n <= size):
             # the length runs past the image: a cut image, or a corrupt length word
-            nxt = _resync(src, off + 4)
+            nxt = _resync(src, off + 1)
             if nxt is not None:
                 yield Item("error", off, nxt - off, status="corrupt length word",
                            note=f"length word 0x{word:08X} runs past the end of the image "
@@ -329,7 +432,7 @@ def _items(src: _Source, max_record_bytes: int, bulk: bool) -> Iterator[Item | B
             if pad and src.u32(off + 4 + n) == word:
                 status, end = "no pad", off + 8 + n
             else:
-                nxt = _resync(src, off + 4)
+                nxt = _resync(src, off + 1)
                 if nxt == end:
                     status = "trailer mismatch"
                 else:
@@ -345,7 +448,7 @@ def _items(src: _Source, max_record_bytes: int, bulk: bool) -> Iterator[Item | B
         else:
             yield Item("record", off, n, get(off + 4, n), bad, status)
         off = end
-    yield Item("end", size)
+    yield Item("end", size, note=src.note)
 
 
 # ----------------------------------------------------------------------------- writing
