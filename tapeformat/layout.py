@@ -620,6 +620,22 @@ SLOW = Layout("slow", SLOW_FIELDS, SLOW_DATA_WORDS)
 assert HEADER.words == HEADER_WORDS and SLOW.words == SLOW_WORDS
 
 
+def sanitize_header(values: dict) -> list[str]:
+    """Bring a decoded header's counts back into their ICD range; the one rule for every
+    reader of a header (quicklook, fltst through :func:`tapeformat.read_tape`).
+
+    NSCHED above :data:`N_SCHED` (a bit error the repair words cannot see, since it is
+    not in bit 5 or 12) is taken as :data:`N_SCHED`: the four schedule entries are
+    always on tape.  ``values`` is changed in place; returns one line per problem.
+    """
+    problems = []
+    n = int(values["nsched"])
+    if n > N_SCHED:
+        values["nsched"] = N_SCHED
+        problems.append(f"header NSCHED reads {n}, above {N_SCHED} (bit error?): taken as {N_SCHED}")
+    return problems
+
+
 def decode_fast(address: int, raw: np.ndarray) -> np.ndarray:
     """Fast words (uint16) of one variable -> values in its unit (int64 for sums)."""
     v = FAST_BY_ADDRESS.get(int(address))

@@ -25,6 +25,7 @@ from tapeformat.layout import (
     SLOW_WORDS,
     SYNC,
     decode_fast,
+    sanitize_header,
 )
 from tapeformat.protect import UNRELIABLE_MASK, repair
 from tapeformat.simh import Block, Item, iter_blocks
@@ -117,6 +118,8 @@ class Run:
     fast: FastData
     marks: np.ndarray             #: (k, 2) int64: byte offset of each observer mark, next used row (-1)
     notes: list = field(default_factory=list)
+    #: header fields taken back into their ICD range (``layout.sanitize_header``), one line each
+    header_problems: list = field(default_factory=list)
 
     def __len__(self):
         return len(self.rows)
@@ -191,6 +194,7 @@ class _RunBuilder:
         self.parts: list[dict] = []
         self.marks: list[list[int]] = []
         self.notes: list[str] = []
+        self.header_problems: list[str] = []
 
 
 def _header_addresses(header) -> np.ndarray | None:
@@ -204,7 +208,8 @@ def _decode_header(data: bytes):
     values, ok, wr, br = HEADER.decode(w[None, :])
     hdr = {k: (v[0] if v.ndim == 1 else v[0].copy()) for k, v in values.items()}
     hdr = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in hdr.items()}
-    return hdr, bool(ok[0]), int(wr[0]), int(br[0])
+    problems = sanitize_header(hdr) if ok[0] else []
+    return hdr, bool(ok[0]), int(wr[0]), int(br[0]), problems
 
 
 def _decode_batch(b: _RunBuilder, tab: dict):
@@ -457,7 +462,7 @@ def _finish_run(b: _RunBuilder, tab: dict) -> Run:
     tab.set("reason", rec[bad], "drive error flag, content clean")
     return Run(index=b.index, header=b.header, header_offset=b.header_offset,
                header_status=b.header_status, header_reason=b.header_reason, slow=slow,
-               rows=rows, fast=fast, marks=marks, notes=b.notes)
+               rows=rows, fast=fast, marks=marks, notes=b.notes, header_problems=b.header_problems)
 
 
 class _Table:
@@ -695,11 +700,14 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
             add(item, REJECTED, R_NOISE, run_i)
             continue
         if nb == 2 * HEADER_WORDS:
-            hdr, ok, wr, br = _decode_header(data)
+            hdr, ok, wr, br, problems = _decode_header(data)
             if ok:
                 status = REPAIRED if br else USED
                 b = start_run(hdr, item.offset, status, "")
-                idx = add(item, status, "drive error flag, content clean" if item.bad else "", b.index)
+                idx = add(item, status, "drive error flag, content clean" if item.bad else "", b.index,
+                          note="; ".join(problems))
+                b.header_problems = problems
+                b.notes += problems
             else:
                 b = start_run(None, item.offset, REJECTED, R_HEADER)
                 idx = add(item, REJECTED, R_HEADER, b.index)

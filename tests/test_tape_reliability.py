@@ -41,3 +41,47 @@ def test_unframed_garbage_before_a_record_loses_nothing(nbytes, fill):
         tape = read_tape(img)
         assert _rows(tape) == CLEAN_ROWS, (r.offset, nbytes)
         assert tape.lost_data or (fill == 0 and nbytes == 4)   # the garbage is reported
+
+
+# ------------------------------------------------------------------ header NSCHED
+def _nsched_tape(value: int) -> bytes:
+    """The medium tape with run 1's header NSCHED word set to ``value`` (protected
+    block rebuilt, so only that word differs: what an unrepairable bit error does)."""
+    from tapeformat.layout import HEADER, HEADER_WORDS
+    from tapeformat.protect import protect, repair
+
+    hdr = RECORDS[0]
+    w = ~np.frombuffer(bytes(hdr.data), dtype=">u2").astype(np.uint16)
+    data, _, _ = repair(w[None, :])
+    data = data.copy()
+    data[0, HEADER.by_name["nsched"].word] = value
+    block = protect(data)[0]
+    raw = (~block).astype(">u2").tobytes()
+    assert len(raw) == 2 * HEADER_WORDS
+    return IMG[:hdr.offset + 4] + raw + IMG[hdr.offset + 4 + len(raw):]
+
+
+@pytest.mark.parametrize("value", [5, 9, 0x4001, 0xFFFF])
+def test_header_nsched_above_4_is_clamped_and_flagged(tmp_path, value, capsys):
+    from pipeline import quicklook
+    from pipeline.fltst import _scaled_header
+
+    img = _nsched_tape(value)
+    tape = read_tape(img)
+    run = tape.runs[0]
+    assert run.header["nsched"] == 4 and run.header_status == "used"
+    assert len(run.header_problems) == 1 and f"NSCHED reads {value}" in run.header_problems[0]
+    assert run.header_problems[0] in run.notes and f"NSCHED reads {value}" in tape.records.note[0]
+    # everything else decodes as on the clean tape
+    assert _rows(tape) == CLEAN_ROWS
+    for k, v in CLEAN.runs[0].header.items():
+        if k != "nsched":
+            np.testing.assert_array_equal(run.header[k], v, err_msg=k)
+    # quicklook reports it (no IndexError), fltst's header summary takes the same 4
+    path = tmp_path / "t.tap"
+    path.write_bytes(img)
+    assert quicklook.main([str(path), "--limit", "1", "--run", "1"]) == 0
+    out = capsys.readouterr().out
+    assert f"note: header NSCHED reads {value}, above 4" in out
+    assert out.count("  schedule ") == 4
+    assert _scaled_header(run.header, 1)["nsched"] == 4
