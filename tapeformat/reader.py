@@ -334,15 +334,140 @@ FLAGGED_TOLERANCES = {
 }
 
 
-def _block_inconsistent(slow: dict, bad: np.ndarray) -> np.ndarray:
-    """Rows whose block counter disagrees with two neighbours that agree."""
-    blk = slow["block"]
+#: neighbours on each side that judge a row's BLOCK word
+BLOCK_NEIGHBOURS = 4
+#: |time step / block period - block step| below this counts as agreement, blocks
+BLOCK_TIME_TOLERANCE = 0.3
+_WRAP = 65536
+_DAY_S = 86400.0
+
+
+def _time_words(slow: dict):
+    """Per row: block period (s), MTIME (s), time of day (s, NaN when the BCD time code
+    is not a time), navigation flag."""
+    nav = (np.asarray(slow["mode"], dtype=np.int64) & 1).astype(bool)
+    if nav.size >= 5:   # a damaged MODE bit 0 does not change the block period: majority of 5
+        pad = np.concatenate([nav[:1], nav[:1], nav, nav[-1:], nav[-1:]]).astype(np.int64)
+        votes = pad[:-4] + pad[1:-3] + pad[2:-2] + pad[3:-1] + pad[4:]
+        nav = votes >= 3
+    period = np.where(nav, units.SLOW_BLOCK_NAV_S, units.SLOW_BLOCK_ALIGN_S)
+    tc1 = np.asarray(slow["tc1"], dtype=np.int64)
+    tc2 = np.asarray(slow["tc2"], dtype=np.int64)
+    valid = (tc1 // 100 < 24) & (tc1 % 100 < 60) & (tc2 < 6000)
+    tod = np.where(valid, (tc1 // 100) * 3600.0 + (tc1 % 100) * 60.0 + tc2 / 100.0, np.nan)
+    return period, np.asarray(slow["mtime"], dtype=float), tod, nav
+
+
+def _congruent(q: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """``q`` (a time step in blocks, float) equals the block step ``s`` modulo 2^16."""
+    d = q - s
+    return np.abs(d - _WRAP * np.round(d / _WRAP)) < BLOCK_TIME_TOLERANCE
+
+
+def _block_support(slow: dict):
+    """For each row: how many of its :data:`BLOCK_NEIGHBOURS` neighbours on each side
+    (same mode) agree with its BLOCK word, judged by MTIME or the time code (block step
+    = time step / block period, modulo 2^16), and how many neighbours were comparable."""
+    blk = np.asarray(slow["block"], dtype=np.int64)
     n = blk.size
+    period, mt, tod, nav = _time_words(slow)
+    support = np.zeros(n, dtype=np.int64)
+    pairs = []
+    for o in range(1, min(BLOCK_NEIGHBOURS, n - 1) + 1):
+        i = np.arange(n - o)
+        j = i + o
+        same = nav[i] == nav[j]
+        s_ = (blk[j] - blk[i]) % _WRAP
+        p = period[i]
+        dtod = (tod[j] - tod[i] + _DAY_S / 2) % _DAY_S - _DAY_S / 2     # across midnight
+        with np.errstate(invalid="ignore"):
+            agree = same & (_congruent((mt[j] - mt[i]) / p, s_) | _congruent(dtod / p, s_))
+        np.add.at(support, i, agree)
+        np.add.at(support, j, agree)
+        pairs.append((i, j, same))
+    return support, pairs
+
+
+def _block_inconsistent(slow: dict, bad: np.ndarray) -> np.ndarray:
+    """Rows whose BLOCK word disagrees with their neighbours.
+
+    A row is judged against up to :data:`BLOCK_NEIGHBOURS` rows on each side: a pair
+    agrees when the block step equals the time step (MTIME, or the time code, across
+    midnight) over the block period, modulo 2^16, so lost records between them do not
+    matter.  A row is inconsistent when fewer than half of its comparable neighbours
+    that are themselves supported by others agree with it (at least two such
+    neighbours; a majority, so two damaged rows that agree with each other do not
+    save each other, and a good row between damaged ones stays; a row whose MTIME and
+    time code are both damaged is rejected too: two words against one).  Rows with no
+    comparable neighbour fall back to the
+    simple rule: the two neighbours exactly 2 apart and this block not between them.
+    """
+    blk = np.asarray(slow["block"], dtype=np.int64)
+    n = blk.size
+    out = np.zeros(n, dtype=bool)
     if n < 3:
-        return np.zeros(n, dtype=bool)
-    prev_next = (blk[2:] - blk[:-2]) % 65536 == 2
-    mid_bad = prev_next & ((blk[1:-1] - blk[:-2]) % 65536 != 1)
-    return np.concatenate([[False], mid_bad, [False]])
+        return out
+    support, pairs = _block_support(slow)
+    ok = support > 0
+    comp_good = np.zeros(n, dtype=np.int64)
+    for i, j, same in pairs:
+        np.add.at(comp_good, i, same & ok[j])
+        np.add.at(comp_good, j, same & ok[i])
+    out = (2 * support < comp_good) & (comp_good >= 2)
+    # no time evidence at all: the neighbours-exactly-2-apart rule
+    comp = np.zeros(n, dtype=np.int64)
+    for i, j, same in pairs:
+        np.add.at(comp, i, same)
+        np.add.at(comp, j, same)
+    lone = np.zeros(n, dtype=bool)
+    prev_next = (blk[2:] - blk[:-2]) % _WRAP == 2
+    lone[1:-1] = prev_next & ((blk[1:-1] - blk[:-2]) % _WRAP != 1)
+    out |= lone & (comp_good == 0) & (support == 0)
+    return out
+
+
+def _block_steps(slow: dict) -> np.ndarray:
+    """Block step from each row to the next (``n - 1`` values, >= 0).
+
+    The BLOCK words give the step modulo 2^16; a whole 2^16 is added or taken away
+    only when the time code says so (and MTIME, when comparable, does not contradict
+    it): two equal BLOCK words, or a step backwards, are never read as 65 535 lost
+    blocks.  Where MTIME and the time code agree with each other on the step but the
+    BLOCK words do not, the times count it.  A step that stays below 1 (a repeated
+    or out-of-order record) is 0.
+    """
+    blk = np.asarray(slow["block"], dtype=np.int64)
+    if blk.size < 2:
+        return np.zeros(0, dtype=np.int64)
+    period, mt, tod, nav = _time_words(slow)
+    s_ = (blk[1:] - blk[:-1]) % _WRAP
+    same = nav[1:] == nav[:-1]
+    p = period[:-1]
+    dtod = (tod[1:] - tod[:-1] + _DAY_S / 2) % _DAY_S - _DAY_S / 2
+    with np.errstate(invalid="ignore"):
+        k_tc = np.round((dtod / p - s_) / _WRAP)
+        k_mt = np.round(((mt[1:] - mt[:-1]) / p - s_) / _WRAP)
+    tc_ok = same & np.isfinite(k_tc)
+    mt_ok = same & np.isfinite(k_mt)
+    k = np.where(tc_ok & (~mt_ok | (k_mt == k_tc)), np.nan_to_num(k_tc), 0).astype(np.int64)
+    step = s_ + _WRAP * k
+    step[~tc_ok & (s_ >= _WRAP // 2)] = 0      # backwards, and no time code to say otherwise
+    # MTIME and the time code agree with each other and not with the BLOCK words (a
+    # damaged BLOCK that the neighbour rule could not judge): the times count the blocks
+    with np.errstate(invalid="ignore"):
+        q_mt = (mt[1:] - mt[:-1]) / p
+        q_tc = dtod / p
+        times = same & (np.abs(q_mt - q_tc) < BLOCK_TIME_TOLERANCE) & (np.abs(q_mt - step) >= BLOCK_TIME_TOLERANCE)
+    step = np.where(times, np.round(np.nan_to_num(q_mt)), step).astype(np.int64)
+    return np.maximum(step, 0)
+
+
+def _block_gaps(slow: dict) -> np.ndarray:
+    """Blocks missing before each row (0 for the first), from :func:`_block_steps`."""
+    gap = np.zeros(np.asarray(slow["block"]).size, dtype=np.int64)
+    if gap.size > 1:
+        gap[1:] = np.maximum(_block_steps(slow) - 1, 0)
+    return gap
 
 
 def _flagged_inconsistent(slow: dict, bad: np.ndarray) -> np.ndarray:
@@ -354,8 +479,7 @@ def _flagged_inconsistent(slow: dict, bad: np.ndarray) -> np.ndarray:
     flagged = np.flatnonzero(bad)
     if flagged.size == 0 or good.size < 2:
         return out
-    blk = slow["block"].astype(np.int64)
-    pos = np.concatenate([[0], np.cumsum((blk[1:] - blk[:-1]) % 65536)]).astype(float)
+    pos = np.concatenate([[0], np.cumsum(np.maximum(_block_steps(slow), 1))]).astype(float)
     pg = pos[good]
     k = np.clip(np.searchsorted(pg, pos[flagged]), 1, pg.size - 1)
     span = np.abs(pg[k] - pg[k - 1])
@@ -407,11 +531,7 @@ def _finish_run(b: _RunBuilder, tab: dict) -> Run:
                     fp["frame"] = fp["frame"][fk]
                     fp["t"] = fp["t"][fk]
                     fp["words"] = {nm: w[fk] for nm, w in fp["words"].items()}
-    blk = slow["block"]
-    n = blk.size
-    gap = np.zeros(n, dtype=np.int64)
-    if n > 1:
-        gap[1:] = (blk[1:] - blk[:-1] - 1) % 65536
+    gap = _block_gaps(slow)
     rows = Rows(offset=tab.offsets(rec), record=rec, words_repaired=wr, bits_repaired=br,
                 bad_record=bad, mark_before=mark, fast_frames=frames, block_gap=gap)
     # fast data, in tape order

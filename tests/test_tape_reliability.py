@@ -85,3 +85,94 @@ def test_header_nsched_above_4_is_clamped_and_flagged(tmp_path, value, capsys):
     assert f"note: header NSCHED reads {value}, above 4" in out
     assert out.count("  schedule ") == 4
     assert _scaled_header(run.header, 1)["nsched"] == 4
+
+
+# ------------------------------------------------------------------ block numbers
+def _edited(edits: dict, lost=(), tc_edits=None, run_i=0, nav_start_utc=None):
+    """The medium tape with run ``run_i``'s BLOCK words ``edits`` {record: value} and
+    TC1 words ``tc_edits`` written wrong (what an unrepairable bit error leaves) and the
+    records ``lost`` left out.  Returns (tape, clean record index of each used row)."""
+    import copy
+
+    from tapeformat import build_items, serialize
+    from tapeformat.synth import _bcd_time
+
+    runs = copy.deepcopy(medium_runs())
+    slow = runs[run_i].slow
+    true_block = np.array(slow["block"], dtype=np.int64).copy()
+    if nav_start_utc is not None:     # move the run so that it crosses midnight
+        n = true_block.size
+        t = np.where(np.asarray(slow["mode"]) & 1, np.asarray(slow["mtime"]),
+                     np.asarray(slow["mtime"]) - 2.0 * np.count_nonzero(~(np.asarray(slow["mode"]) & 1).astype(bool)))
+        slow["tc1"], slow["tc2"] = _bcd_time(nav_start_utc + t[:n])
+    blk = true_block.copy()
+    for k, v in edits.items():
+        blk[k] = v
+    slow["block"] = blk
+    if tc_edits:
+        tc1 = np.broadcast_to(np.asarray(slow["tc1"]), blk.shape).copy()
+        for k, v in tc_edits.items():
+            tc1[k] = v
+        slow["tc1"] = tc1
+    items = build_items(runs)
+    recs = [i for i, it in enumerate(items) if it.kind == "record" and it.tag and it.tag[0] == run_i and it.tag[1] >= 0]
+    for k in sorted(lost, reverse=True):
+        del items[recs[k]]
+    tape = read_tape(serialize(items))
+    return tape, true_block
+
+
+def _rec_of_rows(run, true_block):
+    return np.searchsorted(true_block, run.slow["block"]) if np.all(np.diff(true_block) > 0) else None
+
+
+@pytest.mark.parametrize("bit", [0, 1, 4, 9, 14, 15])
+@pytest.mark.parametrize("nlost", [1, 2, 5])
+def test_corrupt_block_right_after_a_gap_is_caught(bit, nlost):
+    """Records 20.. lost, then a bit error in the next record's BLOCK word: the damaged
+    row is rejected (not read as 65 536 lost blocks), every other row keeps its number."""
+    n0 = len(CLEAN.runs[0])
+    first = 20
+    bad = first + nlost
+    tb = np.array(CLEAN.runs[0].slow["block"], dtype=np.int64)
+    tape, _ = _edited({bad: int(tb[bad]) ^ (1 << bit)}, lost=range(first, bad))
+    run = tape.runs[0]
+    assert len(run) == n0 - nlost - 1
+    assert int(run.rows.block_gap.sum()) == nlost + 1
+    keep = np.r_[0:first, bad + 1:n0]
+    np.testing.assert_array_equal(run.slow["block"], tb[keep])
+    np.testing.assert_array_equal(run.slow["lat"], CLEAN.runs[0].slow["lat"][keep])
+    rej = tape.records.status == "rejected"
+    assert list(tape.records.reason[rej]) == ["block counter inconsistent"]
+
+
+def test_equal_block_words_are_not_a_full_wrap():
+    """The BLOCK word of the record after a lost one reads as the one before the gap:
+    one damaged row, not 65 535 lost blocks."""
+    tb = np.array(CLEAN.runs[0].slow["block"], dtype=np.int64)
+    tape, _ = _edited({31: int(tb[29])}, lost=[30])
+    run = tape.runs[0]
+    assert int(run.rows.block_gap.sum()) == 2 and int(run.rows.block_gap.max()) == 2
+    assert "block counter inconsistent" in set(tape.records.reason)
+
+
+def test_undamaged_record_between_damaged_neighbours_is_kept():
+    """Both neighbours' BLOCK words damaged so that they read exactly 2 apart: the old
+    rule rejected the good record in the middle; its time words vouch for it."""
+    tb = np.array(CLEAN.runs[0].slow["block"], dtype=np.int64)
+    tape, _ = _edited({24: int(tb[24]) + 500, 26: int(tb[24]) + 502})
+    run = tape.runs[0]
+    assert int(tb[25]) in set(run.slow["block"].tolist())
+    assert set(run.slow["block"].tolist()) == set(tb.tolist()) - {int(tb[24]), int(tb[26])}
+    assert int(run.rows.block_gap.sum()) == 2
+
+
+def test_block_wrap_through_65535_and_midnight_with_damaged_time_codes():
+    """A run whose BLOCK wraps through 65535 and whose time code crosses midnight, with
+    garbled TC1 words next to the wrap: no row lost, no gap invented."""
+    n0 = len(CLEAN.runs[0])
+    blocks = {k: (65530 + k) % 65536 for k in range(n0)}
+    tape, tb = _edited(blocks, tc_edits={13: 0x1234, 14: 0x0359, 16: 0x2000}, nav_start_utc=86400 - 25.0)
+    run = tape.runs[0]
+    assert len(run) == n0 and int(run.rows.block_gap.sum()) == 0
+    assert tape.counts()["rejected"] == 0
