@@ -120,6 +120,12 @@ class Run:
     notes: list = field(default_factory=list)
     #: header fields taken back into their ICD range (``layout.sanitize_header``), one line each
     header_problems: list = field(default_factory=list)
+    #: index of the run this one continues (same flight, BLOCK and time go on), else -1
+    continues: int = -1
+    #: row of the run at which this piece starts (``read_tape_chunks``; 0 for a whole run)
+    first_row: int = 0
+    #: the run lies after the logical end of tape (read with ``past_logical_end=True``)
+    past_logical_end: bool = False
 
     def __len__(self):
         return len(self.rows)
@@ -155,6 +161,18 @@ class Tape:
     records: RecordTable
     logical_end: bool     #: two consecutive tape marks found
     end_of_medium: bool
+    #: byte offset of the first mark of the (first) logical end, -1 when there is none
+    logical_end_offset: int = -1
+    #: data (and header) records, 128 bytes or more, found after the logical end
+    past_end_records: int = 0
+    #: byte offset of the first of them (-1 when there are none)
+    past_end_offset: int = -1
+    #: tape marks after the logical end's two
+    past_end_marks: int = 0
+    #: the records past the logical end were read (``read_tape(past_logical_end=True)``)
+    past_end_read: bool = False
+    #: what the source was when it was not a regular file (a FIFO, a device)
+    source_note: str = ""
 
     def counts(self) -> dict:
         """Records (data items only) by status, and rejected ones by reason."""
@@ -176,7 +194,14 @@ class Tape:
         c = self.counts()
         gaps = any(int(np.sum(run.rows.block_gap)) for run in self.runs)
         return bool(c[REJECTED] or gaps or not self.logical_end
-                    or any(run.header is None for run in self.runs))
+                    or any(run.header is None for run in self.runs)
+                    or (self.past_end_records and not self.past_end_read))
+
+    @property
+    def continuations(self) -> list[tuple[int, int]]:
+        """(run, previous run) for each run that looks like a continuation of the run
+        before it: the same flight (header identical or absent), BLOCK and time going on."""
+        return [(r.index, r.continues) for r in self.runs if r.continues >= 0]
 
 
 # ----------------------------------------------------------------------- the walker
@@ -195,6 +220,11 @@ class _RunBuilder:
         self.marks: list[list[int]] = []
         self.notes: list[str] = []
         self.header_problems: list[str] = []
+        self.rows_done = 0            # rows already handed out (read_tape_chunks)
+        self.tail: dict | None = None  # last rows' time words, context for the next piece
+        self.prev: tuple | None = None  # (index, header, tail) of the run before
+        self.continues = -1
+        self.past_end = False
 
 
 def _header_addresses(header) -> np.ndarray | None:
@@ -382,10 +412,23 @@ def _block_support(slow: dict):
         dtod = (tod[j] - tod[i] + _DAY_S / 2) % _DAY_S - _DAY_S / 2     # across midnight
         with np.errstate(invalid="ignore"):
             agree = same & (_congruent((mt[j] - mt[i]) / p, s_) | _congruent(dtod / p, s_))
-        np.add.at(support, i, agree)
-        np.add.at(support, j, agree)
-        pairs.append((i, j, same))
+        support[:n - o] += agree
+        support[o:] += agree
+        pairs.append((o, same))
     return support, pairs
+
+
+def _all_adjacent_agree(slow: dict) -> bool:
+    """Every row's BLOCK is one more than the row before and MTIME (same mode) or the
+    time code advanced by one block period: a clean stretch, all pairs agree."""
+    blk = np.asarray(slow["block"], dtype=np.int64)
+    if not np.all((blk[1:] - blk[:-1]) % _WRAP == 1):
+        return False
+    period, mt, tod, nav = _time_words(slow)
+    same = nav[1:] == nav[:-1]
+    with np.errstate(invalid="ignore"):
+        ok = (np.abs((mt[1:] - mt[:-1]) / period[:-1] - 1) < BLOCK_TIME_TOLERANCE) & same
+    return bool(np.all(ok | ~same))
 
 
 def _block_inconsistent(slow: dict, bad: np.ndarray) -> np.ndarray:
@@ -407,18 +450,16 @@ def _block_inconsistent(slow: dict, bad: np.ndarray) -> np.ndarray:
     out = np.zeros(n, dtype=bool)
     if n < 3:
         return out
+    if _all_adjacent_agree(slow):       # the common case: nothing to judge
+        return out
     support, pairs = _block_support(slow)
     ok = support > 0
     comp_good = np.zeros(n, dtype=np.int64)
-    for i, j, same in pairs:
-        np.add.at(comp_good, i, same & ok[j])
-        np.add.at(comp_good, j, same & ok[i])
+    for o, same in pairs:
+        comp_good[:n - o] += same & ok[o:]
+        comp_good[o:] += same & ok[:n - o]
     out = (2 * support < comp_good) & (comp_good >= 2)
     # no time evidence at all: the neighbours-exactly-2-apart rule
-    comp = np.zeros(n, dtype=np.int64)
-    for i, j, same in pairs:
-        np.add.at(comp, i, same)
-        np.add.at(comp, j, same)
     lone = np.zeros(n, dtype=bool)
     prev_next = (blk[2:] - blk[:-2]) % _WRAP == 2
     lone[1:-1] = prev_next & ((blk[1:-1] - blk[:-2]) % _WRAP != 1)
@@ -439,8 +480,10 @@ def _block_steps(slow: dict) -> np.ndarray:
     blk = np.asarray(slow["block"], dtype=np.int64)
     if blk.size < 2:
         return np.zeros(0, dtype=np.int64)
-    period, mt, tod, nav = _time_words(slow)
     s_ = (blk[1:] - blk[:-1]) % _WRAP
+    if np.all(s_ == 1):
+        return s_
+    period, mt, tod, nav = _time_words(slow)
     same = nav[1:] == nav[:-1]
     p = period[:-1]
     dtod = (tod[1:] - tod[:-1] + _DAY_S / 2) % _DAY_S - _DAY_S / 2
@@ -498,9 +541,44 @@ def _flagged_inconsistent(slow: dict, bad: np.ndarray) -> np.ndarray:
     return out
 
 
-def _finish_run(b: _RunBuilder, tab: dict) -> Run:
+_TAIL_KEYS = ("block", "mode", "tc1", "tc2", "mtime")
+
+
+def _same_header(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(np.array_equal(np.asarray(a[k]), np.asarray(b[k])) for k in a)
+
+
+def _continues(prev: tuple | None, header, slow: dict) -> int:
+    """Index of the previous run when this run continues it (same flight: header
+    identical or absent; BLOCK goes on by 1..4096 and the time code, or MTIME in the
+    same mode, by as many block periods), else -1."""
+    if prev is None:
+        return -1
+    pidx, phdr, ptail = prev
+    if ptail is None or ptail["block"].size == 0 or slow["block"].size == 0:
+        return -1
+    if header is not None and (phdr is None or not _same_header(header, phdr)):
+        return -1
+    two = {k: np.concatenate([np.asarray(ptail[k])[-1:], np.asarray(slow[k])[:1]]) for k in _TAIL_KEYS}
+    step = int((two["block"][1] - two["block"][0]) % _WRAP)
+    if not 1 <= step <= 4096:
+        return -1
+    period, mt, tod, nav = _time_words(two)
+    dtod = (tod[1] - tod[0] + _DAY_S / 2) % _DAY_S - _DAY_S / 2
+    if np.isfinite(dtod):
+        lo, hi = step * units.SLOW_BLOCK_NAV_S - 2.0, step * units.SLOW_BLOCK_ALIGN_S + 2.0
+        return pidx if lo <= dtod <= hi else -1
+    if nav[0] == nav[1] and abs((mt[1] - mt[0]) / period[0] - step) < BLOCK_TIME_TOLERANCE:
+        return pidx
+    return -1
+
+
+def _finish_run(b: _RunBuilder, tab: "_Table", final: bool = True) -> Run:
+    """The decoded rows of a run so far (all of it when ``final``) as a :class:`Run`;
+    the builder keeps the last rows' time words as context for the next piece."""
     _decode_batch(b, tab)
     parts = b.parts
+    b.parts = []
     keys = SLOW.keys()
     if parts:
         slow = {k: np.concatenate([p["values"][k] for p in parts]) for k in keys}
@@ -515,8 +593,13 @@ def _finish_run(b: _RunBuilder, tab: dict) -> Run:
     # block counter: reject a block that disagrees with two neighbours that agree;
     # then a drive-flagged record whose navigation values disagree with its neighbours
     # (random byte errors that the bit-repair words cannot see)
+    tail = b.tail if b.tail is not None and b.tail["block"].size else None
     for check, why in ((_block_inconsistent, R_BLOCK), (_flagged_inconsistent, R_BAD_CONTENT)):
-        drop = check(slow, bad)
+        if check is _block_inconsistent and tail is not None:   # the previous piece's rows as context
+            m = tail["block"].size
+            drop = check({k: np.concatenate([tail[k], slow[k]]) for k in _TAIL_KEYS}, None)[m:]
+        else:
+            drop = check(slow, bad)
         if drop.any():
             keep = ~drop
             tab.set("reason", rec[drop], why)
@@ -531,7 +614,17 @@ def _finish_run(b: _RunBuilder, tab: dict) -> Run:
                     fp["frame"] = fp["frame"][fk]
                     fp["t"] = fp["t"][fk]
                     fp["words"] = {nm: w[fk] for nm, w in fp["words"].items()}
-    gap = _block_gaps(slow)
+    if tail is not None and slow["block"].size:
+        gap = _block_gaps({k: np.concatenate([tail[k][-1:], slow[k]]) for k in _TAIL_KEYS})[1:]
+    else:
+        gap = _block_gaps(slow)
+    row_base = b.rows_done
+    if row_base == 0 and slow["block"].size:
+        b.continues = _continues(b.prev, b.header, slow)
+    ctx = {k: (np.concatenate([tail[k], slow[k]]) if tail is not None else slow[k])[-BLOCK_NEIGHBOURS:]
+           for k in _TAIL_KEYS}
+    b.tail = {k: np.array(v) for k, v in ctx.items()}
+    b.rows_done += slow["block"].size
     rows = Rows(offset=tab.offsets(rec), record=rec, words_repaired=wr, bits_repaired=br,
                 bad_record=bad, mark_before=mark, fast_frames=frames, block_gap=gap)
     # fast data, in tape order
@@ -565,9 +658,19 @@ def _finish_run(b: _RunBuilder, tab: dict) -> Run:
         fast = FastData(row=row, frame=frame, mtime_s=t, raw=raw, present=present)
     else:
         fast = FastData(row=np.zeros(0, np.int64), frame=np.zeros(0, np.int64), mtime_s=np.zeros(0))
-    # observer marks: (offset, record index of the next data record); rows resolved later
-    marks = np.array([(moff, -1 if mrec is None else mrec) for moff, mrec in b.marks],
+    # observer marks: (offset, row of the next used record, or -1); marks whose next
+    # record is not yet read stay with the builder (read_tape_chunks)
+    last_rec = max([int(p["rec"][-1]) for p in parts if p["rec"].size]
+                   + [int(p["rejected"][0][-1]) for p in parts if p["rejected"][0].size], default=-1)
+    done = [m for m in b.marks if final or (m[1] is not None and m[1] <= last_rec)]
+    b.marks = [] if final else [m for m in b.marks if not (m[1] is not None and m[1] <= last_rec)]
+    marks = np.array([(moff, -1 if mrec is None else mrec) for moff, mrec in done],
                      dtype=np.int64).reshape(-1, 2)
+    if len(marks):
+        pos = np.clip(np.searchsorted(rec, marks[:, 1]), 0, max(rec.size - 1, 0))
+        hit = (rec.size > 0) & (marks[:, 1] >= 0)
+        hit = hit & (rec[pos] == marks[:, 1]) if rec.size else hit
+        marks[:, 1] = np.where(hit, row_base + pos, -1)
     # statuses of this run's data records
     for p in parts:
         ri, rs, rw, rb = p["rejected"]
@@ -578,11 +681,12 @@ def _finish_run(b: _RunBuilder, tab: dict) -> Run:
     tab.set("status", rec, np.where(br > 0, REPAIRED, USED).astype(object))
     tab.set("words_repaired", rec, wr)
     tab.set("bits_repaired", rec, br)
-    tab.set("row", rec, np.arange(rec.size))
+    tab.set("row", rec, row_base + np.arange(rec.size))
     tab.set("reason", rec[bad], "drive error flag, content clean")
     return Run(index=b.index, header=b.header, header_offset=b.header_offset,
                header_status=b.header_status, header_reason=b.header_reason, slow=slow,
-               rows=rows, fast=fast, marks=marks, notes=b.notes, header_problems=b.header_problems)
+               rows=rows, fast=fast, marks=marks, notes=list(b.notes), header_problems=b.header_problems,
+               continues=b.continues, first_row=row_base, past_logical_end=b.past_end)
 
 
 class _Table:
@@ -679,16 +783,278 @@ def _looks_like_data(data) -> bool:
     return (w & ~UNRELIABLE_MASK) == _SYNC_MASKED
 
 
-def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) -> Tape:
+R_PAST_MARK = "tape mark past the logical end"
+R_PAST_RUN = "no header: data past the logical end of tape"
+
+
+class _Walk:
+    """One pass over the items of a tape: statuses into ``tab``, runs (or pieces of
+    runs, every ``chunk_rows`` decoded records) out of :meth:`pieces`."""
+
+    def __init__(self, source, chunk_bytes, batch_records, past_logical_end, chunk_rows):
+        self.items = iter_blocks(source, chunk_bytes=chunk_bytes)
+        self.name = source if isinstance(source, str) else getattr(source, "name", "<bytes>")
+        self.batch = int(batch_records)
+        self.past = bool(past_logical_end)
+        self.chunk_rows = chunk_rows
+        self.tab = _Table()
+        self.logical_end = False
+        self.logical_end_offset = -1
+        self.eom = False
+        self.size = 0
+        self.past_records = 0
+        self.past_offset = -1
+        self.past_marks = 0
+        self.source_note = ""
+        self.n_runs = 0
+        self.run_info: list[dict] = []   # per run: what a Tape needs without the data
+
+    def _summary(self, b: _RunBuilder):
+        self.run_info.append(dict(index=b.index, header=b.header, header_offset=b.header_offset,
+                                  header_status=b.header_status, header_reason=b.header_reason,
+                                  notes=b.notes, header_problems=b.header_problems, continues=b.continues,
+                                  rows=b.rows_done, past_logical_end=b.past_end))
+
+    def pieces(self):
+        tab = self.tab
+        add = tab.add
+        cur: _RunBuilder | None = None
+        after_end = False           # past the logical end, not reading on
+        in_past = False             # past the logical end, reading on
+        mark_run = False            # inside the marks that make up the logical end
+        last_mark = -1              # table index of the previous item if it was a tape mark
+        expect_header_mark = False
+        pending_marks: list = []    # observer marks waiting for their next data record
+        lookahead: list = []
+        it = iter(self.items)
+        batch = self.batch
+        chunk_rows = self.chunk_rows
+        last_tail = None            # (index, header, tail) of the last finished run
+
+        def nxt():
+            if lookahead:
+                return lookahead.pop(0)
+            return next(it, None)
+
+        def new_run(header, offset, status, reason):
+            nonlocal cur, last_tail
+            done = None
+            if cur is not None:
+                done = _finish_run(cur, tab)
+                self._summary(cur)
+                last_tail = (cur.index, cur.header, cur.tail)
+            cur = _RunBuilder(self.n_runs, header, offset, status, reason)
+            cur.prev = last_tail
+            cur.past_end = in_past
+            self.n_runs += 1
+            return done
+
+        def count_past(item):
+            if item.kind == "record" and item.length >= slow_bytes:
+                self.past_records += 1
+                if self.past_offset < 0:
+                    self.past_offset = item.offset
+
+        slow_bytes, header_bytes = 2 * SLOW_WORDS, 2 * HEADER_WORDS
+        last_mark_offset = -1
+        while True:
+            item = lookahead.pop(0) if lookahead else next(it, None)
+            if item is None:
+                break
+            if isinstance(item, Block):   # equal plain records in bulk: the common case
+                if cur is not None and not after_end and item.length >= slow_bytes and item.length != header_bytes \
+                        and not (in_past and mark_run):
+                    if in_past:
+                        self.past_records += item.count
+                        if self.past_offset < 0:
+                            self.past_offset = item.offset
+                    idx = tab.add_block(item, cur.index)
+                    cur.p_chunks.append((idx, item.count, item.data, False, bool(pending_marks)))
+                    cur.p_count += item.count
+                    for pm in pending_marks:
+                        pm[1] = idx
+                    pending_marks = []
+                    last_mark = -1
+                    expect_header_mark = False
+                    if cur.p_count >= batch:
+                        _decode_batch(cur, tab)
+                        if chunk_rows and sum(len(p["rec"]) for p in cur.parts) >= chunk_rows:
+                            yield _finish_run(cur, tab, final=False)
+                else:
+                    lookahead[:0] = list(item.items())
+                continue
+            k = item.kind
+            if k == "end":
+                self.size = item.offset
+                self.source_note = item.note
+                add(item, SKIPPED, note=item.note)
+                break
+            if k == "gap":
+                add(item, SKIPPED, "erase gap")
+                continue
+            if k == "eom":
+                self.eom = True
+                add(item, SKIPPED, "end of medium")
+                continue
+            run_i = cur.index if cur is not None else -1
+            if after_end:
+                if k == "mark":
+                    self.past_marks += 1
+                else:
+                    count_past(item)
+                add(item, MARK if k == "mark" else REJECTED, R_AFTER_END)
+                continue
+            if k == "mark":
+                if mark_run:                     # more marks after the logical end's two
+                    self.past_marks += 1
+                    add(item, MARK, R_PAST_MARK, run_i)
+                    continue
+                if expect_header_mark:
+                    expect_header_mark = False
+                    add(item, MARK, "header mark", run_i)
+                    continue
+                if last_mark >= 0:
+                    # two consecutive tape marks: the logical end, unless the tape goes on
+                    # with a header or a data block (a record lost between two marks)
+                    peek = nxt()
+                    skipped = []
+                    while peek is not None and peek.kind == "gap":
+                        skipped.append(peek)
+                        peek = nxt()
+                    lookahead[:0] = skipped + ([peek] if peek is not None else [])
+                    pdata = (peek.data[0] if isinstance(peek, Block)
+                             else peek.data if peek is not None and peek.kind == "record" else None)
+                    if pdata is not None and (_looks_like_header(pdata) or _looks_like_data(pdata)):
+                        last_mark = add(item, MARK, "observer mark", run_i,
+                                        note="second of two consecutive marks; the tape continues")
+                        last_mark_offset = item.offset
+                        if cur is not None:
+                            cur.marks.append([item.offset, None])
+                            pending_marks.append(cur.marks[-1])
+                        continue
+                    tab.relabel(last_mark, "end of tape")   # the first mark of the end pair
+                    if cur is not None and cur.marks and cur.marks[-1][0] == last_mark_offset:
+                        cur.marks.pop()
+                    pending_marks = []
+                    add(item, MARK, "end of tape", run_i)
+                    if not self.logical_end:
+                        self.logical_end_offset = last_mark_offset
+                    self.logical_end = True
+                    last_mark = -1
+                    if self.past:
+                        in_past = True
+                        mark_run = True
+                    else:
+                        after_end = True
+                    continue
+                last_mark = add(item, MARK, "observer mark", run_i)
+                last_mark_offset = item.offset
+                if cur is not None:
+                    cur.marks.append([item.offset, None])
+                    pending_marks.append(cur.marks[-1])
+                continue
+            last_mark = -1
+            if in_past:
+                count_past(item)
+            if k == "error":
+                add(item, REJECTED, item.status, run_i)
+                continue
+            # a record
+            data = item.data
+            if item.status == "truncated":
+                add(item, REJECTED, R_TRUNC, run_i)
+                continue
+            if item.status == "oversize":
+                add(item, REJECTED, R_OVERSIZE, run_i)
+                continue
+            nb = len(data)
+            if nb <= NOISE_MAX_BYTES:
+                add(item, REJECTED, R_NOISE, run_i)
+                continue
+            if nb == 2 * HEADER_WORDS:
+                mark_run = False
+                hdr, ok, wr, br, problems = _decode_header(data)
+                if ok:
+                    status = REPAIRED if br else USED
+                    done = new_run(hdr, item.offset, status, "")
+                    b = cur
+                    idx = add(item, status, "drive error flag, content clean" if item.bad else "", b.index,
+                              note="; ".join(problems))
+                    b.header_problems = problems
+                    b.notes += problems
+                else:
+                    done = new_run(None, item.offset, REJECTED, R_HEADER)
+                    b = cur
+                    idx = add(item, REJECTED, R_HEADER, b.index)
+                    b.notes.append(f"header at byte {item.offset} is undecodable; fast variables unnamed")
+                tab.set("words_repaired", [idx], wr)
+                tab.set("bits_repaired", [idx], br)
+                expect_header_mark = True
+                pending_marks = []
+                if done is not None:
+                    yield done
+                continue
+            expect_header_mark = False
+            if nb < 2 * SLOW_WORDS:
+                add(item, REJECTED, R_BAD if item.bad else R_SHORT, run_i)
+                continue
+            if cur is None or mark_run:
+                done = None
+                if cur is None:
+                    cur = _RunBuilder(0, None, -1, "missing", "no header before the first data record")
+                    cur.notes.append("data records before any header")
+                    self.n_runs = 1
+                else:   # data after the logical end, read on: a run of their own
+                    done = new_run(None, -1, "missing", R_PAST_RUN)
+                    cur.notes.append(f"data past the logical end of tape (from byte {item.offset})")
+                mark_run = False
+                if done is not None:
+                    yield done
+            idx = add(item, REJECTED, "", cur.index,
+                      note=item.note or ("trailer mismatch" if item.status == "trailer mismatch" else ""))
+            cur.p_chunks.append((idx, 1, np.frombuffer(data, dtype=np.uint8).reshape(1, -1),
+                                 bool(item.bad) or item.status == "trailer mismatch", bool(pending_marks)))
+            cur.p_count += 1
+            for pm in pending_marks:
+                pm[1] = idx
+            pending_marks = []
+            if cur.p_count >= batch:
+                _decode_batch(cur, tab)
+                if chunk_rows and sum(len(p["rec"]) for p in cur.parts) >= chunk_rows:
+                    yield _finish_run(cur, tab, final=False)
+        if cur is not None:
+            yield _finish_run(cur, tab)
+            self._summary(cur)
+
+    def tape(self, runs: list) -> Tape:
+        return Tape(name=str(self.name), size=self.size, runs=runs, records=self.tab.finish(),
+                    logical_end=self.logical_end, end_of_medium=self.eom,
+                    logical_end_offset=self.logical_end_offset, past_end_records=self.past_records,
+                    past_end_offset=self.past_offset, past_end_marks=self.past_marks,
+                    past_end_read=self.past, source_note=self.source_note)
+
+
+def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096,
+              past_logical_end: bool = False) -> Tape:
     """Read and decode a tape image.
 
     Parameters
     ----------
     source : path, bytes-like or seekable binary file object
+        A path that is not a regular file (a FIFO, ``/dev/zero``) is read as a stream,
+        at most ``simh.STREAM_LIMIT_BYTES`` (``Tape.source_note`` says so).
     chunk_bytes : int
-        Read-buffer size (memory stays bounded by this plus ``batch_records`` records).
+        Read-buffer size (memory stays bounded by this plus ``batch_records`` records,
+        plus the decoded tape; :func:`read_tape_chunks` bounds that too).
     batch_records : int
         Data records decoded together.
+    past_logical_end : bool
+        Read on after the logical end (two tape marks), as tape recovery does: the
+        marks after the end pair are labelled ``tape mark past the logical end``, data
+        records there form runs of their own (``header_status`` ``missing`` unless a
+        header comes first, ``Run.past_logical_end``), and ``Run.continues`` says which
+        of them go on with the run before.  Default False: those records are
+        ``rejected`` (``after logical end``) and counted in ``Tape.past_end_records``.
 
     Returns
     -------
@@ -699,167 +1065,51 @@ def read_tape(source, *, chunk_bytes: int = 1 << 20, batch_records: int = 4096) 
     TapeFormatError
         Only when ``source`` cannot be opened (directory, missing file, wrong type).
     """
-    items = iter_blocks(source, chunk_bytes=chunk_bytes)
-    name = source if isinstance(source, str) else getattr(source, "name", "<bytes>")
-    tab = _Table()
-    add = tab.add
-    runs: list[Run] = []
-    cur: _RunBuilder | None = None
-    after_end = False
-    logical_end = False
-    eom = False
-    size = 0
-    last_mark = -1             # table index of the previous item if it was a tape mark
-    expect_header_mark = False
-    pending_marks: list = []  # observer marks waiting for their next data record
-    lookahead: list[Item] = []
-    it = iter(items)
+    w = _Walk(source, chunk_bytes, batch_records, past_logical_end, None)
+    runs = list(w.pieces())
+    return w.tape(runs)
 
-    def nxt():
-        if lookahead:
-            return lookahead.pop(0)
-        return next(it, None)
 
-    def start_run(header, offset, status, reason):
-        nonlocal cur
-        if cur is not None:
-            runs.append(_finish_run(cur, tab))
-        cur = _RunBuilder(len(runs), header, offset, status, reason)
-        return cur
+class TapeChunks:
+    """Iterator over a tape in pieces of decoded records (:func:`read_tape_chunks`).
 
-    slow_bytes, header_bytes = 2 * SLOW_WORDS, 2 * HEADER_WORDS
-    last_mark_offset = -1
-    while True:
-        item = lookahead.pop(0) if lookahead else next(it, None)
-        if item is None:
-            break
-        if isinstance(item, Block):   # equal plain records in bulk: the common case
-            if cur is not None and not after_end and item.length >= slow_bytes and item.length != header_bytes:
-                idx = tab.add_block(item, cur.index)
-                cur.p_chunks.append((idx, item.count, item.data, False, bool(pending_marks)))
-                cur.p_count += item.count
-                for pm in pending_marks:
-                    pm[1] = idx
-                pending_marks = []
-                last_mark = -1
-                expect_header_mark = False
-                if cur.p_count >= batch_records:
-                    _decode_batch(cur, tab)
-            else:
-                lookahead[:0] = list(item.items())
-            continue
-        k = item.kind
-        if k == "end":
-            size = item.offset
-            add(item, SKIPPED)
-            break
-        if k == "gap":
-            add(item, SKIPPED, "erase gap")
-            continue
-        if k == "eom":
-            eom = True
-            add(item, SKIPPED, "end of medium")
-            continue
-        run_i = cur.index if cur is not None else -1
-        if after_end:
-            add(item, MARK if k == "mark" else REJECTED, R_AFTER_END)
-            continue
-        if k == "mark":
-            if expect_header_mark:
-                expect_header_mark = False
-                add(item, MARK, "header mark", run_i)
-                continue
-            if last_mark >= 0:
-                # two consecutive tape marks: the logical end, unless the tape goes on
-                # with a header or a data block (a record lost between two marks)
-                peek = nxt()
-                skipped = []
-                while peek is not None and peek.kind == "gap":
-                    skipped.append(peek)
-                    peek = nxt()
-                lookahead[:0] = skipped + ([peek] if peek is not None else [])
-                pdata = (peek.data[0] if isinstance(peek, Block)
-                         else peek.data if peek is not None and peek.kind == "record" else None)
-                if pdata is not None and (_looks_like_header(pdata) or _looks_like_data(pdata)):
-                    last_mark = add(item, MARK, "observer mark", run_i,
-                                    note="second of two consecutive marks; the tape continues")
-                    last_mark_offset = item.offset
-                    if cur is not None:
-                        cur.marks.append([item.offset, None])
-                        pending_marks.append(cur.marks[-1])
-                    continue
-                tab.relabel(last_mark, "end of tape")   # the first mark of the end pair
-                if cur is not None and cur.marks and cur.marks[-1][0] == last_mark_offset:
-                    cur.marks.pop()
-                pending_marks = []
-                add(item, MARK, "end of tape", run_i)
-                logical_end = True
-                after_end = True
-                last_mark = -1
-                continue
-            last_mark = add(item, MARK, "observer mark", run_i)
-            last_mark_offset = item.offset
-            if cur is not None:
-                cur.marks.append([item.offset, None])
-                pending_marks.append(cur.marks[-1])
-            continue
-        last_mark = -1
-        if k == "error":
-            add(item, REJECTED, item.status, run_i)
-            continue
-        # a record
-        data = item.data
-        if item.status == "truncated":
-            add(item, REJECTED, R_TRUNC, run_i)
-            continue
-        if item.status == "oversize":
-            add(item, REJECTED, R_OVERSIZE, run_i)
-            continue
-        nb = len(data)
-        if nb <= NOISE_MAX_BYTES:
-            add(item, REJECTED, R_NOISE, run_i)
-            continue
-        if nb == 2 * HEADER_WORDS:
-            hdr, ok, wr, br, problems = _decode_header(data)
-            if ok:
-                status = REPAIRED if br else USED
-                b = start_run(hdr, item.offset, status, "")
-                idx = add(item, status, "drive error flag, content clean" if item.bad else "", b.index,
-                          note="; ".join(problems))
-                b.header_problems = problems
-                b.notes += problems
-            else:
-                b = start_run(None, item.offset, REJECTED, R_HEADER)
-                idx = add(item, REJECTED, R_HEADER, b.index)
-                b.notes.append(f"header at byte {item.offset} is undecodable; fast variables unnamed")
-            tab.set("words_repaired", [idx], wr)
-            tab.set("bits_repaired", [idx], br)
-            expect_header_mark = True
-            pending_marks = []
-            continue
-        expect_header_mark = False
-        if nb < 2 * SLOW_WORDS:
-            add(item, REJECTED, R_BAD if item.bad else R_SHORT, run_i)
-            continue
-        if cur is None:
-            cur = _RunBuilder(0, None, -1, "missing", "no header before the first data record")
-            cur.notes.append("data records before any header")
-        idx = add(item, REJECTED, "", cur.index,
-                  note=item.note or ("trailer mismatch" if item.status == "trailer mismatch" else ""))
-        cur.p_chunks.append((idx, 1, np.frombuffer(data, dtype=np.uint8).reshape(1, -1),
-                             bool(item.bad) or item.status == "trailer mismatch", bool(pending_marks)))
-        cur.p_count += 1
-        for pm in pending_marks:
-            pm[1] = idx
-        pending_marks = []
-        if cur.p_count >= batch_records:
-            _decode_batch(cur, tab)
-    if cur is not None:
-        runs.append(_finish_run(cur, tab))
-    records = tab.finish()
-    for run in runs:  # observer marks: record index of the next data record -> its row
-        if len(run.marks):
-            nxt_rec = run.marks[:, 1]
-            run.marks[:, 1] = np.where(nxt_rec >= 0, records.row[np.maximum(nxt_rec, 0)], -1)
-    return Tape(name=str(name), size=size, runs=runs, records=records,
-                logical_end=logical_end, end_of_medium=eom)
+    Each piece is a :class:`Run` holding up to about ``records`` rows of one run
+    (``piece.index`` the run, ``piece.first_row`` its first row in that run,
+    ``piece.rows.block_gap`` continuous across pieces, observer marks resolved to run
+    rows); drop each piece after use and memory stays bounded.  After the iteration,
+    :attr:`tape` is the :class:`Tape` with the full record table and one data-free
+    :class:`Run` per run (header, statuses, continuation; ``len(run)`` is 0 and
+    ``run.first_row`` holds the run's row count).
+    """
+
+    def __init__(self, walk: _Walk):
+        self._walk = walk
+        self.tape: Tape | None = None
+
+    def __iter__(self):
+        yield from self._walk.pieces()
+        w = self._walk
+        runs = []
+        for info in w.run_info:
+            stub = _RunBuilder(info["index"], info["header"], info["header_offset"], info["header_status"],
+                               info["header_reason"])
+            run = _finish_run(stub, _Table())
+            run.notes, run.header_problems = info["notes"], info["header_problems"]
+            run.continues, run.first_row, run.past_logical_end = info["continues"], info["rows"], info["past_logical_end"]
+            runs.append(run)
+        self.tape = w.tape(runs)
+
+
+def read_tape_chunks(source, *, records: int = 16384, chunk_bytes: int = 1 << 20,
+                     past_logical_end: bool = False) -> TapeChunks:
+    """Read a tape in pieces of about ``records`` decoded records each (bounded memory).
+
+    The same decoding and statuses as :func:`read_tape`: the block-counter rule of a
+    piece sees the last rows of the piece before it, and the gap before a piece's first
+    row is counted from the previous piece's last row.  The drive-flag neighbour rule
+    sees the rows of the piece only.  Returns a :class:`TapeChunks`: iterate it for
+    the pieces, then read its ``tape`` for the record table and run summaries.
+    """
+    records = max(int(records), 1)
+    batch = min(4096, records)
+    return TapeChunks(_Walk(source, chunk_bytes, batch, past_logical_end, records))

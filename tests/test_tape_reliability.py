@@ -176,3 +176,105 @@ def test_block_wrap_through_65535_and_midnight_with_damaged_time_codes():
     run = tape.runs[0]
     assert len(run) == n0 and int(run.rows.block_gap.sum()) == 0
     assert tape.counts()["rejected"] == 0
+
+
+# ------------------------------------------------------------------ past the logical end
+def _insert_marks(img: bytes, at_record: int, count: int) -> tuple[bytes, int]:
+    """``count`` tape marks before data record ``at_record`` (index into RECORDS)."""
+    off = RECORDS[at_record].offset
+    return img[:off] + b"\x00\x00\x00\x00" * count + img[off:], off
+
+
+@pytest.mark.parametrize("count", [3, 4, 300])
+def test_marks_mid_tape_are_reported_and_read_past(count):
+    k = 30                                  # inside run 1
+    img, off = _insert_marks(IMG, k, count)
+    tape = read_tape(img)
+    n_after = sum(1 for r in RECORDS if r.offset >= off)
+    assert tape.logical_end and tape.logical_end_offset == off
+    assert tape.past_end_records == n_after and tape.past_end_offset == off + 4 * count
+    marks_after = sum(1 for it in iter_items(IMG) if it.kind == "mark" and it.offset >= off)
+    assert tape.past_end_marks == count - 2 + marks_after
+    assert tape.lost_data and not tape.past_end_read
+    # read on: everything decodes as on the clean tape, the piece after the marks is
+    # flagged as the continuation of run 1, and run 2 keeps its header
+    past = read_tape(img, past_logical_end=True)
+    assert _rows_by_block(past) == _rows_by_block(CLEAN)
+    assert [len(r) for r in past.runs] == [k - 1, len(CLEAN.runs[0]) - (k - 1), len(CLEAN.runs[1])]
+    assert past.continuations == [(1, 0)]
+    assert past.runs[1].header is None and past.runs[1].past_logical_end
+    assert past.runs[2].header is not None and past.runs[2].continues == -1
+    assert past.past_end_records == n_after and past.past_end_read
+
+
+def _rows_by_block(tape):
+    """{(flight, block): values}: the same rows whatever run they landed in."""
+    out = {}
+    for (run, blk), v in _rows(tape).items():
+        out[blk] = v
+    return out
+
+
+def test_header_then_many_marks_is_fast_and_reported():
+    import time
+
+    hdr = RECORDS[0]
+    img = IMG[:hdr.end] + b"\x00\x00\x00\x00" * 100_000
+    t0 = time.perf_counter()
+    tape = read_tape(img)
+    assert time.perf_counter() - t0 < 2.0
+    assert tape.logical_end and tape.past_end_marks == 100_000 - 3   # header mark, end pair
+    assert tape.past_end_records == 0 and len(tape.runs) == 1 and len(tape.runs[0]) == 0
+    t0 = time.perf_counter()
+    tape = read_tape(img, past_logical_end=True)
+    assert time.perf_counter() - t0 < 2.0
+    assert tape.past_end_marks == 100_000 - 3   # header mark, end pair and tape.counts()["observer_marks"] == 0
+
+
+def test_undecodable_header_between_records_of_one_flight_is_a_continuation():
+    """A run that ends in an undecodable 512-byte record and resumes with data records of
+    the same flight: the run after it is flagged as a continuation."""
+    from tapeformat.layout import HEADER_WORDS
+
+    k = 30
+    junk = bytes(range(256)) * 2
+    framed = (2 * HEADER_WORDS).to_bytes(4, "little") + junk + (2 * HEADER_WORDS).to_bytes(4, "little")
+    off = RECORDS[k].offset
+    tape = read_tape(IMG[:off] + framed + IMG[off:])
+    assert [r.header is None for r in tape.runs] == [False, True, False]
+    assert tape.continuations == [(1, 0)]
+    assert _rows_by_block(tape) == _rows_by_block(CLEAN)
+    # a genuine second run (its own header) is not a continuation
+    assert CLEAN.continuations == []
+
+
+# ------------------------------------------------------------------ chunked reading
+@pytest.mark.parametrize("records", [1, 7, 50, 100000])
+@pytest.mark.parametrize("faulty", [False, True])
+def test_chunks_give_the_same_decode_as_read_tape(records, faulty):
+    from tapeformat import FaultRates
+    from tapeformat.reader import read_tape_chunks
+
+    img = IMG if not faulty else tape_bytes(medium_runs(), FaultRates(flip=0.01, lost=0.05, noise=0.05, random=1e-4),
+                                            np.random.default_rng(4))[0]
+    whole = read_tape(img)
+    chunks = read_tape_chunks(img, records=records)
+    pieces = list(chunks)
+    assert all(len(p) <= max(records, 1) + 4096 for p in pieces)
+    for run in whole.runs:
+        mine = [p for p in pieces if p.index == run.index]
+        assert [p.first_row for p in mine] == list(np.cumsum([0] + [len(p) for p in mine])[:-1])
+        for k in ("block", "lat", "mtime", "gstat"):
+            np.testing.assert_array_equal(np.concatenate([p.slow[k] for p in mine]), run.slow[k], err_msg=k)
+        np.testing.assert_array_equal(np.concatenate([p.rows.block_gap for p in mine]), run.rows.block_gap)
+        np.testing.assert_array_equal(np.concatenate([p.rows.offset for p in mine]), run.rows.offset)
+        np.testing.assert_array_equal(np.concatenate([p.marks for p in mine]), run.marks)
+        for nm in run.fast.names:
+            np.testing.assert_array_equal(np.concatenate([p.fast.raw[nm] for p in mine if len(p.fast)]),
+                                          run.fast.raw[nm])
+        np.testing.assert_array_equal(np.concatenate([p.fast.row + p.first_row for p in mine]), run.fast.row)
+    t = chunks.tape
+    for k in ("offset", "status", "reason", "run", "row"):
+        np.testing.assert_array_equal(getattr(t.records, k), getattr(whole.records, k), err_msg=k)
+    assert [r.first_row for r in t.runs] == [len(r) for r in whole.runs]
+    assert t.counts() == whole.counts() and t.logical_end == whole.logical_end
