@@ -48,6 +48,8 @@ def _parser() -> StageParser:
     p.add_argument("--hex", action="store_true", help="dump records as byte offset + hex words")
     p.add_argument("--decoded", action="store_true",
                    help="with --hex: words after complement and bit repair (default: raw as on tape)")
+    p.add_argument("--past-logical-end", action="store_true",
+                   help="read on after the logical end of tape (two tape marks), as tape recovery does")
     return p
 
 
@@ -184,9 +186,10 @@ def _first_problem(tape) -> tuple[int, str]:
         if r.status[k] == "rejected":
             note = f" ({r.note[k]})" if r.note[k] else ""
             return int(r.offset[k]), f"{r.reason[k]}{note}"
+    note = f"{tape.source_note}; " if tape.source_note else ""
     if tape.size == 0:
-        return 0, "empty file, not a tape image"
-    return 0, "no header and no data record: not a Tetrad tape"
+        return 0, f"{note}no data" if note else "empty file, not a tape image"
+    return 0, f"{note}no header and no data record: not a Tetrad tape"
 
 
 def main(argv=None) -> int:
@@ -199,7 +202,7 @@ def main(argv=None) -> int:
     if a.decoded and not a.hex:
         raise UserError("--decoded needs --hex")
     try:
-        tape = read_tape(a.tape)
+        tape = read_tape(a.tape, past_logical_end=a.past_logical_end)
     except TapeFormatError as exc:
         msg = str(exc)
         prefix = f"{a.tape}: "
@@ -219,6 +222,14 @@ def main(argv=None) -> int:
     print(f"records: used {c['used']}, repaired {c['repaired']} (drive-flagged but clean {c['bad_used']}), "
           f"rejected {c['rejected']}{' (' + reasons + ')' if reasons else ''}; observer marks "
           f"{c['observer_marks']}", file=out)
+    if tape.source_note:
+        print(f"source: {tape.source_note}", file=out)
+    if tape.past_end_records or tape.past_end_marks:
+        print(f"past the logical end (byte {tape.logical_end_offset}): {tape.past_end_records} data records"
+              + (f" from byte {tape.past_end_offset}" if tape.past_end_records else "")
+              + f", {tape.past_end_marks} tape marks"
+              + ("" if tape.past_end_read or not tape.past_end_records else " (not read: --past-logical-end reads them)"),
+              file=out)
     for run in tape.runs:
         if a.run is not None and run.index != a.run - 1:
             continue
@@ -231,6 +242,8 @@ def main(argv=None) -> int:
                 print(line, file=out)
         for note in run.notes:
             print(f"  note: {note}", file=out)
+        if run.continues >= 0:
+            print(f"  continues run {run.continues + 1} (same flight: BLOCK and time go on)", file=out)
         nav = int(np.count_nonzero(run.slow["mode"] & 1)) if len(run) else 0
         gaps = int(np.sum(run.rows.block_gap))
         print(f"  blocks {len(run)} (alignment {len(run) - nav}, navigation {nav}), blocks missing {gaps}, "
@@ -249,7 +262,11 @@ def main(argv=None) -> int:
     if not tape.lost_data:
         return EXIT_OK
     noise = c["rejected_by_reason"].get("noise record", 0)   # inserted garbage, not lost data (as fltst)
-    lost = [f"{c['rejected'] - noise} records rejected"] if c["rejected"] - noise else []
+    after = c["rejected_by_reason"].get("after logical end", 0)   # named on their own below
+    lost = [f"{c['rejected'] - noise - after} records rejected"] if c["rejected"] - noise - after else []
+    if tape.past_end_records and not tape.past_end_read:
+        lost.append(f"{tape.past_end_records} data records past the logical end of tape from byte "
+                    f"{tape.past_end_offset} not read (--past-logical-end reads them)")
     missing = sum(int(np.sum(run.rows.block_gap)) for run in tape.runs)
     if missing:
         lost.append(f"{missing} blocks missing")

@@ -28,7 +28,7 @@ from tapeformat.layout import (
     sanitize_header,
 )
 from tapeformat.protect import UNRELIABLE_MASK, repair
-from tapeformat.simh import Block, Item, iter_blocks
+from tapeformat.simh import Block, Item, MarkRun, iter_blocks
 
 # record statuses
 USED, REPAIRED, REJECTED, MARK, SKIPPED = "used", "repaired", "rejected", "mark", "skipped"
@@ -190,11 +190,13 @@ class Tape:
 
     @property
     def lost_data(self) -> bool:
-        """True when anything was rejected, a block is missing, or the end is missing."""
+        """True when anything was rejected, a block is missing, the end is missing, a run
+        has no header (and does not continue the run before), or data past the logical
+        end were not read."""
         c = self.counts()
         gaps = any(int(np.sum(run.rows.block_gap)) for run in self.runs)
         return bool(c[REJECTED] or gaps or not self.logical_end
-                    or any(run.header is None for run in self.runs)
+                    or any(run.header is None and run.continues < 0 for run in self.runs)
                     or (self.past_end_records and not self.past_end_read))
 
     @property
@@ -718,6 +720,16 @@ class _Table:
         self._offsets = None
         return self.n - blk.count
 
+    def add_marks(self, mr: MarkRun, reason: str, run: int) -> int:
+        """A run of tape marks (status 'mark'); returns the first index."""
+        if self.rows:
+            self.chunks.append(self.rows)
+            self.rows = []
+        self.chunks.append((mr.offset, mr.count, 0, 4, run, "mark", MARK, reason))
+        self.n += mr.count
+        self._offsets = None
+        return self.n - mr.count
+
     def relabel(self, idx: int, reason: str):
         self.updates.append(("reason", np.array([idx]), reason))
 
@@ -735,13 +747,14 @@ class _Table:
                     cols[k].append(np.asarray(v, dtype=object if k in ("kind", "status", "reason", "note")
                                               else None))
             else:
-                off, count, length, stride, run = ch
+                off, count, length, stride, run = ch[:5]
+                kind, status, reason = ch[5:] if len(ch) > 5 else ("record", REJECTED, "")
                 cols["offset"].append(off + stride * np.arange(count, dtype=np.int64))
-                cols["kind"].append(np.full(count, "record", dtype=object))
+                cols["kind"].append(np.full(count, kind, dtype=object))
                 cols["length"].append(np.full(count, length, dtype=np.int64))
                 cols["bad"].append(np.zeros(count, dtype=bool))
-                cols["status"].append(np.full(count, REJECTED, dtype=object))
-                cols["reason"].append(np.full(count, "", dtype=object))
+                cols["status"].append(np.full(count, status, dtype=object))
+                cols["reason"].append(np.full(count, reason, dtype=object))
                 cols["run"].append(np.full(count, run, dtype=np.int64))
                 cols["note"].append(np.full(count, "", dtype=object))
         dtypes = {"offset": np.int64, "length": np.int64, "bad": bool, "run": np.int64}
@@ -861,6 +874,16 @@ class _Walk:
             item = lookahead.pop(0) if lookahead else next(it, None)
             if item is None:
                 break
+            if isinstance(item, MarkRun):   # a long run of tape marks
+                if after_end or mark_run:
+                    self.past_marks += item.count
+                    tab.add_marks(item, R_AFTER_END if after_end else R_PAST_MARK,
+                                  cur.index if cur is not None and not after_end else -1)
+                else:     # the first three one by one (header mark, end pair), the rest in bulk
+                    head = [Item("mark", item.offset + 4 * j) for j in range(min(3, item.count))]
+                    rest = [MarkRun(item.offset + 12, item.count - 3)] if item.count > 3 else []
+                    lookahead[:0] = head + rest
+                continue
             if isinstance(item, Block):   # equal plain records in bulk: the common case
                 if cur is not None and not after_end and item.length >= slow_bytes and item.length != header_bytes \
                         and not (in_past and mark_run):

@@ -35,6 +35,7 @@ from __future__ import annotations
 import io
 import os
 import stat
+import time
 from dataclasses import dataclass
 from typing import Iterator
 
@@ -54,8 +55,12 @@ MAX_RECORD_BYTES = 1 << 20
 RESYNC_MAX_RECORD = 1 << 16
 _RESYNC_FIRST_WINDOW = 1 << 12
 _RESYNC_MAX_WINDOW = 1 << 18
-#: a path that is not a regular file (FIFO, device) is read as a stream, at most this much
-STREAM_LIMIT_BYTES = 64 << 20
+#: a path that is not a regular file is read as a stream, at most this much: a FIFO
+#: (a tape piped in), and a device (``/dev/zero`` is no tape image: a glimpse is enough)
+STREAM_LIMIT_BYTES = 256 << 20
+DEVICE_LIMIT_BYTES = 1 << 20
+#: a FIFO that no writer has opened is given this long for one to appear (then: no data)
+FIFO_WAIT_S = 1.0
 
 
 @dataclass(slots=True)
@@ -101,6 +106,37 @@ class Block:
             yield Item("record", self.offset + k * self.stride, self.length, self.data[k].tobytes())
 
 
+@dataclass(slots=True)
+class MarkRun:
+    """``count`` consecutive tape marks from byte ``offset`` (the bulk reader's form of
+    a long run of marks, e.g. blank tape after the logical end)."""
+
+    offset: int
+    count: int
+    kind = "marks"
+
+    def items(self):
+        """The same marks as :class:`Item` s."""
+        for k in range(self.count):
+            yield Item("mark", self.offset + 4 * k)
+
+
+def _count_marks(get, off: int, size: int) -> int:
+    """Consecutive tape-mark words from ``off`` (vectorised, window by window)."""
+    total = 0
+    win = 1 << 12
+    while off + 4 <= size:
+        n = min(win, (size - off) // 4)
+        w = np.frombuffer(bytes(get(off, 4 * n)), dtype="<u4")
+        nz = np.flatnonzero(w)
+        if nz.size:
+            return total + int(nz[0])
+        total += n
+        off += 4 * n
+        win = min(2 * win, 1 << 20)
+    return total
+
+
 #: fewest consecutive equal records worth a bulk check, and most per block
 _BULK_MIN = 4
 _BULK_MAX = 8192
@@ -109,9 +145,9 @@ _BULK_MAX = 8192
 class _Source:
     """Random access to an image with one bounded buffer.
 
-    A path that is not a regular file (a FIFO, a character device such as
-    ``/dev/zero``, a socket) is read as a stream, at most :data:`STREAM_LIMIT_BYTES`
-    bytes, into memory; ``note`` then says what the path is and how much was read.
+    A path that is not a regular file is read as a stream into memory: a FIFO up to
+    :data:`STREAM_LIMIT_BYTES`, a device such as ``/dev/zero`` up to
+    :data:`DEVICE_LIMIT_BYTES`; ``note`` then says what the path is and how much was read.
     """
 
     def __init__(self, src, chunk_bytes: int):
@@ -167,16 +203,22 @@ class _Source:
         except OSError as exc:
             raise TapeFormatError(f"{path}: cannot open ({exc.strerror or exc})") from None
         parts, total = [], 0
+        limit = STREAM_LIMIT_BYTES if stat.S_ISFIFO(mode) else DEVICE_LIMIT_BYTES
         try:
             if hasattr(os, "set_blocking"):
                 os.set_blocking(fd, True)
-            while total < STREAM_LIMIT_BYTES:
-                b = os.read(fd, min(1 << 20, STREAM_LIMIT_BYTES - total))
+            waited = 0.0
+            while total < limit:
+                b = os.read(fd, min(1 << 20, limit - total))
                 if not b:
+                    if total == 0 and stat.S_ISFIFO(mode) and waited < FIFO_WAIT_S:
+                        time.sleep(0.05)      # no writer yet: give one a moment to open it
+                        waited += 0.05
+                        continue
                     break
                 parts.append(b)
                 total += len(b)
-            more = total >= STREAM_LIMIT_BYTES and bool(os.read(fd, 1))
+            more = total >= limit and bool(os.read(fd, 1))
         except OSError as exc:
             raise TapeFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None
         finally:
@@ -377,6 +419,12 @@ def _items(src: _Source, max_record_bytes: int, bulk: bool) -> Iterator[Item | B
                         continue
                 yield Item("record", off, word, get(off + 4, word))
                 off = end
+                continue
+        if bulk and word == TAPE_MARK and frombytes(get(off + 4, 4), "little") == TAPE_MARK:
+            cnt = _count_marks(get, off, size)
+            if cnt >= 4:          # the last one goes the ordinary way (stray-byte check)
+                yield MarkRun(off, cnt - 1)
+                off += 4 * (cnt - 1)
                 continue
         if word in (TAPE_MARK, END_OF_MEDIUM, ERASE_GAP) and not _valid_at(src, off + 4, word):
             # a mark/EOM/gap word made of 1-3 stray bytes and the start of a length word?

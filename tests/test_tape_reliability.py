@@ -278,3 +278,54 @@ def test_chunks_give_the_same_decode_as_read_tape(records, faulty):
         np.testing.assert_array_equal(getattr(t.records, k), getattr(whole.records, k), err_msg=k)
     assert [r.first_row for r in t.runs] == [len(r) for r in whole.runs]
     assert t.counts() == whole.counts() and t.logical_end == whole.logical_end
+
+
+# ------------------------------------------------------------------ quicklook, streams
+def test_quicklook_names_data_past_the_logical_end(tmp_path, capsys):
+    from pipeline import quicklook
+
+    img, off = _insert_marks(IMG, 30, 300)
+    path = tmp_path / "marks.tap"
+    path.write_bytes(img)
+    n_after = sum(1 for r in RECORDS if r.offset >= off)
+    assert quicklook.main([str(path), "--limit", "1"]) == 1
+    cap = capsys.readouterr()
+    lost = [ln for ln in cap.err.splitlines() if "LOST DATA" in ln]
+    assert len(lost) == 1 and len(cap.err.splitlines()) == 1
+    assert f"{n_after} data records past the logical end of tape from byte {off + 1200} not read" in lost[0]
+    assert "records rejected" not in lost[0]
+    assert f"past the logical end (byte {off}): {n_after} data records" in cap.out
+    # read on: every record made it, the piece after the marks continues run 1
+    assert quicklook.main([str(path), "--limit", "1", "--past-logical-end"]) == 0
+    cap = capsys.readouterr()
+    assert "continues run 1 (same flight" in cap.out and cap.err == ""
+    assert "3 run(s)" in cap.out
+
+
+def test_dev_zero_and_fifo_are_named_for_what_they_are(tmp_path, capsys):
+    import os
+    import threading
+
+    from pipeline.cli import main as tetrad
+
+    assert tetrad(["quicklook", "/dev/zero"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "empty file" not in err[0]
+    assert "not a regular file (a character device)" in err[0] and "read bounded" in err[0]
+    fifo = tmp_path / "pipe.tap"
+    os.mkfifo(fifo)
+    assert tetrad(["quicklook", str(fifo)]) == 2            # no writer: no data, no hang
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].count(str(fifo)) == 1 and "a FIFO" in err[0]
+
+    def writer():
+        with open(fifo, "wb") as fh:          # blocks until the reader opens the FIFO
+            fh.write(IMG)
+
+    t = threading.Thread(target=writer, daemon=True)
+    t.start()
+    tape = read_tape(str(fifo))
+    t.join(timeout=10)
+    if t.is_alive():                           # never leave the writer blocked
+        os.close(os.open(fifo, os.O_RDONLY | os.O_NONBLOCK))
+    assert _rows(tape) == CLEAN_ROWS and "a FIFO" in tape.source_note
