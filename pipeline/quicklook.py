@@ -272,6 +272,9 @@ def main(argv=None) -> int:
         lost.append(f"{missing} blocks missing")
     if not tape.logical_end:
         lost.append("no logical end of tape (image cut short?)")
+    empty = [str(run.index + 1) for run in tape.runs if len(run) == 0]
+    if empty:
+        lost.append(f"no data records in run {', '.join(empty)}")
     print(f"tetrad quicklook: {a.tape}: LOST DATA: {', '.join(lost) or 'see the listing'}", file=sys.stderr)
     return EXIT_DEGRADED
 

@@ -191,12 +191,13 @@ class Tape:
     @property
     def lost_data(self) -> bool:
         """True when anything was rejected, a block is missing, the end is missing, a run
-        has no header (and does not continue the run before), or data past the logical
-        end were not read."""
+        has no header (and does not continue the run before) or no data record, or data
+        past the logical end were not read."""
         c = self.counts()
         gaps = any(int(np.sum(run.rows.block_gap)) for run in self.runs)
         return bool(c[REJECTED] or gaps or not self.logical_end
                     or any(run.header is None and run.continues < 0 for run in self.runs)
+                    or any(len(run) == 0 and run.first_row == 0 for run in self.runs)
                     or (self.past_end_records and not self.past_end_read))
 
     @property
