@@ -243,10 +243,13 @@ class _Source:
         bs = self.buf_start
         if off >= bs and off + n <= bs + len(self.buf):
             return self.buf[off - bs:off - bs + n]
-        self.fh.seek(off)
-        self.buf = self.fh.read(max(self.chunk, n))
-        self.buf_start = off
-        return self.buf[:n]
+        # a miss: load from a little before ``off`` (a resync looks back a few bytes and
+        # forward up to a record), as a memoryview (slices are not copies)
+        start = max(0, off - (self.chunk >> 3)) if n < self.chunk >> 1 else off
+        self.fh.seek(start)
+        self.buf = memoryview(self.fh.read(max(self.chunk, n + off - start)))
+        self.buf_start = start
+        return self.buf[off - start:off - start + n]
 
     def u32(self, off: int) -> int | None:
         b = self.get(off, 4)
