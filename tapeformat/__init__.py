@@ -1,4 +1,4 @@
-"""tapeformat: the Tetrad flight-tape ICD (``/work/shared/ICD.md``) in code.
+"""tapeformat: the Tetrad flight-tape interface (the ICD; docs/format.md) in code.
 
 Shared by the airborne simulation (which writes tapes) and the ground stages (which
 read them).  Depends on numpy only.  docs/format.md describes the format and every
@@ -20,7 +20,8 @@ Layers (one module each)
                         ``decode(block) -> (values, ok, words_repaired, bits_repaired)``;
                         ``MODE_BITS`` / ``FASTDESC_BITS`` / ``FAILSEL_BITS`` with
                         ``unpack_bits`` / ``pack_bits``; ``fastdesc_word(n, d)``.
-``tapeformat.reader``   :func:`read_tape` -> :class:`Tape` (runs, per-record statuses).
+``tapeformat.reader``   :func:`read_tape` -> :class:`Tape` (runs, per-record statuses);
+                        :func:`read_tape_chunks` (the same in bounded memory).
 ``tapeformat.writer``   :class:`RunData`, :func:`build_items`, :func:`write_tape`,
                         :func:`pack_fast` (the inverse of the reader).
 ``tapeformat.faults``   :class:`FaultRates`, :func:`inject_faults` (seeded, logged).
@@ -40,6 +41,11 @@ Reading
 >>> run.fast.raw["gsum1"], run.fast.present["gsum1"], run.fast.value("p")
 >>> tape.records.status, tape.records.reason, tape.records.offset   # every item
 >>> tape.counts()                                       # {'used': ..., 'repaired': ...}
+>>> tape.past_end_records, tape.past_end_offset, tape.continuations   # data past the logical end
+>>> read_tape("tape.tap", past_logical_end=True)        # read on, as tape recovery does
+>>> chunks = read_tape_chunks("big.tap", records=16384)  # bounded memory
+>>> for piece in chunks: piece.index, piece.first_row, piece.slow["lat"]
+>>> chunks.tape.records                                 # after the loop: statuses, run summaries
 
 Record statuses: ``used`` (decoded, nothing changed), ``repaired`` (bit repair changed
 at least one bit), ``rejected`` (``reason`` says why: ``bad record``, ``noise
@@ -84,10 +90,19 @@ __all__ = [
 ]
 
 from tapeformat.faults import Fault, FaultLog, FaultRates, inject_faults  # noqa: E402
-from tapeformat.reader import FastData, RecordTable, Rows, Run, Tape, read_tape  # noqa: E402
+from tapeformat.reader import (  # noqa: E402
+    FastData,
+    RecordTable,
+    Rows,
+    Run,
+    Tape,
+    TapeChunks,
+    read_tape,
+    read_tape_chunks,
+)
 from tapeformat.simh import Item, iter_items, serialize  # noqa: E402
 from tapeformat.writer import RunData, build_items, pack_fast, tape_bytes, write_tape  # noqa: E402
 
 __all__ += ["Fault", "FaultLog", "FaultRates", "inject_faults", "FastData", "RecordTable", "Rows",
-            "Run", "Tape", "read_tape", "Item", "iter_items", "serialize", "RunData",
+            "Run", "Tape", "TapeChunks", "read_tape", "read_tape_chunks", "Item", "iter_items", "serialize", "RunData",
             "build_items", "pack_fast", "tape_bytes", "write_tape"]
