@@ -427,7 +427,7 @@ def _all_adjacent_agree(slow: dict) -> bool:
     blk = np.asarray(slow["block"], dtype=np.int64)
     if not np.all((blk[1:] - blk[:-1]) % _WRAP == 1):
         return False
-    period, mt, tod, nav = _time_words(slow)
+    period, mt, _, nav = _time_words(slow)
     same = nav[1:] == nav[:-1]
     with np.errstate(invalid="ignore"):
         ok = (np.abs((mt[1:] - mt[:-1]) / period[:-1] - 1) < BLOCK_TIME_TOLERANCE) & same

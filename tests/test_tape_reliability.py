@@ -122,10 +122,6 @@ def _edited(edits: dict, lost=(), tc_edits=None, run_i=0, nav_start_utc=None):
     return tape, true_block
 
 
-def _rec_of_rows(run, true_block):
-    return np.searchsorted(true_block, run.slow["block"]) if np.all(np.diff(true_block) > 0) else None
-
-
 @pytest.mark.parametrize("bit", [0, 1, 4, 9, 14, 15])
 @pytest.mark.parametrize("nlost", [1, 2, 5])
 def test_corrupt_block_right_after_a_gap_is_caught(bit, nlost):
@@ -172,7 +168,7 @@ def test_block_wrap_through_65535_and_midnight_with_damaged_time_codes():
     garbled TC1 words next to the wrap: no row lost, no gap invented."""
     n0 = len(CLEAN.runs[0])
     blocks = {k: (65530 + k) % 65536 for k in range(n0)}
-    tape, tb = _edited(blocks, tc_edits={13: 0x1234, 14: 0x0359, 16: 0x2000}, nav_start_utc=86400 - 25.0)
+    tape, _ = _edited(blocks, tc_edits={13: 0x1234, 14: 0x0359, 16: 0x2000}, nav_start_utc=86400 - 25.0)
     run = tape.runs[0]
     assert len(run) == n0 and int(run.rows.block_gap.sum()) == 0
     assert tape.counts()["rejected"] == 0
