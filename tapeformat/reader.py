@@ -67,6 +67,10 @@ class Rows:
     mark_before: np.ndarray   #: an observer mark immediately precedes the record
     fast_frames: np.ndarray   #: fast frames kept from this record
     block_gap: np.ndarray     #: blocks missing before this one (0 normally; 0 for the first)
+    #: UTC time of day from the time code, s, continuous across midnight (86400 added per
+    #: midnight since the run began; NaN where the time code is not a time).  The day of
+    #: each row is chosen against the run's block count, not its neighbours' time codes.
+    tod_s: np.ndarray | None = None
 
     def __len__(self):
         return len(self.offset)
@@ -225,6 +229,7 @@ class _RunBuilder:
         self.header_problems: list[str] = []
         self.rows_done = 0            # rows already handed out (read_tape_chunks)
         self.tail: dict | None = None  # last rows' time words, context for the next piece
+        self.tod_anchor: tuple | None = None  # (expected time of day, period) of the last row
         self.prev: tuple | None = None  # (index, header, tail) of the run before
         self.continues = -1
         self.past_end = False
@@ -508,6 +513,39 @@ def _block_steps(slow: dict) -> np.ndarray:
     return np.maximum(step, 0)
 
 
+def _time_of_day(slow: dict, gap: np.ndarray, anchor: tuple | None = None):
+    """Time of day (s) continuous across midnight, robust to damaged neighbours.
+
+    Each row's expected time is a reference plus the block periods counted from the
+    first row (``gap`` + 1 blocks per step); its time code is put on the day nearest
+    to that.  The reference is the median, over rows with a readable time code, of
+    (time code - counted time) taken modulo a day around one of them (the rows whose
+    time code is right all give the same value), or ``anchor`` = (expected time,
+    block period) of the row before (the previous piece).  Returns (tod_s, anchor for
+    the next piece).
+    """
+    period, _, tod, _ = _time_words(slow)
+    n = tod.size
+    if n == 0:
+        return np.zeros(0), anchor
+    steps = (np.asarray(gap, dtype=np.int64) + 1).astype(float)
+    prev_period = np.concatenate([[anchor[1] if anchor else period[0]], period[:-1]])
+    counted = np.cumsum(np.where(np.arange(n) == 0, steps[0] if anchor else 0.0, steps) * prev_period)
+    valid = np.isfinite(tod)
+    if anchor is not None:
+        c = float(anchor[0])
+    elif valid.any():
+        r = tod[valid] - counted[valid]
+        d = (r - r[0] + _DAY_S / 2) % _DAY_S - _DAY_S / 2
+        c = float((r[0] + np.median(d)) % _DAY_S)
+    else:
+        return np.full(n, np.nan), None
+    ref = c + counted
+    with np.errstate(invalid="ignore"):
+        out = np.where(valid, tod + _DAY_S * np.round((ref - tod) / _DAY_S), np.nan)
+    return out, (float(ref[-1]), float(period[-1]))
+
+
 def _block_gaps(slow: dict) -> np.ndarray:
     """Blocks missing before each row (0 for the first), from :func:`_block_steps`."""
     gap = np.zeros(np.asarray(slow["block"]).size, dtype=np.int64)
@@ -627,9 +665,10 @@ def _finish_run(b: _RunBuilder, tab: "_Table", final: bool = True) -> Run:
     ctx = {k: (np.concatenate([tail[k], slow[k]]) if tail is not None else slow[k])[-BLOCK_NEIGHBOURS:]
            for k in _TAIL_KEYS}
     b.tail = {k: np.array(v) for k, v in ctx.items()}
+    tod_s, b.tod_anchor = _time_of_day(slow, gap, b.tod_anchor if tail is not None else None)
     b.rows_done += slow["block"].size
     rows = Rows(offset=tab.offsets(rec), record=rec, words_repaired=wr, bits_repaired=br,
-                bad_record=bad, mark_before=mark, fast_frames=frames, block_gap=gap)
+                bad_record=bad, mark_before=mark, fast_frames=frames, block_gap=gap, tod_s=tod_s)
     # fast data, in tape order
     fps = [fp for p in parts for fp in p["fast"]]
     if fps:

@@ -168,7 +168,7 @@ def test_block_wrap_through_65535_and_midnight_with_damaged_time_codes():
     garbled TC1 words next to the wrap: no row lost, no gap invented."""
     n0 = len(CLEAN.runs[0])
     blocks = {k: (65530 + k) % 65536 for k in range(n0)}
-    tape, _ = _edited(blocks, tc_edits={13: 0x1234, 14: 0x0359, 16: 0x2000}, nav_start_utc=86400 - 25.0)
+    tape, _ = _edited(blocks, tc_edits={13: 1234, 14: 359, 16: 2000}, nav_start_utc=86400 - 25.0)
     run = tape.runs[0]
     assert len(run) == n0 and int(run.rows.block_gap.sum()) == 0
     assert tape.counts()["rejected"] == 0
@@ -263,6 +263,7 @@ def test_chunks_give_the_same_decode_as_read_tape(records, faulty):
         for k in ("block", "lat", "mtime", "gstat"):
             np.testing.assert_array_equal(np.concatenate([p.slow[k] for p in mine]), run.slow[k], err_msg=k)
         np.testing.assert_array_equal(np.concatenate([p.rows.block_gap for p in mine]), run.rows.block_gap)
+        np.testing.assert_allclose(np.concatenate([p.rows.tod_s for p in mine]), run.rows.tod_s, atol=1e-6)
         np.testing.assert_array_equal(np.concatenate([p.rows.offset for p in mine]), run.rows.offset)
         np.testing.assert_array_equal(np.concatenate([p.marks for p in mine]), run.marks)
         for nm in run.fast.names:
@@ -325,3 +326,45 @@ def test_dev_zero_and_fifo_are_named_for_what_they_are(tmp_path, capsys):
     if t.is_alive():                           # never leave the writer blocked
         os.close(os.open(fifo, os.O_RDONLY | os.O_NONBLOCK))
     assert _rows(tape) == CLEAN_ROWS and "a FIFO" in tape.source_note
+
+
+@pytest.mark.parametrize("edits", [{13: 1234, 14: 359, 16: 2000}, {0: 1200, 1: 1201, 2: 1202},
+                                   {20: 0, 21: 2359, 22: 1159, 23: 1}])
+def test_time_of_day_across_midnight_ignores_damaged_neighbours(edits):
+    """rows.tod_s: a row's day comes from the run's block count, so garbled TC1 words
+    next to it (even a run of them at the start, which a consecutive-difference unwrap
+    follows: the rows after midnight then read a day off) cannot move an undamaged row."""
+    n0 = len(CLEAN.runs[0])
+    blocks = {k: (65530 + k) % 65536 for k in range(n0)}
+    ref, _ = _edited(blocks, nav_start_utc=86400 - 25.0)
+    tape, _ = _edited(blocks, tc_edits=edits, nav_start_utc=86400 - 25.0)
+    want = ref.runs[0].rows.tod_s
+    assert np.all(np.diff(want) > 0) and want[0] < 86400 < want[-1]
+    got = tape.runs[0].rows.tod_s
+    good = np.setdiff1d(np.arange(n0), list(edits))
+    np.testing.assert_allclose(got[good], want[good], atol=1e-6)
+    from tapeformat.reader import read_tape_chunks
+    pieces = list(read_tape_chunks(_edited_image(blocks, edits), records=7))
+    in_pieces = np.concatenate([p.rows.tod_s for p in pieces if p.index == 0])
+    np.testing.assert_allclose(in_pieces[good], want[good], atol=1e-6)
+
+
+def _edited_image(blocks, edits):
+    import copy
+
+    from tapeformat import build_items, serialize
+    from tapeformat.synth import _bcd_time
+
+    runs = copy.deepcopy(medium_runs())
+    slow = runs[0].slow
+    n = np.asarray(slow["block"]).size
+    mode = np.asarray(slow["mode"])
+    t = np.where(mode & 1, np.asarray(slow["mtime"]),
+                 np.asarray(slow["mtime"]) - 2.0 * np.count_nonzero(~(mode & 1).astype(bool)))
+    slow["tc1"], slow["tc2"] = _bcd_time(86400 - 25.0 + t[:n])
+    slow["block"] = np.array([blocks[k] for k in range(n)])
+    tc1 = np.array(slow["tc1"]).copy()
+    for k, v in edits.items():
+        tc1[k] = v
+    slow["tc1"] = tc1
+    return serialize(build_items(runs))
