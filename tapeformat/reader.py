@@ -306,8 +306,9 @@ def _decode_batch(b: _RunBuilder, tab: dict):
     sel = np.flatnonzero(used)
     row_of = np.full(m, -1, dtype=np.int64)
     row_of[sel] = rows_base + np.arange(sel.size)
+    every = sel.size == m          # the common case: no indexing copies
     part = {
-        "rec": rec_idx[sel], "values": {k: v[sel] for k, v in values.items()},
+        "rec": rec_idx[sel], "values": values if every else {k: v[sel] for k, v in values.items()},
         "wr": wr[sel], "br": br[sel], "bad": bad[sel], "mark": markb[sel],
         "frames": frames[sel], "rejected": (rec_idx[~used], reason[~used], wr[~used], br[~used]),
     }
@@ -380,20 +381,33 @@ _WRAP = 65536
 _DAY_S = 86400.0
 
 
-def _time_words(slow: dict):
+def _time_words(slow: dict, with_tod: bool = True):
     """Per row: block period (s), MTIME (s), time of day (s, NaN when the BCD time code
-    is not a time), navigation flag."""
+    is not a time; None unless ``with_tod``), navigation flag."""
     nav = (np.asarray(slow["mode"], dtype=np.int64) & 1).astype(bool)
-    if nav.size >= 5:   # a damaged MODE bit 0 does not change the block period: majority of 5
+    if nav.size >= 5 and np.count_nonzero(nav[1:] != nav[:-1]) > 1:
+        # a damaged MODE bit 0 does not change the block period: majority of 5
         pad = np.concatenate([nav[:1], nav[:1], nav, nav[-1:], nav[-1:]]).astype(np.int64)
         votes = pad[:-4] + pad[1:-3] + pad[2:-2] + pad[3:-1] + pad[4:]
         nav = votes >= 3
     period = np.where(nav, units.SLOW_BLOCK_NAV_S, units.SLOW_BLOCK_ALIGN_S)
+    mt = np.asarray(slow["mtime"], dtype=float)
+    if not with_tod:
+        return period, mt, None, nav
     tc1 = np.asarray(slow["tc1"], dtype=np.int64)
     tc2 = np.asarray(slow["tc2"], dtype=np.int64)
-    valid = (tc1 // 100 < 24) & (tc1 % 100 < 60) & (tc2 < 6000)
-    tod = np.where(valid, (tc1 // 100) * 3600.0 + (tc1 % 100) * 60.0 + tc2 / 100.0, np.nan)
-    return period, np.asarray(slow["mtime"], dtype=float), tod, nav
+    hh = tc1 // 100
+    mm = tc1 - 100 * hh
+    tod = (hh * 3600 + mm * 60) + tc2 * 0.01
+    valid = (hh < 24) & (mm < 60) & (tc2 < 6000)
+    if not valid.all():
+        tod[~valid] = np.nan
+    return period, mt, tod, nav
+
+
+def _wrap_day(x):
+    """Seconds wrapped into [-half a day, half a day] (``round``, not a float modulo)."""
+    return x - _DAY_S * np.round(x / _DAY_S)
 
 
 def _congruent(q: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -417,7 +431,7 @@ def _block_support(slow: dict):
         same = nav[i] == nav[j]
         s_ = (blk[j] - blk[i]) % _WRAP
         p = period[i]
-        dtod = (tod[j] - tod[i] + _DAY_S / 2) % _DAY_S - _DAY_S / 2     # across midnight
+        dtod = _wrap_day(tod[j] - tod[i])    # across midnight
         with np.errstate(invalid="ignore"):
             agree = same & (_congruent((mt[j] - mt[i]) / p, s_) | _congruent(dtod / p, s_))
         support[:n - o] += agree
@@ -432,7 +446,7 @@ def _all_adjacent_agree(slow: dict) -> bool:
     blk = np.asarray(slow["block"], dtype=np.int64)
     if not np.all((blk[1:] - blk[:-1]) % _WRAP == 1):
         return False
-    period, mt, _, nav = _time_words(slow)
+    period, mt, _, nav = _time_words(slow, with_tod=False)
     same = nav[1:] == nav[:-1]
     with np.errstate(invalid="ignore"):
         ok = (np.abs((mt[1:] - mt[:-1]) / period[:-1] - 1) < BLOCK_TIME_TOLERANCE) & same
@@ -494,7 +508,7 @@ def _block_steps(slow: dict) -> np.ndarray:
     period, mt, tod, nav = _time_words(slow)
     same = nav[1:] == nav[:-1]
     p = period[:-1]
-    dtod = (tod[1:] - tod[:-1] + _DAY_S / 2) % _DAY_S - _DAY_S / 2
+    dtod = _wrap_day(tod[1:] - tod[:-1])
     with np.errstate(invalid="ignore"):
         k_tc = np.round((dtod / p - s_) / _WRAP)
         k_mt = np.round(((mt[1:] - mt[:-1]) / p - s_) / _WRAP)
@@ -528,21 +542,26 @@ def _time_of_day(slow: dict, gap: np.ndarray, anchor: tuple | None = None):
     n = tod.size
     if n == 0:
         return np.zeros(0), anchor
-    steps = (np.asarray(gap, dtype=np.int64) + 1).astype(float)
-    prev_period = np.concatenate([[anchor[1] if anchor else period[0]], period[:-1]])
-    counted = np.cumsum(np.where(np.arange(n) == 0, steps[0] if anchor else 0.0, steps) * prev_period)
+    steps = np.asarray(gap, dtype=np.int64) + 1.0
+    if anchor is None:
+        steps[0] = 0.0
+    prev_period = np.empty(n)
+    prev_period[0] = anchor[1] if anchor else period[0]
+    prev_period[1:] = period[:-1]
+    counted = np.cumsum(steps * prev_period)
     valid = np.isfinite(tod)
     if anchor is not None:
         c = float(anchor[0])
     elif valid.any():
         r = tod[valid] - counted[valid]
-        d = (r - r[0] + _DAY_S / 2) % _DAY_S - _DAY_S / 2
-        c = float((r[0] + np.median(d)) % _DAY_S)
+        d = _wrap_day(r - r[0])
+        lo, hi = d.min(), d.max()
+        c = float((r[0] + (0.5 * (lo + hi) if hi - lo < 1.0 else np.median(d))) % _DAY_S)
     else:
         return np.full(n, np.nan), None
     ref = c + counted
     with np.errstate(invalid="ignore"):
-        out = np.where(valid, tod + _DAY_S * np.round((ref - tod) / _DAY_S), np.nan)
+        out = tod + _DAY_S * np.round((ref - tod) / _DAY_S)   # NaN stays NaN
     return out, (float(ref[-1]), float(period[-1]))
 
 
@@ -622,8 +641,12 @@ def _finish_run(b: _RunBuilder, tab: "_Table", final: bool = True) -> Run:
     b.parts = []
     keys = SLOW.keys()
     if parts:
-        slow = {k: np.concatenate([p["values"][k] for p in parts]) for k in keys}
-        cat = lambda name: np.concatenate([p[name] for p in parts])  # noqa: E731
+        if len(parts) == 1:
+            slow = {k: parts[0]["values"][k] for k in keys}
+            cat = lambda name: parts[0][name]  # noqa: E731
+        else:
+            slow = {k: np.concatenate([p["values"][k] for p in parts]) for k in keys}
+            cat = lambda name: np.concatenate([p[name] for p in parts])  # noqa: E731
         rec, wr, br, bad, mark, frames = (cat(x) for x in ("rec", "wr", "br", "bad", "mark", "frames"))
     else:
         empty = SLOW.decode_data(np.zeros((0, SLOW.data_words), dtype=np.uint16))[0]
@@ -823,10 +846,11 @@ def _looks_like_header(data) -> bool:
     if data is None or len(data) != 2 * HEADER_WORDS:
         return False
     w = np.bitwise_not(np.frombuffer(bytes(data[:6]), dtype=">u2").astype(np.uint16))
+    keep = np.uint16(~UNRELIABLE_MASK & 0xFFFF)
     global _MAGIC_WORDS
     if _MAGIC_WORDS is None:
-        _MAGIC_WORDS = np.frombuffer(b"TETRAD", dtype=">u2").astype(np.uint16) & ~UNRELIABLE_MASK
-    return bool(np.all((w & ~UNRELIABLE_MASK) == _MAGIC_WORDS))
+        _MAGIC_WORDS = np.frombuffer(b"TETRAD", dtype=">u2").astype(np.uint16) & keep
+    return bool(np.all((w & keep) == _MAGIC_WORDS))
 
 
 def _looks_like_data(data) -> bool:

@@ -368,3 +368,13 @@ def _edited_image(blocks, edits):
         tc1[k] = v
     slow["tc1"] = tc1
     return serialize(build_items(runs))
+
+
+def test_header_right_after_two_marks_starts_a_run():
+    """Two tape marks then a header: the second run goes on (the marks are not the
+    logical end); the header check must not overflow on 16-bit words."""
+    hdr2 = next(r for r in RECORDS[1:] if r.length == 512)
+    img = IMG[:hdr2.offset] + b"\x00" * 8 + IMG[hdr2.offset:]
+    tape = read_tape(img)
+    assert [len(r) for r in tape.runs] == [len(r) for r in CLEAN.runs]
+    assert tape.past_end_records == 0 and tape.logical_end_offset == len(img) - 12
