@@ -28,6 +28,7 @@ from tapeformat.layout import (
     MODE_BITS,
     SLOW_WORDS,
     failmag_lsb,
+    mode_nav,
     unpack_bits,
 )
 from tapeformat.protect import repair
@@ -171,9 +172,10 @@ def _first_problem(tape) -> tuple[int, str]:
         if r.status[k] == "rejected":
             note = f" ({r.note[k]})" if r.note[k] else ""
             return int(r.offset[k]), f"{r.reason[k]}{note}"
+    note = f"{tape.source_note}; " if tape.source_note else ""
     if tape.size == 0:
-        return 0, "empty file, not a tape image"
-    return 0, "no header and no data record: not a Tetrad tape"
+        return 0, f"{note}no data" if note else "empty file, not a tape image"
+    return 0, f"{note}no header and no data record: not a Tetrad tape"
 
 
 @dataclass
@@ -217,6 +219,7 @@ def run(
     limit: int | None = None,
     hex_dump: bool = False,
     decoded: bool = False,
+    past_logical_end: bool = False,
     argv: list[str] | None = None,
 ) -> QuicklookResult:
     """The quick look at a tape (the module docstring says what it lists).
@@ -229,6 +232,8 @@ def run(
     limit : at most this many table lines or dumped records per run (``--limit``).
     hex_dump : dump records as byte offset + 16-bit words instead of the table (``--hex``).
     decoded : with ``hex_dump``, the words after complement and bit repair (``--decoded``).
+    past_logical_end : read on after the logical end of tape (``--past-logical-end``), as
+        tape recovery does; without it, data found there is reported as lost.
     argv : the command line, for the record (the quick look writes no file).
 
     Returns
@@ -248,7 +253,7 @@ def run(
     if decoded and not hex_dump:
         raise TetradError("--decoded needs --hex")
     try:
-        tape = read_tape(tape_path)
+        tape = read_tape(tape_path, past_logical_end=past_logical_end)
     except TapeFormatError as exc:
         msg = str(exc)
         prefix = f"{tape_path}: "
@@ -268,6 +273,14 @@ def run(
     print(f"records: used {c['used']}, repaired {c['repaired']} (drive-flagged but clean {c['bad_used']}), "
           f"rejected {c['rejected']}{' (' + reasons + ')' if reasons else ''}; observer marks "
           f"{c['observer_marks']}", file=out)
+    if tape.source_note:
+        print(f"source: {tape.source_note}", file=out)
+    if tape.past_end_records or tape.past_end_marks:
+        print(f"past the logical end (byte {tape.logical_end_offset}): {tape.past_end_records} data records"
+              + (f" from byte {tape.past_end_offset}" if tape.past_end_records else "")
+              + f", {tape.past_end_marks} tape marks"
+              + ("" if tape.past_end_read or not tape.past_end_records else " (not read: --past-logical-end reads them)"),
+              file=out)
     for tape_run in tape.runs:
         if run_number is not None and tape_run.index != run_number - 1:
             continue
@@ -280,12 +293,19 @@ def run(
     if not tape.lost_data:
         return result
     noise = c["rejected_by_reason"].get("noise record", 0)   # inserted garbage, not lost data (as fltst)
-    lost = [f"{c['rejected'] - noise} records rejected"] if c["rejected"] - noise else []
+    after = c["rejected_by_reason"].get("after logical end", 0)   # named on their own below
+    lost = [f"{c['rejected'] - noise - after} records rejected"] if c["rejected"] - noise - after else []
+    if tape.past_end_records and not tape.past_end_read:
+        lost.append(f"{tape.past_end_records} data records past the logical end of tape from byte "
+                    f"{tape.past_end_offset} not read (--past-logical-end reads them)")
     missing = sum(int(np.sum(r.rows.block_gap)) for r in tape.runs)
     if missing:
         lost.append(f"{missing} blocks missing")
     if not tape.logical_end:
         lost.append("no logical end of tape (image cut short?)")
+    empty = [str(r.index + 1) for r in tape.runs if len(r) == 0]
+    if empty:
+        lost.append(f"no data records in run {', '.join(empty)}")
     result.lost = lost
     result.stderr = f"tetrad quicklook: {tape_path}: LOST DATA: {', '.join(lost) or 'see the listing'}\n"
     result.exit_code = EXIT_DEGRADED
@@ -303,7 +323,9 @@ def _run_listing(run, every: int, limit: int | None, hex_dump: bool, out) -> Non
             print(line, file=out)
     for note in run.notes:
         print(f"  note: {note}", file=out)
-    nav = int(np.count_nonzero(run.slow["mode"] & 1)) if len(run) else 0
+    if run.continues >= 0:
+        print(f"  continues run {run.continues + 1} (same flight: BLOCK and time go on)", file=out)
+    nav = int(np.count_nonzero(mode_nav(run.slow["mode"]))) if len(run) else 0
     gaps = int(np.sum(run.rows.block_gap))
     print(f"  blocks {len(run)} (alignment {len(run) - nav}, navigation {nav}), blocks missing {gaps}, "
           f"bits repaired {int(np.sum(run.rows.bits_repaired))} in {int(np.count_nonzero(run.rows.bits_repaired))} "

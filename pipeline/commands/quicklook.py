@@ -19,6 +19,8 @@ def build_parser() -> StageParser:
     p.add_argument("--hex", action="store_true", help="dump records as byte offset + hex words")
     p.add_argument("--decoded", action="store_true",
                    help="with --hex: words after complement and bit repair (default: raw as on tape)")
+    p.add_argument("--past-logical-end", action="store_true",
+                   help="read on after the logical end of tape (two tape marks), as tape recovery does")
     return p
 
 
@@ -27,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     a = build_parser().parse_args(argv)
     result = quicklook.run(a.tape, every=a.every, run_number=a.run, limit=a.limit, hex_dump=a.hex,
-                           decoded=a.decoded, argv=argv)
+                           decoded=a.decoded, past_logical_end=a.past_logical_end, argv=argv)
     return emit(result)
 
 
