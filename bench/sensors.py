@@ -94,9 +94,9 @@ def readout_off():
 
 def error_growth(draws: int = 2000):
     """R·|horizontal drift| of the least-squares combination of the residual gyro biases."""
+    from navsim.sensors import SensorErrors, draw_truth
     from tetradcore import earth
     from tetradcore.assembly.calibration import NOMINAL_AXES
-    from navsim.sensors import SensorErrors, draw_truth
     from tetradcore.units import DEG_PER_HR_RAD_PER_S, KNOT_MPS
 
     p = np.linalg.solve(NOMINAL_AXES.T @ NOMINAL_AXES, NOMINAL_AXES.T)

@@ -46,10 +46,10 @@ from typing import Sequence
 
 import numpy as np
 
-from tetradcore.assembly.calibration import Calibration
 from navsim.timecode import time_code_digits
 from tapeformat import layout as L
 from tapeformat.writer import RunData
+from tetradcore.assembly.calibration import Calibration
 from tetradcore.units import (
     ACCEL_COUNT_FTPS,
     ALIGN_HZ,
@@ -57,8 +57,8 @@ from tetradcore.units import (
     FRAMES_PER_BLOCK,
     FT_M,
     G0_MPS2,
-    SAMPLE_HZ,
     NAV_HZ,
+    SAMPLE_HZ,
     SUBSAMPLES,
     WORDS_PER_SECOND,
 )

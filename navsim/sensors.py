@@ -38,8 +38,16 @@ from numba import njit
 
 from navsim.readout import ERA_PRESETS, draw_readout, era_of, reading_errors
 from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
-from tetradcore.units import (ACCEL_COUNT_FTPS, ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD,
-                              FT_M, G0_MPS2, GYRO_COUNT_ARCSEC, SAMPLE_HZ)
+from tetradcore.units import (
+    ACCEL_COUNT_FTPS,
+    ARCSEC_RAD,
+    DEG_PER_HR_RAD_PER_S,
+    DEG_RAD,
+    FT_M,
+    G0_MPS2,
+    GYRO_COUNT_ARCSEC,
+    SAMPLE_HZ,
+)
 
 UG_MPS2 = 1e-6 * G0_MPS2                 #: m/s² per micro-g
 PPM = 1e-6

@@ -137,10 +137,10 @@ def _is_not_tape(tape) -> str | None:
     return "byte 0: not a Tetrad tape: no header or data record"
 
 
-def _read(path: Path):
+def _read(path: Path, past_logical_end: bool = False):
     """The tape image at ``path`` read, or TetradError naming what is wrong with it."""
     try:
-        tape = read_tape(str(path))
+        tape = read_tape(str(path), past_logical_end=past_logical_end)
     except TapeFormatError as exc:
         raise TetradError(f"{path}: {exc}") from None
     problem = _is_not_tape(tape)
@@ -188,9 +188,26 @@ def _header_json(run, times: RunTimes) -> dict:
     return hjson
 
 
-def _lost(rep: RunReport, has_header: bool, logical_end: bool) -> tuple[str, ...]:
-    """What a run lost, one phrase each."""
+def tape_losses(tape, selected: list[int]) -> tuple[str, ...]:
+    """What the tape holds that the decoded runs ``selected`` (0-based) leave out, one
+    phrase each: data records past the logical end that were not read, and runs that
+    continue a decoded run (the same flight: a record that could not be decoded split
+    it) but were not decoded themselves (docs/format.md section D)."""
     lost = []
+    if tape.past_end_records and not tape.past_end_read:
+        lost.append(f"{tape.past_end_records} data records past the logical end of tape from byte "
+                    f"{tape.past_end_offset} not read (--past-logical-end reads them)")
+    chosen = set(selected)
+    for later, earlier in tape.continuations:
+        if earlier in chosen and later not in chosen:
+            lost.append(f"run {later + 1} ({len(tape.runs[later])} blocks) continues run {earlier + 1} "
+                        f"and was not decoded (--run all)")
+    return tuple(lost)
+
+
+def _lost(rep: RunReport, has_header: bool, logical_end: bool, tape_lost: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """What a run lost, one phrase each (``tape_lost``: what the tape holds beyond it)."""
+    lost = list(tape_lost)
     if rep.records_lost:
         lost.append(f"{rep.records_lost} records rejected")
     if rep.blocks_lost:
@@ -214,7 +231,7 @@ def _listing(title: str, hjson: dict | None, quality: dict, state: pd.DataFrame,
 
 
 def reduce_run(tape, tape_run, *, tape_path: Path, tape_sha: str, out: Path, every_s: float = DEFAULT_EVERY_S,
-               repair: bool = True, argv: list[str] | None = None) -> RunResult:
+               repair: bool = True, argv: list[str] | None = None, tape_lost: tuple[str, ...] = ()) -> RunResult:
     """Decode one run of a read tape and write its files into ``out``.
 
     Parameters
@@ -255,13 +272,14 @@ def reduce_run(tape, tape_run, *, tape_path: Path, tape_sha: str, out: Path, eve
         performance=perf.as_dict(), provenance=prov))
     return RunResult(run=tape_run.index + 1, folder=out, blocks=n, fast_frames=fast.report.frames,
                      slow_words_repaired=rep.words_repaired, spikes_repaired=fast.report.spikes_repaired,
-                     lost=_lost(rep, tape_run.header is not None, bool(tape.logical_end)), files=files, performance=perf)
+                     lost=_lost(rep, tape_run.header is not None, bool(tape.logical_end), tape_lost), files=files, performance=perf)
 
 
 # ------------------------------------------------------------------------------ stage
 
 def run(tape: str | os.PathLike, out: str | os.PathLike | None = None, *, run: int | str = 1,
-        every_s: float = DEFAULT_EVERY_S, repair: bool = True, argv: list[str] | None = None) -> FltstResult:
+        every_s: float = DEFAULT_EVERY_S, repair: bool = True, past_logical_end: bool = False,
+        argv: list[str] | None = None) -> FltstResult:
     """Decode runs of a tape image into STATE, FAST, header.json, decode.json and fltst.txt.
 
     Parameters
@@ -271,6 +289,8 @@ def run(tape: str | os.PathLike, out: str | os.PathLike | None = None, *, run: i
     run : run on the tape, counted from 1, or ``"all"``: one sub-folder ``run<N>`` per run.
     every_s : interval of the attitude and range tabulation, s of navigation.
     repair : repair raw-sum spikes (False: unwrap only).
+    past_logical_end : read on after the logical end of tape (two tape marks), as tape
+        recovery does; without it, data records found there make the result degraded.
     argv : the command line, recorded in the provenance.
 
     Returns
@@ -291,13 +311,14 @@ def run(tape: str | os.PathLike, out: str | os.PathLike | None = None, *, run: i
         raise TetradError(f"{path}: is a directory, not a tape image")
     if not (math.isfinite(every_s) and every_s > 0):
         raise TetradError(f"--every {every_s:g}: must be a positive number of seconds")
-    image = _read(path)
+    image = _read(path, past_logical_end)
     folder = _output_folder(Path(out) if out else path.parent)
     selected = _selected(selection, path, len(image.runs))
     sha = sha256_file(path)
+    tape_lost = tape_losses(image, selected)
     results = tuple(
         reduce_run(image, image.runs[i], tape_path=path, tape_sha=sha,
                    out=folder / f"run{i + 1}" if selection == "all" else folder,
-                   every_s=every_s, repair=repair, argv=list(argv or []))
+                   every_s=every_s, repair=repair, argv=list(argv or []), tape_lost=tape_lost)
         for i in selected)
     return FltstResult(tape=path, output=folder, runs=results)

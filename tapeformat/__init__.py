@@ -73,11 +73,11 @@ from tapeformat.errors import TapeFormatError
 from tapeformat.layout import (
     DME_PARTS,
     FAILSEL_BITS,
-    FASTDESC_BITS,
     FAST_BY_ADDRESS,
     FAST_BY_NAME,
     FAST_GROUPS,
     FAST_VARS,
+    FASTDESC_BITS,
     HEADER,
     HEADER_FIELDS,
     MODE_BITS,

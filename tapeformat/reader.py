@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tetradcore import units
 from tapeformat.layout import (
     DECIMATIONS,
     FAST_BY_ADDRESS,
@@ -31,6 +30,7 @@ from tapeformat.layout import (
 )
 from tapeformat.protect import UNRELIABLE_MASK, repair
 from tapeformat.simh import Block, Item, MarkRun, iter_blocks
+from tetradcore import units
 
 # record statuses
 USED, REPAIRED, REJECTED, MARK, SKIPPED = "used", "repaired", "rejected", "mark", "skipped"

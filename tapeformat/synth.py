@@ -20,10 +20,10 @@ import sys
 
 import numpy as np
 
-from tetradcore import units
 from tapeformat.faults import FaultRates
 from tapeformat.layout import FAST_BY_NAME, MODE_BITS, fastdesc_word, pack_bits
 from tapeformat.writer import RunData, pack_fast, tape_bytes
+from tetradcore import units
 
 _FT_PER_DEG_LAT = 60.0 * units.NMI_M / units.FT_M     # flat-earth, good enough here
 _G_FTPS2 = units.G0_MPS2 / units.FT_M

@@ -14,7 +14,6 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from tetradcore import units
 from tapeformat.errors import TapeFormatError
 from tapeformat.faults import inject_faults
 from tapeformat.layout import (
@@ -33,6 +32,7 @@ from tapeformat.layout import (
 )
 from tapeformat.simh import Item, serialize
 from tapeformat.words import words_to_bytes, words_to_tape_u8
+from tetradcore import units
 
 
 @dataclass

@@ -53,10 +53,10 @@ def simulated_flight(tmp_path_factory):
 
 @pytest.fixture
 def synth_flight(tmp_path):
-    """Factory: ``synth_flight(spec=SynthSpec(), name="flight") -> Path`` of a synthetic
+    """Factory: ``synth_flight(spec=None, name="flight") -> Path`` (default ``SynthSpec()``) of a synthetic
     flight folder in the test's temporary folder."""
 
-    def build(spec: synthflight.SynthSpec = synthflight.SynthSpec(), name: str = "flight") -> Path:
+    def build(spec: synthflight.SynthSpec | None = None, name: str = "flight") -> Path:
         return synthflight.make_flight(tmp_path / name, spec)
 
     return build
@@ -75,11 +75,11 @@ def dme_flight(tmp_path):
 
 @pytest.fixture
 def run_tape(tmp_path):
-    """Factory: ``run_tape(specs=(RunSpec(),), faults=None, rng=None, name="run.tap")``
+    """Factory: ``run_tape(specs=None, faults=None, rng=None, name="run.tap")`` (default one ``RunSpec()``)
     -> ``(path, fault log or None, [expected values per run])`` of a tape of synthetic
     runs in the test's temporary folder."""
 
-    def build(specs=(fltst_tapes.RunSpec(),), faults=None, rng=None, name: str = "run.tap"):
+    def build(specs=None, faults=None, rng=None, name: str = "run.tap"):
         path = tmp_path / name
         log, expected = fltst_tapes.write_run_tape(path, specs, faults=faults, rng=rng)
         return path, log, expected

@@ -10,7 +10,13 @@
 Compensation, parity and voting are the sensor assembly's (:mod:`tetradcore.assembly`).
 """
 
-from navsim.cpu1.computer import (AUTO_ALIGN_S, SAMPLES_PER_NAV_FRAME, Cpu1Config, Cpu1Output,
-                                   InitialConditions, run_cpu1)
+from navsim.cpu1.computer import (
+                                   AUTO_ALIGN_S,
+                                   SAMPLES_PER_NAV_FRAME,
+                                   Cpu1Config,
+                                   Cpu1Output,
+                                   InitialConditions,
+                                   run_cpu1,
+)
 
 __all__ = ["AUTO_ALIGN_S", "SAMPLES_PER_NAV_FRAME", "Cpu1Config", "Cpu1Output", "InitialConditions", "run_cpu1"]

@@ -42,8 +42,8 @@ import math
 import numpy as np
 from numba import njit
 
-from tetradcore import earth
 from navsim.cpu1.kernel import matmul3, orthonormalize, rotvec_to_mat
+from tetradcore import earth
 
 
 @njit(cache=True)

@@ -21,17 +21,30 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tetradcore import earth
-from navsim.cpu1.loop import (Compensation, FailureInjection, InitialState, LoopSettings,
-                              SensorInputs, empty_outputs, run_frames)
 from navsim.cpu1.align import euler_to_mat, gain_schedule
+from navsim.cpu1.loop import (
+    Compensation,
+    FailureInjection,
+    InitialState,
+    LoopSettings,
+    SensorInputs,
+    empty_outputs,
+    run_frames,
+)
+from navsim.cpu1.navigate import vertical_gains
+from tapeformat.layout import mode_nav
+from tetradcore import earth
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.assembly.compensation import compensation_coefficients, count_weights_si
-from navsim.cpu1.navigate import vertical_gains
-from tetradcore.assembly.redundancy import (ACCEL_THRESHOLDS, GYRO_THRESHOLDS, SimFailure,
-                               VotingThresholds, parity_vector, solution_matrices)
+from tetradcore.assembly.redundancy import (
+    ACCEL_THRESHOLDS,
+    GYRO_THRESHOLDS,
+    SimFailure,
+    VotingThresholds,
+    parity_vector,
+    solution_matrices,
+)
 from tetradcore.units import ALIGN_HZ, NAV_HZ, SAMPLE_HZ
-from tapeformat.layout import mode_nav
 
 __all__ = ["InitialConditions", "Cpu1Config", "Cpu1Output", "SimFailure",
            "VotingThresholds", "run_cpu1", "AUTO_ALIGN_S"]

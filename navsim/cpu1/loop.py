@@ -32,11 +32,11 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from tetradcore import earth
-from navsim.cpu1.kernel import frame_increments, matmul3, orthonormalize, rotvec_to_mat
 from navsim.cpu1.align import align_update, level_matrix
+from navsim.cpu1.kernel import frame_increments, matmul3, orthonormalize, rotvec_to_mat
 from navsim.cpu1.navigate import mat_ew_init, nav_step, wander_position
 from tapeformat.layout import MODE_BITS
+from tetradcore import earth
 from tetradcore.assembly.redundancy import FAIL_KINDS
 
 #: :attr:`FailureInjection.kind` codes (tetradcore.assembly.redundancy.FAIL_KINDS).

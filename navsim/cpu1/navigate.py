@@ -33,9 +33,9 @@ import math
 import numpy as np
 from numba import njit
 
-from tetradcore import earth
 from navsim.cpu1 import kernel as kn
 from navsim.cpu1.kernel import frame_increments, matmul3, rotvec_to_mat
+from tetradcore import earth
 
 OMEGA = earth.OMEGA_IE_RAD_S
 

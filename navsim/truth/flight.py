@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from tetradcore import earth
 from navsim.plans import PlanError
 from navsim.truth.trajectory import KNOT_DT_S, Term, fd_derivatives, from_knots
+from tetradcore import earth
 from tetradcore.units import DEG_RAD, G0_MPS2
 
 FINE_DT_S = 0.05                 #: step of the nominal model, s (KNOT_DT_S / 20)

@@ -24,6 +24,8 @@ def build_parser() -> StageParser:
     p.add_argument("--every", type=float, default=fltst.DEFAULT_EVERY_S, metavar="S",
                    help="interval of the attitude and range tabulation, s of navigation (default 60)")
     p.add_argument("--no-repair", action="store_true", help="do not repair raw-sum spikes (unwrap only)")
+    p.add_argument("--past-logical-end", action="store_true",
+                   help="read on after the logical end of tape (two tape marks), as tape recovery does")
     return p
 
 
@@ -31,7 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     """Parse, decode, print one line per run; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    res = fltst.run(args.tape, args.output, run=args.run, every_s=args.every, repair=not args.no_repair, argv=argv)
+    res = fltst.run(args.tape, args.output, run=args.run, every_s=args.every, repair=not args.no_repair,
+                     past_logical_end=args.past_logical_end, argv=argv)
     for r in res.runs:
         print(r.line, file=sys.stderr if r.degraded else sys.stdout)
     return res.exit_code

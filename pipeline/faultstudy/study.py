@@ -31,8 +31,8 @@ from pipeline.faultstudy.detection import (
     first_detection,
     onset_estimate,
 )
-from pipeline.faultstudy.noise import noise_budget
 from pipeline.faultstudy.isolation import ASSEMBLIES, isolation_cases, parity_weights, synthesize_counts
+from pipeline.faultstudy.noise import noise_budget
 from pipeline.faultstudy.segments import Segment
 from pipeline.faultstudy.trade import trade_table
 from tetradcore.assembly.compensation import count_weights_si

@@ -7,13 +7,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.commands import fltst
 from pipeline.commands import dmetoo as dmetoo_cmd
+from pipeline.commands import fltst, simulate
 from pipeline.commands import foorea as foorea_cmd
 from pipeline.commands import gtonyk as gtonyk_cmd
 from pipeline.commands import llplot as llplot_cmd
 from pipeline.commands import mygraf as mygraf_cmd
-from pipeline.commands import simulate
 from pipeline.commands import yprgrf as yprgrf_cmd
 from tetradcore import io
 

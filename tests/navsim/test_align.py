@@ -6,12 +6,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tetradcore import earth
-from tests.support.navsynth import (MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD, mat_nb,
-                               stationary_counts)
-from navsim.cpu1.align import align_update, align_update_reference, gain_schedule, gravity_integral_h
-from tetradcore.assembly.calibration import Calibration
 from navsim.cpu1 import AUTO_ALIGN_S, Cpu1Config, InitialConditions, run_cpu1
+from navsim.cpu1.align import align_update, align_update_reference, gain_schedule, gravity_integral_h
+from tests.support.navsynth import MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD, mat_nb, stationary_counts
+from tetradcore import earth
+from tetradcore.assembly.calibration import Calibration
 from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, G0_MPS2
 
 LAT = MOFFETT_LAT_RAD
@@ -126,10 +125,10 @@ def test_plan_duration_and_navigation_after_alignment():
 
 def test_heading_settles_with_skid_vibration_and_gusts():
     """The triangle plan's alignment: rotor turning on the skids, gusts (navsim.truth.trajectory)."""
-    from tests.support.navsynth import counts_from_increments
     from navsim.plans import load_plan
     from navsim.sensors import SensorErrors, exact_increments, simulate_sensors
     from navsim.truth import build_trajectory
+    from tests.support.navsynth import counts_from_increments
 
     plan = load_plan("triangle")
     assert plan.alignment.rotor and plan.alignment.gust_deg > 0

@@ -6,10 +6,9 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from tests.support.navsynth import (MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD,
-                               stationary_counts)
-from tetradcore.assembly.calibration import Calibration
 from navsim.cpu1 import AUTO_ALIGN_S, Cpu1Config, Cpu1Output, InitialConditions, run_cpu1
+from tests.support.navsynth import MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD, stationary_counts
+from tetradcore.assembly.calibration import Calibration
 
 INIT = InitialConditions(MOFFETT_LAT_RAD, MOFFETT_LON_RAD, MOFFETT_ALT_M)
 

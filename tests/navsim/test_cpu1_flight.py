@@ -7,14 +7,14 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from tetradcore import earth
-from tests.support.navsynth import counts_from_increments
-from tetradcore.assembly.calibration import Calibration
 from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
 from navsim.plans import load_plan
-from tetradcore.assembly.redundancy import SimFailure
 from navsim.sensors import SensorErrors, exact_increments, simulate_sensors
 from navsim.truth import build_trajectory
+from tests.support.navsynth import counts_from_increments
+from tetradcore import earth
+from tetradcore.assembly.calibration import Calibration
+from tetradcore.assembly.redundancy import SimFailure
 from tetradcore.units import KNOT_MPS
 
 

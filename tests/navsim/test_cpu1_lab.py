@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 from scipy.special import j1
 
-from tetradcore import earth
-from tetradcore.assembly.calibration import NOMINAL_AXES
 from navsim.cpu1 import SAMPLES_PER_NAV_FRAME, Cpu1Config, InitialConditions, run_cpu1
 from navsim.plans import load_plan
-from tetradcore.assembly.redundancy import solution_matrices
 from navsim.sensors import DEFAULT_LEVER_ARMS_M, SensorErrors, SensorFault, draw_truth, simulate_sensors
 from navsim.truth import build_trajectory
+from tetradcore import earth
+from tetradcore.assembly.calibration import NOMINAL_AXES
+from tetradcore.assembly.redundancy import solution_matrices
 from tetradcore.units import DEG_PER_HR_RAD_PER_S, SAMPLE_HZ
 
 AMP_DEG, FREQ_HZ = 1.0, 2.0

@@ -12,10 +12,16 @@ import numpy as np
 import pytest
 
 from navsim.cpu1 import Cpu1Config, Cpu1Output, InitialConditions, run_cpu1
-from navsim.cpu1.loop import (Compensation, FailureInjection, FrameOutputs, InitialState,
-                              LoopSettings, SensorInputs, empty_outputs)
-from tests.support.navsynth import (MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD,
-                                    stationary_counts)
+from navsim.cpu1.loop import (
+    Compensation,
+    FailureInjection,
+    FrameOutputs,
+    InitialState,
+    LoopSettings,
+    SensorInputs,
+    empty_outputs,
+)
+from tests.support.navsynth import MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD, stationary_counts
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.assembly.redundancy import SimFailure
 

@@ -7,9 +7,8 @@ from navsim import dme
 from navsim.timecode import receiver_tag_cs
 from reference import geodesy
 from reference.readings import DEFAULT_ERRORS
-from tetradcore.units import NMI_M
-
 from tests.support.dmeflight import UTC_NAV0_S, SynthTrajectory
+from tetradcore.units import NMI_M
 
 
 @pytest.fixture(scope="module")

@@ -6,11 +6,11 @@ truth's vertical velocity reach 124 m/s, and FLTST rightly flagged the recorded 
 import numpy as np
 import pytest
 
-from tetradcore import earth  # noqa: F401  (the model's radii)
-from navsim.truth.flight import SENSOR_HEIGHT_M
 from navsim.plans import load_plan
 from navsim.truth import build_trajectory
+from navsim.truth.flight import SENSOR_HEIGHT_M
 from reference.catalog import landmark
+from tetradcore import earth  # noqa: F401  (the model's radii)
 
 
 @pytest.mark.parametrize("name", ["triangle", "enroute-crows", "moffett-local"])

@@ -7,13 +7,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tetradcore import earth
-from navsim.cpu1.kernel import CONING_ORDER, attitude_sequence
-from tests.support.navsynth import (MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD,
-                               coning_increments, stationary_counts)
-from tetradcore.assembly.calibration import Calibration
 from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
+from navsim.cpu1.kernel import CONING_ORDER, attitude_sequence
 from navsim.cpu1.navigate import mat_ew_init, nav_step, nav_step_reference, vertical_gains
+from tests.support.navsynth import MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD, coning_increments, stationary_counts
+from tetradcore import earth
+from tetradcore.assembly.calibration import Calibration
 from tetradcore.units import DEG_PER_HR_RAD_PER_S, G0_MPS2
 
 LAT, LON, ALT = MOFFETT_LAT_RAD, MOFFETT_LON_RAD, MOFFETT_ALT_M

@@ -7,11 +7,10 @@ import numpy as np
 import pytest
 
 from navsim import plans as plans_mod
-from navsim.plans import (DEFAULT_PLAN, TABLE_LIMIT_DEG, PlanError, builtin_plans, load_plan,
-                          plans_folder)
+from navsim.plans import DEFAULT_PLAN, TABLE_LIMIT_DEG, PlanError, builtin_plans, load_plan, plans_folder
 from navsim.simulate import plan_text
-from pipeline.commands.simulate import build_parser
 from navsim.truth import build_trajectory
+from pipeline.commands.simulate import build_parser
 from tetradcore.errors import TetradError
 from tetradcore.units import FT_M
 

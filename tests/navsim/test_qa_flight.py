@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tetradcore import earth
 from navsim.plans import load_plan
 from navsim.truth import build_trajectory
 from reference.catalog import landmark
+from tetradcore import earth
 
 MARK_TOLERANCE_M = 60.0      #: as test_trajectory.test_marks_over_landmarks
 

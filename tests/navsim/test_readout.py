@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from navsim import readout as ro
-from tetradcore.assembly.calibration import NOMINAL_AXES
 from navsim.plans import load_plan
-from tetradcore.assembly.redundancy import parity_vector
 from navsim.sensors import SensorErrors, errors_for_plan, simulate_sensors
 from navsim.truth import build_trajectory
+from tetradcore.assembly.calibration import NOMINAL_AXES
+from tetradcore.assembly.redundancy import parity_vector
 from tetradcore.units import ARCSEC_RAD, SAMPLE_HZ
 
 H_S = 1.0 / SAMPLE_HZ

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from navsim import recorder as R
-from tetradcore.assembly.calibration import Calibration
 from navsim.timecode import decode_time_code, receiver_tag_cs
+from tetradcore.assembly.calibration import Calibration
 from tetradcore.units import FT_M, G0_MPS2
 
 ALIGN_S, NAV_S = 60.0, 150.0
@@ -164,7 +164,7 @@ def test_parity_extrema_equal_window_sums(recorded):
 
 
 def test_raw_sums_equal_counts_mod_2_16(recorded):
-    out, rec, run, counts = recorded.out, recorded.rec, recorded.tape.runs[0], recorded.counts
+    out, run, counts = recorded.out, recorded.tape.runs[0], recorded.counts
     fast = run.fast
     # schedule entry 0 (raw sums at 40 Hz) is in force for navigation blocks 1..60
     in0 = fast.present["gsum1"] & (run.slow["schedix"][fast.row] == 0)
@@ -180,7 +180,7 @@ def test_raw_sums_equal_counts_mod_2_16(recorded):
 
 
 def test_schedule_switches_and_other_fast_variables(recorded):
-    out, rec, run = recorded.out, recorded.rec, recorded.tape.runs[0]
+    out, run = recorded.out, recorded.tape.runs[0]
     nav = (run.slow["mode"] & 1).astype(bool)
     mt = run.slow["mtime"][nav]
     six = run.slow["schedix"][nav]

@@ -8,16 +8,22 @@ import numpy as np
 import pytest
 from numpy.polynomial.legendre import leggauss
 
+from navsim.plans import load_plan
+from navsim.sensors import (
+    SensorErrors,
+    SensorFault,
+    _gm_recursion,
+    _quantise,
+    draw_truth,
+    exact_increments,
+    simulate_sensors,
+)
+from navsim.truth import build_trajectory
+from navsim.truth.motion_table import coning_trajectory, stationary_trajectory
+from reference.catalog import landmark
 from tetradcore import earth
 from tetradcore.assembly.calibration import NOMINAL_AXES
-from navsim.truth.motion_table import coning_trajectory, stationary_trajectory
-from navsim.plans import load_plan
-from navsim.sensors import (SensorErrors, SensorFault, _gm_recursion, _quantise, draw_truth,
-                            exact_increments, simulate_sensors)
-from navsim.truth import build_trajectory
-from reference.catalog import landmark
-from tetradcore.units import (ACCEL_COUNT_MPS, DEG_PER_HR_RAD_PER_S, DEG_RAD, GYRO_COUNT_RAD,
-                              KNOT_MPS)
+from tetradcore.units import ACCEL_COUNT_MPS, DEG_PER_HR_RAD_PER_S, DEG_RAD, GYRO_COUNT_RAD, KNOT_MPS
 
 H = 1.0 / 160.0
 MOFFETT = landmark("MOFFETT-A")

@@ -12,8 +12,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from navsim.simulate import simulate
-from pipeline.commands.simulate import main
 from pipeline.cli import main as cli_main
+from pipeline.commands.simulate import main
 from reference.readings import DEFAULT_ERRORS
 from tapeformat.reader import read_tape
 from tetradcore.units import FT_M, NMI_M

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from numba import njit
 
-from tetradcore import earth
 from navsim.plans import load_plan
 from navsim.truth import build_trajectory
 from navsim.truth.trajectory import hermite_coef
+from tetradcore import earth
 from tetradcore.units import G0_MPS2
 
 

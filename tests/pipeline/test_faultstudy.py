@@ -15,7 +15,13 @@ import pytest
 from pipeline import cli
 from pipeline.commands import faultstudy as command
 from pipeline.faultstudy import StudyOptions, load_segments, run, study
-from pipeline.faultstudy.cases import GYRO_LEVELS_DEG_PER_HR, draw_cases, environment_rng, failure_counts, level_counts_per_s
+from pipeline.faultstudy.cases import (
+    GYRO_LEVELS_DEG_PER_HR,
+    draw_cases,
+    environment_rng,
+    failure_counts,
+    level_counts_per_s,
+)
 from pipeline.faultstudy.detection import (
     case_residuals,
     detect_cases,
@@ -24,7 +30,14 @@ from pipeline.faultstudy.detection import (
     onset_estimate,
     onset_estimate_reference,
 )
-from pipeline.faultstudy.isolation import FIVE_AXES, SIX_AXES, glr_isolate, isolation_cases, parity_weights, synthesize_counts
+from pipeline.faultstudy.isolation import (
+    FIVE_AXES,
+    SIX_AXES,
+    glr_isolate,
+    isolation_cases,
+    parity_weights,
+    synthesize_counts,
+)
 from pipeline.faultstudy.report import level_at_half
 from pipeline.faultstudy.segments import environment_name
 from tests.support.synthflight import SynthSpec, make_flight, write_fast_from_counts

@@ -4,8 +4,6 @@ draws its figures; the committed notebook carries no outputs."""
 import json
 from pathlib import Path
 
-
-
 import ipykernel  # noqa: F401  (the kernel nbclient starts; all three are in the test extra)
 import nbclient
 import nbformat

@@ -11,8 +11,8 @@ import json
 
 import pandas as pd
 
-from tetradcore.io import provenance, write_parquet
 from tests.pipeline.test_gtonyk import _run, _write_flight
+from tetradcore.io import provenance, write_parquet
 
 
 def _moving(tmp_path, add_ve_mps):

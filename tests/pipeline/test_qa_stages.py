@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import pytest
 
-from tests.support.fltst_tapes import RunSpec, write_run_tape
 from pipeline import cli
+from tests.support.fltst_tapes import RunSpec, write_run_tape
 
 
 def run(capsys, *argv):
@@ -139,8 +139,9 @@ def test_simulate_output_folder_that_cannot_be_created(capsys, tmp_path):
 def test_yprgrf_on_an_empty_state(capsys, tmp_path):
     """A tape holding only its header: fltst writes a STATE without rows (exit 1);
     yprgrf said 'no state data between None s and None s (the data span no rows)'."""
-    from tests.pipeline.test_yprgrf import write_flight
     import pandas as pd
+
+    from tests.pipeline.test_yprgrf import write_flight
     from tetradcore.io import provenance, write_parquet
 
     cols = write_flight(tmp_path, truth=False, fast=False)
@@ -171,8 +172,9 @@ def test_quicklook_lost_data_says_so_on_stderr(capsys, tmp_path):
 def test_select_time_names_the_window_it_was_given(start, end, window):
     """mygraf --start 99999 said 'no fast data between 99999.0 s and None s'."""
     import pandas as pd
-    from tetradcore.errors import TetradError
+
     from pipeline.flightdir import select_time
+    from tetradcore.errors import TetradError
 
     df = pd.DataFrame({"t_s": [0.025, 1.0, 1200.0]})
     with pytest.raises(TetradError) as ei:

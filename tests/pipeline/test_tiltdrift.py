@@ -9,9 +9,12 @@ import pandas as pd
 import pytest
 from scipy.integrate import solve_ivp
 
-from tetradcore.earth import MEAN_GRAVITY_MPS2 as G, MEAN_RADIUS_M as R, OMEGA_IE_RAD_S
 from pipeline import tiltdrift as td
-from tetradcore.units import DEG_PER_HR_RAD_PER_S as DPH, DEG_RAD, KNOT_MPS
+from tetradcore.earth import MEAN_GRAVITY_MPS2 as G
+from tetradcore.earth import MEAN_RADIUS_M as R
+from tetradcore.earth import OMEGA_IE_RAD_S
+from tetradcore.units import DEG_PER_HR_RAD_PER_S as DPH
+from tetradcore.units import DEG_RAD, KNOT_MPS
 
 DATA = Path(__file__).parents[1] / "data"
 T_2H = np.arange(60.0, 7200.0 + 1, 60.0)      # 120 samples, as gtonyk samples a 2-hour run

@@ -4,12 +4,10 @@ import numpy as np
 import pytest
 
 from pipeline.dmetoo import nav_track
-from tetradcore.io import read_parquet
 from reference import catalog, geodesy, multilat
 from reference.readings import DEFAULT_ERRORS, Readings, extract_readings
-
 from tests.support.dmeflight import build_flight
-
+from tetradcore.io import read_parquet
 
 SEEDS = (11, 12, 13)       # 13 has a 3-sigma station bias (San Jose, -342 m)
 

@@ -3,11 +3,10 @@
 import numpy as np
 import pytest
 
-from tetradcore.io import read_parquet
 from reference.readings import extract_readings, resolve_tags
-from tetradcore.units import NMI_M
-
 from tests.support.dmeflight import UTC_NAV0_S, build_flight
+from tetradcore.io import read_parquet
+from tetradcore.units import NMI_M
 
 
 @pytest.fixture(scope="module")

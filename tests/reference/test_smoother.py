@@ -4,11 +4,10 @@ import numpy as np
 import pytest
 
 from pipeline.dmetoo import nav_track
-from tetradcore.io import read_parquet
 from reference import catalog, geodesy, multilat, smoother
 from reference.readings import extract_readings
-
 from tests.support.dmeflight import build_flight, schuler_error
+from tetradcore.io import read_parquet
 
 SEEDS = tuple(range(51, 59))    # eight one-hour flights
 

@@ -21,8 +21,8 @@ import pandas as pd
 from scipy.interpolate import CubicSpline
 
 from navsim import dme as dme_mod
-from tetradcore.io import provenance, write_parquet
 from reference import catalog, geodesy
+from tetradcore.io import provenance, write_parquet
 from tetradcore.units import DME_FREQ_BASE_MHZ, DME_FREQ_STEP_MHZ, NMI_M
 
 SCHULER_RAD_S = 2.0 * np.pi / 5064.0

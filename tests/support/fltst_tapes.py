@@ -52,8 +52,9 @@ def sensor_counts(t_s: np.ndarray) -> np.ndarray:
     return out
 
 
-def make_run(spec: RunSpec = RunSpec()):
-    """(header, slow, fast words, marks, expected) of one synthetic run."""
+def make_run(spec: RunSpec | None = None):
+    """(header, slow, fast words, marks, expected) of one synthetic run (default ``RunSpec()``)."""
+    spec = RunSpec() if spec is None else spec
     rng = np.random.default_rng(spec.seed)
     t_al = -2.0 * spec.n_align + 2.0 * np.arange(spec.n_align)
     t_nav = 1.0 + np.arange(spec.n_nav)
@@ -148,8 +149,10 @@ def make_run(spec: RunSpec = RunSpec()):
     return header, slow, fast, marks, expected
 
 
-def write_run_tape(path, specs=(RunSpec(),), faults=None, rng=None):
-    """Write one or more synthetic runs; returns (FaultLog or None, [expected per run])."""
+def write_run_tape(path, specs=None, faults=None, rng=None):
+    """Write one or more synthetic runs (default one ``RunSpec()``); returns (FaultLog or None,
+    [expected per run])."""
+    specs = (RunSpec(),) if specs is None else specs
     from tapeformat.writer import RunData, write_tape
 
     runs, exp = [], []

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
 from pipeline.flightdir import calibration_to_header
+from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
 from tetradcore.io import provenance, write_parquet
 from tetradcore.units import ACCEL_COUNT_MPS, DEG_PER_HR_RAD_PER_S, DEG_RAD, G0_MPS2, GYRO_COUNT_RAD, NAV_FRAME_S
 
@@ -63,8 +63,9 @@ def _axes_integral(spec: SynthSpec, t: np.ndarray, const: np.ndarray, amp: float
     return out
 
 
-def make_flight(folder: Path, spec: SynthSpec = SynthSpec()) -> Path:
-    """Write the synthetic flight folder; returns the folder."""
+def make_flight(folder: Path, spec: SynthSpec | None = None) -> Path:
+    """Write the synthetic flight folder (``spec`` default: ``SynthSpec()``); returns the folder."""
+    spec = SynthSpec() if spec is None else spec
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(spec.seed)

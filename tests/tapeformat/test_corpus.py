@@ -21,7 +21,6 @@ import struct
 
 import numpy as np
 import pytest
-from tests.support.fltst_tapes import RunSpec, make_run
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -29,6 +28,7 @@ from pipeline.cli import main as tetrad
 from tapeformat import FaultRates, Item, RunData, TapeFormatError, build_items, inject_faults, read_tape, serialize
 from tapeformat.layout import HEADER, HEADER_WORDS
 from tapeformat.protect import protect, repair
+from tests.support.fltst_tapes import RunSpec, make_run
 
 SPECS = (RunSpec(n_align=8, n_nav=40, addresses=(0o101, 0o102, 0o111, 0o131), decimation=4,
                  marks={10.0: 4, 30.0: 1}, seed=3),

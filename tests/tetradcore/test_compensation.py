@@ -5,14 +5,23 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tetradcore import earth
-from navsim.cpu1.loop import _frame_subsamples
-from tests.support.navsynth import (MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD,
-                               counts_from_increments, stationary_rates)
-from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
-from tetradcore.assembly.compensation import (compensate, compensation_coefficients, count_weights_si,
-                                 size_effect_increment)
 from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
+from navsim.cpu1.loop import _frame_subsamples
+from tests.support.navsynth import (
+    MOFFETT_ALT_M,
+    MOFFETT_LAT_RAD,
+    MOFFETT_LON_RAD,
+    counts_from_increments,
+    stationary_rates,
+)
+from tetradcore import earth
+from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
+from tetradcore.assembly.compensation import (
+    compensate,
+    compensation_coefficients,
+    count_weights_si,
+    size_effect_increment,
+)
 from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, FT_M
 
 INIT = InitialConditions(MOFFETT_LAT_RAD, MOFFETT_LON_RAD, MOFFETT_ALT_M, heading_rad=0.3)

@@ -5,12 +5,24 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tests.support.navsynth import (MOFFETT_ALT_M, MOFFETT_LAT_RAD, MOFFETT_LON_RAD,
-                               counts_from_increments, stationary_rates)
-from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
 from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
-from tetradcore.assembly.redundancy import (SimFailure, VotingThresholds, parity_residual, parity_vector,
-                               solution_matrices, threshold_counts2, window_sums)
+from tests.support.navsynth import (
+    MOFFETT_ALT_M,
+    MOFFETT_LAT_RAD,
+    MOFFETT_LON_RAD,
+    counts_from_increments,
+    stationary_rates,
+)
+from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
+from tetradcore.assembly.redundancy import (
+    SimFailure,
+    VotingThresholds,
+    parity_residual,
+    parity_vector,
+    solution_matrices,
+    threshold_counts2,
+    window_sums,
+)
 from tetradcore.units import GYRO_COUNT_RAD, SQRT3
 
 INIT = InitialConditions(MOFFETT_LAT_RAD, MOFFETT_LON_RAD, MOFFETT_ALT_M, heading_rad=0.0)
