@@ -11,9 +11,11 @@ the true sensor errors, DME station biases and the fault log in the provenance) 
 ``plan.toml`` (the plan as flown).  A short summary goes to stdout; a progress bar to
 stderr only on a terminal or with ``--progress``.
 
-Randomness: one ``numpy.random.SeedSequence(seed)``; every run and every part
-(trajectory, sensors, DME, recorder, CPU1 jitter) draws from its own child, and the
-tape faults from the last child, so the same plan and seed give a byte-identical tape.
+Randomness (:func:`random_streams`): every run and every part (trajectory, sensors,
+DME, recorder, CPU1 jitter) and the tape faults draw from their own generator, seeded
+by ``numpy.random.SeedSequence([seed, stable_hash(plan name), run, stable_hash(part)])``:
+the same plan and seed give a byte-identical tape, and different plans flown with one
+seed get independent sensor errors, station biases and faults.
 
 Several runs on one tape (``[[runs]]`` in the plan, e.g. a triad run and a tetrad run
 flown the same day): each run is the plan flown again from its own power-up, starting
@@ -25,6 +27,7 @@ from __future__ import annotations
 import datetime as _dt
 import sys
 import time
+import zlib
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,6 +55,40 @@ TRUTH_UNITS = {
 }
 
 PARTS = ("truth", "sensors", "cpu1", "dme", "recorder", "tape", "files")
+#: The parts of a run that draw random numbers, each from its own stream (:func:`random_streams`).
+RANDOM_PARTS = ("truth", "sensors", "dme", "recorder", "cpu1")
+
+
+def stable_hash(text: str) -> int:
+    """A 32-bit hash of ``text`` that is the same in every process (CRC-32 of its UTF-8).
+
+    Python's own ``hash`` of a string is salted per process, so it cannot seed anything.
+    """
+    return zlib.crc32(str(text).encode("utf-8"))
+
+
+def random_streams(seed: int, plan_name: str, n_runs: int) -> tuple[list[dict], np.random.Generator]:
+    """The simulation's random generators: one per run and part, and one for the tape faults.
+
+    Parameters
+    ----------
+    seed : the simulation's seed.
+    plan_name : the plan's name (a different plan with the same seed draws independently).
+    n_runs : number of runs on the tape.
+
+    Returns
+    -------
+    runs : list of dicts, one per run, part name (:data:`RANDOM_PARTS`) -> Generator, each
+        seeded by ``SeedSequence([seed, stable_hash(plan_name), run, stable_hash(part)])``
+        (runs numbered from 1).
+    tape : Generator of the tape faults (run number 0, part ``"tape"``).
+    """
+    base = [int(seed), stable_hash(plan_name)]
+
+    def rng(run: int, part: str) -> np.random.Generator:
+        return np.random.default_rng(np.random.SeedSequence(base + [run, stable_hash(part)]))
+
+    return [{part: rng(k, part) for part in RANDOM_PARTS} for k in range(1, n_runs + 1)], rng(0, "tape")
 
 
 @dataclass
@@ -183,13 +220,13 @@ class _Timer:
                 self.bar.update(1)
 
 
-def _fly_run(plan, k: int, mode: str, start: _dt.datetime, seeds, step):
-    """Truth, sensors, CPU1, DME and recorder for run ``k`` (1-based)."""
+def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step):
+    """Truth, sensors, CPU1, DME and recorder for run ``k`` (1-based); ``rngs``: part -> Generator."""
     from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
     from navsim.sensors import errors_for_plan, simulate_sensors
     from navsim.truth import build_trajectory
 
-    rng_traj, rng_sens, rng_dme, rng_rec, rng_cpu = (np.random.default_rng(s) for s in seeds)
+    rng_traj, rng_sens, rng_dme, rng_rec, rng_cpu = (rngs[part] for part in RANDOM_PARTS)
     lab = plan.aircraft == "LAB"
     with step("truth", f"run {k}: truth"):
         traj = build_trajectory(plan, rng_traj)
@@ -289,13 +326,13 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
 
         bar = tqdm(total=5 * n_runs + 2, file=sys.stderr, unit="step", leave=False)
     step = _Timer(timings, bar)
-    children = np.random.SeedSequence(int(seed)).spawn(n_runs + 1)
+    run_rngs, rng_tape = random_streams(int(seed), plan.name, n_runs)
     start = _dt.datetime.combine(plan.date, _dt.time()) + _dt.timedelta(seconds=plan.start_utc_s)
     runs, recs, truths, errors, internals = [], [], [], [], []
     try:
         for k, run in enumerate(plan.runs, start=1):
             traj, srec, out, dme, recording, summary = _fly_run(plan, k, run.mode, start,
-                                                                children[k - 1].spawn(5), step)
+                                                                run_rngs[k - 1], step)
             if keep:
                 internals.append({"traj": traj, "sensors": srec, "cpu1": out, "dme": dme, "recording": recording})
             runs.append(summary)
@@ -311,7 +348,6 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
         with step("tape", "tape"):
             words = sum(r.words_total() for r in recs) / max(1, sum(r.n_records for r in recs))
             rates = fault_rates(faults, words)
-            rng_tape = np.random.default_rng(children[-1])
             image, log = tape_bytes([r.run_data() for r in recs], faults=rates,
                                     rng=rng_tape if rates is not None else None)
             fault_counts = describe_faults(log)

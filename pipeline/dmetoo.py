@@ -55,7 +55,8 @@ def nav_track(state) -> NavTrack:
     nv = nv[~row_suspects(nv)]
     get = lambda c: nv[c].to_numpy(float) if c in nv else None  # noqa: E731
     return NavTrack(nv["t_s"].to_numpy(float), nv["lat_deg"].to_numpy(float), nv["lon_deg"].to_numpy(float),
-                    nv["baro_alt_m"].to_numpy(float), get("vn_mps"), get("ve_mps"))
+                    nv["baro_alt_m"].to_numpy(float), get("vn_mps"), get("ve_mps"), get("vu_mps"),
+                    get("roll_deg"), get("pitch_deg"), get("heading_deg"))
 
 
 def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window_s, argv=None):
@@ -81,7 +82,7 @@ def run(flight_dir, method: str = "smooth", window_s: float = EpochConfig.window
     lms = landmark_fixes(nav, ev["t_s"].to_numpy(float), ev["event"].to_numpy(int), scfg)
     ecfg = EpochConfig(window_s=window_s)
     fixes = epoch_fixes(nav, readings, config=ecfg)
-    params = {"method": method, "window_s": window_s, "accel_psd_m2_s3": scfg.accel_psd_m2_s3,
+    params = {"method": method, "window_s": window_s, "smoother_model": scfg.model,
               "gate_sigmas": scfg.gate_sigmas, "range_noise_sigma_m": scfg.errors.noise_sigma_m,
               "range_bias_sigma_m": scfg.errors.bias_sigma_m}
     degraded = len(readings) == 0

@@ -96,6 +96,11 @@ class NavTrack:
     baro_alt_m: np.ndarray
     vn_mps: np.ndarray | None = None
     ve_mps: np.ndarray | None = None
+    #: the rest of the navigator's state, for the smoother's navigator-error model
+    vu_mps: np.ndarray | None = None
+    roll_deg: np.ndarray | None = None
+    pitch_deg: np.ndarray | None = None
+    heading_deg: np.ndarray | None = None
 
     def at(self, t):
         t = np.asarray(t, float)

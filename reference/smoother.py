@@ -3,25 +3,44 @@
 Model
 -----
 The aircraft's horizontal position is written p(t) = nav(t) - d(t): the navigator's
-position (STATE, interpolated to any instant) minus a correction d = (d_n, d_e).  The
-navigator supplies the aircraft's short-term kinematics (its position change over
-seconds is exact to centimetres); the DME ranges supply the absolute position.  The
-correction d, that is the navigator's own error, follows a kinematic model:
+position (STATE, interpolated to any instant) minus a correction d = (d_n, d_e), the
+navigator's own position error.  The navigator supplies the aircraft's short-term
+kinematics; the DME ranges supply the absolute position.  The filter's state holds
+the navigator's error and what drives it (``SmootherConfig.model``):
+
+``"physical"`` (default): the strapdown navigator's error equations (phi-angle form,
+north-east-down), with the navigator's recorded velocity and attitude as inputs:
+
+    d'  = δv
+    δv' = -φ × f + C_b^n δa - (2 ω_ie + ω_en) × δv      (horizontal rows; δv_D = 0, baro)
+    φ'  = -ω_in × φ + δω_in - C_b^n ε
+    ε'  = white (gyro bias wander),  δa' = white (accelerometer bias wander)
+
+with φ = (φ_N, φ_E, ψ) the attitude error (level tilts and azimuth error), ε and δa
+the gyro and accelerometer biases in body axes, f the specific force in the
+navigation frame (from the recorded velocities' differences plus gravity), C_b^n from
+the recorded roll, pitch and heading, ω_in = ω_ie + ω_en and δω_in the Earth-rate
+and transport-rate errors of the position and velocity errors.  The term -ψ × f makes
+the velocity error jump in every turn (δv ≈ ψ × Δv), the tilts give the Schuler
+oscillation, the body-fixed biases turn with the aircraft.  Every noise and prior
+is the sensor assembly's error budget (:class:`NavigatorErrorModel`, docs/navsim.md):
+velocity random walk on δv, angle random walk on φ, the residual biases as the
+priors of ε and δa, and their drift and start-up transients (Gauss-Markov σ, τ) as a
+random walk of PSD Σ 2σ²/τ.
+
+``"kinematic"``: the earlier model of a smooth error, per axis
 
     d' = w,   w' = a + white acceleration (``accel_psd_m2_s3``),
-    a' = white jerk (``jerk_psd_m2_s5``), per axis,
+    a' = white jerk (``jerk_psd_m2_s5``),
 
-a constant-acceleration model with jerk noise, the standard model of a smooth error
-(the Schuler-type error of a navigator: accelerations of order g x tilt, 1e-3 m/s^2,
-changing over the 84-min period) plus a little white acceleration for short-term
-wander.  The defaults (1e-6 m^2/s^3, 1e-9 m^2/s^5) make the reported sigmas honest on
-simulated flights (share of |error| < sigma 0.65-0.68 pooled over eight one-hour
-flights); ``estimate_psd`` chooses both per axis by maximum likelihood of the
-innovations instead.  The reference stays a DME reference: d is free to follow the
-ranges on time scales of a few minutes.
+kept for comparison (docs/dmetoo.md); ``estimate_psd`` chooses both per axis by
+maximum likelihood of the innovations.  It is overconfident on simulated flights,
+whose navigator error jumps at every turn.
 
-State: d_n, d_e, w_n, w_e, a_n, a_e and one range bias per station heard (constant
-over the flight, prior sigma = the error model's bias sigma).
+State: the model's states and one range bias per station heard (constant over the
+flight, prior sigma = the range error model's bias sigma).  Transition and process
+noise over each interval are series in F dt to fourth order (exact for the kinematic
+model; Van Loan's integral), F taken at the interval's midpoint.
 
 Measurements, each at its own time: every DME range (slant range from p(t) at baro
 altitude to the station antenna, plus that station's bias, with the random part of
@@ -35,8 +54,8 @@ exceeds ``gate_sigmas`` standard deviations is not used; after each pass a range
 smoothed residual exceeds the gate is dropped from the next.
 
 Output at the navigator's block times (1 Hz in navigation): position, north/east
-covariance, the correction d (navigator minus reference), and the smoothed station
-biases with their sigmas.
+covariance, the correction d (navigator minus reference), the smoothed station
+biases with their sigmas and (physical model) the navigator's azimuth error.
 """
 
 from __future__ import annotations
@@ -50,25 +69,91 @@ from numba import njit
 from reference import catalog, geodesy
 from reference.multilat import HorizontalSigmas, NavTrack
 from reference.readings import DEFAULT_ERRORS, RangeErrorModel, Readings
-from tetradcore.units import ARCSEC_RAD
+from tetradcore.earth import MEAN_GRAVITY_MPS2, MEAN_RADIUS_M, OMEGA_IE_RAD_S
+from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD, G0_MPS2
 
 #: Earth radius for converting the landmarks' angular uncertainty to metres.
 _R_M = geodesy.WGS84.semimajor_axis
-#: kinematic states: d_n, d_e, w_n, w_e, a_n, a_e
-N_KIN = 6
+#: Micro-g in m/s^2.
+_UG_MPS2 = 1e-6 * G0_MPS2
+
+#: States of the physical model (before the station biases): position error d, velocity
+#: error dv, attitude error (tilts, azimuth), gyro biases and accelerometer biases (body axes).
+PHYSICAL_STATES = ("dn_m", "de_m", "dvn_mps", "dve_mps", "phi_n_rad", "phi_e_rad", "psi_rad",
+                   "gyro_x_rad_s", "gyro_y_rad_s", "gyro_z_rad_s", "accel_x_mps2", "accel_y_mps2", "accel_z_mps2")
+#: States of the kinematic model: d_n, d_e, w_n, w_e, a_n, a_e.
+KINEMATIC_STATES = ("dn_m", "de_m", "wn_mps", "we_mps", "an_mps2", "ae_mps2")
+#: kinematic states of the earlier model (kept for callers of the old constant)
+N_KIN = len(KINEMATIC_STATES)
+MODELS = ("physical", "kinematic")
+_PHI, _GYRO, _ACC = 4, 7, 10     # first index of the attitude, gyro-bias and accelerometer-bias blocks
+
+
+@dataclass(frozen=True)
+class NavigatorErrorModel:
+    """The navigator's sensor error budget as the physical model uses it (1 sigma).
+
+    The defaults are the sensor assembly's error budget (docs/navsim.md, the defaults of
+    ``navsim.sensors.SensorErrors``; a test keeps the two equal): residual biases after
+    the header's calibration, their Gauss-Markov drift and start-up transient, and the
+    white noises.  The initial attitude errors are broad priors (the alignment's are
+    far smaller); the data determine them.
+    """
+
+    gyro_bias_deg_per_hr: float = 0.03          #: residual gyro bias (constant over a flight)
+    gyro_drift_deg_per_hr: float = 0.004        #: Gauss-Markov drift ...
+    gyro_drift_tau_s: float = 3600.0            #: ... and its correlation time
+    gyro_thermal_deg_per_hr: float = 0.01       #: start-up transient ...
+    gyro_thermal_tau_s: float = 600.0           #: ... and its time constant
+    gyro_arw_deg_per_rthr: float = 0.004        #: angle random walk
+    accel_bias_ug: float = 30.0
+    accel_drift_ug: float = 10.0
+    accel_drift_tau_s: float = 1800.0
+    accel_thermal_ug: float = 20.0
+    accel_thermal_tau_s: float = 600.0
+    accel_noise_ug_per_rthz: float = 30.0       #: velocity random walk
+    tilt_sigma_rad: float = 1e-3                #: prior of the initial level tilts
+    azimuth_sigma_rad: float = 1e-2             #: prior of the initial azimuth error
+
+    def gyro_prior_rad_s(self) -> float:
+        """Prior sigma of a body-axis gyro bias: residual, drift and transient together."""
+        return float(np.sqrt(self.gyro_bias_deg_per_hr**2 + self.gyro_drift_deg_per_hr**2
+                             + self.gyro_thermal_deg_per_hr**2)) * DEG_PER_HR_RAD_PER_S
+
+    def accel_prior_mps2(self) -> float:
+        return float(np.sqrt(self.accel_bias_ug**2 + self.accel_drift_ug**2 + self.accel_thermal_ug**2)) * _UG_MPS2
+
+    def gyro_wander_psd(self) -> float:
+        """PSD of the gyro-bias random walk, (rad/s)^2/s: Σ 2σ²/τ of drift and transient."""
+        return 2.0 * ((self.gyro_drift_deg_per_hr * DEG_PER_HR_RAD_PER_S) ** 2 / self.gyro_drift_tau_s
+                      + (self.gyro_thermal_deg_per_hr * DEG_PER_HR_RAD_PER_S) ** 2 / self.gyro_thermal_tau_s)
+
+    def accel_wander_psd(self) -> float:
+        return 2.0 * ((self.accel_drift_ug * _UG_MPS2) ** 2 / self.accel_drift_tau_s
+                      + (self.accel_thermal_ug * _UG_MPS2) ** 2 / self.accel_thermal_tau_s)
+
+    def arw_psd(self) -> float:
+        """Angle random walk as a PSD, rad^2/s."""
+        return (self.gyro_arw_deg_per_rthr * DEG_RAD / 60.0) ** 2
+
+    def vrw_psd(self) -> float:
+        """Velocity random walk as a PSD, m^2/s^3."""
+        return (self.accel_noise_ug_per_rthz * _UG_MPS2) ** 2
 
 
 @dataclass(frozen=True)
 class SmootherConfig:
-    accel_psd_m2_s3: float = 1e-6     #: white acceleration driving w, per axis
-    estimate_psd: bool = False          #: maximum-likelihood PSD per axis in the last pass
+    model: str = "physical"            #: navigator-error model: "physical" or "kinematic" (module docstring)
+    navigator: NavigatorErrorModel = NavigatorErrorModel()   #: physical model's error budget
+    accel_psd_m2_s3: float = 1e-6     #: kinematic model: white acceleration driving w, per axis
+    estimate_psd: bool = False          #: kinematic model: maximum-likelihood PSD per axis in the last pass
     psd_grid_m2_s3: tuple = (1e-7, 1e-6, 1e-5, 1e-4)
     jerk_grid_m2_s5: tuple = (2e-12, 2e-11, 2e-10, 2e-9, 2e-8)
     psd_sweeps: int = 1
     initial_sigma_m: float = 2000.0
     initial_sigma_mps: float = 3.0
     initial_sigma_mps2: float = 0.01
-    jerk_psd_m2_s5: float = 1e-9       #: white jerk driving a, per axis (Schuler-type errors)
+    jerk_psd_m2_s5: float = 1e-9       #: kinematic model: white jerk driving a, per axis
     gate_sigmas: float = 5.0
     passes: int = 3
     benchmark_sigma_m: float = 4.0 * ARCSEC_RAD * _R_M     #: report: +-4 arcsec 1 sigma
@@ -104,6 +189,9 @@ class SmoothResult(HorizontalSigmas):
     reading_gated: np.ndarray        #: per reading: rejected by the outlier gate
     landmarks: list = field(default_factory=list)
     counts: dict = field(default_factory=dict)
+    #: physical model: smoothed azimuth error of the navigator (rad) and its sigma, at t_s
+    azimuth_rad: np.ndarray | None = None
+    azimuth_sigma_rad: np.ndarray | None = None
 
 
 def landmark_fixes(nav: NavTrack, event_t_s, event_num, config: SmootherConfig | None = None) -> list[LandmarkFix]:
@@ -126,38 +214,170 @@ def landmark_fixes(nav: NavTrack, event_t_s, event_num, config: SmootherConfig |
     return out
 
 
-@njit(cache=True)
-def _transition(dt, n, q):
-    """Transition and process noise over dt: state d (0,1), w (2,3), a (4,5), biases.
+# ------------------------------------------------------------------------ model matrices
 
-    ``q[0:2]``: white-acceleration spectral density (north, east), m^2/s^3, driving w;
-    ``q[2:4]``: white-jerk spectral density, m^2/s^5, driving a.
+def body_to_ned(roll_rad, pitch_rad, heading_rad) -> np.ndarray:
+    """Direction cosines C_b^n (..., 3, 3) from roll, pitch and true heading (z-y-x Euler)."""
+    cr, sr = np.cos(roll_rad), np.sin(roll_rad)
+    cp, sp = np.cos(pitch_rad), np.sin(pitch_rad)
+    ch, sh = np.cos(heading_rad), np.sin(heading_rad)
+    return np.stack([np.stack([cp * ch, -cr * sh + sr * sp * ch, sr * sh + cr * sp * ch], -1),
+                     np.stack([cp * sh, cr * ch + sr * sp * sh, -sr * ch + cr * sp * sh], -1),
+                     np.stack([-sp, sr * cp, cr * cp], -1)], -2)
+
+
+def navigator_inputs(nav: NavTrack, t_s) -> dict:
+    """What the physical model needs from the navigator at times ``t_s``.
+
+    Returns a dict of arrays: ``lat_rad``, ``vn_mps``, ``ve_mps``, ``f_ned_mps2`` (n, 3),
+    the specific force in the navigation frame (the recorded velocities' time
+    derivative minus gravity; Coriolis and transport terms, below 1e-2 m/s^2, left out),
+    and ``c_bn`` (n, 3, 3) from the recorded attitude.  Without recorded velocities
+    the aircraft is taken at rest; without attitude, level and heading north.
     """
-    f = np.eye(n)
-    qm = np.zeros((n, n))
+    t = np.asarray(t_s, float)
+    lat, _, _ = nav.at(t)
+    zero = np.zeros(t.size)
+    f = np.zeros((t.size, 3))
+    f[:, 2] = -MEAN_GRAVITY_MPS2
+    vn = ve = zero
+    if nav.vn_mps is not None and nav.ve_mps is not None and nav.t_s.size > 1:
+        vn = np.interp(t, nav.t_s, nav.vn_mps)
+        ve = np.interp(t, nav.t_s, nav.ve_mps)
+        comps = [nav.vn_mps, nav.ve_mps] + ([nav.vu_mps] if nav.vu_mps is not None else [])
+        for i, v in enumerate(comps):
+            acc = np.gradient(np.asarray(v, float), nav.t_s)
+            f[:, i] = np.interp(t, nav.t_s, acc) if i < 2 else -np.interp(t, nav.t_s, acc) - MEAN_GRAVITY_MPS2
+    if nav.heading_deg is not None:
+        roll = np.interp(t, nav.t_s, np.radians(nav.roll_deg)) if nav.roll_deg is not None else zero
+        pitch = np.interp(t, nav.t_s, np.radians(nav.pitch_deg)) if nav.pitch_deg is not None else zero
+        heading = np.interp(t, nav.t_s, np.unwrap(np.radians(nav.heading_deg)))
+        c = body_to_ned(roll, pitch, heading)
+    else:
+        c = np.broadcast_to(np.eye(3), (t.size, 3, 3)).copy()
+    return {"lat_rad": np.radians(lat), "vn_mps": vn, "ve_mps": ve, "f_ned_mps2": f, "c_bn": c}
+
+
+def physical_dynamics(inputs: dict, radius_m: float = MEAN_RADIUS_M, omega_ie_rad_s: float = OMEGA_IE_RAD_S):
+    """Dynamics matrices F (n, 13, 13) of the physical model (:data:`PHYSICAL_STATES`).
+
+    ``inputs``: :func:`navigator_inputs` at the instants F is wanted.  Phi-angle error
+    equations in north-east-down (module docstring); the vertical velocity error is
+    held at zero (baro-damped vertical channel).
+    """
+    lat = inputs["lat_rad"]
+    vn, ve = inputs["vn_mps"], inputs["ve_mps"]
+    f = inputs["f_ned_mps2"]
+    c = inputs["c_bn"]
+    n = lat.size
+    r = radius_m
+    sl, cl, tl = np.sin(lat), np.cos(lat), np.tan(lat)
+    w_n = omega_ie_rad_s * cl + ve / r          # ω_in, north-east-down
+    w_e = -vn / r
+    w_d = -omega_ie_rad_s * sl - ve * tl / r
+    wc_d = -2.0 * omega_ie_rad_s * sl - ve * tl / r   # (2 ω_ie + ω_en), down component
+    fm = np.zeros((n, 13, 13))
+    fm[:, 0, 2] = 1.0
+    fm[:, 1, 3] = 1.0
+    # δv' = -φ × f + C δa - (2ω_ie + ω_en) × δv (δv_D = 0)
+    fm[:, 2, 5] = -f[:, 2]
+    fm[:, 2, 6] = f[:, 1]
+    fm[:, 3, 4] = f[:, 2]
+    fm[:, 3, 6] = -f[:, 0]
+    fm[:, 2, 3] = wc_d
+    fm[:, 3, 2] = -wc_d
+    fm[:, 2, _ACC:_ACC + 3] = c[:, 0, :]
+    fm[:, 3, _ACC:_ACC + 3] = c[:, 1, :]
+    # φ' = -ω_in × φ + δω_in - C ε
+    p = _PHI
+    fm[:, p, p + 1] = w_d
+    fm[:, p, p + 2] = -w_e
+    fm[:, p + 1, p] = -w_d
+    fm[:, p + 1, p + 2] = w_n
+    fm[:, p + 2, p] = w_e
+    fm[:, p + 2, p + 1] = -w_n
+    fm[:, p, 3] = 1.0 / r
+    fm[:, p + 1, 2] = -1.0 / r
+    fm[:, p + 2, 3] = -tl / r
+    fm[:, p, 0] = -omega_ie_rad_s * sl / r
+    fm[:, p + 2, 0] = -omega_ie_rad_s * cl / r
+    fm[:, p:p + 3, _GYRO:_GYRO + 3] = -c
+    return fm
+
+
+def kinematic_dynamics(n: int) -> np.ndarray:
+    """Dynamics matrices F (n, 6, 6) of the kinematic model (:data:`KINEMATIC_STATES`)."""
+    fm = np.zeros((n, 6, 6))
     for i in range(2):
-        f[i, i + 2] = dt
-        f[i, i + 4] = 0.5 * dt * dt
-        f[i + 2, i + 4] = dt
-        qa, qj = q[i], q[i + 2]
-        d2, d3, d4, d5 = dt * dt, dt**3, dt**4, dt**5
-        qm[i, i] = qa * d3 / 3.0 + qj * d5 / 20.0
-        qm[i, i + 2] = qm[i + 2, i] = qa * d2 / 2.0 + qj * d4 / 8.0
-        qm[i + 2, i + 2] = qa * dt + qj * d3 / 3.0
-        qm[i, i + 4] = qm[i + 4, i] = qj * d3 / 6.0
-        qm[i + 2, i + 4] = qm[i + 4, i + 2] = qj * d2 / 2.0
-        qm[i + 4, i + 4] = qj * dt
-    return f, qm
+        fm[:, i, i + 2] = 1.0
+        fm[:, i + 2, i + 4] = 1.0
+    return fm
+
+
+def model_noise(cfg: SmootherConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(process-noise PSDs per model state, prior sigmas per model state) of ``cfg.model``."""
+    if cfg.model == "kinematic":
+        qc = np.array([0.0, 0.0, cfg.accel_psd_m2_s3, cfg.accel_psd_m2_s3, cfg.jerk_psd_m2_s5, cfg.jerk_psd_m2_s5])
+        sig = np.array([cfg.initial_sigma_m] * 2 + [cfg.initial_sigma_mps] * 2 + [cfg.initial_sigma_mps2] * 2)
+        return qc, sig
+    if cfg.model != "physical":
+        raise ValueError(f"unknown smoother model {cfg.model!r} (known: {', '.join(MODELS)})")
+    m = cfg.navigator
+    qc = np.array([0.0, 0.0, m.vrw_psd(), m.vrw_psd()] + [m.arw_psd()] * 3 + [m.gyro_wander_psd()] * 3
+                  + [m.accel_wander_psd()] * 3)
+    sig = np.array([cfg.initial_sigma_m] * 2 + [cfg.initial_sigma_mps] * 2 + [m.tilt_sigma_rad] * 2
+                   + [m.azimuth_sigma_rad] + [m.gyro_prior_rad_s()] * 3 + [m.accel_prior_mps2()] * 3)
+    return qc, sig
+
+
+# ------------------------------------------------------------------------ filter kernel
+
+@njit(cache=True)
+def _discretise(fk, qc, dt):
+    """Transition Φ and process noise Q of the model block over dt, F constant.
+
+    Series to fourth order in F dt: Φ = Σ (F dt)^j / j!, and Van Loan's integral
+    Q = ∫ e^{Fs} diag(qc) e^{Fᵀs} ds = Σ M_j dt^(j+1)/(j+1)!, M_0 = diag(qc),
+    M_j = F M_(j-1) + M_(j-1) Fᵀ (exact for the nilpotent kinematic model).
+    """
+    nk = fk.shape[0]
+    phi = np.eye(nk)
+    term = np.eye(nk)
+    fd = fk * dt
+    mj = np.diag(qc)
+    q = mj * dt
+    fac = dt
+    for j in range(1, 5):
+        term = term @ fd / j
+        phi += term
+        mj = fk @ mj + mj @ fk.T
+        fac = fac * dt / (j + 1)
+        q += mj * fac
+    return phi, q
 
 
 @njit(cache=True)
-def kalman_rts(t, hrow, y, rvar, x0, p0, q, gate, backward=True):
+def _predict(x, p, fk, qc, dt):
+    nk = fk.shape[0]
+    n = x.size
+    phi, qm = _discretise(fk, qc, dt)
+    f = np.eye(n)
+    f[:nk, :nk] = phi
+    x = f @ x
+    p = f @ p @ f.T
+    p[:nk, :nk] += qm
+    return x, p, f
+
+
+@njit(cache=True)
+def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     """Forward filter with gating, then (if ``backward``) RTS smoother, over time-ordered events.
 
-    Events with ``rvar <= 0`` are output instants (prediction only); ``q`` holds the
-    acceleration spectral density of the north and east axes.  Returns smoothed states
-    (n_ev, n), covariances (n_ev, n, n), the gated flags, the normalised innovations and
-    the log-likelihood of the innovations of the ranges used.
+    ``fk[k]``: the model block's dynamics matrix over the interval ending at event k;
+    ``qc``: its white-noise PSDs (the station biases, after the model block, are
+    constant).  Events with ``rvar <= 0`` are output instants (prediction only).
+    Returns smoothed states (n_ev, n), covariances (n_ev, n, n), the gated flags, the
+    normalised innovations and the log-likelihood of the innovations of the ranges used.
     """
     n_ev = t.size
     n = x0.size
@@ -172,10 +392,8 @@ def kalman_rts(t, hrow, y, rvar, x0, p0, q, gate, backward=True):
     t_prev = t[0]
     loglik = 0.0
     for k in range(n_ev):
-        f, qm = _transition(t[k] - t_prev, n, q)
+        x, p, _ = _predict(x, p, fk[k], qc, t[k] - t_prev)
         t_prev = t[k]
-        x = f @ x
-        p = f @ p @ f.T + qm
         xp[k] = x
         pp[k] = p
         if rvar[k] > 0.0:
@@ -201,7 +419,7 @@ def kalman_rts(t, hrow, y, rvar, x0, p0, q, gate, backward=True):
     xs[n_ev - 1] = xf[n_ev - 1]
     ps[n_ev - 1] = pf[n_ev - 1]
     for k in range(n_ev - 2, -1, -1):
-        f, qm = _transition(t[k + 1] - t[k], n, q)
+        _, _, f = _predict(xf[k], pf[k], fk[k + 1], qc, t[k + 1] - t[k])
         ct = np.linalg.solve(pp[k + 1], f @ pf[k])     # C^T = Pp^-1 F Pf  (symmetric P)
         c = ct.T
         xs[k] = xf[k] + c @ (xs[k + 1] - xp[k + 1])
@@ -209,21 +427,26 @@ def kalman_rts(t, hrow, y, rvar, x0, p0, q, gate, backward=True):
     return xs, ps, gated, innov, loglik
 
 
-def kalman_step_reference(x, p, dt, h, y, r, q):
-    """One prediction + scalar update in plain numpy (the reference for :func:`kalman_rts`)."""
+def kalman_step_reference(x, p, dt, fk, qc, h, y, r):
+    """One prediction + scalar update in plain numpy (the reference for :func:`kalman_rts`).
+
+    The transition and process noise of the model block come from the matrix
+    exponential (Van Loan's method), not from the kernel's series.
+    """
+    import scipy.linalg
+
     n = x.size
+    nk = fk.shape[0]
+    a = np.zeros((2 * nk, 2 * nk))
+    a[:nk, :nk] = -fk * dt
+    a[:nk, nk:] = np.diag(qc) * dt
+    a[nk:, nk:] = fk.T * dt
+    b = scipy.linalg.expm(a)
+    phi = b[nk:, nk:].T
     f = np.eye(n)
+    f[:nk, :nk] = phi
     qm = np.zeros((n, n))
-    for i in range(2):
-        f[i, i + 2] = dt
-        f[i, i + 4] = dt**2 / 2
-        f[i + 2, i + 4] = dt
-        # discretised white acceleration (on w) and white jerk (on a): integrals of F G G^T F^T
-        qa, qj = q[i], q[i + 2]
-        idx = [i, i + 2, i + 4]
-        ga = np.array([[dt**3 / 3, dt**2 / 2, 0], [dt**2 / 2, dt, 0], [0, 0, 0]])
-        gj = np.array([[dt**5 / 20, dt**4 / 8, dt**3 / 6], [dt**4 / 8, dt**3 / 3, dt**2 / 2], [dt**3 / 6, dt**2 / 2, dt]])
-        qm[np.ix_(idx, idx)] = qa * ga + qj * gj
+    qm[:nk, :nk] = phi @ b[:nk, nk:]
     x = f @ x
     p = f @ p @ f.T + qm
     s = h @ p @ h + r
@@ -233,20 +456,23 @@ def kalman_step_reference(x, p, dt, h, y, r, q):
     return x, p
 
 
-def _ml_psd(args, q, cfg):
-    """Maximum-likelihood process noise per axis on grids: jerk PSD, then acceleration PSD."""
-    q = q.copy()
+def _ml_psd(args, qc, cfg):
+    """Kinematic model: maximum-likelihood process noise per axis on grids (jerk, then acceleration)."""
+    qc = qc.copy()
+    t, fk = args[0], args[1]
+    rest = args[2:]
     for _sweep in range(cfg.psd_sweeps):
-        for slot, grid in ((2, cfg.jerk_grid_m2_s5), (3, cfg.jerk_grid_m2_s5), (0, cfg.psd_grid_m2_s3), (1, cfg.psd_grid_m2_s3)):
-            best, best_ll = q[slot], -np.inf
+        for slot, grid in ((4, cfg.jerk_grid_m2_s5), (5, cfg.jerk_grid_m2_s5), (2, cfg.psd_grid_m2_s3),
+                           (3, cfg.psd_grid_m2_s3)):
+            best, best_ll = qc[slot], -np.inf
             for cand in grid:
-                qq = q.copy()
+                qq = qc.copy()
                 qq[slot] = cand
-                ll = kalman_rts(*args, qq, cfg.gate_sigmas, False)[4]
+                ll = kalman_rts(t, fk, qq, *rest, cfg.gate_sigmas, False)[4]
                 if ll > best_ll:
                     best, best_ll = cand, ll
-            q[slot] = best
-    return q
+            qc[slot] = best
+    return qc
 
 
 def _linearise(nav: NavTrack, rd: Readings, st_ecef, col, dn_lin, de_lin, err: RangeErrorModel):
@@ -280,7 +506,9 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
     in_span = (readings.t_s >= t_out[0]) & (readings.t_s <= t_out[-1])
     st_idx = np.unique(readings.station[in_span & ~excl]) if n_read else np.zeros(0, np.int64)
     m = st_idx.size
-    n = N_KIN + m
+    qc, prior_sigma = model_noise(cfg)
+    nk = qc.size
+    n = nk + m
     stations = catalog.stations()
     st_ecef = geodesy.to_ecef([stations[i].lat_deg for i in st_idx], [stations[i].lon_deg for i in st_idx],
                               [stations[i].alt_m for i in st_idx]).reshape(-1, 3)
@@ -296,7 +524,6 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
     gated_total = np.zeros(n_read, bool)
     use = in_span & ~excl & np.isin(readings.station, st_idx)
     lm_t = np.array([f.t_s for f in landmarks], float)
-    q = np.array([cfg.accel_psd_m2_s3] * 2 + [cfg.jerk_psd_m2_s5] * 2)
     for _pass in range(max(cfg.passes, 1)):
         sel = np.flatnonzero(use & ~gated_total)
         rsub = readings.subset(sel)
@@ -308,7 +535,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         hrow = np.zeros((ev_t.size, n))
         hrow[:n_r, :2] = h_r
         if m:
-            hrow[np.arange(n_r), N_KIN + col[sel]] = 1.0
+            hrow[np.arange(n_r), nk + col[sel]] = 1.0
         yv = np.zeros(ev_t.size)
         rv = np.zeros(ev_t.size)
         yv[:n_r], rv[:n_r] = y_r, r_r
@@ -319,14 +546,17 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
                 yv[k] = val
                 rv[k] = f.sigma_m**2
         order = np.lexsort((ev_kind, ev_t))
+        t_ev = ev_t[order]
+        t_mid = np.concatenate([t_ev[:1], 0.5 * (t_ev[1:] + t_ev[:-1])])
+        fk = (physical_dynamics(navigator_inputs(nav, t_mid)) if cfg.model == "physical"
+              else kinematic_dynamics(t_ev.size))
         x0 = np.zeros(n)
         x0[0], x0[1] = dn_lin[0], de_lin[0]
-        p0 = np.diag(np.concatenate([[cfg.initial_sigma_m**2] * 2, [cfg.initial_sigma_mps**2] * 2,
-                                     [cfg.initial_sigma_mps2**2] * 2, [err.bias_sigma_m**2] * m]))
-        args = (ev_t[order], hrow[order], yv[order], rv[order], x0, p0)
-        if _pass == cfg.passes - 1 and cfg.estimate_psd:
-            q = _ml_psd(args, q, cfg)
-        xs, ps, gated, innov, _ = kalman_rts(*args, q, cfg.gate_sigmas)
+        p0 = np.diag(np.concatenate([prior_sigma**2, [err.bias_sigma_m**2] * m]))
+        args = (t_ev, fk, hrow[order], yv[order], rv[order], x0, p0)
+        if _pass == cfg.passes - 1 and cfg.estimate_psd and cfg.model == "kinematic":
+            qc = _ml_psd(args, qc, cfg)
+        xs, ps, gated, innov, _ = kalman_rts(args[0], args[1], qc, *args[2:], cfg.gate_sigmas)
         inv = np.empty_like(order)
         inv[order] = np.arange(order.size)
         out_k = inv[n_r + n_l:]
@@ -351,12 +581,19 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         if tj.size:
             k = np.searchsorted(tj, t_out, side="right") - 1
             n_rng += ((k >= 0) & (t_out - tj[np.maximum(k, 0)] < cfg.window_s)).astype(np.int64)
-    b_idx = N_KIN + np.arange(m)
+    b_idx = nk + np.arange(m)
+    counts = {"ranges_used": int(used.sum()), "ranges_gated": int((gated_total & in_span).sum()),
+              "landmark_fixes": len(landmarks), "model": cfg.model}
+    azimuth = azimuth_sigma = None
+    if cfg.model == "kinematic":
+        counts.update({"accel_psd_n_m2_s3": float(qc[2]), "accel_psd_e_m2_s3": float(qc[3]),
+                       "jerk_psd_n_m2_s5": float(qc[4]), "jerk_psd_e_m2_s5": float(qc[5])})
+    else:
+        j = PHYSICAL_STATES.index("psi_rad")
+        azimuth, azimuth_sigma = xs[out_k, j], np.sqrt(ps[out_k, j, j])
     return SmoothResult(
         t_s=t_out, lat_deg=lat - dlat, lon_deg=lon - dlon, alt_m=h, dn_m=dn_lin, de_m=de_lin, cov_ne_m2=cov,
         n_ranges=n_rng, station=st_idx, bias_m=xs[0, b_idx], bias_sigma_m=np.sqrt(ps[0, b_idx, b_idx]),
-        reading_used=used, reading_gated=gated_total & in_span, landmarks=list(landmarks),
-        counts={"ranges_used": int(used.sum()), "ranges_gated": int((gated_total & in_span).sum()),
-                "landmark_fixes": len(landmarks), "accel_psd_n_m2_s3": float(q[0]), "accel_psd_e_m2_s3": float(q[1]),
-                "jerk_psd_n_m2_s5": float(q[2]), "jerk_psd_e_m2_s5": float(q[3])},
+        reading_used=used, reading_gated=gated_total & in_span, landmarks=list(landmarks), counts=counts,
+        azimuth_rad=azimuth, azimuth_sigma_rad=azimuth_sigma,
     )

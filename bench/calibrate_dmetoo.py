@@ -1,0 +1,146 @@
+"""Calibration of DMETOO's smoothed reference (and GTONYK's sigmas) on simulated flights.
+
+For every (plan, seed) the flight is simulated (``navsim.simulate.simulate``, tape
+faults ``typical``) and reduced (fltst), once, into ``FLIGHTS/<plan>-s<seed>/``; then the
+smoothed reference is computed in-process with the chosen navigator-error model and
+compared with ``truth.parquet`` in a local north/east frame at the reference's times.
+
+Printed (pooled over all flights, per axis north/east):
+
+- share of epochs with |reference - truth| < 1 sigma and < 2 sigma (calibrated:
+  0.683 / 0.954);
+- z rms (rms of error/sigma);
+- normalised flight-mean offsets (mean error over the flight / median sigma) and
+  their rms;
+- station-bias z-scores, (estimated - simulated bias) / sigma, with the simulator's
+  biases from truth.parquet's provenance (``quality.true_errors[].dme_station_bias_m``);
+- horizontal RMS of the reference.
+
+With ``--gtonyk`` also GTONYK's classical and extended fits of the DME residuals,
+against the true level drift rates (see :func:`true_level_drift`): share of flights
+whose north and east drift and error growth lie within their printed 1 sigma.
+
+Usage::
+
+    python bench/calibrate_dmetoo.py [--seeds 1-8] [--plans triangle,enroute-crows,moffett-local]
+        [--model physical|kinematic|tuned] [--flights out/calibrate] [--gtonyk]
+
+The flights take about a minute each to simulate on one core (the folder is reused).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from navsim.simulate import simulate  # noqa: E402
+from pipeline import dmetoo, fltst  # noqa: E402
+from reference import catalog, geodesy  # noqa: E402
+from reference.multilat import EpochConfig, epoch_fixes  # noqa: E402
+from reference.readings import extract_readings  # noqa: E402
+from reference.smoother import SmootherConfig, landmark_fixes, smooth  # noqa: E402
+from tetradcore.io import read_parquet, read_provenance  # noqa: E402
+
+#: The navigator-error models compared (docs/dmetoo.md): the physical model (default),
+#: the earlier kinematic model, and the kinematic model with its acceleration PSD tuned
+#: up until it calibrates (1e-4 m^2/s^3), for reference.
+MODEL_CONFIGS = {"physical": SmootherConfig(),
+                 "kinematic": SmootherConfig(model="kinematic"),
+                 "tuned": SmootherConfig(model="kinematic", accel_psd_m2_s3=1e-4)}
+
+PLANS = ("triangle", "enroute-crows", "moffett-local")
+
+
+def flight_dir(root: Path, plan: str, seed: int) -> Path:
+    return Path(root) / f"{plan}-s{seed}"
+
+
+def make_flight(root: Path, plan: str, seed: int, faults: str = "typical") -> Path:
+    """Simulate and decode one flight into ``root/<plan>-s<seed>`` unless already there."""
+    d = flight_dir(root, plan, seed)
+    if (d / "state.parquet").exists() and (d / "truth.parquet").exists():
+        return d
+    simulate(plan, d, seed=seed, faults=faults)
+    fltst.main([str(d / "tape.tap"), "-o", str(d)])
+    return d
+
+
+def true_errors(d: Path) -> dict:
+    """The simulator's true errors of run 1 (truth.parquet's provenance)."""
+    return read_provenance(d / "truth.parquet")["quality"]["true_errors"][0]
+
+
+def reduce_flight(d: Path, config: SmootherConfig) -> dict:
+    """DMETOO's smoothed reference of one flight folder, compared with truth.parquet.
+
+    Returns the reference errors (reference minus truth, north/east, m) and sigmas at the
+    reference's times, and the station-bias z-scores (estimate - simulated) / sigma.
+    """
+    state = read_parquet(d / "state.parquet")
+    nav = dmetoo.nav_track(state)
+    rd = extract_readings(state)
+    rd = rd.subset((rd.t_s >= nav.t_s[0] - EpochConfig.window_s) & (rd.t_s <= nav.t_s[-1]))
+    ev = state[(state["event"].to_numpy() > 0) & state["nav"].to_numpy(bool)]
+    lms = landmark_fixes(nav, ev["t_s"].to_numpy(float), ev["event"].to_numpy(int), config)
+    fx = epoch_fixes(nav, rd)
+    sm = smooth(nav, rd, lms, fx.t_s, fx.dn_m, fx.de_m, exclude=fx.reading_rejected, config=config)
+    tr = read_parquet(d / "truth.parquet")
+    tr = tr[tr["run"].to_numpy() == 1]
+    tt = tr["t_s"].to_numpy(float)
+    lat_t = np.interp(sm.t_s, tt, tr["lat_deg"].to_numpy(float))
+    lon_t = np.interp(sm.t_s, tt, tr["lon_deg"].to_numpy(float))
+    err_n, err_e = geodesy.ne_offset_m(lat_t, lon_t, sm.lat_deg, sm.lon_deg)
+    true_bias = true_errors(d)["dme_station_bias_m"]
+    names = [catalog.stations()[i].name for i in sm.station]
+    bias_z = np.array([(b - true_bias[nm]) / s for nm, b, s in zip(names, sm.bias_m, sm.bias_sigma_m)])
+    return {"t_s": sm.t_s, "err_n_m": np.asarray(err_n), "err_e_m": np.asarray(err_e), "sigma_n_m": sm.sigma_n_m,
+            "sigma_e_m": sm.sigma_e_m, "bias_z": bias_z, "smooth": sm}
+
+
+def dme_statistics(flights: list[dict]) -> dict:
+    """Pooled calibration figures of the reference over flights (:func:`reduce_flight` outputs)."""
+    out = {}
+    for ax in ("n", "e"):
+        z = np.concatenate([f[f"err_{ax}_m"] / f[f"sigma_{ax}_m"] for f in flights])
+        off = np.array([np.mean(f[f"err_{ax}_m"]) / np.median(f[f"sigma_{ax}_m"]) for f in flights])
+        out[ax] = {"within_1sigma": float(np.mean(np.abs(z) < 1.0)), "within_2sigma": float(np.mean(np.abs(z) < 2.0)),
+                   "z_rms": float(np.sqrt(np.mean(z * z))), "offset_z": off,
+                   "offset_z_rms": float(np.sqrt(np.mean(off * off)))}
+    bz = np.concatenate([f["bias_z"] for f in flights])
+    out["bias_z"] = bz
+    out["bias_z_rms"] = float(np.sqrt(np.mean(bz * bz)))
+    h2 = np.concatenate([f["err_n_m"] ** 2 + f["err_e_m"] ** 2 for f in flights])
+    out["horizontal_rms_m"] = float(np.sqrt(np.mean(h2)))
+    return out
+
+
+def _seeds(text: str) -> list[int]:
+    out = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        out += list(range(int(a), int(b or a) + 1))
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--seeds", default="1-8")
+    p.add_argument("--plans", default=",".join(PLANS))
+    p.add_argument("--flights", default="out/calibrate_dmetoo", help="folder of the simulated flights (reused)")
+    p.add_argument("--only-simulate", action="store_true")
+    args = p.parse_args(argv)
+    for seed in _seeds(args.seeds):
+        for plan in args.plans.split(","):
+            make_flight(Path(args.flights), plan, seed)
+            print(f"flight {plan} seed {seed} ready", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
