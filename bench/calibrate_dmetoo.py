@@ -44,8 +44,10 @@ from pipeline import dmetoo, fltst  # noqa: E402
 from reference import catalog, geodesy  # noqa: E402
 from reference.multilat import EpochConfig, epoch_fixes  # noqa: E402
 from reference.readings import extract_readings  # noqa: E402
-from reference.smoother import SmootherConfig, landmark_fixes, smooth  # noqa: E402
+from pipeline import tiltdrift as td  # noqa: E402
+from reference.smoother import SmootherConfig, body_to_ned, landmark_fixes, smooth  # noqa: E402
 from tetradcore.io import read_parquet, read_provenance  # noqa: E402
+from tetradcore.units import DEG_PER_HR_RAD_PER_S  # noqa: E402
 
 #: The navigator-error models compared (docs/dmetoo.md): the physical model (default),
 #: the earlier kinematic model, and the kinematic model with its acceleration PSD tuned
@@ -120,6 +122,58 @@ def dme_statistics(flights: list[dict]) -> dict:
     return out
 
 
+def true_level_drift(d: Path) -> tuple[float, float]:
+    """The simulator's true level drift rates (north, east), rad/s, of a flight folder.
+
+    The residual gyro biases (``gyro_bias_residual_deg_per_hr``: true bias minus the
+    header calibration CPU1 compensates) of the four gyros are resolved to body axes by
+    least squares over the true gyro axes (CPU1's tetrad-mode solution), turned to
+    north-east-down with the true attitude of truth.parquet at every row of the
+    navigation time (t >= 0), and averaged.  With the sign convention of the classical
+    model (docs/format.md section 10), the drift ω of an axis is that mean component.
+    """
+    te = true_errors(d)["sensor_errors"]
+    axes = np.asarray(te["gyro_axes"], float)
+    res = np.asarray(te["gyro_bias_residual_deg_per_hr"], float) * DEG_PER_HR_RAD_PER_S
+    b_body = np.linalg.lstsq(axes, res, rcond=None)[0]
+    tr = read_parquet(d / "truth.parquet", columns=["t_s", "roll_deg", "pitch_deg", "heading_deg", "run"])
+    tr = tr[(tr["run"].to_numpy() == 1) & (tr["t_s"].to_numpy() >= 0.0)]
+    c = body_to_ned(*(np.radians(tr[k].to_numpy(float)) for k in ("roll_deg", "pitch_deg", "heading_deg")))
+    b_ned = (c @ b_body).mean(axis=0)
+    return float(b_ned[0]), float(b_ned[1])
+
+
+def gtonyk_check(d: Path, flight: dict, every_s: float = 60.0) -> dict:
+    """GTONYK's classical and extended fits of the smoothed residuals against the true drifts.
+
+    Returns per fit the normalised errors (fitted - true) / printed sigma of the north
+    and east drift and of the error growth.
+    """
+    sm = flight["smooth"]
+    keep = sm.t_s >= 0.0
+    t, dn, de = sm.t_s[keep], sm.dn_m[keep], sm.de_m[keep]
+    idx = td.sample_times(t, every_s)
+    wn, we = true_level_drift(d)
+    g_true, _ = td.error_growth_knots(wn, we)
+    cl = td.fit_tilt_drift(t[idx], dn[idx], de[idx])
+    lat = float(np.radians(np.mean(sm.lat_deg)))
+    ex = td.fit_extended(t[idx], dn[idx], de[idx], lat)
+    g_ex, gs_ex = ex.error_growth()
+    return {
+        "classical": np.array([(cl.north.drift_rad_s - wn) / np.sqrt(cl.north.cov_reported[0, 0]),
+                               (cl.east.drift_rad_s - we) / np.sqrt(cl.east.cov_reported[0, 0]),
+                               (cl.error_growth_knots - g_true) / cl.error_growth_sigma_knots]),
+        "classical_white": np.array([(cl.north.drift_rad_s - wn) / np.sqrt(cl.north.cov[0, 0]),
+                                     (cl.east.drift_rad_s - we) / np.sqrt(cl.east.cov[0, 0]), np.nan]),
+        "extended": np.array([(ex.value("drift_n_rad_s") - wn) / ex.sigma("drift_n_rad_s"),
+                              (ex.value("drift_e_rad_s") - we) / ex.sigma("drift_e_rad_s"),
+                              (g_ex - g_true) / gs_ex]),
+        "true_deg_per_hr": (wn / DEG_PER_HR_RAD_PER_S, we / DEG_PER_HR_RAD_PER_S),
+        "fit_deg_per_hr": (cl.north.drift_deg_per_hr, cl.east.drift_deg_per_hr),
+        "growth_kn": (g_true, cl.error_growth_knots, cl.error_growth_sigma_knots),
+    }
+
+
 def _seeds(text: str) -> list[int]:
     out = []
     for part in text.split(","):
@@ -128,17 +182,59 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
+def _print_dme(name: str, st: dict) -> None:
+    print(f"model {name}: horizontal RMS {st['horizontal_rms_m']:.1f} m; station-bias z rms {st['bias_z_rms']:.2f} "
+          f"over {st['bias_z'].size} stations (|z| max {np.max(np.abs(st['bias_z'])):.1f})")
+    for ax, label in (("n", "north"), ("e", "east")):
+        a = st[ax]
+        print(f"  {label}: within 1 sigma {a['within_1sigma']:.3f}, within 2 sigma {a['within_2sigma']:.3f}, "
+              f"z rms {a['z_rms']:.2f}; flight-mean offset / median sigma: rms {a['offset_z_rms']:.2f}, "
+              f"max |.| {np.max(np.abs(a['offset_z'])):.2f}")
+
+
+def _print_gtonyk(checks: list[dict]) -> None:
+    for fit in ("classical", "classical_white", "extended"):
+        z = np.array([c[fit] for c in checks])
+        inside = np.abs(z) < 1.0
+        print(f"  GTONYK {fit:<15}: share of flights within the printed 1 sigma: north drift {inside[:, 0].mean():.2f}, "
+              f"east drift {inside[:, 1].mean():.2f}" + ("" if fit.endswith("white") else
+                                                        f", error growth {inside[:, 2].mean():.2f}")
+              + f"; z rms {np.sqrt(np.mean(z[:, 0] ** 2)):.2f} / {np.sqrt(np.mean(z[:, 1] ** 2)):.2f}")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--seeds", default="1-8")
-    p.add_argument("--plans", default=",".join(PLANS))
+    p.add_argument("--seeds", default="1-8", help="seeds, e.g. 1-8 or 1,3,5 (default 1-8)")
+    p.add_argument("--plans", default=",".join(PLANS), help="comma-separated plans (default the three flights)")
     p.add_argument("--flights", default="out/calibrate_dmetoo", help="folder of the simulated flights (reused)")
-    p.add_argument("--only-simulate", action="store_true")
+    p.add_argument("--model", default="physical", help=f"comma-separated, of {', '.join(MODEL_CONFIGS)}")
+    p.add_argument("--gtonyk", action="store_true", help="also GTONYK's fits against the true drifts")
+    p.add_argument("--per-flight", action="store_true", help="one line per flight as well")
+    p.add_argument("--only-simulate", action="store_true", help="make the flights, reduce nothing")
     args = p.parse_args(argv)
+    dirs = []
     for seed in _seeds(args.seeds):
         for plan in args.plans.split(","):
-            make_flight(Path(args.flights), plan, seed)
-            print(f"flight {plan} seed {seed} ready", flush=True)
+            dirs.append(make_flight(Path(args.flights), plan, seed))
+    print(f"{len(dirs)} flights: plans {args.plans}, seeds {args.seeds}, tape faults typical")
+    if args.only_simulate:
+        return 0
+    for name in args.model.split(","):
+        flights, checks = [], []
+        for d in dirs:
+            f = reduce_flight(d, replace(MODEL_CONFIGS[name]))
+            flights.append(f)
+            if args.per_flight:
+                st = dme_statistics([f])
+                print(f"  {d.name:<18} within 1 sigma {st['n']['within_1sigma']:.2f} / {st['e']['within_1sigma']:.2f}, "
+                      f"offset z {st['n']['offset_z'][0]:+.2f} / {st['e']['offset_z'][0]:+.2f}, "
+                      f"bias z {np.array2string(st['bias_z'], precision=1)}, RMS {st['horizontal_rms_m']:.1f} m",
+                      flush=True)
+            if args.gtonyk:
+                checks.append(gtonyk_check(d, f))
+        _print_dme(name, dme_statistics(flights))
+        if args.gtonyk:
+            _print_gtonyk(checks)
     return 0
 
 

@@ -22,12 +22,22 @@ error by the north-axis parameters (ω_N, θ_N).  A constant horizontal accelero
 bias enters exactly like an initial tilt and cannot be separated from it: the fitted
 tilts are θ_E − a_N/g and θ_N + a_E/g (in the one-dimensional form, θ − a/g).
 
-Each channel is fitted by (weighted) least squares, d̂ = (XᵀWX)⁻¹XᵀWx, with the
-covariance σ̂²(XᵀWX)⁻¹, σ̂² = (x − Xd̂)ᵀW(x − Xd̂)/(N − 2) (W = I for the ordinary fit;
-for the weighted fit W = diag(1/σ_i²), so σ̂² is the reduced chi-square that rescales
-the given sigmas).  The error growth is R √(ω_N² + ω_E²) with its sigma propagated to
-first order (the two channels are fitted independently, so their drifts are
-uncorrelated).
+Each channel is fitted by (weighted) least squares, d̂ = (XᵀWX)⁻¹XᵀWx (W = I for
+the ordinary fit; for the weighted fit W = diag(1/σ_i²)).  Two covariances:
+
+- ``ChannelFit.cov``: σ̂²(XᵀWX)⁻¹, σ̂² = (x − Xd̂)ᵀW(x − Xd̂)/(N − 2), right for
+  independent samples (the textbook one);
+- ``ChannelFit.cov_ar1`` (the one reported, :func:`ar1_covariance`): the samples' errors
+  are taken as a first-order autoregressive sequence in time (coefficient φ per
+  sample interval, estimated with σ² by restricted maximum likelihood), and the
+  covariance of the same estimate d̂ is A⁺ σ² V(φ) A⁺ᵀ, V_ij = φ^(|t_i − t_j|/Δ),
+  A⁺ = (AᵀA)⁻¹Aᵀ, A = W^½X.  On flights the residuals of the model are correlated
+  from sample to sample (lag-1 0.8-0.99: the model leaves out the vehicle's motion and
+  the reference's own slowly varying error), and the textbook sigma is 5-10 times too
+  small; see docs/gtonyk.md.
+
+The error growth is R √(ω_N² + ω_E²) with its sigma propagated to first order (the two
+channels are fitted independently, so their drifts are uncorrelated).
 
 Extended model
 --------------
@@ -195,6 +205,14 @@ class ChannelFit:
     residual_rms: float      #: unweighted RMS of x − Xd̂ (m, or m/s in velocity mode)
     reduced_chi2: float      #: σ̂² (ordinary: the residual variance itself)
     lag1_autocorr: float = float("nan")   #: lag-1 autocorrelation of the residuals (time order)
+    #: covariance with the residuals' autocorrelation (AR(1), :func:`ar1_covariance`); the reported one
+    cov_ar1: np.ndarray | None = None
+    ar1_phi: float = 0.0     #: AR(1) coefficient per sample interval (restricted maximum likelihood)
+
+    @property
+    def cov_reported(self) -> np.ndarray:
+        """The covariance the outputs give: ``cov_ar1`` (``cov`` when it is absent)."""
+        return self.cov if self.cov_ar1 is None else self.cov_ar1
 
     @property
     def drift_deg_per_hr(self) -> float:
@@ -206,11 +224,11 @@ class ChannelFit:
 
     @property
     def drift_sigma_deg_per_hr(self) -> float:
-        return float(np.sqrt(self.cov[0, 0])) / DEG_PER_HR_RAD_PER_S
+        return float(np.sqrt(self.cov_reported[0, 0])) / DEG_PER_HR_RAD_PER_S
 
     @property
     def tilt_sigma_deg(self) -> float:
-        return float(np.sqrt(self.cov[1, 1])) / DEG_RAD
+        return float(np.sqrt(self.cov_reported[1, 1])) / DEG_RAD
 
     def icd_dict(self) -> dict:
         """The four keys of docs/format.md section 10 for this axis."""
@@ -236,8 +254,88 @@ def fit_channel(t_s, obs, error_axis: str, kind: str = "position", sigma=None,
     n = x_mat.shape[0]
     order = np.argsort(np.asarray(t_s, dtype=float), kind="stable")
     r = (np.asarray(obs, dtype=float) - x_mat @ d)[order]
+    cov_ar1, phi, _ = ar1_covariance(t_s, x_mat, obs, sigma)
     return ChannelFit(PARAM_AXIS[error_axis], kind, float(d[0]), float(d[1]), cov,
-                      n, float(np.sqrt(rss / n)), float(s2), lag1_autocorrelation(r))
+                      n, float(np.sqrt(rss / n)), float(s2), lag1_autocorrelation(r), cov_ar1, phi)
+
+
+#: Grid of the AR(1) coefficient searched by :func:`ar1_covariance` (per sample interval).
+AR1_GRID = np.concatenate([np.linspace(0.0, 0.9, 91), np.linspace(0.905, 0.995, 19)])
+
+
+def _ar1_whiten(a, coef):
+    """Prais-Winsten transform of the rows of ``a`` (..., n, k) for per-row coefficients (..., n)."""
+    out = np.empty(np.broadcast_shapes(a.shape, coef.shape + a.shape[-1:]))
+    out[..., 0, :] = a[..., 0, :]
+    c = coef[..., 1:, None]
+    out[..., 1:, :] = (a[..., 1:, :] - c * a[..., :-1, :]) / np.sqrt(1.0 - c * c)
+    return out
+
+
+def ar1_covariance(t_s, x_mat, obs, sigma=None, grid=AR1_GRID):
+    """Covariance of the least-squares estimate when the errors are AR(1) in time.
+
+    The errors of the (weighted) samples e_i are modelled as a stationary first-order
+    autoregression, corr(e_i, e_j) = φ^(|t_i − t_j|/Δ), Δ the median sample interval
+    (gaps are handled exactly).  φ and the variance σ² are estimated by restricted
+    maximum likelihood (profile over ``grid``; the generalised least-squares fit of the
+    Prais-Winsten-transformed samples at each φ), then the covariance of the ordinary
+    (or weighted) estimate d̂ = A⁺b is A⁺ σ²V A⁺ᵀ (A = W^½X, b = W^½x).
+
+    Parameters
+    ----------
+    t_s : array_like (n,)
+        Sample times (any order).
+    x_mat : ndarray (n, p)
+    obs : array_like (n,)
+    sigma : array_like (n,), optional
+        Sample sigmas of the weighted fit.
+    grid : array_like
+        Candidate coefficients, each in [0, 1).
+
+    Returns
+    -------
+    cov : ndarray (p, p)
+    phi : float
+        The most likely coefficient per median sample interval.
+    s2 : float
+        The variance of the (weighted) errors, likelihood-averaged.
+    """
+    t = np.asarray(t_s, dtype=float)
+    order = np.argsort(t, kind="stable")
+    t = t[order]
+    sw = np.ones(t.size) if sigma is None else 1.0 / np.asarray(sigma, dtype=float)[order]
+    a = np.asarray(x_mat, dtype=float)[order] * sw[:, None]
+    b = np.asarray(obs, dtype=float)[order] * sw
+    n, p = a.shape
+    scale = np.linalg.norm(a, axis=0)
+    a_n = a / scale
+    dt = np.diff(t)
+    spacing = float(np.median(dt)) if dt.size else 1.0
+    g = np.asarray(grid, dtype=float)
+    coef = np.zeros((g.size, n))
+    coef[:, 1:] = g[:, None] ** (dt[None, :] / spacing)
+    ab = _ar1_whiten(np.concatenate([a_n, b[:, None]], axis=1)[None], coef)
+    aw, bw = ab[..., :p], ab[..., p]
+    ata = np.einsum("gij,gik->gjk", aw, aw)
+    beta = np.linalg.solve(ata, np.einsum("gij,gi->gj", aw, bw)[..., None])[..., 0]
+    rw = bw - np.einsum("gij,gj->gi", aw, beta)
+    rss = np.sum(rw * rw, axis=-1)
+    logdet_v = np.sum(np.log1p(-coef[:, 1:] ** 2), axis=-1)
+    reml = -0.5 * (logdet_v + np.linalg.slogdet(ata)[1] + (n - p) * np.log(np.maximum(rss, 1e-300)))
+    # the covariance averaged over φ's restricted likelihood (uniform prior in φ): the
+    # uncertainty of φ itself, large from an hour's samples, is part of the sigma
+    wt = np.exp(reml - reml.max()) * np.gradient(g)
+    wt /= wt.sum()
+    s2_g = rss / (n - p)
+    lag = np.abs(t[:, None] - t[None, :]) / spacing
+    pinv = np.linalg.solve(a_n.T @ a_n, a_n.T)
+    keep = wt > 1e-6 * wt.max()
+    v = np.exp(np.log(np.maximum(g[keep], 1e-300))[:, None, None] * lag[None])    # φ^lag (φ = 0: identity)
+    cov_g = (pinv @ v @ pinv.T) * s2_g[keep, None, None]
+    cov_n = np.einsum("g,gij->ij", wt[keep] / wt[keep].sum(), cov_g)
+    k = int(np.argmax(reml))
+    return cov_n / np.outer(scale, scale), float(g[k]), float(np.sum(wt * s2_g))
 
 
 def lag1_autocorrelation(r) -> float:
@@ -325,6 +423,13 @@ class TiltDriftFit:
         # and east (ω_N, θ_N) error channels, a check of the independence assumption
         out["residual_lag1_autocorr"] = {"north_error": self.east.lag1_autocorr,
                                          "east_error": self.north.lag1_autocorr}
+        # the sigmas above are those of AR(1)-correlated residuals with these coefficients
+        # per sample interval (ChannelFit.cov_ar1); the white-noise sigmas for comparison
+        out["residual_ar1_phi"] = {"north_error": self.east.ar1_phi, "east_error": self.north.ar1_phi}
+        out["white_noise_sigma"] = {
+            axis: {"drift_sigma_deg_per_hr": float(np.sqrt(ch.cov[0, 0])) / DEG_PER_HR_RAD_PER_S,
+                   "tilt_sigma_deg": float(np.sqrt(ch.cov[1, 1])) / DEG_RAD}
+            for axis, ch in (("north", self.north), ("east", self.east))}
         if self.kind == "position":
             out["residual_rms_m"] = self.residual_rms
         else:
@@ -379,7 +484,8 @@ def fit_tilt_drift(t_s, err_n, err_e, kind: str = "position", sigma_n=None, sigm
             sig = sig[ok]
         chans[axis] = fit_channel(t[ok], obs[ok], axis, kind, sig, radius_m, gravity_mps2)
     fn, fe = chans["east"], chans["north"]   # parameter axes
-    growth, gsig = error_growth_knots(fn.drift_rad_s, fe.drift_rad_s, fn.cov[0, 0], fe.cov[0, 0], radius_m)
+    growth, gsig = error_growth_knots(fn.drift_rad_s, fe.drift_rad_s, fn.cov_reported[0, 0], fe.cov_reported[0, 0],
+                                      radius_m)
     n_tot = fn.n_samples + fe.n_samples
     rms = float(np.sqrt((fn.residual_rms**2 * fn.n_samples + fe.residual_rms**2 * fe.n_samples) / n_tot))
     fit = TiltDriftFit(kind, fn, fe, growth, gsig, int(max(fn.n_samples, fe.n_samples)), rms,
@@ -591,15 +697,33 @@ class ExtendedFit:
         }
 
 
-def _map_solve(t, zn, ze, sn, se, kind, f, prior):
-    """MAP estimate of x0 from (north, east) samples with per-sample sigmas."""
+def _ar1_coefficients(t_s, phi: float):
+    """Time order of samples and the Prais-Winsten coefficient of each (φ per median interval)."""
+    order = np.argsort(t_s, kind="stable")
+    dt = np.diff(np.asarray(t_s, dtype=float)[order])
+    coef = np.zeros(order.size)
+    if phi > 0 and dt.size:
+        coef[1:] = phi ** (dt / np.median(dt))
+    return order, coef
+
+
+def _map_solve(t, zn, ze, sn, se, kind, f, prior, phi_n=0.0, phi_e=0.0):
+    """MAP estimate of x0 from (north, east) samples with per-sample sigmas.
+
+    ``phi_n``, ``phi_e``: AR(1) coefficients of each channel's errors per sample interval
+    (the samples are Prais-Winsten transformed, a generalised least squares); returns
+    also the transformed residuals (independent under that model) for the noise level.
+    """
     phi = transition_matrices(f, t)
     rows = (_I["pn_m"], _I["pe_m"]) if kind == "position" else (_I["vn_mps"], _I["ve_mps"])
-    hn = phi[:, rows[0], :]
-    he = phi[:, rows[1], :]
-    okn, oke = np.isfinite(zn), np.isfinite(ze)
-    a = np.concatenate([hn[okn] / sn[okn, None], he[oke] / se[oke, None]])
-    b = np.concatenate([zn[okn] / sn[okn], ze[oke] / se[oke]])
+    blocks, white = [], []
+    for row, z, sg, ph in ((rows[0], zn, sn, phi_n), (rows[1], ze, se, phi_e)):
+        ok = np.isfinite(z)
+        order, coef = _ar1_coefficients(t[ok], ph)
+        h = (phi[:, row, :][ok] / sg[ok, None])[order]
+        blocks.append((ok, order, coef, _ar1_whiten(np.concatenate([h, (z[ok] / sg[ok])[order, None]], axis=1), coef)))
+    a = np.concatenate([blk[3][:, :-1] for blk in blocks])
+    b = np.concatenate([blk[3][:, -1] for blk in blocks])
     ps = prior.sigmas()
     # Normalise the states by their prior sigmas for conditioning.
     a_n = a * ps
@@ -608,15 +732,23 @@ def _map_solve(t, zn, ze, sn, se, kind, f, prior):
     x_n = cov_n @ (a_n.T @ b)
     x0 = x_n * ps
     cov = cov_n * np.outer(ps, ps)
-    rn = zn[okn] - hn[okn] @ x0
-    re = ze[oke] - he[oke] @ x0
-    return x0, cov, rn, re
+    res = []
+    for (ok, order, coef, ab), row, z, sg in zip(blocks, rows, (zn, ze), (sn, se)):
+        res.append(z[ok] - phi[:, row, :][ok] @ x0)
+        white.append(ab[:, -1] - ab[:, :-1] @ x0)        # transformed residual / sigma
+    return x0, cov, res[0], res[1], white[0], white[1]
 
 
 def fit_extended(t_s, err_n, err_e, lat_rad: float, kind: str = "position", sigma_n=None, sigma_e=None,
                  prior: ExtendedPrior | None = None, radius_m: float = MEAN_RADIUS_M,
-                 gravity_mps2: float = MEAN_GRAVITY_MPS2, omega_ie_rad_s: float = OMEGA_IE_RAD_S) -> ExtendedFit:
+                 gravity_mps2: float = MEAN_GRAVITY_MPS2, omega_ie_rad_s: float = OMEGA_IE_RAD_S,
+                 ar1: bool = True) -> ExtendedFit:
     """Fit the extended error-state model (fixed-interval smoother without process noise).
+
+    With ``ar1`` (default) each channel's errors are an AR(1) sequence with the
+    coefficient the classical fit estimates for that channel (:func:`ar1_covariance`),
+    and the fit is the generalised least-squares (Prais-Winsten) MAP estimate; without
+    it the samples are independent.
 
     Parameters
     ----------
@@ -654,12 +786,13 @@ def fit_extended(t_s, err_n, err_e, lat_rad: float, kind: str = "position", sigm
                         radius_m, gravity_mps2)
     scale_n = np.sqrt(cl.east.reduced_chi2)
     scale_e = np.sqrt(cl.north.reduced_chi2)
+    # the residuals' autocorrelation: the classical fit's AR(1) coefficients of the same channels
+    phis = (cl.east.ar1_phi, cl.north.ar1_phi) if ar1 else (0.0, 0.0)
     for _ in range(2):
-        x0, cov, rn, re = _map_solve(t, zn, ze, wn * scale_n, we * scale_e, kind, f, prior)
-        okn, oke = np.isfinite(zn), np.isfinite(ze)
-        scale_n = max(np.sqrt(np.sum((rn / wn[okn]) ** 2) / max(rn.size - 2, 1)), 1e-12)
-        scale_e = max(np.sqrt(np.sum((re / we[oke]) ** 2) / max(re.size - 2, 1)), 1e-12)
-    x0, cov, rn, re = _map_solve(t, zn, ze, wn * scale_n, we * scale_e, kind, f, prior)
+        x0, cov, rn, re, wrn, wre = _map_solve(t, zn, ze, wn * scale_n, we * scale_e, kind, f, prior, *phis)
+        scale_n = max(scale_n * np.sqrt(np.sum(wrn**2) / max(rn.size - 2, 1)), 1e-12)
+        scale_e = max(scale_e * np.sqrt(np.sum(wre**2) / max(re.size - 2, 1)), 1e-12)
+    x0, cov, rn, re, _, _ = _map_solve(t, zn, ze, wn * scale_n, we * scale_e, kind, f, prior, *phis)
     r = np.concatenate([rn, re])
     return ExtendedFit(kind, float(lat_rad), x0, cov, float(scale_n * np.median(wn)),
                        float(scale_e * np.median(we)), int(max(rn.size, re.size)),

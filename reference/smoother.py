@@ -192,6 +192,9 @@ class SmoothResult(HorizontalSigmas):
     #: physical model: smoothed azimuth error of the navigator (rad) and its sigma, at t_s
     azimuth_rad: np.ndarray | None = None
     azimuth_sigma_rad: np.ndarray | None = None
+    #: physical model: smoothed gyro biases in body axes (n, 3), rad/s, and their covariance (n, 3, 3)
+    gyro_bias_rad_s: np.ndarray | None = None
+    gyro_bias_cov: np.ndarray | None = None
 
 
 def landmark_fixes(nav: NavTrack, event_t_s, event_num, config: SmootherConfig | None = None) -> list[LandmarkFix]:
@@ -584,16 +587,18 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
     b_idx = nk + np.arange(m)
     counts = {"ranges_used": int(used.sum()), "ranges_gated": int((gated_total & in_span).sum()),
               "landmark_fixes": len(landmarks), "model": cfg.model}
-    azimuth = azimuth_sigma = None
+    azimuth = azimuth_sigma = gyro = gyro_cov = None
     if cfg.model == "kinematic":
         counts.update({"accel_psd_n_m2_s3": float(qc[2]), "accel_psd_e_m2_s3": float(qc[3]),
                        "jerk_psd_n_m2_s5": float(qc[4]), "jerk_psd_e_m2_s5": float(qc[5])})
     else:
         j = PHYSICAL_STATES.index("psi_rad")
         azimuth, azimuth_sigma = xs[out_k, j], np.sqrt(ps[out_k, j, j])
+        gb = slice(_GYRO, _GYRO + 3)
+        gyro, gyro_cov = xs[out_k, gb], ps[out_k, gb, gb]
     return SmoothResult(
         t_s=t_out, lat_deg=lat - dlat, lon_deg=lon - dlon, alt_m=h, dn_m=dn_lin, de_m=de_lin, cov_ne_m2=cov,
         n_ranges=n_rng, station=st_idx, bias_m=xs[0, b_idx], bias_sigma_m=np.sqrt(ps[0, b_idx, b_idx]),
         reading_used=used, reading_gated=gated_total & in_span, landmarks=list(landmarks), counts=counts,
-        azimuth_rad=azimuth, azimuth_sigma_rad=azimuth_sigma,
+        azimuth_rad=azimuth, azimuth_sigma_rad=azimuth_sigma, gyro_bias_rad_s=gyro, gyro_bias_cov=gyro_cov,
     )

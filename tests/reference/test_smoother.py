@@ -71,18 +71,59 @@ def test_residuals_are_the_navigator_error(runs):
     assert np.allclose(sm.dn_m - en, -dn, atol=0.5) and np.allclose(sm.de_m - ee, -de, atol=0.5)
 
 
-def test_numba_filter_matches_reference_step():
+@pytest.mark.parametrize("model", ["kinematic", "physical"])
+def test_numba_filter_matches_reference_step(model):
+    # the kernel's series transition against the matrix exponential (Van Loan), one step
     rng = np.random.default_rng(0)
-    n = 8
+    if model == "kinematic":
+        fk = smoother.kinematic_dynamics(1)[0]
+        qc = np.array([0.0, 0.0, 1e-3, 2e-3, 1e-8, 3e-8])
+    else:
+        c = smoother.body_to_ned(np.radians(20.0), np.radians(3.0), np.radians(130.0))
+        inputs = {"lat_rad": np.radians([37.4]), "vn_mps": np.array([30.0]), "ve_mps": np.array([-40.0]),
+                  "f_ned_mps2": np.array([[1.2, 2.5, -9.9]]), "c_bn": c[None]}
+        fk = smoother.physical_dynamics(inputs)[0]
+        qc, _ = smoother.model_noise(smoother.SmootherConfig())
+    nk = fk.shape[0]
+    n = nk + 2
+    # states of their physical size (the prior sigmas), so that the step is a realistic one
+    sig = np.concatenate([smoother.model_noise(smoother.SmootherConfig(model=model))[1], [100.0, 100.0]])
     a = rng.normal(size=(n, n))
-    p0 = a @ a.T + n * np.eye(n)
-    x0 = rng.normal(size=n)
-    h = rng.normal(size=n)
-    q = np.array([1e-3, 2e-3, 1e-8, 3e-8])
+    p0 = (a @ a.T + n * np.eye(n)) * np.outer(sig, sig)
+    x0 = rng.normal(size=n) * sig
+    h = rng.normal(size=n) / sig
     t = np.array([0.0, 0.7])
     hrow = np.stack([np.zeros(n), h])
-    xs, ps, gated, innov, ll = smoother.kalman_rts(t, hrow, np.array([0.0, 1.3]), np.array([0.0, 0.5]), x0, p0, q,
-                                                   1e9, False)
-    xr, pr = smoother.kalman_step_reference(x0, p0, 0.7, h, 1.3, 0.5, q)
-    assert np.allclose(xs[1], xr) and np.allclose(ps[1], pr)
+    fks = np.stack([np.zeros((nk, nk)), fk])
+    xs, ps, gated, innov, ll = smoother.kalman_rts(t, fks, qc, hrow, np.array([0.0, 1.3]), np.array([0.0, 0.5]),
+                                                   x0, p0, 1e9, False)
+    xr, pr = smoother.kalman_step_reference(x0, p0, 0.7, fk, qc, h, 1.3, 0.5)
+    assert np.allclose(xs[1] / sig, xr / sig, rtol=1e-9, atol=1e-12)
+    assert np.allclose(ps[1] / np.outer(sig, sig), pr / np.outer(sig, sig), rtol=1e-9, atol=1e-12)
     assert not gated.any()
+
+
+def test_physical_model_turn_couples_azimuth_into_velocity():
+    # δv' = -φ × f: an azimuth error ψ in a turn (horizontal specific force f_h) drives the
+    # velocity error at ψ f_h at right angles to f_h; a tilt drives it at g
+    inputs = {"lat_rad": np.array([0.6]), "vn_mps": np.array([0.0]), "ve_mps": np.array([0.0]),
+              "f_ned_mps2": np.array([[0.0, 2.0, -9.8]]), "c_bn": np.eye(3)[None]}
+    f = smoother.physical_dynamics(inputs)[0]
+    i = {name: k for k, name in enumerate(smoother.PHYSICAL_STATES)}
+    assert f[i["dvn_mps"], i["psi_rad"]] == 2.0 and f[i["dve_mps"], i["psi_rad"]] == 0.0
+    assert f[i["dvn_mps"], i["phi_e_rad"]] == pytest.approx(9.8) and f[i["dve_mps"], i["phi_n_rad"]] == pytest.approx(-9.8)
+    # Schuler loop: the tilt follows the velocity error with 1/R, and the loop is stable
+    assert f[i["phi_e_rad"], i["dvn_mps"]] < 0 and f[i["phi_n_rad"], i["dve_mps"]] > 0
+
+
+def test_error_budget_is_the_sensor_assemblys():
+    # the physical model's noise and priors are navsim's default error budget, not tuned
+    from navsim.sensors import SensorErrors
+
+    se, nm = SensorErrors(), smoother.NavigatorErrorModel()
+    assert nm.gyro_bias_deg_per_hr == se.gyro_bias_residual_deg_per_hr
+    for name in ("gyro_drift_deg_per_hr", "gyro_drift_tau_s", "gyro_thermal_deg_per_hr", "gyro_thermal_tau_s",
+                 "gyro_arw_deg_per_rthr", "accel_drift_ug", "accel_drift_tau_s", "accel_thermal_ug",
+                 "accel_thermal_tau_s", "accel_noise_ug_per_rthz"):
+        assert getattr(nm, name) == getattr(se, name), name
+    assert nm.accel_bias_ug == se.accel_bias_residual_ug
