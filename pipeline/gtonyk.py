@@ -419,8 +419,9 @@ def run(args, argv) -> dict:
              "and vertical drift are neglected, as in the report.",
              f"{n_suspect} navigation row{'' if n_suspect == 1 else 's'} of STATE flagged q_value_suspect "
              "(one-row value spikes: a word corrupted beyond bit repair) ignored.",
-             f"samples every {args.every:g} s; covariance sigma^2 (X^T W X)^-1 with sigma^2 from the "
-             "residuals (N - 2 degrees of freedom); parity extrema are STATE's, counts."]
+             f"samples every {args.every:g} s; 1-sigma from the covariance of the fit with the residuals "
+             "taken as an AR(1) sequence in time (coefficient and variance by restricted maximum likelihood, "
+             "averaged over the coefficient's likelihood; docs/gtonyk.md); parity extrema are STATE's, counts."]
     if args.model == "extended":
         notes.append("extended: error-state model with Earth-rate coupling (azimuth, accelerometer biases); "
                      "its tilts are the combinations theta - a/g the data determine, its east drift and "
@@ -431,11 +432,14 @@ def run(args, argv) -> dict:
         rho = float(np.nanmax([c.east.lag1_autocorr, c.north.lag1_autocorr, -1.0]))
         notes.append(f"{kind}: {c.n_samples} samples, residual RMS {c.residual_rms:.3g} {unit}, "
                      f"lag-1 residual autocorrelation {c.east.lag1_autocorr:.2f} (north error), "
-                     f"{c.north.lag1_autocorr:.2f} (east error).")
+                     f"{c.north.lag1_autocorr:.2f} (east error); AR(1) coefficient {c.east.ar1_phi:.3f}, "
+                     f"{c.north.ar1_phi:.3f}.")
         if np.isfinite(rho) and rho > 0.5:
+            ratio = max(c.north.drift_sigma_deg_per_hr / (np.sqrt(c.north.cov[0, 0]) / td.DEG_PER_HR_RAD_PER_S),
+                        c.east.drift_sigma_deg_per_hr / (np.sqrt(c.east.cov[0, 0]) / td.DEG_PER_HR_RAD_PER_S))
             notes.append(f"{kind}: the residuals are correlated from sample to sample (the model misses a "
-                         f"slow error or the samples are too dense): the sigmas, which assume independent "
-                         f"samples, are too small, by roughly a factor {np.sqrt((1 + rho) / (1 - rho)):.1f}.")
+                         f"slow error or the samples are too dense): the sigmas allow for it (up to {ratio:.1f} "
+                         f"times the independent-sample ones).")
     atomic_write_text(dirp / "gtonyk.txt", format_table(date, rows, parity, notes))
     _plot(dirp / "plots" / "gtonyk.png", panels, date)
     return doc

@@ -241,8 +241,9 @@ def test_extended_without_earth_rate_is_classical():
     rng = np.random.default_rng(4)
     n, e = _data(rng, T_2H, "position", 100.0)
     cl = td.fit_tilt_drift(T_2H, n, e)
+    # ar1=False: independent samples, the assumption of the classical textbook covariance cov
     ex = td.fit_extended(T_2H, n, e, np.deg2rad(37.4), omega_ie_rad_s=0.0,
-                         prior=td.ExtendedPrior(position_m=1e-6, velocity_mps=1e-9))
+                         prior=td.ExtendedPrior(position_m=1e-6, velocity_mps=1e-9), ar1=False)
     assert ex.value("drift_n_rad_s") == pytest.approx(cl.north.drift_rad_s, rel=1e-3)
     assert ex.value("drift_e_rad_s") == pytest.approx(cl.east.drift_rad_s, rel=1e-3)
     (tn, stn), (te, ste) = ex.apparent_tilts()
@@ -286,3 +287,56 @@ def test_residual_autocorrelation_flags_dependent_samples():
     fit2 = td.fit_tilt_drift(T_2H, n + walk, e + walk)
     assert fit2.north.lag1_autocorr > 0.5 and fit2.east.lag1_autocorr > 0.5
     assert set(fit2.icd_dict()["residual_lag1_autocorr"]) == {"north_error", "east_error"}
+
+
+T_1H = np.arange(60.0, 3600.0 + 1, 60.0)      # 60 samples: gtonyk on a one-hour flight
+
+
+def _flight_like_errors(rng, trials, t, sigma_m=100.0, phi=0.9, schuler_m=20.0):
+    """Correlated residuals as on flights: AR(1), coefficient phi per sample, plus a Schuler-period term."""
+    e = np.empty((trials, t.size))
+    e[:, 0] = rng.normal(0.0, sigma_m, trials)
+    innov = rng.normal(0.0, sigma_m * np.sqrt(1.0 - phi**2), (trials, t.size))
+    for i in range(1, t.size):
+        e[:, i] = phi * e[:, i - 1] + innov[:, i]
+    phase = rng.uniform(0.0, 2.0 * np.pi, (trials, 1))
+    return e + schuler_m * np.sin(td.schuler_rad_s() * t[None, :] + phase)
+
+
+@pytest.mark.slow
+def test_one_sigma_coverage_correlated_residuals():
+    """On flight-like correlated residuals the reported (AR(1)) sigmas hold: 68 % ± 7 % of
+    400 seeded one-hour trials within 1 sigma (the white-noise sigma: about 20 %)."""
+    rng = np.random.default_rng(20261218)
+    trials = 400
+    shares, white = {}, {}
+    for axis, (w, th) in (("north", ("we", "te")), ("east", ("wn", "tn"))):
+        x_mat = td.design_matrix(T_1H, axis)
+        truth = np.array([TRUE[w], TRUE[th]])
+        obs = x_mat @ truth + _flight_like_errors(rng, trials, T_1H)
+        inside, inside_white = [], []
+        for k in range(trials):
+            ch = td.fit_channel(T_1H, obs[k], axis)
+            d = np.array([ch.drift_rad_s, ch.tilt_rad])
+            inside.append(np.abs(d - truth) < np.sqrt(np.diag(ch.cov_ar1)))
+            inside_white.append(np.abs(d - truth) < np.sqrt(np.diag(ch.cov)))
+            assert ch.drift_sigma_deg_per_hr == pytest.approx(np.sqrt(ch.cov_ar1[0, 0]) / DPH)   # the reported one
+        shares[w], shares[th] = np.mean(inside, axis=0)
+        white[w], white[th] = np.mean(inside_white, axis=0)
+    for name, share in shares.items():
+        assert 0.61 <= share <= 0.75, (name, share, shares)
+        assert white[name] < 0.35, (name, white)
+
+
+def test_ar1_covariance_of_white_samples_is_the_textbook_one():
+    rng = np.random.default_rng(5)
+    x_mat = td.design_matrix(T_2H, "north")
+    obs = x_mat @ np.array([TRUE["we"], TRUE["te"]]) + rng.normal(0.0, 100.0, T_2H.size)
+    cov, phi, s2 = td.ar1_covariance(T_2H, x_mat, obs)
+    _, cov_white, s2_white, _ = td.lstsq_batch(x_mat, obs)
+    assert phi < 0.2 and s2 == pytest.approx(s2_white, rel=0.15)
+    assert np.sqrt(np.diag(cov)) == pytest.approx(np.sqrt(np.diag(cov_white)), rel=0.2)
+    # a gap in the samples is handled in time, not in sample count
+    keep = np.r_[0:40, 60:120]
+    cov_gap, _, _ = td.ar1_covariance(T_2H[keep], x_mat[keep], obs[keep])
+    assert np.all(np.isfinite(cov_gap)) and np.all(np.diag(cov_gap) > 0)
