@@ -41,10 +41,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from navsim.simulate import simulate  # noqa: E402
 from pipeline import dmetoo, fltst  # noqa: E402
+from pipeline import tiltdrift as td  # noqa: E402
 from reference import catalog, geodesy  # noqa: E402
 from reference.multilat import EpochConfig, epoch_fixes  # noqa: E402
 from reference.readings import extract_readings  # noqa: E402
-from pipeline import tiltdrift as td  # noqa: E402
 from reference.smoother import SmootherConfig, body_to_ned, landmark_fixes, smooth  # noqa: E402
 from tetradcore.io import read_parquet, read_provenance  # noqa: E402
 from tetradcore.units import DEG_PER_HR_RAD_PER_S  # noqa: E402
@@ -159,7 +159,17 @@ def gtonyk_check(d: Path, flight: dict, every_s: float = 60.0) -> dict:
     lat = float(np.radians(np.mean(sm.lat_deg)))
     ex = td.fit_extended(t[idx], dn[idx], de[idx], lat)
     g_ex, gs_ex = ex.error_growth()
+    # --weighted (DMETOO's sigmas) and the fit of the true navigator error (--reference truth)
+    sn, se = sm.sigma_n_m[keep][idx], sm.sigma_e_m[keep][idx]
+    cw = td.fit_tilt_drift(t[idx], dn[idx], de[idx], sigma_n=sn, sigma_e=se)
+    # navigator minus truth = (navigator minus reference) + (reference minus truth)
+    en = dn[idx] + np.interp(t[idx], sm.t_s, flight["err_n_m"])
+    ee = de[idx] + np.interp(t[idx], sm.t_s, flight["err_e_m"])
+    ct = td.fit_tilt_drift(t[idx], en, ee)
     return {
+        "vs_truth_fit": np.array([(cl.error_growth_knots - ct.error_growth_knots) / cl.error_growth_sigma_knots,
+                                  (cw.error_growth_knots - ct.error_growth_knots) / cw.error_growth_sigma_knots]),
+        "weighted_minus_truth_fit_kn": cw.error_growth_knots - ct.error_growth_knots,
         "classical": np.array([(cl.north.drift_rad_s - wn) / np.sqrt(cl.north.cov_reported[0, 0]),
                                (cl.east.drift_rad_s - we) / np.sqrt(cl.east.cov_reported[0, 0]),
                                (cl.error_growth_knots - g_true) / cl.error_growth_sigma_knots]),
@@ -193,6 +203,11 @@ def _print_dme(name: str, st: dict) -> None:
 
 
 def _print_gtonyk(checks: list[dict]) -> None:
+    v = np.array([c["vs_truth_fit"] for c in checks])
+    dw = np.array([c["weighted_minus_truth_fit_kn"] for c in checks])
+    print(f"  GTONYK error growth against the fit of the true navigator error (--reference truth): within the "
+          f"printed 1 sigma on {np.mean(np.abs(v[:, 0]) < 1):.2f} of flights (unweighted), "
+          f"{np.mean(np.abs(v[:, 1]) < 1):.2f} (--weighted); --weighted minus truth fit rms {np.sqrt(np.mean(dw**2)):.2f} kn")
     for fit in ("classical", "classical_white", "extended"):
         z = np.array([c[fit] for c in checks])
         inside = np.abs(z) < 1.0
