@@ -83,8 +83,6 @@ PHYSICAL_STATES = ("dn_m", "de_m", "dvn_mps", "dve_mps", "phi_n_rad", "phi_e_rad
                    "gyro_x_rad_s", "gyro_y_rad_s", "gyro_z_rad_s", "accel_x_mps2", "accel_y_mps2", "accel_z_mps2")
 #: States of the kinematic model: d_n, d_e, w_n, w_e, a_n, a_e.
 KINEMATIC_STATES = ("dn_m", "de_m", "wn_mps", "we_mps", "an_mps2", "ae_mps2")
-#: kinematic states of the earlier model (kept for callers of the old constant)
-N_KIN = len(KINEMATIC_STATES)
 MODELS = ("physical", "kinematic")
 _PHI, _GYRO, _ACC = 4, 7, 10     # first index of the attitude, gyro-bias and accelerometer-bias blocks
 
