@@ -226,7 +226,7 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step):
     from navsim.sensors import errors_for_plan, simulate_sensors
     from navsim.truth import build_trajectory
 
-    rng_traj, rng_sens, rng_dme, rng_rec, rng_cpu = (rngs[part] for part in RANDOM_PARTS)
+    rng_traj, rng_sens, rng_dme, rng_rec, rng_cpu = (rngs[p] for p in ("truth", "sensors", "dme", "recorder", "cpu1"))
     lab = plan.aircraft == "LAB"
     with step("truth", f"run {k}: truth"):
         traj = build_trajectory(plan, rng_traj)

@@ -127,3 +127,22 @@ def test_error_budget_is_the_sensor_assemblys():
                  "accel_thermal_tau_s", "accel_noise_ug_per_rthz"):
         assert getattr(nm, name) == getattr(se, name), name
     assert nm.accel_bias_ug == se.accel_bias_residual_ug
+
+
+def test_kinematic_model_and_psd_estimate_still_available(tmp_path):
+    # the earlier model, kept for comparison (docs/dmetoo.md), with its maximum-likelihood PSDs
+    fl = build_flight(tmp_path, duration_s=1800.0, seed=60)
+    state = read_parquet(fl.dir / "state.parquet")
+    nav = nav_track(state)
+    rd = extract_readings(state)
+    rd = rd.subset(rd.t_s >= nav.t_s[0])
+    fx = multilat.epoch_fixes(nav, rd)
+    cfg = smoother.SmootherConfig(model="kinematic", estimate_psd=True)
+    sm = smoother.smooth(nav, rd, [], fx.t_s, fx.dn_m, fx.de_m, exclude=fx.reading_rejected, config=cfg)
+    tr = fl.traj.sample(sm.t_s)
+    dn, de = geodesy.ne_offset_m(sm.lat_deg, sm.lon_deg, np.degrees(tr.lat_rad), np.degrees(tr.lon_rad))
+    assert np.sqrt(np.mean(dn**2 + de**2)) < 100.0
+    assert sm.counts["model"] == "kinematic" and sm.counts["accel_psd_n_m2_s3"] in cfg.psd_grid_m2_s3
+    assert sm.azimuth_rad is None
+    with pytest.raises(ValueError, match="unknown smoother model"):
+        smoother.model_noise(smoother.SmootherConfig(model="smooth"))
