@@ -91,8 +91,9 @@ demo: $(addprefix $(OUT)/$(PLAN)/,$(FLIGHT_PRODUCTS))
 	@echo
 	@echo "plots: $$(ls $(OUT)/$(PLAN)/plots | tr '\n' ' ')"
 
+# the whole suite, slow tests included, on both cores (pytest -m "not slow" is the quick loop)
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist loadfile
 
 bench: $(STAMP)
 	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

@@ -40,8 +40,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from navsim.simulate import simulate  # noqa: E402
-from pipeline import dmetoo, fltst  # noqa: E402
+from pipeline import dmetoo  # noqa: E402
 from pipeline import tiltdrift as td  # noqa: E402
+from pipeline.commands import fltst  # noqa: E402
 from reference import catalog, geodesy  # noqa: E402
 from reference.multilat import EpochConfig, epoch_fixes  # noqa: E402
 from reference.readings import extract_readings  # noqa: E402

@@ -7,7 +7,7 @@ skew gyro) × 49 levels × 80 cases, plus the runs without failure, frames count
 threshold trade.  The hot loop is vectorised over cases and levels and run in blocks of
 frames from onset (only undetected cases carry on).
 
-The four flight folders are built from the plans tests/data/faultstudy-*.toml with
+The four flight folders are built from the plans navsim/plans/faultstudy/*.toml with
 `tetrad simulate --seed 1` and `tetrad fltst` (about a minute), unless given with
 --folders.  The study runs in a child process bound to one CPU (os.sched_setaffinity);
 loading, the study itself (detection, isolation, trade) and writing the outputs are
@@ -28,8 +28,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pipeline import fltst  # noqa: E402  (after the path of this checkout)
-from pipeline.commands import simulate  # noqa: E402
+from pipeline.commands import (
+    fltst,  # noqa: E402  (after the path of this checkout)
+    simulate,  # noqa: E402
+)
 
 TARGET_S = 20.0
 ENVIRONMENTS = ("static", "sine-0.1hz", "sine-2hz", "flight")
@@ -56,11 +58,11 @@ print(json.dumps({"load_s": t_load, "study_s": t_study, "run_s": t_run, "timing"
 
 
 def build_folders(tmp: Path) -> list[Path]:
-    """The four environment folders: simulate + fltst of the tests/data plans, seed 1."""
+    """The four environment folders: simulate + fltst of the navsim/plans/faultstudy plans, seed 1."""
     folders = []
     for env in ENVIRONMENTS:
         d = tmp / env
-        plan = ROOT / "tests" / "data" / f"faultstudy-{env}.toml"
+        plan = ROOT / "navsim" / "plans" / "faultstudy" / f"{env}.toml"
         if simulate.main([str(plan), "-o", str(d), "--seed", "1"]) != 0 or fltst.main([str(d / "tape.tap"), "-o", str(d)]) not in (0, 1):
             raise SystemExit(f"could not build the {env} folder")
         folders.append(d)

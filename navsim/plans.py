@@ -44,6 +44,18 @@ LAB_LEGS = ("static", "sine", "sweep")
 TABLE_LIMIT_DEG = 15.0          #: motion-table gimbal limit, each axis (report appendix D)
 MAX_ALT_FT = 10000.0            #: highest altitude a plan may ask for
 MAX_SPEED_KT = 120.0            #: UH-1H cruise limit used for validation
+MAX_PLAN_BYTES = 1 << 20        #: a plan file larger than this is refused (plans are a few kB)
+MAX_NESTING = 16                #: deepest nesting of arrays / inline tables a plan may use
+MAX_KEY_PARTS = 8               #: most parts of a dotted key or table name
+MAX_RUNS = 16                   #: most runs one tape may hold ([[runs]])
+
+#: Largest value of a sensor-error parameter, by the ending of its name (its unit): far
+#: beyond any real instrument, so a typing slip such as ``gyro_arw = 1e300`` is refused.
+SENSOR_ERROR_LIMITS = (
+    ("_deg_per_hr", 1000.0), ("_deg_per_rthr", 10.0), ("_ug_per_rthz", 1e5), ("_ug", 1e5),
+    ("_ppm", 1e5), ("_arcsec", 3600.0), ("_tau_s", 1e7), ("_jitter_s", 0.01), ("_skew_s", 0.01),
+    ("warmup_s", 86400.0), ("_count_ftps", 1.0), ("_hz", 5000.0), ("_residual", 1.0),
+)
 #: Default 2/rev linear vibration at the sensor assembly, g per axis: the UH-1B
 #: installation of 1977 shook the accelerometers harder (docs/navsim.md, "Parity residual")
 LINEAR_G_BY_AIRCRAFT = {"UH-1H": 0.08, "UH-1B": 0.2, "LAB": 0.0}
@@ -418,6 +430,8 @@ def parse_plan(doc: dict, source: str, name: str | None = None) -> Plan:
     runs_doc = doc.get("runs", [{"mode": "tetrad"}])
     if not isinstance(runs_doc, list) or not runs_doc:
         raise ctx.err("runs", "must be a non-empty array of tables ([[runs]])")
+    if len(runs_doc) > MAX_RUNS:
+        raise ctx.err("runs", f"{len(runs_doc)} runs: a tape holds at most {MAX_RUNS}")
     runs = []
     for k, r in enumerate(runs_doc):
         where = f"run {k + 1}"
@@ -510,6 +524,9 @@ def _parse_sensor_errors(ctx, tab):
             raise ctx.err(where, f"'{k}' must be a number or a list of 4 numbers, got {v!r}")
         if known[k] and any(x < 0 for x in vals):
             raise ctx.err(where, f"'{k}' must not be negative")
+        limit = next((lim for end, lim in SENSOR_ERROR_LIMITS if k.endswith(end)), None)
+        if limit is not None and any(abs(x) > limit for x in vals):
+            raise ctx.err(where, f"'{k}' = {v!r} is out of range (at most {limit:g} in magnitude)")
         out[k] = v
     faults = []
     if not isinstance(faults_doc, list):
@@ -553,7 +570,54 @@ def plan_source(name_or_path: str | Path) -> tuple[str, str]:
     p = Path(s)
     if not p.is_file():
         raise PlanError(f"{s}: no such plan file (built-in plans: {', '.join(builtin)})")
-    return p.read_text(), str(p)
+    size = p.stat().st_size
+    if size > MAX_PLAN_BYTES:
+        raise PlanError(f"{s}: {size} bytes: too large for a flight plan (at most {MAX_PLAN_BYTES})")
+    raw = p.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise PlanError(f"{s}: byte {exc.start}: not UTF-8 text ({exc.reason})") from None
+    return text, str(p)
+
+
+def check_structure(text: str, source: str) -> None:
+    """Refuse, before parsing, a TOML text nested deeper than :data:`MAX_NESTING` or with
+    dotted keys of more than :data:`MAX_KEY_PARTS` parts (the parser would recurse or
+    build them without bound).  Strings and comments are skipped; one pass, linear."""
+    depth, line, parts = 0, 1, 1
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c in "\"'":
+            q3 = text[i:i + 3] == c * 3
+            end = text.find(c * 3, i + 3) if q3 else i + 1
+            while not q3 and end < n and text[end] != c and text[end] != "\n":
+                end += 2 if (c == '"' and text[end] == "\\") else 1
+            if end < 0:
+                end = n
+            line += text.count("\n", i, end)
+            i = end + (3 if q3 else 1)
+            continue
+        if c == "#":
+            nl = text.find("\n", i)
+            i = n if nl < 0 else nl
+            continue
+        if c in "[{":
+            depth += 1
+            if depth > MAX_NESTING:
+                raise PlanError(f"{source}: line {line}: nested deeper than {MAX_NESTING} levels")
+        elif c in "]}":
+            depth = max(depth - 1, 0)
+        elif c == "\n":
+            line, parts = line + 1, 1
+        elif c == "=":
+            parts = 1
+        elif c == ".":
+            parts += 1
+            if parts > MAX_KEY_PARTS and not text[i - 1:i].isdigit():
+                raise PlanError(f"{source}: line {line}: a dotted key of more than {MAX_KEY_PARTS} parts")
+        i += 1
 
 
 def load_plan(name_or_path: str | Path) -> Plan:
@@ -565,6 +629,7 @@ def load_plan(name_or_path: str | Path) -> Plan:
         For a missing file, bad TOML or an invalid plan (one line: file, place, problem).
     """
     text, source = plan_source(name_or_path)
+    check_structure(text, source)
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -107,6 +107,8 @@ def _read_json(path: Path) -> dict:
             obj = json.load(fh)
     except json.JSONDecodeError as exc:
         raise TetradError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except UnicodeDecodeError as exc:
+        raise TetradError(f"{path}: byte {exc.start}: not UTF-8 text ({exc.reason})") from None
     if not isinstance(obj, dict):
         raise TetradError(f"{path}: expected a JSON object at the top level")
     return obj

@@ -21,6 +21,7 @@ drawn; ``plots/foorea-allan.png`` and ``foorea-allan.csv``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -349,6 +350,10 @@ def run(
     del argv                                  # the csv and png outputs hold no provenance record
     if peaks < 1:
         raise TetradError(f"--peaks must be at least 1 (got {peaks})")
+    if not (math.isfinite(resolution_hz) and resolution_hz > 0):
+        raise TetradError(f"--resolution must be a positive number of Hz (got {resolution_hz:g})")
+    if fmin_hz is not None and not (math.isfinite(fmin_hz) and fmin_hz >= 0):
+        raise TetradError(f"--fmin must be a non-negative number of Hz (got {fmin_hz:g})")
     flight = load_flight(folder, need=("fast", "header"), want=())
     fast = select_time(flight.fast, start_s, end_s, what="fast")
     what = str(flight.files["fast"])

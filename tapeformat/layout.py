@@ -655,7 +655,7 @@ assert HEADER.words == HEADER_WORDS and SLOW.words == SLOW_WORDS
 
 
 def sanitize_header(values: dict) -> list[str]:
-    """Bring a decoded header's counts back into their ICD range; the one rule for every
+    """Bring a decoded header's counts back into their range of docs/format.md section 4; the one rule for every
     reader of a header (quicklook, fltst through :func:`tapeformat.read_tape`).
 
     NSCHED above :data:`N_SCHED` (a bit error the repair words cannot see, since it is

@@ -124,7 +124,7 @@ class Run:
     fast: FastData
     marks: np.ndarray             #: (k, 2) int64: byte offset of each observer mark, next used row (-1)
     notes: list = field(default_factory=list)
-    #: header fields taken back into their ICD range (``layout.sanitize_header``), one line each
+    #: header fields taken back into their range (docs/format.md section 4) (``layout.sanitize_header``), one line each
     header_problems: list = field(default_factory=list)
     #: index of the run this one continues (same flight, BLOCK and time go on), else -1
     continues: int = -1

@@ -24,6 +24,7 @@ from tapeformat.faults import FaultRates
 from tapeformat.layout import FAST_BY_NAME, MODE_BITS, fastdesc_word, pack_bits
 from tapeformat.writer import RunData, pack_fast, tape_bytes
 from tetradcore import units
+from tetradcore.atomic import atomic_write_bytes
 
 _FT_PER_DEG_LAT = 60.0 * units.NMI_M / units.FT_M     # flat-earth, good enough here
 _G_FTPS2 = units.G0_MPS2 / units.FT_M
@@ -158,10 +159,7 @@ def main(argv=None) -> int:
     data, log = synth_tape(a.seed, not a.clean)
     if os.path.dirname(a.out):
         os.makedirs(os.path.dirname(a.out), exist_ok=True)
-    tmp = a.out + ".tmp"
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-    os.replace(tmp, a.out)
+    atomic_write_bytes(a.out, data)
     print(f"{a.out}: {len(data)} bytes, 2 runs; faults: {log.summary() if log else 'none'}")
     return 0
 

@@ -8,7 +8,6 @@ fields are encoded for all records at once, only the framing loops over records.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
@@ -33,6 +32,7 @@ from tapeformat.layout import (
 from tapeformat.simh import Item, serialize
 from tapeformat.words import words_to_bytes, words_to_tape_u8
 from tetradcore import units
+from tetradcore.atomic import atomic_write_bytes
 
 
 @dataclass
@@ -179,7 +179,7 @@ def build_items(runs: Sequence[RunData], end_of_medium: bool = True) -> list[Ite
 
 def write_tape(path, runs: Sequence[RunData], faults=None, rng: np.random.Generator | None = None,
                end_of_medium: bool = True):
-    """Write runs as a SIMH tape image, atomically (``path.tmp`` then rename).
+    """Write runs as a SIMH tape image, atomically (a unique temporary name, then a rename).
 
     Parameters
     ----------
@@ -195,11 +195,7 @@ def write_tape(path, runs: Sequence[RunData], faults=None, rng: np.random.Genera
         What was injected (None without faults).
     """
     data, log = tape_bytes(runs, faults, rng, end_of_medium)
-    path = os.fspath(path)
-    tmp = path + ".tmp"
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-    os.replace(tmp, path)
+    atomic_write_bytes(path, data)
     return log
 
 

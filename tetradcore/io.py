@@ -1,7 +1,13 @@
 """Shared file I/O for the stages: parquet with units and provenance, atomic writes.
 
-Every file a stage writes goes to ``name.tmp`` first and is renamed into place with
-:func:`os.replace`, so an interrupted stage never leaves a half-written output.
+Every file a stage writes goes to a unique temporary name in its folder first
+(:mod:`tetradcore.atomic`) and is renamed into place with :func:`os.replace`, so an
+interrupted stage never leaves a half-written output and two stages writing into one
+folder at once never collide.
+
+Parquet files are written with page checksums and read with their verification, so a
+file damaged after it was written is a one-line :class:`TetradError` naming it, never
+silently wrong numbers.
 
 Parquet conventions (docs/files.md): time column first, flat scalar columns, the
 unit of each column in its field metadata (key ``unit``), and one schema-metadata
@@ -22,6 +28,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from tetradcore.atomic import atomic_write_bytes as _atomic_write_bytes
+from tetradcore.atomic import tmp_path_for
 from tetradcore.errors import TetradError
 
 PROVENANCE_KEY = b"tetrad"
@@ -70,21 +78,11 @@ def _jsonable(obj):
     return obj
 
 
-def _tmp_name(path: Path) -> Path:
-    return path.with_name(path.name + ".tmp")
-
-
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write bytes atomically, creating the folder if needed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_name(path)
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    _atomic_write_bytes(path, data)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
@@ -129,9 +127,9 @@ def write_parquet(
     table = pa.Table.from_arrays(arrays, schema=schema)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_name(path)
+    tmp = tmp_path_for(path)
     try:
-        pq.write_table(table, tmp, compression="zstd")
+        pq.write_table(table, tmp, compression="zstd", write_page_checksum=True)
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -164,14 +162,18 @@ def read_parquet(path: str | os.PathLike, required: Sequence[str] = (), columns:
     if missing:
         raise TetradError(f"{path}: missing column {missing[0]!r}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
     cols = None if columns is None else [c for c in columns if c in schema.names]
-    return pq.read_table(path, columns=cols).to_pandas()
+    try:
+        table = pq.read_table(path, columns=cols, page_checksum_verification=True)
+    except (OSError, pa.ArrowException) as exc:   # a page checksum that fails, a body that cannot be read
+        raise TetradError(f"{path}: corrupt parquet file ({exc.__class__.__name__}: {exc})") from None
+    return table.to_pandas()
 
 
 def savefig_atomic(fig, path: str | os.PathLike, **kwargs) -> None:
     """Save a matplotlib figure atomically (PNG by default)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
+    tmp = tmp_path_for(path, suffix=path.suffix)
     try:
         fig.savefig(tmp, **kwargs)
         os.replace(tmp, path)

@@ -16,6 +16,8 @@ from pipeline.commands import mygraf as mygraf_cmd
 from pipeline.commands import yprgrf as yprgrf_cmd
 from tetradcore import io
 
+pytestmark = pytest.mark.slow          # over 10 s: left out by pytest -m "not slow"
+
 
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):

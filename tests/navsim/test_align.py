@@ -123,6 +123,7 @@ def test_plan_duration_and_navigation_after_alignment():
         run_cpu1(c, t, Calibration(), INIT, Cpu1Config())
 
 
+@pytest.mark.slow
 def test_heading_settles_with_skid_vibration_and_gusts():
     """The triangle plan's alignment: rotor turning on the skids, gusts (navsim.truth.trajectory)."""
     from navsim.plans import load_plan

@@ -210,7 +210,7 @@ def test_interrupted_write_leaves_no_state(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         fltst.main([str(tmp_path / "t.tap"), "-o", str(tmp_path / "out")])
     assert not (tmp_path / "out" / "state.parquet").exists()
-    assert not list((tmp_path / "out").glob("*.tmp"))
+    assert not list((tmp_path / "out").glob(".*.tmp*"))
 
 
 def test_undecodable_header_still_decodes_the_data(tmp_path, capsys):

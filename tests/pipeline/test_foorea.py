@@ -114,6 +114,7 @@ def test_simulated_lab_2hz_run_peaks_at_2hz(simulated_flight):
         assert (peaks.label == "").all()
 
 
+@pytest.mark.slow
 def test_allan_of_a_simulated_static_run_recovers_the_configured_arw(tmp_path):
     """navsim.sensors on the lab-static profile (35 min), gyro ARW set to 0.01 deg/sqrt(hr)
     (at the default 0.004 the 35-min record reads it within about 12 %: the record's

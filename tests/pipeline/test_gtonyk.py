@@ -299,6 +299,7 @@ def test_static_lab_run_through_the_tape(tmp_path, capsys):
 # the default simulated flight through the whole chain: simulate -> fltst -> dmetoo -> gtonyk
 # ------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_default_flight_dme_reference_good_enough(tmp_path, capsys):
     """Error growth fitted to the DME residuals within 10 % of the one fitted to the
     navigator's true position error (STATE minus truth) on the default flight."""

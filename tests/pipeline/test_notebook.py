@@ -7,6 +7,7 @@ from pathlib import Path
 import ipykernel  # noqa: F401  (the kernel nbclient starts; all three are in the test extra)
 import nbclient
 import nbformat
+import pytest
 
 NOTEBOOK = Path(__file__).resolve().parents[2] / "notebooks" / "01-explore-a-flight.ipynb"
 
@@ -18,6 +19,7 @@ def test_committed_notebook_is_stripped_and_starts_with_the_flight_path():
     assert "".join(code[0]["source"]).startswith('FLIGHT = "../out/triangle"')
 
 
+@pytest.mark.slow
 def test_notebook_executes_and_draws_the_figures(simulated_flight):
     """On a small simulated flight whose tape has the typical faults (a lost record,
     repaired words and raw-sum spikes), so every section has something to show."""

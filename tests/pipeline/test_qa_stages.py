@@ -182,3 +182,26 @@ def test_select_time_names_the_window_it_was_given(start, end, window):
     assert str(ei.value) == f"no fast data {window} (the data span 0.025 s to 1200.000 s)"
     with pytest.raises(TetradError, match=r"^--start nan: must be a finite navigation time, s$"):
         select_time(df, float("nan"), None)
+
+
+@pytest.mark.parametrize("stage", ["mygraf", "foorea"])
+def test_a_header_that_is_not_utf8_is_one_line(simulated_flight, tmp_path, stage, capsys):
+    import shutil
+
+    from pipeline import cli
+
+    d = tmp_path / "f"
+    shutil.copytree(simulated_flight("heli"), d)
+    (d / "header.json").write_bytes(b'{"flight": "\xff\xfe"}')
+    assert cli.main([stage, str(d)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "header.json: byte 12: not UTF-8 text" in err
+
+
+@pytest.mark.parametrize("option", [["--fmin", "nan"], ["--fmin", "-1"], ["--resolution", "nan"], ["--resolution", "0"]])
+def test_foorea_refuses_non_finite_frequencies(simulated_flight, option, capsys):
+    from pipeline import cli
+
+    assert cli.main(["foorea", str(simulated_flight("heli")), *option]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{option[0]} must be" in err

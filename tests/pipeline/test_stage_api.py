@@ -63,6 +63,7 @@ MODULES = {"quicklook": quicklook, "yprgrf": yprgrf, "dmetoo": dmetoo, "llplot":
            "mygraf": mygraf, "foorea": foorea}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stage", STAGES)
 def test_run_returns_the_result_whose_text_main_prints(stage, folder, capsys):
     options, kwargs = CASES[stage]

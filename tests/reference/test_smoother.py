@@ -32,6 +32,7 @@ def runs(tmp_path_factory):
     return [_run(tmp_path_factory.mktemp(f"sm{s}"), s) for s in SEEDS]
 
 
+@pytest.mark.slow
 def test_smoothed_rms_at_most_100_m(runs):
     for fl, sm, dn, de in runs:
         rms = np.sqrt(np.mean(dn**2 + de**2))

@@ -89,6 +89,7 @@ def _record_view(tape):
             zip(r.offset, r.kind, r.status, r.row, r.run) if k == "record"}
 
 
+@pytest.mark.slow
 def test_truncation_at_every_byte_offset():
     img, _ = tape_bytes(tiny_runs())
     full = read_tape(img)

@@ -64,4 +64,47 @@ def test_atomic_json(tmp_path):
     p = tmp_path / "x.json"
     io.atomic_write_json(p, {"a": np.float64(1.5), "b": np.arange(2)})
     assert json.loads(p.read_text()) == {"a": 1.5, "b": [0, 1]}
-    assert not (tmp_path / "x.json.tmp").exists()
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["x.json"]          # no temporary left
+
+
+def test_temporary_names_are_unique_per_process_and_call(tmp_path):
+    from tetradcore.atomic import tmp_path_for
+
+    target = tmp_path / "plot.png"
+    names = {tmp_path_for(target, suffix=".png") for _ in range(50)}
+    assert len(names) == 50
+    assert all(n.parent == tmp_path and n.name.startswith(".plot.png.") and n.suffix == ".png" for n in names)
+
+
+def test_two_processes_writing_one_file_never_collide(tmp_path):
+    """Both writers finish, the file is one of the two whole versions, no temporary is left."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from tetradcore.io import atomic_write_bytes\n"
+            "for _ in range(300): atomic_write_bytes(sys.argv[1], sys.argv[2].encode() * 20000)\n")
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "f.bin"), tag]) for tag in "ab"]
+    assert [p.wait(timeout=120) for p in procs] == [0, 0]
+    assert (tmp_path / "f.bin").read_bytes() in (b"a" * 20000, b"b" * 20000)
+    assert [q.name for q in tmp_path.iterdir()] == ["f.bin"]
+
+
+def test_parquet_body_damage_is_one_line_naming_the_file(tmp_path):
+    """Page checksums written and verified: a flipped byte inside the data pages (footer
+    intact) is a TetradError naming the file, never wrong numbers."""
+    p = tmp_path / "state.parquet"
+    rng = np.random.default_rng(4)
+    io.write_parquet(p, {"t_s": np.arange(20000.0), "x_m": rng.normal(size=20000)}, {"t_s": "s", "x_m": "m"}, {})
+    good = io.read_parquet(p)
+    raw = bytearray(p.read_bytes())
+    import pyarrow.parquet as pq
+
+    meta = pq.ParquetFile(p).metadata
+    col = meta.row_group(0).column(1)
+    start = min(o for o in (col.dictionary_page_offset, col.data_page_offset) if o is not None)
+    raw[start + col.total_compressed_size // 2] ^= 0x55             # inside x_m's pages
+    p.write_bytes(bytes(raw))
+    with pytest.raises(TetradError, match=r"state.parquet: corrupt parquet file") as exc:
+        io.read_parquet(p)
+    assert "\n" not in str(exc.value)
+    assert len(good) == 20000
