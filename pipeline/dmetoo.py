@@ -222,9 +222,6 @@ NO_DATA_TEXT = "no DME readings and no landmark fixes: no reference"
 
 def _plot(path, res, lms, source):
     """Figure 27: north and east residuals with their band and the landmark fixes; returns what it shows."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)

@@ -303,9 +303,6 @@ def format_table(date: str, fits: list[tuple[str, dict]], parity: dict, notes: l
 
 
 def _plot(path: Path, panels, date: str):
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     ncol = len(panels)

@@ -120,9 +120,6 @@ def run(folder, *, argv: list[str] | None = None) -> LlplotResult:
 
 def _draw(d: Path, image: Path) -> dict:
     """Draw the plot into ``image``; returns what was drawn (tracks, labels, extent)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     state = read_parquet(flight_file(d, "state.parquet"), required=("t_s", "lat_deg", "lon_deg", "nav"))

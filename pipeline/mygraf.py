@@ -25,12 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import matplotlib
-
-if not matplotlib.get_backend().lower().startswith(("inline", "nbagg", "widget", "ipympl", "module://")):
-    # Agg for the command line; a notebook keeps its inline backend
-    matplotlib.use("Agg")
-
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd

@@ -44,8 +44,11 @@ def run_stage(main_func, argv: list[str], prog: str) -> int:
     """Run one stage's ``main`` with the project's error contract.
 
     :class:`TetradError` becomes one line on stderr and exit 2; any other exception is
-    an internal failure (exit 3) and keeps its traceback, since it is our bug.
+    an internal failure (exit 3) and keeps its traceback, since it is our bug.  A command
+    draws with matplotlib's Agg backend unless the user chose one (``MPLBACKEND``); the
+    library never sets a backend, so a notebook's inline plots keep working.
     """
+    os.environ.setdefault("MPLBACKEND", "Agg")
     try:
         return int(main_func(argv) or 0)
     except TetradError as exc:

@@ -45,3 +45,22 @@ def test_notebook_executes_and_draws_the_figures(simulated_flight):
     html = [o["data"]["text/html"] for o in outputs if "text/html" in o.get("data", {})]
     assert any("gsum1_counts" in t for t in html) and any("lat_deg" in t for t in html) and any("q_block_gap" in t for t in html)
     assert any("2/rev" in t for t in html)
+
+
+def test_importing_every_stage_keeps_inline_plots_in_a_notebook():
+    """The library never switches matplotlib's backend (the commands choose Agg for
+    themselves): after importing every stage a notebook's inline figure still renders."""
+    code = ("%matplotlib inline\n"
+            "import matplotlib\n"
+            "from pipeline import dmetoo, faultstudy, fltst, foorea, gtonyk, llplot, mygraf, quicklook, yprgrf\n"
+            "from pipeline.commands import dmetoo as c1, foorea as c2, mygraf as c3, yprgrf as c4\n"
+            "import matplotlib.pyplot as plt\n"
+            "print(matplotlib.get_backend())\n"
+            "plt.plot([0, 1], [1, 0]); plt.show()\n")
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(code)])
+    nbclient.NotebookClient(nb, timeout=120, kernel_name="python3",
+                            resources={"metadata": {"path": str(NOTEBOOK.parent)}}).execute()
+    outputs = nb.cells[0].outputs
+    assert [o for o in outputs if o.output_type == "error"] == []
+    assert "inline" in "".join(o.get("text", "") for o in outputs).lower()
+    assert any("image/png" in o.get("data", {}) for o in outputs)
