@@ -20,7 +20,7 @@ def test_committed_notebook_is_stripped_and_starts_with_the_study_path():
     nb = json.loads(NOTEBOOK.read_text())
     code = [c for c in nb["cells"] if c["cell_type"] == "code"]
     assert all(c["outputs"] == [] and c["execution_count"] is None for c in code)
-    assert "".join(code[0]["source"]).startswith('STUDY = "../out/faultstudy"')
+    assert 'STUDY = REPO / "out" / "faultstudy"' in "".join(code[0]["source"])
 
 
 def test_notebook_executes_on_a_small_study(tmp_path, monkeypatch):

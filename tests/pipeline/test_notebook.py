@@ -16,7 +16,7 @@ def test_committed_notebook_is_stripped_and_starts_with_the_flight_path():
     nb = json.loads(NOTEBOOK.read_text())
     code = [c for c in nb["cells"] if c["cell_type"] == "code"]
     assert all(c["outputs"] == [] and c["execution_count"] is None for c in code)
-    assert "".join(code[0]["source"]).startswith('FLIGHT = "../out/triangle"')
+    assert 'FLIGHT = REPO / "out" / "triangle"' in "".join(code[0]["source"])
 
 
 @pytest.mark.slow
@@ -64,3 +64,14 @@ def test_importing_every_stage_keeps_inline_plots_in_a_notebook():
     assert [o for o in outputs if o.output_type == "error"] == []
     assert "inline" in "".join(o.get("text", "") for o in outputs).lower()
     assert any("image/png" in o.get("data", {}) for o in outputs)
+
+
+@pytest.mark.parametrize("where", ["notebooks", "docs", "."])
+def test_the_flight_folder_is_found_from_the_repository_not_the_working_folder(where):
+    root = NOTEBOOK.parents[1]
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    first = next(c for c in nb.cells if c.cell_type == "code")
+    nb.cells = [first, nbformat.v4.new_code_cell("print(FLIGHT)")]
+    nbclient.NotebookClient(nb, timeout=120, kernel_name="python3",
+                            resources={"metadata": {"path": str(root / where)}}).execute()
+    assert nb.cells[1].outputs[0]["text"].strip() == str(root / "out" / "triangle")
