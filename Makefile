@@ -2,9 +2,12 @@
 # the test suite.  Both build .venv from pyproject.toml when it is missing or older
 # than pyproject.toml.
 #
-# Every stage is a pattern rule over a flight folder out/NAME/ with real file
-# dependencies: `make out/enroute-crows/tiltdrift.json` builds just what that needs,
-# and after the tape changes only the stages downstream of it run again.
+# Every stage is a pattern rule over a flight folder with real file dependencies. A
+# flight folder is named by what made it, out/PLAN-sSEED-FAULTS/ (out/triangle-s1-typical):
+# `make out/enroute-crows-s3-harsh/tiltdrift.json` builds just what that needs, another
+# seed or fault preset is another folder, and a change of the plan file or of the
+# simulator's sources re-simulates. PLAN is a built-in plan (navsim/plans/NAME.toml) or a
+# TOML file anywhere (its folder is named by the file's stem).
 .DELETE_ON_ERROR:
 .DEFAULT_GOAL := demo
 .SECONDARY:
@@ -22,6 +25,14 @@ SEED ?= 1
 # a stage that ran but reports a degraded result exits 1: the demo goes on, the user has the report
 DEGRADED_OK = || test $$? -eq 1
 
+PLAN_NAME := $(basename $(notdir $(PLAN)))
+FLIGHT := $(PLAN_NAME)-s$(SEED)-$(FAULTS)
+# a flight folder's name (stem) -> its fault preset, seed, plan name and plan file
+faults_of = $(lastword $(subst -, ,$1))
+seed_of = $(patsubst s%,%,$(word $(words $(subst -, ,$1)),x $(subst -, ,$1)))
+plan_of = $(patsubst %-s$(call seed_of,$1)-$(call faults_of,$1),%,$1)
+plan_file = $(if $(and $(filter $(call plan_of,$1),$(PLAN_NAME)),$(wildcard $(PLAN))),$(PLAN),navsim/plans/$(call plan_of,$1).toml)
+
 # what the simulator is made of (a change re-simulates): the airborne side and the floors under it
 NAVSIM_SRC := $(shell find navsim tetradcore tapeformat reference -name '*.py' -o -name '*.toml' -o -name '*.csv')
 # what FLTST is made of (a change re-decodes)
@@ -36,8 +47,9 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # --- the reduction chain, per flight folder --------------------------------------------
-$(OUT)/%/tape.tap $(OUT)/%/truth.parquet: $(STAMP) $(NAVSIM_SRC)
-	$(TETRAD) simulate $* -o $(OUT)/$* --seed $(SEED) --faults $(FAULTS)
+.SECONDEXPANSION:
+$(OUT)/%/tape.tap $(OUT)/%/truth.parquet: $$(call plan_file,$$*) $(STAMP) $(NAVSIM_SRC)
+	$(TETRAD) simulate $(call plan_file,$*) -o $(OUT)/$* --seed $(call seed_of,$*) --faults $(call faults_of,$*)
 
 $(OUT)/%/quicklook.txt: $(OUT)/%/tape.tap
 	$(TETRAD) quicklook $< --every 60 > $@ $(DEGRADED_OK)
@@ -80,16 +92,18 @@ faultstudy: $(OUT)/faultstudy/faultstudy.csv
 FLIGHT_PRODUCTS = quicklook.txt state.parquet plots/yprgrf.png residuals.parquet \
 	plots/llplot.png tiltdrift.json parity.parquet foorea.csv
 
-demo: $(addprefix $(OUT)/$(PLAN)/,$(FLIGHT_PRODUCTS))
+# the demo: the plan's folder, and out/PLAN as a link to the last one made (the notebooks read it)
+demo: $(addprefix $(OUT)/$(FLIGHT)/,$(FLIGHT_PRODUCTS))
+	@if test -L $(OUT)/$(PLAN_NAME) -o ! -e $(OUT)/$(PLAN_NAME); then ln -sfn $(FLIGHT) $(OUT)/$(PLAN_NAME); fi
 	@echo
-	@echo "== $(OUT)/$(PLAN): quick look (first lines)"
-	@head -n 12 $(OUT)/$(PLAN)/quicklook.txt
+	@echo "== $(OUT)/$(FLIGHT): quick look (first lines)"
+	@head -n 12 $(OUT)/$(FLIGHT)/quicklook.txt
 	@echo "== FLTST navigation performance"
-	@cat $(OUT)/$(PLAN)/fltst.txt | sed -n '1,40p'
+	@cat $(OUT)/$(FLIGHT)/fltst.txt | sed -n '1,40p'
 	@echo "== GTONYK"
-	@cat $(OUT)/$(PLAN)/gtonyk.txt
+	@cat $(OUT)/$(FLIGHT)/gtonyk.txt
 	@echo
-	@echo "plots: $$(ls $(OUT)/$(PLAN)/plots | tr '\n' ' ')"
+	@echo "plots ($(OUT)/$(FLIGHT)/plots): $$(ls $(OUT)/$(FLIGHT)/plots | tr '\n' ' ')"
 
 # the whole suite, slow tests included, on both cores (pytest -m "not slow" is the quick loop)
 test: $(STAMP)
