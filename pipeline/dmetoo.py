@@ -17,18 +17,18 @@ See docs/dmetoo.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
+from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog
 from reference.multilat import STATUS_TEXT, EpochConfig, NavTrack, epoch_fixes
 from reference.readings import extract_readings
 from reference.smoother import SmootherConfig, landmark_fixes, smooth
-from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
+from tetradcore.errors import EXIT_DEGRADED, TetradError
 from tetradcore.io import atomic_write_text, provenance, read_parquet, savefig_atomic, write_parquet
 from tetradcore.units import NMI_M
 
@@ -45,7 +45,7 @@ METHODS = ("smooth", "epoch")
 
 
 @dataclass
-class DmetooResult:
+class DmetooResult(StageResult):
     """What ``tetrad dmetoo`` computed, wrote and printed.
 
     Attributes
@@ -65,15 +65,6 @@ class DmetooResult:
     quality: dict
     report: str
     residual_rows: int
-    stdout: str = ""
-    stderr: str = ""
-    paths: dict[str, Path] = field(default_factory=dict)
-    exit_code: int = EXIT_OK
-
-    @property
-    def degraded(self) -> bool:
-        """True when the residuals come from the landmark fixes alone (exit 1)."""
-        return self.exit_code == EXIT_DEGRADED
 
 
 def nav_track(state) -> NavTrack:

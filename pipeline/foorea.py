@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -33,8 +32,9 @@ from pipeline import spectra
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, sensor_increments
 from pipeline.plotting import envelope
+from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
-from tetradcore.errors import EXIT_OK, TetradError
+from tetradcore.errors import TetradError
 from tetradcore.io import atomic_write_text, savefig_atomic
 from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD
 
@@ -273,7 +273,7 @@ def spectrum_of(fast: pd.DataFrame, cal: Calibration, channel: str, aircraft: st
 
 
 @dataclass
-class FooreaResult:
+class FooreaResult(StageResult):
     """What ``tetrad foorea`` computed, wrote and printed.
 
     Attributes
@@ -296,15 +296,6 @@ class FooreaResult:
     spectrum: str
     peaks: pd.DataFrame
     allan: list[dict] = field(default_factory=list)
-    stdout: str = ""
-    stderr: str = ""
-    paths: dict[str, Path] = field(default_factory=dict)
-    exit_code: int = EXIT_OK
-
-    @property
-    def degraded(self) -> bool:
-        """Always False: FOOREA has no degraded outcome."""
-        return False
 
 
 def run(

@@ -17,7 +17,7 @@ options and the file contents.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +25,7 @@ import pandas as pd
 
 from pipeline import tiltdrift as td
 from pipeline.flightdir import flight_file, open_folder
+from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from tetradcore.earth import ned_displacement_m
 from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
@@ -59,7 +60,7 @@ class _Options:
 
 
 @dataclass
-class GtonykResult:
+class GtonykResult(StageResult):
     """What ``tetrad gtonyk`` fitted, wrote and printed.
 
     Attributes
@@ -81,15 +82,6 @@ class GtonykResult:
     east_drift_deg_per_hr: float
     warnings: list[str]
     table: str
-    stdout: str = ""
-    stderr: str = ""
-    paths: dict[str, Path] = field(default_factory=dict)
-    exit_code: int = EXIT_OK
-
-    @property
-    def degraded(self) -> bool:
-        """True when a warning says the fit is not an error model (exit 1)."""
-        return self.exit_code == EXIT_DEGRADED
 
 
 # ------------------------------------------------------------------------------------------

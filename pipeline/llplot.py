@@ -13,15 +13,16 @@ No map tiles.  Writes ``DIR/plots/llplot.png``.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
+from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog, geodesy
-from tetradcore.errors import EXIT_OK, TetradError
+from tetradcore.errors import TetradError
 from tetradcore.io import read_parquet, savefig_atomic
 from tetradcore.units import NMI_M
 
@@ -67,7 +68,7 @@ def _channel_codes(d: Path):
 
 
 @dataclass
-class LlplotResult:
+class LlplotResult(StageResult):
     """What ``tetrad llplot`` drew.
 
     Attributes
@@ -84,15 +85,6 @@ class LlplotResult:
 
     drawn: dict
     image: Path
-    stdout: str = ""
-    stderr: str = ""
-    paths: dict[str, Path] = field(default_factory=dict)
-    exit_code: int = EXIT_OK
-
-    @property
-    def degraded(self) -> bool:
-        """Always False: the ground tracks have no degraded outcome."""
-        return False
 
 
 def run(folder, *, argv: list[str] | None = None) -> LlplotResult:

@@ -22,8 +22,7 @@ the compensated increments, so that it equals CPU1's for the same frames.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -32,10 +31,11 @@ import pandas as pd
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, Increments, sensor_increments, window_rows
 from pipeline.plotting import envelope
+from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.assembly.parity import frame_parity_counts
 from tetradcore.assembly.redundancy import window_sums
-from tetradcore.errors import EXIT_OK, TetradError
+from tetradcore.errors import TetradError
 from tetradcore.io import provenance, savefig_atomic, write_parquet
 from tetradcore.units import ARCSEC_RAD, DEG_RAD
 
@@ -231,7 +231,7 @@ def plot_parity(par: pd.DataFrame, threshold: float, window: int, state: pd.Data
 
 
 @dataclass
-class MygrafResult:
+class MygrafResult(StageResult):
     """What ``tetrad mygraf`` computed, wrote and printed.
 
     Attributes
@@ -250,15 +250,6 @@ class MygrafResult:
     window_frames_summed: int
     decimation: int
     quality: dict
-    stdout: str = ""
-    stderr: str = ""
-    paths: dict[str, Path] = field(default_factory=dict)
-    exit_code: int = EXIT_OK
-
-    @property
-    def degraded(self) -> bool:
-        """Always False: MYGRAF has no degraded outcome."""
-        return False
 
 
 def run(

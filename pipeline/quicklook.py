@@ -13,11 +13,12 @@ missing blocks, no logical end of tape, an unreadable header); 2 it is not a tap
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from pipeline.results import StageResult
 from tapeformat import TapeFormatError, read_tape
 from tapeformat.layout import (
     FAIL_TYPES,
@@ -34,7 +35,7 @@ from tapeformat.layout import (
 from tapeformat.protect import repair
 from tapeformat.simh import iter_items
 from tetradcore import units
-from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
+from tetradcore.errors import EXIT_DEGRADED, TetradError
 
 _WORDS_PER_LINE = 8
 
@@ -179,7 +180,7 @@ def _first_problem(tape) -> tuple[int, str]:
 
 
 @dataclass
-class QuicklookResult:
+class QuicklookResult(StageResult):
     """What ``tetrad quicklook`` found and printed.
 
     Attributes
@@ -200,15 +201,6 @@ class QuicklookResult:
     runs: int
     counts: dict
     lost: list[str]
-    stdout: str
-    stderr: str = ""
-    paths: dict[str, Path] = field(default_factory=dict)
-    exit_code: int = EXIT_OK
-
-    @property
-    def degraded(self) -> bool:
-        """True when the tape decoded but lost data (exit 1)."""
-        return self.exit_code == EXIT_DEGRADED
 
 
 def run(

@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib.pyplot as plt  # noqa: E402
@@ -23,9 +23,10 @@ import pandas as pd  # noqa: E402
 from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 
 from pipeline.flightdir import flight_file, open_folder, select_time  # noqa: E402
+from pipeline.results import StageResult
 from pipeline.suspects import value_suspect_rows  # noqa: E402
 from reference.catalog import landmark  # noqa: E402
-from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError  # noqa: E402
+from tetradcore.errors import EXIT_DEGRADED, TetradError  # noqa: E402
 from tetradcore.io import read_parquet, savefig_atomic  # noqa: E402
 from tetradcore.units import FT_M, FTPS_MPS  # noqa: E402
 
@@ -217,7 +218,7 @@ def _title(folder: Path) -> str:
 
 
 @dataclass
-class YprgrfResult:
+class YprgrfResult(StageResult):
     """What ``tetrad yprgrf`` drew and printed.
 
     Attributes
@@ -237,15 +238,6 @@ class YprgrfResult:
     missing_columns: list[str]
     truth_overlaid: bool
     fast_window_s: tuple[float, float] | None
-    stdout: str
-    stderr: str = ""
-    paths: dict[str, Path] = field(default_factory=dict)
-    exit_code: int = EXIT_OK
-
-    @property
-    def degraded(self) -> bool:
-        """True when some panel is empty for a missing column (exit 1)."""
-        return self.exit_code == EXIT_DEGRADED
 
 
 def _checked_output(folder: Path, output: str | Path | None) -> Path:
