@@ -2,7 +2,9 @@
 
 decode.json is built from the records below and written with :func:`json.dumps`; its
 parts are ``tape`` (:class:`TapeInfo`), ``run`` (:class:`RunReport`) and ``records``
-(one :class:`TapeRecord` per item of the image, in order).
+(the items of the image, in order, as :func:`record_entries` groups them: a run of
+consecutive plain items of one kind, status and reason is one range, so decode.json grows
+with what is wrong with a tape, not with its length).
 """
 
 from __future__ import annotations
@@ -53,6 +55,65 @@ class TapeRecord:
 
 
 _TAPE_RECORD_KEYS = tuple(f.name for f in fields(TapeRecord))
+#: what the items of one range share
+_RANGE_KEYS = ("kind", "bad", "status", "reason", "run")
+
+
+def _plain(rec: TapeRecord) -> bool:
+    """An item with nothing of its own to report: no repair, no note."""
+    return rec.words_repaired == 0 and rec.bits_repaired == 0 and not rec.note
+
+
+def _joins(prev: TapeRecord, rec: TapeRecord) -> bool:
+    """``rec`` continues the range that ends with ``prev``."""
+    return (_plain(prev) and _plain(rec) and all(getattr(prev, k) == getattr(rec, k) for k in _RANGE_KEYS)
+            and (rec.row == prev.row == -1 or (prev.row >= 0 and rec.row == prev.row + 1)))
+
+
+def _range_dict(group: list[TapeRecord]) -> dict:
+    """decode.json entry of two or more consecutive plain items of one kind, status and reason."""
+    first, last = group[0], group[-1]
+    out = {"offset": first.offset, "last_offset": last.offset, "count": len(group),
+           "bytes": sum(r.length for r in group)}
+    out.update({k: getattr(first, k) for k in _RANGE_KEYS})
+    out.update(row=first.row, last_row=last.row)
+    return out
+
+
+def record_entries(records: list[TapeRecord]) -> list[dict]:
+    """decode.json ``records``: the items in order; an item that is not plain (a repair or a
+    note), or that no neighbour of its kind, status, reason and run joins, is one entry of
+    its own (:class:`TapeRecord`'s fields); consecutive plain items sharing those, with STATE
+    rows consecutive (or none), are one range: ``offset`` and ``last_offset`` (first and last
+    item), ``count``, ``bytes`` (their lengths summed), the shared fields, ``row`` and
+    ``last_row``."""
+    out: list[dict] = []
+    group: list[TapeRecord] = []
+    for rec in records:
+        if group and not _joins(group[-1], rec):
+            out.append(group[0].as_dict() if len(group) == 1 else _range_dict(group))
+            group = []
+        group.append(rec)
+    if group:
+        out.append(group[0].as_dict() if len(group) == 1 else _range_dict(group))
+    return out
+
+
+def noise_entries(noise: list["NoiseRecord"]) -> list[dict]:
+    """decode.json ``run.noise_records``: one ``{offset, length}`` per noise record, except that
+    noise records directly following each other on the tape are one ``{offset, last_offset,
+    count, bytes}``."""
+    out: list[dict] = []
+    start = 0
+    for i in range(1, len(noise) + 1):
+        if i < len(noise) and noise[i].follows:
+            continue
+        g = noise[start:i]
+        out.append({"offset": g[0].offset, "length": g[0].length} if len(g) == 1 else
+                   {"offset": g[0].offset, "last_offset": g[-1].offset, "count": len(g),
+                    "bytes": sum(x.length for x in g)})
+        start = i
+    return out
 
 
 @dataclass(frozen=True)
@@ -100,6 +161,8 @@ class NoiseRecord:
 
     offset: int
     length: int
+    #: the noise record directly follows the previous one on the tape (decode.json groups them)
+    follows: bool = False
 
 
 @dataclass(frozen=True)
@@ -185,7 +248,8 @@ def run_report(tape, run, block_unw: np.ndarray, times: RunTimes, fast: FastRepo
         words_repaired=int(np.sum(run.rows.words_repaired)),
         bits_repaired=int(np.sum(run.rows.bits_repaired)),
         blocks_lost=int(gap.sum()), gaps=gaps,
-        noise_records=[NoiseRecord(offset=int(r.offset[i]), length=int(r.length[i])) for i in noise],
+        noise_records=[NoiseRecord(offset=int(r.offset[i]), length=int(r.length[i]), follows=bool(j and noise[j - 1] == i - 1))
+                       for j, i in enumerate(noise.tolist())],
         observer_marks=[ObserverMark(offset=int(o), row=int(w), event=int(run.slow["event"][w]) if w >= 0 else None)
                         for o, w in np.asarray(run.marks).reshape(-1, 2)],
         time=TimeReport(nav_start_utc_s_of_day=times.nav_start_utc_s_of_day, nav_start_known=bool(times.nav_known),
@@ -263,7 +327,7 @@ def run_report_dict(rep: RunReport) -> dict:
     out = {f.name: getattr(rep, f.name) for f in fields(rep)}
     out["header"] = _fields_dict(rep.header)
     out["gaps"] = [_fields_dict(g) for g in rep.gaps]
-    out["noise_records"] = [_fields_dict(x) for x in rep.noise_records]
+    out["noise_records"] = noise_entries(rep.noise_records)
     out["observer_marks"] = [_fields_dict(x) for x in rep.observer_marks]
     out["time"] = _fields_dict(rep.time)
     out["fast"] = fast_report_dict(rep.fast)
@@ -273,7 +337,8 @@ def run_report_dict(rep: RunReport) -> dict:
 
 @dataclass
 class DecodeReport:
-    """decode.json of one run: the tape, the run's report, and every item of the image."""
+    """decode.json of one run: the tape, the run's report, and every item of the image
+    (written grouped, :func:`record_entries`)."""
 
     tape: TapeInfo
     run: RunReport
@@ -281,7 +346,7 @@ class DecodeReport:
 
     def as_dict(self) -> dict:
         return {"tape": _fields_dict(self.tape), "run": run_report_dict(self.run),
-                "records": [r.as_dict() for r in self.records]}
+                "records": record_entries(self.records)}
 
     def to_json(self) -> str:
         """decode.json text (one line of JSON and a newline)."""

@@ -127,7 +127,9 @@ def test_decode_json_accounts_for_every_record(clean):
     rep = json.loads((d / "decode.json").read_text())
     recs = rep["records"]
     data = [r for r in recs if r["kind"] == "record"]
-    assert len(data) == 1 + exp["t_s"].size                                # header + every block
+    assert sum(r.get("count", 1) for r in data) == 1 + exp["t_s"].size     # header + every block
+    # clean: the header, then one range of used blocks between marks
+    assert len(data) == 1 + 1 + len(rep["run"]["observer_marks"]) and all(r["count"] > 1 for r in data[1:])
     assert all(r["status"] == "used" for r in data)
     offsets = [r["offset"] for r in recs]
     assert offsets == sorted(offsets) and offsets[0] == 0

@@ -65,12 +65,12 @@ def test_damaged_tape_against_clean(tmp_path, clean, rates, seed, capsys):
     trailing = len(cst) - 1 - int(rec_of_row[-1])
     assert len(st) + run["blocks_lost"] + trailing + int(rec_of_row[0]) == len(cst)
     noise_faults = counts.get("noise", 0)
-    assert len(run["noise_records"]) == noise_faults
+    assert sum(r.get("count", 1) for r in run["noise_records"]) == noise_faults
     recs = rep["records"]
     data_items = [r for r in recs if r["kind"] in ("record", "error")]
-    assert len(data_items) == 1 + len(cst) - counts.get("lost", 0) + noise_faults
+    assert sum(r.get("count", 1) for r in data_items) == 1 + len(cst) - counts.get("lost", 0) + noise_faults
     assert all(r["reason"] for r in data_items if r["status"] == "rejected")
-    assert sum(r["status"] in ("used", "repaired") for r in data_items) == 1 + len(st)
+    assert sum(r.get("count", 1) for r in data_items if r["status"] in ("used", "repaired")) == 1 + len(st)
     # 4. fast sums: the same as the clean tape (up to one constant multiple of 2^16), at every
     #    frame of a record whose fast words carry no unrepairable damage; spikes were repaired
     fast_bad = {rec for run, rec in log.fast_damaged() if run == 0} - {

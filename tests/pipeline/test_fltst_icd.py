@@ -272,4 +272,5 @@ def test_icd_tape_header_and_fast(decoded):
     kinds = [(r["kind"], r["status"], r["reason"]) for r in rep["records"]]
     assert ("record", "rejected", "noise record") in kinds
     assert sum(k[0] == "gap" for k in kinds) == 1
-    assert [r["offset"] for r in rep["run"]["noise_records"]] == [r["offset"] for r in rep["records"] if r["reason"] == "noise record"]
+    assert [(r["offset"], r.get("count", 1)) for r in rep["run"]["noise_records"]] == [
+        (r["offset"], r.get("count", 1)) for r in rep["records"] if r["reason"] == "noise record"]

@@ -13,13 +13,16 @@ import pytest
 
 from pipeline import fltst
 from pipeline.commands import fltst as fltst_cmd
+from tapeformat import simh
 from tapeformat.faults import FaultRates
+from tapeformat.reader import read_tape
 from tests.support.fltst_tapes import RunSpec, write_run_tape
 from tetradcore.errors import EXIT_DEGRADED, TetradError
 
 ROOT = Path(__file__).resolve().parents[2]
 #: decode.json of both runs of the tape of :func:`_golden_tape` (tape path removed), as
-#: written by fltst before its split into pipeline.decode
+#: written by fltst before its split into pipeline.decode, when ``records`` and
+#: ``run.noise_records`` still had one entry per item (compared through :func:`_ungroup`)
 GOLDEN = Path(__file__).with_name("fltst_decode_golden.json")
 HARSH = FaultRates(flip=5e-3, burst=3e-2, random=2e-5, lost=3e-2, bad=1e-2, bad_bytes=1e-2, bad_short=1e-2, noise=2e-2)
 
@@ -37,6 +40,32 @@ def golden_tape(tmp_path_factory) -> Path:
     return d / "t.tap"
 
 
+def _ungroup(entries: list[dict], items: list[dict], shared: tuple[str, ...]) -> list[dict]:
+    """``items`` (one per item, as once written) after checking that the grouped ``entries``
+    account for them: a single entry is its item; a range (``count``) stands for that many
+    consecutive items, from ``offset`` to ``last_offset``, whose lengths sum to ``bytes``,
+    which share its ``shared`` fields, are plain (no repair, no note) and, for records, have
+    STATE rows ``row`` .. ``last_row`` consecutive (or none)."""
+    k = 0
+    for e in entries:
+        n = e.get("count", 1)
+        group = items[k:k + n]
+        k += n
+        if "count" not in e:
+            assert [e] == group
+            continue
+        assert n >= 2 and len(group) == n
+        assert (group[0]["offset"], group[-1]["offset"]) == (e["offset"], e["last_offset"])
+        assert sum(g["length"] for g in group) == e["bytes"]
+        assert all(g[f] == e[f] for g in group for f in shared)
+        if "row" in e:
+            assert all(g["words_repaired"] == g["bits_repaired"] == 0 and g["note"] == "" for g in group)
+            rows = [g["row"] for g in group]
+            assert rows == ([-1] * n if e["row"] == -1 else list(range(e["row"], e["last_row"] + 1)))
+    assert k == len(items)
+    return items
+
+
 def test_decode_json_equals_the_content_before_the_split(golden_tape, tmp_path):
     res = fltst.run(golden_tape, tmp_path, run="all")
     want = json.loads(GOLDEN.read_text())
@@ -46,11 +75,17 @@ def test_decode_json_equals_the_content_before_the_split(golden_tape, tmp_path):
         assert r.files.decode == tmp_path / f"run{r.run}" / "decode.json"
         assert got["tape"]["path"] == str(golden_tape)
         got["tape"]["path"] = None
-        assert got == want[f"run{r.run}"]
+        old = want[f"run{r.run}"]
+        got["records"] = _ungroup(got["records"], old["records"], ("kind", "bad", "status", "reason", "run"))
+        got["run"]["noise_records"] = _ungroup(got["run"]["noise_records"], old["run"]["noise_records"], ())
+        assert got == old
         assert list(got) == ["tape", "run", "records"]
     # the fixture exercises what decode.json reports
     run1 = want["run1"]["run"]
     assert run1["records_rejected"] and run1["gaps"] and run1["noise_records"] and run1["fast"]["garbled_replaced"]
+    # and the grouping: ranges of used records between the repaired and rejected ones
+    ranges = [e for e in json.loads(res.runs[0].files.decode.read_text())["records"] if "count" in e]
+    assert ranges and sum(e["count"] for e in ranges) > 50 and {e["status"] for e in ranges} >= {"used"}
 
 
 def test_run_returns_what_the_command_prints(golden_tape, tmp_path, capsys):
@@ -98,3 +133,28 @@ def test_command_module_help():
                          cwd=ROOT)
     assert res.returncode == 0, res.stderr
     assert res.stdout.startswith("usage: tetrad fltst") and "--no-repair" in res.stdout
+
+
+def test_decode_json_of_a_tape_of_framed_noise_stays_small(tmp_path):
+    """20,000 noise records (1-17 random bytes, framed) inside the run: decode.json is a few
+    kB (one range each in ``records`` and ``run.noise_records``), every noise record is still
+    counted, and the exit code is the clean tape's (noise is inserted garbage, not lost data)."""
+    n = 20_000
+    write_run_tape(tmp_path / "t.tap", (RunSpec(n_align=5, n_nav=40, marks={}),))
+    img = (tmp_path / "t.tap").read_bytes()
+    assert img[-12:] == bytes(8) + b"\xff" * 4                     # mark, mark, end of medium
+    rng = np.random.default_rng(7)
+    lengths = rng.integers(1, 18, n)
+    noise = b"".join(simh.frame_record(rng.bytes(int(k))) for k in lengths)
+    (tmp_path / "t.tap").write_bytes(img[:-12] + noise + img[-12:])
+    res = fltst.run(tmp_path / "t.tap", tmp_path / "out")
+    assert res.exit_code == 0 and not res.degraded and res.runs[0].blocks == 45
+    path = res.runs[0].files.decode
+    assert path.stat().st_size < 20_000
+    rep = json.loads(path.read_text())
+    assert rep["run"]["records_rejected"] == rep["run"]["rejected_by_reason"]["noise record"] == n
+    assert [{k: e[k] for k in ("count", "bytes")} for e in rep["run"]["noise_records"]] == [
+        {"count": n, "bytes": int(lengths.sum())}]
+    noise_entries = [e for e in rep["records"] if e["reason"] == "noise record"]
+    assert [(e["count"], e["bytes"], e["status"]) for e in noise_entries] == [(n, int(lengths.sum()), "rejected")]
+    assert sum(e.get("count", 1) for e in rep["records"]) == len(read_tape(tmp_path / "t.tap").records.offset)

@@ -123,11 +123,11 @@ def test_faulty_tapes_decode_like_the_clean_one(short_flights, faults):
     assert rep["run"]["fast"]["spikes_repaired"] > 0 and rep["run"]["blocks_lost"] > 0
     # decode.json accounts for every record of the image
     items = [r for r in rep["records"] if r["kind"] in ("record", "error")]
-    assert sum(r["status"] in ("used", "repaired") for r in items) == 1 + len(st)
+    assert sum(r.get("count", 1) for r in items if r["status"] in ("used", "repaired")) == 1 + len(st)
     assert all(r["reason"] for r in items if r["status"] == "rejected")
     # noise records: the injected ones, plus drive-flagged records cut to noise size (1-17 bytes)
     cut_to_noise = sum(1 for f in log.faults if f.kind == "bad_short" and int(f.detail.split()[0]) <= 17)
-    assert len(rep["run"]["noise_records"]) == log.counts().get("noise", 0) + cut_to_noise
+    assert sum(r.get("count", 1) for r in rep["run"]["noise_records"]) == log.counts().get("noise", 0) + cut_to_noise
     assert rc == 1                                                          # records were lost: exit 1
 
 
