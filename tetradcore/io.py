@@ -149,6 +149,11 @@ def read_units(path: str | os.PathLike) -> dict[str, str]:
     return {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in schema}
 
 
+def _one_line(exc: BaseException) -> str:
+    """``Type: message`` of an exception on one line (pyarrow's messages can run over several)."""
+    return f"{exc.__class__.__name__}: {' '.join(str(exc).split())}"
+
+
 def read_parquet(path: str | os.PathLike, required: Sequence[str] = (), columns: Sequence[str] | None = None) -> pd.DataFrame:
     """Read a stage's parquet file, or raise :class:`TetradError` naming file and problem."""
     path = Path(path)
@@ -157,7 +162,7 @@ def read_parquet(path: str | os.PathLike, required: Sequence[str] = (), columns:
     try:
         schema = pq.read_schema(path)
     except Exception as exc:  # pyarrow raises several types for a non-parquet file
-        raise TetradError(f"{path}: not a parquet file ({exc.__class__.__name__}: {exc})") from None
+        raise TetradError(f"{path}: not a parquet file ({_one_line(exc)})") from None
     missing = [c for c in required if c not in schema.names]
     if missing:
         raise TetradError(f"{path}: missing column {missing[0]!r}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
@@ -165,7 +170,7 @@ def read_parquet(path: str | os.PathLike, required: Sequence[str] = (), columns:
     try:
         table = pq.read_table(path, columns=cols, page_checksum_verification=True)
     except (OSError, pa.ArrowException) as exc:   # a page checksum that fails, a body that cannot be read
-        raise TetradError(f"{path}: corrupt parquet file ({exc.__class__.__name__}: {exc})") from None
+        raise TetradError(f"{path}: corrupt parquet file ({_one_line(exc)})") from None
     return table.to_pandas()
 
 
