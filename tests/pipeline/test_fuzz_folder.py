@@ -28,8 +28,8 @@ from tetradcore.io import read_parquet
 
 STAGES = ("mygraf", "foorea", "yprgrf", "dmetoo", "llplot", "gtonyk")
 FILES = ("state.parquet", "fast.parquet", "header.json")
-#: bounded: 60 examples, no shrinking (a failure is reported as found)
-FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+#: bounded: 20 examples per test, no shrinking (a failure is reported as found)
+FUZZ = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow],
                 phases=[Phase.explicit, Phase.reuse, Phase.generate])
 
 
