@@ -30,7 +30,7 @@ import numpy as np
 
 from tapeformat.errors import TapeFormatError
 from tapeformat.layout import NOISE_MAX_BYTES, SLOW_WORDS
-from tapeformat.simh import Item
+from tapeformat.simh import Item, framed_size
 
 _OTHER_BITS = np.array([b for b in range(16) if b not in (5, 12)])
 
@@ -125,17 +125,6 @@ class FaultLog:
         if not c:
             return "no faults injected"
         return ", ".join(f"{k} {v}" for k, v in sorted(c.items()))
-
-
-def _framed_size(it: Item) -> int:
-    if it.kind == "record":
-        n = len(it.data)
-        return 8 + n + (n & 1)
-    if it.kind in ("mark", "eom", "gap"):
-        return 4
-    if it.kind == "raw":
-        return len(it.data)
-    return 0
 
 
 def inject_faults(items: list, rates: FaultRates, rng: np.random.Generator):
@@ -242,21 +231,21 @@ def inject_faults(items: list, rates: FaultRates, rng: np.random.Generator):
         k = where.get(i)
         if k is None:
             out.append(it)
-            off += _framed_size(it)
+            off += framed_size(it)
             continue
         if k in noise_set:
             nz = rng.integers(0, 256, size=int(rng.integers(1, NOISE_MAX_BYTES + 1)), dtype=np.uint8).tobytes()
             noise_item = Item("record", data=nz)
             noise_faults.append(Fault("noise", *tags[k], offset=off, detail=f"{len(nz)} bytes before it"))
             out.append(noise_item)
-            off += _framed_size(noise_item)
+            off += framed_size(noise_item)
         if k in lost_set:
             lost_offsets[k] = off
             continue
         new = Item("record", data=datas[k], bad=bool(bad_flag[k]) or it.bad, tag=it.tag)
         offsets[k] = off
         out.append(new)
-        off += _framed_size(new)
+        off += framed_size(new)
     faults.extend(noise_faults)
     tag_to_k = {t: k for k, t in enumerate(tags)}
     for f in faults:

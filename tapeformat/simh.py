@@ -517,6 +517,19 @@ _EOM = END_OF_MEDIUM.to_bytes(4, "little")
 _GAP = ERASE_GAP.to_bytes(4, "little")
 
 
+def framed_size(it: Item) -> int:
+    """Bytes an item takes on the image: a record with its two length words and pad
+    byte, 4 for a mark, end of medium or erase gap, the bytes of raw garbage."""
+    if it.kind == "record":
+        n = len(it.data)
+        return 8 + n + (n & 1)
+    if it.kind in ("mark", "eom", "gap"):
+        return 4
+    if it.kind == "raw":
+        return len(it.data)
+    return 0
+
+
 def serialize(items) -> bytes:
     """Items -> image bytes.
 

@@ -28,6 +28,7 @@ from pipeline.cli import main as tetrad
 from tapeformat import FaultRates, Item, RunData, TapeFormatError, build_items, inject_faults, read_tape, serialize
 from tapeformat.layout import HEADER, HEADER_WORDS
 from tapeformat.protect import protect, repair
+from tapeformat.simh import framed_size
 from tests.support.fltst_tapes import RunSpec, make_run
 
 SPECS = (RunSpec(n_align=8, n_nav=40, addresses=(0o101, 0o102, 0o111, 0o131), decimation=4,
@@ -45,24 +46,13 @@ N_REC = [len(r) for r in CLEAN.runs]
 TAGS = [(r, k) for r in range(len(RUNS)) for k in range(N_REC[r])]
 
 
-def _framed(it: Item) -> int:
-    if it.kind == "record":
-        n = len(it.data)
-        return 8 + n + (n & 1)
-    if it.kind in ("mark", "eom", "gap"):
-        return 4
-    if it.kind == "raw":
-        return len(it.data)
-    return 0
-
-
 def _offsets(items) -> dict:
     """Byte offset of each tagged record in the serialized items."""
     out, off = {}, 0
     for it in items:
         if it.kind == "record" and it.tag is not None:
             out[it.tag] = off
-        off += _framed(it)
+        off += framed_size(it)
     return out
 
 
@@ -267,7 +257,7 @@ def test_cut_image(frac, tmp_path):
     cut = int(len(CLEAN_IMG) * frac)
     ends, off = {}, 0
     for it in ITEMS:
-        off += _framed(it)
+        off += framed_size(it)
         if it.kind == "record" and it.tag is not None:
             ends[it.tag] = off
     damaged = {t for t, e in ends.items() if e > cut}
