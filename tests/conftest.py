@@ -14,14 +14,24 @@ combine them); tests get them through these fixtures, which own where the files 
   (:func:`tests.support.fltst_tapes.write_run_tape`) in the test's temporary folder.
 
 ``pytest -m "not slow"`` leaves out the tests marked ``slow`` (over about 10 s each);
-``make test`` runs them all.
+``make test`` runs them all. Property tests are derandomised (same examples every run);
+``HYPOTHESIS_PROFILE=explore`` draws fresh ones.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# The suite is reproducible: property tests draw the same examples on every run, so CI
+# cannot pass or fail by luck. ``HYPOTHESIS_PROFILE=explore`` draws fresh examples
+# to hunt for new failures; a failure found so is added as an ``@example``.
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 from pipeline import cli
 from tests.support import dmeflight, fltst_tapes, synthflight

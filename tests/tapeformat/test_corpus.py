@@ -21,7 +21,7 @@ import struct
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from pipeline.cli import main as tetrad
@@ -113,6 +113,12 @@ def _quicklook(img, tmp_path, complete, past=False):
         assert len(lines) == 1, lines
     if rc == 1:
         assert len([ln for ln in lines if "LOST DATA" in ln]) == 1, lines
+    tape = read_tape(img, past_logical_end=past)
+    if not any(r.header is not None or len(r) for r in tape.runs):
+        # nothing Tetrad on it (only tape marks, a stray byte): refused with its one line
+        # even when nothing was lost
+        assert rc == 2, lines
+        return
     assert (rc == 0) == complete, (rc, complete, lines)
 
 
@@ -312,5 +318,7 @@ def test_fuzz_read_tape(data, past):
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                  HealthCheck.function_scoped_fixture])
 @given(_mutated())
+@example(b"\x00" * 8)      # two tape marks and nothing else (found by CI's random draw)
+@example(b"\x00")          # one stray byte
 def test_fuzz_quicklook(tmp_path, data):
     _quicklook(data, tmp_path, not read_tape(data).lost_data)
