@@ -47,7 +47,7 @@ import functools
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
+from numba import njit
 from scipy.ndimage import maximum_filter1d
 
 from tetradcore.assembly.redundancy import parity_vector
@@ -260,11 +260,113 @@ def _class_gains(x, table, left, right, usable, stride: int = 5) -> np.ndarray:
     xg = x[inner[:, None] + off[None, :]]
     base = np.median(np.abs(x[inner] - xg @ table[m, m])) + 1e-9
     cls = left * (m + 1) + right
-    for c in np.unique(cls[usable & ~((left == m) & (right == m))]):
+    by_class = np.ones((m + 1) ** 2)
+    for c in _classes(cls[usable & ~((left == m) & (right == m))]):
         lo, ro = divmod(int(c), m + 1)
         med = np.median(np.abs(x[inner] - xg @ table[lo, ro]))
-        gain[cls == c] = max(1.0, med / base)
-    return gain
+        by_class[c] = max(1.0, med / base)
+    return by_class[cls]
+
+
+def _classes(cls: np.ndarray) -> np.ndarray:
+    """The neighbour classes (``left * (HALF_TAPS + 1) + right``) present, ascending."""
+    return np.flatnonzero(np.bincount(cls, minlength=(HALF_TAPS + 1) ** 2))
+
+
+@functools.cache
+def _exact_null_space(lo: int, ro: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Taps of neighbour class (lo, ro): which offsets, and the null space of the
+    polynomial exactness constraints (:func:`_design`) that :func:`_adaptive_table` fits in."""
+    off = _offsets()
+    sel = (off >= -lo) & (off <= ro)
+    offs = off[sel].astype(float)
+    deg = min(3 if (lo and ro) else 2, offs.size - 1)
+    cmat = np.vstack([offs**p for p in range(deg + 1)])
+    return sel, np.linalg.svd(cmat)[2][deg + 1 :].T, deg
+
+
+def _chunk_medians(values: np.ndarray) -> np.ndarray:
+    """Median of the finite values of each row of ``values`` (2-D), NaN for a row without one.
+
+    The same figures as ``np.nanmedian(values, axis=1)`` (the mean of the two middle
+    values for an even count), vectorised: NaN sorts last, so the middle of the first
+    ``count`` sorted values is picked by index.
+    """
+    srt = np.sort(values, axis=1)
+    cnt = np.count_nonzero(np.isfinite(values), axis=1)
+    lo = np.maximum((cnt - 1) // 2, 0)
+    hi = np.maximum(cnt // 2, 0)
+    rows = np.arange(values.shape[0])
+    med = 0.5 * (srt[rows, lo] + srt[rows, hi])
+    med = np.where(cnt % 2 == 1, srt[rows, hi], med)
+    return np.where(cnt > 0, med, np.nan)
+
+
+@njit(cache=True)
+def _rolling_median_kernel(x, half, min_periods, out):  # pragma: no cover - compiled
+    """Centred running median of the finite values of ``x`` over ``2 half + 1`` samples.
+
+    A sorted buffer of the window's finite values is kept: each step removes the value
+    leaving at ``i - half - 1`` and inserts the one entering at ``i + half`` (binary
+    search, shift), so a step costs O(window) moves and no sort.
+    """
+    n = x.size
+    buf = np.empty(2 * half + 1)
+    cnt = 0
+    for j in range(min(half, n)):                      # the window of sample 0 before its centre
+        v = x[j]
+        if np.isfinite(v):
+            k = np.searchsorted(buf[:cnt], v)
+            buf[k + 1:cnt + 1] = buf[k:cnt].copy()
+            buf[k] = v
+            cnt += 1
+    for i in range(n):
+        j = i - half - 1
+        if j >= 0:
+            v = x[j]
+            if np.isfinite(v):
+                k = np.searchsorted(buf[:cnt], v)
+                buf[k:cnt - 1] = buf[k + 1:cnt].copy()
+                cnt -= 1
+        j = i + half
+        if j < n:
+            v = x[j]
+            if np.isfinite(v):
+                k = np.searchsorted(buf[:cnt], v)
+                buf[k + 1:cnt + 1] = buf[k:cnt].copy()
+                buf[k] = v
+                cnt += 1
+        if cnt >= min_periods and cnt > 0:
+            m = cnt // 2
+            out[i] = buf[m] if cnt % 2 == 1 else (buf[m] + buf[m - 1]) / 2
+        else:
+            out[i] = np.nan
+
+
+def rolling_median(x: np.ndarray, window: int, min_periods: int = 1) -> np.ndarray:
+    """Centred running median over ``window`` (odd) samples, NaN skipped.
+
+    The figures of ``pandas.Series(x).rolling(window, center=True,
+    min_periods=min_periods).median()`` (NaN where fewer than ``min_periods`` finite
+    values are in the window), by the compiled kernel :func:`_rolling_median_kernel`;
+    :func:`rolling_median_step` is its pure-Python reference for one sample.
+    """
+    if window % 2 != 1:
+        raise ValueError(f"rolling_median: window {window} must be odd")
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    out = np.empty(x.size)
+    _rolling_median_kernel(x, window // 2, max(int(min_periods), 1), out)
+    return out
+
+
+def rolling_median_step(x, i: int, window: int, min_periods: int = 1) -> float:
+    """The running median at sample ``i`` (pure Python, the reference of :func:`rolling_median`)."""
+    half = window // 2
+    vals = sorted(float(v) for v in x[max(0, i - half):i + half + 1] if np.isfinite(v))
+    if len(vals) < max(min_periods, 1):
+        return float("nan")
+    m = len(vals) // 2
+    return vals[m] if len(vals) % 2 else (vals[m - 1] + vals[m]) / 2
 
 
 def _local_scale(absr: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -273,17 +375,23 @@ def _local_scale(absr: np.ndarray, valid: np.ndarray) -> np.ndarray:
     nchunk = -(-n // SIGMA_CHUNK_FRAMES)
     padded = np.full(nchunk * SIGMA_CHUNK_FRAMES, np.nan)
     padded[:n] = np.where(valid, absr, np.nan)
-    chunks = padded.reshape(nchunk, SIGMA_CHUNK_FRAMES)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            med = np.nanmedian(chunks, axis=1)
-    med = pd.Series(med).rolling(SIGMA_CHUNKS, center=True, min_periods=1).median().ffill().bfill().to_numpy()
+    med = _chunk_medians(padded.reshape(nchunk, SIGMA_CHUNK_FRAMES))
+    med = _fill_nan(rolling_median(med, SIGMA_CHUNKS, 1))
     if not np.isfinite(med).all():
         med = np.full(nchunk, SIGMA_FLOOR_COUNTS / 1.4826)
     return np.maximum(np.repeat(med, SIGMA_CHUNK_FRAMES)[:n] * 1.4826, SIGMA_FLOOR_COUNTS)
+
+
+def _fill_nan(v: np.ndarray) -> np.ndarray:
+    """NaN replaced by the last finite value before, then (at the start) the first after."""
+    ok = np.isfinite(v)
+    if ok.all() or not ok.any():
+        return v
+    idx = np.where(ok, np.arange(v.size), -1)
+    np.maximum.accumulate(idx, out=idx)
+    first = int(np.argmax(ok))
+    idx[idx < 0] = first
+    return v[idx]
 
 
 class _Predictor:
@@ -351,14 +459,10 @@ def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.nd
     off = _offsets()
     a_all = x[sample[:, None] + off[None, :]] - x[sample][:, None]       # error = -a @ h (sum h = 1)
     cls = pr.left * (m + 1) + pr.right
-    for c in np.unique(cls[pr.usable]):
+    for c in _classes(cls[pr.usable]):
         lo, ro = divmod(int(c), m + 1)
-        sel = (off >= -lo) & (off <= ro)
-        offs = off[sel].astype(float)
+        sel, null, _ = _exact_null_space(lo, ro)                        # taps keeping the exactness
         a = a_all[:, sel]
-        deg = min(3 if (lo and ro) else 2, offs.size - 1)
-        cmat = np.vstack([offs**p for p in range(deg + 1)])
-        null = np.linalg.svd(cmat)[2][deg + 1 :].T                      # taps keeping the exactness
         if null.shape[1] == 0:
             continue
         h0 = table[lo, ro][sel]                                         # the fixed design: exact already
@@ -559,12 +663,8 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     padded = np.full(nchunk * SIGMA_CHUNK_FRAMES, np.nan)
     padded[:n] = p
     chunks = padded.reshape(nchunk, SIGMA_CHUNK_FRAMES)
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        drift = np.nanmedian(chunks, axis=1)
-        spread = np.nanmedian(np.abs(chunks - drift[:, None]), axis=1)
+    drift = _chunk_medians(chunks)
+    spread = _chunk_medians(np.abs(chunks - drift[:, None]))
     usable &= np.repeat((spread <= PARITY_MAX_SPREAD_COUNTS) | ~np.isfinite(spread), SIGMA_CHUNK_FRAMES)[:n]
     # a drift of more than PARITY_DRIFT_COUNTS per frame is taken out before the median
     step = np.repeat(np.where(np.abs(drift) > PARITY_DRIFT_COUNTS, drift, 0.0), SIGMA_CHUNK_FRAMES)[:n]
@@ -574,7 +674,7 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     k = PARITY_HALF_WINDOW
     centre = np.clip(np.arange(n), lo + k, np.maximum(hi - 1 - k, lo + k))
     idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
-    e = q - np.median(q[idx], axis=1)
+    e = q - np.partition(q[idx], k, axis=1)[:, k]                     # the median of 2k + 1
     e[~usable] = 0.0
     return e, usable
 
@@ -929,8 +1029,7 @@ def repair_flagged_garbles(counts: np.ndarray, seg_start: np.ndarray, flagged: n
     for _ in range(GARBLE_PASSES):
         r = _cubic_residual(c, ok)
         a = np.abs(r)
-        scale = pd.Series(np.where(flagged, np.nan, a)).rolling(
-            GARBLE_SCALE_FRAMES, center=True, min_periods=20).median().to_numpy()
+        scale = rolling_median(np.where(flagged, np.nan, a), GARBLE_SCALE_FRAMES, 20)
         scale = np.where(np.isfinite(scale), scale, np.nanmedian(a[~flagged]) if (~flagged & ok).any() else 1.0)
         limit = np.maximum(GARBLE_MIN_COUNTS, GARBLE_SIGMAS * np.maximum(scale, 1.0))
         a_pad = np.pad(np.nan_to_num(a, nan=0.0), 2)

@@ -324,3 +324,47 @@ def test_short_series(n):
     assert np.array_equal(got, bad ^ raw)
     for j, r in enumerate(res):
         assert np.array_equal(r.counts - r.counts[0], raw[:, j] - raw[0, j])
+
+
+# --- the running median (numba) against its pure-Python reference, and pandas ------------------
+
+
+@pytest.mark.parametrize("window,min_periods", [(5, 1), (401, 20), (3, 2)])
+def test_rolling_median_matches_reference_step_and_pandas(window, min_periods):
+    """Every sample of the compiled running median equals the pure-Python step and the
+    pandas rolling median it replaced (NaN skipped, min_periods, centred, ends)."""
+    import pandas as pd
+
+    from pipeline.fastrepair import rolling_median, rolling_median_step
+
+    rng = np.random.default_rng(3)
+    for n in (0, 1, 4, 700):
+        x = np.round(rng.normal(size=n) * 8.0)            # ties, as |residuals| in counts have
+        x[rng.random(n) < 0.3] = np.nan
+        got = rolling_median(x, window, min_periods)
+        ref = pd.Series(x).rolling(window, center=True, min_periods=min_periods).median().to_numpy()
+        assert np.array_equal(got, ref, equal_nan=True)
+        steps = [rolling_median_step(x, i, window, min_periods) for i in range(n)]
+        assert np.array_equal(got, np.array(steps, float), equal_nan=True)
+
+
+def test_chunk_medians_match_nanmedian():
+    import warnings
+
+    from pipeline.fastrepair import _chunk_medians
+
+    rng = np.random.default_rng(4)
+    v = rng.normal(size=(300, 50))
+    v[rng.random(v.shape) < 0.5] = np.nan
+    v[7] = np.nan                                          # a chunk without a finite value
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ref = np.nanmedian(v, axis=1)
+    assert np.array_equal(_chunk_medians(v), ref, equal_nan=True)
+
+
+def test_rolling_median_refuses_an_even_window():
+    from pipeline.fastrepair import rolling_median
+
+    with pytest.raises(ValueError, match="window 4 must be odd"):
+        rolling_median(np.zeros(5), 4)
