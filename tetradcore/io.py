@@ -93,6 +93,38 @@ def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
     atomic_write_text(path, json.dumps(_jsonable(obj), indent=2, allow_nan=True) + "\n")
 
 
+def _arrow_table(columns: Mapping[str, np.ndarray] | pd.DataFrame, units: Mapping[str, str],
+                 prov: Mapping[str, Any] | None, descriptions: Mapping[str, str] | None = None) -> pa.Table:
+    """Flat columns as an arrow table: the unit (and description) of each column in its
+    field metadata, the provenance (``None``: none) as schema metadata."""
+    if isinstance(columns, pd.DataFrame):
+        columns = {c: columns[c].to_numpy() for c in columns.columns}
+    fields, arrays = [], []
+    for name, values in columns.items():
+        if name not in units:
+            raise ValueError(f"column {name!r} has no unit")
+        arr = pa.array(values)
+        meta = {b"unit": units[name].encode()}
+        if descriptions and name in descriptions:
+            meta[b"description"] = descriptions[name].encode()
+        fields.append(pa.field(name, arr.type, metadata=meta))
+        arrays.append(arr)
+    meta = None if prov is None else {PROVENANCE_KEY: json.dumps(_jsonable(dict(prov))).encode()}
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
+
+
+def _write_table_atomic(path: Path, table: pa.Table) -> None:
+    """One table to ``path``: zstd, page checksums, unique temporary name, rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = tmp_path_for(path)
+    try:
+        pq.write_table(table, tmp, compression="zstd", write_page_checksum=True)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def write_parquet(
     path: str | os.PathLike,
     columns: Mapping[str, np.ndarray] | pd.DataFrame,
@@ -111,29 +143,120 @@ def write_parquet(
     prov : provenance record, see :func:`provenance`.
     descriptions : optional column name -> one-line description.
     """
-    if isinstance(columns, pd.DataFrame):
-        columns = {c: columns[c].to_numpy() for c in columns.columns}
-    fields, arrays = [], []
-    for name, values in columns.items():
-        if name not in units:
-            raise ValueError(f"column {name!r} has no unit")
-        arr = pa.array(values)
-        meta = {b"unit": units[name].encode()}
-        if descriptions and name in descriptions:
-            meta[b"description"] = descriptions[name].encode()
-        fields.append(pa.field(name, arr.type, metadata=meta))
-        arrays.append(arr)
-    schema = pa.schema(fields, metadata={PROVENANCE_KEY: json.dumps(_jsonable(dict(prov))).encode()})
-    table = pa.Table.from_arrays(arrays, schema=schema)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = tmp_path_for(path)
-    try:
-        pq.write_table(table, tmp, compression="zstd", write_page_checksum=True)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    _write_table_atomic(Path(path), _arrow_table(columns, units, prov, descriptions))
+
+
+class ParquetStream:
+    """A parquet file written row group by row group, in bounded memory.
+
+    The same file as :func:`write_parquet` (units in the field metadata, zstd, page
+    checksums, a unique temporary name renamed into place only by :meth:`close`), for
+    tables too long to hold at once: :meth:`write` adds the next rows (one row group
+    or more), :meth:`close` writes the provenance, known only at the end (quality
+    counts), and renames the file into place; :meth:`abort` (or leaving a ``with``
+    block by an exception) removes the temporary files and leaves any earlier file
+    under the final name untouched.
+
+    The provenance lives in the arrow schema, which parquet stores before the first row
+    group can be flushed, so a file of several row groups is written twice: the row
+    groups go to a first temporary file as they come, and :meth:`close` copies them,
+    one row group at a time (page checksums verified), into a second one under the
+    final schema.  The first rows are held back until a second :meth:`write`, so a file
+    of one row group is written once, exactly as :func:`write_parquet` writes it.
+    Memory: one row group (the largest ``write``), whatever the file's length.
+
+    Parameters
+    ----------
+    path : the final path.
+    units, descriptions : as for :func:`write_parquet`; every write has the same columns,
+        in the same order, with the same types (a mismatch is a ``ValueError`` naming the column).
+    """
+
+    def __init__(self, path: str | os.PathLike, units: Mapping[str, str],
+                 descriptions: Mapping[str, str] | None = None):
+        self.path = Path(path)
+        self.units = dict(units)
+        self.descriptions = dict(descriptions or {})
+        self.rows = 0
+        self.row_groups = 0
+        self._held: pa.Table | None = None
+        self._writer: pq.ParquetWriter | None = None
+        self._tmp: Path | None = None
+        self._schema: pa.Schema | None = None
+
+    def __enter__(self) -> "ParquetStream":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self.abort()
+
+    def _check(self, table: pa.Table) -> None:
+        """The first row group fixes the columns and types; later ones must match them."""
+        if self._schema is None:
+            self._schema = table.schema
+            return
+        got = [(f.name, f.type) for f in table.schema]
+        want = [(f.name, f.type) for f in self._schema]
+        if got != want:
+            k = next((i for i, (a, b) in enumerate(zip(got, want)) if a != b), min(len(got), len(want)))
+            name, typ = got[k] if k < len(got) else ("(none)", "-")
+            first = f"{want[k][0]!r} ({want[k][1]})" if k < len(want) else "no column"
+            raise ValueError(f"{self.path}: row group {self.row_groups + 1}, column {k + 1}: {name!r} ({typ}) "
+                             f"where the first row group has {first}")
+
+    def write(self, columns: Mapping[str, np.ndarray] | pd.DataFrame) -> None:
+        """Append rows (every column of the file, equal lengths)."""
+        table = _arrow_table(columns, self.units, None, self.descriptions)
+        self._check(table)
+        self.rows += table.num_rows
+        self.row_groups += 1
+        if self._writer is None and self._held is None:
+            self._held = table
+            return
+        if self._writer is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._tmp = tmp_path_for(self.path)
+            self._writer = pq.ParquetWriter(self._tmp, self._held.schema, compression="zstd",
+                                            write_page_checksum=True)
+            self._writer.write_table(self._held)
+            self._held = None
+        self._writer.write_table(table)
+
+    def close(self, prov: Mapping[str, Any]) -> None:
+        """Write the provenance and rename the file into place."""
+        meta = {PROVENANCE_KEY: json.dumps(_jsonable(dict(prov))).encode()}
+        if self._writer is None:
+            if self._held is None:
+                raise ValueError(f"{self.path}: no rows written")
+            table, self._held = self._held.replace_schema_metadata(meta), None
+            _write_table_atomic(self.path, table)
+            return
+        self._writer.close()
+        self._writer = None
+        first, self._tmp = self._tmp, None
+        final = tmp_path_for(self.path)
+        try:
+            src = pq.ParquetFile(first, page_checksum_verification=True)
+            with pq.ParquetWriter(final, src.schema_arrow.with_metadata(meta), compression="zstd",
+                                  write_page_checksum=True) as out:
+                for i in range(src.num_row_groups):
+                    out.write_table(src.read_row_group(i).replace_schema_metadata(meta))
+            os.replace(final, self.path)
+        finally:
+            for p in (first, final):
+                if p.exists():
+                    p.unlink()
+
+    def abort(self) -> None:
+        """Drop what was written (no file under the final name is created or changed)."""
+        self._held = None
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+        if self._tmp is not None and self._tmp.exists():
+            self._tmp.unlink()
+        self._tmp = None
 
 
 def read_provenance(path: str | os.PathLike) -> dict:

@@ -108,3 +108,64 @@ def test_parquet_body_damage_is_one_line_naming_the_file(tmp_path):
         io.read_parquet(p)
     assert "\n" not in str(exc.value)
     assert len(good) == 20000
+
+
+# --- the streaming writer ------------------------------------------------------------------------
+
+
+def _cols(k0, n):
+    return {"t_s": np.arange(k0, k0 + n, dtype=float), "n": np.arange(k0, k0 + n) * 3}
+
+
+UNITS = {"t_s": "s", "n": "1"}
+
+
+@pytest.mark.parametrize("groups", [1, 3])
+def test_parquet_stream_writes_row_groups_with_units_checksums_and_final_provenance(tmp_path, groups):
+    """Row groups appended one by one read back as the whole table, with units, the
+    provenance given at close (not before) and page checksums; one row group is the very
+    file write_parquet writes."""
+    path = tmp_path / "s.parquet"
+    prov = io.provenance("test", ["x"], None, {"a": 1}, {"rows": 10 * groups})
+    with io.ParquetStream(path, UNITS) as ws:
+        for g in range(groups):
+            ws.write(_cols(10 * g, 10))
+            assert not path.exists()                         # nothing under the final name before close
+        ws.close(prov)
+    assert [p.name for p in tmp_path.iterdir()] == ["s.parquet"]
+    assert pq.ParquetFile(path).num_row_groups == groups
+    df = io.read_parquet(path)
+    assert df["t_s"].tolist() == list(np.arange(10.0 * groups)) and df["n"].tolist() == list(np.arange(10 * groups) * 3)
+    assert io.read_units(path) == UNITS and io.read_provenance(path) == json.loads(json.dumps(prov))
+    io.write_parquet(tmp_path / "w.parquet", _cols(0, 10 * groups), UNITS, prov)
+    ref = pq.read_table(tmp_path / "w.parquet")
+    assert pq.read_table(path).equals(ref) and pq.read_schema(path).equals(ref.schema, check_metadata=True)
+    if groups == 1:
+        assert path.read_bytes() == (tmp_path / "w.parquet").read_bytes()
+    # the page checksums are written: damage in a data page is caught on reading
+    raw = bytearray(path.read_bytes())
+    raw[8] ^= 0xFF
+    path.write_bytes(bytes(raw))
+    with pytest.raises(TetradError, match="s.parquet: corrupt parquet file"):
+        io.read_parquet(path)
+
+
+def test_parquet_stream_refuses_a_row_group_of_other_columns(tmp_path):
+    ws = io.ParquetStream(tmp_path / "s.parquet", UNITS)
+    ws.write(_cols(0, 4))
+    with pytest.raises(ValueError, match=r"row group 2, column 2: 'n' \(double\) where the first row group has 'n' \(int64\)"):
+        ws.write({"t_s": np.zeros(2), "n": np.zeros(2)})
+    ws.abort()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_parquet_stream_interrupted_leaves_no_file_and_keeps_the_old_one(tmp_path):
+    path = tmp_path / "s.parquet"
+    io.write_parquet(path, _cols(0, 3), UNITS, {"old": True})
+    with pytest.raises(RuntimeError):
+        with io.ParquetStream(path, UNITS) as ws:
+            ws.write(_cols(0, 5))
+            ws.write(_cols(5, 5))
+            raise RuntimeError("killed")
+    assert [p.name for p in tmp_path.iterdir()] == ["s.parquet"]
+    assert io.read_provenance(path) == {"old": True} and len(io.read_parquet(path)) == 3
