@@ -36,7 +36,7 @@ import pandas as pd
 from pipeline import tables
 from pipeline.decode.fast import build_fast
 from pipeline.decode.output import RunFiles, RunOutputs, write_run
-from pipeline.decode.report import DecodeReport, RunQuality, RunReport, TapeInfo, TapeRecord, run_report
+from pipeline.decode.report import DecodeReport, RunQuality, RunReport, TapeInfo, run_report
 from pipeline.decode.state import build_state, scaled_header
 from pipeline.decode.times import RunTimes, resolve_times, unwrap_blocks
 from tapeformat.errors import TapeFormatError
@@ -267,7 +267,7 @@ def reduce_run(tape, tape_run, *, tape_path: Path, tape_sha: str, out: Path, eve
     title = f"TETRAD FLTST  {tape_path.name}  run {tape_run.index + 1} of {len(tape.runs)}"
     files = write_run(out, RunOutputs(
         state=state.columns, fast=fast.columns, header=hjson,
-        decode=DecodeReport(tape=TapeInfo.of_tape(tape, tape_path, tape_sha), run=rep, records=TapeRecord.of_tape(tape)),
+        decode=DecodeReport(tape=TapeInfo.of_tape(tape, tape_path, tape_sha), run=rep, records=tape.records),
         listing=_listing(title, hjson if tape_run.header is not None else None, quality, frame, perf, every_s),
         performance=perf.as_dict(), provenance=prov))
     return RunResult(run=tape_run.index + 1, folder=out, blocks=n, fast_frames=fast.report.frames,

@@ -1,9 +1,19 @@
 """FAST of one run (docs/files.md: fast.parquet): one row per fast frame, raw sums
-repaired and unwrapped to int64 counts (:mod:`pipeline.fastrepair`), and the repair report."""
+repaired and unwrapped to int64 counts (:mod:`pipeline.fastrepair`), and the repair report.
+
+:class:`FastStream` takes a run in pieces (:func:`tapeformat.reader.read_tape_chunks`)
+and gives its FAST rows in pieces, in bounded memory: each solve repairs and unwraps the
+frames held (:data:`CONTEXT_FRAMES` already written before them, for the predictors, the
+local scales and the unwrap across a gap at the boundary; the newest
+:data:`HOLD_FRAMES` kept back for the next solve, which sees what follows them), and
+its counts continue the written ones exactly (aligned on the last context frame both
+solves repaired alike).  A run in one piece is one solve, the same as the whole run.
+:func:`build_fast` is the whole-run form.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pyarrow as pa
@@ -12,6 +22,7 @@ from pipeline import fastrepair
 from pipeline.decode.state import Columns
 from pipeline.decode.times import TIME_TOLERANCE_S
 from tapeformat.layout import FAST_BY_NAME, fastdesc_fields
+from tapeformat.reader import FastData
 from tetradcore.assembly.calibration import NOMINAL_AXES
 from tetradcore.units import ACCEL_COUNT_FTPS, FTPS_MPS, GYRO_COUNT_ARCSEC, NAV_FRAME_S
 
@@ -109,25 +120,6 @@ class FastTable:
     report: FastReport
 
 
-@dataclass(frozen=True)
-class _Frames:
-    """Where the frames of a run sit: row (block) and frame index of each, the run's
-    unwrapped block counter, decimation and frames per row."""
-
-    row: np.ndarray
-    frame: np.ndarray
-    block_unw: np.ndarray
-    fast_d: np.ndarray
-    frames_per_row: np.ndarray
-
-    def segments(self, idx: np.ndarray) -> np.ndarray:
-        """Segment starts of the frames ``idx`` (:func:`sum_segments`)."""
-        return sum_segments(self.row[idx], self.frame[idx], self.block_unw, self.fast_d, self.frames_per_row)
-
-    def ref(self, t: np.ndarray, i: int) -> FrameRef:
-        return FrameRef(t_s=float(t[i]), block=int(self.block_unw[self.row[i]]), frame=int(self.frame[i]))
-
-
 def sum_segments(row: np.ndarray, frame: np.ndarray, block_unw: np.ndarray, fast_d: np.ndarray,
                  frames_per_row: np.ndarray) -> np.ndarray:
     """Segment starts of a series of frames (one variable, where present).
@@ -163,30 +155,19 @@ def masked_int(values: np.ndarray, present: np.ndarray):
     return pa.array(values.astype(np.int64), mask=~present)
 
 
-def _repair_groups(f, fr: _Frames, t: np.ndarray, header: dict | None, repair: bool) -> dict:
-    """Raw sums repaired with the parity of their group (fastrepair.unwrap_group), by name.
 
-    A group (GSUM1..4 or ASUM1..4) is used when its four sums are recorded at the same
-    frames; otherwise its sums are left to the per-sum repair.
-    """
-    out = {}
-    for kind, axes, sf in (("gsum", "gaxes", "gsf"), ("asum", "aaxes", "asf")):
-        names = [f"{kind}{j}" for j in range(1, 5)]
-        if not all(n in f.present for n in names):
-            continue
-        present = np.asarray(f.present[names[0]], bool)
-        if not all(np.array_equal(np.asarray(f.present[n], bool), present) for n in names[1:]):
-            continue
-        idx = np.flatnonzero(present)
-        w = fastrepair.parity_weights(header[axes], header[sf]) if header else fastrepair.parity_weights(NOMINAL_AXES)
-        raw = np.stack([np.asarray(f.raw[n])[idx] for n in names], 1)
-        res = fastrepair.unwrap_group(raw, t[idx], w, fr.segments(idx), repair=repair,
-                                      max_accel_counts_s2=max_accel_counts_s2(kind, header))
-        out.update(zip(names, res))
-    return out
+#: frames already written that a solve sees before its first new frame (the predictor's
+#: 6 taps, the local scale's 5 chunks of 50, the garble scale's 401, 2 s before a gap)
+CONTEXT_FRAMES = 512
+#: newest frames a solve that is not the last keeps back for the next one (the same reach after)
+HOLD_FRAMES = 512
+#: frames of a raw sum kept to bridge a break longer than the context (``GAP_WINDOW_S`` at 40 Hz and more)
+TAIL_FRAMES = 256
+#: the per-frame arrays a solve holds, besides the variables' words
+_FRAME_KEYS = ("row", "frame", "t", "block", "fast_d", "frames_per_row", "bad", "gap_before")
 
 
-def _frame_times(run, block_t_s: np.ndarray | None) -> np.ndarray:
+def frame_times(run, block_t_s: np.ndarray | None) -> np.ndarray:
     """Frame times: the reader's nominal ones, moved with their block when its resolved
     time differs from its MTIME by more than the tolerance."""
     f = run.fast
@@ -198,8 +179,285 @@ def _frame_times(run, block_t_s: np.ndarray | None) -> np.ndarray:
     return t
 
 
+def _segments(b: dict, idx: np.ndarray) -> np.ndarray:
+    """Segment starts of the held frames ``idx`` (:func:`sum_segments`, per-frame form)."""
+    n = idx.size
+    start = np.ones(n, dtype=bool)
+    if n > 1:
+        i0, i1 = idx[:-1], idx[1:]
+        same = (b["row"][i1] == b["row"][i0]) & (b["frame"][i1] == b["frame"][i0] + 1)
+        nxt = ((b["block"][i1] - b["block"][i0]) == 1) & (b["frame"][i1] == 0) \
+            & (b["frame"][i0] == b["frames_per_row"][i0] - 1) & (b["fast_d"][i1] == b["fast_d"][i0])
+        start[1:] = ~(same | nxt)
+    return start
+
+
+@dataclass
+class _Carry:
+    """What a raw sum's written frames leave for the next solve: the context frames'
+    counts, masks and garbled flags (to align on), and the last frames' times and counts
+    (to bridge a break when the sum has no frame in the context)."""
+
+    counts: np.ndarray
+    mask: np.ndarray
+    garbled: np.ndarray
+    tail_t: np.ndarray
+    tail_c: np.ndarray
+
+
+class FastStream:
+    """FAST of one run from its pieces, in bounded memory (module docstring).
+
+    Parameters
+    ----------
+    header : the run's decoded header (None: nominal parity axes and count weights).
+    names : every fast variable of the run, in order (the columns of every piece).
+    repair : repair raw-sum spikes and garbled words (False: unwrap only).
+
+    Call :meth:`add` with each piece in order; it returns the FAST columns finished so
+    far (a list of :class:`Columns`, possibly empty); :meth:`finish` returns the rest.
+    :attr:`report` is the run's repair and unwrap report once finished.
+    """
+
+    def __init__(self, header: dict | None, names: list[str], repair: bool = True, *,
+                 context_frames: int = CONTEXT_FRAMES, hold_frames: int = HOLD_FRAMES):
+        self.header = header
+        self.names = list(names)
+        self.repair = repair
+        self.context = int(context_frames)
+        self.hold = int(hold_frames)
+        self.report = FastReport(frames=0)
+        self._parts: list[dict] = []
+        self._ctx = 0                                # leading held frames already written
+        self._carry: dict[str, _Carry] = {}
+        self._done: dict[str, int] = {}             # frames of each sum written so far
+        self._sums: dict[str, SumReport] = {}
+        self._weights = {}
+        for kind, axes, sf in (("gsum", "gaxes", "gsf"), ("asum", "aaxes", "asf")):
+            self._weights[kind] = (fastrepair.parity_weights(header[axes], header[sf]) if header
+                                   else fastrepair.parity_weights(NOMINAL_AXES))
+
+    # -------------------------------------------------------------- pieces in, columns out
+    def add(self, piece, block_unw: np.ndarray, block_t_s: np.ndarray | None = None) -> list[Columns]:
+        """Take the next piece of the run (``block_unw``, ``block_t_s``: its rows' unwrapped
+        block counter and resolved times); returns the FAST columns this finished."""
+        f = piece.fast
+        if len(f) == 0:
+            return []
+        out = []
+        if self._parts:                              # what is held is not the run's end: solve it
+            out = self._solve(final=False)
+        row = np.asarray(f.row, np.int64)
+        frame = np.asarray(f.frame, np.int64)
+        rows = piece.rows
+        fd = np.maximum(fastdesc_fields(np.asarray(piece.slow["fastdesc"], np.int64))[1], 1)
+        part = {"row": piece.first_row + row, "frame": frame, "t": frame_times(piece, block_t_s),
+                "block": np.asarray(block_unw, np.int64)[row], "fast_d": fd[row],
+                "frames_per_row": np.asarray(rows.fast_frames, np.int64)[row],
+                "bad": np.asarray(rows.bad_record, bool)[row],
+                "gap_before": np.where(frame == 0, np.asarray(rows.block_gap, np.int64)[row], 0)}
+        unknown = [nm for nm in f.names if nm not in self.names]
+        if unknown:
+            raise ValueError(f"fast variable {unknown[0]!r} of run piece at row {piece.first_row} not among {self.names}")
+        part["raw"] = {nm: (np.asarray(f.raw[nm]) if nm in f.raw else np.zeros(frame.size, np.uint16))
+                       for nm in self.names}
+        part["present"] = {nm: (np.asarray(f.present[nm], bool) if nm in f.present else np.zeros(frame.size, bool))
+                           for nm in self.names}
+        self._parts.append(part)
+        return out
+
+    def finish(self) -> list[Columns]:
+        """Solve and return what is held; completes :attr:`report`."""
+        out = self._solve(final=True) if self._parts else []
+        for name in self.names:
+            if name in self._sums:
+                self.report.add(name, self._sums[name])
+        return out
+
+    # -------------------------------------------------------------- one solve
+    def _held(self) -> dict:
+        if len(self._parts) > 1:
+            b = {k: np.concatenate([p[k] for p in self._parts]) for k in _FRAME_KEYS}
+            for k in ("raw", "present"):
+                b[k] = {nm: np.concatenate([p[k][nm] for p in self._parts]) for nm in self.names}
+            self._parts = [b]
+        return self._parts[0]
+
+    def _solve(self, final: bool) -> list[Columns]:
+        b = self._held()
+        n = b["t"].size
+        a = self._ctx
+        e = n if final else max(a, n - self.hold)
+        if e <= a:
+            return []
+        cols = self._columns(b, a, e)
+        self.report.frames += e - a
+        if not final:
+            s0 = max(e - self.context, 0)
+            self._parts = [{k: b[k][s0:] for k in _FRAME_KEYS}]
+            self._parts[0]["raw"] = {nm: v[s0:] for nm, v in b["raw"].items()}
+            self._parts[0]["present"] = {nm: v[s0:] for nm, v in b["present"].items()}
+            self._ctx = e - s0
+        else:
+            self._parts = []
+        return [cols]
+
+    def _groups(self, b: dict) -> dict:
+        """Raw sums repaired with the parity of their group (fastrepair.unwrap_group), by name.
+
+        A group (GSUM1..4 or ASUM1..4) is used when its four sums are recorded at the same
+        frames; otherwise its sums are left to the per-sum repair.
+        """
+        out = {}
+        for kind in ("gsum", "asum"):
+            names = [f"{kind}{j}" for j in range(1, 5)]
+            if not all(nm in self.names for nm in names):
+                continue
+            present = b["present"][names[0]]
+            if not present.any() or not all(np.array_equal(b["present"][nm], present) for nm in names[1:]):
+                continue
+            idx = np.flatnonzero(present)
+            raw = np.stack([b["raw"][nm][idx] for nm in names], 1)
+            res = fastrepair.unwrap_group(raw, b["t"][idx], self._weights[kind], _segments(b, idx), repair=self.repair,
+                                          max_accel_counts_s2=max_accel_counts_s2(kind, self.header))
+            out.update(zip(names, res))
+        return out
+
+    def _columns(self, b: dict, a: int, e: int) -> Columns:
+        """FAST columns of the held frames a..e-1, and their report entries (into ``_sums``)."""
+        c = Columns()
+        sl = slice(a, e)
+        t = b["t"]
+        c.put("t_s", t[sl], "s")
+        c.put("block", b["block"][sl], "1")
+        c.put("frame", b["frame"][sl], "1")
+        q_rep = np.zeros(e - a, np.int64)
+        q_amb = np.zeros(e - a, bool)
+        grouped = self._groups(b)
+        data = FastData(row=b["row"], frame=b["frame"], mtime_s=t, raw=b["raw"], present=b["present"])
+        for name in self.names:
+            present = b["present"][name]
+            var = FAST_BY_NAME.get(name)
+            if var is None:
+                vals = np.where(present[sl], b["raw"][name][sl].astype(np.int64), 0)
+                c.put(f"{name}_raw", masked_int(vals, present[sl]), "1")
+                continue
+            suffix, unit, factor = FAST_UNITS.get(var.unit, ("_" + var.unit.replace("/", "_"), var.unit, 1.0))
+            col = f"{name}{suffix}"
+            if var.type != "wrap16":
+                c.put(col, data.value(name)[sl] * factor, unit)
+                continue
+            idx = np.flatnonzero(present)
+            out = np.zeros(e - a, np.int64)
+            if idx.size:
+                self._sum(name, col, b, idx, grouped.get(name), a, e, out, q_rep, q_amb)
+            c.put(col, masked_int(out, present[sl]), unit)
+        c.put("q_sums_repaired", q_rep, "1")
+        c.put("q_block_gap", b["gap_before"][sl], "1")
+        c.put("q_wrap_ambiguous", q_amb, "bool")
+        c.put("q_bad_record", b["bad"][sl], "bool")
+        return c
+
+    def _sum(self, name, col, b, idx, res, a, e, out, q_rep, q_amb) -> None:
+        """Repair, unwrap and align one raw sum; its counts of frames a..e-1 into ``out``."""
+        t = b["t"]
+        seg = _segments(b, idx)
+        if res is None:
+            res = fastrepair.unwrap_sum(b["raw"][name][idx], t[idx], seg, repair=self.repair,
+                                        max_accel_counts_s2=max_accel_counts_s2(name, self.header))
+        counts = np.asarray(res.counts, np.int64).copy()
+        garbled = (fastrepair.repair_flagged_garbles(counts, seg, b["bad"][idx])
+                   if self.repair else np.zeros(idx.size, bool))
+        n_ctx = int(np.searchsorted(idx, a))                 # frames of this sum already written
+        mine = slice(n_ctx, int(np.searchsorted(idx, e)))
+        gbase = self._done.get(name, 0) - n_ctx              # index of idx[0] in the run's series of the sum
+        bridge = None
+        carry = self._carry.get(name)
+        if carry is not None and n_ctx:
+            agree = np.flatnonzero((carry.mask == res.flip_mask[:n_ctx]) & ~carry.garbled & ~garbled[:n_ctx])
+            k = int(agree[-1]) if agree.size else n_ctx - 1
+            counts += carry.counts[k] - counts[k]
+        elif carry is not None and carry.tail_t.size:
+            bridge = self._bridge(name, carry, t[idx], counts, seg, b, idx, gbase)
+            counts += bridge.info.chosen_counts + int(carry.tail_c[-1]) - counts[0]
+        out[idx[mine] - a] = counts[mine]
+        rep = np.flatnonzero(res.flip_mask[mine]) + n_ctx
+        gar = np.flatnonzero(garbled[mine]) + n_ctx
+        q_rep[idx[rep] - a] += 1
+        q_rep[idx[gar] - a] += 1
+        amb_at = [g.index for g in res.gaps if g.ambiguous and n_ctx <= g.index < mine.stop]
+        q_amb[idx[amb_at] - a] = True
+        gaps = [SumGap(info=replace(g, index=gbase + g.index), t_s=float(t[idx[g.index]]),
+                       block=int(b["block"][idx[g.index]]))
+                for g in res.gaps if n_ctx <= g.index < mine.stop
+                and g.dt_s > 1.5 * NAV_FRAME_S * b["fast_d"][idx[g.index]]]
+        if bridge is not None:
+            gaps.insert(0, bridge)
+            q_amb[idx[0] - a] |= bridge.info.ambiguous
+        part = SumReport(
+            column=col, frames=int(mine.stop - n_ctx),
+            spikes=[SpikeRepair(t_s=float(t[idx[i]]), block=int(b["block"][idx[i]]), frame=int(b["frame"][idx[i]]),
+                                mask=int(res.flip_mask[i])) for i in rep],
+            gaps=gaps, ambiguous_gaps=len(amb_at) + int(bridge is not None and bridge.info.ambiguous),
+            garbled_replaced=[FrameRef(t_s=float(t[idx[i]]), block=int(b["block"][idx[i]]), frame=int(b["frame"][idx[i]]))
+                              for i in gar])
+        acc = self._sums.get(name)
+        if acc is None:
+            self._sums[name] = part
+        else:
+            acc.frames += part.frames
+            acc.spikes += part.spikes
+            acc.gaps += part.gaps
+            acc.ambiguous_gaps += part.ambiguous_gaps
+            acc.garbled_replaced += part.garbled_replaced
+        self._done[name] = self._done.get(name, 0) + part.frames
+        # what the next solve aligns on: the frames of this sum among the next context
+        c0 = int(np.searchsorted(idx, max(e - self.context, 0)))
+        tail_t = np.concatenate([carry.tail_t, t[idx[n_ctx:mine.stop]]]) if carry is not None else t[idx[:mine.stop]]
+        tail_c = np.concatenate([carry.tail_c, counts[n_ctx:mine.stop]]) if carry is not None else counts[:mine.stop]
+        self._carry[name] = _Carry(counts=counts[c0:mine.stop], mask=res.flip_mask[c0:mine.stop].copy(),
+                                   garbled=garbled[c0:mine.stop].copy(), tail_t=tail_t[-TAIL_FRAMES:],
+                                   tail_c=tail_c[-TAIL_FRAMES:])
+
+    def _bridge(self, name, carry: _Carry, t_new, counts, seg, b, idx, gbase) -> SumGap:
+        """The unwrap decision across a break of one sum longer than the context: as
+        :func:`pipeline.fastrepair.unwrap_sum` decides it inside a solve, from the
+        written frames' times and counts before it and this solve's first segment."""
+        tb, cb = carry.tail_t, carry.tail_c
+        lo = min(int(np.searchsorted(tb, tb[-1] - fastrepair.GAP_WINDOW_S)), max(0, tb.size - fastrepair.MIN_WINDOW_FRAMES))
+        seg_end = int(np.flatnonzero(seg[1:])[0]) + 1 if seg[1:].any() else t_new.size
+        hi = int(np.searchsorted(t_new, t_new[0] + fastrepair.GAP_WINDOW_S, side="right"))
+        hi = min(max(hi, fastrepair.MIN_WINDOW_FRAMES), seg_end)
+        pred, unc = fastrepair.predict_gap(tb[lo:], cb[lo:], t_new[:hi], counts[:hi])
+        dt = float(t_new[0] - tb[-1])
+        unc += 0.5 * max_accel_counts_s2(name, self.header) * dt**2
+        diff = int(fastrepair._signed16((counts[0] - int(cb[-1])) & 0xFFFF))
+        if not np.isfinite(pred):
+            pred = 0.0
+        k = int(np.round((pred - diff) / fastrepair.WRAP))
+        chosen = diff + k * fastrepair.WRAP
+        amb = bool(unc >= fastrepair.HALF_WRAP - abs(chosen - pred))
+        info = fastrepair.GapInfo(gbase, dt, k, float(pred), int(chosen), float(unc), amb)
+        return SumGap(info=info, t_s=float(t_new[0]), block=int(b["block"][idx[0]]))
+
+
+def concat_columns(parts: list[Columns]) -> Columns:
+    """Columns of consecutive pieces as one (the whole-run form of the streamed columns)."""
+    if len(parts) == 1:
+        return parts[0]
+    c = Columns()
+    for name, unit in parts[0].units.items():
+        vals = [p.values[name] for p in parts]
+        if any(isinstance(v, pa.Array) for v in vals):
+            c.put(name, pa.concat_arrays([v if isinstance(v, pa.Array) else pa.array(v) for v in vals]), unit)
+        else:
+            c.put(name, np.concatenate(vals), unit)
+    return c
+
+
 def build_fast(run, block_unw: np.ndarray, repair: bool = True, block_t_s: np.ndarray | None = None) -> FastTable:
-    """FAST columns, units, and the repair/unwrap report of one run.
+    """FAST columns, units, and the repair/unwrap report of one whole run (one solve of
+    :class:`FastStream`).
 
     Frame times are the reader's nominal ones (MTIME - (F-1-i)·D·0.025 s), moved with
     their block when the block's resolved time ``block_t_s`` differs from its MTIME (a
@@ -216,65 +474,6 @@ def build_fast(run, block_unw: np.ndarray, repair: bool = True, block_t_s: np.nd
     -------
     FastTable
     """
-    f = run.fast
-    nfr = len(f)
-    c = Columns()
-    report = FastReport(frames=int(nfr))
-    if nfr == 0:
-        return FastTable(c, report)
-    row = np.asarray(f.row, np.int64)
-    frame = np.asarray(f.frame, np.int64)
-    t = _frame_times(run, block_t_s)
-    c.put("t_s", t, "s")
-    c.put("block", block_unw[row], "1")
-    c.put("frame", frame, "1")
-    fr = _Frames(row=row, frame=frame, block_unw=block_unw,
-                 fast_d=np.maximum(fastdesc_fields(np.asarray(run.slow["fastdesc"], np.int64))[1], 1),
-                 frames_per_row=np.asarray(run.rows.fast_frames, np.int64))
-    q_rep = np.zeros(nfr, np.int64)
-    q_amb = np.zeros(nfr, bool)
-    gap_before = np.zeros(nfr, np.int64)
-    first_of_row = frame == 0
-    gap_before[first_of_row] = np.asarray(run.rows.block_gap, np.int64)[row[first_of_row]]
-    bad_record = np.asarray(run.rows.bad_record, bool)
-    grouped = _repair_groups(f, fr, t, run.header, repair)
-    for name in f.names:
-        present = np.asarray(f.present[name], bool)
-        var = FAST_BY_NAME.get(name)
-        if var is None:
-            col = f"{name}_raw"
-            vals = np.where(present, f.raw[name].astype(np.int64), 0)
-            c.put(col, masked_int(vals, present), "1")
-            continue
-        suffix, unit, factor = FAST_UNITS.get(var.unit, ("_" + var.unit.replace("/", "_"), var.unit, 1.0))
-        col = f"{name}{suffix}"
-        if var.type != "wrap16":
-            c.put(col, f.value(name) * factor, unit)
-            continue
-        idx = np.flatnonzero(present)
-        seg = fr.segments(idx)
-        res = grouped.get(name) or fastrepair.unwrap_sum(f.raw[name][idx], t[idx], seg, repair=repair,
-                                                         max_accel_counts_s2=max_accel_counts_s2(name, run.header))
-        out = np.zeros(nfr, np.int64)
-        counts = np.asarray(res.counts, np.int64).copy()
-        garbled = (fastrepair.repair_flagged_garbles(counts, seg, bad_record[row[idx]])
-                   if repair else np.zeros(idx.size, bool))
-        out[idx] = counts
-        c.put(col, masked_int(out, present), unit)
-        rep = np.flatnonzero(res.flip_mask)
-        q_rep[idx[rep]] += 1
-        q_rep[idx[garbled]] += 1
-        q_amb[idx[res.gap_ambiguous]] = True
-        report.add(name, SumReport(
-            column=col, frames=int(idx.size),
-            spikes=[SpikeRepair(t_s=float(t[idx[i]]), block=int(block_unw[row[idx[i]]]), frame=int(frame[idx[i]]),
-                                mask=int(res.flip_mask[i])) for i in rep],
-            gaps=[SumGap(info=g, t_s=float(t[idx[g.index]]), block=int(block_unw[row[idx[g.index]]]))
-                  for g in res.gaps if g.dt_s > 1.5 * NAV_FRAME_S * fr.fast_d[row[idx[g.index]]]],
-            ambiguous_gaps=int(res.n_ambiguous),
-            garbled_replaced=[fr.ref(t, idx[i]) for i in np.flatnonzero(garbled)]))
-    c.put("q_sums_repaired", q_rep, "1")
-    c.put("q_block_gap", gap_before, "1")
-    c.put("q_wrap_ambiguous", q_amb, "bool")
-    c.put("q_bad_record", bad_record[row], "bool")
-    return FastTable(c, report)
+    st = FastStream(run.header, run.fast.names, repair)
+    parts = st.add(run, block_unw, block_t_s) + st.finish()
+    return FastTable(concat_columns(parts) if parts else Columns(), st.report)

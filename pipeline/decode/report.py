@@ -99,21 +99,59 @@ def record_entries(records: list[TapeRecord]) -> list[dict]:
     return out
 
 
-def noise_entries(noise: list["NoiseRecord"]) -> list[dict]:
+def record_entries_of(r) -> list[dict]:
+    """decode.json ``records`` straight from a tape's record table
+    (:class:`tapeformat.reader.RecordTable`): the entries of :func:`record_entries`, with
+    the grouping found by numpy over the columns, so the Python work and the memory grow
+    with the number of entries (what is wrong with the tape), not with its items."""
+    n = len(r)
+    if n == 0:
+        return []
+    plain = (r.words_repaired == 0) & (r.bits_repaired == 0) & (r.note == "")
+    join = np.zeros(n, bool)
+    same = plain[1:] & plain[:-1]
+    for col in (r.kind, r.bad, r.status, r.reason, r.run):
+        same &= col[1:] == col[:-1]
+    row = r.row
+    join[1:] = same & (((row[1:] == -1) & (row[:-1] == -1)) | ((row[:-1] >= 0) & (row[1:] == row[:-1] + 1)))
+    first = np.flatnonzero(~join)
+    last = np.append(first[1:], n) - 1
+    count = (last - first + 1).tolist()
+    nbytes = np.add.reduceat(r.length, first).tolist()
+    pick = {k: getattr(r, k)[first].tolist() for k in _TAPE_RECORD_KEYS if k != "run"}
+    pick["run"] = (r.run[first] + 1).tolist()
+    last_offset, last_row = r.offset[last].tolist(), r.row[last].tolist()
+    out: list[dict] = []
+    for j, k in enumerate(count):
+        if k == 1:
+            out.append({key: pick[key][j] for key in _TAPE_RECORD_KEYS})
+        else:
+            e = {"offset": pick["offset"][j], "last_offset": last_offset[j], "count": k, "bytes": nbytes[j]}
+            e.update({key: pick[key][j] for key in _RANGE_KEYS})
+            e.update(row=pick["row"][j], last_row=last_row[j])
+            out.append(e)
+    return out
+
+
+def noise_entries(noise) -> list[dict]:
     """decode.json ``run.noise_records``: one ``{offset, length}`` per noise record, except that
     noise records directly following each other on the tape are one ``{offset, last_offset,
-    count, bytes}``."""
-    out: list[dict] = []
-    start = 0
-    for i in range(1, len(noise) + 1):
-        if i < len(noise) and noise[i].follows:
-            continue
-        g = noise[start:i]
-        out.append({"offset": g[0].offset, "length": g[0].length} if len(g) == 1 else
-                   {"offset": g[0].offset, "last_offset": g[-1].offset, "count": len(g),
-                    "bytes": sum(x.length for x in g)})
-        start = i
-    return out
+    count, bytes}``.  ``noise`` is a :class:`NoiseRecords` (or a list of :class:`NoiseRecord`)."""
+    if not isinstance(noise, NoiseRecords):
+        noise = NoiseRecords(offset=np.array([x.offset for x in noise], np.int64),
+                             length=np.array([x.length for x in noise], np.int64),
+                             follows=np.array([x.follows for x in noise], bool))
+    n = len(noise)
+    if n == 0:
+        return []
+    first = np.flatnonzero(~noise.follows | (np.arange(n) == 0))
+    last = np.append(first[1:], n) - 1
+    off, last_off = noise.offset[first].tolist(), noise.offset[last].tolist()
+    length, nbytes = noise.length[first].tolist(), np.add.reduceat(noise.length, first).tolist()
+    count = (last - first + 1).tolist()
+    return [{"offset": off[j], "length": length[j]} if count[j] == 1 else
+            {"offset": off[j], "last_offset": last_off[j], "count": count[j], "bytes": nbytes[j]}
+            for j in range(first.size)]
 
 
 @dataclass(frozen=True)
@@ -166,6 +204,51 @@ class NoiseRecord:
 
 
 @dataclass(frozen=True)
+class NoiseRecords:
+    """The noise records of a run as arrays (a tape of framed noise holds millions):
+    byte offset, length, and whether each directly follows the previous one on the tape."""
+
+    offset: np.ndarray
+    length: np.ndarray
+    follows: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.offset.size)
+
+    def __getitem__(self, i: int) -> NoiseRecord:
+        return NoiseRecord(offset=int(self.offset[i]), length=int(self.length[i]), follows=bool(self.follows[i]))
+
+
+@dataclass(frozen=True)
+class RunDigest:
+    """What the run report needs of a run, whole or streamed in pieces: its header's
+    place and status, notes, rows, the block gap of each row, the slow words and bits
+    repaired, and the observer marks (byte offset, next row or -1, that row's EVENT)."""
+
+    index: int
+    header_offset: int
+    header_status: str
+    header_reason: str
+    notes: list
+    rows: int
+    block_gap: np.ndarray
+    words_repaired: int
+    bits_repaired: int
+    marks: np.ndarray
+    mark_events: list
+
+    @classmethod
+    def of_run(cls, run) -> "RunDigest":
+        """The digest of a whole run of :func:`tapeformat.reader.read_tape`."""
+        marks = np.asarray(run.marks, np.int64).reshape(-1, 2)
+        return cls(index=run.index, header_offset=int(run.header_offset), header_status=run.header_status,
+                   header_reason=run.header_reason, notes=list(run.notes), rows=len(run),
+                   block_gap=np.asarray(run.rows.block_gap, np.int64),
+                   words_repaired=int(np.sum(run.rows.words_repaired)), bits_repaired=int(np.sum(run.rows.bits_repaired)),
+                   marks=marks, mark_events=[int(run.slow["event"][w]) if w >= 0 else None for w in marks[:, 1]])
+
+
+@dataclass(frozen=True)
 class ObserverMark:
     """An observer mark: its byte offset, the STATE row after it (-1 none) and that row's EVENT."""
 
@@ -200,7 +283,7 @@ class RunReport:
     bits_repaired: int
     blocks_lost: int
     gaps: list[BlockGap]
-    noise_records: list[NoiseRecord]
+    noise_records: NoiseRecords
     observer_marks: list[ObserverMark]
     time: TimeReport
     fast: FastReport
@@ -218,45 +301,50 @@ def run_report(tape, run, block_unw: np.ndarray, times: RunTimes, fast: FastRepo
 
     Parameters
     ----------
-    tape, run : the read tape and one of its runs.
+    tape : the read tape (its record table and runs).
+    run : the run's :class:`RunDigest` (or a whole :class:`tapeformat.reader.Run`).
     block_unw : the run's unwrapped block counter.
     times : the run's resolved times.
     fast : the raw-sum repair report (:func:`pipeline.decode.fast.build_fast`).
     suspects : value-suspect rows (:class:`pipeline.decode.state.StateTable`).
     """
+    d = run if isinstance(run, RunDigest) else RunDigest.of_run(run)
     r = tape.records
-    mine = r.run == run.index
+    mine = r.run == d.index
     isrec = (r.kind == "record") | (r.kind == "error")
-    gap = np.asarray(run.rows.block_gap, np.int64)
+    gap = d.block_gap
     gaps = [BlockGap(before_row=int(i), block_before=int(block_unw[i - 1]), block_after=int(block_unw[i]),
                      blocks_lost=int(gap[i]), t_s_before=float(times.t_s[i - 1]), t_s_after=float(times.t_s[i]))
             for i in np.flatnonzero(gap > 0)]
     rej = mine & isrec & (r.status == "rejected")
-    reasons: dict[str, int] = {}
-    for reason in r.reason[rej]:
-        reasons[str(reason)] = reasons.get(str(reason), 0) + 1
+    reasons: dict[str, int] = {}                       # by first appearance on the tape
+    if rej.any():
+        u, first, k = np.unique(r.reason[rej].astype(str), return_index=True, return_counts=True)
+        reasons = {str(u[i]): int(k[i]) for i in np.argsort(first)}
     noise = np.flatnonzero(mine & (r.reason == "noise record"))
+    follows = np.zeros(noise.size, bool)
+    follows[1:] = noise[1:] == noise[:-1] + 1
     return RunReport(
-        run=run.index + 1,
-        header=HeaderStatus(offset=int(run.header_offset), status=run.header_status, reason=run.header_reason),
-        rows=len(run),
+        run=d.index + 1,
+        header=HeaderStatus(offset=int(d.header_offset), status=d.header_status, reason=d.header_reason),
+        rows=d.rows,
         records_in_run=int(np.count_nonzero(mine & isrec)),
         records_used=int(np.count_nonzero(mine & isrec & (r.status == "used"))),
         records_repaired=int(np.count_nonzero(mine & isrec & (r.status == "repaired"))),
         records_rejected=int(np.count_nonzero(rej)),
         rejected_by_reason=reasons,
-        words_repaired=int(np.sum(run.rows.words_repaired)),
-        bits_repaired=int(np.sum(run.rows.bits_repaired)),
+        words_repaired=d.words_repaired,
+        bits_repaired=d.bits_repaired,
         blocks_lost=int(gap.sum()), gaps=gaps,
-        noise_records=[NoiseRecord(offset=int(r.offset[i]), length=int(r.length[i]), follows=bool(j and noise[j - 1] == i - 1))
-                       for j, i in enumerate(noise.tolist())],
-        observer_marks=[ObserverMark(offset=int(o), row=int(w), event=int(run.slow["event"][w]) if w >= 0 else None)
-                        for o, w in np.asarray(run.marks).reshape(-1, 2)],
+        noise_records=NoiseRecords(offset=r.offset[noise].astype(np.int64), length=r.length[noise].astype(np.int64),
+                                   follows=follows),
+        observer_marks=[ObserverMark(offset=int(o), row=int(w), event=ev)
+                        for (o, w), ev in zip(d.marks.tolist(), d.mark_events)],
         time=TimeReport(nav_start_utc_s_of_day=times.nav_start_utc_s_of_day, nav_start_known=bool(times.nav_known),
                         align_start_t_s=times.align_start_t_s,
                         blocks_time_suspect=int(np.count_nonzero(times.time_suspect))),
         fast=fast,
-        notes=list(run.notes),
+        notes=list(d.notes),
         value_suspect=suspects,
     )
 
@@ -342,11 +430,11 @@ class DecodeReport:
 
     tape: TapeInfo
     run: RunReport
-    records: list[TapeRecord]
+    records: object                 #: the tape's RecordTable (or a list of TapeRecord)
 
     def as_dict(self) -> dict:
-        return {"tape": _fields_dict(self.tape), "run": run_report_dict(self.run),
-                "records": record_entries(self.records)}
+        recs = record_entries(self.records) if isinstance(self.records, list) else record_entries_of(self.records)
+        return {"tape": _fields_dict(self.tape), "run": run_report_dict(self.run), "records": recs}
 
     def to_json(self) -> str:
         """decode.json text (one line of JSON and a newline)."""

@@ -176,19 +176,18 @@ def _put_dme(c: Columns, s: dict, times: RunTimes) -> None:
         c.put(f"dme{k}_t_s", np.where(valid, t_dme, np.nan), "s")
 
 
-def build_state(run, times: RunTimes, block_unw: np.ndarray, date: str | None) -> StateTable:
-    """STATE columns and units (docs/files.md) of one run, and its value-suspect rows.
+def state_columns(run, times: RunTimes, block_unw: np.ndarray, date: str | None) -> Columns:
+    """STATE columns and units (docs/files.md) of a run or a piece of one, all but
+    ``q_value_suspect`` (which needs the neighbouring rows: :class:`SuspectStream`).
 
     Parameters
     ----------
-    run : a run of :func:`tapeformat.reader.read_tape`.
-    times : the run's resolved times (:func:`pipeline.decode.times.resolve_times`).
-    block_unw : unwrapped block counter.
+    run : a run of :func:`tapeformat.reader.read_tape`, or a piece of
+        :func:`tapeformat.reader.read_tape_chunks`.
+    times : the rows' resolved times (:func:`pipeline.decode.times.resolve_times`,
+        :meth:`~pipeline.decode.times.RunTimes.rows` for a piece).
+    block_unw : the rows' unwrapped block counter.
     date : ISO flight date of the header (None: ``utc`` is NaT).
-
-    Returns
-    -------
-    StateTable
     """
     s = run.slow
     rows = run.rows
@@ -225,9 +224,89 @@ def build_state(run, times: RunTimes, block_unw: np.ndarray, date: str | None) -
     c.put("q_block_gap", np.asarray(rows.block_gap, np.int64), "1")
     c.put("q_bad_record", np.asarray(rows.bad_record, bool), "bool")
     c.put("q_time_suspect", np.asarray(times.time_suspect, bool), "bool")
-    cols = c.values
-    nav = np.asarray(cols["nav"], bool)
-    fields = value_suspects({k: np.asarray(v)[nav] for k, v in cols.items() if k != "utc"})
-    mask, listing = suspect_summary(cols["t_s"], block_unw, nav, fields)
-    c.put("q_value_suspect", mask, "bool")
-    return StateTable(columns=c, suspects=listing)
+    return c
+
+
+def build_state(run, times: RunTimes, block_unw: np.ndarray, date: str | None) -> StateTable:
+    """STATE columns and units (docs/files.md) of one whole run, and its value-suspect rows.
+
+    Parameters
+    ----------
+    run : a run of :func:`tapeformat.reader.read_tape`.
+    times : the run's resolved times (:func:`pipeline.decode.times.resolve_times`).
+    block_unw : unwrapped block counter.
+    date : ISO flight date of the header (None: ``utc`` is NaT).
+
+    Returns
+    -------
+    StateTable
+    """
+    c = state_columns(run, times, block_unw, date)
+    ss = SuspectStream()
+    done = ss.add(c) + ss.finish()
+    return StateTable(columns=done[0] if done else c, suspects=ss.listing)
+
+
+#: the STATE columns :func:`pipeline.suspects.value_suspects` tests (and the time)
+SUSPECT_COLUMNS = ("t_s", "lat_deg", "lon_deg", "alt_m", "baro_alt_m", "vn_mps", "ve_mps", "vu_mps", "roll_deg",
+                   "pitch_deg", "heading_deg", "wander_deg", "c11", "c12", "c13", "c21", "c22", "c23")
+#: navigation rows on each side that decide whether a row is a one-row spike (its
+#: steps in and out, and at an end of the run the next step too)
+SUSPECT_REACH = 2
+
+
+class SuspectStream:
+    """``q_value_suspect`` of STATE pieces in order, exactly as over the whole run.
+
+    :func:`pipeline.suspects.value_suspects` judges a navigation row by the navigation
+    rows up to :data:`SUSPECT_REACH` on each side; so a piece is held until the pieces
+    after it bring that many navigation rows (or the run ends), and is judged with the
+    last navigation rows before it as context.  :meth:`add` takes a piece's columns
+    (:func:`state_columns`) and returns the pieces finished, ``q_value_suspect``
+    added; :meth:`finish` returns the rest; :attr:`listing` is decode.json's list.
+    """
+
+    def __init__(self):
+        self.held: list[Columns] = []
+        self.rows_done = 0
+        self.ctx: dict[str, np.ndarray] = {}
+        self.listing: list = []
+
+    def add(self, c: Columns) -> list[Columns]:
+        self.held.append(c)
+        out = []
+        while self.held and self._nav_after(0) >= SUSPECT_REACH:
+            out.append(self._judge())
+        return out
+
+    def finish(self) -> list[Columns]:
+        out = []
+        while self.held:
+            out.append(self._judge())
+        return out
+
+    def _nav_after(self, k: int) -> int:
+        return sum(int(np.count_nonzero(h.values["nav"])) for h in self.held[k + 1:])
+
+    def _judge(self) -> Columns:
+        """Judge the first piece held, with the context before and the held pieces after."""
+        first = self.held[0]
+        nav_cols = [{k: np.asarray(h.values[k])[np.asarray(h.values["nav"], bool)] for k in SUSPECT_COLUMNS}
+                    for h in self.held]
+        m_ctx = self.ctx["t_s"].size if self.ctx else 0
+        window = {k: np.concatenate(([self.ctx[k]] if self.ctx else []) + [nc[k] for nc in nav_cols])
+                  for k in SUSPECT_COLUMNS}
+        nav = np.asarray(first.values["nav"], bool)
+        n_nav = int(np.count_nonzero(nav))
+        fields = {k: v[m_ctx:m_ctx + n_nav] for k, v in value_suspects(window).items()}
+        block = np.asarray(first.values["block"])
+        mask, listing = suspect_summary(first.values["t_s"], block, nav, fields)
+        for item in listing:
+            item["row"] += self.rows_done
+        self.listing += listing
+        first.put("q_value_suspect", mask, "bool")
+        self.ctx = {k: np.concatenate(([self.ctx[k]] if self.ctx else []) + [nav_cols[0][k]])[-SUSPECT_REACH:]
+                    for k in SUSPECT_COLUMNS}
+        self.rows_done += nav.size
+        self.held.pop(0)
+        return first

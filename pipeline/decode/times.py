@@ -52,6 +52,12 @@ class RunTimes:
         return cls(t_s=np.zeros(0), cs_unw=np.zeros(0), nav_start_cs=0.0, align_start_t_s=None,
                    time_suspect=np.zeros(0, bool), nav_known=False, cs_valid=np.zeros(0, bool))
 
+    def rows(self, lo: int, hi: int) -> "RunTimes":
+        """The times of rows lo..hi-1 (a piece of the run), the run's scalars kept."""
+        return RunTimes(t_s=self.t_s[lo:hi], cs_unw=self.cs_unw[lo:hi], nav_start_cs=self.nav_start_cs,
+                        align_start_t_s=self.align_start_t_s, time_suspect=self.time_suspect[lo:hi],
+                        nav_known=self.nav_known, cs_valid=self.cs_valid[lo:hi])
+
     @property
     def nav_start_utc_s_of_day(self) -> float:
         """Navigation start, UTC seconds of day."""
