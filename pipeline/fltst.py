@@ -27,25 +27,36 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+import stat
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from pipeline import tables
-from pipeline.decode.fast import build_fast
-from pipeline.decode.output import RunFiles, RunOutputs, write_run
-from pipeline.decode.report import DecodeReport, RunQuality, RunReport, TapeInfo, run_report
-from pipeline.decode.state import build_state, scaled_header
+from pipeline.decode.fast import FastStream
+from pipeline.decode.output import RunFiles, RunStreams, finish_run
+from pipeline.decode.report import DecodeReport, RunDigest, RunQuality, RunReport, TapeInfo, run_report
+from pipeline.decode.state import SuspectStream, scaled_header, state_columns
 from pipeline.decode.times import RunTimes, resolve_times, unwrap_blocks
 from tapeformat.errors import TapeFormatError
-from tapeformat.reader import read_tape
+from tapeformat.reader import read_tape, read_tape_chunks
 from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
 from tetradcore.io import provenance, sha256_file
 
 STAGE = "fltst"
 DEFAULT_EVERY_S = 60.0             #: interval of the attitude and range tabulation, s of navigation
+#: decoded records per piece of the tape (docs/fltst.md, memory): the default one-hour
+#: tape (about 4,000 records) is one piece, so one solve of the fast-data repair
+CHUNK_RECORDS = 8192
+CHUNK_BYTES = 1 << 20              #: read buffer of the tape, bytes
+#: STATE columns kept for every row (performance line, observer marks); the history
+#: table keeps only the rows it prints
+PERF_COLUMNS = ("t_s", "mtime_s", "nav", "tetrad", "heading_deg", "alt_m", "vn_mps", "ve_mps", "event",
+                "lat_deg", "lon_deg")
+#: per-row words of the first pass: what the time resolution and the block unwrap need
+SCAN_KEYS = ("block", "mode", "tc1", "tc2", "mtime")
 
 
 @dataclass(frozen=True)
@@ -123,11 +134,17 @@ class FltstResult:
 
 # ------------------------------------------------------------------------------ checks
 
+def _run_rows(run) -> int:
+    """Rows of a run: of a whole one (:func:`read_tape`), or of the data-free summary
+    :func:`read_tape_chunks` leaves (``first_row`` then holds the count)."""
+    return len(run) or run.first_row
+
+
 def _is_not_tape(tape) -> str | None:
     """Why the image is not a Tetrad tape (None when it is one)."""
     if tape.size == 0 and len(tape.records) <= 1:
         return "byte 0: empty file, not a tape image"
-    if any(r.header is not None or len(r) for r in tape.runs):
+    if any(r.header is not None or _run_rows(r) for r in tape.runs):
         return None
     r = tape.records
     for i in range(len(r)):
@@ -137,16 +154,68 @@ def _is_not_tape(tape) -> str | None:
     return "byte 0: not a Tetrad tape: no header or data record"
 
 
-def _read(path: Path, past_logical_end: bool = False):
-    """The tape image at ``path`` read, or TetradError naming what is wrong with it."""
+@dataclass
+class _RunScan:
+    """The first pass over one run: a few words per row (:data:`SCAN_KEYS`, the block
+    gap), the fast variables in order of appearance, and the fast frames."""
+
+    index: int
+    parts: list = field(default_factory=list)
+    fast_names: list = field(default_factory=list)
+    fast_frames: int = 0
+
+    def add(self, piece) -> None:
+        self.parts.append({**{k: np.asarray(piece.slow[k]) for k in SCAN_KEYS},
+                           "block_gap": np.asarray(piece.rows.block_gap, np.int64)})
+        self.fast_names += [nm for nm in piece.fast.names if nm not in self.fast_names]
+        self.fast_frames += len(piece.fast)
+
+    def columns(self) -> dict:
+        """The scanned words of every row of the run."""
+        if not self.parts:
+            return {k: np.zeros(0, np.int64) for k in (*SCAN_KEYS, "block_gap")}
+        return {k: np.concatenate([p[k] for p in self.parts]) for k in self.parts[0]}
+
+
+def _regular(path: Path) -> bool:
     try:
-        tape = read_tape(str(path), past_logical_end=past_logical_end)
+        return stat.S_ISREG(path.stat().st_mode)
+    except OSError:
+        return False
+
+
+def _pieces(path: Path, past_logical_end: bool):
+    """The tape in pieces of :data:`CHUNK_RECORDS` records, and the tape (after iterating)."""
+    try:
+        return read_tape_chunks(str(path), records=CHUNK_RECORDS, chunk_bytes=CHUNK_BYTES,
+                                past_logical_end=past_logical_end)
+    except TapeFormatError as exc:
+        raise TetradError(f"{path}: {exc}") from None
+
+
+def _scan(path: Path, past_logical_end: bool = False):
+    """First pass: the tape (record table, data-free runs), the scan of every run, and
+    the second pass's pieces (a fresh reader; a FIFO or device, read once, gives its
+    whole runs)."""
+    scans: dict[int, _RunScan] = {}
+    try:
+        if _regular(path):
+            chunks = _pieces(path, past_logical_end)
+            for piece in chunks:
+                scans.setdefault(piece.index, _RunScan(piece.index)).add(piece)
+            tape = chunks.tape
+            again = None
+        else:
+            tape = read_tape(str(path), past_logical_end=past_logical_end)
+            for r in tape.runs:
+                scans.setdefault(r.index, _RunScan(r.index)).add(r)
+            again = tape.runs
     except TapeFormatError as exc:
         raise TetradError(f"{path}: {exc}") from None
     problem = _is_not_tape(tape)
     if problem:
         raise TetradError(f"{path}: {problem}")
-    return tape
+    return tape, scans, again
 
 
 def _output_folder(out: Path) -> Path:
@@ -200,7 +269,7 @@ def tape_losses(tape, selected: list[int]) -> tuple[str, ...]:
     chosen = set(selected)
     for later, earlier in tape.continuations:
         if earlier in chosen and later not in chosen:
-            lost.append(f"run {later + 1} ({len(tape.runs[later])} blocks) continues run {earlier + 1} "
+            lost.append(f"run {later + 1} ({_run_rows(tape.runs[later])} blocks) continues run {earlier + 1} "
                         f"and was not decoded (--run all)")
     return tuple(lost)
 
@@ -221,58 +290,116 @@ def _lost(rep: RunReport, has_header: bool, logical_end: bool, tape_lost: tuple[
     return tuple(lost)
 
 
-def _listing(title: str, hjson: dict | None, quality: dict, state: pd.DataFrame, perf: tables.Performance,
-             every_s: float) -> str:
-    """fltst.txt: title, header summary, performance line, marks and history tables."""
+def _listing(title: str, hjson: dict | None, quality: dict, state: pd.DataFrame, hist: pd.DataFrame,
+             perf: tables.Performance, every_s: float) -> str:
+    """fltst.txt: title, header summary, performance line, marks and history tables
+    (``state``: the performance columns of every row; ``hist``: every column of the
+    rows of :func:`pipeline.tables.history_rows`)."""
     txt = [title, "", tables.header_summary(hjson, quality), "",
            tables.performance_table(perf), "", tables.marks_table(state), "",
-           tables.history_table(state, every_s), ""]
+           tables.history_table(hist, every_s, selected=True), ""]
     return "\n".join(txt)
 
 
-def reduce_run(tape, tape_run, *, tape_path: Path, tape_sha: str, out: Path, every_s: float = DEFAULT_EVERY_S,
-               repair: bool = True, argv: list[str] | None = None, tape_lost: tuple[str, ...] = ()) -> RunResult:
-    """Decode one run of a read tape and write its files into ``out``.
+class RunReducer:
+    """One run decoded piece by piece into its files (docs/fltst.md, memory).
 
-    Parameters
-    ----------
-    tape : the tape (:func:`tapeformat.reader.read_tape`).
-    tape_run : one of ``tape.runs``.
-    tape_path, tape_sha : the image's path and SHA-256 (provenance, decode.json).
-    out : the run's folder.
-    every_s : interval of the attitude and range tabulation, s.
-    repair : repair raw-sum spikes and garbled words (False: unwrap only).
-    argv : the command line, for the provenance.
-
-    Returns
-    -------
-    RunResult
+    Built from the first pass (:class:`_RunScan`: the time resolution and the block
+    unwrap need the whole run, from a few words per row); :meth:`add` takes the
+    second pass's pieces in order (STATE and FAST row groups written as they finish,
+    :class:`pipeline.decode.fast.FastStream`, :class:`pipeline.decode.state.SuspectStream`);
+    :meth:`finish` writes the report, the listing and the provenance and returns the
+    :class:`RunResult`.  Held for the whole run: the scanned words, the resolved
+    times, the performance columns (:data:`PERF_COLUMNS`), the history table's rows,
+    and what is wrong (the report's lists).
     """
-    n = len(tape_run)
-    block_unw = unwrap_blocks(tape_run.slow["block"], tape_run.rows.block_gap)
-    times = resolve_times(tape_run.slow, block_unw) if n else RunTimes.empty()
-    hjson = _header_json(tape_run, times)
-    state = build_state(tape_run, times, block_unw, hjson.get("date"))
-    fast = build_fast(tape_run, block_unw, repair=repair, block_t_s=times.t_s)
-    rep = run_report(tape, tape_run, block_unw, times, fast.report, state.suspects)
-    nav = state.columns.values["nav"] if n else np.zeros(0, bool)
-    quality = RunQuality.of_run(rep, nav, tape.logical_end).as_dict()
-    prov = provenance(STAGE, argv, None, {"run": tape_run.index + 1, "every_s": every_s, "repair": repair}, quality)
-    prov["inputs"] = {"tape": {"path": str(tape_path), "sha256": tape_sha}}
-    frame = pd.DataFrame(dict(state.columns.values))
-    perf_header = {"date": hjson.get("date") or "", "mode0": hjson.get("mode0", 0)}
-    perf_header.update({k: hjson.get(k) for k in ("aircraft", "lat0_deg", "lon0_deg", "alt0_m")})
-    fast_s = float(np.count_nonzero(np.asarray(tape_run.rows.fast_frames) > 0))
-    perf = tables.performance(frame, perf_header, fast_s, align_start_t_s=times.align_start_t_s)
-    title = f"TETRAD FLTST  {tape_path.name}  run {tape_run.index + 1} of {len(tape.runs)}"
-    files = write_run(out, RunOutputs(
-        state=state.columns, fast=fast.columns, header=hjson,
-        decode=DecodeReport(tape=TapeInfo.of_tape(tape, tape_path, tape_sha), run=rep, records=tape.records),
-        listing=_listing(title, hjson if tape_run.header is not None else None, quality, frame, perf, every_s),
-        performance=perf.as_dict(), provenance=prov))
-    return RunResult(run=tape_run.index + 1, folder=out, blocks=n, fast_frames=fast.report.frames,
-                     slow_words_repaired=rep.words_repaired, spikes_repaired=fast.report.spikes_repaired,
-                     lost=_lost(rep, tape_run.header is not None, bool(tape.logical_end), tape_lost), files=files, performance=perf)
+
+    def __init__(self, tape, scan: _RunScan, *, tape_path: Path, tape_sha: str, out: Path, every_s: float,
+                 repair: bool, argv: list[str], tape_lost: tuple[str, ...]):
+        self.tape, self.stub = tape, tape.runs[scan.index]
+        self.tape_path, self.tape_sha, self.out = tape_path, tape_sha, out
+        self.every_s, self.repair, self.argv, self.tape_lost = every_s, repair, argv, tape_lost
+        words = scan.columns()
+        self.n = n = int(words["block"].size)
+        self.block_gap = words["block_gap"]
+        self.block_unw = unwrap_blocks(words["block"], self.block_gap)
+        self.times = resolve_times(words, self.block_unw) if n else RunTimes.empty()
+        self.hjson = _header_json(self.stub, self.times)
+        self.date = self.hjson.get("date")
+        self.hist = tables.history_rows(self.times.t_s, every_s)
+        self.files = RunStreams(out, has_fast=scan.fast_frames > 0)
+        self.suspects = SuspectStream()
+        self.fast = FastStream(self.stub.header, scan.fast_names, repair)
+        self.perf: list[dict] = []
+        self.hist_rows: list[pd.DataFrame] = []
+        self.words_repaired = self.bits_repaired = 0
+        self.marks: list[np.ndarray] = []
+        self.mark_events: list = []
+        self.fast_s = 0.0
+
+    def add(self, piece) -> None:
+        """Decode the next piece of the run and write what it finishes."""
+        lo, hi = piece.first_row, piece.first_row + len(piece)
+        times = self.times.rows(lo, hi)
+        block_unw = self.block_unw[lo:hi]
+        cols = state_columns(piece, times, block_unw, self.date)
+        self.perf.append({k: np.asarray(cols.values[k]) for k in PERF_COLUMNS})
+        sel = self.hist[(self.hist >= lo) & (self.hist < hi)] - lo
+        if sel.size:
+            self.hist_rows.append(pd.DataFrame({k: v[sel] for k, v in cols.values.items()}))
+        for done in self.suspects.add(cols):
+            self.files.state(done)
+        for done in self.fast.add(piece, block_unw, times.t_s):
+            self.files.fast(done)
+        rows = piece.rows
+        self.words_repaired += int(np.sum(rows.words_repaired))
+        self.bits_repaired += int(np.sum(rows.bits_repaired))
+        marks = np.asarray(piece.marks, np.int64).reshape(-1, 2)
+        self.marks.append(marks)
+        event = np.asarray(piece.slow["event"])
+        self.mark_events += [int(event[w - lo]) if lo <= w < hi else None for w in marks[:, 1]]
+        self.fast_s += float(np.count_nonzero(np.asarray(rows.fast_frames) > 0))
+
+    def finish(self) -> RunResult:
+        """Write the rest and the run's report, listing and provenance."""
+        for done in self.suspects.finish():
+            self.files.state(done)
+        for done in self.fast.finish():
+            self.files.fast(done)
+        stub, times = self.stub, self.times
+        digest = RunDigest(index=stub.index, header_offset=int(stub.header_offset), header_status=stub.header_status,
+                           header_reason=stub.header_reason, notes=list(stub.notes), rows=self.n,
+                           block_gap=self.block_gap, words_repaired=self.words_repaired,
+                           bits_repaired=self.bits_repaired,
+                           marks=np.concatenate(self.marks) if self.marks else np.zeros((0, 2), np.int64),
+                           mark_events=self.mark_events)
+        report = self.fast.report
+        rep = run_report(self.tape, digest, self.block_unw, times, report, self.suspects.listing)
+        frame = pd.DataFrame({k: np.concatenate([p[k] for p in self.perf]) for k in PERF_COLUMNS})
+        quality = RunQuality.of_run(rep, frame["nav"].to_numpy(bool), self.tape.logical_end).as_dict()
+        prov = provenance(STAGE, self.argv, None, {"run": stub.index + 1, "every_s": self.every_s,
+                                                   "repair": self.repair}, quality)
+        prov["inputs"] = {"tape": {"path": str(self.tape_path), "sha256": self.tape_sha}}
+        hjson = self.hjson
+        perf_header = {"date": hjson.get("date") or "", "mode0": hjson.get("mode0", 0)}
+        perf_header.update({k: hjson.get(k) for k in ("aircraft", "lat0_deg", "lon0_deg", "alt0_m")})
+        perf = tables.performance(frame, perf_header, self.fast_s, align_start_t_s=times.align_start_t_s)
+        hist = pd.concat(self.hist_rows, ignore_index=True) if self.hist_rows else frame.iloc[:0]
+        title = f"TETRAD FLTST  {self.tape_path.name}  run {stub.index + 1} of {len(self.tape.runs)}"
+        listing = _listing(title, hjson if stub.header is not None else None, quality, frame, hist, perf,
+                           self.every_s)
+        decode = DecodeReport(tape=TapeInfo.of_tape(self.tape, self.tape_path, self.tape_sha), run=rep,
+                              records=self.tape.records)
+        files = finish_run(self.files, header=hjson, decode=decode, listing=listing,
+                           performance=perf.as_dict(), provenance=prov)
+        return RunResult(run=stub.index + 1, folder=self.out, blocks=self.n, fast_frames=report.frames,
+                         slow_words_repaired=rep.words_repaired, spikes_repaired=report.spikes_repaired,
+                         lost=_lost(rep, stub.header is not None, bool(self.tape.logical_end), self.tape_lost),
+                         files=files, performance=perf)
+
+    def abort(self) -> None:
+        """Remove the temporary files of an unfinished run."""
+        self.files.abort()
 
 
 # ------------------------------------------------------------------------------ stage
@@ -311,14 +438,23 @@ def run(tape: str | os.PathLike, out: str | os.PathLike | None = None, *, run: i
         raise TetradError(f"{path}: is a directory, not a tape image")
     if not (math.isfinite(every_s) and every_s > 0):
         raise TetradError(f"--every {every_s:g}: must be a positive number of seconds")
-    image = _read(path, past_logical_end)
+    image, scans, again = _scan(path, past_logical_end)
     folder = _output_folder(Path(out) if out else path.parent)
     selected = _selected(selection, path, len(image.runs))
     sha = sha256_file(path)
     tape_lost = tape_losses(image, selected)
-    results = tuple(
-        reduce_run(image, image.runs[i], tape_path=path, tape_sha=sha,
-                   out=folder / f"run{i + 1}" if selection == "all" else folder,
-                   every_s=every_s, repair=repair, argv=list(argv or []), tape_lost=tape_lost)
-        for i in selected)
-    return FltstResult(tape=path, output=folder, runs=results)
+    reducers = {i: RunReducer(image, scans.get(i, _RunScan(i)), tape_path=path, tape_sha=sha,
+                              out=folder / f"run{i + 1}" if selection == "all" else folder, every_s=every_s,
+                              repair=repair, argv=list(argv or []), tape_lost=tape_lost) for i in selected}
+    results = []
+    try:
+        pieces = again if again is not None else _pieces(path, past_logical_end)
+        for piece in pieces:
+            if piece.index in reducers:
+                reducers[piece.index].add(piece)
+        results = [reducers[i].finish() for i in selected]
+    finally:
+        if len(results) < len(selected):
+            for r in reducers.values():
+                r.abort()
+    return FltstResult(tape=path, output=folder, runs=tuple(results))

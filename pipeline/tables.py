@@ -267,13 +267,22 @@ def marks_table(state: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def history_table(state: pd.DataFrame, every_s: float) -> str:
-    """Attitude and range data every ``every_s`` seconds of navigation time."""
+def history_rows(t_s: np.ndarray, every_s: float) -> np.ndarray:
+    """Positions of the rows :func:`history_table` prints: one every ``every_s`` seconds."""
+    t = np.asarray(t_s, dtype=float)
+    if t.size == 0:
+        return np.zeros(0, np.int64)
+    grid = np.arange(np.ceil(t[0] / every_s) * every_s, t[-1] + 1e-9, every_s)
+    return np.unique(np.clip(np.searchsorted(t, grid - 1e-6), 0, t.size - 1))
+
+
+def history_table(state: pd.DataFrame, every_s: float, selected: bool = False) -> str:
+    """Attitude and range data every ``every_s`` seconds of navigation time (``selected``:
+    ``state`` holds only the rows to print, chosen by :func:`history_rows`)."""
     t = state["t_s"].to_numpy(dtype=float)
     if t.size == 0:
         return "ATTITUDE AND RANGE DATA\n  (no blocks)"
-    grid = np.arange(np.ceil(t[0] / every_s) * every_s, t[-1] + 1e-9, every_s)
-    idx = np.unique(np.clip(np.searchsorted(t, grid - 1e-6), 0, t.size - 1))
+    idx = np.arange(t.size) if selected else history_rows(t, every_s)
     lines = [f"ATTITUDE AND RANGE DATA every {every_s:g} s",
              f"  {'t, s':>8} {'UTC':>11} {'lat, deg':>10} {'lon, deg':>11} {'alt, ft':>7} {'baro, ft':>8} "
              f"{'VN, ft/s':>8} {'VE, ft/s':>8} {'hdg, deg':>8} {'pitch':>6} {'roll':>6}  DME ranges (ch: n.mi. station)"]

@@ -232,10 +232,7 @@ class FastStream:
         self._carry: dict[str, _Carry] = {}
         self._done: dict[str, int] = {}             # frames of each sum written so far
         self._sums: dict[str, SumReport] = {}
-        self._weights = {}
-        for kind, axes, sf in (("gsum", "gaxes", "gsf"), ("asum", "aaxes", "asf")):
-            self._weights[kind] = (fastrepair.parity_weights(header[axes], header[sf]) if header
-                                   else fastrepair.parity_weights(NOMINAL_AXES))
+        self._weights: dict[str, np.ndarray] = {}
 
     # -------------------------------------------------------------- pieces in, columns out
     def add(self, piece, block_unw: np.ndarray, block_t_s: np.ndarray | None = None) -> list[Columns]:
@@ -318,10 +315,19 @@ class FastStream:
                 continue
             idx = np.flatnonzero(present)
             raw = np.stack([b["raw"][nm][idx] for nm in names], 1)
-            res = fastrepair.unwrap_group(raw, b["t"][idx], self._weights[kind], _segments(b, idx), repair=self.repair,
+            res = fastrepair.unwrap_group(raw, b["t"][idx], self._parity_weights(kind), _segments(b, idx), repair=self.repair,
                                           max_accel_counts_s2=max_accel_counts_s2(kind, self.header))
             out.update(zip(names, res))
         return out
+
+    def _parity_weights(self, kind: str) -> np.ndarray:
+        """Parity weights of the group ``kind`` (the header's axes and scale factors, else nominal)."""
+        if kind not in self._weights:
+            h = self.header
+            axes, sf = ("gaxes", "gsf") if kind == "gsum" else ("aaxes", "asf")
+            self._weights[kind] = (fastrepair.parity_weights(h[axes], h[sf]) if h
+                                   else fastrepair.parity_weights(NOMINAL_AXES))
+        return self._weights[kind]
 
     def _columns(self, b: dict, a: int, e: int) -> Columns:
         """FAST columns of the held frames a..e-1, and their report entries (into ``_sums``)."""

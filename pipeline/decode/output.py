@@ -1,4 +1,6 @@
-"""The files of one decoded run, written atomically (:mod:`tetradcore.io`)."""
+"""The files of one decoded run, written atomically (:mod:`tetradcore.io`): STATE and
+FAST as parquet row groups while the run is decoded (:class:`RunStreams`), the rest
+when it is done (:func:`finish_run`); :func:`write_run` writes a whole run at once."""
 
 from __future__ import annotations
 
@@ -8,7 +10,7 @@ from pathlib import Path
 
 from pipeline.decode.report import DecodeReport
 from pipeline.decode.state import Columns
-from tetradcore.io import atomic_write_text, write_parquet
+from tetradcore.io import ParquetStream, atomic_write_text
 
 
 @dataclass(frozen=True)
@@ -52,19 +54,83 @@ class RunOutputs:
     provenance: dict
 
 
-def write_run(folder: Path, out: RunOutputs) -> RunFiles:
-    """Write the files of one run into ``folder`` (created); returns their paths."""
-    folder.mkdir(parents=True, exist_ok=True)
-    files = RunFiles(state=folder / "state.parquet", fast=folder / "fast.parquet" if out.fast else None,
-                     header=folder / "header.json", decode=folder / "decode.json", listing=folder / "fltst.txt",
-                     performance=folder / "performance.json")
-    write_parquet(files.state, out.state.values, out.state.units, out.provenance)
-    if out.fast:
-        write_parquet(files.fast, out.fast.values, out.fast.units, out.provenance)
-    elif (folder / "fast.parquet").exists():
-        (folder / "fast.parquet").unlink()
-    atomic_write_text(files.header, json.dumps(out.header, indent=2) + "\n")
-    atomic_write_text(files.decode, out.decode.to_json())
-    atomic_write_text(files.listing, out.listing)
-    atomic_write_text(files.performance, json.dumps(out.performance, indent=2, default=float) + "\n")
+class RunStreams:
+    """state.parquet and fast.parquet of one run, written row group by row group
+    (:class:`tetradcore.io.ParquetStream`); nothing appears under the final names until
+    :func:`finish_run`.  ``has_fast`` False: the run has no fast frames, no fast.parquet
+    is written and a stale one is removed."""
+
+    def __init__(self, folder: Path, has_fast: bool):
+        self.folder = folder
+        self.has_fast = has_fast
+        self._state: ParquetStream | None = None
+        self._fast: ParquetStream | None = None
+        self._empty_state: Columns | None = None
+
+    def state(self, c: Columns) -> None:
+        """Append STATE rows (a piece with no row is kept only for the columns of an empty run)."""
+        if not len(next(iter(c.values.values()), ())):
+            self._empty_state = self._empty_state or c
+            return
+        if self._state is None:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self._state = ParquetStream(self.folder / "state.parquet", c.units)
+        self._state.write(c.values)
+
+    def fast(self, c: Columns) -> None:
+        """Append FAST rows."""
+        if self._fast is None:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self._fast = ParquetStream(self.folder / "fast.parquet", c.units)
+        self._fast.write(c.values)
+
+    def close(self, prov: dict) -> tuple[Path, Path | None]:
+        """Rename both files into place with the provenance; returns their paths."""
+        if self._state is None:
+            self.state_empty()
+        self._state.close(prov)
+        fast = None
+        if self._fast is not None:
+            self._fast.close(prov)
+            fast = self.folder / "fast.parquet"
+        elif (self.folder / "fast.parquet").exists():
+            (self.folder / "fast.parquet").unlink()
+        return self.folder / "state.parquet", fast
+
+    def state_empty(self) -> None:
+        """The STATE file of a run without rows: its columns, no row."""
+        c = self._empty_state
+        if c is None:
+            raise ValueError(f"{self.folder}: no STATE columns to write")
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._state = ParquetStream(self.folder / "state.parquet", c.units)
+        self._state.write(c.values)
+
+    def abort(self) -> None:
+        for w in (self._state, self._fast):
+            if w is not None:
+                w.abort()
+
+
+def finish_run(streams: RunStreams, *, header: dict, decode: DecodeReport, listing: str, performance: dict,
+               provenance: dict) -> RunFiles:
+    """Close a run's parquet streams and write its other files; returns their paths."""
+    state, fast = streams.close(provenance)
+    folder = streams.folder
+    files = RunFiles(state=state, fast=fast, header=folder / "header.json", decode=folder / "decode.json",
+                     listing=folder / "fltst.txt", performance=folder / "performance.json")
+    atomic_write_text(files.header, json.dumps(header, indent=2) + "\n")
+    atomic_write_text(files.decode, decode.to_json())
+    atomic_write_text(files.listing, listing)
+    atomic_write_text(files.performance, json.dumps(performance, indent=2, default=float) + "\n")
     return files
+
+
+def write_run(folder: Path, out: RunOutputs) -> RunFiles:
+    """Write the files of one whole run into ``folder`` (created); returns their paths."""
+    streams = RunStreams(folder, has_fast=bool(out.fast))
+    streams.state(out.state)
+    if out.fast:
+        streams.fast(out.fast)
+    return finish_run(streams, header=out.header, decode=out.decode, listing=out.listing,
+                      performance=out.performance, provenance=out.provenance)
