@@ -866,7 +866,8 @@ def _fit_offset(t: np.ndarray, c: np.ndarray, after: np.ndarray, deg: int) -> tu
     s2 = float(res @ res) / dof if dof > 0 else np.nan
     try:
         cov = np.linalg.inv(a.T @ a)
-        se = float(np.sqrt(max(s2, 0.0) * cov[-1, -1])) if dof > 0 else np.inf
+        with np.errstate(invalid="ignore"):         # an ill-conditioned fit: NaN, handled by the caller
+            se = float(np.sqrt(max(s2, 0.0) * cov[-1, -1])) if dof > 0 else np.inf
     except np.linalg.LinAlgError:
         se = np.inf
     return float(sol[-1]), se, float(np.sqrt(s2)) if dof > 0 else np.nan

@@ -3,9 +3,9 @@ repaired and unwrapped to int64 counts (:mod:`pipeline.fastrepair`), and the rep
 
 :class:`FastStream` takes a run in pieces (:func:`tapeformat.reader.read_tape_chunks`)
 and gives its FAST rows in pieces, in bounded memory: each solve repairs and unwraps the
-frames held (:data:`CONTEXT_FRAMES` already written before them, for the predictors, the
-local scales and the unwrap across a gap at the boundary; the newest
-:data:`HOLD_FRAMES` kept back for the next solve, which sees what follows them), and
+frames held, at most :data:`SOLVE_FRAMES` new ones (with :data:`CONTEXT_FRAMES` already
+written before them, for the predictors, the local scales and the unwrap across a gap
+at the boundary, and :data:`HOLD_FRAMES` after them, written by the next solve), and
 its counts continue the written ones exactly (aligned on the last context frame both
 solves repaired alike).  A run in one piece is one solve, the same as the whole run.
 :func:`build_fast` is the whole-run form.
@@ -161,6 +161,9 @@ def masked_int(values: np.ndarray, present: np.ndarray):
 CONTEXT_FRAMES = 512
 #: newest frames a solve that is not the last keeps back for the next one (the same reach after)
 HOLD_FRAMES = 512
+#: new frames of one solve at most: the repair's working memory (about 1 kB per frame
+#: held) stays bounded however long the pieces; the default tape's 48,000 frames are one solve
+SOLVE_FRAMES = 65536
 #: frames of a raw sum kept to bridge a break longer than the context (``GAP_WINDOW_S`` at 40 Hz and more)
 TAIL_FRAMES = 256
 #: the per-frame arrays a solve holds, besides the variables' words
@@ -213,6 +216,8 @@ class FastStream:
     header : the run's decoded header (None: nominal parity axes and count weights).
     names : every fast variable of the run, in order (the columns of every piece).
     repair : repair raw-sum spikes and garbled words (False: unwrap only).
+    context_frames, hold_frames, solve_frames : default :data:`CONTEXT_FRAMES`,
+        :data:`HOLD_FRAMES`, :data:`SOLVE_FRAMES`.
 
     Call :meth:`add` with each piece in order; it returns the FAST columns finished so
     far (a list of :class:`Columns`, possibly empty); :meth:`finish` returns the rest.
@@ -220,12 +225,15 @@ class FastStream:
     """
 
     def __init__(self, header: dict | None, names: list[str], repair: bool = True, *,
-                 context_frames: int = CONTEXT_FRAMES, hold_frames: int = HOLD_FRAMES):
+                 context_frames: int | None = None, hold_frames: int | None = None,
+                 solve_frames: int | None = None):
         self.header = header
         self.names = list(names)
         self.repair = repair
-        self.context = int(context_frames)
-        self.hold = int(hold_frames)
+        self.context = int(CONTEXT_FRAMES if context_frames is None else context_frames)
+        self.hold = int(HOLD_FRAMES if hold_frames is None else hold_frames)
+        self.solve_frames = int(SOLVE_FRAMES if solve_frames is None else solve_frames)
+        self._held_frames = 0
         self.report = FastReport(frames=0)
         self._parts: list[dict] = []
         self._ctx = 0                                # leading held frames already written
@@ -241,9 +249,6 @@ class FastStream:
         f = piece.fast
         if len(f) == 0:
             return []
-        out = []
-        if self._parts:                              # what is held is not the run's end: solve it
-            out = self._solve(final=False)
         row = np.asarray(f.row, np.int64)
         frame = np.asarray(f.frame, np.int64)
         rows = piece.rows
@@ -261,11 +266,18 @@ class FastStream:
         part["present"] = {nm: (np.asarray(f.present[nm], bool) if nm in f.present else np.zeros(frame.size, bool))
                            for nm in self.names}
         self._parts.append(part)
+        self._held_frames += frame.size
+        out = []
+        while self._held_frames - self._ctx > self.solve_frames + self.hold:   # solve what has its right context
+            out += self._solve(final=False)
         return out
 
     def finish(self) -> list[Columns]:
         """Solve and return what is held; completes :attr:`report`."""
-        out = self._solve(final=True) if self._parts else []
+        out = []
+        while self._parts and self._held_frames > self._ctx:
+            out += self._solve(final=True)
+        self._parts = []
         for name in self.names:
             if name in self._sums:
                 self.report.add(name, self._sums[name])
@@ -280,23 +292,30 @@ class FastStream:
             self._parts = [b]
         return self._parts[0]
 
+    @staticmethod
+    def _cut(b: dict, lo: int, hi: int) -> dict:
+        """Frames lo..hi-1 of the held ones."""
+        out = {k: b[k][lo:hi] for k in _FRAME_KEYS}
+        out["raw"] = {nm: v[lo:hi] for nm, v in b["raw"].items()}
+        out["present"] = {nm: v[lo:hi] for nm, v in b["present"].items()}
+        return out
+
     def _solve(self, final: bool) -> list[Columns]:
+        """One solve: frames ctx..e-1 written (at most :attr:`solve_frames`), seen with
+        the context before and up to :attr:`hold` frames after (all of them at the end)."""
         b = self._held()
         n = b["t"].size
         a = self._ctx
-        e = n if final else max(a, n - self.hold)
+        e = min(n if final else n - self.hold, a + self.solve_frames)
         if e <= a:
             return []
-        cols = self._columns(b, a, e)
+        end = n if e == n else min(n, e + self.hold)
+        cols = self._columns(self._cut(b, 0, end) if end < n else b, a, e)
         self.report.frames += e - a
-        if not final:
-            s0 = max(e - self.context, 0)
-            self._parts = [{k: b[k][s0:] for k in _FRAME_KEYS}]
-            self._parts[0]["raw"] = {nm: v[s0:] for nm, v in b["raw"].items()}
-            self._parts[0]["present"] = {nm: v[s0:] for nm, v in b["present"].items()}
-            self._ctx = e - s0
-        else:
-            self._parts = []
+        s0 = max(e - self.context, 0)
+        self._parts = [self._cut(b, s0, n)]
+        self._held_frames = n - s0
+        self._ctx = e - s0
         return [cols]
 
     def _groups(self, b: dict) -> dict:
