@@ -163,8 +163,10 @@ class _RunScan:
     parts: list = field(default_factory=list)
     fast_names: list = field(default_factory=list)
     fast_frames: int = 0
+    pieces: int = 0
 
     def add(self, piece) -> None:
+        self.pieces += 1
         self.parts.append({**{k: np.asarray(piece.slow[k]) for k in SCAN_KEYS},
                            "block_gap": np.asarray(piece.rows.block_gap, np.int64)})
         self.fast_names += [nm for nm in piece.fast.names if nm not in self.fast_names]
@@ -290,13 +292,64 @@ def _lost(rep: RunReport, has_header: bool, logical_end: bool, tape_lost: tuple[
     return tuple(lost)
 
 
+PARITY_WORDS = ("gpmax", "gpmin", "apmax", "apmin")   #: the parity-sum extrema of every slow block
+
+
+def parity_units(hjson: dict | None) -> tuple[str, str]:
+    """Units of the recorded gyro and accelerometer parity words of a run, from its
+    header: gyro counts of the header's gyro count weight; accelerometer counts of its
+    count weight divided by the era's recording scale
+    (:data:`navsim.readout.ACCEL_PARITY_RECORD_SCALE`: a 1977 tape, UH-1B or dated
+    before 1978, records them ten times finer, in thousandths of a ft/s)."""
+    from navsim.readout import ACCEL_PARITY_RECORD_SCALE, era_of
+
+    if not hjson or hjson.get("header", True) is None:
+        return "counts (no header: count weight unknown)", "recorded units (no header: era unknown)"
+    cal = hjson.get("calibration", {})
+    gw, aw = cal.get("gweight_arcsec"), cal.get("aweight_ftps")
+    date = np.datetime64(hjson["date"]).astype(object) if hjson.get("date") else None
+    era = era_of(str(hjson.get("aircraft", "")), date)
+    scale = ACCEL_PARITY_RECORD_SCALE[era]
+    gyro = f"counts of {gw:g} arcsec" if gw else "counts"
+    if not aw:
+        return gyro, f"recorded units ({era} era)"
+    unit = f"{aw / scale:g} ft/s"
+    if scale != 1.0:
+        return gyro, f"units of {unit} ({era} era: recorded {scale:g} per accelerometer count of {aw:g} ft/s)"
+    return gyro, f"counts of {unit} ({era} era)"
+
+
+def parity_table(extrema: dict, hjson: dict | None) -> str:
+    """fltst.txt's parity lines: the run's extreme GPMAX/GPMIN and APMAX/APMIN over its
+    navigation rows, each labelled with its recorded unit (:func:`parity_units`)."""
+    gyro, accel = parity_units(hjson)
+    lines = ["PARITY-SUM EXTREMA (10-frame sums of the parity residual, navigation rows)"]
+    for label, hi, lo, unit in (("gyro  GPMAX / GPMIN", "gpmax", "gpmin", gyro),
+                                ("accel APMAX / APMIN", "apmax", "apmin", accel)):
+        a, b = extrema.get(hi, np.nan), extrema.get(lo, np.nan)
+        vals = f"{a:9.2f} / {b:9.2f}" if np.isfinite(a) and np.isfinite(b) else f"{'—':>9} / {'—':>9}"
+        lines.append(f"  {label}  {vals}  {unit}")
+    return "\n".join(lines)
+
+
+def parity_extrema(cols: dict, nav: np.ndarray, into: dict) -> None:
+    """Fold a piece's parity words (navigation rows, finite) into the run's extrema ``into``."""
+    for w in PARITY_WORDS:
+        v = np.asarray(cols[f"{w}_counts"], float)[nav]
+        v = v[np.isfinite(v)]
+        if v.size:
+            ext = float(v.max() if w.endswith("max") else v.min())
+            old = into.get(w)
+            into[w] = ext if old is None else (max(old, ext) if w.endswith("max") else min(old, ext))
+
+
 def _listing(title: str, hjson: dict | None, quality: dict, state: pd.DataFrame, hist: pd.DataFrame,
-             perf: tables.Performance, every_s: float) -> str:
+             perf: tables.Performance, every_s: float, parity: str) -> str:
     """fltst.txt: title, header summary, performance line, marks and history tables
     (``state``: the performance columns of every row; ``hist``: every column of the
-    rows of :func:`pipeline.tables.history_rows`)."""
+    rows of :func:`pipeline.tables.history_rows`; ``parity``: :func:`parity_table`)."""
     txt = [title, "", tables.header_summary(hjson, quality), "",
-           tables.performance_table(perf), "", tables.marks_table(state), "",
+           tables.performance_table(perf), "", parity, "", tables.marks_table(state), "",
            tables.history_table(hist, every_s, selected=True), ""]
     return "\n".join(txt)
 
@@ -320,6 +373,7 @@ class RunReducer:
         self.tape_path, self.tape_sha, self.out = tape_path, tape_sha, out
         self.every_s, self.repair, self.argv, self.tape_lost = every_s, repair, argv, tape_lost
         words = scan.columns()
+        scan.parts.clear()                           # the words live on as the times and the block counter
         self.n = n = int(words["block"].size)
         self.block_gap = words["block_gap"]
         self.block_unw = unwrap_blocks(words["block"], self.block_gap)
@@ -336,6 +390,7 @@ class RunReducer:
         self.marks: list[np.ndarray] = []
         self.mark_events: list = []
         self.fast_s = 0.0
+        self.parity: dict[str, float] = {}
 
     def add(self, piece) -> None:
         """Decode the next piece of the run and write what it finishes."""
@@ -344,6 +399,7 @@ class RunReducer:
         block_unw = self.block_unw[lo:hi]
         cols = state_columns(piece, times, block_unw, self.date)
         self.perf.append({k: np.asarray(cols.values[k]) for k in PERF_COLUMNS})
+        parity_extrema(cols.values, np.asarray(cols.values["nav"], bool), self.parity)
         sel = self.hist[(self.hist >= lo) & (self.hist < hi)] - lo
         if sel.size:
             self.hist_rows.append(pd.DataFrame({k: v[sel] for k, v in cols.values.items()}))
@@ -387,7 +443,7 @@ class RunReducer:
         hist = pd.concat(self.hist_rows, ignore_index=True) if self.hist_rows else frame.iloc[:0]
         title = f"TETRAD FLTST  {self.tape_path.name}  run {stub.index + 1} of {len(self.tape.runs)}"
         listing = _listing(title, hjson if stub.header is not None else None, quality, frame, hist, perf,
-                           self.every_s)
+                           self.every_s, parity_table(self.parity, hjson if stub.header is not None else None))
         decode = DecodeReport(tape=TapeInfo.of_tape(self.tape, self.tape_path, self.tape_sha), run=rep,
                               records=self.tape.records)
         files = finish_run(self.files, header=hjson, decode=decode, listing=listing,
@@ -449,9 +505,13 @@ def run(tape: str | os.PathLike, out: str | os.PathLike | None = None, *, run: i
     results = []
     try:
         pieces = again if again is not None else _pieces(path, past_logical_end)
+        left = sum(scans[i].pieces for i in selected if i in scans)
         for piece in pieces:
             if piece.index in reducers:
                 reducers[piece.index].add(piece)
+                left -= 1
+            if left <= 0:           # the selected runs are read: the rest of the tape is not needed again
+                break
         results = [reducers[i].finish() for i in selected]
     finally:
         if len(results) < len(selected):
