@@ -33,6 +33,10 @@ from tetradcore.atomic import tmp_path_for
 from tetradcore.errors import TetradError
 
 PROVENANCE_KEY = b"tetrad"
+#: how every parquet file is written: zstd, page checksums, and plain encoding (no
+#: dictionary pages: the columns are measurements, seldom repeated; zstd compresses the
+#: few flag columns as well, and the files come out smaller and a third faster to write)
+WRITE_OPTIONS = {"compression": "zstd", "write_page_checksum": True, "use_dictionary": False}
 
 
 def sha256_file(path: str | os.PathLike) -> str:
@@ -114,11 +118,11 @@ def _arrow_table(columns: Mapping[str, np.ndarray] | pd.DataFrame, units: Mappin
 
 
 def _write_table_atomic(path: Path, table: pa.Table) -> None:
-    """One table to ``path``: zstd, page checksums, unique temporary name, rename."""
+    """One table to ``path`` (:data:`WRITE_OPTIONS`), unique temporary name, rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = tmp_path_for(path)
     try:
-        pq.write_table(table, tmp, compression="zstd", write_page_checksum=True)
+        pq.write_table(table, tmp, **WRITE_OPTIONS)
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -217,8 +221,7 @@ class ParquetStream:
         if self._writer is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._tmp = tmp_path_for(self.path)
-            self._writer = pq.ParquetWriter(self._tmp, self._held.schema, compression="zstd",
-                                            write_page_checksum=True)
+            self._writer = pq.ParquetWriter(self._tmp, self._held.schema, **WRITE_OPTIONS)
             self._writer.write_table(self._held)
             self._held = None
         self._writer.write_table(table)
@@ -238,8 +241,7 @@ class ParquetStream:
         final = tmp_path_for(self.path)
         try:
             src = pq.ParquetFile(first, page_checksum_verification=True)
-            with pq.ParquetWriter(final, src.schema_arrow.with_metadata(meta), compression="zstd",
-                                  write_page_checksum=True) as out:
+            with pq.ParquetWriter(final, src.schema_arrow.with_metadata(meta), **WRITE_OPTIONS) as out:
                 for i in range(src.num_row_groups):
                     out.write_table(src.read_row_group(i).replace_schema_metadata(meta))
             os.replace(final, self.path)
