@@ -671,12 +671,42 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     step[seg_start] = 0.0
     if step.any():
         q = q - np.cumsum(step)
-    k = PARITY_HALF_WINDOW
-    centre = np.clip(np.arange(n), lo + k, np.maximum(hi - 1 - k, lo + k))
-    idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
-    e = q - np.partition(q[idx], k, axis=1)[:, k]                     # the median of 2k + 1
+    e = q - segment_median(q, lo, hi, PARITY_HALF_WINDOW)
     e[~usable] = 0.0
     return e, usable
+
+
+@njit(cache=True)
+def _segment_median_kernel(q, lo, hi, k, out):  # pragma: no cover - compiled
+    w = np.empty(2 * k + 1)
+    for i in range(q.size):
+        c = min(max(i, lo[i] + k), max(hi[i] - 1 - k, lo[i] + k))
+        for j in range(2 * k + 1):                     # the window, clipped into the segment
+            w[j] = q[min(max(c - k + j, lo[i]), hi[i] - 1)]
+        w.sort()
+        out[i] = w[k]
+
+
+def segment_median(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int) -> np.ndarray:
+    """Median of ``2 k + 1`` values of ``q`` around each sample inside its segment.
+
+    The window of sample i is centred on i, moved inside the segment [lo[i], hi[i]) at
+    its ends, and its indices clipped into it (a segment shorter than the window repeats
+    its end values), so it always holds ``2 k + 1`` values and the median is the middle
+    one.  Compiled (:func:`_segment_median_kernel`); :func:`segment_median_step` is the
+    pure-Python reference of one sample.
+    """
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    out = np.empty(q.size)
+    _segment_median_kernel(q, np.asarray(lo, np.int64), np.asarray(hi, np.int64), int(k), out)
+    return out
+
+
+def segment_median_step(q, lo: int, hi: int, i: int, k: int) -> float:
+    """:func:`segment_median` at sample ``i`` of the segment [lo, hi) (pure Python)."""
+    c = min(max(i, lo + k), max(hi - 1 - k, lo + k))
+    vals = sorted(float(q[min(max(c + j, lo), hi - 1)]) for j in range(-k, k + 1))
+    return vals[k]
 
 
 class _SumModel:

@@ -368,3 +368,23 @@ def test_rolling_median_refuses_an_even_window():
 
     with pytest.raises(ValueError, match="window 4 must be odd"):
         rolling_median(np.zeros(5), 4)
+
+
+def test_segment_median_matches_its_reference_step_and_the_gathered_median():
+    """The compiled windowed median inside segments (the parity's trend) equals the pure-Python
+    step at every sample and the median of the gathered windows it replaced, short segments included."""
+    from pipeline.fastrepair import segment_median, segment_median_step
+
+    rng = np.random.default_rng(5)
+    starts = np.zeros(400, bool)
+    starts[[0, 5, 6, 40, 41, 43, 200, 390]] = True          # segments of 5, 1, 34, 1, 2, 157, 190, 10
+    q = np.round(rng.normal(size=400) * 3.0)
+    seg = np.cumsum(starts) - 1
+    b = np.flatnonzero(starts)
+    lo, hi = b[seg], np.append(b[1:], 400)[seg]
+    k = 6
+    got = segment_median(q, lo, hi, k)
+    assert np.array_equal(got, [segment_median_step(q, lo[i], hi[i], i, k) for i in range(400)])
+    centre = np.clip(np.arange(400), lo + k, np.maximum(hi - 1 - k, lo + k))
+    idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
+    assert np.array_equal(got, np.median(q[idx], axis=1))
