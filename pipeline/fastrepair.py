@@ -37,8 +37,10 @@ The first recorded frame keeps its raw value (0..65535); later frames add unwrap
 increments, so ``counts[i] - counts[0]`` is the sensor's count change, exactly,
 and ``counts[i] ≡ raw[i] (mod 2^16)`` after repair.
 
-Everything is vectorised with numpy; the only Python loops are over gaps, the few
-search passes, and the neighbour classes of the fitted predictors.
+Everything is vectorised with numpy, and the running medians (the local scales, the
+parity's trend) are compiled recursions (:func:`rolling_median`, :func:`segment_median`,
+each with a pure-Python reference of one step); the only Python loops are over gaps,
+the few search passes, and the neighbour classes of the fitted predictors.
 """
 
 from __future__ import annotations
