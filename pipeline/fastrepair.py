@@ -37,9 +37,10 @@ The first recorded frame keeps its raw value (0..65535); later frames add unwrap
 increments, so ``counts[i] - counts[0]`` is the sensor's count change, exactly,
 and ``counts[i] ≡ raw[i] (mod 2^16)`` after repair.
 
-Everything is vectorised with numpy, and the running medians (the local scales, the
-parity's trend) are compiled recursions (:func:`rolling_median`, :func:`segment_median`,
-each with a pure-Python reference of one step); the only Python loops are over gaps,
+Everything is vectorised with numpy (the running medians of the local scales and the
+parity's trend too: :func:`short_rolling_median`, :func:`segment_median`); the long
+running median of the garble repair is a compiled recursion (:func:`rolling_median`);
+each has a pure-Python reference of one step.  The only Python loops are over gaps,
 the few search passes, and the neighbour classes of the fitted predictors.
 """
 
@@ -371,6 +372,15 @@ def rolling_median_step(x, i: int, window: int, min_periods: int = 1) -> float:
     return vals[m] if len(vals) % 2 else (vals[m - 1] + vals[m]) / 2
 
 
+def short_rolling_median(x: np.ndarray, window: int) -> np.ndarray:
+    """:func:`rolling_median` with ``min_periods`` 1 for a short window, vectorised: the
+    windows (NaN beyond the ends) as rows of :func:`_chunk_medians`.  Without compiled
+    code, so a clean tape's decode never starts the compiler's runtime (about 50 MB)."""
+    half = window // 2
+    padded = np.concatenate([np.full(half, np.nan), np.asarray(x, float), np.full(half, np.nan)])
+    return _chunk_medians(np.lib.stride_tricks.sliding_window_view(padded, window))
+
+
 def _local_scale(absr: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Robust local scale of residuals: chunk medians, then a rolling median over chunks."""
     n = absr.size
@@ -378,7 +388,7 @@ def _local_scale(absr: np.ndarray, valid: np.ndarray) -> np.ndarray:
     padded = np.full(nchunk * SIGMA_CHUNK_FRAMES, np.nan)
     padded[:n] = np.where(valid, absr, np.nan)
     med = _chunk_medians(padded.reshape(nchunk, SIGMA_CHUNK_FRAMES))
-    med = _fill_nan(rolling_median(med, SIGMA_CHUNKS, 1))
+    med = _fill_nan(short_rolling_median(med, SIGMA_CHUNKS))
     if not np.isfinite(med).all():
         med = np.full(nchunk, SIGMA_FLOOR_COUNTS / 1.4826)
     return np.maximum(np.repeat(med, SIGMA_CHUNK_FRAMES)[:n] * 1.4826, SIGMA_FLOOR_COUNTS)
@@ -678,30 +688,20 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     return e, usable
 
 
-@njit(cache=True)
-def _segment_median_kernel(q, lo, hi, k, out):  # pragma: no cover - compiled
-    w = np.empty(2 * k + 1)
-    for i in range(q.size):
-        c = min(max(i, lo[i] + k), max(hi[i] - 1 - k, lo[i] + k))
-        for j in range(2 * k + 1):                     # the window, clipped into the segment
-            w[j] = q[min(max(c - k + j, lo[i]), hi[i] - 1)]
-        w.sort()
-        out[i] = w[k]
-
-
 def segment_median(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int) -> np.ndarray:
     """Median of ``2 k + 1`` values of ``q`` around each sample inside its segment.
 
     The window of sample i is centred on i, moved inside the segment [lo[i], hi[i]) at
     its ends, and its indices clipped into it (a segment shorter than the window repeats
     its end values), so it always holds ``2 k + 1`` values and the median is the middle
-    one.  Compiled (:func:`_segment_median_kernel`); :func:`segment_median_step` is the
+    one: vectorised, the windows gathered and partitioned (no compiled code on a clean
+    tape's path, see :func:`short_rolling_median`); :func:`segment_median_step` is the
     pure-Python reference of one sample.
     """
-    q = np.ascontiguousarray(q, dtype=np.float64)
-    out = np.empty(q.size)
-    _segment_median_kernel(q, np.asarray(lo, np.int64), np.asarray(hi, np.int64), int(k), out)
-    return out
+    q = np.asarray(q, dtype=np.float64)
+    centre = np.clip(np.arange(q.size), lo + k, np.maximum(hi - 1 - k, lo + k))
+    idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
+    return np.partition(q[idx], k, axis=1)[:, k]
 
 
 def segment_median_step(q, lo: int, hi: int, i: int, k: int) -> float:

@@ -388,3 +388,13 @@ def test_segment_median_matches_its_reference_step_and_the_gathered_median():
     centre = np.clip(np.arange(400), lo + k, np.maximum(hi - 1 - k, lo + k))
     idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
     assert np.array_equal(got, np.median(q[idx], axis=1))
+
+
+def test_short_rolling_median_is_the_running_median():
+    from pipeline.fastrepair import rolling_median, short_rolling_median
+
+    rng = np.random.default_rng(6)
+    for n in (1, 2, 7, 500):
+        x = np.round(rng.normal(size=n) * 4.0)
+        x[rng.random(n) < 0.4] = np.nan
+        assert np.array_equal(short_rolling_median(x, 5), rolling_median(x, 5, 1), equal_nan=True)
