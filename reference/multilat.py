@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pymap3d
-from scipy.stats import chi2 as _chi2
+from scipy.special import chdtri as _chi2_isf   # chi2.isf without importing scipy.stats (2 s)
 
 from reference import catalog, geodesy
 from reference.readings import DEFAULT_ERRORS, RangeErrorModel, Readings
@@ -151,7 +151,7 @@ def _chi2_limit(p_false_alarm, dof):
     """Chi-square test limit for integer degrees of freedom (array), from a small table."""
     table = _CHI2_CACHE.get(p_false_alarm)
     if table is None:
-        table = _CHI2_CACHE[p_false_alarm] = _chi2.isf(p_false_alarm, np.arange(1, 64))
+        table = _CHI2_CACHE[p_false_alarm] = _chi2_isf(np.arange(1, 64), p_false_alarm)
     return table[np.clip(np.asarray(dof, np.int64), 1, 63) - 1]
 
 
