@@ -3,8 +3,10 @@
 Builds the default one-hour flight folder with the simulator (the triangle plan, seed 1,
 typical tape faults: :func:`navsim.simulate.simulate`, then `tetrad fltst`), then times
 
-- the epoch fixes alone (vectorised over epochs; target >= 20,000 fixes per second);
-- the whole stage, `tetrad dmetoo DIR` in-process (target < 2 s), smoothed reference.
+- the epoch fixes alone (vectorised over epochs; target >= 50,000 fixes per second);
+- the whole stage, `tetrad dmetoo DIR` in-process (target < 1 s), smoothed reference;
+
+each as wall and CPU time (the machine may be shared: CPU time is the figure then).
 
 A first untimed run compiles/loads the numba kernels.
 """
@@ -48,23 +50,25 @@ def main() -> int:
         nav = dmetoo.nav_track(state)
         rd = extract_readings(state)
         rd = rd.subset(rd.t_s >= nav.t_s[0])
-        best = float("inf")
+        best = best_cpu = float("inf")
         for _ in range(5):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             fx = multilat.epoch_fixes(nav, rd)
-            best = min(best, time.perf_counter() - t0)
+            best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
         n = fx.t_s.size
-        rate = n / best
-        stage = float("inf")
+        rate = n / best_cpu
+        stage = stage_cpu = float("inf")
         for _ in range(3):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             code = dmetoo_cmd.main([str(folder)])
-            stage = min(stage, time.perf_counter() - t0)
+            stage, stage_cpu = min(stage, time.perf_counter() - t0), min(stage_cpu, time.process_time() - c0)
         hours = (nav.t_s[-1] - nav.t_s[0]) / 3600.0
-        print(f"epoch fixes: {n} epochs ({int(fx.ok.sum())} fixed, {len(rd)} readings) in {best * 1e3:.1f} ms "
-              f"= {rate:,.0f} fixes/s (target >= 20,000: {'ok' if rate >= 20000 else 'MISSED'})")
+        print(f"epoch fixes: {n} epochs ({int(fx.ok.sum())} fixed, {len(rd)} readings) in {best * 1e3:.1f} ms wall, "
+              f"{best_cpu * 1e3:.1f} ms CPU = {rate:,.0f} fixes/s by CPU time "
+              f"(target >= 50,000: {'ok' if rate >= 50000 else 'MISSED'}, ratio {rate / 50000:.2f})")
         print(f"dmetoo {hours:.2f}-hour flight (smoothed reference, dme/residuals parquet, text, plot): {stage:.2f} s "
-              f"in-process (target < 2 s: {'ok' if stage < 2.0 else 'MISSED'}), exit {code}")
+              f"wall, {stage_cpu:.2f} s CPU in-process (target < 1 s: {'ok' if stage_cpu < 1.0 else 'MISSED'}, "
+              f"ratio {stage_cpu:.2f}), exit {code}")
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "pipeline.cli", "dmetoo", str(folder)], check=False, capture_output=True,
                        cwd=ROOT)
@@ -74,7 +78,7 @@ def main() -> int:
         imports = time.perf_counter() - t0
         print(f"  as a fresh process: {cold:.2f} s, of which interpreter + imports (numpy, pandas, pyarrow, scipy, "
               f"numba, matplotlib) {imports:.2f} s")
-        return 0 if rate >= 20000 and stage < 2.0 else 1
+        return 0 if rate >= 50000 and stage_cpu < 1.0 else 1
 
 
 if __name__ == "__main__":

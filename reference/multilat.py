@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pymap3d
-from scipy.special import chdtri as _chi2_isf   # chi2.isf without importing scipy.stats (2 s)
+from scipy.special import chdtri as _chi2_isf  # chi2.isf without importing scipy.stats (2 s)
 
 from reference import catalog, geodesy
 from reference.readings import DEFAULT_ERRORS, RangeErrorModel, Readings

@@ -351,23 +351,25 @@ def _discretise(fk, qc, dt):
     for j in range(1, 5):
         term = term @ fd / j
         phi += term
-        mj = fk @ mj + mj @ fk.T
+        fm = fk @ mj                 # M_j = F M + M Fᵀ = F M + (F M)ᵀ, M symmetric
+        mj = fm + fm.T
         fac = fac * dt / (j + 1)
         q += mj * fac
     return phi, q
 
 
 @njit(cache=True)
-def _predict(x, p, fk, qc, dt):
-    nk = fk.shape[0]
-    n = x.size
-    phi, qm = _discretise(fk, qc, dt)
-    f = np.eye(n)
-    f[:nk, :nk] = phi
-    x = f @ x
-    p = f @ p @ f.T
-    p[:nk, :nk] += qm
-    return x, p, f
+def _predict(x, p, phi, qm):
+    """Prediction in place, using the structure F = blockdiag(Φ, I) (the station biases
+    are constant): x₁ ← Φ x₁, P₁₁ ← Φ P₁₁ Φᵀ + Q, P₁₂ ← Φ P₁₂ (P₂₁ its transpose),
+    P₂₂ unchanged: O(n_k² n) instead of the O(n³) of F P Fᵀ."""
+    nk = phi.shape[0]
+    x[:nk] = phi @ x[:nk]
+    p11 = phi @ np.ascontiguousarray(p[:nk, :nk]) @ phi.T + qm
+    p[:nk, :nk] = 0.5 * (p11 + p11.T)
+    p12 = phi @ np.ascontiguousarray(p[:nk, nk:])
+    p[:nk, nk:] = p12
+    p[nk:, :nk] = p12.T
 
 
 @njit(cache=True)
@@ -379,13 +381,20 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     constant).  Events with ``rvar <= 0`` are output instants (prediction only).
     Returns smoothed states (n_ev, n), covariances (n_ev, n, n), the gated flags, the
     normalised innovations and the log-likelihood of the innovations of the ranges used.
+
+    The scalar update P ← P − (P h)(P h)ᵀ / s is the Joseph form (I − k h) P (I − k h)ᵀ
+    + r k kᵀ with the optimal gain k = P h / s, expanded (the two are equal term by term),
+    in O(n²) and exactly symmetric.  The transitions Φ of the forward pass are kept for
+    the backward pass, whose gain Cᵀ = P_p⁻¹ F P_f uses the same block structure.
     """
     n_ev = t.size
     n = x0.size
+    nk = fk.shape[1]
     xf = np.empty((n_ev, n))
     pf = np.empty((n_ev, n, n))
     xp = np.empty((n_ev, n))
     pp = np.empty((n_ev, n, n))
+    phis = np.empty((n_ev, nk, nk))
     gated = np.zeros(n_ev, np.bool_)
     innov = np.zeros(n_ev)
     x = x0.copy()
@@ -393,7 +402,9 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     t_prev = t[0]
     loglik = 0.0
     for k in range(n_ev):
-        x, p, _ = _predict(x, p, fk[k], qc, t[k] - t_prev)
+        phi, qm = _discretise(fk[k], qc, t[k] - t_prev)
+        phis[k] = phi
+        _predict(x, p, phi, qm)
         t_prev = t[k]
         xp[k] = x
         pp[k] = p
@@ -407,10 +418,8 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
                 gated[k] = True
             else:
                 loglik -= 0.5 * (nu * nu / s + np.log(s))
-                kg = ph / s
-                x = x + kg * nu
-                ikh = np.eye(n) - np.outer(kg, h)
-                p = ikh @ p @ ikh.T + rvar[k] * np.outer(kg, kg)
+                x += ph * (nu / s)
+                p -= np.outer(ph, ph) / s
         xf[k] = x
         pf[k] = p
     if not backward:
@@ -419,9 +428,11 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     ps = np.empty((n_ev, n, n))
     xs[n_ev - 1] = xf[n_ev - 1]
     ps[n_ev - 1] = pf[n_ev - 1]
+    fpf = np.empty((n, n))
     for k in range(n_ev - 2, -1, -1):
-        _, _, f = _predict(xf[k], pf[k], fk[k + 1], qc, t[k + 1] - t[k])
-        ct = np.linalg.solve(pp[k + 1], f @ pf[k])     # C^T = Pp^-1 F Pf  (symmetric P)
+        fpf[:nk] = phis[k + 1] @ np.ascontiguousarray(pf[k, :nk])   # F P_f, F = blockdiag(Φ, I)
+        fpf[nk:] = pf[k, nk:]
+        ct = np.linalg.solve(pp[k + 1], fpf)            # C^T = Pp^-1 F Pf  (symmetric P)
         c = ct.T
         xs[k] = xf[k] + c @ (xs[k + 1] - xp[k + 1])
         ps[k] = pf[k] + c @ (ps[k + 1] - pp[k + 1]) @ ct
