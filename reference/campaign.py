@@ -7,8 +7,8 @@ validation and the column table of docs/campaign.md (a test keeps the two equal)
 
 Bad input raises :class:`tetradcore.errors.TetradError` (exit code 2) with one line
 ``FILE: row N: column C: problem`` (``FILE: missing column C`` for a missing column);
-row numbers count the lines of the file (comments included, the header is line 1 of
-the data when the file has no comments), so an editor's line number finds the row.
+``N`` is the row's line number in the file (comment lines counted), so an editor's line
+number finds it.
 
 Examples
 --------

@@ -75,6 +75,8 @@ VIBRATION_SWEEP_HZ = (10.0, 20.0, 1.0)   #: Table 14's 10-40-Hz motion, within t
 VIBRATION_AMPLITUDE_DEG = 0.05
 SPEED_FIT_ITERATIONS = 3          #: flights of the truth to fit the route's time
 APPROACH_NMI = 1.5               #: last cruise point short of the landing landmark
+APPROACH_ALT_FT = 1000.0         #: altitude of that point
+APPROACH_KT = 50.0               #: approach speed of the land leg
 
 #: Laser-gyro bias compensations, deg/hr, gyros x, y, z, skew (report Table 18): the 1977
 #: values (the unusually large x compensation before the remounting) and those used from
@@ -190,20 +192,23 @@ AREAS: dict[str, Area] = {a.key: a for a in (
 
 # ------------------------------------------------------------------- malfunctions
 #: Malfunction keys of the campaign file and what the plan does for each (docs/campaign.md).
-#: Faults are ``[[sensor_errors.faults]]`` tables; ``alignment`` overrides the alignment.
+#: Faults are ``[[sensor_errors.faults]]`` tables; ``alignment`` overrides the alignment;
+#: ``onset_before_end_s`` sets the faults' onset that long before the navigation ends.
 MALFUNCTIONS: dict[str, dict] = {
-    # 1978 11/17, 12/7: radar reference invalid, large unexplained errors that the report
-    # attributes possibly to electrical interference from the UH-1H power system and
-    # alignments in gusty wind: a gusty alignment and an erratic x gyro.
+    # 1978 11/17, 12/7: the radar reference was invalid, so the report's large final
+    # errors were measured against a bad reference; the text suspects electrical
+    # interference and alignments in gusty wind for the poor 1978 triad flights: a gusty
+    # alignment (0.3 deg rms rocking, 0.2 m/s^2), the part of that the plan can express.
     "invalid-radar": {
         "alignment": {"gust_deg": 0.3, "gust_mps2": 0.2},
-        "faults": [{"kind": "erratic", "sensor": "gyro", "index": 1, "onset_s": 0.0,
-                    "magnitude": 0.1, "rate_per_hr": 6.0}],
     },
-    # 1980 5/15 "malfunction": error growth > 15 kn, gyro parity extrema twice the usual.
-    "erratic-gyro": {
-        "faults": [{"kind": "erratic", "sensor": "gyro", "index": 1, "onset_s": 0.0,
-                    "magnitude": 0.3, "rate_per_hr": 6.0}],
+    # 1980 5/15 "malfunction": error growth > 15 kn, 29.6 n.mi. and 39.7 kn at the end of
+    # 1.5 h.  A steady level-gyro drift eps gives a position error growing as R eps t
+    # and a velocity error oscillating up to 2 R eps: 29.6 n.mi. in 5457 s is
+    # eps = 0.32 deg/hr, and 2 R eps = 39 kn matches the final velocity too: an x-gyro bias
+    # step of 0.35 deg/hr from the start of the navigation.
+    "gyro-bias-step": {
+        "faults": [{"kind": "bias", "sensor": "gyro", "index": 1, "onset_s": 0.0, "magnitude": 0.35}],
     },
     # 1980 5/21: a velocity jump at 600 s: an x accelerometer hard-over of 100 counts per
     # frame for 10 frames (0.25 s) = 10 ft/s along the sensor.
@@ -211,11 +216,14 @@ MALFUNCTIONS: dict[str, dict] = {
         "faults": [{"kind": "hardover", "sensor": "accel", "index": 1, "onset_s": 600.0,
                     "end_s": 600.25, "magnitude": 100.0}],
     },
-    # 1980 5/29: navigation lost (2649 kn, 89 n.mi.), gyro parity 1422 counts: the skew
-    # gyro hard over from 15 min into the navigation.
+    # 1980 5/29: navigation lost, 2649 kn and 89 n.mi. at the end: a velocity growing
+    # about linearly to 2649 kn covers 89 n.mi. in 2 x 89 / 2649 h = 4 min, so the failure
+    # came minutes before the end; gyro parity 1422 counts: the skew gyro hard over
+    # (500 counts per frame) for the last ``onset_before_end_s`` of the navigation.
     "failed-skew-gyro": {
-        "faults": [{"kind": "hardover", "sensor": "gyro", "index": 4, "onset_s": 900.0,
-                    "magnitude": 100.0}],
+        "onset_before_end_s": 300.0,
+        "faults": [{"kind": "hardover", "sensor": "gyro", "index": 4, "onset_s": 0.0,
+                    "magnitude": 500.0}],
     },
 }
 
@@ -294,7 +302,12 @@ def sensor_errors_for(row: CampaignRow) -> dict:
         faults.append({"kind": "erratic", "sensor": "accel", "index": 4, "onset_s": 0.0,
                        "magnitude": ERRATIC_SKEW_ACCEL["magnitude"],
                        "rate_per_hr": ERRATIC_SKEW_ACCEL["rate_per_hr"]})
-    faults.extend(dict(f) for f in _malfunction(row).get("faults", []))
+    mal = _malfunction(row)
+    for f in mal.get("faults", []):
+        f = dict(f)
+        if "onset_before_end_s" in mal:         # a failure timed from the end of the navigation
+            f["onset_s"] = max(row.nav_duration_s - mal["onset_before_end_s"], 0.0)
+        faults.append(f)
     if faults:
         out["faults"] = faults
     return out
@@ -391,10 +404,12 @@ def _flight_doc(row: CampaignRow, area: Area, speed_scale: float) -> dict:
                         {"type": "takeoff"},
                         {"type": "hover", "duration_s": TAKEOFF_HOVER_S}]
     work_ids = set(range(len(area.out), len(area.out) + n_work * len(area.work)))
-    for k, w in enumerate(_route(area, n_work)):
+    route = _route(area, n_work)
+    for k, w in enumerate(route):
         speed = v_w if k in work_ids else v_t
+        last = k == len(route) - 1               # the approach point: down to 1000 ft
         leg = {"type": "cruise", **w.target(), "speed_kt": round(min(speed, MAX_SPEED_KT), 1),
-               "altitude_ft": alt if k < len(_route(area, n_work)) - 1 else min(alt, 1000.0)}
+               "altitude_ft": min(alt, APPROACH_ALT_FT) if last else alt}
         if w.to:
             leg["mark"] = True
         legs.append(leg)
@@ -402,7 +417,7 @@ def _flight_doc(row: CampaignRow, area: Area, speed_scale: float) -> dict:
             legs.append({"type": "turn360", "at": w.to, "direction": "right" if k % 2 else "left",
                          "rate_deg_s": TURN_RATE_DEG_S})
     ground_after_s = max(ground - pre, MIN_GROUND_S)
-    legs.append({"type": "land", "at": area.land, "approach_kt": 50.0,
+    legs.append({"type": "land", "at": area.land, "approach_kt": APPROACH_KT,
                  "duration_s": round(max(ground_after_s, 0.0), 1)})
     return _common_doc(row, area, legs)
 

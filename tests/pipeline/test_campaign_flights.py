@@ -107,7 +107,7 @@ def test_malfunctions_become_faults():
     jump = [f for f in plans["F80-0521"].sensor_faults if f.kind == "hardover"]
     assert [(f.sensor, f.onset_s) for f in jump] == [("accel", 600.0)]
     assert any(f.kind == "hardover" and f.sensor == "gyro" and f.index == 4 for f in plans["F80-0529"].sensor_faults)
-    assert any(f.kind == "erratic" and f.sensor == "gyro" for f in plans["F80-0515"].sensor_faults)
+    assert any(f.kind == "bias" and f.sensor == "gyro" for f in plans["F80-0515"].sensor_faults)
     assert plans["F78-1117"].alignment.gust_deg > 0.1
 
 
