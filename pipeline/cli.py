@@ -2,8 +2,11 @@
 
 Every stage has a command module, ``pipeline.commands.STAGE``, with ``build_parser()``
 and ``main(argv) -> int`` (a thin layer over the stage's ``run`` in ``pipeline.STAGE``)
-so that tests can call it in-process.  The registry below is the single list of stages;
-a stage whose module is not installed yet is simply not offered.
+so that tests can call it in-process.  The registry below is the single list of stages
+and commands; a stage whose module is not installed yet is simply not offered.
+
+``tetrad completion bash|zsh`` prints a shell-completion script (shtab) built from the
+same registry: one sub-parser per command, from its module's ``build_parser()``.
 """
 
 from __future__ import annotations
@@ -31,7 +34,17 @@ STAGES: tuple[tuple[str, str, str], ...] = (
     ("mygraf", "pipeline.commands.mygraf", "raw sensor increments and parity residuals from FAST"),
     ("foorea", "pipeline.commands.foorea", "power spectrum (and Allan deviation) of a FAST channel"),
     ("faultstudy", "pipeline.commands.faultstudy", "off-line parity failure-detection study on recorded raw sums"),
+    ("report", "pipeline.commands.report", "write DIR/report.html: the flight's results, plots and time series in one page"),
+    ("units", "pipeline.commands.units", "columns, dtypes, units and provenance of a parquet or JSON product"),
+    ("plan", "pipeline.commands.plan", "'plan show PLAN': legs, durations, distances and a route map, without simulating"),
+    ("catalog", "pipeline.commands.catalog", "tables of the reference catalogue: landmarks, DME stations, sites"),
 )
+
+#: Other names of commands: alias -> subcommand.
+ALIASES: dict[str, str] = {"describe": "units"}
+
+#: Shells ``tetrad completion`` writes a script for.
+SHELLS = ("bash", "zsh")
 
 
 def available_stages() -> list[tuple[str, str, str]]:
@@ -57,7 +70,53 @@ def _usage(stages) -> str:
         "stages:",
     ]
     lines += [f"  {n:<{width}}  {t}" for n, _, t in stages]
+    lines += [f"  {'completion':<{width}}  print a shell-completion script: tetrad completion {'|'.join(SHELLS)}",
+              "",
+              "aliases: " + ", ".join(f"{a} = {n}" for a, n in ALIASES.items()),
+              "",
+              "options:",
+              "  -h, --help  this list",
+              "  --version   the version of tetrad",
+              "",
+              "every stage also takes -v/--verbose (repeatable) and -q/--quiet (logging on stderr)"]
     return "\n".join(lines)
+
+
+#: Positional metavar -> what shtab completes it with.
+_COMPLETE = {"DIR": "DIRECTORY", "TAPE": "FILE", "FILE": "FILE", "PLAN": "FILE", "dir": "DIRECTORY", "tape": "FILE"}
+
+
+def build_parser():
+    """The whole command line as one argparse parser (sub-parsers from each command's
+    ``build_parser()``), for shell completion and for introspection."""
+    import argparse
+
+    import shtab
+
+    from tetradcore import __version__
+
+    parser = argparse.ArgumentParser(prog="tetrad", description="Post-flight data reduction for the Tetrad strapdown INS flight tests.")
+    parser.add_argument("--version", action="version", version=f"tetrad {__version__}")
+    sub = parser.add_subparsers(dest="stage", metavar="STAGE")
+    for name, module, text in available_stages():
+        stage_parser = importlib.import_module(module).build_parser()
+        aliases = [a for a, n in ALIASES.items() if n == name]
+        child = sub.add_parser(name, parents=[stage_parser], add_help=False, help=text, aliases=aliases,
+                               description=stage_parser.description)
+        for action in child._actions:
+            kind = _COMPLETE.get(action.metavar or action.dest) if not action.option_strings else None
+            if kind:
+                action.complete = getattr(shtab, kind)
+    comp = sub.add_parser("completion", help="print a shell-completion script")
+    comp.add_argument("shell", choices=SHELLS)
+    return parser
+
+
+def completion(shell: str) -> str:
+    """The completion script of ``tetrad`` for ``shell`` (bash or zsh)."""
+    import shtab
+
+    return shtab.complete(build_parser(), shell=shell)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,7 +133,13 @@ def main(argv: list[str] | None = None) -> int:
     if argv[0] == "--version":
         print(f"tetrad {__version__}")
         return 0
-    name, rest = argv[0], argv[1:]
+    name, rest = ALIASES.get(argv[0], argv[0]), argv[1:]
+    if name == "completion":
+        if len(rest) != 1 or rest[0] not in SHELLS:
+            print(f"tetrad completion: name one shell: tetrad completion {'|'.join(SHELLS)}", file=sys.stderr)
+            return EXIT_USAGE
+        print(completion(rest[0]), end="")
+        return 0
     for stage, module, _ in stages:
         if stage == name:
             mod = importlib.import_module(module)

@@ -12,7 +12,10 @@ silently wrong numbers.
 Parquet conventions (docs/files.md): time column first, flat scalar columns, the
 unit of each column in its field metadata (key ``unit``), and one schema-metadata
 key ``tetrad`` holding JSON provenance: stage, software version, argv, input
-SHA-256, parameters and quality counts.
+SHA-256, parameters, quality counts and the unit map ``units`` (column -> unit).
+A second schema-metadata key, ``PANDAS_ATTRS`` (pandas' own convention), holds
+``{"units": ..., "tetrad": ...}``, so ``pandas.read_parquet(path).attrs["units"]``
+works without this module; :func:`read_parquet` sets the same two ``attrs``.
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ from tetradcore.atomic import tmp_path_for
 from tetradcore.errors import TetradError
 
 PROVENANCE_KEY = b"tetrad"
+#: The schema-metadata key pandas (>= 2.1) restores ``DataFrame.attrs`` from in ``read_parquet``.
+PANDAS_ATTRS_KEY = b"PANDAS_ATTRS"
 
 
 def sha256_file(path: str | os.PathLike) -> str:
@@ -123,7 +128,7 @@ def write_parquet(
             meta[b"description"] = descriptions[name].encode()
         fields.append(pa.field(name, arr.type, metadata=meta))
         arrays.append(arr)
-    schema = pa.schema(fields, metadata={PROVENANCE_KEY: json.dumps(_jsonable(dict(prov))).encode()})
+    schema = pa.schema(fields, metadata=schema_metadata(prov, {f.name: units[f.name] for f in fields}))
     table = pa.Table.from_arrays(arrays, schema=schema)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -134,6 +139,24 @@ def write_parquet(
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def schema_metadata(prov: Mapping[str, Any], units: Mapping[str, str]) -> dict[bytes, bytes]:
+    """The schema metadata of a parquet file: the provenance with its unit map, and pandas' attrs.
+
+    Parameters
+    ----------
+    prov : provenance record, see :func:`provenance`.
+    units : column name -> unit of the columns written, in order.
+
+    Returns
+    -------
+    dict
+        ``{b"tetrad": provenance JSON with "units", b"PANDAS_ATTRS": {"units", "tetrad"} JSON}``.
+    """
+    record = _jsonable({**dict(prov), "units": dict(units)})
+    return {PROVENANCE_KEY: json.dumps(record).encode(),
+            PANDAS_ATTRS_KEY: json.dumps({"units": record["units"], "tetrad": record}).encode()}
 
 
 def read_provenance(path: str | os.PathLike) -> dict:
@@ -171,7 +194,20 @@ def read_parquet(path: str | os.PathLike, required: Sequence[str] = (), columns:
         table = pq.read_table(path, columns=cols, page_checksum_verification=True)
     except (OSError, pa.ArrowException) as exc:   # a page checksum that fails, a body that cannot be read
         raise TetradError(f"{path}: corrupt parquet file ({_one_line(exc)})") from None
-    return table.to_pandas()
+    return frame_with_units(table)
+
+
+def frame_with_units(table: pa.Table) -> pd.DataFrame:
+    """A pyarrow table as a DataFrame with ``attrs["units"]`` (column -> unit) and ``attrs["tetrad"]``.
+
+    The units come from the field metadata (every tetrad parquet file has it, also those
+    written before the unit map joined the provenance); the provenance from the schema.
+    """
+    df = table.to_pandas()
+    raw = (table.schema.metadata or {}).get(PROVENANCE_KEY)
+    df.attrs["tetrad"] = json.loads(raw) if raw else {}
+    df.attrs["units"] = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in table.schema}
+    return df
 
 
 def savefig_atomic(fig, path: str | os.PathLike, **kwargs) -> None:

@@ -8,9 +8,12 @@ from pipeline import dmetoo
 from pipeline.commands.args import StageParser, emit, run_stage
 from reference.multilat import EpochConfig
 
+READS = ("DIR/state.parquet (DME ranges, navigator position)", "DIR/header.json (DME stations)")
+WRITES = ("DIR/dme.parquet", "DIR/residuals.parquet", "DIR/dmetoo.txt", "DIR/plots/dmetoo.png")
+
 
 def build_parser() -> StageParser:
-    p = StageParser(dmetoo.STAGE, description="DME reference trajectory and navigator position errors (residuals).")
+    p = StageParser(dmetoo.STAGE, reads=READS, writes=WRITES, description="DME reference trajectory and navigator position errors (residuals).")
     p.add_argument("dir", help="flight folder holding state.parquet")
     p.add_argument("--method", choices=dmetoo.METHODS, default="smooth",
                    help="smoothed reference (default) or independent epoch fixes")

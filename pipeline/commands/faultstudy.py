@@ -11,9 +11,12 @@ from pipeline.commands.args import StageParser
 from pipeline.faultstudy import DEFAULT_SEED, STAGE, run
 from pipeline.faultstudy.detection import HORIZON_FRAMES
 
+READS = ("DIR/fast.parquet (40-Hz raw sums) and DIR/header.json of each DIR",)
+WRITES = ("OUT/faultstudy.csv", "OUT/faultstudy.txt", "OUT/plots/faultstudy-*.png")
+
 
 def build_parser() -> StageParser:
-    p = StageParser(STAGE, description=(
+    p = StageParser(STAGE, reads=READS, writes=WRITES, description=(
         "Rerun the navigator's parity-residual failure detection on the recorded 40-Hz raw sums of flight "
         "folders with simulated step-bias failures (report Tables 15 and 16); write OUT/faultstudy.csv, "
         "OUT/faultstudy.txt and OUT/plots/faultstudy-*.png."))

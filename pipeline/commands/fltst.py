@@ -10,15 +10,18 @@ from __future__ import annotations
 import sys
 
 from pipeline import fltst
-from pipeline.commands.args import StageParser
+from pipeline.commands.args import StageParser, add_out
+
+READS = ("TAPE (SIMH tape image)",)
+WRITES = ("DIR/state.parquet", "DIR/fast.parquet", "DIR/header.json", "DIR/decode.json", "DIR/fltst.txt",
+          "DIR/performance.json", "(--run all: DIR/run<N>/ with these files, one per run)")
 
 
 def build_parser() -> StageParser:
-    p = StageParser(fltst.STAGE, description="Decode a Tetrad flight tape (SIMH image, tape specification) into "
+    p = StageParser(fltst.STAGE, reads=READS, writes=WRITES, description="Decode a Tetrad flight tape (SIMH image, tape specification) into "
                     "state.parquet, fast.parquet, header.json, decode.json and fltst.txt.")
     p.add_argument("tape", metavar="TAPE", help="SIMH tape image (*.tap)")
-    p.add_argument("-o", "--output", metavar="DIR", default=None,
-                   help="output folder (default: the tape's folder)")
+    add_out(p, metavar="DIR", default=None, aliases=("--output",), help="output folder (default: the tape's folder)")
     p.add_argument("--run", default="1", metavar="N|all",
                    help="run on the tape, counted from 1 (default 1); 'all': one sub-folder run<N> per run")
     p.add_argument("--every", type=float, default=fltst.DEFAULT_EVERY_S, metavar="S",
@@ -33,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     """Parse, decode, print one line per run; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    res = fltst.run(args.tape, args.output, run=args.run, every_s=args.every, repair=not args.no_repair,
+    res = fltst.run(args.tape, args.out, run=args.run, every_s=args.every, repair=not args.no_repair,
                      past_logical_end=args.past_logical_end, argv=argv)
     for r in res.runs:
         print(r.line, file=sys.stderr if r.degraded else sys.stdout)

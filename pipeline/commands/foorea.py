@@ -7,9 +7,13 @@ import sys
 from pipeline import foorea
 from pipeline.commands.args import StageParser, emit, run_stage
 
+READS = ("DIR/fast.parquet (40-Hz raw sums)", "DIR/header.json (calibration)")
+WRITES = ("DIR/plots/foorea-<channel>.png", "DIR/foorea.csv (the peaks)",
+          "DIR/plots/foorea-allan.png, DIR/foorea-allan.csv (--allan)")
+
 
 def build_parser() -> StageParser:
-    p = StageParser(foorea.STAGE, description="Power spectrum (and Allan deviation) of a FAST channel.")
+    p = StageParser(foorea.STAGE, reads=READS, writes=WRITES, description="Power spectrum (and Allan deviation) of a FAST channel.")
     p.add_argument("dir", help="flight folder (fast.parquet, header.json)")
     p.add_argument("--channel", default=foorea.DEFAULT_CHANNEL, help="gyro1-4, accel1-4, roll/pitch/yaw/skew-gyro, or a fast column (default %(default)s: the pitch gyro)")
     p.add_argument("--start", type=float, default=None, help="segment start, s of navigation")

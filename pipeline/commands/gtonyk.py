@@ -7,9 +7,13 @@ import sys
 from pipeline import gtonyk
 from pipeline.commands.args import StageParser, emit, run_stage
 
+READS = ("DIR/residuals.parquet (--reference dme)", "DIR/state.parquet",
+         "DIR/truth.parquet (--reference truth)", "DIR/header.json")
+WRITES = ("DIR/tiltdrift.json", "DIR/gtonyk.txt", "DIR/plots/gtonyk.png")
+
 
 def build_parser() -> StageParser:
-    p = StageParser(gtonyk.STAGE, description="Fit the tilt-drift error model (report Appendix A) to the "
+    p = StageParser(gtonyk.STAGE, reads=READS, writes=WRITES, description="Fit the tilt-drift error model (report Appendix A) to the "
                     "navigator's errors of one flight folder; write tiltdrift.json, gtonyk.txt "
                     "and plots/gtonyk.png.")
     p.add_argument("dir", metavar="DIR", help="flight folder (residuals.parquet, state.parquet)")

@@ -7,9 +7,12 @@ import sys
 from pipeline import llplot
 from pipeline.commands.args import StageParser, emit, run_stage
 
+READS = ("DIR/state.parquet", "DIR/dme.parquet (if present)", "DIR/truth.parquet (if present)", "DIR/header.json")
+WRITES = ("DIR/plots/llplot.png",)
+
 
 def build_parser() -> StageParser:
-    p = StageParser(llplot.STAGE, description="Ground tracks of the navigator, the DME reference and truth.")
+    p = StageParser(llplot.STAGE, reads=READS, writes=WRITES, description="Ground tracks of the navigator, the DME reference and truth.")
     p.add_argument("dir", help="flight folder holding state.parquet (and dme.parquet, truth.parquet)")
     return p
 

@@ -7,9 +7,12 @@ import sys
 from pipeline import mygraf
 from pipeline.commands.args import StageParser, emit, run_stage
 
+READS = ("DIR/fast.parquet (40-Hz raw sums)", "DIR/header.json (calibration)", "DIR/state.parquet (if present)")
+WRITES = ("DIR/parity.parquet", "DIR/plots/mygraf-gyro.png", "DIR/plots/mygraf-accel.png", "DIR/plots/mygraf-parity.png")
+
 
 def build_parser() -> StageParser:
-    p = StageParser(mygraf.STAGE, description="Raw sensor increments and parity residuals from a flight folder's FAST data.")
+    p = StageParser(mygraf.STAGE, reads=READS, writes=WRITES, description="Raw sensor increments and parity residuals from a flight folder's FAST data.")
     p.add_argument("dir", help="flight folder (fast.parquet, header.json; state.parquet optional)")
     p.add_argument("--start", type=float, default=None, help="segment start, s of navigation")
     p.add_argument("--end", type=float, default=None, help="segment end, s of navigation")

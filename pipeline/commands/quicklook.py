@@ -5,11 +5,15 @@ from __future__ import annotations
 import sys
 
 from pipeline import quicklook
-from pipeline.commands.args import StageParser, emit, run_stage
+from pipeline.commands.args import StageParser, emit, plain, run_stage
+
+READS = ("TAPE (SIMH tape image)",)
+WRITES = ("nothing: the quick look prints to stdout",)
 
 
 def build_parser() -> StageParser:
-    p = StageParser("quicklook", description=quicklook.__doc__.split("\n\n")[0])
+    p = StageParser("quicklook", reads=READS, writes=WRITES,
+                    description=plain(" ".join(quicklook.__doc__.split("\n\n")[:2])))
     p.add_argument("tape", help="SIMH tape image (*.tap)")
     p.add_argument("--every", type=int, default=1, metavar="N", help="tabulate every N-th block (default 1)")
     p.add_argument("--run", type=int, default=None, metavar="N",

@@ -5,19 +5,21 @@ from __future__ import annotations
 import sys
 
 from pipeline import yprgrf
-from pipeline.commands.args import StageParser, emit, run_stage
+from pipeline.commands.args import StageParser, add_out, emit, run_stage
+
+READS = ("DIR/state.parquet", "DIR/truth.parquet (if present)", "DIR/header.json")
+WRITES = ("DIR/plots/yprgrf.png (or -o PNG)",)
 
 
 def build_parser() -> StageParser:
-    p = StageParser(yprgrf.STAGE, description="Plot north and east velocity, altitude, yaw, pitch and roll "
+    p = StageParser(yprgrf.STAGE, reads=READS, writes=WRITES, description="Plot north and east velocity, altitude, yaw, pitch and roll "
                     "of a flight folder against navigation time (report Figures 23-24); write "
                     "plots/yprgrf.png.")
     p.add_argument("dir", metavar="DIR", help="flight folder (state.parquet; truth.parquet if present)")
     p.add_argument("--start", type=float, default=None, metavar="S", help="first navigation time, s")
     p.add_argument("--end", type=float, default=None, metavar="S", help="last navigation time, s")
     p.add_argument("--no-truth", action="store_true", help="do not overlay truth.parquet")
-    p.add_argument("-o", "--output", default=None, metavar="PNG",
-                   help="output image (default DIR/plots/yprgrf.png)")
+    add_out(p, default=None, metavar="PNG", aliases=("--output",), help="output image (default DIR/plots/yprgrf.png)")
     return p
 
 
@@ -26,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     result = yprgrf.run(args.dir, start_s=args.start, end_s=args.end, overlay_truth=not args.no_truth,
-                        output=args.output, argv=argv)
+                        output=args.out, argv=argv)
     return emit(result)
 
 
