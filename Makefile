@@ -43,8 +43,19 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[test]'
 	@touch $@
 
-.PHONY: venv demo test bench clean faultstudy
+# JupyterLab (the optional 'lab' extra) in the same venv, so the notebooks' kernel
+# ("python3", the venv's ipykernel) imports this checkout
+LAB_STAMP := $(VENV)/.installed-lab
+$(LAB_STAMP): $(STAMP)
+	$(BIN)/python -m pip install -q -e '.[test,lab]'
+	@touch $@
+
+.PHONY: venv demo test bench clean faultstudy lab
 venv: $(STAMP)
+
+# JupyterLab on notebooks/ with the venv's kernel (Ctrl-C stops it)
+lab: $(LAB_STAMP)
+	$(BIN)/jupyter lab --notebook-dir=notebooks
 
 # --- the reduction chain, per flight folder --------------------------------------------
 .SECONDEXPANSION:
@@ -76,6 +87,12 @@ $(OUT)/%/parity.parquet: $(OUT)/%/fast.parquet
 $(OUT)/%/foorea.csv: $(OUT)/%/fast.parquet
 	$(TETRAD) foorea $(OUT)/$* $(DEGRADED_OK)
 
+# the flight report: one self-contained page over everything above (open it in a browser)
+REPORT_INPUTS = quicklook.txt state.parquet plots/yprgrf.png residuals.parquet plots/llplot.png \
+	tiltdrift.json parity.parquet foorea.csv
+$(OUT)/%/report.html: $$(addprefix $(OUT)/%/,$$(REPORT_INPUTS)) pipeline/report.py
+	$(TETRAD) report $(OUT)/$* $(DEGRADED_OK)
+
 # --- the failure study: four short recordings, then the study over them ------------------
 FS_ENVS := static sine-0.1hz sine-2hz flight
 FS_DIRS := $(addprefix $(OUT)/fs-,$(FS_ENVS))
@@ -89,8 +106,7 @@ $(OUT)/faultstudy/faultstudy.csv: $(addsuffix /fast.parquet,$(FS_DIRS))
 faultstudy: $(OUT)/faultstudy/faultstudy.csv
 	@sed -n '1,200p' $(OUT)/faultstudy/faultstudy.txt
 
-FLIGHT_PRODUCTS = quicklook.txt state.parquet plots/yprgrf.png residuals.parquet \
-	plots/llplot.png tiltdrift.json parity.parquet foorea.csv
+FLIGHT_PRODUCTS = $(REPORT_INPUTS) report.html
 
 # the demo: the plan's folder, and out/PLAN as a link to the last one made (the notebooks read it)
 demo: $(addprefix $(OUT)/$(FLIGHT)/,$(FLIGHT_PRODUCTS))
@@ -104,6 +120,7 @@ demo: $(addprefix $(OUT)/$(FLIGHT)/,$(FLIGHT_PRODUCTS))
 	@cat $(OUT)/$(FLIGHT)/gtonyk.txt
 	@echo
 	@echo "plots ($(OUT)/$(FLIGHT)/plots): $$(ls $(OUT)/$(FLIGHT)/plots | tr '\n' ' ')"
+	@echo "flight report (open in a browser): $(OUT)/$(FLIGHT)/report.html"
 
 # the whole suite, slow tests included, on both cores (pytest -m "not slow" is the quick loop)
 test: $(STAMP)

@@ -1,0 +1,135 @@
+"""The flight report: one self-contained report.html per folder, checked in a real browser.
+
+The browser test opens the page in headless Chromium (Debian's ``chromium``) and checks
+there are no console errors, no network request, every ``<img>`` decoded and every Bokeh
+figure rendered; it saves a screenshot in its tmp dir.  Without Chromium it skips with a
+one-line reason, unless ``TETRAD_REQUIRE_BROWSER=1`` (CI), where it fails.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline import cli, dmetoo, gtonyk, report, yprgrf
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+@pytest.fixture(scope="module")
+def folder(simulated_flight, tmp_path_factory):
+    """The short simulated helicopter flight with DMETOO, GTONYK (dme and truth) and YPRGRF run."""
+    d = tmp_path_factory.mktemp("report") / "heli"
+    shutil.copytree(simulated_flight("heli"), d)
+    dmetoo.run(d)
+    gtonyk.run(d, every_s=10.0)
+    yprgrf.run(d)
+    return d
+
+
+# --- decimation ---------------------------------------------------------------------------
+
+def test_decimation_keeps_the_envelope_and_the_spikes():
+    rng = np.random.default_rng(5)
+    t = np.arange(100_000) * 0.025
+    y = np.sin(2 * np.pi * 10.5 * t) + 0.01 * rng.standard_normal(t.size)   # a 40-Hz rotor line
+    y[12_345] = 7.0                                                          # a one-sample spike
+    y[54_321] = -9.0
+    y[777] = np.nan
+    td, yd = report.decimate_minmax(t, y, 3000)
+    assert td.size <= 3000 and np.all(np.diff(td) > 0)
+    assert yd.max() == 7.0 and yd.min() == -9.0 and np.isfinite(yd).all()
+    # every bucket keeps its extremes: the envelope is the signal's (+-1), not an alias
+    assert np.sort(yd)[20] < -0.98 and np.sort(yd)[-20] > 0.98
+    short_t, short_y = report.decimate_minmax(t[:50], y[:50], 3000)
+    assert short_t.size == 50 and np.array_equal(short_y, y[:50])
+
+
+# --- the page -----------------------------------------------------------------------------
+
+def test_report_embeds_every_plot_and_needs_no_network(folder):
+    res = report.run(folder, argv=[str(folder)])
+    page = res.html.read_text(encoding="utf-8")
+    pngs = sorted(p.name for p in (folder / "plots").glob("*.png"))
+    assert pngs and res.images == pngs
+    assert page.count('<img src="data:image/png;base64,') == len(pngs)
+    assert not re.search(r'<(script|link|img)[^>]+(src|href)="(https?:)?//', page)   # nothing fetched
+    assert "Bokeh" in page and res.plots == 5 and {"vn_mps", "alt_m", "heading_deg", "residuals"} <= set(res.series)
+    for text in ("TEST-HELI", "Decode quality", "Navigation performance", "DMETOO", "GTONYK", "tiltdrift.json"):
+        assert text in page, text
+    assert res.exit_code == 0 and res.stdout == f"wrote {folder / 'report.html'}\n"
+
+
+def test_a_missing_product_is_named_and_degrades(folder, tmp_path, capsys):
+    d = tmp_path / "partial"
+    d.mkdir()
+    for name in ("state.parquet", "header.json"):
+        shutil.copy(folder / name, d / name)
+    assert cli.main(["report", str(d)]) == 1
+    out, err = capsys.readouterr()
+    assert out == f"wrote {d / 'report.html'}\n"
+    assert f"report: {d / 'residuals.parquet'}: not found, the page leaves out DMETOO's position errors\n" in err
+    assert "not in this folder: " in (d / "report.html").read_text(encoding="utf-8")
+
+
+def test_no_state_is_one_line_exit_2(tmp_path, capsys):
+    assert cli.main(["report", str(tmp_path)]) == 2
+    assert capsys.readouterr().err == (f"tetrad report: {tmp_path / 'state.parquet'}: no such file "
+                                       "(run 'tetrad fltst' first)\n")
+
+
+# --- in a real browser --------------------------------------------------------------------
+
+def _browser_or_skip():
+    reason = None
+    if not Path(CHROMIUM).exists():
+        reason = f"no Chromium at {CHROMIUM} (apt-get install -y chromium)"
+    else:
+        try:
+            import playwright.sync_api  # noqa: F401
+        except ImportError:
+            reason = "playwright is not installed (pip install playwright)"
+    if reason:
+        if os.environ.get("TETRAD_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"browser test required (TETRAD_REQUIRE_BROWSER=1): {reason}")
+        pytest.skip(reason)
+
+
+@pytest.mark.slow
+def test_report_in_headless_chromium(folder, tmp_path):
+    _browser_or_skip()
+    from playwright.sync_api import sync_playwright
+
+    res = report.run(folder)
+    errors, requests = [], []
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 1000})
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.on("request", lambda r: requests.append(r.url))
+            page.goto(res.html.as_uri())
+            page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0", timeout=30_000)
+            page.locator(".bk-Canvas").nth(res.plots - 1).wait_for(timeout=30_000)   # every figure laid out
+            images = page.evaluate("() => Array.from(document.images).map(i => [i.alt, i.complete, i.naturalWidth])")
+            figures = page.locator(".bk-Figure").count()
+            canvases = page.evaluate("() => Bokeh.documents[0].roots().length")
+            page.locator("h2", has_text="Time series").scroll_into_view_if_needed()
+            shot = tmp_path / "report.png"
+            page.screenshot(path=str(shot))
+        finally:
+            browser.close()
+    assert errors == []
+    assert [u for u in requests if not u.startswith("data:")] == [res.html.as_uri()]   # no network
+    assert sorted(alt for alt, *_ in images) == res.images
+    assert all(done and width > 0 for _, done, width in images), images
+    assert figures == res.plots and canvases == 1
+    assert shot.stat().st_size > 20_000
