@@ -21,7 +21,7 @@ from tetradcore.errors import TetradError
 STAGE = "units"
 
 READS = ("FILE: a parquet file (state, fast, truth, dme, residuals, parity) or a JSON product",)
-WRITES = ()
+WRITES = ("nothing: the description on stdout",)
 
 #: Name suffix -> unit, longest first: the naming rule "units in every name holding a quantity".
 SUFFIX_UNITS = (

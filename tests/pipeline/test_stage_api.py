@@ -9,7 +9,9 @@ given as the folder, or a missing input file reads the same in every stage.
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import importlib
+import re
 import shutil
 import subprocess
 import sys
@@ -17,10 +19,10 @@ from pathlib import Path
 
 import pytest
 
-from pipeline import cli, dmetoo, foorea, gtonyk, llplot, mygraf, quicklook, yprgrf
+from pipeline import cli, dmetoo, foorea, gtonyk, llplot, mygraf, quicklook, report, yprgrf
 
 ROOT = Path(__file__).resolve().parents[2]
-STAGES = ("quicklook", "yprgrf", "dmetoo", "llplot", "gtonyk", "mygraf", "foorea")
+STAGES = ("quicklook", "yprgrf", "dmetoo", "llplot", "gtonyk", "mygraf", "foorea", "report")
 FOLDER_STAGES = STAGES[1:]
 
 
@@ -58,9 +60,21 @@ CASES = {
     "gtonyk": (["--reference", "truth", "--every", "10"], {"reference": "truth", "every_s": 10.0}),
     "mygraf": (["--window", "20"], {"window_frames": 20}),
     "foorea": (["--channel", "gyro4", "--peaks", "3"], {"channel": "gyro4", "peaks": 3}),
+    "report": (["--max-points", "500"], {"max_points": 500}),
 }
 MODULES = {"quicklook": quicklook, "yprgrf": yprgrf, "dmetoo": dmetoo, "llplot": llplot, "gtonyk": gtonyk,
-           "mygraf": mygraf, "foorea": foorea}
+           "mygraf": mygraf, "foorea": foorea, "report": report}
+
+
+def _written_patterns(command) -> list[str]:
+    """The file patterns of a command's WRITES table, relative to DIR (``<x>`` and ``*`` match anything)."""
+    out = []
+    for entry in command.WRITES:
+        for part in re.sub(r"\([^)]*\)", "", entry).split(","):
+            part = part.strip()
+            if part.startswith("DIR/"):
+                out.append(re.sub(r"<[^>]+>", "*", part[len("DIR/"):]))
+    return out
 
 
 @pytest.mark.slow
@@ -80,6 +94,11 @@ def test_run_returns_the_result_whose_text_main_prints(stage, folder, capsys):
     out, err = capsys.readouterr()
     assert code == result.exit_code
     assert (out, err) == (result.stdout, result.stderr)
+    # what it wrote is what its help says it writes
+    patterns = _written_patterns(command)
+    for path in result.paths.values():
+        rel = str(Path(path).relative_to(folder))
+        assert any(fnmatch.fnmatch(rel, pat) for pat in patterns), (stage, rel, patterns)
 
 
 def test_run_result_figures(folder):
@@ -118,7 +137,8 @@ def test_missing_input_file_names_the_file_and_the_command_that_writes_it(tmp_pa
     empty = tmp_path / "empty"
     empty.mkdir()
     need = {"yprgrf": "state.parquet", "dmetoo": "state.parquet", "llplot": "state.parquet",
-            "gtonyk": "residuals.parquet", "mygraf": "fast.parquet", "foorea": "fast.parquet"}
+            "gtonyk": "residuals.parquet", "mygraf": "fast.parquet", "foorea": "fast.parquet",
+            "report": "state.parquet"}
     for stage, name in need.items():
         writer = "tetrad dmetoo" if name == "residuals.parquet" else "tetrad fltst"
         assert _err_line(capsys, stage, empty).startswith(f"{empty / name}: no such file (run '{writer}' first"), stage
