@@ -1,25 +1,46 @@
 """make is keyed by what made a flight folder: plan, seed and fault preset name the
 folder, and the plan file and the simulator's sources are real prerequisites, so another
-seed simulates again instead of printing the old results."""
+seed simulates again instead of printing the old results.  Also: ``make lab`` (JupyterLab
+with the venv's kernel), the flight report in the demo, and the README's "your own
+flight" walk-through, run as written.
+
+The runs that execute make use this checkout's code through the running interpreter
+(``TETRAD="python -m pipeline.cli"``) and a fresh venv stamp, so that they neither build a
+venv nor run another checkout's installed ``tetrad``.
+"""
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import shutil
 import subprocess
+import sys
+import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
 from tests.support.synthflight import PLANS
 
-ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="no make on this machine")
 
 
 def _make(*args, question=False):
     cmd = ["make", "-C", str(ROOT), "-q" if question else "-n", *args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+
+
+def _this_checkout(tmp_path) -> list[str]:
+    """make variables that run this checkout's code with the running interpreter, no venv build."""
+    stamp = tmp_path / "venv-stamp"
+    stamp.touch()
+    later = time.time() + 5
+    os.utime(stamp, (later, later))              # newer than pyproject.toml
+    return [f"STAMP={stamp}", f"TETRAD={sys.executable} -m pipeline.cli"]
 
 
 def test_a_flight_folder_is_named_by_plan_seed_and_faults(tmp_path):
@@ -35,7 +56,7 @@ def test_another_seed_simulates_again_and_an_edited_plan_too(tmp_path):
     plan.parent.mkdir()
     plan.write_text(PLANS["heli"])
     out = tmp_path / "out"
-    args = [f"OUT={out}", f"PLAN={plan}"]
+    args = [f"OUT={out}", f"PLAN={plan}", *_this_checkout(tmp_path)]
     target = f"{out}/heli-s1-none/tape.tap"
     run = subprocess.run(["make", "-C", str(ROOT), *args, "FAULTS=none", target],
                          capture_output=True, text=True, timeout=300)
@@ -47,3 +68,74 @@ def test_another_seed_simulates_again_and_an_edited_plan_too(tmp_path):
     later = time.time() + 2
     os.utime(plan, (later, later))                                              # the plan edited
     assert _make(*args, target, question=True).returncode == 1
+
+
+def test_make_lab_installs_the_lab_extra_and_starts_jupyterlab_on_the_notebooks(tmp_path):
+    fresh = tmp_path / "lab-stamp"                 # as on a clone where the extra is not installed yet
+    out = _make(f"LAB_STAMP={fresh}", "lab").stdout
+    assert "-m pip install -q -e '.[test,lab]'" in out
+    assert "\n.venv/bin/jupyter lab --notebook-dir=notebooks\n" in out
+    fresh.touch()
+    later = time.time() + 60                       # installed after the venv (stamped at +5 s)
+    os.utime(fresh, (later, later))
+    again = _make(f"LAB_STAMP={fresh}", *_this_checkout(tmp_path)[:1], "lab").stdout
+    assert "pip install" not in again and "jupyter lab --notebook-dir=notebooks" in again
+
+
+def test_the_notebooks_kernel_is_the_venvs():
+    from jupyter_client.kernelspec import KernelSpecManager
+
+    specs = KernelSpecManager().find_kernel_specs()
+    for nb in sorted((ROOT / "notebooks").glob("*.ipynb")):
+        name = json.loads(nb.read_text())["metadata"]["kernelspec"]["name"]
+        assert name in specs, (nb.name, name)
+        spec = KernelSpecManager().get_kernel_spec(name)
+        # jupyter runs a kernel whose argv[0] is "python" with its own interpreter: the venv's
+        assert spec.argv[0] in ("python", "python3", sys.executable), spec.argv
+        assert Path(sys.prefix) in Path(specs[name]).parents or spec.argv[0] == sys.executable
+
+
+def test_the_demo_writes_the_report_and_prints_its_path(tmp_path):
+    out = _make(f"OUT={tmp_path}", *_this_checkout(tmp_path)).stdout
+    assert f"-m pipeline.cli report {tmp_path}/triangle-s1-typical" in out
+    assert f'echo "flight report (open in a browser): {tmp_path}/triangle-s1-typical/report.html"' in out
+
+
+def _readme_walkthrough():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Your own flight", 1)[1].split("\n## ", 1)[0]
+    blocks = re.findall(r"^( *)```(\w*)\n(.*?)^\1```", section, re.S | re.M)
+    plan = next(textwrap.dedent(body) for _, lang, body in blocks if lang == "toml")
+    commands = [textwrap.dedent(body).strip() for _, lang, body in blocks if lang == ""]
+    return section, plan, commands
+
+
+@pytest.mark.slow
+def test_the_readme_walkthrough_as_written(tmp_path):
+    """The README's "your own flight", step by step: the plan as printed, its commands as
+    printed (the output folder moved into tmp; this checkout's code), the files it names."""
+    section, plan_text, commands = _readme_walkthrough()
+    assert commands == [".venv/bin/tetrad plan show myplan.toml -o myplan.png", "make PLAN=myplan.toml"]
+    work = tmp_path / "repo"
+    work.mkdir()
+    (work / "myplan.toml").write_text(plan_text)
+    # step 2: plan show (".venv/bin/tetrad" is this checkout's CLI)
+    show = subprocess.run([sys.executable, "-m", "pipeline.cli", *commands[0].split()[1:]], cwd=work,
+                          capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert show.returncode == 0, show.stderr
+    assert "navigation time" in show.stdout and (work / "myplan.png").stat().st_size > 10_000
+    # step 3: make PLAN=myplan.toml, from the folder holding the plan
+    out = tmp_path / "out"
+    run = subprocess.run(["make", "-C", str(ROOT), f"PLAN={work / 'myplan.toml'}", f"OUT={out}",
+                          *_this_checkout(tmp_path)], capture_output=True, text=True, timeout=1200)
+    assert run.returncode == 0, run.stderr[-2000:]
+    folder = "myplan-s1-typical"
+    assert f"`out/{folder}/`" in section and f"`out/{folder}/report.html`" in section
+    assert (out / "myplan").resolve() == (out / folder).resolve()          # out/myplan links to it
+    assert f"flight report (open in a browser): {out / folder / 'report.html'}" in run.stdout
+    page = (out / folder / "report.html").read_text(encoding="utf-8")
+    assert "MY-790904" in page and page.count("data:image/png;base64,") >= 6
+    # step 4: the notebook cell the README names exists as written
+    nb = json.loads((ROOT / "notebooks" / "01-explore-a-flight.ipynb").read_text())
+    assert 'FLIGHT = REPO / "out" /' in "".join(nb["cells"][1]["source"])
+    assert "make lab" in section and "01-explore-a-flight.ipynb" in section

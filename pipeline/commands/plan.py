@@ -107,10 +107,14 @@ def _step_m(lat_deg: np.ndarray, lon_deg: np.ndarray) -> np.ndarray:
 
 
 def _target_name(plan, leg) -> str:
-    """The landmark or station a leg flies to (its ``to``, ``at`` or ``station`` key), or ``""``."""
+    """The landmark or station a leg flies to (its ``to``, ``at`` or ``station`` key), its
+    ``lat_deg lon_deg``, or ``""``."""
     raw_legs = plan.raw.get("legs", [])
     tab = raw_legs[leg.index - 1] if 0 < leg.index <= len(raw_legs) else {}
-    return next((str(tab[k]) for k in ("to", "at", "station") if tab.get(k)), "")
+    name = next((str(tab[k]) for k in ("to", "at", "station") if tab.get(k)), "")
+    if not name and "lat_deg" in tab and "lon_deg" in tab:
+        name = f"{float(tab['lat_deg']):.3f} {float(tab['lon_deg']):.3f}"
+    return name
 
 
 def view_plan(name_or_path: str) -> PlanView:
