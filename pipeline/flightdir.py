@@ -70,7 +70,9 @@ class Flight:
     Attributes
     ----------
     path : the folder.
-    state, fast, truth : pandas frames of state.parquet, fast.parquet, truth.parquet.
+    state, fast, truth : pandas frames of state.parquet, fast.parquet, truth.parquet, each
+        with ``attrs["units"]`` (column -> unit) and ``attrs["tetrad"]`` (the file's
+        provenance), as :func:`tetradcore.io.read_parquet` sets them.
     header : the decoded header (header.json) as a dict.
     decode : the per-record decode report (decode.json) as a dict.
     calibration : the header's calibration as a :class:`tetradcore.assembly.calibration.Calibration`.

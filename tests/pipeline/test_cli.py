@@ -162,3 +162,14 @@ def test_describe_is_an_alias_of_units():
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     assert sub.choices["describe"] is sub.choices["units"]
+
+
+def test_docs_files_md_lists_every_file_a_stage_writes_into_a_flight_folder():
+    files_md = (ROOT / "docs" / "files.md").read_text(encoding="utf-8")
+    documented = set(re.findall(r"`([\w.<>*-]+\.(?:parquet|json|txt|csv|html|tap|toml))`", files_md))
+    for name, module in COMMANDS:
+        for entry in module.WRITES:
+            for part in re.sub(r"\([^)]*\)", "", entry).split(","):
+                part = part.strip()
+                if part.startswith("DIR/") and not part.startswith("DIR/plots/"):
+                    assert part[len("DIR/"):] in documented, (name, part)
