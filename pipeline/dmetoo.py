@@ -22,12 +22,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
+from pipeline.plotting import TIME_LABEL, flight_title, minutes
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog
 from reference.multilat import STATUS_TEXT, EpochConfig, NavTrack, epoch_fixes
 from reference.readings import extract_readings
 from reference.smoother import SmootherConfig, landmark_fixes, smooth
+from tetradcore.earth import ned_displacement_m
 from tetradcore.errors import EXIT_DEGRADED, TetradError
 from tetradcore.io import atomic_write_text, provenance, read_parquet, savefig_atomic, write_parquet
 from tetradcore.units import NMI_M
@@ -38,6 +40,8 @@ REQUIRED = ("t_s", "lat_deg", "lon_deg", "baro_alt_m", "nav", "event")
 DME_UNITS = {"t_s": "s", "lat_deg": "deg", "lon_deg": "deg", "alt_m": "m", "sigma_n_m": "m", "sigma_e_m": "m",
              "hdop": "1", "n_ranges": "1"}
 RES_UNITS = {"t_s": "s", "dn_m": "m", "de_m": "m", "sigma_n_m": "m", "sigma_e_m": "m"}
+#: The true navigator error columns residuals.parquet carries when truth.parquet is present.
+TRUE_ERROR_UNITS = {"dn_truth_m": "m", "de_truth_m": "m"}
 
 
 #: The references ``run`` can compute (``--method``).
@@ -151,12 +155,20 @@ def run(folder, *, method: str = "smooth", window_s: float = EpochConfig.window_
         quality.update({k: v for k, v in sm.counts.items()})
         quality["station_bias_m"] = {catalog.stations()[i].name: [float(b), float(s)]
                                      for i, b, s in zip(sm.station, sm.bias_m, sm.bias_sigma_m)}
-    prov = provenance(STAGE, argv, {"state": state_path}, params, dict(quality))
+    inputs = {"state": state_path}
+    res_units = RES_UNITS
+    if (d / "truth.parquet").exists():
+        true_err = true_position_error(nav, d / "truth.parquet", np.asarray(res["t_s"], float))
+        res = {**res, **true_err}
+        res_units = {**RES_UNITS, **TRUE_ERROR_UNITS}
+        inputs["truth"] = d / "truth.parquet"
+        quality["true_error_rows"] = int(np.isfinite(true_err["dn_truth_m"]).sum())
+    prov = provenance(STAGE, argv, inputs, params, dict(quality))
     write_parquet(d / "dme.parquet", dme, DME_UNITS, prov)
-    write_parquet(d / "residuals.parquet", res, RES_UNITS, prov)
+    write_parquet(d / "residuals.parquet", res, res_units, prov)
     text = _report(d, readings, fixes, sm, lms, res, source, quality["navigator_rows_dropped"])
     atomic_write_text(d / "dmetoo.txt", text)
-    quality["plot"] = _plot(d / "plots" / "dmetoo.png", res, lms, source)
+    quality["plot"] = _plot(d / "plots" / "dmetoo.png", res, lms, source, flight_title(d, PLOT_TITLE))
     result = DmetooResult(source=source, quality=quality, report=text, residual_rows=len(res["t_s"]),
                           paths={"dme": d / "dme.parquet", "residuals": d / "residuals.parquet",
                                  "report": d / "dmetoo.txt", "plot": d / "plots" / "dmetoo.png"})
@@ -208,40 +220,111 @@ def _report(d, readings, fixes, sm, lms, res, source, n_dropped=0) -> str:
     return "\n".join(lines) + "\n"
 
 
+def true_position_error(nav: NavTrack, truth_path, t_s: np.ndarray) -> dict[str, np.ndarray]:
+    """The navigator's true horizontal position error at ``t_s``: navigator minus truth.
+
+    Both the navigator track (linear between its samples, :meth:`NavTrack.at`) and the
+    true trajectory (``truth.parquet``, linear between its 40-Hz samples, longitude
+    unwrapped) are taken at ``t_s``; the error is the north and east components of the
+    vector from the true position to the navigator's, both at the true altitude (the
+    horizontal error alone), in the true position's local level frame
+    (:func:`tetradcore.earth.ned_displacement_m`). NaN outside either track's time span.
+
+    Returns
+    -------
+    dict
+        ``dn_truth_m``, ``de_truth_m`` (m), aligned with ``t_s``.
+    """
+    tr = read_parquet(truth_path, required=("t_s", "lat_deg", "lon_deg", "alt_m"),
+                      columns=["t_s", "lat_deg", "lon_deg", "alt_m"])
+    tt = tr["t_s"].to_numpy(float)
+    t_s = np.asarray(t_s, float)
+    out = {"dn_truth_m": np.full(t_s.shape, np.nan), "de_truth_m": np.full(t_s.shape, np.nan)}
+    if tt.size < 2 or nav.t_s.size < 2 or t_s.size == 0:
+        return out
+    inside = ((t_s >= max(tt[0], nav.t_s[0])) & (t_s <= min(tt[-1], nav.t_s[-1])))
+    t = t_s[inside]
+    lat_t = np.deg2rad(np.interp(t, tt, tr["lat_deg"].to_numpy(float)))
+    lon_t = np.interp(t, tt, np.unwrap(np.deg2rad(tr["lon_deg"].to_numpy(float))))
+    alt_t = np.interp(t, tt, tr["alt_m"].to_numpy(float))
+    lat_n, lon_n, _ = nav.at(t)
+    ned = ned_displacement_m(lat_t, lon_t, alt_t, np.deg2rad(lat_n), np.deg2rad(lon_n), alt_t)
+    out["dn_truth_m"][inside] = ned[:, 0]
+    out["de_truth_m"][inside] = ned[:, 1]
+    return out
+
+
 NO_DATA_TEXT = "no DME readings and no landmark fixes: no reference"
+PLOT_TITLE = "DMETOO navigator position error against the DME reference"
+TRUE_LABEL = "navigator − truth"
 
 
-def _plot(path, res, lms, source):
-    """Figure 27: north and east residuals with their band and the landmark fixes; returns what it shows."""
+def _within(e: np.ndarray, s: np.ndarray) -> float | None:
+    """Fraction of the finite ``e`` with ``|e| <= s`` (about 0.68 for a calibrated 1 sigma)."""
+    ok = np.isfinite(e) & np.isfinite(s)
+    return float(np.mean(np.abs(e[ok]) <= s[ok])) if ok.any() else None
+
+
+def _plot(path, res, lms, source, title: str = PLOT_TITLE):
+    """Figure 27: north and east residuals with their band and the landmark fixes; with
+    the true error in ``res`` (``dn_truth_m``, ``de_truth_m``), the navigator's true error
+    over them and two more panels, reference minus truth with the reference's 1-sigma
+    band about zero. Returns what it shows (labels, limits, legends, notes)."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
-    t_min = np.asarray(res["t_s"]) / 60.0
-    for ax, key, sk, name in ((axes[0], "dn_m", "sigma_n_m", "north"), (axes[1], "de_m", "sigma_e_m", "east")):
-        y = np.asarray(res[key]) / NMI_M
-        s = np.asarray(res[sk]) / NMI_M
+    has_truth = "dn_truth_m" in res and np.isfinite(np.asarray(res["dn_truth_m"], float)).any()
+    n = 4 if has_truth else 2
+    fig, axes = plt.subplots(n, 1, figsize=(10, 3.2 * n + 0.6), sharex=True, squeeze=False)
+    axes = list(axes[:, 0])
+    t_min = minutes(res["t_s"])
+    info: dict = {"ref_minus_truth": {}, "within_1sigma": {}}
+    for k, (key, sk, name) in enumerate((("dn_m", "sigma_n_m", "north"), ("de_m", "sigma_e_m", "east"))):
+        ax = axes[k]
+        y = np.asarray(res[key], float) / NMI_M
+        s = np.asarray(res[sk], float) / NMI_M
         if source == "landmarks":
             ax.errorbar(t_min, y, yerr=s, fmt="o", color="C0", label="landmark fixes")
         else:
             ax.fill_between(t_min, y - s, y + s, color="C0", alpha=0.3, lw=0, label="±1σ reference")
             ax.plot(t_min, y, color="C0", lw=1.0, label=f"navigator − DME ({source})")
             if lms:
-                lt = np.array([f.t_s for f in lms]) / 60.0
+                lt = minutes([f.t_s for f in lms])
                 ly = np.array([getattr(f, key) for f in lms]) / NMI_M
                 ls = np.array([f.sigma_m for f in lms]) / NMI_M
                 ax.errorbar(lt, ly, yerr=ls, fmt="s", color="C3", ms=4, label="landmark fixes")
+        if has_truth:
+            true = np.asarray(res[key.replace("_m", "_truth_m")], float)
+            ax.plot(t_min, true / NMI_M, color="k", lw=0.8, ls="--", label=TRUE_LABEL)
+            # reference minus truth = (navigator - truth) - (navigator - reference)
+            d_ref = (true - np.asarray(res[key], float)) / NMI_M
+            info["ref_minus_truth"][name] = d_ref
+            frac = _within(d_ref, s)
+            info["within_1sigma"][name] = frac
+            rax = axes[2 + k]
+            rax.fill_between(t_min, -s, s, color="C1", alpha=0.3, lw=0, label="±1σ reference")
+            rax.plot(t_min, d_ref, color="C1", lw=0.9, label="DME reference − truth")
+            rax.axhline(0.0, color="0.4", lw=0.6)
+            rms = np.sqrt(np.nanmean(d_ref ** 2)) if np.isfinite(d_ref).any() else np.nan
+            rax.set_title(f"{name}: rms {rms:.3f} n.mi., inside ±1σ {100 * (frac or 0):.0f} % of the time",
+                          loc="right", fontsize=8, pad=2)
+            rax.set_ylabel(f"{name} reference error, n.mi.")
+            sec = rax.secondary_yaxis("right", functions=(lambda v: v * NMI_M, lambda v: v / NMI_M))
+            sec.set_ylabel("m", fontsize=8)
         ax.set_ylabel(f"{name} position error, n.mi.")
-        ax.grid(True, alpha=0.4)
-        ax.legend(loc="best", fontsize=8)
         if not len(t_min):
             ax.text(0.5, 0.5, NO_DATA_TEXT, ha="center", va="center", transform=ax.transAxes, color="C3")
-    axes[1].set_xlabel("navigation time, min")
-    axes[0].set_title("DMETOO: navigator position error against the DME reference")
-    fig.tight_layout()
-    info = {"ylabels": [a.get_ylabel() for a in axes], "xlabel": axes[1].get_xlabel(),
-            "ylims": [a.get_ylim() for a in axes], "xlim": axes[1].get_xlim(),
-            "legends": [[t.get_text() for t in a.get_legend().get_texts()] for a in axes],
-            "notes": [[t.get_text() for t in a.texts] for a in axes]}
+    for ax in axes:
+        ax.grid(True, alpha=0.4)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel(TIME_LABEL)
+    fig.suptitle(title, fontsize=10, x=0.01, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.98))
+    info.update({"ylabels": [a.get_ylabel() for a in axes], "xlabel": axes[-1].get_xlabel(),
+                 "ylims": [a.get_ylim() for a in axes], "xlim": axes[-1].get_xlim(),
+                 "legends": [[t.get_text() for t in a.get_legend().get_texts()] if a.get_legend() else []
+                             for a in axes],
+                 "notes": [[t.get_text() for t in a.texts] for a in axes], "title": title})
     savefig_atomic(fig, path, dpi=110)
     plt.close(fig)
     return info

@@ -6,7 +6,8 @@ Spectrum: the segment's time history and its Welch power spectral density (windo
 resolution stated on the plot), log scale, with the dominant peaks found and labelled
 with frequency, power and, when the header's aircraft is a helicopter, the rotor
 harmonic each matches (:mod:`pipeline.spectra`). Writes ``plots/foorea-<channel>.png``
-and ``foorea.csv`` (the peaks).
+and ``foorea-<channel>.csv`` (the peaks), both named by the channel, so that the spectra
+of several channels sit side by side.
 
 Channels: ``gyro1`` ... ``gyro4`` (deg/s, from the raw sums and the header's count
 weight and calibration), ``accel1`` ... ``accel4`` (ft/s²), the aliases
@@ -31,7 +32,7 @@ import pandas as pd
 from pipeline import spectra
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, sensor_increments
-from pipeline.plotting import envelope
+from pipeline.plotting import TIME_LABEL, flight_title, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.errors import TetradError
@@ -149,12 +150,12 @@ def _make_room_for_labels(fig, ax) -> None:
 def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str, label: str, flight: Flight | None = None):
     """Figure 30: time history (top) and PSD on a log scale with labelled peaks (bottom)."""
     fig, (ax_t, ax_f) = plt.subplots(2, 1, figsize=(10, 8), constrained_layout=True)
-    ax_t.plot(*envelope(t_s, values), lw=0.4)
-    ax_t.set_xlabel("navigation time, s")
+    plot_envelope(ax_t, minutes(t_s), values, lw=0.6)
+    ax_t.set_xlabel(TIME_LABEL)
     ax_t.set_ylabel(f"{label},\n{unit}")
     ax_t.grid(True, lw=0.3)
-    title = f"{label}: {t_s[0]:.1f} s to {t_s[-1]:.1f} s"
-    ax_t.set_title(f"{flight.name}: {title}" if flight is not None else title)
+    ax_t.set_title(flight_title(flight, f"FOOREA {label}, {t_s[0] / 60:.2f} to {t_s[-1] / 60:.2f} min "
+                                        f"({t_s[-1] - t_s[0]:.1f} s)"))
     ax_f.semilogy(psd.freq_hz, psd.psd, lw=0.7)
     # labels of peaks closer than LABEL_CLEAR_FRACTION of the axis are stacked above the
     # cluster's highest peak, LABEL_STEP_DECADES apart, instead of printed over each other
@@ -212,8 +213,7 @@ def plot_allan(results: list[dict], flight: Flight | None = None):
         ax.set_ylabel("Allan deviation, deg/hr")
         ax.set_ylim(max(adev.min() / 5, 1e-5), adev.max() * 3)
     axes.flat[0].legend(fontsize=7, loc="lower left")
-    if flight is not None:
-        fig.suptitle(f"{flight.name}: gyro Allan deviation")
+    fig.suptitle(flight_title(flight, "FOOREA gyro Allan deviation"))
     return fig
 
 
@@ -282,7 +282,7 @@ class FooreaResult(StageResult):
     label, unit : its readable name and unit.
     segment_s : (first, last) time of the series analysed.
     spectrum : the one-line description of the PSD (window, segments, resolution).
-    peaks : the foorea.csv table (rank, frequency, power, SNR, harmonic label, ...).
+    peaks : the foorea-<channel>.csv table (rank, frequency, power, SNR, harmonic label, ...).
     allan : with ``allan=True``, each gyro's Allan deviation and read-off; else empty.
     stdout, stderr : the text the command prints on each stream.
     paths : files written, by name (``plot``, ``peaks``; ``allan_plot``, ``allan`` with ``allan=True``).
@@ -350,7 +350,7 @@ def run(
                                                 peaks, fmin_hz, what)
     fig = plot_spectrum(t, x, psd, found, unit, label, flight)
     safe = channel.replace("/", "_")
-    paths = {"plot": flight.path / "plots" / f"foorea-{safe}.png", "peaks": flight.path / "foorea.csv"}
+    paths = {"plot": flight.path / "plots" / f"foorea-{safe}.png", "peaks": flight.path / f"foorea-{safe}.csv"}
     savefig_atomic(fig, paths["plot"], dpi=110)
     plt.close(fig)
     table = found.assign(channel=channel, rank=np.arange(1, len(found) + 1), power_unit=f"({unit})^2/Hz",

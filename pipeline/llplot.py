@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
+from pipeline.plotting import flight_title
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog, geodesy
@@ -29,6 +30,15 @@ from tetradcore.units import NMI_M
 STAGE = "llplot"
 #: Channel-plan stations farther than this from the track centre are not drawn.
 PLAN_STATION_MAX_NMI = 100.0
+#: A landmark is labelled when it was marked by the observer or a track passed within this.
+FLOWN_OVER_NMI = 0.5
+#: Padding of the main axes around the tracks: this fraction of the larger span, plus 0.5 n.mi.
+TRACK_PAD_FRACTION = 0.06
+#: Candidate label offsets (points from the point labelled) and their alignments, tried in order.
+LABEL_OFFSETS = ((5, 4, "left", "bottom"), (5, -4, "left", "top"), (-5, 4, "right", "bottom"),
+                 (-5, -4, "right", "top"), (0, 8, "center", "bottom"), (0, -8, "center", "top"),
+                 (12, 0, "left", "center"), (-12, 0, "right", "center"), (10, 14, "left", "bottom"),
+                 (-10, -14, "right", "top"), (10, -14, "left", "top"), (-10, 14, "right", "bottom"))
 
 
 def project(lat_deg, lon_deg, lat0_deg, lon0_deg):
@@ -110,99 +120,294 @@ def run(folder, *, argv: list[str] | None = None) -> LlplotResult:
     return LlplotResult(drawn=drawn, image=image, paths={"plot": image})
 
 
-def _draw(d: Path, image: Path) -> dict:
-    """Draw the plot into ``image``; returns what was drawn (tracks, labels, extent)."""
-    import matplotlib.pyplot as plt
+def _overlap_px2(a, b) -> float:
+    """Overlap area of two display-space boxes (matplotlib Bbox), square pixels."""
+    w = min(a.x1, b.x1) - max(a.x0, b.x0)
+    h = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return float(w * h) if w > 0 and h > 0 else 0.0
 
+
+def _outside_px2(box, frame) -> float:
+    """Area of ``box`` lying outside ``frame``, square pixels."""
+    return float(box.width * box.height) - _overlap_px2(box, frame)
+
+
+#: Cost of a label covering one track vertex or marker, in square pixels of label overlap.
+POINT_COST_PX2 = 30.0
+
+
+def place_labels(ax, items, avoid=(), points=None) -> list:
+    """Label points without collisions: a greedy placement.
+
+    Each label in turn is tried at the offsets of :data:`LABEL_OFFSETS` and kept at the
+    first where its box (from the renderer) overlaps no label placed before it, none of
+    the boxes of ``avoid``, covers none of ``points`` and lies inside the axes; when no
+    offset is free, at the one of least cost (overlap area in square pixels plus
+    :data:`POINT_COST_PX2` per point covered), so a label is never dropped.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes whose limits and aspect are final.
+    items : sequence of ``(x, y, text, style)``, in data coordinates, most important first;
+        ``style`` is a dict of Text properties (colour, size).
+    avoid : display-space boxes no label should cover (the legend, a scale bar).
+    points : (n, 2) data coordinates a label should not cover (track vertices, markers), or None.
+
+    Returns
+    -------
+    list of matplotlib.text.Annotation, in the order of ``items``.
+    """
+    fig = ax.figure
+    fig.canvas.draw()                     # limits, aspect and layout settled: boxes are final
+    renderer = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(renderer)
+    pts = np.empty((0, 2)) if points is None or not len(points) else ax.transData.transform(np.asarray(points, float))
+    placed = list(avoid)
+    out = []
+    for x, y, text, style in items:
+        best = None
+        for dx, dy, ha, va in LABEL_OFFSETS:
+            note = ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points", ha=ha, va=va, **style)
+            box = note.get_window_extent(renderer)
+            covered = np.count_nonzero((pts[:, 0] >= box.x0) & (pts[:, 0] <= box.x1)
+                                       & (pts[:, 1] >= box.y0) & (pts[:, 1] <= box.y1))
+            cost = (sum(_overlap_px2(box, p) for p in placed) + _outside_px2(box, frame)
+                    + POINT_COST_PX2 * covered)
+            if best is None or cost < best[2]:
+                if best is not None:
+                    best[0].remove()
+                best = (note, box, cost)
+            else:
+                note.remove()
+            if cost == 0.0:
+                break
+        placed.append(best[1])
+        out.append(best[0])
+    return out
+
+
+def _square_limits(x, y, pad_fraction: float, pad_min: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Equal x and y spans holding every point, padded: (xlim, ylim), n.mi."""
+    x0, x1, y0, y1 = float(np.min(x)), float(np.max(x)), float(np.min(y)), float(np.max(y))
+    half = 0.5 * max(x1 - x0, y1 - y0, 1.0) * (1.0 + 2.0 * pad_fraction) + pad_min
+    xc, yc = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    return (xc - half, xc + half), (yc - half, yc + half)
+
+
+def _fill_box(ax, xlim, ylim) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Limits holding ``xlim`` x ``ylim`` at equal scale that fill the axes' box: the span
+    of one axis is widened about its centre until (x span)/(y span) = box width/height."""
+    ax.figure.canvas.draw()
+    box = ax.get_window_extent()
+    ratio = box.width / max(box.height, 1.0)
+    dx, dy = xlim[1] - xlim[0], ylim[1] - ylim[0]
+    if dx / dy < ratio:
+        dx = dy * ratio
+    else:
+        dy = dx / ratio
+    xc, yc = 0.5 * (xlim[0] + xlim[1]), 0.5 * (ylim[0] + ylim[1])
+    return (xc - dx / 2, xc + dx / 2), (yc - dy / 2, yc + dy / 2)
+
+
+def _inside(x, y, xlim, ylim) -> bool:
+    return xlim[0] <= x <= xlim[1] and ylim[0] <= y <= ylim[1]
+
+
+#: How each track is drawn: label, colour, line style, width, end marker, z-order.
+TRACK_STYLES = {
+    "navigator (STATE)": {"color": "C0", "ls": "-", "lw": 1.8, "marker": "o", "zorder": 3},
+    "DME reference": {"color": "C1", "ls": "--", "lw": 1.2, "marker": "s", "zorder": 4},
+    "truth": {"color": "k", "ls": ":", "lw": 1.2, "marker": "x", "zorder": 5},
+}
+
+
+def _tracks(d: Path) -> tuple[dict, float, float]:
+    """The tracks to draw, ``{label: (t_s, lat_deg, lon_deg)}``, and the projection centre."""
     state = read_parquet(flight_file(d, "state.parquet"), required=("t_s", "lat_deg", "lon_deg", "nav"))
     nav = state[state["nav"].to_numpy(bool)]
     nav = nav[~row_suspects(nav)]
     if nav.empty:
         raise TetradError(f"{d / 'state.parquet'}: no navigation blocks to plot")
-    nav = _thin(nav)
-    lat0 = float(0.5 * (nav["lat_deg"].min() + nav["lat_deg"].max()))
-    lon0 = float(0.5 * (nav["lon_deg"].min() + nav["lon_deg"].max()))
-    fig, ax = plt.subplots(figsize=(8.5, 8.5))
-    drawn = {"tracks": [], "labels": [], "center": (lat0, lon0)}
-    xs_all, ys_all = [], []
+    out = {}
 
-    def track(df, label, marker="o", **kw):
-        x, y = project(df["lat_deg"].to_numpy(float), df["lon_deg"].to_numpy(float), lat0, lon0)
-        (line,) = ax.plot(x, y, label=label, **kw)
-        # the end of the track: shows where the errors ended, and a track that does not
-        # move (a laboratory run's truth) would otherwise be an invisible zero-length line
-        ax.plot(x[-1:], y[-1:], marker, color=line.get_color(), mfc="none", ms=7, ls="none")
-        drawn.setdefault("ends", {})[label] = (float(x[-1]), float(y[-1]), marker)
-        xs_all.append(x)
-        ys_all.append(y)
-        drawn["tracks"].append(label)
-        drawn[label] = (x, y)
+    def add(label, df):
+        df = _thin(df)
+        out[label] = (df["t_s"].to_numpy(float), df["lat_deg"].to_numpy(float), df["lon_deg"].to_numpy(float))
 
-    track(nav, "navigator (STATE)", color="C0", lw=1.4)
+    add("navigator (STATE)", nav)
     if (d / "dme.parquet").exists():
         dme = read_parquet(d / "dme.parquet", required=("t_s", "lat_deg", "lon_deg"))
         dme = dme[np.isfinite(dme["lat_deg"]) & np.isfinite(dme["lon_deg"])]
         if len(dme):
-            track(_thin(dme), "DME reference", marker="s", color="C1", lw=1.0, ls="--")
+            add("DME reference", dme)
     if (d / "truth.parquet").exists():
         tru = read_parquet(d / "truth.parquet", required=("t_s", "lat_deg", "lon_deg"))
         tru = tru[tru["t_s"].to_numpy(float) >= float(nav["t_s"].min())]
         if len(tru):
-            track(_thin(tru), "truth", marker="x", color="k", lw=0.8, ls=":")
-    x_all, y_all = np.concatenate(xs_all), np.concatenate(ys_all)
-    span = max(np.ptp(x_all), np.ptp(y_all), 2.0)
-    pad = 0.12 * span + 1.0
-    xlim = (x_all.min() - pad, x_all.max() + pad)
-    ylim = (y_all.min() - pad, y_all.max() + pad)
-    # landmarks in the area
-    for lm in catalog.landmarks():
-        x, y = project(lm.lat_deg, lm.lon_deg, lat0, lon0)
-        if xlim[0] <= x[0] <= xlim[1] and ylim[0] <= y[0] <= ylim[1]:
-            ax.plot(x, y, "^", color="C2", ms=6)
-            ax.annotate(f"{lm.number}", (x[0], y[0]), xytext=(3, 3), textcoords="offset points", fontsize=7, color="C2")
-            drawn["labels"].append(f"landmark {lm.number}")
-    # stations: inside the area, or on the channel plan within PLAN_STATION_MAX_NMI
-    plan = _channel_codes(d)
-    station_notes = []
-    for st in catalog.stations():
-        x, y = project(st.lat_deg, st.lon_deg, lat0, lon0)
-        inside = xlim[0] <= x[0] <= xlim[1] and ylim[0] <= y[0] <= ylim[1]
-        if inside or (st.freq_code in plan and np.hypot(x[0], y[0]) <= PLAN_STATION_MAX_NMI):
-            ax.plot(x, y, "D", color="C3", ms=6, mfc="none")
-            station_notes.append(ax.annotate(f"{st.name} DME {st.freq_mhz:.1f}", (x[0], y[0]), xytext=(4, -9),
-                                             textcoords="offset points", fontsize=7, color="C3"))
-            drawn["labels"].append(st.name)
-            xlim = (min(xlim[0], x[0] - 2), max(xlim[1], x[0] + 2))
-            ylim = (min(ylim[0], y[0] - 2), max(ylim[1], y[0] + 2))
-    # equal spans on both axes (a square plot), so equal scale without moving the limits
-    half = 0.5 * max(xlim[1] - xlim[0], ylim[1] - ylim[0])
-    xc, yc = 0.5 * (xlim[0] + xlim[1]), 0.5 * (ylim[0] + ylim[1])
-    xlim, ylim = (xc - half, xc + half), (yc - half, yc + half)
+            add("truth", tru)
+    lat0 = float(0.5 * (nav["lat_deg"].min() + nav["lat_deg"].max()))
+    lon0 = float(0.5 * (nav["lon_deg"].min() + nav["lon_deg"].max()))
+    return out, lat0, lon0
+
+
+def _marked_landmarks(d: Path) -> set[int]:
+    """Landmark numbers of the observer marks in STATE's ``event`` column."""
+    path = d / "state.parquet"
+    try:
+        ev = read_parquet(path, columns=["event"])["event"].to_numpy()
+    except (TetradError, KeyError):
+        return set()
+    return {int(v) for v in np.unique(ev) if v > 0}
+
+
+def plot_llplot(folder, drawn: dict | None = None):
+    """The LLPLOT figure of a flight folder: the flown track (left) and the DME stations
+    around it (right).
+
+    Left, the main axes are zoomed to the tracks (navigator, DME reference and truth, in
+    distinct colours, line styles and end markers), with the landmarks in that area
+    (labelled, without collisions, when the observer marked them or a track passed within
+    :data:`FLOWN_OVER_NMI`), the stations inside it and a scale bar. Right, an overview
+    holds the tracks, the main axes' extent as a rectangle, and the stations of the run's
+    channel plan within :data:`PLAN_STATION_MAX_NMI` (Los Banos, 50 n.mi. from Crows
+    Landing, is drawn there, not on the main axes). Both axes are distances in n.mi. on
+    the azimuthal equidistant projection about the navigator track's centre (:func:`project`)
+    at equal scale (the projection's x already carries the cos(latitude) of a longitude
+    difference).
+
+    Parameters
+    ----------
+    folder : the flight folder (state.parquet; dme.parquet, truth.parquet, header.json if present).
+    drawn : a dict to fill with what was drawn (see :class:`LlplotResult`), or None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    d = Path(folder)
+    drawn = {} if drawn is None else drawn
+    tracks, lat0, lon0 = _tracks(d)
+    fig = plt.figure(figsize=(14.0, 8.6))
+    gs = fig.add_gridspec(1, 2, width_ratios=(1.55, 1.0))
+    ax, ov = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1])
+    drawn.update({"tracks": [], "labels": [], "center": (lat0, lon0), "ends": {}})
+    xy = {}
+    for label, (_, lat, lon) in tracks.items():
+        x, y = project(lat, lon, lat0, lon0)
+        xy[label] = (x, y)
+        st = TRACK_STYLES[label]
+        ax.plot(x, y, color=st["color"], ls=st["ls"], lw=st["lw"], zorder=st["zorder"], label=label)
+        # the end of the track: shows where the errors ended, and a track that does not
+        # move (a laboratory run's truth) would otherwise be an invisible zero-length line
+        ax.plot(x[-1:], y[-1:], st["marker"], color=st["color"], mfc="none", ms=8, ls="none", zorder=st["zorder"])
+        ov.plot(x, y, color=st["color"], ls=st["ls"], lw=0.8 * st["lw"], zorder=st["zorder"])
+        drawn["ends"][label] = (float(x[-1]), float(y[-1]), st["marker"])
+        drawn["tracks"].append(label)
+        drawn[label] = (x, y)
+    x_all = np.concatenate([v[0] for v in xy.values()])
+    y_all = np.concatenate([v[1] for v in xy.values()])
+    pad = TRACK_PAD_FRACTION * max(np.ptp(x_all), np.ptp(y_all), 1.0) + 0.5
+    ax.set_xlim(x_all.min() - pad, x_all.max() + pad)
+    ax.set_ylim(y_all.min() - pad, y_all.max() + pad)
+    ov.set_aspect("equal", adjustable="box")
+    for a in (ax, ov):
+        a.set_xlabel("east, n.mi.")
+        a.set_ylabel("north, n.mi.")
+        a.grid(True, alpha=0.3)
+    ax.set_title(f"flown track (azimuthal equidistant about {lat0:.3f}°, {lon0:.3f}°)", fontsize=9)
+    ov.set_title(f"DME stations of the channel plan within {PLAN_STATION_MAX_NMI:g} n.mi.", fontsize=9)
+    fig.suptitle(flight_title(d, "LLPLOT ground tracks"), fontsize=10, x=0.01, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    xlim, ylim = _fill_box(ax, ax.get_xlim(), ax.get_ylim())
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
-    # a station in the right third is labelled to its left (its name would leave the plot)
-    for note in station_notes:
-        if note.xy[0] > xlim[0] + (2.0 / 3.0) * (xlim[1] - xlim[0]):
-            note.set_horizontalalignment("right")
-            note.xyann = (-4, -9)
-    drawn["station_label_sides"] = {n.get_text(): n.get_horizontalalignment() for n in station_notes}
-    ax.set_aspect("equal", adjustable="box")
+    ax.set_aspect("equal", adjustable="box")            # the box already has the limits' shape
+    ax.set_autoscale_on(False)
+    # landmarks in the main area: labelled when marked or flown over
+    marked = _marked_landmarks(d)
+    lm_items, marker_xy = [], []
+    drawn["landmarks_drawn"], drawn["landmarks_labelled"] = [], []
+    for lm in catalog.landmarks():
+        x, y = (float(v[0]) for v in project(lm.lat_deg, lm.lon_deg, lat0, lon0))
+        if not _inside(x, y, xlim, ylim):
+            continue
+        closest = float(np.min(np.hypot(x_all - x, y_all - y)))
+        drawn["landmarks_drawn"].append(lm.number)
+        marker_xy.append((x, y))
+        if lm.number in marked or closest <= FLOWN_OVER_NMI:
+            ax.plot(x, y, "^", color="C2", ms=7, zorder=6, label="landmark flown over or marked")
+            lm_items.append((x, y, f"{lm.number} {lm.short}", {"fontsize": 7, "color": "darkgreen"}))
+            drawn["landmarks_labelled"].append(lm.number)
+            drawn["labels"].append(f"landmark {lm.number}")
+        else:
+            ax.plot(x, y, "^", color="0.6", ms=4, mfc="none", zorder=2, label="other landmark (not labelled)")
+    # stations: on the main axes when inside its area; on the overview when inside it or
+    # on the channel plan within PLAN_STATION_MAX_NMI
+    plan = _channel_codes(d)
+    st_main, st_over = [], []
+    for st in catalog.stations():
+        x, y = (float(v[0]) for v in project(st.lat_deg, st.lon_deg, lat0, lon0))
+        style = {"fontsize": 7, "color": "C3"}
+        inside = _inside(x, y, xlim, ylim)
+        if inside:
+            ax.plot(x, y, "D", color="C3", ms=6, mfc="none", zorder=6, label="DME station")
+            st_main.append((x, y, f"{st.name} DME {st.freq_mhz:.1f}", style))
+            marker_xy.append((x, y))
+        if inside or (st.freq_code in plan and np.hypot(x, y) <= PLAN_STATION_MAX_NMI):
+            ov.plot(x, y, "D", color="C3", ms=5, mfc="none", zorder=6)
+            st_over.append((x, y, st.name, style))
+            drawn["labels"].append(st.name)
+    drawn["stations_main"] = [t for _, _, t, _ in st_main]
+    drawn["stations_overview"] = [t for _, _, t, _ in st_over]
+    ox = np.concatenate([x_all, list(xlim), [p[0] for p in st_over]])
+    oy = np.concatenate([y_all, list(ylim), [p[1] for p in st_over]])
+    oxlim, oylim = _square_limits(ox, oy, 0.08, 2.0)
+    ov.set_xlim(*oxlim)
+    ov.set_ylim(*oylim)
+    ov.add_patch(Rectangle((xlim[0], ylim[0]), xlim[1] - xlim[0], ylim[1] - ylim[0], fill=False, ec="0.3",
+                           lw=0.8, ls="-.", label="area of the left panel"))
     # scale bar: a round number of n.mi. about a fifth of the width
     width = xlim[1] - xlim[0]
-    nice = [1, 2, 5, 10, 20, 25, 50, 100]
-    bar = max([v for v in nice if v <= width / 4] or [1])
+    nice = [0.5, 1, 2, 5, 10, 20, 25, 50, 100]
+    bar = max([v for v in nice if v <= width / 4] or [0.5])
     bx, by = xlim[0] + 0.05 * width, ylim[0] + 0.05 * (ylim[1] - ylim[0])
     ax.plot([bx, bx + bar], [by, by], color="k", lw=3)
-    ax.text(bx + bar / 2, by + 0.015 * (ylim[1] - ylim[0]), f"{bar} n.mi.", ha="center", fontsize=8)
+    bar_text = ax.text(bx + bar / 2, by + 0.015 * (ylim[1] - ylim[0]), f"{bar:g} n.mi.", ha="center", fontsize=8)
     drawn["scale_bar_nmi"] = bar
-    ax.set_xlabel("east, n.mi.")
-    ax.set_ylabel("north, n.mi.")
-    ax.set_title(f"LLPLOT: ground track (azimuthal equidistant about {lat0:.3f}°, {lon0:.3f}°)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
+    handles, labels = [], []
+    for h, lab in zip(*ax.get_legend_handles_labels()):
+        if lab not in labels:
+            handles.append(h)
+            labels.append(lab)
+    legend = ax.legend(handles, labels, loc="best", fontsize=8, framealpha=0.9)
+    ov.legend(loc="lower right", fontsize=7)
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    track_xy = np.column_stack([x_all, y_all])
+    avoid = [legend.get_window_extent(r), bar_text.get_window_extent(r)]
+    notes = place_labels(ax, lm_items + st_main, avoid, np.vstack([track_xy, np.reshape(marker_xy, (-1, 2))]))
+    notes_ov = place_labels(ov, st_over, [ov.get_legend().get_window_extent(r)],
+                            np.vstack([track_xy, np.reshape([p[:2] for p in st_over], (-1, 2))]))
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    drawn["label_boxes"] = [(n.get_text(), n.get_window_extent(r)) for n in notes]
+    drawn["overview_label_boxes"] = [(n.get_text(), n.get_window_extent(r)) for n in notes_ov]
     drawn["xlim"], drawn["ylim"] = ax.get_xlim(), ax.get_ylim()
+    drawn["overview_xlim"], drawn["overview_ylim"] = ov.get_xlim(), ov.get_ylim()
     drawn["xlabel"], drawn["ylabel"] = ax.get_xlabel(), ax.get_ylabel()
+    drawn["title"] = fig.texts[0].get_text() if fig.texts else ""
+    return fig
+
+
+def _draw(d: Path, image: Path) -> dict:
+    """Draw the plot into ``image``; returns what was drawn (tracks, labels, extent)."""
+    import matplotlib.pyplot as plt
+
+    drawn: dict = {}
+    fig = plot_llplot(d, drawn)
     savefig_atomic(fig, image, dpi=110)
     plt.close(fig)
     return drawn

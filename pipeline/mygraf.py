@@ -30,7 +30,7 @@ import pandas as pd
 
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, Increments, sensor_increments, window_rows
-from pipeline.plotting import envelope
+from pipeline.plotting import TIME_LABEL, envelope, flight_title, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.assembly.parity import frame_parity_counts
@@ -147,7 +147,8 @@ PARITY_UNITS = {
 
 
 def _title(flight: Flight | None, text: str) -> str:
-    return f"{flight.name}: {text}" if flight is not None else text
+    """The plot's title: the flight and date (:func:`pipeline.plotting.flight_title`), then ``text``."""
+    return flight_title(flight, text)
 
 
 def plot_sensors(inc: Increments, cal: Calibration, kind: str = "gyro", flight: Flight | None = None):
@@ -168,12 +169,12 @@ def plot_sensors(inc: Increments, cal: Calibration, kind: str = "gyro", flight: 
     fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True, constrained_layout=True)
     for i, ax in enumerate(axes):
         y = np.where(inc.valid, counts[:, i], np.nan)
-        ax.plot(*envelope(inc.t_s, y), lw=0.5, color=f"C{i}")
+        plot_envelope(ax, minutes(inc.t_s), y, color=f"C{i}", lw=0.6)
         ax.set_ylabel(f"{name} {i + 1} ({SENSOR_AXES[i]}),\ncounts/frame")
         ax.grid(True, lw=0.3)
         sec = ax.secondary_yaxis("right", functions=(lambda c, k=per_count: c * k, lambda v, k=per_count: v / k))
         sec.set_ylabel(unit)
-    axes[-1].set_xlabel("navigation time, s")
+    axes[-1].set_xlabel(TIME_LABEL)
     axes[0].set_title(_title(flight, f"{name} increments per {inc.spacing_s * 1000:g}-ms frame"))
     return fig
 
@@ -191,37 +192,37 @@ def plot_parity(par: pd.DataFrame, threshold: float, window: int, state: pd.Data
     extrema = state is not None and any(c in state.columns for c in ("gpmax_counts", "apmax_counts"))
     n = 5 if extrema else 4
     fig, axes = plt.subplots(n, 1, figsize=(10, 2.2 * n + 1), constrained_layout=True)
-    t = par["t_s"].to_numpy()
+    t = minutes(par["t_s"].to_numpy())
     for k, (sensor, key) in enumerate((("gyro", "gpar"), ("accelerometer", "apar"))):
         ax_r, ax_s = axes[2 * k], axes[2 * k + 1]
         per = "computed" if decimation == 1 else f"computed, per {decimation} frames"
-        ax_r.plot(*envelope(t, par[f"{key}_counts"]), lw=0.6, color="C0", label=per)
+        plot_envelope(ax_r, t, par[f"{key}_counts"], lw=0.6, color="C0", label=per)
         rec = par[f"{key}_rec_counts"].to_numpy(float)
         if np.isfinite(rec).any():
             one = "" if decimation == 1 else f" (one frame in {decimation})"
-            ax_r.plot(*envelope(t, rec), lw=0.6, ls="--", color="C1", label=f"recorded {key.upper()}{one}")
+            plot_envelope(ax_r, t, rec, lw=0.6, color="C1", alpha=0.25, zorder=3, label=f"recorded {key.upper()}{one}")
         ax_r.set_ylabel(f"{sensor} parity\nresidual, counts")
         ax_r.legend(loc="upper right", fontsize=7)
-        ax_s.plot(*envelope(t, par[f"{key}_sum_counts"]), lw=0.7, color="C2", label=f"{window}-frame sum")
+        plot_envelope(ax_s, t, par[f"{key}_sum_counts"], lw=0.7, color="C2", label=f"{window}-frame sum")
         for sgn in (1, -1):
             ax_s.axhline(sgn * threshold, color="r", lw=0.8, ls=":", label="threshold" if sgn > 0 else None)
         ax_s.set_ylabel(f"{sensor} parity\nsum, counts")
         ax_s.legend(loc="upper right", fontsize=7)
         for ax in (ax_r, ax_s):
-            ax.set_xlabel("navigation time, s")
+            ax.set_xlabel(TIME_LABEL)
             ax.grid(True, lw=0.3)
             ax.set_xlim(t[0], t[-1])
     every = "frame" if decimation == 1 else f"{decimation} frames"
     axes[0].set_title(_title(flight, f"parity residual per {every} and its {window}-frame sum, threshold ±{threshold:g} counts"))
     if extrema:
         ax = axes[-1]
-        ts = state["t_s"].to_numpy()
+        ts = minutes(state["t_s"].to_numpy())
         for col, lab, c in (("gpmax_counts", "GPMAX", "C0"), ("gpmin_counts", "GPMIN", "C0"), ("apmax_counts", "APMAX", "C3"), ("apmin_counts", "APMIN", "C3")):
             if col in state.columns:
                 ax.plot(ts, state[col], lw=0.6, color=c, ls="-" if "max" in col else "--", label=lab)
         ax.axvspan(t[0], t[-1], color="0.85", zorder=0, label="segment above")
         ax.set_ylabel("slow-block parity\nsum extrema, counts")
-        ax.set_xlabel("navigation time, s (whole flight)")
+        ax.set_xlabel(f"{TIME_LABEL} (whole flight)")
         ax.grid(True, lw=0.3)
         ax.legend(loc="upper right", fontsize=7, ncol=5)
     return fig

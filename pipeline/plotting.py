@@ -1,13 +1,218 @@
-"""Plot helpers shared by the plotting stages (no stage imports another)."""
+"""Plot helpers shared by the plotting stages (no stage imports another).
+
+- :func:`flight_title`: the one title convention, flight id, run and date from the
+  folder's ``header.json``, then what the plot shows;
+- :data:`TIME_LABEL`, :func:`minutes`: every time axis is navigation time in minutes;
+- :func:`minmax_bins`, :func:`plot_envelope`: a 40-Hz series drawn as its minimum/maximum
+  band per pixel-wide bin with the bin mean over it (a line through 100 000 samples on
+  1 000 pixels is a solid block that hides both the trend and the spikes);
+- :func:`envelope`: the older line form of the same reduction (alternating min/max points).
+
+Nothing here sets the matplotlib backend; matplotlib is imported only by the functions
+that draw.
+"""
 
 from __future__ import annotations
 
+import json
+import logging
 import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
 
 import numpy as np
 
+log = logging.getLogger(__name__)
+
 #: Above this many points a time history is drawn as its min/max envelope.
 PLOT_MAX_POINTS = 20000
+
+#: The label of every time axis (the values are ``t_s / 60``, :func:`minutes`).
+TIME_LABEL = "navigation time, min"
+
+#: Below this many samples per bin a series is drawn as a plain line (an envelope of
+#: one or two samples per pixel is the line itself, only harder to read).
+ENVELOPE_MIN_SAMPLES_PER_BIN = 3.0
+
+#: What the legend says an envelope is.
+ENVELOPE_LEGEND = "band: min/max per pixel, line: mean"
+
+#: Pixel width of the bins when the axes' width is not known yet.
+DEFAULT_WIDTH_PX = 1000
+
+
+def minutes(t_s) -> np.ndarray:
+    """Navigation time in minutes (the unit of every time axis), from seconds."""
+    return np.asarray(t_s, dtype=float) / 60.0
+
+
+# --------------------------------------------------------------------------- titles
+
+
+def _header_of(source: Any) -> tuple[dict | None, str]:
+    """(header dict or None, fallback name) from a folder path, a header dict or a Flight."""
+    if source is None:
+        return None, ""
+    if isinstance(source, Mapping):
+        return dict(source), ""
+    header = getattr(source, "header", None)
+    path = getattr(source, "path", None)
+    if path is not None and not isinstance(source, (str, Path)):     # a pipeline.flightdir.Flight
+        return (header if isinstance(header, dict) else None), Path(path).name
+    folder = Path(source)
+    hp = folder / "header.json" if folder.is_dir() or folder.suffix != ".json" else folder
+    name = folder.name if hp.parent == folder else folder.parent.name
+    if not hp.exists():
+        return None, name
+    try:
+        h = json.loads(hp.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        h = None
+    if not isinstance(h, dict):             # the header only names the plot
+        log.warning("%s: not a readable header (a JSON object); the plot is titled by the folder name", hp)
+        return None, name
+    return h, name
+
+
+def flight_name(source: Any) -> str:
+    """``"<flight> run <n>, <date>"`` from a flight folder (its header.json), a header
+    dict or a :class:`pipeline.flightdir.Flight`; the parts the header lacks are left
+    out, and without a usable header the folder's name (``""`` for a bare dict)."""
+    h, fallback = _header_of(source)
+    if not h:
+        return fallback
+    flight = str(h.get("flight", "") or "").strip()
+    run = h.get("run")
+    date = str(h.get("date", "") or "").strip()
+    who = flight or fallback
+    if who and run is not None:
+        who = f"{who} run {run}"
+    return ", ".join(p for p in (who, date) if p)
+
+
+def flight_title(source: Any, what: str) -> str:
+    """The title of a plot: the flight (:func:`flight_name`) then what the plot shows,
+    e.g. ``"TRI-790814 run 1, 1979-08-14: YPRGRF attitude and its error"``."""
+    name = flight_name(source)
+    return f"{name}: {what}" if name and what else (name or what)
+
+
+# --------------------------------------------------------------------------- envelopes
+
+
+@dataclass(frozen=True)
+class Bins:
+    """A series reduced to fixed-width time bins (:func:`minmax_bins`).
+
+    Attributes
+    ----------
+    t : bin centres, in the unit of the input times.
+    lo, hi, mean : minimum, maximum and mean of the finite samples of each bin
+        (NaN for a bin without one: a gap stays a gap).
+    count : finite samples in each bin.
+    """
+
+    t: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    mean: np.ndarray
+    count: np.ndarray
+
+
+def minmax_bins(t, y, n_bins: int, t_range: tuple[float, float] | None = None) -> Bins:
+    """Minimum, maximum and mean of ``y`` in ``n_bins`` equal bins of ``t``.
+
+    Bin ``k`` holds the samples with ``t0 + k w <= t < t0 + (k + 1) w``, ``w = (t1 -
+    t0) / n_bins`` (the last bin also holds ``t = t1``); samples outside ``t_range``
+    (default: the finite times' span) and non-finite samples are left out. Vectorised:
+    the samples are ordered by bin and reduced with ``np.minimum.reduceat`` and friends.
+
+    Parameters
+    ----------
+    t, y : sample times and values (same length; times need not be sorted).
+    n_bins : number of bins (>= 1), typically the axes' width in pixels.
+    t_range : (t0, t1) the bins span, or None.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.shape != y.shape:
+        raise ValueError(f"t and y differ in shape: {t.shape} and {y.shape}")
+    n_bins = int(n_bins)
+    if n_bins < 1:
+        raise ValueError(f"n_bins must be at least 1 (got {n_bins})")
+    if t_range is None:
+        tf = t[np.isfinite(t)]
+        t0, t1 = (float(tf.min()), float(tf.max())) if tf.size else (0.0, 1.0)
+    else:
+        t0, t1 = float(t_range[0]), float(t_range[1])
+    if not t1 > t0:
+        t1 = t0 + 1.0
+    width = (t1 - t0) / n_bins
+    centres = t0 + (np.arange(n_bins) + 0.5) * width
+    lo = np.full(n_bins, np.nan)
+    hi = np.full(n_bins, np.nan)
+    mean = np.full(n_bins, np.nan)
+    count = np.zeros(n_bins, dtype=np.int64)
+    ok = np.isfinite(t) & np.isfinite(y) & (t >= t0) & (t <= t1)
+    if ok.any():
+        ts, ys = t[ok], y[ok]
+        b = np.minimum(((ts - t0) / width).astype(np.int64), n_bins - 1)
+        if np.any(np.diff(b) < 0):
+            order = np.argsort(b, kind="stable")
+            b, ys = b[order], ys[order]
+        starts = np.flatnonzero(np.concatenate([[True], np.diff(b) != 0]))
+        which = b[starts]
+        n = np.diff(np.concatenate([starts, [b.size]]))
+        lo[which] = np.minimum.reduceat(ys, starts)
+        hi[which] = np.maximum.reduceat(ys, starts)
+        mean[which] = np.add.reduceat(ys, starts) / n
+        count[which] = n
+    return Bins(centres, lo, hi, mean, count)
+
+
+def _axes_width_px(ax) -> int:
+    try:
+        width = ax.get_window_extent().width
+    except (AttributeError, RuntimeError):
+        width = 0.0
+    return int(width) if width and width > 10 else DEFAULT_WIDTH_PX
+
+
+def plot_envelope(ax, t, y, *, color=None, label: str | None = None, n_bins: int | None = None,
+                  lw: float = 0.7, alpha: float = 0.35, zorder: float = 2.0) -> dict:
+    """Draw a dense series on ``ax`` as its min/max band per pixel-wide bin with the
+    bin mean over it; a series with fewer than :data:`ENVELOPE_MIN_SAMPLES_PER_BIN`
+    samples per bin is drawn as a plain line instead.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes.
+    t, y : times (already in the axis unit, e.g. :func:`minutes`) and values.
+    color, label, lw, alpha, zorder : the style; an enveloped series is labelled once,
+        on its band, ``"<label> (band: min/max per pixel, line: mean)"``; a plain line
+        carries ``label`` itself.
+    n_bins : number of bins; default the axes' width in pixels.
+
+    Returns
+    -------
+    dict
+        ``mode`` (``"envelope"`` or ``"line"``), ``n_bins`` and the drawn ``bins``
+        (:class:`Bins`, None for a line), for tests.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n_bins = int(n_bins) if n_bins else _axes_width_px(ax)
+    finite = int(np.count_nonzero(np.isfinite(y) & np.isfinite(t)))
+    if finite < ENVELOPE_MIN_SAMPLES_PER_BIN * n_bins:
+        (line,) = ax.plot(t, y, color=color, lw=lw, label=label, zorder=zorder)
+        return {"mode": "line", "n_bins": n_bins, "bins": None, "color": line.get_color()}
+    bins = minmax_bins(t, y, n_bins)
+    (line,) = ax.plot(bins.t, bins.mean, color=color, lw=lw, zorder=zorder + 0.1)
+    c = line.get_color()
+    ax.fill_between(bins.t, bins.lo, bins.hi, color=c, alpha=alpha, lw=0, zorder=zorder,
+                    label=f"{label} ({ENVELOPE_LEGEND})" if label else None, step="mid")
+    return {"mode": "envelope", "n_bins": n_bins, "bins": bins, "color": c}
 
 
 def envelope(t: np.ndarray, y: np.ndarray, max_points: int = PLOT_MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:

@@ -11,7 +11,6 @@ Writes ``DIR/plots/yprgrf.png``.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from dataclasses import dataclass
@@ -23,6 +22,7 @@ import pandas as pd  # noqa: E402
 from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 
 from pipeline.flightdir import flight_file, open_folder, select_time  # noqa: E402
+from pipeline.plotting import TIME_LABEL, flight_title, minutes
 from pipeline.results import StageResult
 from pipeline.suspects import value_suspect_rows  # noqa: E402
 from reference.catalog import landmark  # noqa: E402
@@ -34,6 +34,8 @@ log = logging.getLogger(__name__)
 
 STAGE = "yprgrf"
 TRUTH_LABEL = "truth (at the navigator's samples)"
+ERROR_LABEL = "navigator − truth"
+TITLE = "YPRGRF navigation history (left) and navigator error (right)"
 
 #: (panel label, STATE column, truth column, scale to plotted unit, is an angle that wraps)
 PANELS: tuple[tuple[str, str, str, float, bool], ...] = (
@@ -112,28 +114,92 @@ def _landmark_short(number: int) -> str:
         return f"#{int(number)}"
 
 
+def wrap_180(d_deg: np.ndarray) -> np.ndarray:
+    """An angle difference folded into [-180, 180) deg (359 deg minus 1 deg is -2 deg)."""
+    return np.mod(np.asarray(d_deg, float) + 180.0, 360.0) - 180.0
+
+
+def error_series(state: pd.DataFrame, truth: pd.DataFrame | None) -> dict[str, np.ndarray]:
+    """Navigator minus truth of each PANELS column at the navigator's sample instants.
+
+    The truth is interpolated to STATE's ``t_s`` (:func:`_truth_at`, angles unwrapped);
+    heading differences are folded to +-180 deg (:func:`wrap_180`); value-spike rows
+    (:func:`pipeline.suspects.value_suspect_rows`) and instants outside the truth's span
+    are NaN. Units are those of the plot (ft/s, ft, deg).
+
+    Returns
+    -------
+    dict
+        ``t_s`` (STATE's times) and, for each PANELS column present in both frames, its
+        error series; empty when ``truth`` is None.
+    """
+    if truth is None:
+        return {}
+    t = state["t_s"].to_numpy(dtype=float)
+    align = ~state["nav"].to_numpy(dtype=bool) if "nav" in state.columns else t < 0
+    suspect = value_suspect_rows(state, ~align)
+    tt = truth["t_s"].to_numpy(dtype=float)
+    out: dict[str, np.ndarray] = {"t_s": t}
+    for _, col, tcol, scale, wraps in PANELS:
+        if col not in state.columns or tcol not in truth.columns:
+            continue
+        y = state[col].to_numpy(dtype=float) * scale
+        y[suspect] = np.nan
+        yt = _truth_at(t, tt, truth[tcol].to_numpy(dtype=float) * scale, wraps)
+        out[col] = wrap_180(y - yt) if wraps else y - yt
+    return out
+
+
+def _error_label(label: str) -> str:
+    """The error panel's label: "north velocity, ft/s" -> "north velocity error, ft/s"."""
+    name, unit = label.rsplit(", ", 1)
+    name = name.replace("yaw (true heading)", "heading")
+    return f"{name} error, {unit}"
+
+
+def _rms_note(ax, e: np.ndarray, unit: str) -> None:
+    """The rms and the largest magnitude of an error series (navigation part), as the
+    panel's small title, and the y-limits set by it (an alignment transient is clipped)."""
+    e = e[np.isfinite(e)]
+    if e.size:
+        ax.set_title(f"rms {np.sqrt(np.mean(e ** 2)):.3g} {unit}, max |error| {np.abs(e).max():.3g} {unit}",
+                     loc="right", fontsize=7, pad=2)
+        lo, hi = float(min(e.min(), 0.0)), float(max(e.max(), 0.0))
+        pad = 0.08 * (hi - lo) if hi > lo else 1.0
+        ax.set_ylim(lo - pad, hi + pad)
+
+
 def plot_yprgrf(
     state: pd.DataFrame,
     truth: pd.DataFrame | None = None,
     fast_window_s: tuple[float, float] | None = None,
     title: str = "",
 ):
-    """The six-panel figure.
+    """The navigation history (left column) and the navigator's error (right column).
 
     Parameters
     ----------
     state : STATE rows (docs/files.md); columns used: ``t_s``, the PANELS columns,
         ``nav`` (alignment when False, else ``t_s < 0``), ``event``.
-    truth : truth rows (docs/format.md section 9) to overlay, or None.
-    fast_window_s : (first, last) navigation time of the fast data, or None.
+    truth : truth rows (docs/format.md section 9) to overlay and subtract, or None.
+    fast_window_s : (first, last) navigation time of the fast data, s, or None.
     title : figure title.
 
     Returns
     -------
     matplotlib.figure.Figure
-        Axes in PANELS order; an axis whose column is missing shows a note and no data.
+        ``fig.axes[:6]``: the value panels in PANELS order (navigator, truth overlaid);
+        ``fig.axes[6:12]``: the error panels in the same order, navigator minus truth at
+        the navigator's instants (:func:`error_series`; heading folded to +-180 deg), or a
+        note when there is no truth. Time axes in minutes of navigation time.
+        An axis whose column is missing shows a note and no data.
     """
-    fig, axes = plt.subplots(len(PANELS), 1, figsize=(9.0, 11.5), sharex=True)
+    fig = plt.figure(figsize=(15.0, 12.0))
+    gs = fig.add_gridspec(len(PANELS), 2, width_ratios=(1.15, 1.0))
+    axes: list = []
+    for i in range(len(PANELS)):
+        axes.append(fig.add_subplot(gs[i, 0], sharex=axes[0] if axes else None))
+    err_axes = [fig.add_subplot(gs[i, 1], sharex=axes[0]) for i in range(len(PANELS))]
     t = state["t_s"].to_numpy(dtype=float)
     if "nav" in state.columns:
         align = ~state["nav"].to_numpy(dtype=bool)
@@ -141,23 +207,30 @@ def plot_yprgrf(
         align = t < 0
     align_span = (float(t[align].min()), float(t[align].max())) if align.any() else None
     dt_nominal = np.median(np.diff(t)) if t.size > 2 else 1.0
+    max_dt_s = 2.5 * max(dt_nominal, 1.0)
     suspect = value_suspect_rows(state, ~align)
+    errors = error_series(state, truth)
     marks = []
     if "event" in state.columns:
         ev = state["event"].to_numpy()
         marks = [(float(t[i]), int(ev[i])) for i in np.flatnonzero(ev != 0)]
-    for ax, (label, col, tcol, scale, wraps) in zip(axes, PANELS):
-        ax.set_ylabel(label, fontsize=8)
+    for ax in axes + err_axes:
         ax.grid(True, alpha=0.3)
         if align_span:
-            ax.axvspan(align_span[0], max(align_span[1], 0.0), color="0.85", lw=0, label="alignment")
+            ax.axvspan(minutes(align_span[0]), minutes(max(align_span[1], 0.0)), color="0.85", lw=0,
+                       label="alignment")
         if fast_window_s:
-            ax.axvspan(fast_window_s[0], fast_window_s[1], color="tab:olive", alpha=0.15, lw=0, label="fast data")
+            ax.axvspan(minutes(fast_window_s[0]), minutes(fast_window_s[1]), color="tab:olive", alpha=0.15, lw=0,
+                       label="fast data")
         for tm, _ in marks:
-            ax.axvline(tm, color="tab:red", lw=0.7, ls="--")
+            ax.axvline(minutes(tm), color="tab:red", lw=0.7, ls="--")
+    for ax, eax, (label, col, tcol, scale, wraps) in zip(axes, err_axes, PANELS):
+        ax.set_ylabel(label, fontsize=8)
+        eax.set_ylabel(_error_label(label), fontsize=8)
         if col not in state.columns:
-            ax.text(0.5, 0.5, f"no data: column {col!r} missing from state.parquet", ha="center",
-                    va="center", transform=ax.transAxes, fontsize=8, color="tab:red")
+            for a in (ax, eax):
+                a.text(0.5, 0.5, f"no data: column {col!r} missing from state.parquet", ha="center",
+                       va="center", transform=a.transAxes, fontsize=8, color="tab:red")
             continue
         y = state[col].to_numpy(dtype=float) * scale
         y[suspect] = np.nan              # a one-row value spike is not drawn: the line breaks there
@@ -169,52 +242,46 @@ def plot_yprgrf(
             y = _wrap_display(y, lo)
             if lo < 0:
                 ax.set_ylabel(label.replace("deg", "deg (±180)"), fontsize=8)
-        tt, yy = _break_gaps(t, y, 2.5 * max(dt_nominal, 1.0))
+        tt, yy = _break_gaps(t, y, max_dt_s)
         if wraps:
             tt, yy = _break_wraps(tt, yy)
-        ax.plot(tt, yy, color="tab:blue", lw=0.9, label="navigator", zorder=3)
+        ax.plot(minutes(tt), yy, color="tab:blue", lw=0.9, label="navigator", zorder=3)
         if yt is not None and np.isfinite(yt).any():
             if wraps:
                 yt = _wrap_display(yt, lo)
-            tv, yv = _break_gaps(t, yt, 2.5 * max(dt_nominal, 1.0))
+            tv, yv = _break_gaps(t, yt, max_dt_s)
             if wraps:
                 tv, yv = _break_wraps(tv, yv)
-            ax.plot(tv, yv, color="k", lw=0.7, ls="--", label=TRUTH_LABEL, zorder=4)
-    top = axes[0]
-    if marks:
+            ax.plot(minutes(tv), yv, color="k", lw=0.7, ls="--", label=TRUTH_LABEL, zorder=4)
+        if col in errors and np.isfinite(errors[col]).any():
+            te, ye = _break_gaps(t, errors[col], max_dt_s)
+            eax.axhline(0.0, color="0.4", lw=0.6)
+            eax.plot(minutes(te), ye, color="tab:purple", lw=0.8, label=ERROR_LABEL, zorder=3)
+            _rms_note(eax, errors[col][~align], label.rsplit(", ", 1)[1])
+        else:
+            why = ("no reference: no truth.parquet (the flight records no independent attitude or "
+                   "velocity reference)" if truth is None else f"no reference: truth has no column {tcol!r}")
+            eax.text(0.5, 0.5, why, ha="center", va="center", transform=eax.transAxes, fontsize=8, color="0.3")
+    for top in axes[:1]:
         for tm, n in marks:
-            top.annotate(_landmark_short(n), (tm, 1.0), xycoords=("data", "axes fraction"), fontsize=6,
+            top.annotate(_landmark_short(n), (minutes(tm), 1.0), xycoords=("data", "axes fraction"), fontsize=6,
                          rotation=90, va="bottom", ha="center", color="tab:red")
     handles, labels = [], []
-    for ax in axes:
+    for ax in axes + err_axes:
         for h, lab in zip(*ax.get_legend_handles_labels()):
             if lab not in labels:
                 handles.append(h)
                 labels.append(lab)
-    axes[-1].set_xlabel("navigation time, s")
+    for ax in axes[:-1] + err_axes[:-1]:
+        ax.tick_params(labelbottom=False)
+    axes[-1].set_xlabel(TIME_LABEL)
+    err_axes[-1].set_xlabel(TIME_LABEL)
     if title:
-        fig.suptitle(title, fontsize=10, x=0.02, ha="left")
-    fig.tight_layout(rect=(0, 0, 1, 0.975))
+        fig.suptitle(title, fontsize=10, x=0.01, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.965))
     if handles:
         fig.legend(handles, labels, loc="upper right", fontsize=7, ncol=len(labels), frameon=False)
     return fig
-
-
-def _title(folder: Path) -> str:
-    path = folder / "header.json"
-    if not path.exists():
-        return folder.name
-    try:
-        h = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        h = None
-    if not isinstance(h, dict):          # the header only names the plot
-        log.warning("%s: not a readable header (a JSON object); the plot is titled by the folder name", path)
-        return folder.name
-    parts = [str(h.get("flight", "")).strip(), str(h.get("aircraft", "")).strip(), str(h.get("date", ""))]
-    run = h.get("run")
-    text = " ".join(p for p in parts if p)
-    return f"{text} run {run}" if run is not None else (text or folder.name)
 
 
 @dataclass
@@ -320,7 +387,7 @@ def run(
             keep &= t <= end_s
         truth = truth.loc[keep]
     fast_window = _fast_window(folder, start_s, end_s)
-    fig = plot_yprgrf(state, truth, fast_window, title=_title(folder))
+    fig = plot_yprgrf(state, truth, fast_window, title=flight_title(folder, TITLE))
     try:
         savefig_atomic(fig, out, dpi=110)
     except OSError as exc:
