@@ -73,7 +73,7 @@ $(OUT)/%/tiltdrift.json: $(OUT)/%/residuals.parquet
 $(OUT)/%/parity.parquet: $(OUT)/%/fast.parquet
 	$(TETRAD) mygraf $(OUT)/$* $(DEGRADED_OK)
 
-$(OUT)/%/foorea.csv: $(OUT)/%/fast.parquet
+$(OUT)/%/foorea-gyro2.csv: $(OUT)/%/fast.parquet
 	$(TETRAD) foorea $(OUT)/$* $(DEGRADED_OK)
 
 # --- the failure study: four short recordings, then the study over them ------------------
@@ -90,7 +90,7 @@ faultstudy: $(OUT)/faultstudy/faultstudy.csv
 	@sed -n '1,200p' $(OUT)/faultstudy/faultstudy.txt
 
 FLIGHT_PRODUCTS = quicklook.txt state.parquet plots/yprgrf.png residuals.parquet \
-	plots/llplot.png tiltdrift.json parity.parquet foorea.csv
+	plots/llplot.png tiltdrift.json parity.parquet foorea-gyro2.csv
 
 # the demo: the plan's folder, and out/PLAN as a link to the last one made (the notebooks read it)
 demo: $(addprefix $(OUT)/$(FLIGHT)/,$(FLIGHT_PRODUCTS))

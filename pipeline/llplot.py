@@ -34,11 +34,16 @@ PLAN_STATION_MAX_NMI = 100.0
 FLOWN_OVER_NMI = 0.5
 #: Padding of the main axes around the tracks: this fraction of the larger span, plus 0.5 n.mi.
 TRACK_PAD_FRACTION = 0.06
-#: Candidate label offsets (points from the point labelled) and their alignments, tried in order.
+#: Candidate label offsets (points from the point labelled) and their alignments, tried in
+#: order: the four corners next to the point, then above/below/beside it, then stacked
+#: further up and down (those get a leader line to their point).
 LABEL_OFFSETS = ((5, 4, "left", "bottom"), (5, -4, "left", "top"), (-5, 4, "right", "bottom"),
                  (-5, -4, "right", "top"), (0, 8, "center", "bottom"), (0, -8, "center", "top"),
-                 (12, 0, "left", "center"), (-12, 0, "right", "center"), (10, 14, "left", "bottom"),
-                 (-10, -14, "right", "top"), (10, -14, "left", "top"), (-10, 14, "right", "bottom"))
+                 (12, 0, "left", "center"), (-12, 0, "right", "center"),
+                 *((sx * 8, sy * (4 + 13 * k), "left" if sx > 0 else "right", "bottom" if sy > 0 else "top")
+                   for k in (1, 2, 3) for sy in (1, -1) for sx in (1, -1)))
+#: Offsets farther than this (points) from their point get a leader line.
+LEADER_MIN_POINTS = 12.0
 
 
 def project(lat_deg, lon_deg, lat0_deg, lon0_deg):
@@ -132,18 +137,14 @@ def _outside_px2(box, frame) -> float:
     return float(box.width * box.height) - _overlap_px2(box, frame)
 
 
-#: Cost of a label covering one track vertex or marker, in square pixels of label overlap.
-POINT_COST_PX2 = 30.0
-
-
 def place_labels(ax, items, avoid=(), points=None) -> list:
     """Label points without collisions: a greedy placement.
 
     Each label in turn is tried at the offsets of :data:`LABEL_OFFSETS` and kept at the
     first where its box (from the renderer) overlaps no label placed before it, none of
     the boxes of ``avoid``, covers none of ``points`` and lies inside the axes; when no
-    offset is free, at the one of least cost (overlap area in square pixels plus
-    :data:`POINT_COST_PX2` per point covered), so a label is never dropped.
+    offset is free, at the one of least cost: first the area overlapping other labels or
+    outside the axes, then the number of points covered (a label is never dropped).
 
     Parameters
     ----------
@@ -157,6 +158,8 @@ def place_labels(ax, items, avoid=(), points=None) -> list:
     -------
     list of matplotlib.text.Annotation, in the order of ``items``.
     """
+    from matplotlib.text import Text
+
     fig = ax.figure
     fig.canvas.draw()                     # limits, aspect and layout settled: boxes are final
     renderer = fig.canvas.get_renderer()
@@ -167,19 +170,23 @@ def place_labels(ax, items, avoid=(), points=None) -> list:
     for x, y, text, style in items:
         best = None
         for dx, dy, ha, va in LABEL_OFFSETS:
-            note = ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points", ha=ha, va=va, **style)
-            box = note.get_window_extent(renderer)
+            leader = ({"arrowprops": {"arrowstyle": "-", "lw": 0.4, "color": style.get("color", "0.4")}}
+                      if np.hypot(dx, dy) > LEADER_MIN_POINTS else {})
+            note = ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points", ha=ha, va=va,
+                               **style, **leader)
+            note.update_positions(renderer)                       # where the offset puts the text
+            box = Text.get_window_extent(note, renderer)          # the text alone, not its leader
             covered = np.count_nonzero((pts[:, 0] >= box.x0) & (pts[:, 0] <= box.x1)
                                        & (pts[:, 1] >= box.y0) & (pts[:, 1] <= box.y1))
-            cost = (sum(_overlap_px2(box, p) for p in placed) + _outside_px2(box, frame)
-                    + POINT_COST_PX2 * covered)
+            # labels and the frame first (a collision is worse than any line covered)
+            cost = (sum(_overlap_px2(box, p) for p in placed) + _outside_px2(box, frame), covered)
             if best is None or cost < best[2]:
                 if best is not None:
                     best[0].remove()
                 best = (note, box, cost)
             else:
                 note.remove()
-            if cost == 0.0:
+            if cost == (0.0, 0):
                 break
         placed.append(best[1])
         out.append(best[0])
@@ -286,6 +293,7 @@ def plot_llplot(folder, drawn: dict | None = None):
     """
     import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
+    from matplotlib.text import Text
 
     d = Path(folder)
     drawn = {} if drawn is None else drawn
@@ -393,8 +401,8 @@ def plot_llplot(folder, drawn: dict | None = None):
                             np.vstack([track_xy, np.reshape([p[:2] for p in st_over], (-1, 2))]))
     fig.canvas.draw()
     r = fig.canvas.get_renderer()
-    drawn["label_boxes"] = [(n.get_text(), n.get_window_extent(r)) for n in notes]
-    drawn["overview_label_boxes"] = [(n.get_text(), n.get_window_extent(r)) for n in notes_ov]
+    drawn["label_boxes"] = [(n.get_text(), Text.get_window_extent(n, r)) for n in notes]
+    drawn["overview_label_boxes"] = [(n.get_text(), Text.get_window_extent(n, r)) for n in notes_ov]
     drawn["xlim"], drawn["ylim"] = ax.get_xlim(), ax.get_ylim()
     drawn["overview_xlim"], drawn["overview_ylim"] = ov.get_xlim(), ov.get_ylim()
     drawn["xlabel"], drawn["ylabel"] = ax.get_xlabel(), ax.get_ylabel()

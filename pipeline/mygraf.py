@@ -30,7 +30,7 @@ import pandas as pd
 
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, Increments, sensor_increments, window_rows
-from pipeline.plotting import TIME_LABEL, envelope, flight_title, minutes, plot_envelope
+from pipeline.plotting import TIME_LABEL, flight_title, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.assembly.parity import frame_parity_counts

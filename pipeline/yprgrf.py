@@ -1,12 +1,17 @@
 """``tetrad yprgrf DIR``: the navigation history against time (the report's Figures 23-24).
 
-Six panels over navigation time: north velocity and east velocity (ft/s), altitude
-(ft), yaw (true heading), pitch and roll (deg), from ``DIR/state.parquet`` (fltst).
-The alignment is shaded, the fast-data window is shaded in another tone, observer marks
-are drawn as vertical lines labelled with their landmark's short name, and the true
-trajectory of ``DIR/truth.parquet`` (docs/format.md section 9) is overlaid when that file exists.
-A column missing from STATE costs its panel only (the panel says which column).
-Writes ``DIR/plots/yprgrf.png``.
+Six panels over navigation time (minutes): north velocity and east velocity (ft/s),
+altitude (ft), yaw (true heading), pitch and roll (deg), from ``DIR/state.parquet``
+(fltst), and beside each the navigator's error: navigator minus the true trajectory of
+``DIR/truth.parquet`` (docs/format.md section 9) at the navigator's sample instants,
+heading differences folded to +-180 deg, with the rms and largest error of the
+navigation part in the panel's corner. The truth is also overlaid on the value panels.
+Without truth.parquet the error panels say there is no reference (a flight records no
+independent attitude or velocity reference). The alignment is shaded, the fast-data
+window is shaded in another tone, observer marks are drawn as vertical lines labelled
+with their landmark's short name; the title names the flight, run and date
+(header.json). A column missing from STATE costs its panels only (they say which
+column). Writes ``DIR/plots/yprgrf.png``.
 """
 
 from __future__ import annotations

@@ -89,7 +89,7 @@ def test_plots_of_the_default_flight(flight, capsys):
 def test_foorea_finds_the_two_per_rev_on_the_default_flight(flight, capsys):
     """Report Figure 30: the 10.5-Hz 2/rev predominates in the pitch-gyro spectrum."""
     assert foorea_cmd.main([str(flight)]) == 0
-    peaks = pd.read_csv(flight / "foorea.csv")
+    peaks = pd.read_csv(flight / "foorea-gyro2.csv")
     top = peaks.iloc[0]
     assert top.channel == "gyro2" and top.label == "2/rev"
     assert abs(top.freq_hz - 10.5) < 0.1

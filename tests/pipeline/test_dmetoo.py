@@ -21,10 +21,13 @@ def test_smooth_outputs_and_residuals_equal_true_navigator_error(flight):
     dme = read_parquet(d / "dme.parquet")
     res = read_parquet(d / "residuals.parquet")
     assert list(dme.columns) == ["t_s", "lat_deg", "lon_deg", "alt_m", "sigma_n_m", "sigma_e_m", "hdop", "n_ranges"]
-    assert list(res.columns) == ["t_s", "dn_m", "de_m", "sigma_n_m", "sigma_e_m"]
+    # the existing columns first, unchanged; truth.parquet present: the true error after them
+    assert list(res.columns) == ["t_s", "dn_m", "de_m", "sigma_n_m", "sigma_e_m", "dn_truth_m", "de_truth_m"]
     assert read_units(d / "residuals.parquet")["dn_m"] == "m"
+    assert read_units(d / "residuals.parquet")["dn_truth_m"] == "m"
     prov = read_provenance(d / "dme.parquet")
     assert prov["stage"] == "dmetoo" and "state" in prov["inputs"] and prov["quality"]["source"] == "smoothed"
+    assert "truth" in read_provenance(d / "residuals.parquet")["inputs"]
     assert np.allclose(np.diff(res["t_s"]), 1.0)
     en, ee = schuler_error(res["t_s"].to_numpy())
     zn = (res["dn_m"] - en) / res["sigma_n_m"]
@@ -32,6 +35,11 @@ def test_smooth_outputs_and_residuals_equal_true_navigator_error(flight):
     assert np.mean(np.abs(zn) < 3) > 0.9 and np.mean(np.abs(ze) < 3) > 0.9
     assert np.sqrt(np.mean(zn**2)) < 1.6 and np.sqrt(np.mean(ze**2)) < 1.6
     assert np.sqrt(np.mean((res["dn_m"] - en) ** 2 + (res["de_m"] - ee) ** 2)) < 100.0
+    # the true error columns: the navigator's error the flight was built with (the
+    # residuals above are that error seen through the DME reference)
+    assert np.isfinite(res["dn_truth_m"]).all()
+    np.testing.assert_allclose(res["dn_truth_m"], en, atol=2.0)
+    np.testing.assert_allclose(res["de_truth_m"], ee, atol=2.0)
     text = (d / "dmetoo.txt").read_text()
     for word in ("Moffett Field", "HDOP", "bias nmi", "false locks rejected", "landmark fixes"):
         assert word in text
@@ -46,7 +54,14 @@ def test_epoch_method_and_plot_axes(flight):
     en, ee = schuler_error(res["t_s"].to_numpy())
     assert np.sqrt(np.mean((res["dn_m"] - en) ** 2)) < 2.0 * np.median(res["sigma_n_m"]) + 50
     plot = q["plot"]
-    assert plot["ylabels"] == ["north position error, n.mi.", "east position error, n.mi."]
+    assert plot["ylabels"] == ["north position error, n.mi.", "east position error, n.mi.",
+                               "north reference error, n.mi.", "east reference error, n.mi."]
+    assert plot["title"] == f"{flight.dir.name}: {dmetoo.PLOT_TITLE}" or plot["title"].endswith(dmetoo.PLOT_TITLE)
+    # the reference-minus-truth panels: (navigator - truth) - (navigator - reference)
+    np.testing.assert_allclose(plot["ref_minus_truth"]["north"], (res["dn_truth_m"] - res["dn_m"]) / 1852)
+    np.testing.assert_allclose(plot["ref_minus_truth"]["east"], (res["de_truth_m"] - res["de_m"]) / 1852)
+    assert dmetoo.TRUE_LABEL in plot["legends"][0] and "DME reference − truth" in plot["legends"][2]
+    assert 0.0 < plot["within_1sigma"]["north"] <= 1.0
     assert plot["xlabel"] == "navigation time, min"
     assert plot["xlim"][0] <= 0.0 and plot["xlim"][1] >= 3600 / 60 * 0.99
     lo, hi = plot["ylims"][0]
@@ -60,6 +75,7 @@ def test_no_dme_readings_gives_landmark_residuals_and_exit_1(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no usable DME readings" in err[0] and "landmark fixes" in err[0]
     res = read_parquet(fl.dir / "residuals.parquet")
+    assert list(res.columns) == ["t_s", "dn_m", "de_m", "sigma_n_m", "sigma_e_m"]     # no truth: no true error
     assert len(res) == len(fl.traj.marks) == 5
     en, ee = schuler_error(res["t_s"].to_numpy())
     assert np.all(np.abs(res["dn_m"] - en) < 3 * res["sigma_n_m"])
@@ -92,3 +108,22 @@ def test_corrupted_navigator_row_is_dropped_not_propagated(tmp_path):
     en, ee = schuler_error(res["t_s"].to_numpy())
     assert np.sqrt(np.mean((res["dn_m"] - en) ** 2 + (res["de_m"] - ee) ** 2)) < 100.0
     assert "dropped as position/baro spikes (no residual there): 1" in (fl.dir / "dmetoo.txt").read_text()
+
+
+def test_true_position_error_is_the_north_east_offset(tmp_path):
+    """A navigator 0.01 deg north and 0.01 deg east of a straight truth track."""
+    from reference.multilat import NavTrack
+    from tetradcore.earth import ned_displacement_m
+
+    t = np.arange(0.0, 100.0, 0.025)
+    lat, lon = 37.0 + 1e-5 * t, -122.0 + 2e-5 * t
+    write_parquet(tmp_path / "truth.parquet", {"t_s": t, "lat_deg": lat, "lon_deg": lon, "alt_m": np.full(t.size, 300.0)},
+                  {"t_s": "s", "lat_deg": "deg", "lon_deg": "deg", "alt_m": "m"}, provenance("test", []))
+    tn = np.arange(0.0, 100.0, 1.0)
+    nav = NavTrack(tn, 37.0 + 1e-5 * tn + 0.01, -122.0 + 2e-5 * tn + 0.01, np.full(tn.size, 300.0))
+    got = dmetoo.true_position_error(nav, tmp_path / "truth.parquet", np.array([10.0, 50.5, 150.0]))
+    ref = ned_displacement_m(np.radians(37.0 + 1e-5 * 50.5), np.radians(-122.0 + 2e-5 * 50.5), 300.0,
+                             np.radians(37.01 + 1e-5 * 50.5), np.radians(-121.99 + 2e-5 * 50.5), 300.0)
+    assert got["dn_truth_m"][1] == pytest.approx(ref[0], abs=1e-6) and got["de_truth_m"][1] == pytest.approx(ref[1], abs=1e-6)
+    assert 1100 < got["dn_truth_m"][0] < 1120 and 880 < got["de_truth_m"][0] < 895     # 0.01 deg at 37 deg N
+    assert np.isnan(got["dn_truth_m"][2])                                              # beyond both tracks

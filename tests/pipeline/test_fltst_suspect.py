@@ -156,11 +156,11 @@ def test_yprgrf_breaks_the_line_at_the_suspect_row(short_pair):
     clean, bad, row = short_pair
     st = pd.read_parquet(bad / "state.parquet")
     fig = yprgrf.plot_yprgrf(st)
-    t_bad = float(st["t_s"].iloc[row])
+    t_bad = float(st["t_s"].iloc[row]) / 60.0                  # the time axis is in minutes
     for ax in fig.axes[: len(yprgrf.PANELS)]:
         line = [ln for ln in ax.get_lines() if ln.get_label() == "navigator"][0]
         x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
-        assert np.isnan(y[x == t_bad]).all() and np.isfinite(y[(x > t_bad) & (x < t_bad + 5)]).all()
+        assert np.isnan(y[x == t_bad]).all() and np.isfinite(y[(x > t_bad) & (x < t_bad + 5 / 60)]).all()
     import matplotlib.pyplot as plt
 
     plt.close(fig)

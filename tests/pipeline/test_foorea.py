@@ -21,7 +21,7 @@ def heli(tmp_path_factory):
 
 def test_uh1h_largest_peak_is_the_2rev(heli, capsys):
     assert foorea_cmd.main([str(heli)]) == 0
-    peaks = pd.read_csv(heli / "foorea.csv", keep_default_na=False)
+    peaks = pd.read_csv(heli / "foorea-gyro2.csv", keep_default_na=False)
     top = peaks.iloc[0]
     assert top["rank"] == 1 and top["channel"] == "gyro2"
     assert abs(top.freq_hz - 10.5) < 0.1
@@ -35,7 +35,7 @@ def test_uh1h_largest_peak_is_the_2rev(heli, capsys):
 def test_2rev_follows_the_rotor_speed(tmp_path, vib_hz):
     folder = make_flight(tmp_path / "r", SynthSpec(duration_s=40.0, vib_hz=vib_hz))
     assert foorea_cmd.main([str(folder), "--channel", "accel3"]) == 0
-    top = pd.read_csv(folder / "foorea.csv", keep_default_na=False).iloc[0]
+    top = pd.read_csv(folder / "foorea-accel3.csv", keep_default_na=False).iloc[0]
     assert abs(top.freq_hz - vib_hz) < 0.1 and top.label == "2/rev"
     assert top.power_unit == "(ft/s²)^2/Hz"
 
@@ -45,7 +45,7 @@ def test_lab_2hz_run_peaks_at_2hz_without_rotor_labels(tmp_path):
     folder = make_flight(tmp_path / "lab", spec)
     for channel in ("pitch-gyro", "roll-gyro"):
         assert foorea_cmd.main([str(folder), "--channel", channel]) == 0
-        peaks = pd.read_csv(folder / "foorea.csv", keep_default_na=False)
+        peaks = pd.read_csv(folder / f"foorea-{channel}.csv", keep_default_na=False)
         assert abs(peaks.freq_hz.iloc[0] - 2.0) < 0.05
         assert (peaks.label == "").all()
     assert (folder / "plots" / "foorea-pitch-gyro.png").exists()
@@ -56,7 +56,8 @@ def test_plots_have_their_panels_labels_and_units(heli):
     t, x, unit, label, psd, peaks = foorea.spectrum_of(f.fast, f.calibration, "gyro2", f.aircraft, 0.05, 6, None)
     fig = foorea.plot_spectrum(t, x, psd, peaks, unit, label, f)
     ax_t, ax_f = fig.axes
-    assert ax_t.get_xlabel() == "navigation time, s" and ax_t.get_ylabel() == "gyro 2 (pitch, y axis),\ndeg/s"
+    assert ax_t.get_title().startswith("SYNTH-1 run 1, 1979-06-12: FOOREA gyro 2")
+    assert ax_t.get_xlabel() == "navigation time, min" and ax_t.get_ylabel() == "gyro 2 (pitch, y axis),\ndeg/s"
     assert ax_f.get_xlabel() == "frequency, Hz" and ax_f.get_ylabel() == "power spectral density,\n(deg/s)²/Hz"
     assert ax_f.get_yscale() == "log"
     assert "hann window" in ax_f.get_title() and "resolution 0.05 Hz" in ax_f.get_title()
@@ -64,6 +65,7 @@ def test_plots_have_their_panels_labels_and_units(heli):
     assert texts[0].startswith("10.50 Hz 2/rev")
     res = foorea.allan_of_gyros(f.fast.iloc[:800], f.calibration)
     fig = foorea.plot_allan(res, f)
+    assert fig.texts[0].get_text() == "SYNTH-1 run 1, 1979-06-12: FOOREA gyro Allan deviation"
     assert len(fig.axes) == 4
     for ax in fig.axes:
         assert ax.get_xscale() == ax.get_yscale() == "log"
@@ -98,7 +100,7 @@ def test_simulated_uh1h_flight_2rev_is_the_largest_peak(simulated_flight):
     folder = simulated_flight("heli")
     rotor_hz = load_plan(str(folder / "plan.toml")).vibration.rotor_hz
     assert foorea_cmd.main([str(folder)]) == 0
-    peaks = pd.read_csv(folder / "foorea.csv", keep_default_na=False)
+    peaks = pd.read_csv(folder / "foorea-gyro2.csv", keep_default_na=False)
     assert abs(peaks.freq_hz.iloc[0] - rotor_hz) < 0.1 and peaks.label.iloc[0] == "2/rev"
     # the weaker 4/rev (21 Hz) folds to 40 - 21 = 19 Hz in 40-Hz FAST data
     alias = peaks[peaks.label == "4/rev alias"]
@@ -109,7 +111,7 @@ def test_simulated_lab_2hz_run_peaks_at_2hz(simulated_flight):
     folder = simulated_flight("lab2hz")
     for channel in ("pitch-gyro", "roll-gyro"):
         assert foorea_cmd.main([str(folder), "--channel", channel]) == 0
-        peaks = pd.read_csv(folder / "foorea.csv", keep_default_na=False)
+        peaks = pd.read_csv(folder / f"foorea-{channel}.csv", keep_default_na=False)
         assert abs(peaks.freq_hz.iloc[0] - 2.0) < 0.05
         assert (peaks.label == "").all()
 
@@ -168,7 +170,7 @@ def test_segment_with_a_lost_record_names_the_longest_clean_stretch(tmp_path):
     assert foorea_cmd.main([str(folder), "--start", "100.05", "--end", "139.98"]) == 0
     # without --start/--end the longest clean stretch is taken
     assert foorea_cmd.main([str(folder)]) == 0
-    csv = pd.read_csv(folder / "foorea.csv")
+    csv = pd.read_csv(folder / "foorea-gyro2.csv")
     assert len(csv) >= 1
 
 

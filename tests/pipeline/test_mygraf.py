@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import mygraf
+from pipeline import mygraf, plotting
 from pipeline.commands import mygraf as mygraf_cmd
 from tests.support.synthflight import SynthSpec, make_flight
 from tetradcore.assembly.calibration import NOMINAL_AXES, Calibration
@@ -154,8 +154,13 @@ def test_plots_have_their_panels_labels_and_units(flight):
         for i, ax in enumerate(axes):
             assert ax.get_ylabel().startswith(("gyro" if kind == "gyro" else "accelerometer") + f" {i + 1} (")
             assert [c.get_ylabel() for c in ax.child_axes] == [unit]
+            # this short segment has fewer than 3 frames a pixel: a plain line of every frame
+            # (longer ones are min/max bands, test_plot_envelope_band_holds_every_spike...)
+            assert len(inc.t_s) < plotting.ENVELOPE_MIN_SAMPLES_PER_BIN * ax.get_window_extent().width
             assert len(ax.lines) == 1 and len(ax.lines[0].get_xdata()) == len(inc.t_s)
-        assert axes[-1].get_xlabel() == "navigation time, s"
+            np.testing.assert_allclose(ax.lines[0].get_xdata(), inc.t_s / 60.0)
+        assert axes[-1].get_xlabel() == "navigation time, min"
+        assert axes[0].get_title().startswith(f"{f.header['flight']} run {f.header['run']}, {f.header['date']}: ")
     par = mygraf.compute_parity(inc, f.calibration, 10, 8.0, f.fast)
     fig = mygraf.plot_parity(par, 8.0, 10, f.state, f)
     labels = [ax.get_ylabel() for ax in fig.axes]
@@ -293,11 +298,61 @@ def test_plot_envelope_keeps_extremes_and_gaps():
     y = np.sin(t)
     y[54_321] = 50.0
     y[70_000:71_000] = np.nan
-    te, ye = mygraf.envelope(t, y, max_points=2000)
+    te, ye = plotting.envelope(t, y, max_points=2000)
     assert len(te) <= 2100 and np.nanmax(ye) == 50.0 and np.nanmin(ye) == pytest.approx(-1.0, abs=1e-6)
     assert np.isnan(ye).any() and np.all(np.diff(te) >= 0)
-    short = mygraf.envelope(t[:10], y[:10])
+    short = plotting.envelope(t[:10], y[:10])
     assert np.array_equal(short[1], y[:10])
+
+
+def _bins_brute_force(t, y, n_bins, t0, t1):
+    """The reference of pipeline.plotting.minmax_bins: one bin at a time."""
+    w = (t1 - t0) / n_bins
+    out = np.full((4, n_bins), np.nan)
+    for k in range(n_bins):
+        a, b = t0 + k * w, t0 + (k + 1) * w
+        inside = (t >= a) & ((t < b) if k < n_bins - 1 else (t <= t1))
+        v = y[inside & np.isfinite(y)]
+        out[3, k] = v.size
+        if v.size:
+            out[0, k], out[1, k], out[2, k] = v.min(), v.max(), v.mean()
+    return out
+
+
+@pytest.mark.parametrize("seed, n, n_bins, shuffle", [(1, 5000, 97, False), (2, 3000, 500, True), (3, 40, 200, False)])
+def test_minmax_bins_equals_brute_force(seed, n, n_bins, shuffle):
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(0.0, 100.0, n))
+    y = rng.standard_normal(n)
+    y[rng.integers(0, n, n // 20)] = np.nan                 # lost samples
+    y[(t > 40.0) & (t < 47.0)] = np.nan                      # a gap several bins wide
+    if shuffle:
+        order = rng.permutation(n)
+        t, y = t[order], y[order]
+    got = plotting.minmax_bins(t, y, n_bins, (0.0, 100.0))
+    ref = _bins_brute_force(t, y, n_bins, 0.0, 100.0)
+    np.testing.assert_allclose(got.lo, ref[0])
+    np.testing.assert_allclose(got.hi, ref[1])
+    np.testing.assert_allclose(got.mean, ref[2])
+    np.testing.assert_array_equal(got.count, ref[3])
+    np.testing.assert_allclose(got.t, (np.arange(n_bins) + 0.5) * 100.0 / n_bins)
+    assert np.isnan(got.lo[int(41 / 100 * n_bins) + 1 : int(46 / 100 * n_bins)]).all()
+
+
+def test_plot_envelope_band_holds_every_spike_and_short_series_stay_lines():
+    import matplotlib.figure
+
+    t = np.arange(48_000) * NAV_FRAME_S / 60.0
+    y = np.sin(2 * np.pi * 10.5 * t * 60.0)
+    y[31_337] = 9.0
+    ax = matplotlib.figure.Figure(figsize=(8, 3)).subplots()
+    got = plotting.plot_envelope(ax, t, y, label="gyro 2")
+    assert got["mode"] == "envelope" and got["n_bins"] == int(ax.get_window_extent().width)
+    assert np.nanmax(got["bins"].hi) == 9.0 and np.nanmin(got["bins"].lo) == pytest.approx(-1.0, abs=1e-3)
+    assert [h.get_label() for h in ax.get_legend_handles_labels()[0]] == [f"gyro 2 ({plotting.ENVELOPE_LEGEND})"]
+    ax2 = matplotlib.figure.Figure(figsize=(8, 3)).subplots()
+    assert plotting.plot_envelope(ax2, t[:500], y[:500], label="short")["mode"] == "line"
+    assert len(ax2.lines[0].get_xdata()) == 500
 
 
 def test_flightdir_errors_name_file_and_field(tmp_path, flight):

@@ -60,11 +60,16 @@ def test_six_panels_labels_units_and_data_ranges():
     cols, _ = synthetic_state()
     state = pd.DataFrame(cols)
     fig = yprgrf.plot_yprgrf(state, fast_window_s=(200.0, 260.0))
-    axes = fig.axes
+    axes = fig.axes[:6]
     assert [ax.get_ylabel() for ax in axes] == [
         "north velocity, ft/s", "east velocity, ft/s", "altitude, ft",
         "yaw (true heading), deg", "pitch, deg", "roll, deg"]
-    assert axes[-1].get_xlabel() == "navigation time, s"
+    assert axes[-1].get_xlabel() == "navigation time, min"
+    # without truth the error panels say there is no reference
+    assert [ax.get_ylabel() for ax in fig.axes[6:]] == [
+        "north velocity error, ft/s", "east velocity error, ft/s", "altitude error, ft",
+        "heading error, deg", "pitch error, deg", "roll error, deg"]
+    assert all(not _lines(ax) and "no reference" in ax.texts[0].get_text() for ax in fig.axes[6:])
     expect = {0: cols["vn_mps"] / 0.3048, 1: cols["ve_mps"] / 0.3048, 2: cols["alt_m"] / FT_M,
               3: np.mod(cols["heading_deg"], 360.0), 4: cols["pitch_deg"], 5: cols["roll_deg"]}
     for i, ax in enumerate(axes):
@@ -78,10 +83,10 @@ def test_six_panels_labels_units_and_data_ranges():
     assert np.abs(np.diff(yh))[finite].max() < 10.0
     # alignment shaded from -120 s to 0 s, fast window shaded, two observer marks
     spans = [p for p in axes[0].patches]
-    extents = sorted((round(p.get_x(), 3), round(p.get_x() + p.get_width(), 3)) for p in spans)
+    extents = sorted((round(p.get_x() * 60, 3), round((p.get_x() + p.get_width()) * 60, 3)) for p in spans)
     assert extents == [(-120.0, 0.0), (200.0, 260.0)]
-    marks = [ln.get_xdata()[0] for ln in axes[0].get_lines() if ln.get_linestyle() == "--"]
-    assert sorted(marks) == [100.0, 400.0]
+    marks = [ln.get_xdata()[0] * 60 for ln in axes[0].get_lines() if ln.get_linestyle() == "--"]
+    assert sorted(marks) == pytest.approx([100.0, 400.0])
     texts = [t.get_text() for t in axes[0].texts]
     assert "MOFFETT-A" in texts and "CROWS-AP" in texts
 
@@ -99,7 +104,7 @@ def test_main_writes_png_with_truth_and_window(tmp_path):
     lines = _lines(fig.axes[0])
     assert set(lines) == {"navigator", yprgrf.TRUTH_LABEL}
     x = lines["navigator"].get_xdata()
-    assert np.nanmin(x) == 50.0 and np.nanmax(x) == 500.0
+    assert np.nanmin(x) == 50.0 / 60 and np.nanmax(x) == 500.0 / 60              # minutes
     yt = lines[yprgrf.TRUTH_LABEL].get_ydata()
     assert np.nanmax(yt) == pytest.approx((30.0 + 0.3) / 0.3048, rel=1e-4)
     assert np.array_equal(lines[yprgrf.TRUTH_LABEL].get_xdata(), x)        # 40-Hz truth at the navigator's instants
@@ -113,6 +118,7 @@ def test_missing_column_costs_its_panel_only(tmp_path):
     pitch = fig.axes[4]
     assert not _lines(pitch)
     assert any("pitch_deg" in t.get_text() for t in pitch.texts)
+    assert any("pitch_deg" in t.get_text() for t in fig.axes[6 + 4].texts)       # its error panel too
     for i in (0, 1, 2, 3, 5):
         assert "navigator" in _lines(fig.axes[i])
 
@@ -125,3 +131,49 @@ def test_errors_are_one_line(tmp_path):
     write_flight(tmp_path, truth=False, fast=False)
     with pytest.raises(TetradError, match="no state data between 900"):
         yprgrf_cmd.main([str(tmp_path), "--start", "900", "--end", "1000"])
+
+
+def test_error_panels_are_navigator_minus_truth_at_the_joined_times(tmp_path):
+    """The synthetic truth is the navigator's vn + 0.3 m/s, heading 0, pitch and roll 0:
+    the error panels must show -0.3 m/s in ft/s, the heading folded to +-180 and the
+    navigator's pitch and roll, at STATE's times (in minutes) where truth covers them."""
+    cols = write_flight(tmp_path)
+    state = pd.read_parquet(tmp_path / "state.parquet")
+    truth = pd.read_parquet(tmp_path / "truth.parquet")
+    err = yprgrf.error_series(state, truth)
+    t = cols["t_s"]
+    covered = (t >= 0.0) & (t <= truth["t_s"].max())
+    np.testing.assert_allclose(err["vn_mps"][covered], -0.3 / 0.3048, atol=1e-9)
+    assert np.isnan(err["vn_mps"][~covered]).all()                   # alignment: no truth there
+    np.testing.assert_allclose(err["heading_deg"][covered], cols["heading_deg"][covered], atol=1e-9)
+    assert err["heading_deg"][covered].min() >= -180.0 and err["heading_deg"][covered].max() < 180.0
+    np.testing.assert_allclose(err["pitch_deg"][covered], cols["pitch_deg"][covered], atol=1e-12)
+    fig = yprgrf.plot_yprgrf(state, truth)
+    for i, (_, col, _, _, _) in enumerate(yprgrf.PANELS):
+        line = _lines(fig.axes[6 + i])[yprgrf.ERROR_LABEL]
+        x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
+        ok = np.isfinite(y)
+        idx = np.searchsorted(t / 60.0, x[ok])
+        np.testing.assert_allclose(x[ok], t[idx] / 60.0)
+        np.testing.assert_allclose(y[ok], err[col][idx], atol=1e-12)
+    assert "rms" in fig.axes[6].get_title(loc="right")
+
+
+def test_heading_error_wraps_to_plus_minus_180():
+    assert yprgrf.wrap_180(np.array([359.0 - 1.0, 1.0 - 359.0, 180.0, -180.0, 90.0])).tolist() == [
+        -2.0, 2.0, -180.0, -180.0, 90.0]
+    state = pd.DataFrame({"t_s": np.arange(0.0, 10.0), "nav": True, "heading_deg": 359.5, "event": 0})
+    truth = pd.DataFrame({"t_s": np.arange(0.0, 10.0, 0.025), "heading_deg": 0.5})
+    np.testing.assert_allclose(yprgrf.error_series(state, truth)["heading_deg"], -1.0)
+
+
+def test_title_names_the_flight_and_date(tmp_path):
+    import json
+
+    write_flight(tmp_path)
+    (tmp_path / "header.json").write_text(json.dumps({"flight": "TRI-790814", "run": 1, "date": "1979-08-14"}))
+    from pipeline.plotting import flight_title
+
+    assert flight_title(tmp_path, "YPRGRF") == "TRI-790814 run 1, 1979-08-14: YPRGRF"
+    assert flight_title(tmp_path / "missing", "x") == "missing: x"
+    assert flight_title({"flight": "F"}, "x") == "F: x"
