@@ -320,6 +320,9 @@ def plot_llplot(folder, drawn: dict | None = None):
     pad = TRACK_PAD_FRACTION * max(np.ptp(x_all), np.ptp(y_all), 1.0) + 0.5
     ax.set_xlim(x_all.min() - pad, x_all.max() + pad)
     ax.set_ylim(y_all.min() - pad, y_all.max() + pad)
+    # provisional overview limits (a track at rest would give it a zero-height box)
+    ov.set_xlim(*_square_limits(x_all, y_all, TRACK_PAD_FRACTION, 0.5)[0])
+    ov.set_ylim(*_square_limits(x_all, y_all, TRACK_PAD_FRACTION, 0.5)[1])
     ov.set_aspect("equal", adjustable="box")
     for a in (ax, ov):
         a.set_xlabel("east, n.mi.")

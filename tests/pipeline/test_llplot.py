@@ -128,3 +128,19 @@ def test_title_names_the_flight_and_date(flight):
     h.update({"flight": "TRI-790814", "run": 1, "date": "1979-08-14"})
     header.write_text(json.dumps(h))
     assert llplot.run(flight.dir).drawn["title"] == "TRI-790814 run 1, 1979-08-14: LLPLOT ground tracks"
+
+
+def test_a_track_at_rest_is_drawn(tmp_path):
+    """A laboratory run: the navigator sits still (the overview's provisional limits keep
+    its box from collapsing to zero height, which was a singular-matrix traceback)."""
+    from tetradcore.io import provenance, write_parquet
+
+    t = np.arange(0.0, 300.0)
+    write_parquet(tmp_path / "state.parquet",
+                  {"t_s": t, "lat_deg": np.full(t.size, 37.4158), "lon_deg": np.full(t.size, -122.0547),
+                   "nav": np.ones(t.size, bool), "event": np.zeros(t.size, np.int64)},
+                  {"t_s": "s", "lat_deg": "deg", "lon_deg": "deg", "nav": "1", "event": "1"}, provenance("test", []))
+    drawn = llplot.run(tmp_path).drawn
+    (x0, x1), (y0, y1) = drawn["xlim"], drawn["ylim"]
+    assert x0 < 0.0 < x1 and y0 < 0.0 < y1 and (x1 - x0) >= 1.0
+    assert drawn["title"] == f"{tmp_path.name}: LLPLOT ground tracks"
