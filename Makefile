@@ -57,7 +57,7 @@ $(OUT)/%/quicklook.txt: $(OUT)/%/tape.tap
 $(OUT)/%/state.parquet $(OUT)/%/fast.parquet $(OUT)/%/fltst.txt: $(OUT)/%/tape.tap $(FLTST_SRC)
 	$(TETRAD) fltst $< -o $(OUT)/$* $(DEGRADED_OK)
 
-$(OUT)/%/plots/yprgrf.png: $(OUT)/%/state.parquet $(OUT)/%/truth.parquet
+$(OUT)/%/plots/yprgrf.png: $(OUT)/%/state.parquet $(OUT)/%/truth.parquet $(OUT)/%/residuals.parquet
 	$(TETRAD) yprgrf $(OUT)/$* $(DEGRADED_OK)
 
 $(OUT)/%/dme.parquet $(OUT)/%/residuals.parquet: $(OUT)/%/state.parquet

@@ -32,7 +32,7 @@ from pipeline.results import StageResult
 from pipeline.suspects import value_suspect_rows  # noqa: E402
 from reference.catalog import landmark  # noqa: E402
 from tetradcore.errors import EXIT_DEGRADED, TetradError  # noqa: E402
-from tetradcore.io import read_parquet, savefig_atomic  # noqa: E402
+from tetradcore.io import read_parquet, read_provenance, savefig_atomic  # noqa: E402
 from tetradcore.units import FT_M, FTPS_MPS  # noqa: E402
 
 log = logging.getLogger(__name__)
@@ -40,6 +40,7 @@ log = logging.getLogger(__name__)
 STAGE = "yprgrf"
 TRUTH_LABEL = "truth (at the navigator's samples)"
 ERROR_LABEL = "navigator − truth"
+REFERENCE_LABEL = "navigator − DME reference (d/dt of residuals.parquet)"
 TITLE = "YPRGRF navigation history (left) and navigator error (right)"
 
 #: (panel label, STATE column, truth column, scale to plotted unit, is an angle that wraps)
@@ -155,6 +156,41 @@ def error_series(state: pd.DataFrame, truth: pd.DataFrame | None) -> dict[str, n
     return out
 
 
+#: The residuals.parquet sources whose positions are smooth enough to differentiate.
+DIFFERENTIABLE_SOURCES = ("smoothed",)
+#: STATE columns that get a navigator-minus-DME-reference series, and the residual each differentiates.
+REFERENCE_COLUMNS = {"vn_mps": "dn_m", "ve_mps": "de_m"}
+
+
+def reference_velocity_error(residuals: pd.DataFrame, max_dt_s: float = 2.5) -> dict[str, np.ndarray]:
+    """The navigator's velocity error against the DME reference, ft/s: the time
+    derivative of the position residual (navigator minus reference, residuals.parquet).
+
+    d(p_nav - p_ref)/dt = v_nav - v_ref, the velocity error seen by the reference; the
+    derivative is a central difference (``np.gradient``) over each stretch of rows no
+    more than ``max_dt_s`` apart, NaN at a row next to a longer gap. Meaningful for the
+    smoothed reference (``DIFFERENTIABLE_SOURCES``), whose positions are smooth; epoch
+    fixes would turn their scatter into a velocity noise of tens of ft/s.
+
+    Returns
+    -------
+    dict
+        ``t_s`` and, for each of REFERENCE_COLUMNS, the error series (ft/s).
+    """
+    t = residuals["t_s"].to_numpy(dtype=float)
+    out: dict[str, np.ndarray] = {"t_s": t}
+    if t.size < 3:
+        return out
+    gap = np.diff(t) > max_dt_s
+    near_gap = np.concatenate([gap, [False]]) | np.concatenate([[False], gap])
+    for col, rcol in REFERENCE_COLUMNS.items():
+        if rcol in residuals.columns:
+            v = np.gradient(residuals[rcol].to_numpy(dtype=float), t) / FTPS_MPS
+            v[near_gap] = np.nan
+            out[col] = v
+    return out
+
+
 def _error_label(label: str) -> str:
     """The error panel's label: "north velocity, ft/s" -> "north velocity error, ft/s"."""
     name, unit = label.rsplit(", ", 1)
@@ -162,14 +198,16 @@ def _error_label(label: str) -> str:
     return f"{name} error, {unit}"
 
 
-def _rms_note(ax, e: np.ndarray, unit: str) -> None:
+def _rms_note(ax, e: np.ndarray, unit: str, against: str, also: np.ndarray | None = None) -> None:
     """The rms and the largest magnitude of an error series (navigation part), as the
-    panel's small title, and the y-limits set by it (an alignment transient is clipped)."""
+    panel's small title, and the y-limits set by it and by ``also`` (a second error
+    series drawn; an alignment transient is clipped)."""
     e = e[np.isfinite(e)]
     if e.size:
-        ax.set_title(f"rms {np.sqrt(np.mean(e ** 2)):.3g} {unit}, max |error| {np.abs(e).max():.3g} {unit}",
+        ax.set_title(f"{against}: rms {np.sqrt(np.mean(e ** 2)):.3g} {unit}, max |error| {np.abs(e).max():.3g} {unit}",
                      loc="right", fontsize=7, pad=2)
-        lo, hi = float(min(e.min(), 0.0)), float(max(e.max(), 0.0))
+        both = e if also is None else np.concatenate([e, also[np.isfinite(also)]])
+        lo, hi = float(min(both.min(), 0.0)), float(max(both.max(), 0.0))
         pad = 0.08 * (hi - lo) if hi > lo else 1.0
         ax.set_ylim(lo - pad, hi + pad)
 
@@ -179,6 +217,7 @@ def plot_yprgrf(
     truth: pd.DataFrame | None = None,
     fast_window_s: tuple[float, float] | None = None,
     title: str = "",
+    reference: pd.DataFrame | None = None,
 ):
     """The navigation history (left column) and the navigator's error (right column).
 
@@ -189,6 +228,9 @@ def plot_yprgrf(
     truth : truth rows (docs/format.md section 9) to overlay and subtract, or None.
     fast_window_s : (first, last) navigation time of the fast data, s, or None.
     title : figure title.
+    reference : residuals.parquet rows of a smoothed DME reference, or None: the velocity
+        error panels then also show the navigator minus the reference
+        (:func:`reference_velocity_error`).
 
     Returns
     -------
@@ -215,6 +257,7 @@ def plot_yprgrf(
     max_dt_s = 2.5 * max(dt_nominal, 1.0)
     suspect = value_suspect_rows(state, ~align)
     errors = error_series(state, truth)
+    ref_errors = reference_velocity_error(reference) if reference is not None else {}
     marks = []
     if "event" in state.columns:
         ev = state["event"].to_numpy()
@@ -258,11 +301,20 @@ def plot_yprgrf(
             if wraps:
                 tv, yv = _break_wraps(tv, yv)
             ax.plot(minutes(tv), yv, color="k", lw=0.7, ls="--", label=TRUTH_LABEL, zorder=4)
+        unit = label.rsplit(", ", 1)[1]
+        has_ref = col in ref_errors and np.isfinite(ref_errors[col]).any()
+        if has_ref:
+            tr_, yr_ = _break_gaps(ref_errors["t_s"], ref_errors[col], max_dt_s)
+            eax.plot(minutes(tr_), yr_, color="tab:orange", lw=0.8, label=REFERENCE_LABEL, zorder=4)
         if col in errors and np.isfinite(errors[col]).any():
             te, ye = _break_gaps(t, errors[col], max_dt_s)
             eax.axhline(0.0, color="0.4", lw=0.6)
             eax.plot(minutes(te), ye, color="tab:purple", lw=0.8, label=ERROR_LABEL, zorder=3)
-            _rms_note(eax, errors[col][~align], label.rsplit(", ", 1)[1])
+            _rms_note(eax, errors[col][~align], unit, "against truth",
+                      ref_errors[col][ref_errors["t_s"] >= 0] if has_ref else None)
+        elif has_ref:
+            eax.axhline(0.0, color="0.4", lw=0.6)
+            _rms_note(eax, ref_errors[col][ref_errors["t_s"] >= 0], unit, "against the DME reference")
         else:
             why = ("no reference: no truth.parquet (the flight records no independent attitude or "
                    "velocity reference)" if truth is None else f"no reference: truth has no column {tcol!r}")
@@ -282,10 +334,11 @@ def plot_yprgrf(
     axes[-1].set_xlabel(TIME_LABEL)
     err_axes[-1].set_xlabel(TIME_LABEL)
     if title:
-        fig.suptitle(title, fontsize=10, x=0.01, ha="left")
-    fig.tight_layout(rect=(0, 0, 1, 0.965))
+        fig.suptitle(title, fontsize=10, x=0.01, y=0.995, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
     if handles:
-        fig.legend(handles, labels, loc="upper right", fontsize=7, ncol=len(labels), frameon=False)
+        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.975), fontsize=7,
+                   ncol=len(labels), frameon=False)
     return fig
 
 
@@ -299,6 +352,7 @@ class YprgrfResult(StageResult):
     rows : STATE rows plotted (after ``start_s``/``end_s``).
     missing_columns : STATE columns of PANELS that are absent (their panels are empty).
     truth_overlaid : whether truth.parquet was drawn.
+    reference_overlaid : whether the DME reference's velocity error (residuals.parquet) was drawn.
     fast_window_s : (first, last) time of the fast data shaded, or None.
     stdout, stderr : the text the command prints on each stream.
     paths : files written, by name (``plot``).
@@ -309,6 +363,7 @@ class YprgrfResult(StageResult):
     rows: int
     missing_columns: list[str]
     truth_overlaid: bool
+    reference_overlaid: bool
     fast_window_s: tuple[float, float] | None
 
 
@@ -321,6 +376,28 @@ def _checked_output(folder: Path, output: str | Path | None) -> Path:
         raise TetradError(f"{out}: unknown image format {out.suffix or '(no suffix)'!r} "
                           f"(use one of .{', .'.join(sorted(supported))})")
     return out
+
+
+def _reference(folder: Path, start_s: float | None, end_s: float | None) -> pd.DataFrame | None:
+    """residuals.parquet (dmetoo) within the plotted interval when its reference is the
+    smoothed one (``DIFFERENTIABLE_SOURCES``, from its provenance), else None."""
+    path = folder / "residuals.parquet"
+    if not path.exists():
+        return None
+    try:
+        source = (read_provenance(path).get("quality") or {}).get("source")
+    except (OSError, ValueError, TetradError):
+        return None
+    if source not in DIFFERENTIABLE_SOURCES:
+        return None
+    res = read_parquet(path, required=("t_s", *REFERENCE_COLUMNS.values()), columns=["t_s", *REFERENCE_COLUMNS.values()])
+    t = res["t_s"].to_numpy(dtype=float)
+    keep = np.ones(t.size, bool)
+    if start_s is not None:
+        keep &= t >= start_s
+    if end_s is not None:
+        keep &= t <= end_s
+    return res.loc[keep] if keep.any() else None
 
 
 def _fast_window(folder: Path, start_s: float | None, end_s: float | None) -> tuple[float, float] | None:
@@ -391,15 +468,16 @@ def run(
         if end_s is not None:
             keep &= t <= end_s
         truth = truth.loc[keep]
+    reference = _reference(folder, start_s, end_s)
     fast_window = _fast_window(folder, start_s, end_s)
-    fig = plot_yprgrf(state, truth, fast_window, title=flight_title(folder, TITLE))
+    fig = plot_yprgrf(state, truth, fast_window, title=flight_title(folder, TITLE), reference=reference)
     try:
         savefig_atomic(fig, out, dpi=110)
     except OSError as exc:
         raise TetradError(f"{out}: cannot write the plot ({exc.strerror or exc})") from None
     plt.close(fig)
     result = YprgrfResult(image=out, rows=len(state), missing_columns=missing, truth_overlaid=truth is not None,
-                          fast_window_s=fast_window, stdout=f"wrote {out}\n", paths={"plot": out})
+                          reference_overlaid=reference is not None, fast_window_s=fast_window, stdout=f"wrote {out}\n", paths={"plot": out})
     if missing:
         result.stderr = (f"tetrad yprgrf: warning: {state_path}: no column {', '.join(missing)}; "
                          "those panels are empty\n")

@@ -177,3 +177,30 @@ def test_title_names_the_flight_and_date(tmp_path):
     assert flight_title(tmp_path, "YPRGRF") == "TRI-790814 run 1, 1979-08-14: YPRGRF"
     assert flight_title(tmp_path / "missing", "x") == "missing: x"
     assert flight_title({"flight": "F"}, "x") == "F: x"
+
+
+def test_velocity_error_against_the_dme_reference_is_the_residuals_derivative(tmp_path):
+    """residuals.parquet (smoothed reference) with dn = 0.5 m/s * t and de = -0.2 m/s * t
+    and a 10-s gap: the velocity error panels show +0.5 and -0.2 m/s in ft/s, NaN next to
+    the gap; an epoch-fix reference (noisy positions) is not differentiated."""
+    write_flight(tmp_path)
+    t = np.concatenate([np.arange(0.0, 200.0), np.arange(210.0, 600.0)])
+    res = {"t_s": t, "dn_m": 0.5 * t, "de_m": -0.2 * t, "sigma_n_m": np.full(t.size, 20.0),
+           "sigma_e_m": np.full(t.size, 20.0)}
+    units = {k: ("s" if k == "t_s" else "m") for k in res}
+    write_parquet(tmp_path / "residuals.parquet", res, units, provenance("dmetoo", [], quality={"source": "smoothed"}))
+    ref = yprgrf.reference_velocity_error(pd.read_parquet(tmp_path / "residuals.parquet"))
+    gap = np.isin(t, [199.0, 210.0])
+    assert np.isnan(ref["vn_mps"][gap]).all()
+    np.testing.assert_allclose(ref["vn_mps"][~gap], 0.5 / 0.3048)
+    np.testing.assert_allclose(ref["ve_mps"][~gap], -0.2 / 0.3048)
+    r = yprgrf.run(tmp_path)
+    assert r.reference_overlaid and r.truth_overlaid
+    state = pd.read_parquet(tmp_path / "state.parquet")
+    fig = yprgrf.plot_yprgrf(state, None, reference=pd.read_parquet(tmp_path / "residuals.parquet"))
+    y = _lines(fig.axes[6])[yprgrf.REFERENCE_LABEL].get_ydata()
+    assert np.nanmax(np.abs(np.asarray(y, float) - 0.5 / 0.3048)) < 1e-9
+    assert "against the DME reference" in fig.axes[6].get_title(loc="right")
+    assert not _lines(fig.axes[8]) and "no reference" in fig.axes[8].texts[0].get_text()   # altitude: none
+    write_parquet(tmp_path / "residuals.parquet", res, units, provenance("dmetoo", [], quality={"source": "epoch"}))
+    assert not yprgrf.run(tmp_path).reference_overlaid
