@@ -18,11 +18,12 @@ See docs/dmetoo.md.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
-from pipeline.plotting import TIME_LABEL, flight_title, minutes
+from pipeline.plotting import TIME_LABEL, flight_title, minutes, truth_of_run
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog
@@ -225,7 +226,7 @@ def true_position_error(nav: NavTrack, truth_path, t_s: np.ndarray) -> dict[str,
 
     Both the navigator track (linear between its samples, :meth:`NavTrack.at`) and the
     true trajectory (``truth.parquet``, linear between its 40-Hz samples, longitude
-    unwrapped) are taken at ``t_s``; the error is the north and east components of the
+    unwrapped; of the folder's run, :func:`pipeline.plotting.truth_of_run`) are taken at ``t_s``; the error is the north and east components of the
     vector from the true position to the navigator's, both at the true altitude (the
     horizontal error alone), in the true position's local level frame
     (:func:`tetradcore.earth.ned_displacement_m`). NaN outside either track's time span.
@@ -235,8 +236,8 @@ def true_position_error(nav: NavTrack, truth_path, t_s: np.ndarray) -> dict[str,
     dict
         ``dn_truth_m``, ``de_truth_m`` (m), aligned with ``t_s``.
     """
-    tr = read_parquet(truth_path, required=("t_s", "lat_deg", "lon_deg", "alt_m"),
-                      columns=["t_s", "lat_deg", "lon_deg", "alt_m"])
+    tr = read_parquet(truth_path, required=("t_s", "lat_deg", "lon_deg", "alt_m"))
+    tr = truth_of_run(tr, Path(truth_path).parent)            # a tape of several runs: this folder's
     tt = tr["t_s"].to_numpy(float)
     t_s = np.asarray(t_s, float)
     out = {"dn_truth_m": np.full(t_s.shape, np.nan), "de_truth_m": np.full(t_s.shape, np.nan)}

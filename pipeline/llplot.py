@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
-from pipeline.plotting import flight_title
+from pipeline.plotting import flight_title, truth_of_run
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog, geodesy
@@ -248,7 +248,7 @@ def _tracks(d: Path) -> tuple[dict, float, float]:
         if len(dme):
             add("DME reference", dme)
     if (d / "truth.parquet").exists():
-        tru = read_parquet(d / "truth.parquet", required=("t_s", "lat_deg", "lon_deg"))
+        tru = truth_of_run(read_parquet(d / "truth.parquet", required=("t_s", "lat_deg", "lon_deg")), d)
         tru = tru[tru["t_s"].to_numpy(float) >= float(nav["t_s"].min())]
         if len(tru):
             add("truth", tru)

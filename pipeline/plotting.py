@@ -231,3 +231,29 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = PLOT_MAX_POINTS) ->
     tt = np.repeat(tb.mean(axis=1), 2)
     yy = np.column_stack([lo, hi]).ravel()
     return np.concatenate([tt, t[n:]]), np.concatenate([yy, y[n:]])
+
+
+def run_of_folder(folder) -> int | None:
+    """The run a flight folder holds (``header.json`` ``run``), or None when unknown."""
+    h, _ = _header_of(folder)
+    try:
+        return int(h["run"]) if h and h.get("run") is not None else None
+    except (TypeError, ValueError):
+        return None
+
+
+def truth_of_run(truth, folder):
+    """The rows of ``truth.parquet`` (a pandas frame) for the run of the flight folder.
+
+    A simulated tape of several runs has one truth table with a ``run`` column (1, 2, ...),
+    each run's ``t_s`` counted from its own start, so the runs overlap in time; the
+    folder's run is that of its ``header.json`` (fltst), else the first run. A table
+    without the column is returned whole.
+    """
+    if truth is None or "run" not in truth.columns:
+        return truth
+    runs = truth["run"].to_numpy()
+    want = run_of_folder(folder)
+    if want is None or not np.any(runs == want):
+        want = int(np.min(runs)) if runs.size else None
+    return truth[runs == want] if want is not None else truth

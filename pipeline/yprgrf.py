@@ -27,7 +27,7 @@ import pandas as pd  # noqa: E402
 from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 
 from pipeline.flightdir import flight_file, open_folder, select_time  # noqa: E402
-from pipeline.plotting import TIME_LABEL, flight_title, minutes
+from pipeline.plotting import TIME_LABEL, flight_title, minutes, truth_of_run
 from pipeline.results import StageResult
 from pipeline.suspects import value_suspect_rows  # noqa: E402
 from reference.catalog import landmark  # noqa: E402
@@ -460,7 +460,7 @@ def run(
     state = select_time(state, start_s, end_s, what="state")
     truth = None
     if overlay_truth and (folder / "truth.parquet").exists():
-        truth = read_parquet(folder / "truth.parquet", required=("t_s",))
+        truth = truth_of_run(read_parquet(folder / "truth.parquet", required=("t_s",)), folder)
         t = truth["t_s"].to_numpy()
         keep = np.ones(len(t), bool)
         if start_s is not None:

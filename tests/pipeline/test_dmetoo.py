@@ -127,3 +127,23 @@ def test_true_position_error_is_the_north_east_offset(tmp_path):
     assert got["dn_truth_m"][1] == pytest.approx(ref[0], abs=1e-6) and got["de_truth_m"][1] == pytest.approx(ref[1], abs=1e-6)
     assert 1100 < got["dn_truth_m"][0] < 1120 and 880 < got["de_truth_m"][0] < 895     # 0.01 deg at 37 deg N
     assert np.isnan(got["dn_truth_m"][2])                                              # beyond both tracks
+
+
+def test_true_position_error_takes_the_folders_run(tmp_path):
+    """A tape of two runs: one truth table, t_s restarting per run; header.json's run picks."""
+    import json
+
+    from reference.multilat import NavTrack
+
+    t = np.arange(0.0, 100.0, 0.025)
+    lat = np.concatenate([np.full(t.size, 37.0), np.full(t.size, 37.1)])
+    write_parquet(tmp_path / "truth.parquet",
+                  {"t_s": np.concatenate([t, t]), "lat_deg": lat, "lon_deg": np.full(2 * t.size, -122.0),
+                   "alt_m": np.full(2 * t.size, 300.0), "run": np.repeat([1, 2], t.size)},
+                  {"t_s": "s", "lat_deg": "deg", "lon_deg": "deg", "alt_m": "m", "run": "1"}, provenance("test", []))
+    tn = np.arange(0.0, 100.0)
+    nav = NavTrack(tn, np.full(tn.size, 37.1), np.full(tn.size, -122.0), np.full(tn.size, 300.0))
+    for run, expect_m in ((1, 11_100.0), (2, 0.0)):
+        (tmp_path / "header.json").write_text(json.dumps({"run": run}))
+        got = dmetoo.true_position_error(nav, tmp_path / "truth.parquet", np.array([50.0]))
+        assert got["dn_truth_m"][0] == pytest.approx(expect_m, abs=20.0), run
