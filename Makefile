@@ -68,7 +68,7 @@ $(OUT)/%/quicklook.txt: $(OUT)/%/tape.tap
 $(OUT)/%/state.parquet $(OUT)/%/fast.parquet $(OUT)/%/fltst.txt: $(OUT)/%/tape.tap $(FLTST_SRC)
 	$(TETRAD) fltst $< -o $(OUT)/$* $(DEGRADED_OK)
 
-$(OUT)/%/plots/yprgrf.png: $(OUT)/%/state.parquet $(OUT)/%/truth.parquet
+$(OUT)/%/plots/yprgrf.png: $(OUT)/%/state.parquet $(OUT)/%/truth.parquet $(OUT)/%/residuals.parquet
 	$(TETRAD) yprgrf $(OUT)/$* $(DEGRADED_OK)
 
 $(OUT)/%/dme.parquet $(OUT)/%/residuals.parquet: $(OUT)/%/state.parquet
@@ -84,12 +84,12 @@ $(OUT)/%/tiltdrift.json: $(OUT)/%/residuals.parquet
 $(OUT)/%/parity.parquet: $(OUT)/%/fast.parquet
 	$(TETRAD) mygraf $(OUT)/$* $(DEGRADED_OK)
 
-$(OUT)/%/foorea.csv: $(OUT)/%/fast.parquet
+$(OUT)/%/foorea-gyro2.csv: $(OUT)/%/fast.parquet
 	$(TETRAD) foorea $(OUT)/$* $(DEGRADED_OK)
 
 # the flight report: one self-contained page over everything above (open it in a browser)
 REPORT_INPUTS = quicklook.txt state.parquet plots/yprgrf.png residuals.parquet plots/llplot.png \
-	tiltdrift.json parity.parquet foorea.csv
+	tiltdrift.json parity.parquet foorea-gyro2.csv
 $(OUT)/%/report.html: $$(addprefix $(OUT)/%/,$$(REPORT_INPUTS)) pipeline/report.py
 	$(TETRAD) report $(OUT)/$* $(DEGRADED_OK)
 

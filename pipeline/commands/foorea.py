@@ -8,7 +8,7 @@ from pipeline import foorea
 from pipeline.commands.args import StageParser, emit, run_stage
 
 READS = ("DIR/fast.parquet (40-Hz raw sums)", "DIR/header.json (calibration)")
-WRITES = ("DIR/plots/foorea-<channel>.png", "DIR/foorea.csv (the peaks)",
+WRITES = ("DIR/plots/foorea-<channel>.png", "DIR/foorea-<channel>.csv (the peaks)",
           "DIR/plots/foorea-allan.png, DIR/foorea-allan.csv (--allan)")
 
 
