@@ -12,7 +12,10 @@ silently wrong numbers.
 Parquet conventions (docs/files.md): time column first, flat scalar columns, the
 unit of each column in its field metadata (key ``unit``), and one schema-metadata
 key ``tetrad`` holding JSON provenance: stage, software version, argv, input
-SHA-256, parameters and quality counts.
+SHA-256, parameters, quality counts and the unit map ``units`` (column -> unit).
+A second schema-metadata key, ``PANDAS_ATTRS`` (pandas' own convention), holds
+``{"units": ..., "tetrad": ...}``, so ``pandas.read_parquet(path).attrs["units"]``
+works without this module; :func:`read_parquet` sets the same two ``attrs``.
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ from tetradcore.atomic import tmp_path_for
 from tetradcore.errors import TetradError
 
 PROVENANCE_KEY = b"tetrad"
+#: The schema-metadata key pandas (>= 2.1) restores ``DataFrame.attrs`` from in ``read_parquet``.
+PANDAS_ATTRS_KEY = b"PANDAS_ATTRS"
 #: how every parquet file is written: zstd, page checksums, and plain encoding (no
 #: dictionary pages: the columns are measurements, seldom repeated; zstd compresses the
 #: few flag columns as well, and the files come out smaller and a third faster to write)
@@ -113,7 +118,7 @@ def _arrow_table(columns: Mapping[str, np.ndarray] | pd.DataFrame, units: Mappin
             meta[b"description"] = descriptions[name].encode()
         fields.append(pa.field(name, arr.type, metadata=meta))
         arrays.append(arr)
-    meta = None if prov is None else {PROVENANCE_KEY: json.dumps(_jsonable(dict(prov))).encode()}
+    meta = None if prov is None else schema_metadata(prov, {f.name: units[f.name] for f in fields})
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
 
 
@@ -156,8 +161,8 @@ class ParquetStream:
     The same file as :func:`write_parquet` (units in the field metadata, zstd, page
     checksums, a unique temporary name renamed into place only by :meth:`close`), for
     tables too long to hold at once: :meth:`write` adds the next rows (one row group
-    or more), :meth:`close` writes the provenance, known only at the end (quality
-    counts), and renames the file into place; :meth:`abort` (or leaving a ``with``
+    or more), :meth:`close` writes the provenance (:func:`schema_metadata`), known only
+    at the end (quality counts), and renames the file into place; :meth:`abort` (or leaving a ``with``
     block by an exception) removes the temporary files and leaves any earlier file
     under the final name untouched.
 
@@ -228,7 +233,7 @@ class ParquetStream:
 
     def close(self, prov: Mapping[str, Any]) -> None:
         """Write the provenance and rename the file into place."""
-        meta = {PROVENANCE_KEY: json.dumps(_jsonable(dict(prov))).encode()}
+        meta = schema_metadata(prov, self._field_units())
         if self._writer is None:
             if self._held is None:
                 raise ValueError(f"{self.path}: no rows written")
@@ -250,6 +255,10 @@ class ParquetStream:
                 if p.exists():
                     p.unlink()
 
+    def _field_units(self) -> dict[str, str]:
+        """Column -> unit of the columns written, in order (the provenance's unit map)."""
+        return {f.name: self.units[f.name] for f in self._schema} if self._schema is not None else {}
+
     def abort(self) -> None:
         """Drop what was written (no file under the final name is created or changed)."""
         self._held = None
@@ -259,6 +268,24 @@ class ParquetStream:
         if self._tmp is not None and self._tmp.exists():
             self._tmp.unlink()
         self._tmp = None
+
+
+def schema_metadata(prov: Mapping[str, Any], units: Mapping[str, str]) -> dict[bytes, bytes]:
+    """The schema metadata of a parquet file: the provenance with its unit map, and pandas' attrs.
+
+    Parameters
+    ----------
+    prov : provenance record, see :func:`provenance`.
+    units : column name -> unit of the columns written, in order.
+
+    Returns
+    -------
+    dict
+        ``{b"tetrad": provenance JSON with "units", b"PANDAS_ATTRS": {"units", "tetrad"} JSON}``.
+    """
+    record = _jsonable({**dict(prov), "units": dict(units)})
+    return {PROVENANCE_KEY: json.dumps(record).encode(),
+            PANDAS_ATTRS_KEY: json.dumps({"units": record["units"], "tetrad": record}).encode()}
 
 
 def read_provenance(path: str | os.PathLike) -> dict:
@@ -296,7 +323,20 @@ def read_parquet(path: str | os.PathLike, required: Sequence[str] = (), columns:
         table = pq.read_table(path, columns=cols, page_checksum_verification=True)
     except (OSError, pa.ArrowException) as exc:   # a page checksum that fails, a body that cannot be read
         raise TetradError(f"{path}: corrupt parquet file ({_one_line(exc)})") from None
-    return table.to_pandas()
+    return frame_with_units(table)
+
+
+def frame_with_units(table: pa.Table) -> pd.DataFrame:
+    """A pyarrow table as a DataFrame with ``attrs["units"]`` (column -> unit) and ``attrs["tetrad"]``.
+
+    The units come from the field metadata (every tetrad parquet file has it, also those
+    written before the unit map joined the provenance); the provenance from the schema.
+    """
+    df = table.to_pandas()
+    raw = (table.schema.metadata or {}).get(PROVENANCE_KEY)
+    df.attrs["tetrad"] = json.loads(raw) if raw else {}
+    df.attrs["units"] = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in table.schema}
+    return df
 
 
 def savefig_atomic(fig, path: str | os.PathLike, **kwargs) -> None:

@@ -136,7 +136,8 @@ def test_parquet_stream_writes_row_groups_with_units_checksums_and_final_provena
     assert pq.ParquetFile(path).num_row_groups == groups
     df = io.read_parquet(path)
     assert df["t_s"].tolist() == list(np.arange(10.0 * groups)) and df["n"].tolist() == list(np.arange(10 * groups) * 3)
-    assert io.read_units(path) == UNITS and io.read_provenance(path) == json.loads(json.dumps(prov))
+    assert io.read_units(path) == UNITS and io.read_provenance(path) == {**json.loads(json.dumps(prov)), "units": UNITS}
+    assert io.read_parquet(path).attrs["units"] == UNITS
     io.write_parquet(tmp_path / "w.parquet", _cols(0, 10 * groups), UNITS, prov)
     ref = pq.read_table(tmp_path / "w.parquet")
     assert pq.read_table(path).equals(ref) and pq.read_schema(path).equals(ref.schema, check_metadata=True)
@@ -168,4 +169,4 @@ def test_parquet_stream_interrupted_leaves_no_file_and_keeps_the_old_one(tmp_pat
             ws.write(_cols(5, 5))
             raise RuntimeError("killed")
     assert [p.name for p in tmp_path.iterdir()] == ["s.parquet"]
-    assert io.read_provenance(path) == {"old": True} and len(io.read_parquet(path)) == 3
+    assert io.read_provenance(path) == {"old": True, "units": UNITS} and len(io.read_parquet(path)) == 3
