@@ -369,8 +369,10 @@ def _window_extrema(x: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.n
     return np.maximum.reduceat(xs, starts), np.minimum.reduceat(xs, starts)
 
 
-def _fast_values(out, counts: np.ndarray, frames: np.ndarray, address: int, apar_scale: float = 1.0) -> np.ndarray:
-    """Values (tape specification units) of fast variable ``address`` at CPU1 frames ``frames``.
+def _fast_values(out, frame_counts: np.ndarray, frames: np.ndarray, address: int,
+                 apar_scale: float = 1.0) -> np.ndarray:
+    """Values (tape specification units) of fast variable ``address`` at CPU1 frames ``frames``
+    (rows of ``out``; ``frame_counts`` (rows, 8): the cumulative counts at each frame's last sample).
 
     The variable's group (``tapeformat.layout.FAST_VARS``) names its source; its place
     in the group (:func:`tapeformat.layout.fast_addresses`) the sensor or axis.  ``apar_scale``
@@ -383,9 +385,9 @@ def _fast_values(out, counts: np.ndarray, frames: np.ndarray, address: int, apar
     k = L.fast_addresses(var.group).index(a)
     g = var.group
     if g == "gsum":
-        return counts[out.sample_index[frames], k]
+        return frame_counts[frames, k]
     if g == "asum":
-        return counts[out.sample_index[frames], 4 + k]
+        return frame_counts[frames, 4 + k]
     if g == "gpar":
         return _sat16(np.asarray(out.gpar_counts)[frames])
     if g == "apar":
@@ -461,98 +463,268 @@ def record_run(out, counts: np.ndarray, t_counts_s: np.ndarray, info: RunInfo, u
     ------
     RecorderError
         A schedule over the word budget or otherwise invalid, or inconsistent input.
+
+    Notes
+    -----
+    The whole run in one :meth:`RecorderStream.feed`.
     """
-    sched = check_schedule(info.schedule)
+    check_schedule(info.schedule)
     mode_w = np.asarray(out.mode).astype(np.int64)
     nav = L.mode_nav(mode_w)
     frames, is_nav = _block_frames(nav)
     if frames.size == 0:
         raise RecorderError("run shorter than one slow block (40 interrupts)")
-    counts = np.asarray(counts)
     t_counts = np.asarray(t_counts_s, float)
     sidx = np.asarray(out.sample_index, np.int64)
-    t_block = t_counts[sidx[frames]]
     # start of each mode: first sample of the mode's first frame
     mode_start = np.full(2, np.nan)
     for flag, spf in ((0, ALIGN_SUBSAMPLES), (1, SUBSAMPLES)):
         f0 = np.flatnonzero(nav == bool(flag))
         if f0.size:
             mode_start[flag] = t_counts[max(sidx[f0[0]] - spf, 0)]
-    mtime = t_block - mode_start[is_nav.astype(int)]
-    nb = frames.size
-    block = (int(info.block0) + np.arange(nb)) % 2**16
-    dme_on = any(int(c) for c in info.dme_codes)
-    mode_rec = mode_w[frames] | (_DME_ON if dme_on else 0)
+    stream = RecorderStream(info, utc_nav0_s, rng, frames, is_nav, t_counts[sidx[frames]], mode_start,
+                            float(t_counts[0]), dme=dme, marks=marks)
+    stream.feed(out, np.asarray(counts)[sidx])
+    return stream.finish()
 
-    # fast schedule in force per block
-    starts = np.array([e.start_s for e in sched]) if sched else np.zeros(0)
-    schedix = np.full(nb, -1, np.int64)
-    if sched:
-        schedix[is_nav] = np.searchsorted(starts, t_block[is_nav] - FRAMES_PER_BLOCK / NAV_HZ + 1e-9, side="right") - 1
-        schedix[is_nav] = np.maximum(schedix[is_nav], 0)
-    fastdesc = np.full(nb, L.fastdesc_word(0, NO_FAST_D), np.int64)
-    for i, e in enumerate(sched):
-        fastdesc[schedix == i] = e.fastdesc
-    width = max([e.n * (FRAMES_PER_BLOCK // e.decimation) for i, e in enumerate(sched) if np.any(schedix == i)] + [0])
-    fast = np.zeros((nb, width), np.uint16)
-    for i, e in enumerate(sched):
-        sel = np.flatnonzero(schedix == i)
-        if sel.size == 0 or e.n == 0:
-            continue
-        nfr = FRAMES_PER_BLOCK // e.decimation
-        fr = frames[sel][:, None] - (nfr - 1 - np.arange(nfr))[None, :] * e.decimation  # (nsel, F)
-        words = np.empty((sel.size, nfr, e.n), np.uint16)
-        for j, a in enumerate(e.addresses):
-            v = _fast_values(out, counts, fr.ravel(), a, info.accel_parity_scale)
-            var = L.FAST_BY_ADDRESS[int(a)]
-            if var.type == "s16":
-                v = _saturate(v, var.scale)
-            words[:, :, j] = L.encode_fast(a, v).reshape(sel.size, nfr)
-        fast[sel, : nfr * e.n] = words.reshape(sel.size, -1)
 
-    hhmm, sscc = time_code_digits(t_block, utc_nav0_s)
-    gmax, gmin = _window_extrema(out.gpar10_counts, frames)
-    amax, amin = _window_extrema(np.asarray(out.apar10_counts) * info.accel_parity_scale, frames)
-    mat = np.asarray(out.mat_lb)[frames]
-    mark_idx, event = _mark_records(marks, t_block)
-    gyro = (block % 4) + 1
-    gstat = gyro_status(t_block - t_counts[0], gyro, rng)
+class RecorderStream:
+    """The recorder fed CPU1's frames a stretch at a time (:meth:`feed`), then :meth:`finish`.
 
-    def at(x):
-        return np.nan_to_num(np.asarray(x, float)[frames])
+    What depends only on the run's frame structure (which frames end a block, the
+    blocks' times, the fast schedule in force, the time code, DME slots, observer
+    marks, the gyro status words' draws) is laid out for the whole run at the start:
+    one row per block (about one a second).  Each :meth:`feed` formats the blocks whose
+    last frame has arrived; the frames after the last block formatted are held back
+    (the next block's parity-sum window and fast frames start there), so the records
+    do not depend on how the run is cut.
 
-    slow = {
-        "block": block,
-        "mode": mode_rec,
-        "tc1": hhmm,
-        "tc2": sscc,
-        "mtime": mtime,
-        "lat": np.degrees(at(out.lat_rad)),
-        "lon": np.degrees(at(out.lon_rad)),
-        "alt": np.rint(at(out.alt_m) / FT_M),
-        "vn": at(out.vn_mps) / FT_M,
-        "ve": at(out.ve_mps) / FT_M,
-        "vup": at(out.vu_mps) / FT_M,
-        "roll": np.degrees(at(out.roll_rad)),
-        "pitch": np.degrees(at(out.pitch_rad)),
-        "heading": np.degrees(at(out.heading_rad)),
-        "wander": np.degrees(at(out.wander_rad)),
-        "baro": np.rint(at(out.baro_alt_m) / FT_M),
-        "dcm": np.concatenate([mat[:, 0, :], mat[:, 1, :]], axis=1),
-        **_dme_slots(dme, t_block),
-        "gpmax": _sat16(gmax),
-        "gpmin": _sat16(gmin),
-        "apmax": _sat16(amax),
-        "apmin": _sat16(amin),
-        "fastdesc": fastdesc,
-        "schedix": np.maximum(schedix, 0),
-        "event": event,
-        "gstat": gstat,
-    }
-    _saturate_slow(slow)
-    header = header_values(info, int(mode_w[0]) | (_DME_ON if dme_on else 0), sched)
-    return RunRecording(header=header, slow=slow, fast=fast, marks=mark_idx, t_block_s=t_block,
-                        frame=frames, schedix=schedix)
+    Parameters
+    ----------
+    info, utc_nav0_s, rng, dme, marks : as :func:`record_run`.
+    frames : CPU1 frame index of each block's last frame; is_nav: navigation block.
+    t_block : navigation time of each block (its last sample's).
+    mode_start : navigation time of the first sample of alignment and of navigation
+        (NaN for a mode the run does not have).
+    t0_s : navigation time of the run's first sample (power-up of the gyro status).
+    """
+
+    def __init__(self, info: RunInfo, utc_nav0_s: float, rng: np.random.Generator, frames: np.ndarray,
+                 is_nav: np.ndarray, t_block: np.ndarray, mode_start: np.ndarray, t0_s: float,
+                 dme=None, marks=()):
+        sched = check_schedule(info.schedule)
+        if frames.size == 0:
+            raise RecorderError("run shorter than one slow block (40 interrupts)")
+        self.info, self.sched = info, sched
+        self.frames, self.is_nav, self.t_block = frames, is_nav, t_block
+        nb = frames.size
+        self.mtime = t_block - np.asarray(mode_start)[is_nav.astype(int)]
+        self.block = (int(info.block0) + np.arange(nb)) % 2**16
+        self.dme_on = any(int(c) for c in info.dme_codes)
+        # fast schedule in force per block
+        starts = np.array([e.start_s for e in sched]) if sched else np.zeros(0)
+        schedix = np.full(nb, -1, np.int64)
+        if sched:
+            schedix[is_nav] = np.searchsorted(starts, t_block[is_nav] - FRAMES_PER_BLOCK / NAV_HZ + 1e-9,
+                                              side="right") - 1
+            schedix[is_nav] = np.maximum(schedix[is_nav], 0)
+        fastdesc = np.full(nb, L.fastdesc_word(0, NO_FAST_D), np.int64)
+        for i, e in enumerate(sched):
+            fastdesc[schedix == i] = e.fastdesc
+        self.schedix, self.fastdesc = schedix, fastdesc
+        self.width = max([e.n * (FRAMES_PER_BLOCK // e.decimation) for i, e in enumerate(sched)
+                          if np.any(schedix == i)] + [0])
+        self.hhmm, self.sscc = time_code_digits(t_block, utc_nav0_s)
+        self.mark_idx, self.event = _mark_records(marks, t_block)
+        self.dme_slots = _dme_slots(dme, t_block)
+        self.gstat = gyro_status(t_block - t0_s, (self.block % 4) + 1, rng)
+        self._done = 0                       # blocks formatted
+        self._held = None                    # CPU1 frames after the last block formatted
+        self._held_counts = np.zeros((0, 8))
+        self._frame0 = 0                     # CPU1 frame index of the first held frame
+        self._mode0 = None
+        self._parts: list[dict] = []
+        self._fast: list[np.ndarray] = []
+
+    @classmethod
+    def for_cpu1(cls, info: RunInfo, utc_nav0_s: float, rng: np.random.Generator, cpu, t0_s: float,
+                 rate_hz: float = SAMPLE_HZ, dme=None, marks=()) -> "RecorderStream":
+        """The recorder of a run that :class:`navsim.cpu1.Cpu1Stream` ``cpu`` will navigate.
+
+        Its frame structure (``cpu.n_af`` 20-Hz alignment frames of 8 samples, then
+        ``cpu.n_nf`` 40-Hz navigation frames of 4) fixes the blocks; sample ``i`` is at
+        ``t0_s + i / rate_hz`` (as :meth:`navsim.sensors.SensorStream.times`).
+        """
+        n_af, n_nf = int(cpu.n_af), int(cpu.n_nf)
+        frames, is_nav = [], []
+        for flag, first, count in ((False, 0, n_af), (True, n_af, n_nf)):
+            k = first + np.arange(FRAMES_PER_BLOCK - 1, count, FRAMES_PER_BLOCK, dtype=np.int64)
+            frames.append(k)
+            is_nav.append(np.full(k.size, flag))
+        frames, is_nav = np.concatenate(frames), np.concatenate(is_nav)
+        if frames.size == 0:
+            raise RecorderError("run shorter than one slow block (40 interrupts)")
+        i_switch = n_af * ALIGN_SUBSAMPLES
+        sidx = np.where(frames < n_af, ALIGN_SUBSAMPLES * (frames + 1), i_switch + SUBSAMPLES * (frames - n_af + 1))
+        mode_start = np.full(2, np.nan)
+        if n_af:
+            mode_start[0] = t0_s + 0 / rate_hz
+        if n_nf:
+            mode_start[1] = t0_s + i_switch / rate_hz
+        return cls(info, utc_nav0_s, rng, frames, is_nav, t0_s + sidx / rate_hz, mode_start, t0_s + 0 / rate_hz,
+                   dme=dme, marks=marks)
+
+    def feed(self, out, frame_counts: np.ndarray) -> int:
+        """Format the blocks completed by the next CPU1 frames.
+
+        Parameters
+        ----------
+        out : ``navsim.cpu1.Cpu1Output`` of the next frames (in order, none skipped).
+        frame_counts : (len(out), 8) cumulative counts at each frame's last sample.
+
+        Returns
+        -------
+        int : blocks formatted by this call.
+        """
+        if self._mode0 is None and len(out.mode):
+            self._mode0 = int(np.asarray(out.mode)[0])
+        if self._held is not None and len(self._held.mode):
+            out = _concat_frames(self._held, out)
+            frame_counts = np.concatenate([self._held_counts, frame_counts])
+        n_have = len(out.mode)
+        last = self._frame0 + n_have - 1
+        b1 = int(np.searchsorted(self.frames, last, side="right"))
+        b0 = self._done
+        if b1 > b0:
+            self._format(out, frame_counts, b0, b1)
+        # hold the frames after the last block formatted
+        cut = (int(self.frames[b1 - 1]) + 1 - self._frame0) if b1 > 0 else 0
+        self._held = _slice_frames(out, cut, n_have)
+        self._held_counts = frame_counts[cut:]
+        self._frame0 += cut
+        self._done = b1
+        return b1 - b0
+
+    def _format(self, out, fcounts, b0: int, b1: int) -> None:
+        """Slow rows and fast words of blocks b0 .. b1-1 (their frames in ``out`` from
+        CPU1 frame ``self._frame0`` on, the first block's window starting at row 0)."""
+        info = self.info
+        frames = self.frames[b0:b1] - self._frame0          # rows in out
+        mode_w = np.asarray(out.mode).astype(np.int64)
+        mode_rec = mode_w[frames] | (_DME_ON if self.dme_on else 0)
+        schedix = self.schedix[b0:b1]
+        nb = b1 - b0
+        fast = np.zeros((nb, self.width), np.uint16)
+        for i, e in enumerate(self.sched):
+            sel = np.flatnonzero(schedix == i)
+            if sel.size == 0 or e.n == 0:
+                continue
+            nfr = FRAMES_PER_BLOCK // e.decimation
+            fr = frames[sel][:, None] - (nfr - 1 - np.arange(nfr))[None, :] * e.decimation  # (nsel, F)
+            words = np.empty((sel.size, nfr, e.n), np.uint16)
+            for j, a in enumerate(e.addresses):
+                v = _fast_values(out, fcounts, fr.ravel(), a, info.accel_parity_scale)
+                var = L.FAST_BY_ADDRESS[int(a)]
+                if var.type == "s16":
+                    v = _saturate(v, var.scale)
+                words[:, :, j] = L.encode_fast(a, v).reshape(sel.size, nfr)
+            fast[sel, : nfr * e.n] = words.reshape(sel.size, -1)
+        gmax, gmin = _window_extrema(out.gpar10_counts, frames)
+        amax, amin = _window_extrema(np.asarray(out.apar10_counts) * info.accel_parity_scale, frames)
+        mat = np.asarray(out.mat_lb)[frames]
+
+        def at(x):
+            return np.nan_to_num(np.asarray(x, float)[frames])
+
+        self._parts.append({
+            "mode": mode_rec,
+            "lat": np.degrees(at(out.lat_rad)),
+            "lon": np.degrees(at(out.lon_rad)),
+            "alt": np.rint(at(out.alt_m) / FT_M),
+            "vn": at(out.vn_mps) / FT_M,
+            "ve": at(out.ve_mps) / FT_M,
+            "vup": at(out.vu_mps) / FT_M,
+            "roll": np.degrees(at(out.roll_rad)),
+            "pitch": np.degrees(at(out.pitch_rad)),
+            "heading": np.degrees(at(out.heading_rad)),
+            "wander": np.degrees(at(out.wander_rad)),
+            "baro": np.rint(at(out.baro_alt_m) / FT_M),
+            "dcm": np.concatenate([mat[:, 0, :], mat[:, 1, :]], axis=1),
+            "gpmax": _sat16(gmax),
+            "gpmin": _sat16(gmin),
+            "apmax": _sat16(amax),
+            "apmin": _sat16(amin),
+        })
+        self._fast.append(fast)
+
+    def finish(self) -> RunRecording:
+        """The run's recording (every block must have been formatted)."""
+        nb = self.frames.size
+        if self._done != nb:
+            raise RecorderError(f"recorder: {nb - self._done} of {nb} blocks never received their frames")
+        cat = {k: np.concatenate([p[k] for p in self._parts]) for k in self._parts[0]}
+        slow = {
+            "block": self.block,
+            "mode": cat["mode"],
+            "tc1": self.hhmm,
+            "tc2": self.sscc,
+            "mtime": self.mtime,
+            **{k: cat[k] for k in ("lat", "lon", "alt", "vn", "ve", "vup", "roll", "pitch", "heading",
+                                   "wander", "baro", "dcm")},
+            **self.dme_slots,
+            **{k: cat[k] for k in ("gpmax", "gpmin", "apmax", "apmin")},
+            "fastdesc": self.fastdesc,
+            "schedix": np.maximum(self.schedix, 0),
+            "event": self.event,
+            "gstat": self.gstat,
+        }
+        _saturate_slow(slow)
+        header = header_values(self.info, int(self._mode0) | (_DME_ON if self.dme_on else 0), self.sched)
+        fast = np.concatenate(self._fast) if len(self._fast) > 1 else self._fast[0]
+        return RunRecording(header=header, slow=slow, fast=fast, marks=self.mark_idx, t_block_s=self.t_block,
+                            frame=self.frames, schedix=self.schedix)
+
+
+def _slice_frames(out, a: int, b: int):
+    """The frames a .. b-1 of a CPU1 output (a shallow object with the recorder's fields)."""
+    return _Frames(**{k: np.asarray(getattr(out, k))[a:b] for k in _FRAME_FIELDS})
+
+
+def _concat_frames(x, y):
+    return _Frames(**{k: np.concatenate([np.asarray(getattr(x, k)), np.asarray(getattr(y, k))])
+                      for k in _FRAME_FIELDS})
+
+
+#: The CPU1 output fields the recorder reads.
+_FRAME_FIELDS = ("mode", "sample_index", "lat_rad", "lon_rad", "alt_m", "baro_alt_m", "vn_mps", "ve_mps",
+                 "vu_mps", "roll_rad", "pitch_rad", "heading_rad", "wander_rad", "mat_lb", "rate_b_rad_s",
+                 "f_b_mps2", "gpar_counts", "apar_counts", "gpar10_counts", "apar10_counts")
+
+
+@dataclass
+class _Frames:
+    """CPU1 frames held by the recorder between feeds (the fields it reads)."""
+
+    mode: np.ndarray
+    sample_index: np.ndarray
+    lat_rad: np.ndarray
+    lon_rad: np.ndarray
+    alt_m: np.ndarray
+    baro_alt_m: np.ndarray
+    vn_mps: np.ndarray
+    ve_mps: np.ndarray
+    vu_mps: np.ndarray
+    roll_rad: np.ndarray
+    pitch_rad: np.ndarray
+    heading_rad: np.ndarray
+    wander_rad: np.ndarray
+    mat_lb: np.ndarray
+    rate_b_rad_s: np.ndarray
+    f_b_mps2: np.ndarray
+    gpar_counts: np.ndarray
+    apar_counts: np.ndarray
+    gpar10_counts: np.ndarray
+    apar10_counts: np.ndarray
 
 
 def header_values(info: RunInfo, mode0: int, sched: Sequence[ScheduleEntry]) -> dict:

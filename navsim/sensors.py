@@ -434,7 +434,7 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
                      t_start_s: float | None = None, t_end_s: float | None = None,
                      rate_hz: float = SAMPLE_HZ, keep_sensed: bool = False,
                      quad_points: int = 4) -> SensorRecord:
-    """Cumulative counts of the eight sensors along a trajectory.
+    """Cumulative counts of the eight sensors along a trajectory (the whole span at once).
 
     Parameters
     ----------
@@ -444,108 +444,205 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
     t_start_s, t_end_s : span (default: the whole trajectory); samples at
         ``t_start_s + k / rate_hz``.
     rate_hz : sampling rate (160 Hz on the Tetrad).
+    keep_sensed : keep the sensed increments before quantisation (``SensorRecord.sensed``).
 
     Returns
     -------
     SensorRecord
+
+    Notes
+    -----
+    The same as reading a :class:`SensorStream` to its end: ``rng`` is left where the
+    whole-span simulation leaves it (after every sample's noise draws).
+    """
+    stream = SensorStream(traj, errors, rng, t_start_s, t_end_s, rate_hz, quad_points, keep_sensed)
+    counts = np.empty((stream.n + 1, 8), dtype=np.int64)
+    counts[0] = 0
+    sensed = np.empty((stream.n, 8)) if keep_sensed else None
+    for c0 in range(0, stream.n, CHUNK_SAMPLES):
+        c1 = min(stream.n, c0 + CHUNK_SAMPLES)
+        block, m = stream._block(c0, c1)
+        counts[c0 + 1:c1 + 1] = block
+        if keep_sensed:
+            sensed[c0:c1] = m
+    return SensorRecord(stream.times(0, stream.n + 1), counts, stream.calibration, stream.true_errors, stream.lever_arms_b_m, sensed)
+
+
+class SensorStream:
+    """The eight sensors' counts along a trajectory, produced a stretch of samples at a time.
+
+    Everything drawn once per run (the true errors, the quantisers' initial remainders,
+    the Gauss-Markov drifts at 1 s, the erratic faults' jumps) is drawn here, in the
+    order of the whole-span simulation; the white noise is drawn sample by sample from
+    a copy of ``rng`` taken after those draws, and ``rng`` itself is advanced past all
+    of it (``n × 8`` normals, drawn and dropped in blocks), so that whatever draws from
+    ``rng`` next (the barometric altitude) sees what it would after the whole-span
+    simulation.  The carried state between stretches: the quantisers' running totals
+    (Kahan sums), the readout model's last reading errors and specific-force history
+    (:class:`navsim.readout.ReadoutState`) and the noise stream's position.
+
+    The trajectory is evaluated in fixed blocks of :data:`CHUNK_SAMPLES` samples from
+    the first sample (the quadrature's sine recurrences and the dither phase are
+    re-anchored per block, which moves results in the last bits), whatever the lengths
+    the caller asks for: the counts do not depend on how the span is cut.
+
+    Parameters
+    ----------
+    As :func:`simulate_sensors`.
+
+    Attributes
+    ----------
+    n : number of sample intervals of the span.
+    t0_s : the first sample instant (:meth:`times` gives the others).
+    calibration, true_errors, lever_arms_b_m : as :class:`SensorRecord`.
     """
 
-    errors = SensorErrors() if errors is None else errors
-    t0 = traj.t_start_s if t_start_s is None else float(t_start_s)
-    t1 = traj.t_end_s if t_end_s is None else float(t_end_s)
-    n = int(np.floor((t1 - t0) * rate_hz + 1e-6))
-    if n < 1:
-        raise ValueError("the span holds no sample interval")
-    t = t0 + np.arange(n + 1) / rate_hz
-    readout = draw_readout(errors, rng)  # own streams, derived by name: draws nothing from rng
-    truth = draw_truth(errors, rng)
-    r0 = rng.uniform(0.0, 1.0, 8)        # quantisers' sub-count remainders at t_s[0]
-    L = np.asarray(errors.lever_arms_m, float).reshape(4, 3)
+    def __init__(self, traj, errors: SensorErrors | None, rng: np.random.Generator,
+                 t_start_s: float | None = None, t_end_s: float | None = None,
+                 rate_hz: float = SAMPLE_HZ, quad_points: int = 4, keep_sensed: bool = False):
+        errors = SensorErrors() if errors is None else errors
+        t0 = traj.t_start_s if t_start_s is None else float(t_start_s)
+        t1 = traj.t_end_s if t_end_s is None else float(t_end_s)
+        n = int(np.floor((t1 - t0) * rate_hz + 1e-6))
+        if n < 1:
+            raise ValueError("the span holds no sample interval")
+        self.traj, self.n, self.quad_points, self.rate_hz, self.t0_s = traj, n, quad_points, rate_hz, t0
+        t = np.concatenate([self.times(0, 1), self.times(n, n + 1)])   # the first and last sample instants
+        self.readout = draw_readout(errors, rng)  # own streams, derived by name: draws nothing from rng
+        truth = draw_truth(errors, rng)
+        self.truth = truth
+        r0 = rng.uniform(0.0, 1.0, 8)        # quantisers' sub-count remainders at t_s[0]
+        self.r0 = r0
+        self.L = L = np.asarray(errors.lever_arms_m, float).reshape(4, 3)
 
-    # biases (turn-on + Gauss-Markov drift + thermal transient) and white noise
-    g_th = _v4(errors.gyro_thermal_deg_per_hr) * DEG_PER_HR_RAD_PER_S
-    a_th = _v4(errors.accel_thermal_ug) * UG_MPS2
-    th_amp = np.concatenate([g_th, a_th])
-    th_tau = np.maximum(np.concatenate([_v4(errors.gyro_thermal_tau_s), _v4(errors.accel_thermal_tau_s)]), 1e-9)
-    t_on = traj.t_start_s - float(errors.warmup_s)
-    bias = np.concatenate([truth.gyro_bias_rad_s, truth.accel_bias_mps2])
-    drift_sig = np.concatenate([_v4(errors.gyro_drift_deg_per_hr) * DEG_PER_HR_RAD_PER_S,
-                                _v4(errors.accel_drift_ug) * UG_MPS2])
-    drift_tau = np.maximum(np.concatenate([_v4(errors.gyro_drift_tau_s), _v4(errors.accel_drift_tau_s)]), 1.0)
-    gm = _gauss_markov_grid(rng, drift_sig, drift_tau, t[-1] - t[0])
-    noise = np.concatenate([_v4(errors.gyro_arw_deg_per_rthr) * DEG_PER_RTHR_RAD_PER_RTS,
-                            _v4(errors.accel_noise_ug_per_rthz) * UG_PER_RTHZ])
-    sf = np.concatenate([truth.gyro_sf, truth.accel_sf])
-    w_si = np.concatenate([np.full(4, errors.gyro_count_arcsec * ARCSEC_RAD),
-                           np.full(4, errors.accel_count_ftps * FT_M)])
+        # biases (turn-on + Gauss-Markov drift + thermal transient) and white noise
+        g_th = _v4(errors.gyro_thermal_deg_per_hr) * DEG_PER_HR_RAD_PER_S
+        a_th = _v4(errors.accel_thermal_ug) * UG_MPS2
+        self.th_amp = np.concatenate([g_th, a_th])
+        self.th_tau = np.maximum(np.concatenate([_v4(errors.gyro_thermal_tau_s),
+                                                 _v4(errors.accel_thermal_tau_s)]), 1e-9)
+        self.t_on = traj.t_start_s - float(errors.warmup_s)
+        self.bias = np.concatenate([truth.gyro_bias_rad_s, truth.accel_bias_mps2])
+        drift_sig = np.concatenate([_v4(errors.gyro_drift_deg_per_hr) * DEG_PER_HR_RAD_PER_S,
+                                    _v4(errors.accel_drift_ug) * UG_MPS2])
+        drift_tau = np.maximum(np.concatenate([_v4(errors.gyro_drift_tau_s), _v4(errors.accel_drift_tau_s)]), 1.0)
+        # 1-s grid of the whole span: 64 bytes a second (5.5 MB for 24 h)
+        self.gm = _gauss_markov_grid(rng, drift_sig, drift_tau, t[-1] - t[0])
+        self.noise = np.concatenate([_v4(errors.gyro_arw_deg_per_rthr) * DEG_PER_RTHR_RAD_PER_RTS,
+                                     _v4(errors.accel_noise_ug_per_rthz) * UG_PER_RTHZ])
+        self.sf = np.concatenate([truth.gyro_sf, truth.accel_sf])
+        self.w_si = np.concatenate([np.full(4, errors.gyro_count_arcsec * ARCSEC_RAD),
+                                    np.full(4, errors.accel_count_ftps * FT_M)])
 
-    # hardware faults: piecewise-constant additive biases (before the scale factor) and
-    # output faults (after it); erratic jump times and levels drawn once here
-    add, post, fault_log = [], [], []
-    for f in errors.faults:
-        s = (0 if f.sensor == "gyro" else 4) + f.index - 1
-        unit = DEG_PER_HR_RAD_PER_S if f.sensor == "gyro" else FT_M
-        entry = {"kind": f.kind, "sensor": f.sensor, "index": f.index, "onset_s": f.onset_s,
-                 "end_s": None if math.isinf(f.end_s) else f.end_s, "magnitude": f.magnitude}
-        if f.kind == "bias":
-            add.append((s, f.onset_s, f.end_s, f.magnitude * unit))
-        elif f.kind == "erratic":
-            t_end = min(f.end_s, t[-1])
-            njump = rng.poisson(max(t_end - f.onset_s, 0.0) / 3600.0 * f.rate_per_hr)
-            tj = np.sort(rng.uniform(f.onset_s, t_end, njump))
-            levels = rng.standard_normal(njump + 1) * f.magnitude * unit
-            edges_j = np.concatenate([[f.onset_s], tj, [f.end_s]])
-            add.extend((s, edges_j[k], edges_j[k + 1], levels[k]) for k in range(njump + 1))
-            entry["jump_times_s"] = tj.tolist()
-            entry["levels_si"] = levels.tolist()
-        else:
-            post.append((s, f))
-        fault_log.append(entry)
+        # hardware faults: piecewise-constant additive biases (before the scale factor) and
+        # output faults (after it); erratic jump times and levels drawn once here
+        self.add, self.post, fault_log = [], [], []
+        for f in errors.faults:
+            s = (0 if f.sensor == "gyro" else 4) + f.index - 1
+            unit = DEG_PER_HR_RAD_PER_S if f.sensor == "gyro" else FT_M
+            entry = {"kind": f.kind, "sensor": f.sensor, "index": f.index, "onset_s": f.onset_s,
+                     "end_s": None if math.isinf(f.end_s) else f.end_s, "magnitude": f.magnitude}
+            if f.kind == "bias":
+                self.add.append((s, f.onset_s, f.end_s, f.magnitude * unit))
+            elif f.kind == "erratic":
+                t_end = min(f.end_s, t[-1])
+                njump = rng.poisson(max(t_end - f.onset_s, 0.0) / 3600.0 * f.rate_per_hr)
+                tj = np.sort(rng.uniform(f.onset_s, t_end, njump))
+                levels = rng.standard_normal(njump + 1) * f.magnitude * unit
+                edges_j = np.concatenate([[f.onset_s], tj, [f.end_s]])
+                self.add.extend((s, edges_j[k], edges_j[k + 1], levels[k]) for k in range(njump + 1))
+                entry["jump_times_s"] = tj.tolist()
+                entry["levels_si"] = levels.tolist()
+            else:
+                self.post.append((s, f))
+            fault_log.append(entry)
 
-    counts = np.empty((n + 1, 8), dtype=np.int64)
-    counts[0] = 0
-    sensed = np.empty((n, 8)) if keep_sensed else None
-    acc, comp = np.zeros(8), np.zeros(8)
-    for c0 in range(0, n, CHUNK_SAMPLES):
-        c1 = min(n, c0 + CHUNK_SAMPLES)
-        te = t[c0:c1 + 1]
+        # the noise from a copy of rng; rng itself moves past every sample's draws
+        self.has_noise = bool(np.any(self.noise > 0))
+        self._rng_noise = np.random.Generator(type(rng.bit_generator)())
+        self._rng_noise.bit_generator.state = rng.bit_generator.state
+        if self.has_noise:
+            _skip_normals(rng, n * 8)
+        self.acc, self.comp = np.zeros(8), np.zeros(8)
+        self.calibration = truth.calibration
+        self.lever_arms_b_m = L.copy()
+        self.true_errors = _describe(errors, truth, r0, L, fault_log)
+        self.true_errors["readout"] = {
+            "gyro_dither_arcsec": _v4(errors.gyro_dither_arcsec).tolist(),
+            "gyro_dither_hz": _v4(errors.gyro_dither_hz).tolist(),
+            "gyro_dither_phase_rad": self.readout.gyro_dither_phase_rad.tolist(),
+            "gyro_dither_strip_residual": _v4(errors.gyro_dither_strip_residual).tolist(),
+            "gyro_readout_jitter_s": _v4(errors.gyro_readout_jitter_s).tolist(),
+            "gyro_sample_skew_s": _v4(errors.gyro_sample_skew_s).tolist(),
+            "accel_readout_jitter_s": _v4(errors.accel_readout_jitter_s).tolist(),
+            "accel_sample_skew_s": _v4(errors.accel_sample_skew_s).tolist(),
+        }
+        self._done = 0                           # samples produced by _block
+        self._pending = np.zeros((0, 8), np.int64)   # counts made but not yet taken
+        self._taken = 0                          # samples handed out by take
+
+    def times(self, a: int, b: int) -> np.ndarray:
+        """Instants of samples a .. b-1 (``t0_s + k / rate_hz``, as for the whole span)."""
+        return self.t0_s + np.arange(a, b) / self.rate_hz
+
+    def _block(self, c0: int, c1: int):
+        """Counts (c1-c0, 8) at samples c0+1 .. c1 and the sensed increments; blocks in order."""
+        if c0 != self._done:
+            raise ValueError(f"sensor blocks must come in order: asked for sample {c0}, next is {self._done}")
+        truth = self.truth
+        te = self.times(c0, c1 + 1)
         ta, tb = te[:-1], te[1:]
-        dth, dv, dww, w_edge = traj.increments(te, quad_points=quad_points)
+        dth, dv, dww, w_edge = self.traj.increments(te, quad_points=self.quad_points)
         # projections on the true axes; accelerometers at their own positions (size effect)
         m = np.empty((c1 - c0, 8))
-        _project(dth, dv, dww, w_edge, truth.gyro_axes, truth.accel_axes, L, m)
-        for s, a0, a1, val in add:
+        _project(dth, dv, dww, w_edge, truth.gyro_axes, truth.accel_axes, self.L, m)
+        for s, a0, a1, val in self.add:
             m[:, s] += val * _overlap(ta, tb, a0, a1)
-        normals = rng.standard_normal((c1 - c0, 8)) if np.any(noise > 0) else np.zeros((0, 8))
-        _apply_errors(m, te, t[0], bias, th_amp, th_tau, t_on, gm, noise, normals, sf)
-        if readout.active:
+        normals = self._rng_noise.standard_normal((c1 - c0, 8)) if self.has_noise else np.zeros((0, 8))
+        _apply_errors(m, te, self.t0_s, self.bias, self.th_amp, self.th_tau, self.t_on, self.gm, self.noise,
+                      normals, self.sf)
+        if self.readout.active:
             # reading errors at the sample instants: counts move between intervals (before
             # the output faults: an open sensor reads nothing at all)
-            e = reading_errors(readout, te, w_edge, dv, truth.gyro_axes, truth.accel_axes)
+            e = reading_errors(self.readout, te, w_edge, dv, truth.gyro_axes, truth.accel_axes)
             m += np.diff(e, axis=0)
-        for s, f in post:
+        for s, f in self.post:
             frac = _overlap(ta, tb, f.onset_s, f.end_s) / (tb - ta)
             if f.kind == "scale":
                 m[:, s] *= 1.0 + f.magnitude * frac
             elif f.kind == "open":
                 m[:, s] *= 1.0 - frac
             elif f.kind == "hardover":
-                m[:, s] = m[:, s] * (1.0 - frac) + frac * f.magnitude / 4.0 * w_si[s]
-        _quantise_run(m, w_si, r0, acc, comp, counts[c0 + 1:c1 + 1])
-        if keep_sensed:
-            sensed[c0:c1] = m
-    true_errors = _describe(errors, truth, r0, L, fault_log)
-    true_errors["readout"] = {
-        "gyro_dither_arcsec": _v4(errors.gyro_dither_arcsec).tolist(),
-        "gyro_dither_hz": _v4(errors.gyro_dither_hz).tolist(),
-        "gyro_dither_phase_rad": readout.gyro_dither_phase_rad.tolist(),
-        "gyro_dither_strip_residual": _v4(errors.gyro_dither_strip_residual).tolist(),
-        "gyro_readout_jitter_s": _v4(errors.gyro_readout_jitter_s).tolist(),
-        "gyro_sample_skew_s": _v4(errors.gyro_sample_skew_s).tolist(),
-        "accel_readout_jitter_s": _v4(errors.accel_readout_jitter_s).tolist(),
-        "accel_sample_skew_s": _v4(errors.accel_sample_skew_s).tolist(),
-    }
-    return SensorRecord(t, counts, truth.calibration, true_errors, L.copy(), sensed)
+                m[:, s] = m[:, s] * (1.0 - frac) + frac * f.magnitude / 4.0 * self.w_si[s]
+        out = np.empty((c1 - c0, 8), np.int64)
+        _quantise_run(m, self.w_si, self.r0, self.acc, self.comp, out)
+        self._done = c1
+        return out, m
+
+    def take(self, n_samples: int) -> np.ndarray:
+        """The cumulative counts (k, 8) of the next ``k = min(n_samples, left)`` samples
+        (the first call starts after sample 0, whose counts are 0)."""
+        want = min(int(n_samples), self.n - self._taken)
+        parts = [self._pending]
+        have = self._pending.shape[0]
+        while have < want:
+            c0 = self._done
+            block, _ = self._block(c0, min(self.n, c0 + CHUNK_SAMPLES))
+            parts.append(block)
+            have += block.shape[0]
+        got = np.concatenate(parts) if len(parts) > 1 else parts[0]
+        self._pending = got[want:]
+        self._taken += want
+        return got[:want]
+
+
+def _skip_normals(rng: np.random.Generator, n: int) -> None:
+    """Draw and drop ``n`` standard normals (in blocks: bounded memory)."""
+    buf = np.empty(min(n, CHUNK_SAMPLES * 8))
+    while n > 0:
+        k = min(n, buf.size)
+        rng.standard_normal(out=buf[:k])
+        n -= k
 
 
 def _describe(errors, truth, r0, L, fault_log) -> dict:

@@ -35,11 +35,12 @@ from pathlib import Path
 import numpy as np
 
 from navsim import recorder as rec_mod
-from navsim.cpu1 import Cpu1Config, InitialConditions, run_cpu1
+from navsim.cpu1 import Cpu1Config, Cpu1Stream, InitialConditions
+from navsim.cpu1.computer import concat_outputs
 from navsim.dme import choose_channels, simulate_dme
 from navsim.plans import load_plan, plan_source
 from navsim.readout import ACCEL_PARITY_RECORD_SCALE, era_of
-from navsim.sensors import errors_for_plan, simulate_sensors
+from navsim.sensors import SensorRecord, SensorStream, errors_for_plan
 from navsim.tapefaults import PRESETS, fault_rates
 from navsim.tapefaults import describe as describe_faults
 from navsim.timecode import utc_nav0_s
@@ -48,8 +49,8 @@ from tapeformat.layout import FAST_BY_NAME, fastdesc_fields, mode_nav
 from tapeformat.writer import tape_bytes
 from tetradcore.assembly.redundancy import SimFailure
 from tetradcore.errors import TetradError
-from tetradcore.io import atomic_write_bytes, atomic_write_text, provenance, write_parquet
-from tetradcore.units import DEG_PER_HR_RAD_PER_S, FRAMES_PER_BLOCK, FT_M
+from tetradcore.io import atomic_write_bytes, atomic_write_text, provenance
+from tetradcore.units import DEG_PER_HR_RAD_PER_S, FRAMES_PER_BLOCK, FT_M, SAMPLE_HZ
 
 #: Ground time between the end of one run and the power-up of the next, s.
 RUN_GAP_S = 1200.0
@@ -57,6 +58,13 @@ RUN_GAP_S = 1200.0
 ROUTE_STEP_S = 10.0
 #: Rate of truth.parquet, Hz.
 TRUTH_HZ = 40.0
+#: pyarrow writer options of truth.parquet besides zstd and page checksums: no dictionary
+#: pages (no float column of a trajectory repeats enough to gain from one, and trying
+#: costs time).
+TRUTH_PARQUET_OPTIONS = {"use_dictionary": False}
+#: Rows of a row group of truth.parquet (an hour at 40 Hz; the table is sampled and
+#: written a row group at a time).
+TRUTH_ROW_GROUP_ROWS = 144_000
 
 TRUTH_UNITS = {
     "t_s": "s", "lat_deg": "deg", "lon_deg": "deg", "alt_m": "m", "vn_mps": "m/s",
@@ -182,64 +190,107 @@ def schedule_of(plan) -> tuple:
 def baro_altitude(traj, t_s: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Barometric altitude at the sample instants ``t_s`` (what CPU1's baro input reads).
 
+    :class:`BaroAltimeter` over the span of ``t_s``, read at ``t_s``.
+    """
+    t = np.asarray(t_s, float)
+    return BaroAltimeter(traj, float(t[0]), float(t[-1]), rng).at(t)
+
+
+class BaroAltimeter:
+    """The barometric altimeter of a run, read a stretch of samples at a time.
+
     True altitude (sampled at 1 Hz, interpolated) plus a constant offset (N(0, 5 m):
     altimeter setting and static-port error) plus a slowly wandering error (first-order
     Gauss-Markov, 3 m rms, 10-min correlation time: weather and airspeed effects),
-    quantised to 1 ft.
-    """
-    t = np.asarray(t_s, float)
-    tk = np.arange(t[0], t[-1] + 1.0, 1.0)
-    alt = np.interp(t, tk, traj.sample(tk).alt_m)
-    sigma_m, tau_s = 3.0, 600.0
-    phi = np.exp(-1.0 / tau_s)
-    w = rng.normal(0.0, sigma_m * np.sqrt(1 - phi * phi), tk.size)
-    w[0] = rng.normal(0.0, sigma_m)
-    from scipy.signal import lfilter
+    quantised to 1 ft.  Everything is drawn here, at 1 Hz over the run (24 bytes a
+    second); :meth:`at` only interpolates, so reading the run in pieces gives the
+    values of reading it whole.
 
-    gm = lfilter([1.0], [1.0, -phi], w)
-    err = rng.normal(0.0, 5.0) + np.interp(t, tk, gm)
-    return np.round((alt + err) / FT_M) * FT_M
+    Parameters
+    ----------
+    traj : the run's trajectory.
+    t0_s, t1_s : first and last sample instants of the run.
+    rng : the sensors' generator, after the sensor simulation's draws.
+    """
+
+    def __init__(self, traj, t0_s: float, t1_s: float, rng: np.random.Generator):
+        tk = np.arange(t0_s, t1_s + 1.0, 1.0)
+        self.tk = tk
+        self.alt_k = traj.sample(tk).alt_m
+        sigma_m, tau_s = 3.0, 600.0
+        phi = np.exp(-1.0 / tau_s)
+        w = rng.normal(0.0, sigma_m * np.sqrt(1 - phi * phi), tk.size)
+        w[0] = rng.normal(0.0, sigma_m)
+        from scipy.signal import lfilter
+
+        self.gm = lfilter([1.0], [1.0, -phi], w)
+        self.offset_m = rng.normal(0.0, 5.0)
+
+    def at(self, t_s: np.ndarray) -> np.ndarray:
+        """Barometric altitude (m, whole feet) at the instants ``t_s``."""
+        alt = np.interp(t_s, self.tk, self.alt_k)
+        err = self.offset_m + np.interp(t_s, self.tk, self.gm)
+        return np.round((alt + err) / FT_M) * FT_M
 
 
 class _Timer:
+    """Seconds per part (:data:`PARTS`) and the progress bar's steps."""
+
     def __init__(self, timings: dict, bar):
         self.timings = timings
         self.bar = bar
 
     @contextmanager
-    def __call__(self, part: str, label: str):
-        if self.bar is not None:
+    def __call__(self, part: str | None, label: str | None = None):
+        """Time ``part`` (None: none); a ``label`` makes it a step of the progress bar."""
+        if self.bar is not None and label is not None:
             self.bar.set_description(label)
         t0 = time.perf_counter()
         try:
             yield
         finally:
-            self.timings[part] = self.timings.get(part, 0.0) + time.perf_counter() - t0
-            if self.bar is not None:
+            if part is not None:
+                self.timings[part] = self.timings.get(part, 0.0) + time.perf_counter() - t0
+            if self.bar is not None and label is not None:
                 self.bar.update(1)
 
 
-def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step):
-    """Truth, sensors, CPU1, DME and recorder for run ``k`` (1-based); ``rngs``: part -> Generator."""
+#: Flight time simulated at a time (sensors, CPU1, recorder), s: the memory of a run does
+#: not grow with its length.  Any value gives the same outputs (a multiple of the 1/160-s
+#: sample interval is used).
+CHUNK_S = 600.0
+
+
+def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chunk_s: float = CHUNK_S,
+             keep: bool = False):
+    """Truth, sensors, CPU1, DME and recorder for run ``k`` (1-based); ``rngs``: part -> Generator.
+
+    The sensors, CPU1 and the recorder run ``chunk_s`` of flight time at a time, each
+    carrying its state (:class:`navsim.sensors.SensorStream`,
+    :class:`navsim.cpu1.Cpu1Stream`, :class:`navsim.recorder.RecorderStream`): the
+    160-Hz counts and CPU1's 40-Hz outputs of one chunk are all that is held.  With
+    ``keep`` the chunks are kept and joined (``internals``: the whole-run arrays).
+    """
     rng_traj, rng_sens, rng_dme, rng_rec, rng_cpu = (rngs[p] for p in ("truth", "sensors", "dme", "recorder", "cpu1"))
     lab = plan.aircraft == "LAB"
     with step("truth", f"run {k}: truth"):
         traj = build_trajectory(plan, rng_traj)
-    with step("sensors", f"run {k}: sensors"):
-        srec = simulate_sensors(traj, errors_for_plan(plan), rng_sens)
-        baro = baro_altitude(traj, srec.t_s, rng_sens)
+    with step("sensors"):
+        sens = SensorStream(traj, errors_for_plan(plan), rng_sens)
+        t_first, t_last = float(sens.times(0, 1)[0]), float(sens.times(sens.n, sens.n + 1)[0])
+        baro = BaroAltimeter(traj, t_first, t_last, rng_sens)
     align_s = float(-traj.t_start_s)
     start_utc_s = start.hour * 3600 + start.minute * 60 + start.second + start.microsecond * 1e-6
     nav0 = utc_nav0_s(start_utc_s, traj.t_start_s)
-    with step("cpu1", f"run {k}: CPU1"):
+    with step("cpu1"):
         init = InitialConditions(plan.start_lat_rad, plan.start_lon_rad, plan.start_alt_m)
         # CPU1 compensates the accelerometers' size effect with the assembly's lever arms,
         # as the Tetrad's did (docs/cpu1.md); without it a motion-table run rectifies the
         # centripetal accelerations into a velocity error (lab-sweep, seed 1: 2.6 kn instead of 1.6)
-        cfg = Cpu1Config(mode=mode, align_s=align_s, accel_lever_m=srec.lever_arms_b_m)
+        cfg = Cpu1Config(mode=mode, align_s=align_s, accel_lever_m=sens.lever_arms_b_m)
         try:
-            out = run_cpu1(srec.counts, srec.t_s, srec.calibration, init, cfg, cpu1_failure(plan.failure),
-                           baro_alt_m=baro, rng=rng_cpu)
+            cpu = Cpu1Stream(sens.calibration, init, sens.n, cfg, cpu1_failure(plan.failure), baro=True,
+                             rng=rng_cpu)
         except ValueError as exc:
             raise TetradError(f"{plan.source}: run {k}: {exc}") from None
     with step("dme", f"run {k}: DME"):
@@ -248,18 +299,43 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step):
             tr = traj.sample(np.arange(traj.t_start_s, traj.t_end_s, ROUTE_STEP_S))
             channels = choose_channels(np.degrees(tr.lat_rad), np.degrees(tr.lon_rad), tr.alt_m)
             dme = simulate_dme(traj, channels, nav0, rng_dme)
-    with step("recorder", f"run {k}: recorder"):
+    with step("recorder"):
         f = plan.failure
         failure = None if f is None else rec_mod.failure_words(f.kind, f.sensor, f.index, f.magnitude, f.onset_s)
         info = rec_mod.RunInfo(
             flight=plan.flight_id, date=int(start.strftime("%Y%m%d")), aircraft=plan.aircraft, run=k,
             lat0_rad=plan.start_lat_rad, lon0_rad=plan.start_lon_rad, alt0_m=plan.start_alt_m,
             dme_codes=[s.freq_code for s in channels] or (0,) * 6, schedule=schedule_of(plan),
-            calibration=srec.calibration, failure=failure,
+            calibration=sens.calibration, failure=failure,
             accel_parity_scale=ACCEL_PARITY_RECORD_SCALE[era_of(plan.aircraft, plan.date)])
         try:
-            recording = rec_mod.record_run(out, srec.counts, srec.t_s, info, nav0, rng_rec, dme=dme,
-                                           marks=traj.marks)
+            recorder = rec_mod.RecorderStream.for_cpu1(info, nav0, rng_rec, cpu, sens.t0_s, sens.rate_hz, dme=dme,
+                                                       marks=traj.marks)
+        except rec_mod.RecorderError as exc:
+            raise TetradError(f"{plan.source}: run {k}: {exc}") from None
+    chunk = max(1, int(round(float(chunk_s) * SAMPLE_HZ)))
+    kept_counts, kept_out = [], []
+    with step(None, f"run {k}: sensors, CPU1, recorder"):
+        a = 0                                   # first sample of the chunk
+        while a <= sens.n:
+            with step("sensors"):
+                if a == 0:
+                    counts = np.concatenate([np.zeros((1, 8), np.int64), sens.take(chunk - 1)])
+                else:
+                    counts = sens.take(chunk)
+                b = a + counts.shape[0]
+                alt = baro.at(sens.times(a, b))
+            with step("cpu1"):
+                out = cpu.feed(counts, alt)
+            with step("recorder"):
+                recorder.feed(out, counts[out.sample_index - a])
+            if keep:
+                kept_counts.append(counts)
+                kept_out.append(out)
+            a = b
+    with step("recorder"):
+        try:
+            recording = recorder.finish()
         except rec_mod.RecorderError as exc:
             raise TetradError(f"{plan.source}: run {k}: {exc}") from None
     nav = mode_nav(recording.slow["mode"])
@@ -270,11 +346,17 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step):
         nav_s=float(traj.t_end_s), records=recording.n_records, align_records=int(np.count_nonzero(~nav)),
         fast_frames=n_fast, marks=len(recording.marks), dme_readings=0 if dme is None else len(dme),
         channels=[s.name for s in channels])
-    return traj, srec, out, dme, recording, summary
+    internal = None
+    if keep:
+        srec = SensorRecord(sens.times(0, sens.n + 1), np.concatenate(kept_counts), sens.calibration,
+                            sens.true_errors, sens.lever_arms_b_m)
+        internal = {"traj": traj, "sensors": srec, "cpu1": concat_outputs(kept_out), "dme": dme,
+                    "recording": recording}
+    return traj, sens, dme, recording, summary, internal
 
 
 def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: bool = False,
-             argv=None, timings: dict | None = None, keep: bool = False) -> SimResult:
+             argv=None, timings: dict | None = None, keep: bool = False, chunk_s: float = CHUNK_S) -> SimResult:
     """Fly ``plan_arg`` (built-in name or TOML path) and write DIR/tape.tap etc.
 
     Parameters
@@ -288,6 +370,7 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
     timings : dict to accumulate the seconds spent in each part (:data:`PARTS`).
     keep : keep every run's trajectory, sensor record, CPU1 output, DME readings and
         recording in ``SimResult.internals`` (for tests).
+    chunk_s : flight time simulated at a time (memory, not the outputs, depends on it).
 
     Raises
     ------
@@ -314,23 +397,23 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
     if show:
         from tqdm import tqdm
 
-        bar = tqdm(total=5 * n_runs + 2, file=sys.stderr, unit="step", leave=False)
+        bar = tqdm(total=3 * n_runs + 2, file=sys.stderr, unit="step", leave=False)
     step = _Timer(timings, bar)
     run_rngs, rng_tape = random_streams(int(seed), plan.name, n_runs)
     start = _dt.datetime.combine(plan.date, _dt.time()) + _dt.timedelta(seconds=plan.start_utc_s)
     runs, recs, truths, errors, internals = [], [], [], [], []
     try:
         for k, run in enumerate(plan.runs, start=1):
-            traj, srec, out, dme, recording, summary = _fly_run(plan, k, run.mode, start,
-                                                                run_rngs[k - 1], step)
+            traj, sens, dme, recording, summary, internal = _fly_run(plan, k, run.mode, start, run_rngs[k - 1],
+                                                                     step, chunk_s=chunk_s, keep=keep)
             if keep:
-                internals.append({"traj": traj, "sensors": srec, "cpu1": out, "dme": dme, "recording": recording})
+                internals.append(internal)
             runs.append(summary)
             recs.append(recording)
             truths.append(traj)
             errors.append({
                 "run": k,
-                "sensor_errors": getattr(srec, "true_errors", {}),
+                "sensor_errors": sens.true_errors,
                 "dme_station_bias_m": {} if dme is None else dme.station_bias_m,
                 "dme_false_locks": 0 if dme is None else int(np.count_nonzero(dme.false_lock)),
             })
@@ -343,22 +426,63 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
             fault_counts = describe_faults(log)
         with step("files", "files"):
             atomic_write_bytes(out_dir / "tape.tap", image)
-            cols = {}
-            for k, traj in enumerate(truths, start=1):
-                tab = traj.to_truth_table(TRUTH_HZ)
-                tab["run"] = np.full(tab["t_s"].size, k, np.int64)
-                for name, v in tab.items():
-                    cols.setdefault(name, []).append(v)
-            cols = {name: np.concatenate(v) for name, v in cols.items()}
             prov = provenance("simulate", argv,
                               parameters={"plan": plan.name, "plan_source": plan.source, "seed": int(seed),
                                           "faults": faults, "runs": [r.mode for r in plan.runs]},
                               quality={"true_errors": errors, "tape_faults": fault_counts,
                                        "tape_truncated_at": None if log is None else log.truncate_at})
-            write_parquet(out_dir / "truth.parquet", cols, TRUTH_UNITS, prov)
+            truth_rows = write_truth(out_dir / "truth.parquet", truths, prov)
             atomic_write_text(out_dir / "plan.toml", text)
     finally:
         if bar is not None:
             bar.close()
     return SimResult(plan=plan, out_dir=out_dir, runs=runs, tape_bytes=len(image), faults=fault_counts,
-                     truth_rows=int(cols["t_s"].size), timings=timings, fault_log=log, internals=internals)
+                     truth_rows=truth_rows, timings=timings, fault_log=log, internals=internals)
+
+
+def truth_schema(prov: dict):
+    """The pyarrow schema of truth.parquet: float64 columns (``run`` int64) with their
+    units (:data:`TRUTH_UNITS`) and the provenance, as ``tetradcore.io.write_parquet``
+    writes them."""
+    import json
+
+    import pyarrow as pa
+
+    from tetradcore.io import PROVENANCE_KEY, _jsonable
+
+    fields = [pa.field(name, pa.int64() if name == "run" else pa.float64(), metadata={b"unit": unit.encode()})
+              for name, unit in TRUTH_UNITS.items()]
+    return pa.schema(fields, metadata={PROVENANCE_KEY: json.dumps(_jsonable(dict(prov))).encode()})
+
+
+def write_truth(path: Path, trajs, prov: dict, rows_per_group: int = TRUTH_ROW_GROUP_ROWS) -> int:
+    """Write truth.parquet from the runs' trajectories, ``rows_per_group`` rows at a time
+    (one row group each; sampled at :data:`TRUTH_HZ` as it is written: the table is never
+    held whole); atomically, zstd, page checksums (as ``tetradcore.io.write_parquet``).
+
+    Returns the number of rows.
+    """
+    import os
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from tetradcore.io import tmp_path_for
+
+    schema = truth_schema(prov)
+    names = list(TRUTH_UNITS)
+    tmp = tmp_path_for(path)
+    total = 0
+    try:
+        with pq.ParquetWriter(tmp, schema, compression="zstd", write_page_checksum=True,
+                              **TRUTH_PARQUET_OPTIONS) as writer:
+            for k, traj in enumerate(trajs, start=1):
+                for tab in traj.truth_table_chunks(TRUTH_HZ, rows_per_group):
+                    tab["run"] = np.full(tab["t_s"].size, k, np.int64)
+                    writer.write_table(pa.Table.from_arrays([pa.array(tab[c]) for c in names], schema=schema))
+                    total += tab["t_s"].size
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return total

@@ -15,8 +15,9 @@ from navsim.cpu1.computer import (
                                    SAMPLES_PER_NAV_FRAME,
                                    Cpu1Config,
                                    Cpu1Output,
+                                   Cpu1Stream,
                                    InitialConditions,
                                    run_cpu1,
 )
 
-__all__ = ["AUTO_ALIGN_S", "SAMPLES_PER_NAV_FRAME", "Cpu1Config", "Cpu1Output", "InitialConditions", "run_cpu1"]
+__all__ = ["AUTO_ALIGN_S", "SAMPLES_PER_NAV_FRAME", "Cpu1Config", "Cpu1Output", "Cpu1Stream", "InitialConditions", "run_cpu1"]

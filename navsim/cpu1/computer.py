@@ -29,6 +29,7 @@ from navsim.cpu1.loop import (
     LoopSettings,
     SensorInputs,
     empty_outputs,
+    new_loop_state,
     run_frames,
 )
 from navsim.cpu1.navigate import vertical_gains
@@ -47,7 +48,7 @@ from tetradcore.assembly.redundancy import (
 from tetradcore.units import ALIGN_HZ, NAV_HZ, SAMPLE_HZ
 
 __all__ = ["InitialConditions", "Cpu1Config", "Cpu1Output", "SimFailure",
-           "VotingThresholds", "run_cpu1", "AUTO_ALIGN_S"]
+           "VotingThresholds", "run_cpu1", "Cpu1Stream", "AUTO_ALIGN_S"]
 
 #: The automatic switch from alignment to navigation (report: preset 5-min alignment).
 AUTO_ALIGN_S = 300.0
@@ -220,93 +221,180 @@ def run_cpu1(counts, t_s, calibration: Calibration, init: InitialConditions,
     Cpu1Output.  Alignment occupies the first ``align_s`` (8 samples per 20-Hz frame),
     navigation the rest (4 samples per 40-Hz frame); a trailing partial frame is
     dropped.  ``t_s`` is nominal navigation time, 0 at the switch to navigation.
+    The whole run in one :meth:`Cpu1Stream.feed`.
     """
-    cfg = config or Cpu1Config()
     c, t = _check_inputs(counts, t_s)
     n_samp = c.shape[0] - 1
-    h = 1.0 / SAMPLE_HZ
-    align_s = AUTO_ALIGN_S if cfg.align_s is None else float(cfg.align_s)
-    n_af = int(round(align_s * ALIGN_HZ))
-    if n_af * SAMPLES_PER_ALIGN_FRAME > n_samp:
-        raise ValueError(f"counts hold {n_samp * h:.3f} s, shorter than the {align_s:g}-s "
-                         "alignment")
-    i_switch = n_af * SAMPLES_PER_ALIGN_FRAME
-    n_nf = (n_samp - i_switch) // SAMPLES_PER_NAV_FRAME
-    if n_af == 0 and init.heading_rad is None:
-        raise ValueError("navigation without alignment needs init.heading_rad")
-    level_frames = max(1, int(round(cfg.level_s * ALIGN_HZ)))
-    if n_af and level_frames >= n_af:
-        raise ValueError(f"level_s = {cfg.level_s} s is not shorter than the alignment")
-
-    scale, bias = compensation_coefficients(calibration)
-    wg, wa = count_weights_si(calibration)
-    lever = (np.zeros((4, 3)) if cfg.accel_lever_m is None
-             else np.asarray(cfg.accel_lever_m, float).reshape(4, 3))
-    comp = Compensation(
-        scale=np.asarray(scale, float), bias=np.asarray(bias, float),
-        quant=bool(cfg.quant_comp), mg=solution_matrices(calibration.gaxes),
-        ma=solution_matrices(calibration.aaxes), vg=np.asarray(parity_vector(calibration.gaxes), float),
-        va=np.asarray(parity_vector(calibration.aaxes), float), wg=float(wg), wa=float(wa),
-        aaxes=np.asarray(calibration.aaxes, float), lever_m=lever,
-        size_on=cfg.accel_lever_m is not None)
-
-    if failure is not None:
-        fail = FailureInjection(
-            column=int(failure.column), kind=int(failure.kind_code),
-            magnitude=float(failure.magnitude),
-            onset_sample=i_switch + int(math.ceil(failure.onset_s * SAMPLE_HZ - 1e-9)))
-    else:
-        fail = FailureInjection(column=-1, kind=0, magnitude=0.0, onset_sample=0)
-
-    g0 = float(earth.gravity_mps2(init.lat_rad, init.alt_m))
-    gains = gain_schedule(max(n_af, 1), 1.0 / ALIGN_HZ, level_frames, g0,
-                          cfg.align_sigma_v_mps, cfg.align_sigma_tilt0_rad,
-                          cfg.align_sigma_rate0_rad_s, cfg.align_q_tilt_rad_rt_s,
-                          cfg.align_q_rate_rad_s_rt_s, cfg.align_sigma_v0_mps)
-    k1, k2, k3 = vertical_gains(cfg.baro_tau_s, init.lat_rad, init.alt_m)
-    settings = LoopSettings(
-        align_gains=np.asarray(gains, float), level_frames=int(level_frames),
-        gyro_thresholds=np.asarray(cfg.gyro_thresholds.coefficients(), float),
-        accel_thresholds=np.asarray(cfg.accel_thresholds.coefficients(), float),
-        k1=float(k1), k2=float(k2), k3=float(k3), coning=bool(cfg.coning),
-        ortho_every=int(cfg.ortho_every), tetrad=cfg.mode == "tetrad")
-
-    c_nb0 = np.empty((3, 3))
-    euler_to_mat(init.roll_rad, init.pitch_rad, init.heading_rad or 0.0, c_nb0)
-    state0 = InitialState(
-        lat_rad=float(init.lat_rad), lon_rad=float(init.lon_rad), alt_m=float(init.alt_m),
-        mat_nb=c_nb0, vel_ned_mps=np.asarray(init.vel_ned_mps, float).reshape(3),
-        excluded_gyro=int(cfg.exclude_gyro), excluded_accel=int(cfg.exclude_accel))
-
+    stream = Cpu1Stream(calibration, init, n_samp, config, failure, baro=baro_alt_m is not None, rng=rng)
     baro = (np.zeros(n_samp + 1) if baro_alt_m is None
             else np.asarray(baro_alt_m, float).reshape(n_samp + 1))
-    inputs = SensorInputs(counts=c, baro_alt_m=baro,
-                          baro_on=bool(cfg.baro) and baro_alt_m is not None,
-                          n_align_frames=n_af, n_nav_frames=int(n_nf), h_s=h)
+    return stream.feed(c, baro)
 
-    n = n_af + n_nf
-    fo = empty_outputs(n)
-    run_frames(inputs, comp, settings, state0, fail, fo)
 
-    t_nom = (fo.sample_index - i_switch) * h
-    if cfg.jitter_s > 0:
-        gen = rng if rng is not None else np.random.default_rng(0)
-        t_irq = t_nom + gen.uniform(0.0, cfg.jitter_s, n)
-    else:
-        t_irq = t_nom.copy()
-    return Cpu1Output(
-        t_s=t_nom, t_irq_s=t_irq, mode=fo.mode.astype(np.uint16),
-        lat_rad=fo.lat_rad, lon_rad=fo.lon_rad, alt_m=fo.alt_m,
-        baro_alt_m=fo.baro_alt_m, vn_mps=fo.vn_mps, ve_mps=fo.ve_mps,
-        vu_mps=fo.vu_mps, roll_rad=fo.roll_rad, pitch_rad=fo.pitch_rad,
-        heading_rad=fo.heading_rad, wander_rad=fo.wander_rad, mat_lb=fo.mat_lb,
-        rate_b_rad_s=fo.rate_b_rad_s, f_b_mps2=fo.f_b_mps2,
-        gpar_counts=fo.gpar_counts, apar_counts=fo.apar_counts,
-        gpar10_counts=fo.gpar10_counts, apar10_counts=fo.apar10_counts,
-        gpar_sum_counts=fo.gpar_sum_counts, apar_sum_counts=fo.apar_sum_counts,
-        gyro_fail_detected=fo.gyro_fail_detected.astype(bool),
-        accel_fail_detected=fo.accel_fail_detected.astype(bool),
-        excluded_gyro=fo.excluded_gyro.astype(np.int8),
-        excluded_accel=fo.excluded_accel.astype(np.int8),
-        sample_index=fo.sample_index, heading_est_rad=fo.heading_est_rad,
-        ground_speed_mps=fo.ground_speed_mps, track_rad=fo.track_rad, n_align_frames=n_af)
+class Cpu1Stream:
+    """CPU1 on a run's counts fed a stretch at a time (:meth:`feed`), state carried.
+
+    The frame loop's whole state (:class:`navsim.cpu1.loop.LoopState`) is kept between
+    calls and the samples of a frame that a stretch leaves incomplete are held back
+    for the next, so the outputs do not depend on how the run is cut: the frames of
+    all :meth:`feed` calls, concatenated, are :func:`run_cpu1`'s, bit for bit.
+
+    Parameters
+    ----------
+    calibration, init, config, failure, rng : as :func:`run_cpu1`.
+    n_samples : sample intervals of the whole run (fixes the numbers of frames).
+    baro : barometric altitudes will be fed (with ``config.baro``: baro-inertial loop).
+
+    Raises
+    ------
+    ValueError
+        A run shorter than its alignment, a bad configuration.
+    """
+
+    def __init__(self, calibration: Calibration, init: InitialConditions, n_samples: int,
+                 config: Cpu1Config | None = None, failure: SimFailure | None = None,
+                 baro: bool = False, rng: np.random.Generator | None = None):
+        cfg = config or Cpu1Config()
+        self.cfg = cfg
+        n_samp = int(n_samples)
+        h = 1.0 / SAMPLE_HZ
+        align_s = AUTO_ALIGN_S if cfg.align_s is None else float(cfg.align_s)
+        n_af = int(round(align_s * ALIGN_HZ))
+        if n_af * SAMPLES_PER_ALIGN_FRAME > n_samp:
+            raise ValueError(f"counts hold {n_samp * h:.3f} s, shorter than the {align_s:g}-s "
+                             "alignment")
+        i_switch = n_af * SAMPLES_PER_ALIGN_FRAME
+        n_nf = (n_samp - i_switch) // SAMPLES_PER_NAV_FRAME
+        if n_af == 0 and init.heading_rad is None:
+            raise ValueError("navigation without alignment needs init.heading_rad")
+        level_frames = max(1, int(round(cfg.level_s * ALIGN_HZ)))
+        if n_af and level_frames >= n_af:
+            raise ValueError(f"level_s = {cfg.level_s} s is not shorter than the alignment")
+
+        scale, bias = compensation_coefficients(calibration)
+        wg, wa = count_weights_si(calibration)
+        lever = (np.zeros((4, 3)) if cfg.accel_lever_m is None
+                 else np.asarray(cfg.accel_lever_m, float).reshape(4, 3))
+        self.comp = Compensation(
+            scale=np.asarray(scale, float), bias=np.asarray(bias, float),
+            quant=bool(cfg.quant_comp), mg=solution_matrices(calibration.gaxes),
+            ma=solution_matrices(calibration.aaxes), vg=np.asarray(parity_vector(calibration.gaxes), float),
+            va=np.asarray(parity_vector(calibration.aaxes), float), wg=float(wg), wa=float(wa),
+            aaxes=np.asarray(calibration.aaxes, float), lever_m=lever,
+            size_on=cfg.accel_lever_m is not None)
+
+        if failure is not None:
+            self.fail = FailureInjection(
+                column=int(failure.column), kind=int(failure.kind_code),
+                magnitude=float(failure.magnitude),
+                onset_sample=i_switch + int(math.ceil(failure.onset_s * SAMPLE_HZ - 1e-9)))
+        else:
+            self.fail = FailureInjection(column=-1, kind=0, magnitude=0.0, onset_sample=0)
+
+        g0 = float(earth.gravity_mps2(init.lat_rad, init.alt_m))
+        gains = gain_schedule(max(n_af, 1), 1.0 / ALIGN_HZ, level_frames, g0,
+                              cfg.align_sigma_v_mps, cfg.align_sigma_tilt0_rad,
+                              cfg.align_sigma_rate0_rad_s, cfg.align_q_tilt_rad_rt_s,
+                              cfg.align_q_rate_rad_s_rt_s, cfg.align_sigma_v0_mps)
+        k1, k2, k3 = vertical_gains(cfg.baro_tau_s, init.lat_rad, init.alt_m)
+        self.settings = LoopSettings(
+            align_gains=np.asarray(gains, float), level_frames=int(level_frames),
+            gyro_thresholds=np.asarray(cfg.gyro_thresholds.coefficients(), float),
+            accel_thresholds=np.asarray(cfg.accel_thresholds.coefficients(), float),
+            k1=float(k1), k2=float(k2), k3=float(k3), coning=bool(cfg.coning),
+            ortho_every=int(cfg.ortho_every), tetrad=cfg.mode == "tetrad")
+
+        c_nb0 = np.empty((3, 3))
+        euler_to_mat(init.roll_rad, init.pitch_rad, init.heading_rad or 0.0, c_nb0)
+        self.state0 = InitialState(
+            lat_rad=float(init.lat_rad), lon_rad=float(init.lon_rad), alt_m=float(init.alt_m),
+            mat_nb=c_nb0, vel_ned_mps=np.asarray(init.vel_ned_mps, float).reshape(3),
+            excluded_gyro=int(cfg.exclude_gyro), excluded_accel=int(cfg.exclude_accel))
+        self.loop = new_loop_state(self.state0)
+        self.baro_on = bool(cfg.baro) and bool(baro)
+        self.n_af, self.n_nf, self.i_switch, self.h = n_af, int(n_nf), i_switch, h
+        self.rng = rng
+        self._counts = np.zeros((0, 8))   # samples from the next frame's first on
+        self._baro = np.zeros(0)
+        self._sample0 = 0                 # run sample index of _counts[0]
+
+    @property
+    def n_frames(self) -> int:
+        """Frames of the whole run (alignment and navigation)."""
+        return self.n_af + self.n_nf
+
+    @property
+    def frames_done(self) -> int:
+        return int(self.loop.ints[0])
+
+    def feed(self, counts, baro_alt_m=None) -> Cpu1Output:
+        """The frames completed by the next samples of the run.
+
+        Parameters
+        ----------
+        counts : (m, 8) cumulative counts of the next samples (the first call: from
+            sample 0 of the run on, sample 0 included); float64 or int.
+        baro_alt_m : (m,) barometric altitudes at the same samples, m (or None).
+
+        Returns
+        -------
+        Cpu1Output of the frames whose last sample has now arrived (possibly none).
+        """
+        c = np.asarray(counts, np.float64)
+        b = np.zeros(c.shape[0]) if baro_alt_m is None else np.asarray(baro_alt_m, float)
+        if self._counts.shape[0]:
+            c = np.concatenate([self._counts, c])
+            b = np.concatenate([self._baro, b])
+        inputs = SensorInputs(counts=np.ascontiguousarray(c), baro_alt_m=np.ascontiguousarray(b),
+                              baro_on=self.baro_on, n_align_frames=self.n_af, n_nav_frames=self.n_nf,
+                              h_s=self.h, sample0=int(self._sample0))
+        room = max(0, min(self.n_frames - self.frames_done, (c.shape[0] - 1) // SAMPLES_PER_NAV_FRAME))
+        fo = empty_outputs(room)
+        done = run_frames(inputs, self.comp, self.settings, self.state0, self.fail, fo, self.loop)
+        if done < room:
+            fo = type(fo)(*(a[:done] for a in fo))
+        # keep the samples from the next frame's first on
+        i0 = int(self.loop.ints[1])
+        keep = i0 - self._sample0
+        self._counts, self._baro, self._sample0 = c[keep:], b[keep:], i0
+        return self._output(fo)
+
+    def _output(self, fo) -> Cpu1Output:
+        cfg, h = self.cfg, self.h
+        n = fo.mode.shape[0]
+        t_nom = (fo.sample_index - self.i_switch) * h
+        if cfg.jitter_s > 0:
+            if self.rng is None:
+                self.rng = np.random.default_rng(0)
+            t_irq = t_nom + self.rng.uniform(0.0, cfg.jitter_s, n)
+        else:
+            t_irq = t_nom.copy()
+        return Cpu1Output(
+            t_s=t_nom, t_irq_s=t_irq, mode=fo.mode.astype(np.uint16),
+            lat_rad=fo.lat_rad, lon_rad=fo.lon_rad, alt_m=fo.alt_m,
+            baro_alt_m=fo.baro_alt_m, vn_mps=fo.vn_mps, ve_mps=fo.ve_mps,
+            vu_mps=fo.vu_mps, roll_rad=fo.roll_rad, pitch_rad=fo.pitch_rad,
+            heading_rad=fo.heading_rad, wander_rad=fo.wander_rad, mat_lb=fo.mat_lb,
+            rate_b_rad_s=fo.rate_b_rad_s, f_b_mps2=fo.f_b_mps2,
+            gpar_counts=fo.gpar_counts, apar_counts=fo.apar_counts,
+            gpar10_counts=fo.gpar10_counts, apar10_counts=fo.apar10_counts,
+            gpar_sum_counts=fo.gpar_sum_counts, apar_sum_counts=fo.apar_sum_counts,
+            gyro_fail_detected=fo.gyro_fail_detected.astype(bool),
+            accel_fail_detected=fo.accel_fail_detected.astype(bool),
+            excluded_gyro=fo.excluded_gyro.astype(np.int8),
+            excluded_accel=fo.excluded_accel.astype(np.int8),
+            sample_index=fo.sample_index, heading_est_rad=fo.heading_est_rad,
+            ground_speed_mps=fo.ground_speed_mps, track_rad=fo.track_rad, n_align_frames=self.n_af)
+
+
+def concat_outputs(outs) -> Cpu1Output:
+    """The frames of several :class:`Cpu1Output` (in order) as one."""
+    from dataclasses import fields as _fields
+
+    outs = list(outs)
+    kw = {}
+    for f in _fields(Cpu1Output):
+        if f.name == "n_align_frames":
+            continue
+        kw[f.name] = np.concatenate([getattr(o, f.name) for o in outs])
+    return Cpu1Output(**kw, n_align_frames=outs[0].n_align_frames if outs else 0)

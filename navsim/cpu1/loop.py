@@ -55,12 +55,14 @@ class SensorInputs(NamedTuple):
 
     Attributes
     ----------
-    counts : (n+1, 8) float64 cumulative counts, gyro 1-4 then accelerometer 1-4.
-    baro_alt_m : (n+1,) float64 barometric altitude at each sample, m.
+    counts : (m+1, 8) float64 cumulative counts, gyro 1-4 then accelerometer 1-4, of
+        samples ``sample0 .. sample0 + m`` of the run (the whole run: ``sample0 = 0``).
+    baro_alt_m : (m+1,) float64 barometric altitude at the same samples, m.
     baro_on : bool, baro-inertial stabilization of the vertical channel.
     n_align_frames : int, 20-Hz alignment frames (8 samples each), first.
     n_nav_frames : int, 40-Hz navigation frames (4 samples each), after them.
     h_s : float, sample interval, s.
+    sample0 : int, the run's sample index of ``counts[0]``.
     """
 
     counts: np.ndarray
@@ -69,6 +71,7 @@ class SensorInputs(NamedTuple):
     n_align_frames: int
     n_nav_frames: int
     h_s: float
+    sample0: int
 
 
 class Compensation(NamedTuple):
@@ -221,6 +224,74 @@ def empty_outputs(n_frames: int) -> FrameOutputs:
     return FrameOutputs(**arrays)
 
 
+class LoopState(NamedTuple):
+    """Everything the frame loop carries from one frame to the next (so that a run can
+    be fed to :func:`run_frames` a stretch of samples at a time with the same result).
+
+    Attributes
+    ----------
+    ints : (8,) int64: next frame, its first sample, gyro and accelerometer failure
+        detected, gyro and accelerometer excluded (0-4).
+    floats : (4,) float64: gyro and accelerometer parity sums, the wander angle at the
+        switch to navigation.
+    The arrays are the loop's working and navigation state (names as in
+    :func:`run_frames`): sub-sample sums, readout signs, rate history, alignment
+    attitude and filter, navigation direction cosines and velocity, parity windows.
+    """
+
+    ints: np.ndarray
+    floats: np.ndarray
+    sub: np.ndarray
+    msum: np.ndarray
+    qsign: np.ndarray
+    dth: np.ndarray
+    dv: np.ndarray
+    phi: np.ndarray
+    dvb: np.ndarray
+    wk: np.ndarray
+    wv: np.ndarray
+    tmp: np.ndarray
+    tmp2: np.ndarray
+    rg10: np.ndarray
+    ra10: np.ndarray
+    w_prev: np.ndarray
+    c_b0b: np.ndarray
+    dv_b0: np.ndarray
+    t_hat: np.ndarray
+    om: np.ndarray
+    v0: np.ndarray
+    c_wb: np.ndarray
+    c_ew: np.ndarray
+    vel: np.ndarray
+    vc: np.ndarray
+    c_nb: np.ndarray
+    mframe: np.ndarray
+    thf: np.ndarray
+    vf: np.ndarray
+
+
+#: :attr:`LoopState.ints` slots.
+_K, _I0, _GD, _AD, _XG, _XA = range(6)
+#: :attr:`LoopState.floats` slots.
+_SG, _SA, _PSI0 = range(3)
+_STATE_SHAPES = {"sub": (4, 8), "msum": (8,), "qsign": (8,), "dth": (4, 3), "dv": (4, 3), "phi": (3,),
+                 "dvb": (3,), "wk": (4, 3, 3), "wv": (4, 3), "tmp": (3, 3), "tmp2": (3, 3), "rg10": (10,),
+                 "ra10": (10,), "w_prev": (3, 3), "c_b0b": (3, 3), "dv_b0": (3,), "t_hat": (3, 3),
+                 "om": (2,), "v0": (2,), "c_wb": (3, 3), "c_ew": (3, 3), "vel": (3,), "vc": (2,),
+                 "c_nb": (3, 3), "mframe": (8,), "thf": (3,), "vf": (3,)}
+
+
+def new_loop_state(init) -> LoopState:
+    """The loop's state before the first frame (:class:`InitialState` ``init``)."""
+    arrays = {name: np.zeros(shape) for name, shape in _STATE_SHAPES.items()}
+    arrays["c_b0b"] = np.eye(3)
+    arrays["t_hat"] = np.eye(3)
+    ints = np.zeros(8, np.int64)
+    ints[_XG] = int(init.excluded_gyro)
+    ints[_XA] = int(init.excluded_accel)
+    return LoopState(ints=ints, floats=np.zeros(4), **arrays)
+
+
 @njit(cache=True)
 def _frame_subsamples(counts, i0, nsamp, h, scale, bias, fcol, fkind, fmag, fonset,
                       quant, qsign, sub, msum):
@@ -311,18 +382,25 @@ def _orthogonal(sub, msum, comp, eg, ea, h, w_prev, dth, dv):
 
 
 @njit(cache=True)
-def run_frames(inputs, comp, settings, init, failure, out):
-    """Run all frames of one run, filling ``out`` in place.
+def run_frames(inputs, comp, settings, init, failure, out, state):
+    """Run the frames of one run whose samples ``inputs.counts`` holds, filling ``out``.
 
     Parameters
     ----------
-    inputs : SensorInputs
+    inputs : SensorInputs (the whole run, or a stretch of it: ``inputs.sample0``)
     comp : Compensation
     settings : LoopSettings
     init : InitialState
     failure : FailureInjection
-    out : FrameOutputs for ``inputs.n_align_frames + inputs.n_nav_frames`` frames
-        (:func:`empty_outputs`).
+    out : FrameOutputs with room for the frames done (:func:`empty_outputs`); row 0 is
+        the first frame done by this call.
+    state : LoopState, carried from the previous call (:func:`new_loop_state` before the
+        first): updated in place.
+
+    Returns
+    -------
+    int : the number of frames done (every frame of the run whose last sample is in
+    ``inputs.counts``, from the state's next frame on).
     """
     counts = inputs.counts
     baro = inputs.baro_alt_m
@@ -330,6 +408,8 @@ def run_frames(inputs, comp, settings, init, failure, out):
     n_af = inputs.n_align_frames
     n_nf = inputs.n_nav_frames
     h = inputs.h_s
+    base = inputs.sample0
+    last = base + counts.shape[0] - 1        # the last sample held
     scale, bias, quant = comp.scale, comp.bias, comp.quant
     vg, va, wg, wa = comp.vg, comp.va, comp.wg, comp.wa
     gains, level_frames = settings.align_gains, settings.level_frames
@@ -340,51 +420,36 @@ def run_frames(inputs, comp, settings, init, failure, out):
     c_nb0, vel_ned0 = init.mat_nb, init.vel_ned_mps
     fcol, fkind, fmag, fonset = (failure.column, failure.kind, failure.magnitude,
                                  failure.onset_sample)
-    sub = np.zeros((4, 8))
-    msum = np.zeros(8)
-    qsign = np.zeros(8)
-    dth = np.zeros((4, 3))
-    dv = np.zeros((4, 3))
-    phi = np.zeros(3)
-    dvb = np.zeros(3)
-    wk = np.zeros((4, 3, 3))
-    wv = np.zeros((4, 3))
-    tmp = np.zeros((3, 3))
-    tmp2 = np.zeros((3, 3))
-    rg10 = np.zeros(10)
-    ra10 = np.zeros(10)
-    w_prev = np.zeros((3, 3))
-    s_g = 0.0
-    s_a = 0.0
-    gdet = 0
-    adet = 0
-    exg = init.excluded_gyro
-    exa = init.excluded_accel
+    sub, msum, qsign, dth, dv = state.sub, state.msum, state.qsign, state.dth, state.dv
+    phi, dvb, wk, wv, tmp, tmp2 = state.phi, state.dvb, state.wk, state.wv, state.tmp, state.tmp2
+    rg10, ra10, w_prev = state.rg10, state.ra10, state.w_prev
+    ints, floats = state.ints, state.floats
+    s_g = floats[_SG]
+    s_a = floats[_SA]
+    psi0 = floats[_PSI0]
+    gdet = ints[_GD]
+    adet = ints[_AD]
+    exg = ints[_XG]
+    exa = ints[_XA]
     fsensor_g = fcol >= 0 and fcol < 4
     fsensor_a = fcol >= 4
     # alignment state
-    c_b0b = np.eye(3)
-    dv_b0 = np.zeros(3)
-    t_hat = np.eye(3)
-    om = np.zeros(2)
-    v0 = np.zeros(2)
+    c_b0b, dv_b0, t_hat, om, v0 = state.c_b0b, state.dv_b0, state.t_hat, state.om, state.v0
     g_align = earth.gravity_mps2(lat0, alt0)
     oz = -earth.OMEGA_IE_RAD_S * math.sin(lat0)
     # navigation state
-    c_wb = np.zeros((3, 3))
-    c_ew = np.zeros((3, 3))
-    vel = np.zeros(3)
-    vc = np.zeros(2)
-    c_nb = np.zeros((3, 3))
+    c_wb, c_ew, vel, vc, c_nb = state.c_wb, state.c_ew, state.vel, state.vc, state.c_nb
     n_tot = n_af + n_nf
-    i0 = 0
-    psi0 = 0.0
-    mframe = np.zeros(8)
-    thf = np.zeros(3)
-    vf = np.zeros(3)
-    for k in range(n_tot):
+    k_first = ints[_K]
+    i0 = ints[_I0]
+    mframe, thf, vf = state.mframe, state.thf, state.vf
+    k = k_first
+    while k < n_tot:
         nav = k >= n_af
         nsamp = 4 if nav else 8
+        if i0 + nsamp > last:
+            break
+        r = k - k_first                # output row
         dt = 4 * h                     # interval of one four-sample group
         dt_frame = nsamp * h
         if k == n_af:
@@ -414,8 +479,8 @@ def run_frames(inputs, comp, settings, init, failure, out):
             thf[a] = 0.0
             vf[a] = 0.0
         for grp in range(nsamp // 4):
-            _frame_subsamples(counts, i0 + 4 * grp, 4, h, scale, bias, fcol, fkind, fmag,
-                              fonset, quant, qsign, sub, msum)
+            _frame_subsamples(counts, i0 - base + 4 * grp, 4, h, scale, bias, fcol, fkind, fmag,
+                              fonset - base, quant, qsign, sub, msum)
             _orthogonal(sub, msum, comp, eg, ea, h, w_prev, dth, dv)
             for c in range(8):
                 mframe[c] += msum[c]
@@ -432,7 +497,7 @@ def run_frames(inputs, comp, settings, init, failure, out):
                 matmul3(c_b0b, tmp, tmp2)
                 c_b0b[:, :] = tmp2
             else:
-                nav_step(c_wb, c_ew, vel, vc, dth, dv, dt, baro[i0 + 4], baro_on,
+                nav_step(c_wb, c_ew, vel, vc, dth, dv, dt, baro[i0 + 4 - base], baro_on,
                          k1, k2, k3, coning, wk, wv)
         i_end = i0 + nsamp
         # parity residuals (counts) and voting
@@ -452,19 +517,19 @@ def run_frames(inputs, comp, settings, init, failure, out):
             if fsensor_a:
                 exa = fcol - 3
         # outputs common to both modes
-        out.gpar_counts[k] = rg
-        out.apar_counts[k] = ra
-        out.gpar10_counts[k] = rg10.sum()
-        out.apar10_counts[k] = ra10.sum()
-        out.gpar_sum_counts[k] = s_g
-        out.apar_sum_counts[k] = s_a
-        out.rate_b_rad_s[k, 0] = thf[0] / dt_frame
-        out.rate_b_rad_s[k, 1] = thf[1] / dt_frame
-        out.rate_b_rad_s[k, 2] = thf[2] / dt_frame
-        out.f_b_mps2[k, 0] = vf[0] / dt_frame
-        out.f_b_mps2[k, 1] = vf[1] / dt_frame
-        out.f_b_mps2[k, 2] = vf[2] / dt_frame
-        out.baro_alt_m[k] = baro[i_end]
+        out.gpar_counts[r] = rg
+        out.apar_counts[r] = ra
+        out.gpar10_counts[r] = rg10.sum()
+        out.apar10_counts[r] = ra10.sum()
+        out.gpar_sum_counts[r] = s_g
+        out.apar_sum_counts[r] = s_a
+        out.rate_b_rad_s[r, 0] = thf[0] / dt_frame
+        out.rate_b_rad_s[r, 1] = thf[1] / dt_frame
+        out.rate_b_rad_s[r, 2] = thf[2] / dt_frame
+        out.f_b_mps2[r, 0] = vf[0] / dt_frame
+        out.f_b_mps2[r, 1] = vf[1] / dt_frame
+        out.f_b_mps2[r, 2] = vf[2] / dt_frame
+        out.baro_alt_m[r] = baro[i_end - base]
         mode = 0
         if nav:
             mode |= 1 << _NAV
@@ -480,12 +545,12 @@ def run_frames(inputs, comp, settings, init, failure, out):
             mode |= 1 << _SIM_A
         if baro_on and nav:
             mode |= 1 << _BARO
-        out.mode[k] = mode
-        out.gyro_fail_detected[k] = gdet
-        out.accel_fail_detected[k] = adet
-        out.excluded_gyro[k] = exg
-        out.excluded_accel[k] = exa
-        out.sample_index[k] = i_end
+        out.mode[r] = mode
+        out.gyro_fail_detected[r] = gdet
+        out.accel_fail_detected[r] = adet
+        out.excluded_gyro[r] = exg
+        out.excluded_accel[r] = exa
+        out.sample_index[r] = i_end
         if not nav:
             # ---- alignment: estimation at 20 Hz
             if (k + 1) % ortho_every == 0:
@@ -505,20 +570,20 @@ def run_frames(inputs, comp, settings, init, failure, out):
             psi = math.atan2(-om[1], om[0])
             yaw_l = math.atan2(c_nb[1, 0], c_nb[0, 0])
             cp, sp = math.cos(psi), math.sin(psi)
-            out.lat_rad[k] = lat0
-            out.lon_rad[k] = lon0
-            out.alt_m[k] = alt0
-            out.vn_mps[k] = cp * zx - sp * zy
-            out.ve_mps[k] = sp * zx + cp * zy
-            out.vu_mps[k] = 0.0
-            out.wander_rad[k] = psi
+            out.lat_rad[r] = lat0
+            out.lon_rad[r] = lon0
+            out.alt_m[r] = alt0
+            out.vn_mps[r] = cp * zx - sp * zy
+            out.ve_mps[r] = sp * zx + cp * zy
+            out.vu_mps[r] = 0.0
+            out.wander_rad[r] = psi
             if k + 1 > level_frames:
                 he = psi + yaw_l
                 he = math.atan2(math.sin(he), math.cos(he))
-                out.heading_est_rad[k] = he
+                out.heading_est_rad[r] = he
             else:
-                out.heading_est_rad[k] = np.nan
-            out.heading_rad[k] = out.heading_est_rad[k]
+                out.heading_est_rad[r] = np.nan
+            out.heading_rad[r] = out.heading_est_rad[r]
             # level-to-body in true-north level axes: rotate L(t) by ψ0
             for a in range(3):
                 x_ = c_nb[0, a]
@@ -538,20 +603,31 @@ def run_frames(inputs, comp, settings, init, failure, out):
                 c_nb[0, a] = ca * c_wb[0, a] - sa * c_wb[1, a]
                 c_nb[1, a] = sa * c_wb[0, a] + ca * c_wb[1, a]
                 c_nb[2, a] = c_wb[2, a]
-            out.lat_rad[k] = lat
-            out.lon_rad[k] = lon
-            out.alt_m[k] = vc[0]
-            out.vn_mps[k] = vn
-            out.ve_mps[k] = ve
-            out.vu_mps[k] = -vel[2]
-            out.wander_rad[k] = wander
-            out.heading_rad[k] = math.atan2(c_nb[1, 0], c_nb[0, 0])
-            out.heading_est_rad[k] = np.nan
-        out.roll_rad[k] = math.atan2(c_nb[2, 1], c_nb[2, 2])
-        out.pitch_rad[k] = -math.asin(max(-1.0, min(1.0, c_nb[2, 0])))
-        out.ground_speed_mps[k] = math.sqrt(out.vn_mps[k] ** 2 + out.ve_mps[k] ** 2)
-        out.track_rad[k] = math.atan2(out.ve_mps[k], out.vn_mps[k])
+            out.lat_rad[r] = lat
+            out.lon_rad[r] = lon
+            out.alt_m[r] = vc[0]
+            out.vn_mps[r] = vn
+            out.ve_mps[r] = ve
+            out.vu_mps[r] = -vel[2]
+            out.wander_rad[r] = wander
+            out.heading_rad[r] = math.atan2(c_nb[1, 0], c_nb[0, 0])
+            out.heading_est_rad[r] = np.nan
+        out.roll_rad[r] = math.atan2(c_nb[2, 1], c_nb[2, 2])
+        out.pitch_rad[r] = -math.asin(max(-1.0, min(1.0, c_nb[2, 0])))
+        out.ground_speed_mps[r] = math.sqrt(out.vn_mps[r] ** 2 + out.ve_mps[r] ** 2)
+        out.track_rad[r] = math.atan2(out.ve_mps[r], out.vn_mps[r])
         for a in range(3):
             for b in range(3):
-                out.mat_lb[k, a, b] = c_nb[b, a]
+                out.mat_lb[r, a, b] = c_nb[b, a]
         i0 = i_end
+        k += 1
+    ints[_K] = k
+    ints[_I0] = i0
+    ints[_GD] = gdet
+    ints[_AD] = adet
+    ints[_XG] = exg
+    ints[_XA] = exa
+    floats[_SG] = s_g
+    floats[_SA] = s_a
+    floats[_PSI0] = psi0
+    return k - k_first

@@ -20,6 +20,11 @@ from tetradcore import earth
 from tetradcore.units import DEG_RAD, G0_MPS2
 
 FINE_DT_S = 0.05                 #: step of the nominal model, s (KNOT_DT_S / 20)
+#: Flight time the nominal model's first buffer holds, s (a longer flight takes a second pass).
+TYPICAL_FLIGHT_S = 4 * 3600.0
+#: The longest a run (alignment and flight) may span, s: the time code is a time of day
+#: (docs/format.md section 5).
+MAX_RUN_S = 24 * 3600.0
 SENSOR_HEIGHT_M = 1.2            #: sensor assembly above the ground when on the skids
 LANDED_PITCH_RAD = 1.5 * DEG_RAD  #: attitude on the skids / in the hover
 HOVER_PITCH_RAD = 1.5 * DEG_RAD
@@ -308,13 +313,22 @@ def build_flight_trajectory(plan, rng: np.random.Generator):
     # ground wait for the alignment, then the legs
     legs = np.vstack([[GROUND, al.duration_s] + [np.nan] * 10, legs])
     t0 = -al.duration_s
-    est = al.duration_s + 4 * 3600.0
-    nmax = int(est / FINE_DT_S)
-    out = np.empty((nmax, 12))
+    # the nominal model is integrated into a buffer sized for a typical flight first, and
+    # for the longest run a tape allows (docs/format.md: a run never spans more than 24 h,
+    # the time code's day) only when that is too short: the result does not depend on
+    # the buffer, only the memory does
     leg_t = np.zeros((legs.shape[0], 2))
-    n = _fly(legs, plan.start_lat_rad, plan.start_lon_rad, h0, al.heading_rad, t0, FINE_DT_S, nmax, out, leg_t)
-    if n >= nmax:
-        raise PlanError(f"{plan.source}: the flight does not end within {est / 3600:.0f} h "
+    for span_s in (TYPICAL_FLIGHT_S, MAX_RUN_S - al.duration_s):
+        nmax = int((al.duration_s + span_s) / FINE_DT_S)
+        out = np.empty((nmax, 12))
+        leg_t[:] = 0.0
+        n = _fly(legs, plan.start_lat_rad, plan.start_lon_rad, h0, al.heading_rad, t0, FINE_DT_S, nmax, out,
+                 leg_t)
+        if n < nmax:
+            break
+    else:
+        raise PlanError(f"{plan.source}: the run (alignment and flight) does not end within "
+                        f"{MAX_RUN_S / 3600:.0f} h, the longest a run may span "
                         "(a cruise leg whose target cannot be reached?)")
     # pad on the ground to a whole knot beyond the end
     t_end = t0 + np.ceil((out[n - 1, 0] - t0) / KNOT_DT_S + 1e-9) * KNOT_DT_S + KNOT_DT_S

@@ -190,8 +190,22 @@ class Trajectory:
         Keys: t_s, lat_deg, lon_deg, alt_m, vn_mps, ve_mps, vu_mps, roll_deg, pitch_deg,
         heading_deg (heading in [0, 360)).
         """
-        n = int(np.floor((self.t_end_s - self.t_start_s) * rate_hz + 1e-9)) + 1
-        t = self.t_start_s + np.arange(n) / rate_hz
+        n = self.truth_rows(rate_hz)
+        return self._truth_rows(rate_hz, 0, n)
+
+    def truth_rows(self, rate_hz: float = 40.0) -> int:
+        """Rows of :meth:`to_truth_table` at ``rate_hz``."""
+        return int(np.floor((self.t_end_s - self.t_start_s) * rate_hz + 1e-9)) + 1
+
+    def truth_table_chunks(self, rate_hz: float = 40.0, rows: int = 24_000):
+        """:meth:`to_truth_table` in pieces of ``rows`` rows (a generator of dicts): the
+        same values, never the whole table at once."""
+        n = self.truth_rows(rate_hz)
+        for a in range(0, n, int(rows)):
+            yield self._truth_rows(rate_hz, a, min(n, a + int(rows)))
+
+    def _truth_rows(self, rate_hz: float, a: int, b: int) -> dict[str, np.ndarray]:
+        t = self.t_start_s + np.arange(a, b) / rate_hz
         s = self.sample(t)
         return {
             "t_s": t,
