@@ -404,16 +404,26 @@ def _gauss_markov_grid(rng, sigma, tau, span_s):
 def _apply_errors(m, t, t0, bias, th_amp, th_tau, t_on, gm, noise, normals, sf):
     """Add biases, drift (``gm``: values every second from ``t0``, linearly
     interpolated; trapezoid over each interval), the exact integral of the thermal
-    transient and white noise; divide by 1 + sf."""
+    transient and white noise; divide by 1 + sf.
+
+    The thermal exponential and the drift at an interval's end are those at the next
+    interval's start (the same edge, the same expression): each is computed once per
+    edge and carried to the next interval.
+    """
     n, ns = m.shape
     have_noise = normals.shape[0] == n
+    ex = np.empty(ns)
+    g_a = np.empty(ns)
+    ub = t[0] - t0
+    jb = int(ub)
+    fb = ub - jb
+    for s in range(ns):
+        if th_amp[s] != 0.0:
+            ex[s] = np.exp(-(t[0] - t_on) / th_tau[s])
+        g_a[s] = gm[jb, s] + fb * (gm[jb + 1, s] - gm[jb, s])
     for k in range(n):
-        ta = t[k]
         tb = t[k + 1]
-        dt = tb - ta
-        ua = ta - t0
-        ja = int(ua)
-        fa = ua - ja
+        dt = tb - t[k]
         ub = tb - t0
         jb = int(ub)
         fb = ub - jb
@@ -421,9 +431,12 @@ def _apply_errors(m, t, t0, bias, th_amp, th_tau, t_on, gm, noise, normals, sf):
         for s in range(ns):
             v = m[k, s] + bias[s] * dt
             if th_amp[s] != 0.0:
-                v += th_amp[s] * th_tau[s] * (np.exp(-(ta - t_on) / th_tau[s]) - np.exp(-(tb - t_on) / th_tau[s]))
-            ga = gm[ja, s] + fa * (gm[ja + 1, s] - gm[ja, s])
+                e_b = np.exp(-(tb - t_on) / th_tau[s])
+                v += th_amp[s] * th_tau[s] * (ex[s] - e_b)
+                ex[s] = e_b
+            ga = g_a[s]
             gb = gm[jb, s] + fb * (gm[jb + 1, s] - gm[jb, s])
+            g_a[s] = gb
             v += 0.5 * (ga + gb) * dt
             if have_noise:
                 v += normals[k, s] * noise[s] * sq

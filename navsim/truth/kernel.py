@@ -220,16 +220,36 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
 @njit(cache=True)
 def sample_kernel(t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
                   pos, v_n, mat_nb, w_b, f_b):
-    """Evaluate the trajectory at every time of ``t`` (direct sin/cos)."""
+    """Evaluate the trajectory at every time of ``t`` (direct sin/cos).
+
+    The sine and cosine of a term whose envelope is zero with its two derivatives at
+    ``t`` are not computed: :func:`eval_point` skips such a term (the same envelope
+    values, from the same polynomial evaluation), so they would not be used.
+    """
     K = om.shape[0]
-    sn = np.empty(K)
-    cs = np.empty(K)
+    sn = np.zeros(K)
+    cs = np.zeros(K)
     ch = np.empty((coef.shape[0], 3))
+    nenv = coef.shape[0] - N_BASE
+    live = np.ones(nenv, np.bool_)
+    nseg = coef.shape[1]
     for i in range(t.shape[0]):
+        ti = t[i]
+        if nenv > 0:
+            seg = int(np.floor((ti - t0) / dt))
+            if seg < 0:
+                seg = 0
+            elif seg > nseg - 1:
+                seg = nseg - 1
+            x = ti - (t0 + seg * dt)
+            for e in range(nenv):
+                v, d1, d2 = _poly(coef[N_BASE + e, seg], x)
+                live[e] = not (v == 0.0 and d1 == 0.0 and d2 == 0.0)
         for k in range(K):
-            sn[k] = np.sin(om[k] * t[i])
-            cs[k] = np.cos(om[k] * t[i])
-        eval_point(t[i], sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
+            if tenv[k] < 0 or live[tenv[k]]:
+                sn[k] = np.sin(om[k] * ti)
+                cs[k] = np.cos(om[k] * ti)
+        eval_point(ti, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
                    ch, w_b[i], f_b[i], mat_nb[i], pos[i], v_n[i])
 
 
