@@ -106,9 +106,12 @@ def child(plan: str, chunk_s: float | None, faults: str) -> int:
 
     kw = {} if chunk_s is None else {"chunk_s": chunk_s}
     with tempfile.TemporaryDirectory() as tmp:
+        c0 = time.process_time()
+        simulate("lab-static", Path(tmp) / "w", seed=1, faults=faults)    # load the kernels
+        warm = time.process_time() - c0
         if plan == "-":                              # the floor: imports and warm kernels only
-            simulate("lab-static", Path(tmp) / "w", seed=1, faults=faults)
-            print(json.dumps({"maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+            print(json.dumps({"maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                              "warm_cpu_s": warm}))
             return 0
         c0, t0 = time.process_time(), time.perf_counter()
         res = simulate(plan, Path(tmp) / "o", seed=1, faults=faults, **kw)
@@ -129,9 +132,10 @@ def _run_child(args: list[str]) -> dict:
 
 
 def scaling(hours: list[float], chunk_s: float | None, faults: str, max_run_hours: float) -> int:
-    floor = _run_child(["-", "", faults])["maxrss_mb"]
-    print(f"simulate scaling (faults {faults}; chunk {chunk_s or 'default'} s; each size in a child process; "
-          f"floor of a child that only imported and warmed up: {floor:.0f} MB)")
+    fl = _run_child(["-", "", faults])
+    print(f"simulate scaling (faults {faults}; chunk {chunk_s or 'default'} s; each size in a child process, "
+          f"timed after a warm-up on lab-static; a child that only imported and warmed up peaks at "
+          f"{fl['maxrss_mb']:.0f} MB, its warm-up took {fl['warm_cpu_s']:.2f} s CPU)")
     print(f"{'hours':>6} {'runs':>4} {'flown h':>8} {'CPU s':>8} {'wall s':>8} {'CPU s/h':>8} "
           f"{'x real (CPU)':>12} {'peak MB':>8} {'tape MB':>8}")
     with tempfile.TemporaryDirectory() as tmp:

@@ -465,10 +465,10 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
 
     Notes
     -----
-    The same as reading a :class:`SensorStream` to its end: ``rng`` is left where the
-    whole-span simulation leaves it (after every sample's noise draws).
+    The same as reading a :class:`SensorStream` to its end; ``rng`` is left after every
+    sample's noise draws.
     """
-    stream = SensorStream(traj, errors, rng, t_start_s, t_end_s, rate_hz, quad_points, keep_sensed)
+    stream = SensorStream(traj, errors, rng, t_start_s, t_end_s, rate_hz, quad_points, noise_copy=False)
     counts = np.empty((stream.n + 1, 8), dtype=np.int64)
     counts[0] = 0
     sensed = np.empty((stream.n, 8)) if keep_sensed else None
@@ -501,7 +501,11 @@ class SensorStream:
 
     Parameters
     ----------
-    As :func:`simulate_sensors`.
+    traj, errors, rng, t_start_s, t_end_s, rate_hz, quad_points : as :func:`simulate_sensors`.
+    noise_copy : draw the noise from a copy of ``rng`` and move ``rng`` past it at once
+        (as above); False: from ``rng`` itself as the blocks are made (the caller draws
+        nothing else from ``rng`` until the last block: :func:`simulate_sensors`), which
+        saves drawing the noise twice.
 
     Attributes
     ----------
@@ -512,7 +516,7 @@ class SensorStream:
 
     def __init__(self, traj, errors: SensorErrors | None, rng: np.random.Generator,
                  t_start_s: float | None = None, t_end_s: float | None = None,
-                 rate_hz: float = SAMPLE_HZ, quad_points: int = 4, keep_sensed: bool = False):
+                 rate_hz: float = SAMPLE_HZ, quad_points: int = 4, noise_copy: bool = True):
         errors = SensorErrors() if errors is None else errors
         t0 = traj.t_start_s if t_start_s is None else float(t_start_s)
         t1 = traj.t_end_s if t_end_s is None else float(t_end_s)
@@ -572,10 +576,13 @@ class SensorStream:
 
         # the noise from a copy of rng; rng itself moves past every sample's draws
         self.has_noise = bool(np.any(self.noise > 0))
-        self._rng_noise = np.random.Generator(type(rng.bit_generator)())
-        self._rng_noise.bit_generator.state = rng.bit_generator.state
-        if self.has_noise:
-            _skip_normals(rng, n * 8)
+        if noise_copy:
+            self._rng_noise = np.random.Generator(type(rng.bit_generator)())
+            self._rng_noise.bit_generator.state = rng.bit_generator.state
+            if self.has_noise:
+                _skip_normals(rng, n * 8)
+        else:
+            self._rng_noise = rng
         self.acc, self.comp = np.zeros(8), np.zeros(8)
         self.calibration = truth.calibration
         self.lever_arms_b_m = L.copy()

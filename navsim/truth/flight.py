@@ -313,12 +313,13 @@ def build_flight_trajectory(plan, rng: np.random.Generator):
     # ground wait for the alignment, then the legs
     legs = np.vstack([[GROUND, al.duration_s] + [np.nan] * 10, legs])
     t0 = -al.duration_s
-    # the nominal model is integrated into a buffer sized for a typical flight first, and
-    # for the longest run a tape allows (docs/format.md: a run never spans more than 24 h,
-    # the time code's day) only when that is too short: the result does not depend on
-    # the buffer, only the memory does
+    # the nominal model is integrated into a buffer sized for a typical flight, then
+    # (only when that is too short) for twice that, up to the longest run a tape allows
+    # (docs/format.md: a run never spans more than 24 h, the time code's day): the result
+    # does not depend on the buffer, only the memory does (96 bytes per 0.05 s)
     leg_t = np.zeros((legs.shape[0], 2))
-    for span_s in (TYPICAL_FLIGHT_S, MAX_RUN_S - al.duration_s):
+    span_s = TYPICAL_FLIGHT_S
+    while True:
         nmax = int((al.duration_s + span_s) / FINE_DT_S)
         out = np.empty((nmax, 12))
         leg_t[:] = 0.0
@@ -326,16 +327,22 @@ def build_flight_trajectory(plan, rng: np.random.Generator):
                  leg_t)
         if n < nmax:
             break
-    else:
-        raise PlanError(f"{plan.source}: the run (alignment and flight) does not end within "
-                        f"{MAX_RUN_S / 3600:.0f} h, the longest a run may span "
-                        "(a cruise leg whose target cannot be reached?)")
-    # pad on the ground to a whole knot beyond the end
+        if span_s >= MAX_RUN_S - al.duration_s:
+            raise PlanError(f"{plan.source}: the run (alignment and flight) does not end within "
+                            f"{MAX_RUN_S / 3600:.0f} h, the longest a run may span "
+                            "(a cruise leg whose target cannot be reached?)")
+        span_s = min(2.0 * span_s, MAX_RUN_S - al.duration_s)
+    # pad on the ground to a whole knot beyond the end (in the buffer when it has room)
     t_end = t0 + np.ceil((out[n - 1, 0] - t0) / KNOT_DT_S + 1e-9) * KNOT_DT_S + KNOT_DT_S
     npad = int(round((t_end - out[n - 1, 0]) / FINE_DT_S)) + 3
-    pad = np.repeat(out[n - 1:n], npad, axis=0)
-    pad[:, 0] = out[n - 1, 0] + FINE_DT_S * np.arange(1, npad + 1)
-    fine = np.vstack([out[:n], pad])
+    if n + npad <= nmax:
+        fine = out[:n + npad]
+    else:
+        fine = np.empty((n + npad, 12))
+        fine[:n] = out[:n]
+    del out
+    fine[n:] = fine[n - 1]
+    fine[n:, 0] = fine[n - 1, 0] + FINE_DT_S * np.arange(1, npad + 1)
     t = fine[:, 0]
     # check turn360 legs start over their landmark
     for i, leg in enumerate(plan.legs, start=1):
