@@ -95,11 +95,11 @@ def test_simulate_runs_cpu1_with_the_size_effect_compensation(monkeypatch, tmp_p
     class Stop(Exception):
         pass
 
-    def fake_cpu1(counts, t_s, calibration, init, cfg, *a, **k):
+    def fake_cpu1(calibration, init, n_samples, cfg, *a, **k):
         seen["lever"] = cfg.accel_lever_m
         raise Stop
 
-    monkeypatch.setattr(sim, "run_cpu1", fake_cpu1)     # the name simulate calls
+    monkeypatch.setattr(sim, "Cpu1Stream", fake_cpu1)     # the name simulate calls
     with pytest.raises(Stop):
         sim.simulate("lab-static", tmp_path / "o", seed=1, faults="none")
     from navsim.sensors import DEFAULT_LEVER_ARMS_M
