@@ -6,7 +6,8 @@ the raw gyro and accelerometer counts, keeps the parity-residual window-sum extr
 and every 40 interrupts it stores one *slow block* (docs/format.md section 5) followed by the
 fast frames of the variables that the fast schedule selects.
 
-This module turns a whole run at once (numpy over blocks, no loop per block) into a
+This module turns a whole run (numpy over blocks, no loop per block; :class:`RecorderStream`
+fed CPU1's frames a stretch at a time, as ``tetrad simulate`` does) into a
 :class:`RunRecording`: the header values, one row of slow-block values per record, the
 fast words per record and the records that an observer mark precedes; the tape itself
 is written by ``tapeformat``'s writer (:func:`RunRecording.run_data`).  Every value is

@@ -6,6 +6,11 @@ computer (navsim.cpu1), the DME receiver (navsim.dme; not on the motion table), 
 recording computer (navsim.recorder) and the time code (navsim.timecode); then the
 tape with the chosen fault preset (navsim.tapefaults, tapeformat.writer).
 
+Each run is flown :data:`CHUNK_S` of flight time at a time (sensors, CPU1 and the
+recorder carry their state, :func:`_fly_run`), and truth.parquet is sampled and written a
+row group at a time, so memory does not grow with the 160-Hz and 40-Hz data of a long
+flight; the outputs do not depend on the chunk length.
+
 Outputs in DIR: ``tape.tap``, ``truth.parquet`` (docs/format.md section 9 columns plus ``run``;
 the true sensor errors, DME station biases and the fault log in the provenance) and
 ``plan.toml`` (the plan as flown).  A short summary goes to stdout; a progress bar to

@@ -5,7 +5,9 @@ counts from any source (the sensor simulation, or raw sums decoded from a tape):
 sensor compensation (tetradcore.assembly.compensation), redundancy management with parity and
 voting and the simulated failures (tetradcore.assembly.redundancy), alignment at 20 Hz
 (navsim.cpu1.align) and strapdown navigation at 40 Hz (navsim.cpu1.navigate).  The frame loop
-is compiled with numba (navsim.cpu1.loop).  Algorithms and conventions: docs/cpu1.md;
+is compiled with numba (navsim.cpu1.loop).  ``Cpu1Stream`` is the same fed the counts a
+stretch at a time (its state carried; the outputs bit for bit those of ``run_cpu1``), as
+``tetrad simulate`` does for flights of any length.  Algorithms and conventions: docs/cpu1.md;
 the interface: docs/internal-api.md.
 
 Example

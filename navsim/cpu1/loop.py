@@ -17,7 +17,10 @@ named, statically typed members:
 - :class:`FailureInjection`: the simulated failure (sensor column, kind, magnitude,
   onset sample);
 - :class:`FrameOutputs`: one element (or row) per frame of every output, filled in
-  place by :func:`run_frames`; :func:`empty_outputs` allocates it.
+  place by :func:`run_frames`; :func:`empty_outputs` allocates it;
+- :class:`LoopState`: everything the loop carries from frame to frame (updated in place,
+  :func:`new_loop_state` before the first frame), so that a run can be fed a stretch of
+  samples at a time (``SensorInputs.sample0``) with the result of feeding it whole.
 
 Every member is typed exactly (float64 arrays and floats, int64, bool) by the
 constructors in :mod:`navsim.cpu1.computer`, so that one compiled specialization

@@ -138,3 +138,28 @@ def test_six_hour_flight_in_flat_memory(tmp_path):
     (run,) = tape.runs
     assert len(run) == long["records"][0] and len(run.slow["mtime"]) == len(run)
     assert run.slow["mtime"][-1] > 5.5 * 3600
+
+
+def test_a_run_longer_than_a_day_is_refused(tmp_path):
+    """The flight model's buffer grows past its first 4 h, but a run (alignment and
+    flight) never spans more than the time code's 24 h: one clear error."""
+    from navsim.plans import PlanError, load_plan
+    from navsim.truth import build_trajectory
+
+    plan = tmp_path / "day.toml"
+    plan.write_text(PLAN.split("[[runs]]")[0].replace('name = "short"', 'name = "day"') + """
+[[legs]]
+type = "ground"
+duration_s = 90000
+
+[[legs]]
+type = "takeoff"
+hover_ft = 10
+
+[[legs]]
+type = "land"
+at = "MOFFETT-A"
+duration_s = 20
+""")
+    with pytest.raises(PlanError, match=r"day.toml: the run \(alignment and flight\) does not end within 24 h"):
+        build_trajectory(load_plan(plan), np.random.default_rng(0))
