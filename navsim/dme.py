@@ -141,9 +141,21 @@ def _dwell_sequence(t0, t1, grid_t0, grid_dt, visible, lock_u, drop_u, lock_min,
     return t_out[:n], ch_out[:n]
 
 
+#: Trajectory points sampled at a time (the full truth sample of a point is 200 bytes).
+SAMPLE_BLOCK = 65_536
+
+
 def _sample_deg(traj, t):
-    s = traj.sample(np.asarray(t, float))
-    return np.degrees(np.asarray(s.lat_rad)), np.degrees(np.asarray(s.lon_rad)), np.asarray(s.alt_m, float)
+    """Latitude, longitude (deg) and height (m) at the times ``t``, sampled a block at a time."""
+    t = np.asarray(t, float)
+    lat, lon, alt = np.empty(t.size), np.empty(t.size), np.empty(t.size)
+    for a in range(0, t.size, SAMPLE_BLOCK):
+        b = min(t.size, a + SAMPLE_BLOCK)
+        s = traj.sample(t[a:b])
+        lat[a:b] = np.degrees(np.asarray(s.lat_rad))
+        lon[a:b] = np.degrees(np.asarray(s.lon_rad))
+        alt[a:b] = np.asarray(s.alt_m, float)
+    return lat, lon, alt
 
 
 def simulate_dme(traj, channels, utc0_s: float, rng: np.random.Generator, config: DmeConfig | None = None) -> DmeReadings:
