@@ -333,7 +333,10 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
             with step("cpu1"):
                 out = cpu.feed(counts, alt)
             with step("recorder"):
-                recorder.feed(out, counts[out.sample_index - a])
+                try:
+                    recorder.feed(out, counts[out.sample_index - a])
+                except rec_mod.RecorderError as exc:
+                    raise TetradError(f"{plan.source}: run {k}: {exc}") from None
             if keep:
                 kept_counts.append(counts)
                 kept_out.append(out)
