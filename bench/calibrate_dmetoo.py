@@ -82,7 +82,8 @@ def true_errors(d: Path) -> dict:
 def reduce_flight(d: Path, config: SmootherConfig) -> dict:
     """DMETOO's smoothed reference of one flight folder, compared with truth.parquet.
 
-    Returns the reference errors (reference minus truth, north/east, m) and sigmas at the
+    Returns the reference errors (truth minus reference, north/east, m: ``ne_offset_m``
+    gives its first point minus its second; the statistics are symmetric) and sigmas at the
     reference's times, and the station-bias z-scores (estimate - simulated) / sigma.
     """
     state = read_parquet(d / "state.parquet")
@@ -163,9 +164,9 @@ def gtonyk_check(d: Path, flight: dict, every_s: float = 60.0) -> dict:
     # --weighted (DMETOO's sigmas) and the fit of the true navigator error (--reference truth)
     sn, se = sm.sigma_n_m[keep][idx], sm.sigma_e_m[keep][idx]
     cw = td.fit_tilt_drift(t[idx], dn[idx], de[idx], sigma_n=sn, sigma_e=se)
-    # navigator minus truth = (navigator minus reference) + (reference minus truth)
-    en = dn[idx] + np.interp(t[idx], sm.t_s, flight["err_n_m"])
-    ee = de[idx] + np.interp(t[idx], sm.t_s, flight["err_e_m"])
+    # navigator minus truth = (navigator minus reference) - (truth minus reference)
+    en = dn[idx] - np.interp(t[idx], sm.t_s, flight["err_n_m"])
+    ee = de[idx] - np.interp(t[idx], sm.t_s, flight["err_e_m"])
     ct = td.fit_tilt_drift(t[idx], en, ee)
     return {
         "vs_truth_fit": np.array([(cl.error_growth_knots - ct.error_growth_knots) / cl.error_growth_sigma_knots,

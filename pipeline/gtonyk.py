@@ -8,7 +8,11 @@ is zero), the recorded velocities.  Writes
 - ``DIR/tiltdrift.json``: docs/format.md section 10 (plus documented extra keys),
 - ``DIR/gtonyk.txt``: the flight's line in the columns of the report's Tables 4, 6, 8
   and 10, with the sigmas and the model's caveats,
-- ``DIR/plots/gtonyk.png``: observed and modelled north and east errors (Figure 28).
+- ``DIR/plots/gtonyk.png``: observed and modelled north and east errors (Figure 28);
+
+with ``--reference truth`` (the simulator's true error) the same files are named
+``tiltdrift-truth.json``, ``gtonyk-truth.txt``, ``plots/gtonyk-truth.png``, so that they
+never replace the fit of the DME residuals.
 
 The model and the fits are in :mod:`pipeline.tiltdrift`; docs/gtonyk.md describes the
 options and the file contents.
@@ -44,7 +48,7 @@ MAX_STATIC_SPEED_MPS = 15.0
 
 #: The choices of ``run``'s options (``--mode``, ``--model``, ``--reference``).
 MODES = ("position", "velocity", "both")
-MODELS = ("classical", "extended")
+MODELS = ("classical", "extended", "physical")
 REFERENCES = ("dme", "truth", "static")
 
 
@@ -180,15 +184,56 @@ def _sample(t, *cols, every):
     return (t[idx],) + tuple(None if c is None else c[idx] for c in cols)
 
 
-def _fit(kind, t, n, e, sn, se, path, model, lat_rad, position_obs=None):
+def _fit(kind, t, n, e, sn, se, path, model, lat_rad, position_obs=None, motion=None):
+    """Classical fit, and the extended (at rest) or physical (along the flight) one."""
     try:
         cl = td.fit_tilt_drift(t, n, e, kind, sn, se, position_obs=position_obs)
         ex = None
         if model == "extended":
             ex = td.fit_extended(t, n, e, lat_rad, kind, sn, se)
+        elif model == "physical" and kind == "position":
+            track, prior = motion
+            ex = td.fit_physical(track, t, n, e, sn, se, prior=prior)
     except td.TiltDriftError as exc:
         raise TetradError(f"{path}: {exc}") from None
     return cl, ex
+
+
+def _motion(state, state_path: Path):
+    """(navigator track, prior) of the physical model from STATE's navigation rows."""
+    need = ("lat_deg", "lon_deg", "vn_mps", "ve_mps", "roll_deg", "pitch_deg", "heading_deg")
+    if state is None:
+        flight_file(state_path.parent, state_path.name, note="the physical model needs the recorded motion")
+    missing = [c for c in need if c not in state.columns]
+    if missing:
+        raise TetradError(f"{state_path}: the physical model needs column {missing[0]!r} (recorded motion)")
+    nav = _nav_rows(state)
+    nav = nav[np.all(np.isfinite(nav[list(need)].to_numpy(float)), axis=1)]
+    if len(nav) < 2:
+        raise TetradError(f"{state_path}: no navigation rows with the recorded motion")
+    t_all = state["t_s"].to_numpy(float)
+    align = -float(np.nanmin(t_all)) if np.nanmin(t_all) < 0 else td.PhysicalPrior().alignment_s
+    return td.nav_track_from_state(nav), td.PhysicalPrior(alignment_s=align)
+
+
+def output_names(reference: str) -> dict:
+    """The files one run writes, by what produced them: ``-truth`` for ``--reference truth``."""
+    sfx = "-truth" if reference == "truth" else ""
+    return {"tiltdrift": f"tiltdrift{sfx}.json", "table": f"gtonyk{sfx}.txt", "plot": f"plots/gtonyk{sfx}.png"}
+
+
+def _flight_id(dirp: Path) -> str:
+    """The flight's identifier: header.json's flight and run, else the folder's name."""
+    try:
+        import json
+
+        h = json.loads((dirp / "header.json").read_text(encoding="utf-8"))
+        flight = str(h.get("flight", "")).strip()
+        if flight:
+            return f"{flight} run {h['run']}" if h.get("run") is not None else flight
+    except (OSError, ValueError, AttributeError):
+        pass
+    return dirp.resolve().name
 
 
 def _flight_date(state, dirp: Path) -> str:
@@ -222,14 +267,14 @@ def _parity(state):
 # outputs
 # ------------------------------------------------------------------------------------------
 
-def _extended_icd(ex: td.ExtendedFit) -> dict:
+def _extended_icd(ex) -> dict:
     s = ex.summary()
     out = {}
     for axis in ("north", "east"):
         a = s[axis]
-        out[axis] = {"drift_deg_per_hr": a["drift_deg_per_hr"], "tilt_deg": a["apparent_tilt_deg"],
+        out[axis] = {"drift_deg_per_hr": a["drift_deg_per_hr"], "tilt_deg": a.get("apparent_tilt_deg", a["tilt_deg"]),
                      "drift_sigma_deg_per_hr": a["drift_sigma_deg_per_hr"],
-                     "tilt_sigma_deg": a["apparent_tilt_sigma_deg"]}
+                     "tilt_sigma_deg": a.get("apparent_tilt_sigma_deg", a["tilt_sigma_deg"])}
     out["error_growth_knots"] = s["error_growth_knots"]
     out["error_growth_sigma_knots"] = s["error_growth_sigma_knots"]
     out["n_samples"] = s["n_samples"]
@@ -315,7 +360,8 @@ def _plot(path: Path, panels, date: str):
             ax.plot(pnl["t_s"] / 60.0, obs_s * scale, "o", ms=3, color="k", label="samples fitted")
             ax.plot(t_fine / 60.0, mod * scale, color="C0", lw=1.6, label="tilt-drift model")
             if mex is not None:
-                ax.plot(t_fine / 60.0, mex * scale, "--", color="C3", lw=1.4, label="extended model")
+                ax.plot(t_fine / 60.0, mex * scale, "--", color="C3", lw=1.4,
+                        label=pnl.get("extended_label", "extended model"))
             ax.set_ylabel(f"{axis} {kind} error, {unit}")
             ax.grid(True, lw=0.4)
             if i == 0:
@@ -351,7 +397,7 @@ def run(
         ``reference="truth"``).
     every_s : sampling interval of the errors, s (``--every``).
     mode : ``position``, ``velocity`` (static laboratory runs) or ``both`` (``--mode``).
-    model : ``classical`` or ``extended`` (``--model``).
+    model : ``classical``, ``extended`` (at rest) or ``physical`` (along the flight) (``--model``).
     weighted : weighted least squares with DMETOO's sigmas (``--weighted``, position mode).
     reference : position reference: ``dme``, ``truth`` or ``static`` (``--reference``).
     argv : the command line, recorded in tiltdrift.json's provenance.
@@ -380,7 +426,7 @@ def run(
         north_drift_deg_per_hr=doc["north"]["drift_deg_per_hr"], east_drift_deg_per_hr=doc["east"]["drift_deg_per_hr"],
         warnings=warnings, table=table, stdout=stdout,
         stderr="".join(f"tetrad {STAGE}: warning: {w}\n" for w in warnings),
-        paths={"tiltdrift": dirp / "tiltdrift.json", "table": dirp / "gtonyk.txt", "plot": dirp / "plots" / "gtonyk.png"},
+        paths={k: dirp / v for k, v in output_names(reference).items()},
         exit_code=EXIT_DEGRADED if warnings else EXIT_OK)
 
 
@@ -393,6 +439,12 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
     state_path = dirp / "state.parquet"
     state = _load_state(state_path)
     lat_rad = None
+    motion = None
+    if opts.model == "physical":
+        if opts.mode == "velocity" or opts.reference == "static":
+            raise TetradError("--model physical fits a flight's position errors (--reference dme or truth, "
+                              "position mode); for a laboratory run at rest use --model extended")
+        motion = _motion(state, state_path)
     if opts.model == "extended":
         if state is None or "lat_deg" not in state.columns:
             raise TetradError(f"{state_path}: the extended model needs the latitude (lat_deg) from STATE")
@@ -431,10 +483,11 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
         inputs[path.stem] = path
         ts, ns, es, sns, ses = _sample(t, n, e, sn, se, every=opts.every_s)
         cl, ex = _fit(kind, ts, ns, es, sns, ses, path, opts.model, lat_rad,
-                      position_obs=pos_obs if kind == "velocity" else None)
+                      position_obs=pos_obs if kind == "velocity" else None, motion=motion)
         results[kind] = (cl, ex)
         panels.append({"kind": kind, "t_all": t, "n_all": n, "e_all": e, "t_s": ts, "n_s": ns, "e_s": es,
-                       "classical": cl, "extended": ex})
+                       "classical": cl, "extended": ex,
+                       "extended_label": "physical model" if opts.model == "physical" else "extended model"})
     if state is not None:
         inputs["state"] = state_path
 
@@ -445,7 +498,8 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
     if ex is not None:
         base.update(out)
         base["residual_rms_m"] = ex.residual_rms if primary == "position" else base.get("residual_rms_m")
-    doc = dict(base)
+    doc = {"flight_id": _flight_id(dirp), "folder": dirp.resolve().name}
+    doc.update(base)
     doc["mode"] = primary
     doc["model"] = opts.model
     doc["weighted"] = bool(opts.weighted)
@@ -457,7 +511,7 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
     doc["warnings"] = warnings
     if ex is not None:
         doc["classical"] = cl.icd_dict()
-        doc["extended"] = ex.summary()
+        doc[opts.model] = ex.summary()
     if "velocity" in results and primary != "velocity":
         doc["velocity"] = results["velocity"][0].icd_dict()
         if results["velocity"][1] is not None:
@@ -467,7 +521,8 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
     doc["provenance"] = provenance(STAGE, argv, inputs,
                                    {"every_s": opts.every_s, "mode": opts.mode, "model": opts.model,
                                     "weighted": opts.weighted, "reference": opts.reference})
-    atomic_write_json(dirp / "tiltdrift.json", doc)
+    names = output_names(opts.reference)
+    atomic_write_json(dirp / names["tiltdrift"], doc)
 
     date = _flight_date(state, dirp)
     n_suspect = _suspect_count(state)
@@ -477,7 +532,7 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
         label = f"{kind[:3]} classical" + (" W" if opts.weighted and kind == "position" else "")
         rows.append((label, c.icd_dict()))
         if x is not None:
-            rows.append((f"{kind[:3]} extended", _extended_icd(x)))
+            rows.append((f"{kind[:3]} {opts.model}", _extended_icd(x)))
     notes = [f"WARNING: {w}." for w in warnings] + [td.TILT_NOTE + ".",
              "drift rates are the steady level gyro drifts the model needs; initial velocity errors "
              "and vertical drift are neglected, as in the report.",
@@ -486,6 +541,17 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
              f"samples every {opts.every_s:g} s; 1-sigma from the covariance of the fit with the residuals "
              "taken as an AR(1) sequence in time (coefficient and variance by restricted maximum likelihood, "
              "averaged over the coefficient's likelihood; docs/gtonyk.md); parity extrema are STATE's, counts."]
+    if opts.model == "physical":
+        px = results["position"][1]
+        notes.append("physical: the navigator's error equations along the flight (azimuth error acting on "
+                     "every turn and acceleration, body-axis gyro biases with their in-run drift and start-up "
+                     "transient turned with the recorded attitude; DMETOO's smoother model); its drift rates "
+                     "are the mean level drift the navigator felt over the navigation time, the ones to "
+                     "trust as gyro drift (docs/gtonyk.md). The reference's own error: Gauss-Markov, "
+                     f"correlation time {px.ref_tau_s[0]:.0f} / {px.ref_tau_s[1]:.0f} s, "
+                     f"{px.ref_sigma_m[0]:.1f} / {px.ref_sigma_m[1]:.1f} m (north / east, maximum likelihood).")
+        notes.append("classical: the apparent drift rates and error growth of the report (how this navigator's "
+                     "error grew), which absorb the azimuth error in turns: not the gyro drift.")
     if opts.model == "extended":
         notes.append("extended: error-state model with Earth-rate coupling (azimuth, accelerometer biases); "
                      "its tilts are the combinations theta - a/g the data determine, its east drift and "
@@ -505,6 +571,6 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
                          f"slow error or the samples are too dense): the sigmas allow for it (up to {ratio:.1f} "
                          f"times the independent-sample ones).")
     table = format_table(date, rows, parity, notes)
-    atomic_write_text(dirp / "gtonyk.txt", table)
-    _plot(dirp / "plots" / "gtonyk.png", panels, date)
+    atomic_write_text(dirp / names["table"], table)
+    _plot(dirp / names["plot"], panels, date)
     return doc, table

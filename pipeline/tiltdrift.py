@@ -62,6 +62,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
+from reference.multilat import NavTrack
+from reference.smoother import (
+    PHYSICAL_STATES,
+    NavigatorErrorModel,
+    SmootherConfig,
+    kalman_rts,
+    model_noise,
+    navigator_inputs,
+    physical_dynamics,
+)
 from tetradcore import earth
 from tetradcore.earth import MEAN_GRAVITY_MPS2, MEAN_RADIUS_M, OMEGA_IE_RAD_S
 from tetradcore.units import DEG_PER_HR_RAD_PER_S, DEG_RAD, G0_MPS2, KNOT_MPS
@@ -797,3 +807,328 @@ def fit_extended(t_s, err_n, err_e, lat_rad: float, kind: str = "position", sigm
     return ExtendedFit(kind, float(lat_rad), x0, cov, float(scale_n * np.median(wn)),
                        float(scale_e * np.median(we)), int(max(rn.size, re.size)),
                        float(np.sqrt(np.mean(r * r))), f, radius_m, gravity_mps2)
+
+
+# --------------------------------------------------------------------------------------
+# Physical model: the navigator's error equations along the flown motion
+# --------------------------------------------------------------------------------------
+
+#: States of the physical fit: the 13 of DMETOO's physical smoother (reference.smoother:
+#: position and velocity errors, tilts and azimuth in the phi-angle form, body-axis gyro
+#: and accelerometer biases), the gyros' in-run drift (first-order Gauss-Markov) and
+#: start-up transient (exponential decay), body axes, the running means of the level
+#: drift (north, east) and the reference's own error (north, east).
+PHYSICAL_FIT_STATES = PHYSICAL_STATES + ("gyro_gm_x_rad_s", "gyro_gm_y_rad_s", "gyro_gm_z_rad_s",
+                                         "gyro_th_x_rad_s", "gyro_th_y_rad_s", "gyro_th_z_rad_s",
+                                         "mean_drift_n_rad_s", "mean_drift_e_rad_s", "ref_n_m", "ref_e_m")
+_PHYS = {name: i for i, name in enumerate(PHYSICAL_FIT_STATES)}
+_NP = len(PHYSICAL_STATES)
+_GY = _PHYS["gyro_x_rad_s"]
+_GM = _PHYS["gyro_gm_x_rad_s"]
+_TH = _PHYS["gyro_th_x_rad_s"]
+_MEAN = _PHYS["mean_drift_n_rad_s"]
+_PHI0 = _PHYS["phi_n_rad"]
+_REF = _PHYS["ref_n_m"]
+#: Bounds of the reference error's correlation time, s, and sigma, m (maximum likelihood).
+REF_TAU_BOUNDS_S = (10.0, 36000.0)
+REF_SIGMA_BOUNDS_M = (0.01, 5000.0)
+#: White part of each sample's error, m (the STATE positions' resolution and the
+#: reference's sample-to-sample noise; below the AR(1) part on every flight).
+WHITE_SIGMA_M = 0.5
+#: Interval of the physical fit's filter events, s (the dynamics averaged over each).
+EVENT_STEP_S = 20.0
+
+
+def nav_track_from_state(nav) -> NavTrack:
+    """The navigator's track (reference.multilat.NavTrack) from STATE's navigation rows."""
+    get = lambda c: nav[c].to_numpy(float) if c in nav.columns else None  # noqa: E731
+    alt = get("baro_alt_m")
+    if alt is None:
+        alt = get("alt_m")
+    return NavTrack(nav["t_s"].to_numpy(float), nav["lat_deg"].to_numpy(float), nav["lon_deg"].to_numpy(float),
+                    alt, get("vn_mps"), get("ve_mps"), get("vu_mps"), get("roll_deg"), get("pitch_deg"),
+                    get("heading_deg"))
+
+
+@dataclass(frozen=True)
+class PhysicalPrior:
+    """Priors and process noise of the physical fit: the sensor assembly's error budget.
+
+    The numbers are those DMETOO's smoother uses (``reference.smoother.NavigatorErrorModel``,
+    kept equal to navsim's defaults by a test).  Each body-axis gyro error is the sum of
+    a constant residual bias (prior ``gyro_bias_deg_per_hr``), an in-run first-order
+    Gauss-Markov drift (stationary σ and τ of the budget) and the start-up transient,
+    an exponential decay with the budget's time constant whose amplitude at navigation
+    start has the prior σ_th exp(−age/τ_th), age = the alignment's duration (power-on
+    at the start of alignment); the angle random walk drives the attitude errors.  The
+    accelerometer biases, a nuisance here, keep the smoother's form (prior = bias,
+    drift and transient together, random walk of PSD Σ 2σ²/τ), and the velocity random
+    walk drives the velocity errors.  The initial position and velocity errors are
+    those of a ground alignment at rest at a surveyed point.
+    """
+
+    position_m: float = 1.0
+    velocity_mps: float = 0.01
+    alignment_s: float = 300.0    #: age of the start-up transient at navigation start
+    navigator: NavigatorErrorModel = NavigatorErrorModel()
+
+    def noise_and_sigmas(self):
+        """(PSDs, prior sigmas, Gauss-Markov and transient time constants) of the gyro/navigator states."""
+        m = self.navigator
+        qc13, sig13 = model_noise(SmootherConfig(navigator=m))
+        n = _MEAN
+        qc = np.zeros(n)
+        sig = np.zeros(n)
+        qc[:_NP], sig[:_NP] = qc13, sig13
+        sig[:2] = self.position_m
+        sig[2:4] = self.velocity_mps
+        d = DEG_PER_HR_RAD_PER_S
+        qc[_GY:_GY + 3] = 0.0
+        sig[_GY:_GY + 3] = m.gyro_bias_deg_per_hr * d
+        sig[_GM:_GM + 3] = m.gyro_drift_deg_per_hr * d
+        qc[_GM:_GM + 3] = 2.0 * (m.gyro_drift_deg_per_hr * d) ** 2 / m.gyro_drift_tau_s
+        sig[_TH:_TH + 3] = m.gyro_thermal_deg_per_hr * d * np.exp(-self.alignment_s / m.gyro_thermal_tau_s)
+        return qc, sig, m.gyro_drift_tau_s, m.gyro_thermal_tau_s
+
+
+@dataclass(frozen=True)
+class PhysicalFit:
+    """Physical-model fit of one flight's position errors (:func:`fit_physical`).
+
+    ``level_drift_rad_s`` (north, east) and ``level_cov`` are the mean level drift rates
+    over the navigation time, (1/T) ∫ C_b^n(t) ε(t) dt over the rows N and E, with their
+    covariance given all samples (the filter's running-mean states at the end).
+    """
+
+    level_drift_rad_s: np.ndarray
+    level_cov: np.ndarray
+    x0: np.ndarray               #: smoothed state at navigation start (:data:`PHYSICAL_FIT_STATES`)
+    cov0: np.ndarray
+    t_grid_s: np.ndarray = field(repr=False)
+    d_grid_m: np.ndarray = field(repr=False)   #: smoothed navigator position error (n, 2) on the grid
+    ref_tau_s: tuple = (0.0, 0.0)              #: the reference error's correlation time per channel
+    ref_sigma_m: tuple = (0.0, 0.0)            #: and its sigma (maximum likelihood)
+    n_samples: int = 0
+    residual_rms: float = float("nan")         #: RMS of samples minus smoothed navigator error, m
+    lat_rad: float = 0.0
+    kind: str = "position"
+    radius_m: float = MEAN_RADIUS_M
+
+    def value(self, name: str) -> float:
+        return float(self.x0[_PHYS[name]])
+
+    def sigma(self, name: str) -> float:
+        return float(np.sqrt(self.cov0[_PHYS[name], _PHYS[name]]))
+
+    def error_growth(self):
+        """(knots, sigma knots) of R |mean level drift|.
+
+        First-order sigma along the estimate, plus in quadrature the upward bias of a
+        magnitude from the spread across it (σ⊥²/(2|w|), at most σ⊥), so that the
+        interval stays honest where the drift is small next to its sigma.
+        """
+        w = np.asarray(self.level_drift_rad_s, float)
+        c = np.asarray(self.level_cov, float)
+        mag = float(np.hypot(*w))
+        tr = float(np.trace(c))
+        var1 = float((w / mag) @ c @ (w / mag)) if mag > 0 else 0.5 * tr
+        var_perp = max(tr - var1, 0.0)
+        bias = min(var_perp / (2.0 * mag), np.sqrt(var_perp)) if mag > 0 else np.sqrt(var_perp)
+        return (float(self.radius_m * mag / KNOT_MPS),
+                float(self.radius_m * np.sqrt(var1 + bias**2) / KNOT_MPS))
+
+    def model(self, t_s, kind: str | None = None):
+        """Smoothed navigator (north, east) position error at ``t_s``, m."""
+        t = np.asarray(t_s, float)
+        return np.interp(t, self.t_grid_s, self.d_grid_m[:, 0]), np.interp(t, self.t_grid_s, self.d_grid_m[:, 1])
+
+    def summary(self) -> dict:
+        """JSON-ready summary in the report's units."""
+        w = self.level_drift_rad_s / DEG_PER_HR_RAD_PER_S
+        s = np.sqrt(np.diag(self.level_cov)) / DEG_PER_HR_RAD_PER_S
+        g, gs = self.error_growth()
+        body = {ax: {"gyro_bias_deg_per_hr": self.value(f"gyro_{ax}_rad_s") / DEG_PER_HR_RAD_PER_S,
+                     "gyro_bias_sigma_deg_per_hr": self.sigma(f"gyro_{ax}_rad_s") / DEG_PER_HR_RAD_PER_S,
+                     "accel_bias_ug": self.value(f"accel_{ax}_mps2") / G0_MPS2 * 1e6,
+                     "accel_bias_sigma_ug": self.sigma(f"accel_{ax}_mps2") / G0_MPS2 * 1e6} for ax in "xyz"}
+        corr = float(self.level_cov[0, 1] / np.sqrt(self.level_cov[0, 0] * self.level_cov[1, 1]))
+        return {
+            "north": {"drift_deg_per_hr": float(w[0]), "drift_sigma_deg_per_hr": float(s[0]),
+                      "tilt_deg": -self.value("phi_n_rad") / DEG_RAD, "tilt_sigma_deg": self.sigma("phi_n_rad") / DEG_RAD},
+            "east": {"drift_deg_per_hr": float(w[1]), "drift_sigma_deg_per_hr": float(s[1]),
+                     "tilt_deg": -self.value("phi_e_rad") / DEG_RAD, "tilt_sigma_deg": self.sigma("phi_e_rad") / DEG_RAD},
+            "drift_correlation": corr,
+            "azimuth_deg": self.value("psi_rad") / DEG_RAD,
+            "azimuth_sigma_deg": self.sigma("psi_rad") / DEG_RAD,
+            "body_at_start": body,
+            "error_growth_knots": g,
+            "error_growth_sigma_knots": gs,
+            "latitude_deg": self.lat_rad / DEG_RAD,
+            "n_samples": self.n_samples,
+            "residual_rms": self.residual_rms,
+            "reference_error_tau_s": {"north": float(self.ref_tau_s[0]), "east": float(self.ref_tau_s[1])},
+            "reference_error_sigma_m": {"north": float(self.ref_sigma_m[0]), "east": float(self.ref_sigma_m[1])},
+            "note": "drift rates: the gyro biases the navigator integrated (body axes, with their in-run drift), "
+                    "turned to north and east with the recorded attitude and averaged over the navigation "
+                    "time; tilts and azimuth at navigation start (tilt = -phi)",
+        }
+
+
+def _physical_events(nav: NavTrack, t_s, radius_m, omega_ie_rad_s, tau_gm_s, tau_th_s,
+                     step_s: float = EVENT_STEP_S):
+    """Event grid and the dynamics of the 17-state model over the interval ending at each event.
+
+    The dynamics are evaluated at the midpoints of the fine grid (navigation start,
+    STATE's navigation rows and the sample times) and averaged, weighted by duration,
+    over the intervals of the coarse event grid (every ``step_s`` and the sample times):
+    the transition over an interval is then exact for states constant over it, and the
+    neglected commutator terms (a turn's specific force changing within the interval)
+    are below a few centimetres for ψ of a milliradian and 20-s intervals.
+    """
+    tn = np.asarray(nav.t_s, float)
+    t = np.asarray(t_s, float)
+    fine = np.union1d(np.concatenate([[0.0], tn[tn >= 0.0]]), t)
+    mid = 0.5 * (fine[1:] + fine[:-1])
+    inp = navigator_inputs(nav, mid)
+    n_st = len(PHYSICAL_FIT_STATES)
+    ff = np.zeros((mid.size, n_st, n_st))
+    ff[:, :_NP, :_NP] = physical_dynamics(inp, radius_m, omega_ie_rad_s)
+    c = inp["c_bn"]
+    span = max(float(fine[-1]), 1.0)
+    for blk in (_GM, _TH):      # the drift and the transient turn the attitude as the bias does
+        ff[:, _PHI0:_PHI0 + 3, blk:blk + 3] = -c
+    # running mean of the level drift: s' = (C_b^n ε_total)_(N,E) / T, so s(T) = mean (level drift
+    # = C ε with the classical sign: the phi-angle rate is -C ε and the tilt is -phi)
+    for blk in (_GY, _GM, _TH):
+        ff[:, _MEAN:_MEAN + 2, blk:blk + 3] = c[:, :2, :] / span
+    ff[:, np.arange(_GM, _GM + 3), np.arange(_GM, _GM + 3)] = -1.0 / tau_gm_s
+    ff[:, np.arange(_TH, _TH + 3), np.arange(_TH, _TH + 3)] = -1.0 / tau_th_s
+    # coarse events: the first fine instant of every step, the samples, the end
+    cell = np.floor(fine / step_s)
+    keep = np.concatenate([[True], cell[1:] != cell[:-1]]) | np.isin(fine, t)
+    keep[-1] = True
+    ev = np.flatnonzero(keep)
+    dt = np.diff(fine)
+    fw = ff * dt[:, None, None]
+    fm = np.zeros((ev.size, n_st, n_st))
+    fm[1:] = np.add.reduceat(fw, ev[:-1], axis=0) / np.diff(fine[ev])[:, None, None]
+    return fine[ev], fm, inp
+
+
+def _physical_run(grid, fm, qc0, sig0, t_obs, zn, ze, rw_n, rw_e, tau, sigma, backward=False):
+    """One filter (and smoother) pass with reference-error parameters ``tau``, ``sigma`` (per channel)."""
+    nk = fm.shape[1]
+    fk = fm.copy()
+    qc = np.zeros(nk)
+    qc[:qc0.size] = qc0
+    for c in range(2):
+        fk[:, _REF + c, _REF + c] = -1.0 / tau[c]
+        qc[_REF + c] = 2.0 * sigma[c] ** 2 / tau[c]
+    p0 = np.zeros(nk)
+    p0[:sig0.size] = sig0**2
+    p0[_REF:_REF + 2] = np.asarray(sigma, float) ** 2
+    # events: every grid instant (prediction), and two scalar updates at each sample
+    j = np.searchsorted(grid, t_obs)
+    n_ev = grid.size + 2 * t_obs.size
+    order = np.argsort(np.concatenate([np.arange(grid.size) * 3.0, j * 3.0 + 1.0, j * 3.0 + 2.0]), kind="stable")
+    src = np.concatenate([np.arange(grid.size), j, j])[order]
+    t_ev = grid[src]
+    f_ev = fk[src]
+    h = np.zeros((n_ev, nk))
+    y = np.zeros(n_ev)
+    rv = np.zeros(n_ev)
+    kind = np.concatenate([np.zeros(grid.size), np.ones(t_obs.size), np.full(t_obs.size, 2.0)])[order]
+    obs = np.concatenate([np.zeros(grid.size), zn, ze])[order]
+    rwh = np.concatenate([np.zeros(grid.size), rw_n, rw_e])[order]
+    for c, (dstate, rstate) in enumerate(((_PHYS["dn_m"], _REF), (_PHYS["de_m"], _REF + 1))):
+        m = kind == c + 1
+        h[m, dstate] = 1.0
+        h[m, rstate] = 1.0
+        y[m] = obs[m]
+        rv[m] = rwh[m]
+    out = kalman_rts(t_ev, f_ev, qc, h, y, rv, np.zeros(nk), np.diag(p0), 1e9, backward)
+    return out, t_ev, kind
+
+
+def fit_physical(nav: NavTrack, t_s, err_n, err_e, sigma_n=None, sigma_e=None,
+                 prior: PhysicalPrior | None = None, radius_m: float = MEAN_RADIUS_M,
+                 omega_ie_rad_s: float = OMEGA_IE_RAD_S, reference_error=None) -> PhysicalFit:
+    """Fit the navigator's error equations along the flight to sampled position errors.
+
+    A Kalman filter and Rauch-Tung-Striebel smoother over the navigation time with the
+    strapdown error model of DMETOO's smoother (:func:`reference.smoother.physical_dynamics`:
+    -ψ × f in every turn and acceleration, the Schuler and Earth-rate couplings,
+    body-axis gyro and accelerometer biases turned with the recorded attitude), its
+    process noise from the sensor error budget (:class:`PhysicalPrior`), two running-mean
+    states that integrate the level drift C_b^n ε / T, and the sampled errors' own error
+    (the DME reference's slowly varying error, or nothing for the true error) as a
+    first-order Gauss-Markov process per channel whose correlation time and sigma are
+    estimated by maximum likelihood of the innovations.  The filter's running means at
+    the end are the mean level drift rates given every sample, with their covariance.
+
+    Parameters
+    ----------
+    nav : the navigator's track (:func:`nav_track_from_state`), velocities and attitude.
+    t_s, err_n, err_e : array_like (n,)
+        Sample times (s since navigation start) and north/east position errors, m
+        (NaN samples dropped).
+    sigma_n, sigma_e : array_like, optional
+        Per-sample sigmas of the reference (``--weighted``): added as a white part of
+        the samples' error (instead of :data:`WHITE_SIGMA_M`).
+    prior : PhysicalPrior, optional
+    reference_error : ((tau_n_s, tau_e_s), (sigma_n_m, sigma_e_m)), optional
+        Fix the reference error's parameters instead of estimating them.
+
+    Raises
+    ------
+    TiltDriftError
+        Fewer than 3 usable samples in a channel, or no navigation rows.
+    """
+    import scipy.optimize
+
+    prior = prior or PhysicalPrior()
+    qc0, sig0, tau_gm, tau_th = prior.noise_and_sigmas()
+    t = np.asarray(t_s, float)
+    zn = np.asarray(err_n, float)
+    ze = np.asarray(err_e, float)
+    ok = np.isfinite(t) & (t >= 0.0) & np.isfinite(zn) & np.isfinite(ze)
+    for arr in (sigma_n, sigma_e):
+        if arr is not None:
+            ok &= np.isfinite(np.asarray(arr, float)) & (np.asarray(arr, float) > 0)
+    if np.count_nonzero(ok) < 3:
+        raise TiltDriftError(f"physical model: too few samples: {np.count_nonzero(ok)} (need at least 3)")
+    tn = np.asarray(nav.t_s, float)
+    if np.count_nonzero(tn >= 0.0) < 2:
+        raise TiltDriftError("physical model: the navigator's track has no navigation rows")
+    order = np.argsort(t[ok], kind="stable")
+    t, zn, ze = t[ok][order], zn[ok][order], ze[ok][order]
+    rw_n = np.full(t.size, WHITE_SIGMA_M**2) if sigma_n is None else np.asarray(sigma_n, float)[ok][order] ** 2
+    rw_e = np.full(t.size, WHITE_SIGMA_M**2) if sigma_e is None else np.asarray(sigma_e, float)[ok][order] ** 2
+    grid, fm, _ = _physical_events(nav, t, radius_m, omega_ie_rad_s, tau_gm, tau_th)
+    lo = np.log([REF_TAU_BOUNDS_S[0], REF_TAU_BOUNDS_S[0], REF_SIGMA_BOUNDS_M[0], REF_SIGMA_BOUNDS_M[0]])
+    hi = np.log([REF_TAU_BOUNDS_S[1], REF_TAU_BOUNDS_S[1], REF_SIGMA_BOUNDS_M[1], REF_SIGMA_BOUNDS_M[1]])
+
+    def nll(u):
+        u = np.clip(u, lo, hi)
+        out, _, _ = _physical_run(grid, fm, qc0, sig0, t, zn, ze, rw_n, rw_e, np.exp(u[:2]), np.exp(u[2:]))
+        return -out[4]
+
+    if reference_error is None:
+        s0 = np.log(np.clip([np.std(zn), np.std(ze)], 1.0, 1000.0))
+        best = scipy.optimize.minimize(nll, np.concatenate([np.log([7200.0, 7200.0]), s0 - 1.0]),
+                                       method="Nelder-Mead", options={"xatol": 0.1, "fatol": 0.05, "maxfev": 80})
+        u = np.clip(best.x, lo, hi)
+    else:
+        u = np.log(np.concatenate([np.asarray(reference_error[0], float), np.asarray(reference_error[1], float)]))
+    tau, sigma = np.exp(u[:2]), np.exp(u[2:])
+    (xs, ps, _, _, _), t_ev, kind = _physical_run(grid, fm, qc0, sig0, t, zn, ze, rw_n, rw_e, tau, sigma, backward=True)
+    # the running means at the end are the filter's (= the smoother's) last state
+    mean = xs[-1, _MEAN:_MEAN + 2]
+    mean_cov = ps[-1, _MEAN:_MEAN + 2, _MEAN:_MEAN + 2]
+    grid_rows = kind == 0
+    d_grid = xs[grid_rows][:, [_PHYS["dn_m"], _PHYS["de_m"]]]
+    res = np.concatenate([zn - np.interp(t, grid, d_grid[:, 0]), ze - np.interp(t, grid, d_grid[:, 1])])
+    lat = float(np.radians(np.mean(nav.lat_deg)))
+    return PhysicalFit(mean, mean_cov, xs[0], ps[0], grid, d_grid, (float(tau[0]), float(tau[1])),
+                       (float(sigma[0]), float(sigma[1])), int(t.size), float(np.sqrt(np.mean(res * res))), lat,
+                       radius_m=radius_m)

@@ -11,7 +11,8 @@ from pipeline.commands.args import StageParser, emit, run_stage
 def build_parser() -> StageParser:
     p = StageParser(gtonyk.STAGE, description="Fit the tilt-drift error model (report Appendix A) to the "
                     "navigator's errors of one flight folder; write tiltdrift.json, gtonyk.txt "
-                    "and plots/gtonyk.png.")
+                    "and plots/gtonyk.png (tiltdrift-truth.json, gtonyk-truth.txt and "
+                    "plots/gtonyk-truth.png with --reference truth).")
     p.add_argument("dir", metavar="DIR", help="flight folder (residuals.parquet, state.parquet)")
     p.add_argument("--every", type=float, default=60.0, metavar="S",
                    help="sampling interval of the errors, s (default 60, so that samples are "
@@ -20,8 +21,11 @@ def build_parser() -> StageParser:
                    help="fit position errors (flights), velocity errors (static laboratory runs: "
                         "the recorded velocity is the error), or both (default position)")
     p.add_argument("--model", choices=gtonyk.MODELS, default="classical",
-                   help="classical tilt-drift model, or the extended error-state model with "
-                        "Earth-rate coupling (compared with the classical fit in the outputs)")
+                   help="classical tilt-drift model (the report's apparent drift and error "
+                        "growth); extended: error-state model at rest with Earth-rate coupling "
+                        "(laboratory runs); physical: the navigator's error equations along the "
+                        "flight, whose drift rates estimate the gyro drift (flights); the last two "
+                        "are compared with the classical fit in the outputs")
     p.add_argument("--weighted", action="store_true",
                    help="weighted least squares with DMETOO's sigma_n_m/sigma_e_m (position mode)")
     p.add_argument("--reference", choices=gtonyk.REFERENCES, default="dme",

@@ -129,14 +129,14 @@ def test_fault_free_simulated_flight_flags_no_row(short_pair):
 
 def _gtonyk(folder):
     assert gtonyk_cmd.main([str(folder), "--reference", "truth"]) == 0
-    return json.loads((folder / "tiltdrift.json").read_text())
+    return json.loads((folder / "tiltdrift-truth.json").read_text())
 
 
 def test_gtonyk_ignores_the_suspect_row(short_pair, monkeypatch):
     clean, bad, row = short_pair
     a, b = _gtonyk(clean), _gtonyk(bad)
-    assert "1 navigation row of STATE flagged q_value_suspect" in (bad / "gtonyk.txt").read_text()
-    assert "0 navigation rows of STATE flagged" in (clean / "gtonyk.txt").read_text()
+    assert "1 navigation row of STATE flagged q_value_suspect" in (bad / "gtonyk-truth.txt").read_text()
+    assert "0 navigation rows of STATE flagged" in (clean / "gtonyk-truth.txt").read_text()
     for axis in ("north", "east"):
         d, s = a[axis]["drift_deg_per_hr"], a[axis]["drift_sigma_deg_per_hr"]
         assert abs(b[axis]["drift_deg_per_hr"] - d) < s, axis

@@ -157,7 +157,7 @@ def test_velocity_and_static_modes(tmp_path, capsys):
     assert vdoc["residual_rms_m"] < 20.0     # velocity-fitted model against the static position errors
     rc, _, err = _run([tmp_path, "--reference", "truth"], capsys)
     assert rc == 0, err
-    doc = json.loads((tmp_path / "tiltdrift.json").read_text())
+    doc = json.loads((tmp_path / "tiltdrift-truth.json").read_text())
     assert doc["reference"] == "truth" and "truth" in doc["provenance"]["inputs"]
     for axis in ("north", "east"):
         for k in ("drift_deg_per_hr", "tilt_deg"):
@@ -175,6 +175,9 @@ def test_velocity_and_static_modes(tmp_path, capsys):
     ("nostate", ["--model", "extended"], "the extended model needs the latitude"),
     ("nostate", ["--reference", "truth"], "state.parquet: no such file"),
     ("full", ["--reference", "static", "--weighted"], "--weighted uses DMETOO's sigmas"),
+    ("full", ["--model", "physical"], "the physical model needs column 'roll_deg' (recorded motion)"),
+    ("full", ["--model", "physical", "--mode", "velocity"], "--model physical fits a flight's position errors"),
+    ("nostate", ["--model", "physical"], "state.parquet: no such file"),
 ])
 def test_errors_one_line_exit_2(tmp_path, capsys, setup, argv, message):
     if setup == "short":
@@ -313,7 +316,7 @@ def test_default_flight_dme_reference_good_enough(tmp_path, capsys):
     for ref in ("dme", "truth"):
         rc, _, err = _run([d, "--reference", ref], capsys)
         assert rc == 0, err
-        doc = json.loads((d / "tiltdrift.json").read_text())
+        doc = json.loads((d / ("tiltdrift-truth.json" if ref == "truth" else "tiltdrift.json")).read_text())
         growth[ref] = doc["error_growth_knots"]
         assert doc["n_samples"] >= 60
     assert growth["dme"] == pytest.approx(growth["truth"], rel=0.10), growth
@@ -332,3 +335,48 @@ def test_velocity_mode_on_a_moving_run_warns_exit_1(tmp_path, capsys):
     doc = json.loads((tmp_path / "tiltdrift.json").read_text())
     assert len(doc["warnings"]) == 1
     assert "WARNING" in (tmp_path / "gtonyk.txt").read_text()
+
+
+def _add_attitude(d, heading_deg=0.0):
+    st = pd.read_parquet(d / "state.parquet")
+    for c, v in (("roll_deg", 0.0), ("pitch_deg", 0.0), ("heading_deg", heading_deg), ("vu_mps", 0.0)):
+        st[c] = v
+    write_parquet(d / "state.parquet", {c: st[c].to_numpy() for c in st.columns}, {c: "1" for c in st.columns},
+                  provenance("test", []))
+
+
+def test_truth_reference_writes_its_own_files(tmp_path, capsys):
+    """``--reference truth`` never replaces the fit of the DME residuals (issue 18): its
+    outputs are named -truth, and every JSON product names the flight."""
+    _write_flight(tmp_path)
+    assert _run([tmp_path], capsys)[0] == 0
+    dme_doc = (tmp_path / "tiltdrift.json").read_text()
+    dme_txt = (tmp_path / "gtonyk.txt").read_text()
+    rc, out, err = _run([tmp_path, "--reference", "truth"], capsys)
+    assert rc == 0, err
+    assert (tmp_path / "tiltdrift.json").read_text() == dme_doc
+    assert (tmp_path / "gtonyk.txt").read_text() == dme_txt
+    truth = json.loads((tmp_path / "tiltdrift-truth.json").read_text())
+    assert truth["reference"] == "truth" and json.loads(dme_doc)["reference"] == "dme"
+    assert (tmp_path / "gtonyk-truth.txt").exists() and (tmp_path / "plots" / "gtonyk-truth.png").exists()
+    for doc in (truth, json.loads(dme_doc)):
+        assert doc["flight_id"] == doc["folder"] == tmp_path.resolve().name      # no header.json: the folder
+
+
+def test_physical_model_outputs(tmp_path, capsys):
+    """``--model physical``: the section 10 keys from the physical fit (mean level drift, its
+    sigma), the classical fit kept under ``classical``, a row of each in gtonyk.txt."""
+    _write_flight(tmp_path)
+    _add_attitude(tmp_path)
+    rc, out, err = _run([tmp_path, "--model", "physical"], capsys)
+    assert rc == 0, err
+    doc = json.loads((tmp_path / "tiltdrift.json").read_text())
+    assert ICD_KEYS <= set(doc) and doc["model"] == "physical"
+    assert set(doc["north"]) == ICD_AXIS_KEYS
+    ph = doc["physical"]
+    assert doc["north"]["drift_deg_per_hr"] == ph["north"]["drift_deg_per_hr"]
+    assert doc["error_growth_knots"] == ph["error_growth_knots"]
+    assert doc["classical"]["north"]["drift_deg_per_hr"] != ph["north"]["drift_deg_per_hr"]
+    assert 0 < ph["north"]["drift_sigma_deg_per_hr"] < 0.05
+    table = (tmp_path / "gtonyk.txt").read_text()
+    assert "pos classical" in table and "pos physical" in table and "mean level drift" in table

@@ -343,3 +343,119 @@ def test_ar1_covariance_of_white_samples_is_the_textbook_one():
     keep = np.r_[0:40, 60:120]
     cov_gap, _, _ = td.ar1_covariance(T_2H[keep], x_mat[keep], obs[keep])
     assert np.all(np.isfinite(cov_gap)) and np.all(np.diag(cov_gap) > 0)
+
+
+# --------------------------------------------------------------------------------------
+# physical model (the navigator's error equations along the flight)
+# --------------------------------------------------------------------------------------
+
+def _turning_track(span_s=2400.0, speed_mps=50.0, leg_s=300.0, lat_deg=37.4):
+    """A NavTrack flying legs of ``leg_s`` joined by 90° rate-one turns (3°/s, banked)."""
+    from reference.multilat import NavTrack
+
+    t = np.arange(0.0, span_s + 0.5, 1.0)
+    rate = np.where((t % leg_s) > leg_s - 30.0, np.radians(3.0), 0.0)     # 30 s turns, 90°
+    hdg = np.concatenate([[0.0], np.cumsum(rate[:-1])])
+    vn, ve = speed_mps * np.cos(hdg), speed_mps * np.sin(hdg)
+    roll = np.degrees(np.arctan(speed_mps * rate / G))
+    lat = lat_deg + np.cumsum(vn) / R / DEG_RAD
+    lon = -121.0 + np.cumsum(ve) / (R * np.cos(np.radians(lat_deg))) / DEG_RAD
+    return NavTrack(t, lat, lon, np.full(t.size, 300.0), vn, ve, np.zeros(t.size), roll, np.zeros(t.size),
+                    np.degrees(hdg))
+
+
+def _model_draws(track, ts, n_trials, rng, tau_s=900.0, sigma_m=15.0, noise=True):
+    """Draws of the physical fit's state along the event grid from its own prior and process
+    noise (transition and noise by the matrix exponential, Van Loan), and the sampled errors."""
+    import scipy.linalg
+
+    prior = td.PhysicalPrior()
+    qc0, sig0, tau_gm, tau_th = prior.noise_and_sigmas()
+    grid, fm, _ = td._physical_events(track, ts, R, OMEGA_IE_RAD_S, tau_gm, tau_th)
+    nk = fm.shape[1]
+    qc = np.zeros(nk)
+    qc[:qc0.size] = qc0 if noise else 0.0
+    p0 = np.zeros(nk)
+    p0[:sig0.size] = sig0**2
+    fm = fm.copy()
+    for c in range(2):
+        fm[:, td._REF + c, td._REF + c] = -1.0 / tau_s
+        qc[td._REF + c] = 2.0 * sigma_m**2 / tau_s
+        p0[td._REF + c] = sigma_m**2
+    x = rng.standard_normal((n_trials, nk)) * np.sqrt(p0)
+    xs = np.empty((grid.size, n_trials, nk))
+    xs[0] = x
+    for k in range(1, grid.size):
+        dt = grid[k] - grid[k - 1]
+        a = np.zeros((2 * nk, 2 * nk))
+        a[:nk, :nk] = -fm[k] * dt
+        a[:nk, nk:] = np.diag(qc) * dt
+        a[nk:, nk:] = fm[k].T * dt
+        b = scipy.linalg.expm(a)
+        phi = b[nk:, nk:].T
+        q = phi @ b[:nk, nk:]
+        q = 0.5 * (q + q.T)
+        w, v = np.linalg.eigh(q)
+        x = x @ phi.T + (rng.standard_normal((n_trials, nk)) * np.sqrt(np.clip(w, 0, None))) @ v.T
+        xs[k] = x
+    j = np.searchsorted(grid, ts)
+    zn = xs[j, :, td._PHYS["dn_m"]] + xs[j, :, td._REF] + rng.normal(0, td.WHITE_SIGMA_M, (ts.size, n_trials))
+    ze = xs[j, :, td._PHYS["de_m"]] + xs[j, :, td._REF + 1] + rng.normal(0, td.WHITE_SIGMA_M, (ts.size, n_trials))
+    return zn.T, ze.T, xs[-1, :, td._MEAN:td._MEAN + 2]
+
+
+def test_physical_fit_noise_free_recovers_the_mean_level_drift():
+    """Errors made by the matrix exponential of the same equations with constant biases (no
+    process noise, no reference error): the fit returns the mean level drift C_b^n ε over
+    the flight, whose sign is the classical model's (a north drift grows an east error)."""
+    track = _turning_track()
+    ts = np.arange(60.0, 2400.0 + 1, 60.0)
+    rng = np.random.default_rng(5)
+    zn, ze, truth = _model_draws(track, ts, 1, rng, sigma_m=0.01, noise=False)
+    fit = td.fit_physical(track, ts, zn[0], ze[0], reference_error=((900.0, 900.0), (0.01, 0.01)))
+    s = np.sqrt(np.diag(fit.level_cov))
+    assert np.all(np.abs(fit.level_drift_rad_s - truth[0]) < 3 * s)
+    assert np.all(s < 0.5 * 0.002 * DPH)       # the samples halve the prior (0.002 deg/hr; the rest: bias drift)
+    assert fit.residual_rms < 2.0
+
+
+def test_physical_fit_sign_against_the_classical_model():
+    """At rest heading north with a north gyro bias (body x), the physical fit's north drift
+    is the classical fit's (the error equations share the sign convention)."""
+    from reference.multilat import NavTrack
+
+    t = np.arange(0.0, 3600.0 + 0.5, 1.0)
+    z = np.zeros(t.size)
+    track = NavTrack(t, np.full(t.size, 37.4), np.full(t.size, -121.0), np.full(t.size, 10.0), z, z, z, z, z, z)
+    w = 0.05 * DPH
+    ts = np.arange(60.0, 3600.0 + 1, 60.0)
+    # the classical model's east error of a north drift, with the extended model's Earth-rate coupling
+    ex_f = td.error_state_matrix(np.radians(37.4))
+    x0 = np.zeros(td.N_STATES)
+    x0[td._I["drift_n_rad_s"]] = w
+    xs = td.transition_matrices(ex_f, ts) @ x0
+    fit = td.fit_physical(track, ts, xs[:, 0], xs[:, 1], reference_error=((900.0, 900.0), (0.01, 0.01)))
+    assert fit.level_drift_rad_s[0] == pytest.approx(w, rel=0.05)
+
+
+@pytest.mark.slow
+def test_physical_fit_one_sigma_coverage_on_model_draws():
+    """Flight-like errors (turns, bias drift, a correlated reference error) drawn from the
+    model: the printed 1 sigma of the mean level drift covers the truth on about 68 % of
+    trials; the classical fit of the same samples, against the same truth, does not."""
+    track = _turning_track()
+    ts = np.arange(60.0, 2400.0 + 1, 60.0)
+    rng = np.random.default_rng(11)
+    n = 40
+    zn, ze, truth = _model_draws(track, ts, n, rng)
+    z_ph, z_cl = [], []
+    for i in range(n):
+        f = td.fit_physical(track, ts, zn[i], ze[i], reference_error=((900.0, 900.0), (15.0, 15.0)))
+        z_ph.append((f.level_drift_rad_s - truth[i]) / np.sqrt(np.diag(f.level_cov)))
+        c = td.fit_tilt_drift(ts, zn[i], ze[i])
+        z_cl.append((np.array([c.north.drift_rad_s, c.east.drift_rad_s]) - truth[i])
+                    / np.sqrt([c.north.cov_reported[0, 0], c.east.cov_reported[0, 0]]))
+    inside = np.mean(np.abs(np.array(z_ph)) < 1.0, axis=0)
+    assert np.all((inside > 0.50) & (inside < 0.86)), inside          # binomial, n = 40: 0.68 ± 2.2 sd
+    inside_cl = np.mean(np.abs(np.array(z_cl)) < 1.0, axis=0)
+    assert np.all(inside_cl < 0.45), inside_cl
