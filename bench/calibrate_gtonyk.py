@@ -148,7 +148,8 @@ def flight_data(d: Path) -> dict:
     return out
 
 
-def check_flight(d: Path, every_s: float = EVERY_S, weighted: bool = False, truth_fit: bool = False) -> dict:
+def check_flight(d: Path, every_s: float = EVERY_S, weighted: bool = False, truth_fit: bool = False,
+                 weighted_only: bool = False) -> dict:
     """All fits of one flight against the truth: normalised errors (fit - true) / printed sigma."""
     fd = flight_data(d)
     state = read_parquet(d / "state.parquet")
@@ -171,7 +172,8 @@ def check_flight(d: Path, every_s: float = EVERY_S, weighted: bool = False, trut
         s = np.sqrt(np.diag(cov))
         return np.array([(wfit[0] - w_true[0]) / s[0], (wfit[1] - w_true[1]) / s[1], (g - g_true) / gs])
 
-    for label, zn, ze in (("dme", dn[idx], de[idx]),) + ((("truth", en, ee),) if truth_fit else ()):
+    for label, zn, ze in ((("dme", dn[idx], de[idx]),) if not weighted_only else ()) + (
+            (("truth", en, ee),) if truth_fit else ()):
         cl = td.fit_tilt_drift(ts, zn, ze)
         out[f"classical/{label}"] = z_of((cl.north.drift_rad_s, cl.east.drift_rad_s),
                                          np.diag([cl.north.cov_reported[0, 0], cl.east.cov_reported[0, 0]]),
@@ -186,11 +188,12 @@ def check_flight(d: Path, every_s: float = EVERY_S, weighted: bool = False, trut
         out[f"physical/{label}"] = z_of(ph.level_drift_rad_s, ph.level_cov, g, gs)
         out[f"physical/{label}/fit"] = ph
         out[f"classical/{label}/fit"] = cl
-    if weighted:
+    if weighted or weighted_only:
         sn, se = fd["sigma_n_m"][keep][idx], fd["sigma_e_m"][keep][idx]
         phw = td.fit_physical(track, ts, dn[idx], de[idx], sigma_n=sn, sigma_e=se, prior=prior)
         g, gs = phw.error_growth()
         out["physical-weighted/dme"] = z_of(phw.level_drift_rad_s, phw.level_cov, g, gs)
+        out["physical-weighted/dme/fit"] = phw
     return out
 
 
@@ -211,6 +214,7 @@ def main(argv=None) -> int:
     p.add_argument("--flights", default="out/calibrate_dmetoo", help="folder of the simulated flights (reused)")
     p.add_argument("--per-flight", action="store_true", help="one line per flight as well")
     p.add_argument("--weighted", action="store_true", help="also the physical fit weighted by DMETOO's sigmas")
+    p.add_argument("--weighted-only", action="store_true", help="only the weighted physical fit")
     p.add_argument("--truth-fit", action="store_true",
                    help="also fit the noise-free true navigator error (navigator minus truth)")
     args = p.parse_args(argv)
@@ -219,9 +223,17 @@ def main(argv=None) -> int:
           f"{EVERY_S:g} s; physical smoother reference")
     checks = []
     for d in dirs:
-        c = check_flight(d, weighted=args.weighted, truth_fit=args.truth_fit)
+        c = check_flight(d, weighted=args.weighted, truth_fit=args.truth_fit, weighted_only=args.weighted_only)
         checks.append(c)
-        if args.per_flight:
+        if args.per_flight and args.weighted_only:
+            ph = c["physical-weighted/dme/fit"]
+            w = ph.level_drift_rad_s / DEG_PER_HR_RAD_PER_S
+            s = np.sqrt(np.diag(ph.level_cov)) / DEG_PER_HR_RAD_PER_S
+            print(f"  {d.name:<18} true {c['true_deg_per_hr'][0]:+.4f} {c['true_deg_per_hr'][1]:+.4f} | weighted "
+                  f"physical {w[0]:+.4f}±{s[0]:.4f} {w[1]:+.4f}±{s[1]:.4f}, reference error tau "
+                  f"{ph.ref_tau_s[0]:.0f}/{ph.ref_tau_s[1]:.0f} s sigma {ph.ref_sigma_m[0]:.0f}/{ph.ref_sigma_m[1]:.0f} m"
+                  f", z {np.array2string(c['physical-weighted/dme'], precision=2)}", flush=True)
+        elif args.per_flight:
             ph = c["physical/dme/fit"]
             w = ph.level_drift_rad_s / DEG_PER_HR_RAD_PER_S
             s = np.sqrt(np.diag(ph.level_cov)) / DEG_PER_HR_RAD_PER_S

@@ -53,6 +53,19 @@ matrices by the matrix exponential, all sample times at once).  Accelerometer bi
 and tilt remain nearly inseparable in a run of a few hours; their priors decide the
 split and the posterior sigmas say so.  The vehicle's own motion (specific force of
 manoeuvres, transport rate) is not modelled.
+
+Physical model
+--------------
+:func:`fit_physical`: the navigator's error equations along the flight (DMETOO's
+physical smoother model, ``reference.smoother.physical_dynamics``: −ψ × f in every turn
+and acceleration, body-axis gyro and accelerometer biases turned with the recorded
+attitude), with the gyro error as turn-on bias + Gauss-Markov in-run drift + start-up
+transient from the sensor error budget, running-mean states whose final value is the
+mean level drift (1/T)∫C_b^n ε dt, and the samples' own error as a Gauss-Markov process
+(maximum likelihood).  A Kalman filter and RTS smoother; the drift rates it prints are
+the mean level drift the navigator felt, with the covariance of the filter (the
+residuals' correlation is in the model).  On flights these, not the classical ones,
+estimate the gyro drift (docs/gtonyk.md has the coverage on 48 simulated flights).
 """
 
 from __future__ import annotations
@@ -1073,8 +1086,9 @@ def fit_physical(nav: NavTrack, t_s, err_n, err_e, sigma_n=None, sigma_e=None,
         Sample times (s since navigation start) and north/east position errors, m
         (NaN samples dropped).
     sigma_n, sigma_e : array_like, optional
-        Per-sample sigmas of the reference (``--weighted``): added as a white part of
-        the samples' error (instead of :data:`WHITE_SIGMA_M`).
+        Per-sample sigmas of the reference (DMETOO's, ``--weighted``): the reference
+        error's sigma is then their median per channel (DMETOO's calibrated sigma, not
+        estimated), and only its correlation time is estimated.
     prior : PhysicalPrior, optional
     reference_error : ((tau_n_s, tau_e_s), (sigma_n_m, sigma_e_m)), optional
         Fix the reference error's parameters instead of estimating them.
@@ -1102,8 +1116,11 @@ def fit_physical(nav: NavTrack, t_s, err_n, err_e, sigma_n=None, sigma_e=None,
         raise TiltDriftError("physical model: the navigator's track has no navigation rows")
     order = np.argsort(t[ok], kind="stable")
     t, zn, ze = t[ok][order], zn[ok][order], ze[ok][order]
-    rw_n = np.full(t.size, WHITE_SIGMA_M**2) if sigma_n is None else np.asarray(sigma_n, float)[ok][order] ** 2
-    rw_e = np.full(t.size, WHITE_SIGMA_M**2) if sigma_e is None else np.asarray(sigma_e, float)[ok][order] ** 2
+    rw_n = np.full(t.size, WHITE_SIGMA_M**2)
+    rw_e = np.full(t.size, WHITE_SIGMA_M**2)
+    fixed_sigma = None
+    if sigma_n is not None and sigma_e is not None:
+        fixed_sigma = np.log([np.median(np.asarray(sigma_n, float)[ok]), np.median(np.asarray(sigma_e, float)[ok])])
     grid, fm, _ = _physical_events(nav, t, radius_m, omega_ie_rad_s, tau_gm, tau_th)
     lo = np.log([REF_TAU_BOUNDS_S[0], REF_TAU_BOUNDS_S[0], REF_SIGMA_BOUNDS_M[0], REF_SIGMA_BOUNDS_M[0]])
     hi = np.log([REF_TAU_BOUNDS_S[1], REF_TAU_BOUNDS_S[1], REF_SIGMA_BOUNDS_M[1], REF_SIGMA_BOUNDS_M[1]])
@@ -1113,7 +1130,11 @@ def fit_physical(nav: NavTrack, t_s, err_n, err_e, sigma_n=None, sigma_e=None,
         out, _, _ = _physical_run(grid, fm, qc0, sig0, t, zn, ze, rw_n, rw_e, np.exp(u[:2]), np.exp(u[2:]))
         return -out[4]
 
-    if reference_error is None:
+    if reference_error is None and fixed_sigma is not None:
+        best = scipy.optimize.minimize(lambda v: nll(np.concatenate([v, fixed_sigma])), np.log([1800.0, 1800.0]),
+                                       method="Nelder-Mead", options={"xatol": 0.1, "fatol": 0.05, "maxfev": 40})
+        u = np.concatenate([np.clip(best.x, lo[:2], hi[:2]), fixed_sigma])
+    elif reference_error is None:
         s0 = np.log(np.clip([np.std(zn), np.std(ze)], 1.0, 1000.0))
         best = scipy.optimize.minimize(nll, np.concatenate([np.log([7200.0, 7200.0]), s0 - 1.0]),
                                        method="Nelder-Mead", options={"xatol": 0.1, "fatol": 0.05, "maxfev": 80})
