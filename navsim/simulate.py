@@ -63,10 +63,6 @@ RUN_GAP_S = 1200.0
 ROUTE_STEP_S = 10.0
 #: Rate of truth.parquet, Hz.
 TRUTH_HZ = 40.0
-#: pyarrow writer options of truth.parquet besides zstd and page checksums: no dictionary
-#: pages (no float column of a trajectory repeats enough to gain from one, and trying
-#: costs time).
-TRUTH_PARQUET_OPTIONS = {"use_dictionary": False}
 #: Rows of a row group of truth.parquet (an hour at 40 Hz; the table is sampled and
 #: written a row group at a time).
 TRUTH_ROW_GROUP_ROWS = 144_000
@@ -448,49 +444,21 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
                      truth_rows=truth_rows, timings=timings, fault_log=log, internals=internals)
 
 
-def truth_schema(prov: dict):
-    """The pyarrow schema of truth.parquet: float64 columns (``run`` int64) with their
-    units (:data:`TRUTH_UNITS`) and the provenance, as ``tetradcore.io.write_parquet``
-    writes them."""
-    import json
-
-    import pyarrow as pa
-
-    from tetradcore.io import PROVENANCE_KEY, _jsonable
-
-    fields = [pa.field(name, pa.int64() if name == "run" else pa.float64(), metadata={b"unit": unit.encode()})
-              for name, unit in TRUTH_UNITS.items()]
-    return pa.schema(fields, metadata={PROVENANCE_KEY: json.dumps(_jsonable(dict(prov))).encode()})
-
-
 def write_truth(path: Path, trajs, prov: dict, rows_per_group: int = TRUTH_ROW_GROUP_ROWS) -> int:
     """Write truth.parquet from the runs' trajectories, ``rows_per_group`` rows at a time
     (one row group each; sampled at :data:`TRUTH_HZ` as it is written: the table is never
-    held whole); atomically, zstd, page checksums (as ``tetradcore.io.write_parquet``).
+    held whole), with :class:`tetradcore.io.ParquetStream` (units, provenance, zstd, page
+    checksums, atomic rename, as every parquet file of a flight folder).
 
     Returns the number of rows.
     """
-    import os
+    from tetradcore.io import ParquetStream
 
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from tetradcore.io import tmp_path_for
-
-    schema = truth_schema(prov)
     names = list(TRUTH_UNITS)
-    tmp = tmp_path_for(path)
-    total = 0
-    try:
-        with pq.ParquetWriter(tmp, schema, compression="zstd", write_page_checksum=True,
-                              **TRUTH_PARQUET_OPTIONS) as writer:
-            for k, traj in enumerate(trajs, start=1):
-                for tab in traj.truth_table_chunks(TRUTH_HZ, rows_per_group):
-                    tab["run"] = np.full(tab["t_s"].size, k, np.int64)
-                    writer.write_table(pa.Table.from_arrays([pa.array(tab[c]) for c in names], schema=schema))
-                    total += tab["t_s"].size
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return total
+    with ParquetStream(path, TRUTH_UNITS, prov=prov) as out:
+        for k, traj in enumerate(trajs, start=1):
+            for tab in traj.truth_table_chunks(TRUTH_HZ, rows_per_group):
+                tab["run"] = np.full(tab["t_s"].size, k, np.int64)
+                out.write({c: tab[c] for c in names})
+        out.close()
+    return out.rows

@@ -174,18 +174,24 @@ class ParquetStream:
     of one row group is written once, exactly as :func:`write_parquet` writes it.
     Memory: one row group (the largest ``write``), whatever the file's length.
 
+    When the provenance is known before the rows (``prov`` given to the constructor, e.g.
+    the simulator's truth table), the file is written once, row group by row group, and
+    :meth:`close` takes no provenance.
+
     Parameters
     ----------
     path : the final path.
     units, descriptions : as for :func:`write_parquet`; every write has the same columns,
         in the same order, with the same types (a mismatch is a ``ValueError`` naming the column).
+    prov : the provenance, when it is known at the start (see above).
     """
 
     def __init__(self, path: str | os.PathLike, units: Mapping[str, str],
-                 descriptions: Mapping[str, str] | None = None):
+                 descriptions: Mapping[str, str] | None = None, prov: Mapping[str, Any] | None = None):
         self.path = Path(path)
         self.units = dict(units)
         self.descriptions = dict(descriptions or {})
+        self._prov = None if prov is None else dict(prov)
         self.rows = 0
         self.row_groups = 0
         self._held: pa.Table | None = None
@@ -220,6 +226,14 @@ class ParquetStream:
         self._check(table)
         self.rows += table.num_rows
         self.row_groups += 1
+        if self._prov is not None:          # provenance known: one pass, no copy
+            if self._writer is None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._tmp = tmp_path_for(self.path)
+                meta = schema_metadata(self._prov, self._field_units())
+                self._writer = pq.ParquetWriter(self._tmp, table.schema.with_metadata(meta), **WRITE_OPTIONS)
+            self._writer.write_table(table)
+            return
         if self._writer is None and self._held is None:
             self._held = table
             return
@@ -231,8 +245,20 @@ class ParquetStream:
             self._held = None
         self._writer.write_table(table)
 
-    def close(self, prov: Mapping[str, Any]) -> None:
-        """Write the provenance and rename the file into place."""
+    def close(self, prov: Mapping[str, Any] | None = None) -> None:
+        """Write the provenance (unless given to the constructor) and rename the file into place."""
+        if self._prov is not None:
+            if prov is not None:
+                raise ValueError(f"{self.path}: provenance given twice")
+            if self._writer is None:
+                raise ValueError(f"{self.path}: no rows written")
+            self._writer.close()
+            self._writer = None
+            os.replace(self._tmp, self.path)
+            self._tmp = None
+            return
+        if prov is None:
+            raise ValueError(f"{self.path}: close() needs the provenance")
         meta = schema_metadata(prov, self._field_units())
         if self._writer is None:
             if self._held is None:

@@ -170,3 +170,29 @@ def test_parquet_stream_interrupted_leaves_no_file_and_keeps_the_old_one(tmp_pat
             raise RuntimeError("killed")
     assert [p.name for p in tmp_path.iterdir()] == ["s.parquet"]
     assert io.read_provenance(path) == {"old": True, "units": UNITS} and len(io.read_parquet(path)) == 3
+
+
+def test_parquet_stream_with_provenance_known_at_the_start(tmp_path):
+    """``prov`` given up front: one pass, several row groups, the same content and
+    metadata as the two-pass file; ``close`` refuses a second provenance."""
+    import pyarrow.parquet as pq
+
+    from tetradcore.io import ParquetStream, read_parquet, read_provenance
+
+    prov = {"stage": "test", "quality": {"rows": 6}}
+    parts = [{"t_s": np.arange(3.0) + 3 * k, "run": np.full(3, k, np.int64)} for k in range(2)]
+    one, two = tmp_path / "one.parquet", tmp_path / "two.parquet"
+    with ParquetStream(one, {"t_s": "s", "run": "1"}, prov=prov) as out:
+        for p in parts:
+            out.write(p)
+        with pytest.raises(ValueError, match="provenance given twice"):
+            out.close(prov)
+        out.close()
+    with ParquetStream(two, {"t_s": "s", "run": "1"}) as out:
+        for p in parts:
+            out.write(p)
+        out.close(prov)
+    assert pq.ParquetFile(one).num_row_groups == 2
+    assert read_parquet(one).equals(read_parquet(two))
+    assert read_provenance(one) == read_provenance(two)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
