@@ -2,6 +2,7 @@
 against the simulator's truth: the properties the issues ask of the whole chain."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -156,3 +157,16 @@ def test_final_errors_in_fltst_txt_match_the_recorded_words_at_the_benchmark(fli
     tn, te = _ne_m(tr["lat_deg"], tr["lon_deg"], {"lat_deg": bm.lat_deg, "lon_deg": bm.lon_deg})
     assert np.hypot(tn, te)[0] < 30.0
     assert "Final RSS pos err, n.mi." in (flight / "fltst.txt").read_text()
+
+
+def test_default_tape_is_the_one_docs_navsim_quotes(flight):
+    """The default flight's tape is byte for byte the one docs/navsim.md gives the sha256 of."""
+    import re
+
+    from tetradcore.io import sha256_file
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "navsim.md").read_text()
+    quoted = re.search(r"Default flight \(`tetrad simulate triangle --seed 1 --faults typical`\): the tape's\s+"
+                       r"sha256 is `([0-9a-f]{64})`", doc)
+    assert quoted, "docs/navsim.md no longer quotes the default tape's sha256"
+    assert sha256_file(flight / "tape.tap") == quoted.group(1)
