@@ -29,6 +29,7 @@ import pandas as pd
 
 from pipeline import tiltdrift as td
 from pipeline.flightdir import flight_file, open_folder
+from pipeline.plotting import flight_title
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from tetradcore.earth import ned_displacement_m
@@ -339,7 +340,10 @@ def format_table(date: str, fits: list[tuple[str, dict]], parity: dict, notes: l
     return "\n".join(lines) + "\n"
 
 
-def _plot(path: Path, panels, date: str):
+def _plot(path: Path, panels, folder: Path):
+    """GTONYK's figure: per fitted kind (columns), the observed north and east errors, the
+    samples fitted and the models; titled with the flight (:func:`plotting.flight_title`)
+    and each model's error growth."""
     import matplotlib.pyplot as plt
 
     ncol = len(panels)
@@ -365,8 +369,12 @@ def _plot(path: Path, panels, date: str):
             ax.set_ylabel(f"{axis} {kind} error, {unit}")
             ax.grid(True, lw=0.4)
             if i == 0:
-                ax.set_title(f"{date}: {kind} mode, error growth "
-                             f"{pnl['classical'].error_growth_knots:.2f} ± {pnl['classical'].error_growth_sigma_knots:.2f} kn")
+                growth = (f"error growth {pnl['classical'].error_growth_knots:.2f} ± "
+                          f"{pnl['classical'].error_growth_sigma_knots:.2f} kn (tilt-drift)")
+                if pnl["extended"] is not None:
+                    g, gs = pnl["extended"].error_growth()
+                    growth += f", {g:.2f} ± {gs:.2f} kn ({pnl.get('extended_label', 'extended model')})"
+                ax.set_title(flight_title(folder, f"GTONYK {kind} mode\n{growth}"), fontsize=10)
                 ax.legend(fontsize=8, loc="best")
         axes[1, j].set_xlabel("navigation time, min")
     fig.tight_layout()
@@ -572,5 +580,5 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
                          f"times the independent-sample ones).")
     table = format_table(date, rows, parity, notes)
     atomic_write_text(dirp / names["table"], table)
-    _plot(dirp / names["plot"], panels, date)
+    _plot(dirp / names["plot"], panels, dirp)
     return doc, table
