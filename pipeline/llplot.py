@@ -90,7 +90,7 @@ class LlplotResult(StageResult):
     ----------
     drawn : what the plot shows: ``tracks`` (labels in drawing order), each track's
         projected ``(x, y)`` n.mi. under its label, ``ends``, ``labels`` (landmarks and
-        stations), ``station_label_sides``, ``center``, ``xlim``/``ylim``, axis labels
+        stations), ``label_boxes`` (text, renderer box), ``figure_px``, ``center``, ``xlim``/``ylim``, axis labels
         and ``scale_bar_nmi``.
     image : the plot written.
     stdout, stderr : the text the command prints (none).
@@ -406,6 +406,7 @@ def plot_llplot(folder, drawn: dict | None = None):
     r = fig.canvas.get_renderer()
     drawn["label_boxes"] = [(n.get_text(), Text.get_window_extent(n, r)) for n in notes]
     drawn["overview_label_boxes"] = [(n.get_text(), Text.get_window_extent(n, r)) for n in notes_ov]
+    drawn["figure_px"] = (float(fig.bbox.width), float(fig.bbox.height))
     drawn["xlim"], drawn["ylim"] = ax.get_xlim(), ax.get_ylim()
     drawn["overview_xlim"], drawn["overview_ylim"] = ov.get_xlim(), ov.get_ylim()
     drawn["xlabel"], drawn["ylabel"] = ax.get_xlabel(), ax.get_ylabel()

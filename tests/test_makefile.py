@@ -38,8 +38,11 @@ def _this_checkout(tmp_path) -> list[str]:
     """make variables that run this checkout's code with the running interpreter, no venv build."""
     stamp = tmp_path / "venv-stamp"
     stamp.touch()
-    later = time.time() + 5
-    os.utime(stamp, (later, later))              # newer than pyproject.toml
+    pyproject = (ROOT / "pyproject.toml").stat().st_mtime
+    while time.time() <= pyproject:              # newer than pyproject.toml, never in the future
+        time.sleep(0.05)                         # (a stamp ahead of the clock makes every output out of date)
+    now = time.time()
+    os.utime(stamp, (now, now))
     return [f"STAMP={stamp}", f"TETRAD={sys.executable} -m pipeline.cli"]
 
 

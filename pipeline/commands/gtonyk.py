@@ -9,7 +9,8 @@ from pipeline.commands.args import StageParser, emit, run_stage
 
 READS = ("DIR/residuals.parquet (--reference dme)", "DIR/state.parquet",
          "DIR/truth.parquet (--reference truth)", "DIR/header.json")
-WRITES = ("DIR/tiltdrift.json", "DIR/gtonyk.txt", "DIR/plots/gtonyk.png")
+WRITES = ("DIR/tiltdrift.json", "DIR/gtonyk.txt", "DIR/plots/gtonyk.png",
+          "DIR/tiltdrift-truth.json, DIR/gtonyk-truth.txt, DIR/plots/gtonyk-truth.png (--reference truth)")
 
 
 def build_parser() -> StageParser:

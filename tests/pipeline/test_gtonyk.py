@@ -280,7 +280,7 @@ def test_static_lab_run_through_the_tape(tmp_path, capsys):
 
     bias = 0.05
     d = tmp_path / "lab"
-    assert simulate.main([str(DATA / "lab-gyro1-bias.toml"), "-o", str(d)]) == 0
+    assert simulate.main([str(DATA / "lab-gyro1-bias.toml"), "-o", str(d), "--faults", "none"]) == 0
     assert fltst.main([str(d / "tape.tap"), "-o", str(d)]) == 0
     capsys.readouterr()
     rc, _, err = _run([d, "--mode", "both", "--reference", "static", "--model", "extended"], capsys)
@@ -308,8 +308,8 @@ def test_default_flight_dme_reference_good_enough(tmp_path, capsys):
     navigator's true position error (STATE minus truth) on the default flight."""
 
     d = tmp_path / "triangle"
-    assert simulate.main(["triangle", "-o", str(d)]) == 0
-    assert fltst.main([str(d / "tape.tap"), "-o", str(d)]) == 0
+    assert simulate.main(["triangle", "-o", str(d)]) == 0      # make's default: seed 1, typical tape faults
+    assert fltst.main([str(d / "tape.tap"), "-o", str(d)]) == 1   # typical faults lose a few records
     assert dmetoo_cmd.main([str(d)]) == 0
     capsys.readouterr()
     growth = {}

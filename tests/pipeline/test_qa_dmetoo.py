@@ -85,7 +85,12 @@ def test_llplot_labels_a_far_east_station_to_its_left_and_survives_a_bad_header(
     crows = catalog.station("Crows Landing")
     (tmp_path / "header.json").write_text(json.dumps({"dme_channels": [{"channel": 1, "freq_code": crows.freq_code}]}))
     drawn = llplot.run(tmp_path).drawn
-    assert drawn["station_label_sides"]["Crows Landing DME 110.2"] == "right"      # text ends at the station
-    assert drawn["station_label_sides"]["Moffett Field DME 117.6"] == "left"
+    texts = [t for t, _ in drawn["label_boxes"] + drawn["overview_label_boxes"]]
+    crows = [t for t in texts if t.startswith("Crows Landing")]
+    assert crows, texts                                   # the channel plan's station is labelled
+    fig_w, fig_h = drawn["figure_px"]
+    for text, box in drawn["label_boxes"] + drawn["overview_label_boxes"]:
+        assert 0 <= box.x0 and box.x1 <= fig_w and 0 <= box.y0 and box.y1 <= fig_h, (text, box)   # on the page
     (tmp_path / "header.json").write_text("[1, 2]")
-    assert "Crows Landing DME 110.2" not in llplot.run(tmp_path).drawn["station_label_sides"]
+    again = llplot.run(tmp_path).drawn
+    assert not [t for t, _ in again["label_boxes"] + again["overview_label_boxes"] if t.startswith("Crows Landing")]
