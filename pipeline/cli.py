@@ -31,6 +31,7 @@ STAGES: tuple[tuple[str, str, str], ...] = (
     ("mygraf", "pipeline.commands.mygraf", "raw sensor increments and parity residuals from FAST"),
     ("foorea", "pipeline.commands.foorea", "power spectrum (and Allan deviation) of a FAST channel"),
     ("faultstudy", "pipeline.commands.faultstudy", "off-line parity failure-detection study on recorded raw sums"),
+    ("campaign", "pipeline.commands.campaign", "simulate and reduce a whole campaign of flights on dask, beside the report"),
 )
 
 
