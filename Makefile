@@ -43,7 +43,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[test]'
 	@touch $@
 
-.PHONY: venv demo test bench clean faultstudy
+.PHONY: venv demo test bench clean faultstudy campaign
 venv: $(STAMP)
 
 # --- the reduction chain, per flight folder --------------------------------------------
@@ -88,6 +88,14 @@ $(OUT)/faultstudy/faultstudy.csv: $(addsuffix /fast.parquet,$(FS_DIRS))
 
 faultstudy: $(OUT)/faultstudy/faultstudy.csv
 	@sed -n '1,200p' $(OUT)/faultstudy/faultstudy.txt
+
+# --- the whole 1977-80 program (docs/campaign-run.md): every row of the campaign file,
+# simulated and reduced on a local dask cluster, resumably (a flight whose outputs are newer
+# than its plan.toml is not redone); exit 1 (some flight degraded or failed) goes on
+CAMPAIGN_WORKERS ?= 2
+campaign: $(STAMP)
+	$(TETRAD) campaign -o $(OUT)/campaign --workers $(CAMPAIGN_WORKERS) $(DEGRADED_OK)
+	@sed -n '/^PROGRAM STATISTICS/,/^$$/p' $(OUT)/campaign/campaign.txt
 
 FLIGHT_PRODUCTS = quicklook.txt state.parquet plots/yprgrf.png residuals.parquet \
 	plots/llplot.png tiltdrift.json parity.parquet foorea.csv

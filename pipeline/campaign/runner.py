@@ -355,7 +355,9 @@ def run_flight(task: FlightTask) -> dict:
     try:
         _stages(task, plan_path, stage_codes, timings, notes)
     except Exception as exc:  # noqa: BLE001 - a flight's failure is recorded, not raised
-        status, reason = "failed", f"{notes.pop('running', 'campaign')}: {_one_line(exc)}"
+        # the folder as its name (as in the notes): the same record wherever the flight ran
+        why = _one_line(exc).replace(str(folder), folder.name)
+        status, reason = "failed", f"{notes.pop('running', 'campaign')}: {why}"
     if status == "ok" and any(c != EXIT_OK for c in stage_codes.values()):
         status = "degraded"
         reason = "; ".join(f"{s} exit {c}: {notes.get(s, '')}".rstrip(": ")
@@ -407,7 +409,7 @@ def connect(scheduler: str | None, workers: int):
     if int(workers) < 1:
         raise TetradError(f"--workers {workers}: must be at least 1 (0: serial, in this process)")
     cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address=":0", silence_logs=logging.ERROR)
     return Client(cluster)
 
 

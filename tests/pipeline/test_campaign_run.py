@@ -41,11 +41,14 @@ def _run(out, **kw):
     return run_campaign(_rows(), out, plan_toml=_plans, progress=False, **kw)
 
 
-def _bytes(out: Path) -> dict[str, bytes]:
-    """Tapes, truths and the campaign tables of a campaign folder."""
-    files = {}
-    for p in sorted(out.glob("*/tape.tap")) + sorted(out.glob("*/truth.parquet")) + sorted(out.glob("*/state.parquet")):
-        files[str(p.relative_to(out))] = p.read_bytes()
+def _contents(out: Path) -> dict:
+    """The tapes (bytes), the truth and state tables (their data: the files' provenance
+    names their own folder) and the campaign tables (bytes) of a campaign folder."""
+    from tetradcore.io import read_parquet
+
+    files = {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.glob("*/tape.tap"))}
+    for p in sorted(out.glob("*/truth.parquet")) + sorted(out.glob("*/state.parquet")):
+        files[str(p.relative_to(out))] = read_parquet(p).to_csv()
     for name in ("campaign.parquet", "campaign.txt"):
         files[name] = (out / name).read_bytes()
     return files
@@ -92,7 +95,7 @@ def test_distributed_campaign_equals_the_serial_one(serial, tmp_path):
     out, _ = serial
     res = _run(tmp_path / "dask", workers=2)
     assert [r["name"] for r in res.records] == [r["name"] for r in serial[1].records]
-    assert _bytes(tmp_path / "dask") == _bytes(out)
+    assert _contents(tmp_path / "dask") == _contents(out)
 
 
 def test_a_killed_worker_costs_no_flight(serial, tmp_path):
@@ -101,7 +104,7 @@ def test_a_killed_worker_costs_no_flight(serial, tmp_path):
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
         box = {}
         th = threading.Thread(target=lambda: box.update(res=_run(tmp_path / "killed", scheduler=cluster.scheduler_address)))
         th.start()
@@ -119,7 +122,7 @@ def test_a_killed_worker_costs_no_flight(serial, tmp_path):
         assert killed is not None, "no task was seen running"
     res = box["res"]
     assert all(r["status"] in ("ok", "degraded") for r in res.records[:3])
-    assert _bytes(tmp_path / "killed") == _bytes(serial[0])
+    assert _contents(tmp_path / "killed") == _contents(serial[0])
 
 
 def test_second_run_redoes_nothing_and_a_touched_plan_redoes_its_flight(serial, tmp_path):

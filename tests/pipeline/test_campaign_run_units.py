@@ -149,3 +149,33 @@ def test_parquet_columns_and_units(tmp_path):
     assert units["final_position_error_nmi"] == "nmi" and units["report_error_growth_kn"] == "kn"
     assert df["in_report_stats"].tolist() == [True, True]
     assert isinstance(df, pd.DataFrame)
+
+
+def test_the_command_with_an_unreachable_scheduler_prints_one_line_and_exits_2(monkeypatch, capsys, tmp_path):
+    from pipeline import cli
+    from pipeline.commands import campaign as cmd
+
+    monkeypatch.setattr(cmd, "load_rows", lambda path, selection: load_rows())   # the stand-in rows
+    monkeypatch.setattr(runner, "_default_plan_toml", lambda: plan_toml)
+    code = cli.main(["campaign", "-o", str(tmp_path / "c"), "--scheduler", "tcp://127.0.0.1:9"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert err.startswith("tetrad campaign: cannot reach the scheduler at tcp://127.0.0.1:9: ") and "\n" not in err
+
+
+def test_the_command_refuses_bad_options(capsys, tmp_path):
+    from pipeline import cli
+
+    assert cli.main(["campaign", "-o", str(tmp_path), "--seeds", "x"]) == 2
+    assert "argument --seeds: invalid int value: 'x'" in capsys.readouterr().err
+    assert "campaign" in [s for s, _, _ in cli.available_stages()]
+
+
+def test_committed_notebook_is_stripped_and_starts_with_the_campaign_path():
+    import json
+    from pathlib import Path
+
+    nb = json.loads((Path(__file__).resolve().parents[2] / "notebooks" / "02-campaign.ipynb").read_text())
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    assert all(c["outputs"] == [] and c["execution_count"] is None for c in code)
+    assert 'CAMPAIGN = REPO / "out" / "campaign"' in "".join(code[0]["source"])
