@@ -37,6 +37,9 @@ REPORT_STATIC_GROWTH_KN = 1.1
 #: The report: heading found within this time of gyrocompassing (Figure 21), min.
 REPORT_HEADING_SETTLED_MIN = 2.0
 
+#: Runs named in the legend of Figures 20 and 21 (the others drawn, not named).
+MAX_LABELLED = 8
+
 FILES = {
     "fig17": "fig17-velocity-vs-alignment.png",
     "fig18": "fig18-velocity-vs-program.png",
@@ -121,6 +124,14 @@ def _static_runs(df, out: Path):
         yield r, st
 
 
+def _label(ax, name: str) -> str | None:
+    """A run's legend label: its name for the first :data:`MAX_LABELLED` runs, then none."""
+    n = len(ax.get_lines())
+    if n < MAX_LABELLED:
+        return f"{name} (simulated)"
+    return "... more simulated runs" if n == MAX_LABELLED else None
+
+
 def _fig20(df, out, plt):
     from tetradcore.earth import ned_displacement_m
 
@@ -133,7 +144,7 @@ def _fig20(df, out, plt):
         lat, lon = nav["lat_deg"].to_numpy(float) * DEG_RAD, nav["lon_deg"].to_numpy(float) * DEG_RAD
         d = ned_displacement_m(lat[0], lon[0], 0.0, lat, lon, np.zeros_like(lat))
         t_h = nav["t_s"].to_numpy(float) / 3600.0
-        ax.plot(t_h * 60.0, np.hypot(d[:, 0], d[:, 1]) / NMI_M, lw=1, label=f"{r['name']} (simulated)")
+        ax.plot(t_h * 60.0, np.hypot(d[:, 0], d[:, 1]) / NMI_M, lw=1, label=_label(ax, r["name"]))
         t_max = max(t_max, float(t_h[-1]))
     t = np.linspace(0.0, max(t_max, 0.5), 50)
     ax.plot(t * 60.0, REPORT_STATIC_GROWTH_KN * t, "k--",
@@ -155,7 +166,7 @@ def _fig21(df, out, plt):
         t_min = (al["t_s"].to_numpy(float) - al["t_s"].to_numpy(float)[0]) / 60.0
         ref = float(r["align_heading_deg"]) if np.isfinite(r["align_heading_deg"]) else 0.0
         dh = (al["heading_deg"].to_numpy(float) - ref + 180.0) % 360.0 - 180.0
-        ax.plot(t_min, dh, lw=1, label=f"{r['name']} (simulated)")
+        ax.plot(t_min, dh, lw=1, label=_label(ax, r["name"]))
     ax.axvline(REPORT_HEADING_SETTLED_MIN, color="k", ls="--",
                label=f"report: heading settled within {REPORT_HEADING_SETTLED_MIN:g} min")
     ax.set_xlabel("alignment time, min")

@@ -71,6 +71,13 @@ PROGRAM_STATS = (
     ("final_position_error_nmi", "final position error, n.mi."),
     ("final_velocity_error_kn", "final velocity error, kn"),
 )
+#: The report's printed four-year figures (mean, sd) of the program statistics (its summary;
+#: Tables 11 and 12 "total"), the acceptance's reference beside the recomputed ones.
+REPORT_PROGRAM = {
+    "error_growth_kn": (1.96, 1.09),
+    "final_position_error_nmi": (2.66, 1.48),
+    "final_velocity_error_kn": (5.06, 3.84),
+}
 #: Tolerance of the acceptance on the program statistics (simulated/report - 1).
 TOLERANCE = 0.30
 #: Columns of the flight-data tables (3, 5, 7, 9): (figure, heading, format).
@@ -195,7 +202,8 @@ def _year_mode_table(df: pd.DataFrame, column: str, title: str, fmt: str) -> lis
             m, s, n, rm, rs, rn = program_stats(df, column, group={"year": year, "mode": mode})
             if n == 0 and rn == 0:
                 continue
-            lines.append(f"  {year:<6} {mode:<7} {n:>3}  {_pair(m, rm, fmt):>22}  {_pair(s, rs, fmt):>22}")
+            lines.append(f"  {year:<6} {mode:<7} {n:>3}  {_pair(m, rm, fmt):>22}  {_pair(s, rs, fmt):>22}   "
+                         f"mean {_ratio(m, rm)}, sd {_ratio(s, rs)}")
     m, s, n, rm, rs, rn = program_stats(df, column)
     lines.append(f"  {'total':<6} {'both':<7} {n:>3}  {_pair(m, rm, fmt):>22}  {_pair(s, rs, fmt):>22}   "
                  f"mean {_ratio(m, rm)}, sd {_ratio(s, rs)}")
@@ -212,6 +220,10 @@ def monte_carlo(df: pd.DataFrame) -> pd.DataFrame:
             d.update({f"{col}_mean": m, f"{col}_sd": s, f"report_{col}_mean": rm, f"report_{col}_sd": rs})
         rows.append(d)
     return pd.DataFrame(rows)
+
+
+def _inside(v: float, lo: float, hi: float) -> str:
+    return "-" if not np.isfinite(v) else ("inside" if lo <= v <= hi else "OUTSIDE")
 
 
 def format_text(df: pd.DataFrame) -> str:
@@ -238,6 +250,9 @@ def format_text(df: pd.DataFrame) -> str:
         m, s, n, rm, rs, rn = program_stats(first, col)
         lines.append(f"  {label:<30} mean {_pair(m, rm, '.2f'):>13} {_ratio(m, rm):<24} "
                      f"sd {_pair(s, rs, '.2f'):>13} {_ratio(s, rs)}  (n = {n} | {rn})")
+        pm, ps = REPORT_PROGRAM[col]
+        lines.append(f"  {'  against the printed figures':<30} mean {_pair(m, pm, '.2f'):>13} {_ratio(m, pm):<24} "
+                     f"sd {_pair(s, ps, '.2f'):>13} {_ratio(s, ps)}")
     lines.append("")
     lab = first[first["kind"] == "lab"]
     for table in sorted(int(t) for t in lab["table"].unique()):
@@ -255,8 +270,9 @@ def format_text(df: pd.DataFrame) -> str:
                     lines.append(f"  {label:<30} {stat:<4} -")
                     continue
                 lo, med, hi = np.percentile(v, [5, 50, 95])
-                inside = "inside" if lo <= rep <= hi else ("-" if not np.isfinite(rep) else "OUTSIDE")
-                lines.append(f"  {label:<30} {stat:<4} {med:7.2f} [{lo:.2f}, {hi:.2f}]  report {_f(rep, '.2f')}: {inside}")
+                printed = REPORT_PROGRAM[col][0 if stat == "mean" else 1]
+                lines.append(f"  {label:<30} {stat:<4} {med:7.2f} [{lo:.2f}, {hi:.2f}]  report {_f(rep, '.2f')}: "
+                             f"{_inside(rep, lo, hi)}; printed {printed:.2f}: {_inside(printed, lo, hi)}")
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import sys
 
 from pipeline.commands.args import StageParser, run_stage
+from tetradcore.errors import TetradError
 
 STAGE = "campaign"
 
@@ -40,8 +41,10 @@ def build_parser() -> StageParser:
 
 def load_rows(path, selection):
     """The selected rows of the campaign file (the campaign-data loader, imported here)."""
-    from reference.campaign import load_campaign, select
-
+    try:
+        from reference.campaign import load_campaign, select
+    except ImportError as exc:  # the campaign-data branch not merged in this tree
+        raise TetradError(f"the campaign file loader is not installed ({exc})") from None
     return select(load_campaign(path), selection)
 
 

@@ -131,9 +131,9 @@ def test_monte_carlo_intervals_say_whether_the_report_is_inside():
     lines = [ln for ln in text.splitlines() if ln.strip().startswith("final position error, n.mi.")]
     mean_line = next(ln for ln in lines if " mean " in ln and "[" in ln)
     lo, hi = np.percentile(2.0 + shifts, [5, 95])
-    assert f"[{lo:.2f}, {hi:.2f}]  report 2.00: inside" in mean_line
+    assert f"[{lo:.2f}, {hi:.2f}]  report 2.00: inside; printed 2.66: inside" in mean_line
     sd_line = next(ln for ln in lines if " sd " in ln and "[" in ln)
-    assert sd_line.endswith("[1.00, 1.00]  report 0.00: OUTSIDE")      # every seed: sd 1, the report's 0
+    assert "[1.00, 1.00]  report 0.00: OUTSIDE; printed 1.48: OUTSIDE" in sd_line   # every seed: sd 1
 
 
 def test_parquet_columns_and_units(tmp_path):
