@@ -12,9 +12,10 @@ Per worker count, in a fresh folder (nothing reused): wall-clock time, the CPU s
 of every flight (the machine is shared: wall time alone says little), the cost per
 flight hour (seconds per hour of navigation simulated and reduced), the share of each
 stage (is DMETOO the dominant one?) and the speed-up of 2 workers over 1.  ``--subset N``
-runs only every N-th row for the slower worker counts (the speed-up is then measured on
-that subset, said so in the output).  The target: the whole program on 2 workers in
-under 5 minutes on the 2-core machine.
+runs only every N-th row (for every worker count: the speed-up is measured on the same
+rows), and extrapolates the whole program from the subset's cost per row of each kind
+(said so in the output).  The target: the whole program on 2 workers in under 5 minutes
+on the 2-core machine.
 """
 
 from __future__ import annotations
@@ -74,8 +75,9 @@ def measure(rows, plan_toml, workers: int, out: Path) -> dict:
         for s, v in r.get("timings_s", {}).items():
             stages[s] = stages.get(s, 0.0) + v
     status = {s: sum(r["status"] == s for r in res.records) for s in ("ok", "degraded", "failed")}
+    by_kind = {k: sum(r.get("cpu_s", 0.0) for r in res.records if r["kind"] == k) for k in ("flight", "lab")}
     return {"workers": workers, "wall_s": wall, "cpu_s": cpu, "nav_h": nav_h, "stages": stages,
-            "status": status, "n": len(res.records)}
+            "status": status, "n": len(res.records), "by_kind": by_kind}
 
 
 def main(argv=None) -> int:
@@ -87,7 +89,7 @@ def main(argv=None) -> int:
         default_rows = "proxy"
     p.add_argument("--rows", choices=("real", "proxy"), default=default_rows)
     p.add_argument("--workers", default="2,1", help="worker counts to measure, comma-separated (default 2,1)")
-    p.add_argument("--subset", type=int, default=1, help="run every N-th row for worker counts below the first")
+    p.add_argument("--subset", type=int, default=1, help="run every N-th row only (and extrapolate)")
     p.add_argument("--out", default=None, help="scratch folder (default: a temporary one, removed)")
     a = p.parse_args(argv)
     if a.rows == "real":
@@ -103,8 +105,8 @@ def main(argv=None) -> int:
     scratch = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench-campaign-"))
     results = []
     try:
-        for k, w in enumerate(counts):
-            sel = rows if k == 0 or a.subset <= 1 else rows[::a.subset]
+        sel = rows if a.subset <= 1 else rows[::a.subset]
+        for w in counts:
             r = measure(sel, plan_toml, w, scratch / f"w{w}")
             r["subset"] = len(sel) != len(rows)
             results.append(r)
@@ -115,16 +117,21 @@ def main(argv=None) -> int:
                   f"{r['cpu_s']:.0f} s; per flight hour: wall {r['wall_s'] / max(r['nav_h'], 1e-9):.1f} s, "
                   f"CPU {r['cpu_s'] / max(r['nav_h'], 1e-9):.1f} s; status {r['status']}")
             print(f"  stage time (summed over the flights, wall in the workers): {st}")
+            if r["subset"]:
+                full = {k: sum(x.kind == k for x in rows) for k in ("flight", "lab")}
+                part = {k: sum(x.kind == k for x in sel) for k in ("flight", "lab")}
+                scale = sum(full[k] * r["by_kind"][k] / max(part[k], 1) for k in full) / max(sum(r["by_kind"].values()), 1e-9)
+                print(f"  extrapolated to the whole program ({len(rows)} rows, from this subset's CPU per row of "
+                      f"each kind): wall {r['wall_s'] * scale:.0f} s ({r['wall_s'] * scale / 60:.1f} min), "
+                      f"CPU {r['cpu_s'] * scale:.0f} s; on two idle cores at least {r['cpu_s'] * scale / 2:.0f} s")
     finally:
         if not a.out:
             shutil.rmtree(scratch, ignore_errors=True)
     if len(results) > 1:
         base = results[0]
         for r in results[1:]:
-            scale = base["nav_h"] / max(r["nav_h"], 1e-9)
-            print(f"speed-up of {base['workers']} workers over {r['workers']}: "
-                  f"{r['wall_s'] * scale / base['wall_s']:.2f}x"
-                  + (" (the slower run on a subset, scaled by navigation hours)" if r["subset"] else ""))
+            print(f"speed-up of {base['workers']} workers over {r['workers']}: {r['wall_s'] / base['wall_s']:.2f}x "
+                  f"(wall; CPU of the flights {base['cpu_s']:.0f} s vs {r['cpu_s']:.0f} s)")
     target = results[0]["wall_s"] < 300 if results and results[0]["workers"] == 2 and not results[0]["subset"] else None
     if target is not None:
         print(f"target (whole program on 2 workers under 5 min): {'met' if target else 'NOT met'}")

@@ -256,7 +256,20 @@ def format_text(df: pd.DataFrame) -> str:
     lines.append("")
     lab = first[first["kind"] == "lab"]
     for table in sorted(int(t) for t in lab["table"].unique()):
-        lines += _table(lab[lab["table"] == table], LAB_COLUMNS, f"TABLE {table} analog: laboratory runs")
+        g = lab[lab["table"] == table]
+        lines += _table(g, LAB_COLUMNS, f"TABLE {table} analog: laboratory runs")[:-1]
+        counted = g[g["in_report_stats"] & (g["status"] != "failed")]
+        for col, label in (("final_velocity_error_kn", "final velocity error, kn"),
+                           ("final_position_error_nmi", "final position error, n.mi.")):
+            sim, rep = counted[col].to_numpy(float), counted[f"report_{col}"].to_numpy(float)
+            sim, rep = sim[np.isfinite(sim)], rep[np.isfinite(rep)]
+            if rep.size == 0:
+                continue
+            sd = (lambda v: float(v.std(ddof=1)) if v.size > 1 else math.nan)
+            lines.append(f"  counted runs: {label}: mean {_pair(sim.mean() if sim.size else math.nan, rep.mean(), '.2f')}"
+                         f" {_ratio(sim.mean() if sim.size else math.nan, rep.mean())}, sd {_pair(sd(sim), sd(rep), '.2f')}"
+                         f"  (n = {sim.size} | {rep.size})")
+        lines.append("")
     if df["seed"].nunique() > 1:
         mc = monte_carlo(df)
         lines.append(f"MONTE CARLO over {len(mc)} seeds: median [5 %, 95 %] of each program statistic; "

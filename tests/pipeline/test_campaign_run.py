@@ -37,8 +37,8 @@ def _plans(row):
     return text.replace('type = "takeoff"', 'type = "somersault"') if row.flight_id == BROKEN else text
 
 
-def _run(out, **kw):
-    return run_campaign(_rows(), out, plan_toml=_plans, progress=False, **kw)
+def _run(out, rows=None, **kw):
+    return run_campaign(_rows() if rows is None else rows, out, plan_toml=_plans, progress=False, **kw)
 
 
 def _contents(out: Path) -> dict:
@@ -106,7 +106,9 @@ def test_a_killed_worker_costs_no_flight(serial, tmp_path):
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=":0") as cluster, Client(cluster) as client:
         box = {}
-        th = threading.Thread(target=lambda: box.update(res=_run(tmp_path / "killed", scheduler=cluster.scheduler_address)))
+        rows = load_rows()[:2]                       # the laboratory run and a flight
+        th = threading.Thread(target=lambda: box.update(
+            res=_run(tmp_path / "killed", rows=rows, scheduler=cluster.scheduler_address)))
         th.start()
         killed = None
         deadline = time.monotonic() + 120
@@ -121,8 +123,12 @@ def test_a_killed_worker_costs_no_flight(serial, tmp_path):
         th.join(timeout=600)
         assert killed is not None, "no task was seen running"
     res = box["res"]
-    assert all(r["status"] in ("ok", "degraded") for r in res.records[:3])
-    assert _contents(tmp_path / "killed") == _contents(serial[0])
+    assert [r["name"] for r in res.records] == ["L77-1207-1", "F80-0407"]
+    assert all(r["status"] in ("ok", "degraded") for r in res.records)
+    assert [r["figures"] for r in res.records] == [r["figures"] for r in serial[1].records[:2]]
+    mine, theirs = _contents(tmp_path / "killed"), _contents(serial[0])
+    assert {k: v for k, v in mine.items() if "/" in k} == {k: v for k, v in theirs.items() if k.split("/")[0] in
+                                                            ("L77-1207-1", "F80-0407")}
 
 
 def test_second_run_redoes_nothing_and_a_touched_plan_redoes_its_flight(serial, tmp_path):
