@@ -52,6 +52,11 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     rows = load_rows(args.campaign, args.flights)
+    import logging
+
+    # dask's scheduler and nannies log every start and stop (and the slow shutdown of a
+    # worker): the command keeps stderr for the progress bar and the flights' problems
+    logging.getLogger("distributed").setLevel(logging.ERROR)
     from pipeline.campaign.runner import run_campaign
 
     result = run_campaign(rows, args.out, seeds=args.seeds, workers=args.workers, scheduler=args.scheduler,
@@ -66,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
         body = text.read_text().splitlines()
         start = next((i for i, ln in enumerate(body) if ln.startswith("PROGRAM STATISTICS")), None)
         if start is not None:
-            lines += body[start:start + 4]
+            end = next((i for i in range(start, len(body)) if not body[i].strip()), len(body))
+            lines += body[start:end]
         lines.append(f"  summary: {text}, {result.paths.get('parquet')}, {result.out_dir / 'plots'}")
     print("\n".join(lines))
     return result.exit_code
