@@ -12,7 +12,10 @@ silently wrong numbers.
 Parquet conventions (docs/files.md): time column first, flat scalar columns, the
 unit of each column in its field metadata (key ``unit``), and one schema-metadata
 key ``tetrad`` holding JSON provenance: stage, software version, argv, input
-SHA-256, parameters and quality counts.
+SHA-256, parameters, quality counts and the unit map ``units`` (column -> unit).
+A second schema-metadata key, ``PANDAS_ATTRS`` (pandas' own convention), holds
+``{"units": ..., "tetrad": ...}``, so ``pandas.read_parquet(path).attrs["units"]``
+works without this module; :func:`read_parquet` sets the same two ``attrs``.
 """
 
 from __future__ import annotations
@@ -33,6 +36,12 @@ from tetradcore.atomic import tmp_path_for
 from tetradcore.errors import TetradError
 
 PROVENANCE_KEY = b"tetrad"
+#: The schema-metadata key pandas (>= 2.1) restores ``DataFrame.attrs`` from in ``read_parquet``.
+PANDAS_ATTRS_KEY = b"PANDAS_ATTRS"
+#: how every parquet file is written: zstd, page checksums, and plain encoding (no
+#: dictionary pages: the columns are measurements, seldom repeated; zstd compresses the
+#: few flag columns as well, and the files come out smaller and a third faster to write)
+WRITE_OPTIONS = {"compression": "zstd", "write_page_checksum": True, "use_dictionary": False}
 
 
 def sha256_file(path: str | os.PathLike) -> str:
@@ -93,6 +102,38 @@ def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
     atomic_write_text(path, json.dumps(_jsonable(obj), indent=2, allow_nan=True) + "\n")
 
 
+def _arrow_table(columns: Mapping[str, np.ndarray] | pd.DataFrame, units: Mapping[str, str],
+                 prov: Mapping[str, Any] | None, descriptions: Mapping[str, str] | None = None) -> pa.Table:
+    """Flat columns as an arrow table: the unit (and description) of each column in its
+    field metadata, the provenance (``None``: none) as schema metadata."""
+    if isinstance(columns, pd.DataFrame):
+        columns = {c: columns[c].to_numpy() for c in columns.columns}
+    fields, arrays = [], []
+    for name, values in columns.items():
+        if name not in units:
+            raise ValueError(f"column {name!r} has no unit")
+        arr = pa.array(values)
+        meta = {b"unit": units[name].encode()}
+        if descriptions and name in descriptions:
+            meta[b"description"] = descriptions[name].encode()
+        fields.append(pa.field(name, arr.type, metadata=meta))
+        arrays.append(arr)
+    meta = None if prov is None else schema_metadata(prov, {f.name: units[f.name] for f in fields})
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
+
+
+def _write_table_atomic(path: Path, table: pa.Table) -> None:
+    """One table to ``path`` (:data:`WRITE_OPTIONS`), unique temporary name, rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = tmp_path_for(path)
+    try:
+        pq.write_table(table, tmp, **WRITE_OPTIONS)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def write_parquet(
     path: str | os.PathLike,
     columns: Mapping[str, np.ndarray] | pd.DataFrame,
@@ -111,29 +152,140 @@ def write_parquet(
     prov : provenance record, see :func:`provenance`.
     descriptions : optional column name -> one-line description.
     """
-    if isinstance(columns, pd.DataFrame):
-        columns = {c: columns[c].to_numpy() for c in columns.columns}
-    fields, arrays = [], []
-    for name, values in columns.items():
-        if name not in units:
-            raise ValueError(f"column {name!r} has no unit")
-        arr = pa.array(values)
-        meta = {b"unit": units[name].encode()}
-        if descriptions and name in descriptions:
-            meta[b"description"] = descriptions[name].encode()
-        fields.append(pa.field(name, arr.type, metadata=meta))
-        arrays.append(arr)
-    schema = pa.schema(fields, metadata={PROVENANCE_KEY: json.dumps(_jsonable(dict(prov))).encode()})
-    table = pa.Table.from_arrays(arrays, schema=schema)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = tmp_path_for(path)
-    try:
-        pq.write_table(table, tmp, compression="zstd", write_page_checksum=True)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    _write_table_atomic(Path(path), _arrow_table(columns, units, prov, descriptions))
+
+
+class ParquetStream:
+    """A parquet file written row group by row group, in bounded memory.
+
+    The same file as :func:`write_parquet` (units in the field metadata, zstd, page
+    checksums, a unique temporary name renamed into place only by :meth:`close`), for
+    tables too long to hold at once: :meth:`write` adds the next rows (one row group
+    or more), :meth:`close` writes the provenance (:func:`schema_metadata`), known only
+    at the end (quality counts), and renames the file into place; :meth:`abort` (or leaving a ``with``
+    block by an exception) removes the temporary files and leaves any earlier file
+    under the final name untouched.
+
+    The provenance lives in the arrow schema, which parquet stores before the first row
+    group can be flushed, so a file of several row groups is written twice: the row
+    groups go to a first temporary file as they come, and :meth:`close` copies them,
+    one row group at a time (page checksums verified), into a second one under the
+    final schema.  The first rows are held back until a second :meth:`write`, so a file
+    of one row group is written once, exactly as :func:`write_parquet` writes it.
+    Memory: one row group (the largest ``write``), whatever the file's length.
+
+    Parameters
+    ----------
+    path : the final path.
+    units, descriptions : as for :func:`write_parquet`; every write has the same columns,
+        in the same order, with the same types (a mismatch is a ``ValueError`` naming the column).
+    """
+
+    def __init__(self, path: str | os.PathLike, units: Mapping[str, str],
+                 descriptions: Mapping[str, str] | None = None):
+        self.path = Path(path)
+        self.units = dict(units)
+        self.descriptions = dict(descriptions or {})
+        self.rows = 0
+        self.row_groups = 0
+        self._held: pa.Table | None = None
+        self._writer: pq.ParquetWriter | None = None
+        self._tmp: Path | None = None
+        self._schema: pa.Schema | None = None
+
+    def __enter__(self) -> "ParquetStream":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self.abort()
+
+    def _check(self, table: pa.Table) -> None:
+        """The first row group fixes the columns and types; later ones must match them."""
+        if self._schema is None:
+            self._schema = table.schema
+            return
+        got = [(f.name, f.type) for f in table.schema]
+        want = [(f.name, f.type) for f in self._schema]
+        if got != want:
+            k = next((i for i, (a, b) in enumerate(zip(got, want)) if a != b), min(len(got), len(want)))
+            name, typ = got[k] if k < len(got) else ("(none)", "-")
+            first = f"{want[k][0]!r} ({want[k][1]})" if k < len(want) else "no column"
+            raise ValueError(f"{self.path}: row group {self.row_groups + 1}, column {k + 1}: {name!r} ({typ}) "
+                             f"where the first row group has {first}")
+
+    def write(self, columns: Mapping[str, np.ndarray] | pd.DataFrame) -> None:
+        """Append rows (every column of the file, equal lengths)."""
+        table = _arrow_table(columns, self.units, None, self.descriptions)
+        self._check(table)
+        self.rows += table.num_rows
+        self.row_groups += 1
+        if self._writer is None and self._held is None:
+            self._held = table
+            return
+        if self._writer is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._tmp = tmp_path_for(self.path)
+            self._writer = pq.ParquetWriter(self._tmp, self._held.schema, **WRITE_OPTIONS)
+            self._writer.write_table(self._held)
+            self._held = None
+        self._writer.write_table(table)
+
+    def close(self, prov: Mapping[str, Any]) -> None:
+        """Write the provenance and rename the file into place."""
+        meta = schema_metadata(prov, self._field_units())
+        if self._writer is None:
+            if self._held is None:
+                raise ValueError(f"{self.path}: no rows written")
+            table, self._held = self._held.replace_schema_metadata(meta), None
+            _write_table_atomic(self.path, table)
+            return
+        self._writer.close()
+        self._writer = None
+        first, self._tmp = self._tmp, None
+        final = tmp_path_for(self.path)
+        try:
+            src = pq.ParquetFile(first, page_checksum_verification=True)
+            with pq.ParquetWriter(final, src.schema_arrow.with_metadata(meta), **WRITE_OPTIONS) as out:
+                for i in range(src.num_row_groups):
+                    out.write_table(src.read_row_group(i).replace_schema_metadata(meta))
+            os.replace(final, self.path)
+        finally:
+            for p in (first, final):
+                if p.exists():
+                    p.unlink()
+
+    def _field_units(self) -> dict[str, str]:
+        """Column -> unit of the columns written, in order (the provenance's unit map)."""
+        return {f.name: self.units[f.name] for f in self._schema} if self._schema is not None else {}
+
+    def abort(self) -> None:
+        """Drop what was written (no file under the final name is created or changed)."""
+        self._held = None
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+        if self._tmp is not None and self._tmp.exists():
+            self._tmp.unlink()
+        self._tmp = None
+
+
+def schema_metadata(prov: Mapping[str, Any], units: Mapping[str, str]) -> dict[bytes, bytes]:
+    """The schema metadata of a parquet file: the provenance with its unit map, and pandas' attrs.
+
+    Parameters
+    ----------
+    prov : provenance record, see :func:`provenance`.
+    units : column name -> unit of the columns written, in order.
+
+    Returns
+    -------
+    dict
+        ``{b"tetrad": provenance JSON with "units", b"PANDAS_ATTRS": {"units", "tetrad"} JSON}``.
+    """
+    record = _jsonable({**dict(prov), "units": dict(units)})
+    return {PROVENANCE_KEY: json.dumps(record).encode(),
+            PANDAS_ATTRS_KEY: json.dumps({"units": record["units"], "tetrad": record}).encode()}
 
 
 def read_provenance(path: str | os.PathLike) -> dict:
@@ -171,7 +323,20 @@ def read_parquet(path: str | os.PathLike, required: Sequence[str] = (), columns:
         table = pq.read_table(path, columns=cols, page_checksum_verification=True)
     except (OSError, pa.ArrowException) as exc:   # a page checksum that fails, a body that cannot be read
         raise TetradError(f"{path}: corrupt parquet file ({_one_line(exc)})") from None
-    return table.to_pandas()
+    return frame_with_units(table)
+
+
+def frame_with_units(table: pa.Table) -> pd.DataFrame:
+    """A pyarrow table as a DataFrame with ``attrs["units"]`` (column -> unit) and ``attrs["tetrad"]``.
+
+    The units come from the field metadata (every tetrad parquet file has it, also those
+    written before the unit map joined the provenance); the provenance from the schema.
+    """
+    df = table.to_pandas()
+    raw = (table.schema.metadata or {}).get(PROVENANCE_KEY)
+    df.attrs["tetrad"] = json.loads(raw) if raw else {}
+    df.attrs["units"] = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in table.schema}
+    return df
 
 
 def savefig_atomic(fig, path: str | os.PathLike, **kwargs) -> None:

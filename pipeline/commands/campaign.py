@@ -15,10 +15,13 @@ from pipeline.commands.args import StageParser, run_stage
 from tetradcore.errors import TetradError
 
 STAGE = "campaign"
+READS = ("CAMPAIGN (default: the packaged campaign file, reference/data/campaign.csv)",)
+WRITES = ("OUT/<flight-id>[-s<seed>]/: plan.toml, campaign-flight.json and the stages' files of a flight folder",
+          "OUT/campaign.parquet", "OUT/campaign.txt", "OUT/plots/fig17-*.png ... fig21-*.png")
 
 
 def build_parser() -> StageParser:
-    p = StageParser(STAGE, description=(
+    p = StageParser(STAGE, reads=READS, writes=WRITES, description=(
         "Simulate and reduce every selected row of a campaign file (simulate, fltst, dmetoo, gtonyk; "
         "laboratory rows without DME) into OUT/<flight-id>/ flight folders on dask.distributed, "
         "resumably; write OUT/campaign.parquet, OUT/campaign.txt and OUT/plots/ beside the report."))

@@ -324,3 +324,77 @@ def test_short_series(n):
     assert np.array_equal(got, bad ^ raw)
     for j, r in enumerate(res):
         assert np.array_equal(r.counts - r.counts[0], raw[:, j] - raw[0, j])
+
+
+# --- the running median (numba) against its pure-Python reference, and pandas ------------------
+
+
+@pytest.mark.parametrize("window,min_periods", [(5, 1), (401, 20), (3, 2)])
+def test_rolling_median_matches_reference_step_and_pandas(window, min_periods):
+    """Every sample of the compiled running median equals the pure-Python step and the
+    pandas rolling median it replaced (NaN skipped, min_periods, centred, ends)."""
+    import pandas as pd
+
+    from pipeline.fastrepair import rolling_median, rolling_median_step
+
+    rng = np.random.default_rng(3)
+    for n in (0, 1, 4, 700):
+        x = np.round(rng.normal(size=n) * 8.0)            # ties, as |residuals| in counts have
+        x[rng.random(n) < 0.3] = np.nan
+        got = rolling_median(x, window, min_periods)
+        ref = pd.Series(x).rolling(window, center=True, min_periods=min_periods).median().to_numpy()
+        assert np.array_equal(got, ref, equal_nan=True)
+        steps = [rolling_median_step(x, i, window, min_periods) for i in range(n)]
+        assert np.array_equal(got, np.array(steps, float), equal_nan=True)
+
+
+def test_chunk_medians_match_nanmedian():
+    import warnings
+
+    from pipeline.fastrepair import _chunk_medians
+
+    rng = np.random.default_rng(4)
+    v = rng.normal(size=(300, 50))
+    v[rng.random(v.shape) < 0.5] = np.nan
+    v[7] = np.nan                                          # a chunk without a finite value
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ref = np.nanmedian(v, axis=1)
+    assert np.array_equal(_chunk_medians(v), ref, equal_nan=True)
+
+
+def test_rolling_median_refuses_an_even_window():
+    from pipeline.fastrepair import rolling_median
+
+    with pytest.raises(ValueError, match="window 4 must be odd"):
+        rolling_median(np.zeros(5), 4)
+
+
+def test_segment_median_matches_its_reference_step_and_the_gathered_median():
+    """The compiled windowed median inside segments (the parity's trend) equals the pure-Python
+    step at every sample and the median of the gathered windows it replaced, short segments included."""
+    from pipeline.fastrepair import segment_median, segment_median_step
+
+    rng = np.random.default_rng(5)
+    starts = np.zeros(400, bool)
+    starts[[0, 5, 6, 40, 41, 43, 200, 390]] = True          # segments of 5, 1, 34, 1, 2, 157, 190, 10
+    q = np.round(rng.normal(size=400) * 3.0)
+    seg = np.cumsum(starts) - 1
+    b = np.flatnonzero(starts)
+    lo, hi = b[seg], np.append(b[1:], 400)[seg]
+    k = 6
+    got = segment_median(q, lo, hi, k)
+    assert np.array_equal(got, [segment_median_step(q, lo[i], hi[i], i, k) for i in range(400)])
+    centre = np.clip(np.arange(400), lo + k, np.maximum(hi - 1 - k, lo + k))
+    idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
+    assert np.array_equal(got, np.median(q[idx], axis=1))
+
+
+def test_short_rolling_median_is_the_running_median():
+    from pipeline.fastrepair import rolling_median, short_rolling_median
+
+    rng = np.random.default_rng(6)
+    for n in (1, 2, 7, 500):
+        x = np.round(rng.normal(size=n) * 4.0)
+        x[rng.random(n) < 0.4] = np.nan
+        assert np.array_equal(short_rolling_median(x, 5), rolling_median(x, 5, 1), equal_nan=True)
