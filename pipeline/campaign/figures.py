@@ -4,8 +4,8 @@ Simulated points are filled, the report's hollow, on the same axes, in the repor
 units:
 
 - ``fig17-velocity-vs-alignment.png``: final velocity error and the tilt-drift model's
-  velocity error (GTONYK's error growth) against alignment time, every flight aligned
-  2 min or more (the report's selection);
+  velocity error (GTONYK's error growth) against alignment time, every usable flight
+  (``in_report_stats``) aligned 2 min or more (the report's selection);
 - ``fig18-velocity-vs-program.png``: final and modelled velocity errors against the date
   (time into the test program);
 - ``fig19-position-vs-program.png``: final and modelled position errors against the date;
@@ -59,8 +59,21 @@ def _col(df, name):
     return df[name].to_numpy(float) if name in df.columns else np.full(len(df), np.nan)
 
 
+def _scale(ax, arrays, unit: str) -> str:
+    """Linear up to 10, logarithmic above when a few points (malfunction flights) are far
+    larger than the rest; the axis label, saying so."""
+    allv = np.concatenate([np.asarray(a, float) for a in arrays])
+    allv = allv[np.isfinite(allv)]
+    if allv.size and allv.max() > 20 * max(float(np.median(allv)), 1e-9):
+        ax.set_yscale("symlog", linthresh=10.0)
+        return unit + " (log scale above 10)"
+    return unit
+
+
 def _fig17(df, plt):
+    # the report's selection: the usable flights (those its statistics count)
     f = _flights(df)
+    f = f[f["in_report_stats"].to_numpy(bool)]
     fig, ax = plt.subplots(figsize=(8, 5))
     sim_align = _col(f, "align_duration_min")
     rep_align = f["report_align_duration_min"].to_numpy(float) if "report_align_duration_min" in f else sim_align
@@ -72,8 +85,10 @@ def _fig17(df, plt):
     ax.plot(rep_align[keep], _col(f, "report_error_growth_kn")[keep], "s", mfc="none", color="C1",
             label="tilt-drift model, report")
     ax.set_xlabel("alignment time, min")
-    ax.set_ylabel("velocity error, knots")
-    ax.set_title(f"Final velocity error vs alignment time (flights aligned >= {MIN_ALIGN_MIN:g} min)")
+    ax.set_ylabel(_scale(ax, [_col(f, c)[keep] for c in ("final_velocity_error_kn", "report_final_velocity_error_kn",
+                                                           "error_growth_kn", "report_error_growth_kn")],
+                         "velocity error, knots"))
+    ax.set_title(f"Final velocity error vs alignment time (usable flights aligned >= {MIN_ALIGN_MIN:g} min)")
     ax.grid(alpha=0.3)
     ax.legend()
     return fig
@@ -98,7 +113,7 @@ def _program(df, plt, what: str):
     ax.plot(when, model, "s", color="C1", label="modelled (tilt-drift), simulated")
     ax.plot(when, rep_model, "s", mfc="none", color="C1", label="modelled (tilt-drift), report")
     ax.set_xlabel("date of the flight")
-    ax.set_ylabel(unit)
+    ax.set_ylabel(_scale(ax, (final, rep_final, model, rep_model), unit))
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend()
