@@ -38,6 +38,7 @@ STAGES: tuple[tuple[str, str, str], ...] = (
     ("units", "pipeline.commands.units", "columns, dtypes, units and provenance of a parquet or JSON product"),
     ("plan", "pipeline.commands.plan", "'plan show PLAN': legs, durations, distances and a route map, without simulating"),
     ("catalog", "pipeline.commands.catalog", "tables of the reference catalogue: landmarks, DME stations, sites"),
+    ("campaign", "pipeline.commands.campaign", "simulate and reduce a whole campaign of flights on dask, beside the report"),
 )
 
 #: Other names of commands: alias -> subcommand.
