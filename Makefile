@@ -106,7 +106,7 @@ $(OUT)/faultstudy/faultstudy.csv: $(addsuffix /fast.parquet,$(FS_DIRS))
 faultstudy: $(OUT)/faultstudy/faultstudy.csv
 	@sed -n '1,200p' $(OUT)/faultstudy/faultstudy.txt
 
-# --- the whole 1977-80 program (docs/campaign-run.md): every row of the campaign file,
+# --- the whole 1977-80 program (docs/campaign.md): every row of the campaign file,
 # simulated and reduced on a local dask cluster, resumably (a flight whose outputs are newer
 # than its plan.toml is not redone); exit 1 (some flight degraded or failed) goes on
 CAMPAIGN_WORKERS ?= 2

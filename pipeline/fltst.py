@@ -367,7 +367,7 @@ class RunReducer:
     and what is wrong (the report's lists).
     """
 
-    def __init__(self, tape, scan: _RunScan, *, tape_path: Path, tape_sha: str, out: Path, every_s: float,
+    def __init__(self, tape, scan: _RunScan, *, tape_path: Path, tape_sha: str | None, out: Path, every_s: float,
                  repair: bool, argv: list[str], tape_lost: tuple[str, ...]):
         self.tape, self.stub = tape, tape.runs[scan.index]
         self.tape_path, self.tape_sha, self.out = tape_path, tape_sha, out
@@ -497,7 +497,9 @@ def run(tape: str | os.PathLike, out: str | os.PathLike | None = None, *, run: i
     image, scans, again = _scan(path, past_logical_end)
     folder = _output_folder(Path(out) if out else path.parent)
     selected = _selected(selection, path, len(image.runs))
-    sha = sha256_file(path)
+    # a FIFO or device was read once, as a stream: reading it again to hash it would wait
+    # for a writer that is gone (the tape's bytes are not kept), so it has no sha256
+    sha = sha256_file(path) if _regular(path) else None
     tape_lost = tape_losses(image, selected)
     reducers = {i: RunReducer(image, scans.get(i, _RunScan(i)), tape_path=path, tape_sha=sha,
                               out=folder / f"run{i + 1}" if selection == "all" else folder, every_s=every_s,

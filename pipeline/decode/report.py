@@ -159,7 +159,7 @@ class TapeInfo:
     """The tape image: path, SHA-256, size, end marks, runs, and records by status and reason."""
 
     path: str
-    sha256: str
+    sha256: str | None           #: None for a FIFO or device (read once, as a stream)
     size: int
     logical_end: bool
     end_of_medium: bool
@@ -167,7 +167,7 @@ class TapeInfo:
     counts: dict
 
     @classmethod
-    def of_tape(cls, tape, path: Path, sha256: str) -> "TapeInfo":
+    def of_tape(cls, tape, path: Path, sha256: str | None) -> "TapeInfo":
         return cls(path=str(path), sha256=sha256, size=int(tape.size), logical_end=bool(tape.logical_end),
                    end_of_medium=bool(tape.end_of_medium), runs=len(tape.runs), counts=tape.counts())
 

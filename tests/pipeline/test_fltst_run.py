@@ -158,3 +158,25 @@ def test_decode_json_of_a_tape_of_framed_noise_stays_small(tmp_path):
     noise_entries = [e for e in rep["records"] if e["reason"] == "noise record"]
     assert [(e["count"], e["bytes"], e["status"]) for e in noise_entries] == [(n, int(lengths.sum()), "rejected")]
     assert sum(e.get("count", 1) for e in rep["records"]) == len(read_tape(tmp_path / "t.tap").records.offset)
+
+
+def test_a_fifo_is_decoded_once_like_the_file(tmp_path):
+    """A tape piped through a FIFO (read once, as a stream) decodes to the same STATE as the
+    file, without waiting forever to hash it again; its sha256 is recorded as unknown."""
+    import os
+    import threading
+
+    from tetradcore.io import read_parquet
+
+    src = tmp_path / "src.tap"
+    write_run_tape(src, None)
+    fifo = tmp_path / "pipe.tap"
+    os.mkfifo(fifo)
+    writer = threading.Thread(target=lambda: fifo.write_bytes(src.read_bytes()), daemon=True)
+    writer.start()
+    by_pipe = fltst.run(fifo, tmp_path / "pipe")
+    writer.join(timeout=10)
+    by_file = fltst.run(src, tmp_path / "file")
+    assert by_pipe.exit_code == by_file.exit_code == 0
+    assert read_parquet(tmp_path / "pipe" / "state.parquet").equals(read_parquet(tmp_path / "file" / "state.parquet"))
+    assert json.loads((tmp_path / "pipe" / "decode.json").read_text())["tape"]["sha256"] is None

@@ -2,7 +2,7 @@
 
 Until ``reference.campaign`` (the loader) and ``pipeline.campaign.flights`` (row ->
 plan) are in this tree, the engine's tests run on three rows in the interface's columns
-(docs/campaign-run.md), each mapped onto a *short* plan built here: a 10-minute static
+(docs/campaign.md), each mapped onto a *short* plan built here: a 10-minute static
 laboratory run and two 20-minute local flights around Moffett Field (one tetrad, one
 triad), so that a whole campaign takes seconds.  The report's figures in the rows are
 those of real table rows (Table 13 run 1 of 12/7/77; Tables 9-10, 4/07/80 and
@@ -16,7 +16,7 @@ import io
 import math
 from dataclasses import dataclass, fields
 
-#: The interface's columns, in order (docs/campaign-run.md).
+#: The interface's columns, in order (docs/campaign.md).
 COLUMNS = (
     "flight_id", "kind", "table", "year", "date", "aircraft", "mode", "align_heading_deg",
     "align_duration_min", "nav_duration_s", "flight_duration_s", "gyro_data_s", "area",
