@@ -81,6 +81,16 @@ def nav_track(state) -> NavTrack:
                     get("roll_deg"), get("pitch_deg"), get("heading_deg"))
 
 
+def output_paths(folder: Path, method: str = "smooth") -> dict[str, Path]:
+    """The files ``run`` writes, named by what produced them: the smoothed reference (the
+    default, what GTONYK and LLPLOT read) as ``dme.parquet``, ``residuals.parquet``,
+    ``dmetoo.txt``, ``plots/dmetoo.png``; the epoch fixes (``--method epoch``) beside them
+    with ``-epoch`` in every name, so that neither replaces the other."""
+    tag = "" if method == "smooth" else f"-{method}"
+    return {"dme": folder / f"dme{tag}.parquet", "residuals": folder / f"residuals{tag}.parquet",
+            "report": folder / f"dmetoo{tag}.txt", "plot": folder / "plots" / f"dmetoo{tag}.png"}
+
+
 def run(folder, *, method: str = "smooth", window_s: float = EpochConfig.window_s,
         argv: list[str] | None = None) -> DmetooResult:
     """The whole stage: reference, residuals, report and plot of one flight folder.
@@ -165,14 +175,14 @@ def run(folder, *, method: str = "smooth", window_s: float = EpochConfig.window_
         inputs["truth"] = d / "truth.parquet"
         quality["true_error_rows"] = int(np.isfinite(true_err["dn_truth_m"]).sum())
     prov = provenance(STAGE, argv, inputs, params, dict(quality))
-    write_parquet(d / "dme.parquet", dme, DME_UNITS, prov)
-    write_parquet(d / "residuals.parquet", res, res_units, prov)
+    paths = output_paths(d, method)
+    write_parquet(paths["dme"], dme, DME_UNITS, prov)
+    write_parquet(paths["residuals"], res, res_units, prov)
     text = _report(d, readings, fixes, sm, lms, res, source, quality["navigator_rows_dropped"])
-    atomic_write_text(d / "dmetoo.txt", text)
-    quality["plot"] = _plot(d / "plots" / "dmetoo.png", res, lms, source, flight_title(d, PLOT_TITLE))
+    atomic_write_text(paths["report"], text)
+    quality["plot"] = _plot(paths["plot"], res, lms, source, flight_title(d, PLOT_TITLE))
     result = DmetooResult(source=source, quality=quality, report=text, residual_rows=len(res["t_s"]),
-                          paths={"dme": d / "dme.parquet", "residuals": d / "residuals.parquet",
-                                 "report": d / "dmetoo.txt", "plot": d / "plots" / "dmetoo.png"})
+                          paths=paths)
     if degraded:
         if lms:
             what = f"; residuals from {len(lms)} landmark fixes only"

@@ -9,7 +9,9 @@ from pipeline.commands.args import StageParser, emit, run_stage
 from reference.multilat import EpochConfig
 
 READS = ("DIR/state.parquet (DME ranges, navigator position)", "DIR/header.json (DME stations)")
-WRITES = ("DIR/dme.parquet", "DIR/residuals.parquet", "DIR/dmetoo.txt", "DIR/plots/dmetoo.png")
+WRITES = ("DIR/dme.parquet", "DIR/residuals.parquet", "DIR/dmetoo.txt", "DIR/plots/dmetoo.png",
+          "DIR/dme-epoch.parquet, DIR/residuals-epoch.parquet, DIR/dmetoo-epoch.txt, DIR/plots/dmetoo-epoch.png "
+          "(--method epoch)")
 
 
 def build_parser() -> StageParser:

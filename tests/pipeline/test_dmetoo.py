@@ -47,10 +47,16 @@ def test_smooth_outputs_and_residuals_equal_true_navigator_error(flight):
 
 
 def test_epoch_method_and_plot_axes(flight):
+    smoothed = dmetoo.run(flight.dir)
+    before = {k: p.read_bytes() for k, p in smoothed.paths.items()}
     r = dmetoo.run(flight.dir, method="epoch")
     code, q = r.exit_code, r.quality
     assert code == 0
-    res = read_parquet(flight.dir / "residuals.parquet")
+    # named by what produced them: the epoch fixes replace none of the smoothed reference's files
+    assert {k: p.name for k, p in r.paths.items()} == {"dme": "dme-epoch.parquet", "residuals": "residuals-epoch.parquet",
+                                                       "report": "dmetoo-epoch.txt", "plot": "dmetoo-epoch.png"}
+    assert {k: p.read_bytes() for k, p in smoothed.paths.items()} == before
+    res = read_parquet(flight.dir / "residuals-epoch.parquet")
     en, ee = schuler_error(res["t_s"].to_numpy())
     assert np.sqrt(np.mean((res["dn_m"] - en) ** 2)) < 2.0 * np.median(res["sigma_n_m"]) + 50
     plot = q["plot"]
