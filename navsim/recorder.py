@@ -42,7 +42,7 @@ Choices where the tape specification leaves room (docs/recorder.md has the full 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, make_dataclass
 from typing import Sequence
 
 import numpy as np
@@ -702,30 +702,9 @@ _FRAME_FIELDS = ("mode", "sample_index", "lat_rad", "lon_rad", "alt_m", "baro_al
                  "f_b_mps2", "gpar_counts", "apar_counts", "gpar10_counts", "apar10_counts")
 
 
-@dataclass
-class _Frames:
-    """CPU1 frames held by the recorder between feeds (the fields it reads)."""
-
-    mode: np.ndarray
-    sample_index: np.ndarray
-    lat_rad: np.ndarray
-    lon_rad: np.ndarray
-    alt_m: np.ndarray
-    baro_alt_m: np.ndarray
-    vn_mps: np.ndarray
-    ve_mps: np.ndarray
-    vu_mps: np.ndarray
-    roll_rad: np.ndarray
-    pitch_rad: np.ndarray
-    heading_rad: np.ndarray
-    wander_rad: np.ndarray
-    mat_lb: np.ndarray
-    rate_b_rad_s: np.ndarray
-    f_b_mps2: np.ndarray
-    gpar_counts: np.ndarray
-    apar_counts: np.ndarray
-    gpar10_counts: np.ndarray
-    apar10_counts: np.ndarray
+#: CPU1 frames held by the recorder between feeds: the fields of CPU1's output it reads
+#: (:data:`_FRAME_FIELDS`, one array each), made from that one list.
+_Frames = make_dataclass("_Frames", [(name, np.ndarray) for name in _FRAME_FIELDS])
 
 
 def header_values(info: RunInfo, mode0: int, sched: Sequence[ScheduleEntry]) -> dict:

@@ -201,6 +201,12 @@ def load_campaign(path: str | Path | None = None) -> list[CampaignRow]:
             raise TetradError(f"{source}: byte {exc.start}: not UTF-8 text") from None
         except OSError as exc:
             raise TetradError(f"{source}: cannot read ({exc.strerror or exc})") from None
+    return parse_campaign(text, source)
+
+
+def parse_campaign(text: str, source: str = "<campaign>") -> list[CampaignRow]:
+    """The rows of a campaign file's text (as :func:`load_campaign`, ``source`` naming it in
+    the error messages)."""
     numbered = [(i, ln) for i, ln in enumerate(text.splitlines(), start=1)
                 if ln.strip() and not ln.lstrip().startswith("#")]
     if not numbered:

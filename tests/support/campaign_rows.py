@@ -1,8 +1,8 @@
 """A test-only stand-in for the campaign file and its row -> plan mapping.
 
-Until ``reference.campaign`` (the loader) and ``pipeline.campaign.flights`` (row ->
-plan) are in this tree, the engine's tests run on three rows in the interface's columns
-(docs/campaign.md), each mapped onto a *short* plan built here: a 10-minute static
+The engine's tests run on three rows of the campaign file's columns (docs/campaign.md),
+read by the real loader (:func:`reference.campaign.parse_campaign`) but each mapped onto
+a *short* plan built here (the report's flights last an hour or more): a 10-minute static
 laboratory run and two 20-minute local flights around Moffett Field (one tetrad, one
 triad), so that a whole campaign takes seconds.  The report's figures in the rows are
 those of real table rows (Table 13 run 1 of 12/7/77; Tables 9-10, 4/07/80 and
@@ -11,25 +11,7 @@ those of real table rows (Table 13 run 1 of 12/7/77; Tables 9-10, 4/07/80 and
 
 from __future__ import annotations
 
-import csv
-import io
-import math
-from dataclasses import dataclass, fields
-
-#: The interface's columns, in order (docs/campaign.md).
-COLUMNS = (
-    "flight_id", "kind", "table", "year", "date", "aircraft", "mode", "align_heading_deg",
-    "align_duration_min", "nav_duration_s", "flight_duration_s", "gyro_data_s", "area",
-    "references", "report_error_growth_kn", "report_north_drift_deg_per_hr", "report_north_tilt_deg",
-    "report_east_drift_deg_per_hr", "report_east_tilt_deg", "report_gpmax_counts",
-    "report_gpmin_counts", "report_apmax_counts", "report_apmin_counts",
-    "report_final_north_velocity_error_ft_per_s", "report_final_east_velocity_error_ft_per_s",
-    "report_final_velocity_error_kn", "report_final_north_position_error_nmi",
-    "report_final_east_position_error_nmi", "report_final_position_error_nmi", "in_report_stats",
-    "malfunction", "note",
-)
-_TEXT = {"flight_id", "kind", "date", "aircraft", "mode", "area", "references", "malfunction", "note"}
-_INT = {"table", "year"}
+from reference.campaign import CampaignRow, parse_campaign
 
 CSV = """\
 flight_id,kind,table,year,date,aircraft,mode,align_heading_deg,align_duration_min,nav_duration_s,flight_duration_s,gyro_data_s,area,references,report_error_growth_kn,report_north_drift_deg_per_hr,report_north_tilt_deg,report_east_drift_deg_per_hr,report_east_tilt_deg,report_gpmax_counts,report_gpmin_counts,report_apmax_counts,report_apmin_counts,report_final_north_velocity_error_ft_per_s,report_final_east_velocity_error_ft_per_s,report_final_velocity_error_kn,report_final_north_position_error_nmi,report_final_east_position_error_nmi,report_final_position_error_nmi,in_report_stats,malfunction,note
@@ -39,64 +21,9 @@ F80-0415,flight,9,1980,1980-04-15,UH-1H,triad,140,3,1200,1000,600,moffett-area,d
 """
 
 
-@dataclass(frozen=True)
-class CampaignRow:
-    """One row, one field per interface column (floats NaN when blank)."""
-
-    flight_id: str
-    kind: str
-    table: int
-    year: int
-    date: str
-    aircraft: str
-    mode: str
-    align_heading_deg: float
-    align_duration_min: float
-    nav_duration_s: float
-    flight_duration_s: float
-    gyro_data_s: float
-    area: str
-    references: str
-    report_error_growth_kn: float
-    report_north_drift_deg_per_hr: float
-    report_north_tilt_deg: float
-    report_east_drift_deg_per_hr: float
-    report_east_tilt_deg: float
-    report_gpmax_counts: float
-    report_gpmin_counts: float
-    report_apmax_counts: float
-    report_apmin_counts: float
-    report_final_north_velocity_error_ft_per_s: float
-    report_final_east_velocity_error_ft_per_s: float
-    report_final_velocity_error_kn: float
-    report_final_north_position_error_nmi: float
-    report_final_east_position_error_nmi: float
-    report_final_position_error_nmi: float
-    in_report_stats: bool
-    malfunction: str
-    note: str
-
-
-assert tuple(f.name for f in fields(CampaignRow)) == COLUMNS
-
-
 def load_rows(text: str = CSV) -> list[CampaignRow]:
-    """The rows of a CSV text in the interface's columns."""
-    rows = []
-    for rec in csv.DictReader(io.StringIO(text)):
-        vals = {}
-        for c in COLUMNS:
-            v = rec[c]
-            if c in _TEXT:
-                vals[c] = v
-            elif c in _INT:
-                vals[c] = int(v)
-            elif c == "in_report_stats":
-                vals[c] = v == "true"
-            else:
-                vals[c] = float(v) if v != "" else math.nan
-        rows.append(CampaignRow(**vals))
-    return rows
+    """The rows of a CSV text in the campaign file's columns, read by the real loader."""
+    return parse_campaign(text, "<stand-in rows>")
 
 
 def _lab_plan(row: CampaignRow) -> str:
