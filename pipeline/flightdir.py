@@ -157,6 +157,27 @@ def calibration_to_header(cal: Calibration) -> dict:
     return out
 
 
+def flight_id(header: Any, fallback: str = "") -> str:
+    """A flight's identifier in every JSON product: the header's flight and run
+    (``"TRI-790814 run 1"``), else ``fallback`` (the folder's name)."""
+    if isinstance(header, dict):
+        flight = str(header.get("flight", "") or "").strip()
+        if flight:
+            return f"{flight} run {header['run']}" if header.get("run") is not None else flight
+    return fallback
+
+
+def flight_id_of(folder: str | Path) -> str:
+    """:func:`flight_id` of a flight folder, from its header.json (the folder's name when
+    it has none or it cannot be read)."""
+    d = Path(folder)
+    try:
+        header = json.loads((d / "header.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        header = None
+    return flight_id(header, d.resolve().name)
+
+
 def open_folder(path: str | Path) -> Path:
     """The flight folder ``path``, checked to be an existing folder.
 

@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline import tiltdrift as td
-from pipeline.flightdir import flight_file, open_folder
+from pipeline.flightdir import flight_file, flight_id_of, open_folder
 from pipeline.plotting import flight_title
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
@@ -221,20 +221,6 @@ def output_names(reference: str) -> dict:
     """The files one run writes, by what produced them: ``-truth`` for ``--reference truth``."""
     sfx = "-truth" if reference == "truth" else ""
     return {"tiltdrift": f"tiltdrift{sfx}.json", "table": f"gtonyk{sfx}.txt", "plot": f"plots/gtonyk{sfx}.png"}
-
-
-def _flight_id(dirp: Path) -> str:
-    """The flight's identifier: header.json's flight and run, else the folder's name."""
-    try:
-        import json
-
-        h = json.loads((dirp / "header.json").read_text(encoding="utf-8"))
-        flight = str(h.get("flight", "")).strip()
-        if flight:
-            return f"{flight} run {h['run']}" if h.get("run") is not None else flight
-    except (OSError, ValueError, AttributeError):
-        pass
-    return dirp.resolve().name
 
 
 def _flight_date(state, dirp: Path) -> str:
@@ -506,7 +492,7 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
     if ex is not None:
         base.update(out)
         base["residual_rms_m"] = ex.residual_rms if primary == "position" else base.get("residual_rms_m")
-    doc = {"flight_id": _flight_id(dirp), "folder": dirp.resolve().name}
+    doc = {"flight_id": flight_id_of(dirp), "folder": dirp.resolve().name}
     doc.update(base)
     doc["mode"] = primary
     doc["model"] = opts.model

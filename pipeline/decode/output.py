@@ -10,6 +10,7 @@ from pathlib import Path
 
 from pipeline.decode.report import DecodeReport
 from pipeline.decode.state import Columns
+from pipeline.flightdir import flight_id
 from tetradcore.io import ParquetStream, atomic_write_text
 
 
@@ -122,6 +123,7 @@ def finish_run(streams: RunStreams, *, header: dict, decode: DecodeReport, listi
     atomic_write_text(files.header, json.dumps(header, indent=2) + "\n")
     atomic_write_text(files.decode, decode.to_json())
     atomic_write_text(files.listing, listing)
+    performance = {"flight_id": flight_id(header, folder.resolve().name), **performance}
     atomic_write_text(files.performance, json.dumps(performance, indent=2, default=float) + "\n")
     return files
 

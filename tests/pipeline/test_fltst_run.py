@@ -103,7 +103,10 @@ def test_run_returns_what_the_command_prints(golden_tape, tmp_path, capsys):
         assert r.line == (f"tetrad fltst: run {r.run}: {r.blocks} blocks, {r.fast_frames} fast frames, "
                           f"{r.slow_words_repaired} slow words and {r.spikes_repaired} raw-sum spikes repaired"
                           f"; LOST DATA: {', '.join(r.lost)} (see {r.folder / 'decode.json'})")
-        assert r.performance.as_dict() == json.loads(r.files.performance.read_text())
+        perf = json.loads(r.files.performance.read_text())
+        header = json.loads(r.files.header.read_text())
+        assert perf.pop("flight_id") == f"{header['flight']} run {header['run']}"     # the flight's identifier
+        assert r.performance.as_dict() == perf
     assert res.paths and all(p.is_file() for p in res.paths)
     assert {p.name for p in res.paths} == {"state.parquet", "fast.parquet", "header.json", "decode.json",
                                            "fltst.txt", "performance.json"}
@@ -180,3 +183,13 @@ def test_a_fifo_is_decoded_once_like_the_file(tmp_path):
     assert by_pipe.exit_code == by_file.exit_code == 0
     assert read_parquet(tmp_path / "pipe" / "state.parquet").equals(read_parquet(tmp_path / "file" / "state.parquet"))
     assert json.loads((tmp_path / "pipe" / "decode.json").read_text())["tape"]["sha256"] is None
+
+
+def test_performance_json_names_its_flight(tmp_path):
+    """Every JSON product carries the flight's identifier: performance.json's is header.json's flight and run."""
+    src = tmp_path / "t.tap"
+    write_run_tape(src, None)
+    fltst.run(src, tmp_path / "o")
+    header = json.loads((tmp_path / "o" / "header.json").read_text())
+    perf = json.loads((tmp_path / "o" / "performance.json").read_text())
+    assert perf["flight_id"] == f"{header['flight']} run {header['run']}" and header["flight"]
