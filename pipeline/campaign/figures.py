@@ -65,7 +65,10 @@ def _scale(ax, arrays, unit: str) -> str:
     allv = np.concatenate([np.asarray(a, float) for a in arrays])
     allv = allv[np.isfinite(allv)]
     if allv.size and allv.max() > 20 * max(float(np.median(allv)), 1e-9):
-        ax.set_yscale("symlog", linthresh=10.0)
+        ax.set_yscale("symlog", linthresh=10.0, linscale=2.0)
+        top = float(allv.max())
+        ticks = [0, 2, 4, 6, 8, 10] + [v for v in (20, 50, 100, 200, 500, 1000, 2000, 5000) if v <= 1.5 * top]
+        ax.set_yticks(ticks, [f"{v:g}" for v in ticks])     # the linear part labelled too
         return unit + " (log scale above 10)"
     return unit
 
