@@ -40,6 +40,7 @@ from pipeline.decode.output import RunFiles, RunStreams, finish_run
 from pipeline.decode.report import DecodeReport, RunDigest, RunQuality, RunReport, TapeInfo, run_report
 from pipeline.decode.state import SuspectStream, scaled_header, state_columns
 from pipeline.decode.times import RunTimes, resolve_times, unwrap_blocks
+from pipeline.flightdir import flight_id
 from tapeformat.errors import TapeFormatError
 from tapeformat.reader import read_tape, read_tape_chunks
 from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
@@ -445,7 +446,7 @@ class RunReducer:
         listing = _listing(title, hjson if stub.header is not None else None, quality, frame, hist, perf,
                            self.every_s, parity_table(self.parity, hjson if stub.header is not None else None))
         decode = DecodeReport(tape=TapeInfo.of_tape(self.tape, self.tape_path, self.tape_sha), run=rep,
-                              records=self.tape.records)
+                              records=self.tape.records, flight_id=flight_id(hjson, self.out.resolve().name))
         files = finish_run(self.files, header=hjson, decode=decode, listing=listing,
                            performance=perf.as_dict(), provenance=prov)
         return RunResult(run=stub.index + 1, folder=self.out, blocks=self.n, fast_frames=report.frames,

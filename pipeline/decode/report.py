@@ -431,10 +431,12 @@ class DecodeReport:
     tape: TapeInfo
     run: RunReport
     records: object                 #: the tape's RecordTable (or a list of TapeRecord)
+    flight_id: str = ""             #: the flight and run (:func:`pipeline.flightdir.flight_id`)
 
     def as_dict(self) -> dict:
         recs = record_entries(self.records) if isinstance(self.records, list) else record_entries_of(self.records)
-        return {"tape": _fields_dict(self.tape), "run": run_report_dict(self.run), "records": recs}
+        return {"flight_id": self.flight_id, "tape": _fields_dict(self.tape), "run": run_report_dict(self.run),
+                "records": recs}
 
     def to_json(self) -> str:
         """decode.json text (one line of JSON and a newline)."""

@@ -72,6 +72,8 @@ def test_decode_json_equals_the_content_before_the_split(golden_tape, tmp_path):
     assert [r.run for r in res.runs] == [1, 2]
     for r in res.runs:
         got = json.loads(r.files.decode.read_text())
+        header = json.loads(r.files.header.read_text())
+        assert got.pop("flight_id") == f"{header['flight']} run {header['run']}"     # the flight's identifier
         assert r.files.decode == tmp_path / f"run{r.run}" / "decode.json"
         assert got["tape"]["path"] == str(golden_tape)
         got["tape"]["path"] = None
