@@ -95,15 +95,12 @@ class Flight:
     @property
     def name(self) -> str:
         """A short title for plots: flight identifier and run, else the folder name."""
-        h = self.header or {}
-        flight = str(h.get("flight", "")).strip()
-        run = h.get("run")
-        if flight:
-            return f"{flight} run {run}" if run is not None else flight
-        return self.path.name
+        return flight_id(self.header, self.path.name)
 
 
-def _read_json(path: Path) -> dict:
+def read_json_object(path: Path) -> dict:
+    """A JSON product of a flight folder (an object at the top level); a file that is not
+    one is a :class:`TetradError` naming the file and the place (line, column or byte)."""
     try:
         with open(path, encoding="utf-8") as fh:
             obj = json.load(fh)
@@ -252,7 +249,7 @@ def load_flight(
             continue
         flight.files[name] = file
         if name in ("header", "decode"):
-            setattr(flight, name, _read_json(file))
+            setattr(flight, name, read_json_object(file))
         else:
             required = ["t_s", *fast_columns] if name == "fast" else ["t_s"]
             setattr(flight, name, read_parquet(file, required=required))

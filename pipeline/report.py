@@ -27,14 +27,13 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from pipeline.flightdir import flight_file, open_folder
+from pipeline.flightdir import flight_file, open_folder, read_json_object
 from pipeline.results import StageResult
 from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
 from tetradcore.io import atomic_write_text, read_parquet
@@ -140,16 +139,6 @@ def _table(rows, head=None) -> str:
         out.append("<tr>" + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr>")
     out += ["<tr>" + "".join(cell(v) for v in row) + "</tr>" for row in rows]
     return "\n".join(out + ["</table>"])
-
-
-def _read_json(path: Path) -> dict:
-    try:
-        obj = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise TetradError(f"{path}: not valid JSON ({exc.__class__.__name__}: {exc})") from None
-    if not isinstance(obj, dict):
-        raise TetradError(f"{path}: expected a JSON object at the top level")
-    return obj
 
 
 def _section_of(text: str, title: str) -> str:
@@ -330,11 +319,11 @@ def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None) 
         raise TetradError(f"--max-points {max_points}: must be at least 2")
     state = read_parquet(flight_file(d, "state.parquet"), required=("t_s",))
     missing = [name for name in PRODUCTS if not (d / name).exists() and not (name == "tiltdrift.json" and list(d.glob("tiltdrift*.json")))]
-    header = _read_json(d / "header.json") if (d / "header.json").exists() else {}
-    decode = _read_json(d / "decode.json") if (d / "decode.json").exists() else None
+    header = read_json_object(d / "header.json") if (d / "header.json").exists() else {}
+    decode = read_json_object(d / "decode.json") if (d / "decode.json").exists() else None
     listing = (d / "fltst.txt").read_text(encoding="utf-8") if (d / "fltst.txt").exists() else None
-    perf = _read_json(d / "performance.json") if (d / "performance.json").exists() else None
-    fits = {p.name: _read_json(p) for p in sorted(d.glob("tiltdrift*.json"))}
+    perf = read_json_object(d / "performance.json") if (d / "performance.json").exists() else None
+    fits = {p.name: read_json_object(p) for p in sorted(d.glob("tiltdrift*.json"))}
     truth = read_parquet(d / "truth.parquet", required=("t_s",)) if (d / "truth.parquet").exists() else None
     residuals = read_parquet(d / "residuals.parquet", required=("t_s",)) if (d / "residuals.parquet").exists() else None
 

@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from pipeline.commands.args import StageParser, run_stage
+from pipeline.flightdir import read_json_object
 from tetradcore.errors import TetradError
 
 STAGE = "units"
@@ -103,14 +104,7 @@ def describe_parquet(path: Path) -> list[str]:
 
 def describe_json(path: Path) -> list[str]:
     """The lines ``tetrad units`` prints for a JSON product."""
-    try:
-        obj = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise TetradError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
-    except UnicodeDecodeError as exc:
-        raise TetradError(f"{path}: byte {exc.start}: not UTF-8 text ({exc.reason})") from None
-    if not isinstance(obj, dict):
-        raise TetradError(f"{path}: expected a JSON object at the top level")
+    obj = read_json_object(path)
     prov = obj.get("provenance") if isinstance(obj.get("provenance"), dict) else {}
     rows = list(_members({k: v for k, v in obj.items() if k != "provenance"}))
     return [f"{path}: JSON, {len(rows)} members (units from the member names)",
