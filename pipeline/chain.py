@@ -2,7 +2,7 @@
 
 ``make`` runs each stage as its own process, so that a change re-runs only what depends
 on it; each process pays the imports again (numpy, pandas, pyarrow, numba, matplotlib:
-about half of the demo's CPU time, issue 19).  This runs the same chain as the
+about half of the demo's CPU time).  This runs the same chain as the
 Makefile's demo rules, with the same options, in one process over a folder that holds
 ``tape.tap`` (as ``tetrad simulate`` leaves it):
 

@@ -346,7 +346,7 @@ def _add_attitude(d, heading_deg=0.0):
 
 
 def test_truth_reference_writes_its_own_files(tmp_path, capsys):
-    """``--reference truth`` never replaces the fit of the DME residuals (issue 18): its
+    """``--reference truth`` never replaces the fit of the DME residuals: its
     outputs are named -truth, and every JSON product names the flight."""
     _write_flight(tmp_path)
     assert _run([tmp_path], capsys)[0] == 0
