@@ -170,3 +170,18 @@ def test_default_tape_is_the_one_docs_navsim_quotes(flight):
                        r"sha256 is `([0-9a-f]{64})`", doc)
     assert quoted, "docs/navsim.md no longer quotes the default tape's sha256"
     assert sha256_file(flight / "tape.tap") == quoted.group(1)
+
+
+def test_the_default_flight_figure_docs_gtonyk_quotes(flight, capsys):
+    """docs/gtonyk.md quotes the default flight's classical error growth; a fresh run gives
+    it to the printed precision (the docs stay true)."""
+    import re
+
+    doc_text = (Path(__file__).resolve().parents[2] / "docs" / "gtonyk.md").read_text()
+    quoted = re.search(r"classical fit of DMETOO's residuals: error growth (\d+\.\d+) ± (\d+\.\d+) knot", doc_text)
+    assert quoted, "docs/gtonyk.md no longer quotes the default flight's figure"
+    assert gtonyk_cmd.main([str(flight)]) == 0
+    capsys.readouterr()
+    fit = json.loads((flight / "tiltdrift.json").read_text())
+    assert f"{fit['error_growth_knots']:.2f}" == quoted.group(1)
+    assert f"{fit['error_growth_sigma_knots']:.2f}" == quoted.group(2)
