@@ -51,9 +51,10 @@ from tetradcore.io import read_parquet, read_provenance  # noqa: E402
 from tetradcore.units import DEG_PER_HR_RAD_PER_S  # noqa: E402
 
 #: The navigator-error models compared (docs/dmetoo.md): the physical model (default),
-#: the earlier kinematic model, and the kinematic model with its acceleration PSD tuned
+#: the physical model with the earlier random-walk gyro error, the earlier kinematic model, and the kinematic model with its acceleration PSD tuned
 #: up until it calibrates (1e-4 m^2/s^3), for reference.
 MODEL_CONFIGS = {"physical": SmootherConfig(),
+                 "physical-rw": SmootherConfig(gyro_model="random-walk"),
                  "kinematic": SmootherConfig(model="kinematic"),
                  "tuned": SmootherConfig(model="kinematic", accel_psd_m2_s3=1e-4)}
 
@@ -87,6 +88,7 @@ def reduce_flight(d: Path, config: SmootherConfig) -> dict:
     reference's times, and the station-bias z-scores (estimate - simulated) / sigma.
     """
     state = read_parquet(d / "state.parquet")
+    config = dmetoo.smoother_config(state, config)
     nav = dmetoo.nav_track(state)
     rd = extract_readings(state)
     rd = rd.subset((rd.t_s >= nav.t_s[0] - EpochConfig.window_s) & (rd.t_s <= nav.t_s[-1]))

@@ -44,7 +44,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from calibrate_dmetoo import MODEL_CONFIGS, PLANS, _seeds, make_flight, reduce_flight, true_errors  # noqa: E402
+from calibrate_dmetoo import (MODEL_CONFIGS, PLANS, _print_dme, _seeds, dme_statistics, make_flight,  # noqa: E402
+                              reduce_flight, true_errors)
 
 from navsim.plans import load_plan  # noqa: E402
 from navsim.sensors import UG_MPS2, _gauss_markov_grid, _v4, draw_truth, errors_for_plan  # noqa: E402
@@ -101,15 +102,15 @@ def gyro_error_series(d: Path):
     return at, np.asarray(te["gyro_axes"], float), {"resid": resid, "th_amp": th_amp, "t_on": t_on}
 
 
-def true_level_drift(d: Path, t_end_s: float, parts: bool = False):
-    """The true mean level drift rates (north, east), rad/s, over navigation time [0, t_end].
+def true_level_drift(d: Path, t_end_s: float, parts: bool = False, t_start_s: float = 0.0):
+    """The true mean level drift rates (north, east), rad/s, over navigation time [t_start, t_end].
 
     See the module docstring.  With ``parts``, also the turn-on residual alone (the
     definition of the earlier bench, ``bench/calibrate_dmetoo.py``).
     """
     at, axes, info = gyro_error_series(d)
     tr = read_parquet(d / "truth.parquet", columns=["t_s", "roll_deg", "pitch_deg", "heading_deg", "run"])
-    tr = tr[(tr["run"].to_numpy() == 1) & (tr["t_s"].to_numpy() >= 0.0) & (tr["t_s"].to_numpy() <= t_end_s)]
+    tr = tr[(tr["run"].to_numpy() == 1) & (tr["t_s"].to_numpy() >= t_start_s) & (tr["t_s"].to_numpy() <= t_end_s)]
     ts = tr["t_s"].to_numpy(float)
     c = body_to_ned(*(np.radians(tr[k].to_numpy(float)) for k in ("roll_deg", "pitch_deg", "heading_deg")))
     pinv = np.linalg.pinv(axes)
@@ -135,23 +136,30 @@ def true_nav_error(d: Path, t_s):
     return np.asarray(n), np.asarray(e)
 
 
-def flight_data(d: Path) -> dict:
-    """The smoothed reference's residuals of a flight (cached in ``gtonyk-calibration.npz``)."""
-    cache = d / "gtonyk-calibration.npz"
+def flight_data(d: Path, model: str = "physical") -> dict:
+    """DMETOO's smoothed reference of a flight: residuals, the smoother's mean level drift and
+    the reference's errors against truth (cached in ``gtonyk-calibration-<model>.npz``)."""
+    cache = d / f"gtonyk-calibration-{model}.npz"
     if cache.exists():
         return dict(np.load(cache))
-    f = reduce_flight(d, MODEL_CONFIGS["physical"])
+    f = reduce_flight(d, MODEL_CONFIGS[model])
     sm = f["smooth"]
     out = {"t_s": sm.t_s, "dn_m": sm.dn_m, "de_m": sm.de_m, "sigma_n_m": sm.sigma_n_m, "sigma_e_m": sm.sigma_e_m,
-           "lat_deg": sm.lat_deg}
+           "lat_deg": sm.lat_deg, "err_n_m": f["err_n_m"], "err_e_m": f["err_e_m"], "bias_z": f["bias_z"],
+           "level_drift_rad_s": sm.level_drift_rad_s, "level_drift_cov": sm.level_drift_cov,
+           "level_drift_span_s": np.asarray(sm.level_drift_span_s, float)}
     np.savez(cache, **out)
     return out
 
 
 def check_flight(d: Path, every_s: float = EVERY_S, weighted: bool = False, truth_fit: bool = False,
-                 weighted_only: bool = False) -> dict:
-    """All fits of one flight against the truth: normalised errors (fit - true) / printed sigma."""
-    fd = flight_data(d)
+                 weighted_only: bool = False, model: str = "physical", fits: bool = True) -> dict:
+    """All fits of one flight against the truth: normalised errors (fit - true) / printed sigma.
+
+    ``smoother/dme``: DMETOO's smoother's own mean level drift (J(T)/T, reference.smoother)
+    and its growth; with ``fits`` also GTONYK's fits of the residuals.
+    """
+    fd = flight_data(d, model)
     state = read_parquet(d / "state.parquet")
     nav = state[state["nav"].to_numpy(bool)]
     track = dmetoo.nav_track(state)
@@ -160,8 +168,9 @@ def check_flight(d: Path, every_s: float = EVERY_S, weighted: bool = False, trut
     t, dn, de = fd["t_s"][keep], fd["dn_m"][keep], fd["de_m"][keep]
     idx = td.sample_times(t, every_s)
     ts = t[idx]
-    t_end = float(nav["t_s"].to_numpy(float).max())
-    w_true, w_resid = true_level_drift(d, t_end, parts=True)
+    # the navigation time: the smoother's span, STATE's first to last navigation row
+    t_start, t_end = (float(v) for v in fd["level_drift_span_s"])
+    w_true, w_resid = true_level_drift(d, t_end, parts=True, t_start_s=t_start)
     g_true = td.error_growth_knots(*w_true)[0]
     en, ee = true_nav_error(d, ts)
     lat = float(np.radians(np.mean(fd["lat_deg"])))
@@ -172,6 +181,12 @@ def check_flight(d: Path, every_s: float = EVERY_S, weighted: bool = False, trut
         s = np.sqrt(np.diag(cov))
         return np.array([(wfit[0] - w_true[0]) / s[0], (wfit[1] - w_true[1]) / s[1], (g - g_true) / gs])
 
+    w_sm, c_sm = fd["level_drift_rad_s"], fd["level_drift_cov"]
+    out["smoother/dme"] = z_of(w_sm, c_sm, *td.level_drift_growth_knots(w_sm, c_sm))
+    out["smoother/dme/fit"] = (w_sm, c_sm)
+    out["plan"] = d.name.rsplit("-s", 1)[0]
+    if not fits:
+        return out
     for label, zn, ze in ((("dme", dn[idx], de[idx]),) if not weighted_only else ()) + (
             (("truth", en, ee),) if truth_fit else ()):
         cl = td.fit_tilt_drift(ts, zn, ze)
@@ -197,14 +212,24 @@ def check_flight(d: Path, every_s: float = EVERY_S, weighted: bool = False, trut
     return out
 
 
+def _shares(z: np.ndarray) -> str:
+    z = np.asarray(z, float)
+    a = np.abs(z)
+    return (f"within 1 sigma {np.mean(a[:, 0] < 1):.2f} / {np.mean(a[:, 1] < 1):.2f} / {np.mean(a[:, 2] < 1):.2f}, "
+            f"2 sigma {np.mean(a[:, 0] < 2):.2f} / {np.mean(a[:, 1] < 2):.2f} / {np.mean(a[:, 2] < 2):.2f}; z rms "
+            + " / ".join(f"{np.sqrt(np.mean(z[:, i] ** 2)):.2f}" for i in range(3)))
+
+
 def _print_summary(checks: list[dict]) -> None:
+    """Per fit, pooled and per plan: shares within 1 and 2 sigma and z rms (north drift / east drift / growth)."""
     keys = [k for k in checks[0] if k.count("/") == 1 and isinstance(checks[0][k], np.ndarray)]
+    print("  (north drift / east drift / error growth)")
     for k in keys:
         z = np.array([c[k] for c in checks])
-        inside = np.abs(z) < 1.0
-        print(f"  {k:<24} within 1 sigma: north drift {inside[:, 0].mean():.2f}, east drift {inside[:, 1].mean():.2f}, "
-              f"error growth {inside[:, 2].mean():.2f}; z rms {np.sqrt(np.mean(z[:, 0]**2)):.2f} / "
-              f"{np.sqrt(np.mean(z[:, 1]**2)):.2f} / {np.sqrt(np.mean(z[:, 2]**2)):.2f}")
+        print(f"  {k:<24} {len(checks)} flights: {_shares(z)}")
+        for plan in dict.fromkeys(c["plan"] for c in checks):
+            zp = np.array([c[k] for c in checks if c["plan"] == plan])
+            print(f"    {plan:<22} {len(zp)} flights: {_shares(zp)}")
 
 
 def main(argv=None) -> int:
@@ -217,14 +242,29 @@ def main(argv=None) -> int:
     p.add_argument("--weighted-only", action="store_true", help="only the weighted physical fit")
     p.add_argument("--truth-fit", action="store_true",
                    help="also fit the noise-free true navigator error (navigator minus truth)")
+    p.add_argument("--model", default="physical", choices=[k for k in MODEL_CONFIGS if k.startswith("physical")],
+                   help="DMETOO's smoother: physical (default) or physical-rw (the earlier random-walk gyro error)")
+    p.add_argument("--smoother-only", action="store_true",
+                   help="only the smoother's own mean level drift, not GTONYK's fits of the residuals")
+    p.add_argument("--dmetoo", action="store_true",
+                   help="also DMETOO's calibration on the same flights (bench/calibrate_dmetoo.py's figures)")
     args = p.parse_args(argv)
     dirs = [make_flight(Path(args.flights), plan, seed) for seed in _seeds(args.seeds) for plan in args.plans.split(",")]
     print(f"{len(dirs)} flights: plans {args.plans}, seeds {args.seeds}, tape faults typical; samples every "
           f"{EVERY_S:g} s; physical smoother reference")
     checks = []
     for d in dirs:
-        c = check_flight(d, weighted=args.weighted, truth_fit=args.truth_fit, weighted_only=args.weighted_only)
+        c = check_flight(d, weighted=args.weighted, truth_fit=args.truth_fit, weighted_only=args.weighted_only,
+                         model=args.model, fits=not args.smoother_only)
         checks.append(c)
+        w, cv = c["smoother/dme/fit"]
+        ws, ss = w / DEG_PER_HR_RAD_PER_S, np.sqrt(np.diag(cv)) / DEG_PER_HR_RAD_PER_S
+        if args.per_flight:
+            print(f"  {d.name:<18} true {c['true_deg_per_hr'][0]:+.4f} {c['true_deg_per_hr'][1]:+.4f} | smoother "
+                  f"{ws[0]:+.4f}±{ss[0]:.4f} {ws[1]:+.4f}±{ss[1]:.4f} deg/hr, z "
+                  f"{np.array2string(c['smoother/dme'], precision=2)}", flush=True)
+        if args.smoother_only:
+            continue
         if args.per_flight and args.weighted_only:
             ph = c["physical-weighted/dme/fit"]
             w = ph.level_drift_rad_s / DEG_PER_HR_RAD_PER_S
@@ -251,6 +291,13 @@ def main(argv=None) -> int:
                 line += f" | physical fit of the true error {wt[0]:+.4f}±{st[0]:.4f} {wt[1]:+.4f}±{st[1]:.4f}"
             print(line, flush=True)
     _print_summary(checks)
+    sig = np.array([np.sqrt(np.diag(c["smoother/dme/fit"][1])) for c in checks]) / DEG_PER_HR_RAD_PER_S
+    tru = np.array([c["true_deg_per_hr"] for c in checks])
+    print(f"  smoother's sigma, median north / east {np.median(sig[:, 0]):.4f} / {np.median(sig[:, 1]):.4f} deg/hr; "
+          f"true mean level drift rms {np.sqrt(np.mean(tru[:, 0]**2)):.4f} / {np.sqrt(np.mean(tru[:, 1]**2)):.4f}")
+    if args.dmetoo:
+        fl = [flight_data(d, args.model) for d in dirs]
+        _print_dme(args.model, dme_statistics(fl))
     return 0
 
 

@@ -17,7 +17,7 @@ See docs/dmetoo.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +33,7 @@ from reference.smoother import SmootherConfig, landmark_fixes, smooth
 from tetradcore.earth import ned_displacement_m
 from tetradcore.errors import EXIT_DEGRADED, TetradError
 from tetradcore.io import atomic_write_text, provenance, read_parquet, savefig_atomic, write_parquet
-from tetradcore.units import NMI_M
+from tetradcore.units import DEG_PER_HR_RAD_PER_S, NMI_M
 
 STAGE = "dmetoo"
 REQUIRED = ("t_s", "lat_deg", "lon_deg", "baro_alt_m", "nav", "event")
@@ -79,6 +79,21 @@ def nav_track(state) -> NavTrack:
     return NavTrack(nv["t_s"].to_numpy(float), nv["lat_deg"].to_numpy(float), nv["lon_deg"].to_numpy(float),
                     nv["baro_alt_m"].to_numpy(float), get("vn_mps"), get("ve_mps"), get("vu_mps"),
                     get("roll_deg"), get("pitch_deg"), get("heading_deg"))
+
+
+def alignment_age_s(state) -> float:
+    """Age of the gyros' start-up transient at navigation start, s: STATE's first navigation
+    time minus its first row's (power-on at the start of alignment, which STATE's rows begin
+    with); the smoother's ``SmootherConfig.alignment_s``."""
+    t = state["t_s"].to_numpy(float)
+    nav = state["nav"].to_numpy(bool)
+    return float(max(t[nav].min() - t.min(), 0.0)) if nav.any() else 0.0
+
+
+def smoother_config(state, config: SmootherConfig | None = None) -> SmootherConfig:
+    """The smoother's configuration for a flight's STATE (``config``'s, or the default, with
+    the alignment's duration from STATE)."""
+    return replace(config or SmootherConfig(), alignment_s=alignment_age_s(state))
 
 
 def output_paths(folder: Path, method: str = "smooth") -> dict[str, Path]:
@@ -127,7 +142,7 @@ def run(folder, *, method: str = "smooth", window_s: float = EpochConfig.window_
     in_nav = (readings.t_s >= nav.t_s[0] - window_s) & (readings.t_s <= nav.t_s[-1])
     readings = readings.subset(in_nav)
     ev = state[(state["event"].to_numpy() > 0) & state["nav"].to_numpy(bool)]
-    scfg = SmootherConfig()
+    scfg = smoother_config(state)
     lms = landmark_fixes(nav, ev["t_s"].to_numpy(float), ev["event"].to_numpy(int), scfg)
     ecfg = EpochConfig(window_s=window_s)
     fixes = epoch_fixes(nav, readings, config=ecfg)
@@ -166,6 +181,9 @@ def run(folder, *, method: str = "smooth", window_s: float = EpochConfig.window_
         quality.update({k: v for k, v in sm.counts.items()})
         quality["station_bias_m"] = {catalog.stations()[i].name: [float(b), float(s)]
                                      for i, b, s in zip(sm.station, sm.bias_m, sm.bias_sigma_m)}
+        drift = navigator_drift(sm, scfg)
+        if drift is not None:
+            quality["navigator_drift"] = drift
     inputs = {"state": state_path}
     res_units = RES_UNITS
     if (d / "truth.parquet").exists():
@@ -194,6 +212,32 @@ def run(folder, *, method: str = "smooth", window_s: float = EpochConfig.window_
     return result
 
 
+def navigator_drift(sm, config: SmootherConfig) -> dict | None:
+    """The smoother's mean level drift of the navigator as the JSON object DMETOO records.
+
+    ``quality.navigator_drift`` in dme.parquet's and residuals.parquet's provenance
+    (docs/files.md): the gyro errors the navigator integrated, turned to north and east with
+    the recorded attitude and averaged over the navigation time (J(T)/T,
+    :mod:`reference.smoother`), in the classical model's sign (a north drift grows an east
+    error), with the sigmas and correlation from the smoother's covariance.  None without
+    it (kinematic model, or a single navigation row).
+    """
+    if sm.level_drift_rad_s is None:
+        return None
+    w = np.asarray(sm.level_drift_rad_s, float) / DEG_PER_HR_RAD_PER_S
+    c = np.asarray(sm.level_drift_cov, float) / DEG_PER_HR_RAD_PER_S**2
+    sig = np.sqrt(np.diag(c))
+    t0, t1 = sm.level_drift_span_s
+    return {"north_deg_per_hr": float(w[0]), "east_deg_per_hr": float(w[1]),
+            "north_sigma_deg_per_hr": float(sig[0]), "east_sigma_deg_per_hr": float(sig[1]),
+            "correlation": float(c[0, 1] / (sig[0] * sig[1])) if sig.all() else 0.0,
+            "t_start_s": float(t0), "t_end_s": float(t1), "gyro_model": config.gyro_model,
+            "alignment_s": float(config.alignment_s),
+            "definition": "mean over the navigation time of the body-axis gyro errors turned to north and east "
+                          "with the recorded attitude (smoother state J(T)/T); classical sign: a north drift "
+                          "grows an east error"}
+
+
 def _report(d, readings, fixes, sm, lms, res, source, n_dropped=0) -> str:
     st = catalog.stations()
     c = readings.counts
@@ -205,6 +249,11 @@ def _report(d, readings, fixes, sm, lms, res, source, n_dropped=0) -> str:
              f"navigation blocks dropped as position/baro spikes (no residual there): {n_dropped}"]
     if sm is not None:
         lines.append(f"ranges gated by the smoother: {sm.counts['ranges_gated']}, used: {sm.counts['ranges_used']}")
+        if sm.level_drift_rad_s is not None:
+            w = sm.level_drift_rad_s / DEG_PER_HR_RAD_PER_S
+            sg = np.sqrt(np.diag(sm.level_drift_cov)) / DEG_PER_HR_RAD_PER_S
+            lines.append(f"navigator's mean level drift over the navigation time (smoother): north {w[0]:+.4f} "
+                         f"± {sg[0]:.4f}, east {w[1]:+.4f} ± {sg[1]:.4f} deg/hr (GTONYK prints its error growth)")
     lines += ["", f"{'station':<14} {'MHz':>6} {'readings':>8} {'rejected':>8} {'bias nmi':>9} {'sigma':>7}"]
     bias = {} if sm is None else {int(i): (b, s) for i, b, s in zip(sm.station, sm.bias_m, sm.bias_sigma_m)}
     for i in np.unique(readings.station):

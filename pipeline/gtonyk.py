@@ -180,6 +180,50 @@ def _velocity_data(dirp: Path, state):
     return nav["t_s"].to_numpy(float), nav["vn_mps"].to_numpy(float), nav["ve_mps"].to_numpy(float), path
 
 
+#: The keys of DMETOO's ``quality.navigator_drift`` that GTONYK reads (docs/files.md).
+DRIFT_KEYS = ("north_deg_per_hr", "east_deg_per_hr", "north_sigma_deg_per_hr", "east_sigma_deg_per_hr",
+              "correlation")
+
+
+def navigator_drift(path: Path) -> dict | None:
+    """DMETOO's smoother's mean level drift, read from residuals.parquet's provenance.
+
+    ``quality.navigator_drift`` (written by ``tetrad dmetoo``; docs/files.md): the mean level
+    drift over the navigation time estimated inside the smoother from the ranges, with its
+    covariance.  Returns the tiltdrift.json ``navigator_drift`` object (the drift rates in
+    the section 10 layout, their correlation, the implied error growth R|ω| with its sigma,
+    :func:`pipeline.tiltdrift.level_drift_growth_knots`), or None when the file has none (an
+    older DMETOO, the epoch reference, the kinematic smoother).
+
+    Raises
+    ------
+    TetradError : the object is there but a value is missing or not a finite number.
+    """
+    from tetradcore.io import read_provenance
+
+    q = (read_provenance(path).get("quality") or {}).get("navigator_drift")
+    if q is None:
+        return None
+    vals = {}
+    for k in DRIFT_KEYS:
+        v = q.get(k) if isinstance(q, dict) else None
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise TetradError(f"{path}: provenance quality.navigator_drift.{k}: not a finite number ({v!r})")
+        vals[k] = float(v)
+    sn, se = vals["north_sigma_deg_per_hr"], vals["east_sigma_deg_per_hr"]
+    d = td.DEG_PER_HR_RAD_PER_S
+    w = np.array([vals["north_deg_per_hr"], vals["east_deg_per_hr"]]) * d
+    cov = np.array([[sn * sn, vals["correlation"] * sn * se], [vals["correlation"] * sn * se, se * se]]) * d * d
+    g, gs = td.level_drift_growth_knots(w, cov)
+    return {"north": {"drift_deg_per_hr": vals["north_deg_per_hr"], "drift_sigma_deg_per_hr": sn},
+            "east": {"drift_deg_per_hr": vals["east_deg_per_hr"], "drift_sigma_deg_per_hr": se},
+            "correlation": vals["correlation"], "error_growth_knots": g, "error_growth_sigma_knots": gs,
+            "t_start_s": q.get("t_start_s"), "t_end_s": q.get("t_end_s"), "gyro_model": q.get("gyro_model"),
+            "source": f"{path.name}: provenance quality.navigator_drift (DMETOO's smoother)",
+            "note": "the mean level drift the navigator felt over the navigation time, estimated inside "
+                    "DMETOO's smoother from the ranges (docs/gtonyk.md): the drift rates to trust as gyro drift"}
+
+
 def _sample(t, *cols, every):
     idx = td.sample_times(t, every)
     return (t[idx],) + tuple(None if c is None else c[idx] for c in cols)
@@ -266,6 +310,16 @@ def _extended_icd(ex) -> dict:
     out["error_growth_sigma_knots"] = s["error_growth_sigma_knots"]
     out["n_samples"] = s["n_samples"]
     return out
+
+
+def _drift_row(drift: dict) -> dict:
+    """DMETOO's drift in the section 10 layout of one gtonyk.txt row (no tilts)."""
+    nan = float("nan")
+    return {"error_growth_knots": drift["error_growth_knots"],
+            "error_growth_sigma_knots": drift["error_growth_sigma_knots"],
+            **{ax: {"drift_deg_per_hr": drift[ax]["drift_deg_per_hr"],
+                    "drift_sigma_deg_per_hr": drift[ax]["drift_sigma_deg_per_hr"], "tilt_deg": nan,
+                    "tilt_sigma_deg": nan} for ax in ("north", "east")}}
 
 
 def _fmt(v, fmt, width):
@@ -415,6 +469,12 @@ def run(
     stdout = (f"{dirp.name}: error growth {doc['error_growth_knots']:.2f} ± "
               f"{doc['error_growth_sigma_knots']:.2f} kn, north drift {doc['north']['drift_deg_per_hr']:+.4f} "
               f"deg/hr, east drift {doc['east']['drift_deg_per_hr']:+.4f} deg/hr ({doc['mode']}, {doc['model']})\n")
+    nd = doc.get("navigator_drift")
+    if nd is not None:
+        stdout += (f"{dirp.name}: navigator drift (DMETOO's smoother, the rates to trust): north "
+                   f"{nd['north']['drift_deg_per_hr']:+.4f} ± {nd['north']['drift_sigma_deg_per_hr']:.4f}, east "
+                   f"{nd['east']['drift_deg_per_hr']:+.4f} ± {nd['east']['drift_sigma_deg_per_hr']:.4f} deg/hr, "
+                   f"error growth {nd['error_growth_knots']:.2f} ± {nd['error_growth_sigma_knots']:.2f} kn\n")
     return GtonykResult(
         doc=doc, error_growth_knots=doc["error_growth_knots"], error_growth_sigma_knots=doc["error_growth_sigma_knots"],
         north_drift_deg_per_hr=doc["north"]["drift_deg_per_hr"], east_drift_deg_per_hr=doc["east"]["drift_deg_per_hr"],
@@ -484,6 +544,7 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
                        "extended_label": "physical model" if opts.model == "physical" else "extended model"})
     if state is not None:
         inputs["state"] = state_path
+    drift = navigator_drift(inputs["residuals"]) if opts.reference == "dme" and "residuals" in inputs else None
 
     primary = kinds[0]
     cl, ex = results[primary]
@@ -510,6 +571,7 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
         doc["velocity"] = results["velocity"][0].icd_dict()
         if results["velocity"][1] is not None:
             doc["velocity"]["extended"] = results["velocity"][1].summary()
+    doc["navigator_drift"] = drift
     parity = _parity(state)
     doc["parity_counts"] = parity
     doc["provenance"] = provenance(STAGE, argv, inputs,
@@ -527,6 +589,8 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
         rows.append((label, c.icd_dict()))
         if x is not None:
             rows.append((f"{kind[:3]} {opts.model}", _extended_icd(x)))
+    if drift is not None:
+        rows.append(("DMETOO drift", _drift_row(drift)))
     notes = [f"WARNING: {w}." for w in warnings] + [td.TILT_NOTE + ".",
              "drift rates are the steady level gyro drifts the model needs; initial velocity errors "
              "and vertical drift are neglected, as in the report.",
@@ -535,6 +599,12 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
              f"samples every {opts.every_s:g} s; 1-sigma from the covariance of the fit with the residuals "
              "taken as an AR(1) sequence in time (coefficient and variance by restricted maximum likelihood, "
              "averaged over the coefficient's likelihood; docs/gtonyk.md); parity extrema are STATE's, counts."]
+    if drift is not None:
+        notes.append("DMETOO drift: the navigator's mean level drift over the navigation time, estimated "
+                     "inside DMETOO's smoother from the ranges (its states integrate the body-axis gyro "
+                     "errors turned with the recorded attitude; sigmas from its covariance, drift "
+                     f"correlation {drift['correlation']:+.2f}); the drift rates and error growth to trust "
+                     "as gyro drift (docs/gtonyk.md). Tilts: not estimated there (---).")
     if opts.model == "physical":
         px = results["position"][1]
         notes.append("physical: the navigator's error equations along the flight (azimuth error acting on "

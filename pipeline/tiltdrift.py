@@ -406,6 +406,29 @@ def error_growth_knots(drift_n_rad_s, drift_e_rad_s, cov_n=0.0, cov_e=0.0,
     return growth, sigma
 
 
+def level_drift_growth_knots(drift_rad_s, cov, radius_m: float = MEAN_RADIUS_M) -> tuple[float, float]:
+    """Error growth R|w| in knots of a mean level drift w = (ω_N, ω_E) with covariance ``cov``.
+
+    The sigma is the delta method's, along the estimate: σ∥² = uᵀ C u with u = w/|w|, plus
+    in quadrature the upward bias of a magnitude from the spread across it, σ⊥²/(2|w|)
+    with σ⊥² = tr C − σ∥² (E|w + e| ≈ |w| + σ⊥²/(2|w|) to second order), at most σ⊥, so
+    that the interval stays honest where the drift is small next to its sigma.  Unlike
+    :func:`error_growth_knots` the drifts may be correlated (a full 2 × 2 covariance).
+
+    Returns
+    -------
+    growth_knots, sigma_knots : float
+    """
+    w = np.asarray(drift_rad_s, float)
+    c = np.asarray(cov, float)
+    mag = float(np.hypot(*w))
+    tr = float(np.trace(c))
+    var1 = float((w / mag) @ c @ (w / mag)) if mag > 0 else 0.5 * tr
+    var_perp = max(tr - var1, 0.0)
+    bias = min(var_perp / (2.0 * mag), np.sqrt(var_perp)) if mag > 0 else np.sqrt(var_perp)
+    return float(radius_m * mag / KNOT_MPS), float(radius_m * np.sqrt(var1 + bias**2) / KNOT_MPS)
+
+
 def error_growth_from_deg_per_hr(drift_n_deg_per_hr, drift_e_deg_per_hr, radius_m: float = MEAN_RADIUS_M):
     """Error growth in knots from drift rates in deg/hr (the report's tables)."""
     g, _ = error_growth_knots(np.asarray(drift_n_deg_per_hr) * DEG_PER_HR_RAD_PER_S,
@@ -934,21 +957,8 @@ class PhysicalFit:
         return float(np.sqrt(self.cov0[_PHYS[name], _PHYS[name]]))
 
     def error_growth(self):
-        """(knots, sigma knots) of R |mean level drift|.
-
-        First-order sigma along the estimate, plus in quadrature the upward bias of a
-        magnitude from the spread across it (σ⊥²/(2|w|), at most σ⊥), so that the
-        interval stays honest where the drift is small next to its sigma.
-        """
-        w = np.asarray(self.level_drift_rad_s, float)
-        c = np.asarray(self.level_cov, float)
-        mag = float(np.hypot(*w))
-        tr = float(np.trace(c))
-        var1 = float((w / mag) @ c @ (w / mag)) if mag > 0 else 0.5 * tr
-        var_perp = max(tr - var1, 0.0)
-        bias = min(var_perp / (2.0 * mag), np.sqrt(var_perp)) if mag > 0 else np.sqrt(var_perp)
-        return (float(self.radius_m * mag / KNOT_MPS),
-                float(self.radius_m * np.sqrt(var1 + bias**2) / KNOT_MPS))
+        """(knots, sigma knots) of R |mean level drift| (:func:`level_drift_growth_knots`)."""
+        return level_drift_growth_knots(self.level_drift_rad_s, self.level_cov, self.radius_m)
 
     def model(self, t_s, kind: str | None = None):
         """Smoothed navigator (north, east) position error at ``t_s``, m."""

@@ -25,8 +25,35 @@ the velocity error jump in every turn (δv ≈ ψ × Δv), the tilts give the Sc
 oscillation, the body-fixed biases turn with the aircraft.  Every noise and prior
 is the sensor assembly's error budget (:class:`NavigatorErrorModel`, docs/navsim.md):
 velocity random walk on δv, angle random walk on φ, the residual biases as the
-priors of ε and δa, and their drift and start-up transients (Gauss-Markov σ, τ) as a
-random walk of PSD Σ 2σ²/τ.
+priors of ε and δa.  The accelerometer biases' drift and start-up transient are a random
+walk of PSD Σ 2σ²/τ.  The gyro error (``SmootherConfig.gyro_model``) is, per body axis,
+``"components"`` (default): the sum of a constant residual bias ε_b (prior: the residual
+bias), an in-run first-order Gauss-Markov drift ε_g (ε_g' = -ε_g/τ_d + white, stationary
+σ_d) and the start-up transient ε_h (ε_h' = -ε_h/τ_h, no noise, prior σ_h exp(-age/τ_h)
+at navigation start with age = the alignment's duration, power-on at the start of
+alignment), which is how the sensor assembly draws it (navsim.sensors); or
+``"random-walk"``, the earlier form: one random walk per axis of PSD 2σ_d²/τ_d + 2σ_h²/τ_h
+from the prior of all three.  The random walk is not the budget: its transient term
+lets ε wander by 0.035 deg/hr in an hour in any direction, where the transient decays
+by a known law from at most σ_h; the mean level drift's sigma (below) came out 4-5 times
+the sensors' spread with it (docs/gtonyk.md).
+
+The physical model's state also carries the running integral of the level drift,
+
+    J' = (C_b^n ε)_(N,E),    J = 0 at the start of navigation, no process noise,
+
+two states (ε = ε_b + ε_g + ε_h with the components) that feed nothing back, so every other estimate is the same with or without
+them.  J(T)/T over the navigation time T is the mean level drift the navigator felt
+(:func:`level_drift`): the body-axis gyro errors turned to north and east by the recorded
+attitude and averaged with equal weight in time, with the sign of the classical
+tilt-drift model (docs/gtonyk.md).  Derivation of the sign: in north-east-down the
+velocity-error rows give δv_E' = f_D φ_N = -g φ_N and δv_N' = -f_D φ_E = g φ_E, so the
+classical tilts (dv_E/dt = +g θ_N, dv_N/dt = -g θ_E) are θ = -φ; the attitude rows give
+φ_(N,E)' = ... - (C_b^n ε)_(N,E), so θ_(N,E)' = ... + (C_b^n ε)_(N,E): the classical drift
+ω_N, ω_E (a north drift grows an east error) is +(C_b^n ε)_(N,E), the integrand of J.
+Its mean and covariance come out of the smoother's own covariance at the last
+navigation instant (where smoothed and filtered estimates coincide), cross-terms with the
+biases, attitude and station biases included: no second fit of the smoothed residuals.
 
 ``"kinematic"``: the earlier model of a smooth error, per axis
 
@@ -60,7 +87,7 @@ biases with their sigmas and (physical model) the navigator's azimuth error.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pymap3d
@@ -83,6 +110,18 @@ PHYSICAL_STATES = ("dn_m", "de_m", "dvn_mps", "dve_mps", "phi_n_rad", "phi_e_rad
                    "gyro_x_rad_s", "gyro_y_rad_s", "gyro_z_rad_s", "accel_x_mps2", "accel_y_mps2", "accel_z_mps2")
 #: States of the kinematic model: d_n, d_e, w_n, w_e, a_n, a_e.
 KINEMATIC_STATES = ("dn_m", "de_m", "wn_mps", "we_mps", "an_mps2", "ae_mps2")
+#: The gyro error's in-run drift (first-order Gauss-Markov) and start-up transient
+#: (exponential decay), body axes: the smoother's ``gyro_model="components"``.
+GYRO_COMPONENT_STATES = ("gyro_gm_x_rad_s", "gyro_gm_y_rad_s", "gyro_gm_z_rad_s",
+                         "gyro_th_x_rad_s", "gyro_th_y_rad_s", "gyro_th_z_rad_s")
+#: The physical model's running integral of the level drift (rad), the last two model states.
+DRIFT_INTEGRAL_STATES = ("jn_rad", "je_rad")
+GYRO_MODELS = ("components", "random-walk")
+#: Prior sigma of J at the first event, rad.  J starts at zero; this is only what keeps the
+#: predicted covariance regular when the first events share an instant (the smoother's
+#: backward gain solves with it): 1e-9 rad over an hour is 6e-8 deg/hr, below any
+#: printed digit.
+DRIFT_INTEGRAL_PRIOR_RAD = 1e-9
 MODELS = ("physical", "kinematic")
 _PHI, _GYRO, _ACC = 4, 7, 10     # first index of the attitude, gyro-bias and accelerometer-bias blocks
 
@@ -143,6 +182,13 @@ class NavigatorErrorModel:
 class SmootherConfig:
     model: str = "physical"            #: navigator-error model: "physical" or "kinematic" (module docstring)
     navigator: NavigatorErrorModel = NavigatorErrorModel()   #: physical model's error budget
+    #: physical model's gyro error: "components" (constant bias + Gauss-Markov drift + start-up
+    #: transient, as the sensor assembly's budget has them) or "random-walk" (one random walk
+    #: per axis of PSD Σ 2σ²/τ, the earlier form); module docstring
+    gyro_model: str = "components"
+    #: age of the gyros' start-up transient at navigation start, s (power-on at the start of
+    #: alignment: the alignment's duration; DMETOO takes it from STATE's first row)
+    alignment_s: float = 300.0
     accel_psd_m2_s3: float = 1e-6     #: kinematic model: white acceleration driving w, per axis
     estimate_psd: bool = False          #: kinematic model: maximum-likelihood PSD per axis in the last pass
     psd_grid_m2_s3: tuple = (1e-7, 1e-6, 1e-5, 1e-4)
@@ -190,9 +236,15 @@ class SmoothResult(HorizontalSigmas):
     #: physical model: smoothed azimuth error of the navigator (rad) and its sigma, at t_s
     azimuth_rad: np.ndarray | None = None
     azimuth_sigma_rad: np.ndarray | None = None
-    #: physical model: smoothed gyro biases in body axes (n, 3), rad/s, and their covariance (n, 3, 3)
+    #: physical model: smoothed gyro error in body axes (n, 3), rad/s (with ``gyro_model="components"``
+    #: the sum of bias, drift and transient), and its covariance (n, 3, 3)
     gyro_bias_rad_s: np.ndarray | None = None
     gyro_bias_cov: np.ndarray | None = None
+    #: physical model: the mean level drift over the navigation time (north, east), rad/s,
+    #: J(T)/T, its covariance (2, 2) and the span (first, last navigator time), s
+    level_drift_rad_s: np.ndarray | None = None
+    level_drift_cov: np.ndarray | None = None
+    level_drift_span_s: tuple | None = None
 
 
 def landmark_fixes(nav: NavTrack, event_t_s, event_num, config: SmootherConfig | None = None) -> list[LandmarkFix]:
@@ -304,6 +356,87 @@ def physical_dynamics(inputs: dict, radius_m: float = MEAN_RADIUS_M, omega_ie_ra
     fm[:, p + 2, 0] = -omega_ie_rad_s * cl / r
     fm[:, p:p + 3, _GYRO:_GYRO + 3] = -c
     return fm
+
+
+def physical_states(cfg: SmootherConfig) -> tuple:
+    """Names of the physical model block's states for ``cfg.gyro_model`` (module docstring)."""
+    if cfg.gyro_model not in GYRO_MODELS:
+        raise ValueError(f"unknown gyro model {cfg.gyro_model!r} (known: {', '.join(GYRO_MODELS)})")
+    extra = GYRO_COMPONENT_STATES if cfg.gyro_model == "components" else ()
+    return PHYSICAL_STATES + extra + DRIFT_INTEGRAL_STATES
+
+
+def physical_block(inputs: dict, cfg: SmootherConfig, radius_m: float = MEAN_RADIUS_M,
+                   omega_ie_rad_s: float = OMEGA_IE_RAD_S) -> np.ndarray:
+    """Dynamics F (n, nk, nk) of the smoother's physical model block (:func:`physical_states`).
+
+    :func:`physical_dynamics` (13 states, ε = the gyro-bias states), then, with
+    ``gyro_model="components"``, the drift ε_g and transient ε_h: they turn the attitude
+    as ε_b does (φ' gets -C_b^n on their columns) and decay with -1/τ_d, -1/τ_h; and J:
+    J' = (C_b^n (ε_b + ε_g + ε_h))_(N,E), the first two rows of C_b^n on every gyro block
+    (the negative of what the tilts take, module docstring).  Nothing depends on J.
+    """
+    names = physical_states(cfg)
+    nk = len(names)
+    c = inputs["c_bn"]
+    fm = np.zeros((c.shape[0], nk, nk))
+    fm[:, :13, :13] = physical_dynamics(inputs, radius_m, omega_ie_rad_s)
+    blocks = [_GYRO]
+    if cfg.gyro_model == "components":
+        m = cfg.navigator
+        for blk, tau in ((13, m.gyro_drift_tau_s), (16, m.gyro_thermal_tau_s)):
+            fm[:, _PHI:_PHI + 3, blk:blk + 3] = -c
+            fm[:, np.arange(blk, blk + 3), np.arange(blk, blk + 3)] = -1.0 / tau
+            blocks.append(blk)
+    j = nk - 2
+    for blk in blocks:
+        fm[:, j:j + 2, blk:blk + 3] = c[:, :2, :]
+    return fm
+
+
+def physical_block_noise(cfg: SmootherConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(process-noise PSDs, prior sigmas) of the physical model block's states.
+
+    :func:`model_noise`'s 13, then (components) the constant bias's prior is the residual
+    bias alone and it has no noise; the drift has its stationary σ_d and PSD 2σ_d²/τ_d; the
+    transient its amplitude at navigation start σ_h exp(-alignment/τ_h), no noise; J
+    starts at zero (:data:`DRIFT_INTEGRAL_PRIOR_RAD`), no noise.
+    """
+    names = physical_states(cfg)
+    qc13, sig13 = model_noise(replace(cfg, model="physical"))
+    qc = np.zeros(len(names))
+    sig = np.zeros(len(names))
+    qc[:13], sig[:13] = qc13, sig13
+    if cfg.gyro_model == "components":
+        m = cfg.navigator
+        d = DEG_PER_HR_RAD_PER_S
+        qc[_GYRO:_GYRO + 3] = 0.0
+        sig[_GYRO:_GYRO + 3] = m.gyro_bias_deg_per_hr * d
+        sig[13:16] = m.gyro_drift_deg_per_hr * d
+        qc[13:16] = 2.0 * (m.gyro_drift_deg_per_hr * d) ** 2 / m.gyro_drift_tau_s
+        sig[16:19] = m.gyro_thermal_deg_per_hr * d * np.exp(-cfg.alignment_s / m.gyro_thermal_tau_s)
+    sig[-2:] = DRIFT_INTEGRAL_PRIOR_RAD
+    return qc, sig
+
+
+def level_drift(t_first_s: float, t_last_s: float, j_rad, j_cov):
+    """Mean level drift J(T)/T over [t_first, t_last] and its covariance, from J and cov(J).
+
+    Parameters
+    ----------
+    t_first_s, t_last_s : the span J integrated over (the navigator's first and last time).
+    j_rad : (2,) smoothed J (north, east) at t_last, rad.
+    j_cov : (2, 2) its covariance, rad².
+
+    Returns
+    -------
+    drift_rad_s : (2,) ndarray
+    cov : (2, 2) ndarray, (rad/s)²
+    """
+    span = float(t_last_s) - float(t_first_s)
+    if not span > 0:
+        raise ValueError(f"level drift over an empty span [{t_first_s}, {t_last_s}] s")
+    return np.asarray(j_rad, float) / span, np.asarray(j_cov, float) / span**2
 
 
 def kinematic_dynamics(n: int) -> np.ndarray:
@@ -518,7 +651,8 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
     in_span = (readings.t_s >= t_out[0]) & (readings.t_s <= t_out[-1])
     st_idx = np.unique(readings.station[in_span & ~excl]) if n_read else np.zeros(0, np.int64)
     m = st_idx.size
-    qc, prior_sigma = model_noise(cfg)
+    physical = cfg.model == "physical"
+    qc, prior_sigma = physical_block_noise(cfg) if physical else model_noise(cfg)
     nk = qc.size
     n = nk + m
     stations = catalog.stations()
@@ -560,8 +694,10 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         order = np.lexsort((ev_kind, ev_t))
         t_ev = ev_t[order]
         t_mid = np.concatenate([t_ev[:1], 0.5 * (t_ev[1:] + t_ev[:-1])])
-        fk = (physical_dynamics(navigator_inputs(nav, t_mid)) if cfg.model == "physical"
-              else kinematic_dynamics(t_ev.size))
+        if physical:
+            fk = physical_block(navigator_inputs(nav, t_mid), cfg)
+        else:
+            fk = kinematic_dynamics(t_ev.size)
         x0 = np.zeros(n)
         x0[0], x0[1] = dn_lin[0], de_lin[0]
         p0 = np.diag(np.concatenate([prior_sigma**2, [err.bias_sigma_m**2] * m]))
@@ -596,18 +732,29 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
     b_idx = nk + np.arange(m)
     counts = {"ranges_used": int(used.sum()), "ranges_gated": int((gated_total & in_span).sum()),
               "landmark_fixes": len(landmarks), "model": cfg.model}
-    azimuth = azimuth_sigma = gyro = gyro_cov = None
+    azimuth = azimuth_sigma = gyro = gyro_cov = drift = drift_cov = span = None
     if cfg.model == "kinematic":
         counts.update({"accel_psd_n_m2_s3": float(qc[2]), "accel_psd_e_m2_s3": float(qc[3]),
                        "jerk_psd_n_m2_s5": float(qc[4]), "jerk_psd_e_m2_s5": float(qc[5])})
     else:
         j = PHYSICAL_STATES.index("psi_rad")
         azimuth, azimuth_sigma = xs[out_k, j], np.sqrt(ps[out_k, j, j])
-        gb = slice(_GYRO, _GYRO + 3)
-        gyro, gyro_cov = xs[out_k, gb], ps[out_k, gb, gb]
+        # the total body-axis gyro error: the sum of its components (one block for the random walk)
+        blocks = [_GYRO] + ([13, 16] if cfg.gyro_model == "components" else [])
+        sel = np.zeros((3, nk + m))
+        for blk in blocks:
+            sel[:, blk:blk + 3] = np.eye(3)
+        gyro = xs[out_k] @ sel.T
+        gyro_cov = np.einsum("ij,njk,lk->nil", sel, ps[out_k], sel)
+        jj = slice(nk - 2, nk)
+        last = out_k[-1]          # the last event: smoothed = filtered
+        span = (float(t_out[0]), float(t_out[-1]))
+        if span[1] > span[0]:
+            drift, drift_cov = level_drift(*span, xs[last, jj], ps[last, jj, jj])
     return SmoothResult(
         t_s=t_out, lat_deg=lat - dlat, lon_deg=lon - dlon, alt_m=h, dn_m=dn_lin, de_m=de_lin, cov_ne_m2=cov,
         n_ranges=n_rng, station=st_idx, bias_m=xs[0, b_idx], bias_sigma_m=np.sqrt(ps[0, b_idx, b_idx]),
         reading_used=used, reading_gated=gated_total & in_span, landmarks=list(landmarks), counts=counts,
         azimuth_rad=azimuth, azimuth_sigma_rad=azimuth_sigma, gyro_bias_rad_s=gyro, gyro_bias_cov=gyro_cov,
+        level_drift_rad_s=drift, level_drift_cov=drift_cov, level_drift_span_s=span,
     )
