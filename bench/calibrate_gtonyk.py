@@ -44,8 +44,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from calibrate_dmetoo import (MODEL_CONFIGS, PLANS, _print_dme, _seeds, dme_statistics, make_flight,  # noqa: E402
-                              reduce_flight, true_errors)
+from calibrate_dmetoo import (  # noqa: E402
+    MODEL_CONFIGS,
+    PLANS,
+    _print_dme,
+    _seeds,
+    dme_statistics,
+    make_flight,
+    reduce_flight,
+    true_errors,
+)
 
 from navsim.plans import load_plan  # noqa: E402
 from navsim.sensors import UG_MPS2, _gauss_markov_grid, _v4, draw_truth, errors_for_plan  # noqa: E402
@@ -161,7 +169,6 @@ def check_flight(d: Path, every_s: float = EVERY_S, weighted: bool = False, trut
     """
     fd = flight_data(d, model)
     state = read_parquet(d / "state.parquet")
-    nav = state[state["nav"].to_numpy(bool)]
     track = dmetoo.nav_track(state)
     prior = td.PhysicalPrior(alignment_s=-float(state["t_s"].min()))
     keep = fd["t_s"] >= 0.0
@@ -182,7 +189,10 @@ def check_flight(d: Path, every_s: float = EVERY_S, weighted: bool = False, trut
         return np.array([(wfit[0] - w_true[0]) / s[0], (wfit[1] - w_true[1]) / s[1], (g - g_true) / gs])
 
     w_sm, c_sm = fd["level_drift_rad_s"], fd["level_drift_cov"]
-    out["smoother/dme"] = z_of(w_sm, c_sm, *td.level_drift_growth_knots(w_sm, c_sm))
+    # the growth as GTONYK prints it (delta method), and with the physical fit's allowance for
+    # the bias of a magnitude
+    out["smoother/dme"] = z_of(w_sm, c_sm, *td.level_drift_growth_knots(w_sm, c_sm, magnitude_bias=False))
+    out["smoother-magbias/dme"] = z_of(w_sm, c_sm, *td.level_drift_growth_knots(w_sm, c_sm))
     out["smoother/dme/fit"] = (w_sm, c_sm)
     out["plan"] = d.name.rsplit("-s", 1)[0]
     if not fits:

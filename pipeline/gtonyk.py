@@ -191,8 +191,8 @@ def navigator_drift(path: Path) -> dict | None:
     ``quality.navigator_drift`` (written by ``tetrad dmetoo``; docs/files.md): the mean level
     drift over the navigation time estimated inside the smoother from the ranges, with its
     covariance.  Returns the tiltdrift.json ``navigator_drift`` object (the drift rates in
-    the section 10 layout, their correlation, the implied error growth R|ω| with its sigma,
-    :func:`pipeline.tiltdrift.level_drift_growth_knots`), or None when the file has none (an
+    the section 10 layout, their correlation, the implied error growth R|ω| with its sigma
+    by the delta method, :func:`pipeline.tiltdrift.level_drift_growth_knots`), or None when the file has none (an
     older DMETOO, the epoch reference, the kinematic smoother).
 
     Raises
@@ -214,7 +214,7 @@ def navigator_drift(path: Path) -> dict | None:
     d = td.DEG_PER_HR_RAD_PER_S
     w = np.array([vals["north_deg_per_hr"], vals["east_deg_per_hr"]]) * d
     cov = np.array([[sn * sn, vals["correlation"] * sn * se], [vals["correlation"] * sn * se, se * se]]) * d * d
-    g, gs = td.level_drift_growth_knots(w, cov)
+    g, gs = td.level_drift_growth_knots(w, cov, magnitude_bias=False)   # the delta method (docs/gtonyk.md)
     return {"north": {"drift_deg_per_hr": vals["north_deg_per_hr"], "drift_sigma_deg_per_hr": sn},
             "east": {"drift_deg_per_hr": vals["east_deg_per_hr"], "drift_sigma_deg_per_hr": se},
             "correlation": vals["correlation"], "error_growth_knots": g, "error_growth_sigma_knots": gs,

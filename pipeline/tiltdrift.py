@@ -406,13 +406,16 @@ def error_growth_knots(drift_n_rad_s, drift_e_rad_s, cov_n=0.0, cov_e=0.0,
     return growth, sigma
 
 
-def level_drift_growth_knots(drift_rad_s, cov, radius_m: float = MEAN_RADIUS_M) -> tuple[float, float]:
+def level_drift_growth_knots(drift_rad_s, cov, radius_m: float = MEAN_RADIUS_M,
+                             magnitude_bias: bool = True) -> tuple[float, float]:
     """Error growth R|w| in knots of a mean level drift w = (ω_N, ω_E) with covariance ``cov``.
 
-    The sigma is the delta method's, along the estimate: σ∥² = uᵀ C u with u = w/|w|, plus
-    in quadrature the upward bias of a magnitude from the spread across it, σ⊥²/(2|w|)
-    with σ⊥² = tr C − σ∥² (E|w + e| ≈ |w| + σ⊥²/(2|w|) to second order), at most σ⊥, so
-    that the interval stays honest where the drift is small next to its sigma.  Unlike
+    The sigma is the delta method's, along the estimate: σ∥² = uᵀ C u with u = w/|w| (at
+    w = 0, tr C / 2); with ``magnitude_bias`` (the physical fit's convention) plus in
+    quadrature the upward bias of a magnitude from the spread across it, σ⊥²/(2|w|) with
+    σ⊥² = tr C − σ∥² (E|w + e| ≈ |w| + σ⊥²/(2|w|) to second order), at most σ⊥.  On the
+    simulated flights the delta method alone is the closer to calibrated for DMETOO's
+    drift (docs/gtonyk.md), which is how GTONYK prints that one.  Unlike
     :func:`error_growth_knots` the drifts may be correlated (a full 2 × 2 covariance).
 
     Returns
@@ -426,6 +429,8 @@ def level_drift_growth_knots(drift_rad_s, cov, radius_m: float = MEAN_RADIUS_M) 
     var1 = float((w / mag) @ c @ (w / mag)) if mag > 0 else 0.5 * tr
     var_perp = max(tr - var1, 0.0)
     bias = min(var_perp / (2.0 * mag), np.sqrt(var_perp)) if mag > 0 else np.sqrt(var_perp)
+    if not magnitude_bias:
+        bias = 0.0
     return float(radius_m * mag / KNOT_MPS), float(radius_m * np.sqrt(var1 + bias**2) / KNOT_MPS)
 
 

@@ -5,7 +5,7 @@ simulated, decoded and reduced, the smoothed reference compared with truth.parqu
 The tolerances are statistical and pass for a calibrated reference (pooled share
 within 2 sigma 0.95, z rms 1) with the flight-to-flight scatter of three flights; the
 earlier kinematic navigator-error model fails them (east: 0.855 within 2 sigma, z rms
-1.37, horizontal RMS 20.4 m; the physical model: 0.937, 0.95, 13.5 m).
+1.37, horizontal RMS 20.4 m; the physical model: 0.937, 0.96, 13.7 m).
 """
 
 import numpy as np
