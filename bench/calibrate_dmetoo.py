@@ -55,6 +55,7 @@ from tetradcore.units import DEG_PER_HR_RAD_PER_S  # noqa: E402
 #: up until it calibrates (1e-4 m^2/s^3), for reference.
 MODEL_CONFIGS = {"physical": SmootherConfig(),
                  "physical-rw": SmootherConfig(gyro_model="random-walk"),
+                 "physical-acc": SmootherConfig(accel_model="components"),
                  "kinematic": SmootherConfig(model="kinematic"),
                  "tuned": SmootherConfig(model="kinematic", accel_psd_m2_s3=1e-4)}
 

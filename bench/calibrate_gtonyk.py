@@ -22,15 +22,22 @@ with the TRUE attitude of truth.parquet at each of its rows in the navigation ti
 With the sign of the classical model (docs/format.md section 10), ω_N and ω_E are the
 north and east components of that mean.  The implied error growth is R √(ω_N² + ω_E²).
 
-Printed: for each fit (classical, classical with the textbook sigma, extended at rest,
-physical), the share of flights whose north drift, east drift and error growth are
-within their printed 1 sigma of the truth, and the z rms; for the fit of the noise-free
-true navigator error (``--reference truth``) the same; and diagnostics (``--diagnose``).
+Printed: for DMETOO's smoother's own mean level drift (``smoother/dme``: J(T)/T of
+``reference.smoother`` with its covariance, the growth with the delta method's sigma as
+GTONYK prints it; ``smoother-magbias/dme``: the growth sigma with the allowance for a
+magnitude's bias) and for each fit of the residuals (classical, extended at rest,
+physical), the share of flights whose north drift, east drift and error growth are within
+their printed 1 and 2 sigma of the truth and the z rms, pooled and per plan; for the fit
+of the noise-free true navigator error (``--truth-fit``) the same.  ``--smoother-only``
+skips the fits of the residuals; ``--dmetoo`` adds DMETOO's calibration on the same
+flights (``bench/calibrate_dmetoo.py``'s figures, from the same smoother run);
+``--model`` picks the smoother's configuration (``physical``, ``physical-rw``: the earlier
+random-walk gyro error, ``physical-acc``: the accelerometer error in components too).
 
 Usage::
 
     python bench/calibrate_gtonyk.py [--seeds 1-8] [--plans triangle,enroute-crows,moffett-local]
-        [--flights out/calibrate_dmetoo] [--per-flight] [--diagnose]
+        [--flights out/calibrate_dmetoo] [--per-flight] [--smoother-only] [--dmetoo] [--model physical]
 """
 
 from __future__ import annotations

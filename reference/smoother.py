@@ -114,6 +114,10 @@ KINEMATIC_STATES = ("dn_m", "de_m", "wn_mps", "we_mps", "an_mps2", "ae_mps2")
 #: (exponential decay), body axes: the smoother's ``gyro_model="components"``.
 GYRO_COMPONENT_STATES = ("gyro_gm_x_rad_s", "gyro_gm_y_rad_s", "gyro_gm_z_rad_s",
                          "gyro_th_x_rad_s", "gyro_th_y_rad_s", "gyro_th_z_rad_s")
+#: The accelerometer error's in-run drift and start-up transient, body axes: the smoother's
+#: ``accel_model="components"``.
+ACCEL_COMPONENT_STATES = ("accel_gm_x_mps2", "accel_gm_y_mps2", "accel_gm_z_mps2",
+                          "accel_th_x_mps2", "accel_th_y_mps2", "accel_th_z_mps2")
 #: The physical model's running integral of the level drift (rad), the last two model states.
 DRIFT_INTEGRAL_STATES = ("jn_rad", "je_rad")
 GYRO_MODELS = ("components", "random-walk")
@@ -186,6 +190,9 @@ class SmootherConfig:
     #: transient, as the sensor assembly's budget has them) or "random-walk" (one random walk
     #: per axis of PSD Σ 2σ²/τ, the earlier form); module docstring
     gyro_model: str = "components"
+    #: physical model's accelerometer error: "random-walk" (one random walk per axis of PSD
+    #: Σ 2σ²/τ) or "components" (constant bias + Gauss-Markov drift + start-up transient)
+    accel_model: str = "random-walk"
     #: age of the gyros' start-up transient at navigation start, s (power-on at the start of
     #: alignment: the alignment's duration; DMETOO takes it from STATE's first row)
     alignment_s: float = 300.0
@@ -362,8 +369,16 @@ def physical_states(cfg: SmootherConfig) -> tuple:
     """Names of the physical model block's states for ``cfg.gyro_model`` (module docstring)."""
     if cfg.gyro_model not in GYRO_MODELS:
         raise ValueError(f"unknown gyro model {cfg.gyro_model!r} (known: {', '.join(GYRO_MODELS)})")
+    if cfg.accel_model not in GYRO_MODELS:
+        raise ValueError(f"unknown accelerometer model {cfg.accel_model!r} (known: {', '.join(GYRO_MODELS)})")
     extra = GYRO_COMPONENT_STATES if cfg.gyro_model == "components" else ()
+    extra += ACCEL_COMPONENT_STATES if cfg.accel_model == "components" else ()
     return PHYSICAL_STATES + extra + DRIFT_INTEGRAL_STATES
+
+
+def _gyro_blocks(names) -> list[int]:
+    """First indices of the gyro-error blocks (bias, and drift and transient if present)."""
+    return [_GYRO] + [names.index(f"gyro_{k}_x_rad_s") for k in ("gm", "th") if f"gyro_{k}_x_rad_s" in names]
 
 
 def physical_block(inputs: dict, cfg: SmootherConfig, radius_m: float = MEAN_RADIUS_M,
@@ -381,15 +396,19 @@ def physical_block(inputs: dict, cfg: SmootherConfig, radius_m: float = MEAN_RAD
     c = inputs["c_bn"]
     fm = np.zeros((c.shape[0], nk, nk))
     fm[:, :13, :13] = physical_dynamics(inputs, radius_m, omega_ie_rad_s)
-    blocks = [_GYRO]
+    m = cfg.navigator
     if cfg.gyro_model == "components":
-        m = cfg.navigator
-        for blk, tau in ((13, m.gyro_drift_tau_s), (16, m.gyro_thermal_tau_s)):
+        for key, tau in (("gm", m.gyro_drift_tau_s), ("th", m.gyro_thermal_tau_s)):
+            blk = names.index(f"gyro_{key}_x_rad_s")
             fm[:, _PHI:_PHI + 3, blk:blk + 3] = -c
             fm[:, np.arange(blk, blk + 3), np.arange(blk, blk + 3)] = -1.0 / tau
-            blocks.append(blk)
+    if cfg.accel_model == "components":     # they enter the velocity error as δa does
+        for key, tau in (("gm", m.accel_drift_tau_s), ("th", m.accel_thermal_tau_s)):
+            blk = names.index(f"accel_{key}_x_mps2")
+            fm[:, 2:4, blk:blk + 3] = c[:, :2, :]
+            fm[:, np.arange(blk, blk + 3), np.arange(blk, blk + 3)] = -1.0 / tau
     j = nk - 2
-    for blk in blocks:
+    for blk in _gyro_blocks(names):
         fm[:, j:j + 2, blk:blk + 3] = c[:, :2, :]
     return fm
 
@@ -407,14 +426,22 @@ def physical_block_noise(cfg: SmootherConfig) -> tuple[np.ndarray, np.ndarray]:
     qc = np.zeros(len(names))
     sig = np.zeros(len(names))
     qc[:13], sig[:13] = qc13, sig13
+    m = cfg.navigator
     if cfg.gyro_model == "components":
-        m = cfg.navigator
         d = DEG_PER_HR_RAD_PER_S
         qc[_GYRO:_GYRO + 3] = 0.0
         sig[_GYRO:_GYRO + 3] = m.gyro_bias_deg_per_hr * d
-        sig[13:16] = m.gyro_drift_deg_per_hr * d
-        qc[13:16] = 2.0 * (m.gyro_drift_deg_per_hr * d) ** 2 / m.gyro_drift_tau_s
-        sig[16:19] = m.gyro_thermal_deg_per_hr * d * np.exp(-cfg.alignment_s / m.gyro_thermal_tau_s)
+        g, h = names.index("gyro_gm_x_rad_s"), names.index("gyro_th_x_rad_s")
+        sig[g:g + 3] = m.gyro_drift_deg_per_hr * d
+        qc[g:g + 3] = 2.0 * (m.gyro_drift_deg_per_hr * d) ** 2 / m.gyro_drift_tau_s
+        sig[h:h + 3] = m.gyro_thermal_deg_per_hr * d * np.exp(-cfg.alignment_s / m.gyro_thermal_tau_s)
+    if cfg.accel_model == "components":
+        g, h = names.index("accel_gm_x_mps2"), names.index("accel_th_x_mps2")
+        qc[_ACC:_ACC + 3] = 0.0
+        sig[_ACC:_ACC + 3] = m.accel_bias_ug * _UG_MPS2
+        sig[g:g + 3] = m.accel_drift_ug * _UG_MPS2
+        qc[g:g + 3] = 2.0 * (m.accel_drift_ug * _UG_MPS2) ** 2 / m.accel_drift_tau_s
+        sig[h:h + 3] = m.accel_thermal_ug * _UG_MPS2 * np.exp(-cfg.alignment_s / m.accel_thermal_tau_s)
     sig[-2:] = DRIFT_INTEGRAL_PRIOR_RAD
     return qc, sig
 
@@ -740,7 +767,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         j = PHYSICAL_STATES.index("psi_rad")
         azimuth, azimuth_sigma = xs[out_k, j], np.sqrt(ps[out_k, j, j])
         # the total body-axis gyro error: the sum of its components (one block for the random walk)
-        blocks = [_GYRO] + ([13, 16] if cfg.gyro_model == "components" else [])
+        blocks = _gyro_blocks(physical_states(cfg))
         sel = np.zeros((3, nk + m))
         for blk in blocks:
             sel[:, blk:blk + 3] = np.eye(3)

@@ -8,6 +8,7 @@ from pipeline import tiltdrift as td
 from reference import smoother
 from tetradcore.earth import MEAN_GRAVITY_MPS2, MEAN_RADIUS_M
 from tetradcore.units import DEG_PER_HR_RAD_PER_S as DPH
+from tetradcore.units import G0_MPS2
 
 
 def _inputs(heading_deg, lat_deg=37.4):
@@ -177,3 +178,22 @@ def test_smoother_outputs_level_drift_and_components_keep_dmetoo_unchanged_by_j(
 def test_unknown_gyro_model():
     with pytest.raises(ValueError, match="unknown gyro model 'rw'"):
         smoother.physical_states(smoother.SmootherConfig(gyro_model="rw"))
+
+
+def test_accel_components_enter_the_velocity_error_as_the_bias_does():
+    # accel_model="components" (tried, docs/gtonyk.md): drift and transient take the bias's
+    # columns of C_b^n in the velocity rows and decay with their time constants; J ignores them
+    cfg = smoother.SmootherConfig(accel_model="components")
+    i = _index(cfg)
+    m = cfg.navigator
+    fk = smoother.physical_block(_inputs([33.0]), cfg)[0]
+    c = smoother.body_to_ned(0.0, 0.0, np.radians(33.0))
+    qc, sig = smoother.physical_block_noise(cfg)
+    for key, tau, s in (("gm", m.accel_drift_tau_s, m.accel_drift_ug), ("th", m.accel_thermal_tau_s,
+                                                                       m.accel_thermal_ug * np.exp(-cfg.alignment_s / m.accel_thermal_tau_s))):
+        k = i[f"accel_{key}_x_mps2"]
+        assert np.array_equal(fk[i["dvn_mps"]:i["dve_mps"] + 1, k:k + 3], c[:2])
+        assert np.allclose(np.diag(fk)[k:k + 3], -1.0 / tau)
+        assert not fk[i["jn_rad"]:, k:k + 3].any()
+        assert sig[k] == pytest.approx(s * 1e-6 * G0_MPS2)
+    assert qc[i["accel_x_mps2"]] == 0.0 and qc[i["accel_gm_x_mps2"]] > 0.0 and qc[i["accel_th_x_mps2"]] == 0.0
