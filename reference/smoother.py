@@ -26,7 +26,8 @@ oscillation, the body-fixed biases turn with the aircraft.  Every noise and prio
 is the sensor assembly's error budget (:class:`NavigatorErrorModel`, docs/navsim.md):
 velocity random walk on δv, angle random walk on φ, the residual biases as the
 priors of ε and δa.  The accelerometer biases' drift and start-up transient are a random
-walk of PSD Σ 2σ²/τ.  The gyro error (``SmootherConfig.gyro_model``) is, per body axis,
+walk of PSD Σ 2σ²/τ (``SmootherConfig.accel_model="components"`` models them as the gyro
+components below instead: tried, it changes nothing in the drift, docs/gtonyk.md).  The gyro error (``SmootherConfig.gyro_model``) is, per body axis,
 ``"components"`` (default): the sum of a constant residual bias ε_b (prior: the residual
 bias), an in-run first-order Gauss-Markov drift ε_g (ε_g' = -ε_g/τ_d + white, stationary
 σ_d) and the start-up transient ε_h (ε_h' = -ε_h/τ_h, no noise, prior σ_h exp(-age/τ_h)
@@ -35,25 +36,27 @@ alignment), which is how the sensor assembly draws it (navsim.sensors); or
 ``"random-walk"``, the earlier form: one random walk per axis of PSD 2σ_d²/τ_d + 2σ_h²/τ_h
 from the prior of all three.  The random walk is not the budget: its transient term
 lets ε wander by 0.035 deg/hr in an hour in any direction, where the transient decays
-by a known law from at most σ_h; the mean level drift's sigma (below) came out 4-5 times
-the sensors' spread with it (docs/gtonyk.md).
+by a known law from at most σ_h; the mean level drift's sigma (below) came out 3-4 times
+wider with it than with the components, wider than the true drifts' spread (docs/gtonyk.md).
 
 The physical model's state also carries the running integral of the level drift,
 
     J' = (C_b^n ε)_(N,E),    J = 0 at the start of navigation, no process noise,
 
-two states (ε = ε_b + ε_g + ε_h with the components) that feed nothing back, so every other estimate is the same with or without
-them.  J(T)/T over the navigation time T is the mean level drift the navigator felt
-(:func:`level_drift`): the body-axis gyro errors turned to north and east by the recorded
-attitude and averaged with equal weight in time, with the sign of the classical
-tilt-drift model (docs/gtonyk.md).  Derivation of the sign: in north-east-down the
-velocity-error rows give δv_E' = f_D φ_N = -g φ_N and δv_N' = -f_D φ_E = g φ_E, so the
-classical tilts (dv_E/dt = +g θ_N, dv_N/dt = -g θ_E) are θ = -φ; the attitude rows give
-φ_(N,E)' = ... - (C_b^n ε)_(N,E), so θ_(N,E)' = ... + (C_b^n ε)_(N,E): the classical drift
-ω_N, ω_E (a north drift grows an east error) is +(C_b^n ε)_(N,E), the integrand of J.
-Its mean and covariance come out of the smoother's own covariance at the last
-navigation instant (where smoothed and filtered estimates coincide), cross-terms with the
-biases, attitude and station biases included: no second fit of the smoothed residuals.
+two states (ε = ε_b + ε_g + ε_h with the components) that feed nothing back, so every
+other estimate is the same with or without them. J(T)/T over the navigation time T (from
+the navigator's first to its last time, ``nav.t_s``: STATE's navigation rows) is the
+mean level drift the navigator felt (:func:`level_drift`): the body-axis gyro errors
+turned to north and east by the recorded attitude and averaged with equal weight in
+time, with the sign of the classical tilt-drift model (docs/gtonyk.md). Derivation of
+the sign: in north-east-down the velocity-error rows give δv_E' = f_D φ_N = -g φ_N and
+δv_N' = -f_D φ_E = g φ_E, so the classical tilts (dv_E/dt = +g θ_N, dv_N/dt = -g θ_E)
+are θ = -φ; the attitude rows give φ_(N,E)' = ... - (C_b^n ε)_(N,E), so θ_(N,E)' = ... +
+(C_b^n ε)_(N,E): the classical drift ω_N, ω_E (a north drift grows an east error) is
++(C_b^n ε)_(N,E), the integrand of J. Its mean and covariance come out of the smoother's
+own covariance at the last navigation instant (where smoothed and filtered estimates
+coincide), cross-terms with the biases, attitude and station biases included: no second
+fit of the smoothed residuals.
 
 ``"kinematic"``: the earlier model of a smooth error, per axis
 
