@@ -32,8 +32,11 @@ so a task that dask re-runs after a worker died leaves the same files as one run
 
 Resumable: a flight whose record is newer than its plan.toml, for the same plan text and
 options, is not redone; its record is read back.  A flight that raises is recorded as
-``failed`` with a one-line reason and costs no other flight; one whose stage exits 1 is
-``degraded`` (the reason names the stages).
+``failed`` with a one-line reason and costs no other flight.  Otherwise its status is
+decided by what the reduction found (:mod:`pipeline.campaign.status`): ``degraded`` for a
+sensor malfunction, a lost navigation, lost data that cost a result or an invalid report
+reference, with the reasons; tape records lost and bridged are counted
+(``lost_records``, ``lost_blocks``) and make the campaign, not the flight, exit 1.
 """
 
 from __future__ import annotations
@@ -49,14 +52,15 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.campaign.status import STATE_COLUMNS, assess, campaign_exit_code, lost_data, state_findings
 from pipeline.campaign.summary import FIGURES
-from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
+from tetradcore.errors import EXIT_OK, TetradError
 from tetradcore.io import atomic_write_json, atomic_write_text
 
 #: The flight's record, written last in its folder.
 RECORD = "campaign-flight.json"
 #: Version of the record's layout (a record of another version is redone).
-RECORD_VERSION = 1
+RECORD_VERSION = 2
 STATUSES = ("ok", "degraded", "failed")
 #: Seconds to wait for an existing scheduler before giving up (``--scheduler``).
 CONNECT_TIMEOUT_S = 5.0
@@ -139,8 +143,14 @@ class CampaignResult:
 
     @property
     def exit_code(self) -> int:
-        """0 when every flight is ok, 1 (``EXIT_DEGRADED``) when any is degraded or failed."""
-        return EXIT_OK if all(r["status"] == "ok" for r in self.records) else EXIT_DEGRADED
+        """0 when every flight is ok and lost no tape data, 1 (``EXIT_DEGRADED``) otherwise
+        (:func:`pipeline.campaign.status.campaign_exit_code`)."""
+        return campaign_exit_code(self.records)
+
+    @property
+    def lost_data(self) -> list[dict]:
+        """The records of the flights whose tapes lost records or blocks (bridged)."""
+        return [r for r in self.records if r.get("lost_records", 0) or r.get("lost_blocks", 0)]
 
 
 def simulation_seed(flight_id: str, seed: int) -> int:
@@ -358,15 +368,26 @@ def run_flight(task: FlightTask) -> dict:
         # the folder as its name (as in the notes): the same record wherever the flight ran
         why = _one_line(exc).replace(str(folder), folder.name)
         status, reason = "failed", f"{notes.pop('running', 'campaign')}: {why}"
-    if status == "ok" and any(c != EXIT_OK for c in stage_codes.values()):
-        status = "degraded"
-        reason = "; ".join(f"{s} exit {c}: {notes.get(s, '')}".rstrip(": ")
-                           for s, c in stage_codes.items() if c != EXIT_OK)
+    figures = _figures(folder, task.kind) if status != "failed" or stage_codes else {name: None for name in FIGURES}
+    lost = {"lost_records": 0, "lost_blocks": 0}
+    findings: dict = {}
+    try:
+        lost = lost_data(folder)
+        if status == "ok":
+            findings = _state_findings(folder)
+            reasons = assess(kind=task.kind, references=task.row.get("references", ""), figures=figures,
+                             findings=findings, stage_codes=stage_codes, notes=notes,
+                             accel_parity_scale=_accel_parity_scale(task.row))
+            if reasons:
+                status, reason = "degraded", "; ".join(reasons)
+    except TetradError as exc:               # a stage's file that cannot be read
+        status, reason = ("failed", f"campaign: {_one_line(exc).replace(str(folder), folder.name)}") \
+            if status == "ok" else (status, reason)
+    notes.pop("running", None)
     rec = {
         "version": RECORD_VERSION, "name": task.name, "flight_id": task.flight_id, "seed": task.seed,
-        "kind": task.kind, "status": status, "reason": reason, "stages": stage_codes,
-        "figures": _figures(folder, task.kind) if status != "failed" or stage_codes else
-        {name: None for name in FIGURES},
+        "kind": task.kind, "status": status, "reason": reason, "stages": stage_codes, "stage_notes": notes,
+        **lost, "checks": findings, "figures": figures,
         "row": task.row, "options": task.options(),
         "timings_s": timings, "cpu_s": time.process_time() - cpu0,
     }
@@ -374,11 +395,34 @@ def run_flight(task: FlightTask) -> dict:
     return rec
 
 
+def _state_findings(folder: Path) -> dict:
+    """:func:`pipeline.campaign.status.state_findings` of the flight's state.parquet ({} without one)."""
+    path = folder / "state.parquet"
+    if not path.is_file():
+        return {}
+    from tetradcore.io import read_parquet
+
+    return state_findings(read_parquet(path, required=STATE_COLUMNS, columns=STATE_COLUMNS))
+
+
+def _accel_parity_scale(row: dict) -> float:
+    """Recorded accelerometer-parity counts per sensor count of the row's era (10 in 1977)."""
+    import datetime as _dt
+
+    from navsim.readout import ACCEL_PARITY_RECORD_SCALE, era_of
+
+    try:
+        date = _dt.date.fromisoformat(str(row.get("date")))
+    except ValueError:
+        date = None
+    return float(ACCEL_PARITY_RECORD_SCALE[era_of(str(row.get("aircraft", "")), date)])
+
+
 def failed_record(task: FlightTask, reason: str) -> dict:
     """The record of a flight whose task itself was lost (its workers kept dying)."""
     return {"version": RECORD_VERSION, "name": task.name, "flight_id": task.flight_id, "seed": task.seed,
-            "kind": task.kind, "status": "failed", "reason": reason, "stages": {},
-            "figures": {name: None for name in FIGURES}, "row": task.row, "options": task.options(),
+            "kind": task.kind, "status": "failed", "reason": reason, "stages": {}, "stage_notes": {},
+            "lost_records": 0, "lost_blocks": 0, "checks": {}, "figures": {name: None for name in FIGURES}, "row": task.row, "options": task.options(),
             "timings_s": {}, "cpu_s": 0.0}
 
 

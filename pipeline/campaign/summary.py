@@ -61,7 +61,7 @@ TEXT_FIGURES = ("mode_flown", "final_reference")
 IDENTITY = {
     "flight_id": "1", "name": "1", "seed": "1", "kind": "1", "year": "1", "table": "1", "date": "1",
     "aircraft": "1", "mode": "1", "area": "1", "status": "1", "reason": "1", "in_report_stats": "1",
-    "malfunction": "1",
+    "malfunction": "1", "lost_records": "1", "lost_blocks": "1",
 }
 #: Figures whose report value is a plain column of the campaign file (the flight's data).
 ROW_AS_REPORT = ("align_heading_deg", "align_duration_min", "nav_duration_s", "flight_duration_s", "gyro_data_s")
@@ -121,6 +121,9 @@ def frame(records: list[dict]) -> pd.DataFrame:
         d["year"] = int(row.get("year")) if row.get("year") is not None else -1
         d["table"] = int(row.get("table")) if row.get("table") is not None else -1
         d["in_report_stats"] = bool(row.get("in_report_stats", False))
+        # tape records rejected and blocks lost in gaps (bridged by FLTST): counted, not degrading
+        d["lost_records"] = int(rec.get("lost_records", 0))
+        d["lost_blocks"] = int(rec.get("lost_blocks", 0))
         for name in ("flight_id", "name", "kind", "date", "aircraft", "mode", "area", "status", "reason",
                      "malfunction"):
             d[name] = "" if d[name] is None else str(d[name])
@@ -234,6 +237,11 @@ def format_text(df: pd.DataFrame) -> str:
                  f"{df['seed'].nunique()} seed(s)): " + ", ".join(f"{counts.get(s, 0)} {s}" for s in ("ok", "degraded", "failed")))
     for _, r in df[df["status"] != "ok"].iterrows():
         lines.append(f"  {r['name']}: {r['status']}: {r['reason']}")
+    lost = df[(df["lost_records"] > 0) | (df["lost_blocks"] > 0)]
+    if len(lost):
+        lines.append(f"tape data lost and bridged on {len(lost)} of {len(df)}: {int(lost['lost_records'].sum())} "
+                     f"records rejected, {int(lost['lost_blocks'].sum())} blocks lost (columns lost_records, "
+                     "lost_blocks): results that left data out, the campaign exits 1")
     lines.append("")
     first = df[df["seed"] == df["seed"].min()]
     flights = first[first["kind"] == "flight"]

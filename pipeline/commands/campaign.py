@@ -3,8 +3,9 @@
 A thin command over :func:`pipeline.campaign.runner.run_campaign`: loads the campaign
 file (:func:`reference.campaign.load_campaign`; default the packaged one), selects the
 rows (``--flights``, :func:`reference.campaign.select`), runs them and prints the
-summary's program statistics.  Exit 0 when every flight is ok, 1 when any is degraded or
-failed (campaign.txt says which), 2 on bad input or an unreachable scheduler.
+summary's program statistics.  Exit 0 when every flight is ok and no tape lost data, 1
+when any flight is degraded or failed or lost tape records (bridged; campaign.txt says
+which), 2 on bad input or an unreachable scheduler.
 """
 
 from __future__ import annotations
@@ -69,6 +70,11 @@ def main(argv: list[str] | None = None) -> int:
     for rec in result.records:
         if rec["status"] != "ok":
             lines.append(f"  {rec['name']}: {rec['status']}: {rec['reason']}")
+    lost = result.lost_data
+    if lost:
+        lines.append(f"  tape data lost and bridged on {len(lost)} of {len(result.records)} flights "
+                     f"({sum(r.get('lost_records', 0) for r in lost)} records rejected, "
+                     f"{sum(r.get('lost_blocks', 0) for r in lost)} blocks lost): exit 1, results left data out")
     text = result.paths.get("text")
     if text is not None:
         body = text.read_text().splitlines()

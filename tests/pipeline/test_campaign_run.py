@@ -68,8 +68,10 @@ def test_serial_campaign_records_every_flight(serial):
     broken = next(r for r in res.records if r["name"] == BROKEN)
     assert broken["reason"].startswith("simulate: ") and "somersault" in broken["reason"] and "\n" not in broken["reason"]
     for r in res.records[:3]:
-        assert r["status"] in ("ok", "degraded")
-        assert r["status"] == ("ok" if all(c == 0 for c in r["stages"].values()) else "degraded")
+        # ordinary rows: tape records lost and bridged (FLTST exit 1) are counted, not degrading
+        assert r["status"] == "ok", r["reason"]
+        if r["lost_records"] or r["lost_blocks"]:
+            assert r["stages"]["fltst"] == 1            # FLTST said so: the exit codes are kept
         assert (out / r["name"] / "plan.toml").read_text() == plan_toml(load_rows()[res.records.index(r)])
         fig = r["figures"]
         assert fig["final_velocity_error_kn"] is not None and fig["error_growth_kn"] is not None
