@@ -92,7 +92,7 @@ def output_paths(folder: Path, method: str = "smooth") -> dict[str, Path]:
 
 
 def run(folder, *, method: str = "smooth", window_s: float = EpochConfig.window_s,
-        argv: list[str] | None = None) -> DmetooResult:
+        argv: list[str] | None = None, plot: bool = True) -> DmetooResult:
     """The whole stage: reference, residuals, report and plot of one flight folder.
 
     Parameters
@@ -101,6 +101,7 @@ def run(folder, *, method: str = "smooth", window_s: float = EpochConfig.window_
     method : ``smooth`` (the smoothed reference) or ``epoch`` (independent epoch fixes).
     window_s : epoch fixes use the ranges of the last ``window_s`` seconds (``--window``).
     argv : the command line, recorded in the outputs' provenance.
+    plot : draw plots/dmetoo.png (False: not drawn and not in ``paths``, e.g. for a campaign).
 
     Returns
     -------
@@ -180,7 +181,10 @@ def run(folder, *, method: str = "smooth", window_s: float = EpochConfig.window_
     write_parquet(paths["residuals"], res, res_units, prov)
     text = _report(d, readings, fixes, sm, lms, res, source, quality["navigator_rows_dropped"])
     atomic_write_text(paths["report"], text)
-    quality["plot"] = _plot(paths["plot"], res, lms, source, flight_title(d, PLOT_TITLE))
+    if plot:
+        quality["plot"] = _plot(paths["plot"], res, lms, source, flight_title(d, PLOT_TITLE))
+    else:
+        del paths["plot"]
     result = DmetooResult(source=source, quality=quality, report=text, residual_rows=len(res["t_s"]),
                           paths=paths)
     if degraded:

@@ -62,6 +62,7 @@ class _Options:
     model: str
     weighted: bool
     reference: str
+    plot: bool = True
 
 
 @dataclass
@@ -381,6 +382,7 @@ def run(
     weighted: bool = False,
     reference: str = "dme",
     argv: list[str] | None = None,
+    plot: bool = True,
 ) -> GtonykResult:
     """Fit the tilt-drift error model to one flight folder; write tiltdrift.json, gtonyk.txt
     and plots/gtonyk.png.
@@ -395,6 +397,7 @@ def run(
     weighted : weighted least squares with DMETOO's sigmas (``--weighted``, position mode).
     reference : position reference: ``dme``, ``truth`` or ``static`` (``--reference``).
     argv : the command line, recorded in tiltdrift.json's provenance.
+    plot : draw plots/gtonyk.png (False: not drawn and not in ``paths``, e.g. for a campaign).
 
     Returns
     -------
@@ -408,7 +411,8 @@ def run(
                                  ("--reference", reference, REFERENCES)):
         if value not in choices:
             raise TetradError(f"{name} {value!r}: choose one of {', '.join(choices)}")
-    opts = _Options(every_s=every_s, mode=mode, model=model, weighted=bool(weighted), reference=reference)
+    opts = _Options(every_s=every_s, mode=mode, model=model, weighted=bool(weighted), reference=reference,
+                    plot=bool(plot))
     dirp = open_folder(folder)
     doc, table = _fit_folder(dirp, opts, argv)
     warnings = list(doc["warnings"])
@@ -420,7 +424,7 @@ def run(
         north_drift_deg_per_hr=doc["north"]["drift_deg_per_hr"], east_drift_deg_per_hr=doc["east"]["drift_deg_per_hr"],
         warnings=warnings, table=table, stdout=stdout,
         stderr="".join(f"tetrad {STAGE}: warning: {w}\n" for w in warnings),
-        paths={k: dirp / v for k, v in output_names(reference).items()},
+        paths={k: dirp / v for k, v in output_names(reference).items() if plot or k != "plot"},
         exit_code=EXIT_DEGRADED if warnings else EXIT_OK)
 
 
@@ -566,5 +570,6 @@ def _fit_folder(dirp: Path, opts: _Options, argv) -> tuple[dict, str]:
                          f"times the independent-sample ones).")
     table = format_table(date, rows, parity, notes)
     atomic_write_text(dirp / names["table"], table)
-    _plot(dirp / names["plot"], panels, dirp)
+    if opts.plot:
+        _plot(dirp / names["plot"], panels, dirp)
     return doc, table

@@ -15,7 +15,7 @@ more than one seed is run):
 4. flights: DMETOO (``pipeline.dmetoo.run``) then GTONYK (``pipeline.gtonyk.run``,
    position errors against the DME reference); laboratory rows: GTONYK against the rest
    position (``reference="static"``, ``mode="both"``), no DME;
-5. with ``plots``: YPRGRF, LLPLOT (flights) and MYGRAF as well;
+5. with ``plots``: DMETOO's and GTONYK's plots, and YPRGRF, LLPLOT (flights) and MYGRAF;
 6. ``campaign-flight.json``: the flight's record (status, reason, figures), written
    last and atomically.
 
@@ -320,13 +320,15 @@ def _stages(task: FlightTask, plan_path: Path, stage_codes: dict, timings: dict,
     from pipeline import fltst, gtonyk
 
     timed("fltst", fltst.run, folder / "tape.tap", folder, argv=argv)
+    # the stages' own plots (plots/dmetoo.png, plots/gtonyk.png) only when asked for: drawing
+    # them was about two thirds of a flight's CPU time (docs/campaign.md, "Cost")
     if task.kind == "lab":
-        timed("gtonyk", gtonyk.run, folder, reference="static", mode="both", argv=argv)
+        timed("gtonyk", gtonyk.run, folder, reference="static", mode="both", argv=argv, plot=task.plots)
     else:
         from pipeline import dmetoo
 
-        timed("dmetoo", dmetoo.run, folder, argv=argv)
-        timed("gtonyk", gtonyk.run, folder, argv=argv)
+        timed("dmetoo", dmetoo.run, folder, argv=argv, plot=task.plots)
+        timed("gtonyk", gtonyk.run, folder, argv=argv, plot=task.plots)
     if task.plots:
         from pipeline import mygraf, yprgrf
 

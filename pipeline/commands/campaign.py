@@ -38,7 +38,8 @@ def build_parser() -> StageParser:
                    help="address of an existing dask scheduler (tcp://host:8786) instead of a local cluster")
     p.add_argument("--faults", default="typical", metavar="PRESET",
                    help="tape faults of the simulations: none, typical (default) or harsh")
-    p.add_argument("--plots", action="store_true", help="also draw every flight's optional plots (yprgrf, llplot, mygraf)")
+    p.add_argument("--plots", action="store_true",
+                   help="also draw every flight's plots (dmetoo, gtonyk, yprgrf, llplot, mygraf)")
     p.add_argument("--progress", action="store_true", help="show a progress bar even when stderr is not a terminal")
     return p
 
