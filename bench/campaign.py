@@ -27,6 +27,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 #: Counts of the report: flights of Tables 3, 5, 7 and 9; laboratory runs of Tables 13 and 14.
 N_FLIGHTS, N_LAB_STATIC, N_LAB_DYNAMIC = 34, 35, 6
 PROXY_FLIGHTS = ("moffett-local", "triangle", "enroute-crows")
@@ -72,12 +74,18 @@ def measure(rows, plan_toml, workers: int, out: Path) -> dict:
     nav_h = sum((r["figures"].get("nav_duration_s") or 0.0) for r in res.records) / 3600.0
     stages: dict[str, float] = {}
     for r in res.records:
-        for s, v in r.get("timings_s", {}).items():
+        # CPU seconds per stage (wall seconds of records made before they were kept)
+        for s, v in (r.get("cpu_timings_s") or r.get("timings_s", {})).items():
             stages[s] = stages.get(s, 0.0) + v
     status = {s: sum(r["status"] == s for r in res.records) for s in ("ok", "degraded", "failed")}
     by_kind = {k: sum(r.get("cpu_s", 0.0) for r in res.records if r["kind"] == k) for k in ("flight", "lab")}
+    # the median flight's CPU per hour of navigation: without the first task of each worker
+    # (its imports and compiled-code loads), which a small subset would extrapolate
+    per_h = {k: float(np.median([r["cpu_s"] / (r["figures"]["nav_duration_s"] / 3600.0) for r in res.records
+                                 if r["kind"] == k and (r["figures"].get("nav_duration_s") or 0) > 0] or [np.nan]))
+             for k in ("flight", "lab")}
     return {"workers": workers, "wall_s": wall, "cpu_s": cpu, "nav_h": nav_h, "stages": stages,
-            "status": status, "n": len(res.records), "by_kind": by_kind}
+            "status": status, "n": len(res.records), "by_kind": by_kind, "median_cpu_per_h": per_h}
 
 
 def main(argv=None) -> int:
@@ -116,7 +124,9 @@ def main(argv=None) -> int:
                   f"navigation: wall {r['wall_s']:.0f} s ({r['wall_s'] / 60:.1f} min), CPU of the flights "
                   f"{r['cpu_s']:.0f} s; per flight hour: wall {r['wall_s'] / max(r['nav_h'], 1e-9):.1f} s, "
                   f"CPU {r['cpu_s'] / max(r['nav_h'], 1e-9):.1f} s; status {r['status']}")
-            print(f"  stage time (summed over the flights, wall in the workers): {st}")
+            print(f"  stage CPU time (summed over the flights, in the workers): {st}")
+            print(f"  median CPU per hour of navigation: flights {r['median_cpu_per_h']['flight']:.1f} s, "
+                  f"laboratory runs {r['median_cpu_per_h']['lab']:.1f} s")
             if r["subset"]:
                 full = {k: sum(x.kind == k for x in rows) for k in ("flight", "lab")}
                 part = {k: sum(x.kind == k for x in sel) for k in ("flight", "lab")}

@@ -291,20 +291,24 @@ def _figures(folder: Path, kind: str) -> dict:
     return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in fig.items()}
 
 
-def _stages(task: FlightTask, plan_path: Path, stage_codes: dict, timings: dict, notes: dict) -> None:
-    """Simulate and reduce one flight; every stage's exit code into ``stage_codes``."""
+def _stages(task: FlightTask, plan_path: Path, stage_codes: dict, timings: dict, notes: dict,
+            cpu_timings: dict | None = None) -> None:
+    """Simulate and reduce one flight; every stage's exit code into ``stage_codes``, its
+    wall-clock seconds into ``timings`` and its CPU seconds (this process) into ``cpu_timings``."""
+    cpu_timings = {} if cpu_timings is None else cpu_timings
     from navsim.simulate import simulate
 
     folder = Path(task.folder)
     argv = ["tetrad", "campaign", task.flight_id, "--seed", str(task.seed)]
 
     def timed(name, func, *a, **kw):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         notes["running"] = name
         try:
             res = func(*a, **kw)
         finally:
             timings[name] = time.perf_counter() - t0
+            cpu_timings[name] = time.process_time() - c0
         del notes["running"]
         code = int(getattr(res, "exit_code", EXIT_OK))
         stage_codes[name] = code
@@ -361,11 +365,11 @@ def run_flight(task: FlightTask) -> dict:
     rec = up_to_date(task)
     if rec is not None:
         return rec
-    stage_codes, timings, notes = {}, {}, {}
+    stage_codes, timings, cpu_timings, notes = {}, {}, {}, {}
     cpu0 = time.process_time()
     status, reason = "ok", ""
     try:
-        _stages(task, plan_path, stage_codes, timings, notes)
+        _stages(task, plan_path, stage_codes, timings, notes, cpu_timings)
     except Exception as exc:  # noqa: BLE001 - a flight's failure is recorded, not raised
         # the folder as its name (as in the notes): the same record wherever the flight ran
         why = _one_line(exc).replace(str(folder), folder.name)
@@ -391,7 +395,7 @@ def run_flight(task: FlightTask) -> dict:
         "kind": task.kind, "status": status, "reason": reason, "stages": stage_codes, "stage_notes": notes,
         **lost, "checks": findings, "figures": figures,
         "row": task.row, "options": task.options(),
-        "timings_s": timings, "cpu_s": time.process_time() - cpu0,
+        "timings_s": timings, "cpu_timings_s": cpu_timings, "cpu_s": time.process_time() - cpu0,
     }
     atomic_write_json(folder / RECORD, rec)
     return rec
@@ -425,7 +429,7 @@ def failed_record(task: FlightTask, reason: str) -> dict:
     return {"version": RECORD_VERSION, "name": task.name, "flight_id": task.flight_id, "seed": task.seed,
             "kind": task.kind, "status": "failed", "reason": reason, "stages": {}, "stage_notes": {},
             "lost_records": 0, "lost_blocks": 0, "checks": {}, "figures": {name: None for name in FIGURES}, "row": task.row, "options": task.options(),
-            "timings_s": {}, "cpu_s": 0.0}
+            "timings_s": {}, "cpu_timings_s": {}, "cpu_s": 0.0}
 
 
 # ------------------------------------------------------------------------------------------
