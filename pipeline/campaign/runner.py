@@ -325,7 +325,7 @@ def _stages(task: FlightTask, plan_path: Path, stage_codes: dict, timings: dict,
 
     timed("fltst", fltst.run, folder / "tape.tap", folder, argv=argv)
     # the stages' own plots (plots/dmetoo.png, plots/gtonyk.png) only when asked for: drawing
-    # them was about two thirds of a flight's CPU time (docs/campaign.md, "Cost")
+    # them was 1-3 s of a flight's 6-10 s of CPU (docs/campaign.md, "Cost")
     if task.kind == "lab":
         timed("gtonyk", gtonyk.run, folder, reference="static", mode="both", argv=argv, plot=task.plots)
     else:

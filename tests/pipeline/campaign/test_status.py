@@ -151,7 +151,7 @@ def test_malfunction_rows_come_out_degraded_with_their_reason_and_ordinary_rows_
     for r in res.records:          # the stages' exit codes kept; lost tape data counted
         assert set(r["stages"]) == {"simulate", "fltst", "dmetoo", "gtonyk"}
         assert r["lost_records"] >= 0 and r["lost_blocks"] >= 0
-        # the stages' plots only with --plots (they were two thirds of a flight's CPU time)
+        # the stages' plots only with --plots (1-3 s of a flight's CPU time)
         assert not any((tmp_path / "c" / r["name"] / "plots" / f).exists() for f in ("dmetoo.png", "gtonyk.png"))
         assert (tmp_path / "c" / r["name"] / "tiltdrift.json").is_file()
     assert res.exit_code == 1
