@@ -52,7 +52,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.campaign.status import STATE_COLUMNS, assess, campaign_exit_code, lost_data, state_findings
+from pipeline.campaign.status import (
+    PARITY_COLUMNS,
+    STATE_COLUMNS,
+    SUSPECT_COLUMNS,
+    assess,
+    campaign_exit_code,
+    lost_data,
+    state_findings,
+)
 from pipeline.campaign.summary import FIGURES
 from tetradcore.errors import EXIT_OK, TetradError
 from tetradcore.io import atomic_write_json, atomic_write_text
@@ -408,7 +416,7 @@ def _state_findings(folder: Path) -> dict:
         return {}
     from tetradcore.io import read_parquet
 
-    return state_findings(read_parquet(path, required=STATE_COLUMNS, columns=STATE_COLUMNS))
+    return state_findings(read_parquet(path, required=STATE_COLUMNS, columns=STATE_COLUMNS + SUSPECT_COLUMNS + PARITY_COLUMNS))
 
 
 def _accel_parity_scale(row: dict) -> float:

@@ -12,7 +12,8 @@ What degrades a flight (:func:`assess`), each a one-line reason:
   :data:`NAV_LOST_SPEED_KN` (twice the UH-1's never-exceed speed of about 124 kn: no
   helicopter flies it, a diverging navigation passes it; the report's 5/29/80: 2649 kn);
 * **parity excursion**: a slow block's 10-frame parity sum (GPMAX/GPMIN, APMAX/APMIN, in
-  sensor counts: the 1977 accelerometer words are divided by their record scale) beyond
+  sensor counts: the 1977 accelerometer words are divided by their record scale; blocks
+  FLTST flagged or repaired left out) beyond
   :data:`PARITY_EXCURSION_COUNTS`.  Healthy flights stay within about 5.5 counts (gyro)
   and 3 counts (accelerometer): 117 simulated flights of the packaged campaign, 3 seeds;
   the report's healthy flights within 4 and 2.1 (1978-80 scale).  A hard-over sensor
@@ -62,6 +63,13 @@ FINAL_VELOCITY_LIMIT_KN = 20.0
 #: STATE columns the assessment reads (a few of FLTST's state.parquet).
 STATE_COLUMNS = ("t_s", "nav", "vn_mps", "ve_mps", "gyro_fail_detected", "accel_fail_detected",
                  "excluded_gyro", "excluded_accel")
+#: FLTST's quality flags of a STATE row; a flagged row (a bad record, a suspect value or
+#: time: a tape fault) is no evidence of a sensor's or the navigation's state, nor are the
+#: parity words of a row with a repaired word (a repair that guessed wrong: seen as a
+#: single -259-count GPMIN on a simulated 1977 tape).
+SUSPECT_COLUMNS = ("q_bad_record", "q_value_suspect", "q_time_suspect", "q_words_repaired")
+#: The slow blocks' parity-sum extrema (STATE columns, recorded counts).
+PARITY_COLUMNS = ("gpmax_counts", "gpmin_counts", "apmax_counts", "apmin_counts")
 #: FLTST: the stage whose exit 1 (records lost and bridged) is counted, not degrading.
 _LOST_DATA_STAGE = "fltst"
 
@@ -86,20 +94,35 @@ def state_findings(state) -> dict:
     Parameters
     ----------
     state : DataFrame with :data:`STATE_COLUMNS` (FLTST's state.parquet, its navigation
-        and alignment rows).
+        and alignment rows) and, if present, :data:`SUSPECT_COLUMNS`: the rows they flag
+        are left out (a word hit on the tape is not a switch-out or a lost navigation).
 
     Returns
     -------
-    dict : ``max_speed_kn`` (navigation rows), ``voting`` (``{"gyro": t_s, "accel": t_s}``:
+    dict : ``max_speed_kn`` (navigation rows), ``parity_counts`` (the extrema of
+        :data:`PARITY_COLUMNS` over the navigation rows without a repaired word, recorded
+        counts), ``voting`` (``{"gyro": t_s, "accel": t_s}``:
         the first navigation time the voting flag is set, for the kinds it is set),
         ``switch_outs`` (``[[kind, sensor, t_s]]``: each change of the excluded sensor
         during navigation).
     """
-    nav = state["nav"].to_numpy(bool)
+    nav = state["nav"].to_numpy(bool).copy()
+    for col in SUSPECT_COLUMNS[:3]:
+        if col in state.columns:
+            nav &= ~state[col].to_numpy(bool)
     t = state["t_s"].to_numpy(float)[nav]
-    out: dict = {"max_speed_kn": None, "voting": {}, "switch_outs": []}
+    out: dict = {"max_speed_kn": None, "voting": {}, "switch_outs": [], "parity_counts": {}}
     if not nav.any():
         return out
+    clean = nav.copy()
+    if "q_words_repaired" in state.columns:
+        clean &= state["q_words_repaired"].to_numpy(float) == 0
+    for name in PARITY_COLUMNS:
+        if name in state.columns and clean.any():
+            v = state[name].to_numpy(float)[clean]
+            v = v[np.isfinite(v)]
+            if v.size:
+                out["parity_counts"][name] = float(v.max() if "max" in name else v.min())
     speed = np.hypot(state["vn_mps"].to_numpy(float)[nav], state["ve_mps"].to_numpy(float)[nav])
     finite = speed[np.isfinite(speed)]
     out["max_speed_kn"] = float(finite.max() / KNOT_MPS) if finite.size else None
@@ -139,7 +162,8 @@ def assess(*, kind: str, references: str, figures: dict, findings: dict, stage_c
     speed = findings.get("max_speed_kn")
     if speed is not None and speed > NAV_LOST_SPEED_KN:
         reasons.append(f"navigation lost (CPU1 speed {speed:.0f} kn > {NAV_LOST_SPEED_KN:.0f} kn)")
-    for name, v in _parity_in_sensor_counts(figures, accel_parity_scale).items():
+    parity = findings.get("parity_counts") or figures      # the STATE's clean rows, else the fit's
+    for name, v in _parity_in_sensor_counts(parity, accel_parity_scale).items():
         if abs(v) > PARITY_EXCURSION_COUNTS:
             what = "gyro" if name.startswith("g") else "accelerometer"
             reasons.append(f"{what} parity excursion ({name.split('_')[0].upper()} {v:.0f} counts, "

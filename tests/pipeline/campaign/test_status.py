@@ -73,6 +73,19 @@ def test_parity_excursions_in_sensor_counts():
     assert _assess(figures={"apmax_counts": big}) == [f"accelerometer parity excursion (APMAX {big:.0f} counts, beyond 50)"]
 
 
+def test_parity_of_a_repaired_block_is_no_evidence():
+    st = _state()
+    st["gpmax_counts"], st["gpmin_counts"], st["apmax_counts"], st["apmin_counts"] = 4.0, -4.0, 2.0, -2.0
+    st["q_words_repaired"] = 0
+    hit = st.index[st["t_s"] == 100.0]
+    st.loc[hit, "gpmin_counts"] = -259.0          # a repair that guessed a wrong word
+    assert _assess(findings=state_findings(st)) == ["gyro parity excursion (GPMIN -259 counts, beyond 50)"]
+    st.loc[hit, "q_words_repaired"] = 1
+    f = state_findings(st)
+    assert f["parity_counts"] == {"gpmax_counts": 4.0, "gpmin_counts": -4.0, "apmax_counts": 2.0, "apmin_counts": -2.0}
+    assert _assess(findings=f) == []
+
+
 def test_final_velocity_beyond_a_healthy_flight_names_the_voting():
     v = FINAL_VELOCITY_LIMIT_KN + 10.9
     f = state_findings(_state(gyro_flag_from=40.0))
@@ -85,6 +98,24 @@ def test_final_velocity_beyond_a_healthy_flight_names_the_voting():
 
 def test_a_switch_out_degrades():
     assert _assess(findings=state_findings(_state(excl_gyro_from=60.0))) == ["gyro 4 switched out at 60 s"]
+
+
+def test_rows_the_decoder_flags_are_no_evidence():
+    # a bad record whose excluded-sensor bits were hit (seen on a simulated 1978 tape) and
+    # whose velocity words are garbage: neither a switch-out nor a lost navigation
+    st = _state()
+    hit = st.index[st["t_s"] == 100.0]
+    st.loc[hit, "excluded_accel"] = 2
+    st.loc[hit, "vn_mps"] = 900.0
+    # unflagged, the row counts
+    assert _assess(findings=state_findings(st)) == [
+        "navigation lost (CPU1 speed 1749 kn > 250 kn)", "accel 2 switched out at 100 s",
+        "accel switched back in at 101 s"]
+    st["q_bad_record"] = False
+    st.loc[hit, "q_bad_record"] = True
+    f = state_findings(st)
+    assert f["switch_outs"] == [] and f["max_speed_kn"] == pytest.approx(80.0)
+    assert _assess(findings=f) == []
 
 
 def test_lost_data_that_cost_the_result():
