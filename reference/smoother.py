@@ -373,6 +373,67 @@ def _predict(x, p, phi, qm):
 
 
 @njit(cache=True)
+def _filter_events(t, fk, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, loglik, gated, innov,
+                   store, phis, xp, pp, xf, pf):
+    """Forward filter with gating over the events ``a .. b-1``, from (x, p) at ``t_prev``.
+
+    ``x`` and ``p`` are updated in place; the flags and normalised innovations of the
+    events are written to ``gated[k]`` and ``innov[k]``.  With ``store`` the transition,
+    the predicted and the filtered (x, P) of event k are written to row ``k - a`` of
+    ``phis``, ``xp``, ``pp``, ``xf``, ``pf``.  Returns (t of the last event, ``loglik``
+    plus the log-likelihood of the innovations used), the running sum carried on
+    unchanged, so that a pass cut into pieces adds in the same order as one pass.
+
+    The scalar update P ← P − (P h)(P h)ᵀ / s is the Joseph form (I − k h) P (I − k h)ᵀ
+    + r k kᵀ with the optimal gain k = P h / s, expanded (the two are equal term by term),
+    in O(n²) and exactly symmetric.
+    """
+    for k in range(a, b):
+        phi, qm = _discretise(fk[k], qc, t[k] - t_prev)
+        _predict(x, p, phi, qm)
+        t_prev = t[k]
+        if store:
+            phis[k - a] = phi
+            xp[k - a] = x
+            pp[k - a] = p
+        if rvar[k] > 0.0:
+            h = hrow[k]
+            ph = p @ h
+            s = h @ ph + rvar[k]
+            nu = y[k] - h @ x
+            innov[k] = nu / np.sqrt(s)
+            if nu * nu > gate * gate * s:
+                gated[k] = True
+            else:
+                gated[k] = False
+                loglik -= 0.5 * (nu * nu / s + np.log(s))
+                x += ph * (nu / s)
+                p -= np.outer(ph, ph) / s
+        if store:
+            xf[k - a] = x
+            pf[k - a] = p
+    return t_prev, loglik
+
+
+@njit(cache=True)
+def _rts_step(xf, pf, phi1, xp1, pp1, xs1, ps1, fpf):
+    """One step back of the Rauch-Tung-Striebel smoother: the smoothed (x, P) of an event
+    from its filtered (xf, pf), the next event's transition Φ (model block), predicted
+    (xp1, pp1) and smoothed (xs1, ps1).
+
+    Gain C = P_f Fᵀ P_p⁻¹ with F = blockdiag(Φ, I) (the station biases are constant):
+    Cᵀ = P_p⁻¹ F P_f solved, not inverted (P symmetric); x_s = x_f + C (x_s1 − x_p1),
+    P_s = P_f + C (P_s1 − P_p1) Cᵀ.  ``fpf``: an (n, n) work array.
+    """
+    nk = phi1.shape[0]
+    fpf[:nk] = phi1 @ np.ascontiguousarray(pf[:nk])   # F P_f
+    fpf[nk:] = pf[nk:]
+    ct = np.linalg.solve(pp1, fpf)
+    c = ct.T
+    return xf + c @ (xs1 - xp1), pf + c @ (ps1 - pp1) @ ct
+
+
+@njit(cache=True)
 def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     """Forward filter with gating, then (if ``backward``) RTS smoother, over time-ordered events.
 
@@ -380,12 +441,11 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     ``qc``: its white-noise PSDs (the station biases, after the model block, are
     constant).  Events with ``rvar <= 0`` are output instants (prediction only).
     Returns smoothed states (n_ev, n), covariances (n_ev, n, n), the gated flags, the
-    normalised innovations and the log-likelihood of the innovations of the ranges used.
+    normalised innovations and the log-likelihood of the innovations of the ranges used
+    (without ``backward``: the filtered states and covariances).
 
-    The scalar update P ← P − (P h)(P h)ᵀ / s is the Joseph form (I − k h) P (I − k h)ᵀ
-    + r k kᵀ with the optimal gain k = P h / s, expanded (the two are equal term by term),
-    in O(n²) and exactly symmetric.  The transitions Φ of the forward pass are kept for
-    the backward pass, whose gain Cᵀ = P_p⁻¹ F P_f uses the same block structure.
+    Every event's (x, P), filtered and predicted, is held: memory O(n_ev n²).  For long
+    flights :func:`kalman_rts_lean` gives the same figures in O(K n²).
     """
     n_ev = t.size
     n = x0.size
@@ -399,29 +459,9 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     innov = np.zeros(n_ev)
     x = x0.copy()
     p = p0.copy()
-    t_prev = t[0]
-    loglik = 0.0
-    for k in range(n_ev):
-        phi, qm = _discretise(fk[k], qc, t[k] - t_prev)
-        phis[k] = phi
-        _predict(x, p, phi, qm)
-        t_prev = t[k]
-        xp[k] = x
-        pp[k] = p
-        if rvar[k] > 0.0:
-            h = hrow[k]
-            ph = p @ h
-            s = h @ ph + rvar[k]
-            nu = y[k] - h @ x
-            innov[k] = nu / np.sqrt(s)
-            if nu * nu > gate * gate * s:
-                gated[k] = True
-            else:
-                loglik -= 0.5 * (nu * nu / s + np.log(s))
-                x += ph * (nu / s)
-                p -= np.outer(ph, ph) / s
-        xf[k] = x
-        pf[k] = p
+    t0 = t[0] if n_ev else 0.0
+    _, loglik = _filter_events(t, fk, qc, hrow, y, rvar, gate, 0, n_ev, x, p, t0, 0.0, gated, innov,
+                               True, phis, xp, pp, xf, pf)
     if not backward:
         return xf, pf, gated, innov, loglik
     xs = np.empty((n_ev, n))
@@ -430,13 +470,120 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     ps[n_ev - 1] = pf[n_ev - 1]
     fpf = np.empty((n, n))
     for k in range(n_ev - 2, -1, -1):
-        fpf[:nk] = phis[k + 1] @ np.ascontiguousarray(pf[k, :nk])   # F P_f, F = blockdiag(Φ, I)
-        fpf[nk:] = pf[k, nk:]
-        ct = np.linalg.solve(pp[k + 1], fpf)            # C^T = Pp^-1 F Pf  (symmetric P)
-        c = ct.T
-        xs[k] = xf[k] + c @ (xs[k + 1] - xp[k + 1])
-        ps[k] = pf[k] + c @ (ps[k + 1] - pp[k + 1]) @ ct
+        xk, pk = _rts_step(xf[k], pf[k], phis[k + 1], xp[k + 1], pp[k + 1], xs[k + 1], ps[k + 1], fpf)
+        xs[k] = xk
+        ps[k] = pk
     return xs, ps, gated, innov, loglik
+
+
+#: Events per segment of :func:`kalman_rts_lean` (its memory: about 3 K n² doubles).
+RTS_SEGMENT = 2048
+
+
+@njit(cache=True)
+def kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment=RTS_SEGMENT):
+    """:func:`kalman_rts` (filter and smoother) in memory bounded by the segment length.
+
+    Checkpointed RTS: the forward pass keeps only (x, P) at the start of every
+    ``segment`` events; the backward pass takes the segments last to first, runs the
+    filter over each again from its checkpoint (the same operations on the same
+    numbers, so the same figures bit for bit), holding that segment's filtered and
+    predicted quantities, and smooths it, carrying the smoothed (x, P) and the next
+    event's predicted quantities across the segment boundary.  Memory O(K n²) plus what
+    is returned; the price is a second forward pass.
+
+    Parameters
+    ----------
+    t, fk, qc, hrow, y, rvar, x0, p0, gate : as :func:`kalman_rts`.
+    keep : bool (n_ev,): the events whose smoothed covariance is wanted ...
+    cov_states : int (m,): ... on these states (rows and columns).
+    segment : events per segment (K).
+
+    Returns
+    -------
+    xs : (n_ev, n) smoothed states.
+    hph : (n_ev,) hᵀ P_s h, the smoothed variance of h x at each measurement event
+        (``rvar > 0``; 0 elsewhere): a measurement's smoothed residual variance less r.
+    pk : (number of kept events, m, m) the smoothed covariance on ``cov_states`` at the
+        kept events, in event order.
+    p_first : (n, n) the smoothed covariance at the first event.
+    gated, innov, loglik : as :func:`kalman_rts`.
+    """
+    n_ev = t.size
+    n = x0.size
+    nk = fk.shape[1]
+    kk = max(segment, 1)
+    n_seg = (n_ev + kk - 1) // kk
+    cx = np.empty((n_seg, n))
+    cp = np.empty((n_seg, n, n))
+    ctp = np.empty(n_seg)
+    gated = np.zeros(n_ev, np.bool_)
+    innov = np.zeros(n_ev)
+    x = x0.copy()
+    p = p0.copy()
+    t_prev = t[0] if n_ev else 0.0
+    loglik = 0.0
+    no2 = np.empty((0, n))
+    no3 = np.empty((0, n, n))
+    nophi = np.empty((0, nk, nk))
+    for s in range(n_seg):
+        a = s * kk
+        cx[s] = x
+        cp[s] = p
+        ctp[s] = t_prev
+        t_prev, loglik = _filter_events(t, fk, qc, hrow, y, rvar, gate, a, min(a + kk, n_ev), x, p, t_prev, loglik,
+                                        gated, innov, False, nophi, no2, no3, no2, no3)
+    # backward, a segment at a time
+    m = cov_states.size
+    slot = np.cumsum(keep) - 1
+    n_keep = int(slot[-1] + 1) if n_ev else 0
+    xs = np.empty((n_ev, n))
+    hph = np.zeros(n_ev)
+    pk = np.empty((n_keep, m, m))
+    p_first = np.empty((n, n))
+    phis = np.empty((kk, nk, nk))
+    xp = np.empty((kk, n))
+    pp = np.empty((kk, n, n))
+    xf = np.empty((kk, n))
+    pf = np.empty((kk, n, n))
+    fpf = np.empty((n, n))
+    phi1 = np.empty((nk, nk))        # the next event's (the later segment's first) quantities
+    xp1 = np.empty(n)
+    pp1 = np.empty((n, n))
+    xs1 = np.empty(n)
+    ps1 = np.empty((n, n))
+    for s in range(n_seg - 1, -1, -1):
+        a = s * kk
+        b = min(a + kk, n_ev)
+        x = cx[s].copy()
+        p = cp[s].copy()
+        _filter_events(t, fk, qc, hrow, y, rvar, gate, a, b, x, p, ctp[s], 0.0, gated, innov,
+                       True, phis, xp, pp, xf, pf)
+        for k in range(b - 1, a - 1, -1):
+            i = k - a
+            if k == n_ev - 1:
+                xsk = xf[i].copy()
+                psk = pf[i].copy()
+            elif k == b - 1:
+                xsk, psk = _rts_step(xf[i], pf[i], phi1, xp1, pp1, xs1, ps1, fpf)
+            else:
+                xsk, psk = _rts_step(xf[i], pf[i], phis[i + 1], xp[i + 1], pp[i + 1], xs1, ps1, fpf)
+            xs[k] = xsk
+            if rvar[k] > 0.0:
+                h = hrow[k]
+                hph[k] = h @ (psk @ h)
+            if keep[k]:
+                for r in range(m):
+                    for c in range(m):
+                        pk[slot[k], r, c] = psk[cov_states[r], cov_states[c]]
+            if k == 0:
+                p_first[:] = psk
+            xs1 = xsk
+            ps1 = psk
+        phi1 = phis[0].copy()
+        xp1 = xp[0].copy()
+        pp1 = pp[0].copy()
+    return xs, hph, pk, p_first, gated, innov, loglik
 
 
 def kalman_step_reference(x, p, dt, fk, qc, h, y, r):
@@ -536,6 +683,9 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
     gated_total = np.zeros(n_read, bool)
     use = in_span & ~excl & np.isin(readings.station, st_idx)
     lm_t = np.array([f.t_s for f in landmarks], float)
+    # the smoothed covariance kept at the output instants: d (north, east), and (physical) ψ, the gyro biases
+    cov_states = np.array([0, 1] + ([PHYSICAL_STATES.index("psi_rad")] + list(range(_GYRO, _GYRO + 3))
+                                    if cfg.model == "physical" else []), np.int64)
     for _pass in range(max(cfg.passes, 1)):
         sel = np.flatnonzero(use & ~gated_total)
         rsub = readings.subset(sel)
@@ -568,21 +718,25 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         args = (t_ev, fk, hrow[order], yv[order], rv[order], x0, p0)
         if _pass == cfg.passes - 1 and cfg.estimate_psd and cfg.model == "kinematic":
             qc = _ml_psd(args, qc, cfg)
-        xs, ps, gated, innov, _ = kalman_rts(args[0], args[1], qc, *args[2:], cfg.gate_sigmas)
         inv = np.empty_like(order)
         inv[order] = np.arange(order.size)
         out_k = inv[n_r + n_l:]
+        keep = np.zeros(order.size, np.bool_)
+        keep[out_k] = True
+        xs, hph, pk, p_first, gated, innov, _ = kalman_rts_lean(args[0], args[1], qc, *args[2:], cfg.gate_sigmas,
+                                                                keep, cov_states)
         dn_lin, de_lin = xs[out_k, 0], xs[out_k, 1]
         # smoothed residual test of every range used in this pass
         rk = inv[:n_r]
         hs = hrow[:n_r]
         res = yv[:n_r] - np.einsum("ij,ij->i", hs, xs[rk])
-        var = np.einsum("ij,ijk,ik->i", hs, ps[rk], hs) + rv[:n_r]
+        var = hph[rk] + rv[:n_r]
         if _pass < cfg.passes - 1:
             gated_total[sel[(res**2 > cfg.gate_sigmas**2 * var) | gated[rk]]] = True
         else:   # the last pass: what its forward filter did not use
             gated_total[sel[gated[rk]]] = True
-    cov = ps[out_k][:, :2, :2]
+    ps = pk[np.cumsum(keep)[out_k] - 1]         # the output instants' covariance on cov_states
+    cov = ps[:, :2, :2]
     lat, lon, h = nav.at(t_out)
     dlat, dlon = geodesy.offset_deg(lat, h, dn_lin, de_lin)
     used = use & ~gated_total
@@ -602,12 +756,12 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
                        "jerk_psd_n_m2_s5": float(qc[4]), "jerk_psd_e_m2_s5": float(qc[5])})
     else:
         j = PHYSICAL_STATES.index("psi_rad")
-        azimuth, azimuth_sigma = xs[out_k, j], np.sqrt(ps[out_k, j, j])
+        azimuth, azimuth_sigma = xs[out_k, j], np.sqrt(ps[:, 2, 2])
         gb = slice(_GYRO, _GYRO + 3)
-        gyro, gyro_cov = xs[out_k, gb], ps[out_k, gb, gb]
+        gyro, gyro_cov = xs[out_k, gb], ps[:, 3:6, 3:6]
     return SmoothResult(
         t_s=t_out, lat_deg=lat - dlat, lon_deg=lon - dlon, alt_m=h, dn_m=dn_lin, de_m=de_lin, cov_ne_m2=cov,
-        n_ranges=n_rng, station=st_idx, bias_m=xs[0, b_idx], bias_sigma_m=np.sqrt(ps[0, b_idx, b_idx]),
+        n_ranges=n_rng, station=st_idx, bias_m=xs[0, b_idx], bias_sigma_m=np.sqrt(p_first[b_idx, b_idx]),
         reading_used=used, reading_gated=gated_total & in_span, landmarks=list(landmarks), counts=counts,
         azimuth_rad=azimuth, azimuth_sigma_rad=azimuth_sigma, gyro_bias_rad_s=gyro, gyro_bias_cov=gyro_cov,
     )
