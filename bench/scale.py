@@ -28,10 +28,12 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))          # this checkout's code, as the other benchmarks
 
 #: The stages in the order make runs them, with their arguments (``{d}`` the flight folder).
 STAGES = (
@@ -58,6 +60,33 @@ def _long_plan_text():
     return mod.long_plan_text
 
 
+def plan_text(hours: float, long_plan_text) -> str:
+    """The plan of about ``hours`` (alignment included) in one run.  The circuit is cut
+    at whole legs (up to half a leg long), so the flight asked for is shortened, a
+    quarter of an hour at a time, until the run ends within the day a run may span
+    (the 24-h row is the longest such flight; the table prints the hours flown)."""
+    import numpy as np
+
+    from navsim.plans import PlanError, load_plan
+    from navsim.truth import build_trajectory
+
+    ask = max(hours - ALIGN_H, 0.1)
+    while True:
+        text, runs = long_plan_text(ask, MAX_RUN_H)
+        if runs != 1:
+            raise SystemExit(f"{hours:g} h: {runs} runs; this bench flies one run (at most {MAX_RUN_H:g} h)")
+        if hours < MAX_RUN_H - 2.0:         # far from the limit: no need to build the flight here
+            return text
+        with tempfile.TemporaryDirectory() as tmp:
+            p = Path(tmp) / "p.toml"
+            p.write_text(text)
+            try:
+                build_trajectory(load_plan(p), np.random.default_rng(0))
+                return text
+            except PlanError:
+                ask -= 0.25
+
+
 def run_stage(argv: list[str], log: Path) -> dict:
     """One stage as a child process: exit code, wall s, CPU s, peak RSS MB (its own)."""
     t0 = time.perf_counter()
@@ -75,10 +104,7 @@ def flight(hours: float, out: Path, stages: list[str], long_plan_text) -> list[t
     d = out / f"endurance-{hours:g}h"
     d.mkdir(parents=True, exist_ok=True)
     plan = out / f"endurance-{hours:g}h.toml"
-    text, runs = long_plan_text(max(hours - ALIGN_H, 0.1), MAX_RUN_H)
-    if runs != 1:
-        raise SystemExit(f"{hours:g} h: more than one run ({runs}); this bench flies one run (<= {MAX_RUN_H:g} h)")
-    plan.write_text(text)
+    plan.write_text(plan_text(hours, long_plan_text))
     rows = []
     for name, args in STAGES:
         if name not in stages:

@@ -246,7 +246,8 @@ def true_position_error(nav: NavTrack, truth_path, t_s: np.ndarray) -> dict[str,
     dict
         ``dn_truth_m``, ``de_truth_m`` (m), aligned with ``t_s``.
     """
-    tr = read_parquet(truth_path, required=("t_s", "lat_deg", "lon_deg", "alt_m"))
+    tr = read_parquet(truth_path, required=("t_s", "lat_deg", "lon_deg", "alt_m"),
+                      columns=("t_s", "lat_deg", "lon_deg", "alt_m", "run"))
     tr = truth_of_run(tr, Path(truth_path).parent)            # a tape of several runs: this folder's
     tt = tr["t_s"].to_numpy(float)
     t_s = np.asarray(t_s, float)

@@ -248,7 +248,8 @@ def _tracks(d: Path) -> tuple[dict, float, float]:
         if len(dme):
             add("DME reference", dme)
     if (d / "truth.parquet").exists():
-        tru = truth_of_run(read_parquet(d / "truth.parquet", required=("t_s", "lat_deg", "lon_deg")), d)
+        tru = truth_of_run(read_parquet(d / "truth.parquet", required=("t_s", "lat_deg", "lon_deg"),
+                                        columns=("t_s", "lat_deg", "lon_deg", "run")), d)
         tru = tru[tru["t_s"].to_numpy(float) >= float(nav["t_s"].min())]
         if len(tru):
             add("truth", tru)

@@ -460,7 +460,8 @@ def run(
     state = select_time(state, start_s, end_s, what="state")
     truth = None
     if overlay_truth and (folder / "truth.parquet").exists():
-        truth = truth_of_run(read_parquet(folder / "truth.parquet", required=("t_s",)), folder)
+        truth = truth_of_run(read_parquet(folder / "truth.parquet", required=("t_s",),
+                                         columns=["t_s", "run", *(p[2] for p in PANELS)]), folder)
         t = truth["t_s"].to_numpy()
         keep = np.ones(len(t), bool)
         if start_s is not None:

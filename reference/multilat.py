@@ -53,6 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pymap3d
+from numba import njit
 from scipy.special import chdtri as _chi2_isf  # chi2.isf without importing scipy.stats (2 s)
 
 from reference import catalog, geodesy
@@ -234,7 +235,9 @@ def _normal(w, h, v=None):
     return a, np.stack([np.sum(we * v, axis=1), np.sum(wn * v, axis=1)], axis=-1)
 
 
-def _gauss_newton(geo, rng, w, baro, x, y, iterations):
+def _gauss_newton_reference(geo, rng, w, baro, x, y, iterations):
+    """The iterations of :func:`_gauss_newton` in numpy over all epochs at once (the
+    reference :func:`_gauss_newton_kernel` is compared with): (x, y) after them."""
     for _ in range(iterations):
         r, h, _, _ = geo.predict(x, y, baro)
         v = np.where(w > 0, rng - r, 0.0)
@@ -244,6 +247,68 @@ def _gauss_newton(geo, rng, w, baro, x, y, iterations):
         x, y = x + dx[:, 0], y + dx[:, 1]
         if np.nanmax(np.abs(dx), initial=0.0) < 1e-3:
             break
+    return x, y
+
+
+@njit(cache=True)
+def _gauss_newton_kernel(origin, basis, up, h0, r_curv, st_ecef, rng, w, baro, x, y, iterations):
+    """Weighted Gauss-Newton iterations of every epoch, in place on (x, y).
+
+    Per epoch e, about (x, y) in its tangent plane: the point lowered onto the baro
+    height (:meth:`_Geometry.point`), the ECEF range r_j to each station and the
+    horizontal line-of-sight components h_j (east, north); the normal equations
+    Σ w h hᵀ dx = Σ w h (ρ − r) (the 2 x 2 system regularised by 1e-18, singular:
+    no step) and x ← x + dx.  As :func:`_gauss_newton_reference`, all epochs take a
+    step until the largest step of the iteration is below 1 mm.
+    """
+    ne, m = rng.shape
+    for _ in range(iterations):
+        worst = 0.0
+        for e in range(ne):
+            dz = baro[e] - h0[e] - (x[e] * x[e] + y[e] * y[e]) / (2.0 * r_curv[e])
+            px = origin[e, 0] + x[e] * basis[e, 0, 0] + y[e] * basis[e, 1, 0] + dz * up[e, 0]
+            py = origin[e, 1] + x[e] * basis[e, 0, 1] + y[e] * basis[e, 1, 1] + dz * up[e, 1]
+            pz = origin[e, 2] + x[e] * basis[e, 0, 2] + y[e] * basis[e, 1, 2] + dz * up[e, 2]
+            a00 = a11 = a01 = b0 = b1 = 0.0
+            for j in range(m):
+                dx = px - st_ecef[j, 0]
+                dy = py - st_ecef[j, 1]
+                dw = pz - st_ecef[j, 2]
+                r = np.sqrt(dx * dx + dy * dy + dw * dw)
+                he = (dx * basis[e, 0, 0] + dy * basis[e, 0, 1] + dw * basis[e, 0, 2]) / r
+                hn = (dx * basis[e, 1, 0] + dy * basis[e, 1, 1] + dw * basis[e, 1, 2]) / r
+                v = rng[e, j] - r if w[e, j] > 0 else 0.0
+                we = w[e, j] * he
+                wn = w[e, j] * hn
+                a00 += we * he
+                a11 += wn * hn
+                a01 += we * hn
+                b0 += we * v
+                b1 += wn * v
+            a00 += 1e-18
+            a11 += 1e-18
+            det = a00 * a11 - a01 * a01
+            if not np.abs(det) > 1e-300:
+                det = np.nan
+            sx = a11 / det * b0 + -a01 / det * b1
+            sy = -a01 / det * b0 + a00 / det * b1
+            sx = sx if np.isfinite(sx) else 0.0
+            sy = sy if np.isfinite(sy) else 0.0
+            x[e] += sx
+            y[e] += sy
+            worst = max(worst, abs(sx), abs(sy))
+        if worst < 1e-3:
+            break
+
+
+def _gauss_newton(geo, rng, w, baro, x, y, iterations):
+    """Weighted Gauss-Newton from (x, y) (:func:`_gauss_newton_kernel`), then the
+    final ranges, lines of sight, residuals and latitude, longitude."""
+    x = np.array(x, float)
+    y = np.array(y, float)
+    _gauss_newton_kernel(geo.origin, geo.basis, geo.up, geo.h0, geo.r_curv, geo.st_ecef,
+                         np.ascontiguousarray(rng, float), np.ascontiguousarray(w, float),
+                         np.asarray(baro, float), x, y, iterations)
     r, h, lat, lon = geo.predict(x, y, baro, latlon=True)
     v = np.where(w > 0, rng - r, 0.0)
     return x, y, v, h, lat, lon
