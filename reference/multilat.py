@@ -363,12 +363,39 @@ def _closed_form(geo, rng, mask, prior_xy):
     return x, y
 
 
-def _crossing_ok(h, mask, lo_deg, hi_deg):
+def _crossing_ok_reference(h, mask, lo_deg, hi_deg):
+    """:func:`_crossing_ok` in numpy, all pairs of all epochs at once."""
     az = np.degrees(np.arctan2(h[..., 0], h[..., 1]))                  # (ne, m)
     diff = np.abs(az[:, :, None] - az[:, None, :]) % 180.0
     pair = mask[:, :, None] & mask[:, None, :]
     good = pair & (diff >= lo_deg) & (diff <= hi_deg)
     return good.any(axis=(1, 2))
+
+
+def _crossing_ok(h, mask, lo_deg, hi_deg):
+    """Per epoch: some pair of the used lines of position crosses at an angle within
+    [lo_deg, hi_deg] (modulo 180 deg); ``h`` (ne, m, 2) the lines of sight (east, north)."""
+    az = np.degrees(np.arctan2(h[..., 0], h[..., 1]))                  # (ne, m)
+    return _crossing_kernel(az, np.ascontiguousarray(mask), float(lo_deg), float(hi_deg))
+
+
+@njit(cache=True)
+def _crossing_kernel(az, mask, lo_deg, hi_deg):
+    ne, m = az.shape
+    out = np.zeros(ne, np.bool_)
+    for e in range(ne):
+        for i in range(m):
+            if not mask[e, i]:
+                continue
+            for j in range(m):
+                if mask[e, j]:
+                    d = np.abs(az[e, i] - az[e, j]) % 180.0
+                    if lo_deg <= d <= hi_deg:
+                        out[e] = True
+                        break
+            if out[e]:
+                break
+    return out
 
 
 def _gather(readings: Readings, exclude, t_e, window_s, st_idx):
@@ -471,7 +498,8 @@ def epoch_fixes(nav: NavTrack, readings: Readings, t_e=None, config: EpochConfig
     res = None
     # 1. the redundant epochs (leave-one-out); three-range and two-range epochs are
     #    only set aside when inconsistent
-    res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged, prior_checks=False)
+    setup = _epoch_setup(nav, readings, t_e)
+    res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged, prior_checks=False, setup=setup)
     flagged |= new_flags
     # 2. every reading against the running median of those fixes (the navigator's error
     #    changes by metres in a minute; biases are removed per station)
@@ -483,12 +511,12 @@ def epoch_fixes(nav: NavTrack, readings: Readings, t_e=None, config: EpochConfig
     protect = judged & ~gross
     # 3. all epochs, the two- and three-range ones tested against that reference
     for _pass in range(2):
-        res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged, True, prior, protect)
+        res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged, True, prior, protect, setup)
         if not new_flags.any():
             break
         flagged |= new_flags
     if new_flags.any():
-        res, _ = _solve_epochs(nav, readings, t_e, cfg, flagged, True, prior, protect)
+        res, _ = _solve_epochs(nav, readings, t_e, cfg, flagged, True, prior, protect, setup)
     res.reading_rejected = flagged
     res.counts.update({
         "epochs": int(t_e.size), "fixes": int(res.ok.sum()),
@@ -498,29 +526,53 @@ def epoch_fixes(nav: NavTrack, readings: Readings, t_e=None, config: EpochConfig
     return res
 
 
-def _solve_epochs(nav, readings, t_e, cfg, exclude, prior_checks=True, prior=None, protect=None):
+@dataclass
+class _EpochSetup:
+    """What every solve of the same epochs and readings shares (it does not depend on
+    the readings excluded): the stations heard, the navigator at the epochs, the
+    epochs' geometry, and the navigator's computed ranges at the readings and epochs."""
+
+    st_idx: np.ndarray
+    lat0: np.ndarray
+    lon0: np.ndarray
+    h0: np.ndarray
+    geo: _Geometry | None = None
+    rho_r: np.ndarray | None = None
+    rho_e: np.ndarray | None = None
+
+
+def _epoch_setup(nav, readings, t_e) -> _EpochSetup:
+    st_idx = np.unique(readings.station) if len(readings) else np.zeros(0, np.int64)
+    lat0, lon0, h0 = nav.at(t_e)
+    setup = _EpochSetup(st_idx, lat0, lon0, h0)
+    if st_idx.size == 0 or t_e.size == 0:
+        return setup
+    setup.geo = geo = _Geometry(lat0, lon0, h0, *_station_arrays(st_idx))
+    # to move each range to its epoch with the navigator's change of position
+    r_lat, r_lon, r_h = nav.at(readings.t_s)
+    nav_r = geodesy.to_ecef(r_lat, r_lon, r_h)
+    col = np.searchsorted(st_idx, readings.station)
+    setup.rho_r = np.linalg.norm(nav_r - geo.st_ecef[col], axis=-1)                           # per reading
+    nav_e = geodesy.to_ecef(lat0, lon0, h0)
+    setup.rho_e = np.linalg.norm(nav_e[:, None, :] - geo.st_ecef[None, :, :], axis=-1)        # (ne, m)
+    return setup
+
+
+def _solve_epochs(nav, readings, t_e, cfg, exclude, prior_checks=True, prior=None, protect=None, setup=None):
     ne = t_e.size
     err = cfg.errors
     sig = err.total_sigma_m
-    st_idx = np.unique(readings.station) if len(readings) else np.zeros(0, np.int64)
+    setup = setup or _epoch_setup(nav, readings, t_e)
+    st_idx, lat0, lon0, h0 = setup.st_idx, setup.lat0, setup.lon0, setup.h0
     m = st_idx.size
-    lat0, lon0, h0 = nav.at(t_e)
     if m == 0 or ne == 0:
         nanv = np.full(ne, np.nan)
         return EpochFixes(t_e, nanv, nanv.copy(), h0, np.full((ne, 2, 2), np.nan), nanv.copy(), np.zeros(ne, np.int64),
                           np.full(ne, TOO_FEW), nanv.copy(), nanv.copy(), np.zeros(len(readings), bool),
                           np.zeros(len(readings), bool)), np.zeros(len(readings), bool)
-    st_lat, st_lon, st_alt = _station_arrays(st_idx)
-    geo = _Geometry(lat0, lon0, h0, st_lat, st_lon, st_alt)
+    geo, rho_r, rho_e = setup.geo, setup.rho_r, setup.rho_e
     ridx = _gather(readings, exclude, t_e, cfg.window_s, st_idx)
     mask = ridx >= 0
-    # move each range to its epoch with the navigator's change of position
-    r_lat, r_lon, r_h = nav.at(readings.t_s)
-    nav_r = geodesy.to_ecef(r_lat, r_lon, r_h)
-    col = np.searchsorted(st_idx, readings.station)
-    rho_r = np.linalg.norm(nav_r - geo.st_ecef[col], axis=-1)                     # per reading
-    nav_e = geodesy.to_ecef(lat0, lon0, h0)
-    rho_e = np.linalg.norm(nav_e[:, None, :] - geo.st_ecef[None, :, :], axis=-1)  # (ne, m)
     safe = np.maximum(ridx, 0)
     rng = np.where(mask, readings.range_m[safe] + rho_e - rho_r[safe], 0.0)
     n = mask.sum(axis=1)

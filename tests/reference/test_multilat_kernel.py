@@ -50,3 +50,14 @@ def test_gauss_newton_subset_geometry_as_the_whole():
     # every epoch steps until the largest step is below 1 mm: the subset may stop sooner
     for a, b in zip(whole[:2], part[:2]):
         assert np.allclose(a[sub], b, rtol=0, atol=2e-3)
+
+
+def test_crossing_test_as_numpy():
+    rng_ = np.random.default_rng(9)
+    h = rng_.normal(size=(2000, 5, 2))
+    h[:50, 1] = h[:50, 0] * 1.01                          # nearly parallel lines of position
+    mask = rng_.random((2000, 5)) > 0.4
+    mask[:50] = [True, True, False, False, False]
+    got = multilat._crossing_ok(h, mask, 30.0, 150.0)
+    assert np.array_equal(got, multilat._crossing_ok_reference(h, mask, 30.0, 150.0))
+    assert not got[:50].any() and got[50:].mean() > 0.5
