@@ -25,6 +25,7 @@ import argparse
 import importlib.util
 import os
 import re
+import resource
 import shutil
 import subprocess
 import sys
@@ -99,12 +100,15 @@ def run_stage(argv: list[str], log: Path) -> dict:
             "rss_mb": ru.ru_maxrss / 1024.0}
 
 
-def flight(hours: float, out: Path, stages: list[str], long_plan_text) -> list[tuple[str, dict]]:
+def flight(hours: float, out: Path, stages: list[str]) -> list[tuple[str, dict]]:
     """Generate, simulate and reduce one flight of ``hours``; the rows of the table."""
     d = out / f"endurance-{hours:g}h"
     d.mkdir(parents=True, exist_ok=True)
     plan = out / f"endurance-{hours:g}h.toml"
-    plan.write_text(plan_text(hours, long_plan_text))
+    # in a child process: a process's peak memory counts from its parent's at the exec
+    # (Linux carries the parent's high-water mark into the child's ru_maxrss), so this
+    # process stays small and builds no flight itself
+    subprocess.run([sys.executable, __file__, "--plan-child", str(hours), str(plan)], check=True, cwd=ROOT)
     rows = []
     for name, args in STAGES:
         if name not in stages:
@@ -125,6 +129,9 @@ def flight(hours: float, out: Path, stages: list[str], long_plan_text) -> list[t
 
 
 def main() -> int:
+    if len(sys.argv) == 4 and sys.argv[1] == "--plan-child":
+        Path(sys.argv[3]).write_text(plan_text(float(sys.argv[2]), _long_plan_text()))
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", default="0.5,1,2,4,8,24", help="comma-separated flight hours (alignment included)")
     ap.add_argument("--stages", default=",".join(s for s, _ in STAGES), help="comma-separated stages to run")
@@ -139,12 +146,12 @@ def main() -> int:
     unknown = sorted(set(stages) - {s for s, _ in STAGES})
     if unknown:
         raise SystemExit(f"--stages: unknown {', '.join(unknown)}")
-    long_plan_text = _long_plan_text()
-    print(f"every stage as its own process; flights under {out}")
+    print(f"every stage as its own process; flights under {out}; this process peaks at "
+          f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB (a child's peak counts from it)")
     print(f"{'hours':>6} {'stage':<10} {'exit':>4} {'wall s':>8} {'CPU s':>8} {'peak MB':>8}")
     table = {}
     for h in [float(x) for x in args.hours.split(",")]:
-        table[h] = flight(h, out, stages, long_plan_text)
+        table[h] = flight(h, out, stages)
         if args.clean:
             shutil.rmtree(out / f"endurance-{h:g}h", ignore_errors=True)
     hours = list(table)
