@@ -22,7 +22,9 @@ Usage: python bench/scale.py [--hours 0.5,1,2,4,8,24] [--stages dmetoo,...] [--o
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
+import io
 import os
 import re
 import resource
@@ -137,6 +139,7 @@ def main() -> int:
     ap.add_argument("--stages", default=",".join(s for s, _ in STAGES), help="comma-separated stages to run")
     ap.add_argument("--out", default=f"/tmp/scale-{os.getpid()}", help="where the plans and flights go")
     ap.add_argument("--limit-mb", type=float, default=1500.0, help="peak memory a stage may reach")
+    ap.add_argument("--warm", type=float, default=0.25, help="hours of an untimed warm-up flight first (0: none)")
     ap.add_argument("--clean", action="store_true", help="remove each flight after its row")
     args = ap.parse_args()
     out = Path(args.out)
@@ -149,6 +152,10 @@ def main() -> int:
     print(f"every stage as its own process; flights under {out}; this process peaks at "
           f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB (a child's peak counts from it)")
     print(f"{'hours':>6} {'stage':<10} {'exit':>4} {'wall s':>8} {'CPU s':>8} {'peak MB':>8}")
+    if args.warm:       # a short flight first, not in the table: numba's caches filled, files cached
+        print(f"(warm-up: a {args.warm:g}-h flight through the same stages, not tabulated)", flush=True)
+        with contextlib.redirect_stdout(io.StringIO()):
+            flight(args.warm, out / "warm", stages)
     table = {}
     for h in [float(x) for x in args.hours.split(",")]:
         table[h] = flight(h, out, stages)
