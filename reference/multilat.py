@@ -301,15 +301,15 @@ def _gauss_newton_kernel(origin, basis, up, h0, r_curv, st_ecef, rng, w, baro, x
             break
 
 
-def _gauss_newton(geo, rng, w, baro, x, y, iterations):
+def _gauss_newton(geo, rng, w, baro, x, y, iterations, latlon=True):
     """Weighted Gauss-Newton from (x, y) (:func:`_gauss_newton_kernel`), then the
-    final ranges, lines of sight, residuals and latitude, longitude."""
+    final ranges, lines of sight, residuals and (``latlon``) latitude, longitude."""
     x = np.array(x, float)
     y = np.array(y, float)
     _gauss_newton_kernel(geo.origin, geo.basis, geo.up, geo.h0, geo.r_curv, geo.st_ecef,
                          np.ascontiguousarray(rng, float), np.ascontiguousarray(w, float),
                          np.asarray(baro, float), x, y, iterations)
-    r, h, lat, lon = geo.predict(x, y, baro, latlon=True)
+    r, h, lat, lon = geo.predict(x, y, baro, latlon=latlon)
     v = np.where(w > 0, rng - r, 0.0)
     return x, y, v, h, lat, lon
 
@@ -438,6 +438,89 @@ def _nanmedian_rows(a, cnt):
     return np.where(cnt > 0, 0.5 * (lo + hi), np.nan)
 
 
+def _window_medians_reference(dn, de, half):
+    """:func:`_window_medians` in numpy: sliding windows of the NaN-padded series, sorted."""
+    pad = lambda a: np.pad(a, half, constant_values=np.nan)  # noqa: E731
+    wn = np.lib.stride_tricks.sliding_window_view(pad(dn), 2 * half + 1)
+    we = np.lib.stride_tricks.sliding_window_view(pad(de), 2 * half + 1)
+    cnt = np.sum(np.isfinite(wn), axis=1)
+    mn, me = _nanmedian_rows(wn, cnt), _nanmedian_rows(we, cnt)
+    return cnt, mn, me, _nanmedian_rows(np.abs(wn - mn[:, None]) + np.abs(we - me[:, None]), cnt)
+
+
+@njit(cache=True)
+def _sorted_remove(buf, c, v):
+    """Remove one ``v`` from the sorted ``buf[:c]``; returns c - 1."""
+    k = np.searchsorted(buf[:c], v)
+    for q in range(k, c - 1):
+        buf[q] = buf[q + 1]
+    return c - 1
+
+
+@njit(cache=True)
+def _sorted_insert(buf, c, v):
+    """Insert ``v`` into the sorted ``buf[:c]``; returns c + 1."""
+    k = np.searchsorted(buf[:c], v)
+    for q in range(c, k, -1):
+        buf[q] = buf[q - 1]
+    buf[k] = v
+    return c + 1
+
+
+@njit(cache=True)
+def _window_medians(dn, de, half):
+    """Per epoch i, over the epochs i - half .. i + half: the number of finite north
+    values, the medians of north and east, and the median of |north − its median| +
+    |east − its median| (north and east are finite together: one fix).
+
+    The medians of the same values as :func:`_window_medians_reference` (the mean of
+    the two middle ones of an even count), from sorted windows updated by one value in
+    and one out per epoch, and a partition per epoch for the deviations: O(half) per
+    epoch instead of a sort.
+    """
+    ne = dn.size
+    cnt = np.zeros(ne, np.int64)
+    mn = np.full(ne, np.nan)
+    me = np.full(ne, np.nan)
+    mad = np.full(ne, np.nan)
+    bn = np.empty(2 * half + 2)                   # a window, and the value in before the value out
+    be = np.empty(2 * half + 2)
+    dev = np.empty(2 * half + 1)
+    c = 0
+    for j in range(min(half, ne)):                # the first window's values but its last
+        if np.isfinite(dn[j]):
+            c = _sorted_insert(bn, c, dn[j])
+            _sorted_insert(be, c - 1, de[j])
+    for i in range(ne):
+        j_in, j_out = i + half, i - half - 1
+        if j_in < ne and np.isfinite(dn[j_in]):
+            c = _sorted_insert(bn, c, dn[j_in])
+            _sorted_insert(be, c - 1, de[j_in])
+        if j_out >= 0 and np.isfinite(dn[j_out]):
+            c = _sorted_remove(bn, c, dn[j_out])
+            _sorted_remove(be, c + 1, de[j_out])
+        cnt[i] = c
+        if c == 0:
+            continue
+        lo, hi = (c - 1) // 2, c // 2
+        mn[i] = 0.5 * (bn[lo] + bn[hi])
+        me[i] = 0.5 * (be[lo] + be[hi])
+        k = 0
+        for j in range(max(i - half, 0), min(i + half + 1, ne)):
+            if np.isfinite(dn[j]):
+                dev[k] = np.abs(dn[j] - mn[i]) + np.abs(de[j] - me[i])
+                k += 1
+        part = np.partition(dev[:c], hi)
+        top = part[hi]
+        low = top
+        if lo != hi:                              # the largest of those below the middle
+            low = part[0]
+            for q in range(1, hi):
+                low = max(low, part[q])
+        mad[i] = 0.5 * (low + top)
+    return cnt, mn, me, mad
+
+
 def _running_median(t_e, res, cfg):
     """Running median of navigator-minus-fix over +-median_half_width_s: (has, dn, de, sigma)."""
     ne = t_e.size
@@ -449,13 +532,8 @@ def _running_median(t_e, res, cfg):
     # on the epoch grid (1 s in navigation); windows padded with NaN
     dn = np.where(ok, res.dn_m, np.nan)
     de = np.where(ok, res.de_m, np.nan)
-    pad = lambda a: np.pad(a, half, constant_values=np.nan)  # noqa: E731
-    wn = np.lib.stride_tricks.sliding_window_view(pad(dn), 2 * half + 1)
-    we = np.lib.stride_tricks.sliding_window_view(pad(de), 2 * half + 1)
-    cnt = np.sum(np.isfinite(wn), axis=1)
+    cnt, mn, me, mad = _window_medians(dn, de, half)
     has = cnt >= cfg.median_min_fixes
-    mn, me = _nanmedian_rows(wn, cnt), _nanmedian_rows(we, cnt)
-    mad = _nanmedian_rows(np.abs(wn - mn[:, None]) + np.abs(we - me[:, None]), cnt)
     sig = 1.4826 * mad / np.sqrt(np.maximum(cnt, 1)) * 1.25 + cfg.median_floor_sigma_m
     return has, np.where(has, mn, 0.0), np.where(has, me, 0.0), np.where(has, sig, np.inf)
 
@@ -606,7 +684,7 @@ def _solve_epochs(nav, readings, t_e, cfg, exclude, prior_checks=True, prior=Non
             # restart from the closed form of the other ranges: a gross range can have
             # pulled the all-range solution far away
             xs0, ys0 = _closed_form(geo_sub, rng[sub], wj > 0, np.stack([x[sub], y[sub]], axis=-1))
-            xs, ys, vs, hs, las, los_ = _gauss_newton(geo_sub, rng[sub], wj, h0[sub], xs0, ys0, cfg.iterations)
+            xs, ys, vs, hs, _, _ = _gauss_newton(geo_sub, rng[sub], wj, h0[sub], xs0, ys0, cfg.iterations, False)
             r_j, h_j, _, _ = geo_sub.predict(xs, ys, h0[sub])
             w_out = np.abs(rng[sub, j] - r_j[:, j])
             # variance of the predicted residual: range error + position error of the fit without j

@@ -61,3 +61,19 @@ def test_crossing_test_as_numpy():
     got = multilat._crossing_ok(h, mask, 30.0, 150.0)
     assert np.array_equal(got, multilat._crossing_ok_reference(h, mask, 30.0, 150.0))
     assert not got[:50].any() and got[50:].mean() > 0.5
+
+
+def test_running_window_medians_as_numpy():
+    # sorted windows updated one value in, one out: the same medians as sorting each window
+    rng_ = np.random.default_rng(4)
+    for n, missing in ((3000, 0.1), (50, 0.5), (300, 0.0), (40, 1.0), (1, 0.0)):
+        dn = np.cumsum(rng_.normal(size=n)) * 10.0
+        de = rng_.normal(size=n) * 30.0
+        dn[::17], de[::17] = 5.0, 3.0                     # ties
+        gone = rng_.random(n) < missing
+        dn[gone] = de[gone] = np.nan
+        got = multilat._window_medians(dn, de, 60)
+        want = multilat._window_medians_reference(dn, de, 60)
+        for a, b in zip(got, want):
+            assert np.array_equal(a, b, equal_nan=True), n
+    assert got[0][0] == 1 and got[1][0] == dn[0]
