@@ -53,6 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pymap3d
+from numba import njit
 from scipy.special import chdtri as _chi2_isf  # chi2.isf without importing scipy.stats (2 s)
 
 from reference import catalog, geodesy
@@ -234,7 +235,9 @@ def _normal(w, h, v=None):
     return a, np.stack([np.sum(we * v, axis=1), np.sum(wn * v, axis=1)], axis=-1)
 
 
-def _gauss_newton(geo, rng, w, baro, x, y, iterations):
+def _gauss_newton_reference(geo, rng, w, baro, x, y, iterations):
+    """The iterations of :func:`_gauss_newton` in numpy over all epochs at once (the
+    reference :func:`_gauss_newton_kernel` is compared with): (x, y) after them."""
     for _ in range(iterations):
         r, h, _, _ = geo.predict(x, y, baro)
         v = np.where(w > 0, rng - r, 0.0)
@@ -244,7 +247,69 @@ def _gauss_newton(geo, rng, w, baro, x, y, iterations):
         x, y = x + dx[:, 0], y + dx[:, 1]
         if np.nanmax(np.abs(dx), initial=0.0) < 1e-3:
             break
-    r, h, lat, lon = geo.predict(x, y, baro, latlon=True)
+    return x, y
+
+
+@njit(cache=True)
+def _gauss_newton_kernel(origin, basis, up, h0, r_curv, st_ecef, rng, w, baro, x, y, iterations):
+    """Weighted Gauss-Newton iterations of every epoch, in place on (x, y).
+
+    Per epoch e, about (x, y) in its tangent plane: the point lowered onto the baro
+    height (:meth:`_Geometry.point`), the ECEF range r_j to each station and the
+    horizontal line-of-sight components h_j (east, north); the normal equations
+    Σ w h hᵀ dx = Σ w h (ρ − r) (the 2 x 2 system regularised by 1e-18, singular:
+    no step) and x ← x + dx.  As :func:`_gauss_newton_reference`, all epochs take a
+    step until the largest step of the iteration is below 1 mm.
+    """
+    ne, m = rng.shape
+    for _ in range(iterations):
+        worst = 0.0
+        for e in range(ne):
+            dz = baro[e] - h0[e] - (x[e] * x[e] + y[e] * y[e]) / (2.0 * r_curv[e])
+            px = origin[e, 0] + x[e] * basis[e, 0, 0] + y[e] * basis[e, 1, 0] + dz * up[e, 0]
+            py = origin[e, 1] + x[e] * basis[e, 0, 1] + y[e] * basis[e, 1, 1] + dz * up[e, 1]
+            pz = origin[e, 2] + x[e] * basis[e, 0, 2] + y[e] * basis[e, 1, 2] + dz * up[e, 2]
+            a00 = a11 = a01 = b0 = b1 = 0.0
+            for j in range(m):
+                dx = px - st_ecef[j, 0]
+                dy = py - st_ecef[j, 1]
+                dw = pz - st_ecef[j, 2]
+                r = np.sqrt(dx * dx + dy * dy + dw * dw)
+                he = (dx * basis[e, 0, 0] + dy * basis[e, 0, 1] + dw * basis[e, 0, 2]) / r
+                hn = (dx * basis[e, 1, 0] + dy * basis[e, 1, 1] + dw * basis[e, 1, 2]) / r
+                v = rng[e, j] - r if w[e, j] > 0 else 0.0
+                we = w[e, j] * he
+                wn = w[e, j] * hn
+                a00 += we * he
+                a11 += wn * hn
+                a01 += we * hn
+                b0 += we * v
+                b1 += wn * v
+            a00 += 1e-18
+            a11 += 1e-18
+            det = a00 * a11 - a01 * a01
+            if not np.abs(det) > 1e-300:
+                det = np.nan
+            sx = a11 / det * b0 + -a01 / det * b1
+            sy = -a01 / det * b0 + a00 / det * b1
+            sx = sx if np.isfinite(sx) else 0.0
+            sy = sy if np.isfinite(sy) else 0.0
+            x[e] += sx
+            y[e] += sy
+            worst = max(worst, abs(sx), abs(sy))
+        if worst < 1e-3:
+            break
+
+
+def _gauss_newton(geo, rng, w, baro, x, y, iterations, latlon=True):
+    """Weighted Gauss-Newton from (x, y) (:func:`_gauss_newton_kernel`), then the
+    final ranges, lines of sight, residuals and (``latlon``) latitude, longitude."""
+    x = np.array(x, float)
+    y = np.array(y, float)
+    _gauss_newton_kernel(geo.origin, geo.basis, geo.up, geo.h0, geo.r_curv, geo.st_ecef,
+                         np.ascontiguousarray(rng, float), np.ascontiguousarray(w, float),
+                         np.asarray(baro, float), x, y, iterations)
+    r, h, lat, lon = geo.predict(x, y, baro, latlon=latlon)
     v = np.where(w > 0, rng - r, 0.0)
     return x, y, v, h, lat, lon
 
@@ -298,12 +363,39 @@ def _closed_form(geo, rng, mask, prior_xy):
     return x, y
 
 
-def _crossing_ok(h, mask, lo_deg, hi_deg):
+def _crossing_ok_reference(h, mask, lo_deg, hi_deg):
+    """:func:`_crossing_ok` in numpy, all pairs of all epochs at once."""
     az = np.degrees(np.arctan2(h[..., 0], h[..., 1]))                  # (ne, m)
     diff = np.abs(az[:, :, None] - az[:, None, :]) % 180.0
     pair = mask[:, :, None] & mask[:, None, :]
     good = pair & (diff >= lo_deg) & (diff <= hi_deg)
     return good.any(axis=(1, 2))
+
+
+def _crossing_ok(h, mask, lo_deg, hi_deg):
+    """Per epoch: some pair of the used lines of position crosses at an angle within
+    [lo_deg, hi_deg] (modulo 180 deg); ``h`` (ne, m, 2) the lines of sight (east, north)."""
+    az = np.degrees(np.arctan2(h[..., 0], h[..., 1]))                  # (ne, m)
+    return _crossing_kernel(az, np.ascontiguousarray(mask), float(lo_deg), float(hi_deg))
+
+
+@njit(cache=True)
+def _crossing_kernel(az, mask, lo_deg, hi_deg):
+    ne, m = az.shape
+    out = np.zeros(ne, np.bool_)
+    for e in range(ne):
+        for i in range(m):
+            if not mask[e, i]:
+                continue
+            for j in range(m):
+                if mask[e, j]:
+                    d = np.abs(az[e, i] - az[e, j]) % 180.0
+                    if lo_deg <= d <= hi_deg:
+                        out[e] = True
+                        break
+            if out[e]:
+                break
+    return out
 
 
 def _gather(readings: Readings, exclude, t_e, window_s, st_idx):
@@ -346,6 +438,89 @@ def _nanmedian_rows(a, cnt):
     return np.where(cnt > 0, 0.5 * (lo + hi), np.nan)
 
 
+def _window_medians_reference(dn, de, half):
+    """:func:`_window_medians` in numpy: sliding windows of the NaN-padded series, sorted."""
+    pad = lambda a: np.pad(a, half, constant_values=np.nan)  # noqa: E731
+    wn = np.lib.stride_tricks.sliding_window_view(pad(dn), 2 * half + 1)
+    we = np.lib.stride_tricks.sliding_window_view(pad(de), 2 * half + 1)
+    cnt = np.sum(np.isfinite(wn), axis=1)
+    mn, me = _nanmedian_rows(wn, cnt), _nanmedian_rows(we, cnt)
+    return cnt, mn, me, _nanmedian_rows(np.abs(wn - mn[:, None]) + np.abs(we - me[:, None]), cnt)
+
+
+@njit(cache=True)
+def _sorted_remove(buf, c, v):
+    """Remove one ``v`` from the sorted ``buf[:c]``; returns c - 1."""
+    k = np.searchsorted(buf[:c], v)
+    for q in range(k, c - 1):
+        buf[q] = buf[q + 1]
+    return c - 1
+
+
+@njit(cache=True)
+def _sorted_insert(buf, c, v):
+    """Insert ``v`` into the sorted ``buf[:c]``; returns c + 1."""
+    k = np.searchsorted(buf[:c], v)
+    for q in range(c, k, -1):
+        buf[q] = buf[q - 1]
+    buf[k] = v
+    return c + 1
+
+
+@njit(cache=True)
+def _window_medians(dn, de, half):
+    """Per epoch i, over the epochs i - half .. i + half: the number of finite north
+    values, the medians of north and east, and the median of |north − its median| +
+    |east − its median| (north and east are finite together: one fix).
+
+    The medians of the same values as :func:`_window_medians_reference` (the mean of
+    the two middle ones of an even count), from sorted windows updated by one value in
+    and one out per epoch, and a partition per epoch for the deviations: O(half) per
+    epoch instead of a sort.
+    """
+    ne = dn.size
+    cnt = np.zeros(ne, np.int64)
+    mn = np.full(ne, np.nan)
+    me = np.full(ne, np.nan)
+    mad = np.full(ne, np.nan)
+    bn = np.empty(2 * half + 2)                   # a window, and the value in before the value out
+    be = np.empty(2 * half + 2)
+    dev = np.empty(2 * half + 1)
+    c = 0
+    for j in range(min(half, ne)):                # the first window's values but its last
+        if np.isfinite(dn[j]):
+            c = _sorted_insert(bn, c, dn[j])
+            _sorted_insert(be, c - 1, de[j])
+    for i in range(ne):
+        j_in, j_out = i + half, i - half - 1
+        if j_in < ne and np.isfinite(dn[j_in]):
+            c = _sorted_insert(bn, c, dn[j_in])
+            _sorted_insert(be, c - 1, de[j_in])
+        if j_out >= 0 and np.isfinite(dn[j_out]):
+            c = _sorted_remove(bn, c, dn[j_out])
+            _sorted_remove(be, c + 1, de[j_out])
+        cnt[i] = c
+        if c == 0:
+            continue
+        lo, hi = (c - 1) // 2, c // 2
+        mn[i] = 0.5 * (bn[lo] + bn[hi])
+        me[i] = 0.5 * (be[lo] + be[hi])
+        k = 0
+        for j in range(max(i - half, 0), min(i + half + 1, ne)):
+            if np.isfinite(dn[j]):
+                dev[k] = np.abs(dn[j] - mn[i]) + np.abs(de[j] - me[i])
+                k += 1
+        part = np.partition(dev[:c], hi)
+        top = part[hi]
+        low = top
+        if lo != hi:                              # the largest of those below the middle
+            low = part[0]
+            for q in range(1, hi):
+                low = max(low, part[q])
+        mad[i] = 0.5 * (low + top)
+    return cnt, mn, me, mad
+
+
 def _running_median(t_e, res, cfg):
     """Running median of navigator-minus-fix over +-median_half_width_s: (has, dn, de, sigma)."""
     ne = t_e.size
@@ -357,13 +532,8 @@ def _running_median(t_e, res, cfg):
     # on the epoch grid (1 s in navigation); windows padded with NaN
     dn = np.where(ok, res.dn_m, np.nan)
     de = np.where(ok, res.de_m, np.nan)
-    pad = lambda a: np.pad(a, half, constant_values=np.nan)  # noqa: E731
-    wn = np.lib.stride_tricks.sliding_window_view(pad(dn), 2 * half + 1)
-    we = np.lib.stride_tricks.sliding_window_view(pad(de), 2 * half + 1)
-    cnt = np.sum(np.isfinite(wn), axis=1)
+    cnt, mn, me, mad = _window_medians(dn, de, half)
     has = cnt >= cfg.median_min_fixes
-    mn, me = _nanmedian_rows(wn, cnt), _nanmedian_rows(we, cnt)
-    mad = _nanmedian_rows(np.abs(wn - mn[:, None]) + np.abs(we - me[:, None]), cnt)
     sig = 1.4826 * mad / np.sqrt(np.maximum(cnt, 1)) * 1.25 + cfg.median_floor_sigma_m
     return has, np.where(has, mn, 0.0), np.where(has, me, 0.0), np.where(has, sig, np.inf)
 
@@ -406,7 +576,8 @@ def epoch_fixes(nav: NavTrack, readings: Readings, t_e=None, config: EpochConfig
     res = None
     # 1. the redundant epochs (leave-one-out); three-range and two-range epochs are
     #    only set aside when inconsistent
-    res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged, prior_checks=False)
+    setup = _epoch_setup(nav, readings, t_e)
+    res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged, prior_checks=False, setup=setup)
     flagged |= new_flags
     # 2. every reading against the running median of those fixes (the navigator's error
     #    changes by metres in a minute; biases are removed per station)
@@ -418,12 +589,12 @@ def epoch_fixes(nav: NavTrack, readings: Readings, t_e=None, config: EpochConfig
     protect = judged & ~gross
     # 3. all epochs, the two- and three-range ones tested against that reference
     for _pass in range(2):
-        res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged, True, prior, protect)
+        res, new_flags = _solve_epochs(nav, readings, t_e, cfg, flagged, True, prior, protect, setup)
         if not new_flags.any():
             break
         flagged |= new_flags
     if new_flags.any():
-        res, _ = _solve_epochs(nav, readings, t_e, cfg, flagged, True, prior, protect)
+        res, _ = _solve_epochs(nav, readings, t_e, cfg, flagged, True, prior, protect, setup)
     res.reading_rejected = flagged
     res.counts.update({
         "epochs": int(t_e.size), "fixes": int(res.ok.sum()),
@@ -433,29 +604,53 @@ def epoch_fixes(nav: NavTrack, readings: Readings, t_e=None, config: EpochConfig
     return res
 
 
-def _solve_epochs(nav, readings, t_e, cfg, exclude, prior_checks=True, prior=None, protect=None):
+@dataclass
+class _EpochSetup:
+    """What every solve of the same epochs and readings shares (it does not depend on
+    the readings excluded): the stations heard, the navigator at the epochs, the
+    epochs' geometry, and the navigator's computed ranges at the readings and epochs."""
+
+    st_idx: np.ndarray
+    lat0: np.ndarray
+    lon0: np.ndarray
+    h0: np.ndarray
+    geo: _Geometry | None = None
+    rho_r: np.ndarray | None = None
+    rho_e: np.ndarray | None = None
+
+
+def _epoch_setup(nav, readings, t_e) -> _EpochSetup:
+    st_idx = np.unique(readings.station) if len(readings) else np.zeros(0, np.int64)
+    lat0, lon0, h0 = nav.at(t_e)
+    setup = _EpochSetup(st_idx, lat0, lon0, h0)
+    if st_idx.size == 0 or t_e.size == 0:
+        return setup
+    setup.geo = geo = _Geometry(lat0, lon0, h0, *_station_arrays(st_idx))
+    # to move each range to its epoch with the navigator's change of position
+    r_lat, r_lon, r_h = nav.at(readings.t_s)
+    nav_r = geodesy.to_ecef(r_lat, r_lon, r_h)
+    col = np.searchsorted(st_idx, readings.station)
+    setup.rho_r = np.linalg.norm(nav_r - geo.st_ecef[col], axis=-1)                           # per reading
+    nav_e = geodesy.to_ecef(lat0, lon0, h0)
+    setup.rho_e = np.linalg.norm(nav_e[:, None, :] - geo.st_ecef[None, :, :], axis=-1)        # (ne, m)
+    return setup
+
+
+def _solve_epochs(nav, readings, t_e, cfg, exclude, prior_checks=True, prior=None, protect=None, setup=None):
     ne = t_e.size
     err = cfg.errors
     sig = err.total_sigma_m
-    st_idx = np.unique(readings.station) if len(readings) else np.zeros(0, np.int64)
+    setup = setup or _epoch_setup(nav, readings, t_e)
+    st_idx, lat0, lon0, h0 = setup.st_idx, setup.lat0, setup.lon0, setup.h0
     m = st_idx.size
-    lat0, lon0, h0 = nav.at(t_e)
     if m == 0 or ne == 0:
         nanv = np.full(ne, np.nan)
         return EpochFixes(t_e, nanv, nanv.copy(), h0, np.full((ne, 2, 2), np.nan), nanv.copy(), np.zeros(ne, np.int64),
                           np.full(ne, TOO_FEW), nanv.copy(), nanv.copy(), np.zeros(len(readings), bool),
                           np.zeros(len(readings), bool)), np.zeros(len(readings), bool)
-    st_lat, st_lon, st_alt = _station_arrays(st_idx)
-    geo = _Geometry(lat0, lon0, h0, st_lat, st_lon, st_alt)
+    geo, rho_r, rho_e = setup.geo, setup.rho_r, setup.rho_e
     ridx = _gather(readings, exclude, t_e, cfg.window_s, st_idx)
     mask = ridx >= 0
-    # move each range to its epoch with the navigator's change of position
-    r_lat, r_lon, r_h = nav.at(readings.t_s)
-    nav_r = geodesy.to_ecef(r_lat, r_lon, r_h)
-    col = np.searchsorted(st_idx, readings.station)
-    rho_r = np.linalg.norm(nav_r - geo.st_ecef[col], axis=-1)                     # per reading
-    nav_e = geodesy.to_ecef(lat0, lon0, h0)
-    rho_e = np.linalg.norm(nav_e[:, None, :] - geo.st_ecef[None, :, :], axis=-1)  # (ne, m)
     safe = np.maximum(ridx, 0)
     rng = np.where(mask, readings.range_m[safe] + rho_e - rho_r[safe], 0.0)
     n = mask.sum(axis=1)
@@ -489,7 +684,7 @@ def _solve_epochs(nav, readings, t_e, cfg, exclude, prior_checks=True, prior=Non
             # restart from the closed form of the other ranges: a gross range can have
             # pulled the all-range solution far away
             xs0, ys0 = _closed_form(geo_sub, rng[sub], wj > 0, np.stack([x[sub], y[sub]], axis=-1))
-            xs, ys, vs, hs, las, los_ = _gauss_newton(geo_sub, rng[sub], wj, h0[sub], xs0, ys0, cfg.iterations)
+            xs, ys, vs, hs, _, _ = _gauss_newton(geo_sub, rng[sub], wj, h0[sub], xs0, ys0, cfg.iterations, False)
             r_j, h_j, _, _ = geo_sub.predict(xs, ys, h0[sub])
             w_out = np.abs(rng[sub, j] - r_j[:, j])
             # variance of the predicted residual: range error + position error of the fit without j
