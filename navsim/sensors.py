@@ -408,7 +408,9 @@ def _apply_errors(m, t, t0, bias, th_amp, th_tau, t_on, gm, noise, normals, sf):
 
     The thermal exponential and the drift at an interval's end are those at the next
     interval's start (the same edge, the same expression): each is computed once per
-    edge and carried to the next interval.
+    edge and carried to the next interval.  Sensors with the same time constant (the
+    default budget: all eight) share one exponential per edge: the same argument, so
+    the same value as computing it for each.
     """
     n, ns = m.shape
     have_noise = normals.shape[0] == n
@@ -428,10 +430,15 @@ def _apply_errors(m, t, t0, bias, th_amp, th_tau, t_on, gm, noise, normals, sf):
         jb = int(ub)
         fb = ub - jb
         sq = np.sqrt(dt)
+        tau_last = -1.0                  # time constants are > 0
+        e_last = 0.0
         for s in range(ns):
             v = m[k, s] + bias[s] * dt
             if th_amp[s] != 0.0:
-                e_b = np.exp(-(tb - t_on) / th_tau[s])
+                if th_tau[s] != tau_last:
+                    tau_last = th_tau[s]
+                    e_last = np.exp(-(tb - t_on) / tau_last)
+                e_b = e_last
                 v += th_amp[s] * th_tau[s] * (ex[s] - e_b)
                 ex[s] = e_b
             ga = g_a[s]

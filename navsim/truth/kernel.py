@@ -217,10 +217,10 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
     f_b[2] = c02 * fn + c12 * fe + c22 * fd
 
 
-@njit(cache=True)
-def sample_kernel(t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
-                  pos, v_n, mat_nb, w_b, f_b):
-    """Evaluate the trajectory at every time of ``t`` (direct sin/cos).
+@njit(cache=True, nogil=True)
+def sample_span(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
+                pos, v_n, mat_nb, w_b, f_b):
+    """Evaluate the trajectory at the times ``t[i0:i1]`` (direct sin/cos).
 
     The sine and cosine of a term whose envelope is zero with its two derivatives at
     ``t`` are not computed: :func:`eval_point` skips such a term (the same envelope
@@ -233,7 +233,7 @@ def sample_kernel(t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
     nenv = coef.shape[0] - N_BASE
     live = np.ones(nenv, np.bool_)
     nseg = coef.shape[1]
-    for i in range(t.shape[0]):
+    for i in range(i0, i1):
         ti = t[i]
         if nenv > 0:
             seg = int(np.floor((ti - t0) / dt))
@@ -253,17 +253,28 @@ def sample_kernel(t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
                    ch, w_b[i], f_b[i], mat_nb[i], pos[i], v_n[i])
 
 
-@njit(cache=True, fastmath={"contract", "nsz", "arcp", "reassoc", "nnan", "ninf"})
-def increments_kernel(edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
-                      dth, dv, dww, w_edge):
-    """Lobatto quadrature of ω_ib_b, f_b and ω ωᵀ over each interval of ``edges``.
+#: Intervals between exact re-evaluations of the perturbation terms' sin/cos in
+#: :func:`increments_span` (uniform edges; rotations in between).
+ANCHOR_INTERVALS = 64
+
+
+@njit(cache=True, nogil=True, fastmath={"contract", "nsz", "arcp", "reassoc", "nnan", "ninf"})
+def increments_span(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
+                    dth, dv, dww, w_edge):
+    """Lobatto quadrature of ω_ib_b, f_b and ω ωᵀ over the intervals ``i0 .. i1-1`` of ``edges``.
 
     ``xq`` (m,) Lobatto nodes on [0, 1] with ``xq[0] = 0``, ``xq[-1] = 1``, ``wq``
     their weights (sum 1).  The interval end points are shared between neighbours.
     When ``uniform`` the sin/cos of the perturbation terms advance by rotations
-    (re-computed exactly every 64 intervals); otherwise they are computed directly.
+    (re-computed exactly every :data:`ANCHOR_INTERVALS` intervals from the first edge;
+    ``i0`` must then be a multiple of it); otherwise they are computed directly.
     Outputs: ``dth``, ``dv (n,3)``, ``dww (n,6)`` (xx, xy, xz, yy, yz, zz) and
-    ``w_edge (n+1,3)`` (ω_ib_b at the edges).
+    ``w_edge (n+1,3)`` (ω_ib_b at the edges; row ``i0`` written only when ``i0 = 0``).
+
+    A span starting later (``i0 > 0``) first rebuilds what the pass from the first edge
+    carries into interval ``i0``: the sin/cos at edge ``i0`` as the rotations left them
+    (exact at edge ``i0 − 64``, then rotated over 64 intervals by the end-node rotation)
+    and the rate and specific force evaluated there with them.
     """
     n = edges.shape[0] - 1
     m = xq.shape[0]
@@ -291,18 +302,32 @@ def increments_kernel(edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, co
                 rs[j, k] = np.sin(om[k] * xq[j] * h0)
                 rc[j, k] = np.cos(om[k] * xq[j] * h0)
     # left edge of the first interval
-    for k in range(K):
-        sn[k] = np.sin(om[k] * edges[0])
-        cs[k] = np.cos(om[k] * edges[0])
-    eval_point(edges[0], sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
+    if i0 == 0 or not uniform:
+        for k in range(K):
+            sn[k] = np.sin(om[k] * edges[i0])
+            cs[k] = np.cos(om[k] * edges[i0])
+    else:
+        ib = i0 - ANCHOR_INTERVALS
+        for k in range(K):
+            s0[k] = np.sin(om[k] * edges[ib])
+            c0[k] = np.cos(om[k] * edges[ib])
+        for i in range(ANCHOR_INTERVALS):
+            for k in range(K):
+                sn[k] = s0[k] * rc[m - 1, k] + c0[k] * rs[m - 1, k]
+                cs[k] = c0[k] * rc[m - 1, k] - s0[k] * rs[m - 1, k]
+            for k in range(K):
+                s0[k] = sn[k]
+                c0[k] = cs[k]
+    eval_point(edges[i0], sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
                ch, wl, fl, mat, pos, vn)
-    for c in range(3):
-        w_edge[0, c] = wl[c]
-    for i in range(n):
+    if i0 == 0:
+        for c in range(3):
+            w_edge[0, c] = wl[c]
+    for i in range(i0, i1):
         ta_ = edges[i]
         # the actual width (edges are rounded times); the rotations use the nominal one
         h = edges[i + 1] - ta_
-        if uniform and i % 64 == 0:
+        if uniform and i % ANCHOR_INTERVALS == 0:
             for k in range(K):
                 s0[k] = np.sin(om[k] * ta_)
                 c0[k] = np.cos(om[k] * ta_)

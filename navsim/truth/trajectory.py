@@ -33,6 +33,47 @@ from navsim.truth import kernel as _kernel
 KNOT_DT_S = 1.0
 #: Channels of the piecewise polynomials.
 CHANNELS = ("lat_rad", "lon_rad", "alt_m", "roll_rad", "pitch_rad", "heading_rad")
+#: Fewest points (or intervals) a thread of :func:`run_sections` is given.
+MIN_SECTION = 8192
+
+
+def kernel_threads() -> int:
+    """Threads the trajectory kernels may use: numba's thread count (``NUMBA_NUM_THREADS``,
+    by default the machine's cores; 1 makes every evaluation sequential)."""
+    from numba import config
+
+    return max(1, int(config.NUMBA_NUM_THREADS))
+
+
+_POOL = None
+
+
+def run_sections(fn, n: int, align: int, *args, threads: int | None = None) -> None:
+    """Call ``fn(i0, i1, *args)`` over contiguous sections covering ``0 .. n``, one per
+    thread (``threads``, default :func:`kernel_threads`; each section a multiple of
+    ``align`` long and at least :data:`MIN_SECTION`), the sections on a thread pool.
+
+    ``fn`` is a compiled kernel that releases the GIL (``nogil``) and writes rows
+    ``i0 .. i1-1`` of its outputs only; it is compiled once, for every caller, so the
+    results are those of ``fn(0, n, *args)`` bit for bit (tests/navsim/test_trajectory.py).
+    """
+    global _POOL
+    k = max(1, min(kernel_threads() if threads is None else int(threads), n // MIN_SECTION))
+    if k == 1:
+        fn(0, n, *args)
+        return
+    per = (n + k - 1) // k                             # ceil(n / k), rounded up to a multiple of align
+    per = (per + align - 1) // align * align
+    bounds = [(a, min(n, a + per)) for a in range(0, n, per)]
+    if _POOL is None or _POOL._max_workers < len(bounds) - 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(max_workers=max(len(bounds) - 1, kernel_threads() - 1),
+                                   thread_name_prefix="navsim-truth")
+    futures = [_POOL.submit(fn, a, b, *args) for a, b in bounds[1:]]
+    fn(bounds[0][0], bounds[0][1], *args)             # the first section on the calling thread
+    for f in futures:
+        f.result()
 
 
 @dataclass
@@ -154,7 +195,7 @@ class Trajectory:
         mat = np.empty((n, 3, 3))
         w_b = np.empty((n, 3))
         f_b = np.empty((n, 3))
-        _kernel.sample_kernel(t, *self.kernel_args(), pos, v_n, mat, w_b, f_b)
+        run_sections(_kernel.sample_span, n, 1, t, *self.kernel_args(), pos, v_n, mat, w_b, f_b)
         roll = np.arctan2(mat[:, 2, 1], mat[:, 2, 2])
         pitch = -np.arcsin(np.clip(mat[:, 2, 0], -1.0, 1.0))
         heading = np.mod(np.arctan2(mat[:, 1, 0], mat[:, 0, 0]), 2 * np.pi)
@@ -181,7 +222,8 @@ class Trajectory:
         dv = np.empty((n, 3))
         dww = np.empty((n, 6))
         w_edge = np.empty((n + 1, 3))
-        _kernel.increments_kernel(edges, uniform, xq, wq, *self.kernel_args(), dth, dv, dww, w_edge)
+        run_sections(_kernel.increments_span, n, _kernel.ANCHOR_INTERVALS, edges, uniform, xq, wq,
+                     *self.kernel_args(), dth, dv, dww, w_edge)
         return dth, dv, dww, w_edge
 
     def to_truth_table(self, rate_hz: float = 40.0) -> dict[str, np.ndarray]:
