@@ -513,6 +513,11 @@ class SensorStream:
         (as above); False: from ``rng`` itself as the blocks are made (the caller draws
         nothing else from ``rng`` until the last block: :func:`simulate_sensors`), which
         saves drawing the noise twice.
+    prefetch : make the next block on a worker thread while the caller uses the last
+        (:meth:`take`; the first block is started at once, before ``rng`` is moved past
+        the noise).  The blocks are still made one after the other, in order, from the
+        stream's own generators, so the counts are the same; the compiled kernels release
+        the GIL, so the caller's own work (CPU1, the recorder) runs beside them.
 
     Attributes
     ----------
@@ -523,7 +528,8 @@ class SensorStream:
 
     def __init__(self, traj, errors: SensorErrors | None, rng: np.random.Generator,
                  t_start_s: float | None = None, t_end_s: float | None = None,
-                 rate_hz: float = SAMPLE_HZ, quad_points: int = 4, noise_copy: bool = True):
+                 rate_hz: float = SAMPLE_HZ, quad_points: int = 4, noise_copy: bool = True,
+                 prefetch: bool = False):
         errors = SensorErrors() if errors is None else errors
         t0 = traj.t_start_s if t_start_s is None else float(t_start_s)
         t1 = traj.t_end_s if t_end_s is None else float(t_end_s)
@@ -581,13 +587,12 @@ class SensorStream:
                 self.post.append((s, f))
             fault_log.append(entry)
 
-        # the noise from a copy of rng; rng itself moves past every sample's draws
+        # the noise from a copy of rng; rng itself moves past every sample's draws (at the
+        # end of the set-up: nothing else below draws from rng)
         self.has_noise = bool(np.any(self.noise > 0))
         if noise_copy:
             self._rng_noise = np.random.Generator(type(rng.bit_generator)())
             self._rng_noise.bit_generator.state = rng.bit_generator.state
-            if self.has_noise:
-                _skip_normals(rng, n * 8)
         else:
             self._rng_noise = rng
         self.acc, self.comp = np.zeros(8), np.zeros(8)
@@ -607,6 +612,14 @@ class SensorStream:
         self._done = 0                           # samples produced by _block
         self._pending = np.zeros((0, 8), np.int64)   # counts made but not yet taken
         self._taken = 0                          # samples handed out by take
+        self._pool = self._future = None         # prefetch worker and the block it makes
+        if prefetch:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="navsim-sensors")
+            self._start_next()
+        if noise_copy and self.has_noise:
+            _skip_normals(rng, n * 8)
 
     def times(self, a: int, b: int) -> np.ndarray:
         """Instants of samples a .. b-1 (``t0_s + k / rate_hz``, as for the whole span)."""
@@ -653,14 +666,33 @@ class SensorStream:
         parts = [self._pending]
         have = self._pending.shape[0]
         while have < want:
-            c0 = self._done
-            block, _ = self._block(c0, min(self.n, c0 + CHUNK_SAMPLES))
+            block = self._next_block()
             parts.append(block)
             have += block.shape[0]
         got = np.concatenate(parts) if len(parts) > 1 else parts[0]
         self._pending = got[want:]
         self._taken += want
+        self._start_next()
         return got[:want]
+
+    def _next_block(self) -> np.ndarray:
+        """The counts of the next block: the prefetched one, else made now."""
+        if self._future is not None:
+            fut, self._future = self._future, None
+            return fut.result()[0]
+        c0 = self._done
+        return self._block(c0, min(self.n, c0 + CHUNK_SAMPLES))[0]
+
+    def _start_next(self) -> None:
+        """With prefetch: start making the next block on the worker (if any is left)."""
+        if self._pool is None or self._future is not None:
+            return
+        c0 = self._done                          # no block is being made: safe to read
+        if c0 >= self.n:
+            self._pool.shutdown(wait=False)
+            self._pool = None
+            return
+        self._future = self._pool.submit(self._block, c0, min(self.n, c0 + CHUNK_SAMPLES))
 
 
 def _skip_normals(rng: np.random.Generator, n: int) -> None:

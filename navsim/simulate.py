@@ -277,7 +277,7 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
     with step("truth", f"run {k}: truth"):
         traj = build_trajectory(plan, rng_traj)
     with step("sensors"):
-        sens = SensorStream(traj, errors_for_plan(plan), rng_sens)
+        sens = SensorStream(traj, errors_for_plan(plan), rng_sens, prefetch=True)
         t_first, t_last = float(sens.times(0, 1)[0]), float(sens.times(sens.n, sens.n + 1)[0])
         baro = BaroAltimeter(traj, t_first, t_last, rng_sens)
     align_s = float(-traj.t_start_s)

@@ -384,7 +384,7 @@ def _orthogonal(sub, msum, comp, eg, ea, h, w_prev, dth, dv):
                         + ma[ea, a, 2] * sub[j, 6] + ma[ea, a, 3] * sub[j, 7])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_frames(inputs, comp, settings, init, failure, out, state):
     """Run the frames of one run whose samples ``inputs.counts`` holds, filling ``out``.
 
