@@ -57,6 +57,9 @@ DEG_PER_RTHR_RAD_PER_RTS = DEG_RAD / 60.0
 UG_PER_RTHZ = UG_MPS2
 SENSOR_KINDS = ("gyro", "accel")
 CHUNK_SAMPLES = 96_000                   #: sample intervals processed at a time (10 min at 160 Hz)
+#: Blocks whose noise :class:`SensorStream` keeps when it moves ``rng`` past the noise
+#: (drawn once, not twice; 6 MB each).
+NOISE_STOCK_BLOCKS = 2
 
 #: Accelerometer positions from the assembly's reference point, Tetrad frame, m.
 DEFAULT_LEVER_ARMS_M = np.array([[0.045, -0.020, 0.015],
@@ -495,9 +498,10 @@ class SensorStream:
     the Gauss-Markov drifts at 1 s, the erratic faults' jumps) is drawn here, in the
     order of the whole-span simulation; the white noise is drawn sample by sample from
     a copy of ``rng`` taken after those draws, and ``rng`` itself is advanced past all
-    of it (``n × 8`` normals, drawn and dropped in blocks), so that whatever draws from
-    ``rng`` next (the barometric altitude) sees what it would after the whole-span
-    simulation.  The carried state between stretches: the quantisers' running totals
+    of it (``n × 8`` normals, drawn and dropped in blocks; the first
+    :data:`NOISE_STOCK_BLOCKS` blocks' noise is kept instead and the copy starts after
+    it), so that whatever draws from ``rng`` next (the barometric altitude) sees what it
+    would after the whole-span simulation.  The carried state between stretches: the quantisers' running totals
     (Kahan sums), the readout model's last reading errors and specific-force history
     (:class:`navsim.readout.ReadoutState`) and the noise stream's position.
 
@@ -587,10 +591,16 @@ class SensorStream:
                 self.post.append((s, f))
             fault_log.append(entry)
 
-        # the noise from a copy of rng; rng itself moves past every sample's draws (at the
-        # end of the set-up: nothing else below draws from rng)
+        # the noise from a copy of rng; rng itself moves past every sample's draws.  The
+        # first blocks' noise is drawn here and kept (NOISE_STOCK_BLOCKS), the copy starts
+        # after it; the rest is skipped at the end of the set-up (nothing else below draws
+        # from rng).  Drawing a stream of normals in pieces gives the same numbers.
         self.has_noise = bool(np.any(self.noise > 0))
+        self._noise_stock = []
         if noise_copy:
+            if self.has_noise:
+                for c0 in range(0, min(n, NOISE_STOCK_BLOCKS * CHUNK_SAMPLES), CHUNK_SAMPLES):
+                    self._noise_stock.append(rng.standard_normal((min(n, c0 + CHUNK_SAMPLES) - c0, 8)))
             self._rng_noise = np.random.Generator(type(rng.bit_generator)())
             self._rng_noise.bit_generator.state = rng.bit_generator.state
         else:
@@ -619,7 +629,7 @@ class SensorStream:
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="navsim-sensors")
             self._start_next()
         if noise_copy and self.has_noise:
-            _skip_normals(rng, n * 8)
+            _skip_normals(rng, (n - sum(b.shape[0] for b in self._noise_stock)) * 8)
 
     def times(self, a: int, b: int) -> np.ndarray:
         """Instants of samples a .. b-1 (``t0_s + k / rate_hz``, as for the whole span)."""
@@ -638,7 +648,12 @@ class SensorStream:
         _project(dth, dv, dww, w_edge, truth.gyro_axes, truth.accel_axes, self.L, m)
         for s, a0, a1, val in self.add:
             m[:, s] += val * _overlap(ta, tb, a0, a1)
-        normals = self._rng_noise.standard_normal((c1 - c0, 8)) if self.has_noise else np.zeros((0, 8))
+        if not self.has_noise:
+            normals = np.zeros((0, 8))
+        elif self._noise_stock:
+            normals = self._noise_stock.pop(0)
+        else:
+            normals = self._rng_noise.standard_normal((c1 - c0, 8))
         _apply_errors(m, te, self.t0_s, self.bias, self.th_amp, self.th_tau, self.t_on, self.gm, self.noise,
                       normals, self.sf)
         if self.readout.active:
@@ -697,6 +712,8 @@ class SensorStream:
 
 def _skip_normals(rng: np.random.Generator, n: int) -> None:
     """Draw and drop ``n`` standard normals (in blocks: bounded memory)."""
+    if n <= 0:
+        return
     buf = np.empty(min(n, CHUNK_SAMPLES * 8))
     while n > 0:
         k = min(n, buf.size)
