@@ -33,6 +33,7 @@ import datetime as _dt
 import sys
 import time
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -276,13 +277,17 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
     lab = plan.aircraft == "LAB"
     with step("truth", f"run {k}: truth"):
         traj = build_trajectory(plan, rng_traj)
+    align_s = float(-traj.t_start_s)
+    start_utc_s = start.hour * 3600 + start.minute * 60 + start.second + start.microsecond * 1e-6
+    nav0 = utc_nav0_s(start_utc_s, traj.t_start_s)
+    # the DME receiver (its own generator) on a worker thread beside the sensors' set-up
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="navsim-dme")
+    dme_job = pool.submit(_fly_dme, traj, nav0, rng_dme) if not lab else None
+    pool.shutdown(wait=False)
     with step("sensors"):
         sens = SensorStream(traj, errors_for_plan(plan), rng_sens, prefetch=True)
         t_first, t_last = float(sens.times(0, 1)[0]), float(sens.times(sens.n, sens.n + 1)[0])
         baro = BaroAltimeter(traj, t_first, t_last, rng_sens)
-    align_s = float(-traj.t_start_s)
-    start_utc_s = start.hour * 3600 + start.minute * 60 + start.second + start.microsecond * 1e-6
-    nav0 = utc_nav0_s(start_utc_s, traj.t_start_s)
     with step("cpu1"):
         init = InitialConditions(plan.start_lat_rad, plan.start_lon_rad, plan.start_alt_m)
         # CPU1 compensates the accelerometers' size effect with the assembly's lever arms,
@@ -295,11 +300,7 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
         except ValueError as exc:
             raise TetradError(f"{plan.source}: run {k}: {exc}") from None
     with step("dme", f"run {k}: DME"):
-        dme, channels = None, []
-        if not lab:
-            tr = traj.sample(np.arange(traj.t_start_s, traj.t_end_s, ROUTE_STEP_S))
-            channels = choose_channels(np.degrees(tr.lat_rad), np.degrees(tr.lon_rad), tr.alt_m)
-            dme = simulate_dme(traj, channels, nav0, rng_dme)
+        dme, channels = (None, []) if dme_job is None else dme_job.result()
     with step("recorder"):
         f = plan.failure
         failure = None if f is None else rec_mod.failure_words(f.kind, f.sensor, f.index, f.magnitude, f.onset_s)
@@ -357,6 +358,14 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
         internal = {"traj": traj, "sensors": srec, "cpu1": concat_outputs(kept_out), "dme": dme,
                     "recording": recording}
     return traj, sens, dme, recording, summary, internal
+
+
+def _fly_dme(traj, nav0_s: float, rng: np.random.Generator):
+    """The DME channel plan along the route (sampled every :data:`ROUTE_STEP_S`) and the
+    receiver's readings (:func:`navsim.dme.simulate_dme`): (readings, channels)."""
+    tr = traj.sample(np.arange(traj.t_start_s, traj.t_end_s, ROUTE_STEP_S))
+    channels = choose_channels(np.degrees(tr.lat_rad), np.degrees(tr.lon_rad), tr.alt_m)
+    return simulate_dme(traj, channels, nav0_s, rng), channels
 
 
 def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: bool = False,
@@ -422,6 +431,8 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
                 "dme_false_locks": 0 if dme is None else int(np.count_nonzero(dme.false_lock)),
             })
             start = start + _dt.timedelta(seconds=traj.t_end_s - traj.t_start_s + RUN_GAP_S)
+        # the truth table's first row group sampled on a worker thread beside the tape
+        truth_tabs = Prefetch(truth_chunks(truths))
         with step("tape", "tape"):
             words = sum(r.words_total() for r in recs) / max(1, sum(r.n_records for r in recs))
             rates = fault_rates(faults, words)
@@ -435,7 +446,7 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
                                           "faults": faults, "runs": [r.mode for r in plan.runs]},
                               quality={"true_errors": errors, "tape_faults": fault_counts,
                                        "tape_truncated_at": None if log is None else log.truncate_at})
-            truth_rows = write_truth(out_dir / "truth.parquet", truths, prov)
+            truth_rows = write_truth(out_dir / "truth.parquet", truths, prov, chunks=truth_tabs)
             atomic_write_text(out_dir / "plan.toml", text)
     finally:
         if bar is not None:
@@ -444,21 +455,64 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
                      truth_rows=truth_rows, timings=timings, fault_log=log, internals=internals)
 
 
-def write_truth(path: Path, trajs, prov: dict, rows_per_group: int = TRUTH_ROW_GROUP_ROWS) -> int:
+def truth_chunks(trajs, rows_per_group: int = TRUTH_ROW_GROUP_ROWS):
+    """The rows of truth.parquet, ``rows_per_group`` at a time (a generator of column
+    dicts in :data:`TRUTH_UNITS` order): every run's trajectory sampled at
+    :data:`TRUTH_HZ`, with its run number."""
+    names = list(TRUTH_UNITS)
+    for k, traj in enumerate(trajs, start=1):
+        for tab in traj.truth_table_chunks(TRUTH_HZ, rows_per_group):
+            tab["run"] = np.full(tab["t_s"].size, k, np.int64)
+            yield {c: tab[c] for c in names}
+
+
+class Prefetch:
+    """The items of an iterator, each next one made on a worker thread while the caller
+    uses the last (the first is started at once).  At most two items exist at a time.
+    The trajectory kernels release the GIL, and so does pyarrow's compression, so
+    sampling the next row group of the truth table overlaps writing the last one (or
+    building the tape)."""
+
+    _END = object()
+
+    def __init__(self, iterable):
+        self._it = iter(iterable)
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="navsim-truth-rows")
+        self._fut = self._pool.submit(next, self._it, self._END)
+
+    def __iter__(self):
+        return self
+
+    def __next__(self):
+        if self._fut is None:
+            raise StopIteration
+        item = self._fut.result()
+        if item is self._END:
+            self._fut = None
+            self._pool.shutdown(wait=False)
+            raise StopIteration
+        self._fut = self._pool.submit(next, self._it, self._END)
+        return item
+
+
+def write_truth(path: Path, trajs, prov: dict, rows_per_group: int = TRUTH_ROW_GROUP_ROWS,
+                chunks=None) -> int:
     """Write truth.parquet from the runs' trajectories, ``rows_per_group`` rows at a time
     (one row group each; sampled at :data:`TRUTH_HZ` as it is written: the table is never
     held whole), with :class:`tetradcore.io.ParquetStream` (units, provenance, zstd, page
     checksums, atomic rename, as every parquet file of a flight folder).
 
+    ``chunks``: the row groups of :func:`truth_chunks` of ``trajs`` if already started
+    (:func:`simulate` starts them beside the tape); by default they are made here, each
+    next one on a worker thread while the last is written (:class:`Prefetch`).
+
     Returns the number of rows.
     """
     from tetradcore.io import ParquetStream
 
-    names = list(TRUTH_UNITS)
+    tabs = Prefetch(truth_chunks(trajs, rows_per_group)) if chunks is None else chunks
     with ParquetStream(path, TRUTH_UNITS, prov=prov) as out:
-        for k, traj in enumerate(trajs, start=1):
-            for tab in traj.truth_table_chunks(TRUTH_HZ, rows_per_group):
-                tab["run"] = np.full(tab["t_s"].size, k, np.int64)
-                out.write({c: tab[c] for c in names})
+        for tab in tabs:
+            out.write(tab)
         out.close()
     return out.rows
