@@ -250,15 +250,19 @@ def uniform_jitter(rng: np.random.Generator, n: int, sigma_s: np.ndarray) -> np.
 
 
 @njit(cache=True)
-def _errors_kernel(t, w_edge, dv, hist, gax, aax, amp, freq, phase, strip, skew_g, skew_a, tau, tau_row0, out):
+def _errors_kernel(t, w_edge, dv, hist, gax, aax, amp, freq, phase, strip, skew_g, skew_a, u_tau, tau_scale,
+                   tau_row0, out):
     """One pass over the edges of a chunk: the sum of :func:`dither_residual`,
     :func:`skew_error` and :func:`jitter_error` for the gyros, :func:`skew_error` and
     :func:`jitter_error` on the causal edge estimate of the specific force
     (:func:`edge_values`, ``hist`` updated in place) for the accelerometers.
 
-    ``tau`` (m, 8) latch-time errors for edges ``tau_row0 ..`` (m = 0: no jitter)."""
+    ``u_tau`` (m, 8) uniform [0, 1) draws for edges ``tau_row0 ..`` (m = 0: no jitter),
+    made latch-time errors here as :func:`uniform_jitter` makes them:
+    ``(−1 + 2u) · tau_scale`` (``tau_scale = √3 σ``; the same operations as
+    ``Generator.uniform(−1, 1)`` times the scale, without the two temporary arrays)."""
     n1 = t.shape[0]
-    m_tau = tau.shape[0]
+    m_tau = u_tau.shape[0]
     h_mean = (t[n1 - 1] - t[0]) / max(n1 - 1, 1)     # uniform edges: the rounding of t averages out
     sn = np.empty(4)
     cs = np.empty(4)
@@ -290,12 +294,12 @@ def _errors_kernel(t, w_edge, dv, hist, gax, aax, amp, freq, phase, strip, skew_
             r = gax[i, 0] * w_edge[k, 0] + gax[i, 1] * w_edge[k, 1] + gax[i, 2] * w_edge[k, 2]
             v = strip[i] * amp[i] * sn[i] + r * skew_g[i]
             if jit:
-                v += (r + amp[i] * 2.0 * math.pi * freq[i] * cs[i]) * tau[j, i]
+                v += (r + amp[i] * 2.0 * math.pi * freq[i] * cs[i]) * ((-1.0 + 2.0 * u_tau[j, i]) * tau_scale[i])
             out[k, i] = v
             fa = aax[i, 0] * f0 + aax[i, 1] * f1 + aax[i, 2] * f2
             va = fa * skew_a[i]
             if jit:
-                va += fa * tau[j, 4 + i]
+                va += fa * ((-1.0 + 2.0 * u_tau[j, 4 + i]) * tau_scale[4 + i])
             out[k, 4 + i] = va
         if k < n1 - 1:
             h = t[k + 1] - t[k]
@@ -354,14 +358,15 @@ def reading_errors(state: ReadoutState, t_edges_s: np.ndarray, w_edge: np.ndarra
     hist = np.ascontiguousarray(state.f_history_mps2, dtype=float).copy()
     sig = np.concatenate([state.gyro_jitter_s, state.accel_jitter_s])
     if np.any(sig):
-        tau = uniform_jitter(state.rng_jitter, n1 if first else n1 - 1, sig)
+        u_tau = state.rng_jitter.random((n1 if first else n1 - 1, sig.size))   # the draws of uniform_jitter
     else:
-        tau = np.zeros((0, 8))
+        u_tau = np.zeros((0, 8))
     e = np.empty((n1, 8))
     _errors_kernel(t, np.ascontiguousarray(w_edge, dtype=float), dv, hist,
                    np.ascontiguousarray(gyro_axes, dtype=float), np.ascontiguousarray(accel_axes, dtype=float),
                    state.gyro_dither_amp_rad, state.gyro_dither_hz, state.gyro_dither_phase_rad,
-                   state.gyro_strip, state.gyro_skew_s, state.accel_skew_s, tau, 0 if first else 1, e)
+                   state.gyro_strip, state.gyro_skew_s, state.accel_skew_s, u_tau, np.sqrt(3.0) * sig,
+                   0 if first else 1, e)
     state.f_history_mps2 = hist
     if not first:
         e[0] = state.e_last_si

@@ -361,20 +361,19 @@ def _quantise_run(m, w, r0, acc, comp, out):
 
     ``acc``, ``comp`` (per sensor): running total in counts and its Kahan compensation
     (updated in place); ``out[k]`` = floor(total after interval k + r0) − floor(r0).
+    The sensors' recursions are independent: the loop runs over samples outside and
+    sensors inside, so the eight chains advance together (the same operations per
+    sensor, in the same order, as one sensor at a time).
     """
     n, ns = m.shape
-    for s in range(ns):
-        a = acc[s]
-        c = comp[s]
-        c0 = np.floor(r0[s])
-        for k in range(n):
-            y = m[k, s] / w[s] - c
-            tot = a + y
-            c = (tot - a) - y
-            a = tot
-            out[k, s] = np.int64(np.floor(a + r0[s]) - c0)
-        acc[s] = a
-        comp[s] = c
+    c0 = np.floor(r0)
+    for k in range(n):
+        for s in range(ns):
+            y = m[k, s] / w[s] - comp[s]
+            tot = acc[s] + y
+            comp[s] = (tot - acc[s]) - y
+            acc[s] = tot
+            out[k, s] = np.int64(np.floor(tot + r0[s]) - c0[s])
 
 
 def _quantise(m, w, r0, counts):

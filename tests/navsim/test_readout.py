@@ -271,3 +271,13 @@ def test_uh1b_1977_flight_parity_extrema_match_table_4(tmp_path):
     # the recording unit: APMAX is ten times CPU1's accelerometer window-sum extremum
     assert np.max(np.asarray(slow["apmax"], float)[nav]) == pytest.approx(
         10.0 * np.max(np.asarray(out.apar10_counts)[np.asarray(out.nav)]), abs=1.0 / 16)
+
+
+def test_kernel_latch_errors_are_uniform_jitter_draws():
+    """The compiled pass makes its latch-time errors from ``Generator.random`` draws as
+    ``(−1 + 2u)·√3σ``: the very numbers :func:`navsim.readout.uniform_jitter` (the
+    reference's ``Generator.uniform(−1, 1)``) gives from the same generator."""
+    sig = np.array([1e-6, 2e-6, 3e-6, 4e-6, 5e-6, 6e-6, 7e-6, 8e-6])
+    want = ro.uniform_jitter(np.random.default_rng(3), 1000, sig)
+    u = np.random.default_rng(3).random((1000, 8))
+    np.testing.assert_array_equal((-1.0 + 2.0 * u) * (np.sqrt(3.0) * sig), want)

@@ -84,21 +84,29 @@ def test_cpu1_stream_any_cut_equals_run_cpu1(chunked):
         np.testing.assert_array_equal(getattr(got, f), getattr(whole, f), err_msg=f)
 
 
-def test_sensor_stream_any_cut_equals_whole(chunked):
+@pytest.mark.parametrize("stock", [0, 1, 2])
+@pytest.mark.parametrize("prefetch", [False, True])
+def test_sensor_stream_any_cut_equals_whole(chunked, prefetch, stock, monkeypatch):
     """SensorStream.take in uneven lengths across its 10-min blocks gives
-    simulate_sensors' counts, and leaves the generator where simulate_sensors does."""
+    simulate_sensors' counts, and leaves the generator where simulate_sensors does,
+    with the next block made on a worker thread or not, and with 0-2 blocks of noise
+    kept from the pass that moves the generator past the noise."""
+    import navsim.sensors as ns
+
+    monkeypatch.setattr(ns, "NOISE_STOCK_BLOCKS", stock)
     _, res = chunked["whole"]
     traj = res.internals[0]["traj"]
     errors = SensorErrors()
     g1, g2 = np.random.default_rng(11), np.random.default_rng(11)
     whole = simulate_sensors(traj, errors, g1)
-    stream = SensorStream(traj, errors, g2)
+    stream = SensorStream(traj, errors, g2, prefetch=prefetch)
     assert stream.n > CHUNK_SAMPLES                  # more than one block
+    assert g1.standard_normal() == g2.standard_normal()     # rng is past the noise at once
     sizes = [1, 5000, CHUNK_SAMPLES, 12345, 10**9]
     got = np.concatenate([np.zeros((1, 8), np.int64)] + [stream.take(k) for k in sizes])
     np.testing.assert_array_equal(got, whole.counts)
     assert stream.take(10).shape == (0, 8)
-    assert g1.standard_normal() == g2.standard_normal()
+    assert stream._pool is None                      # the worker is let go after the last block
 
 
 def _bench():

@@ -301,3 +301,64 @@ def test_nominal_dynamics_step_matches_python_reference():
         got = F._dyn_step(*state, *cmds, rm, rn, F.FINE_DT_S)
         want = step(*state, *cmds, rm, rn, F.FINE_DT_S)
         assert np.allclose(got, want, rtol=1e-14, atol=1e-15)
+
+
+def _increments_by_sections(traj, edges, threads, monkeypatch):
+    """traj.increments with the kernel cut into sections of at least 64 intervals."""
+    from navsim.truth import trajectory as tmod
+
+    monkeypatch.setattr(tmod, "MIN_SECTION", 64)
+    monkeypatch.setattr(tmod, "kernel_threads", lambda: threads)
+    return traj.increments(edges)
+
+
+@pytest.mark.parametrize("uniform", [True, False])
+def test_threaded_sections_are_bit_identical(triangle, uniform, monkeypatch):
+    """The increments (and samples) of a span cut into 1, 2 or 5 thread sections are the
+    same bits: a later section rebuilds the rotated sines the sequential pass carries."""
+    if uniform:
+        edges = 1000.0 + np.arange(3001) / 160.0
+    else:
+        edges = np.sort(np.random.default_rng(4).uniform(1000.0, 1020.0, 3001))
+    one = _increments_by_sections(triangle, edges, 1, monkeypatch)
+    for threads in (2, 5):
+        got = _increments_by_sections(triangle, edges, threads, monkeypatch)
+        for a, b in zip(one, got):
+            np.testing.assert_array_equal(a, b)
+    s1 = triangle.sample(edges)
+    from navsim.truth import trajectory as tmod
+
+    monkeypatch.setattr(tmod, "kernel_threads", lambda: 3)
+    s3 = triangle.sample(edges)
+    for f in ("lat_rad", "lon_rad", "alt_m", "vel_ned_mps", "mat_nb", "omega_ib_b_rad_s", "f_b_mps2"):
+        np.testing.assert_array_equal(getattr(s1, f), getattr(s3, f), err_msg=f)
+
+
+def increments_step_reference(traj, ta_s, tb_s, quad_points=4):
+    """Pure-Python reference of one step of the increments kernel: the Lobatto
+    quadrature over [ta, tb] of ω_ib_b, f_b and ω ωᵀ from the trajectory sampled at the
+    nodes (direct sines, no rotations, no shared end points)."""
+    from navsim.truth.kernel import lobatto
+
+    xq, wq = lobatto(quad_points)
+    h = tb_s - ta_s
+    s = traj.sample(ta_s + xq * h)
+    w, f = s.omega_ib_b_rad_s, s.f_b_mps2
+    ww = np.einsum("ni,nj->nij", w, w)[:, [0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]]
+    return h * (wq @ w), h * (wq @ f), h * (wq @ ww), w[0], w[-1]
+
+
+def test_increments_kernel_step_matches_python_reference(triangle):
+    """Intervals after 0, 63, 64, 65, 200 and 999 rotation steps (anchors every 64) agree
+    with the reference quadrature to the rounding of the rotated sines.
+
+    Edges a power-of-two interval apart near t = 8 s: the node times are exact to
+    2e-15 s, so the direct sines of the reference and the kernel's rotations differ by
+    the rotations' own rounding only (at t = 2000 s the rounding of the times, 2e-13 s,
+    moves a 21-Hz phase by 3e-11 rad, which is what the two would differ by)."""
+    edges = 8.0 + np.arange(1001) / 128.0
+    dth, dv, dww, w_edge = triangle.increments(edges)
+    for i in (0, 63, 64, 65, 200, 999):
+        r_th, r_dv, r_ww, w0, w1 = increments_step_reference(triangle, edges[i], edges[i + 1])
+        for got, want in ((dth[i], r_th), (dv[i], r_dv), (dww[i], r_ww), (w_edge[i], w0), (w_edge[i + 1], w1)):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
