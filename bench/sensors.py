@@ -14,23 +14,36 @@ blocks of the 10-frame window-sum extrema (what the report's Tables 4 and 8 tabu
 docs/navsim.md) and the extremes over the run, gyro and accelerometer, the
 accelerometer in recorded units (1977: thousandths of a ft/s).
 
-Run: ``.venv/bin/python bench/sensors.py [--repeat N] [--growth] [--parity]``
+The ratios printed: to ``np.cumsum`` (the size baseline) and to this bench's figure
+before the threaded, fused sensor path (:data:`BASELINE_CPU_S`, CPU seconds per
+flight hour of ``simulate_sensors``).  ``exact increments`` run on numba's threads
+(``NUMBA_NUM_THREADS``, by default the machine's cores; ``--threads`` sets it), so
+their wall time can be below their CPU time; the load average is printed beside.
+
+Run: ``.venv/bin/python bench/sensors.py [--repeat N] [--threads N] [--growth] [--parity]``
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if "--threads" in sys.argv[:-1]:                 # before numba is imported
+    os.environ["NUMBA_NUM_THREADS"] = sys.argv[sys.argv.index("--threads") + 1]
 
 import numpy as np  # noqa: E402
 
 from navsim.plans import load_plan  # noqa: E402
 from navsim.sensors import simulate_sensors  # noqa: E402
 from navsim.truth import build_trajectory  # noqa: E402
+
+#: CPU seconds of ``simulate_sensors`` over one flight hour before this version (the
+#: previous session's figure, one thread, quiet machine).
+BASELINE_CPU_S = 1.00
 
 
 def best_of(fn, repeat):
@@ -48,6 +61,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--growth", action="store_true", help="error growth of the budget (2000 draws) and a CPU1 check")
     ap.add_argument("--parity", action="store_true", help="parity extrema of the flights and laboratory runs")
+    ap.add_argument("--threads", type=int, default=None, help="NUMBA_NUM_THREADS (set before numba loads)")
     args = ap.parse_args(argv)
 
     plan = load_plan("triangle")
@@ -71,7 +85,11 @@ def main(argv=None) -> int:
     print(f"  simulate_sensors (truth+counts) wall {sim_wall:.3f} s  cpu {sim_cpu:.3f} s")
     print(f"  np.cumsum over ({n}, 8)       wall {cs_wall:.4f} s  cpu {cs_cpu:.4f} s")
     print(f"  ratio simulate_sensors / cumsum: wall {sim_wall / cs_wall:.1f}  cpu {sim_cpu / max(cs_cpu, 1e-9):.1f}")
-    print(f"  target: under 1 s on one core -> {'met' if sim_cpu < 1.0 else 'NOT met'} (cpu time)")
+    print(f"  ratio to the baseline ({BASELINE_CPU_S:.2f} s cpu): cpu {sim_cpu / BASELINE_CPU_S:.2f}  "
+          f"wall {sim_wall / BASELINE_CPU_S:.2f}")
+    print(f"  target: under 1 s of cpu per flight hour -> {'met' if sim_cpu < 1.0 else 'NOT met'} "
+          f"(aim 0.75 s: {'met' if sim_cpu <= 0.75 else 'not met'}); threads {_threads()}, "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     off = readout_off()
     simulate_sensors(traj, off, np.random.default_rng(2), t0, t0 + 10.0)
     off_wall, off_cpu = best_of(lambda: simulate_sensors(traj, off, np.random.default_rng(2), t0, t1), args.repeat)
@@ -82,6 +100,12 @@ def main(argv=None) -> int:
     if args.parity:
         parity_table()
     return 0
+
+
+def _threads() -> int:
+    from navsim.truth.trajectory import kernel_threads
+
+    return kernel_threads()
 
 
 def readout_off():

@@ -15,7 +15,15 @@ own, which reports its CPU and wall time and its peak memory (``ru_maxrss``); th
 memory of a child that has only imported the simulator and warmed its kernels is
 printed as the floor.
 
-Usage: .venv/bin/python bench/simulate.py [PLAN] [--repeat N] [--faults P]
+Threads: the trajectory kernels run on numba's threads (``NUMBA_NUM_THREADS``, by
+default the machine's cores; ``--threads N`` sets it, 1 for everything in sequence),
+the next sensor block is made on a worker thread while CPU1 and the recorder use the
+last, the DME receiver beside the sensors' set-up and truth.parquet's rows beside the
+tape.  CPU time (all threads) is what the work costs; wall time is what the parallel
+parts save when the cores are free.  Both are printed, with the ratio to the figure
+before the threads (:data:`BASELINE_X`) and the load average.
+
+Usage: .venv/bin/python bench/simulate.py [PLAN] [--repeat N] [--faults P] [--threads N]
        .venv/bin/python bench/simulate.py --hours 0.5,1,2,4,8,24 [--chunk-s S]
 """
 
@@ -23,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -32,6 +41,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+if "--threads" in sys.argv[:-1]:                 # before numba is imported (children inherit it)
+    os.environ["NUMBA_NUM_THREADS"] = sys.argv[sys.argv.index("--threads") + 1]
+
+#: Real time over CPU time of the default flight before the threaded simulation (the
+#: previous session's figure; 1.744 s of CPU per flight hour).
+BASELINE_X = 2064.0
 
 #: The default flight's circuit: its legs from the first to the last 'cruise to the
 #: Moffett Field DME' (index range in navsim/plans/triangle.toml's [[legs]]).
@@ -161,6 +176,7 @@ def main() -> int:
     ap.add_argument("--hours", help="comma-separated flight hours: the scaling table")
     ap.add_argument("--chunk-s", type=float, default=None, help="flight time simulated at a time")
     ap.add_argument("--max-run-hours", type=float, default=12.0, help="longest run of a scaling plan")
+    ap.add_argument("--threads", type=int, default=None, help="NUMBA_NUM_THREADS (set before numba loads)")
     args = ap.parse_args()
     if args.hours:
         return scaling([float(h) for h in args.hours.split(",")], args.chunk_s, args.faults, args.max_run_hours)
@@ -182,13 +198,19 @@ def main() -> int:
     flown_s = sum(r.align_s + r.nav_s for r in res.runs)
     print(f"simulate {args.plan} (faults {args.faults}): {flown_s / 3600:.2f} h flown "
           f"({sum(r.records for r in res.runs)} records, {res.tape_bytes / 1e6:.2f} MB tape)")
+    from navsim.truth.trajectory import kernel_threads
+
     print(f"  CPU {cpu:.3f} s (best of {args.repeat}) = {flown_s / cpu:.0f}x real time, "
           f"{cpu * 3600.0 / flown_s:.3f} s per flight hour (target >= 5000x); "
           f"wall {wall:.3f} s = {flown_s / wall:.0f}x")
+    print(f"  ratio to the baseline ({BASELINE_X:.0f}x): CPU {flown_s / cpu / BASELINE_X:.2f}  "
+          f"wall {flown_s / wall / BASELINE_X:.2f};  threads {kernel_threads()}, "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     total = sum(timings.get(p, 0.0) for p in PARTS)
     for part in PARTS:
         v = timings.get(part, 0.0)
-        print(f"  {part:<9} {v:7.3f} s wall  {100 * v / wall:5.1f} %")
+        print(f"  {part:<9} {v:7.3f} s wall  {100 * v / wall:5.1f} %  (waits for its worker threads)"
+              if part in ("sensors", "dme") else f"  {part:<9} {v:7.3f} s wall  {100 * v / wall:5.1f} %")
     other = wall - total
     print(f"  {'other':<9} {other:7.3f} s wall  {100 * other / wall:5.1f} %  (plan parsing, setup)")
     return 0

@@ -11,6 +11,13 @@ recorder carry their state, :func:`_fly_run`), and truth.parquet is sampled and 
 row group at a time, so memory does not grow with the 160-Hz and 40-Hz data of a long
 flight; the outputs do not depend on the chunk length.
 
+Threads (the outputs do not depend on them): the trajectory kernels run in sections on
+numba's threads (``NUMBA_NUM_THREADS``, by default the machine's cores;
+:func:`navsim.truth.trajectory.run_sections`); the next sensor block is made on a worker
+thread while CPU1 and the recorder use the last (``SensorStream(prefetch=True)``); the
+DME receiver runs beside the sensors' set-up and truth.parquet's rows are sampled beside
+the tape and the writing (:class:`Prefetch`).  The compiled kernels release the GIL.
+
 Outputs in DIR: ``tape.tap``, ``truth.parquet`` (docs/format.md section 9 columns plus ``run``;
 the true sensor errors, DME station biases and the fault log in the provenance) and
 ``plan.toml`` (the plan as flown).  A short summary goes to stdout; a progress bar to
