@@ -275,6 +275,11 @@ def increments_span(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, te
     carries into interval ``i0``: the sin/cos at edge ``i0`` as the rotations left them
     (exact at edge ``i0 − 64``, then rotated over 64 intervals by the end-node rotation)
     and the rate and specific force evaluated there with them.
+
+    Called from Python only (:func:`navsim.truth.trajectory.run_sections`, which cuts
+    the span into sections for threads): its arithmetic is compiled with fast-math
+    reassociation, and a compiled caller that inlined it (a ``prange`` loop does) could
+    round differently; from Python every section runs the one compiled version.
     """
     n = edges.shape[0] - 1
     m = xq.shape[0]

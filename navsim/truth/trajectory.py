@@ -22,6 +22,7 @@ Build a trajectory with :func:`build_trajectory` (a plan from :mod:`navsim.plans
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,7 +46,20 @@ def kernel_threads() -> int:
     return max(1, int(config.NUMBA_NUM_THREADS))
 
 
-_POOL = None
+_POOL = None                             # (executor, its workers), made on first use
+_POOL_LOCK = threading.Lock()
+
+
+def _pool(workers: int):
+    """The module's thread pool with at least ``workers`` workers (made or enlarged once,
+    under a lock: several threads may evaluate trajectories at once)."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None or _POOL[1] < workers:
+            from concurrent.futures import ThreadPoolExecutor
+
+            _POOL = (ThreadPoolExecutor(max_workers=workers, thread_name_prefix="navsim-truth"), workers)
+        return _POOL[0]
 
 
 def run_sections(fn, n: int, align: int, *args, threads: int | None = None) -> None:
@@ -57,7 +71,6 @@ def run_sections(fn, n: int, align: int, *args, threads: int | None = None) -> N
     ``i0 .. i1-1`` of its outputs only; it is compiled once, for every caller, so the
     results are those of ``fn(0, n, *args)`` bit for bit (tests/navsim/test_trajectory.py).
     """
-    global _POOL
     k = max(1, min(kernel_threads() if threads is None else int(threads), n // MIN_SECTION))
     if k == 1:
         fn(0, n, *args)
@@ -65,12 +78,8 @@ def run_sections(fn, n: int, align: int, *args, threads: int | None = None) -> N
     per = (n + k - 1) // k                             # ceil(n / k), rounded up to a multiple of align
     per = (per + align - 1) // align * align
     bounds = [(a, min(n, a + per)) for a in range(0, n, per)]
-    if _POOL is None or _POOL._max_workers < len(bounds) - 1:
-        from concurrent.futures import ThreadPoolExecutor
-
-        _POOL = ThreadPoolExecutor(max_workers=max(len(bounds) - 1, kernel_threads() - 1),
-                                   thread_name_prefix="navsim-truth")
-    futures = [_POOL.submit(fn, a, b, *args) for a, b in bounds[1:]]
+    pool = _pool(max(len(bounds) - 1, kernel_threads() - 1))
+    futures = [pool.submit(fn, a, b, *args) for a, b in bounds[1:]]
     fn(bounds[0][0], bounds[0][1], *args)             # the first section on the calling thread
     for f in futures:
         f.result()
