@@ -217,21 +217,28 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
     f_b[2] = c02 * fn + c12 * fe + c22 * fd
 
 
-@njit(cache=True, nogil=True)
 def sample_span(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
                 pos, v_n, mat_nb, w_b, f_b):
     """Evaluate the trajectory at the times ``t[i0:i1]`` (direct sin/cos).
 
+    A Python function that allocates the scratch arrays of the compiled loop
+    :func:`_sample_core` (called from Python only, as :func:`increments_span`'s).
     The sine and cosine of a term whose envelope is zero with its two derivatives at
     ``t`` are not computed: :func:`eval_point` skips such a term (the same envelope
     values, from the same polynomial evaluation), so they would not be used.
     """
     K = om.shape[0]
-    sn = np.zeros(K)
-    cs = np.zeros(K)
-    ch = np.empty((coef.shape[0], 3))
+    _sample_core(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb, w_b, f_b,
+                 np.zeros(K), np.zeros(K), np.empty((coef.shape[0], 3)), np.ones(coef.shape[0] - N_BASE, np.bool_))
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def _sample_core(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb, w_b, f_b,
+                 sn, cs, ch, live):
+    """The loop of :func:`sample_span` on the scratch arrays it is given, compiled without
+    reference counting (the rows ``w_b[i]`` ... handed to :func:`eval_point` are views)."""
+    K = om.shape[0]
     nenv = coef.shape[0] - N_BASE
-    live = np.ones(nenv, np.bool_)
     nseg = coef.shape[1]
     for i in range(i0, i1):
         ti = t[i]
@@ -258,7 +265,6 @@ def sample_span(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
 ANCHOR_INTERVALS = 64
 
 
-@njit(cache=True, nogil=True, fastmath={"contract", "nsz", "arcp", "reassoc", "nnan", "ninf"})
 def increments_span(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
                     dth, dv, dww, w_edge):
     """Lobatto quadrature of ω_ib_b, f_b and ω ωᵀ over the intervals ``i0 .. i1-1`` of ``edges``.
@@ -276,28 +282,32 @@ def increments_span(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, te
     (exact at edge ``i0 − 64``, then rotated over 64 intervals by the end-node rotation)
     and the rate and specific force evaluated there with them.
 
-    Called from Python only (:func:`navsim.truth.trajectory.run_sections`, which cuts
-    the span into sections for threads): its arithmetic is compiled with fast-math
-    reassociation, and a compiled caller that inlined it (a ``prange`` loop does) could
-    round differently; from Python every section runs the one compiled version.
+    A Python function: it allocates the scratch arrays and calls the compiled loop
+    :func:`_increments_core`, which is only ever called from Python, so only ever
+    compiled on its own.  Its arithmetic is compiled with fast-math reassociation, and a
+    compiled caller that inlined it (a ``prange`` loop, or a compiled wrapper) can round
+    differently; from Python every section (:func:`navsim.truth.trajectory.run_sections`)
+    runs the one compiled version.
     """
+    m = xq.shape[0]
+    K = om.shape[0]
+    _increments_core(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
+                     dth, dv, dww, w_edge, np.empty(K), np.empty(K), np.empty(K), np.empty(K),
+                     np.empty((m, K)), np.empty((m, K)), np.empty((coef.shape[0], 3)), np.empty(3), np.empty(3),
+                     np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3), np.empty(3))
+
+
+@njit(cache=True, nogil=True, _nrt=False, fastmath={"contract", "nsz", "arcp", "reassoc", "nnan", "ninf"})
+def _increments_core(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
+                     dth, dv, dww, w_edge, sn, cs, s0, c0, rs, rc, ch, w, f, mat, pos, vn, wl, fl):
+    """The loop of :func:`increments_span`, on scratch arrays it is given: compiled
+    without reference counting (``_nrt=False``: it allocates nothing), which would
+    otherwise put an atomic increment and decrement of every array handed to the
+    inlined :func:`eval_point` into each evaluation (a fifth of the time).  Releases
+    the GIL; call it from Python only (see :func:`increments_span`)."""
     n = edges.shape[0] - 1
     m = xq.shape[0]
     K = om.shape[0]
-    sn = np.empty(K)
-    cs = np.empty(K)
-    s0 = np.empty(K)
-    c0 = np.empty(K)
-    rs = np.empty((m, K))
-    rc = np.empty((m, K))
-    ch = np.empty((coef.shape[0], 3))
-    w = np.empty(3)
-    f = np.empty(3)
-    mat = np.empty((3, 3))
-    pos = np.empty(3)
-    vn = np.empty(3)
-    wl = np.empty(3)
-    fl = np.empty(3)
     if n <= 0:
         return
     h0 = (edges[n] - edges[0]) / n

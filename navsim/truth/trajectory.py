@@ -67,7 +67,7 @@ def run_sections(fn, n: int, align: int, *args, threads: int | None = None) -> N
     thread (``threads``, default :func:`kernel_threads`; each section a multiple of
     ``align`` long and at least :data:`MIN_SECTION`), the sections on a thread pool.
 
-    ``fn`` is a compiled kernel that releases the GIL (``nogil``) and writes rows
+    ``fn`` calls a compiled kernel that releases the GIL (``nogil``) and writes rows
     ``i0 .. i1-1`` of its outputs only; it is compiled once, for every caller, so the
     results are those of ``fn(0, n, *args)`` bit for bit (tests/navsim/test_trajectory.py).
     """
