@@ -384,7 +384,7 @@ def _orthogonal(sub, msum, comp, eg, ea, h, w_prev, dth, dv):
                         + ma[ea, a, 2] * sub[j, 6] + ma[ea, a, 3] * sub[j, 7])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def run_frames(inputs, comp, settings, init, failure, out, state):
     """Run the frames of one run whose samples ``inputs.counts`` holds, filling ``out``.
 
@@ -404,6 +404,12 @@ def run_frames(inputs, comp, settings, init, failure, out, state):
     -------
     int : the number of frames done (every frame of the run whose last sample is in
     ``inputs.counts``, from the state's next frame on).
+
+    Notes
+    -----
+    Compiled without reference counting (``_nrt=False``: it allocates nothing and copies
+    arrays element by element), which spares each frame the atomic increments and
+    decrements of the arrays handed to its compiled helpers; it releases the GIL.
     """
     counts = inputs.counts
     baro = inputs.baro_alt_m
@@ -464,11 +470,15 @@ def run_frames(inputs, comp, settings, init, failure, out, state):
                 matmul3(tmp2, c_b0b, c_wb)
                 psi0 = math.atan2(-om[1], om[0])
                 mat_ew_init(lat0, lon0, psi0, c_ew)
-                vel[:] = 0.0
+                for a in range(vel.shape[0]):
+                    vel[a] = 0.0
             else:
-                c_wb[:, :] = c_nb0
+                for a in range(3):
+                    for b in range(3):
+                        c_wb[a, b] = c_nb0[a, b]
                 mat_ew_init(lat0, lon0, 0.0, c_ew)
-                vel[:] = vel_ned0
+                for a in range(vel.shape[0]):
+                    vel[a] = vel_ned0[a]
             vc[0] = alt0
             vc[1] = 0.0
         # sensor processing in groups of four samples (one group per 40-Hz frame,
@@ -498,7 +508,9 @@ def run_frames(inputs, comp, settings, init, failure, out, state):
                                  + c_b0b[a, 2] * dvb[2])
                 rotvec_to_mat(phi[0], phi[1], phi[2], tmp)
                 matmul3(c_b0b, tmp, tmp2)
-                c_b0b[:, :] = tmp2
+                for a in range(3):
+                    for b in range(3):
+                        c_b0b[a, b] = tmp2[a, b]
             else:
                 nav_step(c_wb, c_ew, vel, vc, dth, dv, dt, baro[i0 + 4 - base], baro_on,
                          k1, k2, k3, coning, wk, wv)
