@@ -16,12 +16,11 @@ memory of a child that has only imported the simulator and warmed its kernels is
 printed as the floor.
 
 Threads: the trajectory kernels run on numba's threads (``NUMBA_NUM_THREADS``, by
-default the machine's cores; ``--threads N`` sets it, 1 for everything in sequence),
-the next sensor block is made on a worker thread while CPU1 and the recorder use the
-last, the DME receiver beside the sensors' set-up and truth.parquet's rows beside the
-tape.  CPU time (all threads) is what the work costs; wall time is what the parallel
-parts save when the cores are free.  Both are printed, with the ratio to the figure
-before the threads (:data:`BASELINE_X`) and the load average.
+default the machine's cores; ``--threads N`` sets it, 1 for everything in sequence) and
+the DME receiver beside the sensors' set-up (``navsim.simulate.PREFETCH`` would also
+make the next sensor block beside CPU1; off).  CPU time (all threads) is what the work
+costs; wall time is what the parallel parts save when the cores are free.  Both are
+printed, with the ratio to the figure before the threads (:data:`BASELINE_X`) and the load average.
 
 Usage: .venv/bin/python bench/simulate.py [PLAN] [--repeat N] [--faults P] [--threads N]
        .venv/bin/python bench/simulate.py --hours 0.5,1,2,4,8,24 [--chunk-s S]
@@ -209,8 +208,8 @@ def main() -> int:
     total = sum(timings.get(p, 0.0) for p in PARTS)
     for part in PARTS:
         v = timings.get(part, 0.0)
-        print(f"  {part:<9} {v:7.3f} s wall  {100 * v / wall:5.1f} %  (waits for its worker threads)"
-              if part in ("sensors", "dme") else f"  {part:<9} {v:7.3f} s wall  {100 * v / wall:5.1f} %")
+        print(f"  {part:<9} {v:7.3f} s wall  {100 * v / wall:5.1f} %  (waits for its worker thread)"
+              if part == "dme" else f"  {part:<9} {v:7.3f} s wall  {100 * v / wall:5.1f} %")
     other = wall - total
     print(f"  {'other':<9} {other:7.3f} s wall  {100 * other / wall:5.1f} %  (plan parsing, setup)")
     return 0

@@ -13,10 +13,11 @@ flight; the outputs do not depend on the chunk length.
 
 Threads (the outputs do not depend on them): the trajectory kernels run in sections on
 numba's threads (``NUMBA_NUM_THREADS``, by default the machine's cores;
-:func:`navsim.truth.trajectory.run_sections`); the next sensor block is made on a worker
-thread while CPU1 and the recorder use the last (``SensorStream(prefetch=True)``); the
-DME receiver runs beside the sensors' set-up and truth.parquet's rows are sampled beside
-the tape and the writing (:class:`Prefetch`).  The compiled kernels release the GIL.
+:func:`navsim.truth.trajectory.run_sections`); the DME receiver runs beside the sensors'
+set-up.  With :data:`PREFETCH` (off by default: memory) the next sensor block is also
+made on a worker thread while CPU1 and the recorder use the last
+(``SensorStream(prefetch=True)``) and truth.parquet's rows are sampled beside the tape
+and the writing (:class:`Prefetch`).  The compiled kernels release the GIL.
 
 Outputs in DIR: ``tape.tap``, ``truth.parquet`` (docs/format.md section 9 columns plus ``run``;
 the true sensor errors, DME station biases and the fault log in the provenance) and
@@ -264,6 +265,14 @@ class _Timer:
                 self.bar.update(1)
 
 
+#: Make the next sensor block and truth row group on worker threads while the last is
+#: used (:class:`navsim.sensors.SensorStream` ``prefetch``, :class:`Prefetch`).  Off: it
+#: saves wall time only (CPU1 beside the sensors, about 0.2 s an hour, when a core is
+#: free), and a worker that allocates the blocks takes memory from an allocator arena of
+#: its own that the C library keeps: the peak memory of a 4-h flight rose from 426 to
+#: 514 MB (bench/simulate.py --hours).  The outputs are the same either way.
+PREFETCH = False
+
 #: Flight time simulated at a time (sensors, CPU1, recorder), s: the memory of a run does
 #: not grow with its length.  Any value gives the same outputs (a multiple of the 1/160-s
 #: sample interval is used).
@@ -292,7 +301,7 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
     dme_job = pool.submit(_fly_dme, traj, nav0, rng_dme) if not lab else None
     pool.shutdown(wait=False)
     with step("sensors"):
-        sens = SensorStream(traj, errors_for_plan(plan), rng_sens, prefetch=True)
+        sens = SensorStream(traj, errors_for_plan(plan), rng_sens, prefetch=PREFETCH)
         t_first, t_last = float(sens.times(0, 1)[0]), float(sens.times(sens.n, sens.n + 1)[0])
         baro = BaroAltimeter(traj, t_first, t_last, rng_sens)
     with step("cpu1"):
@@ -439,7 +448,7 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
             })
             start = start + _dt.timedelta(seconds=traj.t_end_s - traj.t_start_s + RUN_GAP_S)
         # the truth table's first row group sampled on a worker thread beside the tape
-        truth_tabs = Prefetch(truth_chunks(truths))
+        truth_tabs = Prefetch(truth_chunks(truths)) if PREFETCH else None
         with step("tape", "tape"):
             words = sum(r.words_total() for r in recs) / max(1, sum(r.n_records for r in recs))
             rates = fault_rates(faults, words)
@@ -517,7 +526,9 @@ def write_truth(path: Path, trajs, prov: dict, rows_per_group: int = TRUTH_ROW_G
     """
     from tetradcore.io import ParquetStream
 
-    tabs = Prefetch(truth_chunks(trajs, rows_per_group)) if chunks is None else chunks
+    if chunks is None:
+        chunks = Prefetch(truth_chunks(trajs, rows_per_group)) if PREFETCH else truth_chunks(trajs, rows_per_group)
+    tabs = chunks
     with ParquetStream(path, TRUTH_UNITS, prov=prov) as out:
         for tab in tabs:
             out.write(tab)

@@ -227,9 +227,14 @@ def sample_span(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
     ``t`` are not computed: :func:`eval_point` skips such a term (the same envelope
     values, from the same polynomial evaluation), so they would not be used.
     """
-    K = om.shape[0]
     _sample_core(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb, w_b, f_b,
-                 np.zeros(K), np.zeros(K), np.empty((coef.shape[0], 3)), np.ones(coef.shape[0] - N_BASE, np.bool_))
+                 *sample_scratch(om, coef))
+
+
+def sample_scratch(om, coef) -> tuple:
+    """The scratch arrays of one call of :func:`_sample_core` (sn, cs, ch, live)."""
+    K = om.shape[0]
+    return np.zeros(K), np.zeros(K), np.empty((coef.shape[0], 3)), np.ones(coef.shape[0] - N_BASE, np.bool_)
 
 
 @njit(cache=True, nogil=True, _nrt=False)
@@ -289,12 +294,17 @@ def increments_span(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, te
     differently; from Python every section (:func:`navsim.truth.trajectory.run_sections`)
     runs the one compiled version.
     """
-    m = xq.shape[0]
-    K = om.shape[0]
     _increments_core(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
-                     dth, dv, dww, w_edge, np.empty(K), np.empty(K), np.empty(K), np.empty(K),
-                     np.empty((m, K)), np.empty((m, K)), np.empty((coef.shape[0], 3)), np.empty(3), np.empty(3),
-                     np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3), np.empty(3))
+                     dth, dv, dww, w_edge, *increments_scratch(xq, om, coef))
+
+
+def increments_scratch(xq, om, coef) -> tuple:
+    """The scratch arrays of one call of :func:`_increments_core` (sn, cs, s0, c0, rs, rc,
+    ch, w, f, mat, pos, vn, wl, fl)."""
+    m, K = xq.shape[0], om.shape[0]
+    return (np.empty(K), np.empty(K), np.empty(K), np.empty(K), np.empty((m, K)), np.empty((m, K)),
+            np.empty((coef.shape[0], 3)), np.empty(3), np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3),
+            np.empty(3), np.empty(3))
 
 
 @njit(cache=True, nogil=True, _nrt=False, fastmath={"contract", "nsz", "arcp", "reassoc", "nnan", "ninf"})

@@ -62,25 +62,33 @@ def _pool(workers: int):
         return _POOL[0]
 
 
-def run_sections(fn, n: int, align: int, *args, threads: int | None = None) -> None:
-    """Call ``fn(i0, i1, *args)`` over contiguous sections covering ``0 .. n``, one per
-    thread (``threads``, default :func:`kernel_threads`; each section a multiple of
-    ``align`` long and at least :data:`MIN_SECTION`), the sections on a thread pool.
+def run_sections(fn, n: int, align: int, *args, scratch=None, threads: int | None = None) -> None:
+    """Call ``fn(i0, i1, *args, *scratch())`` over contiguous sections covering ``0 .. n``,
+    one per thread (``threads``, default :func:`kernel_threads`; each section a multiple
+    of ``align`` long and at least :data:`MIN_SECTION`), the sections on a thread pool.
 
-    ``fn`` calls a compiled kernel that releases the GIL (``nogil``) and writes rows
-    ``i0 .. i1-1`` of its outputs only; it is compiled once, for every caller, so the
-    results are those of ``fn(0, n, *args)`` bit for bit (tests/navsim/test_trajectory.py).
+    ``fn`` is a compiled kernel that releases the GIL (``nogil``), allocates nothing and
+    writes rows ``i0 .. i1-1`` of its outputs only; ``scratch`` (a callable, or None for
+    none) makes each section's scratch arrays, on the calling thread: a worker that
+    allocated them would take memory from an allocator arena of its own, which the C
+    library does not hand back (the peak memory of a long flight grew by 20 MB an hour).
+    ``fn`` is compiled once, called from Python only, so the results are those of
+    ``fn(0, n, *args, *scratch())`` bit for bit (tests/navsim/test_trajectory.py).
     """
     k = max(1, min(kernel_threads() if threads is None else int(threads), n // MIN_SECTION))
+
+    def extra():
+        return () if scratch is None else scratch()
+
     if k == 1:
-        fn(0, n, *args)
+        fn(0, n, *args, *extra())
         return
     per = (n + k - 1) // k                             # ceil(n / k), rounded up to a multiple of align
     per = (per + align - 1) // align * align
     bounds = [(a, min(n, a + per)) for a in range(0, n, per)]
     pool = _pool(max(len(bounds) - 1, kernel_threads() - 1))
-    futures = [pool.submit(fn, a, b, *args) for a, b in bounds[1:]]
-    fn(bounds[0][0], bounds[0][1], *args)             # the first section on the calling thread
+    futures = [pool.submit(fn, a, b, *args, *extra()) for a, b in bounds[1:]]
+    fn(bounds[0][0], bounds[0][1], *args, *extra())   # the first section on the calling thread
     for f in futures:
         f.result()
 
@@ -204,7 +212,8 @@ class Trajectory:
         mat = np.empty((n, 3, 3))
         w_b = np.empty((n, 3))
         f_b = np.empty((n, 3))
-        run_sections(_kernel.sample_span, n, 1, t, *self.kernel_args(), pos, v_n, mat, w_b, f_b)
+        run_sections(_kernel._sample_core, n, 1, t, *self.kernel_args(), pos, v_n, mat, w_b, f_b,
+                     scratch=lambda: _kernel.sample_scratch(self._om, self.coef))
         roll = np.arctan2(mat[:, 2, 1], mat[:, 2, 2])
         pitch = -np.arcsin(np.clip(mat[:, 2, 0], -1.0, 1.0))
         heading = np.mod(np.arctan2(mat[:, 1, 0], mat[:, 0, 0]), 2 * np.pi)
@@ -231,8 +240,9 @@ class Trajectory:
         dv = np.empty((n, 3))
         dww = np.empty((n, 6))
         w_edge = np.empty((n + 1, 3))
-        run_sections(_kernel.increments_span, n, _kernel.ANCHOR_INTERVALS, edges, uniform, xq, wq,
-                     *self.kernel_args(), dth, dv, dww, w_edge)
+        run_sections(_kernel._increments_core, n, _kernel.ANCHOR_INTERVALS, edges, uniform, xq, wq,
+                     *self.kernel_args(), dth, dv, dww, w_edge,
+                     scratch=lambda: _kernel.increments_scratch(xq, self._om, self.coef))
         return dth, dv, dww, w_edge
 
     def to_truth_table(self, rate_hz: float = 40.0) -> dict[str, np.ndarray]:
