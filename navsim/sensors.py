@@ -57,6 +57,9 @@ DEG_PER_RTHR_RAD_PER_RTS = DEG_RAD / 60.0
 UG_PER_RTHZ = UG_MPS2
 SENSOR_KINDS = ("gyro", "accel")
 CHUNK_SAMPLES = 96_000                   #: sample intervals processed at a time (10 min at 160 Hz)
+#: Blocks whose noise :class:`SensorStream` keeps when it moves ``rng`` past the noise
+#: (drawn once, not twice; 6 MB each).
+NOISE_STOCK_BLOCKS = 2
 
 #: Accelerometer positions from the assembly's reference point, Tetrad frame, m.
 DEFAULT_LEVER_ARMS_M = np.array([[0.045, -0.020, 0.015],
@@ -358,20 +361,19 @@ def _quantise_run(m, w, r0, acc, comp, out):
 
     ``acc``, ``comp`` (per sensor): running total in counts and its Kahan compensation
     (updated in place); ``out[k]`` = floor(total after interval k + r0) − floor(r0).
+    The sensors' recursions are independent: the loop runs over samples outside and
+    sensors inside, so the eight chains advance together (the same operations per
+    sensor, in the same order, as one sensor at a time).
     """
     n, ns = m.shape
-    for s in range(ns):
-        a = acc[s]
-        c = comp[s]
-        c0 = np.floor(r0[s])
-        for k in range(n):
-            y = m[k, s] / w[s] - c
-            tot = a + y
-            c = (tot - a) - y
-            a = tot
-            out[k, s] = np.int64(np.floor(a + r0[s]) - c0)
-        acc[s] = a
-        comp[s] = c
+    c0 = np.floor(r0)
+    for k in range(n):
+        for s in range(ns):
+            y = m[k, s] / w[s] - comp[s]
+            tot = acc[s] + y
+            comp[s] = (tot - acc[s]) - y
+            acc[s] = tot
+            out[k, s] = np.int64(np.floor(tot + r0[s]) - c0[s])
 
 
 def _quantise(m, w, r0, counts):
@@ -408,7 +410,9 @@ def _apply_errors(m, t, t0, bias, th_amp, th_tau, t_on, gm, noise, normals, sf):
 
     The thermal exponential and the drift at an interval's end are those at the next
     interval's start (the same edge, the same expression): each is computed once per
-    edge and carried to the next interval.
+    edge and carried to the next interval.  Sensors with the same time constant (the
+    default budget: all eight) share one exponential per edge: the same argument, so
+    the same value as computing it for each.
     """
     n, ns = m.shape
     have_noise = normals.shape[0] == n
@@ -428,10 +432,15 @@ def _apply_errors(m, t, t0, bias, th_amp, th_tau, t_on, gm, noise, normals, sf):
         jb = int(ub)
         fb = ub - jb
         sq = np.sqrt(dt)
+        tau_last = -1.0                  # time constants are > 0
+        e_last = 0.0
         for s in range(ns):
             v = m[k, s] + bias[s] * dt
             if th_amp[s] != 0.0:
-                e_b = np.exp(-(tb - t_on) / th_tau[s])
+                if th_tau[s] != tau_last:
+                    tau_last = th_tau[s]
+                    e_last = np.exp(-(tb - t_on) / tau_last)
+                e_b = e_last
                 v += th_amp[s] * th_tau[s] * (ex[s] - e_b)
                 ex[s] = e_b
             ga = g_a[s]
@@ -488,9 +497,10 @@ class SensorStream:
     the Gauss-Markov drifts at 1 s, the erratic faults' jumps) is drawn here, in the
     order of the whole-span simulation; the white noise is drawn sample by sample from
     a copy of ``rng`` taken after those draws, and ``rng`` itself is advanced past all
-    of it (``n × 8`` normals, drawn and dropped in blocks), so that whatever draws from
-    ``rng`` next (the barometric altitude) sees what it would after the whole-span
-    simulation.  The carried state between stretches: the quantisers' running totals
+    of it (``n × 8`` normals, drawn and dropped in blocks; the first
+    :data:`NOISE_STOCK_BLOCKS` blocks' noise is kept instead and the copy starts after
+    it), so that whatever draws from ``rng`` next (the barometric altitude) sees what it
+    would after the whole-span simulation.  The carried state between stretches: the quantisers' running totals
     (Kahan sums), the readout model's last reading errors and specific-force history
     (:class:`navsim.readout.ReadoutState`) and the noise stream's position.
 
@@ -506,6 +516,11 @@ class SensorStream:
         (as above); False: from ``rng`` itself as the blocks are made (the caller draws
         nothing else from ``rng`` until the last block: :func:`simulate_sensors`), which
         saves drawing the noise twice.
+    prefetch : make the next block on a worker thread while the caller uses the last
+        (:meth:`take`; the first block is started at once, before ``rng`` is moved past
+        the noise).  The blocks are still made one after the other, in order, from the
+        stream's own generators, so the counts are the same; the compiled kernels release
+        the GIL, so the caller's own work (CPU1, the recorder) runs beside them.
 
     Attributes
     ----------
@@ -516,7 +531,8 @@ class SensorStream:
 
     def __init__(self, traj, errors: SensorErrors | None, rng: np.random.Generator,
                  t_start_s: float | None = None, t_end_s: float | None = None,
-                 rate_hz: float = SAMPLE_HZ, quad_points: int = 4, noise_copy: bool = True):
+                 rate_hz: float = SAMPLE_HZ, quad_points: int = 4, noise_copy: bool = True,
+                 prefetch: bool = False):
         errors = SensorErrors() if errors is None else errors
         t0 = traj.t_start_s if t_start_s is None else float(t_start_s)
         t1 = traj.t_end_s if t_end_s is None else float(t_end_s)
@@ -574,13 +590,18 @@ class SensorStream:
                 self.post.append((s, f))
             fault_log.append(entry)
 
-        # the noise from a copy of rng; rng itself moves past every sample's draws
+        # the noise from a copy of rng; rng itself moves past every sample's draws.  The
+        # first blocks' noise is drawn here and kept (NOISE_STOCK_BLOCKS), the copy starts
+        # after it; the rest is skipped at the end of the set-up (nothing else below draws
+        # from rng).  Drawing a stream of normals in pieces gives the same numbers.
         self.has_noise = bool(np.any(self.noise > 0))
+        self._noise_stock = []
         if noise_copy:
+            if self.has_noise:
+                for c0 in range(0, min(n, NOISE_STOCK_BLOCKS * CHUNK_SAMPLES), CHUNK_SAMPLES):
+                    self._noise_stock.append(rng.standard_normal((min(n, c0 + CHUNK_SAMPLES) - c0, 8)))
             self._rng_noise = np.random.Generator(type(rng.bit_generator)())
             self._rng_noise.bit_generator.state = rng.bit_generator.state
-            if self.has_noise:
-                _skip_normals(rng, n * 8)
         else:
             self._rng_noise = rng
         self.acc, self.comp = np.zeros(8), np.zeros(8)
@@ -600,6 +621,14 @@ class SensorStream:
         self._done = 0                           # samples produced by _block
         self._pending = np.zeros((0, 8), np.int64)   # counts made but not yet taken
         self._taken = 0                          # samples handed out by take
+        self._pool = self._future = None         # prefetch worker and the block it makes
+        if prefetch:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="navsim-sensors")
+            self._start_next()
+        if noise_copy and self.has_noise:
+            _skip_normals(rng, (n - sum(b.shape[0] for b in self._noise_stock)) * 8)
 
     def times(self, a: int, b: int) -> np.ndarray:
         """Instants of samples a .. b-1 (``t0_s + k / rate_hz``, as for the whole span)."""
@@ -618,7 +647,12 @@ class SensorStream:
         _project(dth, dv, dww, w_edge, truth.gyro_axes, truth.accel_axes, self.L, m)
         for s, a0, a1, val in self.add:
             m[:, s] += val * _overlap(ta, tb, a0, a1)
-        normals = self._rng_noise.standard_normal((c1 - c0, 8)) if self.has_noise else np.zeros((0, 8))
+        if not self.has_noise:
+            normals = np.zeros((0, 8))
+        elif self._noise_stock:
+            normals = self._noise_stock.pop(0)
+        else:
+            normals = self._rng_noise.standard_normal((c1 - c0, 8))
         _apply_errors(m, te, self.t0_s, self.bias, self.th_amp, self.th_tau, self.t_on, self.gm, self.noise,
                       normals, self.sf)
         if self.readout.active:
@@ -646,18 +680,39 @@ class SensorStream:
         parts = [self._pending]
         have = self._pending.shape[0]
         while have < want:
-            c0 = self._done
-            block, _ = self._block(c0, min(self.n, c0 + CHUNK_SAMPLES))
+            block = self._next_block()
             parts.append(block)
             have += block.shape[0]
         got = np.concatenate(parts) if len(parts) > 1 else parts[0]
         self._pending = got[want:]
         self._taken += want
+        self._start_next()
         return got[:want]
+
+    def _next_block(self) -> np.ndarray:
+        """The counts of the next block: the prefetched one, else made now."""
+        if self._future is not None:
+            fut, self._future = self._future, None
+            return fut.result()[0]
+        c0 = self._done
+        return self._block(c0, min(self.n, c0 + CHUNK_SAMPLES))[0]
+
+    def _start_next(self) -> None:
+        """With prefetch: start making the next block on the worker (if any is left)."""
+        if self._pool is None or self._future is not None:
+            return
+        c0 = self._done                          # no block is being made: safe to read
+        if c0 >= self.n:
+            self._pool.shutdown(wait=False)
+            self._pool = None
+            return
+        self._future = self._pool.submit(self._block, c0, min(self.n, c0 + CHUNK_SAMPLES))
 
 
 def _skip_normals(rng: np.random.Generator, n: int) -> None:
     """Draw and drop ``n`` standard normals (in blocks: bounded memory)."""
+    if n <= 0:
+        return
     buf = np.empty(min(n, CHUNK_SAMPLES * 8))
     while n > 0:
         k = min(n, buf.size)

@@ -217,23 +217,35 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
     f_b[2] = c02 * fn + c12 * fe + c22 * fd
 
 
-@njit(cache=True)
-def sample_kernel(t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
-                  pos, v_n, mat_nb, w_b, f_b):
-    """Evaluate the trajectory at every time of ``t`` (direct sin/cos).
+def sample_span(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
+                pos, v_n, mat_nb, w_b, f_b):
+    """Evaluate the trajectory at the times ``t[i0:i1]`` (direct sin/cos).
 
+    A Python function that allocates the scratch arrays of the compiled loop
+    :func:`_sample_core` (called from Python only, as :func:`increments_span`'s).
     The sine and cosine of a term whose envelope is zero with its two derivatives at
     ``t`` are not computed: :func:`eval_point` skips such a term (the same envelope
     values, from the same polynomial evaluation), so they would not be used.
     """
+    _sample_core(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb, w_b, f_b,
+                 *sample_scratch(om, coef))
+
+
+def sample_scratch(om, coef) -> tuple:
+    """The scratch arrays of one call of :func:`_sample_core` (sn, cs, ch, live)."""
     K = om.shape[0]
-    sn = np.zeros(K)
-    cs = np.zeros(K)
-    ch = np.empty((coef.shape[0], 3))
+    return np.zeros(K), np.zeros(K), np.empty((coef.shape[0], 3)), np.ones(coef.shape[0] - N_BASE, np.bool_)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def _sample_core(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb, w_b, f_b,
+                 sn, cs, ch, live):
+    """The loop of :func:`sample_span` on the scratch arrays it is given, compiled without
+    reference counting (the rows ``w_b[i]`` ... handed to :func:`eval_point` are views)."""
+    K = om.shape[0]
     nenv = coef.shape[0] - N_BASE
-    live = np.ones(nenv, np.bool_)
     nseg = coef.shape[1]
-    for i in range(t.shape[0]):
+    for i in range(i0, i1):
         ti = t[i]
         if nenv > 0:
             seg = int(np.floor((ti - t0) / dt))
@@ -253,35 +265,59 @@ def sample_kernel(t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
                    ch, w_b[i], f_b[i], mat_nb[i], pos[i], v_n[i])
 
 
-@njit(cache=True, fastmath={"contract", "nsz", "arcp", "reassoc", "nnan", "ninf"})
-def increments_kernel(edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
-                      dth, dv, dww, w_edge):
-    """Lobatto quadrature of ω_ib_b, f_b and ω ωᵀ over each interval of ``edges``.
+#: Intervals between exact re-evaluations of the perturbation terms' sin/cos in
+#: :func:`increments_span` (uniform edges; rotations in between).
+ANCHOR_INTERVALS = 64
+
+
+def increments_span(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
+                    dth, dv, dww, w_edge):
+    """Lobatto quadrature of ω_ib_b, f_b and ω ωᵀ over the intervals ``i0 .. i1-1`` of ``edges``.
 
     ``xq`` (m,) Lobatto nodes on [0, 1] with ``xq[0] = 0``, ``xq[-1] = 1``, ``wq``
     their weights (sum 1).  The interval end points are shared between neighbours.
     When ``uniform`` the sin/cos of the perturbation terms advance by rotations
-    (re-computed exactly every 64 intervals); otherwise they are computed directly.
+    (re-computed exactly every :data:`ANCHOR_INTERVALS` intervals from the first edge;
+    ``i0`` must then be a multiple of it); otherwise they are computed directly.
     Outputs: ``dth``, ``dv (n,3)``, ``dww (n,6)`` (xx, xy, xz, yy, yz, zz) and
-    ``w_edge (n+1,3)`` (ω_ib_b at the edges).
+    ``w_edge (n+1,3)`` (ω_ib_b at the edges; row ``i0`` written only when ``i0 = 0``).
+
+    A span starting later (``i0 > 0``) first rebuilds what the pass from the first edge
+    carries into interval ``i0``: the sin/cos at edge ``i0`` as the rotations left them
+    (exact at edge ``i0 − 64``, then rotated over 64 intervals by the end-node rotation)
+    and the rate and specific force evaluated there with them.
+
+    A Python function: it allocates the scratch arrays and calls the compiled loop
+    :func:`_increments_core`, which is only ever called from Python, so only ever
+    compiled on its own.  Its arithmetic is compiled with fast-math reassociation, and a
+    compiled caller that inlined it (a ``prange`` loop, or a compiled wrapper) can round
+    differently; from Python every section (:func:`navsim.truth.trajectory.run_sections`)
+    runs the one compiled version.
     """
+    _increments_core(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
+                     dth, dv, dww, w_edge, *increments_scratch(xq, om, coef))
+
+
+def increments_scratch(xq, om, coef) -> tuple:
+    """The scratch arrays of one call of :func:`_increments_core` (sn, cs, s0, c0, rs, rc,
+    ch, w, f, mat, pos, vn, wl, fl)."""
+    m, K = xq.shape[0], om.shape[0]
+    return (np.empty(K), np.empty(K), np.empty(K), np.empty(K), np.empty((m, K)), np.empty((m, K)),
+            np.empty((coef.shape[0], 3)), np.empty(3), np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3),
+            np.empty(3), np.empty(3))
+
+
+@njit(cache=True, nogil=True, _nrt=False, fastmath={"contract", "nsz", "arcp", "reassoc", "nnan", "ninf"})
+def _increments_core(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
+                     dth, dv, dww, w_edge, sn, cs, s0, c0, rs, rc, ch, w, f, mat, pos, vn, wl, fl):
+    """The loop of :func:`increments_span`, on scratch arrays it is given: compiled
+    without reference counting (``_nrt=False``: it allocates nothing), which would
+    otherwise put an atomic increment and decrement of every array handed to the
+    inlined :func:`eval_point` into each evaluation (a fifth of the time).  Releases
+    the GIL; call it from Python only (see :func:`increments_span`)."""
     n = edges.shape[0] - 1
     m = xq.shape[0]
     K = om.shape[0]
-    sn = np.empty(K)
-    cs = np.empty(K)
-    s0 = np.empty(K)
-    c0 = np.empty(K)
-    rs = np.empty((m, K))
-    rc = np.empty((m, K))
-    ch = np.empty((coef.shape[0], 3))
-    w = np.empty(3)
-    f = np.empty(3)
-    mat = np.empty((3, 3))
-    pos = np.empty(3)
-    vn = np.empty(3)
-    wl = np.empty(3)
-    fl = np.empty(3)
     if n <= 0:
         return
     h0 = (edges[n] - edges[0]) / n
@@ -291,18 +327,32 @@ def increments_kernel(edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, tenv, co
                 rs[j, k] = np.sin(om[k] * xq[j] * h0)
                 rc[j, k] = np.cos(om[k] * xq[j] * h0)
     # left edge of the first interval
-    for k in range(K):
-        sn[k] = np.sin(om[k] * edges[0])
-        cs[k] = np.cos(om[k] * edges[0])
-    eval_point(edges[0], sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
+    if i0 == 0 or not uniform:
+        for k in range(K):
+            sn[k] = np.sin(om[k] * edges[i0])
+            cs[k] = np.cos(om[k] * edges[i0])
+    else:
+        ib = i0 - ANCHOR_INTERVALS
+        for k in range(K):
+            s0[k] = np.sin(om[k] * edges[ib])
+            c0[k] = np.cos(om[k] * edges[ib])
+        for i in range(ANCHOR_INTERVALS):
+            for k in range(K):
+                sn[k] = s0[k] * rc[m - 1, k] + c0[k] * rs[m - 1, k]
+                cs[k] = c0[k] * rc[m - 1, k] - s0[k] * rs[m - 1, k]
+            for k in range(K):
+                s0[k] = sn[k]
+                c0[k] = cs[k]
+    eval_point(edges[i0], sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
                ch, wl, fl, mat, pos, vn)
-    for c in range(3):
-        w_edge[0, c] = wl[c]
-    for i in range(n):
+    if i0 == 0:
+        for c in range(3):
+            w_edge[0, c] = wl[c]
+    for i in range(i0, i1):
         ta_ = edges[i]
         # the actual width (edges are rounded times); the rotations use the nominal one
         h = edges[i + 1] - ta_
-        if uniform and i % 64 == 0:
+        if uniform and i % ANCHOR_INTERVALS == 0:
             for k in range(K):
                 s0[k] = np.sin(om[k] * ta_)
                 c0[k] = np.cos(om[k] * ta_)

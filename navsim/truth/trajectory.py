@@ -22,6 +22,7 @@ Build a trajectory with :func:`build_trajectory` (a plan from :mod:`navsim.plans
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +34,63 @@ from navsim.truth import kernel as _kernel
 KNOT_DT_S = 1.0
 #: Channels of the piecewise polynomials.
 CHANNELS = ("lat_rad", "lon_rad", "alt_m", "roll_rad", "pitch_rad", "heading_rad")
+#: Fewest points (or intervals) a thread of :func:`run_sections` is given.
+MIN_SECTION = 8192
+
+
+def kernel_threads() -> int:
+    """Threads the trajectory kernels may use: numba's thread count (``NUMBA_NUM_THREADS``,
+    by default the machine's cores; 1 makes every evaluation sequential)."""
+    from numba import config
+
+    return max(1, int(config.NUMBA_NUM_THREADS))
+
+
+_POOL = None                             # (executor, its workers), made on first use
+_POOL_LOCK = threading.Lock()
+
+
+def _pool(workers: int):
+    """The module's thread pool with at least ``workers`` workers (made or enlarged once,
+    under a lock: several threads may evaluate trajectories at once)."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None or _POOL[1] < workers:
+            from concurrent.futures import ThreadPoolExecutor
+
+            _POOL = (ThreadPoolExecutor(max_workers=workers, thread_name_prefix="navsim-truth"), workers)
+        return _POOL[0]
+
+
+def run_sections(fn, n: int, align: int, *args, scratch=None, threads: int | None = None) -> None:
+    """Call ``fn(i0, i1, *args, *scratch())`` over contiguous sections covering ``0 .. n``,
+    one per thread (``threads``, default :func:`kernel_threads`; each section a multiple
+    of ``align`` long and at least :data:`MIN_SECTION`), the sections on a thread pool.
+
+    ``fn`` is a compiled kernel that releases the GIL (``nogil``), allocates nothing and
+    writes rows ``i0 .. i1-1`` of its outputs only; ``scratch`` (a callable, or None for
+    none) makes each section's scratch arrays, on the calling thread: a worker that
+    allocated them would take memory from an allocator arena of its own, which the C
+    library does not hand back (the peak memory of a long flight grew by 20 MB an hour).
+    ``fn`` is compiled once, called from Python only, so the results are those of
+    ``fn(0, n, *args, *scratch())`` bit for bit (tests/navsim/test_trajectory.py).
+    """
+    k = max(1, min(kernel_threads() if threads is None else int(threads), n // MIN_SECTION))
+
+    def extra():
+        return () if scratch is None else scratch()
+
+    if k == 1:
+        fn(0, n, *args, *extra())
+        return
+    per = (n + k - 1) // k                             # ceil(n / k), rounded up to a multiple of align
+    per = (per + align - 1) // align * align
+    bounds = [(a, min(n, a + per)) for a in range(0, n, per)]
+    pool = _pool(max(len(bounds) - 1, kernel_threads() - 1))
+    futures = [pool.submit(fn, a, b, *args, *extra()) for a, b in bounds[1:]]
+    fn(bounds[0][0], bounds[0][1], *args, *extra())   # the first section on the calling thread
+    for f in futures:
+        f.result()
 
 
 @dataclass
@@ -154,7 +212,8 @@ class Trajectory:
         mat = np.empty((n, 3, 3))
         w_b = np.empty((n, 3))
         f_b = np.empty((n, 3))
-        _kernel.sample_kernel(t, *self.kernel_args(), pos, v_n, mat, w_b, f_b)
+        run_sections(_kernel._sample_core, n, 1, t, *self.kernel_args(), pos, v_n, mat, w_b, f_b,
+                     scratch=lambda: _kernel.sample_scratch(self._om, self.coef))
         roll = np.arctan2(mat[:, 2, 1], mat[:, 2, 2])
         pitch = -np.arcsin(np.clip(mat[:, 2, 0], -1.0, 1.0))
         heading = np.mod(np.arctan2(mat[:, 1, 0], mat[:, 0, 0]), 2 * np.pi)
@@ -181,7 +240,9 @@ class Trajectory:
         dv = np.empty((n, 3))
         dww = np.empty((n, 6))
         w_edge = np.empty((n + 1, 3))
-        _kernel.increments_kernel(edges, uniform, xq, wq, *self.kernel_args(), dth, dv, dww, w_edge)
+        run_sections(_kernel._increments_core, n, _kernel.ANCHOR_INTERVALS, edges, uniform, xq, wq,
+                     *self.kernel_args(), dth, dv, dww, w_edge,
+                     scratch=lambda: _kernel.increments_scratch(xq, self._om, self.coef))
         return dth, dv, dww, w_edge
 
     def to_truth_table(self, rate_hz: float = 40.0) -> dict[str, np.ndarray]:
