@@ -46,12 +46,14 @@ class ChainResult(StageResult):
     lab : True for a laboratory run (no DME stages).
     codes : exit code of every stage run, in order.
     seconds : wall time of every stage, s.
+    cpu_seconds : CPU time of every stage (this process, all threads), s.
     """
 
     folder: Path
     lab: bool
     codes: dict[str, int] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
+    cpu_seconds: dict[str, float] = field(default_factory=dict)
 
 
 def _is_lab(folder: Path) -> bool:
@@ -118,12 +120,13 @@ def run(folder, *, argv: list[str] | None = None) -> ChainResult:
     for name in FLIGHT_STEPS:
         if name not in steps:
             continue
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             res = _step(name, d, argv)
         except TetradError as exc:
             raise TetradError(f"{name}: {exc}") from None
         out.seconds[name] = time.perf_counter() - t0
+        out.cpu_seconds[name] = time.process_time() - c0
         out.codes[name] = int(res.exit_code)
         written = res.paths or {}
         items = written.items() if isinstance(written, dict) else ((Path(p).name, p) for p in written)
@@ -132,13 +135,13 @@ def run(folder, *, argv: list[str] | None = None) -> ChainResult:
         if said:
             errs.append(said)
         state = "ok" if res.exit_code == EXIT_OK else "degraded (see above)" if res.degraded else f"exit {res.exit_code}"
-        lines.append(f"  {name:<10} {state:<22} {out.seconds[name]:6.2f} s")
+        lines.append(f"  {name:<10} {state:<22} {out.seconds[name]:6.2f} s  {out.cpu_seconds[name]:6.2f} s CPU")
         if name == "fltst" and _is_lab(d):
             out.lab, steps = True, LAB_STEPS
-    total = sum(out.seconds.values())
+    total, total_cpu = sum(out.seconds.values()), sum(out.cpu_seconds.values())
     out.stdout = "\n".join([f"tetrad run {d}: {'laboratory run' if out.lab else 'flight'}, "
                             f"{len(out.codes)} stages in one process", *lines,
-                            f"  {'total':<10} {'':<22} {total:6.2f} s"]) + "\n"
+                            f"  {'total':<10} {'':<22} {total:6.2f} s  {total_cpu:6.2f} s CPU"]) + "\n"
     out.stderr = "\n".join(errs) + ("\n" if errs else "")
     out.exit_code = max(out.codes.values(), default=EXIT_OK)
     return out

@@ -32,7 +32,7 @@ import pandas as pd
 from pipeline import spectra
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, sensor_increments
-from pipeline.plotting import TIME_LABEL, flight_title, minutes, plot_envelope
+from pipeline.plotting import TIME_LABEL, fixed_layout, flight_title, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.errors import TetradError
@@ -132,14 +132,16 @@ LABEL_STEP_POINTS = 22              #: vertical step of stacked labels, points (
 
 
 def _make_room_for_labels(fig, ax) -> None:
-    """Raise the top of a log axis until its (stacked) labels end inside it."""
-    from matplotlib.text import Text
+    """Raise the top of a log axis until its (stacked) labels end inside it.
 
+    The figure's layout is fixed (:func:`pipeline.plotting.fixed_layout`), so the labels'
+    extents are measured with the canvas's renderer without drawing the figure (an
+    annotation's ``get_window_extent`` places it first).
+    """
     for _ in range(4):
-        fig.canvas.draw()
         r = fig.canvas.get_renderer()
         box = ax.get_window_extent(r)
-        over = max(Text.get_window_extent(a, r).y1 for a in ax.texts) - box.y1 + 12.0
+        over = max(a.get_window_extent(r).y1 for a in ax.texts) - box.y1 + 12.0
         if over <= 0:
             return
         lo, hi = ax.get_ylim()
@@ -147,9 +149,27 @@ def _make_room_for_labels(fig, ax) -> None:
         ax.set_ylim(lo, hi * 10 ** (1.3 * over * decades_per_px))
 
 
+def _room_on_the_right(fig, ax, layout: dict, clear_in: float = 0.1) -> None:
+    """Widen the right margin of a fixed layout until the peak labels of ``ax`` (which
+    run to the right of their peaks) end ``clear_in`` inside the figure."""
+    if not ax.texts:
+        return
+    right_in = layout["right_in"]
+    for _ in range(6):                     # a label moves left with its axes' right edge: repeat
+        r = fig.canvas.get_renderer()
+        right_px = max(a.get_window_extent(r).x1 for a in ax.texts)
+        over_in = (right_px - fig.bbox.width) / fig.dpi + clear_in
+        if over_in <= 0.01:
+            return
+        right_in += over_in
+        fixed_layout(fig, **{**layout, "right_in": right_in})
+
+
 def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str, label: str, flight: Flight | None = None):
     """Figure 30: time history (top) and PSD on a log scale with labelled peaks (bottom)."""
-    fig, (ax_t, ax_f) = plt.subplots(2, 1, figsize=(10, 8), constrained_layout=True)
+    fig, (ax_t, ax_f) = plt.subplots(2, 1, figsize=(10, 8))
+    layout = {"left_in": 1.0, "right_in": 0.3, "top_in": 0.35, "bottom_in": 0.55, "hspace_in": 0.9}
+    fixed_layout(fig, **layout)
     plot_envelope(ax_t, minutes(t_s), values, lw=0.6)
     ax_t.set_xlabel(TIME_LABEL)
     ax_t.set_ylabel(f"{label},\n{unit}")
@@ -185,6 +205,7 @@ def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str,
     ax_f.set_ylabel(f"power spectral density,\n({unit})²/Hz")
     ax_f.set_xlim(0, psd.fs_hz / 2)
     ax_f.set_ylim(top=float(np.max(psd.psd)) * 30)   # room for the labels
+    _room_on_the_right(fig, ax_f, layout)
     if any(lv for lv, _ in place.values()):
         _make_room_for_labels(fig, ax_f)
     ax_f.grid(True, which="both", lw=0.3)
@@ -195,7 +216,8 @@ def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str,
 def plot_allan(results: list[dict], flight: Flight | None = None):
     """Allan deviation of each gyro, deg/hr against averaging time, with the read-off
     slope lines (quantization −1, angle random walk −1/2, bias instability 0)."""
-    fig, axes = plt.subplots(2, 2, figsize=(10, 8), constrained_layout=True, sharex=True, sharey=True)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 8), sharex=True, sharey=True)
+    fixed_layout(fig, left_in=0.8, right_in=0.2, top_in=0.65, bottom_in=0.55, hspace_in=0.6, wspace_in=0.45)
     for ax, res in zip(axes.flat, results):
         tau, adev = res["tau_s"], res["adev_deg_s"] * 3600
         ax.loglog(tau, adev, "o-", ms=3, lw=1, label="overlapping Allan deviation")

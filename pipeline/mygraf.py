@@ -30,7 +30,7 @@ import pandas as pd
 
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, Increments, sensor_increments, window_rows
-from pipeline.plotting import TIME_LABEL, flight_title, minutes, plot_envelope
+from pipeline.plotting import TIME_LABEL, fixed_layout, flight_title, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.assembly.parity import frame_parity_counts
@@ -166,7 +166,8 @@ def plot_sensors(inc: Increments, cal: Calibration, kind: str = "gyro", flight: 
     else:
         per_count = cal.aweight_ftps / inc.spacing_s                             # ft/s² per count/frame
         unit, name = "ft/s²", "accelerometer"
-    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    fixed_layout(fig, left_in=0.95, right_in=0.75, top_in=0.3, bottom_in=0.5, hspace_in=0.15)
     for i, ax in enumerate(axes):
         y = np.where(inc.valid, counts[:, i], np.nan)
         plot_envelope(ax, minutes(inc.t_s), y, color=f"C{i}", lw=0.6)
@@ -191,7 +192,8 @@ def plot_parity(par: pd.DataFrame, threshold: float, window: int, state: pd.Data
     """
     extrema = state is not None and any(c in state.columns for c in ("gpmax_counts", "apmax_counts"))
     n = 5 if extrema else 4
-    fig, axes = plt.subplots(n, 1, figsize=(10, 2.2 * n + 1), constrained_layout=True)
+    fig, axes = plt.subplots(n, 1, figsize=(10, 2.2 * n + 1))
+    fixed_layout(fig, left_in=0.95, right_in=0.3, top_in=0.3, bottom_in=0.5, hspace_in=0.6)
     t = minutes(par["t_s"].to_numpy())
     for k, (sensor, key) in enumerate((("gyro", "gpar"), ("accelerometer", "apar"))):
         ax_r, ax_s = axes[2 * k], axes[2 * k + 1]

@@ -6,7 +6,10 @@
 - :func:`minmax_bins`, :func:`plot_envelope`: a 40-Hz series drawn as its minimum/maximum
   band per pixel-wide bin with the bin mean over it (a line through 100 000 samples on
   1 000 pixels is a solid block that hides both the trend and the spikes);
-- :func:`envelope`: the older line form of the same reduction (alternating min/max points).
+- :func:`envelope`: the older line form of the same reduction (alternating min/max points);
+- :func:`fixed_layout`: margins and gaps given in inches, set once (no layout engine: a
+  constrained or tight layout measures every tick label of every axes at each draw,
+  which was half the cost of a plotting stage).
 
 Nothing here sets the matplotlib backend; matplotlib is imported only by the functions
 that draw.
@@ -231,6 +234,38 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = PLOT_MAX_POINTS) ->
     tt = np.repeat(tb.mean(axis=1), 2)
     yy = np.column_stack([lo, hi]).ravel()
     return np.concatenate([tt, t[n:]]), np.concatenate([yy, y[n:]])
+
+
+def fixed_layout(fig, *, left_in: float = 0.9, right_in: float = 0.25, top_in: float = 0.4,
+                 bottom_in: float = 0.55, hspace_in: float = 0.35, wspace_in: float = 0.6) -> None:
+    """Place a figure's grid of subplots by fixed margins and gaps, in inches.
+
+    ``Figure.subplots_adjust`` takes the margins as fractions of the figure and the gaps
+    as fractions of the mean axes size: with figure width ``W``, ``ncols`` columns and a
+    gap ``g`` (inches) between them, the axes width is ``a = (W (right - left) - (ncols -
+    1) g) / ncols`` and ``wspace = g / a`` (rows alike with the height). Stating the
+    layout in inches keeps the text clear of the axes whatever the figure's size, without
+    the layout engine's per-draw measuring of every label.
+
+    Parameters
+    ----------
+    fig : matplotlib Figure whose axes come from one grid (``plt.subplots``).
+    left_in, right_in, top_in, bottom_in : margins, inches (room for the tick labels,
+        axis labels, title and a right-hand secondary axis).
+    hspace_in, wspace_in : gaps between rows and between columns, inches.
+    """
+    w_in, h_in = fig.get_size_inches()
+    grid = next((ax.get_subplotspec().get_gridspec() for ax in fig.axes if ax.get_subplotspec() is not None), None)
+    nrows, ncols = grid.get_geometry() if grid is not None else (1, 1)
+    left, right = left_in / w_in, 1.0 - right_in / w_in
+    bottom, top = bottom_in / h_in, 1.0 - top_in / h_in
+    axes_w = (w_in * (right - left) - (ncols - 1) * wspace_in) / ncols
+    axes_h = (h_in * (top - bottom) - (nrows - 1) * hspace_in) / nrows
+    if axes_w <= 0 or axes_h <= 0:
+        raise ValueError(f"margins and gaps leave no room for the axes in a {w_in:g} x {h_in:g} in figure")
+    fig.set_layout_engine(None)
+    fig.subplots_adjust(left=left, right=right, bottom=bottom, top=top,
+                        wspace=wspace_in / axes_w, hspace=hspace_in / axes_h)
 
 
 def run_of_folder(folder) -> int | None:
