@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
-from pipeline.plotting import flight_title, truth_of_run
+from pipeline.plotting import fixed_layout, flight_title, truth_of_run
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog, geodesy
@@ -331,7 +331,7 @@ def plot_llplot(folder, drawn: dict | None = None):
     ax.set_title(f"flown track (azimuthal equidistant about {lat0:.3f}°, {lon0:.3f}°)", fontsize=9)
     ov.set_title(f"DME stations of the channel plan within {PLAN_STATION_MAX_NMI:g} n.mi.", fontsize=9)
     fig.suptitle(flight_title(d, "LLPLOT ground tracks"), fontsize=10, x=0.01, ha="left")
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    fixed_layout(fig, left_in=0.85, right_in=0.2, top_in=0.75, bottom_in=0.6, wspace_in=0.9)
     xlim, ylim = _fill_box(ax, ax.get_xlim(), ax.get_ylim())
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
@@ -395,15 +395,18 @@ def plot_llplot(folder, drawn: dict | None = None):
             labels.append(lab)
     legend = ax.legend(handles, labels, loc="best", fontsize=8, framealpha=0.9)
     ov.legend(loc="lower right", fontsize=7)
-    fig.canvas.draw()
+    # the layout is fixed: the boxes are measured with the renderer once the equal-aspect
+    # axes have their final shape, without drawing the figure (savefig draws it once)
+    for a in (ax, ov):
+        a.apply_aspect()
     r = fig.canvas.get_renderer()
     track_xy = np.column_stack([x_all, y_all])
     avoid = [legend.get_window_extent(r), bar_text.get_window_extent(r)]
     notes = place_labels(ax, lm_items + st_main, avoid, np.vstack([track_xy, np.reshape(marker_xy, (-1, 2))]))
     notes_ov = place_labels(ov, st_over, [ov.get_legend().get_window_extent(r)],
                             np.vstack([track_xy, np.reshape([p[:2] for p in st_over], (-1, 2))]))
-    fig.canvas.draw()
-    r = fig.canvas.get_renderer()
+    for a in (ax, ov):
+        a.apply_aspect()
     drawn["label_boxes"] = [(n.get_text(), Text.get_window_extent(n, r)) for n in notes]
     drawn["overview_label_boxes"] = [(n.get_text(), Text.get_window_extent(n, r)) for n in notes_ov]
     drawn["figure_px"] = (float(fig.bbox.width), float(fig.bbox.height))

@@ -27,7 +27,7 @@ import pandas as pd  # noqa: E402
 from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 
 from pipeline.flightdir import flight_file, open_folder, select_time  # noqa: E402
-from pipeline.plotting import TIME_LABEL, flight_title, minutes, truth_of_run
+from pipeline.plotting import TIME_LABEL, fixed_layout, flight_title, minutes, truth_of_run
 from pipeline.results import StageResult
 from pipeline.suspects import value_suspect_rows  # noqa: E402
 from reference.catalog import landmark  # noqa: E402
@@ -270,8 +270,9 @@ def plot_yprgrf(
         if fast_window_s:
             ax.axvspan(minutes(fast_window_s[0]), minutes(fast_window_s[1]), color="tab:olive", alpha=0.15, lw=0,
                        label="fast data")
-        for tm, _ in marks:
-            ax.axvline(minutes(tm), color="tab:red", lw=0.7, ls="--")
+        if marks:                        # one collection of landmark lines per axes (not one artist each)
+            ax.vlines(minutes([tm for tm, _ in marks]), 0.0, 1.0, transform=ax.get_xaxis_transform(),
+                      colors="tab:red", lw=0.7, linestyles="--")
     for ax, eax, (label, col, tcol, scale, wraps) in zip(axes, err_axes, PANELS):
         ax.set_ylabel(label, fontsize=8)
         eax.set_ylabel(_error_label(label), fontsize=8)
@@ -335,7 +336,8 @@ def plot_yprgrf(
     err_axes[-1].set_xlabel(TIME_LABEL)
     if title:
         fig.suptitle(title, fontsize=10, x=0.01, y=0.995, ha="left")
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    # fixed margins: room at the top for the title, the figure legend and the landmark names
+    fixed_layout(fig, left_in=0.75, right_in=0.2, top_in=1.45, bottom_in=0.55, hspace_in=0.3, wspace_in=0.95)
     if handles:
         fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.975), fontsize=7,
                    ncol=len(labels), frameon=False)

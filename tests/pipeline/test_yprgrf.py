@@ -85,7 +85,9 @@ def test_six_panels_labels_units_and_data_ranges():
     spans = [p for p in axes[0].patches]
     extents = sorted((round(p.get_x() * 60, 3), round((p.get_x() + p.get_width()) * 60, 3)) for p in spans)
     assert extents == [(-120.0, 0.0), (200.0, 260.0)]
-    marks = [ln.get_xdata()[0] * 60 for ln in axes[0].get_lines() if ln.get_linestyle() == "--"]
+    from matplotlib.collections import LineCollection
+
+    marks = [seg[0, 0] * 60 for c in axes[0].collections if isinstance(c, LineCollection) for seg in c.get_segments()]
     assert sorted(marks) == pytest.approx([100.0, 400.0])
     texts = [t.get_text() for t in axes[0].texts]
     assert "MOFFETT-A" in texts and "CROWS-AP" in texts
