@@ -16,6 +16,8 @@ SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.installed
+# every numba kernel compiled into its cache once per venv (tetrad warmup)
+WARM_STAMP := $(VENV)/.warmed
 BIN := $(VENV)/bin
 TETRAD := $(BIN)/tetrad
 OUT := out
@@ -43,6 +45,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[test]'
 	@touch $@
 
+# numba caches each compiled kernel next to its module (__pycache__, ignored by git); on a
+# fresh clone the cache is empty and every process of the first make or test run would
+# compile the same kernels (13-34 s each). The warm-up compiles them once, after the venv.
+$(WARM_STAMP): | $(STAMP)
+	$(TETRAD) warmup $(DEGRADED_OK)
+	@touch $@
+
 # JupyterLab (the optional 'lab' extra) in the same venv, so the notebooks' kernel
 # ("python3", the venv's ipykernel) imports this checkout
 LAB_STAMP := $(VENV)/.installed-lab
@@ -50,8 +59,9 @@ $(LAB_STAMP): $(STAMP)
 	$(BIN)/python -m pip install -q -e '.[test,lab]'
 	@touch $@
 
-.PHONY: venv demo test bench clean faultstudy lab campaign
+.PHONY: venv warmup demo test bench clean faultstudy lab campaign
 venv: $(STAMP)
+warmup: $(WARM_STAMP)
 
 # JupyterLab on notebooks/ with the venv's kernel (Ctrl-C stops it)
 lab: $(LAB_STAMP)
@@ -59,7 +69,7 @@ lab: $(LAB_STAMP)
 
 # --- the reduction chain, per flight folder --------------------------------------------
 .SECONDEXPANSION:
-$(OUT)/%/tape.tap $(OUT)/%/truth.parquet: $$(call plan_file,$$*) $(STAMP) $(NAVSIM_SRC)
+$(OUT)/%/tape.tap $(OUT)/%/truth.parquet: $$(call plan_file,$$*) $(STAMP) $(NAVSIM_SRC) | $(WARM_STAMP)
 	$(TETRAD) simulate $(call plan_file,$*) -o $(OUT)/$* --seed $(call seed_of,$*) --faults $(call faults_of,$*)
 
 $(OUT)/%/quicklook.txt: $(OUT)/%/tape.tap
@@ -97,7 +107,7 @@ $(OUT)/%/report.html: $$(addprefix $(OUT)/%/,$$(REPORT_INPUTS)) pipeline/report.
 FS_ENVS := static sine-0.1hz sine-2hz flight
 FS_DIRS := $(addprefix $(OUT)/fs-,$(FS_ENVS))
 
-$(OUT)/fs-%/tape.tap $(OUT)/fs-%/truth.parquet: navsim/plans/faultstudy/%.toml $(STAMP) $(NAVSIM_SRC)
+$(OUT)/fs-%/tape.tap $(OUT)/fs-%/truth.parquet: navsim/plans/faultstudy/%.toml $(STAMP) $(NAVSIM_SRC) | $(WARM_STAMP)
 	$(TETRAD) simulate $< -o $(OUT)/fs-$* --seed $(SEED)
 
 $(OUT)/faultstudy/faultstudy.csv: $(addsuffix /fast.parquet,$(FS_DIRS))
@@ -110,7 +120,7 @@ faultstudy: $(OUT)/faultstudy/faultstudy.csv
 # simulated and reduced on a local dask cluster, resumably (a flight whose outputs are newer
 # than its plan.toml is not redone); exit 1 (some flight degraded or failed) goes on
 CAMPAIGN_WORKERS ?= 2
-campaign: $(STAMP)
+campaign: $(STAMP) | $(WARM_STAMP)
 	$(TETRAD) campaign -o $(OUT)/campaign --workers $(CAMPAIGN_WORKERS) $(DEGRADED_OK)
 	@sed -n '/^PROGRAM STATISTICS/,/^$$/p' $(OUT)/campaign/campaign.txt
 
@@ -131,11 +141,12 @@ demo: $(addprefix $(OUT)/$(FLIGHT)/,$(FLIGHT_PRODUCTS))
 	@echo "flight report (open in a browser): $(OUT)/$(FLIGHT)/report.html"
 
 # the whole suite, slow tests included, on both cores (pytest -m "not slow" is the quick loop)
-test: $(STAMP)
+test: $(STAMP) | $(WARM_STAMP)
 	$(BIN)/python -m pytest -n 2 --dist loadfile
 
-bench: $(STAMP)
-	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+# every bench (quick mode), one summary table; bench/all.py --help for the long ones
+bench: $(STAMP) | $(WARM_STAMP)
+	$(BIN)/python bench/all.py
 
 clean:
 	rm -rf $(OUT)

@@ -43,7 +43,7 @@ def _this_checkout(tmp_path) -> list[str]:
         time.sleep(0.05)                         # (a stamp ahead of the clock makes every output out of date)
     now = time.time()
     os.utime(stamp, (now, now))
-    return [f"STAMP={stamp}", f"TETRAD={sys.executable} -m pipeline.cli"]
+    return [f"STAMP={stamp}", f"WARM_STAMP={stamp}", f"TETRAD={sys.executable} -m pipeline.cli"]
 
 
 def test_a_flight_folder_is_named_by_plan_seed_and_faults(tmp_path):
@@ -81,7 +81,7 @@ def test_make_lab_installs_the_lab_extra_and_starts_jupyterlab_on_the_notebooks(
     fresh.touch()
     later = time.time() + 60                       # installed after the venv (stamped at +5 s)
     os.utime(fresh, (later, later))
-    again = _make(f"LAB_STAMP={fresh}", *_this_checkout(tmp_path)[:1], "lab").stdout
+    again = _make(f"LAB_STAMP={fresh}", *_this_checkout(tmp_path)[:2], "lab").stdout
     assert "pip install" not in again and "jupyter lab --notebook-dir=notebooks" in again
 
 
@@ -142,3 +142,23 @@ def test_the_readme_walkthrough_as_written(tmp_path):
     nb = json.loads((ROOT / "notebooks" / "01-explore-a-flight.ipynb").read_text())
     assert 'FLIGHT = REPO / "out" /' in "".join(nb["cells"][1]["source"])
     assert "make lab" in section and "01-explore-a-flight.ipynb" in section
+
+
+def test_the_numba_warmup_runs_once_per_venv_after_it_is_built(tmp_path):
+    """A fresh clone: the venv is built, then `tetrad warmup` compiles the kernels into their
+    cache, before the first simulation and before the tests; with its stamp present, never again."""
+    stamp, warm = tmp_path / "venv-stamp", tmp_path / "warm-stamp"
+    args = [f"STAMP={stamp}", f"WARM_STAMP={warm}", f"OUT={tmp_path}"]
+    for goal in ("demo", "test", "bench"):
+        out = _make(*args, goal).stdout
+        assert "pip install -q -e '.[test]'" in out, goal
+        assert out.index("pip install -q -e") < out.index("tetrad warmup") < out.index(
+            "tetrad simulate" if goal == "demo" else "-m pytest -n 2" if goal == "test" else "python bench/all.py"), goal
+        assert f"touch {warm}" in out
+    stamp.touch()
+    warm.touch()
+    later = time.time() + 60          # the venv rebuilt after the warm-up: no second warm-up
+    os.utime(stamp, (later, later))
+    assert "warmup" not in _make(*args, "test").stdout
+    ignored = (ROOT / ".gitignore").read_text().split()
+    assert {"__pycache__/", "*.nbi", "*.nbc"} <= set(ignored)   # numba's cache files are never committed
