@@ -41,13 +41,14 @@ from pipeline.decode.report import DecodeReport, RunDigest, RunQuality, RunRepor
 from pipeline.decode.state import SuspectStream, scaled_header, state_columns
 from pipeline.decode.times import RunTimes, resolve_times, unwrap_blocks
 from pipeline.flightdir import flight_id
+from pipeline.options import FLTST_EVERY_S
 from tapeformat.errors import TapeFormatError
 from tapeformat.reader import read_tape, read_tape_chunks
 from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
 from tetradcore.io import provenance, sha256_file
 
 STAGE = "fltst"
-DEFAULT_EVERY_S = 60.0             #: interval of the attitude and range tabulation, s of navigation
+DEFAULT_EVERY_S = FLTST_EVERY_S    #: interval of the attitude and range tabulation, s of navigation
 #: decoded records per piece of the tape (docs/fltst.md, memory): the default one-hour
 #: tape (about 4,000 records) is one piece, so one solve of the fast-data repair
 CHUNK_RECORDS = 8192

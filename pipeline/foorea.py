@@ -32,6 +32,7 @@ import pandas as pd
 from pipeline import spectra
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, sensor_increments
+from pipeline.options import FOOREA_CHANNEL, FOOREA_RESOLUTION_HZ
 from pipeline.plotting import TIME_LABEL, fixed_layout, flight_title, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
@@ -42,8 +43,8 @@ from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD
 STAGE = "foorea"
 
 ALIASES = {"roll-gyro": "gyro1", "pitch-gyro": "gyro2", "yaw-gyro": "gyro3", "skew-gyro": "gyro4"}
-DEFAULT_CHANNEL = "gyro2"
-DEFAULT_RESOLUTION_HZ = 0.05
+DEFAULT_CHANNEL = FOOREA_CHANNEL
+DEFAULT_RESOLUTION_HZ = FOOREA_RESOLUTION_HZ
 _GYRO_ROLE = ("roll", "pitch", "yaw", "skew")
 
 

@@ -30,6 +30,7 @@ import pandas as pd
 
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, Increments, sensor_increments, window_rows
+from pipeline.options import MYGRAF_THRESHOLD_COUNTS, MYGRAF_WINDOW_FRAMES
 from pipeline.plotting import TIME_LABEL, fixed_layout, flight_title, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
@@ -42,8 +43,8 @@ from tetradcore.units import ARCSEC_RAD, DEG_RAD
 STAGE = "mygraf"
 
 #: Report defaults: detection threshold 8 counts (report p. 12), CPU1's 10-frame window.
-DEFAULT_THRESHOLD_COUNTS = 8.0
-DEFAULT_WINDOW_FRAMES = 10
+DEFAULT_THRESHOLD_COUNTS = MYGRAF_THRESHOLD_COUNTS
+DEFAULT_WINDOW_FRAMES = MYGRAF_WINDOW_FRAMES
 
 
 

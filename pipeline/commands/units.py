@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 from pipeline.commands.args import StageParser, run_stage
-from pipeline.flightdir import read_json_object
 from tetradcore.errors import TetradError
 
 STAGE = "units"
@@ -104,6 +103,8 @@ def describe_parquet(path: Path) -> list[str]:
 
 def describe_json(path: Path) -> list[str]:
     """The lines ``tetrad units`` prints for a JSON product."""
+    from pipeline.flightdir import read_json_object      # pandas and pyarrow: not for --help
+
     obj = read_json_object(path)
     prov = obj.get("provenance") if isinstance(obj.get("provenance"), dict) else {}
     rows = list(_members({k: v for k, v in obj.items() if k != "provenance"}))

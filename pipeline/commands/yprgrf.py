@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 
-from pipeline import yprgrf
 from pipeline.commands.args import StageParser, add_out, emit, run_stage
 
 READS = ("DIR/state.parquet", "DIR/truth.parquet (if present)", "DIR/header.json")
@@ -12,7 +11,7 @@ WRITES = ("DIR/plots/yprgrf.png (or -o PNG)",)
 
 
 def build_parser() -> StageParser:
-    p = StageParser(yprgrf.STAGE, reads=READS, writes=WRITES, description="Plot north and east velocity, altitude, yaw, pitch and roll "
+    p = StageParser("yprgrf", reads=READS, writes=WRITES, description="Plot north and east velocity, altitude, yaw, pitch and roll "
                     "of a flight folder against navigation time (report Figures 23-24); write "
                     "plots/yprgrf.png.")
     p.add_argument("dir", metavar="DIR", help="flight folder (state.parquet; truth.parquet if present)")
@@ -27,10 +26,11 @@ def main(argv: list[str] | None = None) -> int:
     """Parse, plot, print ``wrote PNG`` (and a warning for missing columns); the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    from pipeline import yprgrf  # the stage's libraries only once there is work (not for --help)
     result = yprgrf.run(args.dir, start_s=args.start, end_s=args.end, overlay_truth=not args.no_truth,
                         output=args.out, argv=argv)
     return emit(result)
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(run_stage(main, sys.argv[1:], yprgrf.STAGE))
+    sys.exit(run_stage(main, sys.argv[1:], "yprgrf"))

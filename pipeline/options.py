@@ -1,0 +1,20 @@
+"""Defaults of the stages' options that their command lines show, in a module that imports
+nothing: ``tetrad STAGE --help`` builds its parser from here without importing the stage
+(numpy, pandas, pyarrow, numba, matplotlib: 1.5 s of CPU before a line of help).
+
+The stages take their defaults from here too (re-exported under their old names,
+``pipeline.fltst.DEFAULT_EVERY_S`` ...), so each value is written once.
+"""
+
+from __future__ import annotations
+
+#: FLTST: interval of the attitude and range tabulation, s of navigation.
+FLTST_EVERY_S = 60.0
+
+#: MYGRAF: parity-sum detection threshold, counts, and the window summed, frames.
+MYGRAF_THRESHOLD_COUNTS = 8.0
+MYGRAF_WINDOW_FRAMES = 10
+
+#: FOOREA: the channel analysed (the pitch gyro) and the frequency resolution, Hz.
+FOOREA_CHANNEL = "gyro2"
+FOOREA_RESOLUTION_HZ = 0.05
