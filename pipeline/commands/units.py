@@ -103,7 +103,7 @@ def describe_parquet(path: Path) -> list[str]:
 
 def describe_json(path: Path) -> list[str]:
     """The lines ``tetrad units`` prints for a JSON product."""
-    from pipeline.flightdir import read_json_object      # pandas and pyarrow: not for --help
+    from pipeline.flightdir import read_json_object  # pandas and pyarrow: not for --help
 
     obj = read_json_object(path)
     prov = obj.get("provenance") if isinstance(obj.get("provenance"), dict) else {}
