@@ -20,6 +20,10 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from tapeformat import RunData, pack_fast, read_tape, tape_bytes  # noqa: E402
 from tapeformat.layout import FAST_BY_NAME, MODE_BITS, fastdesc_word, pack_bits  # noqa: E402
 
+#: decode rate by CPU time: the target, and the figure before the performance work, MB/s
+TARGET_MB_S_CPU = 150.0
+BASELINE_MB_S_CPU = 125.0
+
 SUMS = [f"gsum{i}" for i in range(1, 5)] + [f"asum{i}" for i in range(1, 5)]
 
 
@@ -86,12 +90,14 @@ def main() -> int:
           f"(target >= 100 MB/s, < 50 ms)")
     print(f"decode (bytes):  {t_cpu * 1e3:7.1f} ms  {mb / t_cpu:7.1f} MB/s CPU time of this process "
           f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")
+    print(f"  by CPU time: target >= {TARGET_MB_S_CPU:g} MB/s: {mb / t_cpu / TARGET_MB_S_CPU:.2f} of it; "
+          f"{mb / t_cpu / BASELINE_MB_S_CPU:.2f}x the baseline {BASELINE_MB_S_CPU:g} MB/s")
     print(f"decode (file):   {t_file * 1e3:7.1f} ms  {mb / t_file:7.1f} MB/s")
     print(f"bare frombuffer + complement: {t_bare * 1e3:.2f} ms ({mb / t_bare:.0f} MB/s); "
           f"decode / bare = {t_dec / t_bare:.1f}x")
     print(f"encode one hour (3600 navigation + 1800 alignment records): {t_enc * 1e3:.1f} ms "
           f"(target well under 300 ms)")
-    return 0
+    return 0 if mb / t_cpu >= TARGET_MB_S_CPU else 1
 
 
 if __name__ == "__main__":

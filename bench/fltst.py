@@ -35,6 +35,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 TARGET_S = 0.15          #: the default tape in-process, s
+BASELINE_S = 0.46        #: the same before the performance work (0.38-0.54 s CPU), s
 TARGET_BER_RATIO = 3.0   #: time at a 1e-3 bit-error rate over the clean time
 TARGET_MB = 1000.0       #: peak memory on the 200-MB tape, MB
 BER = 1e-3
@@ -126,7 +127,8 @@ def main() -> int:
         w, c = best(res["clean"])
         ok &= c < TARGET_S
         print(f"  in-process, default tape: {w:.3f} s wall, {c:.3f} s CPU; target < {TARGET_S:g} s: "
-              f"{w / TARGET_S:.2f} (wall), {c / TARGET_S:.2f} (CPU) of it")
+              f"{w / TARGET_S:.2f} (wall), {c / TARGET_S:.2f} (CPU) of it; {c / BASELINE_S:.2f}x the baseline "
+              f"{BASELINE_S:g} s CPU")
         wb, cb = best(res["ber"])
         ok &= cb / c <= TARGET_BER_RATIO
         print(f"  bit-error rate {BER:g} / clean: {wb / w:.2f}x wall, {cb / c:.2f}x CPU; target <= "

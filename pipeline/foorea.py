@@ -33,7 +33,7 @@ from pipeline import spectra
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, sensor_increments
 from pipeline.options import FOOREA_CHANNEL, FOOREA_RESOLUTION_HZ
-from pipeline.plotting import TIME_LABEL, fixed_layout, flight_title, minutes, plot_envelope
+from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.errors import TetradError
@@ -371,7 +371,8 @@ def run(
         lines += [note] if note else []
     t, x, unit, label, psd, found = spectrum_of(fast, flight.calibration, channel, flight.aircraft, resolution_hz,
                                                 peaks, fmin_hz, what)
-    fig = plot_spectrum(t, x, psd, found, unit, label, flight)
+    with figure_style():
+        fig = plot_spectrum(t, x, psd, found, unit, label, flight)
     safe = channel.replace("/", "_")
     paths = {"plot": flight.path / "plots" / f"foorea-{safe}.png", "peaks": flight.path / f"foorea-{safe}.csv"}
     savefig_atomic(fig, paths["plot"], dpi=110)
@@ -417,7 +418,8 @@ def _default_segment(fast: pd.DataFrame, cal: Calibration, channel: str, what: s
 def spectrum_allan(flight: Flight, fast: pd.DataFrame, what: str) -> list[dict]:
     """Allan deviation of the four gyros: writes ``plots/foorea-allan.png`` and ``foorea-allan.csv``."""
     res = allan_of_gyros(fast, flight.calibration, what)
-    fig = plot_allan(res, flight)
+    with figure_style():
+        fig = plot_allan(res, flight)
     savefig_atomic(fig, flight.path / "plots" / "foorea-allan.png", dpi=110)
     plt.close(fig)
     keys = ["gyro", "arw_deg_per_sqrt_hr", "bias_instability_deg_per_hr", "bias_instability_tau_s", "bias_instability_is_bound", "quantization_arcsec", "record_s"]

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
-from pipeline.plotting import fixed_layout, flight_title, truth_of_run
+from pipeline.plotting import figure_style, fixed_layout, flight_title, truth_of_run
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog, geodesy
@@ -422,7 +422,8 @@ def _draw(d: Path, image: Path) -> dict:
     import matplotlib.pyplot as plt
 
     drawn: dict = {}
-    fig = plot_llplot(d, drawn)
+    with figure_style():
+        fig = plot_llplot(d, drawn)
     savefig_atomic(fig, image, dpi=110)
     plt.close(fig)
     return drawn

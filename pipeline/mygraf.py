@@ -31,7 +31,7 @@ import pandas as pd
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, Increments, sensor_increments, window_rows
 from pipeline.options import MYGRAF_THRESHOLD_COUNTS, MYGRAF_WINDOW_FRAMES
-from pipeline.plotting import TIME_LABEL, fixed_layout, flight_title, minutes, plot_envelope
+from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.assembly.parity import frame_parity_counts
@@ -168,7 +168,7 @@ def plot_sensors(inc: Increments, cal: Calibration, kind: str = "gyro", flight: 
         per_count = cal.aweight_ftps / inc.spacing_s                             # ft/s² per count/frame
         unit, name = "ft/s²", "accelerometer"
     fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
-    fixed_layout(fig, left_in=0.95, right_in=0.75, top_in=0.3, bottom_in=0.5, hspace_in=0.15)
+    fixed_layout(fig, left_in=0.95, right_in=0.9, top_in=0.3, bottom_in=0.5, hspace_in=0.15)
     for i, ax in enumerate(axes):
         y = np.where(inc.valid, counts[:, i], np.nan)
         plot_envelope(ax, minutes(inc.t_s), y, color=f"C{i}", lw=0.6)
@@ -299,11 +299,13 @@ def run(
     out = flight.path
     paths = {}
     for kind in ("gyro", "accel"):
-        fig = plot_sensors(inc, flight.calibration, kind, flight)
+        with figure_style():
+            fig = plot_sensors(inc, flight.calibration, kind, flight)
         paths[kind] = out / "plots" / f"mygraf-{kind}.png"
         savefig_atomic(fig, paths[kind], dpi=110)
         plt.close(fig)
-    fig = plot_parity(par, threshold_counts, window, flight.state, flight, inc.d)
+    with figure_style():
+        fig = plot_parity(par, threshold_counts, window, flight.state, flight, inc.d)
     paths["parity_plot"] = out / "plots" / "mygraf-parity.png"
     savefig_atomic(fig, paths["parity_plot"], dpi=110)
     plt.close(fig)

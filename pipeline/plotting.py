@@ -236,6 +236,20 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = PLOT_MAX_POINTS) ->
     return np.concatenate([tt, t[n:]]), np.concatenate([yy, y[n:]])
 
 
+def figure_style():
+    """The rc settings the stages draw their figures under (a context manager).
+
+    ``axes.titley = 1``: every title sits on the top of its axes, where matplotlib's
+    automatic placement puts it when no tick labels are on top (none of the stages'
+    axes has any), without measuring every axes' decorations at each draw (a tenth of a
+    plotting stage). Wrap the creation of a figure and its titles, not only the draw: an
+    axes reads the setting when it is made and when a title is set.
+    """
+    import matplotlib
+
+    return matplotlib.rc_context({"axes.titley": 1.0})
+
+
 def fixed_layout(fig, *, left_in: float = 0.9, right_in: float = 0.25, top_in: float = 0.4,
                  bottom_in: float = 0.55, hspace_in: float = 0.35, wspace_in: float = 0.6) -> None:
     """Place a figure's grid of subplots by fixed margins and gaps, in inches.

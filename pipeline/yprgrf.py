@@ -27,7 +27,7 @@ import pandas as pd  # noqa: E402
 from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 
 from pipeline.flightdir import flight_file, open_folder, select_time  # noqa: E402
-from pipeline.plotting import TIME_LABEL, fixed_layout, flight_title, minutes, truth_of_run
+from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, minutes, truth_of_run
 from pipeline.results import StageResult
 from pipeline.suspects import value_suspect_rows  # noqa: E402
 from reference.catalog import landmark  # noqa: E402
@@ -472,7 +472,8 @@ def run(
         truth = truth.loc[keep]
     reference = _reference(folder, start_s, end_s)
     fast_window = _fast_window(folder, start_s, end_s)
-    fig = plot_yprgrf(state, truth, fast_window, title=flight_title(folder, TITLE), reference=reference)
+    with figure_style():
+        fig = plot_yprgrf(state, truth, fast_window, title=flight_title(folder, TITLE), reference=reference)
     try:
         savefig_atomic(fig, out, dpi=110)
     except OSError as exc:
