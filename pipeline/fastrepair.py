@@ -51,7 +51,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
-from scipy.ndimage import maximum_filter1d
 
 from tetradcore.assembly.redundancy import parity_vector
 
@@ -303,6 +302,15 @@ def _chunk_medians(values: np.ndarray) -> np.ndarray:
     med = 0.5 * (srt[rows, lo] + srt[rows, hi])
     med = np.where(cnt % 2 == 1, srt[rows, hi], med)
     return np.where(cnt > 0, med, np.nan)
+
+
+
+def maximum_filter1d(x, size: int, **kwargs):
+    """:func:`scipy.ndimage.maximum_filter1d`, imported on the first call (scipy.ndimage is
+    0.4 s of CPU that ``fltst``'s start-up, and ``fltst --help``, need not pay)."""
+    from scipy.ndimage import maximum_filter1d as running_max
+
+    return running_max(x, size, **kwargs)
 
 
 @njit(cache=True)
