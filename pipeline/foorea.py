@@ -32,7 +32,8 @@ import pandas as pd
 from pipeline import spectra
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, sensor_increments
-from pipeline.plotting import TIME_LABEL, flight_title, minutes, plot_envelope
+from pipeline.options import FOOREA_CHANNEL, FOOREA_RESOLUTION_HZ
+from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.errors import TetradError
@@ -42,8 +43,8 @@ from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD
 STAGE = "foorea"
 
 ALIASES = {"roll-gyro": "gyro1", "pitch-gyro": "gyro2", "yaw-gyro": "gyro3", "skew-gyro": "gyro4"}
-DEFAULT_CHANNEL = "gyro2"
-DEFAULT_RESOLUTION_HZ = 0.05
+DEFAULT_CHANNEL = FOOREA_CHANNEL
+DEFAULT_RESOLUTION_HZ = FOOREA_RESOLUTION_HZ
 _GYRO_ROLE = ("roll", "pitch", "yaw", "skew")
 
 
@@ -132,14 +133,16 @@ LABEL_STEP_POINTS = 22              #: vertical step of stacked labels, points (
 
 
 def _make_room_for_labels(fig, ax) -> None:
-    """Raise the top of a log axis until its (stacked) labels end inside it."""
-    from matplotlib.text import Text
+    """Raise the top of a log axis until its (stacked) labels end inside it.
 
+    The figure's layout is fixed (:func:`pipeline.plotting.fixed_layout`), so the labels'
+    extents are measured with the canvas's renderer without drawing the figure (an
+    annotation's ``get_window_extent`` places it first).
+    """
     for _ in range(4):
-        fig.canvas.draw()
         r = fig.canvas.get_renderer()
         box = ax.get_window_extent(r)
-        over = max(Text.get_window_extent(a, r).y1 for a in ax.texts) - box.y1 + 12.0
+        over = max(a.get_window_extent(r).y1 for a in ax.texts) - box.y1 + 12.0
         if over <= 0:
             return
         lo, hi = ax.get_ylim()
@@ -147,9 +150,27 @@ def _make_room_for_labels(fig, ax) -> None:
         ax.set_ylim(lo, hi * 10 ** (1.3 * over * decades_per_px))
 
 
+def _room_on_the_right(fig, ax, layout: dict, clear_in: float = 0.1) -> None:
+    """Widen the right margin of a fixed layout until the peak labels of ``ax`` (which
+    run to the right of their peaks) end ``clear_in`` inside the figure."""
+    if not ax.texts:
+        return
+    right_in = layout["right_in"]
+    for _ in range(6):                     # a label moves left with its axes' right edge: repeat
+        r = fig.canvas.get_renderer()
+        right_px = max(a.get_window_extent(r).x1 for a in ax.texts)
+        over_in = (right_px - fig.bbox.width) / fig.dpi + clear_in
+        if over_in <= 0.01:
+            return
+        right_in += over_in
+        fixed_layout(fig, **{**layout, "right_in": right_in})
+
+
 def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str, label: str, flight: Flight | None = None):
     """Figure 30: time history (top) and PSD on a log scale with labelled peaks (bottom)."""
-    fig, (ax_t, ax_f) = plt.subplots(2, 1, figsize=(10, 8), constrained_layout=True)
+    fig, (ax_t, ax_f) = plt.subplots(2, 1, figsize=(10, 8))
+    layout = {"left_in": 1.0, "right_in": 0.3, "top_in": 0.35, "bottom_in": 0.55, "hspace_in": 0.9}
+    fixed_layout(fig, **layout)
     plot_envelope(ax_t, minutes(t_s), values, lw=0.6)
     ax_t.set_xlabel(TIME_LABEL)
     ax_t.set_ylabel(f"{label},\n{unit}")
@@ -185,6 +206,7 @@ def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str,
     ax_f.set_ylabel(f"power spectral density,\n({unit})²/Hz")
     ax_f.set_xlim(0, psd.fs_hz / 2)
     ax_f.set_ylim(top=float(np.max(psd.psd)) * 30)   # room for the labels
+    _room_on_the_right(fig, ax_f, layout)
     if any(lv for lv, _ in place.values()):
         _make_room_for_labels(fig, ax_f)
     ax_f.grid(True, which="both", lw=0.3)
@@ -195,7 +217,8 @@ def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str,
 def plot_allan(results: list[dict], flight: Flight | None = None):
     """Allan deviation of each gyro, deg/hr against averaging time, with the read-off
     slope lines (quantization −1, angle random walk −1/2, bias instability 0)."""
-    fig, axes = plt.subplots(2, 2, figsize=(10, 8), constrained_layout=True, sharex=True, sharey=True)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 8), sharex=True, sharey=True)
+    fixed_layout(fig, left_in=0.8, right_in=0.2, top_in=0.65, bottom_in=0.55, hspace_in=0.6, wspace_in=0.45)
     for ax, res in zip(axes.flat, results):
         tau, adev = res["tau_s"], res["adev_deg_s"] * 3600
         ax.loglog(tau, adev, "o-", ms=3, lw=1, label="overlapping Allan deviation")
@@ -348,7 +371,8 @@ def run(
         lines += [note] if note else []
     t, x, unit, label, psd, found = spectrum_of(fast, flight.calibration, channel, flight.aircraft, resolution_hz,
                                                 peaks, fmin_hz, what)
-    fig = plot_spectrum(t, x, psd, found, unit, label, flight)
+    with figure_style():
+        fig = plot_spectrum(t, x, psd, found, unit, label, flight)
     safe = channel.replace("/", "_")
     paths = {"plot": flight.path / "plots" / f"foorea-{safe}.png", "peaks": flight.path / f"foorea-{safe}.csv"}
     savefig_atomic(fig, paths["plot"], dpi=110)
@@ -394,7 +418,8 @@ def _default_segment(fast: pd.DataFrame, cal: Calibration, channel: str, what: s
 def spectrum_allan(flight: Flight, fast: pd.DataFrame, what: str) -> list[dict]:
     """Allan deviation of the four gyros: writes ``plots/foorea-allan.png`` and ``foorea-allan.csv``."""
     res = allan_of_gyros(fast, flight.calibration, what)
-    fig = plot_allan(res, flight)
+    with figure_style():
+        fig = plot_allan(res, flight)
     savefig_atomic(fig, flight.path / "plots" / "foorea-allan.png", dpi=110)
     plt.close(fig)
     keys = ["gyro", "arw_deg_per_sqrt_hr", "bias_instability_deg_per_hr", "bias_instability_tau_s", "bias_instability_is_bound", "quantization_arcsec", "record_s"]

@@ -30,7 +30,8 @@ import pandas as pd
 
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, Increments, sensor_increments, window_rows
-from pipeline.plotting import TIME_LABEL, flight_title, minutes, plot_envelope
+from pipeline.options import MYGRAF_THRESHOLD_COUNTS, MYGRAF_WINDOW_FRAMES
+from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.assembly.parity import frame_parity_counts
@@ -42,8 +43,8 @@ from tetradcore.units import ARCSEC_RAD, DEG_RAD
 STAGE = "mygraf"
 
 #: Report defaults: detection threshold 8 counts (report p. 12), CPU1's 10-frame window.
-DEFAULT_THRESHOLD_COUNTS = 8.0
-DEFAULT_WINDOW_FRAMES = 10
+DEFAULT_THRESHOLD_COUNTS = MYGRAF_THRESHOLD_COUNTS
+DEFAULT_WINDOW_FRAMES = MYGRAF_WINDOW_FRAMES
 
 
 
@@ -166,7 +167,8 @@ def plot_sensors(inc: Increments, cal: Calibration, kind: str = "gyro", flight: 
     else:
         per_count = cal.aweight_ftps / inc.spacing_s                             # ft/s² per count/frame
         unit, name = "ft/s²", "accelerometer"
-    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    fixed_layout(fig, left_in=0.95, right_in=0.9, top_in=0.3, bottom_in=0.5, hspace_in=0.15)
     for i, ax in enumerate(axes):
         y = np.where(inc.valid, counts[:, i], np.nan)
         plot_envelope(ax, minutes(inc.t_s), y, color=f"C{i}", lw=0.6)
@@ -191,7 +193,8 @@ def plot_parity(par: pd.DataFrame, threshold: float, window: int, state: pd.Data
     """
     extrema = state is not None and any(c in state.columns for c in ("gpmax_counts", "apmax_counts"))
     n = 5 if extrema else 4
-    fig, axes = plt.subplots(n, 1, figsize=(10, 2.2 * n + 1), constrained_layout=True)
+    fig, axes = plt.subplots(n, 1, figsize=(10, 2.2 * n + 1))
+    fixed_layout(fig, left_in=0.95, right_in=0.3, top_in=0.3, bottom_in=0.5, hspace_in=0.6)
     t = minutes(par["t_s"].to_numpy())
     for k, (sensor, key) in enumerate((("gyro", "gpar"), ("accelerometer", "apar"))):
         ax_r, ax_s = axes[2 * k], axes[2 * k + 1]
@@ -296,11 +299,13 @@ def run(
     out = flight.path
     paths = {}
     for kind in ("gyro", "accel"):
-        fig = plot_sensors(inc, flight.calibration, kind, flight)
+        with figure_style():
+            fig = plot_sensors(inc, flight.calibration, kind, flight)
         paths[kind] = out / "plots" / f"mygraf-{kind}.png"
         savefig_atomic(fig, paths[kind], dpi=110)
         plt.close(fig)
-    fig = plot_parity(par, threshold_counts, window, flight.state, flight, inc.d)
+    with figure_style():
+        fig = plot_parity(par, threshold_counts, window, flight.state, flight, inc.d)
     paths["parity_plot"] = out / "plots" / "mygraf-parity.png"
     savefig_atomic(fig, paths["parity_plot"], dpi=110)
     plt.close(fig)
