@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
-from pipeline.plotting import TIME_LABEL, flight_title, minutes, truth_of_run
+from pipeline.options import DMETOO_METHODS, DMETOO_WINDOW_S
+from pipeline.plotting import TIME_LABEL, fixed_layout, flight_title, minutes, truth_of_run
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog
@@ -46,7 +47,7 @@ TRUE_ERROR_UNITS = {"dn_truth_m": "m", "de_truth_m": "m"}
 
 
 #: The references ``run`` can compute (``--method``).
-METHODS = ("smooth", "epoch")
+METHODS = DMETOO_METHODS
 
 
 @dataclass
@@ -106,7 +107,7 @@ def output_paths(folder: Path, method: str = "smooth") -> dict[str, Path]:
             "report": folder / f"dmetoo{tag}.txt", "plot": folder / "plots" / f"dmetoo{tag}.png"}
 
 
-def run(folder, *, method: str = "smooth", window_s: float = EpochConfig.window_s,
+def run(folder, *, method: str = "smooth", window_s: float = DMETOO_WINDOW_S,
         argv: list[str] | None = None, plot: bool = True) -> DmetooResult:
     """The whole stage: reference, residuals, report and plot of one flight folder.
 
@@ -384,7 +385,8 @@ def _plot(path, res, lms, source, title: str = PLOT_TITLE):
             ax.legend(loc="best", fontsize=8)
     axes[-1].set_xlabel(TIME_LABEL)
     fig.suptitle(title, fontsize=10, x=0.01, ha="left")
-    fig.tight_layout(rect=(0, 0, 1, 0.98))
+    fixed_layout(fig, left_in=0.9, right_in=0.75 if has_truth else 0.25, top_in=0.55, bottom_in=0.55,
+                 hspace_in=0.3)
     info.update({"ylabels": [a.get_ylabel() for a in axes], "xlabel": axes[-1].get_xlabel(),
                  "ylims": [a.get_ylim() for a in axes], "xlim": axes[-1].get_xlim(),
                  "legends": [[t.get_text() for t in a.get_legend().get_texts()] if a.get_legend() else []

@@ -29,7 +29,8 @@ import pandas as pd
 
 from pipeline import tiltdrift as td
 from pipeline.flightdir import flight_file, flight_id_of, open_folder
-from pipeline.plotting import flight_title
+from pipeline.options import GTONYK_EVERY_S, GTONYK_MODELS, GTONYK_MODES, GTONYK_REFERENCES
+from pipeline.plotting import fixed_layout, flight_title
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from tetradcore.earth import ned_displacement_m
@@ -48,9 +49,9 @@ MAX_STATIC_SPEED_MPS = 15.0
 
 
 #: The choices of ``run``'s options (``--mode``, ``--model``, ``--reference``).
-MODES = ("position", "velocity", "both")
-MODELS = ("classical", "extended", "physical")
-REFERENCES = ("dme", "truth", "static")
+MODES = GTONYK_MODES
+MODELS = GTONYK_MODELS
+REFERENCES = GTONYK_REFERENCES
 
 
 @dataclass(frozen=True)
@@ -418,7 +419,7 @@ def _plot(path: Path, panels, folder: Path):
                 ax.set_title(flight_title(folder, f"GTONYK {kind} mode\n{growth}"), fontsize=10)
                 ax.legend(fontsize=8, loc="best")
         axes[1, j].set_xlabel("navigation time, min")
-    fig.tight_layout()
+    fixed_layout(fig, left_in=0.85, right_in=0.2, top_in=0.7, bottom_in=0.55, hspace_in=0.2, wspace_in=0.85)
     savefig_atomic(fig, path, dpi=110)
     plt.close(fig)
 
@@ -430,7 +431,7 @@ def _plot(path: Path, panels, folder: Path):
 def run(
     folder,
     *,
-    every_s: float = 60.0,
+    every_s: float = GTONYK_EVERY_S,
     mode: str = "position",
     model: str = "classical",
     weighted: bool = False,

@@ -18,3 +18,16 @@ MYGRAF_WINDOW_FRAMES = 10
 #: FOOREA: the channel analysed (the pitch gyro) and the frequency resolution, Hz.
 FOOREA_CHANNEL = "gyro2"
 FOOREA_RESOLUTION_HZ = 0.05
+
+#: DMETOO: the references it can compute (``--method``) and the epoch fixes' window, s
+#: (the ranges of the last ``window`` seconds; ``reference.multilat.EpochConfig``'s default,
+#: which a test keeps equal).
+DMETOO_METHODS = ("smooth", "epoch")
+DMETOO_WINDOW_S = 4.0
+
+#: GTONYK: the choices of ``--mode``, ``--model`` and ``--reference``, and the sampling
+#: interval of the errors, s.
+GTONYK_MODES = ("position", "velocity", "both")
+GTONYK_MODELS = ("classical", "extended", "physical")
+GTONYK_REFERENCES = ("dme", "truth", "static")
+GTONYK_EVERY_S = 60.0

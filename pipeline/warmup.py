@@ -47,6 +47,7 @@ KERNEL_MODULES = (
     "navsim.truth.kernel",
     "navsim.truth.flight",
     "pipeline.fastrepair",
+    "reference.multilat",
     "reference.smoother",
 )
 

@@ -157,7 +157,9 @@ def align_update(t_hat, om, v0, dv_b0, t, g, oz, ka, kb, kc, wk):
     tmp = wk[1]
     rotvec_to_mat(-ex, -ey, 0.0, r)
     matmul3(r, t_hat, tmp)
-    t_hat[:, :] = tmp
+    for i in range(3):          # element by element: callable from kernels compiled without NRT
+        for j in range(3):
+            t_hat[i, j] = tmp[i, j]
     orthonormalize(t_hat, tmp)
     return nx, ny
 

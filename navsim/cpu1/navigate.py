@@ -164,7 +164,9 @@ def nav_step(c_wb, c_ew, vel, vc, dth, dv, dt, baro_h, baro_on, k1, k2, k3, coni
     # position: C^e_w <- C^e_w R(ρ T)
     rotvec_to_mat(px, py, 0.0, rb)
     matmul3(c_ew, rb, tmp)
-    c_ew[:, :] = tmp
+    for i in range(3):          # element by element: callable from kernels compiled without NRT
+        for j in range(3):
+            c_ew[i, j] = tmp[i, j]
 
 
 def nav_step_reference(c_wb, c_ew, vel, vc, dth, dv, dt, baro_h, baro_on, k1, k2, k3,

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import sys
 
-from pipeline import gtonyk
 from pipeline.commands.args import StageParser, emit, run_stage
+from pipeline.options import GTONYK_EVERY_S, GTONYK_MODELS, GTONYK_MODES, GTONYK_REFERENCES
+
+STAGE = "gtonyk"
 
 READS = ("DIR/residuals.parquet (--reference dme)", "DIR/state.parquet",
          "DIR/truth.parquet (--reference truth)", "DIR/header.json")
@@ -14,18 +16,18 @@ WRITES = ("DIR/tiltdrift.json", "DIR/gtonyk.txt", "DIR/plots/gtonyk.png",
 
 
 def build_parser() -> StageParser:
-    p = StageParser(gtonyk.STAGE, reads=READS, writes=WRITES, description="Fit the tilt-drift error model (report Appendix A) to the "
+    p = StageParser(STAGE, reads=READS, writes=WRITES, description="Fit the tilt-drift error model (report Appendix A) to the "
                     "navigator's errors of one flight folder; write tiltdrift.json, gtonyk.txt "
                     "and plots/gtonyk.png (tiltdrift-truth.json, gtonyk-truth.txt and "
                     "plots/gtonyk-truth.png with --reference truth).")
     p.add_argument("dir", metavar="DIR", help="flight folder (residuals.parquet, state.parquet)")
-    p.add_argument("--every", type=float, default=60.0, metavar="S",
+    p.add_argument("--every", type=float, default=GTONYK_EVERY_S, metavar="S",
                    help="sampling interval of the errors, s (default 60, so that samples are "
                         "close to uncorrelated)")
-    p.add_argument("--mode", choices=gtonyk.MODES, default="position",
+    p.add_argument("--mode", choices=GTONYK_MODES, default="position",
                    help="fit position errors (flights), velocity errors (static laboratory runs: "
                         "the recorded velocity is the error), or both (default position)")
-    p.add_argument("--model", choices=gtonyk.MODELS, default="classical",
+    p.add_argument("--model", choices=GTONYK_MODELS, default="classical",
                    help="classical tilt-drift model (the report's apparent drift and error "
                         "growth); extended: error-state model at rest with Earth-rate coupling "
                         "(laboratory runs); physical: the navigator's error equations along the "
@@ -33,7 +35,7 @@ def build_parser() -> StageParser:
                         "are compared with the classical fit in the outputs")
     p.add_argument("--weighted", action="store_true",
                    help="weighted least squares with DMETOO's sigma_n_m/sigma_e_m (position mode)")
-    p.add_argument("--reference", choices=gtonyk.REFERENCES, default="dme",
+    p.add_argument("--reference", choices=GTONYK_REFERENCES, default="dme",
                    help="position reference of position mode: dme = DMETOO's residuals.parquet "
                         "(default); truth = STATE minus truth.parquet (simulated runs: the true "
                         "error); static = STATE minus the position at the start of navigation "
@@ -45,10 +47,11 @@ def main(argv: list[str] | None = None) -> int:
     """Parse, fit, print the warnings (stderr) and the one-line summary; the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    from pipeline import gtonyk  # the stage's libraries only once there is work (not for --help)
     result = gtonyk.run(args.dir, every_s=args.every, mode=args.mode, model=args.model,
                         weighted=args.weighted, reference=args.reference, argv=argv)
     return emit(result, stderr_first=True)
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(run_stage(main, sys.argv[1:], gtonyk.STAGE))
+    sys.exit(run_stage(main, sys.argv[1:], STAGE))

@@ -11,9 +11,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 HEAVY = ("pandas", "pyarrow", "numba", "matplotlib", "scipy", "bokeh", "dask", "distributed")
-#: Commands whose help imports none of HEAVY (dmetoo, gtonyk and report read option
-#: choices from their stage modules, which import them).
-LIGHT = ("fltst", "yprgrf", "llplot", "mygraf", "foorea", "run", "warmup", "quicklook", "units", "catalog")
+#: Commands whose help imports none of HEAVY (report reads its option choices from its
+#: stage module, which imports them).
+LIGHT = ("fltst", "yprgrf", "llplot", "mygraf", "foorea", "run", "warmup", "quicklook", "units", "catalog",
+         "dmetoo", "gtonyk")
 
 PROBE = """
 import contextlib, io, json, sys
@@ -39,3 +40,17 @@ def test_help_imports_no_heavy_library():
     imported = json.loads(res.stdout)
     for argv, mods in imported.items():
         assert not set(mods) & set(HEAVY), (argv, sorted(set(mods) & set(HEAVY)))
+
+
+def test_option_defaults_are_the_stages_own():
+    """pipeline.options holds the values the help shows; the stages and the library use them."""
+    from pipeline import dmetoo, gtonyk, options
+    from pipeline.commands import dmetoo as dmetoo_cmd
+    from pipeline.commands import gtonyk as gtonyk_cmd
+    from reference.multilat import EpochConfig
+
+    assert options.DMETOO_WINDOW_S == EpochConfig.window_s
+    assert dmetoo_cmd.STAGE == dmetoo.STAGE and gtonyk_cmd.STAGE == gtonyk.STAGE
+    assert dmetoo.METHODS == options.DMETOO_METHODS
+    assert (gtonyk.MODES, gtonyk.MODELS, gtonyk.REFERENCES) == (options.GTONYK_MODES, options.GTONYK_MODELS,
+                                                               options.GTONYK_REFERENCES)

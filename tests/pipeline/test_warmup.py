@@ -54,4 +54,4 @@ def test_the_warmup_leaves_every_kernel_on_the_reductions_path_compiled(capsys):
         assert k.writable, k
         assert k.signatures or k.inner or k.name in text.rsplit("compiled by their first caller): ", 1)[-1], k
     assert any(k.name == "pipeline.fastrepair._rolling_median_kernel" and k.signatures for k in res.kernels)
-    assert any(k.name == "reference.smoother.kalman_rts" and k.signatures for k in res.kernels)
+    assert any(k.name == "reference.smoother.kalman_rts_lean" and k.signatures for k in res.kernels)   # DMETOO's smoother
