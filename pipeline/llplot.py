@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
-from pipeline.plotting import figure_style, fixed_layout, flight_title, truth_of_run
+from pipeline.plotting import figure_style, fixed_layout, flight_title, truth_every
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog, geodesy
 from tetradcore.errors import TetradError
-from tetradcore.io import read_parquet, savefig_atomic
+from tetradcore.io import read_parquet, read_units, savefig_atomic
 from tetradcore.units import NMI_M
 
 STAGE = "llplot"
@@ -42,6 +42,8 @@ LABEL_OFFSETS = ((5, 4, "left", "bottom"), (5, -4, "left", "top"), (-5, 4, "righ
                  (12, 0, "left", "center"), (-12, 0, "right", "center"),
                  *((sx * 8, sy * (4 + 13 * k), "left" if sx > 0 else "right", "bottom" if sy > 0 else "top")
                    for k in (1, 2, 3) for sy in (1, -1) for sx in (1, -1)))
+#: A track is drawn through about this many of its rows (every step-th, at most twice as many).
+TRACK_MAX_POINTS = 1500
 #: Offsets farther than this (points) from their point get a leader line.
 LEADER_MIN_POINTS = 12.0
 
@@ -55,7 +57,9 @@ def project(lat_deg, lon_deg, lat0_deg, lon0_deg):
     return s * np.sin(a) / NMI_M, s * np.cos(a) / NMI_M
 
 
-def _thin(df, n_max=1500):
+def _thin(df, n_max=None):
+    """Every step-th row, ``step = max(1, len(df) // n_max)`` (default :data:`TRACK_MAX_POINTS`)."""
+    n_max = TRACK_MAX_POINTS if n_max is None else n_max
     step = max(1, len(df) // n_max)
     return df.iloc[::step]
 
@@ -220,6 +224,9 @@ def _inside(x, y, xlim, ylim) -> bool:
     return xlim[0] <= x <= xlim[1] and ylim[0] <= y <= ylim[1]
 
 
+#: The STATE columns the tracks use (:func:`pipeline.suspects.row_suspects` reads ``q_value_suspect``).
+STATE_COLUMNS = ("t_s", "lat_deg", "lon_deg", "nav", "q_value_suspect")
+
 #: How each track is drawn: label, colour, line style, width, end marker, z-order.
 TRACK_STYLES = {
     "navigator (STATE)": {"color": "C0", "ls": "-", "lw": 1.8, "marker": "o", "zorder": 3},
@@ -230,7 +237,13 @@ TRACK_STYLES = {
 
 def _tracks(d: Path) -> tuple[dict, float, float]:
     """The tracks to draw, ``{label: (t_s, lat_deg, lon_deg)}``, and the projection centre."""
-    state = read_parquet(flight_file(d, "state.parquet"), required=("t_s", "lat_deg", "lon_deg", "nav"))
+    path = flight_file(d, "state.parquet")
+    # STATE's spike flag when it has one (else the navigation columns it is computed from)
+    try:
+        cols = STATE_COLUMNS if "q_value_suspect" in read_units(path) else None
+    except Exception:                     # not parquet: read_parquet says so in one line
+        cols = None
+    state = read_parquet(path, required=("t_s", "lat_deg", "lon_deg", "nav"), columns=cols)
     nav = state[state["nav"].to_numpy(bool)]
     nav = nav[~row_suspects(nav)]
     if nav.empty:
@@ -248,9 +261,10 @@ def _tracks(d: Path) -> tuple[dict, float, float]:
         if len(dme):
             add("DME reference", dme)
     if (d / "truth.parquet").exists():
-        tru = truth_of_run(read_parquet(d / "truth.parquet", required=("t_s", "lat_deg", "lon_deg"),
-                                        columns=("t_s", "lat_deg", "lon_deg", "run")), d)
-        tru = tru[tru["t_s"].to_numpy(float) >= float(nav["t_s"].min())]
+        # the 40-Hz truth thinned as the other tracks are (every step-th row), read row
+        # group by row group: memory stays flat in flight length
+        tru = truth_every(d / "truth.parquet", d, ("lat_deg", "lon_deg"), TRACK_MAX_POINTS,
+                          t_min_s=float(nav["t_s"].min()), required=("lat_deg", "lon_deg"))
         if len(tru):
             add("truth", tru)
     lat0 = float(0.5 * (nav["lat_deg"].min() + nav["lat_deg"].max()))

@@ -306,3 +306,172 @@ def truth_of_run(truth, folder):
     if want is None or not np.any(runs == want):
         want = int(np.min(runs)) if runs.size else None
     return truth[runs == want] if want is not None else truth
+
+
+# --------------------------------------------------------------------------- truth, row group by row group
+#
+# truth.parquet holds the simulator's trajectory at 40 Hz (docs/format.md section 9):
+# 144 000 rows an hour, one row group an hour. Read whole it grows with the flight (a
+# 24-h table is 3.5 million rows); the readers below go through it one row group at a
+# time, only the columns asked for, as arrays, and keep only what a plot draws.
+
+
+def _frame(columns: dict, names):
+    """A DataFrame of ``names`` from arrays (an empty float column for a name missing)."""
+    import pandas as pd
+
+    return pd.DataFrame({c: columns.get(c, np.empty(0)) for c in names})
+
+
+def truth_run_wanted(path, folder) -> int | None:
+    """The run :func:`truth_of_run` selects from ``path`` (truth.parquet), or None when
+    the table has no ``run`` column (every row is kept).
+
+    The runs present come from each row group's statistics when they give one run
+    (minimum = maximum), else from its ``run`` column.
+    """
+    from tetradcore.io import iter_parquet_row_groups, open_parquet
+
+    runs: set[int] = set()
+    unsure = False
+    with open_parquet(path, required=("t_s",)) as pf:
+        k = pf.schema_arrow.get_field_index("run")
+        if k < 0:
+            return None
+        for i in range(pf.num_row_groups):
+            st = pf.metadata.row_group(i).column(k).statistics
+            if st is not None and st.has_min_max and st.min == st.max:
+                runs.add(int(st.min))
+            else:
+                unsure = True
+    if unsure:                 # a row group of several runs, or no statistics: read the column
+        runs = set()
+        for table in iter_parquet_row_groups(path, columns=["run"]):
+            runs.update(int(v) for v in np.unique(table.column("run").to_numpy()))
+    want = run_of_folder(folder)
+    if want is None or want not in runs:
+        want = min(runs) if runs else None
+    return want
+
+
+def _truth_chunks(path, want, columns, t_min_s, t_max_s, required):
+    """:func:`iter_truth_of_run` for a known run ``want`` (None: every row)."""
+    from tetradcore.io import iter_parquet_row_groups
+
+    cols = ["t_s", *(c for c in columns if c not in ("t_s", "run"))]
+    for table in iter_parquet_row_groups(path, required=("t_s", *required), columns=[*cols, "run"]):
+        t = table.column("t_s").to_numpy().astype(float, copy=False)
+        keep = np.ones(t.size, bool) if want is None else table.column("run").to_numpy() == want
+        if t_min_s is not None:
+            keep &= t >= t_min_s
+        if t_max_s is not None:
+            keep &= t <= t_max_s
+        out = {}
+        for c in cols:
+            if c in table.column_names:
+                a = t if c == "t_s" else table.column(c).to_numpy()
+                out[c] = a if keep.all() else a[keep]
+        yield out
+
+
+def iter_truth_of_run(path, folder, columns, *, t_min_s: float | None = None, t_max_s: float | None = None,
+                      required=()):
+    """The rows of ``path`` (truth.parquet) of the folder's run (the run of
+    :func:`truth_of_run`) with ``t_min_s <= t_s <= t_max_s``, one row group at a time.
+
+    Parameters
+    ----------
+    path : truth.parquet.
+    folder : the flight folder (its ``header.json`` names the run).
+    columns : the columns wanted besides ``t_s`` (those the file lacks are left out).
+    t_min_s, t_max_s : the time interval kept (either bound optional).
+    required : columns besides ``t_s`` the file must have (a :class:`TetradError` otherwise).
+
+    Yields
+    ------
+    dict
+        Column name -> array (``t_s`` first, float) of one row group's kept rows (possibly none).
+    """
+    yield from _truth_chunks(path, truth_run_wanted(path, folder), columns, t_min_s, t_max_s, required)
+
+
+def truth_near_times(path, folder, t_s, columns, *, t_min_s: float | None = None,
+                     t_max_s: float | None = None):
+    """The rows of the run's truth (:func:`iter_truth_of_run`) that interpolating it at
+    the instants ``t_s`` uses: for each column, the finite samples just before and at
+    or after each instant, and each row group's first and last, read row group by row
+    group (memory: one row group and the rows kept, at most four per instant).
+
+    Linear interpolation of the whole table at ``t_s`` (``np.interp`` after a stable sort
+    by time, the first of equal times kept, non-finite samples of a column left out) and
+    of the rows returned give the same values: the predecessor of an instant in the
+    whole table is the latest of its predecessors in the row groups, each of which is
+    kept (its bracket, or its group's last row when the instant lies past the group),
+    and likewise the successor; of equal times the first is kept; the whole table's
+    first and last finite times are kept, so the span is the same. An angle unwrapped
+    over the rows returned differs from the same angle unwrapped over the whole table
+    by whole turns only (each kept pair of neighbours is adjacent in both).
+
+    Parameters
+    ----------
+    path, folder, columns, t_min_s, t_max_s : as for :func:`iter_truth_of_run`.
+    t_s : the instants (s; any order; non-finite ones are ignored).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``t_s`` and the columns present, the kept rows in file order.
+    """
+    q = np.asarray(t_s, dtype=float)
+    q = np.sort(q[np.isfinite(q)])
+    kept: list[dict] = []
+    names = ["t_s", *(c for c in columns if c not in ("t_s", "run"))]
+    for chunk in iter_truth_of_run(path, folder, columns, t_min_s=t_min_s, t_max_s=t_max_s):
+        names = list(chunk)
+        t = chunk["t_s"]
+        mark = np.zeros(t.size, bool)
+        for col in names[1:]:
+            idx = np.flatnonzero(np.isfinite(t) & np.isfinite(chunk[col].astype(float, copy=False)))
+            if idx.size == 0:
+                continue
+            tt = t[idx]
+            if np.any(np.diff(tt) < 0):
+                order = np.argsort(tt, kind="stable")
+                idx, tt = idx[order], tt[order]
+            # instants outside the group's span use its first or last row, kept anyway
+            qq = q[np.searchsorted(q, tt[0], side="left"):np.searchsorted(q, tt[-1], side="right")]
+            pos = np.searchsorted(tt, qq, side="left")
+            near = np.concatenate([pos, pos - 1, [0, tt.size - 1]])
+            near = near[(near >= 0) & (near < tt.size)]
+            mark[idx[np.searchsorted(tt, tt[near], side="left")]] = True     # the first of equal times
+        if mark.any():
+            kept.append({c: a[mark] for c, a in chunk.items()})
+    return _frame({c: np.concatenate([k[c] for k in kept]) for c in names} if kept else {}, names)
+
+
+def truth_every(path, folder, columns, n_max: int, *, t_min_s: float | None = None, required=()):
+    """Every ``step``-th row of the run's truth from ``t_min_s`` on (:func:`iter_truth_of_run`),
+    ``step = max(1, n // n_max)`` with ``n`` the number of such rows: the rows
+    ``frame.iloc[::step]`` of the whole selection, read row group by row group (two
+    passes: the count, then the rows; memory: one row group and the rows kept).
+    ``required`` as for :func:`iter_truth_of_run`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``t_s`` and the columns present, about ``n_max`` rows (fewer than ``2 n_max``).
+    """
+    want = truth_run_wanted(path, folder)
+    n = sum(c["t_s"].size for c in _truth_chunks(path, want, [], t_min_s, None, required))
+    step = max(1, n // int(n_max))
+    kept: list[dict] = []
+    start = 0
+    names = ["t_s", *(c for c in columns if c not in ("t_s", "run"))]
+    for chunk in _truth_chunks(path, want, columns, t_min_s, None, required):
+        names = list(chunk)
+        size = chunk["t_s"].size
+        first = (-start) % step                  # the first global multiple of step in this chunk
+        if first < size:
+            kept.append({c: a[first::step] for c, a in chunk.items()})
+        start += size
+    return _frame({c: np.concatenate([k[c] for k in kept]) for c in names} if kept else {}, names)

@@ -27,12 +27,12 @@ import pandas as pd  # noqa: E402
 from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 
 from pipeline.flightdir import flight_file, open_folder, select_time  # noqa: E402
-from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, minutes, truth_of_run
+from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, minutes, truth_near_times
 from pipeline.results import StageResult
 from pipeline.suspects import value_suspect_rows  # noqa: E402
 from reference.catalog import landmark  # noqa: E402
 from tetradcore.errors import EXIT_DEGRADED, TetradError  # noqa: E402
-from tetradcore.io import read_parquet, read_provenance, savefig_atomic  # noqa: E402
+from tetradcore.io import read_parquet, read_provenance, read_units, savefig_atomic  # noqa: E402
 from tetradcore.units import FT_M, FTPS_MPS  # noqa: E402
 
 log = logging.getLogger(__name__)
@@ -418,6 +418,19 @@ def _fast_window(folder: Path, start_s: float | None, end_s: float | None) -> tu
     return (lo, hi) if hi > lo else None
 
 
+def _state_columns(path: Path) -> list[str] | None:
+    """The STATE columns the plot uses (None: every column, for a file without
+    ``q_value_suspect``, whose spike test :func:`pipeline.suspects.value_suspect_rows`
+    computes from the navigation columns)."""
+    try:
+        names = read_units(path)
+    except Exception:                 # not parquet: read_parquet says so in one line
+        return None
+    if "q_value_suspect" not in names:
+        return None
+    return ["t_s", "nav", "event", "q_value_suspect", *(p[1] for p in PANELS)]
+
+
 def run(
     folder: str | Path,
     *,
@@ -452,7 +465,7 @@ def run(
             raise TetradError(f"{name} {value}: must be a finite navigation time, s")
     out = _checked_output(folder, output)
     state_path = flight_file(folder, "state.parquet")
-    state = read_parquet(state_path, required=("t_s",))
+    state = read_parquet(state_path, required=("t_s",), columns=_state_columns(state_path))
     if len(state) == 0:
         raise TetradError(f"{state_path}: no rows (the tape held no slow blocks for this run)")
     missing = [col for _, col, _, _, _ in PANELS if col not in state.columns]
@@ -462,15 +475,11 @@ def run(
     state = select_time(state, start_s, end_s, what="state")
     truth = None
     if overlay_truth and (folder / "truth.parquet").exists():
-        truth = truth_of_run(read_parquet(folder / "truth.parquet", required=("t_s",),
-                                         columns=["t_s", "run", *(p[2] for p in PANELS)]), folder)
-        t = truth["t_s"].to_numpy()
-        keep = np.ones(len(t), bool)
-        if start_s is not None:
-            keep &= t >= start_s
-        if end_s is not None:
-            keep &= t <= end_s
-        truth = truth.loc[keep]
+        # only the rows interpolating the truth at STATE's instants uses (the plot draws
+        # and subtracts nothing else), read row group by row group: memory stays flat
+        # in flight length (the 40-Hz table of a 24-h flight is 3.5 million rows)
+        truth = truth_near_times(folder / "truth.parquet", folder, state["t_s"].to_numpy(dtype=float),
+                                 [p[2] for p in PANELS], t_min_s=start_s, t_max_s=end_s)
     reference = _reference(folder, start_s, end_s)
     fast_window = _fast_window(folder, start_s, end_s)
     with figure_style():

@@ -24,7 +24,7 @@ import hashlib
 import json
 import os
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -332,9 +332,9 @@ def _one_line(exc: BaseException) -> str:
     return f"{exc.__class__.__name__}: {' '.join(str(exc).split())}"
 
 
-def read_parquet(path: str | os.PathLike, required: Sequence[str] = (), columns: Sequence[str] | None = None) -> pd.DataFrame:
-    """Read a stage's parquet file, or raise :class:`TetradError` naming file and problem."""
-    path = Path(path)
+def _checked_columns(path: Path, required: Sequence[str], columns: Sequence[str] | None) -> list[str] | None:
+    """The columns of ``columns`` the file has (None: all), after checking that ``path``
+    exists, is parquet and has every ``required`` column (:class:`TetradError` otherwise)."""
     if not path.exists():
         raise TetradError(f"{path}: no such file (run the stage that writes it first)")
     try:
@@ -344,12 +344,62 @@ def read_parquet(path: str | os.PathLike, required: Sequence[str] = (), columns:
     missing = [c for c in required if c not in schema.names]
     if missing:
         raise TetradError(f"{path}: missing column {missing[0]!r}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
-    cols = None if columns is None else [c for c in columns if c in schema.names]
+    return None if columns is None else [c for c in columns if c in schema.names]
+
+
+def read_parquet(path: str | os.PathLike, required: Sequence[str] = (), columns: Sequence[str] | None = None) -> pd.DataFrame:
+    """Read a stage's parquet file, or raise :class:`TetradError` naming file and problem."""
+    path = Path(path)
+    cols = _checked_columns(path, required, columns)
     try:
         table = pq.read_table(path, columns=cols, page_checksum_verification=True)
     except (OSError, pa.ArrowException) as exc:   # a page checksum that fails, a body that cannot be read
         raise TetradError(f"{path}: corrupt parquet file ({_one_line(exc)})") from None
     return frame_with_units(table)
+
+
+def open_parquet(path: str | os.PathLike, required: Sequence[str] = ()) -> pq.ParquetFile:
+    """A stage's parquet file opened for reading by row group (its metadata, statistics
+    and row groups; pages read through it are checksum-verified), after the checks of
+    :func:`read_parquet`; a :class:`TetradError` naming the file and the problem otherwise.
+    Close it (``with``) when done."""
+    path = Path(path)
+    _checked_columns(path, required, None)
+    try:
+        return pq.ParquetFile(path, page_checksum_verification=True)
+    except (OSError, pa.ArrowException) as exc:
+        raise TetradError(f"{path}: corrupt parquet file ({_one_line(exc)})") from None
+
+
+def iter_parquet_row_groups(path: str | os.PathLike, required: Sequence[str] = (),
+                            columns: Sequence[str] | None = None) -> Iterator[pa.Table]:
+    """A stage's parquet file one row group at a time, in bounded memory.
+
+    The checks, verification and messages of :func:`read_parquet` (the columns the file
+    lacks are left out of ``columns``); a row group that cannot be read is a
+    :class:`TetradError` naming the file and the row group (1-based). The tables
+    concatenated and given to :func:`frame_with_units` are ``read_parquet(path, required,
+    columns)``; memory is one row group of the columns asked for, whatever the file's
+    length. Arrow tables, not frames: a reader that keeps a few rows of each group works
+    on their columns as arrays (a DataFrame copies its ``attrs``, the provenance, at
+    every selection).
+
+    Yields
+    ------
+    pyarrow.Table
+        The rows of one row group, with the file's schema metadata.
+    """
+    path = Path(path)
+    cols = _checked_columns(path, required, columns)
+    pf = open_parquet(path)
+    with pf:
+        for i in range(pf.num_row_groups):
+            try:
+                table = pf.read_row_group(i, columns=cols)
+            except (OSError, pa.ArrowException) as exc:
+                raise TetradError(f"{path}: row group {i + 1} of {pf.num_row_groups}: corrupt parquet file "
+                                  f"({_one_line(exc)})") from None
+            yield table
 
 
 def frame_with_units(table: pa.Table) -> pd.DataFrame:

@@ -37,3 +37,165 @@ def test_fixed_layout_refuses_margins_wider_than_the_figure():
     with pytest.raises(ValueError, match="no room for the axes in a 2 x 2 in figure"):
         fixed_layout(fig, left_in=1.0, right_in=1.0)
     plt.close(fig)
+
+
+# --------------------------------------------------------------------------- truth read row group by row group
+
+import json  # noqa: E402
+
+import pandas as pd  # noqa: E402
+import pyarrow as pa  # noqa: E402
+
+from pipeline.plotting import (  # noqa: E402
+    iter_truth_of_run,
+    truth_every,
+    truth_near_times,
+    truth_of_run,
+    truth_run_wanted,
+)
+from tetradcore.errors import TetradError  # noqa: E402
+from tetradcore.io import (  # noqa: E402
+    ParquetStream,
+    frame_with_units,
+    iter_parquet_row_groups,
+    open_parquet,
+    provenance,
+    read_parquet,
+)
+
+TRUTH_COLUMNS = ("t_s", "alt_m", "heading_deg", "run")
+
+
+def _truth_table(rng, runs=(1, 2), n=2000, rate_hz=40.0):
+    """Two runs' truth, each from its own start (they overlap in time), a heading turning
+    through north several times, a few NaN samples, and times with repeats."""
+    parts = []
+    for r in runs:
+        t = -5.0 + np.arange(n) / rate_hz
+        t[700:703] = t[700]                                    # repeated times
+        alt = 100.0 * r + np.cumsum(rng.normal(0.0, 0.5, n))
+        alt[rng.choice(n, 25, replace=False)] = np.nan          # non-finite samples of one column
+        hdg = np.mod(40.0 * t * r + rng.normal(0.0, 0.1, n), 360.0)
+        parts.append(pd.DataFrame({"t_s": t, "alt_m": alt, "heading_deg": hdg, "run": np.full(n, r)}))
+    return pd.concat(parts, ignore_index=True)
+
+
+def _write_row_groups(path, frame, rows_per_group):
+    with ParquetStream(path, {c: "1" for c in frame.columns}, prov=provenance("simulate", ["test"])) as out:
+        for k in range(0, len(frame), rows_per_group):
+            out.write(frame.iloc[k:k + rows_per_group].reset_index(drop=True))
+        out.close()
+
+
+def _interp(t_nav, frame, col, wraps=False):
+    """np.interp of the whole table after a stable sort, first of equal times kept (yprgrf's rule)."""
+    from pipeline.yprgrf import _truth_at
+
+    return _truth_at(t_nav, frame["t_s"].to_numpy(float), frame[col].to_numpy(float), wraps)
+
+
+@pytest.fixture(params=[333, 400], ids=["groups-across-runs", "one-run-a-group"])
+def truth_file(tmp_path, request):
+    """13 row groups, one holding the end of run 1 and the start of run 2 (its run from
+    the column); or 10, one run each (the runs from the row groups' statistics)."""
+    frame = _truth_table(np.random.default_rng(7))
+    _write_row_groups(tmp_path / "truth.parquet", frame, request.param)
+    (tmp_path / "header.json").write_text(json.dumps({"flight": "T", "run": 2}))
+    return tmp_path, frame
+
+
+def test_iter_parquet_row_groups_concatenates_to_read_parquet(truth_file):
+    d, frame = truth_file
+    chunks = list(iter_parquet_row_groups(d / "truth.parquet", columns=["t_s", "run", "nope"]))
+    size = max(c.num_rows for c in chunks)
+    assert len(chunks) == -(-len(frame) // size) and size in (333, 400)
+    whole = read_parquet(d / "truth.parquet", columns=["t_s", "run", "nope"])
+    got = frame_with_units(pa.concat_tables(chunks))
+    pd.testing.assert_frame_equal(got, whole)
+    assert got.attrs == whole.attrs and got.attrs["units"]["t_s"] == "1"
+
+
+def test_iter_parquet_row_groups_names_the_file_and_the_bad_row_group(truth_file):
+    d, _ = truth_file
+    (d / "text.parquet").write_text("not parquet")
+    with pytest.raises(TetradError, match=r"text\.parquet: not a parquet file"):
+        open_parquet(d / "text.parquet")
+    with pytest.raises(TetradError, match=r"nothing\.parquet: no such file"):
+        next(iter_parquet_row_groups(d / "nothing.parquet"))
+    with pytest.raises(TetradError, match=r"truth\.parquet: missing column 'lat_deg'"):
+        next(iter_parquet_row_groups(d / "truth.parquet", required=("t_s", "lat_deg")))
+    raw = bytearray((d / "truth.parquet").read_bytes())
+    with open_parquet(d / "truth.parquet") as pf:
+        meta = pf.metadata
+    col = meta.row_group(5).column(1)                         # alt_m of the sixth row group
+    mid = col.data_page_offset + col.total_compressed_size // 2
+    raw[mid] ^= 0xFF
+    (d / "bad.parquet").write_bytes(bytes(raw))
+    got = iter_parquet_row_groups(d / "bad.parquet")
+    for _ in range(5):
+        next(got)                                              # the first five row groups are sound
+    with pytest.raises(TetradError, match=rf"bad\.parquet: row group 6 of {meta.num_row_groups}: corrupt parquet file"):
+        next(got)
+
+
+def test_the_run_is_that_of_truth_of_run(truth_file, tmp_path):
+    d, frame = truth_file
+    assert truth_run_wanted(d / "truth.parquet", d) == 2                    # header.json's run
+    (d / "header.json").write_text(json.dumps({"run": 9}))                  # not in the table: the first
+    assert truth_run_wanted(d / "truth.parquet", d) == 1
+    got = [pd.DataFrame(c) for c in iter_truth_of_run(d / "truth.parquet", d, ["alt_m", "heading_deg"])]
+    pd.testing.assert_frame_equal(pd.concat(got, ignore_index=True),
+                                  truth_of_run(frame, d)[["t_s", "alt_m", "heading_deg"]].reset_index(drop=True))
+    frame.drop(columns="run").to_parquet(d / "one-run.parquet")                # no run column: every row
+    assert truth_run_wanted(d / "one-run.parquet", d) is None
+    assert sum(c["t_s"].size for c in iter_truth_of_run(d / "one-run.parquet", d, [])) == len(frame)
+
+
+@pytest.mark.parametrize("window", [(None, None), (3.0, 31.0)])
+def test_truth_near_times_interpolates_as_the_whole_table(truth_file, window):
+    d, frame = truth_file
+    t0, t1 = window
+    rng = np.random.default_rng(3)
+    t_nav = np.concatenate([np.arange(-10.0, 60.0, 1.0), rng.uniform(-6.0, 52.0, 50), [np.nan],
+                            frame["t_s"].to_numpy()[[0, 700, 1999]]])         # exact sample times, repeats
+    whole = truth_of_run(frame, d)
+    t = whole["t_s"].to_numpy()
+    whole = whole[(t >= (t0 if t0 is not None else -np.inf)) & (t <= (t1 if t1 is not None else np.inf))]
+    near = truth_near_times(d / "truth.parquet", d, t_nav, ["alt_m", "heading_deg"], t_min_s=t0, t_max_s=t1)
+    assert len(near) < 0.4 * len(whole)                                    # it keeps only what is interpolated
+    assert set(near["t_s"]) <= set(whole["t_s"])                           # genuine samples, none made up
+    for col, wraps in (("alt_m", False), ("heading_deg", True)):
+        want, got = _interp(t_nav, whole, col, wraps), _interp(t_nav, near, col, wraps)
+        assert np.array_equal(np.isnan(want), np.isnan(got))
+        ok = ~np.isnan(want)
+        if wraps:                                                          # the same angle, whole turns apart
+            assert np.allclose(np.mod(got[ok] - want[ok] + 180.0, 360.0) - 180.0, 0.0, atol=1e-9)
+        else:
+            assert np.array_equal(got[ok], want[ok])
+
+
+def test_truth_near_times_of_unsorted_row_groups(tmp_path):
+    """Row groups out of time order (and one unsorted inside): still the whole table's interpolation."""
+    frame = _truth_table(np.random.default_rng(11), runs=(1,), n=1200)
+    shuffled = pd.concat([frame.iloc[800:], frame.iloc[:400].iloc[::-1], frame.iloc[400:800]], ignore_index=True)
+    _write_row_groups(tmp_path / "truth.parquet", shuffled, 400)
+    t_nav = np.arange(-6.0, 26.0, 0.7)
+    near = truth_near_times(tmp_path / "truth.parquet", tmp_path, t_nav, ["alt_m"])
+    assert np.array_equal(_interp(t_nav, near, "alt_m"), _interp(t_nav, shuffled, "alt_m"), equal_nan=True)
+
+
+def test_truth_near_times_of_an_empty_selection(truth_file):
+    d, _ = truth_file
+    near = truth_near_times(d / "truth.parquet", d, np.arange(5.0), ["alt_m", "nope"], t_min_s=1e6)
+    assert len(near) == 0 and list(near.columns) == ["t_s", "alt_m"]
+
+
+@pytest.mark.parametrize("n_max", [1, 7, 150, 1000, 5000])
+def test_truth_every_is_every_step_th_row_of_the_whole_selection(truth_file, n_max):
+    d, frame = truth_file
+    whole = truth_of_run(frame, d)
+    whole = whole[whole["t_s"].to_numpy() >= 2.0][["t_s", "heading_deg"]].reset_index(drop=True)
+    step = max(1, len(whole) // n_max)
+    got = truth_every(d / "truth.parquet", d, ["heading_deg"], n_max, t_min_s=2.0)
+    pd.testing.assert_frame_equal(got, whole.iloc[::step].reset_index(drop=True), check_dtype=False)
+    assert len(got) < 2 * max(n_max, 1) or step == 1
