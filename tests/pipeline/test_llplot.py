@@ -144,3 +144,35 @@ def test_a_track_at_rest_is_drawn(tmp_path):
     (x0, x1), (y0, y1) = drawn["xlim"], drawn["ylim"]
     assert x0 < 0.0 < x1 and y0 < 0.0 < y1 and (x1 - x0) >= 1.0
     assert drawn["title"] == f"{tmp_path.name}: LLPLOT ground tracks"
+
+
+def test_the_truth_track_read_by_row_groups_is_the_whole_tables_thinned(tmp_path):
+    """truth.parquet of two runs (run 1 a tenth of a degree north) in row groups of an
+    odd size: the truth drawn is every step-th row of the folder's run from the
+    navigator's first navigation time, as thinning the whole table gives."""
+    import pandas as pd
+
+    from pipeline.plotting import truth_of_run
+    from tetradcore.io import ParquetStream, provenance
+
+    fl = build_flight(tmp_path, duration_s=600.0, seed=43, no_dme=True)
+    coarse = pd.read_parquet(fl.dir / "truth.parquet")                  # 1 Hz: resampled to 10 Hz
+    t = np.arange(coarse["t_s"].min(), coarse["t_s"].max(), 0.1)
+    one = pd.DataFrame({"t_s": t, **{c: np.interp(t, coarse["t_s"], coarse[c]) for c in ("lat_deg", "lon_deg")}})
+    both = pd.concat([one.assign(lat_deg=one["lat_deg"] + 0.1, run=1), one.assign(run=2)], ignore_index=True)
+    with ParquetStream(fl.dir / "truth.parquet", {c: "1" for c in both}, prov=provenance("test", [])) as out:
+        for k in range(0, len(both), 997):
+            out.write(both.iloc[k:k + 997].reset_index(drop=True))
+        out.close()
+    h = json.loads((fl.dir / "header.json").read_text())
+    (fl.dir / "header.json").write_text(json.dumps({**h, "run": 2}))
+    drawn = llplot.run(fl.dir).drawn
+    state = pd.read_parquet(fl.dir / "state.parquet")
+    whole = truth_of_run(both, fl.dir)
+    whole = whole[whole["t_s"] >= state.loc[state["nav"], "t_s"].min()]
+    want = llplot._thin(whole)
+    lat0, lon0 = drawn["center"]
+    x, y = llplot.project(want["lat_deg"], want["lon_deg"], lat0, lon0)
+    assert len(want) >= llplot.TRACK_MAX_POINTS and len(want) < len(whole) / 3
+    np.testing.assert_array_equal(drawn["truth"][0], x)
+    np.testing.assert_array_equal(drawn["truth"][1], y)

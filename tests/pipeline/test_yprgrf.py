@@ -206,3 +206,48 @@ def test_velocity_error_against_the_dme_reference_is_the_residuals_derivative(tm
     assert not _lines(fig.axes[8]) and "no reference" in fig.axes[8].texts[0].get_text()   # altitude: none
     write_parquet(tmp_path / "residuals.parquet", res, units, provenance("dmetoo", [], quality={"source": "epoch"}))
     assert not yprgrf.run(tmp_path).reference_overlaid
+
+
+@pytest.mark.parametrize("window", [(None, None), (50.0, 500.0)])
+def test_run_draws_from_the_truth_read_by_row_groups_what_the_whole_table_gives(tmp_path, monkeypatch, window):
+    """A truth table of two runs in row groups of an odd size (the stage reads only the
+    rows bracketing STATE's instants): the drawn truth and errors are those of the whole
+    table of the folder's run, and a corrupt row group is one line naming it."""
+    import json
+
+    from pipeline.plotting import truth_of_run
+    from tetradcore.io import ParquetStream, open_parquet
+
+    write_flight(tmp_path, truth=True, fast=False)
+    one = pd.read_parquet(tmp_path / "truth.parquet")
+    other = one.assign(vn_mps=one["vn_mps"] + 50.0, heading_deg=np.mod(one["t_s"] * 7.0, 360.0))
+    both = pd.concat([other.assign(run=1), one.assign(heading_deg=np.mod(one["t_s"] * 3.0, 360.0), run=2)],
+                     ignore_index=True)
+    with ParquetStream(tmp_path / "truth.parquet", {c: "1" for c in both}, prov=provenance("test", [])) as out:
+        for k in range(0, len(both), 7001):
+            out.write(both.iloc[k:k + 7001].reset_index(drop=True))
+        out.close()
+    (tmp_path / "header.json").write_text(json.dumps({"flight": "T", "run": 2}))
+    seen = {}
+    real = yprgrf.plot_yprgrf
+    monkeypatch.setattr(yprgrf, "plot_yprgrf", lambda state, truth, *a, **k: (
+        seen.update(state=state, truth=truth), real(state, truth, *a, **k))[1])
+    t0, t1 = window
+    res = yprgrf.run(tmp_path, start_s=t0, end_s=t1)
+    assert res.exit_code == 0 and res.truth_overlaid
+    whole = truth_of_run(both, tmp_path)
+    t = whole["t_s"].to_numpy()
+    whole = whole[(t >= (t0 if t0 is not None else -np.inf)) & (t <= (t1 if t1 is not None else np.inf))]
+    assert len(seen["truth"]) < len(whole) / 5
+    got, want = yprgrf.error_series(seen["state"], seen["truth"]), yprgrf.error_series(seen["state"], whole)
+    assert set(got) == set(want) == {"t_s", "vn_mps", "ve_mps", "alt_m", "heading_deg", "pitch_deg", "roll_deg"}
+    for col in want:
+        np.testing.assert_allclose(got[col], want[col], rtol=0, atol=1e-9)
+    assert np.nanmax(np.abs(want["vn_mps"])) < 1.0 / 0.3048          # run 2's truth, not run 1's (+50 m/s)
+    raw = bytearray((tmp_path / "truth.parquet").read_bytes())
+    with open_parquet(tmp_path / "truth.parquet") as pf:              # the vn_mps pages of row group 2
+        chunk = pf.metadata.row_group(1).column(pf.schema_arrow.get_field_index("vn_mps"))
+    raw[chunk.data_page_offset + chunk.total_compressed_size // 2] ^= 0xFF
+    (tmp_path / "truth.parquet").write_bytes(bytes(raw))
+    with pytest.raises(TetradError, match=r"truth\.parquet: row group 2 of 7: corrupt parquet file"):
+        yprgrf.run(tmp_path)
