@@ -24,7 +24,7 @@ from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog, geodesy
 from tetradcore.errors import TetradError
-from tetradcore.io import read_parquet, read_units, savefig_atomic
+from tetradcore.io import open_parquet, read_parquet, savefig_atomic
 from tetradcore.units import NMI_M
 
 STAGE = "llplot"
@@ -239,10 +239,8 @@ def _tracks(d: Path) -> tuple[dict, float, float]:
     """The tracks to draw, ``{label: (t_s, lat_deg, lon_deg)}``, and the projection centre."""
     path = flight_file(d, "state.parquet")
     # STATE's spike flag when it has one (else the navigation columns it is computed from)
-    try:
-        cols = STATE_COLUMNS if "q_value_suspect" in read_units(path) else None
-    except Exception:                     # not parquet: read_parquet says so in one line
-        cols = None
+    with open_parquet(path) as pf:
+        cols = STATE_COLUMNS if "q_value_suspect" in pf.schema_arrow.names else None
     state = read_parquet(path, required=("t_s", "lat_deg", "lon_deg", "nav"), columns=cols)
     nav = state[state["nav"].to_numpy(bool)]
     nav = nav[~row_suspects(nav)]

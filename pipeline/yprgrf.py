@@ -32,7 +32,7 @@ from pipeline.results import StageResult
 from pipeline.suspects import value_suspect_rows  # noqa: E402
 from reference.catalog import landmark  # noqa: E402
 from tetradcore.errors import EXIT_DEGRADED, TetradError  # noqa: E402
-from tetradcore.io import read_parquet, read_provenance, read_units, savefig_atomic  # noqa: E402
+from tetradcore.io import open_parquet, read_parquet, read_provenance, savefig_atomic  # noqa: E402
 from tetradcore.units import FT_M, FTPS_MPS  # noqa: E402
 
 log = logging.getLogger(__name__)
@@ -422,10 +422,8 @@ def _state_columns(path: Path) -> list[str] | None:
     """The STATE columns the plot uses (None: every column, for a file without
     ``q_value_suspect``, whose spike test :func:`pipeline.suspects.value_suspect_rows`
     computes from the navigation columns)."""
-    try:
-        names = read_units(path)
-    except Exception:                 # not parquet: read_parquet says so in one line
-        return None
+    with open_parquet(path) as pf:
+        names = pf.schema_arrow.names
     if "q_value_suspect" not in names:
         return None
     return ["t_s", "nav", "event", "q_value_suspect", *(p[1] for p in PANELS)]

@@ -176,3 +176,10 @@ def test_the_truth_track_read_by_row_groups_is_the_whole_tables_thinned(tmp_path
     assert len(want) >= llplot.TRACK_MAX_POINTS and len(want) < len(whole) / 3
     np.testing.assert_array_equal(drawn["truth"][0], x)
     np.testing.assert_array_equal(drawn["truth"][1], y)
+
+
+def test_a_state_file_that_is_not_parquet_is_one_line(tmp_path, capsys):
+    (tmp_path / "state.parquet").write_text("not parquet\n")
+    assert cli_main(["llplot", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "state.parquet: not a parquet file (ArrowInvalid" in err[0]

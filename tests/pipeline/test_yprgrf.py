@@ -251,3 +251,14 @@ def test_run_draws_from_the_truth_read_by_row_groups_what_the_whole_table_gives(
     (tmp_path / "truth.parquet").write_bytes(bytes(raw))
     with pytest.raises(TetradError, match=r"truth\.parquet: row group 2 of 7: corrupt parquet file"):
         yprgrf.run(tmp_path)
+
+
+def test_a_state_file_that_is_not_parquet_is_one_line(tmp_path, capsys):
+    (tmp_path / "state.parquet").write_text("not parquet\n")
+    from pipeline.cli import main as cli_main
+
+    assert cli_main(["yprgrf", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith("state.parquet: not a parquet file (ArrowInvalid: Parquet magic "
+                                              "bytes not found in footer. Either the file is corrupted or this "
+                                              "is not a parquet file.)")
