@@ -472,6 +472,6 @@ def truth_every(path, folder, columns, n_max: int, *, t_min_s: float | None = No
         size = chunk["t_s"].size
         first = (-start) % step                  # the first global multiple of step in this chunk
         if first < size:
-            kept.append({c: a[first::step] for c, a in chunk.items()})
+            kept.append({c: a[first::step].copy() for c, a in chunk.items()})   # not a view holding the group
         start += size
     return _frame({c: np.concatenate([k[c] for k in kept]) for c in names} if kept else {}, names)
