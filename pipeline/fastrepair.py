@@ -46,6 +46,7 @@ the few search passes, and the neighbour classes of the fitted predictors.
 
 from __future__ import annotations
 
+import copy
 import functools
 from dataclasses import dataclass, field
 
@@ -425,7 +426,6 @@ class _Predictor:
     def __init__(self, seg_start: np.ndarray, table: np.ndarray | None = None):
         n = seg_start.size
         self.n = n
-        self.table = _design_table()[0] if table is None else table
         seg_id = np.cumsum(seg_start) - 1
         starts = np.flatnonzero(seg_start)
         ends = np.append(starts[1:], n)
@@ -436,13 +436,24 @@ class _Predictor:
         self.interior = (self.left == HALF_TAPS) & (self.right == HALF_TAPS)
         self.edge = np.flatnonzero(~self.interior & self.usable)
         self.offsets = _offsets()
-        self.h_int = self.table[HALF_TAPS, HALF_TAPS]
-        self.edge_w = self.table[self.left[self.edge], self.right[self.edge]]
         self.edge_g = np.clip(self.edge[:, None] + self.offsets[None, :], 0, n - 1)
+        self._set_table(_design_table()[0] if table is None else table)
+
+    def _set_table(self, table: np.ndarray) -> None:
+        """Weights ``table[left, right]`` (:func:`_design_table`'s layout) for the frames' classes."""
+        self.table = table
+        self.h_int = table[HALF_TAPS, HALF_TAPS]
+        self.edge_w = table[self.left[self.edge], self.right[self.edge]]
         # full kernel for np.convolve: coefficient of x[i + o] at output i
         kern = np.zeros(2 * HALF_TAPS + 1)
         kern[self.offsets + HALF_TAPS] = self.h_int
         self.kern_rev = kern[::-1]
+
+    def with_table(self, table: np.ndarray) -> "_Predictor":
+        """The same segments' predictor with other weights (the geometry is shared, not rebuilt)."""
+        new = copy.copy(self)
+        new._set_table(table)
+        return new
 
     def weights_at(self, j: np.ndarray) -> np.ndarray:
         """(len(j), 2M) weights of frames j (0 where unusable)."""
@@ -468,6 +479,17 @@ def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.nd
     squared prediction error over a sample of interior frames (away from the frames in
     ``exclude``: suspected flips), with the same exactness for polynomials as
     :func:`_design` and a small ridge; classes without enough data keep the fixed design.
+
+    With ``a`` (s, 2M) the sampled neighbours minus the frame (``x[i + o] - x[i]``), the
+    prediction error of weights ``h`` is ``-a h``.  A class's weights are ``h = h0 + N z``
+    (``h0`` its fixed design, exact already; ``N`` the null space of its exactness
+    constraints, :func:`_exact_null_space`), so ``z`` solves the ridge normal equations
+    ``(Nᵀ aᵀ a N + ρ I) z = -Nᵀ aᵀ a h0 - ρ Nᵀ h0``.  Every class's ``N`` (zero on
+    the taps it does not use) lies in the span of ``Q``, the null space of the quadratic
+    constraints on all 2M taps (:func:`_quadratic_null_space`), so ``a N = (a Q)(Qᵀ N)``:
+    one product ``b = a Q`` (the motion up to quadratics taken out, so the Gram matrix
+    ``bᵀ b`` keeps its precision) serves every class, whose own normal equations are
+    then (2M-3)-square, with ``bᵀ (a h0)`` on the right.
     """
     m = HALF_TAPS
     table = pr.table.copy()
@@ -479,36 +501,87 @@ def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.nd
     off = _offsets()
     a_all = x[sample[:, None] + off[None, :]] - x[sample][:, None]       # error = -a @ h (sum h = 1)
     cls = pr.left * (m + 1) + pr.right
-    for c in _classes(cls[pr.usable]):
+    classes = [c for c in _classes(cls[pr.usable]) if _exact_null_space(*divmod(int(c), m + 1))[1].shape[1]]
+    if not classes:
+        return table
+    q = _quadratic_null_space()
+    b = a_all @ q                                                       # (s, 2M - 3)
+    gram = b.T @ b
+    rho = 0.05 * sample.size                                            # ridge on the taps, counts^2
+    for c in classes:
         lo, ro = divmod(int(c), m + 1)
         sel, null, _ = _exact_null_space(lo, ro)                        # taps keeping the exactness
-        a = a_all[:, sel]
-        if null.shape[1] == 0:
-            continue
-        h0 = table[lo, ro][sel]                                         # the fixed design: exact already
-        # h = h0 + N z: the prediction error -a h = -(a h0) - (a N) z; the columns of a N annihilate
-        # cubics, so the motion drops out and the fit sees the vibration and the quantisation
-        an = a @ null
-        rho = 0.05 * sample.size                                        # ridge on the taps, counts^2
-        z = np.linalg.solve(an.T @ an + rho * np.eye(null.shape[1]), -(an.T @ (a @ h0)) - rho * (null.T @ h0))
+        h0 = table[lo, ro]                                              # the fixed design (0 off its taps)
+        mq = _null_in_quadratic(lo, ro)                                 # Qᵀ N
+        # a h0 (the fixed design's errors) first, then bᵀ: no product of the motion's size
+        # cancels; matrix-vector products (a (s, 2M) x (2M, C) product starts BLAS threads
+        # that cost more than the product on a busy machine)
+        bah0 = b.T @ (a_all @ h0)
+        lhs = mq.T @ gram @ mq + rho * np.eye(null.shape[1])
+        z = np.linalg.solve(lhs, -(mq.T @ bah0) - rho * (null.T @ h0[sel]))
         row = np.zeros(2 * m)
-        row[sel] = h0 + null @ z
+        row[sel] = h0[sel] + null @ z
         table[lo, ro] = row
     return table
 
 
-def _fitted_predictor(x: np.ndarray, seg_start: np.ndarray, exclude: np.ndarray | None = None) -> _Predictor:
+@functools.cache
+def _quadratic_null_space() -> np.ndarray:
+    """(2M, 2M - 3) orthonormal null space of the constraints exact for quadratics on all
+    2M taps: it holds every class's null space (:func:`_exact_null_space`), zero-padded."""
+    offs = _offsets().astype(float)
+    return np.linalg.svd(np.vstack([offs**p for p in range(3)]))[2][3:].T
+
+
+@functools.cache
+def _null_in_quadratic(lo: int, ro: int) -> np.ndarray:
+    """Qᵀ N: the null space of class (lo, ro), zero-padded to 2M taps, in the basis of
+    :func:`_quadratic_null_space` (exact: N lies in its span)."""
+    sel, null, _ = _exact_null_space(lo, ro)
+    full = np.zeros((2 * HALF_TAPS, null.shape[1]))
+    full[sel] = null
+    return _quadratic_null_space().T @ full
+
+
+def _fixed_outliers(x: np.ndarray, base: _Predictor) -> np.ndarray:
+    """Frames whose residual with the fixed design (``base``) exceeds :data:`SUSPECT_SIGMAS`
+    local scales: left out of the fit of :func:`_adaptive_table`."""
+    r = np.abs(base.residuals(x))
+    return r > SUSPECT_SIGMAS * _local_scale(r, base.interior)
+
+
+def _fitted_predictor(x: np.ndarray, seg_start: np.ndarray, exclude: np.ndarray | None = None,
+                      base: _Predictor | None = None) -> _Predictor:
     """A predictor whose weights are fitted to the series x (:func:`_adaptive_table`), away
-    from the frames in ``exclude`` and from the outliers of a first pass with the fixed design."""
-    pr = _Predictor(seg_start)
-    r = np.abs(pr.residuals(x))
-    bad = r > SUSPECT_SIGMAS * _local_scale(r, pr.interior)
+    from the frames in ``exclude`` and from the outliers of a first pass with the fixed design
+    (``base``: the fixed-design predictor of ``seg_start``, built when not given)."""
+    base = _Predictor(seg_start) if base is None else base
+    bad = _fixed_outliers(x, base)
     if exclude is not None:
         bad |= exclude
-    return _Predictor(seg_start, _adaptive_table(x, pr, bad))
+    return base.with_table(_adaptive_table(x, base, bad))
 
 
-def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, passes: int = 8) -> np.ndarray:
+@dataclass
+class _SumFit:
+    """One sum's fitted predictor, its residuals and their inverse variances (0 where unusable)."""
+
+    pr: _Predictor
+    r: np.ndarray
+    inv_var: np.ndarray
+
+
+def _fit_sum(x: np.ndarray, base: _Predictor, bad: np.ndarray) -> _SumFit:
+    """The fit of :func:`_fitted_predictor` away from ``bad``, with the residual scale of
+    :func:`repair_flips`: the local scale times the edge designs' gains (:func:`_class_gains`)."""
+    pr = base.with_table(_adaptive_table(x, base, bad))
+    r = pr.residuals(x)
+    sigma = _local_scale(np.abs(r), pr.interior) * _class_gains(x, pr.table, pr.left, pr.right, pr.usable)
+    return _SumFit(pr, r, np.where(pr.usable, 1.0 / sigma**2, 0.0))
+
+
+def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, passes: int = 8,
+                 fit: _SumFit | None = None) -> np.ndarray:
     """XOR masks (n,) that repair bit-5/12 flips in one sensor's raw sums.
 
     Each frame is predicted from up to ``HALF_TAPS`` neighbours on each side within its
@@ -531,6 +604,8 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     raw : (n,) recorded 16-bit words.
     seg_start : (n,) bool, True at the first frame of each uniform segment.
     passes : maximum number of search passes.
+    fit : the series' fit (:func:`_fit_sum` away from :func:`_fixed_outliers`) when made
+        already (:func:`repair_group_flips` shares it); made here when not given.
 
     Returns
     -------
@@ -543,10 +618,10 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     m_ = HALF_TAPS
     raw = np.asarray(raw, dtype=np.int64)
     x = counts.astype(np.float64)
-    pr = _fitted_predictor(x, np.asarray(seg_start, dtype=bool))
-    r = pr.residuals(x)
-    sigma = _local_scale(np.abs(r), pr.interior) * _class_gains(x, pr.table, pr.left, pr.right, pr.usable)
-    inv_var = np.where(pr.usable, 1.0 / sigma**2, 0.0)
+    if fit is None:
+        base = _Predictor(np.asarray(seg_start, dtype=bool))
+        fit = _fit_sum(x, base, _fixed_outliers(x, base))
+    pr, r, inv_var = fit.pr, fit.r, fit.inv_var
     reach = 2 * m_
     for _ in range(passes):
         susp = np.abs(r) * np.sqrt(inv_var) > SUSPECT_SIGMAS
@@ -722,16 +797,16 @@ def segment_median_step(q, lo: int, hi: int, i: int, k: int) -> float:
 class _SumModel:
     """One sum's predictor residuals and robust cost, for closed-form changes of single frames.
 
-    The predictor's weights are fitted to the series (:func:`_adaptive_table`), away from
-    the frames in ``exclude`` and from the outliers of a first pass with the fixed design.
+    The fit (:func:`_fit_sum`): the predictor's weights fitted to the series
+    (:func:`_adaptive_table`), away from the outliers of a first pass with the fixed design
+    and the frames the parity suspects.
     """
 
-    def __init__(self, x: np.ndarray, seg_start: np.ndarray, exclude: np.ndarray | None = None):
+    def __init__(self, x: np.ndarray, fit: _SumFit):
         self.x = x.astype(np.float64)
-        self.pr = pr = _fitted_predictor(self.x, seg_start, exclude)
-        self.r = pr.residuals(self.x)
-        sigma = _local_scale(np.abs(self.r), pr.interior) * _class_gains(self.x, pr.table, pr.left, pr.right, pr.usable)
-        self.inv_var = np.where(pr.usable, 1.0 / sigma**2, 0.0)
+        self.pr = fit.pr
+        self.r = fit.r
+        self.inv_var = fit.inv_var
 
     def suspicious(self) -> np.ndarray:
         return np.abs(self.r) * np.sqrt(self.inv_var) > SUSPECT_SIGMAS
@@ -807,10 +882,19 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
     seg_start[0] = True
     x = _local_unwrap(raw, seg_start)
     e, usable = parity_departure(x, seg_start, weights)
+    base = _Predictor(seg_start)                                      # the segments' geometry, shared
+    xf = [x[:, j].astype(np.float64) for j in range(4)]
+    outliers = [_fixed_outliers(xf[j], base) for j in range(4)]
+    parity_susp = np.abs(e) > PARITY_SUSPECT_COUNTS
+    fits = [_fit_sum(xf[j], base, outliers[j] | parity_susp) for j in range(4)]
     if not usable.all():                                              # short segments: sum by sum
         for j in range(4):
-            mask[~usable, j] = repair_flips(x[:, j], raw[:, j], seg_start)[~usable]
-    models = [_SumModel(x[:, j], seg_start, np.abs(e) > PARITY_SUSPECT_COUNTS) for j in range(4)]
+            # the fit away from the fixed design's outliers only: the same as the group's when
+            # the parity suspects no other frame (e is 0 where the parity is not usable)
+            own = fits[j] if np.array_equal(outliers[j], outliers[j] | parity_susp) else \
+                _fit_sum(xf[j], base, outliers[j])
+            mask[~usable, j] = repair_flips(x[:, j], raw[:, j], seg_start, fit=own)[~usable]
+    models = [_SumModel(x[:, j], fits[j]) for j in range(4)]
     w = np.asarray(weights, float)
     reach = 2 * HALF_TAPS
     nflip = np.count_nonzero(_COMBOS, axis=1)                          # (256,)

@@ -398,3 +398,52 @@ def test_short_rolling_median_is_the_running_median():
         x = np.round(rng.normal(size=n) * 4.0)
         x[rng.random(n) < 0.4] = np.nan
         assert np.array_equal(short_rolling_median(x, 5), rolling_median(x, 5, 1), equal_nan=True)
+
+
+def test_every_class_null_space_lies_in_the_quadratic_one():
+    """_adaptive_table's shortcut a N = (a Q)(Qᵀ N) holds only if each class's (zero-padded)
+    null space lies in the span of Q; and the fit equals the direct per-class least squares."""
+    from pipeline.fastrepair import (
+        HALF_TAPS,
+        _adaptive_table,
+        _exact_null_space,
+        _null_in_quadratic,
+        _offsets,
+        _quadratic_null_space,
+    )
+
+    q = _quadratic_null_space()
+    m = HALF_TAPS
+    for lo in range(m + 1):
+        for ro in range(2 - min(lo, 2), m + 1):                    # classes with two taps or more
+            sel, null, _ = _exact_null_space(lo, ro)
+            if null.shape[1] == 0:
+                continue
+            full = np.zeros((2 * m, null.shape[1]))
+            full[sel] = null
+            assert np.allclose(q @ _null_in_quadratic(lo, ro), full, atol=1e-12), (lo, ro)
+    # the direct normal equations (the form before the shortcut) on a series with short segments
+    rng = np.random.default_rng(8)
+    t = np.arange(3000) / NAV_HZ
+    x = gyro_group(t, 2.0, rng)[:, 0].astype(float)
+    seg = segment_starts(t, 1 / NAV_HZ)
+    seg[[700, 709, 2000]] = True
+    pr = _Predictor(seg)
+    got = _adaptive_table(x, pr, np.zeros(x.size, bool))
+    ok = np.flatnonzero(pr.interior)                                  # the sample (no stride at 3000 frames)
+    off = _offsets()
+    a_all = x[ok[:, None] + off] - x[ok][:, None]
+    checked = 0
+    for c in np.unique((pr.left * (m + 1) + pr.right)[pr.usable]):
+        lo, ro = divmod(int(c), m + 1)
+        sel, null, _ = _exact_null_space(lo, ro)
+        if null.shape[1] == 0:
+            assert np.array_equal(got[lo, ro], pr.table[lo, ro])
+            continue
+        a, h0 = a_all[:, sel], pr.table[lo, ro][sel]
+        an = a @ null
+        rho = 0.05 * ok.size
+        z = np.linalg.solve(an.T @ an + rho * np.eye(null.shape[1]), -(an.T @ (a @ h0)) - rho * (null.T @ h0))
+        assert np.allclose(got[lo, ro][sel], h0 + null @ z, rtol=0, atol=1e-9), (lo, ro)
+        checked += 1
+    assert checked >= 13
