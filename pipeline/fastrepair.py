@@ -234,6 +234,14 @@ def segment_starts(t_s: np.ndarray, frame_dt_s: float | np.ndarray, tol_s: float
 
 
 def _signed16(d: np.ndarray) -> np.ndarray:
+    """``d`` as a signed 16-bit difference, -32768..32767 (``d`` mod 2^16, shifted).
+
+    For integers by a mask (two's complement: ``v & 0xFFFF`` is ``v mod 2^16`` for any
+    sign, and much cheaper than ``%``); other types by ``%``.
+    """
+    d = np.asarray(d)
+    if d.dtype.kind == "i":
+        return ((d + HALF_WRAP) & (WRAP - 1)) - HALF_WRAP
     return ((d + HALF_WRAP) % WRAP) - HALF_WRAP
 
 
@@ -261,13 +269,14 @@ def _class_gains(x, table, left, right, usable, stride: int = 5) -> np.ndarray:
         return gain * 4.0
     off = _offsets()
     xg = x[inner[:, None] + off[None, :]]
-    base = np.median(np.abs(x[inner] - xg @ table[m, m])) + 1e-9
     cls = left * (m + 1) + right
+    edge = _classes(cls[usable & ~((left == m) & (right == m))])
+    # the interior design (row 0) and every edge design present, applied at once (einsum's own
+    # loop: a BLAS product of this shape starts threads that cost more than it on a busy machine)
+    designs = table.reshape(-1, 2 * m)[np.concatenate([[m * (m + 1) + m], edge])]
+    med = np.median(np.abs(x[inner][None, :] - np.einsum("ck,sk->cs", designs, xg)), axis=1)
     by_class = np.ones((m + 1) ** 2)
-    for c in _classes(cls[usable & ~((left == m) & (right == m))]):
-        lo, ro = divmod(int(c), m + 1)
-        med = np.median(np.abs(x[inner] - xg @ table[lo, ro]))
-        by_class[c] = max(1.0, med / base)
+    by_class[edge] = np.maximum(1.0, med[1:] / (med[0] + 1e-9))
     return by_class[cls]
 
 
@@ -419,7 +428,7 @@ class _Predictor:
     """Per-frame interpolation weights of one series, applied cheaply.
 
     Interior frames (``HALF_TAPS`` neighbours on both sides inside their segment) share
-    one filter, applied by convolution; the few frames near segment edges get their
+    one filter, applied as shifted slices; the few frames near segment edges get their
     own designs, applied by gathering.
     """
 
@@ -444,10 +453,6 @@ class _Predictor:
         self.table = table
         self.h_int = table[HALF_TAPS, HALF_TAPS]
         self.edge_w = table[self.left[self.edge], self.right[self.edge]]
-        # full kernel for np.convolve: coefficient of x[i + o] at output i
-        kern = np.zeros(2 * HALF_TAPS + 1)
-        kern[self.offsets + HALF_TAPS] = self.h_int
-        self.kern_rev = kern[::-1]
 
     def with_table(self, table: np.ndarray) -> "_Predictor":
         """The same segments' predictor with other weights (the geometry is shared, not rebuilt)."""
@@ -462,7 +467,22 @@ class _Predictor:
         return w
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
-        r = x - np.convolve(x, self.kern_rev, mode="full")[HALF_TAPS : HALF_TAPS + x.size]   # "same", any length
+        """x minus its prediction; 0 at unusable frames.
+
+        Interior frames: ``x[i] - Σ_o h_o x[i + o]``, accumulated as shifted slices (one
+        multiply-add over the whole series per tap: much cheaper than ``np.convolve``'s
+        per-output dot for a 12-tap filter); frames near edges by their own designs.
+        """
+        n = x.size
+        pred = np.zeros(n)
+        for o, h in zip(self.offsets.tolist(), self.h_int.tolist()):
+            if abs(o) >= n:
+                continue
+            if o < 0:
+                pred[-o:] += h * x[: n + o]
+            else:
+                pred[: n - o] += h * x[o:]
+        r = x - pred
         if self.edge.size:
             r[self.edge] = x[self.edge] - np.einsum("nk,nk->n", self.edge_w, x[self.edge_g])
         r[~self.usable] = 0.0
@@ -777,14 +797,95 @@ def segment_median(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int) -> np.
     The window of sample i is centred on i, moved inside the segment [lo[i], hi[i]) at
     its ends, and its indices clipped into it (a segment shorter than the window repeats
     its end values), so it always holds ``2 k + 1`` values and the median is the middle
-    one: vectorised, the windows gathered and partitioned (no compiled code on a clean
-    tape's path, see :func:`short_rolling_median`); :func:`segment_median_step` is the
-    pure-Python reference of one sample.
+    one: vectorised, the windows gathered as ``2 k + 1`` columns and the middle one
+    selected by a compare-exchange network (:func:`_median_network`, elementwise minima
+    and maxima over all samples at once: the same value that a sort would put in the
+    middle, for finite ``q``; no compiled code on a clean tape's path, see
+    :func:`short_rolling_median`); :func:`segment_median_step` is the pure-Python
+    reference of one sample.
     """
     q = np.asarray(q, dtype=np.float64)
     centre = np.clip(np.arange(q.size), lo + k, np.maximum(hi - 1 - k, lo + k))
-    idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
-    return np.partition(q[idx], k, axis=1)[:, k]
+    short = bool(((hi - lo) < 2 * k + 1).any())          # only there can an index leave the segment
+    cols = []
+    for j in range(-k, k + 1):
+        ix = centre + j
+        if short:
+            ix = np.minimum(np.maximum(ix, lo), hi - 1)
+        cols.append(q[ix])
+    return select_middle(cols)
+
+
+def select_middle(cols: list[np.ndarray]) -> np.ndarray:
+    """Elementwise middle value of an odd number of equal-length arrays (their median).
+
+    Applies :func:`_median_network` for ``len(cols)`` inputs: each kept compare-exchange
+    (i, j) puts the minimum on wire i and the maximum on wire j, only where a later step
+    (or the output) reads it.  Exact for finite values (a NaN would spread instead of
+    sorting last).
+    """
+    v = list(cols)
+    if len(v) % 2 != 1:
+        raise ValueError(f"select_middle: {len(v)} inputs, need an odd number")
+    for i, j, keep_lo, keep_hi in _median_network(len(v)):
+        a, b = v[i], v[j]
+        if keep_lo:
+            v[i] = np.minimum(a, b)
+        if keep_hi:
+            v[j] = np.maximum(a, b)
+    return v[len(v) // 2]
+
+
+def _batcher_pairs(lo: int, hi: int):
+    """Compare-exchange pairs of Batcher's odd-even merge sort of wires lo..hi (inclusive,
+    a power-of-two count): a sorting network (Knuth, TAOCP 5.3.4)."""
+    def merge(lo, hi, r):
+        step = 2 * r
+        if step < hi - lo:
+            yield from merge(lo, hi, step)
+            yield from merge(lo + r, hi, step)
+            yield from ((i, i + r) for i in range(lo + r, hi - r, step))
+        else:
+            yield (lo, lo + r)
+
+    if hi - lo >= 1:
+        mid = lo + (hi - lo) // 2
+        yield from _batcher_pairs(lo, mid)
+        yield from _batcher_pairs(mid + 1, hi)
+        yield from merge(lo, hi, 1)
+
+
+@functools.cache
+def _median_network(size: int) -> tuple[tuple[int, int, bool, bool], ...]:
+    """The steps (i, j, keep_min, keep_max) selecting the middle of ``size`` (odd) inputs.
+
+    Batcher's network on the next power of two; the wires from ``size`` on hold +inf
+    (so the middle of the real inputs stays at index ``size // 2``), and a step with a
+    +inf wire is resolved here: a no-op when it is the upper wire, a swap of the wire
+    names otherwise.  Then, from the output backwards, only the steps whose result is
+    read later are kept, and of each only the half (minimum, maximum) that is read.
+    """
+    n2 = 1 << max(size - 1, 1).bit_length()
+    name = list(range(n2))                                  # wire -> input slot (>= size: +inf)
+    steps = []
+    for i, j in _batcher_pairs(0, n2 - 1):
+        a, b = name[i], name[j]
+        if b >= size:                                       # upper wire +inf: nothing moves
+            continue
+        if a >= size:                                       # lower wire +inf: the real value goes down
+            name[i], name[j] = b, a
+            continue
+        steps.append((a, b))                                # slots a, b: min to a, max to b
+    # in slot terms: after a step, slot a holds the minimum and slot b the maximum
+    out = name[size // 2]
+    need = {out}
+    kept = []
+    for a, b in reversed(steps):
+        ka, kb = a in need, b in need
+        if ka or kb:
+            kept.append((a, b, ka, kb))
+            need |= {a, b}
+    return tuple(reversed(kept))
 
 
 def segment_median_step(q, lo: int, hi: int, i: int, k: int) -> float:

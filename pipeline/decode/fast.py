@@ -241,6 +241,7 @@ class FastStream:
         self._done: dict[str, int] = {}             # frames of each sum written so far
         self._sums: dict[str, SumReport] = {}
         self._weights: dict[str, np.ndarray] = {}
+        self._seg_memo: list[tuple[np.ndarray, np.ndarray]] = []   # one solve's segments (_segments_of)
 
     # -------------------------------------------------------------- pieces in, columns out
     def add(self, piece, block_unw: np.ndarray, block_t_s: np.ndarray | None = None) -> list[Columns]:
@@ -334,7 +335,7 @@ class FastStream:
                 continue
             idx = np.flatnonzero(present)
             raw = np.stack([b["raw"][nm][idx] for nm in names], 1)
-            res = fastrepair.unwrap_group(raw, b["t"][idx], self._parity_weights(kind), _segments(b, idx), repair=self.repair,
+            res = fastrepair.unwrap_group(raw, b["t"][idx], self._parity_weights(kind), self._segments_of(b, idx), repair=self.repair,
                                           max_accel_counts_s2=max_accel_counts_s2(kind, self.header))
             out.update(zip(names, res))
         return out
@@ -348,6 +349,16 @@ class FastStream:
                                    else fastrepair.parity_weights(NOMINAL_AXES))
         return self._weights[kind]
 
+    def _segments_of(self, b: dict, idx: np.ndarray) -> np.ndarray:
+        """:func:`_segments` of ``idx``, once per solve for the frames of several sums (the
+        sums of a group, and most sums, are recorded at the same frames); read-only."""
+        for known, seg in self._seg_memo:
+            if known.size == idx.size and np.array_equal(known, idx):
+                return seg
+        seg = _segments(b, idx)
+        self._seg_memo.append((idx, seg))
+        return seg
+
     def _columns(self, b: dict, a: int, e: int) -> Columns:
         """FAST columns of the held frames a..e-1, and their report entries (into ``_sums``)."""
         c = Columns()
@@ -358,6 +369,7 @@ class FastStream:
         c.put("frame", b["frame"][sl], "1")
         q_rep = np.zeros(e - a, np.int64)
         q_amb = np.zeros(e - a, bool)
+        self._seg_memo = []
         grouped = self._groups(b)
         data = FastData(row=b["row"], frame=b["frame"], mtime_s=t, raw=b["raw"], present=b["present"])
         for name in self.names:
@@ -381,12 +393,13 @@ class FastStream:
         c.put("q_block_gap", b["gap_before"][sl], "1")
         c.put("q_wrap_ambiguous", q_amb, "bool")
         c.put("q_bad_record", b["bad"][sl], "bool")
+        self._seg_memo = []
         return c
 
     def _sum(self, name, col, b, idx, res, a, e, out, q_rep, q_amb) -> None:
         """Repair, unwrap and align one raw sum; its counts of frames a..e-1 into ``out``."""
         t = b["t"]
-        seg = _segments(b, idx)
+        seg = self._segments_of(b, idx)
         if res is None:
             res = fastrepair.unwrap_sum(b["raw"][name][idx], t[idx], seg, repair=self.repair,
                                         max_accel_counts_s2=max_accel_counts_s2(name, self.header))

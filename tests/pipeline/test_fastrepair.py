@@ -447,3 +447,25 @@ def test_every_class_null_space_lies_in_the_quadratic_one():
         assert np.allclose(got[lo, ro][sel], h0 + null @ z, rtol=0, atol=1e-9), (lo, ro)
         checked += 1
     assert checked >= 13
+
+
+def test_select_middle_is_the_median_of_each_column():
+    """The pruned compare-exchange network picks the same value as a partition, ties included."""
+    from pipeline.fastrepair import _median_network, select_middle
+
+    rng = np.random.default_rng(9)
+    for size in (1, 3, 5, 9, 13, 17):
+        x = np.round(rng.normal(size=(size, 3000)) * 2.0)
+        assert np.array_equal(select_middle(list(x)), np.partition(x, size // 2, axis=0)[size // 2]), size
+    assert len(_median_network(13)) < 63                     # pruned: Batcher's 16-wire network has 63
+    with pytest.raises(ValueError, match="4 inputs, need an odd number"):
+        select_middle([np.zeros(2)] * 4)
+
+
+def test_signed16_mask_equals_the_modulo_form():
+    from pipeline.fastrepair import HALF_WRAP, _signed16
+
+    d = np.array([-200000, -65537, -32769, -32768, -1, 0, 1, 32767, 32768, 65535, 65536, 200001], np.int64)
+    assert np.array_equal(_signed16(d), ((d + HALF_WRAP) % WRAP) - HALF_WRAP)
+    assert np.array_equal(_signed16(d.astype(float)), ((d + HALF_WRAP) % WRAP) - HALF_WRAP)
+    assert int(_signed16(np.int64(40000))) == 40000 - WRAP
