@@ -86,6 +86,7 @@ PARITY_MAX_SPREAD_COUNTS = 1.0     #: largest median |change - drift| where the 
 #: combination of flips that the sums' own predictors reject costs more than this.
 PARITY_UNEXPLAINED_COST = 5.0 * FLIP_THRESHOLD
 GROUP_PASSES = 8                   #: search passes of the group repair
+MEDIAN_BLOCK = 4096                #: samples per block of :func:`segment_median` (its columns fit the cache)
 #: Every combination of the four masks (0, 32, 4096, 4128) over four sensors: (256, 4) indices.
 _COMBOS = np.stack(np.meshgrid(*[np.arange(4)] * 4, indexing="ij"), -1).reshape(-1, 4)
 _MASKS0 = np.concatenate([[0], FLIP_MASKS])
@@ -807,13 +808,18 @@ def segment_median(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int) -> np.
     q = np.asarray(q, dtype=np.float64)
     centre = np.clip(np.arange(q.size), lo + k, np.maximum(hi - 1 - k, lo + k))
     short = bool(((hi - lo) < 2 * k + 1).any())          # only there can an index leave the segment
-    cols = []
-    for j in range(-k, k + 1):
-        ix = centre + j
-        if short:
-            ix = np.minimum(np.maximum(ix, lo), hi - 1)
-        cols.append(q[ix])
-    return select_middle(cols)
+    out = np.empty(q.size)
+    # in blocks of samples, so the 2 k + 1 columns and the network's steps stay in the cache
+    for s in range(0, q.size, MEDIAN_BLOCK):
+        c = centre[s : s + MEDIAN_BLOCK]
+        cols = []
+        for j in range(-k, k + 1):
+            ix = c + j
+            if short:
+                ix = np.minimum(np.maximum(ix, lo[s : s + MEDIAN_BLOCK]), hi[s : s + MEDIAN_BLOCK] - 1)
+            cols.append(q[ix])
+        out[s : s + MEDIAN_BLOCK] = select_middle(cols)
+    return out
 
 
 def select_middle(cols: list[np.ndarray]) -> np.ndarray:

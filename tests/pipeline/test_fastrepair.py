@@ -370,10 +370,15 @@ def test_rolling_median_refuses_an_even_window():
         rolling_median(np.zeros(5), 4)
 
 
-def test_segment_median_matches_its_reference_step_and_the_gathered_median():
-    """The compiled windowed median inside segments (the parity's trend) equals the pure-Python
-    step at every sample and the median of the gathered windows it replaced, short segments included."""
+@pytest.mark.parametrize("block", [4096, 64, 7])
+def test_segment_median_matches_its_reference_step_and_the_gathered_median(monkeypatch, block):
+    """The windowed median inside segments (the parity's trend) equals the pure-Python step at
+    every sample and the median of the gathered windows it replaced, short segments included,
+    whatever the blocks it is computed in."""
+    from pipeline import fastrepair
     from pipeline.fastrepair import segment_median, segment_median_step
+
+    monkeypatch.setattr(fastrepair, "MEDIAN_BLOCK", block)
 
     rng = np.random.default_rng(5)
     starts = np.zeros(400, bool)
