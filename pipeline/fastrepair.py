@@ -253,8 +253,8 @@ def _residuals(x: np.ndarray, weights: np.ndarray, gather: np.ndarray) -> np.nda
     return x - np.einsum("nk,nk->n", weights, x[gather])
 
 
-def _class_gains(x, table, left, right, usable, stride: int = 5) -> np.ndarray:
-    """Per frame: residual scale of its predictor relative to the interior predictor.
+def _class_gains(x, pr: "_Predictor", stride: int = 5) -> np.ndarray:
+    """Per frame: residual scale of its predictor (``pr``) relative to the interior predictor.
 
     Near a segment edge fewer neighbours are available and the prediction is worse.
     Each edge design present is applied to (a subsample of) the interior frames of
@@ -264,21 +264,20 @@ def _class_gains(x, table, left, right, usable, stride: int = 5) -> np.ndarray:
     n = x.size
     gain = np.ones(n)
     m = HALF_TAPS
-    inner = np.flatnonzero(usable & (left == m) & (right == m))
+    inner = np.flatnonzero(pr.interior)
     inner = inner[:: max(stride, inner.size // GAIN_SAMPLES)]
     if inner.size < 8:
         return gain * 4.0
     off = _offsets()
     xg = x[inner[:, None] + off[None, :]]
-    cls = left * (m + 1) + right
-    edge = _classes(cls[usable & ~((left == m) & (right == m))])
+    edge = pr.edge_classes
     # the interior design (row 0) and every edge design present, applied at once (einsum's own
     # loop: a BLAS product of this shape starts threads that cost more than it on a busy machine)
-    designs = table.reshape(-1, 2 * m)[np.concatenate([[m * (m + 1) + m], edge])]
+    designs = pr.table.reshape(-1, 2 * m)[np.concatenate([[m * (m + 1) + m], edge])]
     med = np.median(np.abs(x[inner][None, :] - np.einsum("ck,sk->cs", designs, xg)), axis=1)
     by_class = np.ones((m + 1) ** 2)
     by_class[edge] = np.maximum(1.0, med[1:] / (med[0] + 1e-9))
-    return by_class[cls]
+    return by_class[pr.cls]
 
 
 def _classes(cls: np.ndarray) -> np.ndarray:
@@ -447,6 +446,13 @@ class _Predictor:
         self.edge = np.flatnonzero(~self.interior & self.usable)
         self.offsets = _offsets()
         self.edge_g = np.clip(self.edge[:, None] + self.offsets[None, :], 0, n - 1)
+        m = HALF_TAPS
+        self.cls = self.left * (m + 1) + self.right                 # neighbour class of each frame
+        present = _classes(self.cls[self.usable])
+        #: classes with weights to fit (a null space left by the exactness), for _adaptive_table
+        self.fitted_classes = tuple(int(c) for c in present if _exact_null_space(*divmod(int(c), m + 1))[1].shape[1])
+        #: edge classes present (all but the interior one), for _class_gains
+        self.edge_classes = present[present != m * (m + 1) + m]
         self._set_table(_design_table()[0] if table is None else table)
 
     def _set_table(self, table: np.ndarray) -> None:
@@ -509,8 +515,10 @@ def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.nd
     the taps it does not use) lies in the span of ``Q``, the null space of the quadratic
     constraints on all 2M taps (:func:`_quadratic_null_space`), so ``a N = (a Q)(Qᵀ N)``:
     one product ``b = a Q`` (the motion up to quadratics taken out, so the Gram matrix
-    ``bᵀ b`` keeps its precision) serves every class, whose own normal equations are
-    then (2M-3)-square, with ``bᵀ (a h0)`` on the right.
+    ``bᵀ b`` keeps its precision) and ``bᵀ a`` serve every class; the classes' normal
+    equations, at most (2M-3)-square, are solved as one stack (:func:`_class_stack`,
+    zero-padded).  The figures equal the per-class least squares to rounding
+    (a test compares them).
     """
     m = HALF_TAPS
     table = pr.table.copy()
@@ -519,31 +527,47 @@ def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.nd
     if sample.size < 20 * 2 * m:
         return table
     sample = sample[:: max(1, sample.size // (2 * GAIN_SAMPLES))]
-    off = _offsets()
-    a_all = x[sample[:, None] + off[None, :]] - x[sample][:, None]       # error = -a @ h (sum h = 1)
-    cls = pr.left * (m + 1) + pr.right
-    classes = [c for c in _classes(cls[pr.usable]) if _exact_null_space(*divmod(int(c), m + 1))[1].shape[1]]
+    classes = pr.fitted_classes
     if not classes:
         return table
-    q = _quadratic_null_space()
-    b = a_all @ q                                                       # (s, 2M - 3)
+    mq, null, h0, nh0 = _class_stack(classes)
+    off = _offsets()
+    a_all = x[sample[:, None] + off[None, :]] - x[sample][:, None]       # error = -a @ h (sum h = 1)
+    b = a_all @ _quadratic_null_space()                                 # (s, 2M - 3)
     gram = b.T @ b
+    ba = b.T @ a_all                                                    # (2M - 3, 2M): bᵀ a h0 = ba h0
     rho = 0.05 * sample.size                                            # ridge on the taps, counts^2
-    for c in classes:
-        lo, ro = divmod(int(c), m + 1)
-        sel, null, _ = _exact_null_space(lo, ro)                        # taps keeping the exactness
-        h0 = table[lo, ro]                                              # the fixed design (0 off its taps)
-        mq = _null_in_quadratic(lo, ro)                                 # Qᵀ N
-        # a h0 (the fixed design's errors) first, then bᵀ: no product of the motion's size
-        # cancels; matrix-vector products (a (s, 2M) x (2M, C) product starts BLAS threads
-        # that cost more than the product on a busy machine)
-        bah0 = b.T @ (a_all @ h0)
-        lhs = mq.T @ gram @ mq + rho * np.eye(null.shape[1])
-        z = np.linalg.solve(lhs, -(mq.T @ bah0) - rho * (null.T @ h0[sel]))
-        row = np.zeros(2 * m)
-        row[sel] = h0[sel] + null @ z
-        table[lo, ro] = row
+    mqt = mq.transpose(0, 2, 1)
+    lhs = mqt @ gram @ mq + rho * np.eye(mq.shape[2])                   # (C, D, D), D the largest null space
+    rhs = -(mqt @ (ba @ h0.T).T[:, :, None])[:, :, 0] - rho * nh0      # (C, D)
+    z = np.linalg.solve(lhs, rhs[:, :, None])[:, :, 0]                 # 0 on a class's padding
+    table.reshape(-1, 2 * m)[list(classes)] = h0 + (null @ z[:, :, None])[:, :, 0]
     return table
+
+
+@functools.cache
+def _class_stack(classes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The constants of :func:`_adaptive_table`'s classes, stacked and zero-padded to the
+    largest null-space dimension D: Qᵀ N (C, 2M-3, D), N on all 2M taps (C, 2M, D), the
+    fixed designs h0 (C, 2M) and Nᵀ h0 (C, D).  A padded column of N is zero, so its
+    normal equation reads ρ z = 0."""
+    m = HALF_TAPS
+    table = _design_table()[0]
+    dims = [_exact_null_space(*divmod(c, m + 1))[1].shape[1] for c in classes]
+    d = max(dims)
+    mq = np.zeros((len(classes), 2 * m - 3, d))
+    null = np.zeros((len(classes), 2 * m, d))
+    h0 = np.zeros((len(classes), 2 * m))
+    for k, c in enumerate(classes):
+        lo, ro = divmod(c, m + 1)
+        sel, nul, _ = _exact_null_space(lo, ro)
+        mq[k, :, : dims[k]] = _null_in_quadratic(lo, ro)
+        null[k][np.ix_(sel, np.arange(dims[k]))] = nul
+        h0[k] = table[lo, ro]
+    nh0 = np.einsum("ckd,ck->cd", null, h0)
+    for a in (mq, null, h0, nh0):
+        a.flags.writeable = False
+    return mq, null, h0, nh0
 
 
 @functools.cache
@@ -597,7 +621,7 @@ def _fit_sum(x: np.ndarray, base: _Predictor, bad: np.ndarray) -> _SumFit:
     :func:`repair_flips`: the local scale times the edge designs' gains (:func:`_class_gains`)."""
     pr = base.with_table(_adaptive_table(x, base, bad))
     r = pr.residuals(x)
-    sigma = _local_scale(np.abs(r), pr.interior) * _class_gains(x, pr.table, pr.left, pr.right, pr.usable)
+    sigma = _local_scale(np.abs(r), pr.interior) * _class_gains(x, pr)
     return _SumFit(pr, r, np.where(pr.usable, 1.0 / sigma**2, 0.0))
 
 
