@@ -474,3 +474,23 @@ def test_signed16_mask_equals_the_modulo_form():
     assert np.array_equal(_signed16(d), ((d + HALF_WRAP) % WRAP) - HALF_WRAP)
     assert np.array_equal(_signed16(d.astype(float)), ((d + HALF_WRAP) % WRAP) - HALF_WRAP)
     assert int(_signed16(np.int64(40000))) == 40000 - WRAP
+
+
+def test_predictor_residuals_equal_the_per_frame_weights():
+    """The shifted-slice interior filter and the gathered edge designs equal x[i] - Σ w_i,o x[i+o]
+    with each frame's own weights (weights_at), segments of every length included."""
+    from pipeline.fastrepair import _offsets
+
+    rng = np.random.default_rng(10)
+    n = 300
+    x = np.cumsum(rng.normal(size=n) * 50.0)
+    seg = np.zeros(n, bool)
+    seg[[0, 3, 4, 30, 31, 33, 150]] = True
+    pr = _Predictor(seg)
+    off = _offsets()
+    j = np.arange(n)
+    w = pr.weights_at(j)
+    ref = x - np.sum(w * x[np.clip(j[:, None] + off, 0, n - 1)], axis=1)
+    ref[~pr.usable] = 0.0
+    assert np.allclose(pr.residuals(x), ref, rtol=0, atol=1e-9)
+    assert np.array_equal(_Predictor(np.ones(1, bool)).residuals(np.ones(1)), [0.0])
