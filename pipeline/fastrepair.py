@@ -46,6 +46,7 @@ the few search passes, and the neighbour classes of the fitted predictors.
 
 from __future__ import annotations
 
+import copy
 import functools
 from dataclasses import dataclass, field
 
@@ -85,6 +86,7 @@ PARITY_MAX_SPREAD_COUNTS = 1.0     #: largest median |change - drift| where the 
 #: combination of flips that the sums' own predictors reject costs more than this.
 PARITY_UNEXPLAINED_COST = 5.0 * FLIP_THRESHOLD
 GROUP_PASSES = 8                   #: search passes of the group repair
+MEDIAN_BLOCK = 4096                #: samples per block of :func:`segment_median` (its columns fit the cache)
 #: Every combination of the four masks (0, 32, 4096, 4128) over four sensors: (256, 4) indices.
 _COMBOS = np.stack(np.meshgrid(*[np.arange(4)] * 4, indexing="ij"), -1).reshape(-1, 4)
 _MASKS0 = np.concatenate([[0], FLIP_MASKS])
@@ -233,6 +235,14 @@ def segment_starts(t_s: np.ndarray, frame_dt_s: float | np.ndarray, tol_s: float
 
 
 def _signed16(d: np.ndarray) -> np.ndarray:
+    """``d`` as a signed 16-bit difference, -32768..32767 (``d`` mod 2^16, shifted).
+
+    For integers by a mask (two's complement: ``v & 0xFFFF`` is ``v mod 2^16`` for any
+    sign, and much cheaper than ``%``); other types by ``%``.
+    """
+    d = np.asarray(d)
+    if d.dtype.kind == "i":
+        return ((d + HALF_WRAP) & (WRAP - 1)) - HALF_WRAP
     return ((d + HALF_WRAP) % WRAP) - HALF_WRAP
 
 
@@ -243,8 +253,8 @@ def _residuals(x: np.ndarray, weights: np.ndarray, gather: np.ndarray) -> np.nda
     return x - np.einsum("nk,nk->n", weights, x[gather])
 
 
-def _class_gains(x, table, left, right, usable, stride: int = 5) -> np.ndarray:
-    """Per frame: residual scale of its predictor relative to the interior predictor.
+def _class_gains(x, pr: "_Predictor", stride: int = 5) -> np.ndarray:
+    """Per frame: residual scale of its predictor (``pr``) relative to the interior predictor.
 
     Near a segment edge fewer neighbours are available and the prediction is worse.
     Each edge design present is applied to (a subsample of) the interior frames of
@@ -254,20 +264,20 @@ def _class_gains(x, table, left, right, usable, stride: int = 5) -> np.ndarray:
     n = x.size
     gain = np.ones(n)
     m = HALF_TAPS
-    inner = np.flatnonzero(usable & (left == m) & (right == m))
+    inner = np.flatnonzero(pr.interior)
     inner = inner[:: max(stride, inner.size // GAIN_SAMPLES)]
     if inner.size < 8:
         return gain * 4.0
     off = _offsets()
     xg = x[inner[:, None] + off[None, :]]
-    base = np.median(np.abs(x[inner] - xg @ table[m, m])) + 1e-9
-    cls = left * (m + 1) + right
+    edge = pr.edge_classes
+    # the interior design (row 0) and every edge design present, applied at once (einsum's own
+    # loop: a BLAS product of this shape starts threads that cost more than it on a busy machine)
+    designs = pr.table.reshape(-1, 2 * m)[np.concatenate([[m * (m + 1) + m], edge])]
+    med = np.median(np.abs(x[inner][None, :] - np.einsum("ck,sk->cs", designs, xg)), axis=1)
     by_class = np.ones((m + 1) ** 2)
-    for c in _classes(cls[usable & ~((left == m) & (right == m))]):
-        lo, ro = divmod(int(c), m + 1)
-        med = np.median(np.abs(x[inner] - xg @ table[lo, ro]))
-        by_class[c] = max(1.0, med / base)
-    return by_class[cls]
+    by_class[edge] = np.maximum(1.0, med[1:] / (med[0] + 1e-9))
+    return by_class[pr.cls]
 
 
 def _classes(cls: np.ndarray) -> np.ndarray:
@@ -418,14 +428,13 @@ class _Predictor:
     """Per-frame interpolation weights of one series, applied cheaply.
 
     Interior frames (``HALF_TAPS`` neighbours on both sides inside their segment) share
-    one filter, applied by convolution; the few frames near segment edges get their
+    one filter, applied as shifted slices; the few frames near segment edges get their
     own designs, applied by gathering.
     """
 
     def __init__(self, seg_start: np.ndarray, table: np.ndarray | None = None):
         n = seg_start.size
         self.n = n
-        self.table = _design_table()[0] if table is None else table
         seg_id = np.cumsum(seg_start) - 1
         starts = np.flatnonzero(seg_start)
         ends = np.append(starts[1:], n)
@@ -436,13 +445,27 @@ class _Predictor:
         self.interior = (self.left == HALF_TAPS) & (self.right == HALF_TAPS)
         self.edge = np.flatnonzero(~self.interior & self.usable)
         self.offsets = _offsets()
-        self.h_int = self.table[HALF_TAPS, HALF_TAPS]
-        self.edge_w = self.table[self.left[self.edge], self.right[self.edge]]
         self.edge_g = np.clip(self.edge[:, None] + self.offsets[None, :], 0, n - 1)
-        # full kernel for np.convolve: coefficient of x[i + o] at output i
-        kern = np.zeros(2 * HALF_TAPS + 1)
-        kern[self.offsets + HALF_TAPS] = self.h_int
-        self.kern_rev = kern[::-1]
+        m = HALF_TAPS
+        self.cls = self.left * (m + 1) + self.right                 # neighbour class of each frame
+        present = _classes(self.cls[self.usable])
+        #: classes with weights to fit (a null space left by the exactness), for _adaptive_table
+        self.fitted_classes = tuple(int(c) for c in present if _exact_null_space(*divmod(int(c), m + 1))[1].shape[1])
+        #: edge classes present (all but the interior one), for _class_gains
+        self.edge_classes = present[present != m * (m + 1) + m]
+        self._set_table(_design_table()[0] if table is None else table)
+
+    def _set_table(self, table: np.ndarray) -> None:
+        """Weights ``table[left, right]`` (:func:`_design_table`'s layout) for the frames' classes."""
+        self.table = table
+        self.h_int = table[HALF_TAPS, HALF_TAPS]
+        self.edge_w = table[self.left[self.edge], self.right[self.edge]]
+
+    def with_table(self, table: np.ndarray) -> "_Predictor":
+        """The same segments' predictor with other weights (the geometry is shared, not rebuilt)."""
+        new = copy.copy(self)
+        new._set_table(table)
+        return new
 
     def weights_at(self, j: np.ndarray) -> np.ndarray:
         """(len(j), 2M) weights of frames j (0 where unusable)."""
@@ -451,7 +474,22 @@ class _Predictor:
         return w
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
-        r = x - np.convolve(x, self.kern_rev, mode="full")[HALF_TAPS : HALF_TAPS + x.size]   # "same", any length
+        """x minus its prediction; 0 at unusable frames.
+
+        Interior frames: ``x[i] - Σ_o h_o x[i + o]``, accumulated as shifted slices (one
+        multiply-add over the whole series per tap: much cheaper than ``np.convolve``'s
+        per-output dot for a 12-tap filter); frames near edges by their own designs.
+        """
+        n = x.size
+        pred = np.zeros(n)
+        for o, h in zip(self.offsets.tolist(), self.h_int.tolist()):
+            if abs(o) >= n:
+                continue
+            if o < 0:
+                pred[-o:] += h * x[: n + o]
+            else:
+                pred[: n - o] += h * x[o:]
+        r = x - pred
         if self.edge.size:
             r[self.edge] = x[self.edge] - np.einsum("nk,nk->n", self.edge_w, x[self.edge_g])
         r[~self.usable] = 0.0
@@ -468,6 +506,19 @@ def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.nd
     squared prediction error over a sample of interior frames (away from the frames in
     ``exclude``: suspected flips), with the same exactness for polynomials as
     :func:`_design` and a small ridge; classes without enough data keep the fixed design.
+
+    With ``a`` (s, 2M) the sampled neighbours minus the frame (``x[i + o] - x[i]``), the
+    prediction error of weights ``h`` is ``-a h``.  A class's weights are ``h = h0 + N z``
+    (``h0`` its fixed design, exact already; ``N`` the null space of its exactness
+    constraints, :func:`_exact_null_space`), so ``z`` solves the ridge normal equations
+    ``(Nᵀ aᵀ a N + ρ I) z = -Nᵀ aᵀ a h0 - ρ Nᵀ h0``.  Every class's ``N`` (zero on
+    the taps it does not use) lies in the span of ``Q``, the null space of the quadratic
+    constraints on all 2M taps (:func:`_quadratic_null_space`), so ``a N = (a Q)(Qᵀ N)``:
+    one product ``b = a Q`` (the motion up to quadratics taken out, so the Gram matrix
+    ``bᵀ b`` keeps its precision) and ``bᵀ a`` serve every class; the classes' normal
+    equations, at most (2M-3)-square, are solved as one stack (:func:`_class_stack`,
+    zero-padded).  The figures equal the per-class least squares to rounding
+    (a test compares them).
     """
     m = HALF_TAPS
     table = pr.table.copy()
@@ -476,39 +527,106 @@ def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.nd
     if sample.size < 20 * 2 * m:
         return table
     sample = sample[:: max(1, sample.size // (2 * GAIN_SAMPLES))]
+    classes = pr.fitted_classes
+    if not classes:
+        return table
+    mq, null, h0, nh0 = _class_stack(classes)
     off = _offsets()
     a_all = x[sample[:, None] + off[None, :]] - x[sample][:, None]       # error = -a @ h (sum h = 1)
-    cls = pr.left * (m + 1) + pr.right
-    for c in _classes(cls[pr.usable]):
-        lo, ro = divmod(int(c), m + 1)
-        sel, null, _ = _exact_null_space(lo, ro)                        # taps keeping the exactness
-        a = a_all[:, sel]
-        if null.shape[1] == 0:
-            continue
-        h0 = table[lo, ro][sel]                                         # the fixed design: exact already
-        # h = h0 + N z: the prediction error -a h = -(a h0) - (a N) z; the columns of a N annihilate
-        # cubics, so the motion drops out and the fit sees the vibration and the quantisation
-        an = a @ null
-        rho = 0.05 * sample.size                                        # ridge on the taps, counts^2
-        z = np.linalg.solve(an.T @ an + rho * np.eye(null.shape[1]), -(an.T @ (a @ h0)) - rho * (null.T @ h0))
-        row = np.zeros(2 * m)
-        row[sel] = h0 + null @ z
-        table[lo, ro] = row
+    b = a_all @ _quadratic_null_space()                                 # (s, 2M - 3)
+    gram = b.T @ b
+    ba = b.T @ a_all                                                    # (2M - 3, 2M): bᵀ a h0 = ba h0
+    rho = 0.05 * sample.size                                            # ridge on the taps, counts^2
+    mqt = mq.transpose(0, 2, 1)
+    lhs = mqt @ gram @ mq + rho * np.eye(mq.shape[2])                   # (C, D, D), D the largest null space
+    rhs = -(mqt @ (ba @ h0.T).T[:, :, None])[:, :, 0] - rho * nh0      # (C, D)
+    z = np.linalg.solve(lhs, rhs[:, :, None])[:, :, 0]                 # 0 on a class's padding
+    table.reshape(-1, 2 * m)[list(classes)] = h0 + (null @ z[:, :, None])[:, :, 0]
     return table
 
 
-def _fitted_predictor(x: np.ndarray, seg_start: np.ndarray, exclude: np.ndarray | None = None) -> _Predictor:
+@functools.cache
+def _class_stack(classes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The constants of :func:`_adaptive_table`'s classes, stacked and zero-padded to the
+    largest null-space dimension D: Qᵀ N (C, 2M-3, D), N on all 2M taps (C, 2M, D), the
+    fixed designs h0 (C, 2M) and Nᵀ h0 (C, D).  A padded column of N is zero, so its
+    normal equation reads ρ z = 0."""
+    m = HALF_TAPS
+    table = _design_table()[0]
+    dims = [_exact_null_space(*divmod(c, m + 1))[1].shape[1] for c in classes]
+    d = max(dims)
+    mq = np.zeros((len(classes), 2 * m - 3, d))
+    null = np.zeros((len(classes), 2 * m, d))
+    h0 = np.zeros((len(classes), 2 * m))
+    for k, c in enumerate(classes):
+        lo, ro = divmod(c, m + 1)
+        sel, nul, _ = _exact_null_space(lo, ro)
+        mq[k, :, : dims[k]] = _null_in_quadratic(lo, ro)
+        null[k][np.ix_(sel, np.arange(dims[k]))] = nul
+        h0[k] = table[lo, ro]
+    nh0 = np.einsum("ckd,ck->cd", null, h0)
+    for a in (mq, null, h0, nh0):
+        a.flags.writeable = False
+    return mq, null, h0, nh0
+
+
+@functools.cache
+def _quadratic_null_space() -> np.ndarray:
+    """(2M, 2M - 3) orthonormal null space of the constraints exact for quadratics on all
+    2M taps: it holds every class's null space (:func:`_exact_null_space`), zero-padded."""
+    offs = _offsets().astype(float)
+    return np.linalg.svd(np.vstack([offs**p for p in range(3)]))[2][3:].T
+
+
+@functools.cache
+def _null_in_quadratic(lo: int, ro: int) -> np.ndarray:
+    """Qᵀ N: the null space of class (lo, ro), zero-padded to 2M taps, in the basis of
+    :func:`_quadratic_null_space` (exact: N lies in its span)."""
+    sel, null, _ = _exact_null_space(lo, ro)
+    full = np.zeros((2 * HALF_TAPS, null.shape[1]))
+    full[sel] = null
+    return _quadratic_null_space().T @ full
+
+
+def _fixed_outliers(x: np.ndarray, base: _Predictor) -> np.ndarray:
+    """Frames whose residual with the fixed design (``base``) exceeds :data:`SUSPECT_SIGMAS`
+    local scales: left out of the fit of :func:`_adaptive_table`."""
+    r = np.abs(base.residuals(x))
+    return r > SUSPECT_SIGMAS * _local_scale(r, base.interior)
+
+
+def _fitted_predictor(x: np.ndarray, seg_start: np.ndarray, exclude: np.ndarray | None = None,
+                      base: _Predictor | None = None) -> _Predictor:
     """A predictor whose weights are fitted to the series x (:func:`_adaptive_table`), away
-    from the frames in ``exclude`` and from the outliers of a first pass with the fixed design."""
-    pr = _Predictor(seg_start)
-    r = np.abs(pr.residuals(x))
-    bad = r > SUSPECT_SIGMAS * _local_scale(r, pr.interior)
+    from the frames in ``exclude`` and from the outliers of a first pass with the fixed design
+    (``base``: the fixed-design predictor of ``seg_start``, built when not given)."""
+    base = _Predictor(seg_start) if base is None else base
+    bad = _fixed_outliers(x, base)
     if exclude is not None:
         bad |= exclude
-    return _Predictor(seg_start, _adaptive_table(x, pr, bad))
+    return base.with_table(_adaptive_table(x, base, bad))
 
 
-def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, passes: int = 8) -> np.ndarray:
+@dataclass
+class _SumFit:
+    """One sum's fitted predictor, its residuals and their inverse variances (0 where unusable)."""
+
+    pr: _Predictor
+    r: np.ndarray
+    inv_var: np.ndarray
+
+
+def _fit_sum(x: np.ndarray, base: _Predictor, bad: np.ndarray) -> _SumFit:
+    """The fit of :func:`_fitted_predictor` away from ``bad``, with the residual scale of
+    :func:`repair_flips`: the local scale times the edge designs' gains (:func:`_class_gains`)."""
+    pr = base.with_table(_adaptive_table(x, base, bad))
+    r = pr.residuals(x)
+    sigma = _local_scale(np.abs(r), pr.interior) * _class_gains(x, pr)
+    return _SumFit(pr, r, np.where(pr.usable, 1.0 / sigma**2, 0.0))
+
+
+def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, passes: int = 8,
+                 fit: _SumFit | None = None) -> np.ndarray:
     """XOR masks (n,) that repair bit-5/12 flips in one sensor's raw sums.
 
     Each frame is predicted from up to ``HALF_TAPS`` neighbours on each side within its
@@ -531,6 +649,8 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     raw : (n,) recorded 16-bit words.
     seg_start : (n,) bool, True at the first frame of each uniform segment.
     passes : maximum number of search passes.
+    fit : the series' fit (:func:`_fit_sum` away from :func:`_fixed_outliers`) when made
+        already (:func:`repair_group_flips` shares it); made here when not given.
 
     Returns
     -------
@@ -543,10 +663,10 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     m_ = HALF_TAPS
     raw = np.asarray(raw, dtype=np.int64)
     x = counts.astype(np.float64)
-    pr = _fitted_predictor(x, np.asarray(seg_start, dtype=bool))
-    r = pr.residuals(x)
-    sigma = _local_scale(np.abs(r), pr.interior) * _class_gains(x, pr.table, pr.left, pr.right, pr.usable)
-    inv_var = np.where(pr.usable, 1.0 / sigma**2, 0.0)
+    if fit is None:
+        base = _Predictor(np.asarray(seg_start, dtype=bool))
+        fit = _fit_sum(x, base, _fixed_outliers(x, base))
+    pr, r, inv_var = fit.pr, fit.r, fit.inv_var
     reach = 2 * m_
     for _ in range(passes):
         susp = np.abs(r) * np.sqrt(inv_var) > SUSPECT_SIGMAS
@@ -702,14 +822,100 @@ def segment_median(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int) -> np.
     The window of sample i is centred on i, moved inside the segment [lo[i], hi[i]) at
     its ends, and its indices clipped into it (a segment shorter than the window repeats
     its end values), so it always holds ``2 k + 1`` values and the median is the middle
-    one: vectorised, the windows gathered and partitioned (no compiled code on a clean
-    tape's path, see :func:`short_rolling_median`); :func:`segment_median_step` is the
-    pure-Python reference of one sample.
+    one: vectorised, the windows gathered as ``2 k + 1`` columns and the middle one
+    selected by a compare-exchange network (:func:`_median_network`, elementwise minima
+    and maxima over all samples at once: the same value that a sort would put in the
+    middle, for finite ``q``; no compiled code on a clean tape's path, see
+    :func:`short_rolling_median`); :func:`segment_median_step` is the pure-Python
+    reference of one sample.
     """
     q = np.asarray(q, dtype=np.float64)
     centre = np.clip(np.arange(q.size), lo + k, np.maximum(hi - 1 - k, lo + k))
-    idx = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], lo[:, None], (hi - 1)[:, None])
-    return np.partition(q[idx], k, axis=1)[:, k]
+    short = bool(((hi - lo) < 2 * k + 1).any())          # only there can an index leave the segment
+    out = np.empty(q.size)
+    # in blocks of samples, so the 2 k + 1 columns and the network's steps stay in the cache
+    for s in range(0, q.size, MEDIAN_BLOCK):
+        c = centre[s : s + MEDIAN_BLOCK]
+        cols = []
+        for j in range(-k, k + 1):
+            ix = c + j
+            if short:
+                ix = np.minimum(np.maximum(ix, lo[s : s + MEDIAN_BLOCK]), hi[s : s + MEDIAN_BLOCK] - 1)
+            cols.append(q[ix])
+        out[s : s + MEDIAN_BLOCK] = select_middle(cols)
+    return out
+
+
+def select_middle(cols: list[np.ndarray]) -> np.ndarray:
+    """Elementwise middle value of an odd number of equal-length arrays (their median).
+
+    Applies :func:`_median_network` for ``len(cols)`` inputs: each kept compare-exchange
+    (i, j) puts the minimum on wire i and the maximum on wire j, only where a later step
+    (or the output) reads it.  Exact for finite values (a NaN would spread instead of
+    sorting last).
+    """
+    v = list(cols)
+    if len(v) % 2 != 1:
+        raise ValueError(f"select_middle: {len(v)} inputs, need an odd number")
+    for i, j, keep_lo, keep_hi in _median_network(len(v)):
+        a, b = v[i], v[j]
+        if keep_lo:
+            v[i] = np.minimum(a, b)
+        if keep_hi:
+            v[j] = np.maximum(a, b)
+    return v[len(v) // 2]
+
+
+def _batcher_pairs(lo: int, hi: int):
+    """Compare-exchange pairs of Batcher's odd-even merge sort of wires lo..hi (inclusive,
+    a power-of-two count): a sorting network (Knuth, TAOCP 5.3.4)."""
+    def merge(lo, hi, r):
+        step = 2 * r
+        if step < hi - lo:
+            yield from merge(lo, hi, step)
+            yield from merge(lo + r, hi, step)
+            yield from ((i, i + r) for i in range(lo + r, hi - r, step))
+        else:
+            yield (lo, lo + r)
+
+    if hi - lo >= 1:
+        mid = lo + (hi - lo) // 2
+        yield from _batcher_pairs(lo, mid)
+        yield from _batcher_pairs(mid + 1, hi)
+        yield from merge(lo, hi, 1)
+
+
+@functools.cache
+def _median_network(size: int) -> tuple[tuple[int, int, bool, bool], ...]:
+    """The steps (i, j, keep_min, keep_max) selecting the middle of ``size`` (odd) inputs.
+
+    Batcher's network on the next power of two; the wires from ``size`` on hold +inf
+    (so the middle of the real inputs stays at index ``size // 2``), and a step with a
+    +inf wire is resolved here: a no-op when it is the upper wire, a swap of the wire
+    names otherwise.  Then, from the output backwards, only the steps whose result is
+    read later are kept, and of each only the half (minimum, maximum) that is read.
+    """
+    n2 = 1 << max(size - 1, 1).bit_length()
+    name = list(range(n2))                                  # wire -> input slot (>= size: +inf)
+    steps = []
+    for i, j in _batcher_pairs(0, n2 - 1):
+        a, b = name[i], name[j]
+        if b >= size:                                       # upper wire +inf: nothing moves
+            continue
+        if a >= size:                                       # lower wire +inf: the real value goes down
+            name[i], name[j] = b, a
+            continue
+        steps.append((a, b))                                # slots a, b: min to a, max to b
+    # in slot terms: after a step, slot a holds the minimum and slot b the maximum
+    out = name[size // 2]
+    need = {out}
+    kept = []
+    for a, b in reversed(steps):
+        ka, kb = a in need, b in need
+        if ka or kb:
+            kept.append((a, b, ka, kb))
+            need |= {a, b}
+    return tuple(reversed(kept))
 
 
 def segment_median_step(q, lo: int, hi: int, i: int, k: int) -> float:
@@ -722,16 +928,16 @@ def segment_median_step(q, lo: int, hi: int, i: int, k: int) -> float:
 class _SumModel:
     """One sum's predictor residuals and robust cost, for closed-form changes of single frames.
 
-    The predictor's weights are fitted to the series (:func:`_adaptive_table`), away from
-    the frames in ``exclude`` and from the outliers of a first pass with the fixed design.
+    The fit (:func:`_fit_sum`): the predictor's weights fitted to the series
+    (:func:`_adaptive_table`), away from the outliers of a first pass with the fixed design
+    and the frames the parity suspects.
     """
 
-    def __init__(self, x: np.ndarray, seg_start: np.ndarray, exclude: np.ndarray | None = None):
+    def __init__(self, x: np.ndarray, fit: _SumFit):
         self.x = x.astype(np.float64)
-        self.pr = pr = _fitted_predictor(self.x, seg_start, exclude)
-        self.r = pr.residuals(self.x)
-        sigma = _local_scale(np.abs(self.r), pr.interior) * _class_gains(self.x, pr.table, pr.left, pr.right, pr.usable)
-        self.inv_var = np.where(pr.usable, 1.0 / sigma**2, 0.0)
+        self.pr = fit.pr
+        self.r = fit.r
+        self.inv_var = fit.inv_var
 
     def suspicious(self) -> np.ndarray:
         return np.abs(self.r) * np.sqrt(self.inv_var) > SUSPECT_SIGMAS
@@ -807,10 +1013,19 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
     seg_start[0] = True
     x = _local_unwrap(raw, seg_start)
     e, usable = parity_departure(x, seg_start, weights)
+    base = _Predictor(seg_start)                                      # the segments' geometry, shared
+    xf = [x[:, j].astype(np.float64) for j in range(4)]
+    outliers = [_fixed_outliers(xf[j], base) for j in range(4)]
+    parity_susp = np.abs(e) > PARITY_SUSPECT_COUNTS
+    fits = [_fit_sum(xf[j], base, outliers[j] | parity_susp) for j in range(4)]
     if not usable.all():                                              # short segments: sum by sum
         for j in range(4):
-            mask[~usable, j] = repair_flips(x[:, j], raw[:, j], seg_start)[~usable]
-    models = [_SumModel(x[:, j], seg_start, np.abs(e) > PARITY_SUSPECT_COUNTS) for j in range(4)]
+            # the fit away from the fixed design's outliers only: the same as the group's when
+            # the parity suspects no other frame (e is 0 where the parity is not usable)
+            own = fits[j] if np.array_equal(outliers[j], outliers[j] | parity_susp) else \
+                _fit_sum(xf[j], base, outliers[j])
+            mask[~usable, j] = repair_flips(x[:, j], raw[:, j], seg_start, fit=own)[~usable]
+    models = [_SumModel(x[:, j], fits[j]) for j in range(4)]
     w = np.asarray(weights, float)
     reach = 2 * HALF_TAPS
     nflip = np.count_nonzero(_COMBOS, axis=1)                          # (256,)

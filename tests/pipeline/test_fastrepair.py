@@ -370,10 +370,15 @@ def test_rolling_median_refuses_an_even_window():
         rolling_median(np.zeros(5), 4)
 
 
-def test_segment_median_matches_its_reference_step_and_the_gathered_median():
-    """The compiled windowed median inside segments (the parity's trend) equals the pure-Python
-    step at every sample and the median of the gathered windows it replaced, short segments included."""
+@pytest.mark.parametrize("block", [4096, 64, 7])
+def test_segment_median_matches_its_reference_step_and_the_gathered_median(monkeypatch, block):
+    """The windowed median inside segments (the parity's trend) equals the pure-Python step at
+    every sample and the median of the gathered windows it replaced, short segments included,
+    whatever the blocks it is computed in."""
+    from pipeline import fastrepair
     from pipeline.fastrepair import segment_median, segment_median_step
+
+    monkeypatch.setattr(fastrepair, "MEDIAN_BLOCK", block)
 
     rng = np.random.default_rng(5)
     starts = np.zeros(400, bool)
@@ -398,3 +403,94 @@ def test_short_rolling_median_is_the_running_median():
         x = np.round(rng.normal(size=n) * 4.0)
         x[rng.random(n) < 0.4] = np.nan
         assert np.array_equal(short_rolling_median(x, 5), rolling_median(x, 5, 1), equal_nan=True)
+
+
+def test_every_class_null_space_lies_in_the_quadratic_one():
+    """_adaptive_table's shortcut a N = (a Q)(Qᵀ N) holds only if each class's (zero-padded)
+    null space lies in the span of Q; and the fit equals the direct per-class least squares."""
+    from pipeline.fastrepair import (
+        HALF_TAPS,
+        _adaptive_table,
+        _exact_null_space,
+        _null_in_quadratic,
+        _offsets,
+        _quadratic_null_space,
+    )
+
+    q = _quadratic_null_space()
+    m = HALF_TAPS
+    for lo in range(m + 1):
+        for ro in range(2 - min(lo, 2), m + 1):                    # classes with two taps or more
+            sel, null, _ = _exact_null_space(lo, ro)
+            if null.shape[1] == 0:
+                continue
+            full = np.zeros((2 * m, null.shape[1]))
+            full[sel] = null
+            assert np.allclose(q @ _null_in_quadratic(lo, ro), full, atol=1e-12), (lo, ro)
+    # the direct normal equations (the form before the shortcut) on a series with short segments
+    rng = np.random.default_rng(8)
+    t = np.arange(3000) / NAV_HZ
+    x = gyro_group(t, 2.0, rng)[:, 0].astype(float)
+    seg = segment_starts(t, 1 / NAV_HZ)
+    seg[[700, 709, 2000]] = True
+    pr = _Predictor(seg)
+    got = _adaptive_table(x, pr, np.zeros(x.size, bool))
+    ok = np.flatnonzero(pr.interior)                                  # the sample (no stride at 3000 frames)
+    off = _offsets()
+    a_all = x[ok[:, None] + off] - x[ok][:, None]
+    checked = 0
+    for c in np.unique((pr.left * (m + 1) + pr.right)[pr.usable]):
+        lo, ro = divmod(int(c), m + 1)
+        sel, null, _ = _exact_null_space(lo, ro)
+        if null.shape[1] == 0:
+            assert np.array_equal(got[lo, ro], pr.table[lo, ro])
+            continue
+        a, h0 = a_all[:, sel], pr.table[lo, ro][sel]
+        an = a @ null
+        rho = 0.05 * ok.size
+        z = np.linalg.solve(an.T @ an + rho * np.eye(null.shape[1]), -(an.T @ (a @ h0)) - rho * (null.T @ h0))
+        assert np.allclose(got[lo, ro][sel], h0 + null @ z, rtol=0, atol=1e-9), (lo, ro)
+        checked += 1
+    assert checked >= 13
+
+
+def test_select_middle_is_the_median_of_each_column():
+    """The pruned compare-exchange network picks the same value as a partition, ties included."""
+    from pipeline.fastrepair import _median_network, select_middle
+
+    rng = np.random.default_rng(9)
+    for size in (1, 3, 5, 9, 13, 17):
+        x = np.round(rng.normal(size=(size, 3000)) * 2.0)
+        assert np.array_equal(select_middle(list(x)), np.partition(x, size // 2, axis=0)[size // 2]), size
+    assert len(_median_network(13)) < 63                     # pruned: Batcher's 16-wire network has 63
+    with pytest.raises(ValueError, match="4 inputs, need an odd number"):
+        select_middle([np.zeros(2)] * 4)
+
+
+def test_signed16_mask_equals_the_modulo_form():
+    from pipeline.fastrepair import HALF_WRAP, _signed16
+
+    d = np.array([-200000, -65537, -32769, -32768, -1, 0, 1, 32767, 32768, 65535, 65536, 200001], np.int64)
+    assert np.array_equal(_signed16(d), ((d + HALF_WRAP) % WRAP) - HALF_WRAP)
+    assert np.array_equal(_signed16(d.astype(float)), ((d + HALF_WRAP) % WRAP) - HALF_WRAP)
+    assert int(_signed16(np.int64(40000))) == 40000 - WRAP
+
+
+def test_predictor_residuals_equal_the_per_frame_weights():
+    """The shifted-slice interior filter and the gathered edge designs equal x[i] - Σ w_i,o x[i+o]
+    with each frame's own weights (weights_at), segments of every length included."""
+    from pipeline.fastrepair import _offsets
+
+    rng = np.random.default_rng(10)
+    n = 300
+    x = np.cumsum(rng.normal(size=n) * 50.0)
+    seg = np.zeros(n, bool)
+    seg[[0, 3, 4, 30, 31, 33, 150]] = True
+    pr = _Predictor(seg)
+    off = _offsets()
+    j = np.arange(n)
+    w = pr.weights_at(j)
+    ref = x - np.sum(w * x[np.clip(j[:, None] + off, 0, n - 1)], axis=1)
+    ref[~pr.usable] = 0.0
+    assert np.allclose(pr.residuals(x), ref, rtol=0, atol=1e-9)
+    assert np.array_equal(_Predictor(np.ones(1, bool)).residuals(np.ones(1)), [0.0])
