@@ -503,21 +503,70 @@ def _discretise(fk, qc, dt):
     Series to fourth order in F dt: Φ = Σ (F dt)^j / j!, and Van Loan's integral
     Q = ∫ e^{Fs} diag(qc) e^{Fᵀs} ds = Σ M_j dt^(j+1)/(j+1)!, M_0 = diag(qc),
     M_j = F M_(j-1) + M_(j-1) Fᵀ (exact for the nilpotent kinematic model).
+
+    F is sparse (the physical block has about 80 non-zeros of 441): both products run over
+    its non-zero entries only, term_j = term_(j-1) (F dt) / j column by column and F M_(j-1)
+    row by row, about a sixth of the dense products' work.  The sums are the dense ones
+    less their zero terms, in the order of k (:func:`_discretise_dense`, the dense series,
+    agrees to rounding: a test).
     """
+    nk = fk.shape[0]
+    nz = 0
+    rows = np.empty(nk * nk, np.int64)
+    cols = np.empty(nk * nk, np.int64)
+    for i in range(nk):
+        for k in range(nk):
+            if fk[i, k] != 0.0:
+                rows[nz] = i
+                cols[nz] = k
+                nz += 1
+    phit = np.eye(nk)                # Φᵀ and termᵀ: the column products become contiguous rows
+    termt = np.eye(nk)
+    nxt = np.empty((nk, nk))
+    mj = np.diag(qc)
+    fm = np.empty((nk, nk))
+    q = mj * dt
+    fac = dt
+    for j in range(1, 5):
+        nxt[:] = 0.0                 # (term (F dt))ᵀ: row c gathers termᵀ[k, :] F[k, c] dt
+        for e in range(nz):
+            k, c = rows[e], cols[e]
+            v = fk[k, c] * dt
+            for i in range(nk):
+                nxt[c, i] += termt[k, i] * v
+        for c in range(nk):
+            for i in range(nk):
+                termt[c, i] = nxt[c, i] / j
+                phit[c, i] += termt[c, i]
+        fm[:] = 0.0                  # M_j = F M + M Fᵀ = F M + (F M)ᵀ, M symmetric
+        for e in range(nz):
+            i, k = rows[e], cols[e]
+            v = fk[i, k]
+            for c in range(nk):
+                fm[i, c] += v * mj[k, c]
+        fac = fac * dt / (j + 1)
+        for i in range(nk):
+            for c in range(nk):
+                mj[i, c] = fm[i, c] + fm[c, i]
+                q[i, c] += mj[i, c] * fac
+    return np.ascontiguousarray(phit.T), q
+
+
+def _discretise_dense(fk, qc, dt):
+    """The series of :func:`_discretise` with dense products, plain numpy: its reference."""
     nk = fk.shape[0]
     phi = np.eye(nk)
     term = np.eye(nk)
-    fd = fk * dt
     mj = np.diag(qc)
     q = mj * dt
     fac = dt
     for j in range(1, 5):
-        term = term @ fd / j
-        phi += term
-        fm = fk @ mj                 # M_j = F M + M Fᵀ = F M + (F M)ᵀ, M symmetric
+        term = term @ (fk * dt) / j
+        phi = phi + term
+        fm = fk @ mj
         mj = fm + fm.T
         fac = fac * dt / (j + 1)
-        q += mj * fac
+        q = q + mj * fac
     return phi, q
 
 
@@ -639,8 +688,9 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     return xs, ps, gated, innov, loglik
 
 
-#: Events per segment of :func:`kalman_rts_lean` (its memory: about 3 K n² doubles).
-RTS_SEGMENT = 2048
+#: Most events per segment of :func:`kalman_rts_lean` (its memory: about 3 K n² doubles,
+#: 60 MB with the default model and 6 stations; a one-hour flight's 9,000 events in 3 segments).
+RTS_SEGMENT = 4096
 
 
 @njit(cache=True)
@@ -653,14 +703,16 @@ def kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, se
     numbers, so the same figures bit for bit), holding that segment's filtered and
     predicted quantities, and smooths it, carrying the smoothed (x, P) and the next
     event's predicted quantities across the segment boundary.  Memory O(K n²) plus what
-    is returned; the price is a second forward pass.
+    is returned; the price is a second forward pass, but for the last segment, whose
+    checkpoint is all the backward pass needs (its log-likelihood is added there, in
+    the same order).  The segments are of equal length (within one event), at most K.
 
     Parameters
     ----------
     t, fk, qc, hrow, y, rvar, x0, p0, gate : as :func:`kalman_rts`.
     keep : bool (n_ev,): the events whose smoothed covariance is wanted ...
     cov_states : int (m,): ... on these states (rows and columns).
-    segment : events per segment (K).
+    segment : most events per segment (K).
 
     Returns
     -------
@@ -677,6 +729,8 @@ def kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, se
     nk = fk.shape[1]
     kk = max(segment, 1)
     n_seg = (n_ev + kk - 1) // kk
+    if n_seg:
+        kk = (n_ev + n_seg - 1) // n_seg      # equal segments: the last, not filtered forward, as long as the others
     cx = np.empty((n_seg, n))
     cp = np.empty((n_seg, n, n))
     ctp = np.empty(n_seg)
@@ -694,6 +748,8 @@ def kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, se
         cx[s] = x
         cp[s] = p
         ctp[s] = t_prev
+        if s == n_seg - 1:
+            break
         t_prev, loglik = _filter_events(t, fk, qc, hrow, y, rvar, gate, a, min(a + kk, n_ev), x, p, t_prev, loglik,
                                         gated, innov, False, nophi, no2, no3, no2, no3)
     # backward, a segment at a time
@@ -720,8 +776,10 @@ def kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, se
         b = min(a + kk, n_ev)
         x = cx[s].copy()
         p = cp[s].copy()
-        _filter_events(t, fk, qc, hrow, y, rvar, gate, a, b, x, p, ctp[s], 0.0, gated, innov,
-                       True, phis, xp, pp, xf, pf)
+        _, ll = _filter_events(t, fk, qc, hrow, y, rvar, gate, a, b, x, p, ctp[s], loglik, gated, innov,
+                               True, phis, xp, pp, xf, pf)
+        if s == n_seg - 1:
+            loglik = ll
         for k in range(b - 1, a - 1, -1):
             i = k - a
             if k == n_ev - 1:

@@ -103,6 +103,33 @@ def test_numba_filter_matches_reference_step(model):
     assert not gated.any()
 
 
+@pytest.mark.parametrize("which", ["physical-block", "kinematic", "dense"])
+def test_sparse_discretisation_is_the_dense_series(which):
+    # the kernel's series over F's non-zeros against the same series with dense products
+    rng = np.random.default_rng(4)
+    cfg = smoother.SmootherConfig()
+    if which == "physical-block":           # the smoother's 21 states, F from a banked turn
+        c = smoother.body_to_ned(np.radians(25.0), np.radians(-2.0), np.radians(290.0))
+        inputs = {"lat_rad": np.radians([36.9]), "vn_mps": np.array([-35.0]), "ve_mps": np.array([22.0]),
+                  "f_ned_mps2": np.array([[-0.8, 3.1, -10.2]]), "c_bn": c[None]}
+        fk = smoother.physical_block(inputs, cfg)[0]
+        qc, _ = smoother.physical_block_noise(cfg)
+        assert 40 < np.count_nonzero(fk) < fk.size / 3          # sparse indeed
+    elif which == "kinematic":
+        fk = smoother.kinematic_dynamics(1)[0]
+        qc = np.array([0.0, 0.0, 1e-3, 2e-3, 1e-8, 3e-8])
+    else:
+        fk = rng.normal(size=(9, 9)) * 1e-2
+        qc = rng.uniform(0.0, 1.0, 9)
+    for dt in (0.0, 0.013, 0.7, 2.5):
+        phi, q = smoother._discretise(fk, qc, dt)
+        phi_d, q_d = smoother._discretise_dense(fk, qc, dt)
+        assert np.allclose(phi, phi_d, rtol=1e-14, atol=1e-15 * np.abs(phi_d).max())
+        assert np.allclose(q, q_d, rtol=1e-13, atol=1e-14 * max(np.abs(q_d).max(), 1e-300))
+        if dt == 0.0:
+            assert np.array_equal(phi, np.eye(fk.shape[0])) and not q.any()
+
+
 def test_physical_model_turn_couples_azimuth_into_velocity():
     # δv' = -φ × f: an azimuth error ψ in a turn (horizontal specific force f_h) drives the
     # velocity error at ψ f_h at right angles to f_h; a tilt drives it at g
