@@ -416,6 +416,35 @@ def physical_block(inputs: dict, cfg: SmootherConfig, radius_m: float = MEAN_RAD
     return fm
 
 
+def physical_block_nonzeros(nav: NavTrack, t_s, cfg: SmootherConfig, chunk: int | None = None):
+    """:func:`physical_block` at ``t_s`` as its non-zeros (:func:`dynamics_nonzeros`), built
+    ``chunk`` instants at a time: memory a sixth of the dense F's, and no (n, nk, nk) array.
+
+    The pattern (rows, columns) is F's structure, read from F at generic inputs (random
+    latitude, velocities, specific force and attitude: no entry cancels); each chunk's F
+    is :func:`physical_block` of :func:`navigator_inputs` at those instants, the same
+    numbers as for all instants at once (every input is taken instant by instant).
+
+    Returns
+    -------
+    rc : (nz, 2) int, rows and columns in row-major order.
+    vals : (t_s.size, nz) the entries at every instant.
+    """
+    t = np.asarray(t_s, float)
+    rng = np.random.default_rng(0)
+    probe = {"lat_rad": rng.uniform(0.2, 1.2, 1), "vn_mps": rng.normal(size=1), "ve_mps": rng.normal(size=1),
+             "f_ned_mps2": rng.normal(size=(1, 3)), "c_bn": body_to_ned(*rng.uniform(0.1, 1.0, (3, 1)))}
+    rc, _ = dynamics_nonzeros(physical_block(probe, cfg))
+    vals = np.empty((t.size, rc.shape[0]))
+    step = max(int(chunk or RTS_SEGMENT), 1)
+    for a in range(0, t.size, step):
+        fk = physical_block(navigator_inputs(nav, t[a:a + step]), cfg)
+        vals[a:a + step] = fk[:, rc[:, 0], rc[:, 1]]
+        if np.count_nonzero(fk) != np.count_nonzero(vals[a:a + step]):      # a structural entry missed
+            raise RuntimeError("physical_block_nonzeros: F has a non-zero outside its structure")
+    return rc, vals
+
+
 def physical_block_noise(cfg: SmootherConfig) -> tuple[np.ndarray, np.ndarray]:
     """(process-noise PSDs, prior sigmas) of the physical model block's states.
 
@@ -497,8 +526,43 @@ def model_noise(cfg: SmootherConfig) -> tuple[np.ndarray, np.ndarray]:
 # ------------------------------------------------------------------------ filter kernel
 
 @njit(cache=True)
+def dynamics_nonzeros(fk):
+    """F (n_ev, nk, nk) as its structural non-zeros: ``rc`` (nz, 2) int, the (row, column)
+    of every entry non-zero at some event, in row-major order, and ``vals`` (n_ev, nz).
+
+    The form :func:`kalman_rts_lean` takes the dynamics in (a sixth of the dense array's
+    memory for the physical block) and :func:`_discretise_nz` works on.
+    """
+    n_ev, nk = fk.shape[0], fk.shape[1]
+    rc = np.empty((nk * nk, 2), np.int64)
+    nz = 0
+    for i in range(nk):
+        for k in range(nk):
+            for e in range(n_ev):
+                if fk[e, i, k] != 0.0:
+                    rc[nz, 0] = i
+                    rc[nz, 1] = k
+                    nz += 1
+                    break
+    vals = np.empty((n_ev, nz))
+    for e in range(n_ev):
+        for j in range(nz):
+            vals[e, j] = fk[e, rc[j, 0], rc[j, 1]]
+    return rc[:nz].copy(), vals
+
+
+@njit(cache=True)
 def _discretise(fk, qc, dt):
-    """Transition Φ and process noise Q of the model block over dt, F constant.
+    """Transition Φ and process noise Q of the model block over dt, F (nk, nk) constant:
+    :func:`_discretise_nz` on F's non-zeros."""
+    rc, vals = dynamics_nonzeros(fk.reshape((1,) + fk.shape))
+    return _discretise_nz(rc, vals[0], qc, dt)
+
+
+@njit(cache=True)
+def _discretise_nz(rc, fv, qc, dt):
+    """Transition Φ and process noise Q of the model block over dt, F constant, given as
+    its non-zeros (``rc`` rows and columns in row-major order, ``fv`` values; nk = qc.size).
 
     Series to fourth order in F dt: Φ = Σ (F dt)^j / j!, and Van Loan's integral
     Q = ∫ e^{Fs} diag(qc) e^{Fᵀs} ds = Σ M_j dt^(j+1)/(j+1)!, M_0 = diag(qc),
@@ -508,18 +572,10 @@ def _discretise(fk, qc, dt):
     its non-zero entries only, term_j = term_(j-1) (F dt) / j column by column and F M_(j-1)
     row by row, about a sixth of the dense products' work.  The sums are the dense ones
     less their zero terms, in the order of k (:func:`_discretise_dense`, the dense series,
-    agrees to rounding: a test).
+    agrees to rounding: a test).  A listed entry that is zero adds exact zeros.
     """
-    nk = fk.shape[0]
-    nz = 0
-    rows = np.empty(nk * nk, np.int64)
-    cols = np.empty(nk * nk, np.int64)
-    for i in range(nk):
-        for k in range(nk):
-            if fk[i, k] != 0.0:
-                rows[nz] = i
-                cols[nz] = k
-                nz += 1
+    nk = qc.size
+    nz = rc.shape[0]
     phit = np.eye(nk)                # Φᵀ and termᵀ: the column products become contiguous rows
     termt = np.eye(nk)
     nxt = np.empty((nk, nk))
@@ -530,8 +586,8 @@ def _discretise(fk, qc, dt):
     for j in range(1, 5):
         nxt[:] = 0.0                 # (term (F dt))ᵀ: row c gathers termᵀ[k, :] F[k, c] dt
         for e in range(nz):
-            k, c = rows[e], cols[e]
-            v = fk[k, c] * dt
+            k, c = rc[e, 0], rc[e, 1]
+            v = fv[e] * dt
             for i in range(nk):
                 nxt[c, i] += termt[k, i] * v
         for c in range(nk):
@@ -540,8 +596,8 @@ def _discretise(fk, qc, dt):
                 phit[c, i] += termt[c, i]
         fm[:] = 0.0                  # M_j = F M + M Fᵀ = F M + (F M)ᵀ, M symmetric
         for e in range(nz):
-            i, k = rows[e], cols[e]
-            v = fk[i, k]
+            i, k = rc[e, 0], rc[e, 1]
+            v = fv[e]
             for c in range(nk):
                 fm[i, c] += v * mj[k, c]
         fac = fac * dt / (j + 1)
@@ -585,9 +641,11 @@ def _predict(x, p, phi, qm):
 
 
 @njit(cache=True)
-def _filter_events(t, fk, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, loglik, gated, innov,
+def _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, loglik, gated, innov,
                    store, phis, xp, pp, xf, pf):
     """Forward filter with gating over the events ``a .. b-1``, from (x, p) at ``t_prev``.
+
+    The dynamics: ``rc``, ``fv`` as :func:`dynamics_nonzeros` returns them.
 
     ``x`` and ``p`` are updated in place; the flags and normalised innovations of the
     events are written to ``gated[k]`` and ``innov[k]``.  With ``store`` the transition,
@@ -601,7 +659,7 @@ def _filter_events(t, fk, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, loglik, g
     in O(n²) and exactly symmetric.
     """
     for k in range(a, b):
-        phi, qm = _discretise(fk[k], qc, t[k] - t_prev)
+        phi, qm = _discretise_nz(rc, fv[k], qc, t[k] - t_prev)
         _predict(x, p, phi, qm)
         t_prev = t[k]
         if store:
@@ -662,6 +720,7 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     n_ev = t.size
     n = x0.size
     nk = fk.shape[1]
+    rc, fv = dynamics_nonzeros(fk)
     xf = np.empty((n_ev, n))
     pf = np.empty((n_ev, n, n))
     xp = np.empty((n_ev, n))
@@ -672,7 +731,7 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     x = x0.copy()
     p = p0.copy()
     t0 = t[0] if n_ev else 0.0
-    _, loglik = _filter_events(t, fk, qc, hrow, y, rvar, gate, 0, n_ev, x, p, t0, 0.0, gated, innov,
+    _, loglik = _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, 0, n_ev, x, p, t0, 0.0, gated, innov,
                                True, phis, xp, pp, xf, pf)
     if not backward:
         return xf, pf, gated, innov, loglik
@@ -694,7 +753,7 @@ RTS_SEGMENT = 4096
 
 
 @njit(cache=True)
-def kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment=RTS_SEGMENT):
+def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment=RTS_SEGMENT):
     """:func:`kalman_rts` (filter and smoother) in memory bounded by the segment length.
 
     Checkpointed RTS: the forward pass keeps only (x, P) at the start of every
@@ -709,7 +768,9 @@ def kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, se
 
     Parameters
     ----------
-    t, fk, qc, hrow, y, rvar, x0, p0, gate : as :func:`kalman_rts`.
+    t, qc, hrow, y, rvar, x0, p0, gate : as :func:`kalman_rts`.
+    rc, fv : the dynamics F as its non-zeros (:func:`dynamics_nonzeros` of kalman_rts's ``fk``):
+        (nz, 2) rows and columns, (n_ev, nz) values, a sixth of the dense F's memory.
     keep : bool (n_ev,): the events whose smoothed covariance is wanted ...
     cov_states : int (m,): ... on these states (rows and columns).
     segment : most events per segment (K).
@@ -726,7 +787,7 @@ def kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, se
     """
     n_ev = t.size
     n = x0.size
-    nk = fk.shape[1]
+    nk = qc.size
     kk = max(segment, 1)
     n_seg = (n_ev + kk - 1) // kk
     if n_seg:
@@ -750,7 +811,7 @@ def kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, se
         ctp[s] = t_prev
         if s == n_seg - 1:
             break
-        t_prev, loglik = _filter_events(t, fk, qc, hrow, y, rvar, gate, a, min(a + kk, n_ev), x, p, t_prev, loglik,
+        t_prev, loglik = _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, min(a + kk, n_ev), x, p, t_prev, loglik,
                                         gated, innov, False, nophi, no2, no3, no2, no3)
     # backward, a segment at a time
     m = cov_states.size
@@ -776,7 +837,7 @@ def kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, se
         b = min(a + kk, n_ev)
         x = cx[s].copy()
         p = cp[s].copy()
-        _, ll = _filter_events(t, fk, qc, hrow, y, rvar, gate, a, b, x, p, ctp[s], loglik, gated, innov,
+        _, ll = _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, ctp[s], loglik, gated, innov,
                                True, phis, xp, pp, xf, pf)
         if s == n_seg - 1:
             loglik = ll
@@ -937,10 +998,12 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         order = np.lexsort((ev_kind, ev_t))
         t_ev = ev_t[order]
         t_mid = np.concatenate([t_ev[:1], 0.5 * (t_ev[1:] + t_ev[:-1])])
-        if physical:
-            fk = physical_block(navigator_inputs(nav, t_mid), cfg)
+        fk = None
+        if physical:        # F at every event as its non-zeros, built a segment at a time
+            f_rc, f_nz = physical_block_nonzeros(nav, t_mid, cfg)
         else:
             fk = kinematic_dynamics(t_ev.size)
+            f_rc, f_nz = dynamics_nonzeros(fk)
         x0 = np.zeros(n)
         x0[0], x0[1] = dn_lin[0], de_lin[0]
         p0 = np.diag(np.concatenate([prior_sigma**2, [err.bias_sigma_m**2] * m]))
@@ -952,7 +1015,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         out_k = inv[n_r + n_l:]
         keep = np.zeros(order.size, np.bool_)
         keep[out_k] = True
-        xs, hph, pk, p_first, gated, innov, _ = kalman_rts_lean(args[0], args[1], qc, *args[2:], cfg.gate_sigmas,
+        xs, hph, pk, p_first, gated, innov, _ = kalman_rts_lean(t_ev, f_rc, f_nz, qc, *args[2:], cfg.gate_sigmas,
                                                                 keep, cov_states)
         dn_lin, de_lin = xs[out_k, 0], xs[out_k, 1]
         # smoothed residual test of every range used in this pass

@@ -42,7 +42,9 @@ def test_lean_smoother_is_bit_identical_to_the_full_one(segment):
     assert gated.sum() >= 3                          # the gate was exercised
     keep = rvar == 0.0
     cov_states = np.array([0, 1, 6, 7, 8, 9, n - 1])
-    xl, hph, pk, p_first, gl, il, lll = smoother.kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, 5.0, keep,
+    rc, fv = smoother.dynamics_nonzeros(fk)
+    assert rc.shape[0] < fk.shape[1] ** 2 / 3                      # F's non-zeros only
+    xl, hph, pk, p_first, gl, il, lll = smoother.kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, 5.0, keep,
                                                                  cov_states, segment)
     assert np.array_equal(xl, xs)
     assert np.array_equal(gl, gated) and np.array_equal(il, innov) and ll == lll
@@ -67,9 +69,10 @@ t, fk, qc, hrow, y, rvar, x0, p0 = _problem(n_ev=40000, outlier_every=997)
 keep = np.zeros(t.size, bool)
 keep[::100] = True
 cs = np.array([0, 1])
-smoother.kalman_rts_lean(t[:50], fk[:50], qc, hrow[:50], y[:50], rvar[:50], x0, p0, 5.0, keep[:50], cs, 64)
+rc, fv = smoother.dynamics_nonzeros(fk)
+smoother.kalman_rts_lean(t[:50], rc, fv[:50], qc, hrow[:50], y[:50], rvar[:50], x0, p0, 5.0, keep[:50], cs, 64)
 before = hwm_mb()
-smoother.kalman_rts_lean(t, fk, qc, hrow, y, rvar, x0, p0, 5.0, keep, cs, 64)
+smoother.kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, 5.0, keep, cs, 64)
 print(hwm_mb() - before)
 """
 
