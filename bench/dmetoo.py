@@ -4,6 +4,7 @@ Builds the default one-hour flight folder with the simulator (the triangle plan,
 typical tape faults: :func:`navsim.simulate.simulate`, then `tetrad fltst`), then times
 
 - the epoch fixes alone (vectorised over epochs; target >= 50,000 fixes per second);
+- the smoother alone (:func:`reference.smoother.smooth`, three passes of the lean RTS);
 - the whole stage, `tetrad dmetoo DIR` in-process (target < 1 s), smoothed reference;
 
 each as wall and CPU time (the machine may be shared: CPU time is the figure then).
@@ -27,7 +28,7 @@ sys.path.insert(0, str(ROOT))          # this checkout's code, as the other benc
 from navsim.simulate import simulate
 from pipeline import cli, dmetoo
 from pipeline.commands import dmetoo as dmetoo_cmd
-from reference import multilat
+from reference import multilat, smoother
 from reference.readings import extract_readings
 from tetradcore.io import read_parquet
 
@@ -57,6 +58,14 @@ def main() -> int:
             best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
         n = fx.t_s.size
         rate = n / best_cpu
+        ev = state[(state["event"].to_numpy() > 0) & state["nav"].to_numpy(bool)]
+        scfg = dmetoo.smoother_config(state)
+        lms = smoother.landmark_fixes(nav, ev["t_s"].to_numpy(float), ev["event"].to_numpy(int), scfg)
+        sm_cpu = float("inf")
+        for _ in range(3):
+            c0 = time.process_time()
+            smoother.smooth(nav, rd, lms, fx.t_s, fx.dn_m, fx.de_m, exclude=fx.reading_rejected, config=scfg)
+            sm_cpu = min(sm_cpu, time.process_time() - c0)
         stage = stage_cpu = float("inf")
         for _ in range(3):
             t0, c0 = time.perf_counter(), time.process_time()
@@ -66,6 +75,7 @@ def main() -> int:
         print(f"epoch fixes: {n} epochs ({int(fx.ok.sum())} fixed, {len(rd)} readings) in {best * 1e3:.1f} ms wall, "
               f"{best_cpu * 1e3:.1f} ms CPU = {rate:,.0f} fixes/s by CPU time "
               f"(target >= 50,000: {'ok' if rate >= 50000 else 'MISSED'}, ratio {rate / 50000:.2f})")
+        print(f"smoother ({len(rd)} readings, {nav.t_s.size} output instants, three passes): {sm_cpu:.2f} s CPU")
         print(f"dmetoo {hours:.2f}-hour flight (smoothed reference, dme/residuals parquet, text, plot): {stage:.2f} s "
               f"wall, {stage_cpu:.2f} s CPU in-process (target < 1 s: {'ok' if stage_cpu < 1.0 else 'MISSED'}, "
               f"ratio {stage_cpu:.2f}), exit {code}")
