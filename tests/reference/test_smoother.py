@@ -130,6 +130,24 @@ def test_sparse_discretisation_is_the_dense_series(which):
             assert np.array_equal(phi, np.eye(fk.shape[0])) and not q.any()
 
 
+def test_dynamics_built_in_chunks_are_the_dense_ones():
+    # F as its non-zeros, 7 instants at a time, against physical_block at all instants at once
+    from reference.multilat import NavTrack
+
+    rng = np.random.default_rng(5)
+    t = np.arange(60.0)
+    nav = NavTrack(t, 37.4 + 1e-4 * t, -122.0 + 2e-4 * t, 300.0 + t, 30.0 * np.cos(t / 9.0),
+                   30.0 * np.sin(t / 9.0), np.zeros(60), 20.0 * np.sin(t / 7.0), np.ones(60), 10.0 * t)
+    cfg = smoother.SmootherConfig()
+    t_mid = np.sort(rng.uniform(0.0, 59.0, 40))
+    fk = smoother.physical_block(smoother.navigator_inputs(nav, t_mid), cfg)
+    rc, vals = smoother.physical_block_nonzeros(nav, t_mid, cfg, chunk=7)
+    dense = np.zeros_like(fk)
+    dense[:, rc[:, 0], rc[:, 1]] = vals
+    assert np.array_equal(dense, fk)
+    assert np.array_equal(rc, smoother.dynamics_nonzeros(fk)[0])
+
+
 def test_physical_model_turn_couples_azimuth_into_velocity():
     # δv' = -φ × f: an azimuth error ψ in a turn (horizontal specific force f_h) drives the
     # velocity error at ψ f_h at right angles to f_h; a tilt drives it at g
