@@ -9,7 +9,7 @@ them: simulate, quicklook, fltst, dmetoo, yprgrf, llplot, gtonyk, mygraf, foorea
 Each stage runs as a child process of its own (``python -m pipeline.cli STAGE ...``,
 this checkout's code); :func:`os.wait4` gives that child's own resource usage: wall
 time, CPU time (user + system) and peak resident memory (``ru_maxrss``).  The plans and
-flights are written under ``/tmp/scale-*`` (``--out``), never into the repository, and
+flights are written under ``scale-*`` in the system's temporary folder (``--out``), never into the repository, and
 are kept for a second look unless ``--clean``.  Exit 1 when a stage failed (exit other
 than 0 or 1) or peaked above ``--limit-mb`` (1.5 GB).
 
@@ -137,7 +137,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", default="0.5,1,2,4,8,24", help="comma-separated flight hours (alignment included)")
     ap.add_argument("--stages", default=",".join(s for s, _ in STAGES), help="comma-separated stages to run")
-    ap.add_argument("--out", default=f"/tmp/scale-{os.getpid()}", help="where the plans and flights go")
+    ap.add_argument("--out", default=os.path.join(tempfile.gettempdir(), f"scale-{os.getpid()}"), help="where the plans and flights go")
     ap.add_argument("--limit-mb", type=float, default=1500.0, help="peak memory a stage may reach")
     ap.add_argument("--warm", type=float, default=0.25, help="hours of an untimed warm-up flight first (0: none)")
     ap.add_argument("--clean", action="store_true", help="remove each flight after its row")

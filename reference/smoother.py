@@ -1051,7 +1051,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         azimuth, azimuth_sigma = xs[out_k, j], np.sqrt(ps[:, 2, 2])
         # the total body-axis gyro error: the sum of its components (one block for the random walk);
         # ps holds cov_states: d_n, d_e, ψ, the gyro blocks (3 each), J_N, J_E
-        blocks = _gyro_blocks(physical_states(cfg))
+        blocks = _gyro_blocks(names)
         sel = np.zeros((3, nk + m))
         sel_k = np.zeros((3, len(cov_states)))
         for i, blk in enumerate(blocks):
