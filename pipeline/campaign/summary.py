@@ -9,8 +9,9 @@
   reductions per year), Tables 11 and 12 (per-year triad/tetrad and four-year means and
   standard deviations of the final position and velocity errors), the program
   statistics with the ratio simulated/report of each, the laboratory Tables 13 and 14,
-  and with several seeds the median and 90 % interval of every program statistic and
-  whether the report's figure lies inside it.  Every column is "simulated | report".
+  and with several seeds the median and 90 % interval of every program statistic, and
+  of every year and mode line of Tables 11 and 12, and whether the report's figure lies
+  inside it.  Every column is "simulated | report".
 
 Statistics: over the rows the report counts (``in_report_stats``) whose flight did not
 fail, the mean and the sample standard deviation (n - 1), as the report's Tables 11 and
@@ -213,13 +214,18 @@ def _year_mode_table(df: pd.DataFrame, column: str, title: str, fmt: str) -> lis
     return lines + [""]
 
 
-def monte_carlo(df: pd.DataFrame) -> pd.DataFrame:
-    """Per seed, the program statistics; one row per seed (``<column>_mean``, ``_sd``)."""
+def monte_carlo(df: pd.DataFrame, *, group: dict | None = None) -> pd.DataFrame:
+    """Per seed, the program statistics; one row per seed (``<column>_mean``, ``_sd``).
+
+    ``group`` (column -> value, e.g. ``{"year": 1977, "mode": "triad"}``) restricts every
+    seed's statistics to those rows, as :func:`program_stats` does: a year line of
+    Tables 11 and 12 per seed.
+    """
     rows = []
     for seed, g in df.groupby("seed"):
         d = {"seed": int(seed)}
         for col, _ in PROGRAM_STATS:
-            m, s, n, rm, rs, _ = program_stats(g, col)
+            m, s, n, rm, rs, _ = program_stats(g, col, group=group)
             d.update({f"{col}_mean": m, f"{col}_sd": s, f"report_{col}_mean": rm, f"report_{col}_sd": rs})
         rows.append(d)
     return pd.DataFrame(rows)
@@ -227,6 +233,44 @@ def monte_carlo(df: pd.DataFrame) -> pd.DataFrame:
 
 def _inside(v: float, lo: float, hi: float) -> str:
     return "-" if not np.isfinite(v) else ("inside" if lo <= v <= hi else "OUTSIDE")
+
+
+def interval(values) -> tuple[float, float, float] | None:
+    """``(5 %, median, 95 %)`` of the finite ``values``; None when there are none."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return None if v.size == 0 else tuple(float(x) for x in np.percentile(v, [5, 50, 95]))
+
+
+def _monte_carlo_year_mode_lines(df: pd.DataFrame) -> list[str]:
+    """The Monte Carlo of the year lines of Tables 11 and 12 (and the error growth).
+
+    Per year and mode: over the seeds, the median and 5-95 % interval of the group's mean
+    and standard deviation, and whether the report's figure (recomputed from the
+    campaign file's rows of the group) lies inside.  A group of two flights has an sd of
+    one difference: its interval is wide.
+    """
+    lines = ["MONTE CARLO by year and mode (Tables 11 and 12, and the error growth): median [5 %, 95 %] "
+             "over the seeds of the group's mean and sd; is the report's figure inside?"]
+    years = sorted(int(y) for y in df.loc[df["kind"] == "flight", "year"].unique())
+    for col, label in PROGRAM_STATS:
+        lines.append(f"  {label}")
+        for year in years:
+            for mode in ("triad", "tetrad"):
+                mc = monte_carlo(df, group={"year": year, "mode": mode})
+                if not len(mc) or not np.isfinite(mc[f"report_{col}_mean"].to_numpy(float)).any():
+                    continue
+                parts = []
+                for stat in ("mean", "sd"):
+                    iv = interval(mc[f"{col}_{stat}"])
+                    rep = float(mc[f"report_{col}_{stat}"].iloc[0])
+                    if iv is None:
+                        parts.append(f"{stat} -")
+                        continue
+                    lo, med, hi = iv
+                    parts.append(f"{stat} {med:5.2f} [{lo:.2f}, {hi:.2f}] report {_f(rep, '.2f')} {_inside(rep, lo, hi)}")
+                lines.append(f"    {year} {mode:<6}  " + ";  ".join(parts))
+    return lines + [""]
 
 
 def format_text(df: pd.DataFrame) -> str:
@@ -290,11 +334,12 @@ def format_text(df: pd.DataFrame) -> str:
                 if v.size == 0:
                     lines.append(f"  {label:<30} {stat:<4} -")
                     continue
-                lo, med, hi = np.percentile(v, [5, 50, 95])
+                lo, med, hi = interval(v)
                 printed = REPORT_PROGRAM[col][0 if stat == "mean" else 1]
                 lines.append(f"  {label:<30} {stat:<4} {med:7.2f} [{lo:.2f}, {hi:.2f}]  report {_f(rep, '.2f')}: "
                              f"{_inside(rep, lo, hi)}; printed {printed:.2f}: {_inside(printed, lo, hi)}")
         lines.append("")
+        lines += _monte_carlo_year_mode_lines(df)
     return "\n".join(lines).rstrip() + "\n"
 
 

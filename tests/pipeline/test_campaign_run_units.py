@@ -136,6 +136,29 @@ def test_monte_carlo_intervals_say_whether_the_report_is_inside():
     assert "[1.00, 1.00]  report 0.00: OUTSIDE; printed 1.48: OUTSIDE" in sd_line   # every seed: sd 1
 
 
+def test_monte_carlo_per_year_and_mode_is_the_group_statistic_per_seed():
+    tetrad = _records([1.0, 2.0, 3.0], [2.0, 2.0, 2.0], seeds=range(1, 21), shift=0.1)
+    triad = _records([5.0, 7.0], [1.0, 1.0], seeds=range(1, 21), mode="triad")
+    for r in triad:                                          # other flights, other ids
+        r["flight_id"] = r["row"]["flight_id"] = r["flight_id"].replace("F79-", "F79-T")
+        r["name"] = r["name"].replace("F79-", "F79-T")
+    df = summary.frame(tetrad + triad)
+    mc = summary.monte_carlo(df, group={"year": 1979, "mode": "triad"})
+    assert mc["final_position_error_nmi_mean"].to_numpy() == pytest.approx(np.full(20, 6.0))
+    assert mc["final_position_error_nmi_sd"].to_numpy() == pytest.approx(np.full(20, np.sqrt(2.0)))
+    assert mc["report_final_position_error_nmi_mean"].iloc[0] == 1.0
+    whole = summary.monte_carlo(df)                           # all five flights per seed
+    assert whole["final_position_error_nmi_mean"].iloc[9] == pytest.approx((1 + 2 + 3 + 5 + 7) / 5)
+    text = summary.format_text(df)
+    section = text[text.index("MONTE CARLO by year and mode"):]
+    lines = section.splitlines()
+    i = lines.index("  final position error, n.mi.")
+    assert lines[i + 1].startswith("    1979 triad ") and "mean  6.00 [6.00, 6.00] report 1.00 OUTSIDE" in lines[i + 1]
+    lo, med, hi = np.percentile(2.0 + 0.1 * (np.arange(1, 21) - 10), [5, 50, 95])
+    assert f"mean  {med:.2f} [{lo:.2f}, {hi:.2f}] report 2.00 inside" in lines[i + 2]
+    assert summary.interval([np.nan]) is None
+
+
 def test_parquet_columns_and_units(tmp_path):
     from tetradcore.io import read_parquet, read_units
 
