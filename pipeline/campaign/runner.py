@@ -198,7 +198,7 @@ def _default_plan_toml():
 
 def make_tasks(rows: Sequence, out_dir, *, seeds: int = 1, faults: str = "typical", plots: bool = False,
                plan_toml: Callable | None = None) -> list[FlightTask]:
-    """The tasks of a campaign, in row order then seed order.
+    """The tasks of a campaign, seed by seed, in row order within a seed.
 
     Every row's plan is made here, before anything runs, so that a row the plan maker
     refuses (an unknown area: :class:`TetradError` naming file, row and column) stops
@@ -216,10 +216,12 @@ def make_tasks(rows: Sequence, out_dir, *, seeds: int = 1, faults: str = "typica
     dup = sorted({i for i in ids if ids.count(i) > 1})
     if dup:
         raise TetradError(f"flight ids selected more than once: {', '.join(dup)}")
+    # seed by seed (every row of seed 1, then of seed 2, ...): a Monte Carlo stopped or
+    # still running has whole seeds done, each a complete program
+    texts = [plan_toml(row) for row in rows]
     tasks = []
-    for row in rows:
-        text = plan_toml(row)
-        for s in range(1, int(seeds) + 1):
+    for s in range(1, int(seeds) + 1):
+        for row, text in zip(rows, texts):
             tasks.append(FlightTask(flight_id=row.flight_id, seed=s,
                                     folder=str(out / folder_name(row.flight_id, s, int(seeds))),
                                     kind=row.kind, plan_text=text, faults=faults, plots=bool(plots),

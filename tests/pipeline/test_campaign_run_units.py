@@ -34,9 +34,9 @@ def test_folders_and_tasks(tmp_path):
     assert folder_name("F77-0609", 1, 1) == "F77-0609"
     assert folder_name("F77-0609", 3, 20) == "F77-0609-s3"
     tasks = make_tasks(load_rows(), tmp_path, seeds=2, plan_toml=plan_toml)
-    assert [t.name for t in tasks] == ["L77-1207-1-s1", "L77-1207-1-s2", "F80-0407-s1", "F80-0407-s2",
-                                       "F80-0415-s1", "F80-0415-s2"]
-    assert tasks[0].plan_text == tasks[1].plan_text and tasks[0].options() != tasks[1].options()
+    assert [t.name for t in tasks] == ["L77-1207-1-s1", "F80-0407-s1", "F80-0415-s1",     # seed by seed
+                                       "L77-1207-1-s2", "F80-0407-s2", "F80-0415-s2"]
+    assert tasks[0].plan_text == tasks[3].plan_text and tasks[0].options() != tasks[3].options()
     with pytest.raises(TetradError, match=r"--seeds 0: must be at least 1"):
         make_tasks(load_rows(), tmp_path, seeds=0, plan_toml=plan_toml)
     with pytest.raises(TetradError, match=r"--faults 'bad': choose one of none, typical, harsh"):
