@@ -28,6 +28,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,6 +62,11 @@ PANELS = (
     ("attitude", "deg", (("roll_deg", "roll", 1.0), ("pitch_deg", "pitch", 1.0))),
     ("heading", "deg", (("heading_deg", "heading", 1.0),)),
 )
+#: DMETOO's position errors drawn in the last panel: (column of residuals.parquet, label), metres.
+RESIDUAL_SERIES = (("dn_m", "north error"), ("de_m", "east error"))
+#: The columns read of STATE (and truth, residuals): the time and the series drawn.
+STATE_COLUMNS = ("t_s", *(col for _, _, series in PANELS for col, _, _ in series))
+RESIDUAL_COLUMNS = ("t_s", *(col for col, _ in RESIDUAL_SERIES))
 #: Colours of the series of one panel, in order (Bokeh's Category10).
 COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728")
 
@@ -120,6 +126,50 @@ def decimate_minmax(t: np.ndarray, y: np.ndarray, max_points: int) -> tuple[np.n
     idx = idx[(idx < n)]
     idx = idx[finite[idx]]
     return t[idx], y[idx]
+
+
+#: A random (version 4) UUID in quotes, as Bokeh names the page's document, root element and
+#: script (the quote first: the regex engine skips to the quotes of a 4-MB page quickly).
+_UUID = re.compile(r"""["']([0-9a-f]{8}-[0-9a-f]{4}-4[0-9a-f]{3}-[89ab][0-9a-f]{3}-[0-9a-f]{12})["']""")
+#: A model of the page's document JSON (Bokeh's "simple ids": p and a per-process counter).
+_MODEL_ID = re.compile(r'"id":"(p\d+)"')
+_QUOTED_ID = re.compile(r'"(p\d+)"')
+
+
+def stable_ids(page: str) -> str:
+    """The page with the ids Bokeh draws per process replaced by ids that depend only on
+    its content, so that the same folder gives the same bytes (a re-run in another
+    process, after other pages in the same one, ``tetrad run`` serial or parallel).
+
+    - The models' ids (``"p1306"``: a counter over every model the process made) are
+      numbered from ``p1000`` in the order they first appear in the document JSON as
+      ``"id":"p…"`` (a model's definition or a reference to it); each quoted occurrence of
+      such an id is renamed (the document,
+      ``roots``, ``data-root-id``; BokehJS's own code holds no such string).
+    - The document's, root element's and script's :func:`uuid.uuid4` ids become, in order
+      of first appearance, the version-4 UUID of the first 16 bytes of SHA-256(the page
+      with every such id blanked, the id's index), its first digit made a letter (a valid
+      CSS id, as Bokeh's element ids).  They need only be unique within the page.
+    """
+    import hashlib
+    import uuid
+
+    number = {old: f"p{1000 + i}" for i, old in enumerate(dict.fromkeys(_MODEL_ID.findall(page)))}
+    page = _QUOTED_ID.sub(lambda m: f'"{number.get(m.group(1), m.group(1))}"', page)
+    spans = [m.span(1) for m in _UUID.finditer(page)]
+    if not spans:
+        return page
+    cuts = [0, *(x for span in spans for x in span), len(page)]
+    kept = [page[a:b] for a, b in zip(cuts[::2], cuts[1::2])]          # the page between the ids
+    digest = hashlib.sha256("".join(kept).encode("utf-8")).digest()
+    new: dict[str, str] = {}
+    for a, b in spans:
+        old = page[a:b]
+        if old not in new:
+            u = str(uuid.UUID(bytes=hashlib.sha256(digest + len(new).to_bytes(4, "big")).digest()[:16], version=4))
+            new[old] = "abcdef"[int(u[0], 16) % 6] + u[1:]            # a letter first (CSS-safe)
+    ids = [new[page[a:b]] for a, b in spans]
+    return "".join(x for pair in zip(kept, [*ids, ""]) for x in pair)
 
 
 # --- the page's parts (each returns HTML text) -------------------------------------------
@@ -227,19 +277,47 @@ def _images_html(folder: Path) -> tuple[str, list[str]]:
     return "\n".join(parts), [p.name for p in pngs]
 
 
-def _legend_outside(fig) -> None:
-    """The legend to the right of the plot (not over the data); a click hides a series."""
-    legend = fig.legend[0]
-    legend.click_policy = "hide"
-    legend.location = "top_left"
-    fig.add_layout(legend, "right")
+#: The tools of every time-series figure (no selection tool: a series is never selected).
+TOOLS = "xpan,xwheel_zoom,box_zoom,reset,save"
+
+
+def _figure(title: str, unit: str, x_range):
+    """One time-series panel: navigation time in minutes, its x range shared with the first."""
+    from bokeh.plotting import figure
+
+    return figure(height=220, sizing_mode="stretch_width", title=title, x_axis_label="navigation time, min",
+                  y_axis_label=unit, tools=TOOLS, active_scroll="xwheel_zoom",
+                  **({"x_range": x_range} if x_range is not None else {}))
+
+
+def _line(fig, items: list, x: np.ndarray, y: np.ndarray, label: str, colour: str, **style) -> None:
+    """A line of ``(x, y)`` in ``fig`` and its legend entry (appended to ``items``).
+
+    Drawn as :meth:`figure.line` draws it, less the two glyphs that figure.line always
+    adds and this page never shows: the look of an unselected series (the panels have no
+    selection tool) and of a muted one (a legend click hides a series, it does not mute
+    it); BokehJS makes them itself if ever needed (``"auto"``).  A third of the page's
+    models and of its Python time go with them.
+    """
+    from bokeh.models import ColumnDataSource, LegendItem, Line
+
+    source = ColumnDataSource(data={"x": x, "y": y})
+    renderer = fig.add_glyph(source, Line(x="x", y="y", line_color=colour, **style))
+    items.append(LegendItem(label=label, renderers=[renderer]))
+
+
+def _finish(fig, items: list, unit: str) -> None:
+    """The hover read-out and the legend, to the right of the plot (not over the data);
+    a click on an entry hides its series."""
+    from bokeh.models import HoverTool, Legend
+
+    fig.add_tools(HoverTool(tooltips=[("t, min", "@x{0.00}"), (unit, "@y{0.000}")], mode="vline"))
+    fig.add_layout(Legend(items=items, click_policy="hide", location="top_left"), "right")
 
 
 def _time_series(state, truth, residuals, max_points: int, title: str):
     """The Bokeh layout of STATE's panels (and DMETOO's errors); (layout, columns drawn, figures)."""
     from bokeh.layouts import column
-    from bokeh.models import HoverTool
-    from bokeh.plotting import figure
 
     t_min = state["t_s"].to_numpy() / 60.0
     figs, drawn, x_range = [], [], None
@@ -248,34 +326,26 @@ def _time_series(state, truth, residuals, max_points: int, title: str):
         present = [(c, lab, k) for c, lab, k in series if c in state.columns]
         if not present:
             continue
-        fig = figure(height=220, sizing_mode="stretch_width", title=f"{title}: {name}, {unit}",
-                     x_axis_label="navigation time, min", y_axis_label=unit,
-                     tools="xpan,xwheel_zoom,box_zoom,reset,save", active_scroll="xwheel_zoom",
-                     **({"x_range": x_range} if x_range is not None else {}))
+        fig, items = _figure(f"{title}: {name}, {unit}", unit, x_range), []
         x_range = fig.x_range
         for i, (col, label, k) in enumerate(present):
-            tx, yx = decimate_minmax(t_min, state[col].to_numpy() * k, max_points)
-            fig.line(tx, yx, color=COLOURS[i % len(COLOURS)], legend_label=label, line_width=1.3)
+            colour = COLOURS[i % len(COLOURS)]
+            _line(fig, items, *decimate_minmax(t_min, state[col].to_numpy() * k, max_points), label, colour,
+                  line_width=1.3)
             drawn.append(col)
             if truth is not None and col in truth.columns:
-                tt, yt = decimate_minmax(truth_t, truth[col].to_numpy() * k, max_points)
-                fig.line(tt, yt, color=COLOURS[i % len(COLOURS)], line_dash="dashed", alpha=0.7,
-                         legend_label=f"{label} (truth)")
-        fig.add_tools(HoverTool(tooltips=[("t, min", "@x{0.00}"), (unit, "@y{0.000}")], mode="vline"))
-        _legend_outside(fig)
+                _line(fig, items, *decimate_minmax(truth_t, truth[col].to_numpy() * k, max_points),
+                      f"{label} (truth)", colour, line_dash="dashed", line_alpha=0.7)
+        _finish(fig, items, unit)
         figs.append(fig)
     if residuals is not None and len(residuals):
-        fig = figure(height=220, sizing_mode="stretch_width", title=f"{title}: navigator minus DME reference, n.mi.",
-                     x_axis_label="navigation time, min", y_axis_label="n.mi.",
-                     tools="xpan,xwheel_zoom,box_zoom,reset,save", active_scroll="xwheel_zoom",
-                     **({"x_range": x_range} if x_range is not None else {}))
+        fig, items = _figure(f"{title}: navigator minus DME reference, n.mi.", "n.mi.", x_range), []
         tr = residuals["t_s"].to_numpy() / 60.0
-        for i, (col, label) in enumerate((("dn_m", "north error"), ("de_m", "east error"))):
+        for i, (col, label) in enumerate(RESIDUAL_SERIES):
             if col in residuals.columns:
-                tx, yx = decimate_minmax(tr, residuals[col].to_numpy() / NMI_M, max_points)
-                fig.line(tx, yx, color=COLOURS[i], legend_label=label, line_width=1.3)
-        fig.add_tools(HoverTool(tooltips=[("t, min", "@x{0.00}"), ("n.mi.", "@y{0.000}")], mode="vline"))
-        _legend_outside(fig)
+                _line(fig, items, *decimate_minmax(tr, residuals[col].to_numpy() / NMI_M, max_points), label,
+                      COLOURS[i], line_width=1.3)
+        _finish(fig, items, "n.mi.")
         figs.append(fig)
         drawn.append("residuals")
     return column(*figs, sizing_mode="stretch_width"), drawn, len(figs)
@@ -317,15 +387,17 @@ def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None) 
     d = open_folder(folder)
     if max_points < 2:
         raise TetradError(f"--max-points {max_points}: must be at least 2")
-    state = read_parquet(flight_file(d, "state.parquet"), required=("t_s",))
+    state = read_parquet(flight_file(d, "state.parquet"), required=("t_s",), columns=STATE_COLUMNS)
     missing = [name for name in PRODUCTS if not (d / name).exists() and not (name == "tiltdrift.json" and list(d.glob("tiltdrift*.json")))]
     header = read_json_object(d / "header.json") if (d / "header.json").exists() else {}
     decode = read_json_object(d / "decode.json") if (d / "decode.json").exists() else None
     listing = (d / "fltst.txt").read_text(encoding="utf-8") if (d / "fltst.txt").exists() else None
     perf = read_json_object(d / "performance.json") if (d / "performance.json").exists() else None
     fits = {p.name: read_json_object(p) for p in sorted(d.glob("tiltdrift*.json"))}
-    truth = read_parquet(d / "truth.parquet", required=("t_s",)) if (d / "truth.parquet").exists() else None
-    residuals = read_parquet(d / "residuals.parquet", required=("t_s",)) if (d / "residuals.parquet").exists() else None
+    truth = (read_parquet(d / "truth.parquet", required=("t_s",), columns=STATE_COLUMNS)
+             if (d / "truth.parquet").exists() else None)
+    residuals = (read_parquet(d / "residuals.parquet", required=("t_s",), columns=RESIDUAL_COLUMNS)
+                 if (d / "residuals.parquet").exists() else None)
 
     flight = str(header.get("flight", "")).strip() or d.name
     title = f"{flight} {header.get('date', '')}".strip()
@@ -358,7 +430,7 @@ def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None) 
     page = file_html(layout, INLINE, title=f"tetrad report: {title}", template=Template(PAGE),
                      template_variables={"css": CSS, "before": "\n".join(before), "after": "\n".join(after)})
     out = d / HTML_NAME
-    atomic_write_text(out, page)
+    atomic_write_text(out, stable_ids(page))
     stderr = "".join(f"report: {d / m}: not found, the page leaves out {PRODUCTS[m]}\n" for m in missing)
     return ReportResult(html=out, images=names, series=drawn, plots=n_figs, missing=missing,
                         stdout=f"wrote {out}\n", stderr=stderr, paths={"html": out},

@@ -34,6 +34,40 @@ def folder(simulated_flight, tmp_path_factory):
     return d
 
 
+# --- the same bytes for the same folder ------------------------------------------------------
+
+def test_the_same_folder_gives_the_same_page_bytes(folder):
+    """Bokeh draws the page's ids per process (a model counter, uuid4s): the page names them
+    by its content, so a second page in the same process (the counter moved on) is the same."""
+    first = report.run(folder).html.read_bytes()
+    second = report.run(folder).html.read_bytes()
+    assert first == second
+    page = first.decode()
+    ids = list(dict.fromkeys(re.findall(r'"id":"(p\d+)"', page)))       # in order of first appearance
+    assert ids == [f"p{1000 + i}" for i in range(len(ids))] and len(ids) > 100
+    root = re.search(r'<div id="([0-9a-f-]{36})" data-root-id="(p\d+)"', page)
+    assert root and f'"roots":{{"{root[2]}":"{root[1]}"}}' in page and root[1][0].isalpha()
+    assert '"nonselection_glyph":{' not in page and '"muted_glyph":{' not in page   # BokehJS's "auto"
+
+
+def test_stable_ids_depend_on_the_content_only():
+    a = """<div id="c5bf9aad-9203-43df-aad6-375c558cbc46" data-root-id="p2427"></div>
+{"df536aa7-1270-4610-8c11-a6be392155bc":{"roots":[{"id":"p2427","x":{"id":"p2399"}},{"id":"p2399"}]}}
+<script>get('c5bf9aad-9203-43df-aad6-375c558cbc46'); v = "p1"</script>"""
+    b = (a.replace("c5bf9aad-9203-43df-aad6-375c558cbc46", "ab4dbf0e-795f-4dc9-bd3f-762960372deb")
+          .replace("df536aa7-1270-4610-8c11-a6be392155bc", "55a25bdc-420a-40b6-abdf-b92a4234a9f5")
+          .replace("p2427", "p1336").replace("p2399", "p1200"))
+    sa, sb = report.stable_ids(a), report.stable_ids(b)
+    assert sa == sb and report.stable_ids(sa) == sa
+    assert '"id":"p1000","x":{"id":"p1001"}},{"id":"p1001"}' in sa and 'data-root-id="p1000"' in sa
+    assert 'v = "p1"' in sa                                 # not a model's id: left alone
+    root = re.search(r'<div id="([0-9a-f-]{36})"', sa)[1]
+    assert f"get('{root}')" in sa and root[0].isalpha() and root[14] == "4"
+    assert report.stable_ids(a.replace("p2399", "p2398", 1)) != sa.replace("p1001", "p1000", 1)
+    other = report.stable_ids(a.replace("roots", "ROOTS"))  # another content: other uuids
+    assert re.search(r'<div id="([0-9a-f-]{36})"', other)[1] != root
+
+
 # --- decimation ---------------------------------------------------------------------------
 
 def test_decimation_keeps_the_envelope_and_the_spikes():
