@@ -11,12 +11,29 @@ WRITES = ("everything make's demo writes: DIR/quicklook.txt and the files of flt
           "gtonyk, mygraf, foorea and report (see their help)",)
 
 
+def _jobs(text: str) -> int:
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: not a whole number") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{n}: must be at least 1")
+    return n
+
+
 def build_parser() -> StageParser:
     p = StageParser("run", reads=READS, writes=WRITES, description=(
-        "Run every stage after the simulation over one flight folder, in one process, with make's "
-        "options (quicklook, fltst, dmetoo, yprgrf, llplot, gtonyk, mygraf, foorea, report; a "
-        "laboratory run leaves out the DME stages): the imports are paid once."))
+        "Run every stage after the simulation over one flight folder with make's options "
+        "(quicklook, fltst, dmetoo, yprgrf, llplot, gtonyk, mygraf, foorea, report; a laboratory run "
+        "leaves out the DME stages): the imports are paid once, independent stages run side by side "
+        "(--jobs), and a stage whose outputs are newer than its inputs is not run again (up to date)."))
     p.add_argument("dir", metavar="DIR", help="flight folder holding tape.tap (tetrad simulate PLAN -o DIR)")
+    p.add_argument("-j", "--jobs", type=_jobs, default=None, metavar="N",
+                   help="stages run at once at most, each in a forked process (default 2, or the core count "
+                        "if smaller; 1: one after the other in this process)")
+    p.add_argument("--force", action="store_true", help="run every stage, even those up to date")
     return p
 
 
@@ -25,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     from pipeline import chain  # the stage's libraries only once there is work (not for --help)
-    return emit(chain.run(args.dir, argv=argv), stderr_first=True)
+    return emit(chain.run(args.dir, jobs=args.jobs, force=args.force, argv=argv), stderr_first=True)
 
 
 if __name__ == "__main__":  # pragma: no cover

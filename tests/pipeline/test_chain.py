@@ -1,4 +1,6 @@
-"""``tetrad run DIR``: make's chain of stages in one process (pipeline.chain)."""
+"""``tetrad run DIR``: make's chain of stages over real stages (pipeline.chain): two at once
+gives the bytes one at a time gives, the products are those of the stages run alone, a
+laboratory run, a refusal.  The scheduler itself: tests/pipeline/test_chain_schedule.py."""
 
 from __future__ import annotations
 
@@ -20,10 +22,26 @@ def _copy_tape(src, dst):
     return dst
 
 
+def _files(d):
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
 def test_a_flight_through_every_stage_as_make_runs_them(simulated_flight, tmp_path, capsys):
     d = _copy_tape(simulated_flight("heli"), tmp_path / "heli")
-    res = chain.run(d, argv=["run", str(d)])
-    assert not res.lab and list(res.codes) == list(chain.FLIGHT_STEPS)
+    argv = ["run", str(d)]
+    res = chain.run(d, jobs=2, argv=argv)
+    assert not res.lab and list(res.codes) == list(chain.FLIGHT_STEPS) and res.skipped == []
+    assert set(res.cpu_seconds) == set(chain.FLIGHT_STEPS) and all(v > 0 for v in res.cpu_seconds.values())
+    assert res.cpu_s >= sum(res.cpu_seconds.values())                      # the children's CPU counted
+    # two at once writes the bytes one at a time writes (same folder, same command line)
+    parallel = _files(d)
+    assert set(chain.FLIGHT_STEPS) <= {p.split(".")[0] for p in res.paths}
+    assert {o for s in chain.STAGES for o in s.outputs} <= set(parallel)
+    serial = chain.run(d, jobs=1, force=True, argv=argv)
+    assert serial.skipped == [] and serial.codes == res.codes
+    again = _files(d)
+    assert sorted(again) == sorted(parallel)
+    assert [name for name in again if again[name] != parallel[name]] == []
     assert res.exit_code == max(res.codes.values()) == 0                    # a clean tape: every stage ok
     for name in ("quicklook.txt", "state.parquet", "fast.parquet", "dme.parquet", "residuals.parquet",
                  "tiltdrift.json", "parity.parquet", "foorea-gyro2.csv", "report.html", "plots/yprgrf.png",
@@ -40,11 +58,12 @@ def test_a_flight_through_every_stage_as_make_runs_them(simulated_flight, tmp_pa
         doc.pop("folder", None)
         doc.pop("provenance", None)
     assert a == b
-    # the command prints one line per stage and exits with the worst code
+    # the command prints one line per stage and exits with the worst code; all up to date now
     assert cli.main(["run", str(d)]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out[0] == f"tetrad run {d}: flight, 9 stages in one process"
+    assert out[0] == f"tetrad run {d}: flight, 9 stages, 0 run on 2 processes, 9 up to date"
     assert [ln.split()[0] for ln in out[1:-1]] == list(chain.FLIGHT_STEPS)
+    assert _files(d) == again
 
 
 def test_a_laboratory_run_leaves_out_the_dme_stages_and_a_refusal_names_its_stage(simulated_flight, tmp_path):
