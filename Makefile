@@ -124,10 +124,13 @@ campaign: $(STAMP) | $(WARM_STAMP)
 	$(TETRAD) campaign -o $(OUT)/campaign --workers $(CAMPAIGN_WORKERS) $(DEGRADED_OK)
 	@sed -n '/^PROGRAM STATISTICS/,/^$$/p' $(OUT)/campaign/campaign.txt
 
-FLIGHT_PRODUCTS = $(REPORT_INPUTS) report.html
-
-# the demo: the plan's folder, and out/PLAN as a link to the last one made (the notebooks read it)
-demo: $(addprefix $(OUT)/$(FLIGHT)/,$(FLIGHT_PRODUCTS))
+# the demo: the plan's folder through every stage after the simulation in one `tetrad run`
+# (the imports paid once, independent stages side by side on two cores; a stage whose
+# outputs are newer than its inputs and code is not run again, as the rules above decide,
+# so they agree on what is up to date), and out/PLAN as a link to the last one made (the
+# notebooks read it)
+demo: $(OUT)/$(FLIGHT)/tape.tap
+	$(TETRAD) run $(OUT)/$(FLIGHT) $(DEGRADED_OK)
 	@if test -L $(OUT)/$(PLAN_NAME) -o ! -e $(OUT)/$(PLAN_NAME); then ln -sfn $(FLIGHT) $(OUT)/$(PLAN_NAME); fi
 	@echo
 	@echo "== $(OUT)/$(FLIGHT): quick look (first lines)"

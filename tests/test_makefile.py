@@ -99,9 +99,55 @@ def test_the_notebooks_kernel_is_the_venvs():
 
 
 def test_the_demo_writes_the_report_and_prints_its_path(tmp_path):
+    """The demo: the tape's rule, then one ``tetrad run`` over the folder (every stage, the
+    report included), not one process per stage."""
     out = _make(f"OUT={tmp_path}", *_this_checkout(tmp_path)).stdout
-    assert f"-m pipeline.cli report {tmp_path}/triangle-s1-typical" in out
-    assert f'echo "flight report (open in a browser): {tmp_path}/triangle-s1-typical/report.html"' in out
+    folder = f"{tmp_path}/triangle-s1-typical"
+    assert f"-m pipeline.cli simulate navsim/plans/triangle.toml -o {folder}" in out
+    assert f"-m pipeline.cli run {folder} || test $? -eq 1" in out
+    assert [ln for ln in out.splitlines() if "-m pipeline.cli " in ln and " simulate " not in ln] == [
+        f"{sys.executable} -m pipeline.cli run {folder} || test $? -eq 1"]
+    assert f'echo "flight report (open in a browser): {folder}/report.html"' in out
+
+
+def _rules(tmp_path, target: str) -> dict[str, list[str]]:
+    """make's prerequisites of every file it would make for ``target`` in a fresh folder
+    (its database after a dry run), names relative to the folder and to the checkout."""
+    db = subprocess.run(["make", "-C", str(ROOT), "-pn", f"OUT={tmp_path}", *_this_checkout(tmp_path), target],
+                        capture_output=True, text=True, timeout=120).stdout
+    folder = f"{tmp_path}/triangle-s1-typical/"
+    rules = {}
+    for line in db.splitlines():
+        if line.startswith(folder) and ":" in line and not line.startswith(folder + "%"):
+            name, _, prereqs = line.partition(":")
+            rules[name.removeprefix(folder)] = [p.removeprefix(folder) for p in prereqs.split()]
+    return rules
+
+
+def test_tetrad_runs_table_is_the_makefiles_rules(tmp_path):
+    """One graph: every file a stage's pattern rule makes is an output of that stage in
+    pipeline.chain.STAGES, its folder prerequisites are the stage's inputs, and its code
+    prerequisites the stage's code files; so `make out/X/...` and `tetrad run` agree on
+    what is up to date."""
+    from pipeline import chain
+
+    rules = _rules(tmp_path, f"{tmp_path}/triangle-s1-typical/report.html")
+    made = {o: s for s in chain.STAGES for o in s.outputs}
+    folder_files = {o for s in chain.STAGES for o in s.outputs} | {"tape.tap", "truth.parquet"}
+    prereqs_of: dict[str, set[str]] = {}                   # a rule of several targets lists them once
+    for target, prereqs in rules.items():
+        if target not in ("tape.tap", "truth.parquet"):      # the simulation's rule
+            prereqs_of.setdefault(made[target].name, set()).update(prereqs)
+    for name, prereqs in prereqs_of.items():
+        stage = chain.BY_NAME[name]
+        files = {p for p in prereqs if p in folder_files}
+        assert files <= set(chain.inputs_of(stage, chain.STAGES)) | {"tape.tap"}, (name, files)
+        code = sorted(prereqs - folder_files)
+        assert code == sorted(str(f.relative_to(ROOT)) for f in chain._source_files(stage)), name
+    stages_with_rules = set(prereqs_of)
+    assert stages_with_rules == set(chain.FLIGHT_STEPS)
+    # the report's rule lists a product of every other stage
+    assert {made[p].name for p in rules["report.html"] if p in made} == set(chain.FLIGHT_STEPS) - {"report"}
 
 
 def _readme_walkthrough():
@@ -129,13 +175,20 @@ def test_the_readme_walkthrough_as_written(tmp_path):
     assert "navigation time" in show.stdout and (work / "myplan.png").stat().st_size > 10_000
     # step 3: make PLAN=myplan.toml, from the folder holding the plan
     out = tmp_path / "out"
-    run = subprocess.run(["make", "-C", str(ROOT), f"PLAN={work / 'myplan.toml'}", f"OUT={out}",
-                          *_this_checkout(tmp_path)], capture_output=True, text=True, timeout=1200)
+    args = [f"PLAN={work / 'myplan.toml'}", f"OUT={out}", *_this_checkout(tmp_path)]
+    run = subprocess.run(["make", "-C", str(ROOT), *args], capture_output=True, text=True, timeout=1200)
     assert run.returncode == 0, run.stderr[-2000:]
     folder = "myplan-s1-typical"
     assert f"`out/{folder}/`" in section and f"`out/{folder}/report.html`" in section
     assert (out / "myplan").resolve() == (out / folder).resolve()          # out/myplan links to it
     assert f"flight report (open in a browser): {out / folder / 'report.html'}" in run.stdout
+    # make again: the one `tetrad run` finds every stage up to date, and the stages' own
+    # rules agree (tetrad run and `make out/X/tiltdrift.json` do not fight)
+    again = subprocess.run(["make", "-C", str(ROOT), *args], capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "9 stages, 0 run on 2 processes, 9 up to date" in again.stdout, again.stdout
+    for product in ("quicklook.txt", "state.parquet", "plots/yprgrf.png", "residuals.parquet", "plots/llplot.png",
+                    "tiltdrift.json", "parity.parquet", "foorea-gyro2.csv", "report.html"):
+        assert _make(*args, str(out / folder / product), question=True).returncode == 0, product
     page = (out / folder / "report.html").read_text(encoding="utf-8")
     assert "MY-790904" in page and page.count("data:image/png;base64,") >= 6
     # step 4: the notebook cell the README names exists as written
