@@ -8,9 +8,10 @@ figure before the performance work: issue "Performance and scale", and ``tetrad 
 the default flight measured before the start-up work) and pass/fail. The machine is
 shared, so CPU time is the fairer clock; the load average is printed with the table.
 
-Besides the benches, ``demo`` times ``tetrad run`` (every stage after the simulation, in
-one process, the demo's chain) on the default flight: ``out/triangle-s1-typical`` when
-``make`` has built it, else a flight simulated into a temporary folder first.
+Besides the benches, ``demo`` times ``tetrad run --jobs 2`` (every stage after the
+simulation, the demo's chain, on two forked processes; every stage run, nothing up to
+date) on the default flight: ``out/triangle-s1-typical`` when ``make`` has built it, else
+a flight simulated into a temporary folder first.
 
 Left out by default, as too long for a routine run (``--long`` adds them): the campaign
 and the two calibrations.
@@ -103,9 +104,10 @@ BENCHES: tuple[Bench, ...] = (
     Bench("faultstudy", (), (
         Figure("fault study, loading + study, s", r"for loading and the study: ([\d.]+) s", 20.0, False),)),
     Bench("demo", (), (
-        Figure("tetrad run (the demo's chain), s CPU", r"CPU ([\d.]+) s", 0.4 * DEMO_BASELINE_CPU_S, False,
+        Figure("tetrad run --jobs 2 (the demo's chain), s CPU", r"CPU ([\d.]+) s", 0.4 * DEMO_BASELINE_CPU_S, False,
                DEMO_BASELINE_CPU_S),
-        Figure("tetrad run (the demo's chain), s wall", r"wall ([\d.]+) s", 8.0, False, DEMO_BASELINE_WALL_S))),
+        Figure("tetrad run --jobs 2 (the demo's chain), s wall", r"wall ([\d.]+) s", 8.0, False,
+               DEMO_BASELINE_WALL_S))),
     Bench("campaign", ("--subset", "20"), (), long=True),
     Bench("calibrate_dmetoo", ("--seeds", "1-2"), (), long=True),
     Bench("calibrate_gtonyk", ("--seeds", "1-2"), (), long=True),
@@ -139,7 +141,7 @@ def run_demo() -> tuple[int, str, float, float]:
                                      "--seed", "1", "--faults", "typical"], ROOT)
             if code != 0:
                 return code, text, 0.0, 0.0
-        code, text, wall, cpu = _run([sys.executable, "-m", "pipeline.cli", "run", str(folder)], ROOT)
+        code, text, wall, cpu = _run([sys.executable, "-m", "pipeline.cli", "run", str(folder), "--jobs", "2"], ROOT)
     # exit 1: the default flight's tape loses a record (typical faults), as in make's demo
     return (0 if code in (0, 1) else code), f"{text}\nwall {wall:.2f} s CPU {cpu:.2f} s\n", wall, cpu
 

@@ -42,7 +42,9 @@ native threads alive at a fork are OpenBLAS's idle workers (numpy's and scipy's,
 OpenBLAS stops at the fork and the child starts again on its first BLAS call) and
 jemalloc's background thread (pyarrow; jemalloc's own fork handlers), and numba runs no
 ``parallel=True`` kernel, so its threading layer is never started; its compiled kernels
-are loaded from the on-disk cache, in the parent or in the child.  Each child writes its
+are loaded from the on-disk cache, in the parent or in the child.  (Called from a process
+that runs threads of its own, e.g. a notebook's kernel, a fork copies only the calling
+thread; ``jobs=1`` forks nothing.)  Each child writes its
 own outputs (atomically, :mod:`tetradcore.io`), as the stage's command would: the files
 are the same bytes as the serial run's (``tests/pipeline/test_chain.py``).
 
