@@ -325,7 +325,9 @@ class _Forks:
         self.preload: list[str] = []
 
     def start(self, name: str, lab: bool) -> None:
-        importlib.import_module(stage_module(name))         # once, here: the child inherits it
+        import gc
+
+        gc.freeze()             # the child's collections leave the inherited objects (and their pages) alone
         recv, send = self.ctx.Pipe(duplex=False)
         proc = self.ctx.Process(target=_child, args=(name, self.folder, self.argv, lab, send),
                                 name=f"tetrad-run-{name}", daemon=True)
@@ -398,6 +400,14 @@ class _Chain:
         self.finish(stage.name, None)
         return True
 
+    def preload(self, running) -> list[str]:
+        """What the parent imports while it waits: the modules of the stages still to start,
+        the next first (by :func:`priorities`), then the libraries they draw with."""
+        later = sorted((s for s in self.active if s.name not in self.done and s.name not in running),
+                       key=lambda s: -self.rank[s.name])
+        have = _imported()
+        return [m for m in dict.fromkeys([*(stage_module(s.name) for s in later), *PRELOAD]) if m not in have]
+
     def serial(self) -> None:
         """jobs = 1: every stage in this process, in the table's order."""
         while todo := self.ready(()):
@@ -423,9 +433,7 @@ class _Chain:
                 if not self.skip_if_up_to_date(stage):
                     self.out.started_s[stage.name] = time.perf_counter() - self.t0
                     forks.start(stage.name, self.lab)
-                    forks.preload = [m for m in [*(stage_module(s.name) for s in self.ready(forks.running)),
-                                                 *(stage_module(s.name) for s in self.active), *PRELOAD]
-                                     if m not in _imported()]
+                    forks.preload = self.preload(forks.running)
                 continue
             if not forks.running:
                 break

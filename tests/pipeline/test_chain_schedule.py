@@ -87,7 +87,9 @@ def test_the_graph_of_the_table():
     assert level["mygraf"] == pytest.approx(c["mygraf"] + c["report"])
 
 
-def test_two_jobs_run_independent_stages_side_by_side_after_what_they_need(fake):
+def test_two_jobs_run_independent_stages_side_by_side_after_what_they_need(fake, monkeypatch):
+    for name, seconds in (("dmetoo", 1.5), ("yprgrf", 0.6), ("llplot", 0.6)):   # margins for a busy machine
+        monkeypatch.setitem(SLEEP_S, name, seconds)
     res = chain.run(fake, jobs=2, argv=["run", str(fake)])
     log = _log(fake)
     assert set(log) == set(chain.FLIGHT_STEPS) and list(res.codes) == list(chain.FLIGHT_STEPS)
