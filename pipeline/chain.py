@@ -30,16 +30,20 @@ fewer than N stages run and a stage's inputs are done, it forks a child that run
 ready stage of the longest remaining path (:func:`priorities`: the sum of the rough
 costs :attr:`Stage.cost_s` down to the report), e.g. dmetoo on one core while mygraf
 then foorea run on the other, then yprgrf and llplot side by side.  The children are
-forked (``multiprocessing.get_context("fork")``) from a process that has already
-imported what they use: the parent imports a stage's module before forking it, and while
-it waits it imports the modules of the stages still to come and the libraries they draw
-with (:data:`PRELOAD`, one module at a time, checking the children between two), so a
-child pays no imports and the imports overlap the first stages' work.
+forked (``multiprocessing.get_context("fork")``) from a process that has imported what
+they use: while it waits, the parent imports the modules of the stages still to start,
+the next first, then the libraries they draw with (:data:`PRELOAD`), one module at a
+time, checking the children between two; so the imports overlap the first stages' work
+(fltst and quicklook import their own modules while the parent imports the others'), and
+a later child pays none of them.  Before each fork the parent freezes its
+objects (:func:`gc.freeze`), so that a child's garbage collections do not touch, and copy,
+the pages it inherited.
 
 Fork safety (checked on this project's stack): the parent starts no Python thread and
 reads no parquet file (its arrow thread pools are never started) before a fork; the
-native threads alive at a fork are OpenBLAS's idle workers (numpy's and scipy's, which
-OpenBLAS stops at the fork and the child starts again on its first BLAS call) and
+native threads alive at a fork (``/proc/self/task``) are OpenBLAS's idle workers
+(numpy's and scipy's; OpenBLAS's own fork handler stops them, the child starts its own on
+its first BLAS call) and
 jemalloc's background thread (pyarrow; jemalloc's own fork handlers), and numba runs no
 ``parallel=True`` kernel, so its threading layer is never started; its compiled kernels
 are loaded from the on-disk cache, in the parent or in the child.  (Called from a process
