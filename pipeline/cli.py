@@ -36,7 +36,7 @@ STAGES: tuple[tuple[str, str, str], ...] = (
     ("faultstudy", "pipeline.commands.faultstudy", "off-line parity failure-detection study on recorded raw sums"),
     ("report", "pipeline.commands.report", "write DIR/report.html: the flight's results, plots and time series in one page"),
     ("warmup", "pipeline.commands.warmup", "compile every numba kernel once into its cache (make runs it once per venv)"),
-    ("run", "pipeline.commands.run", "every stage after simulate over one flight folder, in one process (make's chain)"),
+    ("run", "pipeline.commands.run", "every stage after simulate over one flight folder, two at a time, skipping those up to date (make's demo)"),
     ("units", "pipeline.commands.units", "columns, dtypes, units and provenance of a parquet or JSON product"),
     ("plan", "pipeline.commands.plan", "'plan show PLAN': legs, durations, distances and a route map, without simulating"),
     ("catalog", "pipeline.commands.catalog", "tables of the reference catalogue: landmarks, DME stations, sites"),
