@@ -104,9 +104,11 @@ BENCHES: tuple[Bench, ...] = (
     Bench("faultstudy", (), (
         Figure("fault study, loading + study, s", r"for loading and the study: ([\d.]+) s", 20.0, False),)),
     Bench("demo", (), (
-        Figure("tetrad run --jobs 2 (the demo's chain), s CPU", r"CPU ([\d.]+) s", 0.4 * DEMO_BASELINE_CPU_S, False,
+        # measured 2026-12-18, load average 9 (two nice-0 test workers on both cores): 18.6 s CPU,
+        # 112 s wall (--jobs 1: 17.6 s CPU); main's nine-process make demo beside it: 30.9 s CPU, 144 s wall
+        Figure("tetrad run --jobs 2 (demo's chain), s CPU", r"CPU ([\d.]+) s", 0.4 * DEMO_BASELINE_CPU_S, False,
                DEMO_BASELINE_CPU_S),
-        Figure("tetrad run --jobs 2 (the demo's chain), s wall", r"wall ([\d.]+) s", 8.0, False,
+        Figure("tetrad run --jobs 2 (demo's chain), s wall", r"wall ([\d.]+) s", 8.0, False,
                DEMO_BASELINE_WALL_S))),
     Bench("campaign", ("--subset", "20"), (), long=True),
     Bench("calibrate_dmetoo", ("--seeds", "1-2"), (), long=True),
