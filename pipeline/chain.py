@@ -310,6 +310,8 @@ def _child(name: str, folder: Path, argv: list[str], lab: bool, conn) -> None:
         conn.send(("done", _summary(res, _self_cpu_s())))
     except TetradError as exc:
         conn.send(("refused", str(exc), int(exc.exit_code)))
+    except KeyboardInterrupt:               # Ctrl-C reaches every process of the group: no traceback
+        conn.send(("crashed", "interrupted"))
     except BaseException as exc:            # our bug: the traceback on stderr, one line to the parent
         traceback.print_exc()
         conn.send(("crashed", f"{type(exc).__name__}: {exc}".splitlines()[0]))
