@@ -430,6 +430,14 @@ class _Chain:
 
     def parallel(self) -> None:
         """jobs > 1: a list schedule over forked children (see the module's docstring)."""
+        import gc
+
+        try:
+            self._parallel()
+        finally:
+            gc.unfreeze()               # a long-lived caller (a notebook) collects them again
+
+    def _parallel(self) -> None:
         forks = _Forks(self.d, self.argv)
         stop: TetradError | None = None
         while True:
