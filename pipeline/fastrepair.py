@@ -51,9 +51,14 @@ import functools
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
 from tetradcore.assembly.redundancy import parity_vector
+from tetradcore.jit import LazyKernels
+
+#: the compiled kernel, made on first use (:mod:`tetradcore.jit`): importing this module,
+#: and decoding a tape without drive-flagged records, never imports numba
+_LAZY = LazyKernels(globals())
+njit = _LAZY.njit
 
 WRAP = 1 << 16                     #: modulus of a recorded 16-bit sum
 HALF_WRAP = 1 << 15
@@ -376,8 +381,14 @@ def rolling_median(x: np.ndarray, window: int, min_periods: int = 1) -> np.ndarr
         raise ValueError(f"rolling_median: window {window} must be odd")
     x = np.ascontiguousarray(x, dtype=np.float64)
     out = np.empty(x.size)
-    _rolling_median_kernel(x, window // 2, max(int(min_periods), 1), out)
+    _LAZY.kernel("_rolling_median_kernel")(x, window // 2, max(int(min_periods), 1), out)
     return out
+
+
+_LAZY.seal()
+compile_kernels = _LAZY.compile
+__getattr__ = _LAZY.getattr
+__dir__ = _LAZY.dir
 
 
 def rolling_median_step(x, i: int, window: int, min_periods: int = 1) -> float:

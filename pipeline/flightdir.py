@@ -17,14 +17,16 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
-import pandas as pd
 
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.errors import TetradError
 from tetradcore.io import read_parquet
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: The raw-sum columns of fast.parquet, gyros 1-4 then accelerometers 1-4.
 GSUM_COLUMNS = tuple(f"gsum{i}_counts" for i in range(1, 5))

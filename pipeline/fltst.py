@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from pipeline import tables
 from pipeline.decode.fast import FastStream
@@ -345,11 +344,12 @@ def parity_extrema(cols: dict, nav: np.ndarray, into: dict) -> None:
             into[w] = ext if old is None else (max(old, ext) if w.endswith("max") else min(old, ext))
 
 
-def _listing(title: str, hjson: dict | None, quality: dict, state: pd.DataFrame, hist: pd.DataFrame,
+def _listing(title: str, hjson: dict | None, quality: dict, state: dict, hist: dict,
              perf: tables.Performance, every_s: float, parity: str) -> str:
     """fltst.txt: title, header summary, performance line, marks and history tables
     (``state``: the performance columns of every row; ``hist``: every column of the
-    rows of :func:`pipeline.tables.history_rows`; ``parity``: :func:`parity_table`)."""
+    rows of :func:`pipeline.tables.history_rows`, both dicts of arrays; ``parity``:
+    :func:`parity_table`)."""
     txt = [title, "", tables.header_summary(hjson, quality), "",
            tables.performance_table(perf), "", parity, "", tables.marks_table(state), "",
            tables.history_table(hist, every_s, selected=True), ""]
@@ -387,7 +387,7 @@ class RunReducer:
         self.suspects = SuspectStream()
         self.fast = FastStream(self.stub.header, scan.fast_names, repair)
         self.perf: list[dict] = []
-        self.hist_rows: list[pd.DataFrame] = []
+        self.hist_rows: list[dict[str, np.ndarray]] = []
         self.words_repaired = self.bits_repaired = 0
         self.marks: list[np.ndarray] = []
         self.mark_events: list = []
@@ -404,7 +404,7 @@ class RunReducer:
         parity_extrema(cols.values, np.asarray(cols.values["nav"], bool), self.parity)
         sel = self.hist[(self.hist >= lo) & (self.hist < hi)] - lo
         if sel.size:
-            self.hist_rows.append(pd.DataFrame({k: v[sel] for k, v in cols.values.items()}))
+            self.hist_rows.append({k: np.asarray(v)[sel] for k, v in cols.values.items()})
         for done in self.suspects.add(cols):
             self.files.state(done)
         for done in self.fast.add(piece, block_unw, times.t_s):
@@ -433,8 +433,8 @@ class RunReducer:
                            mark_events=self.mark_events)
         report = self.fast.report
         rep = run_report(self.tape, digest, self.block_unw, times, report, self.suspects.listing)
-        frame = pd.DataFrame({k: np.concatenate([p[k] for p in self.perf]) for k in PERF_COLUMNS})
-        quality = RunQuality.of_run(rep, frame["nav"].to_numpy(bool), self.tape.logical_end).as_dict()
+        frame = {k: np.concatenate([p[k] for p in self.perf]) for k in PERF_COLUMNS}
+        quality = RunQuality.of_run(rep, np.asarray(frame["nav"], bool), self.tape.logical_end).as_dict()
         prov = provenance(STAGE, self.argv, None, {"run": stub.index + 1, "every_s": self.every_s,
                                                    "repair": self.repair}, quality)
         prov["inputs"] = {"tape": {"path": str(self.tape_path), "sha256": self.tape_sha}}
@@ -442,7 +442,8 @@ class RunReducer:
         perf_header = {"date": hjson.get("date") or "", "mode0": hjson.get("mode0", 0)}
         perf_header.update({k: hjson.get(k) for k in ("aircraft", "lat0_deg", "lon0_deg", "alt0_m")})
         perf = tables.performance(frame, perf_header, self.fast_s, align_start_t_s=times.align_start_t_s)
-        hist = pd.concat(self.hist_rows, ignore_index=True) if self.hist_rows else frame.iloc[:0]
+        hist = ({k: np.concatenate([h[k] for h in self.hist_rows]) for k in self.hist_rows[0]} if self.hist_rows
+                else {k: v[:0] for k, v in frame.items()})
         title = f"TETRAD FLTST  {self.tape_path.name}  run {stub.index + 1} of {len(self.tape.runs)}"
         listing = _listing(title, hjson if stub.header is not None else None, quality, frame, hist, perf,
                            self.every_s, parity_table(self.parity, hjson if stub.header is not None else None))

@@ -10,10 +10,14 @@ one module, so no stage imports another.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import pandas as pd
 
 from reference import geodesy
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: One-row outliers (docs/format.md section 7.6: a random bit error beyond bit repair in a record the drive
 #: did not flag).  A step between navigation rows departs from what the neighbour's rate

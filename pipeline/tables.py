@@ -1,7 +1,9 @@
 """The report-style tabulations of FLTST: header summary, performance line, history table.
 
-Pure functions over a decoded STATE frame (docs/files.md columns, SI) and the scaled
-header (header.json); they return text.  The performance line has the columns of the
+Pure functions over decoded STATE rows (docs/files.md columns, SI) and the scaled
+header (header.json); they return text.  The rows are any mapping of column name to
+values, a DataFrame or a dict of numpy arrays (FLTST's, so the stage does not import
+pandas): a column is present when ``name in state``, and read as ``np.asarray(state[name])``.  The performance line has the columns of the
 flight-test report's Tables 3, 5, 7 and 9:
 
     date, mode, alignment heading (deg) and duration (min), navigation duration (s),
@@ -23,11 +25,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from typing import Mapping
+
 import numpy as np
-import pandas as pd
 
 from reference.catalog import landmark, station_by_code
-from tetradcore.earth import radii_m as _radii_m
+from tetradcore import earth
 from tetradcore.units import DEG_RAD, FRAMES_PER_BLOCK, FT_M, FTPS_MPS, KNOT_MPS, NMI_M, SLOW_BLOCK_ALIGN_S
 
 #: Airborne when the altitude is this far above the alignment altitude (flight duration), m.
@@ -38,9 +41,9 @@ AIRBORNE_SPEED_MPS = 30.0 * FTPS_MPS
 LAB_AIRCRAFT = "LAB"
 
 
-#: tetradcore.earth's WGS-84 radii; called through the plain-Python function of the numba
-#: dispatcher: one call per mark is not worth loading the JIT (about 100 MB resident)
-_radii = getattr(_radii_m, "py_func", _radii_m)
+#: tetradcore.earth's WGS-84 radii, its plain-Python function: one call per mark is not
+#: worth loading the JIT (0.3-0.5 s and about 100 MB resident)
+_radii = earth.plain("radii_m")
 
 
 @dataclass
@@ -72,17 +75,31 @@ class Performance:
         return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in self.__dict__.items()}
 
 
-def _nav_mask(state: pd.DataFrame) -> np.ndarray:
-    if "nav" in state.columns:
-        return state["nav"].to_numpy(dtype=bool)
-    return state["t_s"].to_numpy(dtype=float) >= 0
+#: STATE rows: column name -> values (a DataFrame or a dict of arrays)
+Rows = Mapping
 
 
-def final_mark(state: pd.DataFrame) -> int | None:
+def _col(state: Rows, name: str, dtype=None) -> np.ndarray:
+    """Column ``name`` of the rows as a numpy array."""
+    return np.asarray(state[name], dtype=dtype)
+
+
+def _has(state: Rows, *names: str) -> bool:
+    """The rows have every column of ``names``."""
+    return all(name in state for name in names)
+
+
+def _nav_mask(state: Rows) -> np.ndarray:
+    if _has(state, "nav"):
+        return _col(state, "nav", bool)
+    return _col(state, "t_s", float) >= 0
+
+
+def final_mark(state: Rows) -> int | None:
     """Row index (positional) of the last observer mark over a surveyed benchmark, or None."""
-    if "event" not in state.columns:
+    if not _has(state, "event"):
         return None
-    ev = state["event"].to_numpy()
+    ev = _col(state, "event")
     nav = _nav_mask(state)
     for i in np.flatnonzero((ev > 0) & nav)[::-1]:
         try:
@@ -104,7 +121,7 @@ def _position_error_m(lat_deg, lon_deg, ref_lat_deg, ref_lon_deg, ref_alt_m) -> 
             float(dlon * DEG_RAD * (rn + ref_alt_m) * np.cos(lat0)))
 
 
-def lab_final_errors(state: pd.DataFrame, header: dict | None) -> dict | None:
+def lab_final_errors(state: Rows, header: dict | None) -> dict | None:
     """Final errors of a laboratory run (aircraft ``LAB``): the last navigation row against
     the table's surveyed position (the header's initial position) and zero velocity, since
     the table does not move.  None for aircraft, or without the header position."""
@@ -116,31 +133,31 @@ def lab_final_errors(state: pd.DataFrame, header: dict | None) -> dict | None:
         return None
     nav = np.flatnonzero(_nav_mask(state))
     cols = ("lat_deg", "lon_deg", "vn_mps", "ve_mps")
-    if not nav.size or not set(cols) <= set(state.columns):
+    if not nav.size or not _has(state, *cols):
         return None
-    sub = state.iloc[nav]
-    ok = np.flatnonzero(np.all(np.isfinite(sub[list(cols)].to_numpy(dtype=float)), axis=1))
+    sub = np.column_stack([_col(state, c, float)[nav] for c in cols])
+    ok = np.flatnonzero(np.all(np.isfinite(sub), axis=1))
     if not ok.size:
         return None
-    r = sub.iloc[int(ok[-1])]
-    d = _position_error_m(float(r["lat_deg"]), float(r["lon_deg"]), *(float(v) for v in ref))
-    return {"landmark": None, "t_s": float(r["t_s"]), "dn_m": d[0], "de_m": d[1],
-            "vn_mps": float(r["vn_mps"]), "ve_mps": float(r["ve_mps"])}
+    lat, lon, vn, ve = (float(v) for v in sub[int(ok[-1])])
+    d = _position_error_m(lat, lon, *(float(v) for v in ref))
+    return {"landmark": None, "t_s": float(_col(state, "t_s", float)[nav[int(ok[-1])]]), "dn_m": d[0], "de_m": d[1],
+            "vn_mps": vn, "ve_mps": ve}
 
 
-def mark_errors(state: pd.DataFrame, row: int) -> dict:
+def mark_errors(state: Rows, row: int) -> dict:
     """Velocity and position errors at one observer-mark row (SI and report units)."""
-    lm = landmark(int(state["event"].iloc[row]))
-    lat, lon = float(state["lat_deg"].iloc[row]), float(state["lon_deg"].iloc[row])
+    lm = landmark(int(_col(state, "event")[row]))
+    lat, lon = float(_col(state, "lat_deg")[row]), float(_col(state, "lon_deg")[row])
     d = _position_error_m(lat, lon, lm.lat_deg, lm.lon_deg, lm.alt_m)
-    vn, ve = float(state["vn_mps"].iloc[row]), float(state["ve_mps"].iloc[row])
+    vn, ve = float(_col(state, "vn_mps")[row]), float(_col(state, "ve_mps")[row])
     return {
-        "landmark": lm.number, "short": lm.short, "t_s": float(state["t_s"].iloc[row]),
+        "landmark": lm.number, "short": lm.short, "t_s": float(_col(state, "t_s")[row]),
         "dn_m": float(d[0]), "de_m": float(d[1]), "vn_mps": vn, "ve_mps": ve,
     }
 
 
-def performance(state: pd.DataFrame, header: dict | None, fast_recorded_s: float,
+def performance(state: Rows, header: dict | None, fast_recorded_s: float,
                 align_start_t_s: float | None = None) -> Performance:
     """The performance line of one run from its STATE rows.
 
@@ -153,29 +170,30 @@ def performance(state: pd.DataFrame, header: dict | None, fast_recorded_s: float
         the alignment rows' ``t_s - mtime_s``.
     """
     h = header or {}
-    t = state["t_s"].to_numpy(dtype=float)
+    t = _col(state, "t_s", float)
     nav = _nav_mask(state)
     align = ~nav
     mode = "?"
-    if "tetrad" in state.columns and nav.any():
-        mode = "Tetrad" if bool(state["tetrad"].to_numpy()[nav][-1]) else "Triad"
+    if _has(state, "tetrad") and nav.any():
+        mode = "Tetrad" if bool(_col(state, "tetrad")[nav][-1]) else "Triad"
     elif "mode0" in h:
         mode = "Tetrad" if int(h["mode0"]) & 2 else "Triad"
-    if align.any() and "heading_deg" in state.columns:
-        align_heading = float(state["heading_deg"].to_numpy()[align][-1])
+    if align.any() and _has(state, "heading_deg"):
+        align_heading = float(_col(state, "heading_deg")[align][-1])
     else:
         align_heading = np.nan
     align_start = align_start_t_s
     if align_start is None and align.any():
-        mt = state["mtime_s"].to_numpy()[align] if "mtime_s" in state.columns else None
+        mt = _col(state, "mtime_s")[align] if _has(state, "mtime_s") else None
         align_start = float(np.median(t[align] - mt)) if mt is not None else float(t[align][0] - SLOW_BLOCK_ALIGN_S)
     align_min = (0.0 - float(align_start)) / 60.0 if align_start is not None else np.nan
     nav_dur = float(t[nav][-1]) if nav.any() else 0.0
     flight = 0.0
-    if nav.any() and {"alt_m", "vn_mps", "ve_mps"} <= set(state.columns):
-        alt0 = float(state["alt_m"].to_numpy()[align][-1]) if align.any() else float(state["alt_m"].to_numpy()[nav][0])
-        speed = np.hypot(state["vn_mps"].to_numpy(), state["ve_mps"].to_numpy())
-        air = nav & ((state["alt_m"].to_numpy() - alt0 > AIRBORNE_ALT_M) | (speed > AIRBORNE_SPEED_MPS))
+    if nav.any() and _has(state, "alt_m", "vn_mps", "ve_mps"):
+        alt = _col(state, "alt_m")
+        alt0 = float(alt[align][-1]) if align.any() else float(alt[nav][0])
+        speed = np.hypot(_col(state, "vn_mps"), _col(state, "ve_mps"))
+        air = nav & ((alt - alt0 > AIRBORNE_ALT_M) | (speed > AIRBORNE_SPEED_MPS))
         if air.any():
             flight = float(t[air][-1] - t[air][0])
     row = final_mark(state)
@@ -245,11 +263,12 @@ def performance_table(p: Performance) -> str:
     return "\n".join(lines)
 
 
-def marks_table(state: pd.DataFrame) -> str:
+def marks_table(state: Rows) -> str:
     """Every observer mark: landmark, time, recorded velocity and position error."""
-    if "event" not in state.columns:
+    if not _has(state, "event"):
         return "OBSERVER MARKS\n  (no event column)"
-    rows = np.flatnonzero(state["event"].to_numpy() > 0)
+    event = _col(state, "event")
+    rows = np.flatnonzero(event > 0)
     lines = ["OBSERVER MARKS", f"  {'t, s':>8} {'landmark':<12} {'VN, ft/s':>9} {'VE, ft/s':>9} "
              f"{'dN, n.mi.':>10} {'dE, n.mi.':>10} {'RSS, n.mi.':>10}"]
     if rows.size == 0:
@@ -258,7 +277,7 @@ def marks_table(state: pd.DataFrame) -> str:
         try:
             e = mark_errors(state, int(i))
         except KeyError:
-            lines.append(f"  {state['t_s'].iloc[i]:8.0f} unknown landmark {int(state['event'].iloc[i])}")
+            lines.append(f"  {_col(state, 't_s')[i]:8.0f} unknown landmark {int(event[i])}")
             continue
         lm = landmark(e["landmark"])
         note = "" if lm.surveyed else "  (visual landmark, approximate)"
@@ -276,10 +295,22 @@ def history_rows(t_s: np.ndarray, every_s: float) -> np.ndarray:
     return np.unique(np.clip(np.searchsorted(t, grid - 1e-6), 0, t.size - 1))
 
 
-def history_table(state: pd.DataFrame, every_s: float, selected: bool = False) -> str:
+def utc_text(utc) -> str:
+    """``HH:MM:SS.ss`` of a UTC time (numpy ``datetime64``, a ``datetime`` or a pandas
+    Timestamp; hundredths truncated), "—" for None or NaT."""
+    if utc is None:
+        return "—"
+    if isinstance(utc, np.datetime64):
+        return "—" if np.isnat(utc) else np.datetime_as_string(utc, unit="ms")[11:22]
+    if utc != utc:                      # pandas' NaT is not equal to itself
+        return "—"
+    return utc.strftime("%H:%M:%S.%f")[:11]
+
+
+def history_table(state: Rows, every_s: float, selected: bool = False) -> str:
     """Attitude and range data every ``every_s`` seconds of navigation time (``selected``:
     ``state`` holds only the rows to print, chosen by :func:`history_rows`)."""
-    t = state["t_s"].to_numpy(dtype=float)
+    t = _col(state, "t_s", float)
     if t.size == 0:
         return "ATTITUDE AND RANGE DATA\n  (no blocks)"
     idx = np.arange(t.size) if selected else history_rows(t, every_s)
@@ -287,7 +318,7 @@ def history_table(state: pd.DataFrame, every_s: float, selected: bool = False) -
              f"  {'t, s':>8} {'UTC':>11} {'lat, deg':>10} {'lon, deg':>11} {'alt, ft':>7} {'baro, ft':>8} "
              f"{'VN, ft/s':>8} {'VE, ft/s':>8} {'hdg, deg':>8} {'pitch':>6} {'roll':>6}  DME ranges (ch: n.mi. station)"]
 
-    cols = {c: state[c].to_numpy() for c in state.columns}
+    cols = {c: np.asarray(state[c]) for c in state}
     nan = np.full(t.size, np.nan)
 
     def col(name, scale=1.0):
@@ -297,10 +328,11 @@ def history_table(state: pd.DataFrame, every_s: float, selected: bool = False) -
     alt, baro = col("alt_m", 1 / FT_M), col("baro_alt_m", 1 / FT_M)
     vn, ve = col("vn_mps", 1 / FTPS_MPS), col("ve_mps", 1 / FTPS_MPS)
     hdg, pitch, roll = col("heading_deg"), col("pitch_deg"), col("roll_deg")
-    utc_col = state["utc"] if "utc" in state.columns else None
+    utc_col = state["utc"] if _has(state, "utc") else None
+    if utc_col is not None and not isinstance(utc_col, np.ndarray):
+        utc_col = list(utc_col)         # a frame's column: its own Timestamps (tz-aware)
     for i in idx:
-        utc = utc_col.iloc[i] if utc_col is not None else None
-        utc_s = utc.strftime("%H:%M:%S.%f")[:11] if utc is not None and not pd.isna(utc) else "—"
+        utc_s = utc_text(utc_col[i] if utc_col is not None else None)
         dme = []
         for k in range(3):
             if f"dme{k}_valid" in cols and bool(cols[f"dme{k}_valid"][i]):

@@ -142,6 +142,8 @@ def kernels() -> list[tuple[str, object]]:
     out, seen = [], set()
     for modname in KERNEL_MODULES:
         mod = importlib.import_module(modname)
+        if hasattr(mod, "compile_kernels"):      # kernels made on first use (tetradcore.jit)
+            mod.compile_kernels()
         for attr, obj in sorted(vars(mod).items()):
             if isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == modname and id(obj) not in seen \
                     and obj.py_func.__name__ == attr:                 # not an alias (earth's *_nb names)

@@ -5,6 +5,11 @@ is written with numpy operations only, so it accepts scalars or arrays, and the
 scalar-friendly ones are also compiled with numba (``*_nb`` aliases are the same
 functions, njit-compiled, callable from ``@njit`` code of the navigator).
 
+The kernels are compiled on first use (:mod:`tetradcore.jit`): ``earth.radii_m`` or
+``from tetradcore.earth import radii_m`` gives the numba dispatcher, but importing this
+module does not import numba, so a stage that needs only the constants or the numpy
+functions does not pay for it.  :func:`plain` gives a kernel's plain-Python function.
+
 Conventions
 -----------
 Latitude ``lat_rad`` geodetic, longitude ``lon_rad`` east positive, altitude ``alt_m``
@@ -29,7 +34,13 @@ True
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from tetradcore.jit import LazyKernels
+
+_LAZY = LazyKernels(globals(), aliases={"radii_m_nb": "radii_m", "gravity_mps2_nb": "gravity_mps2",
+                                        "earth_rate_ned_nb": "earth_rate_ned_rad_s",
+                                        "transport_rate_ned_nb": "transport_rate_ned_rad_s"})
+njit = _LAZY.njit
 
 # --- WGS-84 defining and derived constants (NIMA TR8350.2) --------------------------------
 A_M = 6378137.0                         #: semi-major axis, m
@@ -126,7 +137,7 @@ def gravity_ned(lat_rad, alt_m):
     the deflection of the normal-gravity vector with height, ~1e-6 rad below 5000 ft,
     is part of the model's definition, i.e. neglected consistently everywhere).
     """
-    g = np.asarray(gravity_mps2(np.asarray(lat_rad, float), np.asarray(alt_m, float)))
+    g = np.asarray(_LAZY.kernel("gravity_mps2")(np.asarray(lat_rad, float), np.asarray(alt_m, float)))
     out = np.zeros(g.shape + (3,))
     out[..., 2] = g
     return out
@@ -152,13 +163,13 @@ def transport_rate_ned_rad_s(lat_rad, alt_m, vn_mps, ve_mps):
 def earth_rate_ned(lat_rad):
     """Earth rate ω_ie in NED as an array (..., 3), rad/s."""
     lat = np.asarray(lat_rad, float)
-    return np.stack(np.broadcast_arrays(*earth_rate_ned_rad_s(lat)), axis=-1)
+    return np.stack(np.broadcast_arrays(*_LAZY.kernel("earth_rate_ned_rad_s")(lat)), axis=-1)
 
 
 def transport_rate_ned(lat_rad, alt_m, vn_mps, ve_mps):
     """Transport rate ω_en in NED as an array (..., 3), rad/s."""
     args = [np.asarray(x, float) for x in (lat_rad, alt_m, vn_mps, ve_mps)]
-    return np.stack(np.broadcast_arrays(*transport_rate_ned_rad_s(*args)), axis=-1)
+    return np.stack(np.broadcast_arrays(*_LAZY.kernel("transport_rate_ned_rad_s")(*args)), axis=-1)
 
 
 def schuler_rad_s(radius_m: float = MEAN_RADIUS_M, g_mps2: float = MEAN_GRAVITY_MPS2) -> float:
@@ -174,7 +185,7 @@ def schuler_period_s(radius_m: float = MEAN_RADIUS_M, g_mps2: float = MEAN_GRAVI
 def geodetic_to_ecef(lat_rad, lon_rad, alt_m):
     """Geodetic to ECEF, m: array (..., 3)."""
     lat, lon, h = (np.asarray(x, float) for x in (lat_rad, lon_rad, alt_m))
-    _, rn = radii_m(lat)
+    _, rn = _LAZY.kernel("radii_m")(lat)
     cl = np.cos(lat)
     x = (rn + h) * cl * np.cos(lon)
     y = (rn + h) * cl * np.sin(lon)
@@ -196,10 +207,10 @@ def ecef_to_geodetic(r_e_m):
     th = np.arctan2(z * A_M, p * B_M)
     lat = np.arctan2(z + EP2 * B_M * np.sin(th) ** 3, p - E2 * A_M * np.cos(th) ** 3)
     for _ in range(3):
-        _, rn = radii_m(lat)
+        _, rn = _LAZY.kernel("radii_m")(lat)
         h = np.where(np.abs(np.cos(lat)) > 1e-9, p / np.cos(lat) - rn, np.abs(z) - B_M)
         lat = np.arctan2(z, p * (1.0 - E2 * rn / (rn + h)))
-    _, rn = radii_m(lat)
+    _, rn = _LAZY.kernel("radii_m")(lat)
     s, c = np.sin(lat), np.cos(lat)
     h = p * c + z * s - A_M * np.sqrt(1.0 - E2 * s * s)
     return lat, lon, h
@@ -228,8 +239,15 @@ def ned_displacement_m(lat0_rad, lon0_rad, alt0_m, lat_rad, lon_rad, alt_m):
     return np.einsum("...ji,...j->...i", mat_en(lat0_rad, lon0_rad), d_e)
 
 
-# Aliases for use inside @njit code (these functions are already njit-compiled).
-radii_m_nb = radii_m
-gravity_mps2_nb = gravity_mps2
-earth_rate_ned_nb = earth_rate_ned_rad_s
-transport_rate_ned_nb = transport_rate_ned_rad_s
+# The kernels above (and their aliases radii_m_nb, gravity_mps2_nb, earth_rate_ned_nb and
+# transport_rate_ned_nb, for use inside @njit code) become numba dispatchers on first use.
+_LAZY.seal()
+compile_kernels = _LAZY.compile
+__getattr__ = _LAZY.getattr
+__dir__ = _LAZY.dir
+
+
+def plain(name: str):
+    """The plain-Python (numpy) function of kernel ``name``: the same arithmetic without
+    numba (for a few scalar calls, where loading the JIT is not worth it)."""
+    return _LAZY.plain[name]

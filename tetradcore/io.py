@@ -23,17 +23,20 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from tetradcore.atomic import atomic_write_bytes as _atomic_write_bytes
 from tetradcore.atomic import tmp_path_for
 from tetradcore.errors import TetradError
+
+if TYPE_CHECKING:                   # pandas is imported only to make a DataFrame (frame_with_units)
+    import pandas as pd
 
 PROVENANCE_KEY = b"tetrad"
 #: The schema-metadata key pandas (>= 2.1) restores ``DataFrame.attrs`` from in ``read_parquet``.
@@ -102,17 +105,36 @@ def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
     atomic_write_text(path, json.dumps(_jsonable(obj), indent=2, allow_nan=True) + "\n")
 
 
+def _is_frame(obj) -> bool:
+    """``obj`` is a pandas DataFrame (without importing pandas: when no module has, it is not one)."""
+    pd_mod = sys.modules.get("pandas")
+    return pd_mod is not None and isinstance(obj, pd_mod.DataFrame)
+
+
+#: the unit of a UTC timestamp column: a numpy ``datetime64`` column with it is written as
+#: a timezone-aware arrow timestamp (``timestamp[unit, tz=UTC]``), as pandas writes a
+#: tz-aware column, so the file reads back as UTC times with or without pandas
+UTC_UNIT = "UTC"
+
+
+def _arrow_array(values, unit: str) -> pa.Array:
+    """One column as an arrow array (numpy ``datetime64`` of unit :data:`UTC_UNIT`: tz-aware)."""
+    if unit == UTC_UNIT and isinstance(values, np.ndarray) and values.dtype.kind == "M":
+        return pa.array(values, type=pa.timestamp(np.datetime_data(values.dtype)[0], tz="UTC"))
+    return pa.array(values)
+
+
 def _arrow_table(columns: Mapping[str, np.ndarray] | pd.DataFrame, units: Mapping[str, str],
                  prov: Mapping[str, Any] | None, descriptions: Mapping[str, str] | None = None) -> pa.Table:
     """Flat columns as an arrow table: the unit (and description) of each column in its
     field metadata, the provenance (``None``: none) as schema metadata."""
-    if isinstance(columns, pd.DataFrame):
+    if _is_frame(columns):
         columns = {c: columns[c].to_numpy() for c in columns.columns}
     fields, arrays = [], []
     for name, values in columns.items():
         if name not in units:
             raise ValueError(f"column {name!r} has no unit")
-        arr = pa.array(values)
+        arr = _arrow_array(values, units[name])
         meta = {b"unit": units[name].encode()}
         if descriptions and name in descriptions:
             meta[b"description"] = descriptions[name].encode()

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
 
 from pipeline.decode.times import RunTimes, resolve_dme_tags
 from pipeline.suspects import suspect_summary, value_suspects
@@ -19,6 +18,7 @@ from tapeformat.layout import (
     fastdesc_fields,
     unpack_bits,
 )
+from tetradcore.io import UTC_UNIT
 from tetradcore.units import DME_FREQ_BASE_MHZ, DME_FREQ_STEP_MHZ, FT_M, FTPS_MPS, NMI_M
 
 
@@ -127,15 +127,17 @@ def scaled_header(h: dict | None, run_number: int) -> dict:
     }
 
 
-def _utc(times: RunTimes, date: str | None, n: int) -> pd.DatetimeIndex:
-    """UTC of each block (NaT without a date or a valid time code)."""
+def _utc(times: RunTimes, date: str | None, n: int) -> np.ndarray:
+    """UTC of each block, ``datetime64[ms]`` (NaT without a date or a valid time code); the
+    column's unit ``"UTC"`` makes it a tz-aware UTC timestamp in the parquet file
+    (:data:`tetradcore.io.UTC_UNIT`)."""
     if date is not None:
         base = np.datetime64(date, "ms")
         utc = base + (np.round(times.cs_unw).astype(np.int64) * 10).astype("timedelta64[ms]")
         utc = np.where(times.cs_valid, utc, np.datetime64("NaT"))
     else:
         utc = np.full(n, np.datetime64("NaT"), dtype="datetime64[ms]")
-    return pd.DatetimeIndex(utc.astype("datetime64[ms]")).tz_localize("UTC")
+    return utc.astype("datetime64[ms]")
 
 
 def _put_navigation(c: Columns, s: dict, n: int) -> None:
@@ -194,7 +196,7 @@ def state_columns(run, times: RunTimes, block_unw: np.ndarray, date: str | None)
     n = len(rows)
     c = Columns()
     c.put("t_s", times.t_s, "s")
-    c.put("utc", _utc(times, date, n), "UTC")
+    c.put("utc", _utc(times, date, n), UTC_UNIT)
     c.put("block", block_unw, "1")
     mode = np.asarray(s["mode"], dtype=np.int64)
     c.put("mode", mode, "1")
