@@ -24,7 +24,6 @@ zero velocity.
 from __future__ import annotations
 
 from dataclasses import dataclass
-
 from typing import Mapping
 
 import numpy as np
