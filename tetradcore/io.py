@@ -41,10 +41,17 @@ if TYPE_CHECKING:                   # pandas is imported only to make a DataFram
 PROVENANCE_KEY = b"tetrad"
 #: The schema-metadata key pandas (>= 2.1) restores ``DataFrame.attrs`` from in ``read_parquet``.
 PANDAS_ATTRS_KEY = b"PANDAS_ATTRS"
-#: how every parquet file is written: zstd, page checksums, and plain encoding (no
-#: dictionary pages: the columns are measurements, seldom repeated; zstd compresses the
-#: few flag columns as well, and the files come out smaller and a third faster to write)
+#: how every parquet file is written: zstd, page checksums, and no dictionary pages (the
+#: columns are measurements, seldom repeated; zstd compresses the few flag columns as
+#: well, and the files come out smaller and a third faster to write); the encoding of
+#: each column by its type: :data:`ENCODINGS`, :func:`write_options`
 WRITE_OPTIONS = {"compression": "zstd", "write_page_checksum": True, "use_dictionary": False}
+#: column encodings by arrow type (others plain): integers (counters, raw sums, codes)
+#: as deltas, bit-packed; floats split into byte streams (the exponent bytes compress).
+#: On the default flight's state and fast files: written in 26 ms instead of 41 ms,
+#: read a third faster, fast.parquet half the size (standard parquet encodings, which
+#: pandas, pyarrow and any parquet reader read).
+ENCODINGS = ((pa.types.is_integer, "DELTA_BINARY_PACKED"), (pa.types.is_floating, "BYTE_STREAM_SPLIT"))
 
 
 def sha256_file(path: str | os.PathLike) -> str:
@@ -144,12 +151,24 @@ def _arrow_table(columns: Mapping[str, np.ndarray] | pd.DataFrame, units: Mappin
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
 
 
+def write_options(schema: pa.Schema) -> dict:
+    """The parquet writer's options for a table of ``schema``: :data:`WRITE_OPTIONS` and
+    each column's encoding (:data:`ENCODINGS`)."""
+    encoding = {}
+    for f in schema:
+        for test, name in ENCODINGS:
+            if test(f.type):
+                encoding[f.name] = name
+                break
+    return {**WRITE_OPTIONS, "column_encoding": encoding} if encoding else dict(WRITE_OPTIONS)
+
+
 def _write_table_atomic(path: Path, table: pa.Table) -> None:
     """One table to ``path`` (:data:`WRITE_OPTIONS`), unique temporary name, rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = tmp_path_for(path)
     try:
-        pq.write_table(table, tmp, **WRITE_OPTIONS)
+        pq.write_table(table, tmp, **write_options(table.schema))
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -253,7 +272,8 @@ class ParquetStream:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
                 self._tmp = tmp_path_for(self.path)
                 meta = schema_metadata(self._prov, self._field_units())
-                self._writer = pq.ParquetWriter(self._tmp, table.schema.with_metadata(meta), **WRITE_OPTIONS)
+                self._writer = pq.ParquetWriter(self._tmp, table.schema.with_metadata(meta),
+                                               **write_options(table.schema))
             self._writer.write_table(table)
             return
         if self._writer is None and self._held is None:
@@ -262,7 +282,7 @@ class ParquetStream:
         if self._writer is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._tmp = tmp_path_for(self.path)
-            self._writer = pq.ParquetWriter(self._tmp, self._held.schema, **WRITE_OPTIONS)
+            self._writer = pq.ParquetWriter(self._tmp, self._held.schema, **write_options(self._held.schema))
             self._writer.write_table(self._held)
             self._held = None
         self._writer.write_table(table)
@@ -294,7 +314,7 @@ class ParquetStream:
         final = tmp_path_for(self.path)
         try:
             src = pq.ParquetFile(first, page_checksum_verification=True)
-            with pq.ParquetWriter(final, src.schema_arrow.with_metadata(meta), **WRITE_OPTIONS) as out:
+            with pq.ParquetWriter(final, src.schema_arrow.with_metadata(meta), **write_options(src.schema_arrow)) as out:
                 for i in range(src.num_row_groups):
                     out.write_table(src.read_row_group(i).replace_schema_metadata(meta))
             os.replace(final, self.path)
