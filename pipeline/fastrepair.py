@@ -768,12 +768,19 @@ def parity_weights(axes, sf=None) -> np.ndarray:
 
 
 def _local_unwrap(raw: np.ndarray, seg_start: np.ndarray) -> np.ndarray:
-    """Sums unwrapped inside segments (signed 16-bit increments), zero at each segment start."""
-    inc = np.zeros(raw.shape, dtype=np.int64)
-    if raw.shape[0] > 1:
-        inc[1:] = _signed16(np.diff(raw, axis=0))
-        inc[seg_start] = 0
-    return np.cumsum(inc, axis=0)
+    """Sums unwrapped inside segments (signed 16-bit increments), zero at each segment start.
+
+    In place in one array (:func:`_signed16`'s arithmetic): the temporaries of a (n, 4)
+    difference cost more than the arithmetic."""
+    raw = np.asarray(raw, dtype=np.int64)
+    inc = np.empty(raw.shape, dtype=np.int64)
+    inc[:1] = 0
+    np.subtract(raw[1:], raw[:-1], out=inc[1:])
+    inc += HALF_WRAP
+    inc &= WRAP - 1
+    inc -= HALF_WRAP
+    inc[seg_start] = 0
+    return np.cumsum(inc, axis=0, out=inc)
 
 
 def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -198,16 +198,23 @@ def _pieces(path: Path, past_logical_end: bool):
 
 def _scan(path: Path, past_logical_end: bool = False):
     """First pass: the tape (record table, data-free runs), the scan of every run, and
-    the second pass's pieces (a fresh reader; a FIFO or device, read once, gives its
-    whole runs)."""
+    the second pass's pieces: None (read the tape again with a fresh reader) or a list.
+    A tape of at most :data:`CHUNK_RECORDS` decoded rows (the default one-hour tape)
+    keeps the first pass's pieces, so it is decoded once: memory stays the bound of one
+    piece.  A FIFO or device, read once, gives its whole runs."""
     scans: dict[int, _RunScan] = {}
     try:
         if _regular(path):
             chunks = _pieces(path, past_logical_end)
+            kept: list | None = []
+            rows = 0
             for piece in chunks:
                 scans.setdefault(piece.index, _RunScan(piece.index)).add(piece)
+                rows += len(piece)
+                if kept is not None:
+                    kept = kept + [piece] if rows <= CHUNK_RECORDS else None
             tape = chunks.tape
-            again = None
+            again = kept
         else:
             tape = read_tape(str(path), past_logical_end=past_logical_end)
             for r in tape.runs:
