@@ -320,12 +320,31 @@ def _chunk_medians(values: np.ndarray) -> np.ndarray:
 
 
 
-def maximum_filter1d(x, size: int, **kwargs):
-    """:func:`scipy.ndimage.maximum_filter1d`, imported on the first call (scipy.ndimage is
-    0.4 s of CPU that ``fltst``'s start-up, and ``fltst --help``, need not pay)."""
-    from scipy.ndimage import maximum_filter1d as running_max
+def running_max(x: np.ndarray, size: int) -> np.ndarray:
+    """Centred running maximum over ``size`` (odd) samples, over the part of each window
+    inside the series.
 
-    return running_max(x, size, **kwargs)
+    The figures of :func:`scipy.ndimage.maximum_filter1d` with its default ``reflect``
+    mode (a reflected sample is one the window holds already), or ``constant`` with a
+    ``cval`` at most the series' minimum; without scipy (0.4-0.6 s of imports that a
+    decode need not pay).  Doubling windows (a sparse table): after k passes ``m[j]`` is
+    the maximum over the 2^k samples from j, and a window of ``size`` is the maximum of
+    two of them overlapping, so log2(size) vectorised passes, exact.
+    """
+    x = np.asarray(x)
+    if size % 2 != 1:
+        raise ValueError(f"running_max: size {size} must be odd")
+    n, half = x.size, size // 2
+    if n == 0 or half == 0:
+        return x.copy()
+    lowest = -np.inf if x.dtype.kind == "f" else np.iinfo(x.dtype).min
+    m = np.full(n + 2 * half, lowest, dtype=x.dtype)
+    m[half:half + n] = x
+    w = 1
+    while 2 * w <= size:
+        m = np.maximum(m[:-w], m[w:])
+        w *= 2
+    return np.maximum(m[:n], m[size - w:size - w + n])
 
 
 @njit(cache=True)
@@ -533,7 +552,7 @@ def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.nd
     """
     m = HALF_TAPS
     table = pr.table.copy()
-    ok = pr.interior & ~(maximum_filter1d(exclude.astype(np.uint8), 4 * m + 1) > 0)
+    ok = pr.interior & ~(running_max(exclude.astype(np.uint8), 4 * m + 1) > 0)
     sample = np.flatnonzero(ok)
     if sample.size < 20 * 2 * m:
         return table
@@ -683,7 +702,7 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
         susp = np.abs(r) * np.sqrt(inv_var) > SUSPECT_SIGMAS
         if not susp.any():
             break
-        cand = np.flatnonzero(maximum_filter1d(susp.astype(np.uint8), 2 * m_ + 1) > 0)
+        cand = np.flatnonzero(running_max(susp.astype(np.uint8), 2 * m_ + 1) > 0)
         c1 = np.minimum(cand + 1, n - 1)
         # rows j = f + span around each candidate and the row coefficients of x
         rows = np.clip(cand[:, None] + np.arange(-m_, m_ + 2)[None, :], 0, n - 1)      # (c, 2M+2)
@@ -726,7 +745,7 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
         use_pair = pen_p > pen_s
         score = np.full(n, -np.inf)
         score[cand] = np.where(pr.usable[cand], np.maximum(pen_s, pen_p), -np.inf)
-        is_max = score >= maximum_filter1d(score, 2 * reach + 1, mode="constant", cval=-np.inf)
+        is_max = score >= running_max(score, 2 * reach + 1)
         fix = (score[cand] > 0.0) & is_max[cand]
         if not fix.any():
             break
@@ -745,7 +764,7 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     fixed = np.flatnonzero(mask)
     if fixed.size:
         z = np.abs(r) * np.sqrt(inv_var)
-        zmax = maximum_filter1d(z, 2 * m_ + 1, mode="constant", cval=0.0)
+        zmax = running_max(z, 2 * m_ + 1)          # z >= 0: as with 0 beyond the ends
         undo = fixed[zmax[fixed] > EXPLAIN_SIGMAS]
         mask[undo] = 0
     return mask
@@ -1074,7 +1093,7 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
         gain = total[k, cur_ix] - total[k, best]
         score = np.full(n, -np.inf)
         score[cand] = np.where(best != cur_ix, gain, -np.inf)
-        win = score >= maximum_filter1d(score, 2 * reach + 1, mode="constant", cval=-np.inf)
+        win = score >= running_max(score, 2 * reach + 1)
         fix = (score[cand] > 1e-9) & win[cand]
         if not fix.any():
             break
@@ -1087,7 +1106,7 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
         # only candidates within reach of a change see a different cost in the next pass
         near = np.zeros(n, dtype=np.uint8)
         near[f] = 1
-        cand = cand_all[maximum_filter1d(near, 2 * reach + 1)[cand_all] > 0]
+        cand = cand_all[running_max(near, 2 * reach + 1)[cand_all] > 0]
     return mask
 
 

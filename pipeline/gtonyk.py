@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from pipeline import tiltdrift as td
 from pipeline.flightdir import flight_file, flight_id_of, open_folder
@@ -271,6 +270,8 @@ def output_names(reference: str) -> dict:
 
 def _flight_date(state, dirp: Path) -> str:
     if state is not None and "utc" in state.columns and len(state):
+        import pandas as pd  # the frame's own library (STATE is read as a DataFrame)
+
         try:
             u = pd.Timestamp(_nav_rows(state)["utc"].iloc[0] if len(_nav_rows(state)) else state["utc"].iloc[0])
             return f"{u.month}/{u.day:02d}/{u.year % 100:02d}"

@@ -9,14 +9,17 @@ spacing apart (D x 25 ms for a schedule decimation D; a lost record makes a gap)
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS
 from tapeformat.layout import DECIMATIONS
 from tetradcore.errors import TetradError
 from tetradcore.units import NAV_FRAME_S
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Axis names of sensors 1-4 (docs/format.md section 4): x, y, z, and the skew (1,1,1)/√3.
 SENSOR_AXES = ("x", "y", "z", "skew")

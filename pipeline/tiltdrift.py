@@ -73,7 +73,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 from reference.multilat import NavTrack
 from reference.smoother import (
@@ -638,6 +637,8 @@ def error_state_matrix(lat_rad: float, radius_m: float = MEAN_RADIUS_M,
 
 def transition_matrices(f: np.ndarray, t_s) -> np.ndarray:
     """Φ(t) = exp(F t) for every t (vectorised), shape (n, N, N)."""
+    import scipy.linalg  # 0.3 s of imports, for this one call
+
     t = np.asarray(t_s, dtype=float)
     return scipy.linalg.expm(f[None, :, :] * t[:, None, None])
 

@@ -124,10 +124,39 @@ def _is_frame(obj) -> bool:
 UTC_UNIT = "UTC"
 
 
+def _numpy_arrow(values: np.ndarray, tz: str | None = None) -> pa.Array | None:
+    """A 1-D numpy array of numbers, booleans or ``datetime64`` as an arrow array built
+    from its buffers (None for any other array).
+
+    The same array ``pa.array`` makes (NaN stays NaN, NaT is null, booleans bit-packed),
+    without it: ``pa.array`` asks pandas whether its input is a pandas object, which
+    imports pandas (0.5-0.8 s of CPU) in a stage that never uses it.
+    """
+    kind = values.dtype.kind
+    if values.ndim != 1 or kind not in "fiubM" or not values.dtype.isnative:
+        return None
+    n = values.size
+    if kind == "b":
+        bits = pa.py_buffer(np.packbits(values, bitorder="little"))
+        return pa.Array.from_buffers(pa.bool_(), n, [None, bits])
+    data = np.ascontiguousarray(values)
+    if kind == "M":
+        unit = np.datetime_data(values.dtype)[0]
+        if unit not in ("s", "ms", "us", "ns"):
+            return None
+        nat = np.isnat(data)
+        valid = pa.py_buffer(np.packbits(~nat, bitorder="little")) if nat.any() else None
+        return pa.Array.from_buffers(pa.timestamp(unit, tz=tz), n, [valid, pa.py_buffer(data.view(np.int64))],
+                                     null_count=int(nat.sum()))
+    return pa.Array.from_buffers(pa.from_numpy_dtype(data.dtype), n, [None, pa.py_buffer(data)])
+
+
 def _arrow_array(values, unit: str) -> pa.Array:
     """One column as an arrow array (numpy ``datetime64`` of unit :data:`UTC_UNIT`: tz-aware)."""
-    if unit == UTC_UNIT and isinstance(values, np.ndarray) and values.dtype.kind == "M":
-        return pa.array(values, type=pa.timestamp(np.datetime_data(values.dtype)[0], tz="UTC"))
+    if isinstance(values, np.ndarray):
+        arr = _numpy_arrow(values, tz="UTC" if unit == UTC_UNIT else None)
+        if arr is not None:
+            return arr
     return pa.array(values)
 
 

@@ -34,8 +34,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import matplotlib.pyplot as plt
-
 from pipeline.faultstudy.cases import LEVEL_UNITS
 from pipeline.faultstudy.detection import HORIZON_FRAMES, ONSET_FRACTION
 from pipeline.faultstudy.report import csv_text, plot_detection, plot_isolation, plot_onset, plot_trade, report_text
@@ -150,6 +148,8 @@ def run(folders, out, *, threshold_counts: float = 5.0, cases: int = 80, sensor:
             paths[name] = out / f"faultstudy-{name}.csv"
             atomic_write_text(paths[name], csv_text(df))
     if plots:
+        import matplotlib.pyplot as plt  # only when plotting (0.5-1 s)
+
         for seg in segs:
             fig = plot_detection(tables.detection, seg.environment, unit)
             paths[f"plot-{seg.environment}"] = out / "plots" / f"faultstudy-{seg.environment}.png"

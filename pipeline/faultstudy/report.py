@@ -4,14 +4,16 @@ layout) and the figures."""
 from __future__ import annotations
 
 import io
+from typing import TYPE_CHECKING
 
-import matplotlib.pyplot as plt
 import numpy as np
-import pandas as pd
 
 from pipeline.faultstudy.cases import LEVEL_UNITS
 from pipeline.faultstudy.study import StudyOptions, StudyTables
 from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, GYRO_COUNT_ARCSEC, NAV_FRAME_S
+
+if TYPE_CHECKING:                   # matplotlib and pandas are imported where they are used
+    import pandas as pd
 
 #: Levels per count per frame: a gyro count of 1.57 arcsec every 25 ms is 62.8 deg/hr.
 DEG_PER_HR_PER_COUNT_PER_FRAME = GYRO_COUNT_ARCSEC * ARCSEC_RAD / NAV_FRAME_S / DEG_PER_HR_RAD_PER_S
@@ -166,6 +168,8 @@ def report_text(tables: StudyTables, opts: StudyOptions, folders: dict) -> str:
 def plot_detection(det: pd.DataFrame, environment: str, unit: str):
     """Cumulative detection probability against level within 1, 2 and 3 frames,
     orthogonal (pooled) and skew on one figure."""
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
     for axis, ls in (("orthogonal", "-"), ("skew", "--")):
         lv, p = cumulative_detection(det, environment, axis, 3)
@@ -182,6 +186,8 @@ def plot_detection(det: pd.DataFrame, environment: str, unit: str):
 
 def plot_onset(onset: pd.DataFrame, unit: str):
     """Mean and maximum onset-estimate error (frames late) against level."""
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
     for i, e in enumerate(dict.fromkeys(onset["environment"])):
         for axis, ls in (("orthogonal", "-"), ("skew", "--")):
@@ -200,6 +206,8 @@ def plot_onset(onset: pd.DataFrame, unit: str):
 def plot_trade(trade: pd.DataFrame, unit: str):
     """Detection time against level for each threshold: closed form (lines) and
     measured on each segment (markers)."""
+    import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(1, 2, figsize=(11, 5), sharey=True, constrained_layout=True)
     marks = "osd^v<>"
     for ax, axis in zip(axes, dict.fromkeys(trade["axis"])):
@@ -226,6 +234,8 @@ def plot_trade(trade: pd.DataFrame, unit: str):
 def plot_isolation(iso: pd.DataFrame, frames: int):
     """Fractions detected and correctly isolated within the first ``frames`` frames
     against level, five and six sensors."""
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
     for i, e in enumerate(dict.fromkeys(iso["environment"])):
         for name, ls in (("five", "-"), ("six", "--")):

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from pipeline.faultstudy.cases import (
     AXIS_COLUMNS,
@@ -37,6 +37,9 @@ from pipeline.faultstudy.segments import Segment
 from pipeline.faultstudy.trade import trade_table
 from tetradcore.assembly.compensation import count_weights_si
 from tetradcore.assembly.parity import count_parity_weights
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Onset-estimate error bins of the tables, frames late.
 ONSET_BINS = (0, 1, 2)
@@ -127,6 +130,8 @@ def study(segments: list[Segment], opts: StudyOptions) -> StudyTables:
     cases (common onsets and phases: differences between levels are the levels'), plus
     level 0 (no failure) for the false detections.
     """
+    import pandas as pd  # the tables (pandas is imported when the study runs, not with the stage)
+
     levels = opts.study_levels()
     all_levels = (0.0, *levels)
     level_col = LEVEL_UNITS[opts.sensor][1]
@@ -225,6 +230,8 @@ def case_trace(seg: Segment, opts: StudyOptions, axis: str, level: float, case: 
     r = np.concatenate([pre, res])
     s = np.concatenate([np.full(before, np.nan), np.cumsum(res)])
     idx = np.arange(int(onset[0]) - before, int(onset[0]) + opts.horizon_frames)
+    import pandas as pd
+
     return pd.DataFrame({
         "frame": frame,
         "t_s": seg.t_s[idx],

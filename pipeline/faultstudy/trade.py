@@ -17,13 +17,17 @@ closed-form time exceeds the segment, the measured time is absent.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import pandas as pd
 
 from pipeline.faultstudy.cases import AXIS_COLUMNS, level_counts_per_s
 from pipeline.faultstudy.detection import case_residuals, first_detection
 from pipeline.faultstudy.segments import Segment
 from tetradcore.assembly.parity import count_parity_weights
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Failure levels of the trade, deg/hr (gyro); an accelerometer uses 200 µg per deg/hr.
 TRADE_LEVELS_DEG_PER_HR = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
@@ -68,4 +72,6 @@ def trade_table(seg: Segment, sensor: str = "gyro", thresholds=TRADE_THRESHOLDS_
                     "measured_s": float(t_end[ki - 1]) if ki else np.nan,
                     "false_alarm_s": false_s,
                 })
+    import pandas as pd  # imported when the table is made, not with the stage
+
     return pd.DataFrame(rows)
