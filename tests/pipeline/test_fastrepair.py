@@ -494,3 +494,39 @@ def test_predictor_residuals_equal_the_per_frame_weights():
     ref[~pr.usable] = 0.0
     assert np.allclose(pr.residuals(x), ref, rtol=0, atol=1e-9)
     assert np.array_equal(_Predictor(np.ones(1, bool)).residuals(np.ones(1)), [0.0])
+
+
+def test_running_max_equals_scipy_maximum_filter1d():
+    """The numpy running maximum gives scipy.ndimage's figures in both ways the repair uses
+    it: flags with the default ``reflect`` ends, scores with ``constant`` -inf (or 0 for
+    values >= 0) beyond them; every length against every window, shorter ones included."""
+    from scipy.ndimage import maximum_filter1d
+
+    from pipeline.fastrepair import running_max
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 5, 12, 13, 24, 25, 26, 101):
+        for size in (1, 3, 13, 25, 49):
+            score = rng.normal(size=n)
+            score[rng.random(n) < 0.3] = -np.inf
+            flags = (rng.random(n) < 0.1).astype(np.uint8)
+            z = np.abs(rng.normal(size=n))
+            assert np.array_equal(running_max(score, size), maximum_filter1d(score, size, mode="constant", cval=-np.inf))
+            assert np.array_equal(running_max(flags, size), maximum_filter1d(flags, size))
+            assert np.array_equal(running_max(z, size), maximum_filter1d(z, size, mode="constant", cval=0.0))
+    with pytest.raises(ValueError, match="must be odd"):
+        running_max(np.zeros(4), 4)
+
+
+def test_local_unwrap_in_place_is_the_signed_difference_sum():
+    """_local_unwrap: signed 16-bit increments summed, zero at every segment start."""
+    from pipeline.fastrepair import _local_unwrap, _signed16
+
+    rng = np.random.default_rng(4)
+    raw = rng.integers(0, WRAP, size=(200, 4))
+    seg = np.zeros(200, bool)
+    seg[[0, 57, 58, 150]] = True
+    inc = np.zeros_like(raw)
+    inc[1:] = _signed16(np.diff(raw, axis=0))
+    inc[seg] = 0
+    assert np.array_equal(_local_unwrap(raw, seg), np.cumsum(inc, axis=0))

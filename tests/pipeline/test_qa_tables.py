@@ -124,3 +124,19 @@ def test_history_heading_0_to_360():
     rows = [ln.split() for ln in tables.history_table(state, 100.0).splitlines()[2:]]
     hdg = {float(r[0]): r[8] for r in rows}
     assert hdg[-200.0] == "359.98" and hdg[0.0] == "10.00"
+
+
+def test_tables_of_a_dict_of_arrays_equal_those_of_the_frame():
+    """FLTST passes its rows as a dict of numpy arrays (no pandas); the performance line,
+    the marks and the history (UTC as datetime64 there, tz-aware Timestamps in the frame)
+    read the same from either."""
+    state = _state(300.0, -200.0, 0.1, 0.2, marks=((900.0, 4), (1800.0, 1)))
+    utc = np.datetime64("1977-12-06T12:00:00", "ms") + (state["t_s"].to_numpy() * 1000).astype("timedelta64[ms]")
+    utc[5] = np.datetime64("NaT")
+    frame = state.assign(utc=pd.DatetimeIndex(utc).tz_localize("UTC"))
+    cols = {c: frame[c].to_numpy() for c in state.columns} | {"utc": utc}
+    assert tables.performance(cols, HEADER_LAB, 10.0) == tables.performance(frame, HEADER_LAB, 10.0)
+    assert tables.marks_table(cols) == tables.marks_table(frame)
+    text = tables.history_table(cols, 60.0)
+    assert text == tables.history_table(frame, 60.0) and "12:00:00.00" in text
+    assert tables.utc_text(utc[5]) == "—" and tables.utc_text(np.datetime64("1977-12-06T01:02:03.456")) == "01:02:03.45"

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pymap3d
+import pytest
 from numba import njit
 
 from tetradcore import earth
@@ -79,3 +80,22 @@ def test_njit_callable():
 
     lat = np.deg2rad(37.4)
     assert f(lat, 10.0) == earth.gravity_mps2(lat, 10.0)
+
+
+def test_kernels_are_compiled_on_first_use_and_equal_their_plain_functions():
+    """Importing the module does not import numba; a kernel's name gives its dispatcher
+    (aliases the same one), the same figures as its plain function; kernels that call
+    one another compile together."""
+    import subprocess
+    import sys
+
+    code = "import sys, tetradcore.earth as e; print('numba' in sys.modules, e.MEAN_RADIUS_M > 0)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60).stdout.split()
+    assert out == ["False", "True"]
+    lat = np.linspace(-1.2, 1.2, 7)
+    assert earth.radii_m_nb is earth.radii_m and hasattr(earth.radii_m, "py_func")
+    assert np.array_equal(np.asarray(earth.radii_m(lat)), np.asarray(earth.plain("radii_m")(lat)))
+    assert float(earth.meridian_radius_m(0.3)) == float(earth.plain("radii_m")(0.3)[0])
+    assert "gravity_mps2" in dir(earth)
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        earth.nothing  # noqa: B018

@@ -196,3 +196,31 @@ def test_parquet_stream_with_provenance_known_at_the_start(tmp_path):
     assert read_parquet(one).equals(read_parquet(two))
     assert read_provenance(one) == read_provenance(two)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_numpy_columns_become_the_arrays_pyarrow_makes_without_pandas():
+    """Numbers, booleans and datetime64 (NaT as null, tz for a UTC column) built from their
+    buffers equal ``pa.array``'s; writing them does not import pandas."""
+    import subprocess
+    import sys
+
+    import pyarrow as pa
+
+    rng = np.random.default_rng(0)
+    utc = np.array(["1979-03-15T12:30:00.120", "NaT"], dtype="datetime64[ms]")
+    for values in (rng.normal(size=7), np.array([np.nan, 1.0]), np.arange(9), np.arange(5, dtype=np.int32),
+                   np.arange(4, dtype=np.uint8), rng.random(13) < 0.5, np.zeros(0), rng.normal(size=(10, 3))[:, 1],
+                   utc):
+        got, want = io._arrow_array(values, "1"), pa.array(values)
+        assert got.type == want.type and got.null_count == want.null_count
+        if values.dtype.kind == "f":    # arrow's equality has NaN != NaN
+            assert np.array_equal(got.to_numpy(), want.to_numpy(), equal_nan=True)
+        else:
+            assert got.equals(want)
+    tz = io._arrow_array(utc, io.UTC_UNIT)
+    assert tz.equals(pa.array(utc, type=pa.timestamp("ms", tz="UTC")))
+    code = ("import sys, numpy as np; from tetradcore import io; "
+            "io.write_parquet(sys.argv[1], {'t_s': np.arange(3.0), 'n': np.arange(3), 'ok': np.ones(3, bool)}, "
+            "{'t_s': 's', 'n': '1', 'ok': 'bool'}, io.provenance('test', [])); print('pandas' in sys.modules)")
+    res = subprocess.run([sys.executable, "-c", code, "/dev/null"], capture_output=True, text=True, timeout=60)
+    assert res.stdout.split() == ["False"], res.stderr
