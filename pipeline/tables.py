@@ -330,12 +330,16 @@ def history_table(state: Rows, every_s: float, selected: bool = False) -> str:
     utc_col = state["utc"] if _has(state, "utc") else None
     if utc_col is not None and not isinstance(utc_col, np.ndarray):
         utc_col = list(utc_col)         # a frame's column: its own Timestamps (tz-aware)
+    stations: dict = {}                 # frequency code -> catalog station (a search of the catalog each)
     for i in idx:
         utc_s = utc_text(utc_col[i] if utc_col is not None else None)
         dme = []
         for k in range(3):
             if f"dme{k}_valid" in cols and bool(cols[f"dme{k}_valid"][i]):
-                st = station_by_code(int(cols[f"dme{k}_freq_code"][i]))
+                code = int(cols[f"dme{k}_freq_code"][i])
+                if code not in stations:
+                    stations[code] = station_by_code(code)
+                st = stations[code]
                 name = st.name if st else f"{cols[f'dme{k}_freq_mhz'][i]:.2f} MHz"
                 dme.append(f"{int(cols[f'dme{k}_channel'][i])}: {cols[f'dme{k}_range_m'][i] / NMI_M:.2f} {name}")
         lines.append(
