@@ -99,20 +99,30 @@ __all__ = [
     "fastdesc_word", "mode_nav", "pack_bits", "unpack_bits",
 ]
 
-from tapeformat.faults import Fault, FaultLog, FaultRates, inject_faults  # noqa: E402
-from tapeformat.reader import (  # noqa: E402
-    FastData,
-    RecordTable,
-    Rows,
-    Run,
-    Tape,
-    TapeChunks,
-    read_tape,
-    read_tape_chunks,
-)
-from tapeformat.simh import Item, iter_items, serialize  # noqa: E402
-from tapeformat.writer import RunData, build_items, pack_fast, tape_bytes, write_tape  # noqa: E402
+#: names re-exported from the reading and writing modules, imported on first use (PEP 562):
+#: a stage that reads a tape does not import the writer and the fault injector
+_LAZY_EXPORTS = {
+    "tapeformat.faults": ("Fault", "FaultLog", "FaultRates", "inject_faults"),
+    "tapeformat.reader": ("FastData", "RecordTable", "Rows", "Run", "Tape", "TapeChunks", "read_tape",
+                          "read_tape_chunks"),
+    "tapeformat.simh": ("Item", "iter_items", "serialize"),
+    "tapeformat.writer": ("RunData", "build_items", "pack_fast", "tape_bytes", "write_tape"),
+}
+_SOURCE = {name: module for module, names in _LAZY_EXPORTS.items() for name in names}
+__all__ += list(_SOURCE)
 
-__all__ += ["Fault", "FaultLog", "FaultRates", "inject_faults", "FastData", "RecordTable", "Rows",
-            "Run", "Tape", "TapeChunks", "read_tape", "read_tape_chunks", "Item", "iter_items", "serialize", "RunData",
-            "build_items", "pack_fast", "tape_bytes", "write_tape"]
+
+def __getattr__(name: str):
+    """A re-exported name of :data:`_LAZY_EXPORTS`, from its module (imported now)."""
+    module = _SOURCE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'tapeformat' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_SOURCE))
