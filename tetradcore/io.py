@@ -23,11 +23,11 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -35,13 +35,23 @@ from tetradcore.atomic import atomic_write_bytes as _atomic_write_bytes
 from tetradcore.atomic import tmp_path_for
 from tetradcore.errors import TetradError
 
+if TYPE_CHECKING:                   # pandas is imported only to make a DataFrame (frame_with_units)
+    import pandas as pd
+
 PROVENANCE_KEY = b"tetrad"
 #: The schema-metadata key pandas (>= 2.1) restores ``DataFrame.attrs`` from in ``read_parquet``.
 PANDAS_ATTRS_KEY = b"PANDAS_ATTRS"
-#: how every parquet file is written: zstd, page checksums, and plain encoding (no
-#: dictionary pages: the columns are measurements, seldom repeated; zstd compresses the
-#: few flag columns as well, and the files come out smaller and a third faster to write)
+#: how every parquet file is written: zstd, page checksums, and no dictionary pages (the
+#: columns are measurements, seldom repeated; zstd compresses the few flag columns as
+#: well, and the files come out smaller and a third faster to write); the encoding of
+#: each column by its type: :data:`ENCODINGS`, :func:`write_options`
 WRITE_OPTIONS = {"compression": "zstd", "write_page_checksum": True, "use_dictionary": False}
+#: column encodings by arrow type (others plain): integers (counters, raw sums, codes)
+#: as deltas, bit-packed; floats split into byte streams (the exponent bytes compress).
+#: On the default flight's state and fast files: written in 26 ms instead of 41 ms,
+#: read a third faster, fast.parquet half the size (standard parquet encodings, which
+#: pandas, pyarrow and any parquet reader read).
+ENCODINGS = ((pa.types.is_integer, "DELTA_BINARY_PACKED"), (pa.types.is_floating, "BYTE_STREAM_SPLIT"))
 
 
 def sha256_file(path: str | os.PathLike) -> str:
@@ -102,17 +112,65 @@ def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
     atomic_write_text(path, json.dumps(_jsonable(obj), indent=2, allow_nan=True) + "\n")
 
 
+def _is_frame(obj) -> bool:
+    """``obj`` is a pandas DataFrame (without importing pandas: when no module has, it is not one)."""
+    pd_mod = sys.modules.get("pandas")
+    return pd_mod is not None and isinstance(obj, pd_mod.DataFrame)
+
+
+#: the unit of a UTC timestamp column: a numpy ``datetime64`` column with it is written as
+#: a timezone-aware arrow timestamp (``timestamp[unit, tz=UTC]``), as pandas writes a
+#: tz-aware column, so the file reads back as UTC times with or without pandas
+UTC_UNIT = "UTC"
+
+
+def _numpy_arrow(values: np.ndarray, tz: str | None = None) -> pa.Array | None:
+    """A 1-D numpy array of numbers, booleans or ``datetime64`` as an arrow array built
+    from its buffers (None for any other array).
+
+    The same array ``pa.array`` makes (NaN stays NaN, NaT is null, booleans bit-packed),
+    without it: ``pa.array`` asks pandas whether its input is a pandas object, which
+    imports pandas (0.5-0.8 s of CPU) in a stage that never uses it.
+    """
+    kind = values.dtype.kind
+    if values.ndim != 1 or kind not in "fiubM" or not values.dtype.isnative:
+        return None
+    n = values.size
+    if kind == "b":
+        bits = pa.py_buffer(np.packbits(values, bitorder="little"))
+        return pa.Array.from_buffers(pa.bool_(), n, [None, bits])
+    data = np.ascontiguousarray(values)
+    if kind == "M":
+        unit = np.datetime_data(values.dtype)[0]
+        if unit not in ("s", "ms", "us", "ns"):
+            return None
+        nat = np.isnat(data)
+        valid = pa.py_buffer(np.packbits(~nat, bitorder="little")) if nat.any() else None
+        return pa.Array.from_buffers(pa.timestamp(unit, tz=tz), n, [valid, pa.py_buffer(data.view(np.int64))],
+                                     null_count=int(nat.sum()))
+    return pa.Array.from_buffers(pa.from_numpy_dtype(data.dtype), n, [None, pa.py_buffer(data)])
+
+
+def _arrow_array(values, unit: str) -> pa.Array:
+    """One column as an arrow array (numpy ``datetime64`` of unit :data:`UTC_UNIT`: tz-aware)."""
+    if isinstance(values, np.ndarray):
+        arr = _numpy_arrow(values, tz="UTC" if unit == UTC_UNIT else None)
+        if arr is not None:
+            return arr
+    return pa.array(values)
+
+
 def _arrow_table(columns: Mapping[str, np.ndarray] | pd.DataFrame, units: Mapping[str, str],
                  prov: Mapping[str, Any] | None, descriptions: Mapping[str, str] | None = None) -> pa.Table:
     """Flat columns as an arrow table: the unit (and description) of each column in its
     field metadata, the provenance (``None``: none) as schema metadata."""
-    if isinstance(columns, pd.DataFrame):
+    if _is_frame(columns):
         columns = {c: columns[c].to_numpy() for c in columns.columns}
     fields, arrays = [], []
     for name, values in columns.items():
         if name not in units:
             raise ValueError(f"column {name!r} has no unit")
-        arr = pa.array(values)
+        arr = _arrow_array(values, units[name])
         meta = {b"unit": units[name].encode()}
         if descriptions and name in descriptions:
             meta[b"description"] = descriptions[name].encode()
@@ -122,12 +180,24 @@ def _arrow_table(columns: Mapping[str, np.ndarray] | pd.DataFrame, units: Mappin
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
 
 
+def write_options(schema: pa.Schema) -> dict:
+    """The parquet writer's options for a table of ``schema``: :data:`WRITE_OPTIONS` and
+    each column's encoding (:data:`ENCODINGS`)."""
+    encoding = {}
+    for f in schema:
+        for test, name in ENCODINGS:
+            if test(f.type):
+                encoding[f.name] = name
+                break
+    return {**WRITE_OPTIONS, "column_encoding": encoding} if encoding else dict(WRITE_OPTIONS)
+
+
 def _write_table_atomic(path: Path, table: pa.Table) -> None:
     """One table to ``path`` (:data:`WRITE_OPTIONS`), unique temporary name, rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = tmp_path_for(path)
     try:
-        pq.write_table(table, tmp, **WRITE_OPTIONS)
+        pq.write_table(table, tmp, **write_options(table.schema))
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -231,7 +301,8 @@ class ParquetStream:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
                 self._tmp = tmp_path_for(self.path)
                 meta = schema_metadata(self._prov, self._field_units())
-                self._writer = pq.ParquetWriter(self._tmp, table.schema.with_metadata(meta), **WRITE_OPTIONS)
+                self._writer = pq.ParquetWriter(self._tmp, table.schema.with_metadata(meta),
+                                               **write_options(table.schema))
             self._writer.write_table(table)
             return
         if self._writer is None and self._held is None:
@@ -240,7 +311,7 @@ class ParquetStream:
         if self._writer is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._tmp = tmp_path_for(self.path)
-            self._writer = pq.ParquetWriter(self._tmp, self._held.schema, **WRITE_OPTIONS)
+            self._writer = pq.ParquetWriter(self._tmp, self._held.schema, **write_options(self._held.schema))
             self._writer.write_table(self._held)
             self._held = None
         self._writer.write_table(table)
@@ -272,7 +343,7 @@ class ParquetStream:
         final = tmp_path_for(self.path)
         try:
             src = pq.ParquetFile(first, page_checksum_verification=True)
-            with pq.ParquetWriter(final, src.schema_arrow.with_metadata(meta), **WRITE_OPTIONS) as out:
+            with pq.ParquetWriter(final, src.schema_arrow.with_metadata(meta), **write_options(src.schema_arrow)) as out:
                 for i in range(src.num_row_groups):
                     out.write_table(src.read_row_group(i).replace_schema_metadata(meta))
             os.replace(final, self.path)
