@@ -516,11 +516,17 @@ class SensorStream:
         (as above); False: from ``rng`` itself as the blocks are made (the caller draws
         nothing else from ``rng`` until the last block: :func:`simulate_sensors`), which
         saves drawing the noise twice.
-    prefetch : make the next block on a worker thread while the caller uses the last
-        (:meth:`take`; the first block is started at once, before ``rng`` is moved past
-        the noise).  The blocks are still made one after the other, in order, from the
-        stream's own generators, so the counts are the same; the compiled kernels release
-        the GIL, so the caller's own work (CPU1, the recorder) runs beside them.
+    prefetch : compute the next block's exact increments (the trajectory kernel, most of
+        a block's work) on the trajectory's worker threads while the caller uses the last
+        block (:meth:`navsim.truth.trajectory.Trajectory.increments_start`; the first
+        block's is started at once, beside the set-up's draws).  The kernel releases the
+        GIL and allocates nothing on the workers (its outputs are made here), so the
+        caller's own work (CPU1, the recorder) runs beside it and memory holds one more
+        block's increments (12 MB); the counts are the same bit for bit.
+    background : an executor (one worker thread) on which ``rng`` is moved past the noise
+        (with ``noise_copy``; the kept blocks' noise drawn first), beside the first
+        block; the caller then calls :meth:`release_rng` before it draws from ``rng``
+        again.  None: done in the constructor.  The arrays are made here either way.
 
     Attributes
     ----------
@@ -532,7 +538,7 @@ class SensorStream:
     def __init__(self, traj, errors: SensorErrors | None, rng: np.random.Generator,
                  t_start_s: float | None = None, t_end_s: float | None = None,
                  rate_hz: float = SAMPLE_HZ, quad_points: int = 4, noise_copy: bool = True,
-                 prefetch: bool = False):
+                 prefetch: bool = False, background=None):
         errors = SensorErrors() if errors is None else errors
         t0 = traj.t_start_s if t_start_s is None else float(t_start_s)
         t1 = traj.t_end_s if t_end_s is None else float(t_end_s)
@@ -540,6 +546,10 @@ class SensorStream:
         if n < 1:
             raise ValueError("the span holds no sample interval")
         self.traj, self.n, self.quad_points, self.rate_hz, self.t0_s = traj, n, quad_points, rate_hz, t0
+        self._prefetch = bool(prefetch)
+        self._ahead = None                       # (c0, c1, edges, Pending) of the next block's increments
+        if self._prefetch:
+            self._start_ahead(0)
         t = np.concatenate([self.times(0, 1), self.times(n, n + 1)])   # the first and last sample instants
         self.readout = draw_readout(errors, rng)  # own streams, derived by name: draws nothing from rng
         truth = draw_truth(errors, rng)
@@ -591,17 +601,22 @@ class SensorStream:
             fault_log.append(entry)
 
         # the noise from a copy of rng; rng itself moves past every sample's draws.  The
-        # first blocks' noise is drawn here and kept (NOISE_STOCK_BLOCKS), the copy starts
-        # after it; the rest is skipped at the end of the set-up (nothing else below draws
-        # from rng).  Drawing a stream of normals in pieces gives the same numbers.
+        # first blocks' noise is drawn and kept (NOISE_STOCK_BLOCKS), the copy starts after
+        # it, the rest is skipped (:func:`_move_past_noise`, at the end of the set-up or on
+        # ``background``: nothing else below draws from rng).  Drawing a stream of normals
+        # in pieces gives the same numbers.
         self.has_noise = bool(np.any(self.noise > 0))
         self._noise_stock = []
+        self._stock_job = self._rng_job = None
+        move = None
         if noise_copy:
             if self.has_noise:
-                for c0 in range(0, min(n, NOISE_STOCK_BLOCKS * CHUNK_SAMPLES), CHUNK_SAMPLES):
-                    self._noise_stock.append(rng.standard_normal((min(n, c0 + CHUNK_SAMPLES) - c0, 8)))
+                self._noise_stock = [np.empty((min(n, c0 + CHUNK_SAMPLES) - c0, 8))
+                                     for c0 in range(0, min(n, NOISE_STOCK_BLOCKS * CHUNK_SAMPLES), CHUNK_SAMPLES)]
             self._rng_noise = np.random.Generator(type(rng.bit_generator)())
-            self._rng_noise.bit_generator.state = rng.bit_generator.state
+            skip = (n - sum(b.shape[0] for b in self._noise_stock)) * 8 if self.has_noise else 0
+            buf = np.empty(min(skip, CHUNK_SAMPLES * 8)) if skip > 0 else None
+            move = (rng, self._noise_stock, self._rng_noise), (rng, skip, buf)
         else:
             self._rng_noise = rng
         self.acc, self.comp = np.zeros(8), np.zeros(8)
@@ -621,14 +636,33 @@ class SensorStream:
         self._done = 0                           # samples produced by _block
         self._pending = np.zeros((0, 8), np.int64)   # counts made but not yet taken
         self._taken = 0                          # samples handed out by take
-        self._pool = self._future = None         # prefetch worker and the block it makes
-        if prefetch:
-            from concurrent.futures import ThreadPoolExecutor
+        if move is not None:
+            if background is None:
+                _draw_stock(*move[0])
+                _skip_normals(*move[1])
+            else:                                # in this order, on the one worker
+                self._stock_job = background.submit(_draw_stock, *move[0])
+                self._rng_job = background.submit(_skip_normals, *move[1])
 
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="navsim-sensors")
-            self._start_next()
-        if noise_copy and self.has_noise:
-            _skip_normals(rng, (n - sum(b.shape[0] for b in self._noise_stock)) * 8)
+    def release_rng(self) -> None:
+        """Wait until ``rng`` is past the noise (``background``: the caller may then draw
+        from it again); at once otherwise."""
+        self._wait_stock()
+        if self._rng_job is not None:
+            job, self._rng_job = self._rng_job, None
+            job.result()
+
+    def _wait_stock(self) -> None:
+        """Wait until the kept noise is drawn and the noise copy starts after it."""
+        if self._stock_job is not None:
+            job, self._stock_job = self._stock_job, None
+            job.result()
+
+    def _start_ahead(self, c0: int) -> None:
+        """Start the increments of the block from sample ``c0`` on the worker threads."""
+        c1 = min(self.n, c0 + CHUNK_SAMPLES)
+        te = self.times(c0, c1 + 1)
+        self._ahead = (c0, c1, te, self.traj.increments_start(te, quad_points=self.quad_points))
 
     def times(self, a: int, b: int) -> np.ndarray:
         """Instants of samples a .. b-1 (``t0_s + k / rate_hz``, as for the whole span)."""
@@ -639,9 +673,19 @@ class SensorStream:
         if c0 != self._done:
             raise ValueError(f"sensor blocks must come in order: asked for sample {c0}, next is {self._done}")
         truth = self.truth
-        te = self.times(c0, c1 + 1)
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None and ahead[:2] == (c0, c1):
+            te = ahead[2]
+            dth, dv, dww, w_edge = ahead[3].wait()
+        else:
+            if ahead is not None:                # a block of another length: not used
+                ahead[3].wait()
+            te = self.times(c0, c1 + 1)
+            dth, dv, dww, w_edge = self.traj.increments(te, quad_points=self.quad_points)
+        if self._prefetch and c1 < self.n:       # the next block's increments beside this one's work
+            self._start_ahead(c1)
         ta, tb = te[:-1], te[1:]
-        dth, dv, dww, w_edge = self.traj.increments(te, quad_points=self.quad_points)
+        self._wait_stock()
         # projections on the true axes; accelerometers at their own positions (size effect)
         m = np.empty((c1 - c0, 8))
         _project(dth, dv, dww, w_edge, truth.gyro_axes, truth.accel_axes, self.L, m)
@@ -686,34 +730,29 @@ class SensorStream:
         got = np.concatenate(parts) if len(parts) > 1 else parts[0]
         self._pending = got[want:]
         self._taken += want
-        self._start_next()
         return got[:want]
 
     def _next_block(self) -> np.ndarray:
-        """The counts of the next block: the prefetched one, else made now."""
-        if self._future is not None:
-            fut, self._future = self._future, None
-            return fut.result()[0]
+        """The counts of the next block."""
         c0 = self._done
         return self._block(c0, min(self.n, c0 + CHUNK_SAMPLES))[0]
 
-    def _start_next(self) -> None:
-        """With prefetch: start making the next block on the worker (if any is left)."""
-        if self._pool is None or self._future is not None:
-            return
-        c0 = self._done                          # no block is being made: safe to read
-        if c0 >= self.n:
-            self._pool.shutdown(wait=False)
-            self._pool = None
-            return
-        self._future = self._pool.submit(self._block, c0, min(self.n, c0 + CHUNK_SAMPLES))
+
+def _draw_stock(rng: np.random.Generator, stock: list, rng_noise: np.random.Generator) -> None:
+    """Fill the kept blocks' noise ``stock`` (arrays made by the caller: a worker thread
+    allocates nothing) from ``rng`` and start ``rng_noise`` where ``rng`` then is."""
+    for block in stock:
+        rng.standard_normal(out=block)
+    rng_noise.bit_generator.state = rng.bit_generator.state
 
 
-def _skip_normals(rng: np.random.Generator, n: int) -> None:
-    """Draw and drop ``n`` standard normals (in blocks: bounded memory)."""
+def _skip_normals(rng: np.random.Generator, n: int, buf: np.ndarray | None = None) -> None:
+    """Draw and drop ``n`` standard normals (in blocks of ``buf``, made here if None:
+    bounded memory)."""
     if n <= 0:
         return
-    buf = np.empty(min(n, CHUNK_SAMPLES * 8))
+    if buf is None:
+        buf = np.empty(min(n, CHUNK_SAMPLES * 8))
     while n > 0:
         k = min(n, buf.size)
         rng.standard_normal(out=buf[:k])

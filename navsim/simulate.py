@@ -11,13 +11,15 @@ recorder carry their state, :func:`_fly_run`), and truth.parquet is sampled and 
 row group at a time, so memory does not grow with the 160-Hz and 40-Hz data of a long
 flight; the outputs do not depend on the chunk length.
 
-Threads (the outputs do not depend on them): the trajectory kernels run in sections on
-numba's threads (``NUMBA_NUM_THREADS``, by default the machine's cores;
-:func:`navsim.truth.trajectory.run_sections`); the DME receiver runs beside the sensors'
-set-up.  With :data:`PREFETCH` (off by default: memory) the next sensor block is also
-made on a worker thread while CPU1 and the recorder use the last
-(``SensorStream(prefetch=True)``) and truth.parquet's rows are sampled beside the tape
-and the writing (:class:`Prefetch`).  The compiled kernels release the GIL.
+Threads (the outputs do not depend on them; :func:`_fly_run`): the trajectory kernels
+run in sections on numba's threads (``NUMBA_NUM_THREADS``, by default the machine's
+cores; :func:`navsim.truth.trajectory.run_sections`), the next sensor block's increments
+while CPU1 and the recorder use the last (``SensorStream(prefetch=True)``); the DME
+receiver runs beside the sensors' set-up; a background thread moves the sensors'
+generator past the noise and samples the first row group of truth.parquet while the
+sensors run.  The compiled kernels and numpy's normal draws release the GIL, and every
+array the workers fill is made on the calling thread (a worker allocating large arrays
+would grow the process by an allocator arena the C library keeps).
 
 Outputs in DIR: ``tape.tap``, ``truth.parquet`` (docs/format.md section 9 columns plus ``run``;
 the true sensor errors, DME station biases and the fault log in the provenance) and
@@ -265,13 +267,12 @@ class _Timer:
                 self.bar.update(1)
 
 
-#: Make the next sensor block and truth row group on worker threads while the last is
-#: used (:class:`navsim.sensors.SensorStream` ``prefetch``, :class:`Prefetch`).  Off: it
-#: saves wall time only (CPU1 beside the sensors, about 0.2 s an hour, when a core is
-#: free), and a worker that allocates the blocks takes memory from an allocator arena of
-#: its own that the C library keeps: the peak memory of a 4-h flight rose from 426 to
-#: 514 MB (bench/simulate.py --hours).  The outputs are the same either way.
-PREFETCH = False
+#: Compute the next sensor block's exact increments on the trajectory's worker threads
+#: while CPU1 and the recorder use the last (:class:`navsim.sensors.SensorStream`
+#: ``prefetch``: the workers only fill arrays made on the calling thread, so memory holds
+#: one more block's increments, 12 MB, and no worker's allocator arena).  The outputs are
+#: the same either way.
+PREFETCH = True
 
 #: Flight time simulated at a time (sensors, CPU1, recorder), s: the memory of a run does
 #: not grow with its length.  Any value gives the same outputs (a multiple of the 1/160-s
@@ -300,10 +301,13 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
     pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="navsim-dme")
     dme_job = pool.submit(_fly_dme, traj, nav0, rng_dme) if not lab else None
     pool.shutdown(wait=False)
+    # the sensors' generator moved past the noise on a background thread while the first
+    # sensor blocks are made
+    background = ThreadPoolExecutor(max_workers=1, thread_name_prefix="navsim-noise")
     with step("sensors"):
-        sens = SensorStream(traj, errors_for_plan(plan), rng_sens, prefetch=PREFETCH)
+        sens = SensorStream(traj, errors_for_plan(plan), rng_sens, prefetch=PREFETCH, background=background)
         t_first, t_last = float(sens.times(0, 1)[0]), float(sens.times(sens.n, sens.n + 1)[0])
-        baro = BaroAltimeter(traj, t_first, t_last, rng_sens)
+    background.shutdown(wait=False)
     with step("cpu1"):
         init = InitialConditions(plan.start_lat_rad, plan.start_lon_rad, plan.start_alt_m)
         # CPU1 compensates the accelerometers' size effect with the assembly's lever arms,
@@ -315,36 +319,48 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
                              rng=rng_cpu)
         except ValueError as exc:
             raise TetradError(f"{plan.source}: run {k}: {exc}") from None
-    with step("dme", f"run {k}: DME"):
-        dme, channels = (None, []) if dme_job is None else dme_job.result()
-    with step("recorder"):
-        f = plan.failure
-        failure = None if f is None else rec_mod.failure_words(f.kind, f.sensor, f.index, f.magnitude, f.onset_s)
-        info = rec_mod.RunInfo(
-            flight=plan.flight_id, date=int(start.strftime("%Y%m%d")), aircraft=plan.aircraft, run=k,
-            lat0_rad=plan.start_lat_rad, lon0_rad=plan.start_lon_rad, alt0_m=plan.start_alt_m,
-            dme_codes=[s.freq_code for s in channels] or (0,) * 6, schedule=schedule_of(plan),
-            calibration=sens.calibration, failure=failure,
-            accel_parity_scale=ACCEL_PARITY_RECORD_SCALE[era_of(plan.aircraft, plan.date)])
-        try:
-            recorder = rec_mod.RecorderStream.for_cpu1(info, nav0, rng_rec, cpu, sens.t0_s, sens.rate_hz, dme=dme,
-                                                       marks=traj.marks)
-        except rec_mod.RecorderError as exc:
-            raise TetradError(f"{plan.source}: run {k}: {exc}") from None
+
+    def make_recorder():
+        """The run's recorder, once the DME receiver's readings are there (its worker
+        runs beside the first chunk's sensors and CPU1)."""
+        with step("dme", f"run {k}: DME"):
+            dme, channels = (None, []) if dme_job is None else dme_job.result()
+        with step("recorder"):
+            f = plan.failure
+            failure = None if f is None else rec_mod.failure_words(f.kind, f.sensor, f.index, f.magnitude, f.onset_s)
+            info = rec_mod.RunInfo(
+                flight=plan.flight_id, date=int(start.strftime("%Y%m%d")), aircraft=plan.aircraft, run=k,
+                lat0_rad=plan.start_lat_rad, lon0_rad=plan.start_lon_rad, alt0_m=plan.start_alt_m,
+                dme_codes=[s.freq_code for s in channels] or (0,) * 6, schedule=schedule_of(plan),
+                calibration=sens.calibration, failure=failure,
+                accel_parity_scale=ACCEL_PARITY_RECORD_SCALE[era_of(plan.aircraft, plan.date)])
+            try:
+                recorder = rec_mod.RecorderStream.for_cpu1(info, nav0, rng_rec, cpu, sens.t0_s, sens.rate_hz,
+                                                           dme=dme, marks=traj.marks)
+            except rec_mod.RecorderError as exc:
+                raise TetradError(f"{plan.source}: run {k}: {exc}") from None
+        return recorder, dme, channels
+
     chunk = max(1, int(round(float(chunk_s) * SAMPLE_HZ)))
     kept_counts, kept_out = [], []
     with step(None, f"run {k}: sensors, CPU1, recorder"):
         a = 0                                   # first sample of the chunk
+        baro = recorder = None
         while a <= sens.n:
             with step("sensors"):
                 if a == 0:
                     counts = np.concatenate([np.zeros((1, 8), np.int64), sens.take(chunk - 1)])
                 else:
                     counts = sens.take(chunk)
+                if baro is None:                # its draws follow the sensors' noise
+                    sens.release_rng()
+                    baro = BaroAltimeter(traj, t_first, t_last, rng_sens)
                 b = a + counts.shape[0]
                 alt = baro.at(sens.times(a, b))
             with step("cpu1"):
                 out = cpu.feed(counts, alt)
+            if recorder is None:
+                recorder, dme, channels = make_recorder()
             with step("recorder"):
                 try:
                     recorder.feed(out, counts[out.sample_index - a])
@@ -447,8 +463,11 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
                 "dme_false_locks": 0 if dme is None else int(np.count_nonzero(dme.false_lock)),
             })
             start = start + _dt.timedelta(seconds=traj.t_end_s - traj.t_start_s + RUN_GAP_S)
-        # the truth table's first row group sampled on a worker thread beside the tape
-        truth_tabs = Prefetch(truth_chunks(truths)) if PREFETCH else None
+        # the first run's first row group of truth.parquet sampled on the kernels' worker
+        # threads while the tape is built (which holds the GIL on the calling thread)
+        traj1 = truths[0]
+        truth_first = [traj1.truth_rows_start(TRUTH_HZ, 0, min(traj1.truth_rows(TRUTH_HZ), TRUTH_ROW_GROUP_ROWS))]
+        truth_first += [None] * (len(truths) - 1)
         with step("tape", "tape"):
             words = sum(r.words_total() for r in recs) / max(1, sum(r.n_records for r in recs))
             rates = fault_rates(faults, words)
@@ -462,7 +481,7 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
                                           "faults": faults, "runs": [r.mode for r in plan.runs]},
                               quality={"true_errors": errors, "tape_faults": fault_counts,
                                        "tape_truncated_at": None if log is None else log.truncate_at})
-            truth_rows = write_truth(out_dir / "truth.parquet", truths, prov, chunks=truth_tabs)
+            truth_rows = write_truth(out_dir / "truth.parquet", truths, prov, first=truth_first)
             atomic_write_text(out_dir / "plan.toml", text)
     finally:
         if bar is not None:
@@ -471,66 +490,36 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
                      truth_rows=truth_rows, timings=timings, fault_log=log, internals=internals)
 
 
-def truth_chunks(trajs, rows_per_group: int = TRUTH_ROW_GROUP_ROWS):
+def truth_chunks(trajs, rows_per_group: int = TRUTH_ROW_GROUP_ROWS, first=None):
     """The rows of truth.parquet, ``rows_per_group`` at a time (a generator of column
     dicts in :data:`TRUTH_UNITS` order): every run's trajectory sampled at
-    :data:`TRUTH_HZ`, with its run number."""
+    :data:`TRUTH_HZ`, with its run number; each next row group sampled on the worker
+    threads while the caller uses the last
+    (:meth:`navsim.truth.trajectory.Trajectory.truth_table_chunks`).  ``first``: per run,
+    its first row group already started (``Trajectory.truth_rows_start``), or None."""
     names = list(TRUTH_UNITS)
     for k, traj in enumerate(trajs, start=1):
-        for tab in traj.truth_table_chunks(TRUTH_HZ, rows_per_group):
+        started = None if first is None else first[k - 1]           # None: started here
+        for tab in traj.truth_table_chunks(TRUTH_HZ, rows_per_group, first=started):
             tab["run"] = np.full(tab["t_s"].size, k, np.int64)
             yield {c: tab[c] for c in names}
 
 
-class Prefetch:
-    """The items of an iterator, each next one made on a worker thread while the caller
-    uses the last (the first is started at once).  At most two items exist at a time.
-    The trajectory kernels release the GIL, and so does pyarrow's compression, so
-    sampling the next row group of the truth table overlaps writing the last one (or
-    building the tape)."""
-
-    _END = object()
-
-    def __init__(self, iterable):
-        self._it = iter(iterable)
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="navsim-truth-rows")
-        self._fut = self._pool.submit(next, self._it, self._END)
-
-    def __iter__(self):
-        return self
-
-    def __next__(self):
-        if self._fut is None:
-            raise StopIteration
-        item = self._fut.result()
-        if item is self._END:
-            self._fut = None
-            self._pool.shutdown(wait=False)
-            raise StopIteration
-        self._fut = self._pool.submit(next, self._it, self._END)
-        return item
-
-
 def write_truth(path: Path, trajs, prov: dict, rows_per_group: int = TRUTH_ROW_GROUP_ROWS,
-                chunks=None) -> int:
+                first=None) -> int:
     """Write truth.parquet from the runs' trajectories, ``rows_per_group`` rows at a time
     (one row group each; sampled at :data:`TRUTH_HZ` as it is written: the table is never
-    held whole), with :class:`tetradcore.io.ParquetStream` (units, provenance, zstd, page
-    checksums, atomic rename, as every parquet file of a flight folder).
-
-    ``chunks``: the row groups of :func:`truth_chunks` of ``trajs`` if already started
-    (:func:`simulate` starts them beside the tape); by default they are made here, each
-    next one on a worker thread while the last is written (:class:`Prefetch`).
+    held whole, :func:`truth_chunks`), with :class:`tetradcore.io.ParquetStream` (units,
+    provenance, zstd, page checksums, atomic rename, as every parquet file of a flight
+    folder).  ``first``: per run, its first row group already started (:func:`simulate`
+    samples it beside the sensors), or None.
 
     Returns the number of rows.
     """
     from tetradcore.io import ParquetStream
 
-    if chunks is None:
-        chunks = Prefetch(truth_chunks(trajs, rows_per_group)) if PREFETCH else truth_chunks(trajs, rows_per_group)
-    tabs = chunks
     with ParquetStream(path, TRUTH_UNITS, prov=prov) as out:
-        for tab in tabs:
+        for tab in truth_chunks(trajs, rows_per_group, first=first):
             out.write(tab)
         out.close()
     return out.rows

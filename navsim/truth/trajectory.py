@@ -51,15 +51,29 @@ _POOL_LOCK = threading.Lock()
 
 
 def _pool(workers: int):
-    """The module's thread pool with at least ``workers`` workers (made or enlarged once,
-    under a lock: several threads may evaluate trajectories at once)."""
+    """The module's thread pool with at least ``workers`` workers (and at least
+    :func:`kernel_threads`; made or enlarged once, under a lock: several threads may
+    evaluate trajectories at once)."""
     global _POOL
+    workers = max(int(workers), kernel_threads())
     with _POOL_LOCK:
         if _POOL is None or _POOL[1] < workers:
             from concurrent.futures import ThreadPoolExecutor
 
             _POOL = (ThreadPoolExecutor(max_workers=workers, thread_name_prefix="navsim-truth"), workers)
         return _POOL[0]
+
+
+def _sections(n: int, align: int, threads: int | None) -> list[tuple[int, int]]:
+    """The contiguous sections ``(i0, i1)`` covering ``0 .. n`` that :func:`run_sections`
+    and :func:`start_sections` give their threads: one per thread, each a multiple of
+    ``align`` long (but the last) and at least :data:`MIN_SECTION`."""
+    k = max(1, min(kernel_threads() if threads is None else int(threads), n // MIN_SECTION))
+    if k == 1:
+        return [(0, n)]
+    per = (n + k - 1) // k                             # ceil(n / k), rounded up to a multiple of align
+    per = (per + align - 1) // align * align
+    return [(a, min(n, a + per)) for a in range(0, n, per)]
 
 
 def run_sections(fn, n: int, align: int, *args, scratch=None, threads: int | None = None) -> None:
@@ -75,22 +89,60 @@ def run_sections(fn, n: int, align: int, *args, scratch=None, threads: int | Non
     ``fn`` is compiled once, called from Python only, so the results are those of
     ``fn(0, n, *args, *scratch())`` bit for bit (tests/navsim/test_trajectory.py).
     """
-    k = max(1, min(kernel_threads() if threads is None else int(threads), n // MIN_SECTION))
+    bounds = _sections(n, align, threads)
 
     def extra():
         return () if scratch is None else scratch()
 
-    if k == 1:
+    if len(bounds) == 1:
         fn(0, n, *args, *extra())
         return
-    per = (n + k - 1) // k                             # ceil(n / k), rounded up to a multiple of align
-    per = (per + align - 1) // align * align
-    bounds = [(a, min(n, a + per)) for a in range(0, n, per)]
-    pool = _pool(max(len(bounds) - 1, kernel_threads() - 1))
+    pool = _pool(len(bounds) - 1)
     futures = [pool.submit(fn, a, b, *args, *extra()) for a, b in bounds[1:]]
     fn(bounds[0][0], bounds[0][1], *args, *extra())   # the first section on the calling thread
     for f in futures:
         f.result()
+
+
+class Pending:
+    """Kernel sections started by :func:`start_sections`; :meth:`wait` waits for them and
+    returns ``finish()`` (made on the waiting thread: the outputs' post-processing
+    allocates there, not on a worker)."""
+
+    def __init__(self, futures: list, finish):
+        self._futures = futures
+        self._finish = finish
+
+    def wait(self):
+        for f in self._futures:
+            f.result()
+        self._futures = []
+        return self._finish()
+
+
+def start_sections(fn, n: int, align: int, *args, scratch=None, threads: int | None = None,
+                   executor=None) -> list:
+    """:func:`run_sections` that returns at once: every section is submitted to the
+    module's pool (the caller goes on with its own work meanwhile) and the list of their
+    futures is returned.  ``executor``: run the whole range as one section on that
+    executor instead (a caller's background thread).  With one thread and no executor
+    the kernel runs now, on the calling thread (nothing runs beside the caller).
+
+    The output and scratch arrays are made by the caller (as for :func:`run_sections`),
+    so the workers allocate nothing; the results are those of :func:`run_sections` bit
+    for bit (the same compiled kernel: the sections do not change them).
+    """
+    def extra():
+        return () if scratch is None else scratch()
+
+    if executor is not None:
+        return [executor.submit(fn, 0, n, *args, *extra())]
+    bounds = _sections(n, align, threads)
+    if len(bounds) == 1 and (kernel_threads() if threads is None else int(threads)) <= 1:
+        fn(0, n, *args, *extra())
+        return []
+    pool = _pool(len(bounds))
+    return [pool.submit(fn, a, b, *args, *extra()) for a, b in bounds]
 
 
 @dataclass
@@ -206,18 +258,24 @@ class Trajectory:
     def sample(self, t_s) -> TruthSample:
         """The true state at times ``t_s`` (array-like, s of navigation time)."""
         t = np.ascontiguousarray(np.atleast_1d(np.asarray(t_s, dtype=float)))
-        n = t.size
-        pos = np.empty((n, 3))
-        v_n = np.empty((n, 3))
-        mat = np.empty((n, 3, 3))
-        w_b = np.empty((n, 3))
-        f_b = np.empty((n, 3))
-        run_sections(_kernel._sample_core, n, 1, t, *self.kernel_args(), pos, v_n, mat, w_b, f_b,
+        out = self._sample_arrays(t.size)
+        run_sections(_kernel._sample_core, t.size, 1, t, *self.kernel_args(), *out,
                      scratch=lambda: _kernel.sample_scratch(self._om, self.coef))
-        roll = np.arctan2(mat[:, 2, 1], mat[:, 2, 2])
-        pitch = -np.arcsin(np.clip(mat[:, 2, 0], -1.0, 1.0))
-        heading = np.mod(np.arctan2(mat[:, 1, 0], mat[:, 0, 0]), 2 * np.pi)
-        return TruthSample(t, pos[:, 0], pos[:, 1], pos[:, 2], v_n, mat, roll, pitch, heading, w_b, f_b)
+        return _truth_sample(t, *out)
+
+    def sample_start(self, t_s, executor=None) -> Pending:
+        """:meth:`sample` started on worker threads (:func:`start_sections`; ``executor``:
+        on that one instead): ``.wait()`` gives the :class:`TruthSample`, the same values."""
+        t = np.ascontiguousarray(np.atleast_1d(np.asarray(t_s, dtype=float)))
+        out = self._sample_arrays(t.size)
+        futures = start_sections(_kernel._sample_core, t.size, 1, t, *self.kernel_args(), *out,
+                                 scratch=lambda: _kernel.sample_scratch(self._om, self.coef), executor=executor)
+        return Pending(futures, lambda: _truth_sample(t, *out))
+
+    @staticmethod
+    def _sample_arrays(n: int) -> tuple:
+        """The kernel's outputs for ``n`` times: pos, v_n, mat_nb, w_b, f_b."""
+        return np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 3))
 
     def increments(self, t_edges_s, quad_points: int = 4):
         """Quadrature of ω_ib_b, f_b and ω ωᵀ over each interval of ``t_edges_s``.
@@ -227,6 +285,22 @@ class Trajectory:
         dtheta_b (n,3) rad, dv_b (n,3) m/s, dww (n,6) rad²/s (xx, xy, xz, yy, yz, zz of
         ∫ω ωᵀ dt), w_edge (n+1,3) rad/s: ω_ib_b at the edges.
         """
+        args, out, scratch = self._increments_args(t_edges_s, quad_points)
+        run_sections(_kernel._increments_core, out[0].shape[0], _kernel.ANCHOR_INTERVALS, *args, *out,
+                     scratch=scratch)
+        return out
+
+    def increments_start(self, t_edges_s, quad_points: int = 4) -> Pending:
+        """:meth:`increments` started on the worker threads (:func:`start_sections`):
+        ``.wait()`` gives its four arrays, the same values bit for bit."""
+        args, out, scratch = self._increments_args(t_edges_s, quad_points)
+        futures = start_sections(_kernel._increments_core, out[0].shape[0], _kernel.ANCHOR_INTERVALS, *args,
+                                 *out, scratch=scratch)
+        return Pending(futures, lambda: out)
+
+    def _increments_args(self, t_edges_s, quad_points: int):
+        """The kernel's inputs (edges ... cone), its outputs (dth, dv, dww, w_edge) and the
+        maker of its scratch arrays, for :meth:`increments`."""
         edges = np.ascontiguousarray(np.asarray(t_edges_s, dtype=float))
         n = edges.size - 1
         if n < 1:
@@ -236,14 +310,9 @@ class Trajectory:
             raise ValueError("edges must increase")
         uniform = bool(np.all(np.abs(d - d[0]) <= 1e-9 * d[0]))
         xq, wq = _lobatto(quad_points)
-        dth = np.empty((n, 3))
-        dv = np.empty((n, 3))
-        dww = np.empty((n, 6))
-        w_edge = np.empty((n + 1, 3))
-        run_sections(_kernel._increments_core, n, _kernel.ANCHOR_INTERVALS, edges, uniform, xq, wq,
-                     *self.kernel_args(), dth, dv, dww, w_edge,
-                     scratch=lambda: _kernel.increments_scratch(xq, self._om, self.coef))
-        return dth, dv, dww, w_edge
+        out = (np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 6)), np.empty((n + 1, 3)))
+        return ((edges, uniform, xq, wq, *self.kernel_args()), out,
+                lambda: _kernel.increments_scratch(xq, self._om, self.coef))
 
     def to_truth_table(self, rate_hz: float = 40.0) -> dict[str, np.ndarray]:
         """Columns of truth.parquet (docs/format.md section 9) at ``rate_hz`` from t_start to t_end.
@@ -258,32 +327,58 @@ class Trajectory:
         """Rows of :meth:`to_truth_table` at ``rate_hz``."""
         return int(np.floor((self.t_end_s - self.t_start_s) * rate_hz + 1e-9)) + 1
 
-    def truth_table_chunks(self, rate_hz: float = 40.0, rows: int = 24_000):
+    def truth_table_chunks(self, rate_hz: float = 40.0, rows: int = 24_000, first: Pending | None = None):
         """:meth:`to_truth_table` in pieces of ``rows`` rows (a generator of dicts): the
-        same values, never the whole table at once."""
+        same values, never the whole table at once.  Each next piece is sampled on the
+        worker threads while the caller uses the last (two pieces at most exist at once);
+        ``first``: the first piece, already started (:meth:`truth_rows_start`)."""
         n = self.truth_rows(rate_hz)
-        for a in range(0, n, int(rows)):
-            yield self._truth_rows(rate_hz, a, min(n, a + int(rows)))
+        rows = int(rows)
+        nxt = first if first is not None else self.truth_rows_start(rate_hz, 0, min(n, rows))
+        for a in range(0, n, rows):
+            cur = nxt
+            if a + rows < n:
+                nxt = self.truth_rows_start(rate_hz, a + rows, min(n, a + 2 * rows))
+            yield cur.wait()
+
+    def truth_rows_start(self, rate_hz: float, a: int, b: int, executor=None) -> Pending:
+        """Rows ``a .. b-1`` of :meth:`to_truth_table`, started on worker threads (or on
+        ``executor``): ``.wait()`` gives the dict of columns."""
+        t = self.t_start_s + np.arange(a, b) / rate_hz
+        pending = self.sample_start(t, executor=executor)
+        return Pending([], lambda: _truth_columns(t, pending.wait()))
 
     def _truth_rows(self, rate_hz: float, a: int, b: int) -> dict[str, np.ndarray]:
         t = self.t_start_s + np.arange(a, b) / rate_hz
-        s = self.sample(t)
-        return {
-            "t_s": t,
-            "lat_deg": np.rad2deg(s.lat_rad),
-            "lon_deg": np.rad2deg(s.lon_rad),
-            "alt_m": s.alt_m,
-            "vn_mps": s.vel_ned_mps[:, 0],
-            "ve_mps": s.vel_ned_mps[:, 1],
-            "vu_mps": -s.vel_ned_mps[:, 2],
-            "roll_deg": np.rad2deg(s.roll_rad),
-            "pitch_deg": np.rad2deg(s.pitch_rad),
-            "heading_deg": np.rad2deg(s.heading_rad),
-        }
+        return _truth_columns(t, self.sample(t))
 
     @property
     def duration_s(self) -> float:
         return self.t_end_s - self.t_start_s
+
+
+def _truth_sample(t, pos, v_n, mat, w_b, f_b) -> TruthSample:
+    """The :class:`TruthSample` of the sampling kernel's outputs at times ``t``."""
+    roll = np.arctan2(mat[:, 2, 1], mat[:, 2, 2])
+    pitch = -np.arcsin(np.clip(mat[:, 2, 0], -1.0, 1.0))
+    heading = np.mod(np.arctan2(mat[:, 1, 0], mat[:, 0, 0]), 2 * np.pi)
+    return TruthSample(t, pos[:, 0], pos[:, 1], pos[:, 2], v_n, mat, roll, pitch, heading, w_b, f_b)
+
+
+def _truth_columns(t: np.ndarray, s: TruthSample) -> dict[str, np.ndarray]:
+    """The truth.parquet columns (:meth:`Trajectory.to_truth_table`) of a sample at ``t``."""
+    return {
+        "t_s": t,
+        "lat_deg": np.rad2deg(s.lat_rad),
+        "lon_deg": np.rad2deg(s.lon_rad),
+        "alt_m": s.alt_m,
+        "vn_mps": s.vel_ned_mps[:, 0],
+        "ve_mps": s.vel_ned_mps[:, 1],
+        "vu_mps": -s.vel_ned_mps[:, 2],
+        "roll_deg": np.rad2deg(s.roll_rad),
+        "pitch_deg": np.rad2deg(s.pitch_rad),
+        "heading_deg": np.rad2deg(s.heading_rad),
+    }
 
 
 _LOBATTO: dict[int, tuple[np.ndarray, np.ndarray]] = {}

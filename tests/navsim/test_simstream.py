@@ -85,12 +85,15 @@ def test_cpu1_stream_any_cut_equals_run_cpu1(chunked):
 
 
 @pytest.mark.parametrize("stock", [0, 1, 2])
-@pytest.mark.parametrize("prefetch", [False, True])
-def test_sensor_stream_any_cut_equals_whole(chunked, prefetch, stock, monkeypatch):
+@pytest.mark.parametrize("prefetch,background", [(False, False), (True, False), (True, True)])
+def test_sensor_stream_any_cut_equals_whole(chunked, prefetch, background, stock, monkeypatch):
     """SensorStream.take in uneven lengths across its 10-min blocks gives
     simulate_sensors' counts, and leaves the generator where simulate_sensors does,
-    with the next block made on a worker thread or not, and with 0-2 blocks of noise
-    kept from the pass that moves the generator past the noise."""
+    with the next block's increments made on the worker threads or not, the generator
+    moved past the noise on a background thread or at once, and with 0-2 blocks of
+    noise kept from the pass that moves the generator past the noise."""
+    from concurrent.futures import ThreadPoolExecutor
+
     import navsim.sensors as ns
 
     monkeypatch.setattr(ns, "NOISE_STOCK_BLOCKS", stock)
@@ -99,14 +102,17 @@ def test_sensor_stream_any_cut_equals_whole(chunked, prefetch, stock, monkeypatc
     errors = SensorErrors()
     g1, g2 = np.random.default_rng(11), np.random.default_rng(11)
     whole = simulate_sensors(traj, errors, g1)
-    stream = SensorStream(traj, errors, g2, prefetch=prefetch)
-    assert stream.n > CHUNK_SAMPLES                  # more than one block
-    assert g1.standard_normal() == g2.standard_normal()     # rng is past the noise at once
-    sizes = [1, 5000, CHUNK_SAMPLES, 12345, 10**9]
-    got = np.concatenate([np.zeros((1, 8), np.int64)] + [stream.take(k) for k in sizes])
+    with ThreadPoolExecutor(max_workers=1) as ex:
+        stream = SensorStream(traj, errors, g2, prefetch=prefetch, background=ex if background else None)
+        assert stream.n > CHUNK_SAMPLES              # more than one block
+        sizes = [1, 5000, CHUNK_SAMPLES, 12345, 10**9]
+        got = [np.zeros((1, 8), np.int64), stream.take(sizes[0])]
+        stream.release_rng()                         # rng is past the noise (at once without background)
+        assert g1.standard_normal() == g2.standard_normal()
+        got = np.concatenate(got + [stream.take(k) for k in sizes[1:]])
     np.testing.assert_array_equal(got, whole.counts)
     assert stream.take(10).shape == (0, 8)
-    assert stream._pool is None                      # the worker is let go after the last block
+    assert stream._ahead is None                     # nothing started past the last block
 
 
 def _bench():

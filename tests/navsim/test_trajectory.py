@@ -334,6 +334,39 @@ def test_threaded_sections_are_bit_identical(triangle, uniform, monkeypatch):
         np.testing.assert_array_equal(getattr(s1, f), getattr(s3, f), err_msg=f)
 
 
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_started_kernels_equal_the_waited_ones(triangle, threads, monkeypatch):
+    """increments_start / sample_start / truth_rows_start (all sections on the workers,
+    or on a caller's executor) give the bits of increments / sample / to_truth_table;
+    truth_table_chunks (each next piece started ahead, the first one given) equals the
+    whole table."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from navsim.truth import trajectory as tmod
+
+    monkeypatch.setattr(tmod, "MIN_SECTION", 64)
+    monkeypatch.setattr(tmod, "kernel_threads", lambda: threads)
+    edges = 1000.0 + np.arange(3001) / 160.0
+    pending = triangle.increments_start(edges)
+    want = triangle.increments(edges)
+    for a, b in zip(want, pending.wait()):
+        np.testing.assert_array_equal(a, b)
+    with ThreadPoolExecutor(max_workers=1) as ex:
+        started = [triangle.sample_start(edges), triangle.sample_start(edges, executor=ex)]
+        s1 = triangle.sample(edges)
+        for p in started:
+            s2 = p.wait()
+            for f in ("lat_rad", "alt_m", "vel_ned_mps", "mat_nb", "heading_rad", "omega_ib_b_rad_s", "f_b_mps2"):
+                np.testing.assert_array_equal(getattr(s1, f), getattr(s2, f), err_msg=f)
+        whole = triangle.to_truth_table(40.0)
+        n = triangle.truth_rows(40.0)
+        first = triangle.truth_rows_start(40.0, 0, 7000, executor=ex)
+        parts = list(triangle.truth_table_chunks(40.0, rows=7000, first=first))
+    assert len(parts) == -(-n // 7000)
+    for c in whole:
+        np.testing.assert_array_equal(np.concatenate([p[c] for p in parts]), whole[c], err_msg=c)
+
+
 def increments_step_reference(traj, ta_s, tb_s, quad_points=4):
     """Pure-Python reference of one step of the increments kernel: the Lobatto
     quadrature over [ta, tb] of ω_ib_b, f_b and ω ωᵀ from the trajectory sampled at the
