@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from navsim import recorder as rec_mod
 from navsim.cpu1 import Cpu1Config, Cpu1Stream, InitialConditions
@@ -208,6 +209,21 @@ def baro_altitude(traj, t_s: np.ndarray, rng: np.random.Generator) -> np.ndarray
     return BaroAltimeter(traj, float(t[0]), float(t[-1]), rng).at(t)
 
 
+@njit(cache=True)
+def first_order_filter(w: np.ndarray, phi: float) -> np.ndarray:
+    """``y[0] = w[0]``, ``y[j] = w[j] + φ·y[j−1]``: the first-order recursive filter
+    ``scipy.signal.lfilter([1], [1, −φ], w)``, bit for bit (its transposed direct form
+    computes ``1·w[j] + (0·w[j−1] + φ·y[j−1])``, the same sum: a product by 1 and the
+    addition of a zero are exact), without importing scipy.signal (a second or more of
+    start-up for one recursion; tests/navsim/test_simulate.py compares the two)."""
+    y = np.empty(w.size)
+    acc = 0.0
+    for j in range(w.size):
+        acc = w[j] + phi * acc
+        y[j] = acc
+    return y
+
+
 class BaroAltimeter:
     """The barometric altimeter of a run, read a stretch of samples at a time.
 
@@ -233,9 +249,7 @@ class BaroAltimeter:
         phi = np.exp(-1.0 / tau_s)
         w = rng.normal(0.0, sigma_m * np.sqrt(1 - phi * phi), tk.size)
         w[0] = rng.normal(0.0, sigma_m)
-        from scipy.signal import lfilter
-
-        self.gm = lfilter([1.0], [1.0, -phi], w)
+        self.gm = first_order_filter(w, phi)
         self.offset_m = rng.normal(0.0, 5.0)
 
     def at(self, t_s: np.ndarray) -> np.ndarray:
@@ -343,33 +357,51 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
 
     chunk = max(1, int(round(float(chunk_s) * SAMPLE_HZ)))
     kept_counts, kept_out = [], []
-    with step(None, f"run {k}: sensors, CPU1, recorder"):
-        a = 0                                   # first sample of the chunk
-        baro = recorder = None
-        while a <= sens.n:
-            with step("sensors"):
-                if a == 0:
-                    counts = np.concatenate([np.zeros((1, 8), np.int64), sens.take(chunk - 1)])
-                else:
-                    counts = sens.take(chunk)
-                if baro is None:                # its draws follow the sensors' noise
-                    sens.release_rng()
-                    baro = BaroAltimeter(traj, t_first, t_last, rng_sens)
-                b = a + counts.shape[0]
-                alt = baro.at(sens.times(a, b))
-            with step("cpu1"):
-                out = cpu.feed(counts, alt)
-            if recorder is None:
-                recorder, dme, channels = make_recorder()
-            with step("recorder"):
-                try:
-                    recorder.feed(out, counts[out.sample_index - a])
-                except rec_mod.RecorderError as exc:
-                    raise TetradError(f"{plan.source}: run {k}: {exc}") from None
-            if keep:
-                kept_counts.append(counts)
-                kept_out.append(out)
-            a = b
+    # CPU1's frame loop of a chunk on a worker thread while the next chunk's counts are
+    # made; the recorder formats a chunk once its CPU1 output is there
+    cpu_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="navsim-cpu1")
+    recorder = None
+
+    def record(a0, counts, started):
+        """Wait for CPU1's frames of the chunk from sample ``a0`` and format its blocks."""
+        nonlocal recorder, dme, channels
+        with step("cpu1"):
+            out = started.wait()
+        if recorder is None:
+            recorder, dme, channels = make_recorder()
+        with step("recorder"):
+            try:
+                recorder.feed(out, counts[out.sample_index - a0])
+            except rec_mod.RecorderError as exc:
+                raise TetradError(f"{plan.source}: run {k}: {exc}") from None
+        if keep:
+            kept_counts.append(counts)
+            kept_out.append(out)
+
+    dme = channels = None
+    try:
+        with step(None, f"run {k}: sensors, CPU1, recorder"):
+            a = 0                                   # first sample of the chunk
+            baro = last = None
+            while a <= sens.n:
+                with step("sensors"):
+                    if a == 0:
+                        counts = np.concatenate([np.zeros((1, 8), np.int64), sens.take(chunk - 1)])
+                    else:
+                        counts = sens.take(chunk)
+                    if baro is None:                # its draws follow the sensors' noise
+                        sens.release_rng()
+                        baro = BaroAltimeter(traj, t_first, t_last, rng_sens)
+                    b = a + counts.shape[0]
+                    alt = baro.at(sens.times(a, b))
+                if last is not None:
+                    record(*last)
+                with step("cpu1"):
+                    last = (a, counts, cpu.feed_start(counts, alt, executor=cpu_pool))
+                a = b
+            record(*last)
+    finally:
+        cpu_pool.shutdown(wait=True)
     with step("recorder"):
         try:
             recording = recorder.finish()

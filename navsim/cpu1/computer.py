@@ -319,6 +319,7 @@ class Cpu1Stream:
         self._counts = np.zeros((0, 8))   # samples from the next frame's first on
         self._baro = np.zeros(0)
         self._sample0 = 0                 # run sample index of _counts[0]
+        self._started = None              # the feed whose output is not yet taken
 
     @property
     def n_frames(self) -> int:
@@ -342,6 +343,16 @@ class Cpu1Stream:
         -------
         Cpu1Output of the frames whose last sample has now arrived (possibly none).
         """
+        return self.feed_start(counts, baro_alt_m).wait()
+
+    def feed_start(self, counts, baro_alt_m=None, executor=None) -> "StartedFeed":
+        """:meth:`feed` with the frame loop run on ``executor`` (a worker thread; None:
+        now): the caller goes on with its own work and takes the output with
+        ``.wait()``, before it feeds again.  The frame loop releases the GIL and its
+        input and output arrays are made here, on the calling thread (a worker
+        allocates nothing); the outputs are :meth:`feed`'s bit for bit."""
+        if self._started is not None:
+            raise RuntimeError("Cpu1Stream.feed_start: the last feed's output was not taken")
         c = np.asarray(counts, np.float64)
         b = np.zeros(c.shape[0]) if baro_alt_m is None else np.asarray(baro_alt_m, float)
         if self._counts.shape[0]:
@@ -352,8 +363,16 @@ class Cpu1Stream:
                               h_s=self.h, sample0=int(self._sample0))
         room = max(0, min(self.n_frames - self.frames_done, (c.shape[0] - 1) // SAMPLES_PER_NAV_FRAME))
         fo = empty_outputs(room)
-        done = run_frames(inputs, self.comp, self.settings, self.state0, self.fail, fo, self.loop)
-        if done < room:
+        args = (inputs, self.comp, self.settings, self.state0, self.fail, fo, self.loop)
+        job = None if executor is None else executor.submit(run_frames, *args)
+        done = run_frames(*args) if job is None else None
+        self._started = StartedFeed(self, job, done, c, b, fo)
+        return self._started
+
+    def _finish(self, done: int, c, b, fo) -> Cpu1Output:
+        """The output of a feed whose frame loop has run ``done`` frames."""
+        self._started = None
+        if done < fo.mode.shape[0]:
             fo = type(fo)(*(a[:done] for a in fo))
         # keep the samples from the next frame's first on
         i0 = int(self.loop.ints[1])
@@ -387,6 +406,22 @@ class Cpu1Stream:
             excluded_accel=fo.excluded_accel.astype(np.int8),
             sample_index=fo.sample_index, heading_est_rad=fo.heading_est_rad,
             ground_speed_mps=fo.ground_speed_mps, track_rad=fo.track_rad, n_align_frames=self.n_af)
+
+
+class StartedFeed:
+    """A :meth:`Cpu1Stream.feed_start` in progress: :meth:`wait` gives its output."""
+
+    def __init__(self, stream, job, done, c, b, fo):
+        self._stream, self._job, self._done, self._args = stream, job, done, (c, b, fo)
+        self._out = None
+
+    def wait(self) -> Cpu1Output:
+        """The :class:`Cpu1Output` of the feed (waits for the frame loop)."""
+        if self._out is None:
+            done = self._done if self._job is None else self._job.result()
+            self._out = self._stream._finish(int(done), *self._args)
+            self._args = None
+        return self._out
 
 
 def concat_outputs(outs) -> Cpu1Output:

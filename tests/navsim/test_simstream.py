@@ -7,6 +7,7 @@ import importlib.util
 import json
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -76,7 +77,16 @@ def test_cpu1_stream_any_cut_equals_run_cpu1(chunked):
     stream = Cpu1Stream(srec.calibration, init, counts.shape[0] - 1, cfg, fail, baro=True)
     cuts = np.cumsum(np.random.default_rng(3).integers(1, 3000, 100))
     cuts = np.unique(np.concatenate([[0], cuts[cuts < counts.shape[0]], [counts.shape[0]]]))
-    parts = [stream.feed(counts[a:b], baro[a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
+    parts = []
+    with ThreadPoolExecutor(max_workers=1) as ex:       # every other stretch's frame loop on a worker
+        for j, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
+            if j % 2:
+                started = stream.feed_start(counts[a:b], baro[a:b], executor=ex)
+                with pytest.raises(RuntimeError, match="the last feed's output was not taken"):
+                    stream.feed(counts[b:b + 1])
+                parts.append(started.wait())
+            else:
+                parts.append(stream.feed(counts[a:b], baro[a:b]))
     got = concat_outputs(parts)
     assert len(got) == len(whole) == stream.n_frames
     for f in ("mode", "lat_rad", "lon_rad", "alt_m", "vn_mps", "heading_rad", "heading_est_rad", "mat_lb",

@@ -307,3 +307,16 @@ def test_user_errors_one_line(tmp_path, args, msg):
         assert cli_main(["simulate", *args]) == 2
     lines = err.getvalue().strip().splitlines()
     assert len(lines) == 1 and msg in lines[0] and "Traceback" not in err.getvalue()
+
+
+def test_first_order_filter_is_lfilter_bit_for_bit():
+    """The barometric error's Gauss-Markov recursion gives scipy.signal.lfilter's bits
+    (the simulator no longer imports scipy.signal for it)."""
+    from scipy.signal import lfilter
+
+    from navsim.simulate import first_order_filter
+
+    rng = np.random.default_rng(3)
+    for phi in (np.exp(-1.0 / 600.0), 0.5, -0.3, 0.0):
+        w = rng.normal(0.0, 3.0, 5000)
+        np.testing.assert_array_equal(first_order_filter(w, phi), lfilter([1.0], [1.0, -phi], w))
