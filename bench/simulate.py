@@ -16,13 +16,21 @@ memory of a child that has only imported the simulator and warmed its kernels is
 printed as the floor.
 
 Threads: the trajectory kernels run on numba's threads (``NUMBA_NUM_THREADS``, by
-default the machine's cores; ``--threads N`` sets it, 1 for everything in sequence) and
-the DME receiver beside the sensors' set-up (``navsim.simulate.PREFETCH`` would also
-make the next sensor block beside CPU1; off).  CPU time (all threads) is what the work
-costs; wall time is what the parallel parts save when the cores are free.  Both are
-printed, with the ratio to the figure before the threads (:data:`BASELINE_X`) and the load average.
+default the machine's cores; ``--threads N`` sets it, 1 for everything in sequence), the
+next sensor block's increments while CPU1 and the recorder use the last; CPU1's frame
+loop, the DME receiver and the sensors' noise skip each on a worker thread of its own
+(navsim/simulate.py).  CPU time (all threads) is what the work costs; wall time is what
+the parallel parts save when the cores are free.  Both are printed, with the ratio to
+the figure before the threads (:data:`BASELINE_X`) and the load average; and the CPU
+time of the calling thread, the serial path: on two free cores the wall time is at
+least the larger of it and half the CPU time (the bound printed), whatever the load of
+a shared machine does to the measured wall time.
 
-Usage: .venv/bin/python bench/simulate.py [PLAN] [--repeat N] [--faults P] [--threads N]
+``--command``: also time ``tetrad simulate PLAN -o DIR --seed 1 --faults P`` as a user
+runs it, in a child process (its CPU time with the imports and numba's loading of the
+cached kernels, which the in-process figures leave out).
+
+Usage: .venv/bin/python bench/simulate.py [PLAN] [--repeat N] [--faults P] [--threads N] [--command]
        .venv/bin/python bench/simulate.py --hours 0.5,1,2,4,8,24 [--chunk-s S]
 """
 
@@ -176,6 +184,7 @@ def main() -> int:
     ap.add_argument("--chunk-s", type=float, default=None, help="flight time simulated at a time")
     ap.add_argument("--max-run-hours", type=float, default=12.0, help="longest run of a scaling plan")
     ap.add_argument("--threads", type=int, default=None, help="NUMBA_NUM_THREADS (set before numba loads)")
+    ap.add_argument("--command", action="store_true", help="also time the tetrad simulate command (child process)")
     args = ap.parse_args()
     if args.hours:
         return scaling([float(h) for h in args.hours.split(",")], args.chunk_s, args.faults, args.max_run_hours)
@@ -185,15 +194,16 @@ def main() -> int:
     kw = {} if args.chunk_s is None else {"chunk_s": args.chunk_s}
     with tempfile.TemporaryDirectory() as tmp:
         simulate(args.plan, Path(tmp) / "warm", seed=1, faults=args.faults)   # compile / warm caches
-        best = None
+        best, best_wall = None, float("inf")
         for k in range(args.repeat):
             timings: dict = {}
-            c0, t0 = time.process_time(), time.perf_counter()
+            c0, t0, m0 = time.process_time(), time.perf_counter(), time.thread_time()
             res = simulate(args.plan, Path(tmp) / f"r{k}", seed=1, faults=args.faults, timings=timings, **kw)
-            cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+            cpu, wall, main_cpu = time.process_time() - c0, time.perf_counter() - t0, time.thread_time() - m0
             if best is None or cpu < best[0]:
-                best = (cpu, wall, timings, res)
-    cpu, wall, timings, res = best
+                best = (cpu, wall, timings, res, main_cpu)
+            best_wall = min(best_wall, wall)
+    cpu, wall, timings, res, main_cpu = best
     flown_s = sum(r.align_s + r.nav_s for r in res.runs)
     print(f"simulate {args.plan} (faults {args.faults}): {flown_s / 3600:.2f} h flown "
           f"({sum(r.records for r in res.runs)} records, {res.tape_bytes / 1e6:.2f} MB tape)")
@@ -204,7 +214,10 @@ def main() -> int:
           f"wall {wall:.3f} s = {flown_s / wall:.0f}x")
     print(f"  ratio to the baseline ({BASELINE_X:.0f}x): CPU {flown_s / cpu / BASELINE_X:.2f}  "
           f"wall {flown_s / wall / BASELINE_X:.2f};  threads {kernel_threads()}, "
-          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; best wall {best_wall:.3f} s")
+    bound = max(cpu / 2.0, main_cpu)
+    print(f"  calling thread {main_cpu:.3f} s of CPU (the serial path); two free cores: wall >= "
+          f"max(CPU / 2, calling thread) = {bound:.3f} s = {flown_s / bound:.0f}x")
     total = sum(timings.get(p, 0.0) for p in PARTS)
     for part in PARTS:
         v = timings.get(part, 0.0)
@@ -212,7 +225,28 @@ def main() -> int:
               if part == "dme" else f"  {part:<9} {v:7.3f} s wall  {100 * v / wall:5.1f} %")
     other = wall - total
     print(f"  {'other':<9} {other:7.3f} s wall  {100 * other / wall:5.1f} %  (plan parsing, setup)")
+    if args.command:
+        command(args.plan, args.faults, args.repeat, flown_s)
     return 0
+
+
+def command(plan: str, faults: str, repeat: int, flown_s: float) -> None:
+    """Time the ``tetrad simulate`` command in child processes (best of ``repeat`` by CPU)."""
+    best = None
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(repeat):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "pipeline.cli", "simulate", plan, "-o", str(Path(tmp) / f"c{k}"),
+                            "--seed", "1", "--faults", faults], cwd=ROOT, check=True, capture_output=True)
+            wall = time.perf_counter() - t0
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+            if best is None or cpu < best[0]:
+                best = (cpu, wall)
+    cpu, wall = best
+    print(f"  command: tetrad simulate {plan} --faults {faults} (child process, best of {repeat}): "
+          f"CPU {cpu:.2f} s = {flown_s / cpu:.0f}x, wall {wall:.2f} s (imports and numba's cache loads included)")
 
 
 if __name__ == "__main__":

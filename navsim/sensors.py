@@ -477,7 +477,7 @@ def simulate_sensors(traj, errors: SensorErrors | None, rng: np.random.Generator
     The same as reading a :class:`SensorStream` to its end; ``rng`` is left after every
     sample's noise draws.
     """
-    stream = SensorStream(traj, errors, rng, t_start_s, t_end_s, rate_hz, quad_points, noise_copy=False)
+    stream = SensorStream(traj, errors, rng, t_start_s, t_end_s, rate_hz, quad_points, noise_copy=False, prefetch=True)
     counts = np.empty((stream.n + 1, 8), dtype=np.int64)
     counts[0] = 0
     sensed = np.empty((stream.n, 8)) if keep_sensed else None
