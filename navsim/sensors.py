@@ -602,9 +602,9 @@ class SensorStream:
 
         # the noise from a copy of rng; rng itself moves past every sample's draws.  The
         # first blocks' noise is drawn and kept (NOISE_STOCK_BLOCKS), the copy starts after
-        # it, the rest is skipped (:func:`_move_past_noise`, at the end of the set-up or on
-        # ``background``: nothing else below draws from rng).  Drawing a stream of normals
-        # in pieces gives the same numbers.
+        # it, the rest is skipped (:func:`_draw_stock`, :func:`_skip_normals`, at the end of
+        # the set-up or on ``background``: nothing else below draws from rng).  Drawing a
+        # stream of normals in pieces gives the same numbers.
         self.has_noise = bool(np.any(self.noise > 0))
         self._noise_stock = []
         self._stock_job = self._rng_job = None

@@ -14,12 +14,15 @@ flight; the outputs do not depend on the chunk length.
 Threads (the outputs do not depend on them; :func:`_fly_run`): the trajectory kernels
 run in sections on numba's threads (``NUMBA_NUM_THREADS``, by default the machine's
 cores; :func:`navsim.truth.trajectory.run_sections`), the next sensor block's increments
-while CPU1 and the recorder use the last (``SensorStream(prefetch=True)``); the DME
-receiver runs beside the sensors' set-up; a background thread moves the sensors'
-generator past the noise and samples the first row group of truth.parquet while the
-sensors run.  The compiled kernels and numpy's normal draws release the GIL, and every
-array the workers fill is made on the calling thread (a worker allocating large arrays
-would grow the process by an allocator arena the C library keeps).
+while the calling thread makes the last one's counts (``SensorStream(prefetch=True)``);
+CPU1's frame loop of a chunk on a worker thread while the next chunk's counts are made
+(``Cpu1Stream.feed_start``; the recorder formats a chunk once its CPU1 output is there);
+the DME receiver on a thread of its own until the first recorder feed; a background
+thread moves the sensors' generator past the noise beside the first blocks; the first
+row group of truth.parquet is sampled on the kernel threads while the tape is built.
+The compiled kernels and numpy's normal draws release the GIL, and every array the
+workers fill is made on the calling thread (a worker allocating large arrays would grow
+the process by an allocator arena the C library keeps).
 
 Outputs in DIR: ``tape.tap``, ``truth.parquet`` (docs/format.md section 9 columns plus ``run``;
 the true sensor errors, DME station biases and the fault log in the provenance) and
@@ -301,7 +304,8 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
     The sensors, CPU1 and the recorder run ``chunk_s`` of flight time at a time, each
     carrying its state (:class:`navsim.sensors.SensorStream`,
     :class:`navsim.cpu1.Cpu1Stream`, :class:`navsim.recorder.RecorderStream`): the
-    160-Hz counts and CPU1's 40-Hz outputs of one chunk are all that is held.  With
+    160-Hz counts and CPU1's 40-Hz outputs of one chunk are all that is held (two chunks'
+    counts while CPU1 runs one on its worker thread and the next is made).  With
     ``keep`` the chunks are kept and joined (``internals``: the whole-run arrays).
     """
     rng_traj, rng_sens, rng_dme, rng_rec, rng_cpu = (rngs[p] for p in ("truth", "sensors", "dme", "recorder", "cpu1"))
