@@ -58,8 +58,11 @@ UG_PER_RTHZ = UG_MPS2
 SENSOR_KINDS = ("gyro", "accel")
 CHUNK_SAMPLES = 96_000                   #: sample intervals processed at a time (10 min at 160 Hz)
 #: Blocks whose noise :class:`SensorStream` keeps when it moves ``rng`` past the noise
-#: (drawn once, not twice; 6 MB each).
-NOISE_STOCK_BLOCKS = 2
+#: (drawn once, not twice; 6 MB each, freed as the blocks use them): 80 min, so the
+#: default flight's noise is drawn once (0.05-0.09 s of CPU less), and the peak memory,
+#: which comes later in a run, did not rise (bench/simulate.py --hours 1,4: 394 and 441
+#: MB, against 402 and 470 with two blocks; the stock is bounded whatever the flight's length).
+NOISE_STOCK_BLOCKS = 8
 
 #: Accelerometer positions from the assembly's reference point, Tetrad frame, m.
 DEFAULT_LEVER_ARMS_M = np.array([[0.045, -0.020, 0.015],
