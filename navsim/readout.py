@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from tapeformat.era import ACCEL_PARITY_RECORD_SCALE, era_of  # noqa: F401  (the era's recording scale, re-exported)
 from tetradcore.assembly.calibration import NOMINAL_AXES
 from tetradcore.assembly.redundancy import parity_vector
 from tetradcore.units import ARCSEC_RAD
@@ -63,30 +64,13 @@ ANCHOR_EDGES = 1024
 #: (sequential read plus rebalance-loop group-delay mismatch) is the same instrument;
 #: what the aircraft changes is the 2/rev linear vibration it acts on (plans:
 #: ``[vibration] linear_g``, UH-1B default 0.2 g against 0.08 g).  The 1977 recording
-#: scale of the accelerometer parity words is :data:`ACCEL_PARITY_RECORD_SCALE`.
+#: scale of the accelerometer parity words is :data:`tapeformat.era.ACCEL_PARITY_RECORD_SCALE`.
 ERA_PRESETS = {
     "1978-80": {},                       # the SensorErrors defaults are the UH-1H years
     "1977": {},
 }
 
-#: Recorded accelerometer parity words per era: counts of the recording unit per count of
-#: the accelerometer (0.01 ft/s).  1977: 10 (thousandths of a ft/s), the most plausible
-#: reading of Table 4's tenfold extrema (docs/navsim.md, "Parity residual").
-ACCEL_PARITY_RECORD_SCALE = {"1977": 10.0, "1978-80": 1.0}
-
 ERAS = tuple(ERA_PRESETS)
-
-
-def era_of(aircraft: str, date) -> str:
-    """The era of a plan: ``1977`` for the UH-1B, or any run dated before 1978; else ``1978-80``.
-
-    The Tetrad flew in the UH-1B from June to November 1977 and in UH-1Hs from 1978 on;
-    the laboratory runs take the era of their date.
-    """
-    if aircraft == "UH-1B":
-        return "1977"
-    year = getattr(date, "year", None)
-    return "1977" if year is not None and year < 1978 else "1978-80"
 
 
 def component_rng(rng: np.random.Generator, name: str) -> np.random.Generator:

@@ -307,9 +307,9 @@ def parity_units(hjson: dict | None) -> tuple[str, str]:
     """Units of the recorded gyro and accelerometer parity words of a run, from its
     header: gyro counts of the header's gyro count weight; accelerometer counts of its
     count weight divided by the era's recording scale
-    (:data:`navsim.readout.ACCEL_PARITY_RECORD_SCALE`: a 1977 tape, UH-1B or dated
+    (:data:`tapeformat.era.ACCEL_PARITY_RECORD_SCALE`: a 1977 tape, UH-1B or dated
     before 1978, records them ten times finer, in thousandths of a ft/s)."""
-    from navsim.readout import ACCEL_PARITY_RECORD_SCALE, era_of
+    from tapeformat.era import ACCEL_PARITY_RECORD_SCALE, era_of
 
     if not hjson or hjson.get("header", True) is None:
         return "counts (no header: count weight unknown)", "recorded units (no header: era unknown)"

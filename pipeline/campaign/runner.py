@@ -425,7 +425,7 @@ def _accel_parity_scale(row: dict) -> float:
     """Recorded accelerometer-parity counts per sensor count of the row's era (10 in 1977)."""
     import datetime as _dt
 
-    from navsim.readout import ACCEL_PARITY_RECORD_SCALE, era_of
+    from tapeformat.era import ACCEL_PARITY_RECORD_SCALE, era_of
 
     try:
         date = _dt.date.fromisoformat(str(row.get("date")))

@@ -281,3 +281,9 @@ def test_kernel_latch_errors_are_uniform_jitter_draws():
     want = ro.uniform_jitter(np.random.default_rng(3), 1000, sig)
     u = np.random.default_rng(3).random((1000, 8))
     np.testing.assert_array_equal((-1.0 + 2.0 * u) * (np.sqrt(3.0) * sig), want)
+
+
+def test_era_and_recording_scale_live_in_the_tape_format():
+    from tapeformat import era
+
+    assert ro.era_of is era.era_of and ro.ACCEL_PARITY_RECORD_SCALE is era.ACCEL_PARITY_RECORD_SCALE
