@@ -436,7 +436,7 @@ def physical_block_nonzeros(nav: NavTrack, t_s, cfg: SmootherConfig, chunk: int 
              "f_ned_mps2": rng.normal(size=(1, 3)), "c_bn": body_to_ned(*rng.uniform(0.1, 1.0, (3, 1)))}
     rc, _ = dynamics_nonzeros(physical_block(probe, cfg))
     vals = np.empty((t.size, rc.shape[0]))
-    step = max(int(chunk or RTS_SEGMENT), 1)
+    step = max(int(chunk or F_CHUNK), 1)
     for a in range(0, t.size, step):
         fk = physical_block(navigator_inputs(nav, t[a:a + step]), cfg)
         vals[a:a + step] = fk[:, rc[:, 0], rc[:, 1]]
@@ -577,13 +577,31 @@ def _discretise_nz(rc, fv, qc, dt):
     nk = qc.size
     nz = rc.shape[0]
     phit = np.eye(nk)                # Φᵀ and termᵀ: the column products become contiguous rows
-    termt = np.eye(nk)
+    termt = np.zeros((nk, nk))
     nxt = np.empty((nk, nk))
-    mj = np.diag(qc)
-    fm = np.empty((nk, nk))
-    q = mj * dt
-    fac = dt
-    for j in range(1, 5):
+    mj = np.zeros((nk, nk))
+    fm = np.zeros((nk, nk))
+    q = np.zeros((nk, nk))
+    # the first terms from F directly (term_0 = I, M_0 = diag(qc): each sum has one term)
+    for e in range(nz):
+        k, c = rc[e, 0], rc[e, 1]
+        termt[c, k] = fv[e] * dt
+        fm[k, c] = fv[e] * qc[c]
+    for i in range(nk):
+        phit[i, i] += termt[i, i]
+        q[i, i] = qc[i] * dt
+        for c in range(i + 1, nk):
+            phit[c, i] += termt[c, i]
+            phit[i, c] += termt[i, c]
+    fac = dt * dt / 2.0
+    for i in range(nk):
+        for c in range(i, nk):
+            v = fm[i, c] + fm[c, i]
+            mj[i, c] = v
+            mj[c, i] = v
+            q[i, c] += v * fac
+            q[c, i] = q[i, c]
+    for j in range(2, 5):
         nxt[:] = 0.0                 # (term (F dt))ᵀ: row c gathers termᵀ[k, :] F[k, c] dt
         for e in range(nz):
             k, c = rc[e, 0], rc[e, 1]
@@ -594,7 +612,7 @@ def _discretise_nz(rc, fv, qc, dt):
             for i in range(nk):
                 termt[c, i] = nxt[c, i] / j
                 phit[c, i] += termt[c, i]
-        fm[:] = 0.0                  # M_j = F M + M Fᵀ = F M + (F M)ᵀ, M symmetric
+        fm[:] = 0.0                  # M_j = F M + M Fᵀ = F M + (F M)ᵀ, M symmetric: one triangle
         for e in range(nz):
             i, k = rc[e, 0], rc[e, 1]
             v = fv[e]
@@ -602,9 +620,12 @@ def _discretise_nz(rc, fv, qc, dt):
                 fm[i, c] += v * mj[k, c]
         fac = fac * dt / (j + 1)
         for i in range(nk):
-            for c in range(nk):
-                mj[i, c] = fm[i, c] + fm[c, i]
-                q[i, c] += mj[i, c] * fac
+            for c in range(i, nk):
+                v = fm[i, c] + fm[c, i]
+                mj[i, c] = v
+                mj[c, i] = v
+                q[i, c] += v * fac
+                q[c, i] = q[i, c]
     return np.ascontiguousarray(phit.T), q
 
 
@@ -640,19 +661,27 @@ def _predict(x, p, phi, qm):
     p[nk:, :nk] = p12.T
 
 
+#: What :func:`_filter_events` keeps of every event: nothing, what the RTS smoother needs
+#: (transition, predicted and filtered (x, P)), or what the Bryson-Frazier smoother needs
+#: (transition, filtered (x, P), gain and innovation terms).
+STORE_NONE, STORE_RTS, STORE_BF = 0, 1, 2
+
+
 @njit(cache=True)
 def _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, loglik, gated, innov,
-                   store, phis, xp, pp, xf, pf):
+                   store, phis, xp, pp, xf, pf, kg, nus):
     """Forward filter with gating over the events ``a .. b-1``, from (x, p) at ``t_prev``.
 
     The dynamics: ``rc``, ``fv`` as :func:`dynamics_nonzeros` returns them.
 
     ``x`` and ``p`` are updated in place; the flags and normalised innovations of the
-    events are written to ``gated[k]`` and ``innov[k]``.  With ``store`` the transition,
-    the predicted and the filtered (x, P) of event k are written to row ``k - a`` of
-    ``phis``, ``xp``, ``pp``, ``xf``, ``pf``.  Returns (t of the last event, ``loglik``
-    plus the log-likelihood of the innovations used), the running sum carried on
-    unchanged, so that a pass cut into pieces adds in the same order as one pass.
+    events are written to ``gated[k]`` and ``innov[k]``.  ``store`` (:data:`STORE_RTS`,
+    :data:`STORE_BF`) writes row ``k - a`` of: the transition ``phis``, the filtered
+    ``xf``, ``pf`` and either the predicted ``xp``, ``pp`` (RTS) or, at the measurements
+    used, the gain ``kg`` = P h / s and ``nus`` = (ν / s, 1 / s) (Bryson-Frazier; 0 at the
+    other events; ``pf`` then holds P's upper triangle row by row, n (n + 1) / 2 values).  Arrays a mode does not write may be empty.  Returns (t of the last
+    event, ``loglik`` plus the log-likelihood of the innovations used), the running sum
+    carried on unchanged, so that a pass cut into pieces adds in the same order as one pass.
 
     The scalar update P ← P − (P h)(P h)ᵀ / s is the Joseph form (I − k h) P (I − k h)ᵀ
     + r k kᵀ with the optimal gain k = P h / s, expanded (the two are equal term by term),
@@ -662,10 +691,14 @@ def _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, logli
         phi, qm = _discretise_nz(rc, fv[k], qc, t[k] - t_prev)
         _predict(x, p, phi, qm)
         t_prev = t[k]
-        if store:
+        if store != STORE_NONE:
             phis[k - a] = phi
+        if store == STORE_RTS:
             xp[k - a] = x
             pp[k - a] = p
+        if store == STORE_BF:
+            kg[k - a] = 0.0
+            nus[k - a] = 0.0
         if rvar[k] > 0.0:
             h = hrow[k]
             ph = p @ h
@@ -679,10 +712,75 @@ def _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, logli
                 loglik -= 0.5 * (nu * nu / s + np.log(s))
                 x += ph * (nu / s)
                 p -= np.outer(ph, ph) / s
-        if store:
+                if store == STORE_BF:
+                    kg[k - a] = ph / s
+                    nus[k - a, 0] = nu / s
+                    nus[k - a, 1] = 1.0 / s
+        if store != STORE_NONE:
             xf[k - a] = x
+        if store == STORE_RTS:
             pf[k - a] = p
+        elif store == STORE_BF:          # the upper triangle, row by row (P is symmetric)
+            pos = 0
+            for r in range(x.size):
+                for c in range(r, x.size):
+                    pf[k - a, pos] = p[r, c]
+                    pos += 1
     return t_prev, loglik
+
+
+@njit(cache=True)
+def _bf_step(lam, lmat, phi, h, kgain, nu_s, inv_s):
+    """One step back of the modified Bryson-Frazier smoother, in place: the adjoint
+    (λ, Λ) of an event's filtered estimate to that of the previous event's.
+
+    The smoothed estimate of event k is x_s = x_f − P_f λ_k, P_s = P_f − P_f Λ_k P_f
+    (x_f, P_f filtered; λ = 0, Λ = 0 at the last event).  Back through event k's scalar
+    update (gain K = P_p h / s, innovation ν; skipped, ``inv_s = 0``, where none was used),
+    with A = I − K hᵀ:
+
+        λ ← Aᵀ λ − h ν / s = λ − h (Kᵀ λ + ν / s),
+        Λ ← Aᵀ Λ A + h hᵀ / s = Λ − h uᵀ − u hᵀ + (Kᵀ u + 1 / s) h hᵀ,   u = Λ K,
+
+    then back through its prediction F = blockdiag(Φ, I) (the station biases are
+    constant): λ ← Fᵀ λ, Λ ← Fᵀ Λ F, that is Λ₁₁ ← Φᵀ Λ₁₁ Φ, Λ₁₂ ← Φᵀ Λ₁₂ (Λ₂₁ its
+    transpose), Λ₂₂ unchanged.  No inverse of the predicted covariance (the RTS gain's
+    solve), and no n × n product but the model block's.  Equal to the RTS smoother
+    (:func:`_rts_step`) in exact arithmetic (Bierman, Factorization Methods, 1977);
+    :func:`bf_step_reference` is this step in plain numpy.
+    """
+    nk = phi.shape[0]
+    if inv_s > 0.0:
+        u = lmat @ kgain
+        c = kgain @ u + inv_s
+        lam -= h * (kgain @ lam + nu_s)
+        n = lam.size
+        for i in range(n):             # one triangle, mirrored: Λ stays exactly symmetric
+            hi, ui = h[i], u[i]
+            for j in range(i, n):
+                v = lmat[i, j] + (c * hi * h[j] - hi * u[j] - ui * h[j])
+                lmat[i, j] = v
+                lmat[j, i] = v
+    lam[:nk] = phi.T @ lam[:nk]
+    a11 = np.ascontiguousarray(lmat[:nk, :nk])
+    b11 = phi.T @ (a11 @ phi)
+    lmat[:nk, :nk] = 0.5 * (b11 + b11.T)
+    b12 = phi.T @ np.ascontiguousarray(lmat[:nk, nk:])
+    lmat[:nk, nk:] = b12
+    lmat[nk:, :nk] = b12.T
+
+
+def bf_step_reference(lam, lmat, phi, h, kgain, nu_s, inv_s):
+    """:func:`_bf_step` in plain numpy with the full transition (its reference): returns
+    the new (λ, Λ)."""
+    n, nk = lam.size, phi.shape[0]
+    f = np.eye(n)
+    f[:nk, :nk] = phi
+    if inv_s > 0.0:
+        a = np.eye(n) - np.outer(kgain, h)
+        lam = a.T @ lam - h * nu_s
+        lmat = a.T @ lmat @ a + np.outer(h, h) * inv_s
+    return f.T @ lam, f.T @ lmat @ f
 
 
 @njit(cache=True)
@@ -732,7 +830,7 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     p = p0.copy()
     t0 = t[0] if n_ev else 0.0
     _, loglik = _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, 0, n_ev, x, p, t0, 0.0, gated, innov,
-                               True, phis, xp, pp, xf, pf)
+                               STORE_RTS, phis, xp, pp, xf, pf, np.empty((0, n)), np.empty((0, 2)))
     if not backward:
         return xf, pf, gated, innov, loglik
     xs = np.empty((n_ev, n))
@@ -747,24 +845,32 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     return xs, ps, gated, innov, loglik
 
 
-#: Most events per segment of :func:`kalman_rts_lean` (its memory: about 3 K n² doubles,
-#: 60 MB with the default model and 6 stations; a one-hour flight's 9,000 events in 3 segments).
-RTS_SEGMENT = 4096
+#: Most events per segment of :func:`kalman_rts_lean` (its memory: about K (nk² + n²/2 + 2 n)
+#: doubles, 72 MB with the default model and 6 stations; a one-hour flight's 9,000 events in
+#: one segment, filtered once).
+RTS_SEGMENT = 10240
+#: Instants per chunk of :func:`physical_block_nonzeros` (the dense F of a chunk is built at once).
+F_CHUNK = 4096
 
 
 @njit(cache=True)
 def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment=RTS_SEGMENT):
-    """:func:`kalman_rts` (filter and smoother) in memory bounded by the segment length.
+    """:func:`kalman_rts`'s filter and smoother in memory bounded by the segment length.
 
-    Checkpointed RTS: the forward pass keeps only (x, P) at the start of every
+    Checkpointed smoother: the forward pass keeps only (x, P) at the start of every
     ``segment`` events; the backward pass takes the segments last to first, runs the
     filter over each again from its checkpoint (the same operations on the same
-    numbers, so the same figures bit for bit), holding that segment's filtered and
-    predicted quantities, and smooths it, carrying the smoothed (x, P) and the next
-    event's predicted quantities across the segment boundary.  Memory O(K n²) plus what
-    is returned; the price is a second forward pass, but for the last segment, whose
-    checkpoint is all the backward pass needs (its log-likelihood is added there, in
-    the same order).  The segments are of equal length (within one event), at most K.
+    numbers, so the same filtered figures bit for bit), holding that segment's
+    transitions, filtered (x, P), gains and innovations, and smooths it with the
+    modified Bryson-Frazier recursion (:func:`_bf_step`), carrying the adjoint (λ, Λ)
+    across the segment boundary.  The smoothed estimates are the RTS smoother's
+    (:func:`kalman_rts`; equal to rounding, a test compares) without its gain's solve
+    against the predicted covariance; the smoothed covariance is formed only where it is
+    returned (on ``cov_states`` at the kept events, hᵀ P_s h at the measurements, all of
+    it at the first event).  Memory O(K n²) plus what is returned; the price is a second
+    forward pass, but for the last segment, whose checkpoint is all the backward pass
+    needs (its log-likelihood is added there, in the same order).  The segments are of
+    equal length (within one event), at most K.
 
     Parameters
     ----------
@@ -804,6 +910,7 @@ def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states
     no2 = np.empty((0, n))
     no3 = np.empty((0, n, n))
     nophi = np.empty((0, nk, nk))
+    nonu = np.empty((0, 2))
     for s in range(n_seg):
         a = s * kk
         cx[s] = x
@@ -812,7 +919,7 @@ def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states
         if s == n_seg - 1:
             break
         t_prev, loglik = _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, min(a + kk, n_ev), x, p, t_prev, loglik,
-                                        gated, innov, False, nophi, no2, no3, no2, no3)
+                                        gated, innov, STORE_NONE, nophi, no2, no3, no2, no3, no2, nonu)
     # backward, a segment at a time
     m = cov_states.size
     slot = np.cumsum(keep) - 1
@@ -822,49 +929,46 @@ def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states
     pk = np.empty((n_keep, m, m))
     p_first = np.empty((n, n))
     phis = np.empty((kk, nk, nk))
-    xp = np.empty((kk, n))
-    pp = np.empty((kk, n, n))
     xf = np.empty((kk, n))
-    pf = np.empty((kk, n, n))
-    fpf = np.empty((n, n))
-    phi1 = np.empty((nk, nk))        # the next event's (the later segment's first) quantities
-    xp1 = np.empty(n)
-    pp1 = np.empty((n, n))
-    xs1 = np.empty(n)
-    ps1 = np.empty((n, n))
+    pf = np.empty((kk, n * (n + 1) // 2))     # the filtered covariances' upper triangles
+    pfi = np.empty((n, n))
+    kg = np.empty((kk, n))
+    nus = np.empty((kk, 2))
+    lam = np.zeros(n)                # the adjoint of the filtered estimate, zero at the last event
+    lmat = np.zeros((n, n))
+    rows = np.empty((m, n))
     for s in range(n_seg - 1, -1, -1):
         a = s * kk
         b = min(a + kk, n_ev)
         x = cx[s].copy()
         p = cp[s].copy()
         _, ll = _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, ctp[s], loglik, gated, innov,
-                               True, phis, xp, pp, xf, pf)
+                               STORE_BF, phis, no2, no3, xf, pf, kg, nus)
         if s == n_seg - 1:
             loglik = ll
         for k in range(b - 1, a - 1, -1):
             i = k - a
-            if k == n_ev - 1:
-                xsk = xf[i].copy()
-                psk = pf[i].copy()
-            elif k == b - 1:
-                xsk, psk = _rts_step(xf[i], pf[i], phi1, xp1, pp1, xs1, ps1, fpf)
-            else:
-                xsk, psk = _rts_step(xf[i], pf[i], phis[i + 1], xp[i + 1], pp[i + 1], xs1, ps1, fpf)
-            xs[k] = xsk
+            pos = 0
+            for r in range(n):
+                for c in range(r, n):
+                    pfi[r, c] = pf[i, pos]
+                    pfi[c, r] = pf[i, pos]
+                    pos += 1
+            xs[k] = xf[i] - pfi @ lam
             if rvar[k] > 0.0:
                 h = hrow[k]
-                hph[k] = h @ (psk @ h)
+                g = pfi @ h
+                hph[k] = h @ g - g @ (lmat @ g)
             if keep[k]:
                 for r in range(m):
+                    rows[r] = pfi[cov_states[r]]
+                rl = rows @ lmat
+                for r in range(m):
                     for c in range(m):
-                        pk[slot[k], r, c] = psk[cov_states[r], cov_states[c]]
+                        pk[slot[k], r, c] = rows[r, cov_states[c]] - rl[r] @ rows[c]
             if k == 0:
-                p_first[:] = psk
-            xs1 = xsk
-            ps1 = psk
-        phi1 = phis[0].copy()
-        xp1 = xp[0].copy()
-        pp1 = pp[0].copy()
+                p_first[:] = pfi - pfi @ (lmat @ pfi)
+            _bf_step(lam, lmat, phis[i], hrow[k], kg[i], nus[i, 0], nus[i, 1])
     return xs, hph, pk, p_first, gated, innov, loglik
 
 

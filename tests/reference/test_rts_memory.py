@@ -1,4 +1,6 @@
-"""reference.smoother.kalman_rts_lean: the checkpointed smoother gives kalman_rts's figures bit for bit."""
+"""reference.smoother.kalman_rts_lean: the checkpointed Bryson-Frazier smoother gives kalman_rts's
+(the RTS smoother's) figures, the filter's bit for bit, the smoothed ones to rounding; its step
+against a plain-numpy reference."""
 
 import numpy as np
 import pytest
@@ -35,9 +37,10 @@ def _problem(n_ev=300, m=3, seed=3, outlier_every=37):
 
 
 @pytest.mark.parametrize("segment", [1, 7, 64, 299, 300, 301, 5000])
-def test_lean_smoother_is_bit_identical_to_the_full_one(segment):
+def test_lean_smoother_agrees_with_the_full_one(segment):
     t, fk, qc, hrow, y, rvar, x0, p0 = _problem()
     n_ev, n = hrow.shape
+    nk = qc.size
     xs, ps, gated, innov, ll = smoother.kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, 5.0)
     assert gated.sum() >= 3                          # the gate was exercised
     keep = rvar == 0.0
@@ -46,13 +49,44 @@ def test_lean_smoother_is_bit_identical_to_the_full_one(segment):
     assert rc.shape[0] < fk.shape[1] ** 2 / 3                      # F's non-zeros only
     xl, hph, pk, p_first, gl, il, lll = smoother.kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, 5.0, keep,
                                                                  cov_states, segment)
-    assert np.array_equal(xl, xs)
+    # the forward filter: the same operations on the same numbers
     assert np.array_equal(gl, gated) and np.array_equal(il, innov) and ll == lll
+    # the smoothed figures: Bryson-Frazier against RTS, to rounding, in units of the smoothed sigmas
+    sig = np.sqrt(np.diag(ps[0]))
+    assert np.max(np.abs(xl - xs) / sig) < 1e-8
     meas = rvar > 0.0
-    assert np.array_equal(hph[meas], np.array([h @ (p @ h) for h, p in zip(hrow[meas], ps[meas])]))
+    hph_full = np.array([h @ (p @ h) for h, p in zip(hrow[meas], ps[meas])])
+    assert np.allclose(hph[meas], hph_full, rtol=1e-4, atol=0.0)
     assert np.all(hph[~meas] == 0.0)
-    assert np.array_equal(pk, ps[keep][:, cov_states][:, :, cov_states])
-    assert np.array_equal(p_first, ps[0])
+    sc = sig[cov_states]
+    assert np.max(np.abs(pk - ps[keep][:, cov_states][:, :, cov_states]) / np.outer(sc, sc)) < 1e-4
+    assert np.max(np.abs(p_first - ps[0]) / np.outer(sig, sig)) < 1e-4
+    # the invariants of the constant station biases: the smoothed estimate and variance are the
+    # same at every event, the last event's filtered ones (smoothed = filtered there)
+    b = np.arange(nk, n)
+    assert np.allclose(xl[:, b], xs[-1, b], rtol=0.0, atol=1e-10 * sig[b].max())
+    assert np.allclose(pk[:, -1, -1], ps[-1, n - 1, n - 1], rtol=1e-10)
+    assert np.allclose(np.diag(p_first)[b], np.diag(ps[-1])[b], rtol=1e-10)
+
+
+def test_bryson_frazier_step_matches_reference():
+    rng = np.random.default_rng(5)
+    nk, n = 13, 16
+    phi = np.eye(nk) + 0.1 * rng.normal(size=(nk, nk))
+    a = rng.normal(size=(n, n))
+    lmat = a @ a.T
+    lam = rng.normal(size=n)
+    h = np.zeros(n)
+    h[:2] = rng.normal(size=2)
+    h[14] = 1.0
+    kgain = rng.normal(size=n)
+    for nu_s, inv_s in ((0.7, 0.04), (0.0, 0.0)):           # a measurement used, and none
+        lr, lmr = smoother.bf_step_reference(lam, lmat, phi, h, kgain, nu_s, inv_s)
+        lk, lmk = lam.copy(), lmat.copy()
+        smoother._bf_step(lk, lmk, phi, h, kgain, nu_s, inv_s)
+        assert np.allclose(lk, lr, rtol=1e-12, atol=1e-12 * np.abs(lr).max())
+        assert np.allclose(lmk, lmr, rtol=1e-12, atol=1e-12 * np.abs(lmr).max())
+        assert np.array_equal(lmk, lmk.T)
 
 
 _CHILD = """
