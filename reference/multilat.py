@@ -323,18 +323,11 @@ def _closed_form(geo, rng, mask, prior_xy):
     x = np.zeros(ne)
     y = np.zeros(ne)
     # three or more: linear in (x, y, w = x^2 + y^2): -2 x cx - 2 y cy + w = rho^2 - cx^2 - cy^2
-    a = np.stack([-2.0 * c[..., 0], -2.0 * c[..., 1], np.ones((ne, m))], axis=-1)
-    b = rho2 - c[..., 0] ** 2 - c[..., 1] ** 2
-    wt = np.where(mask, 1.0 / np.maximum(rng, 1.0) ** 2, 0.0)
-    ata = np.einsum("nm,nmi,nmj->nij", wt, a, a)
-    atb = np.einsum("nm,nmi,nm->ni", wt, a, b)
     many = n >= 3
     if many.any():
-        with np.errstate(all="ignore"):
-            ok = many & (np.abs(np.linalg.det(np.where(many[:, None, None], ata, np.eye(3)))) > 0)
-            sol = np.linalg.solve(np.where(ok[:, None, None], ata, np.eye(3)), np.where(ok[:, None], atb, 0.0)[..., None])[..., 0]
-        x = np.where(ok, sol[:, 0], x)
-        y = np.where(ok, sol[:, 1], y)
+        ok, sx, sy = _linear_start(np.ascontiguousarray(c[..., :2]), rng, rho2, mask)
+        x = np.where(ok, sx, x)
+        y = np.where(ok, sy, y)
     two = n == 2
     if two.any():
         order = np.argsort(~mask, axis=1, kind="stable")[:, :2]
@@ -361,6 +354,88 @@ def _closed_form(geo, rng, mask, prior_xy):
     x = np.where(bad, prior_xy[:, 0], x)
     y = np.where(bad, prior_xy[:, 1], y)
     return x, y
+
+
+def _linear_start_reference(c_en, rng, rho2, mask):
+    """:func:`_linear_start` in numpy (batched normal equations, ``np.linalg.solve``)."""
+    ne, m = rng.shape
+    a = np.stack([-2.0 * c_en[..., 0], -2.0 * c_en[..., 1], np.ones((ne, m))], axis=-1)
+    b = rho2 - c_en[..., 0] ** 2 - c_en[..., 1] ** 2
+    wt = np.where(mask, 1.0 / np.maximum(rng, 1.0) ** 2, 0.0)
+    ata = np.einsum("nm,nmi,nmj->nij", wt, a, a)
+    atb = np.einsum("nm,nmi,nm->ni", wt, a, b)
+    many = mask.sum(axis=1) >= 3
+    with np.errstate(all="ignore"):
+        ok = many & (np.abs(np.linalg.det(np.where(many[:, None, None], ata, np.eye(3)))) > 0)
+        sol = np.linalg.solve(np.where(ok[:, None, None], ata, np.eye(3)), np.where(ok[:, None], atb, 0.0)[..., None])[..., 0]
+    return ok, sol[:, 0], sol[:, 1]
+
+
+@njit(cache=True)
+def _linear_start(c_en, rng, rho2, mask):
+    """The closed-form start of the epochs of three or more ranges: (ok, x, y) per epoch.
+
+    Weighted linear least squares in (x, y, w = x² + y²), one row per range j,
+    -2 x c_x - 2 y c_y + w = ρ_j² - c_x² - c_y² (ρ_j² the range squared less the station's
+    height above the plane, ``rho2``; weight 1 / range²); the 3 x 3 normal equations solved
+    by Gaussian elimination with partial pivoting.  ``ok`` is false for fewer than three
+    ranges or a singular (or not finite) system.  :func:`_linear_start_reference` is the
+    same in numpy (equal to rounding: a test).
+    """
+    ne, m = rng.shape
+    ok = np.zeros(ne, np.bool_)
+    sx = np.zeros(ne)
+    sy = np.zeros(ne)
+    g = np.empty((3, 4))
+    for e in range(ne):
+        cnt = 0
+        for j in range(m):
+            cnt += mask[e, j]
+        if cnt < 3:
+            continue
+        g[:] = 0.0
+        for j in range(m):
+            if not mask[e, j]:
+                continue
+            rr = max(rng[e, j], 1.0)
+            wt = 1.0 / (rr * rr)
+            a0, a1 = -2.0 * c_en[e, j, 0], -2.0 * c_en[e, j, 1]
+            bj = rho2[e, j] - c_en[e, j, 0] ** 2 - c_en[e, j, 1] ** 2
+            g[0, 0] += wt * a0 * a0
+            g[0, 1] += wt * a0 * a1
+            g[0, 2] += wt * a0
+            g[1, 1] += wt * a1 * a1
+            g[1, 2] += wt * a1
+            g[2, 2] += wt
+            g[0, 3] += wt * a0 * bj
+            g[1, 3] += wt * a1 * bj
+            g[2, 3] += wt * bj
+        g[1, 0], g[2, 0], g[2, 1] = g[0, 1], g[0, 2], g[1, 2]
+        good = True
+        for col in range(3):                     # elimination with partial pivoting
+            piv = col
+            for r in range(col + 1, 3):
+                if abs(g[r, col]) > abs(g[piv, col]):
+                    piv = r
+            if not (abs(g[piv, col]) > 0.0 and np.isfinite(g[piv, col])):
+                good = False
+                break
+            if piv != col:
+                for q in range(4):
+                    g[col, q], g[piv, q] = g[piv, q], g[col, q]
+            for r in range(col + 1, 3):
+                f = g[r, col] / g[col, col]
+                for q in range(col, 4):
+                    g[r, q] -= f * g[col, q]
+        if not good:
+            continue
+        z = g[2, 3] / g[2, 2]
+        yv = (g[1, 3] - g[1, 2] * z) / g[1, 1]
+        xv = (g[0, 3] - g[0, 1] * yv - g[0, 2] * z) / g[0, 0]
+        ok[e] = True
+        sx[e] = xv
+        sy[e] = yv
+    return ok, sx, sy
 
 
 def _crossing_ok_reference(h, mask, lo_deg, hi_deg):
@@ -510,15 +585,48 @@ def _window_medians(dn, de, half):
             if np.isfinite(dn[j]):
                 dev[k] = np.abs(dn[j] - mn[i]) + np.abs(de[j] - me[i])
                 k += 1
-        part = np.partition(dev[:c], hi)
-        top = part[hi]
+        _select(dev, c, hi)
+        top = dev[hi]
         low = top
         if lo != hi:                              # the largest of those below the middle
-            low = part[0]
+            low = dev[0]
             for q in range(1, hi):
-                low = max(low, part[q])
+                low = max(low, dev[q])
         mad[i] = 0.5 * (low + top)
     return cnt, mn, me, mad
+
+
+@njit(cache=True)
+def _select(buf, c, kth):
+    """Partition ``buf[:c]`` in place about its ``kth`` smallest value (Hoare's quickselect,
+    median-of-three pivot): afterwards ``buf[kth]`` is that value, nothing before it is
+    larger and nothing after it smaller (as ``np.partition``, without its copy)."""
+    lo, hi = 0, c - 1
+    while hi > lo:
+        mid = (lo + hi) // 2                      # median of three to buf[mid]
+        if buf[mid] < buf[lo]:
+            buf[mid], buf[lo] = buf[lo], buf[mid]
+        if buf[hi] < buf[lo]:
+            buf[hi], buf[lo] = buf[lo], buf[hi]
+        if buf[hi] < buf[mid]:
+            buf[hi], buf[mid] = buf[mid], buf[hi]
+        pivot = buf[mid]
+        i, j = lo, hi
+        while i <= j:
+            while buf[i] < pivot:
+                i += 1
+            while buf[j] > pivot:
+                j -= 1
+            if i <= j:
+                buf[i], buf[j] = buf[j], buf[i]
+                i += 1
+                j -= 1
+        if kth <= j:
+            hi = j
+        elif kth >= i:
+            lo = i
+        else:
+            return
 
 
 def _running_median(t_e, res, cfg):

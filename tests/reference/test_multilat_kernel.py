@@ -77,3 +77,45 @@ def test_running_window_medians_as_numpy():
         for a, b in zip(got, want):
             assert np.array_equal(a, b, equal_nan=True), n
     assert got[0][0] == 1 and got[1][0] == dn[0]
+
+
+def test_quickselect_partitions_as_numpy():
+    # the in-place selection of the windows' deviations: the k-th value where np.partition puts it
+    rng_ = np.random.default_rng(9)
+    for c in (1, 2, 3, 7, 121, 500):
+        for kind in ("normal", "ties", "sorted", "reversed"):
+            v = {"normal": rng_.normal(size=c), "ties": rng_.integers(0, 4, c).astype(float),
+                 "sorted": np.arange(c, dtype=float), "reversed": np.arange(c, 0, -1, dtype=float)}[kind]
+            for kth in {0, c // 2, (c - 1) // 2, c - 1}:
+                buf = np.concatenate([v, [np.inf]])       # a value past c that must stay put
+                multilat._select(buf, c, kth)
+                want = np.partition(v, kth)[kth]
+                assert buf[kth] == want, (c, kind, kth)
+                assert np.all(buf[:kth] <= want) and np.all(buf[kth + 1:c] >= want) and buf[c] == np.inf
+                assert np.array_equal(np.sort(buf[:c]), np.sort(v))
+
+
+def test_linear_start_as_numpy():
+    # the compiled closed-form start (normal equations, elimination) against numpy's batched solve
+    rng_ = np.random.default_rng(11)
+    ne, m = 400, 6
+    c_en = rng_.uniform(-1.5e5, 1.5e5, (ne, m, 2))
+    xy = rng_.uniform(-3e4, 3e4, (ne, 2))
+    rho = np.hypot(c_en[..., 0] - xy[:, None, 0], c_en[..., 1] - xy[:, None, 1])
+    mask = rng_.random((ne, m)) < 0.6
+    mask[:5] = False
+    mask[:5, :2] = True                       # two ranges: no linear start
+    mask[5:8] = False
+    mask[5:8, :3] = True                      # exactly three
+    c_en[8] = 0.0                             # every station at the origin: singular
+    mask[8] = True
+    rho = rho + rng_.normal(size=rho.shape) * 50.0
+    rho2 = np.where(mask, rho**2, 0.0)
+    ok, x, y = multilat._linear_start(c_en, rho, rho2, mask)
+    ok_r, x_r, y_r = multilat._linear_start_reference(c_en, rho, rho2, mask)
+    assert np.array_equal(ok, ok_r) and not ok[:5].any() and ok[5:8].all() and not ok[8]
+    assert np.allclose(x[ok], x_r[ok], rtol=1e-9, atol=1e-6) and np.allclose(y[ok], y_r[ok], rtol=1e-9, atol=1e-6)
+    three = mask.sum(axis=1) == 3             # three exact ranges: the true position
+    exact = np.hypot(c_en[..., 0] - xy[:, None, 0], c_en[..., 1] - xy[:, None, 1])
+    ok3, x3, y3 = multilat._linear_start(c_en, exact, np.where(mask, exact**2, 0.0), mask)
+    assert np.allclose(x3[three & ok3], xy[three & ok3, 0], atol=1e-3)
