@@ -962,10 +962,10 @@ def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states
             if keep[k]:
                 for r in range(m):
                     rows[r] = pfi[cov_states[r]]
-                rl = rows @ lmat
+                rlr = (rows @ lmat) @ rows.T
                 for r in range(m):
                     for c in range(m):
-                        pk[slot[k], r, c] = rows[r, cov_states[c]] - rl[r] @ rows[c]
+                        pk[slot[k], r, c] = rows[r, cov_states[c]] - rlr[r, c]
             if k == 0:
                 p_first[:] = pfi - pfi @ (lmat @ pfi)
             _bf_step(lam, lmat, phis[i], hrow[k], kg[i], nus[i, 0], nus[i, 1])
@@ -1078,6 +1078,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         cov_extra = ([PHYSICAL_STATES.index("psi_rad")] + [b + i for b in _gyro_blocks(names) for i in range(3)]
                      + [len(names) - 2, len(names) - 1])
     cov_states = np.array([0, 1] + cov_extra, np.int64)
+    f_prev = None
     for _pass in range(max(cfg.passes, 1)):
         sel = np.flatnonzero(use & ~gated_total)
         rsub = readings.subset(sel)
@@ -1103,8 +1104,11 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         t_ev = ev_t[order]
         t_mid = np.concatenate([t_ev[:1], 0.5 * (t_ev[1:] + t_ev[:-1])])
         fk = None
-        if physical:        # F at every event as its non-zeros, built a segment at a time
+        if physical and f_prev is not None and np.array_equal(t_mid, f_prev[0]):
+            f_rc, f_nz = f_prev[1], f_prev[2]           # the same events as the previous pass: the same F
+        elif physical:      # F at every event as its non-zeros, built a chunk at a time
             f_rc, f_nz = physical_block_nonzeros(nav, t_mid, cfg)
+            f_prev = (t_mid, f_rc, f_nz)
         else:
             fk = kinematic_dynamics(t_ev.size)
             f_rc, f_nz = dynamics_nonzeros(fk)
