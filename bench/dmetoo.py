@@ -4,7 +4,7 @@ Builds the default one-hour flight folder with the simulator (the triangle plan,
 typical tape faults: :func:`navsim.simulate.simulate`, then `tetrad fltst`), then times
 
 - the epoch fixes alone (vectorised over epochs; target >= 50,000 fixes per second);
-- the smoother alone (:func:`reference.smoother.smooth`, three passes of the lean RTS);
+- the smoother alone (:func:`reference.smoother.smooth`, three passes of the lean smoother);
 - the whole stage, `tetrad dmetoo DIR` in-process (target < 1 s), smoothed reference;
 
 each as wall and CPU time (the machine may be shared: CPU time is the figure then).

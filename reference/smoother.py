@@ -1,4 +1,8 @@
-"""Smoothed reference trajectory: forward Kalman filter + Rauch-Tung-Striebel smoother.
+"""Smoothed reference trajectory: forward Kalman filter + fixed-interval smoother.
+
+The smoother is the Rauch-Tung-Striebel one in :func:`kalman_rts` (every event held) and
+the modified Bryson-Frazier one, equal in exact arithmetic and without the RTS gain's
+solve, in :func:`kalman_rts_lean` (bounded memory; what :func:`smooth` runs).
 
 Model
 -----
