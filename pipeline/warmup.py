@@ -46,6 +46,7 @@ KERNEL_MODULES = (
     "navsim.cpu1.loop",
     "navsim.truth.kernel",
     "navsim.truth.flight",
+    "navsim.simulate",
     "pipeline.fastrepair",
     "reference.multilat",
     "reference.smoother",
