@@ -74,12 +74,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from reference import smoother  # its kernels compile on first use (no numba at import)
 from reference.multilat import NavTrack
 from reference.smoother import (
     PHYSICAL_STATES,
     NavigatorErrorModel,
     SmootherConfig,
-    kalman_rts,
     model_noise,
     navigator_inputs,
     physical_dynamics,
@@ -1075,7 +1075,7 @@ def _physical_run(grid, fm, qc0, sig0, t_obs, zn, ze, rw_n, rw_e, tau, sigma, ba
         h[m, rstate] = 1.0
         y[m] = obs[m]
         rv[m] = rwh[m]
-    out = kalman_rts(t_ev, f_ev, qc, h, y, rv, np.zeros(nk), np.diag(p0), 1e9, backward)
+    out = smoother.kalman_rts(t_ev, f_ev, qc, h, y, rv, np.zeros(nk), np.diag(p0), 1e9, backward)
     return out, t_ev, kind
 
 

@@ -53,12 +53,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pymap3d
-from numba import njit
-from scipy.special import chdtri as _chi2_isf  # chi2.isf without importing scipy.stats (2 s)
 
 from reference import catalog, geodesy
 from reference.readings import DEFAULT_ERRORS, RangeErrorModel, Readings
+from tetradcore.jit import LazyKernels
 from tetradcore.units import NMI_M
+
+#: The epoch solver's numba kernels, compiled on first use (tetradcore.jit): importing this
+#: module imports no numba; Python code here calls a kernel as ``_LAZY.kernel(name)``.
+_LAZY = LazyKernels(globals())
+njit = _LAZY.njit
 
 # epoch status codes
 OK = 0
@@ -152,7 +156,11 @@ def _chi2_limit(p_false_alarm, dof):
     """Chi-square test limit for integer degrees of freedom (array), from a small table."""
     table = _CHI2_CACHE.get(p_false_alarm)
     if table is None:
-        table = _CHI2_CACHE[p_false_alarm] = _chi2_isf(np.arange(1, 64), p_false_alarm)
+        # chi2.isf from scipy.special (scipy.stats costs 2 s of imports), imported on first
+        # use: scipy.special itself is 0.5-1.5 s of start-up a stage that fixes no epoch skips
+        from scipy.special import chdtri
+
+        table = _CHI2_CACHE[p_false_alarm] = chdtri(np.arange(1, 64), p_false_alarm)
     return table[np.clip(np.asarray(dof, np.int64), 1, 63) - 1]
 
 
@@ -306,7 +314,7 @@ def _gauss_newton(geo, rng, w, baro, x, y, iterations, latlon=True):
     final ranges, lines of sight, residuals and (``latlon``) latitude, longitude."""
     x = np.array(x, float)
     y = np.array(y, float)
-    _gauss_newton_kernel(geo.origin, geo.basis, geo.up, geo.h0, geo.r_curv, geo.st_ecef,
+    _LAZY.kernel("_gauss_newton_kernel")(geo.origin, geo.basis, geo.up, geo.h0, geo.r_curv, geo.st_ecef,
                          np.ascontiguousarray(rng, float), np.ascontiguousarray(w, float),
                          np.asarray(baro, float), x, y, iterations)
     r, h, lat, lon = geo.predict(x, y, baro, latlon=latlon)
@@ -325,7 +333,7 @@ def _closed_form(geo, rng, mask, prior_xy):
     # three or more: linear in (x, y, w = x^2 + y^2): -2 x cx - 2 y cy + w = rho^2 - cx^2 - cy^2
     many = n >= 3
     if many.any():
-        ok, sx, sy = _linear_start(np.ascontiguousarray(c[..., :2]), rng, rho2, mask)
+        ok, sx, sy = _LAZY.kernel("_linear_start")(np.ascontiguousarray(c[..., :2]), rng, rho2, mask)
         x = np.where(ok, sx, x)
         y = np.where(ok, sy, y)
     two = n == 2
@@ -451,7 +459,7 @@ def _crossing_ok(h, mask, lo_deg, hi_deg):
     """Per epoch: some pair of the used lines of position crosses at an angle within
     [lo_deg, hi_deg] (modulo 180 deg); ``h`` (ne, m, 2) the lines of sight (east, north)."""
     az = np.degrees(np.arctan2(h[..., 0], h[..., 1]))                  # (ne, m)
-    return _crossing_kernel(az, np.ascontiguousarray(mask), float(lo_deg), float(hi_deg))
+    return _LAZY.kernel("_crossing_kernel")(az, np.ascontiguousarray(mask), float(lo_deg), float(hi_deg))
 
 
 @njit(cache=True)
@@ -640,7 +648,7 @@ def _running_median(t_e, res, cfg):
     # on the epoch grid (1 s in navigation); windows padded with NaN
     dn = np.where(ok, res.dn_m, np.nan)
     de = np.where(ok, res.de_m, np.nan)
-    cnt, mn, me, mad = _window_medians(dn, de, half)
+    cnt, mn, me, mad = _LAZY.kernel("_window_medians")(dn, de, half)
     has = cnt >= cfg.median_min_fixes
     sig = 1.4826 * mad / np.sqrt(np.maximum(cnt, 1)) * 1.25 + cfg.median_floor_sigma_m
     return has, np.where(has, mn, 0.0), np.where(has, me, 0.0), np.where(has, sig, np.inf)
@@ -941,3 +949,10 @@ class _SubGeometry(_Geometry):
         self.st_enu = geo.st_enu[sub]
         self.basis = geo.basis[sub]
         self.up, self.origin, self.r_curv = geo.up[sub], geo.origin[sub], geo.r_curv[sub]
+
+
+# The @njit kernels above become numba dispatchers on first use (tetradcore.jit).
+_LAZY.seal()
+compile_kernels = _LAZY.compile
+__getattr__ = _LAZY.getattr
+__dir__ = _LAZY.dir

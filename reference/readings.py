@@ -18,12 +18,15 @@ and counted.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from reference import catalog, geodesy
 from tetradcore.units import DME_RESOLUTION_NMI, NMI_M
+
+if TYPE_CHECKING:      # pandas (0.5-2 s of imports) only where STATE is extracted, as a DataFrame
+    import pandas as pd
 
 #: u16 time tag modulus, hundredths of a second.
 TAG_MODULUS_CS = 65536
@@ -99,6 +102,8 @@ def _code_table() -> np.ndarray:
 
 
 def _seconds_of_day(utc: pd.Series) -> np.ndarray:
+    import pandas as pd
+
     ts = pd.to_datetime(utc, utc=True)
     midnight = ts.dt.normalize()
     return ((ts - midnight).dt.total_seconds()).to_numpy(dtype=float)
@@ -129,6 +134,8 @@ def extract_readings(state: pd.DataFrame, errors: RangeErrorModel = DEFAULT_ERRO
     ``copies_disagree`` (a reading whose copies in consecutive blocks differ in range:
     the median copy is kept), ``unknown_freq``, ``bad_tag``, ``impossible_range``, ``kept``.
     """
+    import pandas as pd  # STATE is a DataFrame; its copies are grouped with pandas
+
     t_b = state["t_s"].to_numpy(float)
     if "utc" in state and state["utc"].notna().all():
         sod = _seconds_of_day(state["utc"])

@@ -98,13 +98,18 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pymap3d
-from numba import njit
 
 from reference import catalog, geodesy
 from reference.multilat import HorizontalSigmas, NavTrack
 from reference.readings import DEFAULT_ERRORS, RangeErrorModel, Readings
 from tetradcore.earth import MEAN_GRAVITY_MPS2, MEAN_RADIUS_M, OMEGA_IE_RAD_S
+from tetradcore.jit import LazyKernels
 from tetradcore.units import ARCSEC_RAD, DEG_PER_HR_RAD_PER_S, DEG_RAD, G0_MPS2
+
+#: The filter's numba kernels, compiled on first use (tetradcore.jit): importing this module
+#: imports no numba; Python code here calls a kernel as ``_LAZY.kernel(name)``.
+_LAZY = LazyKernels(globals())
+njit = _LAZY.njit
 
 #: Earth radius for converting the landmarks' angular uncertainty to metres.
 _R_M = geodesy.WGS84.semimajor_axis
@@ -438,7 +443,7 @@ def physical_block_nonzeros(nav: NavTrack, t_s, cfg: SmootherConfig, chunk: int 
     rng = np.random.default_rng(0)
     probe = {"lat_rad": rng.uniform(0.2, 1.2, 1), "vn_mps": rng.normal(size=1), "ve_mps": rng.normal(size=1),
              "f_ned_mps2": rng.normal(size=(1, 3)), "c_bn": body_to_ned(*rng.uniform(0.1, 1.0, (3, 1)))}
-    rc, _ = dynamics_nonzeros(physical_block(probe, cfg))
+    rc, _ = _LAZY.kernel("dynamics_nonzeros")(physical_block(probe, cfg))
     vals = np.empty((t.size, rc.shape[0]))
     step = max(int(chunk or F_CHUNK), 1)
     for a in range(0, t.size, step):
@@ -1017,7 +1022,7 @@ def _ml_psd(args, qc, cfg):
             for cand in grid:
                 qq = qc.copy()
                 qq[slot] = cand
-                ll = kalman_rts(t, fk, qq, *rest, cfg.gate_sigmas, False)[4]
+                ll = _LAZY.kernel("kalman_rts")(t, fk, qq, *rest, cfg.gate_sigmas, False)[4]
                 if ll > best_ll:
                     best, best_ll = cand, ll
             qc[slot] = best
@@ -1115,7 +1120,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
             f_prev = (t_mid, f_rc, f_nz)
         else:
             fk = kinematic_dynamics(t_ev.size)
-            f_rc, f_nz = dynamics_nonzeros(fk)
+            f_rc, f_nz = _LAZY.kernel("dynamics_nonzeros")(fk)
         x0 = np.zeros(n)
         x0[0], x0[1] = dn_lin[0], de_lin[0]
         p0 = np.diag(np.concatenate([prior_sigma**2, [err.bias_sigma_m**2] * m]))
@@ -1127,8 +1132,8 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         out_k = inv[n_r + n_l:]
         keep = np.zeros(order.size, np.bool_)
         keep[out_k] = True
-        xs, hph, pk, p_first, gated, innov, _ = kalman_rts_lean(t_ev, f_rc, f_nz, qc, *args[2:], cfg.gate_sigmas,
-                                                                keep, cov_states)
+        xs, hph, pk, p_first, gated, innov, _ = _LAZY.kernel("kalman_rts_lean")(
+            t_ev, f_rc, f_nz, qc, *args[2:], cfg.gate_sigmas, keep, cov_states)
         dn_lin, de_lin = xs[out_k, 0], xs[out_k, 1]
         # smoothed residual test of every range used in this pass
         rk = inv[:n_r]
@@ -1183,3 +1188,10 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         azimuth_rad=azimuth, azimuth_sigma_rad=azimuth_sigma, gyro_bias_rad_s=gyro, gyro_bias_cov=gyro_cov,
         level_drift_rad_s=drift, level_drift_cov=drift_cov, level_drift_span_s=span,
     )
+
+
+# The @njit kernels above become numba dispatchers on first use (tetradcore.jit).
+_LAZY.seal()
+compile_kernels = _LAZY.compile
+__getattr__ = _LAZY.getattr
+__dir__ = _LAZY.dir

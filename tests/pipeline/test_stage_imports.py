@@ -26,9 +26,13 @@ NOT_IMPORTED = {
     "tetradcore.earth": ("numba", "llvmlite", "pandas"),
     "tetradcore.io": ("pandas", "numba"),
     "pipeline.tables": ("pandas", "numba"),
-    # numba and pandas still come with reference.multilat / reference.smoother / reference.readings
-    "pipeline.gtonyk": ("matplotlib", "scipy.linalg", "scipy.stats", "scipy.optimize", "scipy.ndimage"),
-    "pipeline.dmetoo": ("matplotlib", "scipy.stats", "scipy.ndimage"),
+    # the reference's kernels compile on first use (tetradcore.jit), pandas and scipy.special
+    # are imported by the functions that use them
+    "reference.multilat": ("numba", "llvmlite", "pandas", "scipy"),
+    "reference.smoother": ("numba", "llvmlite", "pandas", "scipy"),
+    "reference.readings": ("numba", "pandas", "scipy"),
+    "pipeline.gtonyk": ("numba", "llvmlite", "pandas", "scipy", "matplotlib"),
+    "pipeline.dmetoo": ("numba", "llvmlite", "pandas", "scipy", "matplotlib"),
 }
 
 PROBE = """
