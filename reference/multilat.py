@@ -156,8 +156,8 @@ def _chi2_limit(p_false_alarm, dof):
     """Chi-square test limit for integer degrees of freedom (array), from a small table."""
     table = _CHI2_CACHE.get(p_false_alarm)
     if table is None:
-        # chi2.isf from scipy.special (scipy.stats costs 2 s of imports), imported on first
-        # use: scipy.special itself is 0.5-1.5 s of start-up a stage that fixes no epoch skips
+        # chi2.isf from scipy.special (scipy.stats costs 2 s of imports), imported here: its
+        # 0.5-1.5 s of imports are not paid by a process that fixes no epoch (gtonyk, llplot)
         from scipy.special import chdtri
 
         table = _CHI2_CACHE[p_false_alarm] = chdtri(np.arange(1, 64), p_false_alarm)
