@@ -40,7 +40,6 @@ KERNEL_MODULES = (
     "navsim.sensors",
     "navsim.readout",
     "navsim.dme",
-    "navsim.simulate",
     "navsim.cpu1.kernel",
     "navsim.cpu1.align",
     "navsim.cpu1.navigate",
