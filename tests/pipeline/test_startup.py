@@ -54,3 +54,17 @@ def test_option_defaults_are_the_stages_own():
     assert dmetoo.METHODS == options.DMETOO_METHODS
     assert (gtonyk.MODES, gtonyk.MODELS, gtonyk.REFERENCES) == (options.GTONYK_MODES, options.GTONYK_MODELS,
                                                                options.GTONYK_REFERENCES)
+
+
+def test_a_command_process_runs_openblas_on_one_thread_unless_told():
+    code = "import os, pipeline.commands; print(os.environ['OPENBLAS_NUM_THREADS'])"
+    env = {k: v for k, v in __import__("os").environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert out.stdout.split() == ["1"]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env | {"OPENBLAS_NUM_THREADS": "3"}, check=True)
+    assert out.stdout.split() == ["3"]
+    # the library alone sets nothing
+    lib = subprocess.run([sys.executable, "-c", "import os, pipeline.fltst; print(os.environ.get('OPENBLAS_NUM_THREADS'))"],
+                         capture_output=True, text=True, env=env, check=True)
+    assert lib.stdout.strip() == "None"
