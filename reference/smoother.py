@@ -603,13 +603,7 @@ def _discretise_nz(rc, fv, qc, dt):
             phit[c, i] += termt[c, i]
             phit[i, c] += termt[i, c]
     fac = dt * dt / 2.0
-    for i in range(nk):
-        for c in range(i, nk):
-            v = fm[i, c] + fm[c, i]
-            mj[i, c] = v
-            mj[c, i] = v
-            q[i, c] += v * fac
-            q[c, i] = q[i, c]
+    _van_loan_term(fm, mj, q, fac)
     for j in range(2, 5):
         nxt[:] = 0.0                 # (term (F dt))ᵀ: row c gathers termᵀ[k, :] F[k, c] dt
         for e in range(nz):
@@ -628,14 +622,23 @@ def _discretise_nz(rc, fv, qc, dt):
             for c in range(nk):
                 fm[i, c] += v * mj[k, c]
         fac = fac * dt / (j + 1)
-        for i in range(nk):
-            for c in range(i, nk):
-                v = fm[i, c] + fm[c, i]
-                mj[i, c] = v
-                mj[c, i] = v
-                q[i, c] += v * fac
-                q[c, i] = q[i, c]
+        _van_loan_term(fm, mj, q, fac)
     return np.ascontiguousarray(phit.T), q
+
+
+@njit(cache=True)
+def _van_loan_term(fm, mj, q, fac):
+    """One term of :func:`_discretise_nz`'s Van Loan series, in place: M_j = F M_(j-1) +
+    (F M_(j-1))ᵀ from ``fm`` = F M_(j-1) (symmetric, both triangles written to ``mj``), and
+    Q += M_j ``fac`` (``fac`` = dt^(j+1)/(j+1)!), Q kept symmetric."""
+    nk = fm.shape[0]
+    for i in range(nk):
+        for c in range(i, nk):
+            v = fm[i, c] + fm[c, i]
+            mj[i, c] = v
+            mj[c, i] = v
+            q[i, c] += v * fac
+            q[c, i] = q[i, c]
 
 
 def _discretise_dense(fk, qc, dt):
