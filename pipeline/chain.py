@@ -29,7 +29,13 @@ order of make's demo).  With ``jobs`` = N > 1 the process is a list scheduler: w
 fewer than N stages run and a stage's inputs are done, it forks a child that runs the
 ready stage of the longest remaining path (:func:`priorities`: the sum of the rough
 costs :attr:`Stage.cost_s` down to the report), e.g. dmetoo on one core while mygraf
-then foorea run on the other, then yprgrf and llplot side by side.  The children are
+then foorea run on the other, then yprgrf and llplot side by side.  A stage with a part
+that needs fewer inputs (:attr:`Stage.ahead`: the report's interactive time series, which
+read only STATE, truth, DMETOO's residuals and the header) has that part run as a step of
+its own (``report.ahead``, :func:`_prepare`) once those inputs are done, beside the other
+stages; its value (the page drawn so far, a few MB) comes back through the pipe, and the
+stage's own child, forked later, inherits it (``run(folder, series=value)``; the page is the
+same bytes as the report alone draws, ``tests/pipeline/test_report.py``).  The children are
 forked (``multiprocessing.get_context("fork")``) from a process that has imported what
 they use: while it waits, the parent imports the modules of the stages still to start,
 the next first, then the libraries they draw with (:data:`PRELOAD`), one module at a
@@ -109,6 +115,11 @@ class Stage:
         Makefile's prerequisites.
     flight_only : left out of a laboratory run (no DME).
     cost_s : rough CPU time on the default flight, s: it only orders the ready stages.
+    ahead : the inputs of the part of the stage that can be done before all its inputs
+        exist: its module's ``prepare(folder)``, whose value ``run(folder, series=value)``
+        takes (the report's time series, :func:`pipeline.report.prepare`).  With jobs > 1
+        the chain runs it in a child of its own as soon as the stages writing these are done
+        (the step :func:`ahead_name`, costing ``ahead_cost_s``), beside the others.
     """
 
     name: str
@@ -117,6 +128,8 @@ class Stage:
     sources: tuple[str, ...] = ()
     flight_only: bool = False
     cost_s: float = 1.0
+    ahead: tuple[str, ...] = ()
+    ahead_cost_s: float = 0.0
 
 
 #: The chain, in the serial order (make's demo).  The one table of stage -> inputs, outputs.
@@ -137,7 +150,8 @@ STAGES: tuple[Stage, ...] = (
           ("parity.parquet", "plots/mygraf-gyro.png", "plots/mygraf-accel.png", "plots/mygraf-parity.png"),
           cost_s=1.9),
     Stage("foorea", ("fast.parquet", "header.json"), ("foorea-gyro2.csv", "plots/foorea-gyro2.png"), cost_s=1.6),
-    Stage("report", (EVERY_OUTPUT, "truth.parquet"), ("report.html",), sources=("report.py",), cost_s=1.6),
+    Stage("report", (EVERY_OUTPUT, "truth.parquet"), ("report.html",), sources=("report.py",), cost_s=0.2,
+          ahead=("state.parquet", "truth.parquet", "residuals.parquet", "header.json"), ahead_cost_s=1.0),
 )
 BY_NAME = {s.name: s for s in STAGES}
 #: The stages a flight runs, in the serial order (a laboratory run leaves out those that need the DME).
@@ -170,6 +184,9 @@ class ChainResult(StageResult):
     started_s : when each stage run started, s after the chain started.
     seconds : wall time of every stage run, s.
     cpu_seconds : CPU time of every stage run (its process, all threads), s.
+    ahead : for a stage whose part ahead ran in a child of its own (the report's time
+        series): (started, wall, CPU) of that part, s; not in ``started_s``, ``seconds``,
+        ``cpu_seconds``.
     wall_s, cpu_s : the whole chain's wall time, and its CPU time (this process and its
         children), s.
     """
@@ -182,6 +199,7 @@ class ChainResult(StageResult):
     started_s: dict[str, float] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
     cpu_seconds: dict[str, float] = field(default_factory=dict)
+    ahead: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     wall_s: float = 0.0
     cpu_s: float = 0.0
 
@@ -252,8 +270,30 @@ def stage_module(name: str) -> str:
     return f"pipeline.{name}"
 
 
-def _step(name: str, folder: Path, argv: list[str], lab: bool) -> StageResult:
-    """Run one stage's library ``run`` with make's options."""
+#: The suffix of the step that does a stage's :attr:`Stage.ahead` part.
+AHEAD = ".ahead"
+
+
+def ahead_name(stage: Stage) -> str:
+    """The name of the step that runs ``stage``'s part ahead (``report.ahead``)."""
+    return stage.name + AHEAD
+
+
+def ahead_steps(active: tuple[Stage, ...]) -> dict[str, Stage]:
+    """The steps run ahead of their stages among ``active`` (jobs > 1), by name: each a
+    :class:`Stage` reading the owner's :attr:`Stage.ahead` inputs and writing nothing."""
+    return {ahead_name(s): Stage(ahead_name(s), s.ahead, (), cost_s=s.ahead_cost_s) for s in active if s.ahead}
+
+
+def _prepare(name: str, folder: Path):
+    """Run stage ``name``'s part ahead: its module's ``prepare(folder)`` (with make's options,
+    the defaults); the value goes to its ``run`` as ``series``."""
+    return importlib.import_module(stage_module(name)).prepare(folder)
+
+
+def _step(name: str, folder: Path, argv: list[str], lab: bool, **ahead) -> StageResult:
+    """Run one stage's library ``run`` with make's options (``ahead``: ``series=`` the value
+    of its part run ahead, :func:`_prepare`)."""
     mod = importlib.import_module(stage_module(name))
     tape = folder / TAPE
     if name == "quicklook":
@@ -265,7 +305,7 @@ def _step(name: str, folder: Path, argv: list[str], lab: bool) -> StageResult:
         return mod.run(tape, folder, argv=argv)
     if name == "gtonyk" and lab:
         return mod.run(folder, reference="static", mode="both", argv=argv)
-    return mod.run(folder, argv=argv)
+    return mod.run(folder, argv=argv, **ahead)
 
 
 def _warnings(res) -> str:
@@ -284,6 +324,7 @@ class _Done:
     paths: dict[str, str]
     said: str
     cpu_s: float
+    value: object = None            # a step run ahead: what it made (the owner's ``series``)
 
 
 def _summary(res: StageResult, cpu_s: float) -> _Done:
@@ -302,11 +343,16 @@ def _children_cpu_s() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def _child(name: str, folder: Path, argv: list[str], lab: bool, conn) -> None:
-    """A forked child: run one stage, send ``("done", _Done)``, ``("refused", message, code)``
-    or ``("crashed", message)``.  Its CPU counters start at zero at the fork."""
+def _child(name: str, folder: Path, argv: list[str], lab: bool, conn, ahead: dict) -> None:
+    """A forked child: run one stage (or a stage's part ahead, ``name`` ending in
+    :data:`AHEAD`), send ``("done", _Done)``, ``("refused", message, code)`` or
+    ``("crashed", message)``.  Its CPU counters start at zero at the fork."""
     try:
-        res = _step(name, folder, argv, lab)
+        if name.endswith(AHEAD):
+            value = _prepare(name[:-len(AHEAD)], folder)
+            conn.send(("done", _Done(code=EXIT_OK, paths={}, said="", cpu_s=_self_cpu_s(), value=value)))
+            return
+        res = _step(name, folder, argv, lab, **ahead)
         conn.send(("done", _summary(res, _self_cpu_s())))
     except TetradError as exc:
         conn.send(("refused", str(exc), int(exc.exit_code)))
@@ -330,12 +376,12 @@ class _Forks:
         self.running: dict[str, tuple] = {}      # name -> (process, connection, t0)
         self.preload: list[str] = []
 
-    def start(self, name: str, lab: bool) -> None:
+    def start(self, name: str, lab: bool, ahead: dict) -> None:
         import gc
 
         gc.freeze()             # the child's collections leave the inherited objects (and their pages) alone
         recv, send = self.ctx.Pipe(duplex=False)
-        proc = self.ctx.Process(target=_child, args=(name, self.folder, self.argv, lab, send),
+        proc = self.ctx.Process(target=_child, args=(name, self.folder, self.argv, lab, send, ahead),
                                 name=f"tetrad-run-{name}", daemon=True)
         proc.start()
         send.close()                                        # the child holds the only writing end
@@ -374,20 +420,37 @@ class _Chain:
     def __init__(self, folder: Path, jobs: int, force: bool, argv: list[str]):
         self.d, self.jobs, self.force, self.argv = folder, jobs, force, argv
         self.lab = False
-        self.active = STAGES
-        self.rank = priorities(STAGES) if jobs > 1 else {s.name: -i for i, s in enumerate(STAGES)}
         self.done: dict[str, _Done | None] = {}            # None: up to date
         self.out = ChainResult(folder=folder, lab=False, jobs=jobs)
         self.t0 = time.perf_counter()
+        self._activate(STAGES)
+
+    def _activate(self, active: tuple[Stage, ...]) -> None:
+        """The stages of this run (and with jobs > 1 the steps run ahead of them), ranked."""
+        self.active = active
+        self.aheads = ahead_steps(active) if self.jobs > 1 else {}
+        self.rank = (priorities(active) if self.jobs > 1 else {s.name: -i for i, s in enumerate(active)})
+        for name, step in self.aheads.items():               # then the rest of its stage's path
+            self.rank[name] = step.cost_s + self.rank[name[:-len(AHEAD)]]
+
+    def _needs(self, stage: Stage) -> set[str]:
+        """What ``stage`` (or a step ahead) waits for: the stages writing its inputs, and its
+        own step ahead if it has one."""
+        own = ahead_name(stage)
+        return needs(stage, self.active) | ({own} if own in self.aheads else set())
 
     def ready(self, running) -> list[Stage]:
-        waiting = [s for s in self.active if s.name not in self.done and s.name not in running]
-        ok = [s for s in waiting if needs(s, self.active) <= set(self.done)]
+        waiting = [s for s in (*self.active, *self.aheads.values()) if s.name not in self.done and s.name not in running]
+        ok = [s for s in waiting if self._needs(s) <= set(self.done)]
         return sorted(ok, key=lambda s: -self.rank[s.name])
 
     def finish(self, name: str, done: _Done | None, wall_s: float = 0.0) -> None:
         """Record a stage done (``None``: up to date); after fltst, the flight's kind."""
         self.done[name] = done
+        if name in self.aheads:
+            if done is not None:
+                self.out.ahead[name[:-len(AHEAD)]] = (self.out.started_s.pop(name), wall_s, done.cpu_s)
+            return
         if done is not None:
             self.out.seconds[name] = wall_s
             self.out.cpu_seconds[name] = done.cpu_s
@@ -396,15 +459,20 @@ class _Chain:
             self.out.skipped.append(name)
         if name == "fltst" and _is_lab(self.d):
             self.lab = self.out.lab = True
-            self.active = tuple(s for s in STAGES if not s.flight_only)
-            if self.jobs > 1:
-                self.rank = priorities(self.active)
+            self._activate(tuple(s for s in STAGES if not s.flight_only))
 
     def skip_if_up_to_date(self, stage: Stage) -> bool:
-        if self.force or not up_to_date(self.d, stage, self.active):
+        """Record ``stage`` up to date if it is (a step ahead: if its stage is)."""
+        owner = BY_NAME[stage.name[:-len(AHEAD)]] if stage.name in self.aheads else stage
+        if self.force or not up_to_date(self.d, owner, self.active):
             return False
         self.finish(stage.name, None)
         return True
+
+    def ahead_of(self, name: str) -> dict:
+        """What stage ``name``'s run takes from its step ahead: ``{"series": value}``, or nothing."""
+        done = self.done.get(name + AHEAD)
+        return {"series": done.value} if done is not None else {}
 
     def preload(self, running) -> list[str]:
         """What the parent imports while it waits: the modules of the stages still to start,
@@ -446,7 +514,7 @@ class _Chain:
                 stage = todo[0]
                 if not self.skip_if_up_to_date(stage):
                     self.out.started_s[stage.name] = time.perf_counter() - self.t0
-                    forks.start(stage.name, self.lab)
+                    forks.start(stage.name, self.lab, self.ahead_of(stage.name))
                     forks.preload = self.preload(forks.running)
                 continue
             if not forks.running:
@@ -455,6 +523,7 @@ class _Chain:
             if message[0] == "done":
                 self.finish(name, message[1], wall)
             elif stop is None:              # the first failure stops the chain; the others finish
+                name = name.removesuffix(AHEAD)             # the stage whose part ahead failed
                 stop = (TetradError(f"{name}: {message[1]}") if message[0] == "refused"
                         else StageCrashed(f"{name}: crashed: {message[1]}"))
                 if message[0] == "refused":
@@ -480,6 +549,9 @@ class _Chain:
                 errs.append(d.said)
             state = "ok" if d.code == EXIT_OK else "degraded (see above)" if d.code == 1 else f"exit {d.code}"
             at = f"  at {out.started_s[name]:5.2f} s" if self.jobs > 1 else ""
+            if name in out.ahead:
+                t, wall, cpu = out.ahead[name]
+                at += f"; ahead {wall:.2f} s, {cpu:.2f} s CPU at {t:.2f} s"
             lines.append(f"  {name:<10} {state:<22} {out.seconds[name]:6.2f} s  {out.cpu_seconds[name]:6.2f} s CPU{at}")
         ran = len(out.codes) - len(out.skipped)
         how = "in one process" if self.jobs == 1 else f"on {self.jobs} processes"

@@ -361,7 +361,94 @@ PAGE = """{% extends base %}
 """
 
 
-def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None) -> ReportResult:
+#: The inputs of the page's interactive part (:func:`prepare`): what the series and the title are drawn from.
+SERIES_INPUTS = ("state.parquet", "truth.parquet", "residuals.parquet", "header.json")
+#: Where the products' text goes in the prepared page (HTML comments no product's text can
+#: hold: each prepared page holds each exactly once, and the text put in its place is not
+#: searched again).
+_BEFORE, _AFTER = "<!--tetrad-report:before-->", "<!--tetrad-report:after-->"
+
+
+@dataclass(frozen=True)
+class SeriesPage:
+    """The page drawn as far as :data:`SERIES_INPUTS` allow: the Bokeh time series (the costly
+    part: BokehJS's models, serialised) and the title, with marks where the other products'
+    text goes.
+
+    ``tetrad run`` has it drawn in a child while the stages that the rest of the page shows
+    still run (:mod:`pipeline.chain`), and hands it to :func:`run`; :func:`run` draws it
+    itself otherwise.  Either way the page is the same bytes (:func:`stable_ids`).
+
+    Attributes
+    ----------
+    folder : the flight folder it was drawn from.
+    max_points : as :func:`run`.
+    made_from : ``(name, size, mtime_ns)`` of each of :data:`SERIES_INPUTS` present: :func:`run`
+        draws the page again if one differs (a file written since).
+    html : the page, with :data:`_BEFORE` and :data:`_AFTER` where the products' text goes.
+    drawn, figures, state_rows, header : what :func:`run` reports and writes about it.
+    """
+
+    folder: str
+    max_points: int
+    made_from: tuple
+    html: str
+    drawn: tuple[str, ...]
+    figures: int
+    state_rows: int
+    header: dict
+
+
+def _made_from(d: Path) -> tuple:
+    out = []
+    for name in SERIES_INPUTS:
+        try:
+            st = (d / name).stat()
+        except FileNotFoundError:
+            continue
+        out.append((name, st.st_size, st.st_mtime_ns))
+    return tuple(out)
+
+
+def prepare(folder, *, max_points: int = MAX_POINTS) -> SeriesPage:
+    """The interactive part of the page (see :class:`SeriesPage`), from :data:`SERIES_INPUTS` only.
+
+    Raises
+    ------
+    TetradError : no such folder, ``max_points`` < 2, no state.parquet, or an unreadable input.
+    """
+    from bokeh.embed import file_html
+    from bokeh.resources import INLINE
+    from jinja2 import Template
+
+    d = open_folder(folder)
+    if max_points < 2:
+        raise TetradError(f"--max-points {max_points}: must be at least 2")
+    made_from = _made_from(d)
+    state = read_parquet(flight_file(d, "state.parquet"), required=("t_s",), columns=STATE_COLUMNS)
+    header = read_json_object(d / "header.json") if (d / "header.json").exists() else {}
+    truth = (read_parquet(d / "truth.parquet", required=("t_s",), columns=STATE_COLUMNS)
+             if (d / "truth.parquet").exists() else None)
+    residuals = (read_parquet(d / "residuals.parquet", required=("t_s",), columns=RESIDUAL_COLUMNS)
+                 if (d / "residuals.parquet").exists() else None)
+    flight = str(header.get("flight", "")).strip() or d.name
+    title = f"{flight} {header.get('date', '')}".strip()
+    layout, drawn, n_figs = _time_series(state, truth, residuals, max_points, flight)
+    page = file_html(layout, INLINE, title=f"tetrad report: {title}", template=Template(PAGE),
+                     template_variables={"css": CSS, "before": _BEFORE, "after": _AFTER})
+    return SeriesPage(folder=str(d), max_points=max_points, made_from=made_from, html=page, drawn=tuple(drawn),
+                      figures=n_figs, state_rows=len(state), header=header)
+
+
+def _fill(page: str, before: str, after: str) -> str:
+    """The prepared page with the products' text in place of its two marks."""
+    head, rest = page.split(_BEFORE)          # each mark once (file_html's template: a test)
+    middle, tail = rest.split(_AFTER)
+    return "".join((head, before, middle, after, tail))
+
+
+def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None,
+        series: SeriesPage | None = None) -> ReportResult:
     """Write ``DIR/report.html`` from the products of a flight folder.
 
     Parameters
@@ -369,6 +456,9 @@ def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None) 
     folder : the flight folder (state.parquet needed; the other products shown when present).
     max_points : points per interactive series at most (:func:`decimate_minmax`).
     argv : the command line, recorded in the page's footer.
+    series : the page's interactive part drawn ahead (:func:`prepare`, by ``tetrad run``); drawn
+        here when absent, drawn for another folder or ``max_points``, or when one of its inputs
+        changed since.
 
     Returns
     -------
@@ -378,30 +468,21 @@ def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None) 
     ------
     TetradError : no such folder, no state.parquet, or an unreadable product (one line).
     """
-    from bokeh.embed import file_html
-    from bokeh.resources import INLINE
-    from jinja2 import Template
-
     from tetradcore import __version__
 
     d = open_folder(folder)
-    if max_points < 2:
-        raise TetradError(f"--max-points {max_points}: must be at least 2")
-    state = read_parquet(flight_file(d, "state.parquet"), required=("t_s",), columns=STATE_COLUMNS)
+    if (series is None or series.folder != str(d) or series.max_points != max_points
+            or series.made_from != _made_from(d)):
+        series = prepare(d, max_points=max_points)
+    header = series.header
     missing = [name for name in PRODUCTS if not (d / name).exists() and not (name == "tiltdrift.json" and list(d.glob("tiltdrift*.json")))]
-    header = read_json_object(d / "header.json") if (d / "header.json").exists() else {}
     decode = read_json_object(d / "decode.json") if (d / "decode.json").exists() else None
     listing = (d / "fltst.txt").read_text(encoding="utf-8") if (d / "fltst.txt").exists() else None
     perf = read_json_object(d / "performance.json") if (d / "performance.json").exists() else None
     fits = {p.name: read_json_object(p) for p in sorted(d.glob("tiltdrift*.json"))}
-    truth = (read_parquet(d / "truth.parquet", required=("t_s",), columns=STATE_COLUMNS)
-             if (d / "truth.parquet").exists() else None)
-    residuals = (read_parquet(d / "residuals.parquet", required=("t_s",), columns=RESIDUAL_COLUMNS)
-                 if (d / "residuals.parquet").exists() else None)
 
     flight = str(header.get("flight", "")).strip() or d.name
     title = f"{flight} {header.get('date', '')}".strip()
-    layout, drawn, n_figs = _time_series(state, truth, residuals, max_points, flight)
     images, names = _images_html(d)
 
     def text_of(name):
@@ -412,7 +493,7 @@ def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None) 
 
     before = [f"<h1>Flight report: {_e(title)}</h1>",
               f"<p>folder {_e(d)}; {header.get('aircraft', '')} run {header.get('run', '')}; "
-              f"{len(state)} STATE rows; written by tetrad {__version__}</p>"]
+              f"{series.state_rows} STATE rows; written by tetrad {__version__}</p>"]
     if missing:
         before.append(absent(", ".join(f"{m} ({PRODUCTS[m]})" for m in missing)))
     before += ["<h2>Header</h2>", _header_html(header) if header else absent("header.json"),
@@ -427,11 +508,10 @@ def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None) 
                "dashed: truth. At most " + f"{max_points} points per series (minimum and maximum per bucket).</p>"]
     after = ["<h2>Plots</h2>", images or absent("plots/*.png"),
              f"<p><small>tetrad report {_e(' '.join(argv or []))}</small></p>"]
-    page = file_html(layout, INLINE, title=f"tetrad report: {title}", template=Template(PAGE),
-                     template_variables={"css": CSS, "before": "\n".join(before), "after": "\n".join(after)})
+    page = _fill(series.html, "\n".join(before), "\n".join(after))
     out = d / HTML_NAME
     atomic_write_text(out, stable_ids(page))
     stderr = "".join(f"report: {d / m}: not found, the page leaves out {PRODUCTS[m]}\n" for m in missing)
-    return ReportResult(html=out, images=names, series=drawn, plots=n_figs, missing=missing,
+    return ReportResult(html=out, images=names, series=list(series.drawn), plots=series.figures, missing=missing,
                         stdout=f"wrote {out}\n", stderr=stderr, paths={"html": out},
                         exit_code=EXIT_DEGRADED if missing else EXIT_OK)

@@ -33,6 +33,7 @@ def test_a_flight_through_every_stage_as_make_runs_them(simulated_flight, tmp_pa
     assert not res.lab and list(res.codes) == list(chain.FLIGHT_STEPS) and res.skipped == []
     assert set(res.cpu_seconds) == set(chain.FLIGHT_STEPS) and all(v > 0 for v in res.cpu_seconds.values())
     assert res.cpu_s >= sum(res.cpu_seconds.values())                      # the children's CPU counted
+    assert set(res.ahead) == {"report"}                 # its time series drawn beside yprgrf, llplot, gtonyk
     # two at once writes the bytes one at a time writes (same folder, same command line)
     parallel = _files(d)
     assert set(chain.FLIGHT_STEPS) <= {p.split(".")[0] for p in res.paths}

@@ -26,7 +26,24 @@ SLEEP_S = {"dmetoo": 0.4, "mygraf": 0.15, "foorea": 0.15, "yprgrf": 0.1, "llplot
 BEHAVIOUR: dict[str, str] = {}
 
 
-def _fake_step(name, folder, argv, lab):
+def _log_line(folder, **fields):
+    fd = os.open(folder / "log.jsonl", os.O_WRONLY | os.O_APPEND | os.O_CREAT)
+    os.write(fd, (json.dumps(fields) + "\n").encode())
+    os.close(fd)
+
+
+def _fake_prepare(name, folder):
+    """The stand-in of a stage's part ahead (the report's time series): logged as NAME.ahead,
+    its value names the process that made it."""
+    t0 = time.monotonic()
+    time.sleep(SLEEP_S.get(name + chain.AHEAD, 0.02))
+    if BEHAVIOUR.get(name + chain.AHEAD) == "refuse":
+        raise TetradError(f"{folder / 'residuals.parquet'}: row 3: not a number")
+    _log_line(folder, name=name + chain.AHEAD, pid=os.getpid(), t0=t0, t1=time.monotonic(), lab=None)
+    return {"made by": os.getpid()}
+
+
+def _fake_step(name, folder, argv, lab, series=None):
     t0 = time.monotonic()
     time.sleep(SLEEP_S.get(name, 0.02))
     what = BEHAVIOUR.get(name)
@@ -40,10 +57,7 @@ def _fake_step(name, folder, argv, lab):
         (folder / out).parent.mkdir(exist_ok=True)
         text = json.dumps({"aircraft": BEHAVIOUR.get("aircraft", "UH-1H")}) if out == "header.json" else name
         (folder / out).write_text(text)
-    line = json.dumps({"name": name, "pid": os.getpid(), "t0": t0, "t1": time.monotonic(), "lab": lab}) + "\n"
-    fd = os.open(folder / "log.jsonl", os.O_WRONLY | os.O_APPEND | os.O_CREAT)
-    os.write(fd, line.encode())
-    os.close(fd)
+    _log_line(folder, name=name, pid=os.getpid(), t0=t0, t1=time.monotonic(), lab=lab, series=series)
     degraded = name == "quicklook"           # as the default flight's tape: a record lost
     return StageResult(exit_code=EXIT_DEGRADED if degraded else 0,
                        stderr=f"tetrad {name}: LOST DATA\n" if degraded else "",
@@ -53,6 +67,7 @@ def _fake_step(name, folder, argv, lab):
 @pytest.fixture
 def fake(monkeypatch, tmp_path):
     monkeypatch.setattr(chain, "_step", _fake_step)
+    monkeypatch.setattr(chain, "_prepare", _fake_prepare)
     monkeypatch.setattr(chain, "PRELOAD", ())          # the real stages and libraries are not the point here
     monkeypatch.setattr(chain, "stage_module", lambda name: "pipeline.results")
     BEHAVIOUR.clear()
@@ -92,13 +107,21 @@ def test_two_jobs_run_independent_stages_side_by_side_after_what_they_need(fake,
         monkeypatch.setitem(SLEEP_S, name, seconds)
     res = chain.run(fake, jobs=2, argv=["run", str(fake)])
     log = _log(fake)
-    assert set(log) == set(chain.FLIGHT_STEPS) and list(res.codes) == list(chain.FLIGHT_STEPS)
+    assert set(log) == {*chain.FLIGHT_STEPS, "report.ahead"} and list(res.codes) == list(chain.FLIGHT_STEPS)
     assert res.exit_code == EXIT_DEGRADED and res.codes["quicklook"] == EXIT_DEGRADED and res.skipped == []
     assert res.stderr == "tetrad quicklook: LOST DATA\n"
     for s in chain.STAGES:                       # nothing starts before what it needs has ended
         for n in chain.needs(s, chain.STAGES):
             assert log[s.name]["t0"] >= log[n]["t1"], (s.name, n)
         assert log[s.name]["pid"] != os.getpid()   # each in a child
+    # the report's time series: drawn in a child of its own once fltst and dmetoo are done, beside
+    # yprgrf/llplot/gtonyk; the report takes what it made
+    ahead = log["report.ahead"]
+    assert ahead["t0"] >= max(log["fltst"]["t1"], log["dmetoo"]["t1"]) and ahead["t1"] <= log["report"]["t0"]
+    assert ahead["pid"] not in (os.getpid(), log["report"]["pid"])
+    assert ahead["t0"] < max(log[n]["t1"] for n in ("yprgrf", "llplot", "gtonyk"))
+    assert log["report"]["series"] == {"made by": ahead["pid"]}
+    assert set(res.ahead) == {"report"} and res.ahead["report"][1] > 0
     # dmetoo (the longest path) and mygraf + foorea on the other process, at once
     assert log["mygraf"]["t0"] < log["dmetoo"]["t1"] and log["foorea"]["t1"] < log["dmetoo"]["t1"]
     assert log["yprgrf"]["t0"] < log["llplot"]["t1"] and log["llplot"]["t0"] < log["yprgrf"]["t1"]
@@ -116,6 +139,7 @@ def test_one_job_runs_the_serial_order_in_this_process(fake):
     log = _log(fake)
     assert sorted(log, key=lambda n: log[n]["t0"]) == list(chain.FLIGHT_STEPS)
     assert {r["pid"] for r in log.values()} == {os.getpid()}
+    assert log["report"]["series"] is None and res.ahead == {}       # the report draws it all itself
     assert res.stdout.splitlines()[0] == f"tetrad run {fake}: flight, 9 stages, 9 run in one process"
 
 
@@ -123,7 +147,9 @@ def test_a_laboratory_run_leaves_out_the_dme_stages(fake):
     BEHAVIOUR["aircraft"] = "LAB"
     res = chain.run(fake, jobs=2)
     log = _log(fake)
+    ahead = log.pop("report.ahead")                # the time series once fltst is done (no DME residuals)
     assert res.lab and list(res.codes) == list(chain.LAB_STEPS) == sorted(log, key=chain.LAB_STEPS.index)
+    assert log["fltst"]["t1"] <= ahead["t0"] and ahead["t1"] <= log["report"]["t0"]
     assert log["gtonyk"]["lab"] and not log["fltst"]["lab"]      # gtonyk against the rest position
     assert not (fake / "dme.parquet").exists()
 
@@ -132,14 +158,14 @@ def test_up_to_date_stages_are_not_run_and_force_runs_them_all(fake):
     chain.run(fake, jobs=2)
     (fake / "log.jsonl").unlink()
     again = chain.run(fake, jobs=2)
-    assert not (fake / "log.jsonl").exists() and again.skipped == list(chain.FLIGHT_STEPS)
+    assert not (fake / "log.jsonl").exists() and again.skipped == list(chain.FLIGHT_STEPS) and again.ahead == {}
     assert again.exit_code == 0 and again.codes == dict.fromkeys(chain.FLIGHT_STEPS, 0)
     assert again.stdout.splitlines()[0].endswith("9 stages, 0 run on 2 processes, 9 up to date")
     assert all(ln.split()[1:] == ["up", "to", "date"] for ln in again.stdout.splitlines()[1:-1])
     time.sleep(0.05)
     os.utime(fake / "fast.parquet")              # FAST decoded again: what reads it is out of date
     later = chain.run(fake, jobs=2)
-    assert set(_log(fake)) == {"mygraf", "foorea", "report"}
+    assert set(_log(fake)) == {"mygraf", "foorea", "report", "report.ahead"}    # the time series drawn again
     assert later.skipped == ["quicklook", "fltst", "dmetoo", "yprgrf", "llplot", "gtonyk"]
     (fake / "log.jsonl").unlink()
     time.sleep(0.05)
@@ -151,7 +177,8 @@ def test_up_to_date_stages_are_not_run_and_force_runs_them_all(fake):
     chain.run(fake, jobs=1)
     assert set(_log(fake)) == {"llplot", "report"}
     (fake / "log.jsonl").unlink()
-    assert chain.run(fake, jobs=2, force=True).skipped == [] and set(_log(fake)) == set(chain.FLIGHT_STEPS)
+    forced = chain.run(fake, jobs=2, force=True)
+    assert forced.skipped == [] and set(_log(fake)) == {*chain.FLIGHT_STEPS, "report.ahead"}
 
 
 def test_a_code_file_newer_than_the_outputs_runs_the_stage_again(fake, monkeypatch, tmp_path):
@@ -178,6 +205,13 @@ def test_a_refusal_stops_the_chain_naming_the_stage(fake, jobs):
     assert not {"yprgrf", "llplot", "gtonyk", "report"} & set(log)      # nothing after it starts
     if jobs == 2:
         assert "mygraf" in log                    # what ran beside it finished (its files whole)
+
+
+def test_a_refusal_of_a_part_ahead_names_its_stage(fake):
+    BEHAVIOUR["report.ahead"] = "refuse"
+    with pytest.raises(TetradError, match=rf"^report: {fake / 'residuals.parquet'}: row 3: not a number$"):
+        chain.run(fake, jobs=2)
+    assert "report" not in _log(fake)
 
 
 @pytest.mark.parametrize(("what", "said"), [("kill", "its process ended without a result (killed by signal 9)"),

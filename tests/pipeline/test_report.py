@@ -50,6 +50,38 @@ def test_the_same_folder_gives_the_same_page_bytes(folder):
     assert '"nonselection_glyph":{' not in page and '"muted_glyph":{' not in page   # BokehJS's "auto"
 
 
+def test_the_time_series_drawn_ahead_give_the_same_page(folder, tmp_path):
+    """``tetrad run`` draws the interactive part ahead (report.prepare) and hands it to run:
+    the same bytes as run alone; a part drawn from inputs since rewritten, for another
+    folder or another max_points is drawn again, never used."""
+    alone = report.run(folder, argv=["report", "x"]).html.read_bytes()
+    ahead = report.prepare(folder)
+    assert ahead.html.count(report._BEFORE) == ahead.html.count(report._AFTER) == 1
+    assert {name for name, _, _ in ahead.made_from} == set(report.SERIES_INPUTS) - {"truth.parquet"} | (
+        {"truth.parquet"} if (folder / "truth.parquet").exists() else set())
+    assert report.run(folder, argv=["report", "x"], series=ahead).html.read_bytes() == alone
+
+    def tampered():
+        new = report.prepare(folder)
+        return report.SeriesPage(**{**new.__dict__, "html": new.html.replace("Bokeh", "B0keh")})
+
+    stale = tampered()
+    assert b"B0keh" in report.run(folder, series=stale).html.read_bytes()          # used as given
+    os.utime(folder / "residuals.parquet")                 # rewritten since: drawn again
+    assert report.run(folder, argv=["report", "x"], series=stale).html.read_bytes() == alone
+    other = tmp_path / "other"
+    shutil.copytree(folder, other)
+    assert b"B0keh" not in report.run(other, series=tampered()).html.read_bytes()
+    assert b"B0keh" not in report.run(folder, max_points=500, series=tampered()).html.read_bytes()
+    report.run(folder)
+
+
+def test_the_chain_draws_ahead_what_prepare_reads():
+    from pipeline import chain
+
+    assert chain.BY_NAME["report"].ahead == report.SERIES_INPUTS
+
+
 def test_stable_ids_depend_on_the_content_only():
     a = """<div id="c5bf9aad-9203-43df-aad6-375c558cbc46" data-root-id="p2427"></div>
 {"df536aa7-1270-4610-8c11-a6be392155bc":{"roots":[{"id":"p2427","x":{"id":"p2399"}},{"id":"p2399"}]}}
