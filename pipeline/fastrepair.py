@@ -91,7 +91,7 @@ PARITY_MAX_SPREAD_COUNTS = 1.0     #: largest median |change - drift| where the 
 #: combination of flips that the sums' own predictors reject costs more than this.
 PARITY_UNEXPLAINED_COST = 5.0 * FLIP_THRESHOLD
 GROUP_PASSES = 8                   #: search passes of the group repair
-MEDIAN_BLOCK = 4096                #: samples per block of :func:`segment_median` (its columns fit the cache)
+MEDIAN_BLOCK = 16384               #: samples per block of :func:`segment_median` (bounds its temporaries)
 #: Every combination of the four masks (0, 32, 4096, 4128) over four sensors: (256, 4) indices.
 _COMBOS = np.stack(np.meshgrid(*[np.arange(4)] * 4, indexing="ij"), -1).reshape(-1, 4)
 _MASKS0 = np.concatenate([[0], FLIP_MASKS])
@@ -307,17 +307,26 @@ def _chunk_medians(values: np.ndarray) -> np.ndarray:
 
     The same figures as ``np.nanmedian(values, axis=1)`` (the mean of the two middle
     values for an even count), vectorised: NaN sorts last, so the middle of the first
-    ``count`` sorted values is picked by index.
+    ``count`` sorted values is picked by index.  A row whose largest sorted value is
+    finite is all finite, its middle at a fixed index (the common case: one pass); only
+    the other rows count their finite values.
     """
     srt = np.sort(values, axis=1)
-    cnt = np.count_nonzero(np.isfinite(values), axis=1)
-    lo = np.maximum((cnt - 1) // 2, 0)
-    hi = np.maximum(cnt // 2, 0)
-    rows = np.arange(values.shape[0])
-    med = 0.5 * (srt[rows, lo] + srt[rows, hi])
-    med = np.where(cnt % 2 == 1, srt[rows, hi], med)
-    return np.where(cnt > 0, med, np.nan)
-
+    rows, width = values.shape
+    if width == 0:
+        return np.full(rows, np.nan)
+    m = width // 2
+    med = srt[:, m].copy() if width % 2 else 0.5 * (srt[:, m - 1] + srt[:, m])
+    part = np.flatnonzero(~np.isfinite(srt[:, -1]))
+    if part.size:
+        sp = srt[part]
+        cnt = np.count_nonzero(np.isfinite(sp), axis=1)
+        lo = np.maximum((cnt - 1) // 2, 0)
+        hi = np.maximum(cnt // 2, 0)
+        k = np.arange(part.size)
+        pm = np.where(cnt % 2 == 1, sp[k, hi], 0.5 * (sp[k, lo] + sp[k, hi]))
+        med[part] = np.where(cnt > 0, pm, np.nan)
+    return med
 
 
 def running_max(x: np.ndarray, size: int) -> np.ndarray:
@@ -422,24 +431,40 @@ def rolling_median_step(x, i: int, window: int, min_periods: int = 1) -> float:
 
 def short_rolling_median(x: np.ndarray, window: int) -> np.ndarray:
     """:func:`rolling_median` with ``min_periods`` 1 for a short window, vectorised: the
-    windows (NaN beyond the ends) as rows of :func:`_chunk_medians`.  Without compiled
-    code, so a clean tape's decode never starts the compiler's runtime (about 50 MB)."""
+    windows (NaN beyond the ends) as rows of :func:`_chunk_medians`; when ``x`` is all
+    finite, the windows inside the series as ``window`` shifted slices whose middle
+    :func:`select_middle` picks (the same value), and the ``window // 2`` cut windows at
+    each end sorted one by one (a few floats each).  Without compiled code, so a clean
+    tape's decode never starts the compiler's runtime (about 50 MB)."""
     half = window // 2
-    padded = np.concatenate([np.full(half, np.nan), np.asarray(x, float), np.full(half, np.nan)])
-    return _chunk_medians(np.lib.stride_tricks.sliding_window_view(padded, window))
+    x = np.asarray(x, float)
+    n = x.size
+    if n <= 2 * half or not np.isfinite(x).all():
+        padded = np.concatenate([np.full(half, np.nan), x, np.full(half, np.nan)])
+        return _chunk_medians(np.lib.stride_tricks.sliding_window_view(padded, window))
+    out = np.empty(n)
+    out[half:n - half] = select_middle([x[j:n - 2 * half + j] for j in range(window)])
+    for i in (*range(half), *range(n - half, n)):           # min_periods 1: the values inside
+        vals = sorted(x[max(i - half, 0):i + half + 1].tolist())
+        m = len(vals) // 2
+        out[i] = vals[m] if len(vals) % 2 else 0.5 * (vals[m - 1] + vals[m])
+    return out
 
 
 def _local_scale(absr: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Robust local scale of residuals: chunk medians, then a rolling median over chunks."""
+    """Robust local scale of residuals: chunk medians, then a rolling median over chunks
+    (the floor and the factor applied to the chunks, then repeated over their frames)."""
     n = absr.size
     nchunk = -(-n // SIGMA_CHUNK_FRAMES)
-    padded = np.full(nchunk * SIGMA_CHUNK_FRAMES, np.nan)
-    padded[:n] = np.where(valid, absr, np.nan)
+    padded = np.empty(nchunk * SIGMA_CHUNK_FRAMES)
+    padded[n:] = np.nan
+    padded[:n] = absr
+    np.copyto(padded[:n], np.nan, where=~valid)
     med = _chunk_medians(padded.reshape(nchunk, SIGMA_CHUNK_FRAMES))
     med = _fill_nan(short_rolling_median(med, SIGMA_CHUNKS))
     if not np.isfinite(med).all():
         med = np.full(nchunk, SIGMA_FLOOR_COUNTS / 1.4826)
-    return np.maximum(np.repeat(med, SIGMA_CHUNK_FRAMES)[:n] * 1.4826, SIGMA_FLOOR_COUNTS)
+    return np.repeat(np.maximum(med * 1.4826, SIGMA_FLOOR_COUNTS), SIGMA_CHUNK_FRAMES)[:n]
 
 
 def _fill_nan(v: np.ndarray) -> np.ndarray:
@@ -859,27 +884,40 @@ def segment_median(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int) -> np.
     The window of sample i is centred on i, moved inside the segment [lo[i], hi[i]) at
     its ends, and its indices clipped into it (a segment shorter than the window repeats
     its end values), so it always holds ``2 k + 1`` values and the median is the middle
-    one: vectorised, the windows gathered as ``2 k + 1`` columns and the middle one
-    selected by a compare-exchange network (:func:`_median_network`, elementwise minima
-    and maxima over all samples at once: the same value that a sort would put in the
-    middle, for finite ``q``; no compiled code on a clean tape's path, see
-    :func:`short_rolling_median`); :func:`segment_median_step` is the pure-Python
-    reference of one sample.
+    one, selected by a compare-exchange network (:func:`select_middle`, elementwise
+    minima and maxima over all samples at once: the same value that a sort would put in
+    the middle, for finite ``q``; no compiled code on a clean tape's path, see
+    :func:`short_rolling_median`).  Vectorised in three parts:
+
+    * every sample's centred window ``q[i - k : i + k + 1]`` as ``2 k + 1`` shifted
+      slices of ``q`` (padded by ``k`` values at each end), no gather: right wherever
+      the window lies inside the sample's segment;
+    * a sample within ``k`` of an end of a segment of at least ``2 k + 1`` frames has
+      the window of the segment's first or last full window: that sample's median,
+      copied;
+    * a sample of a shorter segment has its clipped window gathered.
+
+    :func:`segment_median_step` is the pure-Python reference of one sample.
     """
     q = np.asarray(q, dtype=np.float64)
-    centre = np.clip(np.arange(q.size), lo + k, np.maximum(hi - 1 - k, lo + k))
-    short = bool(((hi - lo) < 2 * k + 1).any())          # only there can an index leave the segment
-    out = np.empty(q.size)
-    # in blocks of samples, so the 2 k + 1 columns and the network's steps stay in the cache
-    for s in range(0, q.size, MEDIAN_BLOCK):
-        c = centre[s : s + MEDIAN_BLOCK]
-        cols = []
-        for j in range(-k, k + 1):
-            ix = c + j
-            if short:
-                ix = np.minimum(np.maximum(ix, lo[s : s + MEDIAN_BLOCK]), hi[s : s + MEDIAN_BLOCK] - 1)
-            cols.append(q[ix])
-        out[s : s + MEDIAN_BLOCK] = select_middle(cols)
+    n = q.size
+    out = np.empty(n)
+    if n == 0:
+        return out
+    idx = np.arange(n)
+    centre = np.clip(idx, lo + k, np.maximum(hi - 1 - k, lo + k))
+    short = (hi - lo) < 2 * k + 1
+    padded = np.concatenate([np.full(k, q[0]), q, np.full(k, q[-1])])
+    # in blocks of samples, so that the network's temporaries stay bounded
+    for s in range(0, n, MEDIAN_BLOCK):
+        e = min(s + MEDIAN_BLOCK, n)
+        out[s:e] = select_middle([padded[s + j : e + j] for j in range(2 * k + 1)])
+    moved = np.flatnonzero((centre != idx) & ~short)
+    out[moved] = out[centre[moved]]               # a centre of a long segment is its own centre
+    few = np.flatnonzero(short)
+    if few.size:
+        ix = np.clip(centre[few, None] + np.arange(-k, k + 1)[None, :], lo[few, None], hi[few, None] - 1)
+        out[few] = select_middle(list(q[ix].T))
     return out
 
 

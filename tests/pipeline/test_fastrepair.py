@@ -354,13 +354,16 @@ def test_chunk_medians_match_nanmedian():
     from pipeline.fastrepair import _chunk_medians
 
     rng = np.random.default_rng(4)
-    v = rng.normal(size=(300, 50))
-    v[rng.random(v.shape) < 0.5] = np.nan
-    v[7] = np.nan                                          # a chunk without a finite value
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        ref = np.nanmedian(v, axis=1)
-    assert np.array_equal(_chunk_medians(v), ref, equal_nan=True)
+    for width in (50, 5, 1):
+        v = np.round(rng.normal(size=(300, width)) * 4.0)      # ties
+        v[rng.random(v.shape) < 0.5] = np.nan
+        v[7] = np.nan                                      # a chunk without a finite value
+        v[20:60] = rng.normal(size=(40, width))            # chunks all finite (the one-pass rows)
+        v[61, 0] = np.inf                                  # an infinite value is not counted
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ref = np.nanmedian(np.where(np.isinf(v), np.nan, v), axis=1)
+        assert np.array_equal(_chunk_medians(v), ref, equal_nan=True), width
 
 
 def test_rolling_median_refuses_an_even_window():
@@ -399,10 +402,13 @@ def test_short_rolling_median_is_the_running_median():
     from pipeline.fastrepair import rolling_median, short_rolling_median
 
     rng = np.random.default_rng(6)
-    for n in (1, 2, 7, 500):
-        x = np.round(rng.normal(size=n) * 4.0)
-        x[rng.random(n) < 0.4] = np.nan
-        assert np.array_equal(short_rolling_median(x, 5), rolling_median(x, 5, 1), equal_nan=True)
+    for n in (1, 2, 4, 5, 7, 500):
+        for nan_fraction in (0.4, 0.0):                    # all finite: the slices' path
+            x = np.round(rng.normal(size=n) * 4.0)
+            x[rng.random(n) < nan_fraction] = np.nan
+            for window in (3, 5, 7):
+                assert np.array_equal(short_rolling_median(x, window), rolling_median(x, window, 1),
+                                      equal_nan=True), (n, nan_fraction, window)
 
 
 def test_every_class_null_space_lies_in_the_quadratic_one():
