@@ -1271,20 +1271,16 @@ def unwrap_sum(
     seg_start = np.asarray(seg_start, dtype=bool).copy()
     if n:
         seg_start[0] = True
-    inc = np.zeros(n, dtype=np.int64)
-    if n > 1:
-        inc[1:] = _signed16(np.diff(raw))
-        inc[seg_start] = 0
-    local = np.cumsum(inc)                                          # unwrapped inside segments
     if flip_mask is not None:
         mask = np.asarray(flip_mask, dtype=np.int64).reshape(n)
+    elif repair:
+        mask = repair_flips(_local_unwrap(raw, seg_start), raw, seg_start)   # unwrapped inside segments
     else:
-        mask = repair_flips(local, raw, seg_start) if repair else np.zeros(n, dtype=np.int64)
+        mask = np.zeros(n, dtype=np.int64)
     fixed = raw ^ mask
-    if n > 1:
-        inc[1:] = _signed16(np.diff(fixed))
-        inc[seg_start] = 0
-    local = np.cumsum(inc) + fixed[0] if n else local
+    local = _local_unwrap(fixed, seg_start)
+    if n:
+        local += fixed[0]
     gaps: list[GapInfo] = []
     ambiguous = np.zeros(n, dtype=bool)
     starts = np.flatnonzero(seg_start)
