@@ -73,6 +73,7 @@ MIN_WINDOW_FRAMES = 6              #: ... but at least this many frames when ava
 FLIP_THRESHOLD = 10.0
 SIGMA_FLOOR_COUNTS = 1.0           #: smallest residual scale (count quantisation)
 GAIN_SAMPLES = 2000                #: interior frames sampled for the edge-predictor gains
+GAIN_STRIDE = 5                    #: ... at least every this many frames
 SIGMA_CHUNK_FRAMES = 50            #: frames per chunk of the local residual scale
 SIGMA_CHUNKS = 5                   #: chunks in the rolling median of the scale
 EXPLAIN_SIGMAS = 4.5               #: after a repair no residual nearby may exceed this many sigmas
@@ -258,31 +259,47 @@ def _residuals(x: np.ndarray, weights: np.ndarray, gather: np.ndarray) -> np.nda
     return x - np.einsum("nk,nk->n", weights, x[gather])
 
 
-def _class_gains(x, pr: "_Predictor", stride: int = 5) -> np.ndarray:
-    """Per frame: residual scale of its predictor (``pr``) relative to the interior predictor.
+def _class_gains(x, pr: "_Predictor") -> np.ndarray:
+    """Per neighbour class (``left * (HALF_TAPS + 1) + right``, (HALF_TAPS + 1)² values):
+    the residual scale of its predictor (``pr``) relative to the interior predictor.
 
     Near a segment edge fewer neighbours are available and the prediction is worse.
     Each edge design present is applied to (a subsample of) the interior frames of
-    the same series; the ratio of median absolute residuals to the interior design's
-    is the gain (>= 1), assuming the signal's spectrum is the same along the series.
+    the same series (:attr:`_Predictor.gain_sample`); the ratio of median absolute
+    residuals to the interior design's is the gain (>= 1), assuming the signal's
+    spectrum is the same along the series.  The interior class, and classes absent,
+    have gain 1 (4 for every class when the series has too few interior frames);
+    :func:`_apply_class_gains` scales a per-frame scale by them.
     """
-    n = x.size
-    gain = np.ones(n)
     m = HALF_TAPS
-    inner = np.flatnonzero(pr.interior)
-    inner = inner[:: max(stride, inner.size // GAIN_SAMPLES)]
+    by_class = np.ones((m + 1) ** 2)
+    inner, gather = pr.gain_sample
     if inner.size < 8:
-        return gain * 4.0
-    off = _offsets()
-    xg = x[inner[:, None] + off[None, :]]
+        return by_class * 4.0
+    xg = x[gather]
     edge = pr.edge_classes
     # the interior design (row 0) and every edge design present, applied at once (einsum's own
     # loop: a BLAS product of this shape starts threads that cost more than it on a busy machine)
     designs = pr.table.reshape(-1, 2 * m)[np.concatenate([[m * (m + 1) + m], edge])]
-    med = np.median(np.abs(x[inner][None, :] - np.einsum("ck,sk->cs", designs, xg)), axis=1)
-    by_class = np.ones((m + 1) ** 2)
+    dev = np.abs(x[inner][None, :] - np.einsum("ck,sk->cs", designs, xg))
+    # each row's median (np.median's figures: the middle value, or the mean of the two middle ones)
+    h = dev.shape[1] // 2
+    if dev.shape[1] % 2:
+        med = np.partition(dev, h, axis=1)[:, h]
+    else:
+        part = np.partition(dev, (h - 1, h), axis=1)
+        med = (part[:, h - 1] + part[:, h]) / 2
     by_class[edge] = np.maximum(1.0, med[1:] / (med[0] + 1e-9))
-    return by_class[pr.cls]
+    return by_class
+
+
+def _apply_class_gains(scale: np.ndarray, pr: "_Predictor", gains: np.ndarray) -> np.ndarray:
+    """``scale * gains[pr.cls]`` (:func:`_class_gains`), multiplying only the frames whose
+    gain is not 1: the edge frames (``scale`` is modified in place and returned)."""
+    if gains[HALF_TAPS * (HALF_TAPS + 1) + HALF_TAPS] != 1.0:      # too few interior frames: every class
+        return scale * gains[pr.cls]
+    scale[pr.edge] *= gains[pr.cls[pr.edge]]
+    return scale
 
 
 def _classes(cls: np.ndarray) -> np.ndarray:
@@ -508,6 +525,10 @@ class _Predictor:
         self.fitted_classes = tuple(int(c) for c in present if _exact_null_space(*divmod(int(c), m + 1))[1].shape[1])
         #: edge classes present (all but the interior one), for _class_gains
         self.edge_classes = present[present != m * (m + 1) + m]
+        #: the interior frames sampled by _class_gains, and their neighbours' indices (n_s, 2M)
+        inner = np.flatnonzero(self.interior)
+        inner = inner[:: max(GAIN_STRIDE, inner.size // GAIN_SAMPLES)]
+        self.gain_sample = (inner, inner[:, None] + self.offsets[None, :])
         self._set_table(_design_table()[0] if table is None else table)
 
     def _set_table(self, table: np.ndarray) -> None:
@@ -676,7 +697,7 @@ def _fit_sum(x: np.ndarray, base: _Predictor, bad: np.ndarray) -> _SumFit:
     :func:`repair_flips`: the local scale times the edge designs' gains (:func:`_class_gains`)."""
     pr = base.with_table(_adaptive_table(x, base, bad))
     r = pr.residuals(x)
-    sigma = _local_scale(np.abs(r), pr.interior) * _class_gains(x, pr)
+    sigma = _apply_class_gains(_local_scale(np.abs(r), pr.interior), pr, _class_gains(x, pr))
     return _SumFit(pr, r, np.where(pr.usable, 1.0 / sigma**2, 0.0))
 
 

@@ -536,3 +536,33 @@ def test_local_unwrap_in_place_is_the_signed_difference_sum():
     inc[1:] = _signed16(np.diff(raw, axis=0))
     inc[seg] = 0
     assert np.array_equal(_local_unwrap(raw, seg), np.cumsum(inc, axis=0))
+
+
+@pytest.mark.parametrize("n", [3000, 3003, 40])          # 589 and 590 frames sampled; too few
+def test_class_gains_equal_the_per_frame_median_form(n):
+    """The edge designs' gains, a table by class applied to the edge frames only, equal the
+    per-frame form they replaced: np.median of each design's residuals on the sampled
+    interior frames (an odd and an even sample; too few interior frames: 4 everywhere)."""
+    from pipeline.fastrepair import HALF_TAPS, _apply_class_gains, _class_gains, _local_scale, _offsets
+
+    rng = np.random.default_rng(11)
+    t = np.arange(n) / NAV_HZ
+    x = gyro_group(t, 2.0, rng)[:, 1].astype(float)
+    seg = segment_starts(t, 1 / NAV_HZ)
+    seg[[k for k in (17, 700, 709, 2000) if k < n]] = True
+    pr = _Predictor(seg)
+    scale = _local_scale(np.abs(pr.residuals(x)), pr.interior)
+    m = HALF_TAPS
+    inner = np.flatnonzero(pr.interior)
+    inner = inner[:: max(5, inner.size // 2000)]
+    if inner.size < 8:
+        gain = np.full(n, 4.0)
+    else:
+        designs = pr.table.reshape(-1, 2 * m)[np.concatenate([[m * (m + 1) + m], pr.edge_classes])]
+        pred = np.einsum("ck,sk->cs", designs, x[inner[:, None] + _offsets()[None, :]])
+        med = np.median(np.abs(x[inner][None, :] - pred), axis=1)
+        by_class = np.ones((m + 1) ** 2)
+        by_class[pr.edge_classes] = np.maximum(1.0, med[1:] / (med[0] + 1e-9))
+        gain = by_class[pr.cls]
+        assert gain[pr.edge].max() > 1.0
+    assert np.array_equal(_apply_class_gains(scale.copy(), pr, _class_gains(x, pr)), scale * gain)
