@@ -1030,7 +1030,7 @@ class _SumModel:
     """
 
     def __init__(self, x: np.ndarray, fit: _SumFit):
-        self.x = x.astype(np.float64)
+        self.x = np.array(x, dtype=np.float64)           # a copy: apply() moves it
         self.pr = fit.pr
         self.r = fit.r
         self.inv_var = fit.inv_var
@@ -1121,7 +1121,7 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
             own = fits[j] if np.array_equal(outliers[j], outliers[j] | parity_susp) else \
                 _fit_sum(xf[j], base, outliers[j])
             mask[~usable, j] = repair_flips(x[:, j], raw[:, j], seg_start, fit=own)[~usable]
-    models = [_SumModel(x[:, j], fits[j]) for j in range(4)]
+    models = [_SumModel(xf[j], fits[j]) for j in range(4)]
     w = np.asarray(weights, float)
     reach = 2 * HALF_TAPS
     nflip = np.count_nonzero(_COMBOS, axis=1)                          # (256,)
@@ -1189,7 +1189,8 @@ def unwrap_group(
     -------
     list of four SumResult, sensors 1-4.
     """
-    raw = np.asarray(raw).astype(np.int64) & 0xFFFF
+    raw = np.asarray(raw).astype(np.int64)
+    raw &= 0xFFFF
     t_s = np.asarray(t_s, dtype=float)
     if seg_start is None:
         dt = np.diff(t_s)
@@ -1283,7 +1284,8 @@ def unwrap_sum(
     -------
     SumResult
     """
-    raw = np.asarray(raw).astype(np.int64) & 0xFFFF
+    raw = np.asarray(raw).astype(np.int64)
+    raw &= 0xFFFF
     t_s = np.asarray(t_s, dtype=float)
     n = raw.size
     if seg_start is None:
@@ -1328,7 +1330,7 @@ def unwrap_sum(
         gaps.append(GapInfo(int(i_first), float(dt), k, float(pred), int(chosen), float(unc), amb))
         ambiguous[i_first] = amb
         counts[i_first : ends[s]] += counts[i_last] + chosen - local[i_first]
-    return SumResult(counts=counts.astype(np.int64), flip_mask=mask, gap_ambiguous=ambiguous, gaps=gaps)
+    return SumResult(counts=counts, flip_mask=mask, gap_ambiguous=ambiguous, gaps=gaps)
 
 
 # ------------------------------------------------------------------ garbled words of flagged records

@@ -150,9 +150,10 @@ def max_accel_counts_s2(name: str, header: dict | None) -> float:
 
 def masked_int(values: np.ndarray, present: np.ndarray):
     """int64 values with nulls where the variable was not recorded."""
+    values = np.asarray(values, dtype=np.int64)
     if present.all():
-        return values.astype(np.int64)
-    return pa.array(values.astype(np.int64), mask=~present)
+        return values
+    return pa.array(values, mask=~present)
 
 
 
