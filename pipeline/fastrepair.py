@@ -1046,11 +1046,13 @@ class _SumModel:
         jrow = f[:, None] + span[None, :]                                  # rows whose residual uses x[f]
         valid = (jrow >= 0) & (jrow < n)
         rows = np.clip(jrow, 0, n - 1)
-        w = self.pr.weights_at(rows.ravel()).reshape(rows.shape + (2 * m_,))
         q = -span                                                          # offset of f seen from row j
         tap = np.clip(q + m_ - (q > 0), 0, 2 * m_ - 1)
-        a = np.where(q[None, :] == 0, 1.0, -np.take_along_axis(w, np.broadcast_to(tap[None, :, None], rows.shape + (1,)), -1)[..., 0])
-        a = np.where(valid & self.pr.usable[rows], a, 0.0)
+        pr = self.pr
+        # the weight of row j's predictor on x[f] (rows that are not usable get 0 below)
+        w_tap = pr.table[pr.left[rows], pr.right[rows], tap[None, :]]      # (c, 2M+1)
+        a = np.where(q[None, :] == 0, 1.0, -w_tap)
+        a = np.where(valid & pr.usable[rows], a, 0.0)
         iv = self.inv_var[rows] * valid
         rr = self.r[rows]
         cap = ROBUST_CAP**2
@@ -1061,6 +1063,17 @@ class _SumModel:
     def apply(self, f: np.ndarray, d: np.ndarray) -> None:
         self.x[f] += d
         self.r = self.pr.residuals(self.x)
+
+
+def _combine(v: np.ndarray) -> np.ndarray:
+    """(c, 256): ``v[:, 0, i0] + v[:, 1, i1] + v[:, 2, i2] + v[:, 3, i3]`` for every
+    combination of :data:`_COMBOS` (index ``64 i0 + 16 i1 + 4 i2 + i3``), from ``v``
+    (c, 4, 4), by broadcasting (no gathers), added in the order of ``sum`` over the
+    sensors (from 0: the same figures, a zero's sign included)."""
+    c = v.shape[0]
+    t = np.add(v[:, 0], 0.0)[:, :, None] + v[:, 1][:, None, :]                  # (c, 4, 4)
+    t = t[:, :, :, None] + v[:, 2][:, None, None, :]                             # (c, 4, 4, 4)
+    return (t[:, :, :, :, None] + v[:, 3][:, None, None, None, :]).reshape(c, 256)
 
 
 def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarray,
@@ -1139,8 +1152,8 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
         d = opt - (rw ^ cur)[:, :, None]                               # change from the current value
         g = np.stack([models[j].cost_change(cand, d[:, j, :].astype(float)) for j in range(4)], 1)   # (c, 4, 4)
         par = (opt - rw[:, :, None]) * w[None, :, None]                # parity change from the raw words
-        total = sum(g[:, j, _COMBOS[:, j]] for j in range(4)) + FLIP_THRESHOLD * nflip[None, :]
-        res = e[cand, None] + sum(par[:, j, _COMBOS[:, j]] for j in range(4))   # (c, 256)
+        total = _combine(g) + FLIP_THRESHOLD * nflip[None, :]
+        res = e[cand, None] + _combine(par)                            # (c, 256)
         ok = np.abs(res) <= PARITY_TOL_COUNTS
         # a combination must explain the parity; if none does better than the unexplained frame
         # (no flips, at PARITY_UNEXPLAINED_COST), the frame is left as recorded

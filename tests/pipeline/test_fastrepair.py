@@ -566,3 +566,17 @@ def test_class_gains_equal_the_per_frame_median_form(n):
         gain = by_class[pr.cls]
         assert gain[pr.edge].max() > 1.0
     assert np.array_equal(_apply_class_gains(scale.copy(), pr, _class_gains(x, pr)), scale * gain)
+
+
+def test_combine_is_the_sum_over_the_combinations():
+    """The group repair's scores of the 256 combinations by broadcasting equal the sum of
+    the gathered per-sensor terms they replaced, bit for bit (zeros' signs included)."""
+    from pipeline.fastrepair import _COMBOS, _combine
+
+    rng = np.random.default_rng(12)
+    v = rng.normal(size=(50, 4, 4)) * 10.0 ** rng.integers(-3, 4, size=(50, 4, 4))
+    v[:5] = -0.0                                            # the parity change of an unflipped sensor
+    v[5, :, 0] = [-0.0, -0.0, -0.0, 0.0]
+    ref = sum(v[:, j, _COMBOS[:, j]] for j in range(4))
+    got = _combine(v)
+    assert np.array_equal(got.view(np.int64), ref.view(np.int64))
