@@ -571,6 +571,31 @@ class _Predictor:
         r[~self.usable] = 0.0
         return r
 
+    def update(self, r: np.ndarray, x: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """``r`` (the :meth:`residuals` of ``x`` before it changed at ``frames``) made the
+        residuals of ``x`` again, in place, and returned.
+
+        Only the rows whose residual reads a changed frame (within ``HALF_TAPS`` of one)
+        are recomputed, each by the operations of :meth:`residuals` in the same order (the
+        interior filter's taps added from zero one by one; every edge frame by its design),
+        so the figures are those of a full recomputation; unusable rows stay 0.
+        """
+        n = x.size
+        m = HALF_TAPS
+        frames = np.asarray(frames, np.int64).ravel()
+        if frames.size == 0:
+            return r
+        rows = np.unique(np.clip(frames[:, None] + np.arange(-m, m + 1)[None, :], 0, n - 1))
+        j = rows[self.interior[rows]]
+        if j.size:
+            pred = np.zeros(j.size)
+            for o, h in zip(self.offsets.tolist(), self.h_int.tolist()):
+                pred += h * x[j + o]
+            r[j] = x[j] - pred
+        if self.edge.size:
+            r[self.edge] = x[self.edge] - np.einsum("nk,nk->n", self.edge_w, x[self.edge_g])
+        return r
+
 
 def _adaptive_table(x: np.ndarray, pr: _Predictor, exclude: np.ndarray) -> np.ndarray:
     """Interpolation weights fitted to the series itself (least squares), per neighbour class.
@@ -742,7 +767,8 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     if fit is None:
         base = _Predictor(np.asarray(seg_start, dtype=bool))
         fit = _fit_sum(x, base, _fixed_outliers(x, base))
-    pr, r, inv_var = fit.pr, fit.r, fit.inv_var
+    pr, inv_var = fit.pr, fit.inv_var
+    r = fit.r.copy()                                # updated in place below; the fit may be shared
     reach = 2 * m_
     for _ in range(passes):
         susp = np.abs(r) * np.sqrt(inv_var) > SUSPECT_SIGMAS
@@ -804,7 +830,7 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
         for f, d, m in changes:
             mask[f] ^= FLIP_MASKS[m]
             x[f] += d
-        r = pr.residuals(x)
+        r = pr.update(r, x, np.concatenate([f for f, _, _ in changes]))
     # a repair must explain its neighbourhood: where a residual above EXPLAIN_SIGMAS is left
     # within reach of a repaired frame, the anomaly was no flip (a transient): undo those repairs
     fixed = np.flatnonzero(mask)
@@ -1032,7 +1058,7 @@ class _SumModel:
     def __init__(self, x: np.ndarray, fit: _SumFit):
         self.x = np.array(x, dtype=np.float64)           # a copy: apply() moves it
         self.pr = fit.pr
-        self.r = fit.r
+        self.r = fit.r.copy()                           # updated in place by apply()
         self.inv_var = fit.inv_var
 
     def suspicious(self) -> np.ndarray:
@@ -1062,7 +1088,7 @@ class _SumModel:
 
     def apply(self, f: np.ndarray, d: np.ndarray) -> None:
         self.x[f] += d
-        self.r = self.pr.residuals(self.x)
+        self.r = self.pr.update(self.r, self.x, f)
 
 
 def _combine(v: np.ndarray) -> np.ndarray:

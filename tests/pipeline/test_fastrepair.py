@@ -580,3 +580,24 @@ def test_combine_is_the_sum_over_the_combinations():
     ref = sum(v[:, j, _COMBOS[:, j]] for j in range(4))
     got = _combine(v)
     assert np.array_equal(got.view(np.int64), ref.view(np.int64))
+
+
+def test_residual_update_equals_the_full_recomputation():
+    """After a few frames change, the residuals recomputed only around them equal those of
+    the whole series bit for bit (interior, edge and unusable rows; fixed and fitted weights)."""
+    from pipeline.fastrepair import _adaptive_table
+
+    rng = np.random.default_rng(13)
+    n = 900
+    t = np.arange(n) / NAV_HZ
+    x = gyro_group(t, 2.0, rng)[:, 2].astype(float)
+    seg = segment_starts(t, 1 / NAV_HZ)
+    seg[[3, 4, 30, 31, 33, 200, 207, 890]] = True                   # segments of 1, 2, 7 frames...
+    base = _Predictor(seg)
+    for pr in (base, base.with_table(_adaptive_table(x, base, np.zeros(n, bool)))):
+        y = x.copy()
+        r = pr.residuals(y)
+        for frames in ([0], [5, 6, 29], [31, 32, 200, 201, 450, 899], rng.choice(n, 40, replace=False)):
+            y[frames] += rng.choice([32.0, -4096.0, 4128.0], len(frames))
+            r = pr.update(r, y, np.asarray(frames))
+            assert np.array_equal(r.view(np.int64), pr.residuals(y).view(np.int64)), frames
