@@ -23,6 +23,7 @@ zero velocity.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -223,7 +224,7 @@ def _f(v, fmt):
 
 def _heading_0_360(h_deg: float, decimals: int) -> float:
     """A heading in [0, 360) as printed with ``decimals`` (-0.02 is 0.0, not -0.0 or 360.0)."""
-    if not np.isfinite(h_deg):
+    if not math.isfinite(h_deg):
         return h_deg
     h = round(float(h_deg) % 360.0, decimals)
     return 0.0 if h >= 360.0 else h + 0.0
@@ -330,21 +331,31 @@ def history_table(state: Rows, every_s: float, selected: bool = False) -> str:
     utc_col = state["utc"] if _has(state, "utc") else None
     if utc_col is not None and not isinstance(utc_col, np.ndarray):
         utc_col = list(utc_col)         # a frame's column: its own Timestamps (tz-aware)
+    # the printed rows' values as Python numbers (formatted as the numpy ones would be)
+    if utc_col is None:
+        utc_s = ["—"] * idx.size
+    elif isinstance(utc_col, np.ndarray) and utc_col.dtype.kind == "M":
+        utc_s = ["—" if s == "NaT" else s[11:22] for s in np.datetime_as_string(utc_col[idx], unit="ms").tolist()]
+    else:
+        utc_s = [utc_text(utc_col[i]) for i in idx]
+    t_l, lat, lon, alt, baro, vn, ve, hdg, pitch, roll = (
+        v[idx].tolist() for v in (t, lat, lon, alt, baro, vn, ve, hdg, pitch, roll))
+    dme_cols = [{f: cols[f"dme{k}_{f}"][idx].tolist() for f in ("valid", "freq_code", "freq_mhz", "channel", "range_m")}
+                if f"dme{k}_valid" in cols else None for k in range(3)]
     stations: dict = {}                 # frequency code -> catalog station (a search of the catalog each)
-    for i in idx:
-        utc_s = utc_text(utc_col[i] if utc_col is not None else None)
+    for r in range(idx.size):
         dme = []
-        for k in range(3):
-            if f"dme{k}_valid" in cols and bool(cols[f"dme{k}_valid"][i]):
-                code = int(cols[f"dme{k}_freq_code"][i])
+        for d in dme_cols:
+            if d is not None and bool(d["valid"][r]):
+                code = int(d["freq_code"][r])
                 if code not in stations:
                     stations[code] = station_by_code(code)
                 st = stations[code]
-                name = st.name if st else f"{cols[f'dme{k}_freq_mhz'][i]:.2f} MHz"
-                dme.append(f"{int(cols[f'dme{k}_channel'][i])}: {cols[f'dme{k}_range_m'][i] / NMI_M:.2f} {name}")
+                name = st.name if st else f"{d['freq_mhz'][r]:.2f} MHz"
+                dme.append(f"{int(d['channel'][r])}: {d['range_m'][r] / NMI_M:.2f} {name}")
         lines.append(
-            f"  {t[i]:8.0f} {utc_s:>11} {lat[i]:10.5f} {lon[i]:11.5f} {alt[i]:7.0f} {baro[i]:8.0f} "
-            f"{vn[i]:8.2f} {ve[i]:8.2f} {_heading_0_360(hdg[i], 2):8.2f} {pitch[i]:6.2f} {roll[i]:6.2f}  "
+            f"  {t_l[r]:8.0f} {utc_s[r]:>11} {lat[r]:10.5f} {lon[r]:11.5f} {alt[r]:7.0f} {baro[r]:8.0f} "
+            f"{vn[r]:8.2f} {ve[r]:8.2f} {_heading_0_360(hdg[r], 2):8.2f} {pitch[r]:6.2f} {roll[r]:6.2f}  "
             + "; ".join(dme))
     return "\n".join(lines)
 
