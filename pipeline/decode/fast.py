@@ -404,7 +404,7 @@ class FastStream:
         if res is None:
             res = fastrepair.unwrap_sum(b["raw"][name][idx], t[idx], seg, repair=self.repair,
                                         max_accel_counts_s2=max_accel_counts_s2(name, self.header))
-        counts = np.asarray(res.counts, np.int64).copy()
+        counts = np.asarray(res.counts, np.int64)         # the result's own array (not used after), changed in place
         garbled = (fastrepair.repair_flagged_garbles(counts, seg, b["bad"][idx])
                    if self.repair else np.zeros(idx.size, bool))
         n_ctx = int(np.searchsorted(idx, a))                 # frames of this sum already written
@@ -452,8 +452,10 @@ class FastStream:
         self._done[name] = self._done.get(name, 0) + part.frames
         # what the next solve aligns on: the frames of this sum among the next context
         c0 = int(np.searchsorted(idx, max(e - self.context, 0)))
-        tail_t = np.concatenate([carry.tail_t, t[idx[n_ctx:mine.stop]]]) if carry is not None else t[idx[:mine.stop]]
-        tail_c = np.concatenate([carry.tail_c, counts[n_ctx:mine.stop]]) if carry is not None else counts[:mine.stop]
+        # the last TAIL_FRAMES written frames (only those are gathered)
+        k0 = max(n_ctx if carry is not None else 0, mine.stop - TAIL_FRAMES)
+        tail_t = np.concatenate([carry.tail_t, t[idx[k0:mine.stop]]]) if carry is not None else t[idx[k0:mine.stop]]
+        tail_c = np.concatenate([carry.tail_c, counts[k0:mine.stop]]) if carry is not None else counts[k0:mine.stop]
         self._carry[name] = _Carry(counts=counts[c0:mine.stop], mask=res.flip_mask[c0:mine.stop].copy(),
                                    garbled=garbled[c0:mine.stop].copy(), tail_t=tail_t[-TAIL_FRAMES:],
                                    tail_c=tail_c[-TAIL_FRAMES:])
