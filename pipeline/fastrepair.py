@@ -777,19 +777,27 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
         cand = np.flatnonzero(running_max(susp.astype(np.uint8), 2 * m_ + 1) > 0)
         c1 = np.minimum(cand + 1, n - 1)
         # rows j = f + span around each candidate and the row coefficients of x
-        rows = np.clip(cand[:, None] + np.arange(-m_, m_ + 2)[None, :], 0, n - 1)      # (c, 2M+2)
-        valid = (cand[:, None] + np.arange(-m_, m_ + 2)[None, :] >= 0) & (cand[:, None] + np.arange(-m_, m_ + 2)[None, :] < n)
-        w_rows = pr.weights_at(rows.ravel()).reshape(rows.shape + (2 * m_,))
-        coef = np.concatenate([-w_rows[..., :m_], np.ones(rows.shape + (1,)), -w_rows[..., m_:]], axis=-1)
-        # coefficient of x[f] in row j is coef[j, f - j + M]; of x[f+1] is coef[j, f + 1 - j + M]
-        q0 = (m_ - np.arange(-m_, m_ + 2))[None, :].repeat(cand.size, 0)   # f - j + M
+        span = np.arange(-m_, m_ + 2)
+        jrow = cand[:, None] + span[None, :]
+        rows = np.clip(jrow, 0, n - 1)                                    # (c, 2M+2)
+        valid = (jrow >= 0) & (jrow < n)
+        # the coefficient of x[j + q - M] in row j's residual: 1 for q = M, else minus the
+        # row's weight on that tap (0 for a row that is not usable); only the two taps
+        # read, that of x[f] (q = f - j + M) and of x[f+1], gathered
+        usable_rows = pr.usable[rows]
+        left, right = pr.left[rows], pr.right[rows]
+
+        def coef_at(q):
+            tap = np.clip(np.where(q < m_, q, q - 1), 0, 2 * m_ - 1)
+            w = np.where(usable_rows, pr.table[left, right, tap[None, :]], 0.0)
+            return np.where(q[None, :] == m_, 1.0, -w)
+
+        q0 = m_ - span                                                    # f - j + M
         q1 = q0 + 1
-        ok0 = valid & (q0 >= 0) & (q0 <= 2 * m_)
-        ok1 = valid & (q1 >= 0) & (q1 <= 2 * m_) & (cand[:, None] + 1 < n)
-        ci = np.arange(cand.size)[:, None]
-        jj = np.arange(rows.shape[1])[None, :]
-        a0 = np.where(ok0, coef[ci, jj, np.clip(q0, 0, 2 * m_)], 0.0)      # A_f[j]
-        a1 = np.where(ok1, coef[ci, jj, np.clip(q1, 0, 2 * m_)], 0.0)      # A_{f+1}[j]
+        ok0 = valid & ((q0 >= 0) & (q0 <= 2 * m_))[None, :]
+        ok1 = valid & ((q1 >= 0) & (q1 <= 2 * m_))[None, :] & (cand[:, None] + 1 < n)
+        a0 = np.where(ok0, coef_at(q0), 0.0)                              # A_f[j]
+        a1 = np.where(ok1, coef_at(q1), 0.0)                              # A_{f+1}[j]
         iv = inv_var[rows] * valid
         rr = r[rows]
         cur = raw[cand] ^ mask[cand]
