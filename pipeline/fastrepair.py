@@ -890,6 +890,8 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     x : (n, 4) sums unwrapped inside segments.
     seg_start : (n,) segment starts.
     weights : (4,) parity weights (:func:`parity_weights`).
+    base : :func:`segment_geometry` of ``seg_start`` when made already (groups recorded
+        at the same frames share it).
 
     Returns
     -------
@@ -1110,8 +1112,18 @@ def _combine(v: np.ndarray) -> np.ndarray:
     return (t[:, :, :, :, None] + v[:, 3][:, None, None, None, :]).reshape(c, 256)
 
 
+def segment_geometry(seg_start: np.ndarray) -> "_Predictor":
+    """The segments' geometry and fixed-design predictor that :func:`repair_group_flips`
+    builds from ``seg_start`` (True at index 0): built once, it can serve every group
+    recorded at the same frames (``base``)."""
+    seg_start = np.asarray(seg_start, dtype=bool).copy()
+    if seg_start.size:
+        seg_start[0] = True
+    return _Predictor(seg_start)
+
+
 def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarray,
-                       passes: int = GROUP_PASSES) -> np.ndarray:
+                       passes: int = GROUP_PASSES, base: "_Predictor | None" = None) -> np.ndarray:
     """XOR masks (n, 4) repairing bit-5/12 flips in the four sums of one sensor kind.
 
     The parity of the totals, ``q = Σ w_j x_j`` (:func:`parity_weights`), is free of the
@@ -1142,6 +1154,7 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
     seg_start : (n,) bool, True at the first frame of each uniform segment.
     weights : (4,) parity weights.
     passes : maximum number of passes.
+    base : :func:`segment_geometry` of ``seg_start``, when made already (shared by groups).
 
     Returns
     -------
@@ -1156,7 +1169,10 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
     seg_start[0] = True
     x = _local_unwrap(raw, seg_start)
     e, usable = parity_departure(x, seg_start, weights)
-    base = _Predictor(seg_start)                                      # the segments' geometry, shared
+    if base is None:
+        base = _Predictor(seg_start)                                  # the segments' geometry, shared
+    elif base.n != n:
+        raise ValueError(f"repair_group_flips: geometry of {base.n} frames for {n} frames")
     xf = [x[:, j].astype(np.float64) for j in range(4)]
     outliers = [_fixed_outliers(xf[j], base) for j in range(4)]
     parity_susp = np.abs(e) > PARITY_SUSPECT_COUNTS
@@ -1223,6 +1239,7 @@ def unwrap_group(
     seg_start: np.ndarray | None = None,
     repair: bool = True,
     max_accel_counts_s2: float = 0.0,
+    base: "_Predictor | None" = None,
 ) -> list[SumResult]:
     """Repair (with the parity, :func:`repair_group_flips`) and unwrap four sums of one kind.
 
@@ -1231,6 +1248,8 @@ def unwrap_group(
     raw : (n, 4) recorded 16-bit words of the four sums, all recorded at the same frames.
     t_s, seg_start, repair, max_accel_counts_s2 : as for :func:`unwrap_sum`.
     weights : (4,) parity weights (:func:`parity_weights`).
+    base : :func:`segment_geometry` of ``seg_start`` when made already (groups recorded
+        at the same frames share it).
 
     Returns
     -------
@@ -1242,7 +1261,7 @@ def unwrap_group(
     if seg_start is None:
         dt = np.diff(t_s)
         seg_start = segment_starts(t_s, float(np.median(dt)) if dt.size else 1.0)
-    mask = repair_group_flips(raw, seg_start, weights) if repair else np.zeros(raw.shape, np.int64)
+    mask = repair_group_flips(raw, seg_start, weights, base=base) if repair else np.zeros(raw.shape, np.int64)
     return [unwrap_sum(raw[:, j], t_s, seg_start, max_accel_counts_s2=max_accel_counts_s2, flip_mask=mask[:, j])
             for j in range(4)]
 

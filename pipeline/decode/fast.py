@@ -243,6 +243,7 @@ class FastStream:
         self._sums: dict[str, SumReport] = {}
         self._weights: dict[str, np.ndarray] = {}
         self._seg_memo: list[tuple[np.ndarray, np.ndarray]] = []   # one solve's segments (_segments_of)
+        self._geo_memo: list = []                                  # ... and their geometry (_geometry_of)
 
     # -------------------------------------------------------------- pieces in, columns out
     def add(self, piece, block_unw: np.ndarray, block_t_s: np.ndarray | None = None) -> list[Columns]:
@@ -336,8 +337,10 @@ class FastStream:
                 continue
             idx = np.flatnonzero(present)
             raw = np.stack([b["raw"][nm][idx] for nm in names], 1)
-            res = fastrepair.unwrap_group(raw, b["t"][idx], self._parity_weights(kind), self._segments_of(b, idx), repair=self.repair,
-                                          max_accel_counts_s2=max_accel_counts_s2(kind, self.header))
+            seg = self._segments_of(b, idx)
+            res = fastrepair.unwrap_group(raw, b["t"][idx], self._parity_weights(kind), seg, repair=self.repair,
+                                          max_accel_counts_s2=max_accel_counts_s2(kind, self.header),
+                                          base=self._geometry_of(seg) if self.repair else None)
             out.update(zip(names, res))
         return out
 
@@ -360,6 +363,16 @@ class FastStream:
         self._seg_memo.append((idx, seg))
         return seg
 
+    def _geometry_of(self, seg: np.ndarray):
+        """:func:`pipeline.fastrepair.segment_geometry` of a solve's segments (one of
+        :meth:`_segments_of`'s), once for the groups recorded at the same frames."""
+        for known, geo in self._geo_memo:
+            if known is seg:
+                return geo
+        geo = fastrepair.segment_geometry(seg)
+        self._geo_memo.append((seg, geo))
+        return geo
+
     def _columns(self, b: dict, a: int, e: int) -> Columns:
         """FAST columns of the held frames a..e-1, and their report entries (into ``_sums``)."""
         c = Columns()
@@ -371,6 +384,7 @@ class FastStream:
         q_rep = np.zeros(e - a, np.int64)
         q_amb = np.zeros(e - a, bool)
         self._seg_memo = []
+        self._geo_memo = []
         grouped = self._groups(b)
         data = FastData(row=b["row"], frame=b["frame"], mtime_s=t, raw=b["raw"], present=b["present"])
         for name in self.names:
@@ -395,6 +409,7 @@ class FastStream:
         c.put("q_wrap_ambiguous", q_amb, "bool")
         c.put("q_bad_record", b["bad"][sl], "bool")
         self._seg_memo = []
+        self._geo_memo = []
         return c
 
     def _sum(self, name, col, b, idx, res, a, e, out, q_rep, q_amb) -> None:

@@ -259,6 +259,13 @@ def test_group_repair_under_strong_vibration_with_bursts(vib):
     for j, r in enumerate(res):
         assert np.array_equal(r.counts - r.counts[0], ck[:, j] - ck[0, j])
         assert r.n_ambiguous == 0
+    if vib == 1.0:                  # a geometry made once (shared by the groups of a solve): the same repair
+        from pipeline.fastrepair import repair_group_flips, segment_geometry
+
+        raw = bad[keep] & 0xFFFF
+        assert np.array_equal(repair_group_flips(raw, seg, parity_weights(axes), base=segment_geometry(seg)), got)
+        with pytest.raises(ValueError, match="geometry of 10 frames"):
+            repair_group_flips(raw, seg, parity_weights(axes), base=segment_geometry(seg[:10]))
     # the sums' own predictors, fitted to their vibration, tell sensors 1-3 apart: one flip of 32
     # in sensor 1 and one in sensor 2 at the same frame of equal sign look the same to the parity
     # as nothing at all if the signs are opposite: both still found (covered above by the bursts)
