@@ -319,16 +319,21 @@ def _exact_null_space(lo: int, ro: int) -> tuple[np.ndarray, np.ndarray, int]:
     return sel, np.linalg.svd(cmat)[2][deg + 1 :].T, deg
 
 
-def _chunk_medians(values: np.ndarray) -> np.ndarray:
+def _chunk_medians(values: np.ndarray, overwrite: bool = False) -> np.ndarray:
     """Median of the finite values of each row of ``values`` (2-D), NaN for a row without one.
 
     The same figures as ``np.nanmedian(values, axis=1)`` (the mean of the two middle
     values for an even count), vectorised: NaN sorts last, so the middle of the first
     ``count`` sorted values is picked by index.  A row whose largest sorted value is
     finite is all finite, its middle at a fixed index (the common case: one pass); only
-    the other rows count their finite values.
+    the other rows count their finite values.  ``overwrite``: sort ``values`` in place
+    (a temporary of the caller's: no copy of it).
     """
-    srt = np.sort(values, axis=1)
+    if overwrite:
+        values.sort(axis=1)
+        srt = values
+    else:
+        srt = np.sort(values, axis=1)
     rows, width = values.shape
     if width == 0:
         return np.full(rows, np.nan)
@@ -477,7 +482,7 @@ def _local_scale(absr: np.ndarray, valid: np.ndarray) -> np.ndarray:
     padded[n:] = np.nan
     padded[:n] = absr
     np.copyto(padded[:n], np.nan, where=~valid)
-    med = _chunk_medians(padded.reshape(nchunk, SIGMA_CHUNK_FRAMES))
+    med = _chunk_medians(padded.reshape(nchunk, SIGMA_CHUNK_FRAMES), overwrite=True)
     med = _fill_nan(short_rolling_median(med, SIGMA_CHUNKS))
     if not np.isfinite(med).all():
         med = np.full(nchunk, SIGMA_FLOOR_COUNTS / 1.4826)
@@ -922,8 +927,8 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     padded = np.full(nchunk * SIGMA_CHUNK_FRAMES, np.nan)
     padded[:n] = p
     chunks = padded.reshape(nchunk, SIGMA_CHUNK_FRAMES)
-    drift = _chunk_medians(chunks)
-    spread = _chunk_medians(np.abs(chunks - drift[:, None]))
+    drift = _chunk_medians(chunks, overwrite=True)          # each chunk's values sorted in place
+    spread = _chunk_medians(np.abs(chunks - drift[:, None]), overwrite=True)
     usable &= np.repeat((spread <= PARITY_MAX_SPREAD_COUNTS) | ~np.isfinite(spread), SIGMA_CHUNK_FRAMES)[:n]
     # a drift of more than PARITY_DRIFT_COUNTS per frame is taken out before the median
     step = np.repeat(np.where(np.abs(drift) > PARITY_DRIFT_COUNTS, drift, 0.0), SIGMA_CHUNK_FRAMES)[:n]

@@ -371,6 +371,7 @@ def test_chunk_medians_match_nanmedian():
             warnings.simplefilter("ignore", RuntimeWarning)
             ref = np.nanmedian(np.where(np.isinf(v), np.nan, v), axis=1)
         assert np.array_equal(_chunk_medians(v), ref, equal_nan=True), width
+        assert np.array_equal(_chunk_medians(v.copy(), overwrite=True), ref, equal_nan=True), width
 
 
 def test_rolling_median_refuses_an_even_window():
