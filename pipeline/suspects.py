@@ -39,30 +39,44 @@ SPIKE_TOLERANCES = {
 DCM_NORM_TOL = 0.01                          #: | |row| - 1 | and |row1 . row2| beyond this: suspect
 
 
-def _spike_mask(steps, dt, pred_prev=None, pred_next=None, *, tol, acc, rate_max):
-    """Rows that are one-row outliers of a series given by its ``steps`` (n - 1).
+def _spike_masks(steps, dt, pred_prev, pred_next, tol, acc, rate_max) -> np.ndarray:
+    """Rows that are one-row outliers of several series at once: (k, n) from their
+    ``steps`` (k, n - 1).
 
-    ``pred_prev[j]`` / ``pred_next[j]`` are step j predicted from row j / row j + 1 (a
-    rate word times ``dt``; zero when there is none); see :data:`SPIKE_TOLERANCES`.
+    ``pred_prev[i, j]`` / ``pred_next[i, j]`` are step j of series i predicted from row
+    j / row j + 1 (a rate word times ``dt``; zero when there is none); ``tol``, ``acc``,
+    ``rate_max`` (k,) each series' bounds; see :data:`SPIKE_TOLERANCES`.  Elementwise,
+    so each row is what the series alone gives.
     """
-    m = steps.size
-    out = np.zeros(m + 1, bool)
+    k, m = steps.shape
+    out = np.zeros((k, m + 1), bool)
     if m < 2:
         return out
-    pp = np.zeros(m) if pred_prev is None else pred_prev
-    pn = np.zeros(m) if pred_next is None else pred_next
+    pp, pn = pred_prev, pred_next
+    tol, acc, rate_max = (np.asarray(v, float)[:, None] for v in (tol, acc, rate_max))
     lim = tol + acc * dt**2
     lim_end = 2.0 * lim + rate_max * dt
     e_l = np.nan_to_num(steps - pp, nan=np.inf)          # step j from row j's rate
     e_r = np.nan_to_num(steps - pn, nan=np.inf)          # step j from row j+1's rate
-    a, b = e_l[:-1], e_r[1:]                            # row k = 1..n-2: into it, out of it
+    a, b = e_l[:, :-1], e_r[:, 1:]                      # row k = 1..n-2: into it, out of it
     with np.errstate(invalid="ignore"):
-        pair = np.abs(steps[:-1] + steps[1:] - pp[:-1] - pn[1:])
-        out[1:-1] = (np.abs(a) > lim[:-1]) & (np.abs(b) > lim[1:]) & (np.sign(a) != np.sign(b)) \
+        pair = np.abs(steps[:, :-1] + steps[:, 1:] - pp[:, :-1] - pn[:, 1:])
+        out[:, 1:-1] = (np.abs(a) > lim[:, :-1]) & (np.abs(b) > lim[:, 1:]) & (np.sign(a) != np.sign(b)) \
             & (pair <= 0.5 * np.minimum(np.abs(a), np.abs(b)))
-        out[0] = (abs(e_r[0]) > lim_end[0]) & (abs(e_l[1]) <= lim[1])
-        out[-1] = (abs(e_l[-1]) > lim_end[-1]) & (abs(e_r[-2]) <= lim[-2])
+        out[:, 0] = (np.abs(e_r[:, 0]) > lim_end[:, 0]) & (np.abs(e_l[:, 1]) <= lim[:, 1])
+        out[:, -1] = (np.abs(e_l[:, -1]) > lim_end[:, -1]) & (np.abs(e_r[:, -2]) <= lim[:, -2])
     return out
+
+
+def _spike_mask(steps, dt, pred_prev=None, pred_next=None, *, tol, acc, rate_max):
+    """Rows that are one-row outliers of a series given by its ``steps`` (n - 1)
+    (:func:`_spike_masks` of one series; a prediction not given is zero)."""
+    steps = np.asarray(steps, float)
+    zero = np.zeros(steps.size)
+    pp = zero if pred_prev is None else pred_prev
+    pn = zero if pred_next is None else pred_next
+    return _spike_masks(steps[None, :], dt, np.asarray(pp, float)[None, :], np.asarray(pn, float)[None, :],
+                        [tol], [acc], [rate_max])[0]
 
 
 def value_suspects(rows) -> dict[str, np.ndarray]:
@@ -75,7 +89,7 @@ def value_suspects(rows) -> dict[str, np.ndarray]:
     velocities, baro altitude and attitude against their neighbours with the physical
     bounds of :data:`SPIKE_TOLERANCES`; the DCM rows must stay unit length and
     orthogonal and its elements must not spike.  A non-finite value is suspect.  All
-    vectorised (one pass of numpy per field).
+    vectorised: every series' steps stacked and tested at once (:func:`_spike_masks`).
     """
     def col(c):
         return np.asarray(rows[c], float) if c in rows else None
@@ -86,53 +100,61 @@ def value_suspects(rows) -> dict[str, np.ndarray]:
     if n == 0:
         return out
     dt = np.diff(t)
+    zero = np.zeros(n - 1)
+    series = []                       # (output name, steps, pred_prev, pred_next, bounds, rows always suspect)
+
+    def add(name, steps, bounds, pp=zero, pn=zero, bad=None):
+        series.append((name, np.asarray(steps, float), pp, pn, bounds, bad))
+
     lat, lon = col("lat_deg"), col("lon_deg")
     if lat is not None and lon is not None:
         bad = ~(np.isfinite(lat) & np.isfinite(lon) & (np.abs(lat) <= 90.0))
         la, lo = np.where(bad, 0.0, lat), np.where(bad, 0.0, lon)
         step_n, step_e = geodesy.ne_offset_m(la[1:], lo[1:], la[:-1], lo[:-1])
-        tol, acc, vmax = SPIKE_TOLERANCES["position"]
         for name, step, vc in (("lat_deg", step_n, "vn_mps"), ("lon_deg", step_e, "ve_mps")):
             v = col(vc)
             v = np.zeros(n) if v is None else np.nan_to_num(v)
-            out[name] = bad | _spike_mask(np.asarray(step, float), dt, v[:-1] * dt, v[1:] * dt,
-                                          tol=tol, acc=acc, rate_max=vmax)
+            add(name, step, SPIKE_TOLERANCES["position"], v[:-1] * dt, v[1:] * dt, bad)
     alt, vu = col("alt_m"), col("vu_mps")
     if alt is not None:
-        tol, acc, vmax = SPIKE_TOLERANCES["alt_m"]
         v = np.zeros(n) if vu is None else np.nan_to_num(vu)
-        if vu is None:                   # no vertical velocity: the bounds of the baro altitude
-            tol, acc, vmax = SPIKE_TOLERANCES["baro_alt_m"]
-        out["alt_m"] = ~np.isfinite(alt) | _spike_mask(np.diff(alt), dt, v[:-1] * dt, v[1:] * dt,
-                                                       tol=tol, acc=acc, rate_max=vmax)
+        # no vertical velocity: the bounds of the baro altitude
+        add("alt_m", np.diff(alt), SPIKE_TOLERANCES["alt_m" if vu is not None else "baro_alt_m"],
+            v[:-1] * dt, v[1:] * dt, ~np.isfinite(alt))
     b = col("baro_alt_m")
     if b is not None:
-        tol, acc, vmax = SPIKE_TOLERANCES["baro_alt_m"]
-        out["baro_alt_m"] = ~np.isfinite(b) | _spike_mask(np.diff(b), dt, tol=tol, acc=acc, rate_max=vmax)
-    tol, acc, vmax = SPIKE_TOLERANCES["velocity"]
+        add("baro_alt_m", np.diff(b), SPIKE_TOLERANCES["baro_alt_m"], bad=~np.isfinite(b))
     for c in ("vn_mps", "ve_mps", "vu_mps"):
         v = col(c)
         if v is not None:
-            out[c] = ~np.isfinite(v) | _spike_mask(np.diff(v), dt, tol=tol, acc=acc, rate_max=vmax)
-    tol, acc, vmax = SPIKE_TOLERANCES["attitude"]
+            add(c, np.diff(v), SPIKE_TOLERANCES["velocity"], bad=~np.isfinite(v))
     for c in ("roll_deg", "pitch_deg", "heading_deg", "wander_deg"):
         a = col(c)
         if a is not None:
-            step = (np.diff(a) + 180.0) % 360.0 - 180.0
-            out[c] = ~np.isfinite(a) | _spike_mask(step, dt, tol=tol, acc=acc, rate_max=vmax)
+            add(c, (np.diff(a) + 180.0) % 360.0 - 180.0, SPIKE_TOLERANCES["attitude"], bad=~np.isfinite(a))
     names = ("c11", "c12", "c13", "c21", "c22", "c23")
+    dcm = None
     if all(c in rows for c in names):
         d = np.column_stack([col(c) for c in names])
         r1, r2 = d[:, :3], d[:, 3:]
         with np.errstate(invalid="ignore"):
-            m = ~np.isfinite(d).all(axis=1)
-            m |= (np.abs(np.linalg.norm(r1, axis=1) - 1.0) > DCM_NORM_TOL) \
+            dcm = ~np.isfinite(d).all(axis=1)
+            dcm |= (np.abs(np.linalg.norm(r1, axis=1) - 1.0) > DCM_NORM_TOL) \
                 | (np.abs(np.linalg.norm(r2, axis=1) - 1.0) > DCM_NORM_TOL) \
                 | (np.abs(np.einsum("ij,ij->i", r1, r2)) > DCM_NORM_TOL)
-        tol, acc, vmax = SPIKE_TOLERANCES["dcm"]
         for j in range(6):
-            m |= _spike_mask(np.diff(d[:, j]), dt, tol=tol, acc=acc, rate_max=vmax)
-        out["dcm"] = m
+            add("dcm", np.diff(d[:, j]), SPIKE_TOLERANCES["dcm"])
+    if not series:
+        return out
+    masks = _spike_masks(np.stack([s[1] for s in series]), dt, np.stack([s[2] for s in series]),
+                         np.stack([s[3] for s in series]), *zip(*(s[4] for s in series)))
+    for (name, *_, bad), m in zip(series, masks):
+        if name == "dcm":
+            dcm |= m
+        else:
+            out[name] = m if bad is None else bad | m
+    if dcm is not None:
+        out["dcm"] = dcm
     return out
 
 

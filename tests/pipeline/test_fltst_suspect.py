@@ -164,3 +164,24 @@ def test_yprgrf_breaks_the_line_at_the_suspect_row(short_pair):
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_stacked_spike_test_is_each_series_alone():
+    """The series tested together (one stack, their own bounds per row) give the masks each
+    gives alone, and find the spikes planted in them."""
+    from pipeline.suspects import SPIKE_TOLERANCES, _spike_mask, _spike_masks
+
+    rng = np.random.default_rng(3)
+    n = 300
+    dt = rng.uniform(0.9, 1.1, n - 1)
+    bounds = [SPIKE_TOLERANCES[k] for k in ("velocity", "attitude", "baro_alt_m")]
+    series = np.cumsum(rng.normal(size=(3, n)), axis=1)
+    series[:, [40, 41, 200]] += [[50.0], [-80.0], [400.0]]            # one-row (and a two-row) jumps
+    series[1, 77] = np.nan
+    steps = np.diff(series, axis=1)
+    pp = rng.normal(size=(3, n - 1)) * 0.1
+    pn = rng.normal(size=(3, n - 1)) * 0.1
+    got = _spike_masks(steps, dt, pp, pn, *zip(*bounds))
+    for i, (tol, acc, vmax) in enumerate(bounds):
+        assert np.array_equal(got[i], _spike_mask(steps[i], dt, pp[i], pn[i], tol=tol, acc=acc, rate_max=vmax))
+    assert got[:, 200].all() and not got[:, 150].any()
