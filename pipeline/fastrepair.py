@@ -951,9 +951,10 @@ def segment_median(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int) -> np.
     the middle, for finite ``q``; no compiled code on a clean tape's path, see
     :func:`short_rolling_median`).  Vectorised in three parts:
 
-    * every sample's centred window ``q[i - k : i + k + 1]`` as ``2 k + 1`` shifted
-      slices of ``q`` (padded by ``k`` values at each end), no gather: right wherever
-      the window lies inside the sample's segment;
+    * every sample's centred window ``q[i - k : i + k + 1]`` as shifted slices of ``q``
+      (padded by ``k`` values at each end), no gather, two samples at a time
+      (:func:`_window_medians`): right wherever the window lies inside the sample's
+      segment;
     * a sample within ``k`` of an end of a segment of at least ``2 k + 1`` frames has
       the window of the segment's first or last full window: that sample's median,
       copied;
@@ -973,7 +974,7 @@ def segment_median(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int) -> np.
     # in blocks of samples, so that the network's temporaries stay bounded
     for s in range(0, n, MEDIAN_BLOCK):
         e = min(s + MEDIAN_BLOCK, n)
-        out[s:e] = select_middle([padded[s + j : e + j] for j in range(2 * k + 1)])
+        out[s:e] = _window_medians(padded, s, e, k)
     moved = np.flatnonzero((centre != idx) & ~short)
     out[moved] = out[centre[moved]]               # a centre of a long segment is its own centre
     few = np.flatnonzero(short)
@@ -994,13 +995,45 @@ def select_middle(cols: list[np.ndarray]) -> np.ndarray:
     v = list(cols)
     if len(v) % 2 != 1:
         raise ValueError(f"select_middle: {len(v)} inputs, need an odd number")
-    for i, j, keep_lo, keep_hi in _median_network(len(v)):
+    steps, (slot,) = _selection_network(len(v), (len(v) // 2,))
+    return _apply_network(v, steps)[slot]
+
+
+def _apply_network(v: list, steps) -> list:
+    """The wires ``v`` after the compare-exchange ``steps`` of :func:`_selection_network`."""
+    v = list(v)
+    for i, j, keep_lo, keep_hi in steps:
         a, b = v[i], v[j]
         if keep_lo:
             v[i] = np.minimum(a, b)
         if keep_hi:
             v[j] = np.maximum(a, b)
-    return v[len(v) // 2]
+    return v
+
+
+def _window_medians(padded: np.ndarray, s: int, e: int, k: int) -> np.ndarray:
+    """Median of ``padded[i : i + 2 k + 1]`` for i = s..e-1 (finite values), two at a time.
+
+    The windows of i and i + 1 share the ``2 k`` values ``padded[i + 1 : i + 2 k + 1]``;
+    with ``lo``, ``hi`` their values of rank k - 1 and k (:func:`_selection_network`, on
+    every other i at once), the middle of the shared values and one more value ``a``
+    is ``max(lo, min(a, hi))`` (a below ``lo`` leaves ``lo`` in the middle, above ``hi``
+    leaves ``hi``): the same value :func:`select_middle` picks, at half its comparisons.
+    """
+    cnt = e - s
+    if k == 0:
+        return padded[s:e].copy()
+    out = np.empty(cnt)
+    m = cnt // 2
+    if m:
+        steps, (lo_slot, hi_slot) = _selection_network(2 * k, (k - 1, k))
+        shared = _apply_network([padded[s + 1 + j : s + 1 + j + 2 * m : 2] for j in range(2 * k)], steps)
+        lo, hi = shared[lo_slot], shared[hi_slot]
+        out[0 : 2 * m : 2] = np.maximum(lo, np.minimum(padded[s : s + 2 * m : 2], hi))
+        out[1 : 2 * m : 2] = np.maximum(lo, np.minimum(padded[s + 2 * k + 1 : s + 2 * k + 1 + 2 * m : 2], hi))
+    if cnt % 2:
+        out[-1] = select_middle([padded[e - 1 + j : e + j] for j in range(2 * k + 1)])[0]
+    return out
 
 
 def _batcher_pairs(lo: int, hi: int):
@@ -1024,12 +1057,21 @@ def _batcher_pairs(lo: int, hi: int):
 
 @functools.cache
 def _median_network(size: int) -> tuple[tuple[int, int, bool, bool], ...]:
-    """The steps (i, j, keep_min, keep_max) selecting the middle of ``size`` (odd) inputs.
+    """The steps (i, j, keep_min, keep_max) selecting the middle of ``size`` (odd) inputs
+    (:func:`_selection_network` of rank ``size // 2``)."""
+    return _selection_network(size, (size // 2,))[0]
+
+
+@functools.cache
+def _selection_network(size: int, ranks: tuple[int, ...]) -> tuple[tuple[tuple[int, int, bool, bool], ...],
+                                                                   tuple[int, ...]]:
+    """The steps (i, j, keep_min, keep_max) selecting the values of ``ranks`` (0: the
+    smallest) of ``size`` inputs, and the wire holding each.
 
     Batcher's network on the next power of two; the wires from ``size`` on hold +inf
-    (so the middle of the real inputs stays at index ``size // 2``), and a step with a
+    (so rank r of the real inputs ends on the wire of rank r), and a step with a
     +inf wire is resolved here: a no-op when it is the upper wire, a swap of the wire
-    names otherwise.  Then, from the output backwards, only the steps whose result is
+    names otherwise.  Then, from the outputs backwards, only the steps whose result is
     read later are kept, and of each only the half (minimum, maximum) that is read.
     """
     n2 = 1 << max(size - 1, 1).bit_length()
@@ -1044,15 +1086,15 @@ def _median_network(size: int) -> tuple[tuple[int, int, bool, bool], ...]:
             continue
         steps.append((a, b))                                # slots a, b: min to a, max to b
     # in slot terms: after a step, slot a holds the minimum and slot b the maximum
-    out = name[size // 2]
-    need = {out}
+    outs = tuple(name[r] for r in ranks)
+    need = set(outs)
     kept = []
     for a, b in reversed(steps):
         ka, kb = a in need, b in need
         if ka or kb:
             kept.append((a, b, ka, kb))
             need |= {a, b}
-    return tuple(reversed(kept))
+    return tuple(reversed(kept)), outs
 
 
 def segment_median_step(q, lo: int, hi: int, i: int, k: int) -> float:

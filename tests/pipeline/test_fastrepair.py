@@ -609,3 +609,22 @@ def test_residual_update_equals_the_full_recomputation():
             y[frames] += rng.choice([32.0, -4096.0, 4128.0], len(frames))
             r = pr.update(r, y, np.asarray(frames))
             assert np.array_equal(r.view(np.int64), pr.residuals(y).view(np.int64)), frames
+
+
+def test_window_medians_two_at_a_time_equal_the_sorted_middle():
+    """The sliding medians taken in pairs (the shared values' two middle ranks, then one more
+    value each) equal the middle of each sorted window, ties included, for odd and even
+    counts; the selection network's wires hold the ranks asked for."""
+    from pipeline.fastrepair import _apply_network, _selection_network, _window_medians
+
+    rng = np.random.default_rng(14)
+    for k in (0, 1, 2, 6, 7):
+        padded = np.round(rng.normal(size=60 + 2 * k) * 2.0)
+        for s, e in ((0, 60), (3, 40), (5, 6), (10, 10)):
+            want = [np.sort(padded[i:i + 2 * k + 1])[k] for i in range(s, e)]
+            assert np.array_equal(_window_medians(padded, s, e, k), want), (k, s, e)
+    x = np.round(rng.normal(size=(12, 500)) * 2.0)
+    steps, slots = _selection_network(12, (5, 6))
+    got = _apply_network(list(x), steps)
+    srt = np.sort(x, axis=0)
+    assert np.array_equal(got[slots[0]], srt[5]) and np.array_equal(got[slots[1]], srt[6])
