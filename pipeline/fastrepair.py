@@ -751,7 +751,8 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
 
     Parameters
     ----------
-    counts : (n,) int64 sums unwrapped inside segments (any offset per segment).
+    counts : (n,) sums unwrapped inside segments (any offset per segment; int64, or
+        those integers as float64).
     raw : (n,) recorded 16-bit words.
     seg_start : (n,) bool, True at the first frame of each uniform segment.
     passes : maximum number of search passes.
@@ -1113,10 +1114,11 @@ class _SumModel:
     """
 
     def __init__(self, x: np.ndarray, fit: _SumFit):
-        self.x = np.array(x, dtype=np.float64)           # a copy: apply() moves it
+        self.x = np.asarray(x, dtype=np.float64)        # the caller's values and residuals,
         self.pr = fit.pr
-        self.r = fit.r.copy()                           # updated in place by apply()
+        self.r = fit.r                                  # copied by the first apply() (which moves them)
         self.inv_var = fit.inv_var
+        self._own = False
 
     def suspicious(self) -> np.ndarray:
         return np.abs(self.r) * np.sqrt(self.inv_var) > SUSPECT_SIGMAS
@@ -1144,6 +1146,8 @@ class _SumModel:
         return new - old[:, None]
 
     def apply(self, f: np.ndarray, d: np.ndarray) -> None:
+        if not self._own:
+            self.x, self.r, self._own = self.x.copy(), self.r.copy(), True
         self.x[f] += d
         self.r = self.pr.update(self.r, self.x, f)
 
@@ -1230,7 +1234,7 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
             # the parity suspects no other frame (e is 0 where the parity is not usable)
             own = fits[j] if np.array_equal(outliers[j], outliers[j] | parity_susp) else \
                 _fit_sum(xf[j], base, outliers[j])
-            mask[~usable, j] = repair_flips(x[:, j], raw[:, j], seg_start, fit=own)[~usable]
+            mask[~usable, j] = repair_flips(xf[j], raw[:, j], seg_start, fit=own)[~usable]
     models = [_SumModel(xf[j], fits[j]) for j in range(4)]
     w = np.asarray(weights, float)
     reach = 2 * HALF_TAPS
@@ -1397,8 +1401,7 @@ def unwrap_sum(
     -------
     SumResult
     """
-    raw = np.asarray(raw).astype(np.int64)
-    raw &= 0xFFFF
+    raw = np.asarray(raw, dtype=np.int64) & 0xFFFF
     t_s = np.asarray(t_s, dtype=float)
     n = raw.size
     if seg_start is None:
