@@ -336,9 +336,11 @@ class FastStream:
             if not present.any() or not all(np.array_equal(b["present"][nm], present) for nm in names[1:]):
                 continue
             idx = np.flatnonzero(present)
-            raw = np.stack([b["raw"][nm][idx] for nm in names], 1)
+            every = idx.size == present.size                  # recorded in every held frame: no gathers
+            raw = np.stack([b["raw"][nm] if every else b["raw"][nm][idx] for nm in names], 1)
             seg = self._segments_of(b, idx)
-            res = fastrepair.unwrap_group(raw, b["t"][idx], self._parity_weights(kind), seg, repair=self.repair,
+            res = fastrepair.unwrap_group(raw, b["t"] if every else b["t"][idx], self._parity_weights(kind), seg,
+                                          repair=self.repair,
                                           max_accel_counts_s2=max_accel_counts_s2(kind, self.header),
                                           base=self._geometry_of(seg) if self.repair else None)
             out.update(zip(names, res))
@@ -420,7 +422,8 @@ class FastStream:
             res = fastrepair.unwrap_sum(b["raw"][name][idx], t[idx], seg, repair=self.repair,
                                         max_accel_counts_s2=max_accel_counts_s2(name, self.header))
         counts = np.asarray(res.counts, np.int64)         # the result's own array (not used after), changed in place
-        garbled = (fastrepair.repair_flagged_garbles(counts, seg, b["bad"][idx])
+        every = idx.size == b["bad"].size                    # recorded in every held frame: idx is 0..n-1
+        garbled = (fastrepair.repair_flagged_garbles(counts, seg, b["bad"] if every else b["bad"][idx])
                    if self.repair else np.zeros(idx.size, bool))
         n_ctx = int(np.searchsorted(idx, a))                 # frames of this sum already written
         mine = slice(n_ctx, int(np.searchsorted(idx, e)))
@@ -434,7 +437,11 @@ class FastStream:
         elif carry is not None and carry.tail_t.size:
             bridge = self._bridge(name, carry, t[idx], counts, seg, b, idx, gbase)
             counts += bridge.info.chosen_counts + int(carry.tail_c[-1]) - counts[0]
-        out[idx[mine] - a] = counts[mine]
+        m0, m1 = mine.start, mine.stop
+        if m1 > m0 and idx[m1 - 1] - idx[m0] == m1 - 1 - m0:    # consecutive frames: a slice
+            out[idx[m0] - a:idx[m1 - 1] - a + 1] = counts[mine]
+        else:
+            out[idx[mine] - a] = counts[mine]
         rep = np.flatnonzero(res.flip_mask[mine]) + n_ctx
         gar = np.flatnonzero(garbled[mine]) + n_ctx
         q_rep[idx[rep] - a] += 1
