@@ -516,8 +516,10 @@ class _Predictor:
         starts = np.flatnonzero(seg_start)
         ends = np.append(starts[1:], n)
         idx = np.arange(n)
-        self.left = np.minimum(HALF_TAPS, idx - starts[seg_id])
-        self.right = np.minimum(HALF_TAPS, ends[seg_id] - 1 - idx)
+        #: each frame's segment [seg_lo, seg_hi)
+        self.seg_lo, self.seg_hi = starts[seg_id], ends[seg_id]
+        self.left = np.minimum(HALF_TAPS, idx - self.seg_lo)
+        self.right = np.minimum(HALF_TAPS, self.seg_hi - 1 - idx)
         self.usable = (self.left + self.right) >= 2
         self.interior = (self.left == HALF_TAPS) & (self.right == HALF_TAPS)
         self.edge = np.flatnonzero(~self.interior & self.usable)
@@ -888,7 +890,8 @@ def _local_unwrap(raw: np.ndarray, seg_start: np.ndarray) -> np.ndarray:
     return np.cumsum(inc, axis=0, out=inc)
 
 
-def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray,
+                     base: "_Predictor | None" = None) -> tuple[np.ndarray, np.ndarray]:
     """Departure of each frame's parity of totals from its running median.
 
     Parameters
@@ -896,8 +899,8 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     x : (n, 4) sums unwrapped inside segments.
     seg_start : (n,) segment starts.
     weights : (4,) parity weights (:func:`parity_weights`).
-    base : :func:`segment_geometry` of ``seg_start`` when made already (groups recorded
-        at the same frames share it).
+    base : :func:`segment_geometry` of ``seg_start`` when made already (its segment bounds
+        are used).
 
     Returns
     -------
@@ -913,10 +916,13 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     """
     n = x.shape[0]
     q = x.astype(np.float64) @ np.asarray(weights, float)
-    seg_id = np.cumsum(seg_start) - 1
-    starts = np.flatnonzero(seg_start)
-    ends = np.append(starts[1:], n)
-    lo, hi = starts[seg_id], ends[seg_id]
+    if base is not None:
+        lo, hi = base.seg_lo, base.seg_hi
+    else:
+        seg_id = np.cumsum(seg_start) - 1
+        starts = np.flatnonzero(seg_start)
+        ends = np.append(starts[1:], n)
+        lo, hi = starts[seg_id], ends[seg_id]
     usable = (hi - lo) >= MIN_PARITY_SEGMENT
     # the parity must hold: its increments stay within the quantisation around a slow drift
     # (residual biases; a sensor's bias failure).  Where they do not (sums of sensors that
@@ -1219,11 +1225,11 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
         return mask
     seg_start[0] = True
     x = _local_unwrap(raw, seg_start)
-    e, usable = parity_departure(x, seg_start, weights)
     if base is None:
         base = _Predictor(seg_start)                                  # the segments' geometry, shared
     elif base.n != n:
         raise ValueError(f"repair_group_flips: geometry of {base.n} frames for {n} frames")
+    e, usable = parity_departure(x, seg_start, weights, base)
     xf = [x[:, j].astype(np.float64) for j in range(4)]
     outliers = [_fixed_outliers(xf[j], base) for j in range(4)]
     parity_susp = np.abs(e) > PARITY_SUSPECT_COUNTS
