@@ -778,8 +778,9 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     pr, inv_var = fit.pr, fit.inv_var
     r = fit.r.copy()                                # updated in place below; the fit may be shared
     reach = 2 * m_
+    inv_sd = np.sqrt(inv_var)
     for _ in range(passes):
-        susp = np.abs(r) * np.sqrt(inv_var) > SUSPECT_SIGMAS
+        susp = np.abs(r) * inv_sd > SUSPECT_SIGMAS
         if not susp.any():
             break
         cand = np.flatnonzero(running_max(susp.astype(np.uint8), 2 * m_ + 1) > 0)
@@ -851,7 +852,7 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     # within reach of a repaired frame, the anomaly was no flip (a transient): undo those repairs
     fixed = np.flatnonzero(mask)
     if fixed.size:
-        z = np.abs(r) * np.sqrt(inv_var)
+        z = np.abs(r) * inv_sd
         zmax = running_max(z, 2 * m_ + 1)          # z >= 0: as with 0 beyond the ends
         undo = fixed[zmax[fixed] > EXPLAIN_SIGMAS]
         mask[undo] = 0
