@@ -928,12 +928,12 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray,
     # the parity must hold: its increments stay within the quantisation around a slow drift
     # (residual biases; a sensor's bias failure).  Where they do not (sums of sensors that
     # are no ortho-skew group, an open or hard-over sensor) it says nothing
-    p = np.full(n, np.nan)
-    p[1:] = np.diff(q)
-    p[seg_start | ~usable] = np.nan
     nchunk = -(-n // SIGMA_CHUNK_FRAMES)
-    padded = np.full(nchunk * SIGMA_CHUNK_FRAMES, np.nan)
-    padded[:n] = p
+    padded = np.empty(nchunk * SIGMA_CHUNK_FRAMES)     # the increments, NaN where none, in chunks
+    padded[:1] = np.nan
+    padded[n:] = np.nan
+    np.subtract(q[1:], q[:-1], out=padded[1:n])
+    np.copyto(padded[:n], np.nan, where=seg_start | ~usable)
     chunks = padded.reshape(nchunk, SIGMA_CHUNK_FRAMES)
     drift = _chunk_medians(chunks, overwrite=True)          # each chunk's values sorted in place
     spread = _chunk_medians(np.abs(chunks - drift[:, None]), overwrite=True)
