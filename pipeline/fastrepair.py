@@ -73,6 +73,7 @@ MIN_WINDOW_FRAMES = 6              #: ... but at least this many frames when ava
 FLIP_THRESHOLD = 10.0
 SIGMA_FLOOR_COUNTS = 1.0           #: smallest residual scale (count quantisation)
 GAIN_SAMPLES = 2000                #: interior frames sampled for the edge-predictor gains
+GAIN_STRIDE = 5                    #: ... at least every this many frames
 SIGMA_CHUNK_FRAMES = 50            #: frames per chunk of the local residual scale
 SIGMA_CHUNKS = 5                   #: chunks in the rolling median of the scale
 EXPLAIN_SIGMAS = 4.5               #: after a repair no residual nearby may exceed this many sigmas
@@ -91,7 +92,7 @@ PARITY_MAX_SPREAD_COUNTS = 1.0     #: largest median |change - drift| where the 
 #: combination of flips that the sums' own predictors reject costs more than this.
 PARITY_UNEXPLAINED_COST = 5.0 * FLIP_THRESHOLD
 GROUP_PASSES = 8                   #: search passes of the group repair
-MEDIAN_BLOCK = 4096                #: samples per block of :func:`segment_median` (its columns fit the cache)
+MEDIAN_BLOCK = 16384               #: samples per block of :func:`segment_median` (bounds its temporaries)
 #: Every combination of the four masks (0, 32, 4096, 4128) over four sensors: (256, 4) indices.
 _COMBOS = np.stack(np.meshgrid(*[np.arange(4)] * 4, indexing="ij"), -1).reshape(-1, 4)
 _MASKS0 = np.concatenate([[0], FLIP_MASKS])
@@ -258,31 +259,47 @@ def _residuals(x: np.ndarray, weights: np.ndarray, gather: np.ndarray) -> np.nda
     return x - np.einsum("nk,nk->n", weights, x[gather])
 
 
-def _class_gains(x, pr: "_Predictor", stride: int = 5) -> np.ndarray:
-    """Per frame: residual scale of its predictor (``pr``) relative to the interior predictor.
+def _class_gains(x, pr: "_Predictor") -> np.ndarray:
+    """Per neighbour class (``left * (HALF_TAPS + 1) + right``, (HALF_TAPS + 1)² values):
+    the residual scale of its predictor (``pr``) relative to the interior predictor.
 
     Near a segment edge fewer neighbours are available and the prediction is worse.
     Each edge design present is applied to (a subsample of) the interior frames of
-    the same series; the ratio of median absolute residuals to the interior design's
-    is the gain (>= 1), assuming the signal's spectrum is the same along the series.
+    the same series (:attr:`_Predictor.gain_sample`); the ratio of median absolute
+    residuals to the interior design's is the gain (>= 1), assuming the signal's
+    spectrum is the same along the series.  The interior class, and classes absent,
+    have gain 1 (4 for every class when the series has too few interior frames);
+    :func:`_apply_class_gains` scales a per-frame scale by them.
     """
-    n = x.size
-    gain = np.ones(n)
     m = HALF_TAPS
-    inner = np.flatnonzero(pr.interior)
-    inner = inner[:: max(stride, inner.size // GAIN_SAMPLES)]
+    by_class = np.ones((m + 1) ** 2)
+    inner, gather = pr.gain_sample
     if inner.size < 8:
-        return gain * 4.0
-    off = _offsets()
-    xg = x[inner[:, None] + off[None, :]]
+        return by_class * 4.0
+    xg = x[gather]
     edge = pr.edge_classes
     # the interior design (row 0) and every edge design present, applied at once (einsum's own
     # loop: a BLAS product of this shape starts threads that cost more than it on a busy machine)
     designs = pr.table.reshape(-1, 2 * m)[np.concatenate([[m * (m + 1) + m], edge])]
-    med = np.median(np.abs(x[inner][None, :] - np.einsum("ck,sk->cs", designs, xg)), axis=1)
-    by_class = np.ones((m + 1) ** 2)
+    dev = np.abs(x[inner][None, :] - np.einsum("ck,sk->cs", designs, xg))
+    # each row's median (np.median's figures: the middle value, or the mean of the two middle ones)
+    h = dev.shape[1] // 2
+    if dev.shape[1] % 2:
+        med = np.partition(dev, h, axis=1)[:, h]
+    else:
+        part = np.partition(dev, (h - 1, h), axis=1)
+        med = (part[:, h - 1] + part[:, h]) / 2
     by_class[edge] = np.maximum(1.0, med[1:] / (med[0] + 1e-9))
-    return by_class[pr.cls]
+    return by_class
+
+
+def _apply_class_gains(scale: np.ndarray, pr: "_Predictor", gains: np.ndarray) -> np.ndarray:
+    """``scale * gains[pr.cls]`` (:func:`_class_gains`), multiplying only the frames whose
+    gain is not 1: the edge frames (``scale`` is modified in place and returned)."""
+    if gains[HALF_TAPS * (HALF_TAPS + 1) + HALF_TAPS] != 1.0:      # too few interior frames: every class
+        return scale * gains[pr.cls]
+    scale[pr.edge] *= gains[pr.cls[pr.edge]]
+    return scale
 
 
 def _classes(cls: np.ndarray) -> np.ndarray:
@@ -302,22 +319,36 @@ def _exact_null_space(lo: int, ro: int) -> tuple[np.ndarray, np.ndarray, int]:
     return sel, np.linalg.svd(cmat)[2][deg + 1 :].T, deg
 
 
-def _chunk_medians(values: np.ndarray) -> np.ndarray:
+def _chunk_medians(values: np.ndarray, overwrite: bool = False) -> np.ndarray:
     """Median of the finite values of each row of ``values`` (2-D), NaN for a row without one.
 
     The same figures as ``np.nanmedian(values, axis=1)`` (the mean of the two middle
     values for an even count), vectorised: NaN sorts last, so the middle of the first
-    ``count`` sorted values is picked by index.
+    ``count`` sorted values is picked by index.  A row whose largest sorted value is
+    finite is all finite, its middle at a fixed index (the common case: one pass); only
+    the other rows count their finite values.  ``overwrite``: sort ``values`` in place
+    (a temporary of the caller's: no copy of it).
     """
-    srt = np.sort(values, axis=1)
-    cnt = np.count_nonzero(np.isfinite(values), axis=1)
-    lo = np.maximum((cnt - 1) // 2, 0)
-    hi = np.maximum(cnt // 2, 0)
-    rows = np.arange(values.shape[0])
-    med = 0.5 * (srt[rows, lo] + srt[rows, hi])
-    med = np.where(cnt % 2 == 1, srt[rows, hi], med)
-    return np.where(cnt > 0, med, np.nan)
-
+    if overwrite:
+        values.sort(axis=1)
+        srt = values
+    else:
+        srt = np.sort(values, axis=1)
+    rows, width = values.shape
+    if width == 0:
+        return np.full(rows, np.nan)
+    m = width // 2
+    med = srt[:, m].copy() if width % 2 else 0.5 * (srt[:, m - 1] + srt[:, m])
+    part = np.flatnonzero(~np.isfinite(srt[:, -1]))
+    if part.size:
+        sp = srt[part]
+        cnt = np.count_nonzero(np.isfinite(sp), axis=1)
+        lo = np.maximum((cnt - 1) // 2, 0)
+        hi = np.maximum(cnt // 2, 0)
+        k = np.arange(part.size)
+        pm = np.where(cnt % 2 == 1, sp[k, hi], 0.5 * (sp[k, lo] + sp[k, hi]))
+        med[part] = np.where(cnt > 0, pm, np.nan)
+    return med
 
 
 def running_max(x: np.ndarray, size: int) -> np.ndarray:
@@ -422,24 +453,40 @@ def rolling_median_step(x, i: int, window: int, min_periods: int = 1) -> float:
 
 def short_rolling_median(x: np.ndarray, window: int) -> np.ndarray:
     """:func:`rolling_median` with ``min_periods`` 1 for a short window, vectorised: the
-    windows (NaN beyond the ends) as rows of :func:`_chunk_medians`.  Without compiled
-    code, so a clean tape's decode never starts the compiler's runtime (about 50 MB)."""
+    windows (NaN beyond the ends) as rows of :func:`_chunk_medians`; when ``x`` is all
+    finite, the windows inside the series as ``window`` shifted slices whose middle
+    :func:`select_middle` picks (the same value), and the ``window // 2`` cut windows at
+    each end sorted one by one (a few floats each).  Without compiled code, so a clean
+    tape's decode never starts the compiler's runtime (about 50 MB)."""
     half = window // 2
-    padded = np.concatenate([np.full(half, np.nan), np.asarray(x, float), np.full(half, np.nan)])
-    return _chunk_medians(np.lib.stride_tricks.sliding_window_view(padded, window))
+    x = np.asarray(x, float)
+    n = x.size
+    if n <= 2 * half or not np.isfinite(x).all():
+        padded = np.concatenate([np.full(half, np.nan), x, np.full(half, np.nan)])
+        return _chunk_medians(np.lib.stride_tricks.sliding_window_view(padded, window))
+    out = np.empty(n)
+    out[half:n - half] = select_middle([x[j:n - 2 * half + j] for j in range(window)])
+    for i in (*range(half), *range(n - half, n)):           # min_periods 1: the values inside
+        vals = sorted(x[max(i - half, 0):i + half + 1].tolist())
+        m = len(vals) // 2
+        out[i] = vals[m] if len(vals) % 2 else 0.5 * (vals[m - 1] + vals[m])
+    return out
 
 
 def _local_scale(absr: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Robust local scale of residuals: chunk medians, then a rolling median over chunks."""
+    """Robust local scale of residuals: chunk medians, then a rolling median over chunks
+    (the floor and the factor applied to the chunks, then repeated over their frames)."""
     n = absr.size
     nchunk = -(-n // SIGMA_CHUNK_FRAMES)
-    padded = np.full(nchunk * SIGMA_CHUNK_FRAMES, np.nan)
-    padded[:n] = np.where(valid, absr, np.nan)
-    med = _chunk_medians(padded.reshape(nchunk, SIGMA_CHUNK_FRAMES))
+    padded = np.empty(nchunk * SIGMA_CHUNK_FRAMES)
+    padded[n:] = np.nan
+    padded[:n] = absr
+    np.copyto(padded[:n], np.nan, where=~valid)
+    med = _chunk_medians(padded.reshape(nchunk, SIGMA_CHUNK_FRAMES), overwrite=True)
     med = _fill_nan(short_rolling_median(med, SIGMA_CHUNKS))
     if not np.isfinite(med).all():
         med = np.full(nchunk, SIGMA_FLOOR_COUNTS / 1.4826)
-    return np.maximum(np.repeat(med, SIGMA_CHUNK_FRAMES)[:n] * 1.4826, SIGMA_FLOOR_COUNTS)
+    return np.repeat(np.maximum(med * 1.4826, SIGMA_FLOOR_COUNTS), SIGMA_CHUNK_FRAMES)[:n]
 
 
 def _fill_nan(v: np.ndarray) -> np.ndarray:
@@ -469,8 +516,10 @@ class _Predictor:
         starts = np.flatnonzero(seg_start)
         ends = np.append(starts[1:], n)
         idx = np.arange(n)
-        self.left = np.minimum(HALF_TAPS, idx - starts[seg_id])
-        self.right = np.minimum(HALF_TAPS, ends[seg_id] - 1 - idx)
+        #: each frame's segment [seg_lo, seg_hi)
+        self.seg_lo, self.seg_hi = starts[seg_id], ends[seg_id]
+        self.left = np.minimum(HALF_TAPS, idx - self.seg_lo)
+        self.right = np.minimum(HALF_TAPS, self.seg_hi - 1 - idx)
         self.usable = (self.left + self.right) >= 2
         self.interior = (self.left == HALF_TAPS) & (self.right == HALF_TAPS)
         self.edge = np.flatnonzero(~self.interior & self.usable)
@@ -483,6 +532,10 @@ class _Predictor:
         self.fitted_classes = tuple(int(c) for c in present if _exact_null_space(*divmod(int(c), m + 1))[1].shape[1])
         #: edge classes present (all but the interior one), for _class_gains
         self.edge_classes = present[present != m * (m + 1) + m]
+        #: the interior frames sampled by _class_gains, and their neighbours' indices (n_s, 2M)
+        inner = np.flatnonzero(self.interior)
+        inner = inner[:: max(GAIN_STRIDE, inner.size // GAIN_SAMPLES)]
+        self.gain_sample = (inner, inner[:, None] + self.offsets[None, :])
         self._set_table(_design_table()[0] if table is None else table)
 
     def _set_table(self, table: np.ndarray) -> None:
@@ -523,6 +576,31 @@ class _Predictor:
         if self.edge.size:
             r[self.edge] = x[self.edge] - np.einsum("nk,nk->n", self.edge_w, x[self.edge_g])
         r[~self.usable] = 0.0
+        return r
+
+    def update(self, r: np.ndarray, x: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """``r`` (the :meth:`residuals` of ``x`` before it changed at ``frames``) made the
+        residuals of ``x`` again, in place, and returned.
+
+        Only the rows whose residual reads a changed frame (within ``HALF_TAPS`` of one)
+        are recomputed, each by the operations of :meth:`residuals` in the same order (the
+        interior filter's taps added from zero one by one; every edge frame by its design),
+        so the figures are those of a full recomputation; unusable rows stay 0.
+        """
+        n = x.size
+        m = HALF_TAPS
+        frames = np.asarray(frames, np.int64).ravel()
+        if frames.size == 0:
+            return r
+        rows = np.unique(np.clip(frames[:, None] + np.arange(-m, m + 1)[None, :], 0, n - 1))
+        j = rows[self.interior[rows]]
+        if j.size:
+            pred = np.zeros(j.size)
+            for o, h in zip(self.offsets.tolist(), self.h_int.tolist()):
+                pred += h * x[j + o]
+            r[j] = x[j] - pred
+        if self.edge.size:
+            r[self.edge] = x[self.edge] - np.einsum("nk,nk->n", self.edge_w, x[self.edge_g])
         return r
 
 
@@ -651,7 +729,7 @@ def _fit_sum(x: np.ndarray, base: _Predictor, bad: np.ndarray) -> _SumFit:
     :func:`repair_flips`: the local scale times the edge designs' gains (:func:`_class_gains`)."""
     pr = base.with_table(_adaptive_table(x, base, bad))
     r = pr.residuals(x)
-    sigma = _local_scale(np.abs(r), pr.interior) * _class_gains(x, pr)
+    sigma = _apply_class_gains(_local_scale(np.abs(r), pr.interior), pr, _class_gains(x, pr))
     return _SumFit(pr, r, np.where(pr.usable, 1.0 / sigma**2, 0.0))
 
 
@@ -675,7 +753,8 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
 
     Parameters
     ----------
-    counts : (n,) int64 sums unwrapped inside segments (any offset per segment).
+    counts : (n,) sums unwrapped inside segments (any offset per segment; int64, or
+        those integers as float64).
     raw : (n,) recorded 16-bit words.
     seg_start : (n,) bool, True at the first frame of each uniform segment.
     passes : maximum number of search passes.
@@ -696,28 +775,38 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
     if fit is None:
         base = _Predictor(np.asarray(seg_start, dtype=bool))
         fit = _fit_sum(x, base, _fixed_outliers(x, base))
-    pr, r, inv_var = fit.pr, fit.r, fit.inv_var
+    pr, inv_var = fit.pr, fit.inv_var
+    r = fit.r.copy()                                # updated in place below; the fit may be shared
     reach = 2 * m_
+    inv_sd = np.sqrt(inv_var)
     for _ in range(passes):
-        susp = np.abs(r) * np.sqrt(inv_var) > SUSPECT_SIGMAS
+        susp = np.abs(r) * inv_sd > SUSPECT_SIGMAS
         if not susp.any():
             break
         cand = np.flatnonzero(running_max(susp.astype(np.uint8), 2 * m_ + 1) > 0)
         c1 = np.minimum(cand + 1, n - 1)
         # rows j = f + span around each candidate and the row coefficients of x
-        rows = np.clip(cand[:, None] + np.arange(-m_, m_ + 2)[None, :], 0, n - 1)      # (c, 2M+2)
-        valid = (cand[:, None] + np.arange(-m_, m_ + 2)[None, :] >= 0) & (cand[:, None] + np.arange(-m_, m_ + 2)[None, :] < n)
-        w_rows = pr.weights_at(rows.ravel()).reshape(rows.shape + (2 * m_,))
-        coef = np.concatenate([-w_rows[..., :m_], np.ones(rows.shape + (1,)), -w_rows[..., m_:]], axis=-1)
-        # coefficient of x[f] in row j is coef[j, f - j + M]; of x[f+1] is coef[j, f + 1 - j + M]
-        q0 = (m_ - np.arange(-m_, m_ + 2))[None, :].repeat(cand.size, 0)   # f - j + M
+        span = np.arange(-m_, m_ + 2)
+        jrow = cand[:, None] + span[None, :]
+        rows = np.clip(jrow, 0, n - 1)                                    # (c, 2M+2)
+        valid = (jrow >= 0) & (jrow < n)
+        # the coefficient of x[j + q - M] in row j's residual: 1 for q = M, else minus the
+        # row's weight on that tap (0 for a row that is not usable); only the two taps
+        # read, that of x[f] (q = f - j + M) and of x[f+1], gathered
+        usable_rows = pr.usable[rows]
+        left, right = pr.left[rows], pr.right[rows]
+
+        def coef_at(q):
+            tap = np.clip(np.where(q < m_, q, q - 1), 0, 2 * m_ - 1)
+            w = np.where(usable_rows, pr.table[left, right, tap[None, :]], 0.0)
+            return np.where(q[None, :] == m_, 1.0, -w)
+
+        q0 = m_ - span                                                    # f - j + M
         q1 = q0 + 1
-        ok0 = valid & (q0 >= 0) & (q0 <= 2 * m_)
-        ok1 = valid & (q1 >= 0) & (q1 <= 2 * m_) & (cand[:, None] + 1 < n)
-        ci = np.arange(cand.size)[:, None]
-        jj = np.arange(rows.shape[1])[None, :]
-        a0 = np.where(ok0, coef[ci, jj, np.clip(q0, 0, 2 * m_)], 0.0)      # A_f[j]
-        a1 = np.where(ok1, coef[ci, jj, np.clip(q1, 0, 2 * m_)], 0.0)      # A_{f+1}[j]
+        ok0 = valid & ((q0 >= 0) & (q0 <= 2 * m_))[None, :]
+        ok1 = valid & ((q1 >= 0) & (q1 <= 2 * m_))[None, :] & (cand[:, None] + 1 < n)
+        a0 = np.where(ok0, coef_at(q0), 0.0)                              # A_f[j]
+        a1 = np.where(ok1, coef_at(q1), 0.0)                              # A_{f+1}[j]
         iv = inv_var[rows] * valid
         rr = r[rows]
         cur = raw[cand] ^ mask[cand]
@@ -758,12 +847,12 @@ def repair_flips(counts: np.ndarray, raw: np.ndarray, seg_start: np.ndarray, pas
         for f, d, m in changes:
             mask[f] ^= FLIP_MASKS[m]
             x[f] += d
-        r = pr.residuals(x)
+        r = pr.update(r, x, np.concatenate([f for f, _, _ in changes]))
     # a repair must explain its neighbourhood: where a residual above EXPLAIN_SIGMAS is left
     # within reach of a repaired frame, the anomaly was no flip (a transient): undo those repairs
     fixed = np.flatnonzero(mask)
     if fixed.size:
-        z = np.abs(r) * np.sqrt(inv_var)
+        z = np.abs(r) * inv_sd
         zmax = running_max(z, 2 * m_ + 1)          # z >= 0: as with 0 beyond the ends
         undo = fixed[zmax[fixed] > EXPLAIN_SIGMAS]
         mask[undo] = 0
@@ -802,7 +891,8 @@ def _local_unwrap(raw: np.ndarray, seg_start: np.ndarray) -> np.ndarray:
     return np.cumsum(inc, axis=0, out=inc)
 
 
-def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray,
+                     base: "_Predictor | None" = None) -> tuple[np.ndarray, np.ndarray]:
     """Departure of each frame's parity of totals from its running median.
 
     Parameters
@@ -810,6 +900,8 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     x : (n, 4) sums unwrapped inside segments.
     seg_start : (n,) segment starts.
     weights : (4,) parity weights (:func:`parity_weights`).
+    base : :func:`segment_geometry` of ``seg_start`` when made already (its segment bounds
+        are used).
 
     Returns
     -------
@@ -825,23 +917,26 @@ def parity_departure(x: np.ndarray, seg_start: np.ndarray, weights: np.ndarray) 
     """
     n = x.shape[0]
     q = x.astype(np.float64) @ np.asarray(weights, float)
-    seg_id = np.cumsum(seg_start) - 1
-    starts = np.flatnonzero(seg_start)
-    ends = np.append(starts[1:], n)
-    lo, hi = starts[seg_id], ends[seg_id]
+    if base is not None:
+        lo, hi = base.seg_lo, base.seg_hi
+    else:
+        seg_id = np.cumsum(seg_start) - 1
+        starts = np.flatnonzero(seg_start)
+        ends = np.append(starts[1:], n)
+        lo, hi = starts[seg_id], ends[seg_id]
     usable = (hi - lo) >= MIN_PARITY_SEGMENT
     # the parity must hold: its increments stay within the quantisation around a slow drift
     # (residual biases; a sensor's bias failure).  Where they do not (sums of sensors that
     # are no ortho-skew group, an open or hard-over sensor) it says nothing
-    p = np.full(n, np.nan)
-    p[1:] = np.diff(q)
-    p[seg_start | ~usable] = np.nan
     nchunk = -(-n // SIGMA_CHUNK_FRAMES)
-    padded = np.full(nchunk * SIGMA_CHUNK_FRAMES, np.nan)
-    padded[:n] = p
+    padded = np.empty(nchunk * SIGMA_CHUNK_FRAMES)     # the increments, NaN where none, in chunks
+    padded[:1] = np.nan
+    padded[n:] = np.nan
+    np.subtract(q[1:], q[:-1], out=padded[1:n])
+    np.copyto(padded[:n], np.nan, where=seg_start | ~usable)
     chunks = padded.reshape(nchunk, SIGMA_CHUNK_FRAMES)
-    drift = _chunk_medians(chunks)
-    spread = _chunk_medians(np.abs(chunks - drift[:, None]))
+    drift = _chunk_medians(chunks, overwrite=True)          # each chunk's values sorted in place
+    spread = _chunk_medians(np.abs(chunks - drift[:, None]), overwrite=True)
     usable &= np.repeat((spread <= PARITY_MAX_SPREAD_COUNTS) | ~np.isfinite(spread), SIGMA_CHUNK_FRAMES)[:n]
     # a drift of more than PARITY_DRIFT_COUNTS per frame is taken out before the median
     step = np.repeat(np.where(np.abs(drift) > PARITY_DRIFT_COUNTS, drift, 0.0), SIGMA_CHUNK_FRAMES)[:n]
@@ -859,27 +954,41 @@ def segment_median(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int) -> np.
     The window of sample i is centred on i, moved inside the segment [lo[i], hi[i]) at
     its ends, and its indices clipped into it (a segment shorter than the window repeats
     its end values), so it always holds ``2 k + 1`` values and the median is the middle
-    one: vectorised, the windows gathered as ``2 k + 1`` columns and the middle one
-    selected by a compare-exchange network (:func:`_median_network`, elementwise minima
-    and maxima over all samples at once: the same value that a sort would put in the
-    middle, for finite ``q``; no compiled code on a clean tape's path, see
-    :func:`short_rolling_median`); :func:`segment_median_step` is the pure-Python
-    reference of one sample.
+    one, selected by a compare-exchange network (:func:`select_middle`, elementwise
+    minima and maxima over all samples at once: the same value that a sort would put in
+    the middle, for finite ``q``; no compiled code on a clean tape's path, see
+    :func:`short_rolling_median`).  Vectorised in three parts:
+
+    * every sample's centred window ``q[i - k : i + k + 1]`` as shifted slices of ``q``
+      (padded by ``k`` values at each end), no gather, two samples at a time
+      (:func:`_window_medians`): right wherever the window lies inside the sample's
+      segment;
+    * a sample within ``k`` of an end of a segment of at least ``2 k + 1`` frames has
+      the window of the segment's first or last full window: that sample's median,
+      copied;
+    * a sample of a shorter segment has its clipped window gathered.
+
+    :func:`segment_median_step` is the pure-Python reference of one sample.
     """
     q = np.asarray(q, dtype=np.float64)
-    centre = np.clip(np.arange(q.size), lo + k, np.maximum(hi - 1 - k, lo + k))
-    short = bool(((hi - lo) < 2 * k + 1).any())          # only there can an index leave the segment
-    out = np.empty(q.size)
-    # in blocks of samples, so the 2 k + 1 columns and the network's steps stay in the cache
-    for s in range(0, q.size, MEDIAN_BLOCK):
-        c = centre[s : s + MEDIAN_BLOCK]
-        cols = []
-        for j in range(-k, k + 1):
-            ix = c + j
-            if short:
-                ix = np.minimum(np.maximum(ix, lo[s : s + MEDIAN_BLOCK]), hi[s : s + MEDIAN_BLOCK] - 1)
-            cols.append(q[ix])
-        out[s : s + MEDIAN_BLOCK] = select_middle(cols)
+    n = q.size
+    out = np.empty(n)
+    if n == 0:
+        return out
+    idx = np.arange(n)
+    centre = np.clip(idx, lo + k, np.maximum(hi - 1 - k, lo + k))
+    short = (hi - lo) < 2 * k + 1
+    padded = np.concatenate([np.full(k, q[0]), q, np.full(k, q[-1])])
+    # in blocks of samples, so that the network's temporaries stay bounded
+    for s in range(0, n, MEDIAN_BLOCK):
+        e = min(s + MEDIAN_BLOCK, n)
+        out[s:e] = _window_medians(padded, s, e, k)
+    moved = np.flatnonzero((centre != idx) & ~short)
+    out[moved] = out[centre[moved]]               # a centre of a long segment is its own centre
+    few = np.flatnonzero(short)
+    if few.size:
+        ix = np.clip(centre[few, None] + np.arange(-k, k + 1)[None, :], lo[few, None], hi[few, None] - 1)
+        out[few] = select_middle(list(q[ix].T))
     return out
 
 
@@ -894,13 +1003,45 @@ def select_middle(cols: list[np.ndarray]) -> np.ndarray:
     v = list(cols)
     if len(v) % 2 != 1:
         raise ValueError(f"select_middle: {len(v)} inputs, need an odd number")
-    for i, j, keep_lo, keep_hi in _median_network(len(v)):
+    steps, (slot,) = _selection_network(len(v), (len(v) // 2,))
+    return _apply_network(v, steps)[slot]
+
+
+def _apply_network(v: list, steps) -> list:
+    """The wires ``v`` after the compare-exchange ``steps`` of :func:`_selection_network`."""
+    v = list(v)
+    for i, j, keep_lo, keep_hi in steps:
         a, b = v[i], v[j]
         if keep_lo:
             v[i] = np.minimum(a, b)
         if keep_hi:
             v[j] = np.maximum(a, b)
-    return v[len(v) // 2]
+    return v
+
+
+def _window_medians(padded: np.ndarray, s: int, e: int, k: int) -> np.ndarray:
+    """Median of ``padded[i : i + 2 k + 1]`` for i = s..e-1 (finite values), two at a time.
+
+    The windows of i and i + 1 share the ``2 k`` values ``padded[i + 1 : i + 2 k + 1]``;
+    with ``lo``, ``hi`` their values of rank k - 1 and k (:func:`_selection_network`, on
+    every other i at once), the middle of the shared values and one more value ``a``
+    is ``max(lo, min(a, hi))`` (a below ``lo`` leaves ``lo`` in the middle, above ``hi``
+    leaves ``hi``): the same value :func:`select_middle` picks, at half its comparisons.
+    """
+    cnt = e - s
+    if k == 0:
+        return padded[s:e].copy()
+    out = np.empty(cnt)
+    m = cnt // 2
+    if m:
+        steps, (lo_slot, hi_slot) = _selection_network(2 * k, (k - 1, k))
+        shared = _apply_network([padded[s + 1 + j : s + 1 + j + 2 * m : 2] for j in range(2 * k)], steps)
+        lo, hi = shared[lo_slot], shared[hi_slot]
+        out[0 : 2 * m : 2] = np.maximum(lo, np.minimum(padded[s : s + 2 * m : 2], hi))
+        out[1 : 2 * m : 2] = np.maximum(lo, np.minimum(padded[s + 2 * k + 1 : s + 2 * k + 1 + 2 * m : 2], hi))
+    if cnt % 2:
+        out[-1] = select_middle([padded[e - 1 + j : e + j] for j in range(2 * k + 1)])[0]
+    return out
 
 
 def _batcher_pairs(lo: int, hi: int):
@@ -924,12 +1065,21 @@ def _batcher_pairs(lo: int, hi: int):
 
 @functools.cache
 def _median_network(size: int) -> tuple[tuple[int, int, bool, bool], ...]:
-    """The steps (i, j, keep_min, keep_max) selecting the middle of ``size`` (odd) inputs.
+    """The steps (i, j, keep_min, keep_max) selecting the middle of ``size`` (odd) inputs
+    (:func:`_selection_network` of rank ``size // 2``)."""
+    return _selection_network(size, (size // 2,))[0]
+
+
+@functools.cache
+def _selection_network(size: int, ranks: tuple[int, ...]) -> tuple[tuple[tuple[int, int, bool, bool], ...],
+                                                                   tuple[int, ...]]:
+    """The steps (i, j, keep_min, keep_max) selecting the values of ``ranks`` (0: the
+    smallest) of ``size`` inputs, and the wire holding each.
 
     Batcher's network on the next power of two; the wires from ``size`` on hold +inf
-    (so the middle of the real inputs stays at index ``size // 2``), and a step with a
+    (so rank r of the real inputs ends on the wire of rank r), and a step with a
     +inf wire is resolved here: a no-op when it is the upper wire, a swap of the wire
-    names otherwise.  Then, from the output backwards, only the steps whose result is
+    names otherwise.  Then, from the outputs backwards, only the steps whose result is
     read later are kept, and of each only the half (minimum, maximum) that is read.
     """
     n2 = 1 << max(size - 1, 1).bit_length()
@@ -944,15 +1094,15 @@ def _median_network(size: int) -> tuple[tuple[int, int, bool, bool], ...]:
             continue
         steps.append((a, b))                                # slots a, b: min to a, max to b
     # in slot terms: after a step, slot a holds the minimum and slot b the maximum
-    out = name[size // 2]
-    need = {out}
+    outs = tuple(name[r] for r in ranks)
+    need = set(outs)
     kept = []
     for a, b in reversed(steps):
         ka, kb = a in need, b in need
         if ka or kb:
             kept.append((a, b, ka, kb))
             need |= {a, b}
-    return tuple(reversed(kept))
+    return tuple(reversed(kept)), outs
 
 
 def segment_median_step(q, lo: int, hi: int, i: int, k: int) -> float:
@@ -971,10 +1121,11 @@ class _SumModel:
     """
 
     def __init__(self, x: np.ndarray, fit: _SumFit):
-        self.x = x.astype(np.float64)
+        self.x = np.asarray(x, dtype=np.float64)        # the caller's values and residuals,
         self.pr = fit.pr
-        self.r = fit.r
+        self.r = fit.r                                  # copied by the first apply() (which moves them)
         self.inv_var = fit.inv_var
+        self._own = False
 
     def suspicious(self) -> np.ndarray:
         return np.abs(self.r) * np.sqrt(self.inv_var) > SUSPECT_SIGMAS
@@ -987,11 +1138,13 @@ class _SumModel:
         jrow = f[:, None] + span[None, :]                                  # rows whose residual uses x[f]
         valid = (jrow >= 0) & (jrow < n)
         rows = np.clip(jrow, 0, n - 1)
-        w = self.pr.weights_at(rows.ravel()).reshape(rows.shape + (2 * m_,))
         q = -span                                                          # offset of f seen from row j
         tap = np.clip(q + m_ - (q > 0), 0, 2 * m_ - 1)
-        a = np.where(q[None, :] == 0, 1.0, -np.take_along_axis(w, np.broadcast_to(tap[None, :, None], rows.shape + (1,)), -1)[..., 0])
-        a = np.where(valid & self.pr.usable[rows], a, 0.0)
+        pr = self.pr
+        # the weight of row j's predictor on x[f] (rows that are not usable get 0 below)
+        w_tap = pr.table[pr.left[rows], pr.right[rows], tap[None, :]]      # (c, 2M+1)
+        a = np.where(q[None, :] == 0, 1.0, -w_tap)
+        a = np.where(valid & pr.usable[rows], a, 0.0)
         iv = self.inv_var[rows] * valid
         rr = self.r[rows]
         cap = ROBUST_CAP**2
@@ -1000,12 +1153,35 @@ class _SumModel:
         return new - old[:, None]
 
     def apply(self, f: np.ndarray, d: np.ndarray) -> None:
+        if not self._own:
+            self.x, self.r, self._own = self.x.copy(), self.r.copy(), True
         self.x[f] += d
-        self.r = self.pr.residuals(self.x)
+        self.r = self.pr.update(self.r, self.x, f)
+
+
+def _combine(v: np.ndarray) -> np.ndarray:
+    """(c, 256): ``v[:, 0, i0] + v[:, 1, i1] + v[:, 2, i2] + v[:, 3, i3]`` for every
+    combination of :data:`_COMBOS` (index ``64 i0 + 16 i1 + 4 i2 + i3``), from ``v``
+    (c, 4, 4), by broadcasting (no gathers), added in the order of ``sum`` over the
+    sensors (from 0: the same figures, a zero's sign included)."""
+    c = v.shape[0]
+    t = np.add(v[:, 0], 0.0)[:, :, None] + v[:, 1][:, None, :]                  # (c, 4, 4)
+    t = t[:, :, :, None] + v[:, 2][:, None, None, :]                             # (c, 4, 4, 4)
+    return (t[:, :, :, :, None] + v[:, 3][:, None, None, None, :]).reshape(c, 256)
+
+
+def segment_geometry(seg_start: np.ndarray) -> "_Predictor":
+    """The segments' geometry and fixed-design predictor that :func:`repair_group_flips`
+    builds from ``seg_start`` (True at index 0): built once, it can serve every group
+    recorded at the same frames (``base``)."""
+    seg_start = np.asarray(seg_start, dtype=bool).copy()
+    if seg_start.size:
+        seg_start[0] = True
+    return _Predictor(seg_start)
 
 
 def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarray,
-                       passes: int = GROUP_PASSES) -> np.ndarray:
+                       passes: int = GROUP_PASSES, base: "_Predictor | None" = None) -> np.ndarray:
     """XOR masks (n, 4) repairing bit-5/12 flips in the four sums of one sensor kind.
 
     The parity of the totals, ``q = Σ w_j x_j`` (:func:`parity_weights`), is free of the
@@ -1036,6 +1212,7 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
     seg_start : (n,) bool, True at the first frame of each uniform segment.
     weights : (4,) parity weights.
     passes : maximum number of passes.
+    base : :func:`segment_geometry` of ``seg_start``, when made already (shared by groups).
 
     Returns
     -------
@@ -1049,8 +1226,11 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
         return mask
     seg_start[0] = True
     x = _local_unwrap(raw, seg_start)
-    e, usable = parity_departure(x, seg_start, weights)
-    base = _Predictor(seg_start)                                      # the segments' geometry, shared
+    if base is None:
+        base = _Predictor(seg_start)                                  # the segments' geometry, shared
+    elif base.n != n:
+        raise ValueError(f"repair_group_flips: geometry of {base.n} frames for {n} frames")
+    e, usable = parity_departure(x, seg_start, weights, base)
     xf = [x[:, j].astype(np.float64) for j in range(4)]
     outliers = [_fixed_outliers(xf[j], base) for j in range(4)]
     parity_susp = np.abs(e) > PARITY_SUSPECT_COUNTS
@@ -1061,8 +1241,8 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
             # the parity suspects no other frame (e is 0 where the parity is not usable)
             own = fits[j] if np.array_equal(outliers[j], outliers[j] | parity_susp) else \
                 _fit_sum(xf[j], base, outliers[j])
-            mask[~usable, j] = repair_flips(x[:, j], raw[:, j], seg_start, fit=own)[~usable]
-    models = [_SumModel(x[:, j], fits[j]) for j in range(4)]
+            mask[~usable, j] = repair_flips(xf[j], raw[:, j], seg_start, fit=own)[~usable]
+    models = [_SumModel(xf[j], fits[j]) for j in range(4)]
     w = np.asarray(weights, float)
     reach = 2 * HALF_TAPS
     nflip = np.count_nonzero(_COMBOS, axis=1)                          # (256,)
@@ -1080,8 +1260,8 @@ def repair_group_flips(raw: np.ndarray, seg_start: np.ndarray, weights: np.ndarr
         d = opt - (rw ^ cur)[:, :, None]                               # change from the current value
         g = np.stack([models[j].cost_change(cand, d[:, j, :].astype(float)) for j in range(4)], 1)   # (c, 4, 4)
         par = (opt - rw[:, :, None]) * w[None, :, None]                # parity change from the raw words
-        total = sum(g[:, j, _COMBOS[:, j]] for j in range(4)) + FLIP_THRESHOLD * nflip[None, :]
-        res = e[cand, None] + sum(par[:, j, _COMBOS[:, j]] for j in range(4))   # (c, 256)
+        total = _combine(g) + FLIP_THRESHOLD * nflip[None, :]
+        res = e[cand, None] + _combine(par)                            # (c, 256)
         ok = np.abs(res) <= PARITY_TOL_COUNTS
         # a combination must explain the parity; if none does better than the unexplained frame
         # (no flips, at PARITY_UNEXPLAINED_COST), the frame is left as recorded
@@ -1117,6 +1297,7 @@ def unwrap_group(
     seg_start: np.ndarray | None = None,
     repair: bool = True,
     max_accel_counts_s2: float = 0.0,
+    base: "_Predictor | None" = None,
 ) -> list[SumResult]:
     """Repair (with the parity, :func:`repair_group_flips`) and unwrap four sums of one kind.
 
@@ -1125,17 +1306,20 @@ def unwrap_group(
     raw : (n, 4) recorded 16-bit words of the four sums, all recorded at the same frames.
     t_s, seg_start, repair, max_accel_counts_s2 : as for :func:`unwrap_sum`.
     weights : (4,) parity weights (:func:`parity_weights`).
+    base : :func:`segment_geometry` of ``seg_start`` when made already (groups recorded
+        at the same frames share it).
 
     Returns
     -------
     list of four SumResult, sensors 1-4.
     """
-    raw = np.asarray(raw).astype(np.int64) & 0xFFFF
+    raw = np.asarray(raw).astype(np.int64)
+    raw &= 0xFFFF
     t_s = np.asarray(t_s, dtype=float)
     if seg_start is None:
         dt = np.diff(t_s)
         seg_start = segment_starts(t_s, float(np.median(dt)) if dt.size else 1.0)
-    mask = repair_group_flips(raw, seg_start, weights) if repair else np.zeros(raw.shape, np.int64)
+    mask = repair_group_flips(raw, seg_start, weights, base=base) if repair else np.zeros(raw.shape, np.int64)
     return [unwrap_sum(raw[:, j], t_s, seg_start, max_accel_counts_s2=max_accel_counts_s2, flip_mask=mask[:, j])
             for j in range(4)]
 
@@ -1224,7 +1408,7 @@ def unwrap_sum(
     -------
     SumResult
     """
-    raw = np.asarray(raw).astype(np.int64) & 0xFFFF
+    raw = np.asarray(raw, dtype=np.int64) & 0xFFFF
     t_s = np.asarray(t_s, dtype=float)
     n = raw.size
     if seg_start is None:
@@ -1233,20 +1417,16 @@ def unwrap_sum(
     seg_start = np.asarray(seg_start, dtype=bool).copy()
     if n:
         seg_start[0] = True
-    inc = np.zeros(n, dtype=np.int64)
-    if n > 1:
-        inc[1:] = _signed16(np.diff(raw))
-        inc[seg_start] = 0
-    local = np.cumsum(inc)                                          # unwrapped inside segments
     if flip_mask is not None:
         mask = np.asarray(flip_mask, dtype=np.int64).reshape(n)
+    elif repair:
+        mask = repair_flips(_local_unwrap(raw, seg_start), raw, seg_start)   # unwrapped inside segments
     else:
-        mask = repair_flips(local, raw, seg_start) if repair else np.zeros(n, dtype=np.int64)
+        mask = np.zeros(n, dtype=np.int64)
     fixed = raw ^ mask
-    if n > 1:
-        inc[1:] = _signed16(np.diff(fixed))
-        inc[seg_start] = 0
-    local = np.cumsum(inc) + fixed[0] if n else local
+    local = _local_unwrap(fixed, seg_start)
+    if n:
+        local += fixed[0]
     gaps: list[GapInfo] = []
     ambiguous = np.zeros(n, dtype=bool)
     starts = np.flatnonzero(seg_start)
@@ -1273,7 +1453,7 @@ def unwrap_sum(
         gaps.append(GapInfo(int(i_first), float(dt), k, float(pred), int(chosen), float(unc), amb))
         ambiguous[i_first] = amb
         counts[i_first : ends[s]] += counts[i_last] + chosen - local[i_first]
-    return SumResult(counts=counts.astype(np.int64), flip_mask=mask, gap_ambiguous=ambiguous, gaps=gaps)
+    return SumResult(counts=counts, flip_mask=mask, gap_ambiguous=ambiguous, gaps=gaps)
 
 
 # ------------------------------------------------------------------ garbled words of flagged records

@@ -150,9 +150,10 @@ def max_accel_counts_s2(name: str, header: dict | None) -> float:
 
 def masked_int(values: np.ndarray, present: np.ndarray):
     """int64 values with nulls where the variable was not recorded."""
+    values = np.asarray(values, dtype=np.int64)
     if present.all():
-        return values.astype(np.int64)
-    return pa.array(values.astype(np.int64), mask=~present)
+        return values
+    return pa.array(values, mask=~present)
 
 
 
@@ -242,6 +243,7 @@ class FastStream:
         self._sums: dict[str, SumReport] = {}
         self._weights: dict[str, np.ndarray] = {}
         self._seg_memo: list[tuple[np.ndarray, np.ndarray]] = []   # one solve's segments (_segments_of)
+        self._geo_memo: list = []                                  # ... and their geometry (_geometry_of)
 
     # -------------------------------------------------------------- pieces in, columns out
     def add(self, piece, block_unw: np.ndarray, block_t_s: np.ndarray | None = None) -> list[Columns]:
@@ -334,9 +336,13 @@ class FastStream:
             if not present.any() or not all(np.array_equal(b["present"][nm], present) for nm in names[1:]):
                 continue
             idx = np.flatnonzero(present)
-            raw = np.stack([b["raw"][nm][idx] for nm in names], 1)
-            res = fastrepair.unwrap_group(raw, b["t"][idx], self._parity_weights(kind), self._segments_of(b, idx), repair=self.repair,
-                                          max_accel_counts_s2=max_accel_counts_s2(kind, self.header))
+            every = idx.size == present.size                  # recorded in every held frame: no gathers
+            raw = np.stack([b["raw"][nm] if every else b["raw"][nm][idx] for nm in names], 1)
+            seg = self._segments_of(b, idx)
+            res = fastrepair.unwrap_group(raw, b["t"] if every else b["t"][idx], self._parity_weights(kind), seg,
+                                          repair=self.repair,
+                                          max_accel_counts_s2=max_accel_counts_s2(kind, self.header),
+                                          base=self._geometry_of(seg) if self.repair else None)
             out.update(zip(names, res))
         return out
 
@@ -359,6 +365,16 @@ class FastStream:
         self._seg_memo.append((idx, seg))
         return seg
 
+    def _geometry_of(self, seg: np.ndarray):
+        """:func:`pipeline.fastrepair.segment_geometry` of a solve's segments (one of
+        :meth:`_segments_of`'s), once for the groups recorded at the same frames."""
+        for known, geo in self._geo_memo:
+            if known is seg:
+                return geo
+        geo = fastrepair.segment_geometry(seg)
+        self._geo_memo.append((seg, geo))
+        return geo
+
     def _columns(self, b: dict, a: int, e: int) -> Columns:
         """FAST columns of the held frames a..e-1, and their report entries (into ``_sums``)."""
         c = Columns()
@@ -370,6 +386,7 @@ class FastStream:
         q_rep = np.zeros(e - a, np.int64)
         q_amb = np.zeros(e - a, bool)
         self._seg_memo = []
+        self._geo_memo = []
         grouped = self._groups(b)
         data = FastData(row=b["row"], frame=b["frame"], mtime_s=t, raw=b["raw"], present=b["present"])
         for name in self.names:
@@ -394,6 +411,7 @@ class FastStream:
         c.put("q_wrap_ambiguous", q_amb, "bool")
         c.put("q_bad_record", b["bad"][sl], "bool")
         self._seg_memo = []
+        self._geo_memo = []
         return c
 
     def _sum(self, name, col, b, idx, res, a, e, out, q_rep, q_amb) -> None:
@@ -403,8 +421,9 @@ class FastStream:
         if res is None:
             res = fastrepair.unwrap_sum(b["raw"][name][idx], t[idx], seg, repair=self.repair,
                                         max_accel_counts_s2=max_accel_counts_s2(name, self.header))
-        counts = np.asarray(res.counts, np.int64).copy()
-        garbled = (fastrepair.repair_flagged_garbles(counts, seg, b["bad"][idx])
+        counts = np.asarray(res.counts, np.int64)         # the result's own array (not used after), changed in place
+        every = idx.size == b["bad"].size                    # recorded in every held frame: idx is 0..n-1
+        garbled = (fastrepair.repair_flagged_garbles(counts, seg, b["bad"] if every else b["bad"][idx])
                    if self.repair else np.zeros(idx.size, bool))
         n_ctx = int(np.searchsorted(idx, a))                 # frames of this sum already written
         mine = slice(n_ctx, int(np.searchsorted(idx, e)))
@@ -418,7 +437,11 @@ class FastStream:
         elif carry is not None and carry.tail_t.size:
             bridge = self._bridge(name, carry, t[idx], counts, seg, b, idx, gbase)
             counts += bridge.info.chosen_counts + int(carry.tail_c[-1]) - counts[0]
-        out[idx[mine] - a] = counts[mine]
+        m0, m1 = mine.start, mine.stop
+        if m1 > m0 and idx[m1 - 1] - idx[m0] == m1 - 1 - m0:    # consecutive frames: a slice
+            out[idx[m0] - a:idx[m1 - 1] - a + 1] = counts[mine]
+        else:
+            out[idx[mine] - a] = counts[mine]
         rep = np.flatnonzero(res.flip_mask[mine]) + n_ctx
         gar = np.flatnonzero(garbled[mine]) + n_ctx
         q_rep[idx[rep] - a] += 1
@@ -451,8 +474,10 @@ class FastStream:
         self._done[name] = self._done.get(name, 0) + part.frames
         # what the next solve aligns on: the frames of this sum among the next context
         c0 = int(np.searchsorted(idx, max(e - self.context, 0)))
-        tail_t = np.concatenate([carry.tail_t, t[idx[n_ctx:mine.stop]]]) if carry is not None else t[idx[:mine.stop]]
-        tail_c = np.concatenate([carry.tail_c, counts[n_ctx:mine.stop]]) if carry is not None else counts[:mine.stop]
+        # the last TAIL_FRAMES written frames (only those are gathered)
+        k0 = max(n_ctx if carry is not None else 0, mine.stop - TAIL_FRAMES)
+        tail_t = np.concatenate([carry.tail_t, t[idx[k0:mine.stop]]]) if carry is not None else t[idx[k0:mine.stop]]
+        tail_c = np.concatenate([carry.tail_c, counts[k0:mine.stop]]) if carry is not None else counts[k0:mine.stop]
         self._carry[name] = _Carry(counts=counts[c0:mine.stop], mask=res.flip_mask[c0:mine.stop].copy(),
                                    garbled=garbled[c0:mine.stop].copy(), tail_t=tail_t[-TAIL_FRAMES:],
                                    tail_c=tail_c[-TAIL_FRAMES:])

@@ -259,6 +259,13 @@ def test_group_repair_under_strong_vibration_with_bursts(vib):
     for j, r in enumerate(res):
         assert np.array_equal(r.counts - r.counts[0], ck[:, j] - ck[0, j])
         assert r.n_ambiguous == 0
+    if vib == 1.0:                  # a geometry made once (shared by the groups of a solve): the same repair
+        from pipeline.fastrepair import repair_group_flips, segment_geometry
+
+        raw = bad[keep] & 0xFFFF
+        assert np.array_equal(repair_group_flips(raw, seg, parity_weights(axes), base=segment_geometry(seg)), got)
+        with pytest.raises(ValueError, match="geometry of 10 frames"):
+            repair_group_flips(raw, seg, parity_weights(axes), base=segment_geometry(seg[:10]))
     # the sums' own predictors, fitted to their vibration, tell sensors 1-3 apart: one flip of 32
     # in sensor 1 and one in sensor 2 at the same frame of equal sign look the same to the parity
     # as nothing at all if the signs are opposite: both still found (covered above by the bursts)
@@ -354,13 +361,17 @@ def test_chunk_medians_match_nanmedian():
     from pipeline.fastrepair import _chunk_medians
 
     rng = np.random.default_rng(4)
-    v = rng.normal(size=(300, 50))
-    v[rng.random(v.shape) < 0.5] = np.nan
-    v[7] = np.nan                                          # a chunk without a finite value
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        ref = np.nanmedian(v, axis=1)
-    assert np.array_equal(_chunk_medians(v), ref, equal_nan=True)
+    for width in (50, 5, 1):
+        v = np.round(rng.normal(size=(300, width)) * 4.0)      # ties
+        v[rng.random(v.shape) < 0.5] = np.nan
+        v[7] = np.nan                                      # a chunk without a finite value
+        v[20:60] = rng.normal(size=(40, width))            # chunks all finite (the one-pass rows)
+        v[61, 0] = np.inf                                  # an infinite value is not counted
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ref = np.nanmedian(np.where(np.isinf(v), np.nan, v), axis=1)
+        assert np.array_equal(_chunk_medians(v), ref, equal_nan=True), width
+        assert np.array_equal(_chunk_medians(v.copy(), overwrite=True), ref, equal_nan=True), width
 
 
 def test_rolling_median_refuses_an_even_window():
@@ -399,10 +410,13 @@ def test_short_rolling_median_is_the_running_median():
     from pipeline.fastrepair import rolling_median, short_rolling_median
 
     rng = np.random.default_rng(6)
-    for n in (1, 2, 7, 500):
-        x = np.round(rng.normal(size=n) * 4.0)
-        x[rng.random(n) < 0.4] = np.nan
-        assert np.array_equal(short_rolling_median(x, 5), rolling_median(x, 5, 1), equal_nan=True)
+    for n in (1, 2, 4, 5, 7, 500):
+        for nan_fraction in (0.4, 0.0):                    # all finite: the slices' path
+            x = np.round(rng.normal(size=n) * 4.0)
+            x[rng.random(n) < nan_fraction] = np.nan
+            for window in (3, 5, 7):
+                assert np.array_equal(short_rolling_median(x, window), rolling_median(x, window, 1),
+                                      equal_nan=True), (n, nan_fraction, window)
 
 
 def test_every_class_null_space_lies_in_the_quadratic_one():
@@ -530,3 +544,87 @@ def test_local_unwrap_in_place_is_the_signed_difference_sum():
     inc[1:] = _signed16(np.diff(raw, axis=0))
     inc[seg] = 0
     assert np.array_equal(_local_unwrap(raw, seg), np.cumsum(inc, axis=0))
+
+
+@pytest.mark.parametrize("n", [3000, 3003, 40])          # 589 and 590 frames sampled; too few
+def test_class_gains_equal_the_per_frame_median_form(n):
+    """The edge designs' gains, a table by class applied to the edge frames only, equal the
+    per-frame form they replaced: np.median of each design's residuals on the sampled
+    interior frames (an odd and an even sample; too few interior frames: 4 everywhere)."""
+    from pipeline.fastrepair import HALF_TAPS, _apply_class_gains, _class_gains, _local_scale, _offsets
+
+    rng = np.random.default_rng(11)
+    t = np.arange(n) / NAV_HZ
+    x = gyro_group(t, 2.0, rng)[:, 1].astype(float)
+    seg = segment_starts(t, 1 / NAV_HZ)
+    seg[[k for k in (17, 700, 709, 2000) if k < n]] = True
+    pr = _Predictor(seg)
+    scale = _local_scale(np.abs(pr.residuals(x)), pr.interior)
+    m = HALF_TAPS
+    inner = np.flatnonzero(pr.interior)
+    inner = inner[:: max(5, inner.size // 2000)]
+    if inner.size < 8:
+        gain = np.full(n, 4.0)
+    else:
+        designs = pr.table.reshape(-1, 2 * m)[np.concatenate([[m * (m + 1) + m], pr.edge_classes])]
+        pred = np.einsum("ck,sk->cs", designs, x[inner[:, None] + _offsets()[None, :]])
+        med = np.median(np.abs(x[inner][None, :] - pred), axis=1)
+        by_class = np.ones((m + 1) ** 2)
+        by_class[pr.edge_classes] = np.maximum(1.0, med[1:] / (med[0] + 1e-9))
+        gain = by_class[pr.cls]
+        assert gain[pr.edge].max() > 1.0
+    assert np.array_equal(_apply_class_gains(scale.copy(), pr, _class_gains(x, pr)), scale * gain)
+
+
+def test_combine_is_the_sum_over_the_combinations():
+    """The group repair's scores of the 256 combinations by broadcasting equal the sum of
+    the gathered per-sensor terms they replaced, bit for bit (zeros' signs included)."""
+    from pipeline.fastrepair import _COMBOS, _combine
+
+    rng = np.random.default_rng(12)
+    v = rng.normal(size=(50, 4, 4)) * 10.0 ** rng.integers(-3, 4, size=(50, 4, 4))
+    v[:5] = -0.0                                            # the parity change of an unflipped sensor
+    v[5, :, 0] = [-0.0, -0.0, -0.0, 0.0]
+    ref = sum(v[:, j, _COMBOS[:, j]] for j in range(4))
+    got = _combine(v)
+    assert np.array_equal(got.view(np.int64), ref.view(np.int64))
+
+
+def test_residual_update_equals_the_full_recomputation():
+    """After a few frames change, the residuals recomputed only around them equal those of
+    the whole series bit for bit (interior, edge and unusable rows; fixed and fitted weights)."""
+    from pipeline.fastrepair import _adaptive_table
+
+    rng = np.random.default_rng(13)
+    n = 900
+    t = np.arange(n) / NAV_HZ
+    x = gyro_group(t, 2.0, rng)[:, 2].astype(float)
+    seg = segment_starts(t, 1 / NAV_HZ)
+    seg[[3, 4, 30, 31, 33, 200, 207, 890]] = True                   # segments of 1, 2, 7 frames...
+    base = _Predictor(seg)
+    for pr in (base, base.with_table(_adaptive_table(x, base, np.zeros(n, bool)))):
+        y = x.copy()
+        r = pr.residuals(y)
+        for frames in ([0], [5, 6, 29], [31, 32, 200, 201, 450, 899], rng.choice(n, 40, replace=False)):
+            y[frames] += rng.choice([32.0, -4096.0, 4128.0], len(frames))
+            r = pr.update(r, y, np.asarray(frames))
+            assert np.array_equal(r.view(np.int64), pr.residuals(y).view(np.int64)), frames
+
+
+def test_window_medians_two_at_a_time_equal_the_sorted_middle():
+    """The sliding medians taken in pairs (the shared values' two middle ranks, then one more
+    value each) equal the middle of each sorted window, ties included, for odd and even
+    counts; the selection network's wires hold the ranks asked for."""
+    from pipeline.fastrepair import _apply_network, _selection_network, _window_medians
+
+    rng = np.random.default_rng(14)
+    for k in (0, 1, 2, 6, 7):
+        padded = np.round(rng.normal(size=60 + 2 * k) * 2.0)
+        for s, e in ((0, 60), (3, 40), (5, 6), (10, 10)):
+            want = [np.sort(padded[i:i + 2 * k + 1])[k] for i in range(s, e)]
+            assert np.array_equal(_window_medians(padded, s, e, k), want), (k, s, e)
+    x = np.round(rng.normal(size=(12, 500)) * 2.0)
+    steps, slots = _selection_network(12, (5, 6))
+    got = _apply_network(list(x), steps)
+    srt = np.sort(x, axis=0)
+    assert np.array_equal(got[slots[0]], srt[5]) and np.array_equal(got[slots[1]], srt[6])
