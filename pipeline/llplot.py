@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
-from pipeline.plotting import figure_style, fixed_layout, flight_title, truth_every
+from pipeline.plotting import figure_style, fixed_layout, flight_title, lean_ticks, truth_every
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog, geodesy
@@ -165,7 +165,8 @@ def place_labels(ax, items, avoid=(), points=None) -> list:
     from matplotlib.text import Text
 
     fig = ax.figure
-    fig.canvas.draw()                     # limits, aspect and layout settled: boxes are final
+    # the layout is fixed and the limits and aspect are final (the caller applied them):
+    # the boxes come from the renderer without drawing the figure
     renderer = fig.canvas.get_renderer()
     frame = ax.get_window_extent(renderer)
     pts = np.empty((0, 2)) if points is None or not len(points) else ax.transData.transform(np.asarray(points, float))
@@ -207,8 +208,8 @@ def _square_limits(x, y, pad_fraction: float, pad_min: float) -> tuple[tuple[flo
 
 def _fill_box(ax, xlim, ylim) -> tuple[tuple[float, float], tuple[float, float]]:
     """Limits holding ``xlim`` x ``ylim`` at equal scale that fill the axes' box: the span
-    of one axis is widened about its centre until (x span)/(y span) = box width/height."""
-    ax.figure.canvas.draw()
+    of one axis is widened about its centre until (x span)/(y span) = box width/height.
+    The box is the axes' place in the fixed layout (no aspect applied yet): no draw needed."""
     box = ax.get_window_extent()
     ratio = box.width / max(box.height, 1.0)
     dx, dy = xlim[1] - xlim[0], ylim[1] - ylim[0]
@@ -427,6 +428,7 @@ def plot_llplot(folder, drawn: dict | None = None):
     drawn["overview_xlim"], drawn["overview_ylim"] = ov.get_xlim(), ov.get_ylim()
     drawn["xlabel"], drawn["ylabel"] = ax.get_xlabel(), ax.get_ylabel()
     drawn["title"] = fig.texts[0].get_text() if fig.texts else ""
+    lean_ticks(fig)
     return fig
 
 
