@@ -24,7 +24,7 @@ import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder
 from pipeline.options import DMETOO_METHODS, DMETOO_WINDOW_S
-from pipeline.plotting import TIME_LABEL, fixed_layout, flight_title, minutes, truth_of_run
+from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, lean_ticks, minutes, truth_of_run
 from pipeline.results import StageResult
 from pipeline.suspects import row_suspects
 from reference import catalog
@@ -338,6 +338,18 @@ def _plot(path, res, lms, source, title: str = PLOT_TITLE):
     band about zero. Returns what it shows (labels, limits, legends, notes)."""
     import matplotlib.pyplot as plt
 
+    with figure_style():
+        fig, info = _figure(res, lms, source, title)
+    lean_ticks(fig)
+    savefig_atomic(fig, path, dpi=110)
+    plt.close(fig)
+    return info
+
+
+def _figure(res, lms, source, title: str):
+    """The figure of :func:`_plot` and what it shows (under :func:`pipeline.plotting.figure_style`)."""
+    import matplotlib.pyplot as plt
+
     has_truth = "dn_truth_m" in res and np.isfinite(np.asarray(res["dn_truth_m"], float)).any()
     n = 4 if has_truth else 2
     fig, axes = plt.subplots(n, 1, figsize=(10, 3.2 * n + 0.6), sharex=True, squeeze=False)
@@ -392,6 +404,4 @@ def _plot(path, res, lms, source, title: str = PLOT_TITLE):
                  "legends": [[t.get_text() for t in a.get_legend().get_texts()] if a.get_legend() else []
                              for a in axes],
                  "notes": [[t.get_text() for t in a.texts] for a in axes], "title": title})
-    savefig_atomic(fig, path, dpi=110)
-    plt.close(fig)
-    return info
+    return fig, info

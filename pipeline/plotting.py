@@ -250,6 +250,81 @@ def figure_style():
     return matplotlib.rc_context({"axes.titley": 1.0})
 
 
+_IN_VIEW_LOCATOR = None
+
+
+def _in_view_locator_class():
+    """The :class:`matplotlib.ticker.Locator` of :func:`lean_ticks` (made once, on first use:
+    matplotlib is imported only where a figure is drawn)."""
+    global _IN_VIEW_LOCATOR
+    if _IN_VIEW_LOCATOR is None:
+        import matplotlib.ticker as mticker
+
+        class InViewLocator(mticker.Locator):
+            """The locations of another locator that lie inside the axis' view interval.
+
+            A tick outside the view is never drawn, but matplotlib builds a tick object
+            (tick lines, grid line, two labels; about 1.2 ms) for every location its
+            locator returns, and the default locators return one or two beyond each end.
+            With fewer than two locations inside, all are kept (the formatter then reads
+            the precision from them as before).
+            """
+
+            def __init__(self, base):
+                self.base = base
+
+            def set_axis(self, axis):
+                super().set_axis(axis)
+                self.base.set_axis(axis)
+
+            def __call__(self):
+                locs = np.asarray(self.base())
+                vmin, vmax = sorted(self.axis.get_view_interval())
+                tol = 1e-9 * (vmax - vmin)
+                inside = locs[(locs >= vmin - tol) & (locs <= vmax + tol)]
+                return inside if inside.size >= 2 else locs
+
+            def tick_values(self, vmin, vmax):
+                return self.base.tick_values(vmin, vmax)
+
+            def view_limits(self, vmin, vmax):
+                return self.base.view_limits(vmin, vmax)
+
+            def nonsingular(self, v0, v1):
+                return self.base.nonsingular(v0, v1)
+
+        _IN_VIEW_LOCATOR = InViewLocator
+    return _IN_VIEW_LOCATOR
+
+
+def lean_ticks(fig) -> None:
+    """Give every axis of ``fig`` (child axes too) only the ticks inside its view.
+
+    Wraps each axis' major and minor locator (a :class:`matplotlib.ticker.NullLocator`
+    excepted) in one that drops the locations outside the view interval: the same ticks
+    are drawn, a fifth fewer tick objects are built (a tenth of a stacked-panel figure's
+    drawing). Call it when the axes are final, just before saving: a later
+    ``set_*scale`` or ``set_major_locator`` installs a new locator. An axis' "default
+    locator" flag is kept, so units and scales treat the axis as before. (A secondary axis
+    resets its locators at each draw: it keeps all its ticks.)
+    """
+    import matplotlib.ticker as mticker
+
+    cls = _in_view_locator_class()
+    todo = list(fig.axes)
+    while todo:
+        ax = todo.pop()
+        todo.extend(ax.child_axes)
+        for axis in (ax.xaxis, ax.yaxis):
+            for which in ("major", "minor"):
+                loc = getattr(axis, f"get_{which}_locator")()
+                if isinstance(loc, (cls, mticker.NullLocator)):
+                    continue                  # a shared axis' ticker, wrapped already
+                default = getattr(axis, f"isDefault_{which[:3]}loc")
+                getattr(axis, f"set_{which}_locator")(cls(loc))
+                setattr(axis, f"isDefault_{which[:3]}loc", default)
+
+
 def fixed_layout(fig, *, left_in: float = 0.9, right_in: float = 0.25, top_in: float = 0.4,
                  bottom_in: float = 0.55, hspace_in: float = 0.35, wspace_in: float = 0.6) -> None:
     """Place a figure's grid of subplots by fixed margins and gaps, in inches.
