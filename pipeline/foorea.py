@@ -33,7 +33,7 @@ from pipeline import spectra
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, sensor_increments
 from pipeline.options import FOOREA_CHANNEL, FOOREA_RESOLUTION_HZ
-from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, minutes, plot_envelope
+from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, lean_ticks, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.errors import TetradError
@@ -211,6 +211,7 @@ def plot_spectrum(t_s, values, psd: spectra.Psd, peaks: pd.DataFrame, unit: str,
         _make_room_for_labels(fig, ax_f)
     ax_f.grid(True, which="both", lw=0.3)
     ax_f.set_title(psd.describe(), fontsize=8)
+    lean_ticks(fig)
     return fig
 
 
@@ -237,6 +238,7 @@ def plot_allan(results: list[dict], flight: Flight | None = None):
         ax.set_ylim(max(adev.min() / 5, 1e-5), adev.max() * 3)
     axes.flat[0].legend(fontsize=7, loc="lower left")
     fig.suptitle(flight_title(flight, "FOOREA gyro Allan deviation"))
+    lean_ticks(fig)
     return fig
 
 

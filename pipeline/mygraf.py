@@ -31,7 +31,7 @@ import pandas as pd
 from pipeline.flightdir import ASUM_COLUMNS, GSUM_COLUMNS, Flight, load_flight, select_time
 from pipeline.increments import SENSOR_AXES, Increments, sensor_increments, window_rows
 from pipeline.options import MYGRAF_THRESHOLD_COUNTS, MYGRAF_WINDOW_FRAMES
-from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, minutes, plot_envelope
+from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, lean_ticks, minutes, plot_envelope
 from pipeline.results import StageResult
 from tetradcore.assembly.calibration import Calibration
 from tetradcore.assembly.parity import frame_parity_counts
@@ -178,6 +178,7 @@ def plot_sensors(inc: Increments, cal: Calibration, kind: str = "gyro", flight: 
         sec.set_ylabel(unit)
     axes[-1].set_xlabel(TIME_LABEL)
     axes[0].set_title(_title(flight, f"{name} increments per {inc.spacing_s * 1000:g}-ms frame"))
+    lean_ticks(fig)
     return fig
 
 
@@ -228,6 +229,7 @@ def plot_parity(par: pd.DataFrame, threshold: float, window: int, state: pd.Data
         ax.set_xlabel(f"{TIME_LABEL} (whole flight)")
         ax.grid(True, lw=0.3)
         ax.legend(loc="upper right", fontsize=7, ncol=5)
+    lean_ticks(fig)
     return fig
 
 

@@ -27,7 +27,15 @@ import pandas as pd  # noqa: E402
 from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 
 from pipeline.flightdir import flight_file, open_folder, select_time  # noqa: E402
-from pipeline.plotting import TIME_LABEL, figure_style, fixed_layout, flight_title, minutes, truth_near_times
+from pipeline.plotting import (
+    TIME_LABEL,
+    figure_style,
+    fixed_layout,
+    flight_title,
+    lean_ticks,
+    minutes,
+    truth_near_times,
+)
 from pipeline.results import StageResult
 from pipeline.suspects import value_suspect_rows  # noqa: E402
 from reference.catalog import landmark  # noqa: E402
@@ -341,6 +349,7 @@ def plot_yprgrf(
     if handles:
         fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.975), fontsize=7,
                    ncol=len(labels), frameon=False)
+    lean_ticks(fig)
     return fig
 
 

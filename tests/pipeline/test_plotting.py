@@ -1,4 +1,5 @@
-"""pipeline.plotting.fixed_layout: margins and gaps in inches, whatever the figure's size."""
+"""pipeline.plotting: fixed_layout (margins and gaps in inches, whatever the figure's size),
+lean_ticks (the same pixels from fewer tick objects), the truth readers."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from pipeline.plotting import fixed_layout  # noqa: E402
+from pipeline.plotting import fixed_layout, lean_ticks  # noqa: E402
 
 
 @pytest.mark.parametrize("size_in, rows, cols", [((10, 9), 4, 1), ((10, 8), 2, 2), ((15, 12), 6, 2)])
@@ -29,6 +30,73 @@ def test_fixed_layout_puts_the_axes_at_the_margins_and_gaps_asked(size_in, rows,
         assert (boxes[0, 0, 1] - boxes[1, 0, 1] - boxes[1, 0, 3]) * h == pytest.approx(m["hspace_in"])
     if cols > 1:
         assert (boxes[0, 1, 0] - boxes[0, 0, 0] - boxes[0, 0, 2]) * w == pytest.approx(m["wspace_in"])
+    plt.close(fig)
+
+
+def _lean_ticks_figure(lean: bool):
+    """Stacked shared-x panels, a secondary axis, a log axis with minor ticks and grid,
+    and a panel of one tick in view; drawn (with ``lean_ticks`` when ``lean``)."""
+    fig, axes = plt.subplots(4, 1, figsize=(6, 7), dpi=60, sharex=True)
+    t = np.linspace(-3.0, 67.0, 500)
+    axes[0].plot(t, 0.3 * np.sin(t / 9.0) - 0.2)
+    axes[1].plot(t, 1e-3 * np.cos(t / 5.0) + 4.2e-3)        # a formatter offset/precision case
+    axes[1].secondary_yaxis("right", functions=(lambda v: v * 1852.0, lambda v: v / 1852.0))
+    axes[2].semilogy(t, 10 ** (t / 20.0))
+    axes[2].grid(True, which="both", lw=0.3)
+    axes[3].plot(t, t * 0 + 1.0)
+    axes[3].set_ylim(0.95, 1.05)                            # ticks every 0.02: five inside
+    for ax in axes[:3]:
+        ax.grid(True, alpha=0.4)
+    fixed_layout(fig)
+    if lean:
+        lean_ticks(fig)
+    fig.canvas.draw()
+    return fig, axes
+
+
+def _labels_in_view(axis) -> list[str]:
+    """The texts of an axis' major tick labels that lie inside its view (those drawn)."""
+    lo, hi = sorted(axis.get_view_interval())
+    k = 0 if axis.axis_name == "x" else 1
+    eps = 1e-9 * (hi - lo)
+    return [t.get_text() for t in axis.get_ticklabels() if lo - eps <= t.get_position()[k] <= hi + eps]
+
+
+def test_lean_ticks_draws_the_same_pixels_from_ticks_inside_the_view_only():
+    fig0, axes0 = _lean_ticks_figure(lean=False)
+    fig1, axes1 = _lean_ticks_figure(lean=True)
+    try:
+        np.testing.assert_array_equal(np.asarray(fig0.canvas.buffer_rgba()), np.asarray(fig1.canvas.buffer_rgba()))
+        for a0, a1 in zip(axes0, axes1):
+            for ax0, ax1 in ((a0.xaxis, a1.xaxis), (a0.yaxis, a1.yaxis)):
+                lo, hi = sorted(ax0.get_view_interval())
+                before = ax0.get_majorticklocs()
+                inside = before[(before >= lo - 1e-9 * (hi - lo)) & (before <= hi + 1e-9 * (hi - lo))]
+                after = ax1.get_majorticklocs()
+                np.testing.assert_array_equal(after, inside if inside.size >= 2 else before)
+                assert len(ax1.majorTicks) <= len(ax0.majorTicks)
+                assert _labels_in_view(ax1) == _labels_in_view(ax0)
+        # fewer tick objects in all: the x axis of the shared panels had -10 and 70 outside
+        n0 = sum(len(a.xaxis.majorTicks) + len(a.yaxis.majorTicks) for a in axes0)
+        n1 = sum(len(a.xaxis.majorTicks) + len(a.yaxis.majorTicks) for a in axes1)
+        assert n1 < n0
+        assert axes1[0].xaxis.isDefault_majloc == axes0[0].xaxis.isDefault_majloc
+    finally:
+        plt.close(fig0)
+        plt.close(fig1)
+
+
+def test_lean_ticks_keeps_every_location_when_fewer_than_two_are_in_view():
+    fig, ax = plt.subplots()
+    ax.set_xlim(0.05, 0.95)
+    ax.xaxis.set_major_locator(matplotlib.ticker.FixedLocator([0.0, 0.5, 1.0]))
+    lean_ticks(fig)
+    assert list(ax.xaxis.get_majorticklocs()) == [0.0, 0.5, 1.0]       # one inside: all kept
+    ax.set_xlim(-0.1, 0.6)
+    assert list(ax.xaxis.get_majorticklocs()) == [0.0, 0.5]            # two inside
+    lean_ticks(fig)                                                    # twice: wrapped once
+    assert isinstance(ax.xaxis.get_major_locator().base, matplotlib.ticker.FixedLocator)
+    assert list(ax.xaxis.get_majorticklocs()) == [0.0, 0.5]
     plt.close(fig)
 
 
