@@ -9,7 +9,9 @@
 - :func:`envelope`: the older line form of the same reduction (alternating min/max points);
 - :func:`fixed_layout`: margins and gaps given in inches, set once (no layout engine: a
   constrained or tight layout measures every tick label of every axes at each draw,
-  which was half the cost of a plotting stage).
+  which was half the cost of a plotting stage);
+- :func:`figure_style`, :func:`lean_ticks`: titles placed without measuring the axes'
+  decorations, and no tick objects built for locations outside the view (the same pixels).
 
 Nothing here sets the matplotlib backend; matplotlib is imported only by the functions
 that draw.

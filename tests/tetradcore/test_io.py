@@ -224,3 +224,25 @@ def test_numpy_columns_become_the_arrays_pyarrow_makes_without_pandas():
             "{'t_s': 's', 'n': '1', 'ok': 'bool'}, io.provenance('test', [])); print('pandas' in sys.modules)")
     res = subprocess.run([sys.executable, "-c", code, "/dev/null"], capture_output=True, text=True, timeout=60)
     assert res.stdout.split() == ["False"], res.stderr
+
+
+def test_savefig_atomic_png_is_lossless_at_its_level_and_pil_kwargs_win(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    fig, ax = plt.subplots(figsize=(3, 2), dpi=80)
+    ax.plot(np.sin(np.linspace(0, 20, 400)), lw=0.7)
+    io.savefig_atomic(fig, tmp_path / "a.png", dpi=80)
+    io.savefig_atomic(fig, tmp_path / "b.png", dpi=80, pil_kwargs={"compress_level": 0})
+    fig.canvas.draw()
+    pixels = np.asarray(fig.canvas.buffer_rgba())
+    plt.close(fig)
+    for name in ("a.png", "b.png"):
+        with Image.open(tmp_path / name) as im:
+            np.testing.assert_array_equal(np.asarray(im.convert("RGBA")), pixels)
+    # level 0 stores the rows uncompressed: the caller's pil_kwargs override PNG_COMPRESS_LEVEL
+    assert (tmp_path / "b.png").stat().st_size > 5 * (tmp_path / "a.png").stat().st_size
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "b.png"]      # no temporary left
