@@ -487,7 +487,7 @@ def frame_with_units(table: pa.Table) -> pd.DataFrame:
 
 
 #: zlib level of the PNG figures (Pillow's default is 6): the same pixels, encoded in
-#: two thirds of the time (65 ms instead of 105 ms for a 1100 x 1474 figure), 15 % larger.
+#: two thirds of the time (65 ms instead of 105 ms for a 1100 x 1474 figure), 14 % larger.
 PNG_COMPRESS_LEVEL = 3
 
 
