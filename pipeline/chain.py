@@ -89,6 +89,7 @@ from pathlib import Path
 
 from pipeline.flightdir import open_folder
 from pipeline.results import StageResult
+from pipeline.tables import LAB_AIRCRAFT
 from tetradcore.errors import EXIT_INTERNAL, EXIT_OK, TetradError
 from tetradcore.io import atomic_write_text
 
@@ -221,7 +222,7 @@ def _is_lab(folder: Path) -> bool:
         header = json.loads((folder / "header.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return False
-    return isinstance(header, dict) and str(header.get("aircraft", "")).strip().upper() == "LAB"
+    return isinstance(header, dict) and str(header.get("aircraft", "")).strip().upper() == LAB_AIRCRAFT
 
 
 def inputs_of(stage: Stage, active: tuple[Stage, ...]) -> tuple[str, ...]:

@@ -36,6 +36,7 @@ import numpy as np
 
 from pipeline.flightdir import flight_file, open_folder, read_json_object
 from pipeline.results import StageResult
+from pipeline.tables import LAB_AIRCRAFT
 from tetradcore.errors import EXIT_DEGRADED, EXIT_OK, TetradError
 from tetradcore.io import atomic_write_text, read_parquet
 from tetradcore.units import FT_M, FTPS_MPS, NMI_M
@@ -54,6 +55,9 @@ PRODUCTS = {
     "residuals.parquet": "DMETOO's position errors",
     "tiltdrift.json": "GTONYK's fit",
 }
+#: The products a laboratory run (header aircraft :data:`pipeline.tables.LAB_AIRCRAFT`) has
+#: none of: no DME on the motion table, so the page says so and they are not missing.
+DME_PRODUCTS = ("dmetoo.txt", "residuals.parquet")
 
 #: The time-series panels: (title, unit, [(column, label, scale from SI)]) of STATE.
 PANELS = (
@@ -212,8 +216,10 @@ def _header_html(h: dict) -> str:
     if "lat0_deg" in h:
         rows.append(("initial position", f"{h['lat0_deg']:.5f} deg, {h['lon0_deg']:.5f} deg, "
                                          f"{h.get('alt0_m', 0.0) / FT_M:.0f} ft"))
-    for ch in h.get("dme_channels", []):
-        rows.append((f"DME channel {ch.get('channel')}", f"{ch.get('freq_mhz', 0):.2f} MHz {ch.get('station', '')}"))
+    for ch in h.get("dme_channels", []):           # a channel of code 0 (no frequency): not tuned
+        mhz = ch.get("freq_mhz")
+        rows.append((f"DME channel {ch.get('channel')}",
+                     f"{mhz:.2f} MHz {ch.get('station') or ''}".rstrip() if mhz is not None else "not tuned"))
     for s in h.get("schedule", []):
         what = " ".join(s.get("variables", [])) or "no fast data"
         rows.append((f"fast schedule {s.get('index')}", f"from {s.get('start_s')} s, N={s.get('n')} D={s.get('d')}: {what}"))
@@ -475,7 +481,9 @@ def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None,
             or series.made_from != _made_from(d)):
         series = prepare(d, max_points=max_points)
     header = series.header
-    missing = [name for name in PRODUCTS if not (d / name).exists() and not (name == "tiltdrift.json" and list(d.glob("tiltdrift*.json")))]
+    lab = str(header.get("aircraft", "")).strip().upper() == LAB_AIRCRAFT
+    missing = [name for name in PRODUCTS if not (d / name).exists() and not (lab and name in DME_PRODUCTS)
+               and not (name == "tiltdrift.json" and list(d.glob("tiltdrift*.json")))]
     decode = read_json_object(d / "decode.json") if (d / "decode.json").exists() else None
     listing = (d / "fltst.txt").read_text(encoding="utf-8") if (d / "fltst.txt").exists() else None
     perf = read_json_object(d / "performance.json") if (d / "performance.json").exists() else None
@@ -500,7 +508,8 @@ def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None,
                "<h2>Decode quality</h2>", _decode_html(decode, listing) if (decode or listing) else absent("decode.json"),
                "<h2>Navigation performance</h2>", _performance_html(perf) if perf else absent("performance.json"),
                "<h2>DMETOO: DME reference</h2>",
-               f"<pre>{_e(text_of('dmetoo.txt'))}</pre>" if text_of("dmetoo.txt") else absent("dmetoo.txt"),
+               f"<pre>{_e(text_of('dmetoo.txt'))}</pre>" if text_of("dmetoo.txt")
+               else "<p>a laboratory run: no DME, no DMETOO</p>" if lab else absent("dmetoo.txt"),
                "<h2>GTONYK: tilt-drift fit</h2>",
                _gtonyk_html(fits, text_of("gtonyk.txt")) if fits else absent("tiltdrift.json"),
                "<h2>Time series of STATE</h2>",

@@ -82,6 +82,16 @@ def test_the_chain_draws_ahead_what_prepare_reads():
     assert chain.BY_NAME["report"].ahead == report.SERIES_INPUTS
 
 
+def test_a_channel_not_tuned_is_said_so():
+    """A laboratory run's header: DME channels of code 0 have no frequency and no station."""
+    html = report._header_html({"dme_channels": [{"channel": 1, "freq_code": 0, "freq_mhz": None, "station": None},
+                                                 {"channel": 2, "freq_code": 17, "freq_mhz": 979.0, "station": None},
+                                                 {"channel": 3, "freq_code": 40, "freq_mhz": 1002.0,
+                                                  "station": "SAU"}]})
+    assert "<td>DME channel 1</td><td>not tuned</td>" in html.replace("\n", "")
+    assert ">979.00 MHz<" in html and ">1002.00 MHz SAU<" in html and "None" not in html
+
+
 def test_stable_ids_depend_on_the_content_only():
     a = """<div id="c5bf9aad-9203-43df-aad6-375c558cbc46" data-root-id="p2427"></div>
 {"df536aa7-1270-4610-8c11-a6be392155bc":{"roots":[{"id":"p2427","x":{"id":"p2399"}},{"id":"p2399"}]}}
