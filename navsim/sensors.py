@@ -551,6 +551,7 @@ class SensorStream:
         self.traj, self.n, self.quad_points, self.rate_hz, self.t0_s = traj, n, quad_points, rate_hz, t0
         self._prefetch = bool(prefetch)
         self._ahead = None                       # (c0, c1, edges, Pending) of the next block's increments
+        self._last_started = False               # the last block's increments started (or made)
         if self._prefetch:
             self._start_ahead(0)
         t = np.concatenate([self.times(0, 1), self.times(n, n + 1)])   # the first and last sample instants
@@ -666,6 +667,14 @@ class SensorStream:
         c1 = min(self.n, c0 + CHUNK_SAMPLES)
         te = self.times(c0, c1 + 1)
         self._ahead = (c0, c1, te, self.traj.increments_start(te, quad_points=self.quad_points))
+        self._last_started = c1 >= self.n
+
+    @property
+    def increments_started(self) -> bool:
+        """True once the last block's exact increments are started on the trajectory's
+        worker threads (``prefetch``) or made: the workers have nothing more of this
+        stream's to do after them, and work given to them now runs after them."""
+        return self._last_started
 
     def times(self, a: int, b: int) -> np.ndarray:
         """Instants of samples a .. b-1 (``t0_s + k / rate_hz``, as for the whole span)."""
@@ -685,6 +694,7 @@ class SensorStream:
                 ahead[3].wait()
             te = self.times(c0, c1 + 1)
             dth, dv, dww, w_edge = self.traj.increments(te, quad_points=self.quad_points)
+            self._last_started = c1 >= self.n
         if self._prefetch and c1 < self.n:       # the next block's increments beside this one's work
             self._start_ahead(c1)
         ta, tb = te[:-1], te[1:]

@@ -307,6 +307,10 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
     160-Hz counts and CPU1's 40-Hz outputs of one chunk are all that is held (two chunks'
     counts while CPU1 runs one on its worker thread and the next is made).  With
     ``keep`` the chunks are kept and joined (``internals``: the whole-run arrays).
+
+    Returns (traj, sens, dme, recording, summary, internal, truth_first): ``truth_first``
+    the first row group of the run's truth.parquet rows, started on the kernels' worker
+    threads once the sensors' last increments were (``Trajectory.truth_rows_start``).
     """
     rng_traj, rng_sens, rng_dme, rng_rec, rng_cpu = (rngs[p] for p in ("truth", "sensors", "dme", "recorder", "cpu1"))
     lab = plan.aircraft == "LAB"
@@ -382,7 +386,7 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
             kept_counts.append(counts)
             kept_out.append(out)
 
-    dme = channels = None
+    dme = channels = truth_first = None
     try:
         with step(None, f"run {k}: sensors, CPU1, recorder"):
             a = 0                                   # first sample of the chunk
@@ -393,6 +397,12 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
                         counts = np.concatenate([np.zeros((1, 8), np.int64), sens.take(chunk - 1)])
                     else:
                         counts = sens.take(chunk)
+                    if truth_first is None and sens.increments_started:
+                        # the first row group of truth.parquet on the kernels' worker threads
+                        # once they have the run's last increments: beside the last chunks'
+                        # sensors, CPU1 and recorder and the tape, not after them
+                        truth_first = traj.truth_rows_start(TRUTH_HZ, 0, min(traj.truth_rows(TRUTH_HZ),
+                                                                             TRUTH_ROW_GROUP_ROWS))
                     if baro is None:                # its draws follow the sensors' noise
                         sens.release_rng()
                         baro = BaroAltimeter(traj, t_first, t_last, rng_sens)
@@ -425,7 +435,7 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
                             sens.true_errors, sens.lever_arms_b_m)
         internal = {"traj": traj, "sensors": srec, "cpu1": concat_outputs(kept_out), "dme": dme,
                     "recording": recording}
-    return traj, sens, dme, recording, summary, internal
+    return traj, sens, dme, recording, summary, internal, truth_first
 
 
 def _fly_dme(traj, nav0_s: float, rng: np.random.Generator):
@@ -482,11 +492,12 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
     step = _Timer(timings, bar)
     run_rngs, rng_tape = random_streams(int(seed), plan.name, n_runs)
     start = _dt.datetime.combine(plan.date, _dt.time()) + _dt.timedelta(seconds=plan.start_utc_s)
-    runs, recs, truths, errors, internals = [], [], [], [], []
+    runs, recs, truths, errors, internals, truth_first = [], [], [], [], [], []
     try:
         for k, run in enumerate(plan.runs, start=1):
-            traj, sens, dme, recording, summary, internal = _fly_run(plan, k, run.mode, start, run_rngs[k - 1],
-                                                                     step, chunk_s=chunk_s, keep=keep)
+            traj, sens, dme, recording, summary, internal, first = _fly_run(
+                plan, k, run.mode, start, run_rngs[k - 1], step, chunk_s=chunk_s, keep=keep)
+            truth_first.append(first)
             if keep:
                 internals.append(internal)
             runs.append(summary)
@@ -499,11 +510,8 @@ def simulate(plan_arg, out_dir, seed: int = 0, faults: str = "none", progress: b
                 "dme_false_locks": 0 if dme is None else int(np.count_nonzero(dme.false_lock)),
             })
             start = start + _dt.timedelta(seconds=traj.t_end_s - traj.t_start_s + RUN_GAP_S)
-        # the first run's first row group of truth.parquet sampled on the kernels' worker
-        # threads while the tape is built (which holds the GIL on the calling thread)
-        traj1 = truths[0]
-        truth_first = [traj1.truth_rows_start(TRUTH_HZ, 0, min(traj1.truth_rows(TRUTH_HZ), TRUTH_ROW_GROUP_ROWS))]
-        truth_first += [None] * (len(truths) - 1)
+        # every run's first row group of truth.parquet is sampled on the kernels' worker
+        # threads from the end of its sensors' increments on (_fly_run), beside the tape
         with step("tape", "tape"):
             words = sum(r.words_total() for r in recs) / max(1, sum(r.n_records for r in recs))
             rates = fault_rates(faults, words)

@@ -37,7 +37,7 @@ def _poly(c, x):
 
 @njit(cache=True, inline="always")
 def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
-               ch, w_b, f_b, mat_nb, pos, v_n):
+               ch, w_b, f_b, mat_nb, pos, v_n, full):
     """Evaluate the trajectory at one time.
 
     ``sn``, ``cs``: sin and cos of ``om * t`` for every term (given by the caller so
@@ -45,6 +45,13 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
     returns channel values and derivatives after perturbations.  Outputs written to
     ``w_b`` (ω_ib in body, rad/s), ``f_b`` (specific force in body, m/s²),
     ``mat_nb (3,3)``, ``pos`` (lat, lon, h), ``v_n`` (NED velocity, m/s).
+
+    ``full`` (a constant of the caller, so the compiler drops what it does not use):
+    False computes only ``pos``, ``v_n`` and ``mat_nb`` (what truth.parquet holds,
+    :func:`_truth_core`), with the same operations as True for them, so the same
+    values; ``w_b`` and ``f_b`` are then left alone.  It leaves out the second
+    derivatives of the position channels, the attitude rates, the radii's derivatives,
+    gravity, the transport and Coriolis rates and the coning rate.
     """
     nch = coef.shape[0]
     nseg = coef.shape[1]
@@ -59,7 +66,8 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
         if c >= 3 and c < N_BASE:
             # attitude channels: value and rate only
             ch[c, 0] = ((((cc[5] * x + cc[4]) * x + cc[3]) * x + cc[2]) * x + cc[1]) * x + cc[0]
-            ch[c, 1] = (((5.0 * cc[5] * x + 4.0 * cc[4]) * x + 3.0 * cc[3]) * x + 2.0 * cc[2]) * x + cc[1]
+            if full:
+                ch[c, 1] = (((5.0 * cc[5] * x + 4.0 * cc[4]) * x + 3.0 * cc[3]) * x + 2.0 * cc[2]) * x + cc[1]
         else:
             v, d1, d2 = _poly(cc, x)
             ch[c, 0] = v
@@ -88,14 +96,17 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
             S1 = w * (a * co - b * s)
             ch[c, 0] += E * S
             ch[c, 1] += E1 * S + E * S1
-            ch[c, 2] += E2_ * S + 2.0 * E1 * S1 - E * w * w * S
+            if full:
+                ch[c, 2] += E2_ * S + 2.0 * E1 * S1 - E * w * w * S
         for c in range(3, N_BASE):
             a = ta[k, c]
             b = tb[k, c]
             S = a * s + b * co
-            S1 = w * (a * co - b * s)
+            if full:
+                S1 = w * (a * co - b * s)
             ch[c, 0] += E * S
-            ch[c, 1] += E1 * S + E * S1
+            if full:
+                ch[c, 1] += E1 * S + E * S1
 
     lat = ch[0, 0]
     lat1 = ch[0, 1]
@@ -112,34 +123,37 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
     sl = np.sin(lat)
     cl = np.cos(lat)
     rm, rn = radii_m(lat)
-    w2 = 1.0 - E2 * sl * sl
-    drm = 3.0 * rm * E2 * sl * cl / w2       # dM/dlat
-    drn = rn * E2 * sl * cl / w2             # dN/dlat
+    if full:
+        w2 = 1.0 - E2 * sl * sl
+        drm = 3.0 * rm * E2 * sl * cl / w2       # dM/dlat
+        drn = rn * E2 * sl * cl / w2             # dN/dlat
     vn = (rm + h) * lat1
     ve = (rn + h) * cl * lon1
     vd = -h1
-    an = (drm * lat1 + h1) * lat1 + (rm + h) * lat2
-    ae = (drn * lat1 + h1) * cl * lon1 - (rn + h) * sl * lat1 * lon1 + (rn + h) * cl * lon2
-    ad = -h2
+    if full:
+        an = (drm * lat1 + h1) * lat1 + (rm + h) * lat2
+        ae = (drn * lat1 + h1) * cl * lon1 - (rn + h) * sl * lat1 * lon1 + (rn + h) * cl * lon2
+        ad = -h2
     v_n[0] = vn
     v_n[1] = ve
     v_n[2] = vd
-    # ω_ie + ω_en and 2ω_ie + ω_en in NED
-    wie_n = OMEGA_IE_RAD_S * cl
-    wie_d = -OMEGA_IE_RAD_S * sl
-    wen_n = lon1 * cl
-    wen_e = -lat1
-    wen_d = -lon1 * sl
-    win_n = wie_n + wen_n
-    win_e = wen_e
-    win_d = wie_d + wen_d
-    cn = 2.0 * wie_n + wen_n
-    ce = wen_e
-    cd = 2.0 * wie_d + wen_d
-    g = gravity_mps2(lat, h)
-    fn = an + (ce * vd - cd * ve)
-    fe = ae + (cd * vn - cn * vd)
-    fd = ad + (cn * ve - ce * vn) - g
+    if full:
+        # ω_ie + ω_en and 2ω_ie + ω_en in NED
+        wie_n = OMEGA_IE_RAD_S * cl
+        wie_d = -OMEGA_IE_RAD_S * sl
+        wen_n = lon1 * cl
+        wen_e = -lat1
+        wen_d = -lon1 * sl
+        win_n = wie_n + wen_n
+        win_e = wen_e
+        win_d = wie_d + wen_d
+        cn = 2.0 * wie_n + wen_n
+        ce = wen_e
+        cd = 2.0 * wie_d + wen_d
+        g = gravity_mps2(lat, h)
+        fn = an + (ce * vd - cd * ve)
+        fe = ae + (cd * vn - cn * vd)
+        fd = ad + (cn * ve - ce * vn) - g
 
     # attitude: 3-2-1 Euler angles (roll r, pitch p, heading y)
     r = ch[3, 0]
@@ -163,9 +177,10 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
     c20 = -sp
     c21 = sr * cp
     c22 = cr * cp
-    wx = r1 - y1 * sp
-    wy = p1 * cr + y1 * cp * sr
-    wz = -p1 * sr + y1 * cp * cr
+    if full:
+        wx = r1 - y1 * sp
+        wy = p1 * cr + y1 * cp * sr
+        wz = -p1 * sr + y1 * cp * cr
     if cone_a != 0.0:
         # C_cone = Rx(Ωt) Ry(α) Rx(−Ωt);  ω_cone = Ω (cos α − 1, −sin α sin Ωt, sin α cos Ωt)
         sa = np.sin(cone_a)
@@ -182,13 +197,14 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
         k20 = -sa * co_
         k21 = co_ * so * (1.0 - ca)
         k22 = so * so + co_ * co_ * ca
-        # ω = Kᵀ ω_euler + ω_cone
-        ox = k00 * wx + k10 * wy + k20 * wz + cone_w * (ca - 1.0)
-        oy = k01 * wx + k11 * wy + k21 * wz - cone_w * sa * so
-        oz = k02 * wx + k12 * wy + k22 * wz + cone_w * sa * co_
-        wx = ox
-        wy = oy
-        wz = oz
+        if full:
+            # ω = Kᵀ ω_euler + ω_cone
+            ox = k00 * wx + k10 * wy + k20 * wz + cone_w * (ca - 1.0)
+            oy = k01 * wx + k11 * wy + k21 * wz - cone_w * sa * so
+            oz = k02 * wx + k12 * wy + k22 * wz + cone_w * sa * co_
+            wx = ox
+            wy = oy
+            wz = oz
         d00 = c00 * k00 + c01 * k10 + c02 * k20
         d01 = c00 * k01 + c01 * k11 + c02 * k21
         d02 = c00 * k02 + c01 * k12 + c02 * k22
@@ -208,13 +224,14 @@ def eval_point(t, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
     mat_nb[2, 0] = c20
     mat_nb[2, 1] = c21
     mat_nb[2, 2] = c22
-    # body = C_bn (·) = C_nbᵀ (·)
-    w_b[0] = wx + c00 * win_n + c10 * win_e + c20 * win_d
-    w_b[1] = wy + c01 * win_n + c11 * win_e + c21 * win_d
-    w_b[2] = wz + c02 * win_n + c12 * win_e + c22 * win_d
-    f_b[0] = c00 * fn + c10 * fe + c20 * fd
-    f_b[1] = c01 * fn + c11 * fe + c21 * fd
-    f_b[2] = c02 * fn + c12 * fe + c22 * fd
+    if full:
+        # body = C_bn (·) = C_nbᵀ (·)
+        w_b[0] = wx + c00 * win_n + c10 * win_e + c20 * win_d
+        w_b[1] = wy + c01 * win_n + c11 * win_e + c21 * win_d
+        w_b[2] = wz + c02 * win_n + c12 * win_e + c22 * win_d
+        f_b[0] = c00 * fn + c10 * fe + c20 * fd
+        f_b[1] = c01 * fn + c11 * fe + c21 * fd
+        f_b[2] = c02 * fn + c12 * fe + c22 * fd
 
 
 def sample_span(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
@@ -237,11 +254,14 @@ def sample_scratch(om, coef) -> tuple:
     return np.zeros(K), np.zeros(K), np.empty((coef.shape[0], 3)), np.ones(coef.shape[0] - N_BASE, np.bool_)
 
 
-@njit(cache=True, nogil=True, _nrt=False)
-def _sample_core(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb, w_b, f_b,
-                 sn, cs, ch, live):
-    """The loop of :func:`sample_span` on the scratch arrays it is given, compiled without
-    reference counting (the rows ``w_b[i]`` ... handed to :func:`eval_point` are views)."""
+@njit(cache=True, inline="always")
+def _sample_loop(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb, w_b, f_b,
+                 sn, cs, ch, live, full):
+    """The loop of :func:`_sample_core` (``full``) and :func:`_truth_core` (not ``full``:
+    ``w_b``, ``f_b`` are then one row each, never written; :func:`eval_point`).
+
+    The sine and cosine of a term come from one argument ``om[k] * t[i]`` (the compiler
+    makes the pair one ``sincos`` call, which gives the bits of ``sin`` and ``cos``)."""
     K = om.shape[0]
     nenv = coef.shape[0] - N_BASE
     nseg = coef.shape[1]
@@ -259,10 +279,37 @@ def _sample_core(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos,
                 live[e] = not (v == 0.0 and d1 == 0.0 and d2 == 0.0)
         for k in range(K):
             if tenv[k] < 0 or live[tenv[k]]:
-                sn[k] = np.sin(om[k] * ti)
-                cs[k] = np.cos(om[k] * ti)
+                arg = om[k] * ti
+                sn[k] = np.sin(arg)
+                cs[k] = np.cos(arg)
+        row = i if full else 0
         eval_point(ti, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
-                   ch, w_b[i], f_b[i], mat_nb[i], pos[i], v_n[i])
+                   ch, w_b[row], f_b[row], mat_nb[i], pos[i], v_n[i], full)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def _sample_core(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb, w_b, f_b,
+                 sn, cs, ch, live):
+    """The loop of :func:`sample_span` on the scratch arrays it is given, compiled without
+    reference counting (the rows ``w_b[i]`` ... handed to :func:`eval_point` are views)."""
+    _sample_loop(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb, w_b, f_b,
+                 sn, cs, ch, live, True)
+
+
+def truth_scratch(om, coef) -> tuple:
+    """The scratch arrays of one call of :func:`_truth_core` (sn, cs, ch, live, w_f)."""
+    return (*sample_scratch(om, coef), np.empty((2, 3)))
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def _truth_core(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb,
+                sn, cs, ch, live, w_f):
+    """:func:`_sample_core` for ``pos``, ``v_n`` and ``mat_nb`` only (what truth.parquet
+    and the DME receiver use): the same values bit for bit, without the rates, the
+    specific force and the second derivatives (:func:`eval_point` with ``full`` False;
+    ``w_f`` a (2, 3) scratch in place of their rows)."""
+    _sample_loop(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb,
+                 w_f[0:1], w_f[1:2], sn, cs, ch, live, False)
 
 
 #: Intervals between exact re-evaluations of the perturbation terms' sin/cos in
@@ -344,7 +391,7 @@ def _increments_core(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, t
                 s0[k] = sn[k]
                 c0[k] = cs[k]
     eval_point(edges[i0], sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
-               ch, wl, fl, mat, pos, vn)
+               ch, wl, fl, mat, pos, vn, True)
     if i0 == 0:
         for c in range(3):
             w_edge[0, c] = wl[c]
@@ -381,7 +428,7 @@ def _increments_core(i0, i1, edges, uniform, xq, wq, t0, dt, coef, om, ta, tb, t
                     sn[k] = np.sin(om[k] * tj)
                     cs[k] = np.cos(om[k] * tj)
             eval_point(tj, sn, cs, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w,
-                       ch, w, f, mat, pos, vn)
+                       ch, w, f, mat, pos, vn, True)
             wj = wq[j]
             sth0 += wj * w[0]
             sth1 += wj * w[1]

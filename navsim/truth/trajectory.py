@@ -345,39 +345,48 @@ class Trajectory:
         """Rows ``a .. b-1`` of :meth:`to_truth_table`, started on worker threads (or on
         ``executor``): ``.wait()`` gives the dict of columns."""
         t = self.t_start_s + np.arange(a, b) / rate_hz
-        pending = self.sample_start(t, executor=executor)
-        return Pending([], lambda: _truth_columns(t, pending.wait()))
+        out = (np.empty((t.size, 3)), np.empty((t.size, 3)), np.empty((t.size, 3, 3)))
+        futures = start_sections(_kernel._truth_core, t.size, 1, t, *self.kernel_args(), *out,
+                                 scratch=lambda: _kernel.truth_scratch(self._om, self.coef), executor=executor)
+        return Pending(futures, lambda: _truth_columns(t, *out))
 
     def _truth_rows(self, rate_hz: float, a: int, b: int) -> dict[str, np.ndarray]:
-        t = self.t_start_s + np.arange(a, b) / rate_hz
-        return _truth_columns(t, self.sample(t))
+        return self.truth_rows_start(rate_hz, a, b).wait()
 
     @property
     def duration_s(self) -> float:
         return self.t_end_s - self.t_start_s
 
 
-def _truth_sample(t, pos, v_n, mat, w_b, f_b) -> TruthSample:
-    """The :class:`TruthSample` of the sampling kernel's outputs at times ``t``."""
+def _euler(mat):
+    """Roll, pitch and heading (rad; heading in [0, 2π)) of body-to-NED matrices (n, 3, 3)."""
     roll = np.arctan2(mat[:, 2, 1], mat[:, 2, 2])
     pitch = -np.arcsin(np.clip(mat[:, 2, 0], -1.0, 1.0))
     heading = np.mod(np.arctan2(mat[:, 1, 0], mat[:, 0, 0]), 2 * np.pi)
-    return TruthSample(t, pos[:, 0], pos[:, 1], pos[:, 2], v_n, mat, roll, pitch, heading, w_b, f_b)
+    return roll, pitch, heading
 
 
-def _truth_columns(t: np.ndarray, s: TruthSample) -> dict[str, np.ndarray]:
-    """The truth.parquet columns (:meth:`Trajectory.to_truth_table`) of a sample at ``t``."""
+def _truth_sample(t, pos, v_n, mat, w_b, f_b) -> TruthSample:
+    """The :class:`TruthSample` of the sampling kernel's outputs at times ``t``."""
+    return TruthSample(t, pos[:, 0], pos[:, 1], pos[:, 2], v_n, mat, *_euler(mat), w_b, f_b)
+
+
+def _truth_columns(t: np.ndarray, pos: np.ndarray, v_n: np.ndarray, mat: np.ndarray) -> dict[str, np.ndarray]:
+    """The truth.parquet columns (:meth:`Trajectory.to_truth_table`) at ``t`` from the
+    truth kernel's outputs (:func:`navsim.truth.kernel._truth_core`: the values of
+    :meth:`Trajectory.sample`, bit for bit)."""
+    roll, pitch, heading = _euler(mat)
     return {
         "t_s": t,
-        "lat_deg": np.rad2deg(s.lat_rad),
-        "lon_deg": np.rad2deg(s.lon_rad),
-        "alt_m": s.alt_m,
-        "vn_mps": s.vel_ned_mps[:, 0],
-        "ve_mps": s.vel_ned_mps[:, 1],
-        "vu_mps": -s.vel_ned_mps[:, 2],
-        "roll_deg": np.rad2deg(s.roll_rad),
-        "pitch_deg": np.rad2deg(s.pitch_rad),
-        "heading_deg": np.rad2deg(s.heading_rad),
+        "lat_deg": np.rad2deg(pos[:, 0]),
+        "lon_deg": np.rad2deg(pos[:, 1]),
+        "alt_m": pos[:, 2],
+        "vn_mps": v_n[:, 0],
+        "ve_mps": v_n[:, 1],
+        "vu_mps": -v_n[:, 2],
+        "roll_deg": np.rad2deg(roll),
+        "pitch_deg": np.rad2deg(pitch),
+        "heading_deg": np.rad2deg(heading),
     }
 
 

@@ -395,3 +395,28 @@ def test_increments_kernel_step_matches_python_reference(triangle):
         r_th, r_dv, r_ww, w0, w1 = increments_step_reference(triangle, edges[i], edges[i + 1])
         for got, want in ((dth[i], r_th), (dv[i], r_dv), (dww[i], r_ww), (w_edge[i], w0), (w_edge[i + 1], w1)):
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+
+
+def test_truth_kernel_gives_the_sample_kernels_bits(triangle):
+    """The truth.parquet kernel (_truth_core: position, velocity and attitude only) gives
+    the bits of the full sampling kernel (_sample_core) for them, with envelopes live and
+    dead (the triangle's turbulence and ground gusts) and with coning; the truth table is
+    the sample's columns."""
+    from navsim.truth import kernel as K
+    from navsim.truth.motion_table import coning_trajectory
+
+    coning = coning_trajectory(0.01, 2 * np.pi * 2.0, 0.65, -2.1, 10.0, 30.0)
+    for traj, t in ((triangle, np.linspace(triangle.t_start_s, triangle.t_end_s, 20_011)),
+                    (coning, np.linspace(0.0, 30.0, 2_001))):
+        n = t.size
+        full = traj._sample_arrays(n)
+        K._sample_core(0, n, t, *traj.kernel_args(), *full, *K.sample_scratch(traj._om, traj.coef))
+        part = (np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 3)))
+        K._truth_core(0, n, t, *traj.kernel_args(), *part, *K.truth_scratch(traj._om, traj.coef))
+        for name, a, b in zip(("pos", "v_n", "mat_nb"), full, part):
+            np.testing.assert_array_equal(a, b, err_msg=name)
+    tab = triangle.to_truth_table(40.0)
+    s = triangle.sample(tab["t_s"])
+    for col, want in (("lat_deg", np.rad2deg(s.lat_rad)), ("vu_mps", -s.vel_ned_mps[:, 2]),
+                      ("roll_deg", np.rad2deg(s.roll_rad)), ("heading_deg", np.rad2deg(s.heading_rad))):
+        np.testing.assert_array_equal(tab[col], want, err_msg=col)
