@@ -401,8 +401,9 @@ def _fly_run(plan, k: int, mode: str, start: _dt.datetime, rngs: dict, step, chu
                         # the first row group of truth.parquet on the kernels' worker threads
                         # once they have the run's last increments: beside the last chunks'
                         # sensors, CPU1 and recorder and the tape, not after them
+                        # (one section: the other core is the last chunks' critical path)
                         truth_first = traj.truth_rows_start(TRUTH_HZ, 0, min(traj.truth_rows(TRUTH_HZ),
-                                                                             TRUTH_ROW_GROUP_ROWS))
+                                                                             TRUTH_ROW_GROUP_ROWS), one_section=True)
                     if baro is None:                # its draws follow the sensors' noise
                         sens.release_rng()
                         baro = BaroAltimeter(traj, t_first, t_last, rng_sens)

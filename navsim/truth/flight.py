@@ -387,10 +387,8 @@ def _assemble(plan, rng, fine, leg_t):
     d2 = np.empty_like(vals)
     for c, y in enumerate(chans):
         y0 = y[0]
-        a1, a2 = fd_derivatives(y - y0, FINE_DT_S)
         vals[c] = y[idx]
-        d1[c] = a1[idx]
-        d2[c] = a2[idx]
+        d1[c], d2[c] = fd_derivatives(y - y0, FINE_DT_S, at=idx)
     # the ends: at rest on the ground
     d1[:, 0] = d2[:, 0] = 0.0
     d1[:, -1] = d2[:, -1] = 0.0

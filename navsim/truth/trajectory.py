@@ -200,9 +200,16 @@ def hermite_coef(p: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float) -> np.n
     return c
 
 
-def fd_derivatives(y: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def fd_derivatives(y: np.ndarray, dt: float, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """First and second derivatives of a finely sampled smooth signal, fourth-order
-    central differences (second order at the two ends)."""
+    central differences (second order at the two ends).
+
+    ``at``: only at these indices (increasing), from the five samples around each: the
+    values of the whole-signal derivatives there, bit for bit (the same elementwise
+    operations on the same samples; the trajectory builder wants them at the knots only,
+    a twentieth of its fine grid)."""
+    if at is not None:
+        return _fd_derivatives_at(np.asarray(y, float), dt, np.asarray(at, np.int64))
     d1 = np.empty_like(y)
     d2 = np.empty_like(y)
     d1[2:-2] = (-y[4:] + 8 * y[3:-1] - 8 * y[1:-3] + y[:-4]) / (12 * dt)
@@ -211,6 +218,28 @@ def fd_derivatives(y: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     d1[-2:] = np.gradient(y[-4:], dt)[-2:]
     d2[:2] = d2[2]
     d2[-2:] = d2[-3]
+    return d1, d2
+
+
+def _fd_derivatives_at(y: np.ndarray, dt: float, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`fd_derivatives` ``(y, dt)[k][at]``: the central differences at the inner
+    indices of ``at``, the end rules from the first and last five samples."""
+    n = y.size
+    if n < 5:
+        d1, d2 = fd_derivatives(y, dt)
+        return d1[at], d2[at]
+    d1 = np.empty(at.size)
+    d2 = np.empty(at.size)
+    inner = (at >= 2) & (at <= n - 3)
+    i = at[inner]
+    ym2, ym1, y0, yp1, yp2 = y[i - 2], y[i - 1], y[i], y[i + 1], y[i + 2]
+    d1[inner] = (-yp2 + 8 * yp1 - 8 * ym1 + ym2) / (12 * dt)
+    d2[inner] = (-yp2 + 16 * yp1 - 30 * y0 + 16 * ym1 - ym2) / (12 * dt * dt)
+    for edge, base in ((at < 2, 0), (at > n - 3, n - 5)):
+        if np.any(edge):
+            e1, e2 = fd_derivatives(y[base:base + 5], dt)
+            d1[edge] = e1[at[edge] - base]
+            d2[edge] = e2[at[edge] - base]
     return d1, d2
 
 
@@ -341,14 +370,24 @@ class Trajectory:
                 nxt = self.truth_rows_start(rate_hz, a + rows, min(n, a + 2 * rows))
             yield cur.wait()
 
-    def truth_rows_start(self, rate_hz: float, a: int, b: int, executor=None) -> Pending:
+    def truth_rows_start(self, rate_hz: float, a: int, b: int, executor=None, one_section: bool = False) -> Pending:
         """Rows ``a .. b-1`` of :meth:`to_truth_table`, started on worker threads (or on
-        ``executor``): ``.wait()`` gives the dict of columns."""
+        ``executor``; ``one_section``: as one section on one worker of the kernels' pool,
+        which leaves the other cores to the caller): ``.wait()`` gives the dict of columns.
+
+        The workers sample the rows (:func:`navsim.truth.kernel._truth_core`) and make the
+        columns of their sections (:func:`_truth_section`) into arrays made here."""
         t = self.t_start_s + np.arange(a, b) / rate_hz
-        out = (np.empty((t.size, 3)), np.empty((t.size, 3)), np.empty((t.size, 3, 3)))
-        futures = start_sections(_kernel._truth_core, t.size, 1, t, *self.kernel_args(), *out,
+        n = t.size
+        pos, v_n, mat = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 3))
+        cols = {"t_s": t, "lat_deg": np.empty(n), "lon_deg": np.empty(n), "alt_m": pos[:, 2],
+                "vn_mps": v_n[:, 0], "ve_mps": v_n[:, 1], "vu_mps": np.empty(n), "roll_deg": np.empty(n),
+                "pitch_deg": np.empty(n), "heading_deg": np.empty(n)}
+        if one_section and executor is None:
+            executor = _pool(1)
+        futures = start_sections(_truth_section, n, 1, t, *self.kernel_args(), pos, v_n, mat, cols,
                                  scratch=lambda: _kernel.truth_scratch(self._om, self.coef), executor=executor)
-        return Pending(futures, lambda: _truth_columns(t, *out))
+        return Pending(futures, lambda: cols)
 
     def _truth_rows(self, rate_hz: float, a: int, b: int) -> dict[str, np.ndarray]:
         return self.truth_rows_start(rate_hz, a, b).wait()
@@ -371,23 +410,30 @@ def _truth_sample(t, pos, v_n, mat, w_b, f_b) -> TruthSample:
     return TruthSample(t, pos[:, 0], pos[:, 1], pos[:, 2], v_n, mat, *_euler(mat), w_b, f_b)
 
 
-def _truth_columns(t: np.ndarray, pos: np.ndarray, v_n: np.ndarray, mat: np.ndarray) -> dict[str, np.ndarray]:
-    """The truth.parquet columns (:meth:`Trajectory.to_truth_table`) at ``t`` from the
-    truth kernel's outputs (:func:`navsim.truth.kernel._truth_core`: the values of
-    :meth:`Trajectory.sample`, bit for bit)."""
-    roll, pitch, heading = _euler(mat)
-    return {
-        "t_s": t,
-        "lat_deg": np.rad2deg(pos[:, 0]),
-        "lon_deg": np.rad2deg(pos[:, 1]),
-        "alt_m": pos[:, 2],
-        "vn_mps": v_n[:, 0],
-        "ve_mps": v_n[:, 1],
-        "vu_mps": -v_n[:, 2],
-        "roll_deg": np.rad2deg(roll),
-        "pitch_deg": np.rad2deg(pitch),
-        "heading_deg": np.rad2deg(heading),
-    }
+def _truth_section(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat, cols, *scratch):
+    """Rows ``i0 .. i1-1`` of truth.parquet (a section of :meth:`Trajectory.truth_rows_start`):
+    the truth kernel's position, velocity and attitude there (:func:`navsim.truth.kernel._truth_core`:
+    the values of :meth:`Trajectory.sample`, bit for bit), then the columns of
+    :meth:`Trajectory.to_truth_table` from them, written into ``cols`` (arrays made by the
+    caller: a worker allocates nothing; elementwise, so the sections do not change them).
+    ``alt_m``, ``vn_mps``, ``ve_mps`` are views of ``pos`` and ``v_n``."""
+    _kernel._truth_core(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat, *scratch)
+    s = slice(i0, i1)
+    np.rad2deg(pos[s, 0], out=cols["lat_deg"][s])
+    np.rad2deg(pos[s, 1], out=cols["lon_deg"][s])
+    np.negative(v_n[s, 2], out=cols["vu_mps"][s])
+    roll = cols["roll_deg"][s]                       # the operations of _euler, in place
+    np.arctan2(mat[s, 2, 1], mat[s, 2, 2], out=roll)
+    np.rad2deg(roll, out=roll)
+    pitch = cols["pitch_deg"][s]
+    np.clip(mat[s, 2, 0], -1.0, 1.0, out=pitch)
+    np.arcsin(pitch, out=pitch)
+    np.negative(pitch, out=pitch)
+    np.rad2deg(pitch, out=pitch)
+    heading = cols["heading_deg"][s]
+    np.arctan2(mat[s, 1, 0], mat[s, 0, 0], out=heading)
+    np.mod(heading, 2 * np.pi, out=heading)
+    np.rad2deg(heading, out=heading)
 
 
 _LOBATTO: dict[int, tuple[np.ndarray, np.ndarray]] = {}

@@ -420,3 +420,18 @@ def test_truth_kernel_gives_the_sample_kernels_bits(triangle):
     for col, want in (("lat_deg", np.rad2deg(s.lat_rad)), ("vu_mps", -s.vel_ned_mps[:, 2]),
                       ("roll_deg", np.rad2deg(s.roll_rad)), ("heading_deg", np.rad2deg(s.heading_rad))):
         np.testing.assert_array_equal(tab[col], want, err_msg=col)
+
+
+def test_fd_derivatives_at_some_indices_are_the_whole_signals_bits():
+    """fd_derivatives(y, dt, at=idx) (the trajectory builder's knots only) is the
+    whole-signal result at idx bit for bit: inner points, both end rules, short signals."""
+    from navsim.truth.trajectory import fd_derivatives
+
+    rng = np.random.default_rng(3)
+    for n in (5, 6, 9, 101, 4001):
+        y = np.cumsum(rng.standard_normal(n))
+        w1, w2 = fd_derivatives(y, 0.05)
+        for at in (np.arange(n), np.arange(0, n, 20), np.array([0, 1, n - 2, n - 1]), np.array([2, n - 3])):
+            g1, g2 = fd_derivatives(y, 0.05, at=at)
+            np.testing.assert_array_equal(g1, w1[at])
+            np.testing.assert_array_equal(g2, w2[at])
