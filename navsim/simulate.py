@@ -19,7 +19,8 @@ CPU1's frame loop of a chunk on a worker thread while the next chunk's counts ar
 (``Cpu1Stream.feed_start``; the recorder formats a chunk once its CPU1 output is there);
 the DME receiver on a thread of its own until the first recorder feed; a background
 thread moves the sensors' generator past the noise beside the first blocks; the first
-row group of truth.parquet is sampled on the kernel threads while the tape is built.
+row group of truth.parquet is sampled and made into its columns on one kernel thread from
+the end of the run's increments on, beside the last chunks and the tape.
 The compiled kernels and numpy's normal draws release the GIL, and every array the
 workers fill is made on the calling thread (a worker allocating large arrays would grow
 the process by an allocator arena the C library keeps).
