@@ -26,11 +26,18 @@ time of the calling thread, the serial path: on two free cores the wall time is 
 least the larger of it and half the CPU time (the bound printed), whatever the load of
 a shared machine does to the measured wall time.
 
+``--serial``: also estimate the wall time on two free cores from a loaded machine: a
+sampler thread reads every ~0.5 ms each thread's state (running or runnable, or not) and
+its CPU time (``/proc/self/task/*/schedstat``, ns); the CPU spent while at most one thread
+of the process could run is the serial work S, the rest P could use both cores, so the
+quiet wall is about S + P / 2 (best of ``--repeat``; the sampler's own CPU is left out;
+an estimate, to within a few hundredths of a second: the samples are coarse).
+
 ``--command``: also time ``tetrad simulate PLAN -o DIR --seed 1 --faults P`` as a user
 runs it, in a child process (its CPU time with the imports and numba's loading of the
 cached kernels, which the in-process figures leave out).
 
-Usage: .venv/bin/python bench/simulate.py [PLAN] [--repeat N] [--faults P] [--threads N] [--command]
+Usage: .venv/bin/python bench/simulate.py [PLAN] [--repeat N] [--faults P] [--threads N] [--serial] [--command]
        .venv/bin/python bench/simulate.py --hours 0.5,1,2,4,8,24 [--chunk-s S]
 """
 
@@ -185,6 +192,7 @@ def main() -> int:
     ap.add_argument("--max-run-hours", type=float, default=12.0, help="longest run of a scaling plan")
     ap.add_argument("--threads", type=int, default=None, help="NUMBA_NUM_THREADS (set before numba loads)")
     ap.add_argument("--command", action="store_true", help="also time the tetrad simulate command (child process)")
+    ap.add_argument("--serial", action="store_true", help="also estimate the wall time on two free cores")
     args = ap.parse_args()
     if args.hours:
         return scaling([float(h) for h in args.hours.split(",")], args.chunk_s, args.faults, args.max_run_hours)
@@ -225,9 +233,70 @@ def main() -> int:
               if part == "dme" else f"  {part:<9} {v:7.3f} s wall  {100 * v / wall:5.1f} %")
     other = wall - total
     print(f"  {'other':<9} {other:7.3f} s wall  {100 * other / wall:5.1f} %  (plan parsing, setup)")
+    if args.serial:
+        serial_estimate(args.plan, args.faults, args.repeat, flown_s, kw)
     if args.command:
         command(args.plan, args.faults, args.repeat, flown_s)
     return 0
+
+
+def _task_states(skip: int) -> dict:
+    """tid -> (runnable, CPU ns) of this process's threads but ``skip``."""
+    out = {}
+    for tid in os.listdir("/proc/self/task"):
+        if int(tid) == skip:
+            continue
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                st = f.read()
+            with open(f"/proc/self/task/{tid}/schedstat") as f:
+                ns = int(f.read().split()[0])
+        except OSError:                              # the thread ended
+            continue
+        out[tid] = (st[st.rindex(")") + 2] == "R", ns)
+    return out
+
+
+def serial_estimate(plan: str, faults: str, repeat: int, flown_s: float, kw: dict) -> None:
+    """Print the serial and parallel CPU of the simulation and the two-core wall they
+    imply (see the module docstring, ``--serial``), best of ``repeat``."""
+    import threading
+
+    from navsim.simulate import simulate
+
+    best = None
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(repeat):
+            samples, stop, me = [], threading.Event(), []
+
+            def sampler():
+                me.append(threading.get_native_id())
+                while not stop.is_set():
+                    samples.append(_task_states(me[0]))
+                    time.sleep(0.0005)
+
+            th = threading.Thread(target=sampler)
+            th.start()
+            time.sleep(0.01)
+            n0 = len(samples)
+            t0 = time.perf_counter()
+            simulate(plan, Path(tmp) / f"s{k}", seed=1, faults=faults, **kw)
+            wall = time.perf_counter() - t0
+            n1 = len(samples)
+            stop.set()
+            th.join()
+            ser = par = 0.0
+            for a, b in zip(samples[max(n0 - 1, 0):n1], samples[max(n0, 1):n1 + 1]):
+                cpu = sum(b[t][1] - a[t][1] for t in b if t in a) / 1e9
+                if sum(r for r, _ in a.values()) <= 1:
+                    ser += cpu
+                else:
+                    par += cpu
+            if best is None or ser + par / 2 < best[0]:
+                best = (ser + par / 2, ser, par, wall)
+    est, ser, par, wall = best
+    print(f"  two free cores (--serial, best of {repeat}): serial {ser:.3f} s + parallel {par:.3f} s / 2 = "
+          f"{est:.3f} s = {flown_s / est:.0f}x (measured here {wall:.3f} s, load average {os.getloadavg()[0]:.1f})")
 
 
 def command(plan: str, faults: str, repeat: int, flown_s: float) -> None:
