@@ -305,7 +305,7 @@ def truth_scratch(om, coef) -> tuple:
 def _truth_core(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb,
                 sn, cs, ch, live, w_f):
     """:func:`_sample_core` for ``pos``, ``v_n`` and ``mat_nb`` only (what truth.parquet
-    and the DME receiver use): the same values bit for bit, without the rates, the
+    holds, :meth:`navsim.truth.trajectory.Trajectory.truth_rows_start`): the same values bit for bit, without the rates, the
     specific force and the second derivatives (:func:`eval_point` with ``full`` False;
     ``w_f`` a (2, 3) scratch in place of their rows)."""
     _sample_loop(i0, i1, t, t0, dt, coef, om, ta, tb, tenv, cone_a, cone_w, pos, v_n, mat_nb,
