@@ -155,6 +155,21 @@ def test_a_missing_product_is_named_and_degrades(folder, tmp_path, capsys):
     assert "not in this folder: " in (d / "report.html").read_text(encoding="utf-8")
 
 
+def test_a_laboratory_run_has_no_dme_products_to_miss(folder, tmp_path):
+    import json
+
+    d = tmp_path / "lab"
+    shutil.copytree(folder, d)
+    for name in report.DME_PRODUCTS:
+        (d / name).unlink()
+    assert report.run(d).missing == list(report.DME_PRODUCTS)          # a flight: missing
+    header = json.loads((d / "header.json").read_text())
+    (d / "header.json").write_text(json.dumps({**header, "aircraft": "LAB"}))
+    res = report.run(d)
+    assert res.missing == [] and res.exit_code == 0 and res.stderr == ""
+    assert "<p>a laboratory run: no DME, no DMETOO</p>" in res.html.read_text(encoding="utf-8")
+
+
 def test_no_state_is_one_line_exit_2(tmp_path, capsys):
     assert cli.main(["report", str(tmp_path)]) == 2
     assert capsys.readouterr().err == (f"tetrad report: {tmp_path / 'state.parquet'}: no such file "
