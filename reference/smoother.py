@@ -660,51 +660,220 @@ def _discretise_dense(fk, qc, dt):
 
 
 @njit(cache=True)
-def _predict(x, p, phi, qm):
+def transition_pattern(rc, nk):
+    """The structural non-zeros of the transition Φ of :func:`_discretise_nz`, from F's.
+
+    Φ = Σ_(j≤4) (F dt)^j / j! has the pattern of I + F + F² + F³ + F⁴ (boolean products
+    of F's pattern ``rc``): an entry outside it is a sum of products each with a
+    structural zero, an exact zero at every dt, so the products of :func:`_predict` and
+    :func:`_bf_step` leave it out and are exact.  The physical block's Φ has 159 such
+    entries of 441 (its bias rows are diagonal: constants and decays).
+
+    Returns
+    -------
+    prow, pcol, ppos : int (nk + 1), (nnz), (nnz): Φ by rows (CSR): row i's columns,
+        ascending, are ``pcol[prow[i]:prow[i + 1]]``; Φ's values are kept in this order
+        (:func:`transition_values`), so ``ppos`` is 0, 1, ... (the form :func:`_congruence`
+        takes a matrix's rows in).
+    tptr, trow, tpos : int (nk + 1), (nnz), (nnz): the same entries by columns (Φᵀ by
+        rows): column j's rows ``trow[tptr[j]:tptr[j + 1]]``, ascending, and their
+        positions in the row-ordered values.
+    """
+    f = np.zeros((nk, nk), np.bool_)
+    for e in range(rc.shape[0]):
+        f[rc[e, 0], rc[e, 1]] = True
+    reach = np.zeros((nk, nk), np.bool_)
+    for i in range(nk):
+        reach[i, i] = True
+    for _ in range(4):                      # reach ← reach ∨ reach·F: the pattern of Σ_(j≤4) F^j
+        nxt = reach.copy()
+        for i in range(nk):
+            for k in range(nk):
+                if reach[i, k]:
+                    for c in range(nk):
+                        if f[k, c]:
+                            nxt[i, c] = True
+        reach = nxt
+    nnz = 0
+    for i in range(nk):
+        for c in range(nk):
+            if reach[i, c]:
+                nnz += 1
+    prow = np.zeros(nk + 1, np.int64)
+    pcol = np.empty(nnz, np.int64)
+    where = np.full((nk, nk), -1, np.int64)
+    e = 0
+    for i in range(nk):
+        for c in range(nk):
+            if reach[i, c]:
+                pcol[e] = c
+                where[i, c] = e
+                e += 1
+        prow[i + 1] = e
+    tptr = np.zeros(nk + 1, np.int64)
+    trow = np.empty(nnz, np.int64)
+    tpos = np.empty(nnz, np.int64)
+    e = 0
+    for c in range(nk):
+        for i in range(nk):
+            if reach[i, c]:
+                trow[e] = i
+                tpos[e] = where[i, c]
+                e += 1
+        tptr[c + 1] = e
+    return prow, pcol, np.arange(nnz), tptr, trow, tpos
+
+
+@njit(cache=True)
+def transition_values(phi, prow, pcol, out):
+    """Φ (nk, nk) dense → its values on the pattern of :func:`transition_pattern`, into ``out``."""
+    for i in range(prow.size - 1):
+        for e in range(prow[i], prow[i + 1]):
+            out[e] = phi[i, pcol[e]]
+
+
+@njit(cache=True)
+def _congruence(mat, vec, ptr, idx, pos, vals, qm, work):
+    """In place: vec₁ ← A vec₁ and M ← G M Gᵀ (+ Q on the model block) with G = blockdiag(A, I),
+    M symmetric (n × n), A (nk × nk) sparse, given by rows: row i's columns ``idx[ptr[i]:ptr[i + 1]]``
+    and values ``vals[pos[...]]``.  The prediction (A = Φ, ``qm`` = Q: x₁ ← Φ x₁, P ← F P Fᵀ + Q
+    with F = blockdiag(Φ, I), the station biases constant) and the Bryson-Frazier smoother's
+    step back through it (A = Φᵀ, no Q: λ ← Fᵀ λ, Λ ← Fᵀ Λ F) are both this.
+
+    With W = A [M₁₁ M₁₂] (nk × n, the model rows of G M): M₁₂ ← W₂ (M₂₁ its transpose, M₂₂
+    unchanged), and M₁₁ ← W₁ Aᵀ = (A W₁ᵀ)ᵀ.  Both products are taken as sums of A's
+    entries times rows (of M, then of W₁ᵀ), contiguous and vectorisable: about 7,600
+    multiplications for the physical block with six stations, against 21,000 for the dense
+    products.  M₁₁ is written from one triangle, mirrored (exactly symmetric).
+
+    Parameters
+    ----------
+    qm : (nk, nk) added to M₁₁, or (0, 0) for none.
+    work : scratch arrays (W (nk, n), W₁ᵀ (nk, nk), A W₁ᵀ (nk, nk), the new vec₁ (nk,)),
+        :func:`_work_arrays`.
+    """
+    nk = ptr.size - 1
+    n = vec.size
+    w, wt, z, xt = work
+    for i in range(nk):
+        s = 0.0
+        wi = w[i]
+        wi[:] = 0.0
+        for e in range(ptr[i], ptr[i + 1]):
+            k = idx[e]
+            v = vals[pos[e]]
+            s += v * vec[k]
+            mk = mat[k]
+            for c in range(n):
+                wi[c] += v * mk[c]
+        xt[i] = s
+    for i in range(nk):
+        vec[i] = xt[i]
+        for k in range(nk):
+            wt[k, i] = w[i, k]
+    for j in range(nk):                 # z = A W₁ᵀ, row j: Σ A[j, k] (W₁ᵀ)[k, :]; z[j, i] = (W₁ Aᵀ)[i, j]
+        zj = z[j]
+        zj[:] = 0.0
+        for e in range(ptr[j], ptr[j + 1]):
+            v = vals[pos[e]]
+            wk = wt[idx[e]]
+            for c in range(nk):
+                zj[c] += v * wk[c]
+    add_q = qm.shape[0] > 0
+    for j in range(nk):
+        for i in range(j + 1):
+            v = z[j, i]
+            if add_q:
+                v = v + qm[i, j]
+            mat[i, j] = v
+            mat[j, i] = v
+    for i in range(nk):
+        for c in range(nk, n):
+            v = w[i, c]
+            mat[i, c] = v
+            mat[c, i] = v
+
+
+@njit(cache=True)
+def _work_arrays(nk, n):
+    """The scratch arrays of :func:`_congruence`, :func:`_predict` and :func:`_bf_step`."""
+    return np.empty((nk, n)), np.empty((nk, nk)), np.empty((nk, nk)), np.empty(nk)
+
+
+@njit(cache=True)
+def _predict(x, p, phv, pat, qm, work):
     """Prediction in place, using the structure F = blockdiag(Φ, I) (the station biases
-    are constant): x₁ ← Φ x₁, P₁₁ ← Φ P₁₁ Φᵀ + Q, P₁₂ ← Φ P₁₂ (P₂₁ its transpose),
-    P₂₂ unchanged: O(n_k² n) instead of the O(n³) of F P Fᵀ."""
-    nk = phi.shape[0]
-    x[:nk] = phi @ x[:nk]
-    p11 = phi @ np.ascontiguousarray(p[:nk, :nk]) @ phi.T + qm
-    p[:nk, :nk] = 0.5 * (p11 + p11.T)
-    p12 = phi @ np.ascontiguousarray(p[:nk, nk:])
-    p[:nk, nk:] = p12
-    p[nk:, :nk] = p12.T
+    are constant) and Φ's pattern ``pat`` (:func:`transition_pattern`; values ``phv``):
+    x₁ ← Φ x₁, P ← F P Fᵀ + Q (:func:`_congruence`, with its ``work`` array)."""
+    _congruence(p, x, pat[0], pat[1], pat[2], phv, qm, work)
+
+
+@njit(cache=True)
+def _h_nonzeros(h, idx):
+    """The indices of ``h``'s non-zeros, into ``idx``; returns their number (a range has 3)."""
+    nh = 0
+    for c in range(h.size):
+        if h[c] != 0.0:
+            idx[nh] = c
+            nh += 1
+    return nh
 
 
 #: What :func:`_filter_events` keeps of every event: nothing, what the RTS smoother needs
 #: (transition, predicted and filtered (x, P)), or what the Bryson-Frazier smoother needs
 #: (transition, filtered (x, P), gain and innovation terms).
 STORE_NONE, STORE_RTS, STORE_BF = 0, 1, 2
+#: Where :func:`_filter_events` takes every event's transition and process noise from: the
+#: series (:func:`_discretise_nz`), the series with Q kept (``qs[k - a]``, Φ goes to ``phs``
+#: with any store), or what an earlier call kept there (the same events, the same F and qc).
+TRANS_SERIES, TRANS_KEEP, TRANS_REUSE = 0, 1, 2
 
 
 @njit(cache=True)
 def _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, loglik, gated, innov,
-                   store, phis, xp, pp, xf, pf, kg, nus):
+                   pat, trans, phs, qs, store, xp, pp, xf, pf, kg, nus):
     """Forward filter with gating over the events ``a .. b-1``, from (x, p) at ``t_prev``.
 
-    The dynamics: ``rc``, ``fv`` as :func:`dynamics_nonzeros` returns them.
+    The dynamics: ``rc``, ``fv`` as :func:`dynamics_nonzeros` returns them; ``pat``
+    Φ's pattern (:func:`transition_pattern`).  ``trans`` (:data:`TRANS_SERIES`, ...):
+    where the transition and process noise come from; with ``TRANS_KEEP`` row ``k - a`` of
+    ``qs`` gets Q, with ``TRANS_REUSE`` Φ and Q are read from ``phs`` and ``qs``.
 
     ``x`` and ``p`` are updated in place; the flags and normalised innovations of the
     events are written to ``gated[k]`` and ``innov[k]``.  ``store`` (:data:`STORE_RTS`,
-    :data:`STORE_BF`) writes row ``k - a`` of: the transition ``phis``, the filtered
-    ``xf``, ``pf`` and either the predicted ``xp``, ``pp`` (RTS) or, at the measurements
-    used, the gain ``kg`` = P h / s and ``nus`` = (ν / s, 1 / s) (Bryson-Frazier; 0 at the
-    other events; ``pf`` then holds P's upper triangle row by row, n (n + 1) / 2 values).  Arrays a mode does not write may be empty.  Returns (t of the last
-    event, ``loglik`` plus the log-likelihood of the innovations used), the running sum
-    carried on unchanged, so that a pass cut into pieces adds in the same order as one pass.
+    :data:`STORE_BF`) writes row ``k - a`` of: the transition's values ``phs`` (on Φ's
+    pattern), the filtered ``xf``, ``pf`` and either the predicted ``xp``, ``pp`` (RTS) or,
+    at the measurements used, the gain ``kg`` = P h / s and ``nus`` = (ν / s, 1 / s)
+    (Bryson-Frazier; 0 at the other events).  Arrays a mode does not write may be empty.  Returns (t of
+    the last event, ``loglik`` plus the log-likelihood of the innovations used), the running
+    sum carried on unchanged, so that a pass cut into pieces adds in the same order as one
+    pass.
 
     The scalar update P ← P − (P h)(P h)ᵀ / s is the Joseph form (I − k h) P (I − k h)ᵀ
     + r k kᵀ with the optimal gain k = P h / s, expanded (the two are equal term by term),
-    in O(n²) and exactly symmetric.
+    in O(n²) and exactly symmetric.  h is sparse (a range: the two line-of-sight
+    components and its station's bias), so P h, hᵀ x and hᵀ P h run over its non-zeros.
     """
+    prow, pcol = pat[0], pat[1]
+    n = x.size
+    nk = qc.size
+    work = _work_arrays(nk, n)
+    ph = np.empty(n)
+    hidx = np.empty(n, np.int64)
+    phv = np.empty(pcol.size)
     for k in range(a, b):
-        phi, qm = _discretise_nz(rc, fv[k], qc, t[k] - t_prev)
-        _predict(x, p, phi, qm)
+        if trans == TRANS_REUSE:
+            phv[:] = phs[k - a]
+            qm = qs[k - a]
+        else:
+            phi, qm = _discretise_nz(rc, fv[k], qc, t[k] - t_prev)
+            transition_values(phi, prow, pcol, phv)
+            if trans == TRANS_KEEP:
+                qs[k - a] = qm
+            if store != STORE_NONE or trans == TRANS_KEEP:
+                phs[k - a] = phv
+        _predict(x, p, phv, pat, qm, work)
         t_prev = t[k]
-        if store != STORE_NONE:
-            phis[k - a] = phi
         if store == STORE_RTS:
             xp[k - a] = x
             pp[k - a] = p
@@ -713,36 +882,49 @@ def _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, logli
             nus[k - a] = 0.0
         if rvar[k] > 0.0:
             h = hrow[k]
-            ph = p @ h
-            s = h @ ph + rvar[k]
-            nu = y[k] - h @ x
+            nh = _h_nonzeros(h, hidx)
+            ph[:] = 0.0                  # P h = Σ h_c P[c, :] (P symmetric)
+            for e in range(nh):
+                c = hidx[e]
+                hc = h[c]
+                pc = p[c]
+                for r in range(n):
+                    ph[r] += hc * pc[r]
+            hph = 0.0
+            hx = 0.0
+            for e in range(nh):
+                c = hidx[e]
+                hph += h[c] * ph[c]
+                hx += h[c] * x[c]
+            s = hph + rvar[k]
+            nu = y[k] - hx
             innov[k] = nu / np.sqrt(s)
             if nu * nu > gate * gate * s:
                 gated[k] = True
             else:
                 gated[k] = False
                 loglik -= 0.5 * (nu * nu / s + np.log(s))
-                x += ph * (nu / s)
-                p -= np.outer(ph, ph) / s
+                g = nu / s
+                for r in range(n):
+                    x[r] += ph[r] * g
+                for r in range(n):       # (ph_r ph_c) / s = (ph_c ph_r) / s: P stays exactly symmetric
+                    pr = p[r]
+                    phr = ph[r]
+                    for c in range(n):
+                        pr[c] -= phr * ph[c] / s
                 if store == STORE_BF:
-                    kg[k - a] = ph / s
+                    for r in range(n):
+                        kg[k - a, r] = ph[r] / s
                     nus[k - a, 0] = nu / s
                     nus[k - a, 1] = 1.0 / s
         if store != STORE_NONE:
             xf[k - a] = x
-        if store == STORE_RTS:
             pf[k - a] = p
-        elif store == STORE_BF:          # the upper triangle, row by row (P is symmetric)
-            pos = 0
-            for r in range(x.size):
-                for c in range(r, x.size):
-                    pf[k - a, pos] = p[r, c]
-                    pos += 1
     return t_prev, loglik
 
 
 @njit(cache=True)
-def _bf_step(lam, lmat, phi, h, kgain, nu_s, inv_s):
+def _bf_step(lam, lmat, phv, pat, h, kgain, nu_s, inv_s, work):
     """One step back of the modified Bryson-Frazier smoother, in place: the adjoint
     (λ, Λ) of an event's filtered estimate to that of the previous event's.
 
@@ -754,32 +936,49 @@ def _bf_step(lam, lmat, phi, h, kgain, nu_s, inv_s):
         λ ← Aᵀ λ − h ν / s = λ − h (Kᵀ λ + ν / s),
         Λ ← Aᵀ Λ A + h hᵀ / s = Λ − h uᵀ − u hᵀ + (Kᵀ u + 1 / s) h hᵀ,   u = Λ K,
 
-    then back through its prediction F = blockdiag(Φ, I) (the station biases are
-    constant): λ ← Fᵀ λ, Λ ← Fᵀ Λ F, that is Λ₁₁ ← Φᵀ Λ₁₁ Φ, Λ₁₂ ← Φᵀ Λ₁₂ (Λ₂₁ its
-    transpose), Λ₂₂ unchanged.  No inverse of the predicted covariance (the RTS gain's
-    solve), and no n × n product but the model block's.  Equal to the RTS smoother
-    (:func:`_rts_step`) in exact arithmetic (Bierman, Factorization Methods, 1977);
-    :func:`bf_step_reference` is this step in plain numpy.
+    which changes only the rows and columns of h's non-zeros (three for a range), then back
+    through its prediction F = blockdiag(Φ, I) (the station biases are constant): λ ← Fᵀ λ,
+    Λ ← Fᵀ Λ F, that is Λ₁₁ ← Φᵀ Λ₁₁ Φ, Λ₁₂ ← Φᵀ Λ₁₂ (Λ₂₁ its transpose), Λ₂₂ unchanged
+    (:func:`_congruence` with A = Φᵀ, Φ's values ``phv`` on its pattern ``pat``,
+    :func:`transition_pattern`; ``work`` its scratch arrays, :func:`_work_arrays`).  No inverse
+    of the predicted covariance (the RTS gain's solve), and no n × n product but the model
+    block's.  Equal to the RTS smoother (:func:`_rts_step`) in exact arithmetic (Bierman,
+    Factorization Methods, 1977); :func:`bf_step_reference` is this step in plain numpy with
+    the dense Φ.
     """
-    nk = phi.shape[0]
+    n = lam.size
     if inv_s > 0.0:
-        u = lmat @ kgain
-        c = kgain @ u + inv_s
-        lam -= h * (kgain @ lam + nu_s)
-        n = lam.size
-        for i in range(n):             # one triangle, mirrored: Λ stays exactly symmetric
-            hi, ui = h[i], u[i]
-            for j in range(i, n):
-                v = lmat[i, j] + (c * hi * h[j] - hi * u[j] - ui * h[j])
+        u = work[0][0]                   # u = Λ K = Σ K_j Λ[j, :] (Λ symmetric); work is free until the prediction
+        u[:] = 0.0
+        for j in range(n):
+            kj = kgain[j]
+            lj = lmat[j]
+            for i in range(n):
+                u[i] += kj * lj[i]
+        c = 0.0
+        kl = 0.0
+        for i in range(n):
+            c += kgain[i] * u[i]
+            kl += kgain[i] * lam[i]
+        c += inv_s
+        kl += nu_s
+        for i in range(n):
+            lam[i] -= h[i] * kl
+        # Λ[i, j] += c h_i h_j − (h_i u_j + u_i h_j), symmetric in (i, j) as written: only the rows
+        # and columns of h's non-zeros change; each such pair once, both halves written
+        for i in range(n):
+            hi = h[i]
+            if hi == 0.0:
+                continue
+            ui = u[i]
+            for j in range(n):
+                hj = h[j]
+                if hj != 0.0 and j < i:
+                    continue             # done as row j
+                v = lmat[i, j] + (c * (hi * hj) - (hi * u[j] + ui * hj))
                 lmat[i, j] = v
                 lmat[j, i] = v
-    lam[:nk] = phi.T @ lam[:nk]
-    a11 = np.ascontiguousarray(lmat[:nk, :nk])
-    b11 = phi.T @ (a11 @ phi)
-    lmat[:nk, :nk] = 0.5 * (b11 + b11.T)
-    b12 = phi.T @ np.ascontiguousarray(lmat[:nk, nk:])
-    lmat[:nk, nk:] = b12
-    lmat[nk:, :nk] = b12.T
+    _congruence(lmat, lam, pat[3], pat[4], pat[5], phv, np.empty((0, 0)), work)
 
 
 def bf_step_reference(lam, lmat, phi, h, kgain, nu_s, inv_s):
@@ -831,18 +1030,21 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     n = x0.size
     nk = fk.shape[1]
     rc, fv = dynamics_nonzeros(fk)
+    pat = transition_pattern(rc, nk)
+    prow, pcol = pat[0], pat[1]
     xf = np.empty((n_ev, n))
     pf = np.empty((n_ev, n, n))
     xp = np.empty((n_ev, n))
     pp = np.empty((n_ev, n, n))
-    phis = np.empty((n_ev, nk, nk))
+    phs = np.empty((n_ev, pcol.size))
     gated = np.zeros(n_ev, np.bool_)
     innov = np.zeros(n_ev)
     x = x0.copy()
     p = p0.copy()
     t0 = t[0] if n_ev else 0.0
     _, loglik = _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, 0, n_ev, x, p, t0, 0.0, gated, innov,
-                               STORE_RTS, phis, xp, pp, xf, pf, np.empty((0, n)), np.empty((0, 2)))
+                               pat, TRANS_SERIES, phs, np.empty((0, nk, nk)), STORE_RTS, xp, pp, xf, pf,
+                               np.empty((0, n)), np.empty((0, 2)))
     if not backward:
         return xf, pf, gated, innov, loglik
     xs = np.empty((n_ev, n))
@@ -850,23 +1052,52 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     xs[n_ev - 1] = xf[n_ev - 1]
     ps[n_ev - 1] = pf[n_ev - 1]
     fpf = np.empty((n, n))
+    phi1 = np.empty((nk, nk))
     for k in range(n_ev - 2, -1, -1):
-        xk, pk = _rts_step(xf[k], pf[k], phis[k + 1], xp[k + 1], pp[k + 1], xs[k + 1], ps[k + 1], fpf)
+        phi1[:] = 0.0
+        for i in range(nk):
+            for e in range(prow[i], prow[i + 1]):
+                phi1[i, pcol[e]] = phs[k + 1, e]
+        xk, pk = _rts_step(xf[k], pf[k], phi1, xp[k + 1], pp[k + 1], xs[k + 1], ps[k + 1], fpf)
         xs[k] = xk
         ps[k] = pk
     return xs, ps, gated, innov, loglik
 
 
-#: Most events per segment of :func:`kalman_rts_lean` (its memory: about K (nk² + n²/2 + 2 n)
-#: doubles, 72 MB with the default model and 6 stations; a one-hour flight's 9,000 events in
-#: one segment, filtered once).
+#: Most events per segment of :func:`kalman_rts_lean` (its memory: about K (nnz_Φ + n²/2 + 2 n)
+#: doubles, 50 MB with the default model and 6 stations, and K nk² more where the transitions
+#: are kept across passes (:func:`smooth`); a one-hour flight's 9,000 events in one segment,
+#: filtered once).
 RTS_SEGMENT = 10240
 #: Instants per chunk of :func:`physical_block_nonzeros` (the dense F of a chunk is built at once).
 F_CHUNK = 4096
 
 
 @njit(cache=True)
+def lean_segment_length(n_ev, segment):
+    """The events per segment :func:`kalman_rts_lean` uses: ``n_ev`` cut into equal segments
+    (within one event) of at most ``segment``."""
+    kk = max(segment, 1)
+    n_seg = (n_ev + kk - 1) // kk
+    if n_seg:
+        kk = (n_ev + n_seg - 1) // n_seg      # equal segments: the last, not filtered forward, as long as the others
+    return kk, n_seg
+
+
+@njit(cache=True)
 def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment=RTS_SEGMENT):
+    """:func:`kalman_rts`'s filter and smoother in memory bounded by the segment length:
+    :func:`kalman_rts_lean_kept` computing every transition (none kept)."""
+    nk = qc.size
+    pat = transition_pattern(rc, nk)
+    kk, _ = lean_segment_length(t.size, segment)
+    return kalman_rts_lean_kept(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment, pat,
+                                np.empty((kk, pat[1].size)), np.empty((0, nk, nk)), False)
+
+
+@njit(cache=True)
+def kalman_rts_lean_kept(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment, pat, phs, qs,
+                         reuse):
     """:func:`kalman_rts`'s filter and smoother in memory bounded by the segment length.
 
     Checkpointed smoother: the forward pass keeps only (x, P) at the start of every
@@ -882,7 +1113,7 @@ def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states
     it at the first event).  Memory O(K n²) plus what is returned; the price is a second
     forward pass, but for the last segment, whose checkpoint is all the backward pass
     needs (its log-likelihood is added there, in the same order).  The segments are of
-    equal length (within one event), at most K.
+    equal length (within one event, :func:`lean_segment_length`), at most K.
 
     Parameters
     ----------
@@ -892,6 +1123,14 @@ def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states
     keep : bool (n_ev,): the events whose smoothed covariance is wanted ...
     cov_states : int (m,): ... on these states (rows and columns).
     segment : most events per segment (K).
+    pat : Φ's pattern, :func:`transition_pattern` of ``rc``.
+    phs : (K', nnz) the segment's transitions on that pattern (K' = the segment length,
+        :func:`lean_segment_length`), written here.
+    qs : (K', nk, nk) or empty: the process noises, written here when the flight is one
+        segment (then ``phs`` and ``qs`` hold every event's transition and noise) ...
+    reuse : ... or, with ``reuse``, read from them: kept by an earlier call on the same
+        events with the same ``fv`` and ``qc`` (:func:`smooth`'s later passes), which
+        then skips the series (:func:`_discretise_nz`), the same numbers.
 
     Returns
     -------
@@ -906,10 +1145,10 @@ def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states
     n_ev = t.size
     n = x0.size
     nk = qc.size
-    kk = max(segment, 1)
-    n_seg = (n_ev + kk - 1) // kk
-    if n_seg:
-        kk = (n_ev + n_seg - 1) // n_seg      # equal segments: the last, not filtered forward, as long as the others
+    kk, n_seg = lean_segment_length(n_ev, segment)
+    trans = TRANS_SERIES
+    if n_seg == 1 and qs.shape[0] >= kk:
+        trans = TRANS_REUSE if reuse else TRANS_KEEP
     cx = np.empty((n_seg, n))
     cp = np.empty((n_seg, n, n))
     ctp = np.empty(n_seg)
@@ -921,7 +1160,6 @@ def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states
     loglik = 0.0
     no2 = np.empty((0, n))
     no3 = np.empty((0, n, n))
-    nophi = np.empty((0, nk, nk))
     nonu = np.empty((0, 2))
     for s in range(n_seg):
         a = s * kk
@@ -931,7 +1169,8 @@ def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states
         if s == n_seg - 1:
             break
         t_prev, loglik = _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, min(a + kk, n_ev), x, p, t_prev, loglik,
-                                        gated, innov, STORE_NONE, nophi, no2, no3, no2, no3, no2, nonu)
+                                        gated, innov, pat, TRANS_SERIES, phs, qs, STORE_NONE, no2, no3, no2, no3,
+                                        no2, nonu)
     # backward, a segment at a time
     m = cov_states.size
     slot = np.cumsum(keep) - 1
@@ -940,47 +1179,95 @@ def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states
     hph = np.zeros(n_ev)
     pk = np.empty((n_keep, m, m))
     p_first = np.empty((n, n))
-    phis = np.empty((kk, nk, nk))
     xf = np.empty((kk, n))
-    pf = np.empty((kk, n * (n + 1) // 2))     # the filtered covariances' upper triangles
-    pfi = np.empty((n, n))
+    pf = np.empty((kk, n, n))
     kg = np.empty((kk, n))
     nus = np.empty((kk, 2))
     lam = np.zeros(n)                # the adjoint of the filtered estimate, zero at the last event
     lmat = np.zeros((n, n))
-    rows = np.empty((m, n))
+    rl = np.empty((m, n))
+    cols = np.empty((n, m))
+    rlr = np.empty((m, m))
+    g = np.empty(n)
+    lg = np.empty(n)
+    hidx = np.empty(n, np.int64)
+    work = _work_arrays(nk, n)
     for s in range(n_seg - 1, -1, -1):
         a = s * kk
         b = min(a + kk, n_ev)
         x = cx[s].copy()
         p = cp[s].copy()
         _, ll = _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, ctp[s], loglik, gated, innov,
-                               STORE_BF, phis, no2, no3, xf, pf, kg, nus)
+                               pat, trans, phs, qs, STORE_BF, no2, no3, xf, pf, kg, nus)
         if s == n_seg - 1:
             loglik = ll
+        # P_f is exactly symmetric: its products with vectors are taken as sums of its rows
         for k in range(b - 1, a - 1, -1):
             i = k - a
-            pos = 0
-            for r in range(n):
-                for c in range(r, n):
-                    pfi[r, c] = pf[i, pos]
-                    pfi[c, r] = pf[i, pos]
-                    pos += 1
-            xs[k] = xf[i] - pfi @ lam
-            if rvar[k] > 0.0:
+            pfi = pf[i]
+            xk = xs[k]
+            xk[:] = xf[i]                    # x_s = x_f − P_f λ
+            for c in range(n):
+                lc = lam[c]
+                pc = pfi[c]
+                for r in range(n):
+                    xk[r] -= lc * pc[r]
+            if rvar[k] > 0.0:                # hᵀ P_s h = hᵀ g − gᵀ Λ g, g = P_f h (h sparse)
                 h = hrow[k]
-                g = pfi @ h
-                hph[k] = h @ g - g @ (lmat @ g)
-            if keep[k]:
-                for r in range(m):
-                    rows[r] = pfi[cov_states[r]]
-                rlr = (rows @ lmat) @ rows.T
-                for r in range(m):
+                nh = _h_nonzeros(h, hidx)
+                g[:] = 0.0
+                for e in range(nh):
+                    c = hidx[e]
+                    hc = h[c]
+                    pc = pfi[c]
+                    for r in range(n):
+                        g[r] += hc * pc[r]
+                hg = 0.0
+                for e in range(nh):
+                    hg += h[hidx[e]] * g[hidx[e]]
+                lg[:] = 0.0
+                for c in range(n):
+                    gc = g[c]
+                    lc_ = lmat[c]
+                    for r in range(n):
+                        lg[r] += gc * lc_[r]
+                glg = 0.0
+                for r in range(n):
+                    glg += g[r] * lg[r]
+                hph[k] = hg - glg
+            if keep[k]:                      # P_s on cov_states: P_f − R Λ Rᵀ, R = P_f's rows
+                for r in range(m):           # R Λ, row by row: Σ_j R[r, j] Λ[j, :]
+                    rr = rl[r]
+                    rr[:] = 0.0
+                    pr = pfi[cov_states[r]]
+                    for j in range(n):
+                        v = pr[j]
+                        lj = lmat[j]
+                        for c in range(n):
+                            rr[c] += v * lj[c]
+                for j in range(n):           # Rᵀ, by rows
+                    pj = pfi[j]
                     for c in range(m):
-                        pk[slot[k], r, c] = rows[r, cov_states[c]] - rlr[r, c]
+                        cols[j, c] = pj[cov_states[c]]
+                for r in range(m):           # (R Λ) Rᵀ, row by row: Σ_j (R Λ)[r, j] Rᵀ[j, :]
+                    zr = rlr[r]
+                    zr[:] = 0.0
+                    rr = rl[r]
+                    for j in range(n):
+                        v = rr[j]
+                        cj = cols[j]
+                        for c in range(m):
+                            zr[c] += v * cj[c]
+                sl = slot[k]
+                for r in range(m):           # one triangle, mirrored
+                    pr = pfi[cov_states[r]]
+                    for c in range(r, m):
+                        v = pr[cov_states[c]] - rlr[r, c]
+                        pk[sl, r, c] = v
+                        pk[sl, c, r] = v
             if k == 0:
                 p_first[:] = pfi - pfi @ (lmat @ pfi)
-            _bf_step(lam, lmat, phis[i], hrow[k], kg[i], nus[i, 0], nus[i, 1])
+            _bf_step(lam, lmat, phs[i], pat, hrow[k], kg[i], nus[i, 0], nus[i, 1], work)
     return xs, hph, pk, p_first, gated, innov, loglik
 
 
@@ -1048,6 +1335,30 @@ def _linearise(nav: NavTrack, rd: Readings, st_ecef, col, dn_lin, de_lin, err: R
     return y, np.stack([-u_n, -u_e], axis=-1), r
 
 
+def _transitions(kept, t_ev, rc, fv, qc):
+    """The arrays :func:`kalman_rts_lean_kept` keeps the transitions in, and whether they already
+    hold this pass's.
+
+    ``kept``: the previous pass's ``(pat, phs, qs, t_ev, fv, qc)`` (or None).  The transitions
+    and noises are kept whole (Φ on its pattern and Q, every event: 4.8 kB per event with the
+    physical block, 44 MB for a one-hour flight) when the flight is one segment
+    (:data:`RTS_SEGMENT`), and reused when the events, F and the noise PSDs are the previous
+    pass's: the passes differ in the linearisation, which changes neither, unless a range is
+    dropped (the smoothed-residual gate) or the PSDs are re-estimated.  Longer flights compute
+    them in every segment as before (memory bounded by the segment).
+
+    Returns ((pat, phs, qs, t_ev, fv, qc), reuse).
+    """
+    n_ev, nk = t_ev.size, qc.size
+    if kept is not None and kept[3].shape[0] == n_ev and np.array_equal(kept[3], t_ev) \
+            and np.array_equal(kept[4], fv) and np.array_equal(kept[5], qc):
+        return kept, True
+    pat = _LAZY.kernel("transition_pattern")(rc, nk)
+    kk, n_seg = _LAZY.kernel("lean_segment_length")(n_ev, RTS_SEGMENT)
+    qs = np.empty((kk if n_seg == 1 else 0, nk, nk))
+    return (pat, np.empty((kk, pat[1].size)), qs, t_ev, fv, qc.copy()), False
+
+
 def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_t_s, lin_dn_m, lin_de_m,
            exclude=None, config: SmootherConfig | None = None) -> SmoothResult:
     """The smoothed reference at the navigator's times (see the module docstring).
@@ -1091,6 +1402,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
                      + [len(names) - 2, len(names) - 1])
     cov_states = np.array([0, 1] + cov_extra, np.int64)
     f_prev = None
+    trans = None
     for _pass in range(max(cfg.passes, 1)):
         sel = np.flatnonzero(use & ~gated_total)
         rsub = readings.subset(sel)
@@ -1135,8 +1447,9 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         out_k = inv[n_r + n_l:]
         keep = np.zeros(order.size, np.bool_)
         keep[out_k] = True
-        xs, hph, pk, p_first, gated, innov, _ = _LAZY.kernel("kalman_rts_lean")(
-            t_ev, f_rc, f_nz, qc, *args[2:], cfg.gate_sigmas, keep, cov_states)
+        trans, reuse = _transitions(trans, t_ev, f_rc, f_nz, qc)
+        xs, hph, pk, p_first, gated, innov, _ = _LAZY.kernel("kalman_rts_lean_kept")(
+            t_ev, f_rc, f_nz, qc, *args[2:], cfg.gate_sigmas, keep, cov_states, RTS_SEGMENT, *trans[:3], reuse)
         dn_lin, de_lin = xs[out_k, 0], xs[out_k, 1]
         # smoothed residual test of every range used in this pass
         rk = inv[:n_r]

@@ -69,24 +69,111 @@ def test_lean_smoother_agrees_with_the_full_one(segment):
     assert np.allclose(np.diag(p_first)[b], np.diag(ps[-1])[b], rtol=1e-10)
 
 
-def test_bryson_frazier_step_matches_reference():
+def _transition(which, dt=0.7):
+    """A model block's transition, its pattern and values: the physical block's (a banked
+    turn, sparse Φ) or a dense random one; with its process noise."""
     rng = np.random.default_rng(5)
-    nk, n = 13, 16
-    phi = np.eye(nk) + 0.1 * rng.normal(size=(nk, nk))
+    if which == "physical":
+        cfg = smoother.SmootherConfig()
+        c = smoother.body_to_ned(np.radians(25.0), np.radians(-2.0), np.radians(290.0))
+        inputs = {"lat_rad": np.radians([36.9]), "vn_mps": np.array([-35.0]), "ve_mps": np.array([22.0]),
+                  "f_ned_mps2": np.array([[-0.8, 3.1, -10.2]]), "c_bn": c[None]}
+        fk = smoother.physical_block(inputs, cfg)[0]
+        qc, _ = smoother.physical_block_noise(cfg)
+    else:
+        fk = 0.1 * rng.normal(size=(13, 13))
+        qc = rng.uniform(0.0, 1.0, 13)
+    rc, fv = smoother.dynamics_nonzeros(fk[None])
+    phi, q = smoother._discretise_nz(rc, fv[0], qc, dt)
+    pat = smoother.transition_pattern(rc, qc.size)
+    phv = np.empty(pat[1].size)
+    smoother.transition_values(phi, pat[0], pat[1], phv)
+    return phi, q, pat, phv
+
+
+@pytest.mark.parametrize("which", ["physical", "dense"])
+def test_transition_pattern_holds_every_non_zero(which):
+    phi, q, pat, phv = _transition(which)
+    prow, pcol, ppos, tptr, trow, tpos = pat
+    nk = phi.shape[0]
+    inside = np.zeros((nk, nk), bool)
+    inside[np.repeat(np.arange(nk), np.diff(prow)), pcol] = True
+    for dt in (0.0, 0.05, 0.7, 3.0):                     # outside the pattern Φ is exactly zero
+        assert not _transition(which, dt)[0][~inside].any()
+    if which == "physical":
+        assert 150 <= inside.sum() <= 170 and np.sum(phi != 0) == inside.sum()   # the bias rows: diagonal
+    else:
+        assert inside.all()
+    assert np.array_equal(ppos, np.arange(pcol.size))
+    # by columns: the same entries, each once
+    cols = np.repeat(np.arange(nk), np.diff(tptr))
+    assert np.array_equal(phv[tpos], phi[trow, cols]) and np.array_equal(np.sort(tpos), ppos)
+
+
+@pytest.mark.parametrize("which", ["physical", "dense"])
+def test_predict_is_the_dense_prediction(which):
+    phi, q, pat, phv = _transition(which)
+    rng = np.random.default_rng(7)
+    nk, n = phi.shape[0], phi.shape[0] + 4
+    a = rng.normal(size=(n, n))
+    p = a @ a.T
+    x = rng.normal(size=n)
+    f = np.eye(n)
+    f[:nk, :nk] = phi
+    qm = np.zeros((n, n))
+    qm[:nk, :nk] = q
+    xr, pr = f @ x, f @ p @ f.T + qm
+    xk, pk = x.copy(), p.copy()
+    smoother._predict(xk, pk, phv, pat, q, smoother._work_arrays(nk, n))
+    assert np.allclose(xk, xr, rtol=1e-13, atol=1e-13 * np.abs(xr).max())
+    assert np.allclose(pk, pr, rtol=1e-13, atol=1e-13 * np.abs(pr).max())
+    assert np.array_equal(pk, pk.T)
+    xk, pk = x.copy(), p.copy()                          # dt = 0: Φ = I, Q = 0, P and x unchanged
+    phi0, q0, pat0, phv0 = _transition(which, 0.0)
+    smoother._predict(xk, pk, phv0, pat0, q0, smoother._work_arrays(nk, n))
+    assert np.array_equal(xk, x) and np.array_equal(pk, p)
+
+
+@pytest.mark.parametrize("which", ["physical", "dense"])
+def test_bryson_frazier_step_matches_reference(which):
+    phi, _, pat, phv = _transition(which)
+    rng = np.random.default_rng(5)
+    nk = phi.shape[0]
+    n = nk + 3
     a = rng.normal(size=(n, n))
     lmat = a @ a.T
     lam = rng.normal(size=n)
     h = np.zeros(n)
     h[:2] = rng.normal(size=2)
-    h[14] = 1.0
+    h[nk + 1] = 1.0
     kgain = rng.normal(size=n)
     for nu_s, inv_s in ((0.7, 0.04), (0.0, 0.0)):           # a measurement used, and none
         lr, lmr = smoother.bf_step_reference(lam, lmat, phi, h, kgain, nu_s, inv_s)
         lk, lmk = lam.copy(), lmat.copy()
-        smoother._bf_step(lk, lmk, phi, h, kgain, nu_s, inv_s)
+        smoother._bf_step(lk, lmk, phv, pat, h, kgain, nu_s, inv_s, smoother._work_arrays(nk, n))
         assert np.allclose(lk, lr, rtol=1e-12, atol=1e-12 * np.abs(lr).max())
         assert np.allclose(lmk, lmr, rtol=1e-12, atol=1e-12 * np.abs(lmr).max())
         assert np.array_equal(lmk, lmk.T)
+
+
+def test_kept_transitions_reused_give_the_same_figures_bit_for_bit():
+    # one segment: the first call keeps every event's (Φ, Q), the second reads them instead
+    # of the series; the same numbers as computing them (kalman_rts_lean)
+    t, fk, qc, hrow, y, rvar, x0, p0 = _problem()
+    keep = rvar == 0.0
+    cs = np.array([0, 1, 6, 7, 8, 9, hrow.shape[1] - 1])
+    rc, fv = smoother.dynamics_nonzeros(fk)
+    ref = smoother.kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, 5.0, keep, cs)
+    pat = smoother.transition_pattern(rc, qc.size)
+    phs = np.full((t.size, pat[1].size), np.nan)
+    qs = np.full((t.size, qc.size, qc.size), np.nan)
+    args = (t, rc, fv, qc, hrow, y, rvar, x0, p0, 5.0, keep, cs, 5000, pat, phs, qs)
+    first = smoother.kalman_rts_lean_kept(*args, False)
+    assert np.isfinite(phs).all() and np.isfinite(qs).all()
+    fv_bad = np.full_like(fv, np.nan)                   # a reusing call does not look at F
+    second = smoother.kalman_rts_lean_kept(t, rc, fv_bad, *args[3:], True)
+    for r, a_, b_ in zip(ref, first, second):
+        assert np.array_equal(r, a_) and np.array_equal(r, b_)
 
 
 _CHILD = """
