@@ -1403,6 +1403,7 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
     cov_states = np.array([0, 1] + cov_extra, np.int64)
     f_prev = None
     trans = None
+    n_pass = max(cfg.passes, 1)
     for _pass in range(max(cfg.passes, 1)):
         sel = np.flatnonzero(use & ~gated_total)
         rsub = readings.subset(sel)
@@ -1446,7 +1447,8 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         inv[order] = np.arange(order.size)
         out_k = inv[n_r + n_l:]
         keep = np.zeros(order.size, np.bool_)
-        keep[out_k] = True
+        if _pass == n_pass - 1:       # the outputs' covariance: the last pass's only
+            keep[out_k] = True
         trans, reuse = _transitions(trans, t_ev, f_rc, f_nz, qc)
         xs, hph, pk, p_first, gated, innov, _ = _LAZY.kernel("kalman_rts_lean_kept")(
             t_ev, f_rc, f_nz, qc, *args[2:], cfg.gate_sigmas, keep, cov_states, RTS_SEGMENT, *trans[:3], reuse)
