@@ -571,6 +571,69 @@ def _discretise(fk, qc, dt):
 @njit(cache=True)
 def _discretise_nz(rc, fv, qc, dt):
     """Transition Φ and process noise Q of the model block over dt, F constant, given as
+    its non-zeros (``rc`` rows and columns in row-major order, ``fv`` values; nk = qc.size):
+    :func:`_discretise_spans` with the spans of :func:`series_spans`."""
+    tspan, mspan = series_spans(rc, qc)
+    return _discretise_spans(rc, fv, qc, dt, tspan, mspan)
+
+
+@njit(cache=True)
+def series_spans(rc, qc):
+    """Where the rows of :func:`_discretise_spans`'s series can be non-zero, from F's pattern
+    ``rc`` and the noises ``qc`` (which are zero).
+
+    Returns
+    -------
+    tspan : int (nk, 2): the rows [lo, hi) of column k of F + F² + F³ (the terms the series
+        multiplies by F again) that can be non-zero; empty for a state that drives nothing
+        (J, the physical block's last two states).
+    mspan : int (nk, 2): the columns [lo, hi) of row k of M_1 .. M_3 (Van Loan's terms) that
+        can be non-zero; empty for a state without noise that no noise reaches (the constant
+        gyro bias, the transient).
+    """
+    nk = qc.size
+    f = np.zeros((nk, nk), np.bool_)
+    for e in range(rc.shape[0]):
+        f[rc[e, 0], rc[e, 1]] = True
+    pw = f.copy()
+    acc = f.copy()
+    mj = np.zeros((nk, nk), np.bool_)
+    for i in range(nk):
+        mj[i, i] = qc[i] != 0.0
+    macc = np.zeros((nk, nk), np.bool_)
+    for j in range(3):
+        nxt = np.zeros((nk, nk), np.bool_)
+        fmj = np.zeros((nk, nk), np.bool_)
+        for i in range(nk):
+            for k in range(nk):
+                if f[i, k]:
+                    for c in range(nk):
+                        if pw[k, c]:
+                            nxt[i, c] = True
+                        if mj[k, c]:
+                            fmj[i, c] = True
+        if j < 2:
+            pw = nxt
+            acc |= pw
+        mj = fmj | fmj.T
+        macc |= mj
+    tspan = np.zeros((nk, 2), np.int64)
+    mspan = np.zeros((nk, 2), np.int64)
+    for k in range(nk):
+        for span, pat, by_col in ((tspan, acc, True), (mspan, macc, False)):
+            lo, hi = nk, 0
+            for i in range(nk):
+                if (pat[i, k] if by_col else pat[k, i]):
+                    lo = min(lo, i)
+                    hi = i + 1
+            span[k, 0] = lo if hi else 0
+            span[k, 1] = hi
+    return tspan, mspan
+
+
+@njit(cache=True)
+def _discretise_spans(rc, fv, qc, dt, tspan, mspan):
+    """Transition Φ and process noise Q of the model block over dt, F constant, given as
     its non-zeros (``rc`` rows and columns in row-major order, ``fv`` values; nk = qc.size).
 
     Series to fourth order in F dt: Φ = Σ (F dt)^j / j!, and Van Loan's integral
@@ -581,7 +644,10 @@ def _discretise_nz(rc, fv, qc, dt):
     its non-zero entries only, term_j = term_(j-1) (F dt) / j column by column and F M_(j-1)
     row by row, about a sixth of the dense products' work.  The sums are the dense ones
     less their zero terms, in the order of k (:func:`_discretise_dense`, the dense series,
-    agrees to rounding: a test).  A listed entry that is zero adds exact zeros.
+    agrees to rounding: a test).  A listed entry that is zero adds exact zeros.  The
+    products run only over the rows that can be non-zero (``tspan``, ``mspan``,
+    :func:`series_spans`): what they leave out are exact zeros, so the figures are those of
+    the full products bit for bit (a test), at about half the work.
     """
     nk = qc.size
     nz = rc.shape[0]
@@ -609,7 +675,7 @@ def _discretise_nz(rc, fv, qc, dt):
         for e in range(nz):
             k, c = rc[e, 0], rc[e, 1]
             v = fv[e] * dt
-            for i in range(nk):
+            for i in range(tspan[k, 0], tspan[k, 1]):
                 nxt[c, i] += termt[k, i] * v
         for c in range(nk):
             for i in range(nk):
@@ -619,7 +685,7 @@ def _discretise_nz(rc, fv, qc, dt):
         for e in range(nz):
             i, k = rc[e, 0], rc[e, 1]
             v = fv[e]
-            for c in range(nk):
+            for c in range(mspan[k, 0], mspan[k, 1]):
                 fm[i, c] += v * mj[k, c]
         fac = fac * dt / (j + 1)
         _van_loan_term(fm, mj, q, fac)
@@ -857,6 +923,7 @@ def _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, logli
     prow, pcol = pat[0], pat[1]
     n = x.size
     nk = qc.size
+    tspan, mspan = series_spans(rc, qc)
     work = _work_arrays(nk, n)
     ph = np.empty(n)
     hidx = np.empty(n, np.int64)
@@ -866,7 +933,7 @@ def _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, logli
             phv[:] = phs[k - a]
             qm = qs[k - a]
         else:
-            phi, qm = _discretise_nz(rc, fv[k], qc, t[k] - t_prev)
+            phi, qm = _discretise_spans(rc, fv[k], qc, t[k] - t_prev, tspan, mspan)
             transition_values(phi, prow, pcol, phv)
             if trans == TRANS_KEEP:
                 qs[k - a] = qm

@@ -121,9 +121,17 @@ def test_sparse_discretisation_is_the_dense_series(which):
     else:
         fk = rng.normal(size=(9, 9)) * 1e-2
         qc = rng.uniform(0.0, 1.0, 9)
+    rc, fv = smoother.dynamics_nonzeros(fk[None])
+    tspan, mspan = smoother.series_spans(rc, qc)
+    full = np.tile([0, fk.shape[0]], (fk.shape[0], 1))
+    if which != "dense":
+        assert np.diff(tspan).sum() < 0.6 * fk.size and np.diff(mspan).sum() < fk.size   # rows left out
     for dt in (0.0, 0.013, 0.7, 2.5):
         phi, q = smoother._discretise(fk, qc, dt)
         phi_d, q_d = smoother._discretise_dense(fk, qc, dt)
+        # the spans leave out exact zeros only: the full products' figures bit for bit
+        phi_f, q_f = smoother._discretise_spans(rc, fv[0], qc, dt, full, full)
+        assert np.array_equal(phi, phi_f) and np.array_equal(q, q_f)
         assert np.allclose(phi, phi_d, rtol=1e-14, atol=1e-15 * np.abs(phi_d).max())
         assert np.allclose(q, q_d, rtol=1e-13, atol=1e-14 * max(np.abs(q_d).max(), 1e-300))
         if dt == 0.0:
