@@ -927,12 +927,13 @@ def _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, logli
     work = _work_arrays(nk, n)
     ph = np.empty(n)
     hidx = np.empty(n, np.int64)
-    phv = np.empty(pcol.size)
+    phn = np.empty(pcol.size)
     for k in range(a, b):
         if trans == TRANS_REUSE:
-            phv[:] = phs[k - a]
+            phv = phs[k - a]
             qm = qs[k - a]
         else:
+            phv = phn
             phi, qm = _discretise_spans(rc, fv[k], qc, t[k] - t_prev, tspan, mspan)
             transition_values(phi, prow, pcol, phv)
             if trans == TRANS_KEEP:
@@ -1131,10 +1132,10 @@ def kalman_rts(t, fk, qc, hrow, y, rvar, x0, p0, gate, backward=True):
     return xs, ps, gated, innov, loglik
 
 
-#: Most events per segment of :func:`kalman_rts_lean` (its memory: about K (nnz_Φ + n²/2 + 2 n)
-#: doubles, 50 MB with the default model and 6 stations, and K nk² more where the transitions
-#: are kept across passes (:func:`smooth`); a one-hour flight's 9,000 events in one segment,
-#: filtered once).
+#: Most events per segment of :func:`kalman_rts_lean` (its memory: about K (nnz_Φ + n² + 3 n)
+#: doubles, 80 MB with the default model and 6 stations, and K nk² more, 36 MB, where the
+#: transitions are kept across passes (:func:`smooth`, a flight of one segment); a one-hour
+#: flight's 9,000 events in one segment, filtered once).
 RTS_SEGMENT = 10240
 #: Instants per chunk of :func:`physical_block_nonzeros` (the dense F of a chunk is built at once).
 F_CHUNK = 4096
