@@ -1153,19 +1153,26 @@ def lean_segment_length(n_ev, segment):
 
 
 @njit(cache=True)
-def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment=RTS_SEGMENT):
-    """:func:`kalman_rts`'s filter and smoother in memory bounded by the segment length:
-    :func:`kalman_rts_lean_kept` computing every transition (none kept)."""
-    nk = qc.size
-    pat = transition_pattern(rc, nk)
-    kk, _ = lean_segment_length(t.size, segment)
-    return kalman_rts_lean_kept(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment, pat,
-                                np.empty((kk, pat[1].size)), np.empty((0, nk, nk)), False)
+def kalman_rts_lean(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment=RTS_SEGMENT, kept=None,
+                    reuse=False):
+    """:func:`kalman_rts`'s filter and smoother in memory bounded by the segment length
+    (:func:`_lean_smoother`, which see).  ``kept``: None (every transition computed where it
+    is needed, nothing kept), or the arrays ``(pat, phs, qs)`` that hold them, filled by this
+    call or, with ``reuse``, by an earlier one on the same events (:func:`_transitions`)."""
+    if kept is None:
+        nk = qc.size
+        pat = transition_pattern(rc, nk)
+        kk, _ = lean_segment_length(t.size, segment)
+        phs = np.empty((kk, pat[1].size))
+        qs = np.empty((0, nk, nk))
+        return _lean_smoother(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment, pat, phs, qs,
+                              False)
+    return _lean_smoother(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment, kept[0], kept[1],
+                          kept[2], reuse)
 
 
 @njit(cache=True)
-def kalman_rts_lean_kept(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment, pat, phs, qs,
-                         reuse):
+def _lean_smoother(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states, segment, pat, phs, qs, reuse):
     """:func:`kalman_rts`'s filter and smoother in memory bounded by the segment length.
 
     Checkpointed smoother: the forward pass keeps only (x, P) at the start of every
@@ -1404,7 +1411,7 @@ def _linearise(nav: NavTrack, rd: Readings, st_ecef, col, dn_lin, de_lin, err: R
 
 
 def _transitions(kept, t_ev, rc, fv, qc):
-    """The arrays :func:`kalman_rts_lean_kept` keeps the transitions in, and whether they already
+    """The arrays :func:`kalman_rts_lean` keeps the transitions in, and whether they already
     hold this pass's.
 
     ``kept``: the previous pass's ``(pat, phs, qs, t_ev, fv, qc)`` (or None).  The transitions
@@ -1518,8 +1525,8 @@ def smooth(nav: NavTrack, readings: Readings, landmarks: list[LandmarkFix], lin_
         if _pass == n_pass - 1:       # the outputs' covariance: the last pass's only
             keep[out_k] = True
         trans, reuse = _transitions(trans, t_ev, f_rc, f_nz, qc)
-        xs, hph, pk, p_first, gated, innov, _ = _LAZY.kernel("kalman_rts_lean_kept")(
-            t_ev, f_rc, f_nz, qc, *args[2:], cfg.gate_sigmas, keep, cov_states, RTS_SEGMENT, *trans[:3], reuse)
+        xs, hph, pk, p_first, gated, innov, _ = _LAZY.kernel("kalman_rts_lean")(
+            t_ev, f_rc, f_nz, qc, *args[2:], cfg.gate_sigmas, keep, cov_states, RTS_SEGMENT, trans[:3], reuse)
         dn_lin, de_lin = xs[out_k, 0], xs[out_k, 1]
         # smoothed residual test of every range used in this pass
         rk = inv[:n_r]

@@ -167,11 +167,11 @@ def test_kept_transitions_reused_give_the_same_figures_bit_for_bit():
     pat = smoother.transition_pattern(rc, qc.size)
     phs = np.full((t.size, pat[1].size), np.nan)
     qs = np.full((t.size, qc.size, qc.size), np.nan)
-    args = (t, rc, fv, qc, hrow, y, rvar, x0, p0, 5.0, keep, cs, 5000, pat, phs, qs)
-    first = smoother.kalman_rts_lean_kept(*args, False)
+    rest = (qc, hrow, y, rvar, x0, p0, 5.0, keep, cs, 5000, (pat, phs, qs))
+    first = smoother.kalman_rts_lean(t, rc, fv, *rest, False)
     assert np.isfinite(phs).all() and np.isfinite(qs).all()
     fv_bad = np.full_like(fv, np.nan)                   # a reusing call does not look at F
-    second = smoother.kalman_rts_lean_kept(t, rc, fv_bad, *args[3:], True)
+    second = smoother.kalman_rts_lean(t, rc, fv_bad, *rest, True)
     for r, a_, b_ in zip(ref, first, second):
         assert np.array_equal(r, a_) and np.array_equal(r, b_)
 
