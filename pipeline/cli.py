@@ -157,5 +157,22 @@ def main(argv: list[str] | None = None) -> int:
     return EXIT_USAGE
 
 
+def entry() -> None:
+    """The ``tetrad`` command (the console script; ``python -m pipeline.cli``): :func:`main`,
+    then the process exits with its code.
+
+    Before the interpreter shuts down, the garbage collector's objects are frozen
+    (:func:`gc.freeze`): shutdown's last collection then leaves the objects of every library
+    the command imported alone (0.55 s of ``tetrad run``'s exit, after numba, matplotlib,
+    bokeh and pandas), and they are freed as the modules go, as before.  Only here, where the
+    process ends: a caller of :func:`main` (a test, a notebook) keeps its collector.
+    """
+    code = main()
+    import gc
+
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()
