@@ -173,3 +173,24 @@ def test_docs_files_md_lists_every_file_a_stage_writes_into_a_flight_folder():
                 part = part.strip()
                 if part.startswith("DIR/") and not part.startswith("DIR/plots/"):
                     assert part[len("DIR/"):] in documented, (name, part)
+
+
+def test_the_console_script_exits_with_main_s_code_and_the_collector_frozen(monkeypatch):
+    """``tetrad`` is :func:`cli.entry`: main's exit code, and gc frozen first (the
+    interpreter's shutdown then skips its last collection over every library's objects)."""
+    import gc
+    import tomllib
+    from pathlib import Path
+
+    from pipeline import cli as cli_mod
+
+    project = tomllib.loads((Path(cli_mod.__file__).parents[1] / "pyproject.toml").read_text())
+    assert project["project"]["scripts"]["tetrad"] == "pipeline.cli:entry"
+    monkeypatch.setattr(cli_mod, "main", lambda: 3)
+    gc.unfreeze()
+    try:
+        with pytest.raises(SystemExit) as done:
+            cli_mod.entry()
+        assert done.value.code == 3 and gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
