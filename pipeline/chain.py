@@ -37,11 +37,9 @@ stages; its value (the page drawn so far, a few MB) comes back through the pipe,
 stage's own child, forked later, inherits it (``run(folder, series=value)``; the page is the
 same bytes as the report alone draws, ``tests/pipeline/test_report.py``).  The children are
 forked (``multiprocessing.get_context("fork")``) from a process that has imported what
-they use: while it waits with a core free (fewer children than jobs; never as a third
-process beside two busy children, which would slow the longest path), the parent imports
-the modules of the stages still to start, the next first, then the libraries they draw
-with (:data:`PRELOAD`), one module at a time, checking the children between two; so the
-imports overlap the first stages' work
+they use: while it waits, the parent imports the modules of the stages still to start,
+the next first, then the libraries they draw with (:data:`PRELOAD`), one module at a
+time, checking the children between two; so the imports overlap the first stages' work
 (fltst and quicklook import their own modules while the parent imports the others'), and
 a later child pays none of them.  Before each fork the parent freezes its
 objects (:func:`gc.freeze`), so that a child's garbage collections do not touch, and copy,
@@ -371,11 +369,11 @@ def _child(name: str, folder: Path, argv: list[str], lab: bool, conn, ahead: dic
 class _Forks:
     """The running children of the parallel schedule, and the imports done between forks."""
 
-    def __init__(self, folder: Path, argv: list[str], jobs: int):
+    def __init__(self, folder: Path, argv: list[str]):
         import multiprocessing
 
         self.ctx = multiprocessing.get_context("fork")
-        self.folder, self.argv, self.jobs = folder, argv, jobs
+        self.folder, self.argv = folder, argv
         self.running: dict[str, tuple] = {}      # name -> (process, connection, t0)
         self.preload: list[str] = []
 
@@ -392,13 +390,12 @@ class _Forks:
 
     def wait(self) -> tuple[str, tuple, float]:
         """The next stage to finish: (name, its message, wall s).  Imports what is left to
-        preload while a core is free (fewer children than jobs: a core the schedule leaves
-        idle; never a third process beside two busy children)."""
+        preload while every child is busy."""
         from multiprocessing.connection import wait
 
         conns = {v[1]: k for k, v in self.running.items()}
         ready = wait(list(conns), timeout=0)
-        while not ready and self.preload and len(self.running) < self.jobs:
+        while not ready and self.preload:
             importlib.import_module(self.preload.pop(0))
             ready = wait(list(conns), timeout=0)
         ready = ready or wait(list(conns))
@@ -510,7 +507,7 @@ class _Chain:
             gc.unfreeze()               # a long-lived caller (a notebook) collects them again
 
     def _parallel(self) -> None:
-        forks = _Forks(self.d, self.argv, self.jobs)
+        forks = _Forks(self.d, self.argv)
         stop: TetradError | None = None
         while True:
             todo = [] if stop else self.ready(forks.running)
