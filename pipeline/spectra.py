@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from scipy import optimize, signal
 
 from tetradcore.errors import TetradError
 
@@ -125,8 +126,6 @@ def welch_psd(x: np.ndarray, fs_hz: float, resolution_hz: float = 0.05, what: st
     if not np.all(np.isfinite(x)):
         raise TetradError(f"{what} holds {int(np.sum(~np.isfinite(x)))} missing samples (a data gap); choose a segment without gaps")
     noverlap = nperseg // 2
-    from scipy import signal  # scipy.signal brings scipy.stats (0.5 s): only when a spectrum is made
-
     f, p = signal.welch(x, fs=fs_hz, window="hann", nperseg=nperseg, noverlap=noverlap, detrend="linear", scaling="density")
     n_seg = 1 + (len(x) - nperseg) // (nperseg - noverlap)
     return Psd(f, p, float(fs_hz), float(fs_hz / nperseg), nperseg, noverlap, int(n_seg))
@@ -162,7 +161,6 @@ def find_spectral_peaks(
     ``snr_db`` (above the local floor), ``harmonic`` (n/rev, 0 when none) and ``label``
     (e.g. ``"2/rev"``).
     """
-    from scipy import signal
     from scipy.ndimage import median_filter
 
     f, p = psd.freq_hz, psd.psd
@@ -364,8 +362,6 @@ def allan_readoff(tau_s: np.ndarray, adev: np.ndarray, record_s: float, quantum:
         tau_n = (float(t[m][0]), float(t[m][-1]))
     else:
         x = np.column_stack([3 / t**2, 1 / t]) * np.sqrt(w)[:, None]
-        from scipy import optimize
-
         (q2_, n2), _ = optimize.nnls(x, a * np.sqrt(w))
         tau_n = (float(t[0]), float(t[-1]))
     mq = n2 / t <= 0.3 * a
