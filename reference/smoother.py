@@ -885,6 +885,24 @@ def _h_nonzeros(h, idx):
     return nh
 
 
+@njit(cache=True)
+def _sym_times_sparse(p, h, hidx, out):
+    """``out`` = P h for a symmetric P and an h with few non-zeros: Σ h_c P[c, :] over the
+    non-zeros, found into ``hidx``; returns (their number, hᵀ P h)."""
+    nh = _h_nonzeros(h, hidx)
+    out[:] = 0.0
+    for e in range(nh):
+        c = hidx[e]
+        hc = h[c]
+        pc = p[c]
+        for r in range(out.size):
+            out[r] += hc * pc[r]
+    hph = 0.0
+    for e in range(nh):
+        hph += h[hidx[e]] * out[hidx[e]]
+    return nh, hph
+
+
 #: What :func:`_filter_events` keeps of every event: nothing, what the RTS smoother needs
 #: (transition, predicted and filtered (x, P)), or what the Bryson-Frazier smoother needs
 #: (transition, filtered (x, P), gain and innovation terms).
@@ -950,20 +968,10 @@ def _filter_events(t, rc, fv, qc, hrow, y, rvar, gate, a, b, x, p, t_prev, logli
             nus[k - a] = 0.0
         if rvar[k] > 0.0:
             h = hrow[k]
-            nh = _h_nonzeros(h, hidx)
-            ph[:] = 0.0                  # P h = Σ h_c P[c, :] (P symmetric)
-            for e in range(nh):
-                c = hidx[e]
-                hc = h[c]
-                pc = p[c]
-                for r in range(n):
-                    ph[r] += hc * pc[r]
-            hph = 0.0
+            nh, hph = _sym_times_sparse(p, h, hidx, ph)      # P h, hᵀ P h
             hx = 0.0
             for e in range(nh):
-                c = hidx[e]
-                hph += h[c] * ph[c]
-                hx += h[c] * x[c]
+                hx += h[hidx[e]] * x[hidx[e]]
             s = hph + rvar[k]
             nu = y[k] - hx
             innov[k] = nu / np.sqrt(s)
@@ -1289,17 +1297,7 @@ def _lean_smoother(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states,
                     xk[r] -= lc * pc[r]
             if rvar[k] > 0.0:                # hᵀ P_s h = hᵀ g − gᵀ Λ g, g = P_f h (h sparse)
                 h = hrow[k]
-                nh = _h_nonzeros(h, hidx)
-                g[:] = 0.0
-                for e in range(nh):
-                    c = hidx[e]
-                    hc = h[c]
-                    pc = pfi[c]
-                    for r in range(n):
-                        g[r] += hc * pc[r]
-                hg = 0.0
-                for e in range(nh):
-                    hg += h[hidx[e]] * g[hidx[e]]
+                _, hg = _sym_times_sparse(pfi, h, hidx, g)
                 lg[:] = 0.0
                 for c in range(n):
                     gc = g[c]
