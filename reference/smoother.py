@@ -903,6 +903,21 @@ def _sym_times_sparse(p, h, hidx, out):
     return nh, hph
 
 
+@njit(cache=True)
+def _sym_quadratic(a, v, out):
+    """``out`` = A v for a symmetric A (Σ v_j A[j, :], row by row); returns vᵀ A v."""
+    out[:] = 0.0
+    for j in range(v.size):
+        vj = v[j]
+        aj = a[j]
+        for i in range(out.size):
+            out[i] += vj * aj[i]
+    vav = 0.0
+    for i in range(v.size):
+        vav += v[i] * out[i]
+    return vav
+
+
 #: What :func:`_filter_events` keeps of every event: nothing, what the RTS smoother needs
 #: (transition, predicted and filtered (x, P)), or what the Bryson-Frazier smoother needs
 #: (transition, filtered (x, P), gain and innovation terms).
@@ -1024,17 +1039,10 @@ def _bf_step(lam, lmat, phv, pat, h, kgain, nu_s, inv_s, work):
     """
     n = lam.size
     if inv_s > 0.0:
-        u = work[0][0]                   # u = Λ K = Σ K_j Λ[j, :] (Λ symmetric); work is free until the prediction
-        u[:] = 0.0
-        for j in range(n):
-            kj = kgain[j]
-            lj = lmat[j]
-            for i in range(n):
-                u[i] += kj * lj[i]
-        c = 0.0
+        u = work[0][0]                   # u = Λ K (Λ symmetric); work is free until the prediction
+        c = _sym_quadratic(lmat, kgain, u)
         kl = 0.0
         for i in range(n):
-            c += kgain[i] * u[i]
             kl += kgain[i] * lam[i]
         c += inv_s
         kl += nu_s
@@ -1298,16 +1306,7 @@ def _lean_smoother(t, rc, fv, qc, hrow, y, rvar, x0, p0, gate, keep, cov_states,
             if rvar[k] > 0.0:                # hᵀ P_s h = hᵀ g − gᵀ Λ g, g = P_f h (h sparse)
                 h = hrow[k]
                 _, hg = _sym_times_sparse(pfi, h, hidx, g)
-                lg[:] = 0.0
-                for c in range(n):
-                    gc = g[c]
-                    lc_ = lmat[c]
-                    for r in range(n):
-                        lg[r] += gc * lc_[r]
-                glg = 0.0
-                for r in range(n):
-                    glg += g[r] * lg[r]
-                hph[k] = hg - glg
+                hph[k] = hg - _sym_quadratic(lmat, g, lg)
             if keep[k]:                      # P_s on cov_states: P_f − R Λ Rᵀ, R = P_f's rows
                 for r in range(m):           # R Λ, row by row: Σ_j R[r, j] Λ[j, :]
                     rr = rl[r]
