@@ -392,7 +392,8 @@ class SeriesPage:
     made_from : ``(name, size, mtime_ns)`` of each of :data:`SERIES_INPUTS` present: :func:`run`
         draws the page again if one differs (a file written since).
     html : the page, with :data:`_BEFORE` and :data:`_AFTER` where the products' text goes.
-    drawn, figures, state_rows, header : what :func:`run` reports and writes about it.
+    drawn, figures, state_rows, header, title : what :func:`run` reports and writes about it
+        (``title``: the flight and its date, as the page's title has them).
     """
 
     folder: str
@@ -403,6 +404,7 @@ class SeriesPage:
     figures: int
     state_rows: int
     header: dict
+    title: str
 
 
 def _made_from(d: Path) -> tuple:
@@ -443,7 +445,7 @@ def prepare(folder, *, max_points: int = MAX_POINTS) -> SeriesPage:
     page = file_html(layout, INLINE, title=f"tetrad report: {title}", template=Template(PAGE),
                      template_variables={"css": CSS, "before": _BEFORE, "after": _AFTER})
     return SeriesPage(folder=str(d), max_points=max_points, made_from=made_from, html=page, drawn=tuple(drawn),
-                      figures=n_figs, state_rows=len(state), header=header)
+                      figures=n_figs, state_rows=len(state), header=header, title=title)
 
 
 def _fill(page: str, before: str, after: str) -> str:
@@ -488,9 +490,7 @@ def run(folder, *, max_points: int = MAX_POINTS, argv: list[str] | None = None,
     listing = (d / "fltst.txt").read_text(encoding="utf-8") if (d / "fltst.txt").exists() else None
     perf = read_json_object(d / "performance.json") if (d / "performance.json").exists() else None
     fits = {p.name: read_json_object(p) for p in sorted(d.glob("tiltdrift*.json"))}
-
-    flight = str(header.get("flight", "")).strip() or d.name
-    title = f"{flight} {header.get('date', '')}".strip()
+    title = series.title
     images, names = _images_html(d)
 
     def text_of(name):
